@@ -1,0 +1,46 @@
+"""The motor-cart-hammer-barrier model (MODEL.md) and its integrators.
+
+Numerics only: no I/O, no Dask, no configuration objects.  Public API:
+
+* ``Parameters``: the physical parameters (SI), validated.
+* ``simulate``: one run, ``method="event"`` (event-located Dormand-Prince with the sliding
+  mode) or ``method="paper_rk4"`` (the paper's scheme).
+* ``simulate_batch``: N runs in one jitted call, for the pipeline.
+* ``Result``, ``BatchResult``, ``Trajectory``, ``Status``.
+* ``solver.nondim``: the paper's dimensionless form.
+"""
+
+from ._api import (
+    EVENT_OPTIONS,
+    IMPACT_POWERS,
+    METHODS,
+    PAPER_OPTIONS,
+    BatchResult,
+    Result,
+    Trajectory,
+    parameter_rows,
+    simulate,
+    simulate_batch,
+)
+from ._layout import MESSAGES, Status
+from ._params import FIELDS, UNITS, Parameters
+
+__all__ = [
+    "EVENT_OPTIONS",
+    "FIELDS",
+    "IMPACT_POWERS",
+    "MESSAGES",
+    "METHODS",
+    "PAPER_OPTIONS",
+    "BatchResult",
+    "Parameters",
+    "Result",
+    "Status",
+    "Trajectory",
+    "UNITS",
+    "parameter_rows",
+    "simulate",
+    "simulate_batch",
+]
+
+__version__ = "0.1.0"

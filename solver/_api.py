@@ -1,0 +1,320 @@
+"""The public facade: validation, defaults and friendly types around the kernels."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from . import _layout as L
+from ._event import N_PHYS, integrate, integrate_batch
+from ._layout import MESSAGES, Status
+from ._paper import integrate_paper, integrate_paper_batch
+from ._params import FIELDS, Parameters, check_column
+from ._tableau import DOPRI5, RK4
+
+METHODS = ("event", "paper_rk4")
+IMPACT_POWERS = ("penetration", "position")
+
+# Method options and their defaults.  rtol is the event method's relative tolerance; each
+# state's error is weighted by rtol * max(scale, |y|) with scales (1 rad, nu/k_e, nu/r,
+# Delta, Delta nu/k_e), so it is also the absolute tolerance in those units.
+EVENT_OPTIONS: dict[str, Any] = {
+    "rtol": 1e-6,
+    "max_steps": 1_000_000,
+    "max_switches": 100_000,
+    "max_step": math.inf,
+    "audit": False,
+}
+PAPER_OPTIONS: dict[str, Any] = {
+    "dt_free": 1e-4,
+    "dt_impact": 1e-5,
+    "approach": 1e-3,
+    "max_steps": 50_000_000,
+}
+_OPTIONS = {"event": EVENT_OPTIONS, "paper_rk4": PAPER_OPTIONS}
+_PI_CONTROL_BETA = 0.04  # Hairer's DOPRI5 value
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A recorded run: one row per accepted step and two per switch (before and after).
+
+    ``mode`` is 0 free, 1 contact, 2 sliding; ``barrier_force`` is F_b (N)."""
+
+    t: np.ndarray
+    alpha: np.ndarray
+    alpha_dot: np.ndarray
+    current: np.ndarray
+    h: np.ndarray
+    h_dot: np.ndarray
+    mode: np.ndarray
+    barrier_force: np.ndarray
+
+
+@dataclass(frozen=True)
+class Result:
+    """Metrics of one run (MODEL.md section 4); powers are NaN unless ``status`` is OK."""
+
+    pi_imp: float  # W, sum of the impacts' mean powers in the chosen form
+    pi_elec: float  # W, mean electric power
+    n_imp: int  # impacts (maximal contact phases)
+    n_slide: int  # sliding phases
+    slide_time: float  # s
+    max_penetration: float  # m, largest -delta
+    n_steps: int  # step attempts (accepted + rejected)
+    status: Status
+    message: str
+    impact_power: str
+    method: str
+    pi_imp_penetration: float
+    pi_imp_position: float
+    n_rejected: int
+    n_switches: int
+    t_end: float  # s, where the run stopped
+    final_state: np.ndarray  # (alpha, alpha_dot, c, h, h_dot) at t_end
+    energy: dict[str, float] | None = None  # the audit's integrals (J), with audit=True
+    trajectory: Trajectory | None = field(default=None, repr=False)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == Status.OK
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """Metrics of N runs as arrays of length N (same meaning as ``Result``)."""
+
+    pi_imp: np.ndarray
+    pi_elec: np.ndarray
+    n_imp: np.ndarray
+    n_slide: np.ndarray
+    slide_time: np.ndarray
+    max_penetration: np.ndarray
+    n_steps: np.ndarray
+    status: np.ndarray  # int8 codes of ``Status``
+    impact_power: str
+    method: str
+
+    def __len__(self) -> int:
+        return len(self.status)
+
+    def messages(self) -> list[str]:
+        return [MESSAGES[Status(int(s))] for s in self.status]
+
+
+def _resolve(method: str, impact_power: str, T: float, options: Mapping[str, Any]):
+    if method not in METHODS:
+        raise ValueError(f"`method` must be one of {', '.join(METHODS)}; got {method!r}")
+    if impact_power not in IMPACT_POWERS:
+        raise ValueError(
+            f"`impact_power` must be one of {', '.join(IMPACT_POWERS)}; got {impact_power!r}"
+        )
+    try:
+        t_end = float(T)
+    except (TypeError, ValueError):
+        t_end = math.nan
+    if not (math.isfinite(t_end) and t_end > 0.0):
+        raise ValueError(f"`T` must be finite and > 0 s; got {T!r}")
+    allowed = _OPTIONS[method]
+    unknown = sorted(set(options) - set(allowed))
+    if unknown:
+        raise TypeError(
+            f"unknown option(s) {', '.join(map(repr, unknown))} for method {method!r}; "
+            f"valid options: {', '.join(allowed)}"
+        )
+    opts = {**allowed, **options}
+    for name in ("max_steps", "max_switches"):
+        if name in opts:
+            v = opts[name]
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v <= 0:
+                raise ValueError(f"`{name}` must be an integer > 0; got {v!r}")
+            opts[name] = int(v)
+    if method == "event":
+        r = opts["rtol"]
+        if not (isinstance(r, (int, float)) and 1e-13 <= r <= 1e-2):
+            raise ValueError(f"`rtol` must be a number in [1e-13, 1e-2]; got {r!r}")
+        m = opts["max_step"]
+        if not (isinstance(m, (int, float)) and m > 0.0):
+            raise ValueError(f"`max_step` must be > 0 s; got {m!r}")
+        opts["audit"] = bool(opts["audit"])
+    else:
+        for name in ("dt_free", "dt_impact", "approach"):
+            v = opts[name]
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0.0):
+                unit = "m" if name == "approach" else "s"
+                raise ValueError(f"`{name}` must be finite and > 0 {unit}; got {v!r}")
+    return t_end, opts
+
+
+def _run_one(row: np.ndarray, method: str, t_end: float, opts: dict, rec_cap: int):
+    out = np.zeros(L.N_OUT)
+    rec_t = np.zeros(rec_cap)
+    rec_y = np.zeros((rec_cap, N_PHYS))
+    rec_mode = np.zeros(rec_cap, dtype=np.int8)
+    rec_fb = np.zeros(rec_cap)
+    if method == "event":
+        t = DOPRI5
+        integrate(row, t_end, float(opts["rtol"]), opts["max_steps"], opts["max_switches"],
+                  float(opts["max_step"]), opts["audit"], t.a, t.e, t.dense,
+                  t.controller_exponent, _PI_CONTROL_BETA, rec_t, rec_y, rec_mode, rec_fb,
+                  out)  # fmt: skip
+    else:
+        integrate_paper(row, t_end, float(opts["dt_free"]), float(opts["dt_impact"]),
+                        float(opts["approach"]), opts["max_steps"], RK4.b, rec_t, rec_y,
+                        rec_mode, rec_fb, out)  # fmt: skip
+    return out, (rec_t, rec_y, rec_mode, rec_fb)
+
+
+def simulate(
+    params: Parameters | None = None,
+    *,
+    method: str = "event",
+    impact_power: str = "penetration",
+    T: float = 10.0,
+    record: bool = False,
+    **method_options: Any,
+) -> Result:
+    """Simulate one run from paper eq. (14) over [0, T] (s) and return its metrics.
+
+    ``method="event"``: adaptive Dormand-Prince 5(4) with switches located on the dense
+    output and the sliding mode (options: rtol, max_steps, max_switches, max_step, audit).
+    ``method="paper_rk4"``: the paper's RK4 scheme (options: dt_free, dt_impact, approach,
+    max_steps).  ``impact_power`` picks the impact-power form of MODEL.md section 3 item 4.
+    ``record=True`` adds the trajectory (the run is repeated once to size the buffers).
+    """
+    params = Parameters() if params is None else params
+    if not isinstance(params, Parameters):
+        raise TypeError(f"`params` must be a solver.Parameters; got {type(params).__name__}")
+    t_end, opts = _resolve(method, impact_power, T, method_options)
+    row = params.as_row()
+    out, _ = _run_one(row, method, t_end, opts, 0)
+    traj = None
+    if record:
+        cap = int(out[L.O_N_RECORD])
+        out, (rt, ry, rm, rf) = _run_one(row, method, t_end, opts, cap)
+        traj = Trajectory(rt, ry[:, 0], ry[:, 1], ry[:, 2], ry[:, 3], ry[:, 4], rm, rf)
+    status = Status(int(out[L.O_STATUS]))
+    pen, pos = out[L.O_PI_IMP_PEN], out[L.O_PI_IMP_POS]
+    energy = None
+    if method == "event" and opts["audit"]:
+        energy = {
+            "input": float(out[L.O_W_IN]),
+            "dissipated": float(out[L.O_W_DISS]),
+            "barrier": float(out[L.O_W_BARRIER]),
+        }
+    return Result(
+        pi_imp=float(pen if impact_power == "penetration" else pos),
+        pi_elec=float(out[L.O_PI_ELEC]),
+        n_imp=int(out[L.O_N_IMP]),
+        n_slide=int(out[L.O_N_SLIDE]),
+        slide_time=float(out[L.O_SLIDE_TIME]),
+        max_penetration=float(out[L.O_MAX_PEN]),
+        n_steps=int(out[L.O_N_STEPS]),
+        status=status,
+        message=MESSAGES[status],
+        impact_power=impact_power,
+        method=method,
+        pi_imp_penetration=float(pen),
+        pi_imp_position=float(pos),
+        n_rejected=int(out[L.O_N_REJECTED]),
+        n_switches=int(out[L.O_N_SWITCHES]),
+        t_end=float(out[L.O_T_END]),
+        final_state=out[L.O_Y0 : L.O_Y0 + N_PHYS].copy(),
+        energy=energy,
+        trajectory=traj,
+    )
+
+
+_RATIOS = {"stiffness_ratio": "k_h1", "mass_ratio": "m_c"}
+
+
+def parameter_rows(
+    columns: Mapping[str, Any] | None = None, base: Parameters | None = None
+) -> np.ndarray:
+    """Broadcast ``columns`` (Parameters fields, or ``stiffness_ratio`` = k_h1/m_h and
+    ``mass_ratio`` = m_c/m_h, scaled by each row's m_h) over ``base`` into an (N, 17)
+    float64 array in the kernel layout, validating every value."""
+    base = Parameters() if base is None else base
+    columns = dict(columns or {})
+    unknown = sorted(set(columns) - set(FIELDS) - set(_RATIOS))
+    if unknown:
+        raise ValueError(
+            f"unknown parameter column(s) {', '.join(map(repr, unknown))}; valid: "
+            f"{', '.join(FIELDS + tuple(_RATIOS))}"
+        )
+    for ratio, target in _RATIOS.items():
+        if ratio in columns and target in columns:
+            raise ValueError(f"give either `{ratio}` or `{target}`, not both")
+    arrays = {k: np.asarray(v, dtype=np.float64) for k, v in columns.items()}
+    for k, v in arrays.items():
+        if v.ndim > 1:
+            raise ValueError(f"column `{k}` must be a scalar or 1-D; got shape {v.shape}")
+    shapes = [v.shape for v in arrays.values()]
+    try:
+        (n,) = np.broadcast_shapes((1,), *shapes)
+    except ValueError:
+        raise ValueError(
+            f"parameter columns must broadcast to one length; got shapes "
+            f"{ {k: v.shape for k, v in arrays.items()} }"
+        ) from None
+    rows = np.tile(base.as_row(), (n, 1))
+    index = {name: i for i, name in enumerate(FIELDS)}
+    for k, v in arrays.items():
+        if k in index:
+            check_column(k, np.broadcast_to(v, (n,)))
+            rows[:, index[k]] = v
+    for ratio, target in _RATIOS.items():
+        if ratio in arrays:
+            v = np.broadcast_to(arrays[ratio], (n,))
+            check_column(ratio, v, positive=True)
+            rows[:, index[target]] = v * rows[:, index["m_h"]]
+    return np.ascontiguousarray(rows)
+
+
+def simulate_batch(
+    columns: Mapping[str, Any] | None = None,
+    *,
+    base: Parameters | None = None,
+    method: str = "event",
+    impact_power: str = "penetration",
+    T: float = 10.0,
+    **method_options: Any,
+) -> BatchResult:
+    """Simulate N runs in one jitted call, without Python per run.
+
+    ``columns`` maps parameter names (any ``Parameters`` field, or ``stiffness_ratio`` and
+    ``mass_ratio``) to scalars or 1-D arrays; they broadcast together to N rows and every
+    other field comes from ``base``.  A run that fails numerically gets its status in
+    ``status`` (and NaN powers); the other rows are unaffected.
+    """
+    t_end, opts = _resolve(method, impact_power, T, method_options)
+    if method == "event" and opts["audit"]:
+        raise TypeError("option 'audit' is for simulate() only")
+    rows = parameter_rows(columns, base)
+    out = np.zeros((rows.shape[0], L.N_OUT))
+    if method == "event":
+        t = DOPRI5
+        integrate_batch(rows, t_end, float(opts["rtol"]), opts["max_steps"],
+                        opts["max_switches"], float(opts["max_step"]), t.a, t.e, t.dense,
+                        t.controller_exponent, _PI_CONTROL_BETA, out)  # fmt: skip
+    else:
+        integrate_paper_batch(rows, t_end, float(opts["dt_free"]), float(opts["dt_impact"]),
+                              float(opts["approach"]), opts["max_steps"], RK4.b,
+                              out)  # fmt: skip
+    pi = out[:, L.O_PI_IMP_PEN if impact_power == "penetration" else L.O_PI_IMP_POS]
+    return BatchResult(
+        pi_imp=pi.copy(),
+        pi_elec=out[:, L.O_PI_ELEC].copy(),
+        n_imp=out[:, L.O_N_IMP].astype(np.int64),
+        n_slide=out[:, L.O_N_SLIDE].astype(np.int64),
+        slide_time=out[:, L.O_SLIDE_TIME].copy(),
+        max_penetration=out[:, L.O_MAX_PEN].copy(),
+        n_steps=out[:, L.O_N_STEPS].astype(np.int64),
+        status=out[:, L.O_STATUS].astype(np.int8),
+        impact_power=impact_power,
+        method=method,
+    )

@@ -1,0 +1,374 @@
+"""The event-located integrator: an embedded Runge-Kutta pair, a PI step-size controller,
+and a driver that finds mode switches by root-finding on the dense output.
+
+Three pieces, each testable alone (``rk_step``, ``pi_control``, ``integrate``):
+
+* the step computes y1 and the embedded error estimate from a tableau (``_tableau``);
+* the controller accepts or rejects and picks the next step;
+* the driver, after each accepted step, evaluates the current mode's validity function
+  (``_model.validity``).  If it is <= 0 at the step end, the switch time is the root of the
+  validity function along the step's dense output (Illinois regula falsi), the state there
+  is the dense output, and the next mode is decided from that state (``_model.classify``).
+
+Metrics are exact functionals of the state at the switch times, so they need no extra
+quadrature states:
+
+* impact j's mean penetration-form power: (1/(t_e-t_b)) int k_i delta v dt
+  = k_i (delta_e^2 - delta_b^2) / (2 (t_e - t_b)), because delta' = v (``_model``);
+  position form: k_i ((delta_e-g)^2 - (delta_b-g)^2) / (2 (t_e - t_b)).
+* pi_elec = (nu/T) int c dt, and integrating l c' = nu - r c - k_e alpha' over [0, T] gives
+  int c dt = (nu T - k_e (alpha(T) - alpha(0)) - l (c(T) - c(0))) / r.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from . import _layout as L
+from ._model import (
+    CONTACT,
+    FREE,
+    N_DERIVED,
+    Q_D,
+    Q_GAP,
+    Q_KE,
+    Q_KI,
+    Q_L,
+    Q_NU,
+    Q_R,
+    SLIDING,
+    audit_rates,
+    classify,
+    derive,
+    initial_state,
+    penetration,
+    rhs,
+    validity,
+)
+
+N_PHYS = 5
+N_AUDIT = 3
+
+
+@njit(cache=True, inline="always")
+def _eval_rhs(y, mode, q, n, out):
+    fb = rhs(y, mode, q, out)
+    if n > N_PHYS:
+        w_in, diss, bar = audit_rates(y, fb, q)
+        out[5] = w_in
+        out[6] = diss
+        out[7] = bar
+    return fb
+
+
+@njit(cache=True, inline="always")
+def rk_step(y, h, mode, q, a, e, k, ytmp, scale, rtol, n):
+    """One step of the embedded pair from y with k[0] = f(y).  Writes the stages into k and
+    y1 into ytmp (the last stage's argument, FSAL); returns the RMS error norm over the five
+    physical states, each weighted by rtol * max(scale_m, |y_m|) (alpha: rtol * scale_0,
+    since its magnitude grows without bound and only its absolute error matters).
+
+    Inlined with ``n`` a constant at each call site, so the loops have fixed trip counts:
+    that halves the cost of a step against a runtime ``n`` (``scripts/bench_solver.py``)."""
+    s = a.shape[0]
+    for i in range(1, s):
+        for m in range(n):
+            acc = 0.0
+            for j in range(i):
+                acc += a[i, j] * k[j, m]
+            ytmp[m] = y[m] + h * acc
+        _eval_rhs(ytmp, mode, q, n, k[i])
+    err2 = 0.0
+    for m in range(N_PHYS):
+        acc = 0.0
+        for j in range(s):
+            acc += e[j] * k[j, m]
+        if m == 0:
+            sc = rtol * scale[0]
+        else:
+            sc = rtol * max(scale[m], abs(y[m]), abs(ytmp[m]))
+        r = h * acc / sc
+        err2 += r * r
+    return math.sqrt(err2 / N_PHYS)
+
+
+@njit(cache=True)
+def pi_control(err, err_prev, expo, beta, rejected_last):
+    """Step factor of Gustafsson's PI controller as in Hairer's DOPRI5: 0.9 err^-(expo -
+    0.75 beta) err_prev^beta on acceptance, clamped to [0.2, 10] and to <= 1 right after a
+    rejection; 0.9 err^-expo (>= 0.2) on rejection."""
+    if err <= 1.0:
+        e = max(err, 1e-10)
+        fac = 0.9 * e ** (-(expo - 0.75 * beta)) * err_prev**beta
+        fac = min(10.0, max(0.2, fac))
+        if rejected_last:
+            fac = min(1.0, fac)
+        return fac
+    return max(0.2, 0.9 * err ** (-expo))
+
+
+@njit(cache=True)
+def dense_eval(y0, k, h, theta, dense, n, out):
+    """The continuous extension y(t0 + theta h) = y0 + h sum_i b_i(theta) k_i."""
+    for m in range(n):
+        out[m] = y0[m]
+    d = dense.shape[1]
+    for i in range(k.shape[0]):
+        bi = 0.0
+        th = theta
+        for j in range(d):
+            bi += dense[i, j] * th
+            th *= theta
+        if bi != 0.0:
+            for m in range(n):
+                out[m] += h * bi * k[i, m]
+
+
+@njit(cache=True)
+def locate_switch(y0, k, h, mode, q, dense, n, g0, g1, t_tol, out):
+    """Root of ``validity(mode)`` along the dense output, with g(0) = g0 > 0 >= g1 = g(1).
+
+    Illinois regula falsi; returns theta of the bracket's invalid end (g <= 0) so the state
+    handed to the classifier has really left ``mode``'s region; ``out`` holds that state.
+    """
+    lo = 0.0
+    hi = 1.0
+    glo = g0
+    ghi = g1
+    side = 0
+    for _ in range(200):
+        if (hi - lo) * h <= t_tol:
+            break
+        th = (lo * ghi - hi * glo) / (ghi - glo)
+        if not (lo < th < hi):
+            th = 0.5 * (lo + hi)
+        dense_eval(y0, k, h, th, dense, n, out)
+        gt = validity(mode, out, q)
+        if gt > 0.0:
+            lo = th
+            glo = gt
+            if side == -1:
+                ghi *= 0.5
+            side = -1
+        else:
+            hi = th
+            ghi = gt
+            if side == 1:
+                glo *= 0.5
+            side = 1
+            if gt == 0.0:
+                break
+    dense_eval(y0, k, h, hi, dense, n, out)
+    return hi
+
+
+@njit(cache=True)
+def _record(idx, cap, t, y, mode, fb, rec_t, rec_y, rec_mode, rec_fb):
+    if idx < cap:
+        rec_t[idx] = t
+        for m in range(N_PHYS):
+            rec_y[idx, m] = y[m]
+        rec_mode[idx] = mode
+        rec_fb[idx] = fb
+    return idx + 1
+
+
+@njit(cache=True)
+def integrate(
+    p, t_end, rtol, max_steps, max_switches, h_max, audit,
+    a, e, dense, expo, beta,
+    rec_t, rec_y, rec_mode, rec_fb, out,
+):  # fmt: skip
+    """Integrate one run from paper eq. (14) to t_end and write its metrics into ``out``."""
+    q = np.empty(N_DERIVED)
+    derive(p, q)
+    n = N_PHYS + N_AUDIT if audit else N_PHYS
+    s = a.shape[0]
+    cap = rec_t.shape[0]
+    d = q[Q_D]
+    gap = q[Q_GAP]
+    ki = q[Q_KI]
+    w_ref = q[Q_NU] / q[Q_KE]
+    scale = np.array([1.0, w_ref, q[Q_NU] / q[Q_R], d, d * w_ref])
+    v_tol = 1e-6 * d * w_ref
+
+    y = np.zeros(n)
+    y1 = np.zeros(n)
+    ysw = np.zeros(n)
+    k = np.zeros((s, n))
+    initial_state(q, y)
+    c0 = y[2]
+    mode = FREE
+    fb = _eval_rhs(y, mode, q, n, k[0])
+
+    t = 0.0
+    h = min(1e-5, h_max, t_end)
+    err_prev = 1e-4
+    rejected_last = False
+    status = L.ST_OK
+    n_steps = 0
+    n_rej = 0
+    n_sw = 0
+    n_rec = _record(0, cap, t, y, mode, fb, rec_t, rec_y, rec_mode, rec_fb)
+
+    n_imp = 0
+    n_slide = 0
+    sum_pen = 0.0
+    sum_pos = 0.0
+    slide_time = 0.0
+    max_pen = 0.0
+    t_phase = 0.0  # start of the current contact or sliding phase
+    delta_b = 0.0  # penetration at the start of the current contact phase
+
+    while t < t_end:
+        if n_steps >= max_steps:
+            status = L.ST_MAX_STEPS
+            break
+        h = min(h, h_max)
+        if t + 1.01 * h >= t_end:
+            h = t_end - t
+        n_steps += 1
+        if audit:
+            err = rk_step(y, h, mode, q, a, e, k, y1, scale, rtol, N_PHYS + N_AUDIT)
+        else:
+            err = rk_step(y, h, mode, q, a, e, k, y1, scale, rtol, N_PHYS)
+        if not math.isfinite(err):
+            n_rej += 1
+            rejected_last = True
+            h *= 0.2
+            if h < 1e-14 * (1.0 + t):
+                status = L.ST_NONFINITE
+                break
+            continue
+        fac = pi_control(err, err_prev, expo, beta, rejected_last)
+        if err > 1.0:
+            n_rej += 1
+            rejected_last = True
+            h *= fac
+            if h < 1e-14 * (1.0 + t):
+                status = L.ST_STEP_TOO_SMALL
+                break
+            continue
+        rejected_last = False
+        err_prev = max(err, 1e-4)
+
+        g1 = validity(mode, y1, q)
+        if g1 > 0.0:
+            t = t + h if t + h < t_end else t_end
+            for m in range(n):
+                y[m] = y1[m]
+                k[0, m] = k[s - 1, m]
+            if cap > 0:
+                fb = rhs(y, mode, q, y1)
+                n_rec = _record(n_rec, cap, t, y, mode, fb, rec_t, rec_y, rec_mode, rec_fb)
+            else:
+                n_rec += 1  # count only: the facade sizes the buffers from a first pass
+            h *= fac
+            continue
+
+        # The mode's region was left during this step: locate the switch.
+        g0 = validity(mode, y, q)
+        if g0 <= 0.0:
+            theta = 0.0  # already outside at the step start (a grazing restart)
+            for m in range(n):
+                ysw[m] = y[m]
+        else:
+            theta = locate_switch(y, k, h, mode, q, dense, n, g0, g1, 1e-14 * (1.0 + t), ysw)
+        t_sw = t + theta * h
+        delta = penetration(ysw, q)
+        if cap > 0:
+            fb = rhs(ysw, mode, q, y1)
+        n_rec = _record(n_rec, cap, t_sw, ysw, mode, fb, rec_t, rec_y, rec_mode, rec_fb)
+
+        if mode == CONTACT:
+            dur = t_sw - t_phase
+            if dur > 0.0:
+                n_imp += 1
+                sum_pen += ki * (delta * delta - delta_b * delta_b) / (2.0 * dur)
+                sum_pos += ki * ((delta - gap) ** 2 - (delta_b - gap) ** 2) / (2.0 * dur)
+        elif mode == SLIDING:
+            if t_sw > t_phase:
+                n_slide += 1
+                slide_time += t_sw - t_phase
+        if -delta > max_pen:
+            max_pen = -delta
+
+        new_mode = classify(ysw, q, mode, v_tol)
+        n_sw += 1
+        t = t_sw
+        for m in range(n):
+            y[m] = ysw[m]
+        if n_sw > max_switches:
+            status = L.ST_ZENO
+            break
+        mode = new_mode
+        t_phase = t
+        delta_b = delta
+        fb = _eval_rhs(y, mode, q, n, k[0])
+        n_rec = _record(n_rec, cap, t, y, mode, fb, rec_t, rec_y, rec_mode, rec_fb)
+        h = max(h * fac, 1e-12)
+
+    # Close a phase still open at the end of the run.
+    delta = penetration(y, q)
+    if mode == CONTACT and t > t_phase:
+        n_imp += 1
+        dur = t - t_phase
+        sum_pen += ki * (delta * delta - delta_b * delta_b) / (2.0 * dur)
+        sum_pos += ki * ((delta - gap) ** 2 - (delta_b - gap) ** 2) / (2.0 * dur)
+        max_pen = max(max_pen, -delta)
+    elif mode == SLIDING and t > t_phase:
+        n_slide += 1
+        slide_time += t - t_phase
+
+    write_metrics(out, q, status, t_end, t, y, c0, n, sum_pen, sum_pos, n_imp, n_slide,
+                  slide_time, max_pen, n_steps, n_rej, n_sw, n_rec)  # fmt: skip
+
+
+@njit(cache=True)
+def write_metrics(
+    out, q, status, t_end, t, y, c0, n, sum_pen, sum_pos, n_imp, n_slide, slide_time, max_pen,
+    n_steps, n_rej, n_sw, n_rec,
+):  # fmt: skip
+    """Fill one output row (``_layout``); powers are NaN unless the run reached t_end."""
+    ok = status == L.ST_OK
+    int_c = (q[Q_NU] * t - q[Q_KE] * y[0] - q[Q_L] * (y[2] - c0)) / q[Q_R]
+    out[L.O_PI_IMP_PEN] = sum_pen if ok else np.nan
+    out[L.O_PI_IMP_POS] = sum_pos if ok else np.nan
+    out[L.O_PI_ELEC] = q[Q_NU] * int_c / t_end if ok else np.nan
+    out[L.O_N_IMP] = n_imp
+    out[L.O_N_SLIDE] = n_slide
+    out[L.O_SLIDE_TIME] = slide_time
+    out[L.O_MAX_PEN] = max_pen
+    out[L.O_N_STEPS] = n_steps
+    out[L.O_N_REJECTED] = n_rej
+    out[L.O_N_SWITCHES] = n_sw
+    out[L.O_STATUS] = status
+    out[L.O_T_END] = t
+    for m in range(N_PHYS):
+        out[L.O_Y0 + m] = y[m]
+    if n > N_PHYS:
+        out[L.O_W_IN] = y[5]
+        out[L.O_W_DISS] = y[6]
+        out[L.O_W_BARRIER] = y[7]
+    else:
+        out[L.O_W_IN] = np.nan
+        out[L.O_W_DISS] = np.nan
+        out[L.O_W_BARRIER] = np.nan
+    out[L.O_N_RECORD] = n_rec
+
+
+@njit(cache=True)
+def integrate_batch(
+    rows, t_end, rtol, max_steps, max_switches, h_max, a, e, dense, expo, beta, out
+):  # fmt: skip
+    """``integrate`` over each parameter row; one row's failure is only its status."""
+    rec_t = np.empty(0)
+    rec_y = np.empty((0, N_PHYS))
+    rec_mode = np.empty(0, dtype=np.int8)
+    rec_fb = np.empty(0)
+    for i in range(rows.shape[0]):
+        integrate(rows[i], t_end, rtol, max_steps, max_switches, h_max, False, a, e, dense,
+                  expo, beta, rec_t, rec_y, rec_mode, rec_fb, out[i])  # fmt: skip

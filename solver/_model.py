@@ -1,0 +1,242 @@
+"""The equations of motion (MODEL.md section 2) as numba kernels on flat float64 arrays.
+
+State y = (alpha, alpha_dot, c, h, h_dot).  With s = sin(alpha), k = cos(alpha),
+M = m_c + m_h and the hammer suspension force S = c_int h_dot + k_h1 h + k_h3 h^3:
+
+    (j_m + M D^2 s^2) a'' - m_h D s h'' = k_e c - a' (b_m + M D^2 s k a' + c_pin D^2 k^2
+                                                    + c_ext D^2 s^2) - F_b D s
+    -m_h D s a'' + m_h h''              = m_h D k a'^2 - S + F_b
+    l c'                                = nu - r c - k_e a'
+
+The 2x2 mass matrix has determinant m_h (j_m + m_c D^2 s^2).  Adding D s times the second
+row to the first eliminates h'' and F_b together:
+
+    a'' = (R1 + D s R2) / (j_m + m_c D^2 s^2),   h'' = R2 / m_h + D s a''
+
+with R1, R2 the right-hand sides without the F_b terms.  The barrier force never reaches the
+motor directly, only through the suspension.  The hammer's absolute velocity
+v = h_dot - D a' s then obeys Newton's law for the hammer alone,
+
+    v' = (F_b - S) / m_h,
+
+so the sliding force that holds v' = 0 is F* = S, the sliding band 0 < S < -k_i delta, and
+the penetration delta = D cos(alpha) + h + g has delta' = v exactly.  That last identity makes
+the integral of the barrier's spring power k_i delta v over an impact the closed form
+k_i (delta_e^2 - delta_b^2) / 2 (see ``_event``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ._params import FIELDS
+
+# Modes of the hybrid system.
+FREE = 0
+CONTACT = 1
+SLIDING = 2
+PAPER = 3  # the paper's eq. (8) switch, evaluated inside the right-hand side (no sliding)
+
+# Indices of the user-facing parameter row (the order of Parameters' fields).
+P = {name: i for i, name in enumerate(FIELDS)}
+N_PARAMS = len(FIELDS)
+
+# Indices of the derived-constant array q, built once per run by ``derive``.
+(
+    Q_NU, Q_R, Q_L, Q_JM, Q_BM, Q_KE, Q_CPIN_D2, Q_CEXT_D2, Q_CINT, Q_KH1, Q_KH3, Q_KI, Q_CI,
+    Q_MC_D2, Q_M_D2, Q_MH, Q_D, Q_GAP, Q_INV_L, Q_INV_MH, Q_MH_D,
+) = range(21)  # fmt: skip
+N_DERIVED = 21
+
+_I_NU, _I_R, _I_L, _I_JM, _I_BM, _I_KE = (P[k] for k in ("nu", "r", "l", "j_m", "b_m", "k_e"))
+_I_CPIN, _I_CEXT, _I_ZETA, _I_RH = (P[k] for k in ("c_pin", "c_ext", "zeta_int", "r_h"))
+_I_KI, _I_CI, _I_MC, _I_MH = (P[k] for k in ("k_i", "c_i", "m_c", "m_h"))
+_I_D, _I_KH1, _I_GAP = (P[k] for k in ("eccentricity", "k_h1", "gap"))
+
+
+@njit(cache=True)
+def derive(p, q):
+    """Fill q with the constants the right-hand side needs, from a parameter row p."""
+    d = p[_I_D]
+    d2 = d * d
+    mh = p[_I_MH]
+    kh1 = p[_I_KH1]
+    q[Q_NU] = p[_I_NU]
+    q[Q_R] = p[_I_R]
+    q[Q_L] = p[_I_L]
+    q[Q_JM] = p[_I_JM]
+    q[Q_BM] = p[_I_BM]
+    q[Q_KE] = p[_I_KE]
+    q[Q_CPIN_D2] = p[_I_CPIN] * d2
+    q[Q_CEXT_D2] = p[_I_CEXT] * d2
+    q[Q_CINT] = 2.0 * p[_I_ZETA] * math.sqrt(mh * kh1)  # c_int follows k_h1 (MODEL.md s7)
+    q[Q_KH1] = kh1
+    q[Q_KH3] = p[_I_RH] * kh1
+    q[Q_KI] = p[_I_KI]
+    q[Q_CI] = p[_I_CI]
+    q[Q_MC_D2] = p[_I_MC] * d2
+    q[Q_M_D2] = (p[_I_MC] + mh) * d2
+    q[Q_MH] = mh
+    q[Q_D] = d
+    q[Q_GAP] = p[_I_GAP]
+    q[Q_INV_L] = 1.0 / p[_I_L]
+    q[Q_INV_MH] = 1.0 / mh
+    q[Q_MH_D] = mh * d
+
+
+@njit(cache=True, inline="always")
+def penetration(y, q):
+    """delta = D cos(alpha) + h + g (m); the hammer is inside the barrier when delta < 0."""
+    return q[Q_D] * math.cos(y[0]) + y[3] + q[Q_GAP]
+
+
+@njit(cache=True, inline="always")
+def hammer_velocity(y, q):
+    """v = h_dot - D alpha_dot sin(alpha) (m/s), the hammer's absolute velocity = delta'."""
+    return y[4] - q[Q_D] * y[1] * math.sin(y[0])
+
+
+@njit(cache=True, inline="always")
+def suspension_force(y, q):
+    """S = c_int h_dot + k_h1 h + k_h3 h^3 (N): what pulls the hammer toward the barrier."""
+    h = y[3]
+    return q[Q_CINT] * y[4] + h * (q[Q_KH1] + q[Q_KH3] * h * h)
+
+
+@njit(cache=True, inline="always")
+def barrier_force(mode, delta, v, s_force, q):
+    """F_b (N), positive pushing the hammer out; MODEL.md section 2's table."""
+    if mode == CONTACT:
+        return -(q[Q_KI] * delta + q[Q_CI] * v)
+    if mode == SLIDING:
+        return s_force  # F* = S holds v' = 0
+    return 0.0
+
+
+@njit(cache=True, inline="always")
+def rhs(y, mode, q, out):
+    """dy/dt for the five physical states in ``mode``; returns F_b (N)."""
+    a = y[0]
+    w = y[1]
+    c = y[2]
+    h = y[3]
+    hd = y[4]
+    s = math.sin(a)
+    k = math.cos(a)
+    d = q[Q_D]
+    s_force = q[Q_CINT] * hd + h * (q[Q_KH1] + q[Q_KH3] * h * h)
+    if mode == FREE:
+        fb = 0.0
+    elif mode == CONTACT:
+        fb = -(q[Q_KI] * (d * k + h + q[Q_GAP]) + q[Q_CI] * (hd - d * w * s))
+    elif mode == SLIDING:
+        fb = s_force
+    else:  # PAPER: phi = 1 iff delta < 0 and v < 0, decided at this very stage
+        delta = d * k + h + q[Q_GAP]
+        v = hd - d * w * s
+        fb = -(q[Q_KI] * delta + q[Q_CI] * v) if (delta < 0.0 and v < 0.0) else 0.0
+    r1 = q[Q_KE] * c - w * (q[Q_BM] + q[Q_M_D2] * s * k * w + q[Q_CPIN_D2] * k * k
+                            + q[Q_CEXT_D2] * s * s)  # fmt: skip
+    r2 = q[Q_MH_D] * k * w * w - s_force
+    add = (r1 + d * s * r2) / (q[Q_JM] + q[Q_MC_D2] * s * s)
+    out[0] = w
+    out[1] = add
+    out[2] = (q[Q_NU] - q[Q_R] * c - q[Q_KE] * w) * q[Q_INV_L]
+    out[3] = hd
+    out[4] = (r2 + fb) * q[Q_INV_MH] + d * s * add
+    return fb
+
+
+@njit(cache=True, inline="always")
+def audit_rates(y, fb, q):
+    """(nu c, dissipated power, power taken by the barrier -F_b v) for the energy audit."""
+    w = y[1]
+    c = y[2]
+    s = math.sin(y[0])
+    k = math.cos(y[0])
+    xd = -q[Q_D] * w * s
+    diss = (
+        q[Q_R] * c * c
+        + q[Q_BM] * w * w
+        + q[Q_CPIN_D2] * k * k * w * w
+        + q[Q_CEXT_D2] / (q[Q_D] * q[Q_D]) * xd * xd
+        + q[Q_CINT] * y[4] * y[4]
+    )
+    v = y[4] + xd
+    return q[Q_NU] * c, diss, -fb * v
+
+
+@njit(cache=True)
+def stored_energy(y, q):
+    """E = kinetic + suspension + magnetic energy (J), MODEL.md section 2."""
+    d = q[Q_D]
+    w = y[1]
+    h = y[3]
+    xd = -d * w * math.sin(y[0])
+    m_c = q[Q_MC_D2] / (d * d)
+    kin = 0.5 * q[Q_JM] * w * w + 0.5 * m_c * xd * xd + 0.5 * q[Q_MH] * (xd + y[4]) ** 2
+    pot = 0.5 * q[Q_KH1] * h * h + 0.25 * q[Q_KH3] * h**4
+    return kin + pot + 0.5 * q[Q_L] * y[2] * y[2]
+
+
+@njit(cache=True, inline="always")
+def validity(mode, y, q):
+    """A continuous function > 0 inside ``mode``'s region and <= 0 where it must end.
+
+    free:    delta > 0 or v > 0          -> max(delta / D, v / (D * omega_ref))
+    contact: v < 0                        -> -v
+    sliding: 0 < S < -k_i delta           -> min(S, -k_i delta - S)
+    The scalings only make the max() dimensionless; the root does not depend on them.
+    """
+    if mode == FREE:
+        delta = penetration(y, q)
+        v = hammer_velocity(y, q)
+        vs = v / (q[Q_NU] / q[Q_KE])  # v / (no-load speed), in units of D
+        return max(delta, vs) / q[Q_D]
+    if mode == CONTACT:
+        return -hammer_velocity(y, q)
+    s_force = suspension_force(y, q)
+    return min(s_force, -q[Q_KI] * penetration(y, q) - s_force)
+
+
+@njit(cache=True)
+def classify(y, q, exclude, v_tol):
+    """The mode that starts at an event, decided from the state alone (MODEL.md section 2).
+
+    Away from v = 0 the sign of v decides (an event with v < 0 is an entry through
+    delta = 0, hence contact).  At v = 0, free needs v'_free >= 0 (S <= 0), contact needs v'_on <= 0
+    (S >= -k_i delta), sliding is the band between.  Each candidate gets a violation (0 when
+    its condition holds); the least-violating mode other than ``exclude`` (the mode whose
+    region the trajectory just left) wins.  Excluding the mode just left is what stops a
+    grazing switch from re-firing at the same instant forever.
+    """
+    v = hammer_velocity(y, q)
+    if v < -v_tol:
+        return CONTACT  # the free region was left through delta = 0 while moving in
+    if v > v_tol:
+        return FREE
+    delta = penetration(y, q)
+    s_force = suspension_force(y, q)
+    band = -q[Q_KI] * delta
+    viol_free = max(0.0, s_force)
+    viol_contact = max(0.0, band - s_force)
+    viol_slide = max(0.0, -s_force, s_force - band)
+    best = -1
+    best_viol = np.inf
+    if exclude != FREE and viol_free < best_viol:
+        best, best_viol = FREE, viol_free
+    if exclude != CONTACT and viol_contact < best_viol:
+        best, best_viol = CONTACT, viol_contact
+    if exclude != SLIDING and viol_slide < best_viol:
+        best, best_viol = SLIDING, viol_slide
+    return best
+
+
+@njit(cache=True)
+def initial_state(q, y):
+    """Paper eq. (14): alpha = 0, alpha_dot = 0, c = nu / r, h = 0, h_dot = 0."""
+    y[:] = 0.0
+    y[2] = q[Q_NU] / q[Q_R]

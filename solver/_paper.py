@@ -1,0 +1,133 @@
+"""The paper's time scheme (MODEL.md section 5), kept to reproduce the paper and to show what
+it does beside the event-located solution.
+
+Classical RK4 with two step sizes: ``dt_impact`` while the penetration at the step start is
+below ``approach`` (approaching or inside the barrier), ``dt_free`` otherwise.  The contact
+switch phi of eq. (8) is evaluated inside every stage, so there is no sliding mode: where the
+exact solution slides, this scheme chatters through a train of micro-impacts.  An impact is a
+run of consecutive steps that end in contact; its mean power is the mean of p over those
+steps' ends.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from . import _layout as L
+from ._event import N_PHYS, _record, write_metrics
+from ._model import (
+    N_DERIVED,
+    PAPER,
+    Q_GAP,
+    Q_KI,
+    derive,
+    hammer_velocity,
+    initial_state,
+    penetration,
+    rhs,
+)
+
+
+@njit(cache=True)
+def integrate_paper(
+    p, t_end, dt_free, dt_impact, approach, max_steps, b, rec_t, rec_y, rec_mode, rec_fb, out
+):  # fmt: skip
+    """RK4 (weights ``b``) from eq. (14) to t_end; metrics into ``out`` as ``_event``."""
+    q = np.empty(N_DERIVED)
+    derive(p, q)
+    cap = rec_t.shape[0]
+    gap = q[Q_GAP]
+    ki = q[Q_KI]
+    y = np.zeros(N_PHYS)
+    yt = np.zeros(N_PHYS)
+    k1 = np.zeros(N_PHYS)
+    k2 = np.zeros(N_PHYS)
+    k3 = np.zeros(N_PHYS)
+    k4 = np.zeros(N_PHYS)
+    initial_state(q, y)
+    c0 = y[2]
+    t = 0.0
+    status = L.ST_OK
+    n_steps = 0
+    fb = rhs(y, PAPER, q, k1)
+    n_rec = _record(0, cap, t, y, 0, fb, rec_t, rec_y, rec_mode, rec_fb)
+
+    n_imp = 0
+    sum_pen = 0.0
+    sum_pos = 0.0
+    max_pen = 0.0
+    in_run = False
+    run_pen = 0.0
+    run_pos = 0.0
+    run_time = 0.0
+    while t < t_end:
+        if n_steps >= max_steps:
+            status = L.ST_MAX_STEPS
+            break
+        dt = dt_impact if penetration(y, q) < approach else dt_free
+        if t + dt * (1.0 + 1e-9) >= t_end:
+            dt = t_end - t
+        rhs(y, PAPER, q, k1)
+        for m in range(N_PHYS):
+            yt[m] = y[m] + 0.5 * dt * k1[m]
+        rhs(yt, PAPER, q, k2)
+        for m in range(N_PHYS):
+            yt[m] = y[m] + 0.5 * dt * k2[m]
+        rhs(yt, PAPER, q, k3)
+        for m in range(N_PHYS):
+            yt[m] = y[m] + dt * k3[m]
+        rhs(yt, PAPER, q, k4)
+        finite = True
+        for m in range(N_PHYS):
+            y[m] += dt * (b[0] * k1[m] + b[1] * k2[m] + b[2] * k3[m] + b[3] * k4[m])
+            finite = finite and math.isfinite(y[m])
+        t = t + dt if t + dt < t_end else t_end
+        n_steps += 1
+        if not finite:
+            status = L.ST_NONFINITE
+            break
+
+        delta = penetration(y, q)
+        v = hammer_velocity(y, q)
+        if delta < 0.0 and v < 0.0:
+            if not in_run:
+                in_run = True
+                n_imp += 1
+                run_pen = 0.0
+                run_pos = 0.0
+                run_time = 0.0
+            run_pen += ki * delta * v * dt
+            run_pos += ki * (delta - gap) * v * dt
+            run_time += dt
+            if -delta > max_pen:
+                max_pen = -delta
+        elif in_run:
+            in_run = False
+            sum_pen += run_pen / run_time
+            sum_pos += run_pos / run_time
+        if cap > 0:
+            fb = rhs(y, PAPER, q, yt)
+            mode = 1 if fb != 0.0 else 0
+            n_rec = _record(n_rec, cap, t, y, mode, fb, rec_t, rec_y, rec_mode, rec_fb)
+        else:
+            n_rec += 1
+    if in_run:
+        sum_pen += run_pen / run_time
+        sum_pos += run_pos / run_time
+
+    write_metrics(out, q, status, t_end, t, y, c0, N_PHYS, sum_pen, sum_pos, n_imp, 0, 0.0,
+                  max_pen, n_steps, 0, 0, n_rec)  # fmt: skip
+
+
+@njit(cache=True)
+def integrate_paper_batch(rows, t_end, dt_free, dt_impact, approach, max_steps, b, out):
+    rec_t = np.empty(0)
+    rec_y = np.empty((0, N_PHYS))
+    rec_mode = np.empty(0, dtype=np.int8)
+    rec_fb = np.empty(0)
+    for i in range(rows.shape[0]):
+        integrate_paper(rows[i], t_end, dt_free, dt_impact, approach, max_steps, b, rec_t,
+                        rec_y, rec_mode, rec_fb, out[i])  # fmt: skip

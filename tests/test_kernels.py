@@ -1,0 +1,91 @@
+"""The integrator's pieces alone: controller, switch location and mode classification."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from solver import Parameters
+from solver._event import locate_switch, pi_control, rk_step
+from solver._model import (
+    CONTACT,
+    FREE,
+    N_DERIVED,
+    SLIDING,
+    classify,
+    derive,
+    hammer_velocity,
+    penetration,
+    rhs,
+    validity,
+)
+from solver._tableau import DOPRI5
+
+
+def _q(**kw):
+    q = np.empty(N_DERIVED)
+    derive(Parameters(**kw).as_row(), q)
+    return q
+
+
+@pytest.mark.parametrize("err", [1e-6, 0.1, 0.5, 0.99])
+def test_controller_grows_accepted_steps_within_bounds(err):
+    fac = pi_control(err, 1e-4, 0.2, 0.04, False)
+    assert 0.2 <= fac <= 10.0
+    assert fac == pytest.approx(min(10.0, 0.9 * err**-0.17 * 1e-4**0.04))
+
+
+def test_controller_never_grows_right_after_a_rejection():
+    assert pi_control(1e-3, 1e-4, 0.2, 0.04, True) == 1.0
+
+
+@pytest.mark.parametrize("err", [1.5, 10.0, 1e6])
+def test_controller_shrinks_rejected_steps_at_most_fivefold(err):
+    fac = pi_control(err, 1e-4, 0.2, 0.04, False)
+    assert fac == pytest.approx(max(0.2, 0.9 * err**-0.2))
+    assert fac < 1.0
+
+
+def _state(alpha, h, h_dot=0.0, w=0.0):
+    return np.array([alpha, w, 1.0, h, h_dot])
+
+
+def test_classify_follows_model_md():
+    q = _q(gap=0.0)  # delta = -D + h at alpha = pi, where v = h_dot
+    v_tol = 1e-9
+    assert classify(_state(math.pi, 0.005, -0.1), q, FREE, v_tol) == CONTACT  # moving in
+    assert classify(_state(math.pi, 0.005, +0.1), q, CONTACT, v_tol) == FREE  # moving out
+    # at v = 0: S < 0 -> free; 0 < S < -k_i delta -> sliding; S > -k_i delta -> contact
+    assert classify(_state(math.pi, -0.001), q, CONTACT, v_tol) == FREE
+    assert classify(_state(math.pi, 0.005), q, CONTACT, v_tol) == SLIDING
+    assert classify(_state(math.pi, 0.0099999), q, SLIDING, v_tol) == CONTACT
+
+
+@pytest.mark.parametrize("exclude", [FREE, CONTACT, SLIDING])
+@pytest.mark.parametrize("h", [-0.001, 0.005, 0.0099999, 0.01])
+def test_classify_never_reenters_the_mode_just_left(exclude, h):
+    q = _q(gap=0.0)
+    assert classify(_state(math.pi, h), q, exclude, 1e-9) != exclude
+
+
+def test_a_switch_is_located_where_the_validity_function_vanishes():
+    q = _q()
+    # Free flight toward the barrier: h_dot < 0 at alpha = pi, 0.2 mm from contact.
+    y0 = _state(math.pi, -0.0012, -0.5)
+    assert penetration(y0, q) == pytest.approx(-0.0002) or penetration(y0, q) > 0
+    y0 = _state(math.pi, -0.0008, -0.5)  # delta = 2e-4 m, v = -0.5 m/s
+    k = np.zeros((7, 5))
+    rhs(y0, FREE, q, k[0])
+    y1 = np.zeros(5)
+    h = 1e-3
+    rk_step(y0, h, FREE, q, DOPRI5.a, DOPRI5.e, k, y1, np.ones(5), 1e-6, 5)
+    g0, g1 = validity(FREE, y0, q), validity(FREE, y1, q)
+    assert g0 > 0 >= g1
+    out = np.zeros(5)
+    theta = locate_switch(y0, k, h, FREE, q, DOPRI5.dense, 5, g0, g1, 1e-15, out)
+    assert 0.0 < theta < 1.0
+    assert abs(penetration(out, q)) < 1e-12  # the entry is located on delta = 0
+    assert hammer_velocity(out, q) < 0.0
+    assert theta * h == pytest.approx(2e-4 / 0.5, rel=0.05)  # about delta / |v|
