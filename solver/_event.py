@@ -32,6 +32,7 @@ from ._model import (
     CONTACT,
     FREE,
     N_DERIVED,
+    N_STATE,
     Q_D,
     Q_GAP,
     Q_KE,
@@ -45,31 +46,33 @@ from ._model import (
     derive,
     initial_state,
     penetration,
+    project_angle,
     rhs,
     validity,
 )
 
-N_PHYS = 5
-N_AUDIT = 3
+N_PHYS = 5  # alpha, alpha_dot, c, h, h_dot: what is recorded and returned
+N_AUDIT = 3  # audit quadratures, after the N_STATE integrated states
 
 
 @njit(cache=True, inline="always")
 def _eval_rhs(y, mode, q, n, out):
     fb = rhs(y, mode, q, out)
-    if n > N_PHYS:
+    if n > N_STATE:
         w_in, diss, bar = audit_rates(y, fb, q)
-        out[5] = w_in
-        out[6] = diss
-        out[7] = bar
+        out[N_STATE] = w_in
+        out[N_STATE + 1] = diss
+        out[N_STATE + 2] = bar
     return fb
 
 
 @njit(cache=True, inline="always")
 def rk_step(y, h, mode, q, a, e, k, ytmp, scale, rtol, n):
     """One step of the embedded pair from y with k[0] = f(y).  Writes the stages into k and
-    y1 into ytmp (the last stage's argument, FSAL); returns the RMS error norm over the five
-    physical states, each weighted by rtol * max(scale_m, |y_m|) (alpha: rtol * scale_0,
-    since its magnitude grows without bound and only its absolute error matters).
+    y1 into ytmp (the last stage's argument, FSAL); returns the RMS error norm over the
+    states but alpha, each weighted by rtol * max(scale_m, |y_m|).  alpha itself is left out:
+    its magnitude grows without bound, and its error shows in sin and cos alpha, which are
+    weighted by rtol absolutely (scale 1).
 
     Inlined with ``n`` a constant at each call site, so the loops have fixed trip counts:
     that halves the cost of a step against a runtime ``n`` (``scripts/bench_solver.py``)."""
@@ -82,17 +85,14 @@ def rk_step(y, h, mode, q, a, e, k, ytmp, scale, rtol, n):
             ytmp[m] = y[m] + h * acc
         _eval_rhs(ytmp, mode, q, n, k[i])
     err2 = 0.0
-    for m in range(N_PHYS):
+    for m in range(1, N_STATE):
         acc = 0.0
         for j in range(s):
             acc += e[j] * k[j, m]
-        if m == 0:
-            sc = rtol * scale[0]
-        else:
-            sc = rtol * max(scale[m], abs(y[m]), abs(ytmp[m]))
+        sc = rtol * max(scale[m], abs(y[m]), abs(ytmp[m]))
         r = h * acc / sc
         err2 += r * r
-    return math.sqrt(err2 / N_PHYS)
+    return math.sqrt(err2 / (N_STATE - 1))
 
 
 @njit(cache=True)
@@ -185,14 +185,14 @@ def integrate(
     """Integrate one run from paper eq. (14) to t_end and write its metrics into ``out``."""
     q = np.empty(N_DERIVED)
     derive(p, q)
-    n = N_PHYS + N_AUDIT if audit else N_PHYS
+    n = N_STATE + N_AUDIT if audit else N_STATE
     s = a.shape[0]
     cap = rec_t.shape[0]
     d = q[Q_D]
     gap = q[Q_GAP]
     ki = q[Q_KI]
     w_ref = q[Q_NU] / q[Q_KE]
-    scale = np.array([1.0, w_ref, q[Q_NU] / q[Q_R], d, d * w_ref])
+    scale = np.array([1.0, w_ref, q[Q_NU] / q[Q_R], d, d * w_ref, 1.0, 1.0])
     v_tol = 1e-6 * d * w_ref
 
     y = np.zeros(n)
@@ -232,9 +232,9 @@ def integrate(
             h = t_end - t
         n_steps += 1
         if audit:
-            err = rk_step(y, h, mode, q, a, e, k, y1, scale, rtol, N_PHYS + N_AUDIT)
+            err = rk_step(y, h, mode, q, a, e, k, y1, scale, rtol, N_STATE + N_AUDIT)
         else:
-            err = rk_step(y, h, mode, q, a, e, k, y1, scale, rtol, N_PHYS)
+            err = rk_step(y, h, mode, q, a, e, k, y1, scale, rtol, N_STATE)
         if not math.isfinite(err):
             n_rej += 1
             rejected_last = True
@@ -261,6 +261,7 @@ def integrate(
             for m in range(n):
                 y[m] = y1[m]
                 k[0, m] = k[s - 1, m]
+            project_angle(y)
             if cap > 0:
                 fb = rhs(y, mode, q, y1)
                 n_rec = _record(n_rec, cap, t, y, mode, fb, rec_t, rec_y, rec_mode, rec_fb)
@@ -277,6 +278,7 @@ def integrate(
                 ysw[m] = y[m]
         else:
             theta = locate_switch(y, k, h, mode, q, dense, n, g0, g1, 1e-14 * (1.0 + t), ysw)
+            project_angle(ysw)
         t_sw = t + theta * h
         delta = penetration(ysw, q)
         if cap > 0:
@@ -349,10 +351,10 @@ def write_metrics(
     out[L.O_T_END] = t
     for m in range(N_PHYS):
         out[L.O_Y0 + m] = y[m]
-    if n > N_PHYS:
-        out[L.O_W_IN] = y[5]
-        out[L.O_W_DISS] = y[6]
-        out[L.O_W_BARRIER] = y[7]
+    if n > N_STATE:
+        out[L.O_W_IN] = y[N_STATE]
+        out[L.O_W_DISS] = y[N_STATE + 1]
+        out[L.O_W_BARRIER] = y[N_STATE + 2]
     else:
         out[L.O_W_IN] = np.nan
         out[L.O_W_DISS] = np.nan

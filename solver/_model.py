@@ -1,7 +1,12 @@
 """The equations of motion (MODEL.md section 2) as numba kernels on flat float64 arrays.
 
-State y = (alpha, alpha_dot, c, h, h_dot).  With s = sin(alpha), k = cos(alpha),
-M = m_c + m_h and the hammer suspension force S = c_int h_dot + k_h1 h + k_h3 h^3:
+State y = (alpha, alpha_dot, c, h, h_dot, sin alpha, cos alpha).  The last two are carried as
+states (d sin/dt = alpha_dot cos, d cos/dt = -alpha_dot sin) so that no stage evaluates a
+trigonometric function; the integrator projects them back onto the unit circle after every
+step.  This is an exact reformulation; ``scripts/bench_solver.py`` measures what it saves.
+
+With s = sin(alpha), k = cos(alpha), M = m_c + m_h and the hammer suspension force
+S = c_int h_dot + k_h1 h + k_h3 h^3:
 
     (j_m + M D^2 s^2) a'' - m_h D s h'' = k_e c - a' (b_m + M D^2 s k a' + c_pin D^2 k^2
                                                     + c_ext D^2 s^2) - F_b D s
@@ -39,6 +44,10 @@ FREE = 0
 CONTACT = 1
 SLIDING = 2
 PAPER = 3  # the paper's eq. (8) switch, evaluated inside the right-hand side (no sliding)
+
+N_STATE = 7  # alpha, alpha_dot, c, h, h_dot, sin(alpha), cos(alpha)
+I_SIN = 5
+I_COS = 6
 
 # Indices of the user-facing parameter row (the order of Parameters' fields).
 P = {name: i for i, name in enumerate(FIELDS)}
@@ -90,13 +99,13 @@ def derive(p, q):
 @njit(cache=True, inline="always")
 def penetration(y, q):
     """delta = D cos(alpha) + h + g (m); the hammer is inside the barrier when delta < 0."""
-    return q[Q_D] * math.cos(y[0]) + y[3] + q[Q_GAP]
+    return q[Q_D] * y[I_COS] + y[3] + q[Q_GAP]
 
 
 @njit(cache=True, inline="always")
 def hammer_velocity(y, q):
     """v = h_dot - D alpha_dot sin(alpha) (m/s), the hammer's absolute velocity = delta'."""
-    return y[4] - q[Q_D] * y[1] * math.sin(y[0])
+    return y[4] - q[Q_D] * y[1] * y[I_SIN]
 
 
 @njit(cache=True, inline="always")
@@ -117,15 +126,12 @@ def barrier_force(mode, delta, v, s_force, q):
 
 
 @njit(cache=True, inline="always")
-def rhs(y, mode, q, out):
-    """dy/dt for the five physical states in ``mode``; returns F_b (N)."""
-    a = y[0]
+def _physics(y, s, k, mode, q, out):
+    """The five physical rates given s = sin(alpha), k = cos(alpha); returns F_b (N)."""
     w = y[1]
     c = y[2]
     h = y[3]
     hd = y[4]
-    s = math.sin(a)
-    k = math.cos(a)
     d = q[Q_D]
     s_force = q[Q_CINT] * hd + h * (q[Q_KH1] + q[Q_KH3] * h * h)
     if mode == FREE:
@@ -151,12 +157,30 @@ def rhs(y, mode, q, out):
 
 
 @njit(cache=True, inline="always")
+def rhs(y, mode, q, out):
+    """dy/dt for the seven states (sin and cos of alpha carried); returns F_b (N)."""
+    s = y[I_SIN]
+    k = y[I_COS]
+    fb = _physics(y, s, k, mode, q, out)
+    out[I_SIN] = y[1] * k
+    out[I_COS] = -y[1] * s
+    return fb
+
+
+@njit(cache=True, inline="always")
+def rhs_angle(y, mode, q, out):
+    """dy/dt for the five states (alpha, alpha_dot, c, h, h_dot) of the paper's own
+    formulation, with sin and cos evaluated from alpha; returns F_b (N)."""
+    return _physics(y, math.sin(y[0]), math.cos(y[0]), mode, q, out)
+
+
+@njit(cache=True, inline="always")
 def audit_rates(y, fb, q):
     """(nu c, dissipated power, power taken by the barrier -F_b v) for the energy audit."""
     w = y[1]
     c = y[2]
-    s = math.sin(y[0])
-    k = math.cos(y[0])
+    s = y[I_SIN]
+    k = y[I_COS]
     xd = -q[Q_D] * w * s
     diss = (
         q[Q_R] * c * c
@@ -171,7 +195,8 @@ def audit_rates(y, fb, q):
 
 @njit(cache=True)
 def stored_energy(y, q):
-    """E = kinetic + suspension + magnetic energy (J), MODEL.md section 2."""
+    """E = kinetic + suspension + magnetic energy (J), MODEL.md section 2, from the five
+    physical states (alpha, alpha_dot, c, h, h_dot)."""
     d = q[Q_D]
     w = y[1]
     h = y[3]
@@ -240,3 +265,12 @@ def initial_state(q, y):
     """Paper eq. (14): alpha = 0, alpha_dot = 0, c = nu / r, h = 0, h_dot = 0."""
     y[:] = 0.0
     y[2] = q[Q_NU] / q[Q_R]
+    y[I_COS] = 1.0
+
+
+@njit(cache=True, inline="always")
+def project_angle(y):
+    """Put (sin alpha, cos alpha) back on the unit circle (a drift of order rtol per step)."""
+    r = math.sqrt(y[I_SIN] * y[I_SIN] + y[I_COS] * y[I_COS])
+    y[I_SIN] /= r
+    y[I_COS] /= r

@@ -18,17 +18,7 @@ from numba import njit
 
 from . import _layout as L
 from ._event import N_PHYS, _record, write_metrics
-from ._model import (
-    N_DERIVED,
-    PAPER,
-    Q_GAP,
-    Q_KI,
-    derive,
-    hammer_velocity,
-    initial_state,
-    penetration,
-    rhs,
-)
+from ._model import N_DERIVED, PAPER, Q_D, Q_GAP, Q_KI, Q_NU, Q_R, derive, rhs_angle
 
 
 @njit(cache=True)
@@ -41,18 +31,19 @@ def integrate_paper(
     cap = rec_t.shape[0]
     gap = q[Q_GAP]
     ki = q[Q_KI]
-    y = np.zeros(N_PHYS)
+    y = np.zeros(N_PHYS)  # the paper's variables (alpha, alpha_dot, c, h, h_dot)
     yt = np.zeros(N_PHYS)
     k1 = np.zeros(N_PHYS)
     k2 = np.zeros(N_PHYS)
     k3 = np.zeros(N_PHYS)
     k4 = np.zeros(N_PHYS)
-    initial_state(q, y)
+    y[2] = q[Q_NU] / q[Q_R]  # eq. (14)
+    d = q[Q_D]
     c0 = y[2]
     t = 0.0
     status = L.ST_OK
     n_steps = 0
-    fb = rhs(y, PAPER, q, k1)
+    fb = rhs_angle(y, PAPER, q, k1)
     n_rec = _record(0, cap, t, y, 0, fb, rec_t, rec_y, rec_mode, rec_fb)
 
     n_imp = 0
@@ -67,19 +58,19 @@ def integrate_paper(
         if n_steps >= max_steps:
             status = L.ST_MAX_STEPS
             break
-        dt = dt_impact if penetration(y, q) < approach else dt_free
+        dt = dt_impact if d * math.cos(y[0]) + y[3] + gap < approach else dt_free
         if t + dt * (1.0 + 1e-9) >= t_end:
             dt = t_end - t
-        rhs(y, PAPER, q, k1)
+        rhs_angle(y, PAPER, q, k1)
         for m in range(N_PHYS):
             yt[m] = y[m] + 0.5 * dt * k1[m]
-        rhs(yt, PAPER, q, k2)
+        rhs_angle(yt, PAPER, q, k2)
         for m in range(N_PHYS):
             yt[m] = y[m] + 0.5 * dt * k2[m]
-        rhs(yt, PAPER, q, k3)
+        rhs_angle(yt, PAPER, q, k3)
         for m in range(N_PHYS):
             yt[m] = y[m] + dt * k3[m]
-        rhs(yt, PAPER, q, k4)
+        rhs_angle(yt, PAPER, q, k4)
         finite = True
         for m in range(N_PHYS):
             y[m] += dt * (b[0] * k1[m] + b[1] * k2[m] + b[2] * k3[m] + b[3] * k4[m])
@@ -90,8 +81,8 @@ def integrate_paper(
             status = L.ST_NONFINITE
             break
 
-        delta = penetration(y, q)
-        v = hammer_velocity(y, q)
+        delta = d * math.cos(y[0]) + y[3] + gap
+        v = y[4] - d * y[1] * math.sin(y[0])
         if delta < 0.0 and v < 0.0:
             if not in_run:
                 in_run = True
@@ -109,7 +100,7 @@ def integrate_paper(
             sum_pen += run_pen / run_time
             sum_pos += run_pos / run_time
         if cap > 0:
-            fb = rhs(y, PAPER, q, yt)
+            fb = rhs_angle(y, PAPER, q, yt)
             mode = 1 if fb != 0.0 else 0
             n_rec = _record(n_rec, cap, t, y, mode, fb, rec_t, rec_y, rec_mode, rec_fb)
         else:

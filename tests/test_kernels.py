@@ -49,7 +49,7 @@ def test_controller_shrinks_rejected_steps_at_most_fivefold(err):
 
 
 def _state(alpha, h, h_dot=0.0, w=0.0):
-    return np.array([alpha, w, 1.0, h, h_dot])
+    return np.array([alpha, w, 1.0, h, h_dot, math.sin(alpha), math.cos(alpha)])
 
 
 def test_classify_follows_model_md():
@@ -72,19 +72,18 @@ def test_classify_never_reenters_the_mode_just_left(exclude, h):
 
 def test_a_switch_is_located_where_the_validity_function_vanishes():
     q = _q()
-    # Free flight toward the barrier: h_dot < 0 at alpha = pi, 0.2 mm from contact.
-    y0 = _state(math.pi, -0.0012, -0.5)
-    assert penetration(y0, q) == pytest.approx(-0.0002) or penetration(y0, q) > 0
+    # Free flight toward the barrier at alpha = pi, 0.2 mm from contact.
     y0 = _state(math.pi, -0.0008, -0.5)  # delta = 2e-4 m, v = -0.5 m/s
-    k = np.zeros((7, 5))
+    n = len(y0)
+    k = np.zeros((DOPRI5.stages, n))
     rhs(y0, FREE, q, k[0])
-    y1 = np.zeros(5)
+    y1 = np.zeros(n)
     h = 1e-3
-    rk_step(y0, h, FREE, q, DOPRI5.a, DOPRI5.e, k, y1, np.ones(5), 1e-6, 5)
+    rk_step(y0, h, FREE, q, DOPRI5.a, DOPRI5.e, k, y1, np.ones(n), 1e-6, n)
     g0, g1 = validity(FREE, y0, q), validity(FREE, y1, q)
     assert g0 > 0 >= g1
-    out = np.zeros(5)
-    theta = locate_switch(y0, k, h, FREE, q, DOPRI5.dense, 5, g0, g1, 1e-15, out)
+    out = np.zeros(n)
+    theta = locate_switch(y0, k, h, FREE, q, DOPRI5.dense, n, g0, g1, 1e-15, out)
     assert 0.0 < theta < 1.0
     assert abs(penetration(out, q)) < 1e-12  # the entry is located on delta = 0
     assert hammer_velocity(out, q) < 0.0
