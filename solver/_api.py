@@ -23,7 +23,7 @@ IMPACT_POWERS = ("penetration", "position")
 # state's error is weighted by rtol * max(scale, |y|) with scales (1 rad, nu/k_e, nu/r,
 # Delta, Delta nu/k_e), so it is also the absolute tolerance in those units.
 EVENT_OPTIONS: dict[str, Any] = {
-    "rtol": 1e-6,
+    "rtol": 1e-5,  # pi_imp, pi_elec within 1.5e-5 of MODEL.md section 9 (bench_solver.py)
     "max_steps": 1_000_000,
     "max_switches": 100_000,
     "max_step": math.inf,

@@ -55,7 +55,7 @@ N_PHYS = 5  # alpha, alpha_dot, c, h, h_dot: what is recorded and returned
 N_AUDIT = 3  # audit quadratures, after the N_STATE integrated states
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", fastmath={"contract"})
 def _eval_rhs(y, mode, q, n, out):
     fb = rhs(y, mode, q, out)
     if n > N_STATE:
@@ -66,7 +66,7 @@ def _eval_rhs(y, mode, q, n, out):
     return fb
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", fastmath={"contract"})
 def rk_step(y, h, mode, q, a, e, k, ytmp, scale, rtol, n):
     """One step of the embedded pair from y with k[0] = f(y).  Writes the stages into k and
     y1 into ytmp (the last stage's argument, FSAL); returns the RMS error norm over the
@@ -95,7 +95,7 @@ def rk_step(y, h, mode, q, a, e, k, ytmp, scale, rtol, n):
     return math.sqrt(err2 / (N_STATE - 1))
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath={"contract"})
 def pi_control(err, err_prev, expo, beta, rejected_last):
     """Step factor of Gustafsson's PI controller as in Hairer's DOPRI5: 0.9 err^-(expo -
     0.75 beta) err_prev^beta on acceptance, clamped to [0.2, 10] and to <= 1 right after a
@@ -110,7 +110,7 @@ def pi_control(err, err_prev, expo, beta, rejected_last):
     return max(0.2, 0.9 * err ** (-expo))
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath={"contract"})
 def dense_eval(y0, k, h, theta, dense, n, out):
     """The continuous extension y(t0 + theta h) = y0 + h sum_i b_i(theta) k_i."""
     for m in range(n):
@@ -127,7 +127,7 @@ def dense_eval(y0, k, h, theta, dense, n, out):
                 out[m] += h * bi * k[i, m]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath={"contract"})
 def locate_switch(y0, k, h, mode, q, dense, n, g0, g1, t_tol, out):
     """Root of ``validity(mode)`` along the dense output, with g(0) = g0 > 0 >= g1 = g(1).
 
@@ -165,7 +165,7 @@ def locate_switch(y0, k, h, mode, q, dense, n, g0, g1, t_tol, out):
     return hi
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath={"contract"})
 def _record(idx, cap, t, y, mode, fb, rec_t, rec_y, rec_mode, rec_fb):
     if idx < cap:
         rec_t[idx] = t
@@ -176,7 +176,7 @@ def _record(idx, cap, t, y, mode, fb, rec_t, rec_y, rec_mode, rec_fb):
     return idx + 1
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath={"contract"})
 def integrate(
     p, t_end, rtol, max_steps, max_switches, h_max, audit,
     a, e, dense, expo, beta,
@@ -213,6 +213,8 @@ def integrate(
     n_rej = 0
     n_sw = 0
     n_rec = _record(0, cap, t, y, mode, fb, rec_t, rec_y, rec_mode, rec_fb)
+    h_entry = np.zeros(3)  # first accepted step of the last phase in each mode
+    fresh = False
 
     n_imp = 0
     n_slide = 0
@@ -254,6 +256,9 @@ def integrate(
             continue
         rejected_last = False
         err_prev = max(err, 1e-4)
+        if fresh:
+            h_entry[mode] = h
+            fresh = False
 
         g1 = validity(mode, y1, q)
         if g1 > 0.0:
@@ -311,7 +316,10 @@ def integrate(
         delta_b = delta
         fb = _eval_rhs(y, mode, q, n, k[0])
         n_rec = _record(n_rec, cap, t, y, mode, fb, rec_t, rec_y, rec_mode, rec_fb)
-        h = max(h * fac, 1e-12)
+        # Start the new phase with the step that worked at the start of the last phase in
+        # this mode: impacts repeat nearly alike, and contact is ~10x faster than flight.
+        h = h_entry[mode] if h_entry[mode] > 0.0 else max(h * fac, 1e-12)
+        fresh = True
 
     # Close a phase still open at the end of the run.
     delta = penetration(y, q)
@@ -329,7 +337,7 @@ def integrate(
                   slide_time, max_pen, n_steps, n_rej, n_sw, n_rec)  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath={"contract"})
 def write_metrics(
     out, q, status, t_end, t, y, c0, n, sum_pen, sum_pos, n_imp, n_slide, slide_time, max_pen,
     n_steps, n_rej, n_sw, n_rec,
@@ -362,7 +370,7 @@ def write_metrics(
     out[L.O_N_RECORD] = n_rec
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath={"contract"})
 def integrate_batch(
     rows, t_end, rtol, max_steps, max_switches, h_max, a, e, dense, expo, beta, out
 ):  # fmt: skip

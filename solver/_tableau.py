@@ -8,11 +8,13 @@ The state has an electrical time constant l/r = 0.61 ms whose coupled eigenvalue
 -1.55e3 1/s at the section 6 values) bounds any explicit step to ~2 ms on DOPRI5's real
 stability interval (~3.3/|lambda|).  The accuracy the study needs (pi_imp to 1e-5 relative)
 asks for steps of about that size in free flight anyway, so a higher-order method
-(DOP853) cannot stretch its steps much further and pays 12 stages per step instead of 6.
+(DOP853, real stability interval ~6) cannot stretch its steps by more than about 2x and pays
+12 stages per step instead of 6.
 Contact phases last ~2 ms and are resolved by ~10 steps whatever the order.  DOPRI5 also
 has a free 4th-order continuous extension (Shampine), so locating a switch by root-finding on
-the dense output costs no extra right-hand-side evaluations.  ``scripts/bench_solver.py``
-measures this choice against the alternative tables in this module.
+the dense output costs no extra right-hand-side evaluations (DOP853's needs three more).
+Tsit5 would be the same cost per step with slightly smaller error constants; at a
+stability-limited step that buys nothing.
 """
 
 from __future__ import annotations

@@ -48,11 +48,11 @@ class _Model:
         self.n_rhs = 0
         self._numba = None
         if use_numba:
-            from ._model import N_DERIVED, derive, rhs
+            from ._model import N_DERIVED, derive, rhs_angle
 
             q = np.empty(N_DERIVED)
             derive(p.as_row(), q)
-            self._numba = (rhs, q, np.empty(5))
+            self._numba = (rhs_angle, q, np.empty(5))  # the five-state (alpha) form
 
     # Unit factors from this model's units to SI: impact power, electric power (times the
     # time integral of the current), and time.  The SI model has all of them trivial.

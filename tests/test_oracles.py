@@ -115,9 +115,9 @@ def test_model_md_reference_values(row):
     r = solver.simulate(solver.Parameters.from_ratios(stiffness_ratio=ratio, gap=gap), T=10.0)
     assert r.ok
     assert (r.n_imp, r.n_slide) == (n_imp, n_slide)
-    # the table gives 7 significant digits; the default rtol gets within 2e-6 of them
-    assert r.pi_imp == pytest.approx(pi_imp, rel=1e-5)
-    assert r.pi_elec == pytest.approx(pi_elec, rel=1e-5)
+    # the issue's target is 1e-4; the default rtol = 1e-5 lands within 1.5e-5
+    assert r.pi_imp == pytest.approx(pi_imp, rel=3e-5)
+    assert r.pi_elec == pytest.approx(pi_elec, rel=3e-5)
     assert r.slide_time == pytest.approx(slide_time, abs=1e-4)
 
 
@@ -125,7 +125,7 @@ def test_model_md_reference_values(row):
 def test_model_md_position_form_reference():
     p = solver.Parameters.from_ratios(stiffness_ratio=1485.0, gap=0.010)
     r = solver.simulate(p, T=10.0, impact_power="position")
-    assert r.pi_imp == pytest.approx(238_134.8, rel=1e-5)
+    assert r.pi_imp == pytest.approx(238_134.8, rel=3e-5)
 
 
 @pytest.mark.slow
@@ -150,3 +150,13 @@ def test_paper_scheme_chatters_where_the_exact_solution_slides():
     assert rk4.n_imp == 14_030
     assert (ev.n_imp, ev.n_slide) == (121, 61)
     assert rk4.pi_imp == pytest.approx(ev.pi_imp, rel=1e-3)
+
+
+def test_scipy_with_the_jitted_rhs_is_the_same_model():
+    """The benchmark's SciPy runs use the jitted right-hand side; it must agree with the
+    independent mass-matrix one."""
+    a = simulate_scipy(SLIDING, T=0.3, rtol=1e-10, rhs="numba")
+    b = simulate_scipy(SLIDING, T=0.3, rtol=1e-10, rhs="matrix")
+    assert (a.n_imp, a.n_slide) == (b.n_imp, b.n_slide)
+    assert a.pi_imp == pytest.approx(b.pi_imp, rel=1e-8)
+    assert a.pi_elec == pytest.approx(b.pi_elec, rel=1e-10)

@@ -1,0 +1,201 @@
+"""Benchmark the solver on MODEL.md section 9's points, all methods side by side in one run.
+
+    python scripts/bench_solver.py [--repeat 7] [--no-scipy]
+
+For each point: the event method (default rtol, one core), the paper's RK4 scheme (numba),
+and SciPy solve_ivp (DOP853, rtol 1e-8) on the same model and switching logic, with the
+jitted right-hand side (SciPy at its fastest).  Each method's error is measured against a
+tight event run (rtol 1e-10); the event method's also against MODEL.md's table.  Times are
+the best of --repeat runs after warm-up; comparisons are ratios taken in this same run.
+
+Then two design checks: the cost of one right-hand side with sin/cos carried as states
+against evaluating them from alpha, and the paper's dimensionless form against SI under
+SciPy at the same tolerance.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import solver  # noqa: E402
+from solver import nondim  # noqa: E402
+from solver._model import N_DERIVED, N_STATE, derive, rhs, rhs_angle  # noqa: E402
+from solver.reference import simulate_scipy  # noqa: E402
+
+# MODEL.md section 9: k_h1/m_h, g, pi_imp (W), pi_elec (W), impacts, sliding phases
+REFERENCE = [
+    (1485.0, 0.010, 3667.676, 3.383125, 59, 0),
+    (1580.0, 0.011, 3595.536, 3.345681, 59, 0),
+    (2788.0, 0.008, 3147.669, 3.158372, 60, 60),
+    (3830.0, 0.006, 2617.267, 2.888043, 121, 61),
+]
+TARGET_MS = 2.0
+TARGET_RK4 = 30.0
+TARGET_SCIPY = 500.0
+TARGET_ERR = 1e-4
+
+
+def best_of(fn, repeat: int) -> tuple[float, object]:
+    best, out = np.inf, None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def machine() -> str:
+    cpu = platform.processor() or "unknown CPU"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import numba
+    import scipy
+
+    return (f"{cpu}, {os.cpu_count()} cores; Python {platform.python_version()}, "
+            f"numpy {np.__version__}, numba {numba.__version__}, "
+            f"scipy {scipy.__version__}")  # fmt: skip
+
+
+@njit
+def _rhs_loop(q, n, carried):
+    """n right-hand sides along alpha = 1e-3 i.  The carried form gets sin and cos by a
+    rotation (four flops), as the integrator gets them from its stages; the other
+    evaluates them from alpha inside the right-hand side."""
+    y = np.zeros(N_STATE)
+    out = np.zeros(N_STATE)
+    y[1] = 40.0
+    y[2] = 2.0
+    y[6] = 1.0
+    cd, sd = np.cos(1e-3), np.sin(1e-3)
+    acc = 0.0
+    for i in range(n):
+        y[0] = 1e-3 * i
+        y[3] = 1e-4 * (i % 100)
+        if carried:
+            s, k = y[5], y[6]
+            y[5] = s * cd + k * sd
+            y[6] = k * cd - s * sd
+            acc += rhs(y, 0, q, out)
+        else:
+            acc += rhs_angle(y, 0, q, out)
+        acc += out[1] + out[4]
+    return acc
+
+
+def rhs_cost(repeat: int) -> tuple[float, float]:
+    q = np.empty(N_DERIVED)
+    derive(solver.Parameters().as_row(), q)
+    n = 2_000_000
+    _rhs_loop(q, 10, True)
+    _rhs_loop(q, 10, False)
+    t_carried, _ = best_of(lambda: _rhs_loop(q, n, True), repeat)
+    t_angle, _ = best_of(lambda: _rhs_loop(q, n, False), repeat)
+    return t_carried / n * 1e9, t_angle / n * 1e9
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--no-scipy", action="store_true", help="skip the SciPy runs (slow)")
+    args = ap.parse_args()
+    rtol = solver.EVENT_OPTIONS["rtol"]
+    print(f"machine: {machine()}")
+    print(f"event method: DOPRI5, rtol {rtol:g}; paper_rk4: dt_free 1e-4, dt_impact 1e-5, "
+          f"approach 1e-3 m; SciPy: DOP853 rtol 1e-8, atol 1e-10 (scaled); T = 10 s\n")  # fmt: skip
+
+    solver.simulate(T=0.01)
+    solver.simulate(T=0.01, method="paper_rk4")
+    solver.simulate_batch({"gap": [0.01]}, T=0.01)
+
+    rows = []
+    head = (f"{'k_h1/m_h':>8} {'g':>6} {'method':<9} {'ms/run':>9} {'err pi_imp':>10} "
+            f"{'err pi_elec':>11} {'impacts':>7} {'sliding':>7}")  # fmt: skip
+    print(head)
+    for ratio, gap, ref_imp, ref_elec, ref_n, ref_s in REFERENCE:
+        p = solver.Parameters.from_ratios(stiffness_ratio=ratio, gap=gap)
+        truth = solver.simulate(p, rtol=1e-10)
+        t_ev, ev = best_of(lambda p=p: solver.simulate(p), args.repeat)
+        t_rk, rk = best_of(lambda p=p: solver.simulate(p, method="paper_rk4"), 2)
+        results = [("event", t_ev, ev.pi_imp, ev.pi_elec, ev.n_imp, ev.n_slide),
+                   ("paper_rk4", t_rk, rk.pi_imp, rk.pi_elec, rk.n_imp, rk.n_slide)]  # fmt: skip
+        t_sp = np.nan
+        if not args.no_scipy:
+            t_sp, sp = best_of(lambda p=p: simulate_scipy(p, rtol=1e-8, atol=1e-10,
+                                                          rhs="numba"), 1)  # fmt: skip
+            results.append(("scipy", t_sp, sp.pi_imp, sp.pi_elec, sp.n_imp, sp.n_slide))
+        for name, t, pi_imp, pi_elec, n_imp, n_slide in results:
+            e_imp = pi_imp / truth.pi_imp - 1
+            e_elec = pi_elec / truth.pi_elec - 1
+            print(f"{ratio:8g} {gap:6g} {name:<9} {1e3 * t:9.2f} {e_imp:+10.1e} "
+                  f"{e_elec:+11.1e} {n_imp:7d} {n_slide:7d}")  # fmt: skip
+        rows.append(dict(t_ev=t_ev, t_rk=t_rk, t_sp=t_sp, ev=ev, ref=(ref_imp, ref_elec, ref_n,
+                                                                      ref_s)))  # fmt: skip
+
+    ratios = np.array([r["t_rk"] / r["t_ev"] for r in rows])
+    mean_ms = 1e3 * np.mean([r["t_ev"] for r in rows])
+    batch = {"stiffness_ratio": [r[0] for r in REFERENCE], "gap": [r[1] for r in REFERENCE]}
+    t_batch, _ = best_of(lambda: solver.simulate_batch(batch), args.repeat)
+    print(f"\nevent method, mean over the 4 points: {mean_ms:.2f} ms per 10-s run "
+          f"(simulate); {1e3 * t_batch / 4:.2f} ms per run inside one simulate_batch call")
+    print(f"paper_rk4 / event: {', '.join(f'{x:.1f}x' for x in ratios)} "
+          f"(min {ratios.min():.1f}x)")
+    if not args.no_scipy:
+        sp_ratios = np.array([r["t_sp"] / r["t_ev"] for r in rows])
+        print(f"scipy / event: {', '.join(f'{x:.0f}x' for x in sp_ratios)} "
+              f"(min {sp_ratios.min():.0f}x)")
+
+    print("\nevent method vs MODEL.md section 9:")
+    worst = 0.0
+    exact = True
+    for (ratio, gap, *_), r in zip(REFERENCE, rows, strict=False):
+        ref_imp, ref_elec, ref_n, ref_s = r["ref"]
+        ev = r["ev"]
+        e1, e2 = ev.pi_imp / ref_imp - 1, ev.pi_elec / ref_elec - 1
+        worst = max(worst, abs(e1), abs(e2))
+        exact &= (ev.n_imp, ev.n_slide) == (ref_n, ref_s)
+        print(f"  {ratio:6g} {gap:6g}: pi_imp {ev.pi_imp:10.3f} ({e1:+.1e})  pi_elec "
+              f"{ev.pi_elec:.6f} ({e2:+.1e})  impacts {ev.n_imp}/{ref_n}  sliding "
+              f"{ev.n_slide}/{ref_s}")  # fmt: skip
+
+    print("\ndesign checks:")
+    ns_carried, ns_angle = rhs_cost(args.repeat)
+    print(f"  one right-hand side: {ns_carried:.1f} ns with sin/cos carried as states, "
+          f"{ns_angle:.1f} ns evaluating them from alpha ({ns_angle / ns_carried:.2f}x)")
+    if not args.no_scipy:
+        p = solver.Parameters()
+        t_si, si = best_of(lambda: simulate_scipy(p, T=1.0, rtol=1e-8, atol=1e-10), 1)
+        t_nd, nd = best_of(lambda: nondim.simulate_scaled(p, T=1.0, rtol=1e-8, atol=1e-10), 1)
+        print(f"  SciPy DOP853, T = 1 s, rtol 1e-8: SI {si.n_rhs} RHS calls {t_si:.2f} s; "
+              f"dimensionless {nd.n_rhs} RHS calls {t_nd:.2f} s "
+              f"(ratio {si.n_rhs / nd.n_rhs:.2f})")  # fmt: skip
+
+    print("\ntargets:")
+    verdict = lambda ok: "met" if ok else "NOT met"  # noqa: E731
+    print(f"  event <= {TARGET_MS} ms per run: {verdict(mean_ms <= TARGET_MS)} "
+          f"({mean_ms:.2f} ms)")
+    print(f"  >= {TARGET_RK4:g}x the paper scheme: {verdict(ratios.min() >= TARGET_RK4)} "
+          f"(min {ratios.min():.1f}x)")
+    if not args.no_scipy:
+        print(f"  >= {TARGET_SCIPY:g}x SciPy: {verdict(sp_ratios.min() >= TARGET_SCIPY)} "
+              f"(min {sp_ratios.min():.0f}x)")
+    print(f"  within {TARGET_ERR:g} of MODEL.md, counts exact: "
+          f"{verdict(worst <= TARGET_ERR and exact)} (worst {worst:.1e})")
+
+
+if __name__ == "__main__":
+    main()
