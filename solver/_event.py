@@ -92,22 +92,24 @@ def rk_step(y, h, mode, q, a, e, k, ytmp, scale, rtol, n):
         sc = rtol * max(scale[m], abs(y[m]), abs(ytmp[m]))
         r = h * acc / sc
         err2 += r * r
-    return math.sqrt(err2 / (N_STATE - 1))
+    return err2 / (N_STATE - 1)  # the squared norm: the controller needs only its log
 
 
 @njit(cache=True, fastmath={"contract"})
-def pi_control(err, err_prev, expo, beta, rejected_last):
-    """Step factor of Gustafsson's PI controller as in Hairer's DOPRI5: 0.9 err^-(expo -
-    0.75 beta) err_prev^beta on acceptance, clamped to [0.2, 10] and to <= 1 right after a
-    rejection; 0.9 err^-expo (>= 0.2) on rejection."""
-    if err <= 1.0:
-        e = max(err, 1e-10)
-        fac = 0.9 * e ** (-(expo - 0.75 * beta)) * err_prev**beta
+def pi_control(log_err, log_err_prev, expo, beta, rejected_last):
+    """Step factor of Gustafsson's PI controller as in Hairer's DOPRI5, from the logs of
+    this and the last accepted step's error norms: 0.9 err^-(expo - 0.75 beta)
+    err_prev^beta on acceptance (err <= 1), clamped to [0.2, 10] and to <= 1 right after a
+    rejection; 0.9 err^-expo (>= 0.2) on rejection.  Logs, because the caller keeps
+    log(err) for the next step: one log and one exp per step instead of two powers."""
+    if log_err <= 0.0:
+        e = max(log_err, -23.0)  # err >= 1e-10
+        fac = 0.9 * math.exp(beta * log_err_prev - (expo - 0.75 * beta) * e)
         fac = min(10.0, max(0.2, fac))
         if rejected_last:
             fac = min(1.0, fac)
         return fac
-    return max(0.2, 0.9 * err ** (-expo))
+    return max(0.2, 0.9 * math.exp(-expo * log_err))
 
 
 @njit(cache=True, fastmath={"contract"})
@@ -206,7 +208,7 @@ def integrate(
 
     t = 0.0
     h = min(1e-5, h_max, t_end)
-    err_prev = 1e-4
+    log_err_prev = math.log(1e-4)
     rejected_last = False
     status = L.ST_OK
     n_steps = 0
@@ -234,10 +236,10 @@ def integrate(
             h = t_end - t
         n_steps += 1
         if audit:
-            err = rk_step(y, h, mode, q, a, e, k, y1, scale, rtol, N_STATE + N_AUDIT)
+            err2 = rk_step(y, h, mode, q, a, e, k, y1, scale, rtol, N_STATE + N_AUDIT)
         else:
-            err = rk_step(y, h, mode, q, a, e, k, y1, scale, rtol, N_STATE)
-        if not math.isfinite(err):
+            err2 = rk_step(y, h, mode, q, a, e, k, y1, scale, rtol, N_STATE)
+        if not math.isfinite(err2):
             n_rej += 1
             rejected_last = True
             h *= 0.2
@@ -245,8 +247,9 @@ def integrate(
                 status = L.ST_NONFINITE
                 break
             continue
-        fac = pi_control(err, err_prev, expo, beta, rejected_last)
-        if err > 1.0:
+        log_err = 0.5 * math.log(max(err2, 1e-300))
+        fac = pi_control(log_err, log_err_prev, expo, beta, rejected_last)
+        if err2 > 1.0:
             n_rej += 1
             rejected_last = True
             h *= fac
@@ -255,7 +258,7 @@ def integrate(
                 break
             continue
         rejected_last = False
-        err_prev = max(err, 1e-4)
+        log_err_prev = max(log_err, -9.210340371976182)  # err_prev >= 1e-4
         if fresh:
             h_entry[mode] = h
             fresh = False

@@ -270,7 +270,9 @@ def initial_state(q, y):
 
 @njit(cache=True, inline="always", fastmath={"contract"})
 def project_angle(y):
-    """Put (sin alpha, cos alpha) back on the unit circle (a drift of order rtol per step)."""
-    r = math.sqrt(y[I_SIN] * y[I_SIN] + y[I_COS] * y[I_COS])
-    y[I_SIN] /= r
-    y[I_COS] /= r
+    """Put (sin alpha, cos alpha) back on the unit circle.  They drift by ~rtol per step, so
+    one Newton step for 1/sqrt(r2) about r2 = 1 is exact to O(drift^2) and avoids a sqrt
+    and two divisions on the step's critical path."""
+    f = 1.5 - 0.5 * (y[I_SIN] * y[I_SIN] + y[I_COS] * y[I_COS])
+    y[I_SIN] *= f
+    y[I_COS] *= f

@@ -18,6 +18,7 @@ from solver._model import (
     derive,
     hammer_velocity,
     penetration,
+    project_angle,
     rhs,
     validity,
 )
@@ -30,22 +31,51 @@ def _q(**kw):
     return q
 
 
+LOG_1E4 = math.log(1e-4)
+
+
 @pytest.mark.parametrize("err", [1e-6, 0.1, 0.5, 0.99])
 def test_controller_grows_accepted_steps_within_bounds(err):
-    fac = pi_control(err, 1e-4, 0.2, 0.04, False)
+    fac = pi_control(math.log(err), LOG_1E4, 0.2, 0.04, False)
     assert 0.2 <= fac <= 10.0
     assert fac == pytest.approx(min(10.0, 0.9 * err**-0.17 * 1e-4**0.04))
 
 
 def test_controller_never_grows_right_after_a_rejection():
-    assert pi_control(1e-3, 1e-4, 0.2, 0.04, True) == 1.0
+    assert pi_control(math.log(1e-3), LOG_1E4, 0.2, 0.04, True) == 1.0
 
 
 @pytest.mark.parametrize("err", [1.5, 10.0, 1e6])
 def test_controller_shrinks_rejected_steps_at_most_fivefold(err):
-    fac = pi_control(err, 1e-4, 0.2, 0.04, False)
+    fac = pi_control(math.log(err), LOG_1E4, 0.2, 0.04, False)
     assert fac == pytest.approx(max(0.2, 0.9 * err**-0.2))
     assert fac < 1.0
+
+
+def test_step_error_estimate_is_fifth_order_in_h():
+    """rk_step returns the squared RMS norm of the embedded estimate, ~ h^10."""
+    q = _q()
+    y0 = _state(0.7, 0.002, 0.1, 30.0)
+    n = len(y0)
+    norms = []
+    hs = [2e-4, 1e-4, 5e-5]
+    for h in hs:
+        k = np.zeros((DOPRI5.stages, n))
+        rhs(y0, FREE, q, k[0])
+        norms.append(rk_step(y0, h, FREE, q, DOPRI5.a, DOPRI5.e, k, np.zeros(n), np.ones(n),
+                             1e-6, n))  # fmt: skip
+    slope = np.polyfit(np.log(hs), np.log(norms), 1)[0]
+    assert slope == pytest.approx(10.0, abs=0.6)
+
+
+def test_angle_projection_restores_the_unit_circle():
+    y = _state(1.1, 0.0)
+    y[5:7] *= 1.0 + 3e-7  # a drift of 6e-7 in r^2
+    project_angle(y)
+    assert abs(y[5] ** 2 + y[6] ** 2 - 1.0) < 1e-12  # quadratic: O((6e-7)^2)
+    project_angle(y)
+    assert abs(y[5] ** 2 + y[6] ** 2 - 1.0) < 1e-15
+    assert math.atan2(y[5], y[6]) == pytest.approx(1.1, abs=1e-15)
 
 
 def _state(alpha, h, h_dot=0.0, w=0.0):
