@@ -186,8 +186,10 @@ def main() -> None:
 
     print("\ntargets:")
     verdict = lambda ok: "met" if ok else "NOT met"  # noqa: E731
-    print(f"  event <= {TARGET_MS} ms per run: {verdict(mean_ms <= TARGET_MS)} "
-          f"({mean_ms:.2f} ms)")
+    batch_ms = 1e3 * t_batch / 4
+    print(f"  event <= {TARGET_MS} ms per run: simulate() {verdict(mean_ms <= TARGET_MS)} "
+          f"({mean_ms:.3f} ms), simulate_batch {verdict(batch_ms <= TARGET_MS)} "
+          f"({batch_ms:.3f} ms)")
     print(f"  >= {TARGET_RK4:g}x the paper scheme: {verdict(ratios.min() >= TARGET_RK4)} "
           f"(min {ratios.min():.1f}x)")
     if not args.no_scipy:
