@@ -10,7 +10,11 @@ Numerics only: no I/O, no Dask, no configuration objects.  Public API:
 * ``solver.nondim``: the paper's dimensionless form.
 """
 
-from ._api import (
+from ._cache import invalidate_if_stale
+
+invalidate_if_stale()  # before any kernel module is imported (and its cache consulted)
+
+from ._api import (  # noqa: E402
     EVENT_OPTIONS,
     IMPACT_POWERS,
     METHODS,
@@ -19,11 +23,12 @@ from ._api import (
     Result,
     Trajectory,
     parameter_rows,
+    resolve_options,
     simulate,
     simulate_batch,
 )
-from ._layout import MESSAGES, Status
-from ._params import FIELDS, UNITS, Parameters
+from ._layout import MESSAGES, Status  # noqa: E402
+from ._params import FIELDS, UNITS, Parameters  # noqa: E402
 
 __all__ = [
     "EVENT_OPTIONS",
@@ -39,6 +44,7 @@ __all__ = [
     "Trajectory",
     "UNITS",
     "parameter_rows",
+    "resolve_options",
     "simulate",
     "simulate_batch",
 ]

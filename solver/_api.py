@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -57,7 +58,11 @@ class Trajectory:
 
 @dataclass(frozen=True)
 class Result:
-    """Metrics of one run (MODEL.md section 4); powers are NaN unless ``status`` is OK."""
+    """Metrics of one run (MODEL.md section 4); powers are NaN unless ``status`` is OK.
+
+    Counts, times and the penetration cover the run up to ``t_end`` (also for a run that
+    stopped early).  A contact or sliding phase still open at T counts as an impact or a
+    sliding phase over [t_b, T]."""
 
     pi_imp: float  # W, sum of the impacts' mean powers in the chosen form
     pi_elec: float  # W, mean electric power
@@ -106,17 +111,18 @@ class BatchResult:
         return [MESSAGES[Status(int(s))] for s in self.status]
 
 
-def _resolve(method: str, impact_power: str, T: float, options: Mapping[str, Any]):
+def resolve_options(
+    method: str, impact_power: str, T: float, options: Mapping[str, Any]
+) -> tuple[float, dict[str, Any]]:
+    """Validate a run's method, impact-power form, duration T (s) and method options the way
+    ``simulate`` does; return T as a float and the options merged over their defaults."""
     if method not in METHODS:
         raise ValueError(f"`method` must be one of {', '.join(METHODS)}; got {method!r}")
     if impact_power not in IMPACT_POWERS:
         raise ValueError(
             f"`impact_power` must be one of {', '.join(IMPACT_POWERS)}; got {impact_power!r}"
         )
-    try:
-        t_end = float(T)
-    except (TypeError, ValueError):
-        t_end = math.nan
+    t_end = float(T) if _is_real(T) else math.nan
     if not (math.isfinite(t_end) and t_end > 0.0):
         raise ValueError(f"`T` must be finite and > 0 s; got {T!r}")
     allowed = _OPTIONS[method]
@@ -130,24 +136,33 @@ def _resolve(method: str, impact_power: str, T: float, options: Mapping[str, Any
     for name in ("max_steps", "max_switches"):
         if name in opts:
             v = opts[name]
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v <= 0:
+            # integral floats are accepted: YAML and Hydra write 1e6 for a million
+            if not (_is_real(v) and math.isfinite(v) and float(v).is_integer() and v > 0):
                 raise ValueError(f"`{name}` must be an integer > 0; got {v!r}")
             opts[name] = int(v)
     if method == "event":
         r = opts["rtol"]
-        if not (isinstance(r, (int, float)) and 1e-13 <= r <= 1e-2):
+        if not (_is_real(r) and 1e-13 <= r <= 1e-2):
             raise ValueError(f"`rtol` must be a number in [1e-13, 1e-2]; got {r!r}")
         m = opts["max_step"]
-        if not (isinstance(m, (int, float)) and m > 0.0):
-            raise ValueError(f"`max_step` must be > 0 s; got {m!r}")
+        if not (_is_real(m) and m > 0.0):
+            raise ValueError(f"`max_step` must be a number > 0 s; got {m!r}")
+        if not isinstance(opts["audit"], (bool, np.bool_)):
+            raise ValueError(f"`audit` must be True or False; got {opts['audit']!r}")
         opts["audit"] = bool(opts["audit"])
     else:
-        for name in ("dt_free", "dt_impact", "approach"):
+        for name in ("dt_free", "dt_impact"):
             v = opts[name]
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0.0):
-                unit = "m" if name == "approach" else "s"
-                raise ValueError(f"`{name}` must be finite and > 0 {unit}; got {v!r}")
+            if not (_is_real(v) and math.isfinite(v) and v > 0.0):
+                raise ValueError(f"`{name}` must be finite and > 0 s; got {v!r}")
+        v = opts["approach"]  # 0 refines only inside the barrier
+        if not (_is_real(v) and math.isfinite(v) and v >= 0.0):
+            raise ValueError(f"`approach` must be finite and >= 0 m; got {v!r}")
     return t_end, opts
+
+
+def _is_real(x: Any) -> bool:
+    return isinstance(x, numbers.Real) and not isinstance(x, (bool, np.bool_))
 
 
 def _run_one(row: np.ndarray, method: str, t_end: float, opts: dict, rec_cap: int):
@@ -189,7 +204,7 @@ def simulate(
     params = Parameters() if params is None else params
     if not isinstance(params, Parameters):
         raise TypeError(f"`params` must be a solver.Parameters; got {type(params).__name__}")
-    t_end, opts = _resolve(method, impact_power, T, method_options)
+    t_end, opts = resolve_options(method, impact_power, T, method_options)
     row = params.as_row()
     out, _ = _run_one(row, method, t_end, opts, 0)
     traj = None
@@ -237,7 +252,10 @@ def parameter_rows(
 ) -> np.ndarray:
     """Broadcast ``columns`` (Parameters fields, or ``stiffness_ratio`` = k_h1/m_h and
     ``mass_ratio`` = m_c/m_h, scaled by each row's m_h) over ``base`` into an (N, 17)
-    float64 array in the kernel layout, validating every value."""
+    float64 array in the kernel layout, validating every value.
+
+    Fields given as columns replace ``base``'s values as they are: an ``m_h`` column keeps
+    base's k_h1 and m_c (so their ratios change) unless the ratios are columns too."""
     base = Parameters() if base is None else base
     columns = dict(columns or {})
     unknown = sorted(set(columns) - set(FIELDS) - set(_RATIOS))
@@ -249,7 +267,12 @@ def parameter_rows(
     for ratio, target in _RATIOS.items():
         if ratio in columns and target in columns:
             raise ValueError(f"give either `{ratio}` or `{target}`, not both")
-    arrays = {k: np.asarray(v, dtype=np.float64) for k, v in columns.items()}
+    arrays = {}
+    for k, v in columns.items():
+        try:
+            arrays[k] = np.asarray(v, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"column `{k}` must hold real numbers; got {v!r}") from None
     for k, v in arrays.items():
         if v.ndim > 1:
             raise ValueError(f"column `{k}` must be a scalar or 1-D; got shape {v.shape}")
@@ -291,7 +314,7 @@ def simulate_batch(
     other field comes from ``base``.  A run that fails numerically gets its status in
     ``status`` (and NaN powers); the other rows are unaffected.
     """
-    t_end, opts = _resolve(method, impact_power, T, method_options)
+    t_end, opts = resolve_options(method, impact_power, T, method_options)
     if method == "event" and opts["audit"]:
         raise TypeError("option 'audit' is for simulate() only")
     rows = parameter_rows(columns, base)

@@ -281,12 +281,19 @@ def integrate(
         # The mode's region was left during this step: locate the switch.
         g0 = validity(mode, y, q)
         if g0 <= 0.0:
-            theta = 0.0  # already outside at the step start (a grazing restart)
+            if t == t_phase and h > 1e-10 * (1.0 + t):
+                # A phase that looks invalid at its own start (a grazing switch, rounding):
+                # look closer with a shorter step instead of switching back at once.
+                h *= 0.25
+                n_rej += 1
+                continue
+            theta = 0.0  # already outside at the step start
             for m in range(n):
                 ysw[m] = y[m]
         else:
+            # (no projection of sin/cos here: it would move the state off the bracket's
+            # invalid end; the next accepted step projects)
             theta = locate_switch(y, k, h, mode, q, dense, n, g0, g1, 1e-14 * (1.0 + t), ysw)
-            project_angle(ysw)
         t_sw = t + theta * h
         delta = penetration(ysw, q)
         if cap > 0:

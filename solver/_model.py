@@ -229,14 +229,15 @@ def validity(mode, y, q):
 
 @njit(cache=True, fastmath={"contract"})
 def classify(y, q, exclude, v_tol):
-    """The mode that starts at an event, decided from the state alone (MODEL.md section 2).
+    """The mode that starts at an event, decided from the state (MODEL.md section 2).
 
     Away from v = 0 the sign of v decides (an event with v < 0 is an entry through
-    delta = 0, hence contact).  At v = 0, free needs v'_free >= 0 (S <= 0), contact needs v'_on <= 0
-    (S >= -k_i delta), sliding is the band between.  Each candidate gets a violation (0 when
-    its condition holds); the least-violating mode other than ``exclude`` (the mode whose
-    region the trajectory just left) wins.  Excluding the mode just left is what stops a
-    grazing switch from re-firing at the same instant forever.
+    delta = 0, hence contact).  At v = 0, free needs v'_free >= 0 (S <= 0), contact needs
+    v'_on <= 0 (S >= -k_i delta), sliding is the band between.  Each mode gets a violation
+    (N, 0 when its condition holds) and the least-violating mode wins.  ``exclude``, the mode
+    whose region the trajectory just left, only breaks ties (violations equal to within
+    rounding): at a sliding exit S = 0 exactly, and rounding must not send the trajectory
+    back into the mode it is leaving.
     """
     v = hammer_velocity(y, q)
     if v < -v_tol:
@@ -246,17 +247,18 @@ def classify(y, q, exclude, v_tol):
     delta = penetration(y, q)
     s_force = suspension_force(y, q)
     band = -q[Q_KI] * delta
-    viol_free = max(0.0, s_force)
-    viol_contact = max(0.0, band - s_force)
-    viol_slide = max(0.0, -s_force, s_force - band)
+    viol = np.empty(3)
+    viol[FREE] = max(0.0, s_force)
+    viol[CONTACT] = max(0.0, band - s_force)
+    viol[SLIDING] = max(0.0, -s_force, s_force - band)
+    tie = 1e-9 * q[Q_KH1] * q[Q_D]  # N: rounding level of S and k_i delta
     best = -1
     best_viol = np.inf
-    if exclude != FREE and viol_free < best_viol:
-        best, best_viol = FREE, viol_free
-    if exclude != CONTACT and viol_contact < best_viol:
-        best, best_viol = CONTACT, viol_contact
-    if exclude != SLIDING and viol_slide < best_viol:
-        best, best_viol = SLIDING, viol_slide
+    for m in (FREE, CONTACT, SLIDING):
+        penalty = tie if m == exclude else 0.0
+        if viol[m] + penalty < best_viol:
+            best = m
+            best_viol = viol[m] + penalty
     return best
 
 

@@ -7,6 +7,7 @@ this module owns that layout, the defaults and the validation.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import asdict, dataclass, fields
 
 import numpy as np
@@ -127,10 +128,9 @@ def check_value(name: str, value: object, *, positive: bool | None = None) -> No
     rule = "finite and > 0" if positive else "finite and >= 0"
     unit = _UNITS.get(name)
     where = f" {unit}" if unit and unit != "1" else ""
-    try:
-        x = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise ValueError(f"`{name}` must be a real number, {rule}{where}; got {value!r}") from None
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f"`{name}` must be a real number, {rule}{where}; got {value!r}")
+    x = float(value)
     if not math.isfinite(x) or (x <= 0.0 if positive else x < 0.0):
         raise ValueError(f"`{name}` must be {rule}{where}; got {value!r}")
 

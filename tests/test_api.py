@@ -49,7 +49,7 @@ def test_bad_duration(T):
         ("event", {"max_step": -1.0}, "max_step"),
         ("paper_rk4", {"dt_free": -1e-4}, "dt_free"),
         ("paper_rk4", {"dt_impact": math.nan}, "dt_impact"),
-        ("paper_rk4", {"approach": 0.0}, "approach"),
+        ("paper_rk4", {"approach": -1e-3}, "approach"),
     ],
 )
 def test_bad_option_values_name_the_option(method, kw, field):
@@ -133,3 +133,34 @@ def test_the_position_form_is_the_formula_as_printed():
     pos = solver.simulate(IMPACTING, T=0.5, impact_power="position")
     assert pos.pi_imp == pen.pi_imp_position and pen.pi_imp == pos.pi_imp_penetration
     assert pos.pi_imp > 10 * pen.pi_imp  # grows with g regardless of the impact (MODEL.md s3)
+
+
+@pytest.mark.parametrize(
+    "kw, field",
+    [
+        ({"T": True}, "T"),
+        ({"max_step": True}, "max_step"),
+        ({"audit": "no"}, "audit"),
+        ({"max_steps": 1.5e6 + 0.5}, "max_steps"),
+    ],  # fmt: skip
+)
+def test_booleans_strings_and_fractions_are_not_numbers(kw, field):
+    with pytest.raises(ValueError, match=f"`{field}` must be"):
+        solver.simulate(**kw)
+
+
+def test_integral_floats_and_numpy_scalars_are_numbers():
+    r = solver.simulate(IMPACTING, T=np.float32(0.05), rtol=np.float32(1e-5), max_steps=1e6)
+    assert r.ok
+    assert solver.simulate(IMPACTING, T=0.05, method="paper_rk4", approach=0.0).ok
+
+
+@pytest.mark.parametrize("bad", [True, "2.4", None])
+def test_parameters_refuse_non_numbers(bad):
+    with pytest.raises(ValueError, match="`nu` must be a real number"):
+        solver.Parameters(nu=bad)
+
+
+def test_a_non_numeric_column_is_named():
+    with pytest.raises(ValueError, match="column `gap` must hold real numbers"):
+        solver.parameter_rows({"gap": ["a"]})

@@ -94,10 +94,16 @@ def test_classify_follows_model_md():
 
 
 @pytest.mark.parametrize("exclude", [FREE, CONTACT, SLIDING])
-@pytest.mark.parametrize("h", [-0.001, 0.005, 0.0099999, 0.01])
-def test_classify_never_reenters_the_mode_just_left(exclude, h):
+@pytest.mark.parametrize("h, valid", [(-0.001, FREE), (0.005, SLIDING), (0.0099999, CONTACT)])
+def test_classify_keeps_a_clearly_valid_mode_even_if_just_left(exclude, h, valid):
+    assert classify(_state(math.pi, h), _q(gap=0.0), exclude, 1e-9) == valid
+
+
+def test_classify_breaks_an_exact_tie_away_from_the_mode_just_left():
     q = _q(gap=0.0)
-    assert classify(_state(math.pi, h), q, exclude, 1e-9) != exclude
+    y = _state(math.pi, 0.0)  # S = 0 exactly, delta = -D: free and sliding both hold
+    assert classify(y, q, SLIDING, 1e-9) == FREE  # a sliding exit at F* = 0
+    assert classify(y, q, FREE, 1e-9) == SLIDING  # free turning back in at zero force
 
 
 def test_a_switch_is_located_where_the_validity_function_vanishes():

@@ -160,3 +160,26 @@ def test_scipy_with_the_jitted_rhs_is_the_same_model():
     assert (a.n_imp, a.n_slide) == (b.n_imp, b.n_slide)
     assert a.pi_imp == pytest.approx(b.pi_imp, rel=1e-8)
     assert a.pi_elec == pytest.approx(b.pi_elec, rel=1e-10)
+
+
+@pytest.mark.parametrize(
+    "p, T",
+    [
+        # a contact that ends with S < 0 and v within rounding of 0: once looped until ZENO
+        (solver.Parameters(m_c=0.3, m_h=0.5, k_h1=2810.0 * 0.5, gap=0.005), 0.5),
+        (
+            solver.Parameters.from_ratios(
+                stiffness_ratio=3300.0, mass_ratio=0.1, gap=0.004, eccentricity=0.00932
+            ),
+            0.3,
+        ),  # fmt: skip
+    ],
+    ids=["robust-2810-0.005", "sensitivity-3300-0.004"],
+)
+def test_grazing_switches_complete_and_match_scipy(p, T):
+    ev = solver.simulate(p, T=T, rtol=1e-9)
+    ref = simulate_scipy(p, T=T, rtol=1e-10)
+    assert ev.ok and solver.simulate(p, T=T).ok
+    assert (ev.n_imp, ev.n_slide) == (ref.n_imp, ref.n_slide)
+    assert ev.pi_imp == pytest.approx(ref.pi_imp, rel=1e-7)
+    assert ev.slide_time == pytest.approx(ref.slide_time, abs=1e-8)

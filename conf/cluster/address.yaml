@@ -1,0 +1,4 @@
+# A running `dask scheduler` (and its workers): python -m pipeline cluster=address
+# cluster.address=tcp://HOST:8786.  Setting cluster.address alone does the same.
+kind: address
+address: null

@@ -1,0 +1,13 @@
+# dask_jobqueue.SLURMCluster (pip install '.[slurm]'): one single-threaded worker per job.
+# python -m pipeline cluster=slurm cluster.queue=short cluster.dry_run=true prints the job
+# script and exits.
+kind: slurm
+n_workers: 4               # jobs
+queue: null
+account: null
+cores: 1
+processes: 1
+memory: 4GB
+walltime: "01:00:00"
+job_extra_directives: []
+dry_run: false

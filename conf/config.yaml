@@ -1,0 +1,17 @@
+# The pipeline's configuration: one option per group below, and any key overridable.
+#   python -m pipeline                      # the paper's robust study (sweep=robust)
+#   python -m pipeline sweep=sensitivity    # the 20,000-run sensitivity sweep
+#   python -m pipeline sweep=smoke          # a first result in seconds
+#   python -m pipeline sweep.samples=50 solver.T=5 cluster.n_workers=2 store=results/r.zarr
+defaults:
+  - schema          # types and known keys (pipeline/config.py): a typo fails here
+  - sweep: robust   # robust | sensitivity | smoke   (conf/sweep/)
+  - solver: event   # event | paper_rk4              (conf/solver/)
+  - cluster: local  # local | address | slurm        (conf/cluster/)
+  - _self_
+
+store: null       # a path or an fsspec URL; null -> results/<sweep>-<config hash>.zarr
+overwrite: false  # true: replace a store that was made from another configuration
+progress: true    # a progress bar on the terminal
+action: run       # run | report
+report_dir: null  # for action=report; null -> next to the store

@@ -1,0 +1,11 @@
+# A small robust-shaped sweep: 3 x 3 designs, three cases, 8 samples (153 runs).
+defaults:
+  - robust
+  - _self_
+
+name: smoke
+stiffness_ratio: [957, 1580, 2360]
+gap: [0.006, 0.011, 0.018]
+cases: [deterministic, ki_ci, kh1_0.4]
+samples: 8
+chunks: {case: 1, stiffness_ratio: 1, gap: 3, sample: 8}

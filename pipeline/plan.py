@@ -1,0 +1,165 @@
+"""Planning: a validated configuration becomes a cube layout and blocks of runs.
+
+Pure functions of plain data: no Dask, no Zarr.  A block is one chunk of the cube, so each
+task writes exactly one chunk of every variable and no two tasks share one.  What a block
+computes (its parameter columns) is also a pure function of the plan and the block, so the
+serial and the Dask executors, and a restart, compute the same thing.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+import solver
+
+from .config import sweep_dims
+from .sampling import standard_draws
+
+
+@dataclass(frozen=True)
+class Block:
+    index: int
+    region: tuple[slice, ...]  # one slice per dimension of the cube, chunk-aligned
+    n_runs: int  # runs actually computed (a deterministic case computes one sample)
+
+    def shape(self) -> tuple[int, ...]:
+        return tuple(s.stop - s.start for s in self.region)
+
+
+@dataclass(frozen=True)
+class Plan:
+    kind: str  # robust | sensitivity
+    dims: tuple[str, ...]
+    coords: dict[str, np.ndarray]
+    chunks: tuple[int, ...]
+    blocks: tuple[Block, ...]
+    sweep: dict[str, Any]  # the validated sweep configuration (plain data)
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return tuple(len(self.coords[d]) for d in self.dims)
+
+    @property
+    def n_runs(self) -> int:
+        return sum(b.n_runs for b in self.blocks)
+
+    def computed_samples(self, case: str) -> int:
+        """Samples computed for a case: one if it has no uncertainty, else all."""
+        deltas = self.sweep["case_table"][case]
+        return 1 if all(v == 0.0 for v in deltas.values()) else len(self.coords["sample"])
+
+
+def _coords(sweep: dict[str, Any]) -> dict[str, np.ndarray]:
+    c = {
+        "stiffness_ratio": np.asarray(sweep["stiffness_ratio"], dtype=np.float64),
+        "gap": np.asarray(sweep["gap"], dtype=np.float64),
+    }
+    if sweep["kind"] == "robust":
+        c["case"] = np.asarray(sweep["cases"], dtype=object)  # Zarr v3 variable-length UTF-8
+        c["sample"] = np.arange(sweep["samples"], dtype=np.int64)
+    else:
+        e = sweep["eccentricity"]
+        c["mass_ratio"] = np.asarray(sweep["mass_ratio"], dtype=np.float64)
+        c["eccentricity"] = np.linspace(e["start"], e["stop"], e["num"])
+    return c
+
+
+def make_plan(cfg: dict[str, Any]) -> Plan:
+    """The cube and its blocks for a validated configuration."""
+    sweep = cfg["sweep"]
+    dims = sweep_dims(sweep["kind"])
+    coords = _coords(sweep)
+    shape = tuple(len(coords[d]) for d in dims)
+    chunks = tuple(min(int(sweep["chunks"].get(d, n)), n) for d, n in zip(dims, shape, strict=True))
+    plan = Plan(sweep["kind"], dims, coords, chunks, (), sweep)
+    blocks: list[Block] = []
+    starts = [range(0, n, c) for n, c in zip(shape, chunks, strict=True)]
+    for corner in itertools.product(*starts):
+        region = tuple(
+            slice(a, min(a + c, n)) for a, c, n in zip(corner, chunks, shape, strict=True)
+        )
+        n_runs = _count_runs(plan, region)
+        if n_runs:  # a chunk with nothing to run (a deterministic case's extra samples)
+            blocks.append(Block(len(blocks), region, n_runs))  # stays at the fill values
+    return Plan(sweep["kind"], dims, coords, chunks, tuple(blocks), sweep)
+
+
+def _count_runs(plan: Plan, region: tuple[slice, ...]) -> int:
+    n = math.prod(s.stop - s.start for s in region)
+    if plan.kind != "robust":
+        return n
+    per_case = n // (region[0].stop - region[0].start) // (region[3].stop - region[3].start)
+    return sum(
+        per_case * len(range(region[3].start, min(region[3].stop, plan.computed_samples(c))))
+        for c in plan.coords["case"][region[0]]
+    )
+
+
+def block_runs(plan: Plan, block: Block) -> tuple[dict[str, np.ndarray], tuple[np.ndarray, ...]]:
+    """The block's runs: ``simulate_batch`` columns and, for each run, its index within the
+    block along every dimension."""
+    if plan.kind == "sensitivity":
+        return _sensitivity_runs(plan, block)
+    return _robust_runs(plan, block)
+
+
+def base_parameters(plan: Plan) -> solver.Parameters:
+    return solver.Parameters(**plan.sweep["fixed"])
+
+
+def _sensitivity_runs(plan: Plan, block: Block):
+    grids = [plan.coords[d][r] for d, r in zip(plan.dims, block.region, strict=True)]
+    idx = np.indices(block.shape()).reshape(len(plan.dims), -1)
+    values = {d: g[i] for d, g, i in zip(plan.dims, grids, idx, strict=True)}
+    columns = {
+        "mass_ratio": values["mass_ratio"],
+        "stiffness_ratio": values["stiffness_ratio"],
+        "gap": values["gap"],
+        "eccentricity": values["eccentricity"],
+    }
+    return columns, tuple(idx)
+
+
+def _robust_runs(plan: Plan, block: Block):
+    sw = plan.sweep
+    base = base_parameters(plan)
+    c_sl, k_sl, g_sl, s_sl = block.region
+    n_gap = len(plan.coords["gap"])
+    cols: dict[str, list[np.ndarray]] = {"k_h1": [], "k_i": [], "c_i": [], "gap": []}
+    index: list[list[np.ndarray]] = [[], [], [], []]
+    for ci, case in enumerate(plan.coords["case"][c_sl]):
+        deltas = sw["case_table"][case]
+        stop = min(s_sl.stop, plan.computed_samples(case))
+        if stop <= s_sl.start:
+            continue
+        k_loc, g_loc, s_loc = np.meshgrid(
+            np.arange(k_sl.stop - k_sl.start),
+            np.arange(g_sl.stop - g_sl.start),
+            np.arange(stop - s_sl.start),
+            indexing="ij",
+        )
+        k_loc, g_loc, s_loc = k_loc.ravel(), g_loc.ravel(), s_loc.ravel()
+        sample = s_sl.start + s_loc
+        design = None
+        if not sw["common_random_numbers"]:
+            design = (k_sl.start + k_loc) * n_gap + (g_sl.start + g_loc)
+        draw = {
+            v: standard_draws(sw["seed"], str(case), v, deltas[f"delta_{v.replace('_', '')}"],
+                              sample, design)
+            for v in ("k_i", "c_i", "k_h1")
+        }  # fmt: skip
+        ratio = plan.coords["stiffness_ratio"][k_sl.start + k_loc]
+        cols["k_h1"].append(ratio * base.m_h * draw["k_h1"])
+        cols["k_i"].append(base.k_i * draw["k_i"])
+        cols["c_i"].append(base.c_i * draw["c_i"])
+        cols["gap"].append(plan.coords["gap"][g_sl.start + g_loc])
+        for lst, arr in zip(index, (np.full_like(k_loc, ci), k_loc, g_loc, s_loc), strict=True):
+            lst.append(arr)
+    columns = {k: np.concatenate(v) if v else np.empty(0) for k, v in cols.items()}
+    idx = tuple(np.concatenate(v).astype(np.intp) if v else np.empty(0, np.intp) for v in index)
+    return columns, idx

@@ -1,0 +1,223 @@
+"""Zarr v3 cubes through xarray: the template, block writes and the completion record.
+
+Order of writes, so that a job stopped anywhere loses nothing and mixes nothing:
+
+1. the template: every coordinate, every variable (filled with its fill value, no chunk
+   stored yet), units and long names, the resolved configuration, its hash, versions;
+2. per block, its region of every variable (one whole chunk each, by one task);
+3. per block, after its data, a flag in ``_progress/done`` (a child group, which
+   ``xarray.open_zarr`` does not read).  Chunk presence is never taken to mean "done":
+   Zarr skips chunks that hold only the fill value.
+
+A store made from another configuration is refused, naming the keys that differ; nothing
+is deleted unless ``overwrite`` is set.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import solver
+
+from .config import ConfigError, config_hash, differing_keys, result_config
+from .plan import Block, Plan
+
+PROGRESS = "_progress"
+FORMAT = "vibro-impact-rdo cube v1"
+
+
+@dataclass(frozen=True)
+class Variable:
+    name: str
+    dtype: str
+    fill: Any
+    units: str
+    long_name: str
+
+
+RESULTS = (
+    Variable("pi_imp", "float64", np.nan, "W", "sum of the impacts' mean powers (pi_imp)"),
+    Variable("pi_elec", "float64", np.nan, "W", "mean electric power (pi_elec)"),
+    Variable("n_imp", "int32", -1, "1", "number of impacts"),
+    Variable("n_slide", "int32", -1, "1", "number of sliding phases"),
+    Variable("slide_time", "float64", np.nan, "s", "time spent sliding"),
+    Variable("max_penetration", "float64", np.nan, "m", "largest penetration into the barrier"),
+    Variable("n_steps", "int32", -1, "1", "integrator steps attempted"),
+    Variable("status", "int8", -1, "1", "run status (solver.Status; -1 not run)"),
+)
+SAMPLED = (
+    Variable("k_h1", "float64", np.nan, "N/m", "sampled hammer suspension stiffness K_h1"),
+    Variable("k_i", "float64", np.nan, "N/m", "sampled barrier stiffness K_i"),
+    Variable("c_i", "float64", np.nan, "N s/m", "sampled barrier damping C_i"),
+)
+COORD_ATTRS = {
+    "case": ("1", "uncertainty case (MODEL.md section 7)"),
+    "stiffness_ratio": ("rad^2/s^2", "k_h1 / m_h (design)"),
+    "gap": ("m", "barrier gap g (design)"),
+    "sample": ("1", "Monte Carlo sample"),
+    "mass_ratio": ("1", "m_c / m_h"),
+    "eccentricity": ("m", "pin eccentricity Delta"),
+}
+
+
+def variables(plan: Plan) -> tuple[Variable, ...]:
+    return RESULTS + (SAMPLED if plan.kind == "robust" else ())
+
+
+def _fs(url: str):
+    import fsspec
+
+    return fsspec.core.url_to_fs(url)
+
+
+def exists(url: str) -> bool:
+    fs, path = _fs(url)
+    return fs.exists(path)
+
+
+def git_commit() -> str | None:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True,
+            text=True, timeout=5, check=True,
+        )  # fmt: skip
+        return out.stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def template(plan: Plan, cfg: dict[str, Any]):
+    """The empty cube as a lazy xarray Dataset (dask arrays of fill values)."""
+    import dask.array as da
+    import xarray as xr
+
+    coords: dict[str, Any] = {}
+    for d in plan.dims:
+        units, long_name = COORD_ATTRS[d]
+        coords[d] = xr.Variable(d, plan.coords[d], {"units": units, "long_name": long_name})
+    if plan.kind == "robust":
+        table = plan.sweep["case_table"]
+        for key in ("delta_ki", "delta_ci", "delta_kh1"):
+            coords[key] = xr.Variable(
+                "case", [table[c][key] for c in plan.coords["case"]],
+                {"units": "1", "long_name": f"coefficient of variation {key[6:]}"},
+            )  # fmt: skip
+        coords["n_computed"] = xr.Variable(
+            "case", [plan.computed_samples(c) for c in plan.coords["case"]],
+            {"units": "1", "long_name": "samples computed per design"},
+        )  # fmt: skip
+    data_vars = {}
+    for v in variables(plan):
+        arr = da.full(plan.shape, v.fill, dtype=v.dtype, chunks=plan.chunks)
+        attrs = {"units": v.units, "long_name": v.long_name}
+        if v.name == "status":
+            attrs["flag_values"] = [-1] + [int(s) for s in solver.Status]
+            attrs["flag_meanings"] = "not_run " + " ".join(s.name.lower() for s in solver.Status)
+        data_vars[v.name] = xr.Variable(plan.dims, arr, attrs)
+    attrs = {
+        "title": f"vibro-impact {plan.kind} cube",
+        "format": FORMAT,
+        "config": json.dumps(cfg, sort_keys=True, default=str),
+        "result_config": json.dumps(result_config(cfg), sort_keys=True, default=str),
+        "config_hash": config_hash(cfg),
+        "package_version": solver.__version__,
+        "git_commit": git_commit() or "unknown",
+        "impact_power": cfg["solver"]["impact_power"],
+        "n_blocks": len(plan.blocks),
+    }
+    return xr.Dataset(data_vars, coords, attrs)
+
+
+def create(url: str, plan: Plan, cfg: dict[str, Any]) -> None:
+    """Write the template and an all-zero completion record."""
+    import zarr
+
+    ds = template(plan, cfg)
+    encoding = {v.name: {"chunks": plan.chunks, "fill_value": v.fill} for v in variables(plan)}
+    ds.to_zarr(url, mode="w", compute=False, consolidated=False, zarr_format=3,
+               encoding=encoding)  # fmt: skip
+    root = zarr.open_group(url, mode="r+")
+    prog = root.create_group(PROGRESS)
+    done = prog.create_array("done", shape=(len(plan.blocks),), chunks=(1,), dtype="int8",
+                             fill_value=0)  # fmt: skip
+    done.attrs["long_name"] = "1 once block i's data is written (written after the data)"
+
+
+def open_existing(url: str, cfg: dict[str, Any]) -> np.ndarray:
+    """Check that the store at ``url`` was made from this configuration; return its
+    completion flags.  Raise ``ConfigError`` otherwise."""
+    import zarr
+
+    try:
+        root = zarr.open_group(url, mode="r")
+        attrs = dict(root.attrs)
+    except Exception as exc:  # noqa: BLE001 - anything unreadable is "not a cube"
+        raise ConfigError(
+            f"`store` {url!r} exists but is not readable as a pipeline cube ({exc}); "
+            "choose another store or set overwrite=true to replace it"
+        ) from None
+    if attrs.get("format") != FORMAT:
+        raise ConfigError(
+            f"`store` {url!r} exists but was not made by this pipeline; choose another "
+            "store or set overwrite=true to replace it"
+        )
+    if attrs.get("config_hash") != config_hash(cfg):
+        stored = json.loads(attrs["result_config"])
+        now = json.loads(json.dumps(result_config(cfg), sort_keys=True, default=str))
+        keys = differing_keys(stored, now) or ["(unknown)"]
+        shown = ", ".join(keys[:12]) + (" ..." if len(keys) > 12 else "")
+        raise ConfigError(
+            f"`store` {url!r} holds a cube made from a different configuration "
+            f"(differing keys: {shown}); rerun with the same configuration to resume, "
+            "choose another store, or set overwrite=true to start anew"
+        )
+    return np.asarray(root[PROGRESS]["done"][:])
+
+
+def remove(url: str) -> None:
+    fs, path = _fs(url)
+    if fs.exists(path):
+        fs.rm(path, recursive=True)
+
+
+def write_block(url: str, plan: Plan, block: Block, arrays: dict[str, np.ndarray]) -> None:
+    """Write one block's region of every variable (one whole chunk each)."""
+    import zarr
+
+    root = zarr.open_group(url, mode="r+")
+    for v in variables(plan):
+        root[v.name][block.region] = arrays[v.name]
+
+
+def mark_done(url: str, indices: list[int]) -> None:
+    import zarr
+
+    done = zarr.open_group(url, mode="r+")[PROGRESS]["done"]
+    for i in indices:
+        done[i] = 1
+
+
+def finalize(url: str) -> None:
+    """Consolidate the metadata of a finished cube, so that a plain ``xarray.open_zarr``
+    opens it in one read and without a warning.  Zarr 3 warns that consolidated metadata
+    is an extension of its v3 format: that is the deliberate choice here, taken once per
+    finished store (the arrays are readable without it)."""
+    import warnings
+
+    import zarr
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Consolidated metadata is currently not")
+        zarr.consolidate_metadata(url)
+
+
+def done_flags(url: str) -> np.ndarray:
+    import zarr
+
+    return np.asarray(zarr.open_group(url, mode="r")[PROGRESS]["done"][:])

@@ -1,0 +1,110 @@
+"""Every Hydra config group composes and validates; bad values fail with their key."""
+
+from __future__ import annotations
+
+import itertools
+
+import pytest
+from hydra import compose, initialize_config_module
+from hydra.errors import ConfigCompositionException
+from omegaconf import OmegaConf
+from omegaconf.errors import ValidationError
+
+from pipeline.config import ConfigError, config_hash, register, validate
+
+register()
+
+SWEEPS = ["robust", "sensitivity", "smoke"]
+SOLVERS = ["event", "paper_rk4"]
+CLUSTERS = ["local", "address", "slurm", "serial"]
+
+
+def make(*overrides: str) -> dict:
+    with initialize_config_module(config_module="pipeline.conf", version_base="1.3"):
+        cfg = compose(config_name="config", overrides=list(overrides))
+    return OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
+
+
+@pytest.mark.parametrize(
+    "sweep, solver_, cluster", list(itertools.product(SWEEPS, SOLVERS, CLUSTERS))
+)
+def test_every_group_composes_and_validates(sweep, solver_, cluster):
+    extra = ["cluster.address=tcp://127.0.0.1:8786"] if cluster == "address" else []
+    cfg = make(f"sweep={sweep}", f"solver={solver_}", f"cluster={cluster}", *extra)
+    assert validate(cfg) is cfg
+    assert cfg["sweep"]["name"] == sweep and cfg["solver"]["method"] == solver_
+
+
+def test_defaults_are_the_papers_robust_study():
+    cfg = make()
+    sw = cfg["sweep"]
+    assert sw["name"] == "robust" and sw["samples"] == 100
+    assert len(sw["stiffness_ratio"]) == 13 and len(sw["gap"]) == 20
+    assert sw["cases"] == ["deterministic", "ki_ci", "all_0.1", "kh1_0.4"]
+    assert sw["fixed"] == {"m_c": 0.3, "m_h": 0.5, "eccentricity": 0.01}
+    assert cfg["solver"]["T"] == 10.0 and cfg["cluster"]["kind"] == "local"
+
+
+def test_overrides_named_by_the_issue():
+    cfg = make("sweep.samples=7", "sweep.cases=[ki_ci,kh1_0.4]", "sweep.seed=3",
+               "sweep.c_elec=5.5", "store=/tmp/x.zarr", "solver.T=2.5",
+               "cluster.n_workers=2", "cluster.address=tcp://127.0.0.1:9999",
+               "overwrite=true", "sweep.gap=[0.01,0.02]")  # fmt: skip
+    validate(cfg)
+    assert cfg["sweep"]["samples"] == 7 and cfg["sweep"]["cases"] == ["ki_ci", "kh1_0.4"]
+    assert cfg["sweep"]["gap"] == [0.01, 0.02] and cfg["store"] == "/tmp/x.zarr"
+
+
+def test_unknown_keys_fail_at_composition():
+    with pytest.raises(ConfigCompositionException):
+        make("sweep.samplez=3")
+
+
+def test_non_numeric_sample_count_fails_at_composition():
+    with pytest.raises((ConfigCompositionException, ValidationError), match="samples"):
+        make("sweep.samples=many")
+
+
+def test_unknown_sweep_fails_listing_the_options():
+    with pytest.raises(ConfigCompositionException, match="sweep/nonexistent"):
+        make("sweep=nonexistent")
+
+
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("sweep.gap=[0.01,-0.002]", r"`sweep.gap\[1\]` must be finite and >= 0 m; got -0.002"),
+        ("sweep.stiffness_ratio=[0.0]", r"`sweep.stiffness_ratio\[0\]` must be finite and > 0"),
+        ("sweep.samples=0", r"`sweep.samples` must be an integer >= 1; got 0"),
+        ("sweep.cases=[ki_ci,typo]", r"`sweep.cases` must be a case of sweep.case_table"),
+        ("sweep.c_elec=-1", r"`sweep.c_elec` must be finite and > 0 W"),
+        ("sweep.chunks.sample=0", r"`sweep.chunks.sample` must be an integer >= 1"),
+        ("+sweep.chunks.bogus=3", r"`sweep.chunks.bogus` must be a chunk size for one of"),
+        ("sweep.fixed.m_h=-0.5", r"sweep.fixed.m_h: `m_h` must be finite and > 0 kg"),
+        ("+sweep.fixed.k_i=2e6", r"`sweep.fixed.k_i` must be left to the sweep"),
+        ("solver.T=-1", r"solver: `T` must be finite and > 0 s"),
+        ("solver.rtol=0.5", r"solver: `rtol` must be a number in"),
+        ("solver.dt_free=1e-4", r"`solver.dt_free` must be unset for method 'event'"),
+        ("cluster.kind=cloud", r"`cluster.kind` must be one of local, address, slurm, serial"),
+        ("cluster.n_workers=0", r"`cluster.n_workers` must be an integer >= 1"),
+    ],
+)
+def test_bad_values_name_the_key_the_value_and_the_rule(override, message):
+    cfg = make(override)
+    with pytest.raises(ConfigError, match=message):
+        validate(cfg)
+
+
+def test_sensitivity_rules():
+    with pytest.raises(ConfigError, match=r"`sweep.eccentricity.stop` must be >= start"):
+        validate(make("sweep=sensitivity", "sweep.eccentricity.stop=0.001"))
+    with pytest.raises(ConfigError, match=r"`sweep.mass_ratio\[0\]` must be finite and > 0"):
+        validate(make("sweep=sensitivity", "sweep.mass_ratio=[-1.0]"))
+
+
+def test_the_hash_ignores_what_does_not_change_results():
+    a = make("sweep=smoke")
+    b = make("sweep=smoke", "cluster=serial", "store=/elsewhere.zarr", "progress=false",
+             "sweep.c_elec=4.0")  # fmt: skip
+    assert config_hash(a) == config_hash(b)
+    assert config_hash(a) != config_hash(make("sweep=smoke", "solver.T=5.0"))

@@ -1,0 +1,256 @@
+"""The pipeline end to end, with real parts: `dask scheduler` and `dask worker` processes on
+127.0.0.1, real Zarr stores under tmp_path, the CLI as a subprocess, and the cubes reopened
+by plain xarray in a fresh process."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+from distributed import Client
+from test_config import make
+
+from pipeline import cli, store
+from pipeline.config import validate
+
+BIN = Path(sys.executable).parent
+# A sweep whose blocks take long enough to be interrupted: the paper's RK4 for 2 s,
+# 3 x 3 designs, 3 cases, 24 samples in chunks of 4 (9 + 2 x 9 x 6 = 117 blocks).
+SLOW = ["sweep=smoke", "sweep.samples=24", "sweep.chunks.sample=4", "sweep.chunks.gap=1",
+        "solver=paper_rk4", "solver.T=2.0"]  # fmt: skip
+QUICK = ["sweep=smoke", "sweep.samples=4", "solver.T=1.0"]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def dask_cluster():
+    """A real `dask scheduler` and two single-threaded `dask worker`s on loopback."""
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
+    procs = [subprocess.Popen([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1",
+                               "--port", str(port), "--no-dashboard"], env=env,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]  # fmt: skip
+    for _ in range(2):
+        procs.append(subprocess.Popen(
+            [str(BIN / "dask"), "worker", address, "--nthreads", "1", "--host", "127.0.0.1",
+             "--no-dashboard"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        ))  # fmt: skip
+    try:
+        with Client(address, timeout="60s") as client:
+            client.wait_for_workers(2, timeout=120)
+        yield address
+    finally:
+        for p in procs[::-1]:
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+def run_pipeline(*overrides: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "pipeline", *overrides], capture_output=True, text=True,
+        timeout=timeout,
+    )  # fmt: skip
+
+
+def serial_reference(tmp_path: Path, *overrides: str) -> xr.Dataset:
+    cfg = validate(make(*overrides, "cluster=serial", f"store={tmp_path / 'reference.zarr'}",
+                        "progress=false"))  # fmt: skip
+    assert cli.run(cfg) == 0
+    return xr.open_zarr(cfg["store"], consolidated=False).load()
+
+
+def assert_same_cube(a: xr.Dataset, b: xr.Dataset) -> None:
+    assert set(a.data_vars) == set(b.data_vars)
+    for name in a.data_vars:
+        np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
+    for name in a.coords:
+        np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
+
+
+def tree_digest(path: Path) -> str:
+    h = hashlib.sha256()
+    for f in sorted(path.rglob("*")):
+        if f.is_file():
+            h.update(str(f.relative_to(path)).encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def wait_for_blocks(url: str, at_least: int, timeout: float = 120) -> int:
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        try:
+            n = int(store.done_flags(url).sum())
+            if n >= at_least:
+                return n
+        except Exception:  # noqa: BLE001 - the store may not exist yet
+            pass
+        time.sleep(0.05)
+    raise TimeoutError(f"fewer than {at_least} blocks done in {timeout} s")
+
+
+def test_dask_and_serial_executors_give_identical_cubes(tmp_path, dask_cluster):
+    ref = serial_reference(tmp_path, *QUICK)
+    cfg = validate(make(*QUICK, "cluster=address", f"cluster.address={dask_cluster}",
+                        f"store={tmp_path / 'dask.zarr'}", "progress=false"))  # fmt: skip
+    assert cli.run(cfg) == 0
+    assert_same_cube(ref, xr.open_zarr(cfg["store"], consolidated=False).load())
+    assert int((ref["status"] == 0).sum()) == 9 + 2 * 9 * 4
+
+
+def test_the_cli_on_a_running_scheduler_and_plain_xarray_in_a_fresh_process(tmp_path, dask_cluster):
+    url = str(tmp_path / "cube.zarr")
+    out = run_pipeline(*QUICK, "cluster=address", f"cluster.address={dask_cluster}",
+                       f"store={url}")  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert "found 0 of 9 blocks done" in out.stdout
+    assert "optimum per case" in out.stdout and "deterministic" in out.stdout
+    code = (
+        "import sys, json, xarray as xr\n"
+        f"ds = xr.open_zarr({url!r})\n"
+        "print(json.dumps({'dims': dict(ds.sizes), 'vars': sorted(ds.data_vars),"
+        " 'units': ds['pi_imp'].attrs['units'], 'ok': int((ds.status == 0).sum()),"
+        " 'mods': sorted(m for m in sys.modules if m.split('.')[0] in ('pipeline', 'solver'))}))"
+    )
+    fresh = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                           cwd=tmp_path, check=True)  # fmt: skip
+    info = json.loads(fresh.stdout)
+    assert info["dims"] == {"case": 3, "stiffness_ratio": 3, "gap": 3, "sample": 4}
+    assert {"pi_imp", "pi_elec", "status", "k_h1", "k_i", "c_i"} <= set(info["vars"])
+    assert info["units"] == "W" and info["ok"] == 9 + 2 * 9 * 4
+    assert info["mods"] == []  # nothing of this project was needed to read it
+
+
+def test_a_worker_killed_mid_sweep(tmp_path, dask_cluster):
+    ref = serial_reference(tmp_path, *SLOW)
+    cfg = validate(make(*SLOW, "cluster=address", f"cluster.address={dask_cluster}",
+                        f"store={tmp_path / 'killed-worker.zarr'}", "progress=false"))  # fmt: skip
+    result = {}
+    job = threading.Thread(target=lambda: result.setdefault("code", cli.run(cfg)))
+    job.start()
+    n = wait_for_blocks(cfg["store"], 5)
+    with Client(dask_cluster) as client:
+        pids = client.run(os.getpid)
+    victim = sorted(pids.values())[0]
+    os.kill(victim, signal.SIGKILL)
+    job.join(timeout=300)
+    assert not job.is_alive() and result["code"] == 0
+    assert n < 117  # it really was mid-sweep
+    assert_same_cube(ref, xr.open_zarr(cfg["store"], consolidated=False).load())
+    with Client(dask_cluster) as client:  # the nanny brought the worker back
+        client.wait_for_workers(2, timeout=60)
+
+
+def test_the_driver_killed_mid_sweep_resumes(tmp_path, dask_cluster):
+    ref = serial_reference(tmp_path, *SLOW)
+    url = str(tmp_path / "killed-driver.zarr")
+    args = [*SLOW, "cluster=address", f"cluster.address={dask_cluster}", f"store={url}"]
+    driver = subprocess.Popen([sys.executable, "-m", "pipeline", *args],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    try:
+        wait_for_blocks(url, 10)
+    finally:
+        driver.send_signal(signal.SIGKILL)
+        driver.wait(timeout=30)
+    done_before = int(store.done_flags(url).sum())
+    assert 0 < done_before < 117
+    out = run_pipeline(*args)
+    assert out.returncode == 0, out.stderr
+    found = int(out.stdout.split("found ")[1].split(" of ")[0])
+    assert found >= done_before and found < 117
+    assert f"computing {117 - found} blocks" in out.stdout
+    assert_same_cube(ref, xr.open_zarr(url, consolidated=False).load())
+
+
+def test_a_finished_store_is_not_recomputed(tmp_path):
+    url = str(tmp_path / "c.zarr")
+    first = run_pipeline(*QUICK, "cluster=serial", f"store={url}")
+    assert first.returncode == 0, first.stderr
+    digest = tree_digest(Path(url))
+    again = run_pipeline(*QUICK, "cluster=serial", f"store={url}")
+    assert again.returncode == 0 and "found 9 of 9 blocks done" in again.stdout
+    assert tree_digest(Path(url)) == digest
+
+
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        (["sweep.samples=2"], "different configuration (differing keys: sweep.samples)"),
+        (["sweep.gap=[-0.01,0.01]"], "`sweep.gap[0]` must be finite and >= 0 m"),
+        (["sweep=nonexistent"], "Could not find 'sweep/nonexistent'"),
+        (["sweep.samples=many"], "sweep.samples"),
+        (["solver.T=2.0", "sweep.seed=4"], "differing keys: solver.T, sweep.seed"),
+    ],
+    ids=[
+        "config-mismatch",
+        "negative-gap",
+        "unknown-sweep",
+        "non-numeric-samples",
+        "two-differences",
+    ],  # fmt: skip
+)
+def test_bad_runs_fail_clearly_and_leave_the_store_alone(tmp_path, overrides, message):
+    url = str(tmp_path / "kept.zarr")
+    assert run_pipeline(*QUICK, "cluster=serial", f"store={url}").returncode == 0
+    digest = tree_digest(Path(url))
+    out = run_pipeline(*QUICK, "cluster=serial", f"store={url}", *overrides)
+    assert out.returncode != 0
+    assert message in out.stderr + out.stdout
+    assert tree_digest(Path(url)) == digest
+
+
+def test_overwrite_starts_anew(tmp_path):
+    url = str(tmp_path / "o.zarr")
+    assert run_pipeline(*QUICK, "cluster=serial", f"store={url}").returncode == 0
+    out = run_pipeline(*QUICK, "cluster=serial", f"store={url}", "sweep.samples=2",
+                       "overwrite=true")  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert xr.open_zarr(url).sizes["sample"] == 2
+
+
+def test_a_bad_config_never_creates_a_store(tmp_path):
+    url = tmp_path / "never.zarr"
+    out = run_pipeline(*QUICK, "cluster=serial", f"store={url}", "sweep.samples=0")
+    assert out.returncode == 2 and "`sweep.samples` must be an integer >= 1" in out.stderr
+    assert not url.exists()
+
+
+def test_multirun_gives_each_job_its_own_store(tmp_path):
+    out = subprocess.run(
+        [sys.executable, "-m", "pipeline", "--multirun", *QUICK, "sweep.samples=2",
+         "cluster=serial", "solver.T=0.5,1.0", f"hydra.sweep.dir={tmp_path / 'multirun'}"],
+        capture_output=True, text=True, timeout=300, cwd=tmp_path,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    stores = sorted((tmp_path / "results").glob("smoke-*.zarr"))
+    assert len(stores) == 2
+    assert {xr.open_zarr(s).attrs["config_hash"] for s in stores}.__len__() == 2
+
+
+def test_slurm_dry_run_prints_the_job_script():
+    out = run_pipeline("cluster=slurm", "cluster.dry_run=true", "cluster.queue=short",
+                       "cluster.walltime=00:30:00")  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert "#SBATCH" in out.stdout and "short" in out.stdout and "00:30:00" in out.stdout
+    assert "--nthreads 1" in out.stdout
