@@ -96,13 +96,18 @@ class DaskExecutor:
         self.client = client
         self.retries = retries
 
+    def warm(self, method: str) -> None:
+        """Compile here first (numba's on-disk cache is then warm, and no two workers
+        compile at once), then load the kernels once in every worker."""
+        warm_kernels(method)
+        self.client.run(warm_kernels, method)
+
     def run(self, url: str, plan: Plan, blocks: Iterable[Block], solver_cfg: dict[str, Any],
-            on_done: OnDone) -> list[tuple[int, BaseException]]:  # fmt: skip
+            on_done: OnDone, warm: bool = True) -> list[tuple[int, BaseException]]:  # fmt: skip
         from distributed import as_completed
 
-        # Compile here first (the on-disk cache is then warm), then load once per worker.
-        warm_kernels(solver_cfg["method"])
-        self.client.run(warm_kernels, solver_cfg["method"])
+        if warm:
+            self.warm(solver_cfg["method"])
         light = dataclasses.replace(plan, blocks=())  # what a task needs, a few kB
         futures = {
             self.client.submit(run_block, url, light, b, solver_cfg, pure=False,

@@ -15,6 +15,7 @@ is deleted unless ``overwrite`` is set.
 
 from __future__ import annotations
 
+import functools
 import json
 import subprocess
 from dataclasses import dataclass
@@ -138,6 +139,7 @@ def create(url: str, plan: Plan, cfg: dict[str, Any]) -> None:
     """Write the template and an all-zero completion record."""
     import zarr
 
+    _arrays.cache_clear()
     ds = template(plan, cfg)
     encoding = {v.name: {"chunks": plan.chunks, "fill_value": v.fill} for v in variables(plan)}
     ds.to_zarr(url, mode="w", compute=False, consolidated=False, zarr_format=3,
@@ -181,24 +183,31 @@ def open_existing(url: str, cfg: dict[str, Any]) -> np.ndarray:
 
 
 def remove(url: str) -> None:
+    _arrays.cache_clear()  # the arrays of a replaced store are gone
     fs, path = _fs(url)
     if fs.exists(path):
         fs.rm(path, recursive=True)
 
 
-def write_block(url: str, plan: Plan, block: Block, arrays: dict[str, np.ndarray]) -> None:
-    """Write one block's region of every variable (one whole chunk each)."""
+@functools.lru_cache(maxsize=8)
+def _arrays(url: str, names: tuple[str, ...]) -> dict[str, Any]:
+    """The store's arrays, opened once per process: their metadata never changes after the
+    template, and opening them costs more than writing a chunk."""
     import zarr
 
     root = zarr.open_group(url, mode="r+")
-    for v in variables(plan):
-        root[v.name][block.region] = arrays[v.name]
+    return {n: root[n] for n in names}
+
+
+def write_block(url: str, plan: Plan, block: Block, arrays: dict[str, np.ndarray]) -> None:
+    """Write one block's region of every variable (one whole chunk each)."""
+    opened = _arrays(url, tuple(v.name for v in variables(plan)))
+    for name, arr in opened.items():
+        arr[block.region] = arrays[name]
 
 
 def mark_done(url: str, indices: list[int]) -> None:
-    import zarr
-
-    done = zarr.open_group(url, mode="r+")[PROGRESS]["done"]
+    done = _arrays(url, (f"{PROGRESS}/done",))[f"{PROGRESS}/done"]
     for i in indices:
         done[i] = 1
 

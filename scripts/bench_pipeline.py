@@ -1,0 +1,125 @@
+"""Benchmark the pipeline against the kernel it farms out, side by side in one run.
+
+    python scripts/bench_pipeline.py [--designs 5] [--full]
+
+1. Kernel: ``solver.simulate_batch`` in this process on one core, over the blocks of the
+   benchmark sweep, runs per second.  The sweep is the robust study's all_0.1 case on its
+   first --designs stiffness ratios x 20 gaps x 100 samples, in the production chunks
+   (500 runs a block): 10,000 runs by default.
+2. Pipeline: the same sweep through the Dask executor on a LocalCluster with 1 and then 2
+   single-threaded workers (cluster start-up excluded, worker warm-up included), runs per
+   second and the efficiency against workers x the kernel's rate.
+3. With --full: the paper's whole study through the CLI, as a user runs it
+   (``python -m pipeline sweep=sensitivity`` then ``python -m pipeline``: 20,000 + 78,260
+   runs), wall time end to end, cluster start included.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from hydra import compose, initialize_config_module  # noqa: E402
+from omegaconf import OmegaConf  # noqa: E402
+
+from pipeline import store  # noqa: E402
+from pipeline.config import register, validate  # noqa: E402
+from pipeline.execute import DaskExecutor, solve_block, warm_kernels  # noqa: E402
+from pipeline.plan import make_plan  # noqa: E402
+
+
+def config(*overrides: str) -> dict:
+    register()
+    with initialize_config_module(config_module="pipeline.conf", version_base="1.3"):
+        cfg = compose(config_name="config", overrides=list(overrides))
+    return validate(OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True))
+
+
+def kernel_rate(plan, solver_cfg) -> tuple[float, int]:
+    warm_kernels(solver_cfg["method"])
+    t0 = time.perf_counter()
+    for b in plan.blocks:
+        solve_block(plan, b, solver_cfg)
+    seconds = time.perf_counter() - t0
+    return plan.n_runs / seconds, plan.n_runs
+
+
+def pipeline_rate(cfg, plan, n_workers: int, tmp: Path) -> tuple[float, float]:
+    """(steady runs/s, warm-up s): the executor's run timed apart from the one-off loading
+    of the kernels into each worker."""
+    from distributed import Client, LocalCluster
+
+    url = str(tmp / f"bench-{n_workers}.zarr")
+    store.create(url, plan, cfg)
+    with LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster, Client(cluster) as client:  # fmt: skip
+        ex = DaskExecutor(client)
+        t0 = time.perf_counter()
+        ex.warm(cfg["solver"]["method"])
+        t1 = time.perf_counter()
+        errors = ex.run(url, plan, plan.blocks, cfg["solver"], lambda r: None, warm=False)
+        t2 = time.perf_counter()
+    assert not errors, errors
+    assert int(store.done_flags(url).sum()) == len(plan.blocks)
+    return plan.n_runs / (t2 - t1), t1 - t0
+
+
+def full_study(tmp: Path) -> None:
+    total = 0.0
+    for args in (["sweep=sensitivity"], []):
+        t0 = time.perf_counter()
+        out = subprocess.run([sys.executable, "-m", "pipeline", *args, "progress=false"],
+                             cwd=tmp, capture_output=True, text=True)  # fmt: skip
+        seconds = time.perf_counter() - t0
+        total += seconds
+        if out.returncode != 0:
+            raise SystemExit(out.stderr)
+        lines = [ln for ln in out.stdout.splitlines() if ln.startswith(("computed", "cube:"))]
+        print(f"  python -m pipeline {' '.join(args) or '(robust)'}: {seconds:.1f} s wall")
+        for ln in lines:
+            print(f"    {ln}")
+    print(f"  the paper's whole study (98,260 runs): {total:.1f} s = {total / 60:.2f} min wall")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--designs", type=int, default=5, help="stiffness ratios (of 13)")
+    ap.add_argument("--full", action="store_true", help="also time the whole paper study")
+    args = ap.parse_args()
+    ratios = config()["sweep"]["stiffness_ratio"][: args.designs]
+    cfg = config("sweep.cases=[all_0.1]", f"sweep.stiffness_ratio=[{','.join(map(str, ratios))}]")
+    plan = make_plan(cfg)
+    print(f"machine: {os.cpu_count()} cores; sweep: robust all_0.1, {len(ratios)} x 20 designs "
+          f"x 100 samples = {plan.n_runs} runs in {len(plan.blocks)} blocks, "
+          f"T = {cfg['solver']['T']:g} s")  # fmt: skip
+    rate, n = kernel_rate(plan, cfg["solver"])
+    print(f"kernel, one core, in process: {rate:.0f} runs/s ({1e3 / rate:.2f} ms per run)")
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        results = {}
+        for w in (1, 2):
+            results[w], warm = pipeline_rate(cfg, plan, w, tmp)
+            eff = results[w] / (w * rate)
+            with_warm = plan.n_runs / (plan.n_runs / results[w] + warm) / (w * rate)
+            verdict = "met" if eff >= 0.9 else "NOT met"
+            print(f"pipeline, {w} worker{'s' if w > 1 else ''}: {results[w]:.0f} runs/s, "
+                  f"{100 * eff:.1f}% of {w} x kernel (target >= 90%: {verdict}); "
+                  f"kernel warm-up {warm:.2f} s once, {100 * with_warm:.1f}% with it")  # fmt: skip
+        if args.full:
+            print("full study through the CLI:")
+            full_study(tmp)
+    _ = np  # numpy is imported for the kernels' sake
+
+
+if __name__ == "__main__":
+    main()
