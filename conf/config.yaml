@@ -13,5 +13,6 @@ defaults:
 store: null       # a path or an fsspec URL; null -> results/<sweep>-<config hash>.zarr
 overwrite: false  # true: replace a store that was made from another configuration
 progress: true    # a progress bar on the terminal
-action: run       # run | report
-report_dir: null  # for action=report; null -> next to the store
+action: run       # run | report (python -m pipeline action=report store=PATH report_dir=DIR)
+report: true      # write DIR/report.md with tables and figures at the end of a run
+report_dir: null  # null -> <store>-report/ next to the store

@@ -1,6 +1,8 @@
-"""Analysis of the cubes with xarray alone (no project import needed to read them).
+"""Analysis of the cubes with xarray alone (no project import is needed to read them).
 
-Runs whose status is not OK are excluded from every mean, and counted.
+Runs whose status is not OK are excluded from every mean and counted, never dropped
+silently.  A case without uncertainty (one computed sample per design) has no Monte Carlo
+error: its standard error is 0.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ PAPER_SENSITIVITY_MAX = {
     "gap": 0.011,
     "eccentricity": 0.013,
 }
+Z95 = 1.959963984540054  # two-sided 95% normal quantile
 
 
 def ok(ds: xr.Dataset) -> xr.DataArray:
@@ -32,23 +35,33 @@ def ok(ds: xr.Dataset) -> xr.DataArray:
 
 
 def robust_statistics(ds: xr.Dataset) -> xr.Dataset:
-    """Per case and design: J = E{pi_imp}, E{pi_elec}, their standard deviations and the
-    counts of OK and failed runs, over the OK samples."""
+    """Per case and design, over the OK samples: J = E{pi_imp}, E{pi_elec}, standard
+    deviations, the coefficient of variation delta_pi_imp (paper Fig. 12), the Monte Carlo
+    standard error and 95% interval of each mean, and the counts of OK and failed runs."""
     ds = ds[["pi_imp", "pi_elec", "status"]].load()
     good = ok(ds)
-    imp = ds["pi_imp"].where(good)
-    elec = ds["pi_elec"].where(good)
     n_ok = good.sum("sample")
-    return xr.Dataset(
-        {
-            "J": imp.mean("sample"),
-            "E_pi_elec": elec.mean("sample"),
-            "std_pi_imp": _std(imp, n_ok),
-            "std_pi_elec": _std(elec, n_ok),
-            "n_ok": n_ok,
-            "n_failed": (ds["status"] > 0).sum("sample"),
-        }
-    )
+    random = _is_random(ds)
+    out = {"n_ok": n_ok, "n_failed": (ds["status"] > 0).sum("sample")}
+    for name, key in (("pi_imp", "J"), ("pi_elec", "E_pi_elec")):
+        x = ds[name].where(good)
+        mean = x.mean("sample")
+        std = _std(x, n_ok).where(random, 0.0)
+        se = (std / np.sqrt(n_ok)).where(random, 0.0)
+        out[key] = mean
+        out[f"std_{name}"] = std
+        out[f"se_{key}"] = se
+        out[f"{key}_lo"] = mean - Z95 * se
+        out[f"{key}_hi"] = mean + Z95 * se
+    out["cov_pi_imp"] = out["std_pi_imp"] / out["J"]
+    return xr.Dataset(out)
+
+
+def _is_random(ds: xr.Dataset) -> xr.DataArray:
+    """True for cases with uncertainty (more than one sample computed per design)."""
+    if "n_computed" in ds.coords:
+        return ds["n_computed"] > 1
+    return xr.DataArray(np.full(ds.sizes["case"], ds.sizes["sample"] > 1), dims="case")
 
 
 def _std(x: xr.DataArray, n: xr.DataArray) -> xr.DataArray:
@@ -57,39 +70,188 @@ def _std(x: xr.DataArray, n: xr.DataArray) -> xr.DataArray:
     return np.sqrt(dev2 / (n - 1).where(n > 1))
 
 
-def robust_optimum(ds: xr.Dataset, c_elec: float) -> list[dict[str, Any]]:
-    """argmax of J over the admissible designs (E{pi_elec} <= c_elec), per case."""
-    st = robust_statistics(ds).compute()
+def _argmax2(j: np.ndarray) -> tuple[int, int] | None:
+    if not np.isfinite(j).any():
+        return None
+    return tuple(int(i) for i in np.unravel_index(int(np.nanargmax(j)), j.shape))
+
+
+def robust_optimum(
+    ds: xr.Dataset, c_elec: float, *, n_boot: int = 0, seed: int = 0
+) -> list[dict[str, Any]]:
+    """Per case: the argmax of J over the admissible designs (E{pi_elec} <= c_elec), its
+    95% interval, the runner-up, the standard error of J at the optimum relative to the gap
+    to the runner-up, and (n_boot > 0) the bootstrap probability that it is the argmax."""
+    st = robust_statistics(ds)
     rows = []
+    boot = bootstrap_argmax(ds, c_elec, n_boot=n_boot, seed=seed) if n_boot else None
     for case in st["case"].values:
         s = st.sel(case=case)
         admissible = (s["E_pi_elec"] <= c_elec) & (s["n_ok"] > 0)
-        j = s["J"].where(admissible)
-        row: dict[str, Any] = {"case": str(case), "n_failed": int(s["n_failed"].sum())}
-        if not bool(admissible.any()):
+        j = s["J"].where(admissible).values
+        row: dict[str, Any] = {
+            "case": str(case),
+            "n_ok": int(s["n_ok"].sum()),
+            "n_failed": int(s["n_failed"].sum()),
+            "n_admissible": int(admissible.sum()),
+            "paper": PAPER_OPTIMUM.get(str(case)),
+        }
+        best = _argmax2(j)
+        if best is None:
             row.update(stiffness_ratio=np.nan, gap=np.nan, J=np.nan, E_pi_elec=np.nan)
-        else:
-            flat = int(np.nanargmax(j.values))
-            ik, ig = np.unravel_index(flat, j.shape)
+            rows.append(row)
+            continue
+        ik, ig = best
+        pick = {"stiffness_ratio": ik, "gap": ig}
+        at = s.isel(pick)
+        row.update(
+            stiffness_ratio=float(s["stiffness_ratio"][ik]),
+            gap=float(s["gap"][ig]),
+            J=float(at["J"]),
+            J_lo=float(at["J_lo"]),
+            J_hi=float(at["J_hi"]),
+            se_J=float(at["se_J"]),
+            E_pi_elec=float(at["E_pi_elec"]),
+            se_E_pi_elec=float(at["se_E_pi_elec"]),
+            cov_pi_imp=float(at["cov_pi_imp"]),
+        )
+        rest = j.copy()
+        rest[ik, ig] = np.nan
+        second = _argmax2(rest)
+        if second is not None:
+            gap_j = row["J"] - float(rest[second])
             row.update(
-                stiffness_ratio=float(s["stiffness_ratio"][ik]),
-                gap=float(s["gap"][ig]),
-                J=float(j.values[ik, ig]),
-                E_pi_elec=float(s["E_pi_elec"].values[ik, ig]),
+                runner_up=(float(s["stiffness_ratio"][second[0]]), float(s["gap"][second[1]])),
+                gap_to_runner_up=gap_j,
+                se_over_gap=row["se_J"] / gap_j if gap_j > 0 else np.inf,
+                paired_se_over_gap=_paired_se(ds, str(case), (ik, ig), second) / gap_j
+                if gap_j > 0
+                else np.inf,
             )
-        row["paper"] = PAPER_OPTIMUM.get(str(case))
+        if boot is not None:
+            p = boot.sel(case=case)
+            row["p_argmax"] = float(p.isel(pick))
+            row["p_argmax_max"] = float(p.max())
         rows.append(row)
     return rows
 
 
+def _paired_se(ds: xr.Dataset, case: str, a: tuple[int, int], b: tuple[int, int]) -> float:
+    """Standard error of J(a) - J(b) from the per-sample differences.  With common random
+    numbers the two designs share their samples, so this is what decides whether the
+    samples tell them apart (the SE of J alone counts noise the two have in common)."""
+    sub = ds.sel(case=case)
+    pa = sub.isel(stiffness_ratio=a[0], gap=a[1])
+    pb = sub.isel(stiffness_ratio=b[0], gap=b[1])
+    both = ((pa["status"] == 0) & (pb["status"] == 0)).values
+    diff = (pa["pi_imp"].values - pb["pi_imp"].values)[both]
+    if len(diff) < 2:
+        return 0.0
+    return float(np.std(diff, ddof=1) / np.sqrt(len(diff)))
+
+
+def bootstrap_argmax(
+    ds: xr.Dataset, c_elec: float, *, n_boot: int = 1000, seed: int = 0
+) -> xr.DataArray:
+    """P(design is the admissible argmax of J) under resampling the samples with
+    replacement, per case.  Sample s is resampled jointly at every design, which keeps the
+    common-random-number coupling between designs.  Reproducible for a given seed."""
+    ds = ds[["pi_imp", "pi_elec", "status"]].load()
+    rng = np.random.default_rng(seed)
+    good = ok(ds).values
+    imp = np.where(good, ds["pi_imp"].values, 0.0)
+    elec = np.where(good, ds["pi_elec"].values, 0.0)
+    n_case, n_k, n_g, n_s = imp.shape
+    prob = np.zeros((n_case, n_k, n_g))
+    for c in range(n_case):
+        computed = np.flatnonzero(good[c].any(axis=(0, 1)))
+        if len(computed) == 0:
+            continue
+        # multinomial counts: weights of each computed sample in each replicate
+        w = np.zeros((n_boot, n_s))
+        picks = rng.integers(0, len(computed), size=(n_boot, len(computed)))
+        for b in range(n_boot):
+            np.add.at(w[b], computed[picks[b]], 1.0)
+        cnt = good[c].reshape(-1, n_s).astype(float) @ w.T  # (designs, B)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            j = imp[c].reshape(-1, n_s) @ w.T / cnt
+            e = elec[c].reshape(-1, n_s) @ w.T / cnt
+        j = np.where((e <= c_elec) & (cnt > 0), j, -np.inf)
+        valid = np.isfinite(j).any(axis=0)
+        winners = np.argmax(j, axis=0)[valid]
+        counts = np.bincount(winners, minlength=n_k * n_g)
+        prob[c] = (counts / max(1, valid.sum())).reshape(n_k, n_g)
+    return xr.DataArray(
+        prob,
+        dims=("case", "stiffness_ratio", "gap"),
+        coords={d: ds[d] for d in ("case", "stiffness_ratio", "gap")},
+        name="p_argmax",
+        attrs={"long_name": "bootstrap probability of being the optimum", "n_boot": n_boot},
+    )
+
+
 def sensitivity_maximum(ds: xr.Dataset) -> dict[str, Any]:
-    """The largest pi_imp of the sensitivity cube and where it is."""
+    """The largest pi_imp of the sensitivity cube, where it is, and the failure count."""
     imp = ds["pi_imp"].where(ok(ds)).compute()
     flat = int(np.nanargmax(imp.values))
     where = dict(zip(imp.dims, np.unravel_index(flat, imp.shape), strict=True))
     point = {d: float(ds[d].values[i]) for d, i in where.items()}
     return {
         **point,
+        "index": {d: int(i) for d, i in where.items()},
         "pi_imp": float(imp.values.ravel()[flat]),
         "pi_elec": float(ds["pi_elec"].isel(where).values),
+        "n_failed": int((ds["status"] > 0).sum()),
     }
+
+
+def sensitivity_cuts(ds: xr.Dataset) -> dict[str, xr.Dataset]:
+    """1-D cuts of pi_imp and pi_elec through the sensitivity maximum (paper Figs. 4-7):
+    for each dimension, the other three held at the maximum."""
+    m = sensitivity_maximum(ds)
+    good = ds[["pi_imp", "pi_elec"]].where(ok(ds))
+    return {
+        d: good.isel({o: i for o, i in m["index"].items() if o != d}).compute()
+        for d in ds["pi_imp"].dims
+    }
+
+
+def comparison_rows(
+    optimum: list[dict[str, Any]], sens: dict[str, Any] | None, impact_power: str
+) -> list[dict[str, str]]:
+    """Our results beside the paper's, each difference with its reason where known."""
+    why_power = (
+        "π_imp in the penetration form k_i δ v, where eq. (16) uses the hammer's position "
+        "(MODEL.md §3.4)"
+        if impact_power == "penetration"
+        else "both use eq. (16) as printed"
+    )
+    why_eq = "corrected equations (MODEL.md §3)"
+    rows = []
+    for r in optimum:
+        if r["paper"] is None:
+            continue
+        same = (r["stiffness_ratio"], r["gap"]) == tuple(r["paper"])
+        rows.append(
+            {
+                "what": f"optimum, {r['case']}",
+                "ours": f"({r['stiffness_ratio']:g}, {r['gap']:g})",
+                "paper": f"({r['paper'][0]:g}, {r['paper'][1]:g})",
+                "why": "same design"
+                if same
+                else f"{why_eq}; {why_power}; grid values reconstructed (MODEL.md §8)",
+            }
+        )
+    if sens is not None:
+        rows.append(
+            {
+                "what": "sensitivity maximum π_imp, π_elec",
+                "ours": f"{sens['pi_imp']:.0f} W, {sens['pi_elec']:.2f} W at "
+                f"({sens['mass_ratio']:g}, {sens['stiffness_ratio']:g}, {sens['gap']:g}, "
+                f"{sens['eccentricity']:.4g})",
+                "paper": "5690 W, 3.93 W at (0.4, 1580, 0.011, 0.013)",
+                "why": f"{why_power}: about 4,300 W at the paper's point; {why_eq}; "
+                "Δ's 20 grid values are not given by the paper",
+            }
+        )
+    return rows

@@ -34,7 +34,7 @@ def run(cfg: dict[str, Any]) -> int:
         validate(cfg)
     except ConfigError as exc:
         return _error(str(exc))
-    url = cfg["store"] or default_store(cfg)
+    url = store.normalize(cfg["store"] or default_store(cfg))
     cl = cfg["cluster"]
     if cl["kind"] == "slurm" and cl["dry_run"]:
         from .cluster import slurm_cluster
@@ -45,7 +45,9 @@ def run(cfg: dict[str, Any]) -> int:
     if cfg["action"] == "report":
         if not store.exists(url):
             return _error(f"`store` {url!r} does not exist; run the sweep first")
-        return summarise(url, cfg)
+        code = summarise(url, cfg)
+        print(f"report: {_report(url, cfg)}")
+        return code
 
     plan = make_plan(cfg)
     if store.exists(url) and not cfg["overwrite"]:
@@ -62,19 +64,25 @@ def run(cfg: dict[str, Any]) -> int:
     runs_done = sum(b.n_runs for b in plan.blocks if done[b.index])
     runs_todo = sum(b.n_runs for b in todo)
     print(f"store: {url}")
-    print(f"plan: {plan.kind} cube {dict(zip(plan.dims, plan.shape, strict=True))}, "
-          f"{len(plan.blocks)} blocks, {plan.n_runs} runs")  # fmt: skip
-    print(f"found {len(plan.blocks) - len(todo)} of {len(plan.blocks)} blocks done "
-          f"({runs_done} runs); computing {len(todo)} blocks ({runs_todo} runs)")  # fmt: skip
+    print(
+        f"plan: {plan.kind} cube {dict(zip(plan.dims, plan.shape, strict=True))}, "
+        f"{len(plan.blocks)} blocks, {plan.n_runs} runs"
+    )
+    print(
+        f"found {len(plan.blocks) - len(todo)} of {len(plan.blocks)} blocks done "
+        f"({runs_done} runs); computing {len(todo)} blocks ({runs_todo} runs)"
+    )
     sys.stdout.flush()
 
     failed = 0
+    compute = 0.0
     t_run = time.perf_counter()
     bar = None
 
     def on_done(r: BlockDone) -> None:
-        nonlocal failed
+        nonlocal failed, compute
         failed += r.n_failed
+        compute += r.seconds
         bar.update(r.n_runs)
 
     errors: list = []
@@ -102,25 +110,42 @@ def run(cfg: dict[str, Any]) -> int:
         if bar is not None:
             bar.close()
         n = int(store.done_flags(url).sum())
-        print(f"interrupted: {n} of {len(plan.blocks)} blocks are in {url}; run the same "
-              "command again to resume", file=sys.stderr)  # fmt: skip
+        print(
+            f"interrupted: {n} of {len(plan.blocks)} blocks are in {url}; run the same "
+            "command again to resume",
+            file=sys.stderr,
+        )
         return 130
     bar.close()
     seconds = time.perf_counter() - t_run
     rate = runs_todo / seconds if seconds > 0 else float("nan")
-    print(f"computed {runs_todo} runs in {seconds:.1f} s ({rate:.0f} runs/s); "
-          f"{failed} runs failed numerically (their status is in the cube)")  # fmt: skip
+    print(
+        f"computed {runs_todo} runs in {seconds:.1f} s ({rate:.0f} runs/s); "
+        f"{failed} runs failed numerically (their status is in the cube)"
+    )
     for index, exc in errors:
         print(f"error: block {index} raised {type(exc).__name__}: {exc}", file=sys.stderr)
+    if todo:
+        store.add_run_time(url, compute, time.perf_counter() - t_start)
     if not errors and (todo or not _consolidated(url)):
         store.finalize(url)
     code = summarise(url, cfg)
+    if cfg["report"] and not errors:
+        print(f"report: {_report(url, cfg)}")
     print(f"wall time {time.perf_counter() - t_start:.1f} s")
     if errors:
-        print(f"{len(errors)} blocks did not complete; run the same command again to "
-              "compute them", file=sys.stderr)  # fmt: skip
+        print(
+            f"{len(errors)} blocks did not complete; run the same command again to compute them",
+            file=sys.stderr,
+        )
         return 1
     return code
+
+
+def _report(url: str, cfg: dict[str, Any]) -> Path:
+    from .report import write_report
+
+    return write_report(url, cfg, Path(cfg["report_dir"]) if cfg["report_dir"] else None)
 
 
 def _consolidated(url: str) -> bool:
@@ -133,8 +158,14 @@ def _progress(total: int, enabled: bool):
     from tqdm import tqdm
 
     # disable=None: on when stderr is a terminal, off in logs and pipes
-    return tqdm(total=total, unit="run", disable=None if enabled else True, smoothing=0.05,
-                mininterval=0.5, dynamic_ncols=True)  # fmt: skip
+    return tqdm(
+        total=total,
+        unit="run",
+        disable=None if enabled else True,
+        smoothing=0.05,
+        mininterval=0.5,
+        dynamic_ncols=True,
+    )
 
 
 def summarise(url: str, cfg: dict[str, Any]) -> int:
@@ -145,23 +176,31 @@ def summarise(url: str, cfg: dict[str, Any]) -> int:
     ds = xr.open_zarr(url, consolidated=False)
     status = ds["status"].values
     run_mask = status >= 0
-    print(f"cube: {url} ({int(run_mask.sum())} runs, {int((status > 0).sum())} not OK); "
-          f"open it with xarray.open_zarr({url!r})")  # fmt: skip
+    print(
+        f"cube: {url} ({int(run_mask.sum())} runs, {int((status > 0).sum())} not OK); "
+        f"open it with xarray.open_zarr({url!r})"
+    )
     if int(run_mask.sum()) == 0:
         return 0
     if "case" in ds.dims:
         c_elec = cfg["sweep"]["c_elec"]
         print(f"optimum per case, E{{pi_elec}} <= {c_elec:g} W:")
-        print(f"  {'case':<14} {'k_h1/m_h':>9} {'g (m)':>7} {'J = E{pi_imp} (W)':>18} "
-              f"{'E{pi_elec} (W)':>14} {'paper':>15}")  # fmt: skip
+        print(
+            f"  {'case':<14} {'k_h1/m_h':>9} {'g (m)':>7} {'J = E{pi_imp} (W)':>18} "
+            f"{'E{pi_elec} (W)':>14} {'paper':>15}"
+        )
         for r in robust_optimum(ds, c_elec):
             paper = "" if r["paper"] is None else f"({r['paper'][0]:g}, {r['paper'][1]:g})"
-            print(f"  {r['case']:<14} {r['stiffness_ratio']:9g} {r['gap']:7g} {r['J']:18.1f} "
-                  f"{r['E_pi_elec']:14.3f} {paper:>15}")  # fmt: skip
+            print(
+                f"  {r['case']:<14} {r['stiffness_ratio']:9g} {r['gap']:7g} {r['J']:18.1f} "
+                f"{r['E_pi_elec']:14.3f} {paper:>15}"
+            )
     else:
         m = sensitivity_maximum(ds)
-        print(f"largest pi_imp {m['pi_imp']:.1f} W (pi_elec {m['pi_elec']:.3f} W) at "
-              f"m_c/m_h {m['mass_ratio']:g}, k_h1/m_h {m['stiffness_ratio']:g}, "
-              f"g {m['gap']:g} m, Delta {m['eccentricity']:.4g} m; the paper: 5690 W, "
-              f"3.93 W at (0.4, 1580, 0.011, 0.013)")  # fmt: skip
+        print(
+            f"largest pi_imp {m['pi_imp']:.1f} W (pi_elec {m['pi_elec']:.3f} W) at "
+            f"m_c/m_h {m['mass_ratio']:g}, k_h1/m_h {m['stiffness_ratio']:g}, "
+            f"g {m['gap']:g} m, Delta {m['eccentricity']:.4g} m; the paper: 5690 W, "
+            f"3.93 W at (0.4, 1580, 0.011, 0.013)"
+        )
     return 0

@@ -46,8 +46,13 @@ def open_client(cl: dict[str, Any]) -> Iterator[Any]:
                 yield client
     else:
         n = cl["n_workers"] or os.cpu_count() or 1
-        with LocalCluster(
-            n_workers=n, threads_per_worker=1, processes=True,
-            dashboard_address=cl["dashboard_address"],
-        ) as cluster, Client(cluster) as client:  # fmt: skip
+        with (
+            LocalCluster(
+                n_workers=n,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=cl["dashboard_address"],
+            ) as cluster,
+            Client(cluster) as client,
+        ):
             yield client

@@ -105,6 +105,7 @@ class Config:
     overwrite: bool = False
     progress: bool = True
     action: str = "run"  # run | report
+    report: bool = True  # the main job writes a report at its end
     report_dir: str | None = None
 
 
@@ -214,8 +215,12 @@ def validate(cfg: dict[str, Any]) -> dict[str, Any]:
     own = solver.EVENT_OPTIONS if so["method"] == "event" else solver.PAPER_OPTIONS
     for k in set(solver.EVENT_OPTIONS) | set(solver.PAPER_OPTIONS):
         if k in so and so[k] is not None and k not in own:
-            _fail(f"solver.{k}", so[k], f"unset for method {so['method']!r} (it takes "
-                  f"{', '.join(sorted(set(own) & set(so)))})")  # fmt: skip
+            _fail(
+                f"solver.{k}",
+                so[k],
+                f"unset for method {so['method']!r} (it takes "
+                f"{', '.join(sorted(set(own) & set(so)))})",
+            )
     try:
         solver.resolve_options(so["method"], so["impact_power"], so["T"], solver_options(so))
     except (ValueError, TypeError) as exc:

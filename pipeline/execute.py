@@ -46,8 +46,16 @@ def solve_block(plan: Plan, block: Block, solver_cfg: dict[str, Any]) -> dict[st
         T=solver_cfg["T"],
         **solver_options(solver_cfg),
     )
-    for name in ("pi_imp", "pi_elec", "n_imp", "n_slide", "slide_time", "max_penetration",
-                 "n_steps", "status"):  # fmt: skip
+    for name in (
+        "pi_imp",
+        "pi_elec",
+        "n_imp",
+        "n_slide",
+        "slide_time",
+        "max_penetration",
+        "n_steps",
+        "status",
+    ):
         out[name][idx] = getattr(res, name)
     if plan.kind == "robust":
         for name in ("k_h1", "k_i", "c_i"):
@@ -77,8 +85,14 @@ OnDone = Callable[[BlockDone], None]
 class SerialExecutor:
     """Run the blocks one after the other in this process."""
 
-    def run(self, url: str, plan: Plan, blocks: Iterable[Block], solver_cfg: dict[str, Any],
-            on_done: OnDone) -> list[tuple[int, BaseException]]:  # fmt: skip
+    def run(
+        self,
+        url: str,
+        plan: Plan,
+        blocks: Iterable[Block],
+        solver_cfg: dict[str, Any],
+        on_done: OnDone,
+    ) -> list[tuple[int, BaseException]]:
         warm_kernels(solver_cfg["method"])
         for block in blocks:
             result = run_block(url, plan, block, solver_cfg)
@@ -102,18 +116,33 @@ class DaskExecutor:
         warm_kernels(method)
         self.client.run(warm_kernels, method)
 
-    def run(self, url: str, plan: Plan, blocks: Iterable[Block], solver_cfg: dict[str, Any],
-            on_done: OnDone, warm: bool = True) -> list[tuple[int, BaseException]]:  # fmt: skip
+    def run(
+        self,
+        url: str,
+        plan: Plan,
+        blocks: Iterable[Block],
+        solver_cfg: dict[str, Any],
+        on_done: OnDone,
+        warm: bool = True,
+    ) -> list[tuple[int, BaseException]]:
         from distributed import as_completed
 
         if warm:
             self.warm(solver_cfg["method"])
         light = dataclasses.replace(plan, blocks=())  # what a task needs, a few kB
         futures = {
-            self.client.submit(run_block, url, light, b, solver_cfg, pure=False,
-                               retries=self.retries, key=f"block-{b.index}-{time.time_ns()}"): b
+            self.client.submit(
+                run_block,
+                url,
+                light,
+                b,
+                solver_cfg,
+                pure=False,
+                retries=self.retries,
+                key=f"block-{b.index}-{time.time_ns()}",
+            ): b
             for b in blocks
-        }  # fmt: skip
+        }
         errors: list[tuple[int, BaseException]] = []
         for fut in as_completed(futures):
             block = futures[fut]

@@ -149,10 +149,11 @@ def _robust_runs(plan: Plan, block: Block):
         if not sw["common_random_numbers"]:
             design = (k_sl.start + k_loc) * n_gap + (g_sl.start + g_loc)
         draw = {
-            v: standard_draws(sw["seed"], str(case), v, deltas[f"delta_{v.replace('_', '')}"],
-                              sample, design)
+            v: standard_draws(
+                sw["seed"], str(case), v, deltas[f"delta_{v.replace('_', '')}"], sample, design
+            )
             for v in ("k_i", "c_i", "k_h1")
-        }  # fmt: skip
+        }
         ratio = plan.coords["stiffness_ratio"][k_sl.start + k_loc]
         cols["k_h1"].append(ratio * base.m_h * draw["k_h1"])
         cols["k_i"].append(base.k_i * draw["k_i"])

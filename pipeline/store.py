@@ -67,6 +67,12 @@ COORD_ATTRS = {
 }
 
 
+def normalize(url: str) -> str:
+    """A ``file://`` URL becomes a plain path (Zarr's local store creates its directories;
+    fsspec's local filesystem would not).  Other URLs (s3://, gs://, memory://) pass."""
+    return url[len("file://") :] if url.startswith("file://") else url
+
+
 def variables(plan: Plan) -> tuple[Variable, ...]:
     return RESULTS + (SAMPLED if plan.kind == "robust" else ())
 
@@ -85,9 +91,13 @@ def exists(url: str) -> bool:
 def git_commit() -> str | None:
     try:
         out = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True,
-            text=True, timeout=5, check=True,
-        )  # fmt: skip
+            ["git", "rev-parse", "HEAD"],
+            cwd=Path(__file__).parent,
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        )
         return out.stdout.strip() or None
     except (OSError, subprocess.SubprocessError):
         return None
@@ -106,13 +116,15 @@ def template(plan: Plan, cfg: dict[str, Any]):
         table = plan.sweep["case_table"]
         for key in ("delta_ki", "delta_ci", "delta_kh1"):
             coords[key] = xr.Variable(
-                "case", [table[c][key] for c in plan.coords["case"]],
+                "case",
+                [table[c][key] for c in plan.coords["case"]],
                 {"units": "1", "long_name": f"coefficient of variation {key[6:]}"},
-            )  # fmt: skip
+            )
         coords["n_computed"] = xr.Variable(
-            "case", [plan.computed_samples(c) for c in plan.coords["case"]],
+            "case",
+            [plan.computed_samples(c) for c in plan.coords["case"]],
             {"units": "1", "long_name": "samples computed per design"},
-        )  # fmt: skip
+        )
     data_vars = {}
     for v in variables(plan):
         arr = da.full(plan.shape, v.fill, dtype=v.dtype, chunks=plan.chunks)
@@ -142,12 +154,12 @@ def create(url: str, plan: Plan, cfg: dict[str, Any]) -> None:
     _arrays.cache_clear()
     ds = template(plan, cfg)
     encoding = {v.name: {"chunks": plan.chunks, "fill_value": v.fill} for v in variables(plan)}
-    ds.to_zarr(url, mode="w", compute=False, consolidated=False, zarr_format=3,
-               encoding=encoding)  # fmt: skip
+    ds.to_zarr(url, mode="w", compute=False, consolidated=False, zarr_format=3, encoding=encoding)
     root = zarr.open_group(url, mode="r+")
     prog = root.create_group(PROGRESS)
-    done = prog.create_array("done", shape=(len(plan.blocks),), chunks=(1,), dtype="int8",
-                             fill_value=0)  # fmt: skip
+    done = prog.create_array(
+        "done", shape=(len(plan.blocks),), chunks=(1,), dtype="int8", fill_value=0
+    )
     done.attrs["long_name"] = "1 once block i's data is written (written after the data)"
 
 
@@ -210,6 +222,15 @@ def mark_done(url: str, indices: list[int]) -> None:
     done = _arrays(url, (f"{PROGRESS}/done",))[f"{PROGRESS}/done"]
     for i in indices:
         done[i] = 1
+
+
+def add_run_time(url: str, compute_seconds: float, wall_seconds: float) -> None:
+    """Accumulate the workers' compute time over runs and keep the last run's wall time."""
+    import zarr
+
+    root = zarr.open_group(url, mode="r+")
+    before = float(root.attrs.get("compute_seconds", 0.0))
+    root.attrs.update({"compute_seconds": before + compute_seconds, "wall_seconds": wall_seconds})
 
 
 def finalize(url: str) -> None:

@@ -28,8 +28,8 @@ BIN = Path(sys.executable).parent
 # A sweep whose blocks take long enough to be interrupted: the paper's RK4 for 2 s,
 # 3 x 3 designs, 3 cases, 24 samples in chunks of 4 (9 + 2 x 9 x 6 = 117 blocks).
 SLOW = ["sweep=smoke", "sweep.samples=24", "sweep.chunks.sample=4", "sweep.chunks.gap=1",
-        "solver=paper_rk4", "solver.T=2.0"]  # fmt: skip
-QUICK = ["sweep=smoke", "sweep.samples=4", "solver.T=1.0"]
+        "solver=paper_rk4", "solver.T=2.0", "report=false"]  # fmt: skip
+QUICK = ["sweep=smoke", "sweep.samples=4", "solver.T=1.0", "report=false"]
 
 
 def _free_port() -> int:
@@ -254,3 +254,13 @@ def test_slurm_dry_run_prints_the_job_script():
     assert out.returncode == 0, out.stderr
     assert "#SBATCH" in out.stdout and "short" in out.stdout and "00:30:00" in out.stdout
     assert "--nthreads 1" in out.stdout
+
+
+@pytest.mark.parametrize("scheme", ["file", "memory"])
+def test_stores_given_as_fsspec_urls(tmp_path, scheme):
+    url = f"file://{tmp_path}/u.zarr" if scheme == "file" else f"memory://{tmp_path.name}.zarr"
+    cfg = validate(make(*QUICK, "cluster=serial", f"store={url}", "progress=false"))
+    assert cli.run(cfg) == 0
+    assert cli.run(cfg) == 0  # and resumes from it: nothing left to do
+    ds = xr.open_zarr(store.normalize(url))
+    assert int((ds["status"] == 0).sum()) == 9 + 2 * 9 * 4

@@ -1,0 +1,364 @@
+"""The paper's figures, redrawn from our cubes (matplotlib, Agg, PNG), in one style.
+
+Each function writes PNG files and returns their paths.  Figure numbers follow the paper:
+3-7 from the sensitivity cube, 8-12 from the robust cube; the time history and phase
+portrait of a design come from ``solver.simulate(record=True)``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+logging.getLogger("matplotlib").setLevel(logging.WARNING)  # Hydra's root logger is at INFO
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import xarray as xr  # noqa: E402
+
+from .analysis import PAPER_OPTIMUM, robust_statistics, sensitivity_cuts, sensitivity_maximum  # noqa: E402
+
+STYLE = {
+    "figure.dpi": 110,
+    "savefig.dpi": 110,
+    "savefig.bbox": "tight",
+    "font.size": 10,
+    "axes.titlesize": 10,
+    "axes.labelsize": 10,
+    "axes.grid": True,
+    "grid.alpha": 0.3,
+    "axes.spines.top": False,
+    "axes.spines.right": False,
+    "legend.fontsize": 8,
+    "legend.frameon": False,
+}
+CASE_COLORS = {
+    "deterministic": "#222222",
+    "ki_ci": "#1f77b4",
+    "all_0.1": "#2ca02c",
+    "kh1_0.4": "#d62728",
+}
+LABELS = {
+    "mass_ratio": "$m_c/m_h$",
+    "stiffness_ratio": "$k_{h1}/m_h$ (rad$^2$/s$^2$)",
+    "gap": "gap $g$ (mm)",
+    "eccentricity": r"eccentricity $\Delta$ (mm)",
+    "pi_imp": r"$\pi_{imp}$ (W)",
+    "pi_elec": r"$\pi_{elec}$ (W)",
+}
+MM = {"gap": 1e3, "eccentricity": 1e3}  # shown in mm
+
+
+@contextlib.contextmanager
+def style() -> Iterator[None]:
+    with plt.rc_context(STYLE):
+        yield
+
+
+def _x(dim: str, values) -> np.ndarray:
+    return np.asarray(values, dtype=float) * MM.get(dim, 1.0)
+
+
+def _save(fig, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def _color(case: str, i: int) -> str:
+    return CASE_COLORS.get(case, f"C{i}")
+
+
+# --- sensitivity (Figs. 3-7) -------------------------------------------------------------
+
+
+def fig3_sensitivity_map(ds: xr.Dataset, outdir: Path) -> Path:
+    """pi_imp over (g, k_h1/m_h) at the maximum's m_c/m_h and Delta."""
+    m = sensitivity_maximum(ds)
+    sub = (
+        ds["pi_imp"]
+        .where(ds["status"] == 0)
+        .isel(mass_ratio=m["index"]["mass_ratio"], eccentricity=m["index"]["eccentricity"])
+    )
+    with style():
+        fig, ax = plt.subplots(figsize=(6, 4.2))
+        g = _x("gap", ds["gap"].values)
+        k = ds["stiffness_ratio"].values
+        mesh = ax.pcolormesh(
+            g, k, sub.transpose("stiffness_ratio", "gap").values, shading="nearest", cmap="viridis"
+        )
+        fig.colorbar(mesh, ax=ax, label=LABELS["pi_imp"])
+        ax.plot(
+            m["gap"] * 1e3,
+            m["stiffness_ratio"],
+            "w*",
+            ms=14,
+            mec="k",
+            label=f"maximum {m['pi_imp']:.0f} W",
+        )
+        ax.set(
+            xlabel=LABELS["gap"],
+            ylabel=LABELS["stiffness_ratio"],
+            title=f"Fig. 3: $\\pi_{{imp}}$ at $m_c/m_h$ = {m['mass_ratio']:g}, "
+            f"$\\Delta$ = {m['eccentricity'] * 1e3:.2f} mm",
+        )
+        ax.grid(False)
+        ax.legend(loc="upper right", labelcolor="w")
+        return _save(fig, outdir / "fig03_sensitivity_map.png")
+
+
+def fig4to7_sensitivity_cuts(ds: xr.Dataset, outdir: Path) -> list[Path]:
+    """1-D cuts through the sensitivity maximum: Figs. 4-5 pi_imp, Figs. 6-7 pi_elec."""
+    cuts = sensitivity_cuts(ds)
+    m = sensitivity_maximum(ds)
+    layout = {
+        4: ("pi_imp", ("mass_ratio", "stiffness_ratio")),
+        5: ("pi_imp", ("gap", "eccentricity")),
+        6: ("pi_elec", ("mass_ratio", "stiffness_ratio")),
+        7: ("pi_elec", ("gap", "eccentricity")),
+    }
+    paths = []
+    with style():
+        for num, (var, dims) in layout.items():
+            fig, axes = plt.subplots(1, 2, figsize=(9, 3.4), sharey=True)
+            for ax, dim, tag in zip(axes, dims, "ab", strict=True):
+                c = cuts[dim]
+                ax.plot(_x(dim, c[dim].values), c[var].values, "o-", color="C0", ms=4)
+                ax.plot(
+                    _x(dim, [m[dim]]),
+                    [c[var].sel({dim: m[dim]}).values],
+                    "*",
+                    color="C3",
+                    ms=12,
+                    label="sensitivity maximum",
+                )
+                ax.set(xlabel=LABELS[dim], title=f"({tag})")
+            axes[0].set_ylabel(LABELS[var])
+            axes[0].legend()
+            fig.suptitle(f"Fig. {num}: {LABELS[var]} through the maximum", y=1.02)
+            paths.append(_save(fig, outdir / f"fig{num:02d}_{var}_cuts.png"))
+    return paths
+
+
+# --- robust study (Figs. 8-12) -------------------------------------------------------------
+
+
+def fig8_9_cost_maps(
+    ds: xr.Dataset, c_elec: float, outdir: Path, optimum: list[dict[str, Any]]
+) -> list[Path]:
+    """J over the design grid per case, the admissible boundary E{pi_elec} = c_elec drawn
+    and the inadmissible side hatched; two cases per figure (8, 9, ...)."""
+    st = robust_statistics(ds)
+    cases = [str(c) for c in st["case"].values]
+    best = {r["case"]: r for r in optimum}
+    g = _x("gap", st["gap"].values)
+    k = st["stiffness_ratio"].values
+    vmax = float(np.nanmax(st["J"].values))
+    paths = []
+    with style():
+        for f, first in enumerate(range(0, len(cases), 2)):
+            pair = cases[first : first + 2]
+            fig, axes = plt.subplots(
+                1, len(pair), figsize=(5.6 * len(pair), 4.2), squeeze=False, layout="constrained"
+            )
+            for ax, case, tag in zip(axes[0], pair, "ab", strict=False):
+                s = st.sel(case=case)
+                j = s["J"].transpose("stiffness_ratio", "gap").values
+                e = s["E_pi_elec"].transpose("stiffness_ratio", "gap").values
+                mesh = ax.pcolormesh(g, k, j, shading="nearest", cmap="viridis", vmin=0, vmax=vmax)
+                if np.nanmax(e) > c_elec:
+                    ax.contour(g, k, e, levels=[c_elec], colors="w", linewidths=1.5)
+                    ax.contourf(g, k, e, levels=[c_elec, np.inf], colors="none", hatches=["///"])
+                r = best.get(case)
+                if r and np.isfinite(r["J"]):
+                    ax.plot(
+                        r["gap"] * 1e3,
+                        r["stiffness_ratio"],
+                        "w*",
+                        ms=14,
+                        mec="k",
+                        label=f"optimum {r['J']:.0f} W",
+                    )
+                if case in PAPER_OPTIMUM:
+                    pk, pg = PAPER_OPTIMUM[case]
+                    ax.plot(pg * 1e3, pk, "wo", ms=8, mfc="none", mew=1.5, label="paper")
+                ax.set(
+                    xlabel=LABELS["gap"], ylabel=LABELS["stiffness_ratio"], title=f"({tag}) {case}"
+                )
+                ax.grid(False)
+                ax.legend(loc="upper right", labelcolor="w")
+                fig.colorbar(mesh, ax=ax, label=r"$J = E\{\Pi_{imp}\}$ (W)")
+            fig.suptitle(
+                f"Fig. {8 + f}: cost J over the designs; white line and hatching: "
+                f"E{{$\\Pi_{{elec}}$}} > {c_elec:g} W (where reached)"
+            )
+            paths.append(_save(fig, outdir / f"fig{8 + f:02d}_cost_maps.png"))
+    return paths
+
+
+def fig10to12_optimum_cuts(
+    ds: xr.Dataset, optimum: list[dict[str, Any]], outdir: Path
+) -> list[Path]:
+    """Cuts of J (with 95% intervals), E{pi_elec} and delta_pi_imp through each case's
+    optimum: (a) over g at the optimal k_h1/m_h, (b) over k_h1/m_h at the optimal g."""
+    st = robust_statistics(ds)
+    specs = {
+        10: ("J", r"$J = E\{\Pi_{imp}\}$ (W)"),
+        11: ("E_pi_elec", r"$E\{\Pi_{elec}\}$ (W)"),
+        12: ("cov_pi_imp", r"$\delta_{\Pi_{imp}}$ (coefficient of variation)"),
+    }
+    paths = []
+    with style():
+        for num, (var, label) in specs.items():
+            fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+            for i, r in enumerate(optimum):
+                if not np.isfinite(r["J"]):
+                    continue
+                case, color = r["case"], _color(r["case"], i)
+                s = st.sel(case=case)
+                for ax, dim, fixed in (
+                    (axes[0], "gap", "stiffness_ratio"),
+                    (axes[1], "stiffness_ratio", "gap"),
+                ):
+                    cut = s.sel({fixed: r[fixed]})
+                    x = _x(dim, cut[dim].values)
+                    y = cut[var].values
+                    ls = "--" if case == "deterministic" else "-"
+                    ax.plot(
+                        x, y, ls, color=color, lw=1.5, label=case, zorder=3 if ls == "--" else 2
+                    )
+                    if var == "J":
+                        ax.fill_between(
+                            x, cut["J_lo"].values, cut["J_hi"].values, color=color, alpha=0.2, lw=0
+                        )
+                    ax.plot(
+                        _x(dim, [r[dim]]),
+                        [cut[var].sel({dim: r[dim]}).values],
+                        "o",
+                        color=color,
+                        ms=7,
+                        mec="k",
+                    )
+            axes[0].set(
+                xlabel=LABELS["gap"],
+                ylabel=label,
+                title="(a) over g at each case's optimal $k_{h1}/m_h$",
+            )
+            axes[1].set(
+                xlabel=LABELS["stiffness_ratio"],
+                ylabel=label,
+                title="(b) over $k_{h1}/m_h$ at each case's optimal g",
+            )
+            axes[0].legend()
+            note = " (bands: 95% Monte Carlo intervals)" if var == "J" else ""
+            fig.suptitle(f"Fig. {num}: {label} through the optimum{note}", y=1.02)
+            paths.append(_save(fig, outdir / f"fig{num:02d}_{var}_cuts.png"))
+    return paths
+
+
+# --- a design's time history ---------------------------------------------------------------
+
+
+def _phases(t: np.ndarray, mode: np.ndarray, which: int) -> list[tuple[float, float]]:
+    on = mode == which
+    spans, start = [], None
+    for i in range(len(t)):
+        if on[i] and start is None:
+            start = t[i]
+        elif not on[i] and start is not None:
+            spans.append((start, t[i]))
+            start = None
+    if start is not None:
+        spans.append((start, t[-1]))
+    return spans
+
+
+def _shade(ax, spans_contact, spans_slide) -> None:
+    for a, b in spans_contact:
+        ax.axvspan(a, b, color="C3", alpha=0.25, lw=0)
+    for a, b in spans_slide:
+        ax.axvspan(a, b, color="C2", alpha=0.25, lw=0)
+
+
+def time_history(
+    params, outdir: Path, *, title: str, T: float = 10.0, window: tuple[float, float] = (9.0, 9.6)
+) -> list[Path]:
+    """Hammer displacement and barrier force, current and motor speed over T, and a phase
+    portrait of the last part, with impacts (red) and sliding phases (green) shaded."""
+    import solver
+
+    r = solver.simulate(params, T=T, record=True)
+    tr = r.trajectory
+    d = params.eccentricity
+    delta = d * np.cos(tr.alpha) + tr.h + params.gap
+    v = tr.h_dot - d * tr.alpha_dot * np.sin(tr.alpha)
+    contact = _phases(tr.t, tr.mode, 1)
+    slide = _phases(tr.t, tr.mode, 2)
+    paths = []
+    with style():
+        fig, axes = plt.subplots(3, 1, figsize=(9, 7.5))
+        sel = (tr.t >= window[0]) & (tr.t <= window[1])
+        ax = axes[0]
+        ax.plot(tr.t[sel], tr.h[sel] * 1e3, color="C0", lw=1.2, label="hammer $h$")
+        ax.plot(
+            tr.t[sel],
+            (delta[sel] - params.gap) * 1e3,
+            color="C7",
+            lw=1,
+            label=r"$x + h$ (absolute)",
+        )
+        ax.axhline(-params.gap * 1e3, color="k", ls=":", lw=1, label="barrier at $-g$")
+        ax.set(
+            ylabel="displacement (mm)",
+            xlim=window,
+            title=f"{title}: {r.n_imp} impacts, {r.n_slide} sliding phases in {T:g} s",
+        )
+        ax2 = ax.twinx()
+        ax2.plot(tr.t[sel], tr.barrier_force[sel], color="C3", lw=1, label="barrier force")
+        ax2.set_ylabel("barrier force $F_b$ (N)", color="C3")
+        ax2.grid(False)
+        _shade(
+            ax,
+            [s for s in contact if s[1] >= window[0] and s[0] <= window[1]],
+            [s for s in slide if s[1] >= window[0] and s[0] <= window[1]],
+        )
+        ax.legend(loc="lower left", ncol=3)
+        axes[1].plot(tr.t, tr.current, color="C1", lw=0.8)
+        axes[1].set(ylabel="current $c$ (A)", xlim=(0, T))
+        axes[2].plot(tr.t, tr.alpha_dot, color="C4", lw=0.8)
+        axes[2].set(ylabel=r"motor speed $\dot\alpha$ (rad/s)", xlabel="time $t$ (s)", xlim=(0, T))
+        for a in axes[1:]:  # impacts (ms long) as a rug of ticks at the top, not shading
+            a.plot(
+                [c[0] for c in contact],
+                np.full(len(contact), 1.0),
+                "|",
+                color="C3",
+                ms=8,
+                transform=a.get_xaxis_transform(),
+                clip_on=False,
+            )
+            for s0, s1 in slide:
+                a.axvspan(s0, s1, color="C2", alpha=0.25, lw=0)
+        paths.append(_save(fig, outdir / "time_history.png"))
+
+        fig, ax = plt.subplots(figsize=(5.5, 4.5))
+        last = tr.t >= T - 1.0
+        for m, color, name in ((0, "C0", "free"), (1, "C3", "contact"), (2, "C2", "sliding")):
+            pts = last & (tr.mode == m)
+            ax.plot(delta[pts] * 1e3, v[pts], ".", ms=2, color=color, label=name)
+        ax.axvline(0, color="k", ls=":", lw=1)
+        ax.set(
+            xlabel=r"penetration $\delta$ (mm; < 0 inside the barrier)",
+            ylabel="hammer velocity $v$ (m/s)",
+            title=f"phase portrait, last second: {title}",
+        )
+        ax.legend(markerscale=4)
+        paths.append(_save(fig, outdir / "phase_portrait.png"))
+    return paths
