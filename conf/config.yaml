@@ -11,7 +11,7 @@ defaults:
   - _self_
 
 store: null       # a path or an fsspec URL; null -> results/<sweep>-<config hash>.zarr
-overwrite: false  # true: replace a store that was made from another configuration
+overwrite: false  # true: replace the cube at `store` (only a cube this pipeline made)
 progress: true    # a progress bar on the terminal
 action: run       # run | report (python -m pipeline action=report store=PATH report_dir=DIR)
 report: true      # write DIR/report.md with tables and figures at the end of a run

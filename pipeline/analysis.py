@@ -58,7 +58,11 @@ def robust_statistics(ds: xr.Dataset) -> xr.Dataset:
 
 
 def _is_random(ds: xr.Dataset) -> xr.DataArray:
-    """True for cases with uncertainty (more than one sample computed per design)."""
+    """True for cases with uncertainty: from their coefficients of variation when the cube
+    has them, else from the number of samples computed."""
+    deltas = [ds[k] for k in ("delta_ki", "delta_ci", "delta_kh1") if k in ds.coords]
+    if deltas:
+        return sum(d > 0 for d in deltas) > 0
     if "n_computed" in ds.coords:
         return ds["n_computed"] > 1
     return xr.DataArray(np.full(ds.sizes["case"], ds.sizes["sample"] > 1), dims="case")
@@ -156,14 +160,19 @@ def bootstrap_argmax(
     """P(design is the admissible argmax of J) under resampling the samples with
     replacement, per case.  Sample s is resampled jointly at every design, which keeps the
     common-random-number coupling between designs.  Reproducible for a given seed."""
+    import zlib
+
     ds = ds[["pi_imp", "pi_elec", "status"]].load()
-    rng = np.random.default_rng(seed)
     good = ok(ds).values
     imp = np.where(good, ds["pi_imp"].values, 0.0)
     elec = np.where(good, ds["pi_elec"].values, 0.0)
     n_case, n_k, n_g, n_s = imp.shape
     prob = np.zeros((n_case, n_k, n_g))
     for c in range(n_case):
+        # one stream per case, keyed by its name: a case's P(opt) does not depend on
+        # which other cases the cube holds
+        key = (zlib.crc32(str(ds["case"].values[c]).encode()),)
+        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=key))
         computed = np.flatnonzero(good[c].any(axis=(0, 1)))
         if len(computed) == 0:
             continue
@@ -193,6 +202,15 @@ def bootstrap_argmax(
 def sensitivity_maximum(ds: xr.Dataset) -> dict[str, Any]:
     """The largest pi_imp of the sensitivity cube, where it is, and the failure count."""
     imp = ds["pi_imp"].where(ok(ds)).compute()
+    if not np.isfinite(imp.values).any():
+        nan = {d: float("nan") for d in imp.dims}
+        return {
+            **nan,
+            "index": None,
+            "pi_imp": float("nan"),
+            "pi_elec": float("nan"),
+            "n_failed": int((ds["status"] > 0).sum()),
+        }
     flat = int(np.nanargmax(imp.values))
     where = dict(zip(imp.dims, np.unravel_index(flat, imp.shape), strict=True))
     point = {d: float(ds[d].values[i]) for d, i in where.items()}

@@ -50,16 +50,32 @@ def run(cfg: dict[str, Any]) -> int:
         return code
 
     plan = make_plan(cfg)
-    if store.exists(url) and not cfg["overwrite"]:
-        try:
-            done = store.open_existing(url, cfg)
-        except ConfigError as exc:
-            return _error(str(exc))
-    else:
+    existing = None
+    if store.exists(url):
         if cfg["overwrite"]:
+            if not store.is_cube(url):
+                return _error(
+                    f"`store` {url!r} exists but is not a cube made by this pipeline; "
+                    "overwrite=true replaces only those: remove it yourself or choose "
+                    "another store"
+                )
             store.remove(url)
-        store.create(url, plan, cfg)
+        else:
+            try:
+                existing = store.open_existing(url, cfg)
+            except ConfigError as exc:
+                return _error(str(exc))
+            if existing is None:
+                print(
+                    f"the store at {url} was left before its completion record was written "
+                    "(nothing had been computed): making it anew"
+                )
+                store.remove(url)
+    if existing is None:
+        store_id = store.create(url, plan, cfg)
         done = np.zeros(len(plan.blocks), dtype=np.int8)
+    else:
+        done, store_id = existing
     todo = [b for b in plan.blocks if not done[b.index]]
     runs_done = sum(b.n_runs for b in plan.blocks if done[b.index])
     runs_todo = sum(b.n_runs for b in todo)
@@ -79,17 +95,20 @@ def run(cfg: dict[str, Any]) -> int:
     t_run = time.perf_counter()
     bar = None
 
+    runs_computed = 0
+
     def on_done(r: BlockDone) -> None:
-        nonlocal failed, compute
+        nonlocal failed, compute, runs_computed
         failed += r.n_failed
         compute += r.seconds
+        runs_computed += r.n_runs
         bar.update(r.n_runs)
 
     errors: list = []
     try:
         if cl["kind"] == "serial":
             bar = _progress(runs_todo, cfg["progress"])
-            errors = SerialExecutor().run(url, plan, todo, cfg["solver"], on_done)
+            errors = SerialExecutor().run(url, store_id, plan, todo, cfg["solver"], on_done)
         else:
             import distributed  # noqa: F401 - configures its loggers on import
 
@@ -105,7 +124,8 @@ def run(cfg: dict[str, Any]) -> int:
                 sys.stdout.flush()
                 t_run = time.perf_counter()
                 bar = _progress(runs_todo, cfg["progress"])
-                errors = DaskExecutor(client).run(url, plan, todo, cfg["solver"], on_done)
+                executor = DaskExecutor(client)
+                errors = executor.run(url, store_id, plan, todo, cfg["solver"], on_done)
     except KeyboardInterrupt:
         if bar is not None:
             bar.close()
@@ -118,9 +138,10 @@ def run(cfg: dict[str, Any]) -> int:
         return 130
     bar.close()
     seconds = time.perf_counter() - t_run
-    rate = runs_todo / seconds if seconds > 0 else float("nan")
+    rate = runs_computed / seconds if seconds > 0 else float("nan")
     print(
-        f"computed {runs_todo} runs in {seconds:.1f} s ({rate:.0f} runs/s); "
+        f"computed {runs_computed} runs in {seconds:.1f} s ({rate:.0f} runs/s, warm-up "
+        "included); "
         f"{failed} runs failed numerically (their status is in the cube)"
     )
     for index, exc in errors:
@@ -182,6 +203,12 @@ def summarise(url: str, cfg: dict[str, Any]) -> int:
     )
     if int(run_mask.sum()) == 0:
         return 0
+    done = store.done_flags(url)
+    if not done.all():
+        print(
+            f"partial cube: {int(done.sum())} of {len(done)} blocks done; the results below "
+            "cover the designs computed so far (run the sweep again to finish it)"
+        )
     if "case" in ds.dims:
         c_elec = cfg["sweep"]["c_elec"]
         print(f"optimum per case, E{{pi_elec}} <= {c_elec:g} W:")
@@ -197,6 +224,9 @@ def summarise(url: str, cfg: dict[str, Any]) -> int:
             )
     else:
         m = sensitivity_maximum(ds)
+        if m["index"] is None:
+            print("no run of this cube is OK: there is no maximum to report")
+            return 0
         print(
             f"largest pi_imp {m['pi_imp']:.1f} W (pi_elec {m['pi_elec']:.3f} W) at "
             f"m_c/m_h {m['mass_ratio']:g}, k_h1/m_h {m['stiffness_ratio']:g}, "

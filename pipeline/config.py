@@ -9,6 +9,7 @@ the planner, the store and the workers.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -189,7 +190,10 @@ def validate(cfg: dict[str, Any]) -> dict[str, Any]:
             _fail("sweep.cases", cases, "a list without repeated names")
         for c, deltas in sw["case_table"].items():
             for k, v in deltas.items():
-                _number(f"sweep.case_table.{c}.{k}", v)
+                # a Gamma variable's coefficient of variation; beyond 1 its draws pile up
+                # at 0 (a zero stiffness), so the rule is 0 <= delta <= 1
+                if _number(f"sweep.case_table.{c}.{k}", v) > 1.0:
+                    _fail(f"sweep.case_table.{c}.{k}", v, "<= 1 (a coefficient of variation)")
         for k in ("k_h1", "k_i", "c_i", "gap"):
             if k in sw["fixed"]:
                 _fail(
@@ -205,13 +209,19 @@ def validate(cfg: dict[str, Any]) -> dict[str, Any]:
         _number("sweep.eccentricity.start", ecc["start"], positive=True, unit="m")
         _number("sweep.eccentricity.stop", ecc["stop"], positive=True, unit="m")
         _count("sweep.eccentricity.num", ecc["num"])
-        if ecc["stop"] < ecc["start"]:
-            _fail("sweep.eccentricity.stop", ecc["stop"], f">= start ({ecc['start']})")
+        if ecc["stop"] < ecc["start"] or (ecc["num"] > 1 and ecc["stop"] == ecc["start"]):
+            _fail(
+                "sweep.eccentricity.stop",
+                ecc["stop"],
+                f"> start ({ecc['start']}) when num > 1, >= start when num = 1",
+            )
         for k in ("k_h1", "m_c", "gap", "eccentricity"):
             if k in sw["fixed"]:
                 _fail(f"sweep.fixed.{k}", sw["fixed"][k], "left to the sweep (it is swept)")
 
     so = cfg["solver"]
+    if so["method"] not in solver.METHODS:
+        _fail("solver.method", so["method"], f"one of {', '.join(solver.METHODS)}")
     own = solver.EVENT_OPTIONS if so["method"] == "event" else solver.PAPER_OPTIONS
     for k in set(solver.EVENT_OPTIONS) | set(solver.PAPER_OPTIONS):
         if k in so and so[k] is not None and k not in own:
@@ -251,11 +261,47 @@ def solver_options(so: dict[str, Any]) -> dict[str, Any]:
 
 
 def result_config(cfg: dict[str, Any]) -> dict[str, Any]:
-    """The part of the configuration that determines the cube's values: what a stored cube
-    is compared against on restart.  Cluster, store, progress and c_elec (analysis only)
-    are left out, so they can change between a run and its resumption."""
-    sweep = {k: v for k, v in cfg["sweep"].items() if k not in ("c_elec", "name")}
-    return {"sweep": sweep, "solver": dict(cfg["solver"])}
+    """What determines the cube's values, resolved: what a stored cube is compared against
+    on restart.  Grids, the selected cases' coefficients of variation, the sampling, the
+    chunks (they define the blocks), every physical parameter (defaults included), the
+    solver's options (defaults included) and the kernels' code version.  Cluster, store,
+    progress and c_elec (analysis only) are left out: they may change between a run and its
+    resumption.  Keys that do not apply to the sweep's kind are left out too."""
+    sw = cfg["sweep"]
+    kind = sw["kind"]
+    sweep: dict[str, Any] = {
+        "kind": kind,
+        "stiffness_ratio": [float(x) for x in sw["stiffness_ratio"]],
+        "gap": [float(x) for x in sw["gap"]],
+        "chunks": {d: int(sw["chunks"].get(d, 0)) for d in sweep_dims(kind)},
+        "fixed": dataclasses.asdict(solver.Parameters(**sw["fixed"])),
+    }
+    if kind == "robust":
+        sweep.update(
+            cases={c: {k: float(v) for k, v in sw["case_table"][c].items()} for c in sw["cases"]},
+            samples=sw["samples"],
+            seed=sw["seed"],
+            common_random_numbers=bool(sw["common_random_numbers"]),
+        )
+    else:
+        sweep.update(
+            mass_ratio=[float(x) for x in sw["mass_ratio"]],
+            eccentricity={k: float(v) for k, v in sw["eccentricity"].items()},
+        )
+    so = cfg["solver"]
+    t_end, options = solver.resolve_options(
+        so["method"], so["impact_power"], so["T"], solver_options(so)
+    )
+    return {
+        "sweep": sweep,
+        "solver": {
+            "method": so["method"],
+            "impact_power": so["impact_power"],
+            "T": t_end,
+            **options,
+        },
+        "code": solver.code_version(),
+    }
 
 
 def config_hash(cfg: dict[str, Any]) -> str:

@@ -63,11 +63,13 @@ def solve_block(plan: Plan, block: Block, solver_cfg: dict[str, Any]) -> dict[st
     return out
 
 
-def run_block(url: str, plan: Plan, block: Block, solver_cfg: dict[str, Any]) -> BlockDone:
+def run_block(
+    url: str, store_id: str, plan: Plan, block: Block, solver_cfg: dict[str, Any]
+) -> BlockDone:
     """Solve one block and write it.  Runs on a worker; everything it gets is plain data."""
     t0 = time.perf_counter()
     arrays = solve_block(plan, block, solver_cfg)
-    store.write_block(url, plan, block, arrays)
+    store.write_block(url, store_id, plan, block, arrays)
     status = arrays["status"]
     n_failed = int(np.count_nonzero(status > 0))
     return BlockDone(block.index, block.n_runs, n_failed, time.perf_counter() - t0)
@@ -88,17 +90,23 @@ class SerialExecutor:
     def run(
         self,
         url: str,
+        store_id: str,
         plan: Plan,
         blocks: Iterable[Block],
         solver_cfg: dict[str, Any],
         on_done: OnDone,
     ) -> list[tuple[int, BaseException]]:
         warm_kernels(solver_cfg["method"])
+        errors: list[tuple[int, BaseException]] = []
         for block in blocks:
-            result = run_block(url, plan, block, solver_cfg)
-            store.mark_done(url, [block.index])
+            try:
+                result = run_block(url, store_id, plan, block, solver_cfg)
+            except Exception as exc:  # noqa: BLE001 - reported, block left undone
+                errors.append((block.index, exc))
+                continue
+            store.mark_done(url, store_id, [block.index])
             on_done(result)
-        return []
+        return errors
 
 
 class DaskExecutor:
@@ -119,6 +127,7 @@ class DaskExecutor:
     def run(
         self,
         url: str,
+        store_id: str,
         plan: Plan,
         blocks: Iterable[Block],
         solver_cfg: dict[str, Any],
@@ -134,6 +143,7 @@ class DaskExecutor:
             self.client.submit(
                 run_block,
                 url,
+                store_id,
                 light,
                 b,
                 solver_cfg,
@@ -151,6 +161,6 @@ class DaskExecutor:
             except Exception as exc:  # noqa: BLE001 - reported, block left undone
                 errors.append((block.index, exc))
                 continue
-            store.mark_done(url, [block.index])
+            store.mark_done(url, store_id, [block.index])
             on_done(result)
         return errors

@@ -288,13 +288,20 @@ def _shade(ax, spans_contact, spans_slide) -> None:
 
 
 def time_history(
-    params, outdir: Path, *, title: str, T: float = 10.0, window: tuple[float, float] = (9.0, 9.6)
+    params,
+    outdir: Path,
+    *,
+    title: str,
+    T: float = 10.0,
+    window: tuple[float, float] = (9.0, 9.6),
+    solver_options: dict[str, Any] | None = None,
 ) -> list[Path]:
     """Hammer displacement and barrier force, current and motor speed over T, and a phase
-    portrait of the last part, with impacts (red) and sliding phases (green) shaded."""
+    portrait of the last part, with impacts (red) and sliding phases (green) shaded.
+    ``solver_options`` (method, impact_power and the method's options) are the cube's."""
     import solver
 
-    r = solver.simulate(params, T=T, record=True)
+    r = solver.simulate(params, T=T, record=True, **(solver_options or {}))
     tr = r.trajectory
     d = params.eccentricity
     delta = d * np.cos(tr.alpha) + tr.h + params.gap

@@ -39,7 +39,11 @@ def find_companion(url: str, kind: str) -> str | None:
             rc = json.loads(attrs["result_config"])
         except Exception:  # noqa: BLE001 - not a cube, or an unfinished one
             continue
-        if rc["sweep"]["kind"] == kind and rc["solver"] == mine:
+        if (
+            rc["sweep"]["kind"] == kind
+            and rc["solver"] == mine
+            and store.done_flags(str(cand)).all()
+        ):
             found.append((cand.stat().st_mtime, str(cand)))
     return max(found)[1] if found else None
 
@@ -89,7 +93,7 @@ def write_report(
             "replicates, all designs resampled together).  SE/gap is J's standard error over "
             "its lead on the runner-up; paired SE/gap uses the standard error of the "
             "per-sample difference instead, which is what counts with common random numbers "
-            "(the designs share their samples): well below 1 means 100 samples were enough "
+            "(the designs share their samples): well below 1 means the samples were enough "
             "to tell the two apart.",
             "",
         ]
@@ -171,10 +175,16 @@ def write_report(
             p = solver.Parameters(**fixed).replace(
                 k_h1=first["stiffness_ratio"] * fixed.get("m_h", 0.5), gap=first["gap"]
             )
-            T = float(json.loads(rds.attrs["result_config"])["solver"]["T"])
+            so = dict(json.loads(rds.attrs["result_config"])["solver"])
+            T = float(so.pop("T"))
             title = f"{first['case']} optimum ({first['stiffness_ratio']:g}, {first['gap']:g})"
             paths = figures.time_history(
-                p, outdir, title=title, T=T, window=(max(0.0, 0.9 * T), max(0.0, 0.9 * T) + 0.6)
+                p,
+                outdir,
+                title=title,
+                T=T,
+                window=(max(0.0, 0.9 * T), max(0.0, 0.9 * T) + 0.6),
+                solver_options=so,
             )
             md += [
                 "## The optimum design in time",
@@ -230,8 +240,7 @@ def write_report(
             "",
         ]
     md += [
-        f"_Written {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC by `python -m pipeline "
-        "action=report`._",
+        f"_Written {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC by `python -m pipeline`._",
         "",
     ]
     path = outdir / "report.md"

@@ -17,7 +17,9 @@ from __future__ import annotations
 
 import functools
 import json
+import os
 import subprocess
+import uuid
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -68,9 +70,14 @@ COORD_ATTRS = {
 
 
 def normalize(url: str) -> str:
-    """A ``file://`` URL becomes a plain path (Zarr's local store creates its directories;
-    fsspec's local filesystem would not).  Other URLs (s3://, gs://, memory://) pass."""
-    return url[len("file://") :] if url.startswith("file://") else url
+    """A local path or ``file://`` URL becomes an absolute plain path (Zarr's local store
+    creates its directories, fsspec's local filesystem would not; and workers elsewhere
+    must not resolve it against their own working directory).  Other URLs pass."""
+    if url.startswith("file://"):
+        url = url[len("file://") :]
+    if "://" in url:
+        return url
+    return os.path.abspath(url)
 
 
 def variables(plan: Plan) -> tuple[Variable, ...]:
@@ -143,12 +150,13 @@ def template(plan: Plan, cfg: dict[str, Any]):
         "git_commit": git_commit() or "unknown",
         "impact_power": cfg["solver"]["impact_power"],
         "n_blocks": len(plan.blocks),
+        "store_id": uuid.uuid4().hex,  # tasks check it: a replaced store is never written
     }
     return xr.Dataset(data_vars, coords, attrs)
 
 
-def create(url: str, plan: Plan, cfg: dict[str, Any]) -> None:
-    """Write the template and an all-zero completion record."""
+def create(url: str, plan: Plan, cfg: dict[str, Any]) -> str:
+    """Write the template and an all-zero completion record; return the store's id."""
     import zarr
 
     _arrays.cache_clear()
@@ -161,26 +169,33 @@ def create(url: str, plan: Plan, cfg: dict[str, Any]) -> None:
         "done", shape=(len(plan.blocks),), chunks=(1,), dtype="int8", fill_value=0
     )
     done.attrs["long_name"] = "1 once block i's data is written (written after the data)"
+    return str(ds.attrs["store_id"])
 
 
-def open_existing(url: str, cfg: dict[str, Any]) -> np.ndarray:
-    """Check that the store at ``url`` was made from this configuration; return its
-    completion flags.  Raise ``ConfigError`` otherwise."""
+def is_cube(url: str) -> bool:
+    """True if ``url`` holds a store this pipeline made (its root says so)."""
     import zarr
 
     try:
-        root = zarr.open_group(url, mode="r")
-        attrs = dict(root.attrs)
-    except Exception as exc:  # noqa: BLE001 - anything unreadable is "not a cube"
+        return zarr.open_group(url, mode="r").attrs.get("format") == FORMAT
+    except Exception:  # noqa: BLE001 - unreadable: not ours
+        return False
+
+
+def open_existing(url: str, cfg: dict[str, Any]) -> tuple[np.ndarray, str] | None:
+    """Check that the store at ``url`` was made from this configuration; return its
+    completion flags and id, or None if its template was never finished (a job stopped
+    while creating it: nothing was computed, it can be made anew).  Raise ``ConfigError``
+    for anything else."""
+    import zarr
+
+    if not is_cube(url):
         raise ConfigError(
-            f"`store` {url!r} exists but is not readable as a pipeline cube ({exc}); "
-            "choose another store or set overwrite=true to replace it"
-        ) from None
-    if attrs.get("format") != FORMAT:
-        raise ConfigError(
-            f"`store` {url!r} exists but was not made by this pipeline; choose another "
-            "store or set overwrite=true to replace it"
+            f"`store` {url!r} exists but is not a cube made by this pipeline; choose "
+            "another store (overwrite=true replaces only this pipeline's cubes)"
         )
+    root = zarr.open_group(url, mode="r")
+    attrs = dict(root.attrs)
     if attrs.get("config_hash") != config_hash(cfg):
         stored = json.loads(attrs["result_config"])
         now = json.loads(json.dumps(result_config(cfg), sort_keys=True, default=str))
@@ -191,7 +206,11 @@ def open_existing(url: str, cfg: dict[str, Any]) -> np.ndarray:
             f"(differing keys: {shown}); rerun with the same configuration to resume, "
             "choose another store, or set overwrite=true to start anew"
         )
-    return np.asarray(root[PROGRESS]["done"][:])
+    try:
+        done = np.asarray(root[PROGRESS]["done"][:])
+    except Exception:  # noqa: BLE001 - no record: the template was never finished
+        return None
+    return done, str(attrs["store_id"])
 
 
 def remove(url: str) -> None:
@@ -201,25 +220,43 @@ def remove(url: str) -> None:
         fs.rm(path, recursive=True)
 
 
+class StoreReplaced(RuntimeError):
+    """The store at a URL is no longer the one a task was planned for."""
+
+
 @functools.lru_cache(maxsize=8)
-def _arrays(url: str, names: tuple[str, ...]) -> dict[str, Any]:
+def _arrays(url: str, store_id: str, names: tuple[str, ...]) -> dict[str, Any]:
     """The store's arrays, opened once per process: their metadata never changes after the
     template, and opening them costs more than writing a chunk."""
     import zarr
 
+    _check_id(url, store_id)
     root = zarr.open_group(url, mode="r+")
     return {n: root[n] for n in names}
 
 
-def write_block(url: str, plan: Plan, block: Block, arrays: dict[str, np.ndarray]) -> None:
+def _check_id(url: str, store_id: str) -> None:
+    """Refuse to write into a store that is no longer the one the task was planned for (a
+    store replaced at the same URL while a long-lived worker held handles to the old one).
+    One small metadata read per block."""
+    import zarr
+
+    if zarr.open_group(url, mode="r", use_consolidated=False).attrs.get("store_id") != store_id:
+        raise StoreReplaced(f"the store at {url!r} was replaced; this task belongs to the old one")
+
+
+def write_block(
+    url: str, store_id: str, plan: Plan, block: Block, arrays: dict[str, np.ndarray]
+) -> None:
     """Write one block's region of every variable (one whole chunk each)."""
-    opened = _arrays(url, tuple(v.name for v in variables(plan)))
+    opened = _arrays(url, store_id, tuple(v.name for v in variables(plan)))
+    _check_id(url, store_id)
     for name, arr in opened.items():
         arr[block.region] = arrays[name]
 
 
-def mark_done(url: str, indices: list[int]) -> None:
-    done = _arrays(url, (f"{PROGRESS}/done",))[f"{PROGRESS}/done"]
+def mark_done(url: str, store_id: str, indices: list[int]) -> None:
+    done = _arrays(url, store_id, (f"{PROGRESS}/done",))[f"{PROGRESS}/done"]
     for i in indices:
         done[i] = 1
 

@@ -60,14 +60,14 @@ def pipeline_rate(cfg, plan, n_workers: int, tmp: Path) -> tuple[float, float]:
     from distributed import Client, LocalCluster
 
     url = str(tmp / f"bench-{n_workers}.zarr")
-    store.create(url, plan, cfg)
+    store_id = store.create(url, plan, cfg)
     with LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
                       dashboard_address=None) as cluster, Client(cluster) as client:  # fmt: skip
         ex = DaskExecutor(client)
         t0 = time.perf_counter()
         ex.warm(cfg["solver"]["method"])
         t1 = time.perf_counter()
-        errors = ex.run(url, plan, plan.blocks, cfg["solver"], lambda r: None, warm=False)
+        errors = ex.run(url, store_id, plan, plan.blocks, cfg["solver"], lambda r: None, warm=False)
         t2 = time.perf_counter()
     assert not errors, errors
     assert int(store.done_flags(url).sum()) == len(plan.blocks)

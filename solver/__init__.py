@@ -50,3 +50,10 @@ __all__ = [
 ]
 
 __version__ = "0.1.0"
+
+
+def code_version() -> str:
+    """The package version and a digest of the kernel sources, e.g. '0.1.0+3fa2c1d0e9b7'."""
+    from ._cache import source_digest
+
+    return f"{__version__}+{source_digest()[:12]}"

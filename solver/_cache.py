@@ -25,9 +25,13 @@ def _cache_dir() -> Path:
     return _HERE / "__pycache__"
 
 
+def source_digest() -> str:
+    """SHA-256 of the kernel sources: what a stored result was computed with."""
+    return hashlib.sha256(b"".join((_HERE / f).read_bytes() for f in _KERNEL_SOURCES)).hexdigest()
+
+
 def invalidate_if_stale() -> None:
-    digest = hashlib.sha256(b"".join((_HERE / f).read_bytes() for f in _KERNEL_SOURCES))
-    stamp_text = digest.hexdigest()
+    stamp_text = source_digest()
     cache = _cache_dir()
     stamp = cache / "solver-kernels.sha256"
     try:

@@ -96,7 +96,7 @@ def test_bad_values_name_the_key_the_value_and_the_rule(override, message):
 
 
 def test_sensitivity_rules():
-    with pytest.raises(ConfigError, match=r"`sweep.eccentricity.stop` must be >= start"):
+    with pytest.raises(ConfigError, match=r"`sweep.eccentricity.stop` must be > start"):
         validate(make("sweep=sensitivity", "sweep.eccentricity.stop=0.001"))
     with pytest.raises(ConfigError, match=r"`sweep.mass_ratio\[0\]` must be finite and > 0"):
         validate(make("sweep=sensitivity", "sweep.mass_ratio=[-1.0]"))
@@ -108,3 +108,32 @@ def test_the_hash_ignores_what_does_not_change_results():
              "sweep.c_elec=4.0")  # fmt: skip
     assert config_hash(a) == config_hash(b)
     assert config_hash(a) != config_hash(make("sweep=smoke", "solver.T=5.0"))
+
+
+def test_the_hash_resolves_defaults_and_drops_keys_of_the_other_kind():
+    base = config_hash(make("sweep=smoke"))
+    assert config_hash(make("sweep=smoke", "solver.rtol=null")) == base  # null = 1e-5
+    assert config_hash(make("sweep=smoke", "sweep.mass_ratio=[1.0]")) == base  # robust
+    cfg = make("sweep=smoke")
+    cfg["sweep"]["case_table"]["all_0.1"]["delta_ki"] = 0.3  # a case smoke does not select
+    assert config_hash(cfg) == base
+    assert config_hash(make("sweep=smoke", "+sweep.fixed.k_e=0.0533")) == base  # = default
+    assert config_hash(make("sweep=smoke", "+sweep.fixed.k_e=0.06")) != base
+
+
+def test_the_hash_follows_the_solver_code(monkeypatch):
+    import solver
+
+    base = config_hash(make("sweep=smoke"))
+    monkeypatch.setattr(solver, "code_version", lambda: "0.1.0+changed")
+    assert config_hash(make("sweep=smoke")) != base
+
+
+def test_a_coefficient_of_variation_above_one_is_refused():
+    with pytest.raises(ConfigError, match=r"`sweep.case_table.ki_ci.delta_ki` must be <= 1"):
+        validate(make("sweep.case_table.ki_ci.delta_ki=30"))
+
+
+def test_an_unknown_method_is_named_first():
+    with pytest.raises(ConfigError, match=r"`solver.method` must be one of event, paper_rk4"):
+        validate(make("solver.method=bogus"))

@@ -264,3 +264,63 @@ def test_stores_given_as_fsspec_urls(tmp_path, scheme):
     assert cli.run(cfg) == 0  # and resumes from it: nothing left to do
     ds = xr.open_zarr(store.normalize(url))
     assert int((ds["status"] == 0).sum()) == 9 + 2 * 9 * 4
+
+
+def test_overwrite_never_deletes_what_is_not_a_cube(tmp_path):
+    victim = tmp_path / "victim"
+    victim.mkdir()
+    (victim / "data.txt").write_text("precious")
+    out = run_pipeline(*QUICK, "cluster=serial", f"store={victim}", "overwrite=true")
+    assert out.returncode == 2 and "not a cube made by this pipeline" in out.stderr
+    assert (victim / "data.txt").read_text() == "precious"
+
+
+def test_a_replaced_store_is_never_written_through_old_handles(tmp_path):
+    from pipeline.execute import solve_block
+    from pipeline.plan import make_plan
+
+    cfg = validate(make(*QUICK, "cluster=serial", "progress=false"))
+    url = str(tmp_path / "r.zarr")
+    plan = make_plan(cfg)
+    old_id = store.create(url, plan, cfg)
+    block = plan.blocks[1]
+    arrays = solve_block(plan, block, cfg["solver"])
+    store.write_block(url, old_id, plan, block, arrays)  # the handles are now cached
+    other = make_plan(validate(make(*QUICK, "sweep.chunks.gap=1", "cluster=serial")))
+    subprocess.run(  # replaced by another process, as a second job would
+        [sys.executable, "-c", "import sys, pickle; from pipeline import store; "
+         "plan, cfg = pickle.load(sys.stdin.buffer); store.create(sys.argv[1], plan, cfg)",
+         url], input=__import__("pickle").dumps((other, cfg)), check=True,
+    )  # fmt: skip
+    with pytest.raises(store.StoreReplaced):
+        store.write_block(url, old_id, plan, block, arrays)
+
+
+def test_a_store_left_before_its_completion_record_is_made_anew(tmp_path):
+    import shutil
+
+    from pipeline.plan import make_plan
+
+    url = tmp_path / "half.zarr"
+    cfg = validate(make(*QUICK, "cluster=serial", f"store={url}"))
+    store.create(str(url), make_plan(cfg), cfg)
+    shutil.rmtree(url / "_progress")  # as if killed between the template and the record
+    out = run_pipeline(*QUICK, "cluster=serial", f"store={url}")
+    assert out.returncode == 0, out.stderr
+    assert "making it anew" in out.stdout and "found 0 of 9 blocks done" in out.stdout
+
+
+def test_relative_store_paths_are_made_absolute_for_remote_workers():
+    assert store.normalize("results/x.zarr") == os.path.abspath("results/x.zarr")
+    assert store.normalize("file:///data/x.zarr") == "/data/x.zarr"
+    assert store.normalize("s3://bucket/x.zarr") == "s3://bucket/x.zarr"
+
+
+def test_a_sensitivity_sweep_whose_runs_all_fail_still_reports(tmp_path):
+    out = run_pipeline(
+        "sweep=sensitivity", "sweep.mass_ratio=[0.4]", "sweep.stiffness_ratio=[957]",
+        "sweep.gap=[0.01]", "sweep.eccentricity.num=2", "solver.max_steps=1", "cluster=serial",
+        f"store={tmp_path / 's.zarr'}", "report=false",
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert "2 runs failed numerically" in out.stdout and "no run of this cube is OK" in out.stdout
