@@ -84,6 +84,27 @@ def warm_kernels(method: str) -> str:
 OnDone = Callable[[BlockDone], None]
 
 
+def _outcome(fn: Callable[..., BlockDone], *args: Any) -> BlockDone | Exception:
+    try:
+        return fn(*args)
+    except Exception as exc:  # noqa: BLE001 - reported by _record, the block left undone
+        return exc
+
+
+def _record(url: str, store_id: str, outcomes: Iterable[tuple[Block, BlockDone | Exception]],
+            on_done: OnDone) -> list[tuple[int, BaseException]]:  # fmt: skip
+    """Mark each block done after its data is written (the task returned); collect the
+    blocks whose task raised, which stay undone for the next run."""
+    errors: list[tuple[int, BaseException]] = []
+    for block, outcome in outcomes:
+        if isinstance(outcome, Exception):
+            errors.append((block.index, outcome))
+            continue
+        store.mark_done(url, store_id, [block.index])
+        on_done(outcome)
+    return errors
+
+
 class SerialExecutor:
     """Run the blocks one after the other in this process."""
 
@@ -97,16 +118,8 @@ class SerialExecutor:
         on_done: OnDone,
     ) -> list[tuple[int, BaseException]]:
         warm_kernels(solver_cfg["method"])
-        errors: list[tuple[int, BaseException]] = []
-        for block in blocks:
-            try:
-                result = run_block(url, store_id, plan, block, solver_cfg)
-            except Exception as exc:  # noqa: BLE001 - reported, block left undone
-                errors.append((block.index, exc))
-                continue
-            store.mark_done(url, store_id, [block.index])
-            on_done(result)
-        return errors
+        outcomes = ((b, _outcome(run_block, url, store_id, plan, b, solver_cfg)) for b in blocks)
+        return _record(url, store_id, outcomes, on_done)
 
 
 class DaskExecutor:
@@ -153,14 +166,5 @@ class DaskExecutor:
             ): b
             for b in blocks
         }
-        errors: list[tuple[int, BaseException]] = []
-        for fut in as_completed(futures):
-            block = futures[fut]
-            try:
-                result = fut.result()
-            except Exception as exc:  # noqa: BLE001 - reported, block left undone
-                errors.append((block.index, exc))
-                continue
-            store.mark_done(url, store_id, [block.index])
-            on_done(result)
-        return errors
+        outcomes = ((futures[f], _outcome(f.result)) for f in as_completed(futures))
+        return _record(url, store_id, outcomes, on_done)
