@@ -47,12 +47,12 @@ def test_defaults_are_the_papers_robust_study():
 
 def test_overrides_named_by_the_issue():
     cfg = make("sweep.samples=7", "sweep.cases=[ki_ci,kh1_0.4]", "sweep.seed=3",
-               "sweep.c_elec=5.5", "store=/tmp/x.zarr", "solver.T=2.5",
+               "sweep.c_elec=5.5", "store=cubes/x.zarr", "solver.T=2.5",
                "cluster.n_workers=2", "cluster.address=tcp://127.0.0.1:9999",
                "overwrite=true", "sweep.gap=[0.01,0.02]")  # fmt: skip
     validate(cfg)
     assert cfg["sweep"]["samples"] == 7 and cfg["sweep"]["cases"] == ["ki_ci", "kh1_0.4"]
-    assert cfg["sweep"]["gap"] == [0.01, 0.02] and cfg["store"] == "/tmp/x.zarr"
+    assert cfg["sweep"]["gap"] == [0.01, 0.02] and cfg["store"] == "cubes/x.zarr"
 
 
 def test_unknown_keys_fail_at_composition():
