@@ -30,6 +30,14 @@ PAPER_SENSITIVITY_MAX = {
 Z95 = 1.959963984540054  # two-sided 95% normal quantile
 
 
+def paper_sensitivity_text(sep: str = ",") -> str:
+    """The paper's sensitivity maximum, for tables and summaries."""
+    p = PAPER_SENSITIVITY_MAX
+    dims = ("mass_ratio", "stiffness_ratio", "gap", "eccentricity")
+    where = ", ".join(f"{p[k]:g}" for k in dims)
+    return f"{p['pi_imp']:{sep}.0f} W, {p['pi_elec']:g} W at ({where})"
+
+
 def ok(ds: xr.Dataset) -> xr.DataArray:
     return ds["status"] == 0
 
@@ -267,7 +275,7 @@ def comparison_rows(
                 "ours": f"{sens['pi_imp']:.0f} W, {sens['pi_elec']:.2f} W at "
                 f"({sens['mass_ratio']:g}, {sens['stiffness_ratio']:g}, {sens['gap']:g}, "
                 f"{sens['eccentricity']:.4g})",
-                "paper": "5690 W, 3.93 W at (0.4, 1580, 0.011, 0.013)",
+                "paper": paper_sensitivity_text(),
                 "why": f"{why_power}: about 4,300 W at the paper's point; {why_eq}; "
                 "Δ's 20 grid values are not given by the paper",
             }

@@ -192,7 +192,7 @@ def _progress(total: int, enabled: bool):
 def summarise(url: str, cfg: dict[str, Any]) -> int:
     import xarray as xr
 
-    from .analysis import robust_optimum, sensitivity_maximum
+    from .analysis import paper_sensitivity_text, robust_optimum, sensitivity_maximum
 
     ds = xr.open_zarr(url, consolidated=False)
     status = ds["status"].values
@@ -230,7 +230,7 @@ def summarise(url: str, cfg: dict[str, Any]) -> int:
         print(
             f"largest pi_imp {m['pi_imp']:.1f} W (pi_elec {m['pi_elec']:.3f} W) at "
             f"m_c/m_h {m['mass_ratio']:g}, k_h1/m_h {m['stiffness_ratio']:g}, "
-            f"g {m['gap']:g} m, Delta {m['eccentricity']:.4g} m; the paper: 5690 W, "
-            f"3.93 W at (0.4, 1580, 0.011, 0.013)"
+            f"g {m['gap']:g} m, Delta {m['eccentricity']:.4g} m; the paper: "
+            f"{paper_sensitivity_text('')}"
         )
     return 0

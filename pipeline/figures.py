@@ -72,6 +72,11 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
+def _star(ax, gap: float, stiffness_ratio: float, label: str) -> None:
+    """The best design on a (g in mm, k_h1/m_h) map."""
+    ax.plot(gap * 1e3, stiffness_ratio, "w*", ms=14, mec="k", label=label)
+
+
 def _color(case: str, i: int) -> str:
     return CASE_COLORS.get(case, f"C{i}")
 
@@ -95,14 +100,7 @@ def fig3_sensitivity_map(ds: xr.Dataset, outdir: Path) -> Path:
             g, k, sub.transpose("stiffness_ratio", "gap").values, shading="nearest", cmap="viridis"
         )
         fig.colorbar(mesh, ax=ax, label=LABELS["pi_imp"])
-        ax.plot(
-            m["gap"] * 1e3,
-            m["stiffness_ratio"],
-            "w*",
-            ms=14,
-            mec="k",
-            label=f"maximum {m['pi_imp']:.0f} W",
-        )
+        _star(ax, m["gap"], m["stiffness_ratio"], f"maximum {m['pi_imp']:.0f} W")
         ax.set(
             xlabel=LABELS["gap"],
             ylabel=LABELS["stiffness_ratio"],
@@ -178,14 +176,7 @@ def fig8_9_cost_maps(
                     ax.contourf(g, k, e, levels=[c_elec, np.inf], colors="none", hatches=["///"])
                 r = best.get(case)
                 if r and np.isfinite(r["J"]):
-                    ax.plot(
-                        r["gap"] * 1e3,
-                        r["stiffness_ratio"],
-                        "w*",
-                        ms=14,
-                        mec="k",
-                        label=f"optimum {r['J']:.0f} W",
-                    )
+                    _star(ax, r["gap"], r["stiffness_ratio"], f"optimum {r['J']:.0f} W")
                 if case in PAPER_OPTIMUM:
                     pk, pg = PAPER_OPTIMUM[case]
                     ax.plot(pg * 1e3, pk, "wo", ms=8, mfc="none", mew=1.5, label="paper")

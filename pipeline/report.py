@@ -12,7 +12,12 @@ from typing import Any
 import xarray as xr
 
 from . import store
-from .analysis import comparison_rows, robust_optimum, sensitivity_maximum
+from .analysis import (
+    comparison_rows,
+    paper_sensitivity_text,
+    robust_optimum,
+    sensitivity_maximum,
+)
 
 
 def default_dir(url: str) -> Path:
@@ -79,7 +84,7 @@ def write_report(
     sens = None
 
     if robust_url:
-        rds = _open(robust_url)
+        rds = _open(robust_url).load()  # once: the statistics and figures reuse it
         seed = int(cfg["sweep"].get("seed", 0))
         optimum = robust_optimum(rds, c_elec, n_boot=n_boot, seed=seed)
         md += [
@@ -149,7 +154,7 @@ def write_report(
         ]
 
     if sens_url:
-        sds = _open(sens_url)
+        sds = _open(sens_url).load()
         sens = sensitivity_maximum(sds)
 
     comp = comparison_rows(optimum, sens, impact_power)
@@ -175,7 +180,11 @@ def write_report(
             p = solver.Parameters(**fixed).replace(
                 k_h1=first["stiffness_ratio"] * fixed.get("m_h", 0.5), gap=first["gap"]
             )
-            so = dict(json.loads(rds.attrs["result_config"])["solver"])
+            so = {
+                k: v
+                for k, v in json.loads(rds.attrs["result_config"])["solver"].items()
+                if v is not None
+            }  # unset options take the solver's defaults
             T = float(so.pop("T"))
             title = f"{first['case']} optimum ({first['stiffness_ratio']:g}, {first['gap']:g})"
             paths = figures.time_history(
@@ -201,8 +210,8 @@ def write_report(
             f"Largest π_imp: **{sens['pi_imp']:.0f} W** (π_elec {sens['pi_elec']:.3f} W) at "
             f"m_c/m_h = {sens['mass_ratio']:g}, k_h1/m_h = {sens['stiffness_ratio']:g} "
             f"rad²/s², g = {sens['gap']:g} m, Δ = {sens['eccentricity']:.4g} m "
-            f"({sens['n_failed']} runs not OK, left out).  The paper: 5,690 W and 3.93 W at "
-            "(0.4, 1580, 0.011, 0.013).",
+            f"({sens['n_failed']} runs not OK, left out).  The paper: "
+            f"{paper_sensitivity_text()}.",
             "",
         ]
         figs = [figures.fig3_sensitivity_map(sds, outdir)]
@@ -213,8 +222,9 @@ def write_report(
     for label, u in (("robust cube", robust_url), ("sensitivity cube", sens_url)):
         if not u:
             continue
-        a = _open(u).attrs
-        st = _open(u)["status"]
+        cube = _open(u)
+        a = cube.attrs
+        st = cube["status"]
         md += [
             f"**{label}**: `{u}`",
             "",

@@ -24,8 +24,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
@@ -118,7 +116,6 @@ def main() -> None:
         if args.full:
             print("full study through the CLI:")
             full_study(tmp)
-    _ = np  # numpy is imported for the kernels' sake
 
 
 if __name__ == "__main__":
