@@ -21,11 +21,13 @@ from ._api import (  # noqa: E402
     PAPER_OPTIONS,
     BatchResult,
     Result,
+    SolverSpec,
     Trajectory,
     parameter_rows,
     resolve_options,
     simulate,
     simulate_batch,
+    solver_spec,
 )
 from ._layout import MESSAGES, Status  # noqa: E402
 from ._params import FIELDS, UNITS, Parameters  # noqa: E402
@@ -40,6 +42,7 @@ __all__ = [
     "BatchResult",
     "Parameters",
     "Result",
+    "SolverSpec",
     "Status",
     "Trajectory",
     "UNITS",
@@ -47,13 +50,20 @@ __all__ = [
     "resolve_options",
     "simulate",
     "simulate_batch",
+    "solver_spec",
 ]
 
 __version__ = "0.1.0"
 
 
 def code_version() -> str:
-    """The package version and a digest of the kernel sources, e.g. '0.1.0+3fa2c1d0e9b7'."""
-    from ._cache import source_digest
+    """The package version and a digest of every source file of ``solver/``, e.g.
+    '0.1.0+3fa2c1d0e9b7': what a stored result was computed with.  Any edit of the solver
+    (a kernel, a tableau, a controller constant in the facade) changes it."""
+    import hashlib
+    from pathlib import Path
 
-    return f"{__version__}+{source_digest()[:12]}"
+    digest = hashlib.sha256()
+    for path in sorted(Path(__file__).resolve().parent.glob("*.py")):
+        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return f"{__version__}+{digest.hexdigest()[:12]}"

@@ -6,6 +6,7 @@ import math
 import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -23,19 +24,19 @@ IMPACT_POWERS = ("penetration", "position")
 # Method options and their defaults.  rtol is the event method's relative tolerance; each
 # state's error is weighted by rtol * max(scale, |y|) with scales (1 rad, nu/k_e, nu/r,
 # Delta, Delta nu/k_e), so it is also the absolute tolerance in those units.
-EVENT_OPTIONS: dict[str, Any] = {
+EVENT_OPTIONS: Mapping[str, Any] = MappingProxyType({
     "rtol": 1e-5,  # pi_imp, pi_elec within 1.5e-5 of MODEL.md section 9 (bench_solver.py)
     "max_steps": 1_000_000,
     "max_switches": 100_000,
     "max_step": math.inf,
     "audit": False,
-}
-PAPER_OPTIONS: dict[str, Any] = {
+})
+PAPER_OPTIONS: Mapping[str, Any] = MappingProxyType({
     "dt_free": 1e-4,
     "dt_impact": 1e-5,
     "approach": 1e-3,
     "max_steps": 50_000_000,
-}
+})
 _OPTIONS = {"event": EVENT_OPTIONS, "paper_rk4": PAPER_OPTIONS}
 _PI_CONTROL_BETA = 0.04  # Hairer's DOPRI5 value
 
@@ -109,6 +110,51 @@ class BatchResult:
 
     def messages(self) -> list[str]:
         return [MESSAGES[Status(int(s))] for s in self.status]
+
+
+@dataclass(frozen=True)
+class SolverSpec:
+    """A run's solver settings, validated once and resolved: the method, the impact-power
+    form, T (s) and every option of the method (its defaults filled in).
+
+    Built by ``solver_spec``; ``simulate(spec=...)`` and ``simulate_batch(spec=...)`` use it
+    as it is.  Hashable and picklable (the options are a sorted tuple of pairs), so it can
+    key a cache, travel to a Dask worker and be recorded in a store (``as_dict``)."""
+
+    method: str
+    impact_power: str
+    T: float
+    options: tuple[tuple[str, Any], ...]
+
+    def option(self, name: str) -> Any:
+        return dict(self.options)[name]
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain data: ``{"method", "impact_power", "T", **options}``."""
+        return {"method": self.method, "impact_power": self.impact_power, "T": self.T,
+                **dict(self.options)}  # fmt: skip
+
+
+def solver_spec(
+    method: str = "event", impact_power: str = "penetration", T: float = 10.0, **options: Any
+) -> SolverSpec:
+    """Validate a run's settings as ``simulate`` does and resolve them into a ``SolverSpec``.
+
+    Raises ``ValueError`` (a bad value) or ``TypeError`` (an option the method does not
+    take), naming the setting, the value and the rule."""
+    t_end, opts = resolve_options(method, impact_power, T, options)
+    return SolverSpec(method, impact_power, t_end, tuple(sorted(opts.items())))
+
+
+def _settings(spec: SolverSpec | None, method: str, impact_power: str, T: float,
+              options: Mapping[str, Any]) -> SolverSpec:  # fmt: skip
+    if spec is None:
+        return solver_spec(method, impact_power, T, **options)
+    if not isinstance(spec, SolverSpec):
+        raise TypeError(f"`spec` must be a solver.SolverSpec; got {type(spec).__name__}")
+    if options or (method, impact_power, T) != ("event", "penetration", 10.0):
+        raise TypeError("give either `spec` or method, impact_power, T and options, not both")
+    return spec
 
 
 def resolve_options(
@@ -187,6 +233,7 @@ def _run_one(row: np.ndarray, method: str, t_end: float, opts: dict, rec_cap: in
 def simulate(
     params: Parameters | None = None,
     *,
+    spec: SolverSpec | None = None,
     method: str = "event",
     impact_power: str = "penetration",
     T: float = 10.0,
@@ -199,12 +246,15 @@ def simulate(
     output and the sliding mode (options: rtol, max_steps, max_switches, max_step, audit).
     ``method="paper_rk4"``: the paper's RK4 scheme (options: dt_free, dt_impact, approach,
     max_steps).  ``impact_power`` picks the impact-power form of MODEL.md section 3 item 4.
-    ``record=True`` adds the trajectory (the run is repeated once to size the buffers).
+    ``spec``: settings resolved once by ``solver_spec``, instead of method, impact_power, T
+    and the options.  ``record=True`` adds the trajectory (the run is repeated once to size
+    the buffers).
     """
     params = Parameters() if params is None else params
     if not isinstance(params, Parameters):
         raise TypeError(f"`params` must be a solver.Parameters; got {type(params).__name__}")
-    t_end, opts = resolve_options(method, impact_power, T, method_options)
+    spec = _settings(spec, method, impact_power, T, method_options)
+    method, impact_power, t_end, opts = spec.method, spec.impact_power, spec.T, dict(spec.options)
     row = params.as_row()
     out, _ = _run_one(row, method, t_end, opts, 0)
     traj = None
@@ -302,6 +352,7 @@ def simulate_batch(
     columns: Mapping[str, Any] | None = None,
     *,
     base: Parameters | None = None,
+    spec: SolverSpec | None = None,
     method: str = "event",
     impact_power: str = "penetration",
     T: float = 10.0,
@@ -311,10 +362,12 @@ def simulate_batch(
 
     ``columns`` maps parameter names (any ``Parameters`` field, or ``stiffness_ratio`` and
     ``mass_ratio``) to scalars or 1-D arrays; they broadcast together to N rows and every
-    other field comes from ``base``.  A run that fails numerically gets its status in
-    ``status`` (and NaN powers); the other rows are unaffected.
+    other field comes from ``base``.  ``spec`` as for ``simulate``.  A run that fails
+    numerically gets its status in ``status`` (and NaN powers); the other rows are
+    unaffected.
     """
-    t_end, opts = resolve_options(method, impact_power, T, method_options)
+    spec = _settings(spec, method, impact_power, T, method_options)
+    method, impact_power, t_end, opts = spec.method, spec.impact_power, spec.T, dict(spec.options)
     if method == "event" and opts["audit"]:
         raise TypeError("option 'audit' is for simulate() only")
     rows = parameter_rows(columns, base)
