@@ -1,5 +1,6 @@
-"""Sweeps of the vibro-impact model: planning, Dask execution and Zarr/xarray storage.
+"""Sweeps of the vibro-impact model: configuration, planning, execution on Dask (or in
+process), Zarr/xarray cubes, analysis and the report.
 
-Not built yet: the solver (``solver``) is the foundation it will call through
-``solver.simulate_batch``.
+The layers and what each module may import are in docs/ARCHITECTURE.md.  The solver is
+used only through its public API (``solver.simulate_batch`` with a ``solver.SolverSpec``).
 """

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 
 import hydra
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from .config import register
 
@@ -14,10 +14,11 @@ register()
 
 @hydra.main(version_base="1.3", config_path="pkg://pipeline.conf", config_name="config")
 def main(cfg: DictConfig) -> None:
-    from .cli import run
+    from .cli import main as run
 
-    # Plain data from here on: nothing of Hydra or OmegaConf reaches the workers.
-    code = run(OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True))
+    # The composed configuration becomes typed objects here, once: nothing of Hydra or
+    # OmegaConf goes further (pipeline.config.load).
+    code = run(cfg)
     if code:
         sys.exit(code)
 

@@ -7,6 +7,7 @@ error: its standard error is 0.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -36,6 +37,41 @@ def paper_sensitivity_text(sep: str = ",") -> str:
     dims = ("mass_ratio", "stiffness_ratio", "gap", "eccentricity")
     where = ", ".join(f"{p[k]:g}" for k in dims)
     return f"{p['pi_imp']:{sep}.0f} W, {p['pi_elec']:g} W at ({where})"
+
+
+NAN = float("nan")
+
+
+@dataclass(frozen=True)
+class Optimum:
+    """The robust optimum of one case: the admissible argmax of J = E{pi_imp} (W) subject to
+    E{pi_elec} <= c_elec, with its Monte Carlo errors and how well it is separated from the
+    runner-up.  Without an admissible design, the design and its statistics are NaN."""
+
+    case: str
+    n_ok: int  # OK runs of the case
+    n_failed: int  # runs whose status is not OK (left out of every mean)
+    n_admissible: int  # designs with E{pi_elec} <= c_elec
+    paper: tuple[float, float] | None  # the paper's optimum (k_h1/m_h, g)
+    stiffness_ratio: float = NAN  # k_h1/m_h, rad^2/s^2
+    gap: float = NAN  # m
+    J: float = NAN  # W
+    J_lo: float = NAN  # W, 95% Monte Carlo interval
+    J_hi: float = NAN
+    se_J: float = NAN
+    E_pi_elec: float = NAN  # W
+    se_E_pi_elec: float = NAN
+    cov_pi_imp: float = NAN  # delta_pi_imp (paper Fig. 12)
+    runner_up: tuple[float, float] | None = None
+    gap_to_runner_up: float = NAN  # W
+    se_over_gap: float = NAN
+    paired_se_over_gap: float = NAN
+    p_argmax: float = NAN  # bootstrap P(this design is the optimum)
+    p_argmax_max: float = NAN  # the largest bootstrap P over the designs
+
+    @property
+    def found(self) -> bool:
+        return bool(np.isfinite(self.J))
 
 
 def ok(ds: xr.Dataset) -> xr.DataArray:
@@ -90,7 +126,7 @@ def _argmax2(j: np.ndarray) -> tuple[int, int] | None:
 
 def robust_optimum(
     ds: xr.Dataset, c_elec: float, *, n_boot: int = 0, seed: int = 0
-) -> list[dict[str, Any]]:
+) -> list[Optimum]:
     """Per case: the argmax of J over the admissible designs (E{pi_elec} <= c_elec), its
     95% interval, the runner-up, the standard error of J at the optimum relative to the gap
     to the runner-up, and (n_boot > 0) the bootstrap probability that it is the argmax."""
@@ -110,8 +146,7 @@ def robust_optimum(
         }
         best = _argmax2(j)
         if best is None:
-            row.update(stiffness_ratio=np.nan, gap=np.nan, J=np.nan, E_pi_elec=np.nan)
-            rows.append(row)
+            rows.append(Optimum(**row))
             continue
         ik, ig = best
         pick = {"stiffness_ratio": ik, "gap": ig}
@@ -119,32 +154,25 @@ def robust_optimum(
         row.update(
             stiffness_ratio=float(s["stiffness_ratio"][ik]),
             gap=float(s["gap"][ig]),
-            J=float(at["J"]),
-            J_lo=float(at["J_lo"]),
-            J_hi=float(at["J_hi"]),
-            se_J=float(at["se_J"]),
-            E_pi_elec=float(at["E_pi_elec"]),
-            se_E_pi_elec=float(at["se_E_pi_elec"]),
-            cov_pi_imp=float(at["cov_pi_imp"]),
-        )
+            **{k: float(at[k]) for k in ("J", "J_lo", "J_hi", "se_J", "E_pi_elec",
+                                         "se_E_pi_elec", "cov_pi_imp")},
+        )  # fmt: skip
         rest = j.copy()
         rest[ik, ig] = np.nan
         second = _argmax2(rest)
         if second is not None:
             gap_j = row["J"] - float(rest[second])
+            paired = _paired_se(ds, str(case), (ik, ig), second)
             row.update(
                 runner_up=(float(s["stiffness_ratio"][second[0]]), float(s["gap"][second[1]])),
                 gap_to_runner_up=gap_j,
                 se_over_gap=row["se_J"] / gap_j if gap_j > 0 else np.inf,
-                paired_se_over_gap=_paired_se(ds, str(case), (ik, ig), second) / gap_j
-                if gap_j > 0
-                else np.inf,
+                paired_se_over_gap=paired / gap_j if gap_j > 0 else np.inf,
             )
         if boot is not None:
             p = boot.sel(case=case)
-            row["p_argmax"] = float(p.isel(pick))
-            row["p_argmax_max"] = float(p.max())
-        rows.append(row)
+            row.update(p_argmax=float(p.isel(pick)), p_argmax_max=float(p.max()))
+        rows.append(Optimum(**row))
     return rows
 
 
@@ -243,7 +271,7 @@ def sensitivity_cuts(ds: xr.Dataset) -> dict[str, xr.Dataset]:
 
 
 def comparison_rows(
-    optimum: list[dict[str, Any]], sens: dict[str, Any] | None, impact_power: str
+    optimum: list[Optimum], sens: dict[str, Any] | None, impact_power: str
 ) -> list[dict[str, str]]:
     """Our results beside the paper's, each difference with its reason where known."""
     why_power = (
@@ -255,14 +283,14 @@ def comparison_rows(
     why_eq = "corrected equations (MODEL.md §3)"
     rows = []
     for r in optimum:
-        if r["paper"] is None:
+        if r.paper is None:
             continue
-        same = (r["stiffness_ratio"], r["gap"]) == tuple(r["paper"])
+        same = (r.stiffness_ratio, r.gap) == tuple(r.paper)
         rows.append(
             {
-                "what": f"optimum, {r['case']}",
-                "ours": f"({r['stiffness_ratio']:g}, {r['gap']:g})",
-                "paper": f"({r['paper'][0]:g}, {r['paper'][1]:g})",
+                "what": f"optimum, {r.case}",
+                "ours": f"({r.stiffness_ratio:g}, {r.gap:g})",
+                "paper": f"({r.paper[0]:g}, {r.paper[1]:g})",
                 "why": "same design"
                 if same
                 else f"{why_eq}; {why_power}; grid values reconstructed (MODEL.md §8)",

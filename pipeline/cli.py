@@ -1,84 +1,116 @@
-"""The job: validate, plan, prepare the store, run the missing blocks, summarise."""
+"""The job, as a short list of named steps: load the configuration, plan, open the store,
+execute the missing blocks, finish the store, summarise, report.  Exit codes are mapped from
+exceptions in one place (``exit_code``)."""
 
 from __future__ import annotations
 
-import logging
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from . import store
-from .config import ConfigError, config_hash, validate
-from .execute import BlockDone, DaskExecutor, SerialExecutor
-from .plan import make_plan
+from .config import Config, ConfigError, load
+from .execute import BlockDone, BlockFailed, open_executor
+from .plan import Plan, make_plan
 
 
-def default_store(cfg: dict[str, Any]) -> str:
-    """results/<sweep>-<hash>.zarr: the same command finds the same store (and resumes);
-    a changed configuration gets a store of its own."""
-    return str(Path("results") / f"{cfg['sweep']['name']}-{config_hash(cfg)[:10]}.zarr")
+class BlocksFailed(Exception):
+    """Some blocks' tasks raised; they stay undone for the next run."""
 
 
-def _error(msg: str) -> int:
-    print(f"error: {msg}", file=sys.stderr)
-    return 2
+class Interrupted(Exception):
+    """The user stopped the run (Ctrl-C); what is done is kept."""
 
 
-def run(cfg: dict[str, Any]) -> int:
-    """Run the configured job; return the process exit code."""
-    t_start = time.perf_counter()
+# The exceptions a job ends with, and their exit codes (2: the input is wrong).
+EXIT_CODES: dict[type[BaseException], int] = {
+    ConfigError: 2,
+    store.StoreError: 2,
+    BlocksFailed: 1,
+    Interrupted: 130,
+}
+
+
+def exit_code(exc: BaseException) -> int:
+    """Print the message of an exception that ends the job; return the exit code."""
+    for kind, code in EXIT_CODES.items():
+        if isinstance(exc, kind):
+            prefix = "error: " if code == 2 else ""
+            print(f"{prefix}{exc}", file=sys.stderr)
+            return code
+    raise exc
+
+
+def main(raw: Any) -> int:
+    """The entry point: a composed configuration (or a plain mapping) to an exit code."""
     try:
-        validate(cfg)
-    except ConfigError as exc:
-        return _error(str(exc))
-    url = store.normalize(cfg["store"] or default_store(cfg))
-    cl = cfg["cluster"]
-    if cl["kind"] == "slurm" and cl["dry_run"]:
-        from .cluster import slurm_cluster
+        return run(load(raw))
+    except tuple(EXIT_CODES) as exc:
+        return exit_code(exc)
 
-        with slurm_cluster(cl) as cluster:
-            print(cluster.job_script())
-        return 0
-    if cfg["action"] == "report":
-        if not store.exists(url):
-            return _error(f"`store` {url!r} does not exist; run the sweep first")
-        code = summarise(url, cfg)
-        print(f"report: {_report(url, cfg)}")
-        return code
 
-    plan = make_plan(cfg)
-    existing = None
-    if store.exists(url):
-        if cfg["overwrite"]:
-            if not store.is_cube(url):
-                return _error(
-                    f"`store` {url!r} exists but is not a cube made by this pipeline; "
-                    "overwrite=true replaces only those: remove it yourself or choose "
-                    "another store"
-                )
-            store.remove(url)
-        else:
-            try:
-                existing = store.open_existing(url, cfg)
-            except ConfigError as exc:
-                return _error(str(exc))
-            if existing is None:
-                print(
-                    f"the store at {url} was left before its completion record was written "
-                    "(nothing had been computed): making it anew"
-                )
-                store.remove(url)
-    if existing is None:
-        store_id = store.create(url, plan, cfg)
-        done = np.zeros(len(plan.blocks), dtype=np.int8)
-    else:
-        done, store_id = existing
+def run(cfg: Config) -> int:
+    """Run the configured job; return the process exit code."""
+    try:
+        if cfg.cluster.kind == "slurm" and cfg.cluster.dry_run:
+            return print_job_script(cfg)
+        if cfg.action == "report":
+            return report_only(cfg)
+        return run_sweep(cfg)
+    except tuple(EXIT_CODES) as exc:
+        return exit_code(exc)
+
+
+def print_job_script(cfg: Config) -> int:
+    from .cluster import slurm_cluster
+
+    with slurm_cluster(cfg.cluster) as cluster:
+        print(cluster.job_script())
+    return 0
+
+
+def report_only(cfg: Config) -> int:
+    url = cfg.store_url()
+    if not store.exists(url):
+        raise ConfigError(f"`store` {url!r} does not exist; run the sweep first")
+    summarise(url)
+    print(f"report: {write_report(url, cfg)}")
+    return 0
+
+
+def run_sweep(cfg: Config) -> int:
+    t_start = time.perf_counter()
+    url = cfg.store_url()
+    plan = make_plan(cfg.sweep)
+    opened = store.open_for_run(url, plan, cfg, overwrite=cfg.overwrite)
+    todo = announce(opened, plan)
+    tally = execute(opened.target, plan, todo, cfg)
+    finish(opened.target, tally, todo, t_start)
+    summarise(url)
+    if cfg.report and not tally.errors:
+        print(f"report: {write_report(url, cfg)}")
+    print(f"wall time {time.perf_counter() - t_start:.1f} s")
+    if tally.errors:
+        raise BlocksFailed(
+            f"{len(tally.errors)} blocks did not complete; run the same command again to "
+            "compute them"
+        )
+    return 0
+
+
+def announce(opened: store.Opened, plan: Plan) -> list:
+    """Say what the store holds and what is left; return the blocks to compute."""
+    url = opened.target.url
+    if opened.origin == "remade":
+        print(
+            f"the store at {url} was left before its completion record was written "
+            "(nothing had been computed): making it anew"
+        )
+    done = opened.done
     todo = [b for b in plan.blocks if not done[b.index]]
     runs_done = sum(b.n_runs for b in plan.blocks if done[b.index])
-    runs_todo = sum(b.n_runs for b in todo)
     print(f"store: {url}")
     print(
         f"plan: {plan.kind} cube {dict(zip(plan.dims, plan.shape, strict=True))}, "
@@ -86,87 +118,81 @@ def run(cfg: dict[str, Any]) -> int:
     )
     print(
         f"found {len(plan.blocks) - len(todo)} of {len(plan.blocks)} blocks done "
-        f"({runs_done} runs); computing {len(todo)} blocks ({runs_todo} runs)"
+        f"({runs_done} runs); computing {len(todo)} blocks ({sum(b.n_runs for b in todo)} runs)"
     )
     sys.stdout.flush()
+    return todo
 
-    failed = 0
-    compute = 0.0
-    t_run = time.perf_counter()
+
+@dataclass
+class Tally:
+    """What a run computed: blocks done (runs, failures, worker seconds) and blocks whose
+    task raised."""
+
+    runs: int = 0
+    failed: int = 0
+    compute_seconds: float = 0.0
+    seconds: float = 0.0  # wall time from the first task, cluster start excluded
+    errors: list[BlockFailed] = field(default_factory=list)
+
+    def add(self, r: BlockDone) -> None:
+        self.runs += r.n_runs
+        self.failed += r.n_failed
+        self.compute_seconds += r.seconds
+
+
+def execute(target: store.Target, plan: Plan, todo: list, cfg: Config) -> Tally:
+    """Run the blocks on the configured executor, with a progress bar."""
+    tally = Tally()
     bar = None
-
-    runs_computed = 0
-
-    def on_done(r: BlockDone) -> None:
-        nonlocal failed, compute, runs_computed
-        failed += r.n_failed
-        compute += r.seconds
-        runs_computed += r.n_runs
-        bar.update(r.n_runs)
-
-    errors: list = []
     try:
-        if cl["kind"] == "serial":
-            bar = _progress(runs_todo, cfg["progress"])
-            errors = SerialExecutor().run(url, store_id, plan, todo, cfg["solver"], on_done)
-        else:
-            import distributed  # noqa: F401 - configures its loggers on import
+        with open_executor(cfg.cluster, announce=_say) as executor:
+            t0 = time.perf_counter()
+            bar = _progress(sum(b.n_runs for b in todo), cfg.progress)
 
-            from .cluster import open_client
+            def on_done(r: BlockDone) -> None:
+                tally.add(r)
+                bar.update(r.n_runs)
 
-            # Hydra sets the root logger to INFO; distributed's INFO lines drown the bar.
-            for name in ["distributed", *logging.root.manager.loggerDict]:
-                if name.startswith("distributed"):
-                    logging.getLogger(name).setLevel(logging.WARNING)
-            with open_client(cl) as client:
-                n_workers = len(client.scheduler_info()["workers"])
-                print(f"dask: {n_workers} workers, dashboard {client.dashboard_link}")
-                sys.stdout.flush()
-                t_run = time.perf_counter()
-                bar = _progress(runs_todo, cfg["progress"])
-                executor = DaskExecutor(client)
-                errors = executor.run(url, store_id, plan, todo, cfg["solver"], on_done)
+            tally.errors = executor.run(target, plan, todo, cfg.solver.spec, on_done)
+            tally.seconds = time.perf_counter() - t0
     except KeyboardInterrupt:
+        n = int(store.done_flags(target.url).sum())
+        raise Interrupted(
+            f"interrupted: {n} of {len(plan.blocks)} blocks are in {target.url}; run the "
+            "same command again to resume"
+        ) from None
+    finally:
         if bar is not None:
             bar.close()
-        n = int(store.done_flags(url).sum())
-        print(
-            f"interrupted: {n} of {len(plan.blocks)} blocks are in {url}; run the same "
-            "command again to resume",
-            file=sys.stderr,
-        )
-        return 130
-    bar.close()
-    seconds = time.perf_counter() - t_run
-    rate = runs_computed / seconds if seconds > 0 else float("nan")
+    rate = tally.runs / tally.seconds if tally.seconds > 0 else float("nan")
     print(
-        f"computed {runs_computed} runs in {seconds:.1f} s ({rate:.0f} runs/s, warm-up "
-        "included); "
-        f"{failed} runs failed numerically (their status is in the cube)"
+        f"computed {tally.runs} runs in {tally.seconds:.1f} s ({rate:.0f} runs/s, warm-up "
+        f"included); {tally.failed} runs failed numerically (their status is in the cube)"
     )
-    for index, exc in errors:
-        print(f"error: block {index} raised {type(exc).__name__}: {exc}", file=sys.stderr)
+    for e in tally.errors:
+        print(f"error: block {e.index} raised {type(e.error).__name__}: {e.error}",
+              file=sys.stderr)  # fmt: skip
+    return tally
+
+
+def finish(target: store.Target, tally: Tally, todo: list, t_start: float) -> None:
+    """Record the run's times; consolidate the metadata of a cube that is now whole."""
     if todo:
-        store.add_run_time(url, compute, time.perf_counter() - t_start)
-    if not errors and (todo or not _consolidated(url)):
-        store.finalize(url)
-    code = summarise(url, cfg)
-    if cfg["report"] and not errors:
-        print(f"report: {_report(url, cfg)}")
-    print(f"wall time {time.perf_counter() - t_start:.1f} s")
-    if errors:
-        print(
-            f"{len(errors)} blocks did not complete; run the same command again to compute them",
-            file=sys.stderr,
-        )
-        return 1
-    return code
+        store.add_run_time(target.url, tally.compute_seconds, time.perf_counter() - t_start)
+    if not tally.errors and (todo or not _consolidated(target.url)):
+        store.finalize(target.url)
 
 
-def _report(url: str, cfg: dict[str, Any]) -> Path:
-    from .report import write_report
+def _say(line: str) -> None:
+    print(line)
+    sys.stdout.flush()
 
-    return write_report(url, cfg, Path(cfg["report_dir"]) if cfg["report_dir"] else None)
+
+def write_report(url: str, cfg: Config) -> Path:
+    from .report import write_report as write
+
+    return write(url, Path(cfg.report_dir) if cfg.report_dir else None)
 
 
 def _consolidated(url: str) -> bool:
@@ -189,10 +215,13 @@ def _progress(total: int, enabled: bool):
     )
 
 
-def summarise(url: str, cfg: dict[str, Any]) -> int:
+def summarise(url: str) -> None:
+    """Print the cube's counts and its answer: the optimum per case (robust) or the largest
+    pi_imp (sensitivity), with the parameters the cube was made with."""
     import xarray as xr
 
     from .analysis import paper_sensitivity_text, robust_optimum, sensitivity_maximum
+    from .report import recorded_config
 
     ds = xr.open_zarr(url, consolidated=False)
     status = ds["status"].values
@@ -202,7 +231,7 @@ def summarise(url: str, cfg: dict[str, Any]) -> int:
         f"open it with xarray.open_zarr({url!r})"
     )
     if int(run_mask.sum()) == 0:
-        return 0
+        return
     done = store.done_flags(url)
     if not done.all():
         print(
@@ -210,27 +239,26 @@ def summarise(url: str, cfg: dict[str, Any]) -> int:
             "cover the designs computed so far (run the sweep again to finish it)"
         )
     if "case" in ds.dims:
-        c_elec = cfg["sweep"]["c_elec"]
+        c_elec = recorded_config(ds).sweep.c_elec
         print(f"optimum per case, E{{pi_elec}} <= {c_elec:g} W:")
         print(
             f"  {'case':<14} {'k_h1/m_h':>9} {'g (m)':>7} {'J = E{pi_imp} (W)':>18} "
             f"{'E{pi_elec} (W)':>14} {'paper':>15}"
         )
         for r in robust_optimum(ds, c_elec):
-            paper = "" if r["paper"] is None else f"({r['paper'][0]:g}, {r['paper'][1]:g})"
+            paper = "" if r.paper is None else f"({r.paper[0]:g}, {r.paper[1]:g})"
             print(
-                f"  {r['case']:<14} {r['stiffness_ratio']:9g} {r['gap']:7g} {r['J']:18.1f} "
-                f"{r['E_pi_elec']:14.3f} {paper:>15}"
+                f"  {r.case:<14} {r.stiffness_ratio:9g} {r.gap:7g} {r.J:18.1f} "
+                f"{r.E_pi_elec:14.3f} {paper:>15}"
             )
-    else:
-        m = sensitivity_maximum(ds)
-        if m["index"] is None:
-            print("no run of this cube is OK: there is no maximum to report")
-            return 0
-        print(
-            f"largest pi_imp {m['pi_imp']:.1f} W (pi_elec {m['pi_elec']:.3f} W) at "
-            f"m_c/m_h {m['mass_ratio']:g}, k_h1/m_h {m['stiffness_ratio']:g}, "
-            f"g {m['gap']:g} m, Delta {m['eccentricity']:.4g} m; the paper: "
-            f"{paper_sensitivity_text('')}"
-        )
-    return 0
+        return
+    m = sensitivity_maximum(ds)
+    if m["index"] is None:
+        print("no run of this cube is OK: there is no maximum to report")
+        return
+    print(
+        f"largest pi_imp {m['pi_imp']:.1f} W (pi_elec {m['pi_elec']:.3f} W) at "
+        f"m_c/m_h {m['mass_ratio']:g}, k_h1/m_h {m['stiffness_ratio']:g}, "
+        f"g {m['gap']:g} m, Delta {m['eccentricity']:.4g} m; the paper: "
+        f"{paper_sensitivity_text('')}"
+    )

@@ -7,8 +7,10 @@ import os
 from collections.abc import Iterator
 from typing import Any
 
+from .config import ClusterConf
 
-def slurm_cluster(cl: dict[str, Any]):
+
+def slurm_cluster(cl: ClusterConf):
     try:
         from dask_jobqueue import SLURMCluster
     except ImportError:  # pragma: no cover - depends on the install
@@ -16,42 +18,42 @@ def slurm_cluster(cl: dict[str, Any]):
             "cluster=slurm needs dask-jobqueue: pip install 'vibro-impact-rdo[slurm]'"
         ) from None
     kwargs = dict(
-        cores=cl["cores"],
-        processes=cl["processes"],
-        memory=cl["memory"],
-        walltime=cl["walltime"],
-        job_extra_directives=list(cl["job_extra_directives"]),
+        cores=cl.cores,
+        processes=cl.processes,
+        memory=cl.memory,
+        walltime=cl.walltime,
+        job_extra_directives=list(cl.job_extra_directives),
         # one single-threaded worker per process: numba kernels, no GIL contention
         worker_extra_args=["--nthreads", "1"],
     )
-    if cl["queue"]:
-        kwargs["queue"] = cl["queue"]
-    if cl["account"]:
-        kwargs["account"] = cl["account"]
+    if cl.queue:
+        kwargs["queue"] = cl.queue
+    if cl.account:
+        kwargs["account"] = cl.account
     return SLURMCluster(**kwargs)
 
 
 @contextlib.contextmanager
-def open_client(cl: dict[str, Any]) -> Iterator[Any]:
+def open_client(cl: ClusterConf) -> Iterator[Any]:
     """A ``distributed.Client`` for the cluster configuration, closed on exit."""
     from distributed import Client, LocalCluster
 
-    if cl["kind"] == "address" or cl.get("address"):
-        with Client(cl["address"], timeout="30s") as client:
+    if cl.kind == "address" or cl.address:
+        with Client(cl.address, timeout="30s") as client:
             yield client
-    elif cl["kind"] == "slurm":
+    elif cl.kind == "slurm":
         with slurm_cluster(cl) as cluster:
-            cluster.scale(jobs=cl["n_workers"] or 1)
+            cluster.scale(jobs=cl.n_workers or 1)
             with Client(cluster) as client:
                 yield client
     else:
-        n = cl["n_workers"] or os.cpu_count() or 1
+        n = cl.n_workers or os.cpu_count() or 1
         with (
             LocalCluster(
                 n_workers=n,
                 threads_per_worker=1,
                 processes=True,
-                dashboard_address=cl["dashboard_address"],
+                dashboard_address=cl.dashboard_address,
             ) as cluster,
             Client(cluster) as client,
         ):

@@ -1,10 +1,13 @@
-"""The configuration's schema (types and known keys, checked by Hydra) and its value rules.
+"""The configuration: its schema and its value rules are one set of dataclasses.
 
-Hydra validates types and refuses unknown keys against these dataclasses; ``validate``
-checks the values (signs, ranges, names) and raises ``ConfigError`` naming the key, the
-value and the rule.  Both happen before any store is touched or any worker starts.  After
-validation the configuration is plain data (dicts, lists, numbers): that is what reaches
-the planner, the store and the workers.
+Hydra composes ``conf/`` against these dataclasses, which checks the types and refuses
+unknown keys.  ``load`` then turns the composed configuration (or any plain mapping of the
+same shape) into instances of them, once, at the entry point; each dataclass checks its own
+values in ``__post_init__`` and raises ``ConfigError`` naming the key, the value and the
+rule.  Both happen before any store is touched or any worker starts.  Past ``load`` the
+layers pass typed objects: a ``Config`` to the entry point, a ``SweepConf`` to planning, a
+frozen ``solver.SolverSpec`` (``SolverConf.spec``, resolved once) to the executors.
+Nothing of Hydra or OmegaConf reaches the workers.
 """
 
 from __future__ import annotations
@@ -13,7 +16,10 @@ import dataclasses
 import hashlib
 import json
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
 from typing import Any
 
 from omegaconf import MISSING
@@ -23,101 +29,21 @@ import solver
 SWEEP_KINDS = ("robust", "sensitivity")
 CLUSTER_KINDS = ("local", "address", "slurm", "serial")
 ACTIONS = ("run", "report")
+ROBUST_DIMS = ("case", "stiffness_ratio", "gap", "sample")
+SENSITIVITY_DIMS = ("mass_ratio", "stiffness_ratio", "gap", "eccentricity")
+# The options a SolverConf can set, and the method they belong to (null: the solver's
+# default, which lives only in solver.EVENT_OPTIONS / solver.PAPER_OPTIONS).
+_METHOD_OPTIONS = {
+    "event": ("rtol", "max_steps", "max_switches", "max_step"),
+    "paper_rk4": ("dt_free", "dt_impact", "approach", "max_steps"),
+}
 
 
 class ConfigError(ValueError):
     """A configuration value breaks a rule; the message names the key, value and rule."""
 
 
-@dataclass
-class Linspace:
-    start: float = MISSING
-    stop: float = MISSING
-    num: int = MISSING
-
-
-@dataclass
-class Case:
-    """Coefficients of variation of the Gamma-distributed K_i, C_i and K_h1 (MODEL.md s7)."""
-
-    delta_ki: float = 0.0
-    delta_ci: float = 0.0
-    delta_kh1: float = 0.0
-
-
-@dataclass
-class SweepConf:
-    name: str = MISSING
-    kind: str = MISSING  # robust | sensitivity
-    stiffness_ratio: list[float] = MISSING  # k_h1/m_h, rad^2/s^2
-    gap: list[float] = MISSING  # g, m
-    # robust
-    cases: list[str] = field(default_factory=list)
-    case_table: dict[str, Case] = field(default_factory=dict)
-    samples: int = 100
-    seed: int = 0
-    common_random_numbers: bool = True
-    c_elec: float = 6.0  # W, the bound on E{pi_elec} (analysis only)
-    # sensitivity
-    mass_ratio: list[float] = field(default_factory=list)  # m_c/m_h
-    eccentricity: Linspace | None = None  # Delta, m
-    # fixed physical parameters (solver.Parameters fields) for every run of the sweep
-    fixed: dict[str, float] = field(default_factory=dict)
-    # chunk (and task) size along each dimension of the cube
-    chunks: dict[str, int] = field(default_factory=dict)
-
-
-@dataclass
-class SolverConf:
-    method: str = "event"
-    T: float = 10.0  # s
-    impact_power: str = "penetration"
-    rtol: float | None = None  # event
-    max_steps: int | None = None
-    max_switches: int | None = None  # event
-    dt_free: float | None = None  # paper_rk4, s
-    dt_impact: float | None = None  # paper_rk4, s
-    approach: float | None = None  # paper_rk4, m
-
-
-@dataclass
-class ClusterConf:
-    kind: str = "local"  # local | address | slurm | serial (no Dask, in this process)
-    n_workers: int | None = None  # local: default one per core; slurm: number of jobs
-    address: str | None = None  # address: tcp://HOST:PORT of a running dask scheduler
-    dashboard_address: str = ":8787"
-    # slurm (dask_jobqueue.SLURMCluster)
-    queue: str | None = None
-    account: str | None = None
-    cores: int = 1
-    processes: int = 1
-    memory: str = "4GB"
-    walltime: str = "01:00:00"
-    job_extra_directives: list[str] = field(default_factory=list)
-    dry_run: bool = False  # print the job script and exit
-
-
-@dataclass
-class Config:
-    sweep: SweepConf = MISSING
-    solver: SolverConf = MISSING
-    cluster: ClusterConf = MISSING
-    store: str | None = None  # local path or fsspec URL; null -> results/<sweep>-<hash>.zarr
-    overwrite: bool = False
-    progress: bool = True
-    action: str = "run"  # run | report
-    report: bool = True  # the main job writes a report at its end
-    report_dir: str | None = None
-
-
-def register() -> None:
-    """Put the schema in Hydra's ConfigStore as ``schema`` (conf/config.yaml loads it)."""
-    from hydra.core.config_store import ConfigStore
-
-    ConfigStore.instance().store(name="schema", node=Config)
-
-
-# --- value rules ---------------------------------------------------------------------------
+# --- value rules -----------------------------------------------------------------------------
 
 
 def _fail(key: str, value: Any, rule: str) -> None:
@@ -149,169 +75,340 @@ def _count(key: str, value: Any, minimum: int = 1) -> int:
     return value
 
 
-def validate(cfg: dict[str, Any]) -> dict[str, Any]:
-    """Check every value of a resolved configuration; return it (plain data) unchanged."""
-    sw = cfg["sweep"]
-    kind = sw["kind"]
-    if kind not in SWEEP_KINDS:
-        _fail("sweep.kind", kind, f"one of {', '.join(SWEEP_KINDS)}")
-    _grid("sweep.stiffness_ratio", sw["stiffness_ratio"], positive=True, unit="rad^2/s^2")
-    _grid("sweep.gap", sw["gap"], positive=False, unit="m")
-    for name, value in sw["fixed"].items():
-        if name not in solver.FIELDS:
+# --- the schema ------------------------------------------------------------------------------
+
+
+@dataclass
+class Linspace:
+    """``num`` values from ``start`` to ``stop``, both included (numpy.linspace)."""
+
+    start: float = MISSING
+    stop: float = MISSING
+    num: int = MISSING
+
+    def check(self, key: str, unit: str) -> None:
+        _number(f"{key}.start", self.start, positive=True, unit=unit)
+        _number(f"{key}.stop", self.stop, positive=True, unit=unit)
+        _count(f"{key}.num", self.num)
+        if self.stop < self.start or (self.num > 1 and self.stop == self.start):
             _fail(
-                f"sweep.fixed.{name}",
-                value,
-                f"a solver.Parameters field ({', '.join(solver.FIELDS)})",
+                f"{key}.stop",
+                self.stop,
+                f"> start ({self.start}) when num > 1, >= start when num = 1",
             )
-        try:
-            solver.Parameters(**{name: value})
-        except ValueError as exc:
-            raise ConfigError(f"sweep.fixed.{name}: {exc}") from None
-    dims = sweep_dims(kind)
-    for dim, size in sw["chunks"].items():
-        if dim not in dims:
-            _fail(f"sweep.chunks.{dim}", size, f"a chunk size for one of {', '.join(dims)}")
-        _count(f"sweep.chunks.{dim}", size)
-    if kind == "robust":
-        _count("sweep.samples", sw["samples"])
-        if isinstance(sw["seed"], bool) or not isinstance(sw["seed"], int) or sw["seed"] < 0:
-            _fail("sweep.seed", sw["seed"], "an integer >= 0")
-        _number("sweep.c_elec", sw["c_elec"], positive=True, unit="W")
-        cases = sw["cases"]
-        if not isinstance(cases, list) or not cases:
-            _fail("sweep.cases", cases, "a non-empty list of case names")
-        for c in cases:
-            if c not in sw["case_table"]:
+
+
+@dataclass
+class Case:
+    """Coefficients of variation of the Gamma-distributed K_i, C_i and K_h1 (docs/MODEL.md
+    section 7); 0 means the variable is its mean."""
+
+    delta_ki: float = 0.0
+    delta_ci: float = 0.0
+    delta_kh1: float = 0.0
+
+    def check(self, key: str) -> None:
+        for name, value in dataclasses.asdict(self).items():
+            # a Gamma variable's coefficient of variation; beyond 1 its draws pile up at 0
+            # (a zero stiffness), so the rule is 0 <= delta <= 1
+            if _number(f"{key}.{name}", value) > 1.0:
+                _fail(f"{key}.{name}", value, "<= 1 (a coefficient of variation)")
+
+    def delta(self, variable: str) -> float:
+        """The coefficient of variation of ``variable`` (k_i, c_i or k_h1)."""
+        return float(getattr(self, f"delta_{variable.replace('_', '')}"))
+
+    @property
+    def random(self) -> bool:
+        return any(v != 0.0 for v in dataclasses.asdict(self).values())
+
+
+@dataclass
+class SweepConf:
+    """What is computed: the design grid, the uncertainty cases (robust) or the other swept
+    parameters (sensitivity), the fixed parameters and the chunks (= tasks)."""
+
+    name: str = MISSING
+    kind: str = MISSING  # robust | sensitivity
+    stiffness_ratio: list[float] = MISSING  # k_h1/m_h, rad^2/s^2
+    gap: list[float] = MISSING  # g, m
+    # robust
+    cases: list[str] = field(default_factory=list)
+    case_table: dict[str, Case] = field(default_factory=dict)
+    samples: int = 100
+    seed: int = 0
+    common_random_numbers: bool = True
+    c_elec: float = 6.0  # W, the bound on E{pi_elec} (analysis only)
+    # sensitivity
+    mass_ratio: list[float] = field(default_factory=list)  # m_c/m_h
+    eccentricity: Linspace | None = None  # Delta, m
+    # fixed physical parameters (solver.Parameters fields) for every run of the sweep
+    fixed: dict[str, float] = field(default_factory=dict)
+    # chunk (and task) size along each dimension of the cube
+    chunks: dict[str, int] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.kind not in SWEEP_KINDS:
+            _fail("sweep.kind", self.kind, f"one of {', '.join(SWEEP_KINDS)}")
+        _grid("sweep.stiffness_ratio", self.stiffness_ratio, positive=True, unit="rad^2/s^2")
+        _grid("sweep.gap", self.gap, positive=False, unit="m")
+        for name, value in self.fixed.items():
+            if name not in solver.FIELDS:
                 _fail(
-                    "sweep.cases", c, f"a case of sweep.case_table ({', '.join(sw['case_table'])})"
+                    f"sweep.fixed.{name}",
+                    value,
+                    f"a solver.Parameters field ({', '.join(solver.FIELDS)})",
                 )
-        if len(set(cases)) != len(cases):
-            _fail("sweep.cases", cases, "a list without repeated names")
-        for c, deltas in sw["case_table"].items():
-            for k, v in deltas.items():
-                # a Gamma variable's coefficient of variation; beyond 1 its draws pile up
-                # at 0 (a zero stiffness), so the rule is 0 <= delta <= 1
-                if _number(f"sweep.case_table.{c}.{k}", v) > 1.0:
-                    _fail(f"sweep.case_table.{c}.{k}", v, "<= 1 (a coefficient of variation)")
+            try:
+                solver.Parameters(**{name: value})
+            except ValueError as exc:
+                raise ConfigError(f"sweep.fixed.{name}: {exc}") from None
+        for dim, size in self.chunks.items():
+            if dim not in self.dims:
+                _fail(f"sweep.chunks.{dim}", size,
+                      f"a chunk size for one of {', '.join(self.dims)}")  # fmt: skip
+            _count(f"sweep.chunks.{dim}", size)
+        if self.kind == "robust":
+            self._check_robust()
+        else:
+            self._check_sensitivity()
+
+    def _check_robust(self) -> None:
+        _count("sweep.samples", self.samples)
+        _count("sweep.seed", self.seed, minimum=0)
+        _number("sweep.c_elec", self.c_elec, positive=True, unit="W")
+        if not self.cases:
+            _fail("sweep.cases", self.cases, "a non-empty list of case names")
+        for c in self.cases:
+            if c not in self.case_table:
+                _fail("sweep.cases", c,
+                      f"a case of sweep.case_table ({', '.join(self.case_table)})")  # fmt: skip
+        if len(set(self.cases)) != len(self.cases):
+            _fail("sweep.cases", self.cases, "a list without repeated names")
+        for name, case in self.case_table.items():
+            case.check(f"sweep.case_table.{name}")
         for k in ("k_h1", "k_i", "c_i", "gap"):
-            if k in sw["fixed"]:
-                _fail(
-                    f"sweep.fixed.{k}",
-                    sw["fixed"][k],
-                    "left to the sweep (it is a design or uncertain variable)",
-                )
-    else:
-        _grid("sweep.mass_ratio", sw["mass_ratio"], positive=True, unit="")
-        ecc = sw["eccentricity"]
-        if ecc is None:
-            _fail("sweep.eccentricity", ecc, "a linspace {start, stop, num} in m")
-        _number("sweep.eccentricity.start", ecc["start"], positive=True, unit="m")
-        _number("sweep.eccentricity.stop", ecc["stop"], positive=True, unit="m")
-        _count("sweep.eccentricity.num", ecc["num"])
-        if ecc["stop"] < ecc["start"] or (ecc["num"] > 1 and ecc["stop"] == ecc["start"]):
-            _fail(
-                "sweep.eccentricity.stop",
-                ecc["stop"],
-                f"> start ({ecc['start']}) when num > 1, >= start when num = 1",
-            )
+            if k in self.fixed:
+                _fail(f"sweep.fixed.{k}", self.fixed[k],
+                      "left to the sweep (it is a design or uncertain variable)")  # fmt: skip
+
+    def _check_sensitivity(self) -> None:
+        _grid("sweep.mass_ratio", self.mass_ratio, positive=True, unit="")
+        if self.eccentricity is None:
+            _fail("sweep.eccentricity", None, "a linspace {start, stop, num} in m")
+        self.eccentricity.check("sweep.eccentricity", "m")
         for k in ("k_h1", "m_c", "gap", "eccentricity"):
-            if k in sw["fixed"]:
-                _fail(f"sweep.fixed.{k}", sw["fixed"][k], "left to the sweep (it is swept)")
+            if k in self.fixed:
+                _fail(f"sweep.fixed.{k}", self.fixed[k], "left to the sweep (it is swept)")
 
-    so = cfg["solver"]
-    if so["method"] not in solver.METHODS:
-        _fail("solver.method", so["method"], f"one of {', '.join(solver.METHODS)}")
-    own = solver.EVENT_OPTIONS if so["method"] == "event" else solver.PAPER_OPTIONS
-    for k in set(solver.EVENT_OPTIONS) | set(solver.PAPER_OPTIONS):
-        if k in so and so[k] is not None and k not in own:
-            _fail(
-                f"solver.{k}",
-                so[k],
-                f"unset for method {so['method']!r} (it takes "
-                f"{', '.join(sorted(set(own) & set(so)))})",
+    @property
+    def dims(self) -> tuple[str, ...]:
+        """The cube's dimensions, in order."""
+        return ROBUST_DIMS if self.kind == "robust" else SENSITIVITY_DIMS
+
+    @property
+    def base(self) -> solver.Parameters:
+        """The parameters every run starts from: the defaults with ``fixed`` applied."""
+        return solver.Parameters(**self.fixed)
+
+    def selected_cases(self) -> dict[str, Case]:
+        """The selected cases, in the order of ``cases``."""
+        return {c: self.case_table[c] for c in self.cases}
+
+    def resolved(self) -> dict[str, Any]:
+        """What of the sweep determines the cube's values, as plain data (see
+        ``result_config``)."""
+        out: dict[str, Any] = {
+            "kind": self.kind,
+            "stiffness_ratio": [float(x) for x in self.stiffness_ratio],
+            "gap": [float(x) for x in self.gap],
+            "chunks": {d: int(self.chunks.get(d, 0)) for d in self.dims},
+            "fixed": dataclasses.asdict(self.base),
+        }
+        if self.kind == "robust":
+            out.update(
+                cases={c: dataclasses.asdict(v) for c, v in self.selected_cases().items()},
+                samples=self.samples,
+                seed=self.seed,
+                common_random_numbers=bool(self.common_random_numbers),
             )
+        else:
+            out.update(
+                mass_ratio=[float(x) for x in self.mass_ratio],
+                eccentricity=dataclasses.asdict(self.eccentricity),
+            )
+        return out
+
+
+@dataclass
+class SolverConf:
+    """How each run is solved.  An option left null takes the solver's default."""
+
+    method: str = "event"
+    T: float = 10.0  # s
+    impact_power: str = "penetration"
+    rtol: float | None = None  # event
+    max_steps: int | None = None
+    max_switches: int | None = None  # event
+    max_step: float | None = None  # event, s
+    dt_free: float | None = None  # paper_rk4, s
+    dt_impact: float | None = None  # paper_rk4, s
+    approach: float | None = None  # paper_rk4, m
+
+    def __post_init__(self) -> None:
+        if self.method not in solver.METHODS:
+            _fail("solver.method", self.method, f"one of {', '.join(solver.METHODS)}")
+        own = _METHOD_OPTIONS[self.method]
+        for names in _METHOD_OPTIONS.values():
+            for k in names:
+                if getattr(self, k) is not None and k not in own:
+                    takes = ", ".join(own)
+                    _fail(f"solver.{k}", getattr(self, k),
+                          f"unset for method {self.method!r} (it takes {takes})")  # fmt: skip
+        _ = self.spec  # resolved (and validated) once, here
+
+    @cached_property
+    def spec(self) -> solver.SolverSpec:
+        """The settings resolved by the solver, defaults filled in: what every run uses."""
+        options = {k: getattr(self, k) for k in _METHOD_OPTIONS[self.method]}
+        options = {k: v for k, v in options.items() if v is not None}
+        try:
+            return solver.solver_spec(self.method, self.impact_power, self.T, **options)
+        except (ValueError, TypeError) as exc:
+            raise ConfigError(f"solver: {exc}") from None
+
+
+@dataclass
+class ClusterConf:
+    """Where the tasks run."""
+
+    kind: str = "local"  # local | address | slurm | serial (no Dask, in this process)
+    n_workers: int | None = None  # local: default one per core; slurm: number of jobs
+    address: str | None = None  # address: tcp://HOST:PORT of a running dask scheduler
+    dashboard_address: str = ":8787"
+    # slurm (dask_jobqueue.SLURMCluster)
+    queue: str | None = None
+    account: str | None = None
+    cores: int = 1
+    processes: int = 1
+    memory: str = "4GB"
+    walltime: str = "01:00:00"
+    job_extra_directives: list[str] = field(default_factory=list)
+    dry_run: bool = False  # print the job script and exit
+
+    def __post_init__(self) -> None:
+        if self.kind not in CLUSTER_KINDS:
+            _fail("cluster.kind", self.kind, f"one of {', '.join(CLUSTER_KINDS)}")
+        if self.n_workers is not None:
+            _count("cluster.n_workers", self.n_workers)
+        if self.kind == "address" and not self.address:
+            _fail("cluster.address", self.address, "tcp://HOST:PORT of a running dask scheduler")
+        _count("cluster.cores", self.cores)
+        _count("cluster.processes", self.processes)
+
+
+@dataclass
+class Config:
+    """The whole job."""
+
+    sweep: SweepConf = MISSING
+    solver: SolverConf = MISSING
+    cluster: ClusterConf = MISSING
+    store: str | None = None  # local path or fsspec URL; null -> results/<sweep>-<hash>.zarr
+    overwrite: bool = False
+    progress: bool = True
+    action: str = "run"  # run | report
+    report: bool = True  # the main job writes a report at its end
+    report_dir: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.action not in ACTIONS:
+            _fail("action", self.action, f"one of {', '.join(ACTIONS)}")
+
+    def store_url(self) -> str:
+        """``store``, or results/<sweep>-<hash>.zarr: the same command finds the same store
+        (and resumes); a changed configuration gets a store of its own."""
+        from .store import normalize
+
+        default = Path("results") / f"{self.sweep.name}-{config_hash(self)[:10]}.zarr"
+        return normalize(self.store or str(default))
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain data (what a cube records as its configuration)."""
+        return dataclasses.asdict(self)
+
+
+def register() -> None:
+    """Put the schema in Hydra's ConfigStore as ``schema`` (conf/config.yaml loads it)."""
+    from hydra.core.config_store import ConfigStore
+
+    ConfigStore.instance().store(name="schema", node=Config)
+
+
+def load(cfg: Any) -> Config:
+    """A composed configuration (an OmegaConf ``DictConfig``) or a plain mapping of the same
+    shape, as a validated ``Config``.  Raises ``ConfigError`` for a bad value; for a key
+    the schema does not know or a value of the wrong type, ``ConfigError`` too (Hydra
+    reports those at composition already)."""
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    if isinstance(cfg, Config):
+        return cfg
     try:
-        solver.resolve_options(so["method"], so["impact_power"], so["T"], solver_options(so))
-    except (ValueError, TypeError) as exc:
-        raise ConfigError(f"solver: {exc}") from None
-
-    cl = cfg["cluster"]
-    if cl["kind"] not in CLUSTER_KINDS:
-        _fail("cluster.kind", cl["kind"], f"one of {', '.join(CLUSTER_KINDS)}")
-    if cl["n_workers"] is not None:
-        _count("cluster.n_workers", cl["n_workers"])
-    if cl["kind"] == "address" and not cl["address"]:
-        _fail("cluster.address", cl["address"], "tcp://HOST:PORT of a running dask scheduler")
-    if cfg["action"] not in ACTIONS:
-        _fail("action", cfg["action"], f"one of {', '.join(ACTIONS)}")
-    return cfg
+        merged = OmegaConf.merge(OmegaConf.structured(Config), cfg)
+        OmegaConf.resolve(merged)
+        out = OmegaConf.to_object(merged)
+    except OmegaConfBaseException as exc:
+        key = getattr(exc, "full_key", None)
+        where = f"`{key}`: " if key else ""
+        raise ConfigError(f"{where}{str(exc).splitlines()[0]}") from None
+    assert isinstance(out, Config)
+    return out
 
 
-def sweep_dims(kind: str) -> tuple[str, ...]:
-    if kind == "robust":
-        return ("case", "stiffness_ratio", "gap", "sample")
-    return ("mass_ratio", "stiffness_ratio", "gap", "eccentricity")
+# --- what a cube is compared against ----------------------------------------------------------
+
+# The pipeline's modules that decide what is computed (the runs and their parameters).
+_DECIDING = ("plan.py", "sampling.py", "execute.py")
 
 
-def solver_options(so: dict[str, Any]) -> dict[str, Any]:
-    """The method options that are set (null means the solver's default)."""
-    names = solver.EVENT_OPTIONS if so["method"] == "event" else solver.PAPER_OPTIONS
-    return {k: so[k] for k in names if k in so and so[k] is not None}
+def code_version() -> str:
+    """The solver's code version and a digest of the pipeline's modules that decide what is
+    computed, e.g. '0.1.0+3fa2c1d0e9b7 pipeline+5c01e2a4d7f3'."""
+    here = Path(__file__).resolve().parent
+    digest = hashlib.sha256()
+    for name in _DECIDING:
+        digest.update(name.encode() + b"\0" + (here / name).read_bytes() + b"\0")
+    return f"{solver.code_version()} pipeline+{digest.hexdigest()[:12]}"
 
 
-def result_config(cfg: dict[str, Any]) -> dict[str, Any]:
+def result_config(cfg: Config) -> dict[str, Any]:
     """What determines the cube's values, resolved: what a stored cube is compared against
     on restart.  Grids, the selected cases' coefficients of variation, the sampling, the
     chunks (they define the blocks), every physical parameter (defaults included), the
-    solver's options (defaults included) and the kernels' code version.  Cluster, store,
-    progress and c_elec (analysis only) are left out: they may change between a run and its
+    solver's settings (defaults included) and the code version.  Cluster, store, progress
+    and c_elec (analysis only) are left out: they may change between a run and its
     resumption.  Keys that do not apply to the sweep's kind are left out too."""
-    sw = cfg["sweep"]
-    kind = sw["kind"]
-    sweep: dict[str, Any] = {
-        "kind": kind,
-        "stiffness_ratio": [float(x) for x in sw["stiffness_ratio"]],
-        "gap": [float(x) for x in sw["gap"]],
-        "chunks": {d: int(sw["chunks"].get(d, 0)) for d in sweep_dims(kind)},
-        "fixed": dataclasses.asdict(solver.Parameters(**sw["fixed"])),
-    }
-    if kind == "robust":
-        sweep.update(
-            cases={c: {k: float(v) for k, v in sw["case_table"][c].items()} for c in sw["cases"]},
-            samples=sw["samples"],
-            seed=sw["seed"],
-            common_random_numbers=bool(sw["common_random_numbers"]),
-        )
-    else:
-        sweep.update(
-            mass_ratio=[float(x) for x in sw["mass_ratio"]],
-            eccentricity={k: float(v) for k, v in sw["eccentricity"].items()},
-        )
-    so = cfg["solver"]
-    t_end, options = solver.resolve_options(
-        so["method"], so["impact_power"], so["T"], solver_options(so)
-    )
     return {
-        "sweep": sweep,
-        "solver": {
-            "method": so["method"],
-            "impact_power": so["impact_power"],
-            "T": t_end,
-            **options,
-        },
-        "code": solver.code_version(),
+        "sweep": cfg.sweep.resolved(),
+        "solver": cfg.solver.spec.as_dict(),
+        "code": code_version(),
     }
 
 
-def config_hash(cfg: dict[str, Any]) -> str:
-    blob = json.dumps(result_config(cfg), sort_keys=True, default=str)
-    return hashlib.sha256(blob.encode()).hexdigest()
+def canonical(data: Any) -> str:
+    """The JSON text configurations are stored and hashed as."""
+    return json.dumps(data, sort_keys=True, default=str)
+
+
+def config_hash(cfg: Config) -> str:
+    return hashlib.sha256(canonical(result_config(cfg)).encode()).hexdigest()
 
 
 def differing_keys(a: Any, b: Any, prefix: str = "") -> list[str]:
     """Dotted keys where two nested configurations differ."""
-    if isinstance(a, dict) and isinstance(b, dict):
+    if isinstance(a, Mapping) and isinstance(b, Mapping):
         out: list[str] = []
         for k in sorted(set(a) | set(b), key=str):
             key = f"{prefix}.{k}" if prefix else str(k)

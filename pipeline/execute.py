@@ -1,26 +1,33 @@
 """Execution: each task solves one block with ``solver.simulate_batch`` and writes its chunk.
 
-``SerialExecutor`` runs the plan in this process (for debugging, and as the oracle the
-Dask executor is tested against); ``DaskExecutor`` farms the same tasks to a
-``distributed.Client``.  Both mark a block done only after its data is written, and both
-report progress as runs done out of runs to do.
+An ``Executor`` runs a plan's blocks into a store and reports each finished block.
+``SerialExecutor`` runs them in this process (for debugging, and as the oracle the Dask
+executor is tested against); ``DaskExecutor`` farms the same tasks to a
+``distributed.Client``.  Both mark a block done only after its data is written.
+``open_executor`` picks one for a cluster configuration, the one place that knows the
+kinds of cluster.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import logging
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
 import solver
 
 from . import store
-from .config import solver_options
-from .plan import Block, Plan, base_parameters, block_runs
+from .config import ClusterConf
+from .plan import Block, Plan, block_runs
+
+RESULT_NAMES = ("pi_imp", "pi_elec", "n_imp", "n_slide", "slide_time", "max_penetration",
+                "n_steps", "status")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -31,31 +38,23 @@ class BlockDone:
     seconds: float
 
 
-def solve_block(plan: Plan, block: Block, solver_cfg: dict[str, Any]) -> dict[str, np.ndarray]:
+@dataclass(frozen=True)
+class BlockFailed:
+    """A task that raised (a bug, a store error): its block stays undone for the next run."""
+
+    index: int
+    error: BaseException
+
+
+def solve_block(plan: Plan, block: Block, spec: solver.SolverSpec) -> dict[str, np.ndarray]:
     """The block's arrays (shape = the block's region), fill values where nothing runs."""
     columns, idx = block_runs(plan, block)
     shape = block.shape()
     out = {v.name: np.full(shape, v.fill, dtype=v.dtype) for v in store.variables(plan)}
     if len(idx[0]) == 0:
         return out
-    res = solver.simulate_batch(
-        columns,
-        base=base_parameters(plan),
-        method=solver_cfg["method"],
-        impact_power=solver_cfg["impact_power"],
-        T=solver_cfg["T"],
-        **solver_options(solver_cfg),
-    )
-    for name in (
-        "pi_imp",
-        "pi_elec",
-        "n_imp",
-        "n_slide",
-        "slide_time",
-        "max_penetration",
-        "n_steps",
-        "status",
-    ):
+    res = solver.simulate_batch(columns, base=plan.base, spec=spec)
+    for name in RESULT_NAMES:
         out[name][idx] = getattr(res, name)
     if plan.kind == "robust":
         for name in ("k_h1", "k_i", "c_i"):
@@ -63,15 +62,12 @@ def solve_block(plan: Plan, block: Block, solver_cfg: dict[str, Any]) -> dict[st
     return out
 
 
-def run_block(
-    url: str, store_id: str, plan: Plan, block: Block, solver_cfg: dict[str, Any]
-) -> BlockDone:
+def run_block(target: store.Target, plan: Plan, block: Block, spec: solver.SolverSpec) -> BlockDone:
     """Solve one block and write it.  Runs on a worker; everything it gets is plain data."""
     t0 = time.perf_counter()
-    arrays = solve_block(plan, block, solver_cfg)
-    store.write_block(url, store_id, plan, block, arrays)
-    status = arrays["status"]
-    n_failed = int(np.count_nonzero(status > 0))
+    arrays = solve_block(plan, block, spec)
+    store.write_block(target, plan, block, arrays)
+    n_failed = int(np.count_nonzero(arrays["status"] > 0))
     return BlockDone(block.index, block.n_runs, n_failed, time.perf_counter() - t0)
 
 
@@ -84,23 +80,31 @@ def warm_kernels(method: str) -> str:
 OnDone = Callable[[BlockDone], None]
 
 
-def _outcome(fn: Callable[..., BlockDone], *args: Any) -> BlockDone | Exception:
+class Executor(Protocol):
+    """Runs blocks of a plan into a store; calls ``on_done`` as each block is marked done
+    and returns the blocks whose task raised."""
+
+    def run(self, target: store.Target, plan: Plan, blocks: Iterable[Block],
+            spec: solver.SolverSpec, on_done: OnDone) -> list[BlockFailed]: ...  # fmt: skip
+
+
+def _outcome(fn: Callable[..., BlockDone], *args: Any) -> BlockDone | BaseException:
     try:
         return fn(*args)
     except Exception as exc:  # noqa: BLE001 - reported by _record, the block left undone
         return exc
 
 
-def _record(url: str, store_id: str, outcomes: Iterable[tuple[Block, BlockDone | Exception]],
-            on_done: OnDone) -> list[tuple[int, BaseException]]:  # fmt: skip
+def _record(target: store.Target, outcomes: Iterable[tuple[Block, BlockDone | BaseException]],
+            on_done: OnDone) -> list[BlockFailed]:  # fmt: skip
     """Mark each block done after its data is written (the task returned); collect the
     blocks whose task raised, which stay undone for the next run."""
-    errors: list[tuple[int, BaseException]] = []
+    errors: list[BlockFailed] = []
     for block, outcome in outcomes:
-        if isinstance(outcome, Exception):
-            errors.append((block.index, outcome))
+        if isinstance(outcome, BaseException):
+            errors.append(BlockFailed(block.index, outcome))
             continue
-        store.mark_done(url, store_id, [block.index])
+        store.mark_done(target, [block.index])
         on_done(outcome)
     return errors
 
@@ -108,28 +112,22 @@ def _record(url: str, store_id: str, outcomes: Iterable[tuple[Block, BlockDone |
 class SerialExecutor:
     """Run the blocks one after the other in this process."""
 
-    def run(
-        self,
-        url: str,
-        store_id: str,
-        plan: Plan,
-        blocks: Iterable[Block],
-        solver_cfg: dict[str, Any],
-        on_done: OnDone,
-    ) -> list[tuple[int, BaseException]]:
-        warm_kernels(solver_cfg["method"])
-        outcomes = ((b, _outcome(run_block, url, store_id, plan, b, solver_cfg)) for b in blocks)
-        return _record(url, store_id, outcomes, on_done)
+    def run(self, target: store.Target, plan: Plan, blocks: Iterable[Block],
+            spec: solver.SolverSpec, on_done: OnDone) -> list[BlockFailed]:  # fmt: skip
+        warm_kernels(spec.method)
+        outcomes = ((b, _outcome(run_block, target, plan, b, spec)) for b in blocks)
+        return _record(target, outcomes, on_done)
 
 
 class DaskExecutor:
     """Submit one task per block to a ``distributed.Client``; mark blocks done as they
-    complete.  Numerical failures are statuses inside the cube; a task that raises (a bug,
-    a store error) is reported and its block stays undone for the next run."""
+    complete.  Numerical failures are statuses inside the cube; a task that raises is
+    reported and its block stays undone for the next run."""
 
-    def __init__(self, client, retries: int = 2):
+    def __init__(self, client, retries: int = 2, warm: bool = True):
         self.client = client
         self.retries = retries
+        self.warm_first = warm
 
     def warm(self, method: str) -> None:
         """Compile here first (numba's on-disk cache is then warm, and no two workers
@@ -137,34 +135,39 @@ class DaskExecutor:
         warm_kernels(method)
         self.client.run(warm_kernels, method)
 
-    def run(
-        self,
-        url: str,
-        store_id: str,
-        plan: Plan,
-        blocks: Iterable[Block],
-        solver_cfg: dict[str, Any],
-        on_done: OnDone,
-        warm: bool = True,
-    ) -> list[tuple[int, BaseException]]:
+    def run(self, target: store.Target, plan: Plan, blocks: Iterable[Block],
+            spec: solver.SolverSpec, on_done: OnDone) -> list[BlockFailed]:  # fmt: skip
         from distributed import as_completed
 
-        if warm:
-            self.warm(solver_cfg["method"])
+        if self.warm_first:
+            self.warm(spec.method)
         light = dataclasses.replace(plan, blocks=())  # what a task needs, a few kB
         futures = {
-            self.client.submit(
-                run_block,
-                url,
-                store_id,
-                light,
-                b,
-                solver_cfg,
-                pure=False,
-                retries=self.retries,
-                key=f"block-{b.index}-{time.time_ns()}",
-            ): b
+            self.client.submit(run_block, target, light, b, spec, pure=False,
+                               retries=self.retries, key=f"block-{b.index}-{time.time_ns()}"): b
             for b in blocks
-        }
+        }  # fmt: skip
         outcomes = ((futures[f], _outcome(f.result)) for f in as_completed(futures))
-        return _record(url, store_id, outcomes, on_done)
+        return _record(target, outcomes, on_done)
+
+
+@contextlib.contextmanager
+def open_executor(
+    cluster: ClusterConf, announce: Callable[[str], None] = print
+) -> Iterator[Executor]:
+    """The executor for a cluster configuration, with its cluster open for the duration."""
+    if cluster.kind == "serial":
+        yield SerialExecutor()
+        return
+    import distributed  # noqa: F401 - configures its loggers on import
+
+    from .cluster import open_client
+
+    # Hydra sets the root logger to INFO; distributed's INFO lines drown the progress bar.
+    for name in ["distributed", *logging.root.manager.loggerDict]:
+        if name.startswith("distributed"):
+            logging.getLogger(name).setLevel(logging.WARNING)
+    with open_client(cluster) as client:
+        n_workers = len(client.scheduler_info()["workers"])
+        announce(f"dask: {n_workers} workers, dashboard {client.dashboard_link}")
+        yield DaskExecutor(client)

@@ -2,7 +2,7 @@
 
 Each function writes PNG files and returns their paths.  Figure numbers follow the paper:
 3-7 from the sensitivity cube, 8-12 from the robust cube; the time history and phase
-portrait of a design come from ``solver.simulate(record=True)``.
+portrait of a design are drawn from a ``solver.Result`` recorded with ``record=True``.
 """
 
 from __future__ import annotations
@@ -11,7 +11,6 @@ import contextlib
 import logging
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
 
 import matplotlib
 
@@ -22,7 +21,15 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import xarray as xr  # noqa: E402
 
-from .analysis import PAPER_OPTIMUM, robust_statistics, sensitivity_cuts, sensitivity_maximum  # noqa: E402
+import solver  # noqa: E402
+
+from .analysis import (  # noqa: E402
+    PAPER_OPTIMUM,
+    Optimum,
+    robust_statistics,
+    sensitivity_cuts,
+    sensitivity_maximum,
+)
 
 STYLE = {
     "figure.dpi": 110,
@@ -149,13 +156,13 @@ def fig4to7_sensitivity_cuts(ds: xr.Dataset, outdir: Path) -> list[Path]:
 
 
 def fig8_9_cost_maps(
-    ds: xr.Dataset, c_elec: float, outdir: Path, optimum: list[dict[str, Any]]
+    ds: xr.Dataset, c_elec: float, outdir: Path, optimum: list[Optimum]
 ) -> list[Path]:
     """J over the design grid per case, the admissible boundary E{pi_elec} = c_elec drawn
     and the inadmissible side hatched; two cases per figure (8, 9, ...)."""
     st = robust_statistics(ds)
     cases = [str(c) for c in st["case"].values]
-    best = {r["case"]: r for r in optimum}
+    best = {r.case: r for r in optimum}
     g = _x("gap", st["gap"].values)
     k = st["stiffness_ratio"].values
     vmax = float(np.nanmax(st["J"].values))
@@ -175,8 +182,8 @@ def fig8_9_cost_maps(
                     ax.contour(g, k, e, levels=[c_elec], colors="w", linewidths=1.5)
                     ax.contourf(g, k, e, levels=[c_elec, np.inf], colors="none", hatches=["///"])
                 r = best.get(case)
-                if r and np.isfinite(r["J"]):
-                    _star(ax, r["gap"], r["stiffness_ratio"], f"optimum {r['J']:.0f} W")
+                if r and r.found:
+                    _star(ax, r.gap, r.stiffness_ratio, f"optimum {r.J:.0f} W")
                 if case in PAPER_OPTIMUM:
                     pk, pg = PAPER_OPTIMUM[case]
                     ax.plot(pg * 1e3, pk, "wo", ms=8, mfc="none", mew=1.5, label="paper")
@@ -195,7 +202,7 @@ def fig8_9_cost_maps(
 
 
 def fig10to12_optimum_cuts(
-    ds: xr.Dataset, optimum: list[dict[str, Any]], outdir: Path
+    ds: xr.Dataset, optimum: list[Optimum], outdir: Path
 ) -> list[Path]:
     """Cuts of J (with 95% intervals), E{pi_elec} and delta_pi_imp through each case's
     optimum: (a) over g at the optimal k_h1/m_h, (b) over k_h1/m_h at the optimal g."""
@@ -210,15 +217,15 @@ def fig10to12_optimum_cuts(
         for num, (var, label) in specs.items():
             fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
             for i, r in enumerate(optimum):
-                if not np.isfinite(r["J"]):
+                if not r.found:
                     continue
-                case, color = r["case"], _color(r["case"], i)
+                case, color = r.case, _color(r.case, i)
                 s = st.sel(case=case)
                 for ax, dim, fixed in (
                     (axes[0], "gap", "stiffness_ratio"),
                     (axes[1], "stiffness_ratio", "gap"),
                 ):
-                    cut = s.sel({fixed: r[fixed]})
+                    cut = s.sel({fixed: getattr(r, fixed)})
                     x = _x(dim, cut[dim].values)
                     y = cut[var].values
                     ls = "--" if case == "deterministic" else "-"
@@ -230,8 +237,8 @@ def fig10to12_optimum_cuts(
                             x, cut["J_lo"].values, cut["J_hi"].values, color=color, alpha=0.2, lw=0
                         )
                     ax.plot(
-                        _x(dim, [r[dim]]),
-                        [cut[var].sel({dim: r[dim]}).values],
+                        _x(dim, [getattr(r, dim)]),
+                        [cut[var].sel({dim: getattr(r, dim)}).values],
                         "o",
                         color=color,
                         ms=7,
@@ -279,21 +286,20 @@ def _shade(ax, spans_contact, spans_slide) -> None:
 
 
 def time_history(
-    params,
+    r: solver.Result,
+    params: solver.Parameters,
     outdir: Path,
     *,
     title: str,
-    T: float = 10.0,
     window: tuple[float, float] = (9.0, 9.6),
-    solver_options: dict[str, Any] | None = None,
 ) -> list[Path]:
-    """Hammer displacement and barrier force, current and motor speed over T, and a phase
-    portrait of the last part, with impacts (red) and sliding phases (green) shaded.
-    ``solver_options`` (method, impact_power and the method's options) are the cube's."""
-    import solver
-
-    r = solver.simulate(params, T=T, record=True, **(solver_options or {}))
+    """Hammer displacement and barrier force, current and motor speed over the run, and a
+    phase portrait of its last second, with impacts (red) and sliding phases (green)
+    shaded.  ``r`` is a run of ``params`` recorded with ``solver.simulate(record=True)``."""
     tr = r.trajectory
+    if tr is None:
+        raise ValueError("`r` must be a run recorded with solver.simulate(record=True)")
+    T = r.t_end
     d = params.eccentricity
     delta = d * np.cos(tr.alpha) + tr.h + params.gap
     v = tr.h_dot - d * tr.alpha_dot * np.sin(tr.alpha)

@@ -1,6 +1,6 @@
-"""Planning: a validated configuration becomes a cube layout and blocks of runs.
+"""Planning: a validated sweep configuration becomes a cube layout and blocks of runs.
 
-Pure functions of plain data: no Dask, no Zarr.  A block is one chunk of the cube, so each
+Pure functions of typed values: no Dask, no Zarr.  A block is one chunk of the cube, so each
 task writes exactly one chunk of every variable and no two tasks share one.  What a block
 computes (its parameter columns) is also a pure function of the plan and the block, so the
 serial and the Dask executors, and a restart, compute the same thing.
@@ -8,17 +8,17 @@ serial and the Dask executors, and a restart, compute the same thing.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 import solver
 
-from .config import sweep_dims
-from .sampling import standard_draws
+from .config import Case, SweepConf
+from .sampling import VARIABLES, standard_draws
 
 
 @dataclass(frozen=True)
@@ -33,12 +33,18 @@ class Block:
 
 @dataclass(frozen=True)
 class Plan:
+    """The cube (dims, coordinates, chunks), its blocks, and what a block needs to compute
+    its runs: the base parameters and, for a robust cube, the cases and the sampling."""
+
     kind: str  # robust | sensitivity
     dims: tuple[str, ...]
     coords: dict[str, np.ndarray]
     chunks: tuple[int, ...]
     blocks: tuple[Block, ...]
-    sweep: dict[str, Any]  # the validated sweep configuration (plain data)
+    base: solver.Parameters  # every run's parameters before the swept and sampled ones
+    cases: tuple[tuple[str, Case], ...] = ()  # robust: the selected cases, in cube order
+    seed: int = 0  # robust: the root of every sample's SeedSequence
+    common_random_numbers: bool = True
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -50,33 +56,44 @@ class Plan:
 
     def computed_samples(self, case: str) -> int:
         """Samples computed for a case: one if it has no uncertainty, else all."""
-        deltas = self.sweep["case_table"][case]
-        return 1 if all(v == 0.0 for v in deltas.values()) else len(self.coords["sample"])
+        return len(self.coords["sample"]) if self.case(case).random else 1
+
+    def case(self, name: str) -> Case:
+        return dict(self.cases)[name]
 
 
-def _coords(sweep: dict[str, Any]) -> dict[str, np.ndarray]:
+def _coords(sweep: SweepConf) -> dict[str, np.ndarray]:
     c = {
-        "stiffness_ratio": np.asarray(sweep["stiffness_ratio"], dtype=np.float64),
-        "gap": np.asarray(sweep["gap"], dtype=np.float64),
+        "stiffness_ratio": np.asarray(sweep.stiffness_ratio, dtype=np.float64),
+        "gap": np.asarray(sweep.gap, dtype=np.float64),
     }
-    if sweep["kind"] == "robust":
-        c["case"] = np.asarray(sweep["cases"], dtype=object)  # Zarr v3 variable-length UTF-8
-        c["sample"] = np.arange(sweep["samples"], dtype=np.int64)
+    if sweep.kind == "robust":
+        c["case"] = np.asarray(sweep.cases, dtype=object)  # Zarr v3 variable-length UTF-8
+        c["sample"] = np.arange(sweep.samples, dtype=np.int64)
     else:
-        e = sweep["eccentricity"]
-        c["mass_ratio"] = np.asarray(sweep["mass_ratio"], dtype=np.float64)
-        c["eccentricity"] = np.linspace(e["start"], e["stop"], e["num"])
+        e = sweep.eccentricity
+        c["mass_ratio"] = np.asarray(sweep.mass_ratio, dtype=np.float64)
+        c["eccentricity"] = np.linspace(e.start, e.stop, e.num)
     return c
 
 
-def make_plan(cfg: dict[str, Any]) -> Plan:
-    """The cube and its blocks for a validated configuration."""
-    sweep = cfg["sweep"]
-    dims = sweep_dims(sweep["kind"])
+def make_plan(sweep: SweepConf) -> Plan:
+    """The cube and its blocks for a validated sweep configuration."""
+    dims = sweep.dims
     coords = _coords(sweep)
     shape = tuple(len(coords[d]) for d in dims)
-    chunks = tuple(min(int(sweep["chunks"].get(d, n)), n) for d, n in zip(dims, shape, strict=True))
-    plan = Plan(sweep["kind"], dims, coords, chunks, (), sweep)
+    chunks = tuple(min(int(sweep.chunks.get(d, n)), n) for d, n in zip(dims, shape, strict=True))
+    plan = Plan(
+        sweep.kind,
+        dims,
+        coords,
+        chunks,
+        (),
+        sweep.base,
+        tuple(sweep.selected_cases().items()) if sweep.kind == "robust" else (),
+        sweep.seed,
+        bool(sweep.common_random_numbers),
+    )
     blocks: list[Block] = []
     starts = [range(0, n, c) for n, c in zip(shape, chunks, strict=True)]
     for corner in itertools.product(*starts):
@@ -86,7 +103,7 @@ def make_plan(cfg: dict[str, Any]) -> Plan:
         n_runs = _count_runs(plan, region)
         if n_runs:  # a chunk with nothing to run (a deterministic case's extra samples)
             blocks.append(Block(len(blocks), region, n_runs))  # stays at the fill values
-    return Plan(sweep["kind"], dims, coords, chunks, tuple(blocks), sweep)
+    return dataclasses.replace(plan, blocks=tuple(blocks))
 
 
 def _count_runs(plan: Plan, region: tuple[slice, ...]) -> int:
@@ -108,10 +125,6 @@ def block_runs(plan: Plan, block: Block) -> tuple[dict[str, np.ndarray], tuple[n
     return _robust_runs(plan, block)
 
 
-def base_parameters(plan: Plan) -> solver.Parameters:
-    return solver.Parameters(**plan.sweep["fixed"])
-
-
 def _sensitivity_runs(plan: Plan, block: Block):
     grids = [plan.coords[d][r] for d, r in zip(plan.dims, block.region, strict=True)]
     idx = np.indices(block.shape()).reshape(len(plan.dims), -1)
@@ -126,14 +139,13 @@ def _sensitivity_runs(plan: Plan, block: Block):
 
 
 def _robust_runs(plan: Plan, block: Block):
-    sw = plan.sweep
-    base = base_parameters(plan)
+    base = plan.base
     c_sl, k_sl, g_sl, s_sl = block.region
     n_gap = len(plan.coords["gap"])
     cols: dict[str, list[np.ndarray]] = {"k_h1": [], "k_i": [], "c_i": [], "gap": []}
     index: list[list[np.ndarray]] = [[], [], [], []]
     for ci, case in enumerate(plan.coords["case"][c_sl]):
-        deltas = sw["case_table"][case]
+        deltas = plan.case(case)
         stop = min(s_sl.stop, plan.computed_samples(case))
         if stop <= s_sl.start:
             continue
@@ -146,13 +158,11 @@ def _robust_runs(plan: Plan, block: Block):
         k_loc, g_loc, s_loc = k_loc.ravel(), g_loc.ravel(), s_loc.ravel()
         sample = s_sl.start + s_loc
         design = None
-        if not sw["common_random_numbers"]:
+        if not plan.common_random_numbers:
             design = (k_sl.start + k_loc) * n_gap + (g_sl.start + g_loc)
         draw = {
-            v: standard_draws(
-                sw["seed"], str(case), v, deltas[f"delta_{v.replace('_', '')}"], sample, design
-            )
-            for v in ("k_i", "c_i", "k_h1")
+            v: standard_draws(plan.seed, str(case), v, deltas.delta(v), sample, design)
+            for v in VARIABLES
         }
         ratio = plan.coords["stiffness_ratio"][k_sl.start + k_loc]
         cols["k_h1"].append(ratio * base.m_h * draw["k_h1"])

@@ -1,23 +1,34 @@
 """The report: the answer first (the optimum per case, how sure, beside the paper's), then
-the paper's figures redrawn from the cubes, then where the numbers came from."""
+the paper's figures redrawn from the cubes, then where the numbers came from.
+
+Two steps: the cubes are loaded into typed records (``Cube``, ``RobustResults``,
+``SensitivityResults``), then each section is rendered from them by its own function.
+Every parameter of the analysis (c_elec, the seed, the solver settings of the time
+history) comes from the configuration recorded in the cube, not from the command that asks
+for the report."""
 
 from __future__ import annotations
 
 import json
 import math
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
 import xarray as xr
 
+import solver
+
 from . import store
 from .analysis import (
+    Optimum,
     comparison_rows,
     paper_sensitivity_text,
     robust_optimum,
     sensitivity_maximum,
 )
+from .config import Config, load
 
 
 def default_dir(url: str) -> Path:
@@ -63,175 +74,214 @@ def _table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join(out)
 
 
-def write_report(
-    url: str, cfg: dict[str, Any], report_dir: Path | None = None, *, n_boot: int = 1000
-) -> Path:
-    """Write ``report.md`` and its figures for the cube at ``url``; return the report path."""
-    import solver
+@dataclass(frozen=True)
+class Cube:
+    """A cube loaded into memory, with the configuration it was made from."""
 
-    from . import figures
+    url: str
+    ds: xr.Dataset
+    config: Config
 
-    ds = _open(url)
-    kind = json.loads(ds.attrs["result_config"])["sweep"]["kind"]
+    @property
+    def kind(self) -> str:
+        return self.config.sweep.kind
+
+
+@dataclass(frozen=True)
+class RobustResults:
+    cube: Cube
+    c_elec: float  # W, the bound on E{pi_elec} the cube was made with
+    n_boot: int
+    optimum: list[Optimum]
+
+
+@dataclass(frozen=True)
+class SensitivityResults:
+    cube: Cube
+    maximum: dict[str, Any]
+
+
+def recorded_config(ds: xr.Dataset) -> Config:
+    """The configuration a cube records (its ``config`` attribute), as a typed ``Config``."""
+    return load(json.loads(ds.attrs["config"]))
+
+
+def load_cube(url: str) -> Cube:
+    ds = _open(url).load()
+    return Cube(url, ds, recorded_config(ds))
+
+
+def load_robust(url: str, n_boot: int) -> RobustResults:
+    cube = load_cube(url)
+    sweep = cube.config.sweep
+    optimum = robust_optimum(cube.ds, sweep.c_elec, n_boot=n_boot, seed=sweep.seed)
+    return RobustResults(cube, sweep.c_elec, n_boot, optimum)
+
+
+def load_sensitivity(url: str) -> SensitivityResults:
+    cube = load_cube(url)
+    return SensitivityResults(cube, sensitivity_maximum(cube.ds))
+
+
+def write_report(url: str, report_dir: Path | None = None, *, n_boot: int = 1000) -> Path:
+    """Write ``report.md`` and its figures for the cube at ``url`` (and a companion cube of
+    the other kind found beside it); return the report's path."""
+    kind = json.loads(_open(url).attrs["result_config"])["sweep"]["kind"]
     robust_url = url if kind == "robust" else find_companion(url, "robust")
     sens_url = url if kind == "sensitivity" else find_companion(url, "sensitivity")
+    robust = load_robust(robust_url, n_boot) if robust_url else None
+    sens = load_sensitivity(sens_url) if sens_url else None
     outdir = Path(report_dir) if report_dir else default_dir(url)
     outdir.mkdir(parents=True, exist_ok=True)
-    c_elec = float(cfg["sweep"].get("c_elec", 6.0))
-    impact_power = ds.attrs.get("impact_power", "penetration")
-    md: list[str] = ["# Robust design of the vibro-impact electro-mechanical system", ""]
-    optimum: list[dict[str, Any]] = []
-    sens = None
+    impact_power = _open(url).attrs.get("impact_power", "penetration")
+    sections = [
+        ["# Robust design of the vibro-impact electro-mechanical system", ""],
+        render_answer(robust) if robust else [],
+        render_comparison(robust, sens, impact_power),
+        render_robust_figures(robust, outdir) if robust else [],
+        render_time_history(robust, outdir) if robust else [],
+        render_sensitivity(sens, outdir) if sens else [],
+        render_provenance([r.cube for r in (robust, sens) if r is not None]),
+        [f"_Written {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC by `python -m pipeline`._",
+         ""],
+    ]  # fmt: skip
+    path = outdir / "report.md"
+    path.write_text("\n".join(line for section in sections for line in section))
+    return path
 
-    if robust_url:
-        rds = _open(robust_url).load()  # once: the statistics and figures reuse it
-        seed = int(cfg["sweep"].get("seed", 0))
-        optimum = robust_optimum(rds, c_elec, n_boot=n_boot, seed=seed)
-        md += [
-            "## The answer: the robust optimum per case",
-            "",
-            f"Maximise J = E{{Π_imp}} subject to E{{Π_elec}} ≤ {c_elec:g} W over the "
-            f"{rds.sizes['stiffness_ratio']} × {rds.sizes['gap']} design grid, "
-            f"{rds.sizes['sample']} Monte Carlo samples per design (one for a case without "
-            "uncertainty).  J ± its 95% Monte Carlo interval; P(opt) is the probability that "
-            f"the design is the optimum when the samples are resampled ({n_boot} bootstrap "
-            "replicates, all designs resampled together).  SE/gap is J's standard error over "
-            "its lead on the runner-up; paired SE/gap uses the standard error of the "
-            "per-sample difference instead, which is what counts with common random numbers "
-            "(the designs share their samples): well below 1 means the samples were enough "
-            "to tell the two apart.",
-            "",
-        ]
-        rows = []
-        for r in optimum:
-            paper = "–" if r["paper"] is None else f"({r['paper'][0]:g}, {r['paper'][1]:g})"
-            ci = (
-                f"{r['J']:.0f} [{r.get('J_lo', math.nan):.0f}, {r.get('J_hi', math.nan):.0f}]"
-                if math.isfinite(r["J"])
-                else "no admissible design"
-            )
-            rows.append(
-                [
-                    r["case"],
-                    f"({_fmt(r['stiffness_ratio'], 'g')}, {_fmt(r['gap'], 'g')})",
-                    ci,
-                    _fmt(r.get("E_pi_elec"), ".3f"),
-                    _fmt(r.get("cov_pi_imp"), ".3f"),
-                    _fmt(r.get("p_argmax"), ".2f"),
-                    _fmt(r.get("se_over_gap"), ".2f"),
-                    _fmt(r.get("paired_se_over_gap"), ".2f"),
-                    "–"
-                    if "runner_up" not in r
-                    else f"({r['runner_up'][0]:g}, {r['runner_up'][1]:g})",
-                    paper,
-                    f"{r['n_failed']}",
-                ]
-            )
-        md += [
-            _table(
-                [
-                    "case",
-                    "optimum (k_h1/m_h, g)",
-                    "J (W) [95% CI]",
-                    "E{Π_elec} (W)",
-                    "δ_Πimp",
-                    "P(opt)",
-                    "SE/gap",
-                    "paired SE/gap",
-                    "runner-up",
-                    "paper",
-                    "failed runs",
-                ],
-                rows,
-            ),
-            "",
-        ]
-        n_failed = sum(r["n_failed"] for r in optimum)
-        md += [
-            f"Runs whose status is not OK are left out of every mean: {n_failed} of "
-            f"{int((rds['status'] >= 0).sum())} here.",
-            "",
-        ]
 
-    if sens_url:
-        sds = _open(sens_url).load()
-        sens = sensitivity_maximum(sds)
+def render_answer(robust: RobustResults) -> list[str]:
+    """The optimum per case: J with its interval, E{pi_elec}, how sure, the paper's."""
+    ds = robust.cube.ds
+    md = [
+        "## The answer: the robust optimum per case",
+        "",
+        f"Maximise J = E{{Π_imp}} subject to E{{Π_elec}} ≤ {robust.c_elec:g} W over the "
+        f"{ds.sizes['stiffness_ratio']} × {ds.sizes['gap']} design grid, "
+        f"{ds.sizes['sample']} Monte Carlo samples per design (one for a case without "
+        "uncertainty).  J ± its 95% Monte Carlo interval; P(opt) is the probability that "
+        f"the design is the optimum when the samples are resampled ({robust.n_boot} "
+        "bootstrap replicates, all designs resampled together).  SE/gap is J's standard "
+        "error over its lead on the runner-up; paired SE/gap uses the standard error of the "
+        "per-sample difference instead, which is what counts with common random numbers "
+        "(the designs share their samples): well below 1 means the samples were enough "
+        "to tell the two apart.",
+        "",
+    ]
+    rows = []
+    for r in robust.optimum:
+        ci = f"{r.J:.0f} [{r.J_lo:.0f}, {r.J_hi:.0f}]" if r.found else "no admissible design"
+        rows.append([
+            r.case,
+            f"({_fmt(r.stiffness_ratio, 'g')}, {_fmt(r.gap, 'g')})",
+            ci,
+            _fmt(r.E_pi_elec, ".3f"),
+            _fmt(r.cov_pi_imp, ".3f"),
+            _fmt(r.p_argmax, ".2f"),
+            _fmt(r.se_over_gap, ".2f"),
+            _fmt(r.paired_se_over_gap, ".2f"),
+            _design(r.runner_up),
+            _design(r.paper),
+            f"{r.n_failed}",
+        ])  # fmt: skip
+    header = ["case", "optimum (k_h1/m_h, g)", "J (W) [95% CI]", "E{Π_elec} (W)", "δ_Πimp",
+              "P(opt)", "SE/gap", "paired SE/gap", "runner-up", "paper", "failed runs"]  # fmt: skip
+    n_failed = sum(r.n_failed for r in robust.optimum)
+    return md + [
+        _table(header, rows),
+        "",
+        f"Runs whose status is not OK are left out of every mean: {n_failed} of "
+        f"{int((ds['status'] >= 0).sum())} here.",
+        "",
+    ]
 
-    comp = comparison_rows(optimum, sens, impact_power)
-    if comp:
+
+def render_comparison(
+    robust: RobustResults | None, sens: SensitivityResults | None, impact_power: str
+) -> list[str]:
+    comp = comparison_rows(robust.optimum if robust else [],
+                           sens.maximum if sens else None, impact_power)  # fmt: skip
+    if not comp:
+        return []
+    return [
+        "## Beside the paper",
+        "",
+        _table(["", "ours", "paper", "why they differ"],
+               [[c["what"], c["ours"], c["paper"], c["why"]] for c in comp]),  # fmt: skip
+        "",
+    ]
+
+
+def render_robust_figures(robust: RobustResults, outdir: Path) -> list[str]:
+    from . import figures
+
+    ds = robust.cube.ds
+    figs = figures.fig8_9_cost_maps(ds, robust.c_elec, outdir, robust.optimum)
+    figs += figures.fig10to12_optimum_cuts(ds, robust.optimum, outdir)
+    return ["## The robust study (paper Figs. 8–12)", "", *_images(figs)]
+
+
+def render_time_history(robust: RobustResults, outdir: Path) -> list[str]:
+    """The first case's optimum design (mean parameters) in time, solved with the cube's
+    solver settings."""
+    from . import figures
+
+    first = next((r for r in robust.optimum if r.found), None)
+    if first is None:
+        return []
+    cfg = robust.cube.config
+    base = cfg.sweep.base
+    params = base.replace(k_h1=first.stiffness_ratio * base.m_h, gap=first.gap)
+    spec = cfg.solver.spec
+    run = solver.simulate(params, spec=spec, record=True)
+    start = max(0.0, 0.9 * spec.T)
+    title = f"{first.case} optimum ({first.stiffness_ratio:g}, {first.gap:g})"
+    paths = figures.time_history(run, params, outdir, title=title, window=(start, start + 0.6))
+    return [
+        "## The optimum design in time",
+        "",
+        "Impacts shaded red, sliding phases green (mean parameters).",
+        "",
+        *_images(paths),
+    ]
+
+
+def render_sensitivity(sens: SensitivityResults, outdir: Path) -> list[str]:
+    from . import figures
+
+    m = sens.maximum
+    ds = sens.cube.ds
+    md = ["## The sensitivity sweep (paper Figs. 3–7)", ""]
+    if m["index"] is not None:
         md += [
-            "## Beside the paper",
-            "",
-            _table(
-                ["", "ours", "paper", "why they differ"],
-                [[c["what"], c["ours"], c["paper"], c["why"]] for c in comp],
-            ),
-            "",
-        ]
-
-    if robust_url:
-        figs = figures.fig8_9_cost_maps(rds, c_elec, outdir, optimum)
-        figs += figures.fig10to12_optimum_cuts(rds, optimum, outdir)
-        md += ["## The robust study (paper Figs. 8–12)", ""]
-        md += [f"![{p.stem}]({p.name})\n" for p in figs]
-        first = next((r for r in optimum if math.isfinite(r["J"])), None)
-        if first is not None:
-            fixed = json.loads(rds.attrs["result_config"])["sweep"]["fixed"]
-            p = solver.Parameters(**fixed).replace(
-                k_h1=first["stiffness_ratio"] * fixed.get("m_h", 0.5), gap=first["gap"]
-            )
-            so = {
-                k: v
-                for k, v in json.loads(rds.attrs["result_config"])["solver"].items()
-                if v is not None
-            }  # unset options take the solver's defaults
-            T = float(so.pop("T"))
-            title = f"{first['case']} optimum ({first['stiffness_ratio']:g}, {first['gap']:g})"
-            paths = figures.time_history(
-                p,
-                outdir,
-                title=title,
-                T=T,
-                window=(max(0.0, 0.9 * T), max(0.0, 0.9 * T) + 0.6),
-                solver_options=so,
-            )
-            md += [
-                "## The optimum design in time",
-                "",
-                "Impacts shaded red, sliding phases green (mean parameters).",
-                "",
-            ]
-            md += [f"![{q.stem}]({q.name})\n" for q in paths]
-
-    if sens_url:
-        md += [
-            "## The sensitivity sweep (paper Figs. 3–7)",
-            "",
-            f"Largest π_imp: **{sens['pi_imp']:.0f} W** (π_elec {sens['pi_elec']:.3f} W) at "
-            f"m_c/m_h = {sens['mass_ratio']:g}, k_h1/m_h = {sens['stiffness_ratio']:g} "
-            f"rad²/s², g = {sens['gap']:g} m, Δ = {sens['eccentricity']:.4g} m "
-            f"({sens['n_failed']} runs not OK, left out).  The paper: "
+            f"Largest π_imp: **{m['pi_imp']:.0f} W** (π_elec {m['pi_elec']:.3f} W) at "
+            f"m_c/m_h = {m['mass_ratio']:g}, k_h1/m_h = {m['stiffness_ratio']:g} "
+            f"rad²/s², g = {m['gap']:g} m, Δ = {m['eccentricity']:.4g} m "
+            f"({m['n_failed']} runs not OK, left out).  The paper: "
             f"{paper_sensitivity_text()}.",
             "",
         ]
-        figs = [figures.fig3_sensitivity_map(sds, outdir)]
-        figs += figures.fig4to7_sensitivity_cuts(sds, outdir)
-        md += [f"![{p.stem}]({p.name})\n" for p in figs]
+        figs = [figures.fig3_sensitivity_map(ds, outdir)]
+        figs += figures.fig4to7_sensitivity_cuts(ds, outdir)
+        md += _images(figs)
+    else:
+        md += [f"No run of this cube is OK ({m['n_failed']} not OK): nothing to draw.", ""]
+    return md
 
-    md += ["## Provenance", ""]
-    for label, u in (("robust cube", robust_url), ("sensitivity cube", sens_url)):
-        if not u:
-            continue
-        cube = _open(u)
-        a = cube.attrs
-        st = cube["status"]
+
+def render_provenance(cubes: list[Cube]) -> list[str]:
+    md = ["## Provenance", ""]
+    for cube in cubes:
+        a = cube.ds.attrs
+        st = cube.ds["status"]
         md += [
-            f"**{label}**: `{u}`",
+            f"**{cube.kind} cube**: `{cube.url}`",
             "",
             _table(
                 ["", ""],
                 [
                     ["config hash", f"`{a.get('config_hash', '?')[:16]}`"],
+                    ["code version", f"`{a.get('code_version', '?')}`"],
                     ["package version", a.get("package_version", "?")],
                     ["git commit", f"`{a.get('git_commit', '?')}`"],
                     ["runs (not OK)", f"{int((st >= 0).sum())} ({int((st > 0).sum())})"],
@@ -249,10 +299,12 @@ def write_report(
             "</details>",
             "",
         ]
-    md += [
-        f"_Written {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC by `python -m pipeline`._",
-        "",
-    ]
-    path = outdir / "report.md"
-    path.write_text("\n".join(md))
-    return path
+    return md
+
+
+def _design(point: tuple[float, float] | None) -> str:
+    return "–" if point is None else f"({point[0]:g}, {point[1]:g})"
+
+
+def _images(paths: list[Path]) -> list[str]:
+    return [f"![{p.stem}]({p.name})\n" for p in paths]

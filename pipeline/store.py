@@ -9,8 +9,11 @@ Order of writes, so that a job stopped anywhere loses nothing and mixes nothing:
    ``xarray.open_zarr`` does not read).  Chunk presence is never taken to mean "done":
    Zarr skips chunks that hold only the fill value.
 
-A store made from another configuration is refused, naming the keys that differ; nothing
-is deleted unless ``overwrite`` is set.
+``open_for_run`` is the store's whole lifecycle for a run: it creates the cube, resumes
+it, remakes one left before its completion record, or refuses (``StoreError``).  A store
+made from another configuration is refused, naming the keys that differ, and one computed
+by other code is refused, naming both code versions; nothing is deleted unless
+``overwrite`` is set, and then only a cube this pipeline made.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ import numpy as np
 
 import solver
 
-from .config import ConfigError, config_hash, differing_keys, result_config
+from .config import Config, canonical, code_version, config_hash, differing_keys, result_config
 from .plan import Block, Plan
 
 PROGRESS = "_progress"
@@ -59,6 +62,34 @@ SAMPLED = (
     Variable("k_i", "float64", np.nan, "N/m", "sampled barrier stiffness K_i"),
     Variable("c_i", "float64", np.nan, "N s/m", "sampled barrier damping C_i"),
 )
+class StoreError(Exception):
+    """The store at ``store`` cannot be used for this run; the message says why and what to
+    do instead."""
+
+
+class StoreReplaced(RuntimeError):
+    """The store at a URL is no longer the one a task was planned for."""
+
+
+@dataclass(frozen=True)
+class Target:
+    """The store a run writes into: its URL and the id its template was made with (tasks
+    check the id, so a store replaced at the same URL is never written by old tasks)."""
+
+    url: str
+    store_id: str
+
+
+@dataclass(frozen=True)
+class Opened:
+    """A store ready for a run: where, which blocks are already done, and how it came to be
+    (``new``, ``resumed``, or ``remade``: left before its completion record, made anew)."""
+
+    target: Target
+    done: np.ndarray  # int8 flag per block of the plan
+    origin: str
+
+
 COORD_ATTRS = {
     "case": ("1", "uncertainty case (MODEL.md section 7)"),
     "stiffness_ratio": ("rad^2/s^2", "k_h1 / m_h (design)"),
@@ -110,7 +141,7 @@ def git_commit() -> str | None:
         return None
 
 
-def template(plan: Plan, cfg: dict[str, Any]):
+def template(plan: Plan, cfg: Config):
     """The empty cube as a lazy xarray Dataset (dask arrays of fill values)."""
     import dask.array as da
     import xarray as xr
@@ -120,11 +151,10 @@ def template(plan: Plan, cfg: dict[str, Any]):
         units, long_name = COORD_ATTRS[d]
         coords[d] = xr.Variable(d, plan.coords[d], {"units": units, "long_name": long_name})
     if plan.kind == "robust":
-        table = plan.sweep["case_table"]
         for key in ("delta_ki", "delta_ci", "delta_kh1"):
             coords[key] = xr.Variable(
                 "case",
-                [table[c][key] for c in plan.coords["case"]],
+                [getattr(case, key) for _, case in plan.cases],
                 {"units": "1", "long_name": f"coefficient of variation {key[6:]}"},
             )
         coords["n_computed"] = xr.Variable(
@@ -143,20 +173,21 @@ def template(plan: Plan, cfg: dict[str, Any]):
     attrs = {
         "title": f"vibro-impact {plan.kind} cube",
         "format": FORMAT,
-        "config": json.dumps(cfg, sort_keys=True, default=str),
-        "result_config": json.dumps(result_config(cfg), sort_keys=True, default=str),
+        "config": canonical(cfg.as_dict()),
+        "result_config": canonical(result_config(cfg)),
         "config_hash": config_hash(cfg),
+        "code_version": code_version(),
         "package_version": solver.__version__,
         "git_commit": git_commit() or "unknown",
-        "impact_power": cfg["solver"]["impact_power"],
+        "impact_power": cfg.solver.spec.impact_power,
         "n_blocks": len(plan.blocks),
         "store_id": uuid.uuid4().hex,  # tasks check it: a replaced store is never written
     }
     return xr.Dataset(data_vars, coords, attrs)
 
 
-def create(url: str, plan: Plan, cfg: dict[str, Any]) -> str:
-    """Write the template and an all-zero completion record; return the store's id."""
+def create(url: str, plan: Plan, cfg: Config) -> Target:
+    """Write the template and an all-zero completion record; return the new store."""
     import zarr
 
     _arrays.cache_clear()
@@ -169,7 +200,7 @@ def create(url: str, plan: Plan, cfg: dict[str, Any]) -> str:
         "done", shape=(len(plan.blocks),), chunks=(1,), dtype="int8", fill_value=0
     )
     done.attrs["long_name"] = "1 once block i's data is written (written after the data)"
-    return str(ds.attrs["store_id"])
+    return Target(url, str(ds.attrs["store_id"]))
 
 
 def is_cube(url: str) -> bool:
@@ -182,26 +213,34 @@ def is_cube(url: str) -> bool:
         return False
 
 
-def open_existing(url: str, cfg: dict[str, Any]) -> tuple[np.ndarray, str] | None:
-    """Check that the store at ``url`` was made from this configuration; return its
-    completion flags and id, or None if its template was never finished (a job stopped
-    while creating it: nothing was computed, it can be made anew).  Raise ``ConfigError``
-    for anything else."""
+def open_existing(url: str, cfg: Config) -> tuple[np.ndarray, Target] | None:
+    """Check that the store at ``url`` was made from this configuration by this code;
+    return its completion flags and target, or None if its template was never finished (a
+    job stopped while creating it: nothing was computed, it can be made anew).  Raise
+    ``StoreError`` for anything else."""
     import zarr
 
     if not is_cube(url):
-        raise ConfigError(
+        raise StoreError(
             f"`store` {url!r} exists but is not a cube made by this pipeline; choose "
             "another store (overwrite=true replaces only this pipeline's cubes)"
         )
-    root = zarr.open_group(url, mode="r")
+    root = zarr.open_group(url, mode="r", use_consolidated=False)
     attrs = dict(root.attrs)
     if attrs.get("config_hash") != config_hash(cfg):
         stored = json.loads(attrs["result_config"])
-        now = json.loads(json.dumps(result_config(cfg), sort_keys=True, default=str))
-        keys = differing_keys(stored, now) or ["(unknown)"]
+        now = json.loads(canonical(result_config(cfg)))
+        stored_code, now_code = stored.pop("code", None), now.pop("code", None)
+        keys = differing_keys(stored, now)
+        if not keys and stored_code != now_code:
+            raise StoreError(
+                f"`store` {url!r} holds a cube computed by code version {stored_code}; this "
+                f"is code version {now_code}, whose results may differ, so it is not resumed; "
+                "set overwrite=true to compute it anew, or choose another store"
+            )
+        keys = keys or ["(unknown)"]
         shown = ", ".join(keys[:12]) + (" ..." if len(keys) > 12 else "")
-        raise ConfigError(
+        raise StoreError(
             f"`store` {url!r} holds a cube made from a different configuration "
             f"(differing keys: {shown}); rerun with the same configuration to resume, "
             "choose another store, or set overwrite=true to start anew"
@@ -210,7 +249,32 @@ def open_existing(url: str, cfg: dict[str, Any]) -> tuple[np.ndarray, str] | Non
         done = np.asarray(root[PROGRESS]["done"][:])
     except Exception:  # noqa: BLE001 - no record: the template was never finished
         return None
-    return done, str(attrs["store_id"])
+    return done, Target(url, str(attrs["store_id"]))
+
+
+def open_for_run(url: str, plan: Plan, cfg: Config, *, overwrite: bool = False) -> Opened:
+    """The store at ``url`` ready for ``plan``: created if absent; replaced if ``overwrite``
+    (only a cube this pipeline made); remade if it was left before its completion record;
+    otherwise resumed if it was made from the same configuration by the same code.  Raises
+    ``StoreError`` (nothing touched) when it cannot be used."""
+    origin = "new"
+    if exists(url):
+        if overwrite:
+            if not is_cube(url):
+                raise StoreError(
+                    f"`store` {url!r} exists but is not a cube made by this pipeline; "
+                    "overwrite=true replaces only those: remove it yourself or choose "
+                    "another store"
+                )
+            remove(url)
+        else:
+            existing = open_existing(url, cfg)
+            if existing is not None:
+                done, target = existing
+                return Opened(target, done, "resumed")
+            remove(url)
+            origin = "remade"
+    return Opened(create(url, plan, cfg), np.zeros(len(plan.blocks), dtype=np.int8), origin)
 
 
 def remove(url: str) -> None:
@@ -218,10 +282,6 @@ def remove(url: str) -> None:
     fs, path = _fs(url)
     if fs.exists(path):
         fs.rm(path, recursive=True)
-
-
-class StoreReplaced(RuntimeError):
-    """The store at a URL is no longer the one a task was planned for."""
 
 
 @functools.lru_cache(maxsize=8)
@@ -245,18 +305,20 @@ def _check_id(url: str, store_id: str) -> None:
         raise StoreReplaced(f"the store at {url!r} was replaced; this task belongs to the old one")
 
 
-def write_block(
-    url: str, store_id: str, plan: Plan, block: Block, arrays: dict[str, np.ndarray]
-) -> None:
+def write_block(target: Target, plan: Plan, block: Block, arrays: dict[str, np.ndarray]) -> None:
     """Write one block's region of every variable (one whole chunk each)."""
-    opened = _arrays(url, store_id, tuple(v.name for v in variables(plan)))
-    _check_id(url, store_id)
+    opened = _arrays(target.url, target.store_id, tuple(v.name for v in variables(plan)))
+    _check_id(target.url, target.store_id)
     for name, arr in opened.items():
         arr[block.region] = arrays[name]
 
 
-def mark_done(url: str, store_id: str, indices: list[int]) -> None:
-    done = _arrays(url, store_id, (f"{PROGRESS}/done",))[f"{PROGRESS}/done"]
+def mark_done(target: Target, indices: list[int]) -> None:
+    """Set the completion flags of blocks whose data is written (checking, as the block
+    writes do, that the store is still the one they were written into)."""
+    key = f"{PROGRESS}/done"
+    done = _arrays(target.url, target.store_id, (key,))[key]
+    _check_id(target.url, target.store_id)
     for i in indices:
         done[i] = 1
 

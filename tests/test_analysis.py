@@ -12,7 +12,6 @@ import xarray as xr
 from test_config import make
 
 from pipeline import analysis, cli, figures
-from pipeline.config import validate
 
 K = np.array([900.0, 1500.0, 2400.0])
 G = np.array([0.004, 0.008, 0.012, 0.016])
@@ -50,11 +49,11 @@ def synthetic_robust(n_samples: int = 60, seed: int = 1) -> xr.Dataset:
 
 def test_the_optimum_is_the_best_admissible_design_and_failures_are_excluded():
     ds = synthetic_robust()
-    rows = {r["case"]: r for r in analysis.robust_optimum(ds, C_ELEC)}
+    rows = {r.case: r for r in analysis.robust_optimum(ds, C_ELEC)}
     for case in ("deterministic", "ki_ci"):
-        assert (rows[case]["stiffness_ratio"], rows[case]["gap"]) == (1500.0, 0.012)
-    assert rows["ki_ci"]["n_failed"] == 8 and rows["deterministic"]["n_failed"] == 0
-    assert rows["ki_ci"]["n_admissible"] == 11
+        assert (rows[case].stiffness_ratio, rows[case].gap) == (1500.0, 0.012)
+    assert rows["ki_ci"].n_failed == 8 and rows["deterministic"].n_failed == 0
+    assert rows["ki_ci"].n_admissible == 11
     st = analysis.robust_statistics(ds).sel(case="ki_ci", stiffness_ratio=1500.0, gap=0.012)
     ok = ds.sel(case="ki_ci", stiffness_ratio=1500.0, gap=0.012)["pi_imp"].values[3:]
     assert float(st["J"]) == pytest.approx(ok.mean())
@@ -72,12 +71,12 @@ def test_a_case_without_uncertainty_has_no_monte_carlo_error():
 
 def test_no_admissible_design_is_reported_as_such():
     rows = analysis.robust_optimum(synthetic_robust(), c_elec=1.0)
-    assert all(np.isnan(r["J"]) and r["n_admissible"] == 0 for r in rows)
+    assert rows and all(not r.found and r.n_admissible == 0 for r in rows)
 
 
 def test_paired_error_sees_through_common_random_numbers():
-    r = {x["case"]: x for x in analysis.robust_optimum(synthetic_robust(), C_ELEC)}["ki_ci"]
-    assert r["paired_se_over_gap"] < 0.2 * r["se_over_gap"]  # the shared noise cancels
+    r = {x.case: x for x in analysis.robust_optimum(synthetic_robust(), C_ELEC)}["ki_ci"]
+    assert r.paired_se_over_gap < 0.2 * r.se_over_gap  # the shared noise cancels
 
 
 def test_bootstrap_is_reproducible_and_a_probability():
@@ -114,14 +113,14 @@ def test_sensitivity_maximum_and_cuts():
 def cubes(tmp_path_factory):
     """A real robust smoke cube and a tiny sensitivity cube, side by side."""
     root = tmp_path_factory.mktemp("cubes")
-    robust = validate(make("sweep=smoke", "sweep.samples=6", "solver.T=2.0", "cluster=serial",
+    robust = make("sweep=smoke", "sweep.samples=6", "solver.T=2.0", "cluster=serial",
                            f"store={root / 'robust-smoke.zarr'}", "progress=false",
-                           "report=false"))  # fmt: skip
-    sens = validate(make("sweep=sensitivity", "sweep.mass_ratio=[0.2,0.4]",
+                           "report=false")  # fmt: skip
+    sens = make("sweep=sensitivity", "sweep.mass_ratio=[0.2,0.4]",
                          "sweep.stiffness_ratio=[957,1580]", "sweep.gap=[0.006,0.011,0.016]",
                          "sweep.eccentricity.num=3", "solver.T=2.0", "cluster=serial",
                          f"store={root / 'sensitivity-tiny.zarr'}", "progress=false",
-                         "report=false"))  # fmt: skip
+                         "report=false")  # fmt: skip
     assert cli.run(robust) == 0 and cli.run(sens) == 0
     return root, robust, sens
 
@@ -133,8 +132,8 @@ def _png(path: Path) -> None:
 
 def test_every_figure_is_a_non_empty_png(cubes, tmp_path):
     root, robust, sens = cubes
-    rds = xr.open_zarr(robust["store"])
-    sds = xr.open_zarr(sens["store"])
+    rds = xr.open_zarr(robust.store)
+    sds = xr.open_zarr(sens.store)
     opt = analysis.robust_optimum(rds, 6.0)
     paths = [figures.fig3_sensitivity_map(sds, tmp_path)]
     paths += figures.fig4to7_sensitivity_cuts(sds, tmp_path)
@@ -143,7 +142,8 @@ def test_every_figure_is_a_non_empty_png(cubes, tmp_path):
     import solver
 
     p = solver.Parameters(m_c=0.3, m_h=0.5, k_h1=1580 * 0.5, gap=0.011)
-    paths += figures.time_history(p, tmp_path, title="test", T=1.0, window=(0.5, 1.0))
+    run = solver.simulate(p, T=1.0, record=True)
+    paths += figures.time_history(run, p, tmp_path, title="test", window=(0.5, 1.0))
     assert len(paths) == 1 + 4 + 2 + 3 + 2
     for path in paths:
         _png(path)
@@ -152,7 +152,7 @@ def test_every_figure_is_a_non_empty_png(cubes, tmp_path):
 def test_the_report_command_on_a_smoke_store(cubes, tmp_path):
     root, robust, _ = cubes
     out = subprocess.run(
-        [sys.executable, "-m", "pipeline", "action=report", f"store={robust['store']}",
+        [sys.executable, "-m", "pipeline", "action=report", f"store={robust.store}",
          f"report_dir={tmp_path / 'rep'}", "sweep=smoke", "sweep.samples=6", "solver.T=2.0"],
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip

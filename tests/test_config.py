@@ -1,4 +1,5 @@
-"""Every Hydra config group composes and validates; bad values fail with their key."""
+"""Every Hydra config group composes and loads into typed objects; bad values fail with
+their key, the value and the rule."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from hydra.errors import ConfigCompositionException
 from omegaconf import OmegaConf
 from omegaconf.errors import ValidationError
 
-from pipeline.config import ConfigError, config_hash, register, validate
+from pipeline.config import Config, ConfigError, SolverConf, SweepConf, config_hash, load, register
 
 register()
 
@@ -19,30 +20,57 @@ SOLVERS = ["event", "paper_rk4"]
 CLUSTERS = ["local", "address", "slurm", "serial"]
 
 
-def make(*overrides: str) -> dict:
+def compose_raw(*overrides: str) -> dict:
+    """The composed configuration as plain data, before it is typed."""
     with initialize_config_module(config_module="pipeline.conf", version_base="1.3"):
         cfg = compose(config_name="config", overrides=list(overrides))
     return OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
 
 
+def make(*overrides: str) -> Config:
+    """The configuration ``python -m pipeline OVERRIDES`` runs with, typed and validated."""
+    return load(compose_raw(*overrides))
+
+
 @pytest.mark.parametrize(
     "sweep, solver_, cluster", list(itertools.product(SWEEPS, SOLVERS, CLUSTERS))
 )
-def test_every_group_composes_and_validates(sweep, solver_, cluster):
+def test_every_group_composes_and_loads_typed(sweep, solver_, cluster):
     extra = ["cluster.address=tcp://127.0.0.1:8786"] if cluster == "address" else []
     cfg = make(f"sweep={sweep}", f"solver={solver_}", f"cluster={cluster}", *extra)
-    assert validate(cfg) is cfg
-    assert cfg["sweep"]["name"] == sweep and cfg["solver"]["method"] == solver_
+    assert isinstance(cfg, Config) and isinstance(cfg.sweep, SweepConf)
+    assert isinstance(cfg.solver, SolverConf) and cfg.cluster.kind == cluster
+    assert cfg.sweep.name == sweep and cfg.solver.spec.method == solver_
 
 
 def test_defaults_are_the_papers_robust_study():
     cfg = make()
-    sw = cfg["sweep"]
-    assert sw["name"] == "robust" and sw["samples"] == 100
-    assert len(sw["stiffness_ratio"]) == 13 and len(sw["gap"]) == 20
-    assert sw["cases"] == ["deterministic", "ki_ci", "all_0.1", "kh1_0.4"]
-    assert sw["fixed"] == {"m_c": 0.3, "m_h": 0.5, "eccentricity": 0.01}
-    assert cfg["solver"]["T"] == 10.0 and cfg["cluster"]["kind"] == "local"
+    sw = cfg.sweep
+    assert sw.name == "robust" and sw.samples == 100
+    assert len(sw.stiffness_ratio) == 13 and len(sw.gap) == 20
+    assert sw.cases == ["deterministic", "ki_ci", "all_0.1", "kh1_0.4"]
+    assert sw.fixed == {"m_c": 0.3, "m_h": 0.5, "eccentricity": 0.01}
+    assert cfg.solver.T == 10.0 and cfg.cluster.kind == "local"
+
+
+def test_the_solver_defaults_live_in_the_solver_alone():
+    import solver
+
+    for method, defaults in (("event", solver.EVENT_OPTIONS), ("paper_rk4", solver.PAPER_OPTIONS)):
+        raw = compose_raw(f"solver={method}")["solver"]
+        set_here = {k for k in defaults if raw.get(k) is not None}
+        assert set_here == set(), f"conf/solver/{method}.yaml repeats {set_here}"
+        assert dict(make(f"solver={method}").solver.spec.options) == dict(defaults)
+
+
+def test_the_spec_is_resolved_once_and_travels_as_it_is():
+    import pickle
+
+    cfg = make("sweep=smoke", "solver.rtol=1e-6")
+    assert cfg.solver.spec is cfg.solver.spec  # resolved once, not per use
+    assert cfg.solver.spec.option("rtol") == 1e-6
+    again = pickle.loads(pickle.dumps(cfg))
+    assert again.solver.spec == cfg.solver.spec and again == cfg
 
 
 def test_overrides_named_by_the_issue():
@@ -50,9 +78,10 @@ def test_overrides_named_by_the_issue():
                "sweep.c_elec=5.5", "store=cubes/x.zarr", "solver.T=2.5",
                "cluster.n_workers=2", "cluster.address=tcp://127.0.0.1:9999",
                "overwrite=true", "sweep.gap=[0.01,0.02]")  # fmt: skip
-    validate(cfg)
-    assert cfg["sweep"]["samples"] == 7 and cfg["sweep"]["cases"] == ["ki_ci", "kh1_0.4"]
-    assert cfg["sweep"]["gap"] == [0.01, 0.02] and cfg["store"] == "cubes/x.zarr"
+    assert cfg.sweep.samples == 7 and cfg.sweep.cases == ["ki_ci", "kh1_0.4"]
+    assert cfg.sweep.gap == [0.01, 0.02] and cfg.store == "cubes/x.zarr"
+    assert (cfg.sweep.seed, cfg.sweep.c_elec, cfg.solver.T) == (3, 5.5, 2.5)
+    assert cfg.cluster.n_workers == 2 and cfg.overwrite is True
 
 
 def test_unknown_keys_fail_at_composition():
@@ -90,16 +119,27 @@ def test_unknown_sweep_fails_listing_the_options():
     ],
 )
 def test_bad_values_name_the_key_the_value_and_the_rule(override, message):
-    cfg = make(override)
+    raw = compose_raw(override)  # Hydra accepts the type; the value rule refuses it
     with pytest.raises(ConfigError, match=message):
-        validate(cfg)
+        load(raw)
 
 
 def test_sensitivity_rules():
     with pytest.raises(ConfigError, match=r"`sweep.eccentricity.stop` must be > start"):
-        validate(make("sweep=sensitivity", "sweep.eccentricity.stop=0.001"))
+        make("sweep=sensitivity", "sweep.eccentricity.stop=0.001")
     with pytest.raises(ConfigError, match=r"`sweep.mass_ratio\[0\]` must be finite and > 0"):
-        validate(make("sweep=sensitivity", "sweep.mass_ratio=[-1.0]"))
+        make("sweep=sensitivity", "sweep.mass_ratio=[-1.0]")
+
+
+def test_a_mapping_with_a_wrong_type_or_an_unknown_key_is_a_config_error():
+    raw = compose_raw("sweep=smoke")
+    raw["sweep"]["samples"] = "many"
+    with pytest.raises(ConfigError, match="samples"):
+        load(raw)
+    raw = compose_raw("sweep=smoke")
+    raw["sweep"]["samplez"] = 3
+    with pytest.raises(ConfigError, match="samplez"):
+        load(raw)
 
 
 def test_the_hash_ignores_what_does_not_change_results():
@@ -114,9 +154,9 @@ def test_the_hash_resolves_defaults_and_drops_keys_of_the_other_kind():
     base = config_hash(make("sweep=smoke"))
     assert config_hash(make("sweep=smoke", "solver.rtol=null")) == base  # null = 1e-5
     assert config_hash(make("sweep=smoke", "sweep.mass_ratio=[1.0]")) == base  # robust
-    cfg = make("sweep=smoke")
-    cfg["sweep"]["case_table"]["all_0.1"]["delta_ki"] = 0.3  # a case smoke does not select
-    assert config_hash(cfg) == base
+    raw = compose_raw("sweep=smoke")
+    raw["sweep"]["case_table"]["all_0.1"]["delta_ki"] = 0.3  # a case smoke does not select
+    assert config_hash(load(raw)) == base
     assert config_hash(make("sweep=smoke", "+sweep.fixed.k_e=0.0533")) == base  # = default
     assert config_hash(make("sweep=smoke", "+sweep.fixed.k_e=0.06")) != base
 
@@ -131,9 +171,9 @@ def test_the_hash_follows_the_solver_code(monkeypatch):
 
 def test_a_coefficient_of_variation_above_one_is_refused():
     with pytest.raises(ConfigError, match=r"`sweep.case_table.ki_ci.delta_ki` must be <= 1"):
-        validate(make("sweep.case_table.ki_ci.delta_ki=30"))
+        make("sweep.case_table.ki_ci.delta_ki=30")
 
 
 def test_an_unknown_method_is_named_first():
     with pytest.raises(ConfigError, match=r"`solver.method` must be one of event, paper_rk4"):
-        validate(make("solver.method=bogus"))
+        make("solver.method=bogus")

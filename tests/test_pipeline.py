@@ -22,7 +22,6 @@ from distributed import Client
 from test_config import make
 
 from pipeline import cli, store
-from pipeline.config import validate
 
 BIN = Path(sys.executable).parent
 # A sweep whose blocks take long enough to be interrupted: the paper's RK4 for 2 s,
@@ -74,10 +73,10 @@ def run_pipeline(*overrides: str, timeout: float = 300) -> subprocess.CompletedP
 
 
 def serial_reference(tmp_path: Path, *overrides: str) -> xr.Dataset:
-    cfg = validate(make(*overrides, "cluster=serial", f"store={tmp_path / 'reference.zarr'}",
-                        "progress=false"))  # fmt: skip
+    cfg = make(*overrides, "cluster=serial", f"store={tmp_path / 'reference.zarr'}",
+                        "progress=false")  # fmt: skip
     assert cli.run(cfg) == 0
-    return xr.open_zarr(cfg["store"], consolidated=False).load()
+    return xr.open_zarr(cfg.store, consolidated=False).load()
 
 
 def assert_same_cube(a: xr.Dataset, b: xr.Dataset) -> None:
@@ -112,10 +111,10 @@ def wait_for_blocks(url: str, at_least: int, timeout: float = 120) -> int:
 
 def test_dask_and_serial_executors_give_identical_cubes(tmp_path, dask_cluster):
     ref = serial_reference(tmp_path, *QUICK)
-    cfg = validate(make(*QUICK, "cluster=address", f"cluster.address={dask_cluster}",
-                        f"store={tmp_path / 'dask.zarr'}", "progress=false"))  # fmt: skip
+    cfg = make(*QUICK, "cluster=address", f"cluster.address={dask_cluster}",
+                        f"store={tmp_path / 'dask.zarr'}", "progress=false")  # fmt: skip
     assert cli.run(cfg) == 0
-    assert_same_cube(ref, xr.open_zarr(cfg["store"], consolidated=False).load())
+    assert_same_cube(ref, xr.open_zarr(cfg.store, consolidated=False).load())
     assert int((ref["status"] == 0).sum()) == 9 + 2 * 9 * 4
 
 
@@ -144,12 +143,12 @@ def test_the_cli_on_a_running_scheduler_and_plain_xarray_in_a_fresh_process(tmp_
 
 def test_a_worker_killed_mid_sweep(tmp_path, dask_cluster):
     ref = serial_reference(tmp_path, *SLOW)
-    cfg = validate(make(*SLOW, "cluster=address", f"cluster.address={dask_cluster}",
-                        f"store={tmp_path / 'killed-worker.zarr'}", "progress=false"))  # fmt: skip
+    cfg = make(*SLOW, "cluster=address", f"cluster.address={dask_cluster}",
+                        f"store={tmp_path / 'killed-worker.zarr'}", "progress=false")  # fmt: skip
     result = {}
     job = threading.Thread(target=lambda: result.setdefault("code", cli.run(cfg)))
     job.start()
-    n = wait_for_blocks(cfg["store"], 5)
+    n = wait_for_blocks(cfg.store, 5)
     with Client(dask_cluster) as client:
         pids = client.run(os.getpid)
     victim = sorted(pids.values())[0]
@@ -157,7 +156,7 @@ def test_a_worker_killed_mid_sweep(tmp_path, dask_cluster):
     job.join(timeout=300)
     assert not job.is_alive() and result["code"] == 0
     assert n < 117  # it really was mid-sweep
-    assert_same_cube(ref, xr.open_zarr(cfg["store"], consolidated=False).load())
+    assert_same_cube(ref, xr.open_zarr(cfg.store, consolidated=False).load())
     with Client(dask_cluster) as client:  # the nanny brought the worker back
         client.wait_for_workers(2, timeout=60)
 
@@ -259,7 +258,7 @@ def test_slurm_dry_run_prints_the_job_script():
 @pytest.mark.parametrize("scheme", ["file", "memory"])
 def test_stores_given_as_fsspec_urls(tmp_path, scheme):
     url = f"file://{tmp_path}/u.zarr" if scheme == "file" else f"memory://{tmp_path.name}.zarr"
-    cfg = validate(make(*QUICK, "cluster=serial", f"store={url}", "progress=false"))
+    cfg = make(*QUICK, "cluster=serial", f"store={url}", "progress=false")
     assert cli.run(cfg) == 0
     assert cli.run(cfg) == 0  # and resumes from it: nothing left to do
     ds = xr.open_zarr(store.normalize(url))
@@ -279,21 +278,25 @@ def test_a_replaced_store_is_never_written_through_old_handles(tmp_path):
     from pipeline.execute import solve_block
     from pipeline.plan import make_plan
 
-    cfg = validate(make(*QUICK, "cluster=serial", "progress=false"))
+    cfg = make(*QUICK, "cluster=serial", "progress=false")
     url = str(tmp_path / "r.zarr")
-    plan = make_plan(cfg)
-    old_id = store.create(url, plan, cfg)
+    plan = make_plan(cfg.sweep)
+    old = store.create(url, plan, cfg)
     block = plan.blocks[1]
-    arrays = solve_block(plan, block, cfg["solver"])
-    store.write_block(url, old_id, plan, block, arrays)  # the handles are now cached
-    other = make_plan(validate(make(*QUICK, "sweep.chunks.gap=1", "cluster=serial")))
+    arrays = solve_block(plan, block, cfg.solver.spec)
+    store.write_block(old, plan, block, arrays)  # the handles are now cached
+    store.mark_done(old, [block.index])
+    other = make_plan(make(*QUICK, "sweep.chunks.gap=1", "cluster=serial").sweep)
     subprocess.run(  # replaced by another process, as a second job would
         [sys.executable, "-c", "import sys, pickle; from pipeline import store; "
          "plan, cfg = pickle.load(sys.stdin.buffer); store.create(sys.argv[1], plan, cfg)",
          url], input=__import__("pickle").dumps((other, cfg)), check=True,
     )  # fmt: skip
     with pytest.raises(store.StoreReplaced):
-        store.write_block(url, old_id, plan, block, arrays)
+        store.write_block(old, plan, block, arrays)
+    with pytest.raises(store.StoreReplaced):  # the completion record is checked as well
+        store.mark_done(old, [block.index])
+    assert int(store.done_flags(url).sum()) == 0
 
 
 def test_a_store_left_before_its_completion_record_is_made_anew(tmp_path):
@@ -302,8 +305,8 @@ def test_a_store_left_before_its_completion_record_is_made_anew(tmp_path):
     from pipeline.plan import make_plan
 
     url = tmp_path / "half.zarr"
-    cfg = validate(make(*QUICK, "cluster=serial", f"store={url}"))
-    store.create(str(url), make_plan(cfg), cfg)
+    cfg = make(*QUICK, "cluster=serial", f"store={url}")
+    store.create(str(url), make_plan(cfg.sweep), cfg)
     shutil.rmtree(url / "_progress")  # as if killed between the template and the record
     out = run_pipeline(*QUICK, "cluster=serial", f"store={url}")
     assert out.returncode == 0, out.stderr

@@ -9,13 +9,12 @@ import pytest
 from scipy import stats
 from test_config import make
 
-from pipeline.config import validate
 from pipeline.plan import block_runs, make_plan
 from pipeline.sampling import standard_draws
 
 
 def plan_for(*overrides):
-    return make_plan(validate(make(*overrides)))
+    return make_plan(make(*overrides).sweep)
 
 
 def _covers_exactly_once(plan):
