@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-# The paper's optima (MODEL.md section 7) and sensitivity maximum (section 8).
+# The paper's optima (docs/MODEL.md section 7) and sensitivity maximum (section 8).
 PAPER_OPTIMUM = {
     "deterministic": (1580.0, 0.011),
     "ki_ci": (957.0, 0.018),
@@ -276,11 +276,11 @@ def comparison_rows(
     """Our results beside the paper's, each difference with its reason where known."""
     why_power = (
         "π_imp in the penetration form k_i δ v, where eq. (16) uses the hammer's position "
-        "(MODEL.md §3.4)"
+        "(docs/MODEL.md §3.4)"
         if impact_power == "penetration"
         else "both use eq. (16) as printed"
     )
-    why_eq = "corrected equations (MODEL.md §3)"
+    why_eq = "corrected equations (docs/MODEL.md §3)"
     rows = []
     for r in optimum:
         if r.paper is None:
@@ -293,7 +293,7 @@ def comparison_rows(
                 "paper": f"({r.paper[0]:g}, {r.paper[1]:g})",
                 "why": "same design"
                 if same
-                else f"{why_eq}; {why_power}; grid values reconstructed (MODEL.md §8)",
+                else f"{why_eq}; {why_power}; grid values reconstructed (docs/MODEL.md §8)",
             }
         )
     if sens is not None:

@@ -72,7 +72,7 @@ def print_job_script(cfg: Config) -> int:
 
 
 def report_only(cfg: Config) -> int:
-    url = cfg.store_url()
+    url = store.normalize(cfg.store_path())
     if not store.exists(url):
         raise ConfigError(f"`store` {url!r} does not exist; run the sweep first")
     summarise(url)
@@ -82,7 +82,7 @@ def report_only(cfg: Config) -> int:
 
 def run_sweep(cfg: Config) -> int:
     t_start = time.perf_counter()
-    url = cfg.store_url()
+    url = store.normalize(cfg.store_path())
     plan = make_plan(cfg.sweep)
     opened = store.open_for_run(url, plan, cfg, overwrite=cfg.overwrite)
     todo = announce(opened, plan)

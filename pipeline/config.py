@@ -325,13 +325,11 @@ class Config:
         if self.action not in ACTIONS:
             _fail("action", self.action, f"one of {', '.join(ACTIONS)}")
 
-    def store_url(self) -> str:
+    def store_path(self) -> str:
         """``store``, or results/<sweep>-<hash>.zarr: the same command finds the same store
         (and resumes); a changed configuration gets a store of its own."""
-        from .store import normalize
-
-        default = Path("results") / f"{self.sweep.name}-{config_hash(self)[:10]}.zarr"
-        return normalize(self.store or str(default))
+        name = f"{self.sweep.name}-{config_hash(self)[:10]}.zarr"
+        return self.store or str(Path("results") / name)
 
     def as_dict(self) -> dict[str, Any]:
         """Plain data (what a cube records as its configuration)."""

@@ -1,4 +1,4 @@
-"""The uncertainty model (MODEL.md section 7): Gamma variables K_i, C_i and K_h1.
+"""The uncertainty model (docs/MODEL.md section 7): Gamma variables K_i, C_i and K_h1.
 
 With mean mu and coefficient of variation delta, a Gamma variable has shape 1/delta^2 and
 scale mu delta^2; delta = 0 means the constant mu.  We draw the standardised variable

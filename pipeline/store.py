@@ -91,7 +91,7 @@ class Opened:
 
 
 COORD_ATTRS = {
-    "case": ("1", "uncertainty case (MODEL.md section 7)"),
+    "case": ("1", "uncertainty case (docs/MODEL.md section 7)"),
     "stiffness_ratio": ("rad^2/s^2", "k_h1 / m_h (design)"),
     "gap": ("m", "barrier gap g (design)"),
     "sample": ("1", "Monte Carlo sample"),

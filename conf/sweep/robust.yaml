@@ -1,4 +1,4 @@
-# The paper's robust design optimisation (MODEL.md sections 7 and 8): maximise E{pi_imp}
+# The paper's robust design optimisation (docs/MODEL.md sections 7 and 8): maximise E{pi_imp}
 # subject to E{pi_elec} <= c_elec over 13 x 20 designs, 100 Monte Carlo samples per design,
 # for four uncertainty cases (the deterministic one needs a single sample per design).
 name: robust
@@ -13,7 +13,7 @@ case_table:  # coefficients of variation of the Gamma variables K_i, C_i, K_h1
   all_0.1: {delta_ki: 0.1, delta_ci: 0.1, delta_kh1: 0.1}
   kh1_0.4: {delta_ki: 0.1, delta_ci: 0.1, delta_kh1: 0.4}
 samples: 100
-seed: 20100                   # root of every sample's SeedSequence, keyed by (case, sample)
+seed: 20100                   # root of every sample's SeedSequence, keyed by (case, variable, sample)
 common_random_numbers: true   # sample s uses the same standardised draws at every design
 c_elec: 6.0                   # W, the bound on E{pi_elec}
 fixed: {m_c: 0.3, m_h: 0.5, eccentricity: 0.01}  # section 7's masses and Delta

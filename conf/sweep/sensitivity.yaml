@@ -1,4 +1,4 @@
-# The paper's sensitivity sweep (MODEL.md section 8): 10 x 10 x 10 x 20 = 20,000
+# The paper's sensitivity sweep (docs/MODEL.md section 8): 10 x 10 x 10 x 20 = 20,000
 # deterministic runs over m_c/m_h, k_h1/m_h, g and Delta, with m_h = 0.5 kg.
 name: sensitivity
 kind: sensitivity

@@ -1,0 +1,109 @@
+"""The layers only look down (docs/ARCHITECTURE.md): the solver never imports the pipeline
+or any I/O, Dask or configuration package; planning imports no Dask, Zarr or xarray; each
+pipeline module imports only the project modules its row of the table allows."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+HEAVY = {"dask", "distributed", "zarr", "xarray", "fsspec", "matplotlib", "tqdm",
+         "dask_jobqueue"}  # fmt: skip
+CONFIGURATION = {"hydra", "omegaconf"}
+
+# pipeline module -> the pipeline modules it may import (anything else is a layer violation)
+PIPELINE = {
+    "sampling": set(),
+    "config": set(),
+    "plan": {"config", "sampling"},
+    "store": {"config", "plan"},
+    "cluster": {"config"},
+    "execute": {"config", "plan", "store", "cluster"},
+    "analysis": set(),
+    "figures": {"analysis"},
+    "report": {"analysis", "config", "figures", "store"},
+    "cli": {"analysis", "config", "execute", "plan", "report", "store", "cluster"},
+    "__main__": {"config", "cli"},
+    "__init__": set(),
+}
+# pipeline module -> third-party packages it must not import
+PIPELINE_FORBIDDEN = {
+    "sampling": HEAVY | CONFIGURATION | {"solver"},
+    "plan": HEAVY | {"hydra"},
+    "config": HEAVY,  # hydra only inside register(): see the next test
+    "analysis": {"solver", "dask", "distributed", "zarr", "matplotlib", "hydra", "omegaconf"},
+}
+
+
+def imports(path: Path, package: str) -> set[str]:
+    """Every module a file imports, anywhere in it (function-level imports included),
+    relative imports resolved against ``package``."""
+    out: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            out |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package if node.level == 1 else package.rsplit(".", node.level - 1)[0]
+                mod = f"{base}.{node.module}" if node.module else base
+                out |= {mod} if node.module else {f"{base}.{a.name}" for a in node.names}
+            else:
+                out.add(node.module)
+    return out
+
+
+def top(names: set[str]) -> set[str]:
+    return {n.split(".")[0] for n in names}
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "solver").glob("*.py")), ids=lambda p: p.name)
+def test_the_solver_imports_nothing_but_numerics(path):
+    found = top(imports(path, "solver")) - {"solver", "__future__"}
+    allowed_third_party = {"numpy", "numba"} | ({"scipy"} if path.name == "reference.py" else set())
+    bad = {m for m in found if m not in allowed_third_party and m not in sys.stdlib_module_names}
+    assert not bad, f"solver/{path.name} imports {sorted(bad)}"
+
+
+@pytest.mark.parametrize("name", sorted(PIPELINE), ids=lambda n: f"pipeline/{n}.py")
+def test_pipeline_modules_import_only_the_layers_below(name):
+    assert {p.stem for p in (ROOT / "pipeline").glob("*.py")} == set(PIPELINE)  # table complete
+    found = imports(ROOT / "pipeline" / f"{name}.py", "pipeline")
+    internal = {m.split(".")[1] for m in found if m.startswith("pipeline.")}
+    assert internal <= PIPELINE[name], f"pipeline/{name}.py imports {internal - PIPELINE[name]}"
+    bad = top(found) & PIPELINE_FORBIDDEN.get(name, set())
+    assert not bad, f"pipeline/{name}.py imports {sorted(bad)}"
+
+
+def test_hydra_is_imported_by_config_only_to_register_the_schema():
+    tree = ast.parse((ROOT / "pipeline" / "config.py").read_text())
+    users = set()
+    for fn in ast.walk(tree):
+        if isinstance(fn, ast.FunctionDef):
+            for n in ast.walk(fn):
+                names = ({a.name for a in n.names} if isinstance(n, ast.Import)
+                         else {n.module} if isinstance(n, ast.ImportFrom) else set())  # fmt: skip
+                if "hydra" in top(names):
+                    users.add(fn.name)
+    assert users == {"register"}
+
+
+@pytest.mark.parametrize(
+    "module, forbidden",
+    [
+        ("solver", HEAVY | CONFIGURATION | {"pipeline"}),
+        ("pipeline.plan", HEAVY | {"hydra"}),
+        ("pipeline.config", HEAVY | {"hydra"}),
+    ],
+    ids=["solver", "pipeline.plan", "pipeline.config"],
+)
+def test_what_an_import_loads(module, forbidden):
+    code = (f"import sys, {module}; "
+            "print(sorted({m.split('.')[0] for m in sys.modules}))")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    loaded = set(eval(out.stdout))  # noqa: S307 - our own subprocess's repr of a list
+    assert not loaded & forbidden, f"import {module} loads {sorted(loaded & forbidden)}"
