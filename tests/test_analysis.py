@@ -178,3 +178,32 @@ def test_the_main_job_writes_its_report(tmp_path):
     assert out.returncode == 0, out.stderr
     assert (tmp_path / "main-report" / "report.md").exists()
     assert f"report: {tmp_path / 'main-report' / 'report.md'}" in out.stdout
+
+
+def test_the_report_takes_its_parameters_from_the_cube_not_the_command(tmp_path):
+    url = tmp_path / "c35.zarr"
+    cfg = make("sweep=smoke", "sweep.samples=2", "sweep.c_elec=3.2", "sweep.seed=11",
+               "solver.T=0.5", "cluster=serial", f"store={url}", "progress=false",
+               "report=false")  # fmt: skip
+    assert cli.run(cfg) == 0
+    out = subprocess.run(  # the report command with the defaults: c_elec 6 W, seed 20100
+        [sys.executable, "-m", "pipeline", "action=report", f"store={url}",
+         f"report_dir={tmp_path / 'rep'}"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert "E{pi_elec} <= 3.2 W" in out.stdout
+    text = (tmp_path / "rep" / "report.md").read_text()
+    assert "E{Π_elec} ≤ 3.2 W" in text and "![time_history]" in text
+    from pipeline.report import load_robust
+
+    robust = load_robust(str(url), n_boot=50)
+    assert robust.c_elec == 3.2 and robust.cube.config.sweep.seed == 11
+    # with c_elec 3.2 W the admissible set is smaller than with 6 W, and it is what is used
+    ds = xr.open_zarr(url)
+    assert [r.n_admissible for r in robust.optimum] == [
+        r.n_admissible for r in analysis.robust_optimum(ds, 3.2)
+    ]
+    assert [r.n_admissible for r in robust.optimum] != [
+        r.n_admissible for r in analysis.robust_optimum(ds, 6.0)
+    ]
