@@ -28,7 +28,7 @@ from .analysis import (
     robust_optimum,
     sensitivity_maximum,
 )
-from .config import Config, load
+from .config import Config, ConfigError, load
 
 
 def default_dir(url: str) -> Path:
@@ -103,7 +103,10 @@ class SensitivityResults:
 
 def recorded_config(ds: xr.Dataset) -> Config:
     """The configuration a cube records (its ``config`` attribute), as a typed ``Config``."""
-    return load(json.loads(ds.attrs["config"]))
+    try:
+        return load(json.loads(ds.attrs["config"]))
+    except (KeyError, ValueError) as exc:  # ConfigError is a ValueError, as is bad JSON
+        raise ConfigError(f"the cube's recorded configuration cannot be read: {exc}") from None
 
 
 def load_cube(url: str) -> Cube:

@@ -182,6 +182,25 @@ def test_the_driver_killed_mid_sweep_resumes(tmp_path, dask_cluster):
     assert_same_cube(ref, xr.open_zarr(url, consolidated=False).load())
 
 
+def test_ctrl_c_keeps_what_is_done_and_exits_130(tmp_path):
+    url = str(tmp_path / "interrupted.zarr")
+    args = [*SLOW, "cluster=serial", f"store={url}"]
+    driver = subprocess.Popen([sys.executable, "-m", "pipeline", *args], text=True,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE)  # fmt: skip
+    try:
+        wait_for_blocks(url, 3)
+    finally:
+        driver.send_signal(signal.SIGINT)
+        stdout, stderr = driver.communicate(timeout=60)
+    assert driver.returncode == 130, stderr
+    n = int(stderr.split("interrupted: ")[1].split(" of ")[0])
+    assert 3 <= n < 117 and "run the same command again to resume" in stderr
+    assert "Traceback" not in stderr
+    out = run_pipeline(*args)
+    assert out.returncode == 0, out.stderr
+    assert f"found {n} of 117 blocks done" in out.stdout
+
+
 def test_a_finished_store_is_not_recomputed(tmp_path):
     url = str(tmp_path / "c.zarr")
     first = run_pipeline(*QUICK, "cluster=serial", f"store={url}")
