@@ -71,11 +71,20 @@ def test_a_case_without_uncertainty_has_no_monte_carlo_error():
 
 def test_no_admissible_design_is_reported_as_such():
     rows = analysis.robust_optimum(synthetic_robust(), c_elec=1.0)
-    assert rows and all(not r.found and r.n_admissible == 0 for r in rows)
+    assert [r.case for r in rows] == ["deterministic", "ki_ci"]
+    assert all(not r.found and r.n_admissible == 0 for r in rows)
 
 
 def test_paired_error_sees_through_common_random_numbers():
-    r = {x.case: x for x in analysis.robust_optimum(synthetic_robust(), C_ELEC)}["ki_ci"]
+    ds = synthetic_robust()
+    r = {x.case: x for x in analysis.robust_optimum(ds, C_ELEC)}["ki_ci"]
+    sub = ds.sel(case="ki_ci")
+    a = sub.sel(stiffness_ratio=r.stiffness_ratio, gap=r.gap)
+    b = sub.sel(stiffness_ratio=r.runner_up[0], gap=r.runner_up[1])
+    both = ((a.status == 0) & (b.status == 0)).values
+    d = (a.pi_imp.values - b.pi_imp.values)[both]
+    paired = d.std(ddof=1) / np.sqrt(d.size) / r.gap_to_runner_up
+    assert r.paired_se_over_gap == pytest.approx(paired) and paired > 0
     assert r.paired_se_over_gap < 0.2 * r.se_over_gap  # the shared noise cancels
 
 
@@ -105,8 +114,13 @@ def test_sensitivity_maximum_and_cuts():
     assert (m["mass_ratio"], m["stiffness_ratio"], m["gap"], m["eccentricity"]) == (
         0.4, 2400.0, 0.016, 0.01)  # fmt: skip
     assert m["n_failed"] == 1
+    good = np.where(status == 0, imp, np.nan)
+    assert (m["pi_imp"], m["pi_elec"]) == (good[1, 2, 3, 1], good[1, 2, 3, 1] / 1e3)
     cuts = analysis.sensitivity_cuts(ds)
     assert set(cuts) == set(dims) and cuts["gap"].sizes == {"gap": 4}
+    np.testing.assert_array_equal(cuts["gap"]["pi_imp"].values, good[1, 2, :, 1])
+    np.testing.assert_array_equal(cuts["eccentricity"]["pi_imp"].values, good[1, 2, 3, :])
+    np.testing.assert_array_equal(cuts["mass_ratio"]["pi_elec"].values, good[:, 2, 3, 1] / 1e3)
 
 
 @pytest.fixture(scope="module")
@@ -160,13 +174,27 @@ def test_the_report_command_on_a_smoke_store(cubes, tmp_path):
     report = tmp_path / "rep" / "report.md"
     assert f"report: {report}" in out.stdout
     text = report.read_text()
-    assert "## The answer" in text and "| ki_ci |" in text and "(957, 0.018)" in text
-    assert "## Beside the paper" in text and "## Provenance" in text
-    assert "config hash" in text and "git commit" in text
+    assert "## The answer" in text and "## Beside the paper" in text and "## Provenance" in text
+    rds = xr.open_zarr(robust.store)
+    opt = {r.case: r for r in analysis.robust_optimum(rds, 6.0)}
+    cells = {}
+    for line in text.split("## Beside the paper")[0].splitlines():
+        parts = [x.strip() for x in line.strip().strip("|").split("|")]
+        if parts[0] in opt:
+            cells[parts[0]] = parts
+    assert set(cells) == set(opt)
+    for case, r in opt.items():  # the computed optimum, not a constant
+        assert cells[case][1] == f"({r.stiffness_ratio:g}, {r.gap:g})"
+        assert cells[case][2].startswith(f"{r.J:.0f} [")
+    assert cells["ki_ci"][9] == "(957, 0.018)"  # the paper's, in the column labelled so
+    a = rds.attrs
+    assert f"`{a['config_hash'][:16]}`" in text and f"`{a['git_commit']}`" in text
+    assert f"`{a['code_version']}`" in text
     assert "sensitivity sweep" in text  # the companion cube beside it was found
-    for line in text.splitlines():
-        if line.startswith("!["):
-            _png(tmp_path / "rep" / line.split("(")[1].rstrip(")"))
+    figs = [line for line in text.splitlines() if line.startswith("![")]
+    assert len(figs) == 5 + 2 + 5  # Figs. 8-12, the time history and phase portrait, 3-7
+    for line in figs:
+        _png(tmp_path / "rep" / line.split("(")[1].rstrip(")"))
 
 
 def test_the_main_job_writes_its_report(tmp_path):

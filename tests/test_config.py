@@ -78,15 +78,23 @@ def test_overrides_named_by_the_issue():
                "sweep.c_elec=5.5", "store=cubes/x.zarr", "solver.T=2.5",
                "cluster.n_workers=2", "cluster.address=tcp://127.0.0.1:9999",
                "overwrite=true", "sweep.gap=[0.01,0.02]")  # fmt: skip
-    assert cfg.sweep.samples == 7 and cfg.sweep.cases == ["ki_ci", "kh1_0.4"]
-    assert cfg.sweep.gap == [0.01, 0.02] and cfg.store == "cubes/x.zarr"
-    assert (cfg.sweep.seed, cfg.sweep.c_elec, cfg.solver.T) == (3, 5.5, 2.5)
-    assert cfg.cluster.n_workers == 2 and cfg.overwrite is True
+    from pipeline.plan import make_plan
+
+    plan = make_plan(cfg.sweep)  # the overrides reach what is computed
+    assert plan.shape == (2, 13, 2, 7) and plan.seed == 3
+    assert list(plan.coords["case"]) == ["ki_ci", "kh1_0.4"]
+    assert cfg.solver.spec.T == 2.5 and cfg.store_path() == "cubes/x.zarr"
+    assert (cfg.sweep.c_elec, cfg.cluster.n_workers, cfg.overwrite) == (5.5, 2, True)
 
 
 def test_unknown_keys_fail_at_composition():
-    with pytest.raises(ConfigCompositionException):
+    with pytest.raises(ConfigCompositionException, match="samplez"):
         make("sweep.samplez=3")
+
+
+def test_the_schema_refuses_a_key_it_does_not_know_even_when_added_with_plus():
+    with pytest.raises((ConfigCompositionException, ConfigError), match="samplez"):
+        make("+sweep.samplez=3")
 
 
 def test_non_numeric_sample_count_fails_at_composition():
@@ -152,7 +160,8 @@ def test_the_hash_ignores_what_does_not_change_results():
 
 def test_the_hash_resolves_defaults_and_drops_keys_of_the_other_kind():
     base = config_hash(make("sweep=smoke"))
-    assert config_hash(make("sweep=smoke", "solver.rtol=null")) == base  # null = 1e-5
+    assert config_hash(make("sweep=smoke", "solver.rtol=1e-5")) == base  # = the default
+    assert config_hash(make("sweep=smoke", "solver.rtol=1e-6")) != base
     assert config_hash(make("sweep=smoke", "sweep.mass_ratio=[1.0]")) == base  # robust
     raw = compose_raw("sweep=smoke")
     raw["sweep"]["case_table"]["all_0.1"]["delta_ki"] = 0.3  # a case smoke does not select

@@ -148,14 +148,15 @@ def test_a_worker_killed_mid_sweep(tmp_path, dask_cluster):
     result = {}
     job = threading.Thread(target=lambda: result.setdefault("code", cli.run(cfg)))
     job.start()
-    n = wait_for_blocks(cfg.store, 5)
+    wait_for_blocks(cfg.store, 5)
     with Client(dask_cluster) as client:
         pids = client.run(os.getpid)
     victim = sorted(pids.values())[0]
     os.kill(victim, signal.SIGKILL)
+    at_kill = int(store.done_flags(cfg.store).sum())
     job.join(timeout=300)
     assert not job.is_alive() and result["code"] == 0
-    assert n < 117  # it really was mid-sweep
+    assert at_kill < 117  # it really was mid-sweep
     assert_same_cube(ref, xr.open_zarr(cfg.store, consolidated=False).load())
     with Client(dask_cluster) as client:  # the nanny brought the worker back
         client.wait_for_workers(2, timeout=60)
@@ -268,18 +269,21 @@ def test_multirun_gives_each_job_its_own_store(tmp_path):
 
 def test_slurm_dry_run_prints_the_job_script():
     out = run_pipeline("cluster=slurm", "cluster.dry_run=true", "cluster.queue=short",
-                       "cluster.walltime=00:30:00")  # fmt: skip
+                       "cluster.walltime=00:30:00", "cluster.cores=2")  # fmt: skip
     assert out.returncode == 0, out.stderr
-    assert "#SBATCH" in out.stdout and "short" in out.stdout and "00:30:00" in out.stdout
-    assert "--nthreads 1" in out.stdout
+    assert "#SBATCH -p short" in out.stdout and "#SBATCH -t 00:30:00" in out.stdout
+    worker = next(line for line in out.stdout.splitlines() if "dask_worker" in line)
+    assert worker.split("--nthreads")[-1].split()[0] == "1"  # single-threaded numba workers
 
 
 @pytest.mark.parametrize("scheme", ["file", "memory"])
-def test_stores_given_as_fsspec_urls(tmp_path, scheme):
+def test_stores_given_as_fsspec_urls(tmp_path, scheme, capsys):
     url = f"file://{tmp_path}/u.zarr" if scheme == "file" else f"memory://{tmp_path.name}.zarr"
     cfg = make(*QUICK, "cluster=serial", f"store={url}", "progress=false")
     assert cli.run(cfg) == 0
+    capsys.readouterr()
     assert cli.run(cfg) == 0  # and resumes from it: nothing left to do
+    assert "found 9 of 9 blocks done" in capsys.readouterr().out
     ds = xr.open_zarr(store.normalize(url))
     assert int((ds["status"] == 0).sum()) == 9 + 2 * 9 * 4
 

@@ -53,14 +53,17 @@ def test_the_sensitivity_sweep_has_20000_runs():
 
 def test_block_runs_match_their_counts_and_positions():
     plan = plan_for("sweep=smoke")
-    total = 0
+    seen = set()
     for b in plan.blocks:
         cols, idx = block_runs(plan, b)
         assert len(idx[0]) == b.n_runs and all(len(v) == b.n_runs for v in cols.values())
         for axis, i in enumerate(idx):
             assert np.all((0 <= i) & (i < b.shape()[axis]))
-        total += b.n_runs
-    assert total == plan.n_runs == 9 + 2 * 9 * 8
+        cells = {tuple(int(i) + r.start for i, r in zip(p, b.region, strict=True))
+                 for p in zip(*idx, strict=True)}  # fmt: skip
+        assert len(cells) == b.n_runs  # every run its own cell of the cube
+        seen |= cells
+    assert len(seen) == 9 + 2 * 9 * 8  # deterministic: one sample per design
 
 
 def _parameters_by_run(plan):
@@ -92,16 +95,18 @@ def test_common_random_numbers_share_standardised_draws_across_designs():
     ratios = plan.coords["stiffness_ratio"]
     case = list(plan.coords["case"]).index("kh1_0.4")
     for s in range(8):
-        g = {runs[(case, k, gi, s)][0] / (ratios[k] * 0.5) for k in range(3) for gi in range(3)}
-        ki = {runs[(case, k, gi, s)][1] for k in range(3) for gi in range(3)}
-        assert len(g) == 1 or np.ptp(list(g)) < 1e-12 and len(ki) == 1
+        at = [(k, runs[(case, k, gi, s)]) for k in range(3) for gi in range(3)]
+        g = [r[0] / (ratios[k] * 0.5) for k, r in at]  # K_h1's standardised draw
+        assert np.ptp(g) < 1e-12
+        assert len({r[1] for _, r in at}) == 1 and len({r[2] for _, r in at}) == 1  # K_i, C_i
     # and different samples differ
     assert len({runs[(case, 0, 0, s)][1] for s in range(8)}) == 8
 
 
 def test_without_common_random_numbers_designs_draw_independently():
     runs = _parameters_by_run(plan_for("sweep=smoke", "sweep.common_random_numbers=false"))
-    assert len({runs[(1, k, g, 0)][1] for k in range(3) for g in range(3)}) == 9
+    assert len({runs[(1, k, g, 0)][1] for k in range(3) for g in range(3)}) == 9  # K_i
+    assert len({runs[(1, k, g, 0)][2] for k in range(3) for g in range(3)}) == 9  # C_i
 
 
 def test_the_deterministic_case_uses_the_means():
