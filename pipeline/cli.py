@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from . import store
+from .cluster import ClusterError
 from .config import Config, ConfigError, load
 from .execute import BlockDone, BlockFailed, open_executor
 from .plan import Plan, make_plan
@@ -28,6 +29,7 @@ class Interrupted(Exception):
 EXIT_CODES: dict[type[BaseException], int] = {
     ConfigError: 2,
     store.StoreError: 2,
+    ClusterError: 2,
     BlocksFailed: 1,
     Interrupted: 130,
 }

@@ -10,6 +10,10 @@ from typing import Any
 from .config import ClusterConf
 
 
+class ClusterError(RuntimeError):
+    """The cluster cannot be reached or started; the message says which and what to check."""
+
+
 def slurm_cluster(cl: ClusterConf):
     try:
         from dask_jobqueue import SLURMCluster
@@ -39,7 +43,14 @@ def open_client(cl: ClusterConf) -> Iterator[Any]:
     from distributed import Client, LocalCluster
 
     if cl.kind == "address" or cl.address:
-        with Client(cl.address, timeout="30s") as client:
+        try:
+            client = Client(cl.address, timeout="30s")
+        except OSError as exc:
+            raise ClusterError(
+                f"cannot reach the Dask scheduler at `cluster.address` {cl.address!r} ({exc}); "
+                "start it (`dask scheduler`) or correct the address; what is done is kept"
+            ) from None
+        with client:
             yield client
     elif cl.kind == "slurm":
         with slurm_cluster(cl) as cluster:

@@ -350,3 +350,15 @@ def test_a_sensitivity_sweep_whose_runs_all_fail_still_reports(tmp_path):
     )  # fmt: skip
     assert out.returncode == 0, out.stderr
     assert "2 runs failed numerically" in out.stdout and "no run of this cube is OK" in out.stdout
+
+
+def test_an_unreachable_scheduler_is_a_clear_error(tmp_path):
+    port = _free_port()  # nothing listens there
+    out = run_pipeline(*QUICK, f"cluster.address=tcp://127.0.0.1:{port}",
+                       f"store={tmp_path / 'a.zarr'}")  # fmt: skip
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert f"cannot reach the Dask scheduler at `cluster.address` 'tcp://127.0.0.1:{port}'" in (
+        out.stderr
+    )
+    again = run_pipeline(*QUICK, "cluster=serial", f"store={tmp_path / 'a.zarr'}")
+    assert again.returncode == 0 and "found 0 of 9 blocks done" in again.stdout
