@@ -1,11 +1,11 @@
-"""Benchmark the solver on MODEL.md section 9's points, all methods side by side in one run.
+"""Benchmark the solver on docs/MODEL.md section 9's points, all methods side by side in one run.
 
     python scripts/bench_solver.py [--repeat 7] [--no-scipy]
 
 For each point: the event method (default rtol, one core), the paper's RK4 scheme (numba),
 and SciPy solve_ivp (DOP853, rtol 1e-8) on the same model and switching logic, with the
 jitted right-hand side (SciPy at its fastest).  Each method's error is measured against a
-tight event run (rtol 1e-10); the event method's also against MODEL.md's table.  Times are
+tight event run (rtol 1e-10); the event method's also against docs/MODEL.md's table.  Times are
 the best of --repeat runs after warm-up; comparisons are ratios taken in this same run.
 
 Then two design checks: the cost of one right-hand side with sin/cos carried as states
@@ -32,7 +32,7 @@ from solver import nondim  # noqa: E402
 from solver._model import N_DERIVED, N_STATE, derive, rhs, rhs_angle  # noqa: E402
 from solver.reference import simulate_scipy  # noqa: E402
 
-# MODEL.md section 9: k_h1/m_h, g, pi_imp (W), pi_elec (W), impacts, sliding phases
+# docs/MODEL.md section 9: k_h1/m_h, g, pi_imp (W), pi_elec (W), impacts, sliding phases
 REFERENCE = [
     (1485.0, 0.010, 3667.676, 3.383125, 59, 0),
     (1580.0, 0.011, 3595.536, 3.345681, 59, 0),
@@ -159,7 +159,7 @@ def main() -> None:
         print(f"scipy / event: {', '.join(f'{x:.0f}x' for x in sp_ratios)} "
               f"(min {sp_ratios.min():.0f}x)")
 
-    print("\nevent method vs MODEL.md section 9:")
+    print("\nevent method vs docs/MODEL.md section 9:")
     worst = 0.0
     exact = True
     for (ratio, gap, *_), r in zip(REFERENCE, rows, strict=False):
@@ -195,7 +195,7 @@ def main() -> None:
     if not args.no_scipy:
         print(f"  >= {TARGET_SCIPY:g}x SciPy: {verdict(sp_ratios.min() >= TARGET_SCIPY)} "
               f"(min {sp_ratios.min():.0f}x)")
-    print(f"  within {TARGET_ERR:g} of MODEL.md, counts exact: "
+    print(f"  within {TARGET_ERR:g} of docs/MODEL.md, counts exact: "
           f"{verdict(worst <= TARGET_ERR and exact)} (worst {worst:.1e})")
 
 

@@ -1,4 +1,4 @@
-"""The motor-cart-hammer-barrier model (MODEL.md) and its integrators.
+"""The motor-cart-hammer-barrier model (docs/MODEL.md) and its integrators.
 
 Numerics only: no I/O, no Dask, no configuration objects.  Public API:
 

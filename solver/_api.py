@@ -25,7 +25,7 @@ IMPACT_POWERS = ("penetration", "position")
 # state's error is weighted by rtol * max(scale, |y|) with scales (1 rad, nu/k_e, nu/r,
 # Delta, Delta nu/k_e), so it is also the absolute tolerance in those units.
 EVENT_OPTIONS: Mapping[str, Any] = MappingProxyType({
-    "rtol": 1e-5,  # pi_imp, pi_elec within 1.5e-5 of MODEL.md section 9 (bench_solver.py)
+    "rtol": 1e-5,  # pi_imp, pi_elec within 1.5e-5 of docs/MODEL.md section 9 (bench_solver.py)
     "max_steps": 1_000_000,
     "max_switches": 100_000,
     "max_step": math.inf,
@@ -59,7 +59,7 @@ class Trajectory:
 
 @dataclass(frozen=True)
 class Result:
-    """Metrics of one run (MODEL.md section 4); powers are NaN unless ``status`` is OK.
+    """Metrics of one run (docs/MODEL.md section 4); powers are NaN unless ``status`` is OK.
 
     Counts, times and the penetration cover the run up to ``t_end`` (also for a run that
     stopped early).  A contact or sliding phase still open at T counts as an impact or a
@@ -245,7 +245,7 @@ def simulate(
     ``method="event"``: adaptive Dormand-Prince 5(4) with switches located on the dense
     output and the sliding mode (options: rtol, max_steps, max_switches, max_step, audit).
     ``method="paper_rk4"``: the paper's RK4 scheme (options: dt_free, dt_impact, approach,
-    max_steps).  ``impact_power`` picks the impact-power form of MODEL.md section 3 item 4.
+    max_steps).  ``impact_power`` picks the impact-power form of docs/MODEL.md section 3 item 4.
     ``spec``: settings resolved once by ``solver_spec``, instead of method, impact_power, T
     and the options.  ``record=True`` adds the trajectory (the run is repeated once to size
     the buffers).

@@ -1,4 +1,4 @@
-"""The equations of motion (MODEL.md section 2) as numba kernels on flat float64 arrays.
+"""The equations of motion (docs/MODEL.md section 2) as numba kernels on flat float64 arrays.
 
 State y = (alpha, alpha_dot, c, h, h_dot, sin alpha, cos alpha).  The last two are carried as
 states (d sin/dt = alpha_dot cos, d cos/dt = -alpha_dot sin) so that no stage evaluates a
@@ -51,7 +51,6 @@ I_COS = 6
 
 # Indices of the user-facing parameter row (the order of Parameters' fields).
 P = {name: i for i, name in enumerate(FIELDS)}
-N_PARAMS = len(FIELDS)
 
 # Indices of the derived-constant array q, built once per run by ``derive``.
 (
@@ -81,7 +80,7 @@ def derive(p, q):
     q[Q_KE] = p[_I_KE]
     q[Q_CPIN_D2] = p[_I_CPIN] * d2
     q[Q_CEXT_D2] = p[_I_CEXT] * d2
-    q[Q_CINT] = 2.0 * p[_I_ZETA] * math.sqrt(mh * kh1)  # c_int follows k_h1 (MODEL.md s7)
+    q[Q_CINT] = 2.0 * p[_I_ZETA] * math.sqrt(mh * kh1)  # c_int follows k_h1 (docs/MODEL.md s7)
     q[Q_KH1] = kh1
     q[Q_KH3] = p[_I_RH] * kh1
     q[Q_KI] = p[_I_KI]
@@ -116,18 +115,10 @@ def suspension_force(y, q):
 
 
 @njit(cache=True, inline="always", fastmath={"contract"})
-def barrier_force(mode, delta, v, s_force, q):
-    """F_b (N), positive pushing the hammer out; MODEL.md section 2's table."""
-    if mode == CONTACT:
-        return -(q[Q_KI] * delta + q[Q_CI] * v)
-    if mode == SLIDING:
-        return s_force  # F* = S holds v' = 0
-    return 0.0
-
-
-@njit(cache=True, inline="always", fastmath={"contract"})
 def _physics(y, s, k, mode, q, out):
-    """The five physical rates given s = sin(alpha), k = cos(alpha); returns F_b (N)."""
+    """The five physical rates given s = sin(alpha), k = cos(alpha); returns F_b (N),
+    positive pushing the hammer out (docs/MODEL.md section 2's table: 0 free,
+    -(k_i delta + c_i v) in contact, F* = S sliding, which holds v' = 0)."""
     w = y[1]
     c = y[2]
     h = y[3]
@@ -195,7 +186,7 @@ def audit_rates(y, fb, q):
 
 @njit(cache=True, fastmath={"contract"})
 def stored_energy(y, q):
-    """E = kinetic + suspension + magnetic energy (J), MODEL.md section 2, from the five
+    """E = kinetic + suspension + magnetic energy (J), docs/MODEL.md section 2, from the five
     physical states (alpha, alpha_dot, c, h, h_dot)."""
     d = q[Q_D]
     w = y[1]
@@ -229,7 +220,7 @@ def validity(mode, y, q):
 
 @njit(cache=True, fastmath={"contract"})
 def classify(y, q, exclude, v_tol):
-    """The mode that starts at an event, decided from the state (MODEL.md section 2).
+    """The mode that starts at an event, decided from the state (docs/MODEL.md section 2).
 
     Away from v = 0 the sign of v decides (an event with v < 0 is an entry through
     delta = 0, hence contact).  At v = 0, free needs v'_free >= 0 (S <= 0), contact needs

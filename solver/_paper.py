@@ -1,4 +1,4 @@
-"""The paper's time scheme (MODEL.md section 5), kept to reproduce the paper and to show what
+"""The paper's time scheme (docs/MODEL.md section 5), kept to reproduce the paper and to show what
 it does beside the event-located solution.
 
 Classical RK4 with two step sizes: ``dt_impact`` while the penetration at the step start is

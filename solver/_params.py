@@ -1,4 +1,4 @@
-"""Physical parameters of the motor-cart-hammer-barrier system (MODEL.md section 6).
+"""Physical parameters of the motor-cart-hammer-barrier system (docs/MODEL.md section 6).
 
 The kernels see parameters only as a flat float64 row in the order of ``FIELDS``;
 this module owns that layout, the defaults and the validation.
@@ -40,7 +40,7 @@ _UNITS = {
 
 @dataclass(frozen=True)
 class Parameters:
-    """Parameters in SI units; defaults are MODEL.md section 6 with section 7's masses.
+    """Parameters in SI units; defaults are docs/MODEL.md section 6 with section 7's masses.
 
     ``k_h1`` defaults to 1580 * m_h (the paper's deterministic optimum k_h1/m_h = 1580
     rad^2/s^2) and ``gap`` to 0.011 m.  The hammer's damping c_int = 2 zeta_int sqrt(m_h k_h1)
@@ -111,14 +111,6 @@ class Parameters:
 
 FIELDS: tuple[str, ...] = tuple(f.name for f in fields(Parameters))
 UNITS: dict[str, str] = dict(_UNITS)
-
-
-def rule_for(name: str) -> str:
-    if name in _POSITIVE or name in ("stiffness_ratio", "mass_ratio"):
-        return "finite and > 0"
-    if name in _NON_NEGATIVE:
-        return "finite and >= 0"
-    raise KeyError(name)
 
 
 def check_value(name: str, value: object, *, positive: bool | None = None) -> None:

@@ -140,5 +140,3 @@ RK4 = ButcherTableau(
     dense=np.array([[1 / 6], [1 / 3], [1 / 3], [1 / 6]]),
     fsal=False,
 )
-
-TABLEAUX = {t.name: t for t in (DOPRI5,)}

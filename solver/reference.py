@@ -1,11 +1,11 @@
-"""An independent reference: SciPy ``solve_ivp`` on MODEL.md's equations, written afresh.
+"""An independent reference: SciPy ``solve_ivp`` on docs/MODEL.md's equations, written afresh.
 
 Needs SciPy (a test extra).  It shares nothing with the numba kernels but the parameter
-object: the right-hand side solves MODEL.md's 2x2 mass-matrix system as printed (not the
+object: the right-hand side solves docs/MODEL.md's 2x2 mass-matrix system as printed (not the
 eliminated form of ``_model``); the sliding force is F* = -v'(0) / (v'(1) - v'(0)) from two
 evaluations of that system; the impact powers and int c dt are quadrature states (not the
 closed forms of ``_event``).  Each mode is integrated by one ``solve_ivp`` call that stops
-at the terminal event where the mode's condition fails; the next mode follows MODEL.md's
+at the terminal event where the mode's condition fails; the next mode follows docs/MODEL.md's
 classification.  It is slow (Python per call), and meant for tests and benchmarks.
 
 ``rhs="numba"`` swaps in the jitted right-hand side (same model, same switching): that is
@@ -76,7 +76,7 @@ class _Model:
         return y[4] - self.p.eccentricity * y[1] * math.sin(y[0])
 
     def accelerations(self, y, fb: float):
-        """(alpha'', h'') from MODEL.md section 2's mass-matrix system with barrier force fb."""
+        """(alpha'', h'') from docs/MODEL.md section 2's mass-matrix system, barrier force fb."""
         p = self.p
         a, w, c, h, hd = y[:5]
         s, k = math.sin(a), math.cos(a)
@@ -137,7 +137,7 @@ class _Model:
         return out
 
     def classify(self, y, leaving: str) -> str:
-        """MODEL.md section 2: at v = 0 inside the barrier, v'_free >= 0 -> free,
+        """docs/MODEL.md section 2: at v = 0 inside the barrier, v'_free >= 0 -> free,
         v'_on <= 0 -> contact, otherwise sliding.  A tie that would re-enter the mode just
         left is broken toward the mode the failing condition points to."""
         v = self.velocity(y)
@@ -196,7 +196,7 @@ def simulate_scipy(
     rhs: str = "matrix",
     max_switches: int = 100_000,
 ) -> ReferenceResult:
-    """SciPy DOP853 with event-located switches and the sliding mode (MODEL.md section 9's
+    """SciPy DOP853 with event-located switches and the sliding mode (docs/MODEL.md section 9's
     recipe).  ``atol`` applies to states scaled to O(1) (angle in rad, speeds by nu/k_e,
     current by nu/r, lengths by the eccentricity)."""
     p = Parameters() if params is None else params

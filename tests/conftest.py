@@ -7,7 +7,7 @@ import pytest
 
 import solver
 
-# MODEL.md section 9: (k_h1/m_h, g, pi_imp W, pi_elec W, impacts, sliding phases, slide s)
+# docs/MODEL.md section 9: (k_h1/m_h, g, pi_imp W, pi_elec W, impacts, sliding phases, slide s)
 REFERENCE_ROWS = [
     (1485.0, 0.010, 3667.676, 3.383125, 59, 0, 0.0),
     (1580.0, 0.011, 3595.536, 3.345681, 59, 0, 0.0),

@@ -132,7 +132,7 @@ def test_the_position_form_is_the_formula_as_printed():
     pen = solver.simulate(IMPACTING, T=0.5)
     pos = solver.simulate(IMPACTING, T=0.5, impact_power="position")
     assert pos.pi_imp == pen.pi_imp_position and pen.pi_imp == pos.pi_imp_penetration
-    assert pos.pi_imp > 10 * pen.pi_imp  # grows with g regardless of the impact (MODEL.md s3)
+    assert pos.pi_imp > 10 * pen.pi_imp  # grows with g regardless of the impact (docs/MODEL.md s3)
 
 
 @pytest.mark.parametrize(

@@ -1,5 +1,5 @@
 """Numerics against oracles: the work-energy balance, an independent SciPy solution,
-convergence in the tolerance, the dimensionless form, and MODEL.md section 9."""
+convergence in the tolerance, the dimensionless form, and docs/MODEL.md section 9."""
 
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ def _stored(p: solver.Parameters, y: np.ndarray) -> float:
 @pytest.mark.parametrize("p", CASES[1:], ids=CASE_IDS[1:])
 @pytest.mark.parametrize("rtol", [1e-5, 1e-7, 1e-9])
 def test_work_energy_balance(p, rtol):
-    """int nu c dt = dissipation + barrier work + Delta E (MODEL.md section 2)."""
+    """int nu c dt = dissipation + barrier work + Delta E (docs/MODEL.md section 2)."""
     r = solver.simulate(p, T=1.0, rtol=rtol, audit=True)
     e = r.energy
     y0 = np.array([0.0, 0.0, p.nu / p.r, 0.0, 0.0])
@@ -39,7 +39,7 @@ def test_work_energy_balance(p, rtol):
 
 @pytest.mark.parametrize("p", CASES, ids=CASE_IDS)
 def test_event_method_matches_scipy_dop853(p):
-    """SciPy DOP853 at rtol 1e-10 on MODEL.md's mass-matrix equations, written separately."""
+    """SciPy DOP853 at rtol 1e-10 on docs/MODEL.md's mass-matrix equations, written separately."""
     ref = simulate_scipy(p, T=0.5, rtol=1e-10, atol=1e-12)
     ev = solver.simulate(p, T=0.5, rtol=1e-9)
     assert ev.ok
@@ -130,7 +130,7 @@ def test_model_md_position_form_reference():
 
 @pytest.mark.slow
 def test_paper_scheme_lands_near_the_first_reference_row():
-    """MODEL.md: the paper's scheme (approach 1e-3 m) lands within 0.35% of row 1.  Our
+    """docs/MODEL.md: the paper's scheme (approach 1e-3 m) lands within 0.35% of row 1.  Our
     impact mean over a run of contact steps (the mean of p at their ends) gives -0.51%;
     the trapezoid over the same points gives +0.71%: the paper's discrete mean is not
     defined precisely enough to pin this below 1%."""
@@ -142,7 +142,7 @@ def test_paper_scheme_lands_near_the_first_reference_row():
 
 @pytest.mark.slow
 def test_paper_scheme_chatters_where_the_exact_solution_slides():
-    """MODEL.md section 2: at 3830 / 0.006, RK4 with dt_impact = 1e-5 counts 14,030 impacts
+    """docs/MODEL.md section 2: at 3830 / 0.006, RK4 with dt_impact = 1e-5 counts 14,030 impacts
     where the Filippov solution has 121 and 61 sliding phases; pi_imp agrees to 0.1%."""
     p = solver.Parameters.from_ratios(stiffness_ratio=3830.0, gap=0.006)
     rk4 = solver.simulate(p, T=10.0, method="paper_rk4")
