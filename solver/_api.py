@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
@@ -12,13 +12,13 @@ from typing import Any
 import numpy as np
 
 from . import _layout as L
-from ._event import N_PHYS, integrate, integrate_batch
+from ._event import EventOptions, event_tableau, integrate, integrate_batch
 from ._layout import MESSAGES, Status
-from ._paper import integrate_paper, integrate_paper_batch
+from ._output import N_PHYS, Recorder, new_recorder
+from ._paper import PaperOptions, integrate_paper, integrate_paper_batch
 from ._params import FIELDS, Parameters, check_column
 from ._tableau import DOPRI5, RK4
 
-METHODS = ("event", "paper_rk4")
 IMPACT_POWERS = ("penetration", "position")
 
 # Method options and their defaults.  rtol is the event method's relative tolerance; each
@@ -37,8 +37,80 @@ PAPER_OPTIONS: Mapping[str, Any] = MappingProxyType({
     "approach": 1e-3,
     "max_steps": 50_000_000,
 })
-_OPTIONS = {"event": EVENT_OPTIONS, "paper_rk4": PAPER_OPTIONS}
 _PI_CONTROL_BETA = 0.04  # Hairer's DOPRI5 value
+_EVENT_TABLEAU = event_tableau(DOPRI5)
+
+
+def _check_event(opts: dict[str, Any]) -> None:
+    r = opts["rtol"]
+    if not (_is_real(r) and 1e-13 <= r <= 1e-2):
+        raise ValueError(f"`rtol` must be a number in [1e-13, 1e-2]; got {r!r}")
+    m = opts["max_step"]
+    if not (_is_real(m) and m > 0.0):
+        raise ValueError(f"`max_step` must be a number > 0 s; got {m!r}")
+    if not isinstance(opts["audit"], (bool, np.bool_)):
+        raise ValueError(f"`audit` must be True or False; got {opts['audit']!r}")
+    opts["audit"] = bool(opts["audit"])
+
+
+def _check_paper(opts: dict[str, Any]) -> None:
+    for name in ("dt_free", "dt_impact"):
+        v = opts[name]
+        if not (_is_real(v) and math.isfinite(v) and v > 0.0):
+            raise ValueError(f"`{name}` must be finite and > 0 s; got {v!r}")
+    v = opts["approach"]  # 0 refines only inside the barrier
+    if not (_is_real(v) and math.isfinite(v) and v >= 0.0):
+        raise ValueError(f"`approach` must be finite and >= 0 m; got {v!r}")
+
+
+# The kernels' arguments, typed as numba compiled them (a float given as an int would
+# compile a second specialisation).
+def _event_options(t_end: float, opts: Mapping[str, Any]) -> EventOptions:
+    return EventOptions(float(t_end), float(opts["rtol"]), int(opts["max_steps"]),
+                        int(opts["max_switches"]), float(opts["max_step"]),
+                        _PI_CONTROL_BETA, bool(opts["audit"]))  # fmt: skip
+
+
+def _paper_options(t_end: float, opts: Mapping[str, Any]) -> PaperOptions:
+    return PaperOptions(float(t_end), float(opts["dt_free"]), float(opts["dt_impact"]),
+                        float(opts["approach"]), int(opts["max_steps"]))  # fmt: skip
+
+
+def _run_event(row, t_end, opts, rec, out) -> None:
+    integrate(row, _EVENT_TABLEAU, _event_options(t_end, opts), rec, out)
+
+
+def _batch_event(rows, t_end, opts, out) -> None:
+    integrate_batch(rows, _EVENT_TABLEAU, _event_options(t_end, opts), out)
+
+
+def _run_paper(row, t_end, opts, rec, out) -> None:
+    integrate_paper(row, RK4.b, _paper_options(t_end, opts), rec, out)
+
+
+def _batch_paper(rows, t_end, opts, out) -> None:
+    integrate_paper_batch(rows, RK4.b, _paper_options(t_end, opts), out)
+
+
+@dataclass(frozen=True)
+class _Method:
+    """An integration method as the facade sees it: its options with their defaults, the
+    checks of its own options (the integer budgets are checked for every method), and its
+    kernels, called as run(row, t_end, opts, recorder, out) and batch(rows, t_end, opts,
+    out)."""
+
+    defaults: Mapping[str, Any]
+    check: Callable[[dict[str, Any]], None]
+    run: Callable[[np.ndarray, float, Mapping[str, Any], Recorder, np.ndarray], None]
+    batch: Callable[[np.ndarray, float, Mapping[str, Any], np.ndarray], None]
+
+
+# The one registry of methods: a new method is an entry here (and its kernels).
+_METHODS: Mapping[str, _Method] = MappingProxyType({
+    "event": _Method(EVENT_OPTIONS, _check_event, _run_event, _batch_event),
+    "paper_rk4": _Method(PAPER_OPTIONS, _check_paper, _run_paper, _batch_paper),
+})  # fmt: skip
+METHODS = tuple(_METHODS)
 
 
 @dataclass(frozen=True)
@@ -171,7 +243,7 @@ def resolve_options(
     t_end = float(T) if _is_real(T) else math.nan
     if not (math.isfinite(t_end) and t_end > 0.0):
         raise ValueError(f"`T` must be finite and > 0 s; got {T!r}")
-    allowed = _OPTIONS[method]
+    allowed = _METHODS[method].defaults
     unknown = sorted(set(options) - set(allowed))
     if unknown:
         raise TypeError(
@@ -186,24 +258,7 @@ def resolve_options(
             if not (_is_real(v) and math.isfinite(v) and float(v).is_integer() and v > 0):
                 raise ValueError(f"`{name}` must be an integer > 0; got {v!r}")
             opts[name] = int(v)
-    if method == "event":
-        r = opts["rtol"]
-        if not (_is_real(r) and 1e-13 <= r <= 1e-2):
-            raise ValueError(f"`rtol` must be a number in [1e-13, 1e-2]; got {r!r}")
-        m = opts["max_step"]
-        if not (_is_real(m) and m > 0.0):
-            raise ValueError(f"`max_step` must be a number > 0 s; got {m!r}")
-        if not isinstance(opts["audit"], (bool, np.bool_)):
-            raise ValueError(f"`audit` must be True or False; got {opts['audit']!r}")
-        opts["audit"] = bool(opts["audit"])
-    else:
-        for name in ("dt_free", "dt_impact"):
-            v = opts[name]
-            if not (_is_real(v) and math.isfinite(v) and v > 0.0):
-                raise ValueError(f"`{name}` must be finite and > 0 s; got {v!r}")
-        v = opts["approach"]  # 0 refines only inside the barrier
-        if not (_is_real(v) and math.isfinite(v) and v >= 0.0):
-            raise ValueError(f"`approach` must be finite and >= 0 m; got {v!r}")
+    _METHODS[method].check(opts)
     return t_end, opts
 
 
@@ -213,21 +268,9 @@ def _is_real(x: Any) -> bool:
 
 def _run_one(row: np.ndarray, method: str, t_end: float, opts: dict, rec_cap: int):
     out = np.zeros(L.N_OUT)
-    rec_t = np.zeros(rec_cap)
-    rec_y = np.zeros((rec_cap, N_PHYS))
-    rec_mode = np.zeros(rec_cap, dtype=np.int8)
-    rec_fb = np.zeros(rec_cap)
-    if method == "event":
-        t = DOPRI5
-        integrate(row, t_end, float(opts["rtol"]), opts["max_steps"], opts["max_switches"],
-                  float(opts["max_step"]), opts["audit"], t.a, t.e, t.dense,
-                  t.controller_exponent, _PI_CONTROL_BETA, rec_t, rec_y, rec_mode, rec_fb,
-                  out)  # fmt: skip
-    else:
-        integrate_paper(row, t_end, float(opts["dt_free"]), float(opts["dt_impact"]),
-                        float(opts["approach"]), opts["max_steps"], RK4.b, rec_t, rec_y,
-                        rec_mode, rec_fb, out)  # fmt: skip
-    return out, (rec_t, rec_y, rec_mode, rec_fb)
+    rec = new_recorder(rec_cap)
+    _METHODS[method].run(row, t_end, opts, rec, out)
+    return out, rec
 
 
 def simulate(
@@ -265,7 +308,7 @@ def simulate(
     status = Status(int(out[L.O_STATUS]))
     pen, pos = out[L.O_PI_IMP_PEN], out[L.O_PI_IMP_POS]
     energy = None
-    if method == "event" and opts["audit"]:
+    if opts.get("audit"):
         energy = {
             "input": float(out[L.O_W_IN]),
             "dissipated": float(out[L.O_W_DISS]),
@@ -368,19 +411,11 @@ def simulate_batch(
     """
     spec = _settings(spec, method, impact_power, T, method_options)
     method, impact_power, t_end, opts = spec.method, spec.impact_power, spec.T, dict(spec.options)
-    if method == "event" and opts["audit"]:
+    if opts.get("audit"):
         raise TypeError("option 'audit' is for simulate() only")
     rows = parameter_rows(columns, base)
     out = np.zeros((rows.shape[0], L.N_OUT))
-    if method == "event":
-        t = DOPRI5
-        integrate_batch(rows, t_end, float(opts["rtol"]), opts["max_steps"],
-                        opts["max_switches"], float(opts["max_step"]), t.a, t.e, t.dense,
-                        t.controller_exponent, _PI_CONTROL_BETA, out)  # fmt: skip
-    else:
-        integrate_paper_batch(rows, t_end, float(opts["dt_free"]), float(opts["dt_impact"]),
-                              float(opts["approach"]), opts["max_steps"], RK4.b,
-                              out)  # fmt: skip
+    _METHODS[method].batch(rows, t_end, opts, out)
     pi = out[:, L.O_PI_IMP_PEN if impact_power == "penetration" else L.O_PI_IMP_POS]
     return BatchResult(
         pi_imp=pi.copy(),

@@ -3,7 +3,9 @@ and a driver that finds mode switches by root-finding on the dense output.
 
 Three pieces, each testable alone (``rk_step``, ``pi_control``, ``integrate``):
 
-* the step computes y1 and the embedded error estimate from a tableau (``_tableau``);
+* the step computes y1 and the embedded error estimate from a tableau (``_tableau``): any
+  explicit embedded pair that is FSAL and has a continuous extension (``event_tableau``
+  checks);
 * the controller accepts or rejects and picks the next step;
 * the driver, after each accepted step, evaluates the current mode's validity function
   (``_model.validity``).  If it is <= 0 at the step end, the switch time is the root of the
@@ -11,7 +13,7 @@ Three pieces, each testable alone (``rk_step``, ``pi_control``, ``integrate``):
   is the dense output, and the next mode is decided from that state (``_model.classify``).
 
 Metrics are exact functionals of the state at the switch times, so they need no extra
-quadrature states:
+quadrature states (``close_phase``, ``_output.write_metrics``):
 
 * impact j's mean penetration-form power: (1/(t_e-t_b)) int k_i delta v dt
   = k_i (delta_e^2 - delta_b^2) / (2 (t_e - t_b)), because delta' = v (``_model``);
@@ -23,6 +25,7 @@ quadrature states:
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -37,7 +40,6 @@ from ._model import (
     Q_GAP,
     Q_KE,
     Q_KI,
-    Q_L,
     Q_NU,
     Q_R,
     SLIDING,
@@ -50,9 +52,60 @@ from ._model import (
     rhs,
     validity,
 )
+from ._output import (
+    N_TALLY,
+    T_MAX_PEN,
+    T_N_IMP,
+    T_N_SLIDE,
+    T_SLIDE_TIME,
+    T_SUM_PEN,
+    T_SUM_POS,
+    no_recorder,
+    record,
+    write_metrics,
+)
+from ._tableau import ButcherTableau
 
-N_PHYS = 5  # alpha, alpha_dot, c, h, h_dot: what is recorded and returned
 N_AUDIT = 3  # audit quadratures, after the N_STATE integrated states
+
+
+class EventTableau(NamedTuple):
+    """A tableau as the kernel takes it (``event_tableau``): an embedded pair whose last
+    stage is f(y1) (FSAL) and whose continuous extension locates the switches."""
+
+    a: np.ndarray  # (s, s)
+    e: np.ndarray  # (s,) error weights b - b_hat
+    dense: np.ndarray  # (s, d) dense-output coefficients
+    expo: float  # the controller exponent 1 / (error_order + 1)
+
+
+class EventOptions(NamedTuple):
+    """A run's settings as the kernel takes them (the facade validates them)."""
+
+    t_end: float  # s
+    rtol: float
+    max_steps: int
+    max_switches: int
+    h_max: float  # s
+    beta: float  # the PI controller's beta
+    audit: bool  # integrate the energy audit's quadratures too
+
+
+def event_tableau(tab: ButcherTableau) -> EventTableau:
+    """Check that the driver can step with ``tab`` and return its kernel arrays.
+
+    The driver reuses the last stage as the next step's first (``k[0] = k[s-1]`` after an
+    accepted step), so it needs an FSAL pair; it also needs an error estimate and a dense
+    output to locate switches on."""
+    if not tab.fsal:
+        raise ValueError(
+            f"the event integrator needs an FSAL tableau (its last stage f(y1) is reused as "
+            f"the next step's first); {tab.name!r} is not FSAL"
+        )
+    if tab.error_order < 1 or not np.any(tab.e):
+        raise ValueError(f"the event integrator needs an embedded error estimate; "
+                         f"{tab.name!r} has none")  # fmt: skip
+    return EventTableau(tab.a, tab.e, tab.dense, tab.controller_exponent)
 
 
 @njit(cache=True, inline="always", fastmath={"contract"})
@@ -69,10 +122,11 @@ def _eval_rhs(y, mode, q, n, out):
 @njit(cache=True, inline="always", fastmath={"contract"})
 def rk_step(y, h, mode, q, a, e, k, ytmp, scale, rtol, n):
     """One step of the embedded pair from y with k[0] = f(y).  Writes the stages into k and
-    y1 into ytmp (the last stage's argument, FSAL); returns the RMS error norm over the
-    states but alpha, each weighted by rtol * max(scale_m, |y_m|).  alpha itself is left out:
-    its magnitude grows without bound, and its error shows in sin and cos alpha, which are
-    weighted by rtol absolutely (scale 1).
+    y1 into ytmp (the last stage's argument, FSAL); returns the *square* of the RMS error
+    norm over the states but alpha, each weighted by rtol * max(scale_m, |y_m|, |y1_m|)
+    (the controller needs only its log).  alpha itself is left out: its magnitude grows
+    without bound, and its error shows in sin and cos alpha, which are weighted by rtol
+    absolutely (scale 1).
 
     Inlined with ``n`` a constant at each call site, so the loops have fixed trip counts:
     that halves the cost of a step against a runtime ``n`` (``scripts/bench_solver.py``)."""
@@ -167,29 +221,38 @@ def locate_switch(y0, k, h, mode, q, dense, n, g0, g1, t_tol, out):
     return hi
 
 
-@njit(cache=True, fastmath={"contract"})
-def _record(idx, cap, t, y, mode, fb, rec_t, rec_y, rec_mode, rec_fb):
-    if idx < cap:
-        rec_t[idx] = t
-        for m in range(N_PHYS):
-            rec_y[idx, m] = y[m]
-        rec_mode[idx] = mode
-        rec_fb[idx] = fb
-    return idx + 1
+@njit(cache=True, inline="always", fastmath={"contract"})
+def close_phase(tally, mode, t_b, t_e, delta_b, delta_e, ki, gap):
+    """Count the contact or sliding phase [t_b, t_e] that ends at t_e (a switch, or the end
+    of the run), if it lasted; delta_b, delta_e are the penetrations (m) at its ends.
+
+    An impact's mean penetration-form power is exact from its ends, because delta' = v:
+    (1/(t_e-t_b)) int k_i delta v dt = k_i (delta_e^2 - delta_b^2) / (2 (t_e - t_b)); the
+    position form is k_i ((delta_e-g)^2 - (delta_b-g)^2) / (2 (t_e - t_b))."""
+    if t_e > t_b:
+        if mode == CONTACT:
+            dur = t_e - t_b
+            tally[T_N_IMP] += 1.0
+            tally[T_SUM_PEN] += ki * (delta_e * delta_e - delta_b * delta_b) / (2.0 * dur)
+            tally[T_SUM_POS] += ki * ((delta_e - gap) ** 2 - (delta_b - gap) ** 2) / (2.0 * dur)
+        elif mode == SLIDING:
+            tally[T_N_SLIDE] += 1.0
+            tally[T_SLIDE_TIME] += t_e - t_b
 
 
 @njit(cache=True, fastmath={"contract"})
-def integrate(
-    p, t_end, rtol, max_steps, max_switches, h_max, audit,
-    a, e, dense, expo, beta,
-    rec_t, rec_y, rec_mode, rec_fb, out,
-):  # fmt: skip
-    """Integrate one run from paper eq. (14) to t_end and write its metrics into ``out``."""
+def integrate(p, tab, opts, rec, out):
+    """Integrate one run (parameter row ``p``) from paper eq. (14) to ``opts.t_end`` with
+    the ``EventTableau`` tab, record it into the ``Recorder`` rec (capacity 0: count the
+    rows only) and write its metrics into the output row ``out``."""
+    a, e, dense, expo = tab.a, tab.e, tab.dense, tab.expo
+    t_end, rtol, h_max, audit = opts.t_end, opts.rtol, opts.h_max, opts.audit
+    max_steps, max_switches, beta = opts.max_steps, opts.max_switches, opts.beta
     q = np.empty(N_DERIVED)
     derive(p, q)
     n = N_STATE + N_AUDIT if audit else N_STATE
     s = a.shape[0]
-    cap = rec_t.shape[0]
+    cap = rec.t.shape[0]
     d = q[Q_D]
     gap = q[Q_GAP]
     ki = q[Q_KI]
@@ -214,16 +277,11 @@ def integrate(
     n_steps = 0
     n_rej = 0
     n_sw = 0
-    n_rec = _record(0, cap, t, y, mode, fb, rec_t, rec_y, rec_mode, rec_fb)
+    n_rec = record(rec, 0, t, y, mode, fb)
     h_entry = np.zeros(3)  # first accepted step of the last phase in each mode
     fresh = False
 
-    n_imp = 0
-    n_slide = 0
-    sum_pen = 0.0
-    sum_pos = 0.0
-    slide_time = 0.0
-    max_pen = 0.0
+    tally = np.zeros(N_TALLY)
     t_phase = 0.0  # start of the current contact or sliding phase
     delta_b = 0.0  # penetration at the start of the current contact phase
 
@@ -272,7 +330,7 @@ def integrate(
             project_angle(y)
             if cap > 0:
                 fb = rhs(y, mode, q, y1)
-                n_rec = _record(n_rec, cap, t, y, mode, fb, rec_t, rec_y, rec_mode, rec_fb)
+                n_rec = record(rec, n_rec, t, y, mode, fb)
             else:
                 n_rec += 1  # count only: the facade sizes the buffers from a first pass
             h *= fac
@@ -298,20 +356,11 @@ def integrate(
         delta = penetration(ysw, q)
         if cap > 0:
             fb = rhs(ysw, mode, q, y1)
-        n_rec = _record(n_rec, cap, t_sw, ysw, mode, fb, rec_t, rec_y, rec_mode, rec_fb)
+        n_rec = record(rec, n_rec, t_sw, ysw, mode, fb)
 
-        if mode == CONTACT:
-            dur = t_sw - t_phase
-            if dur > 0.0:
-                n_imp += 1
-                sum_pen += ki * (delta * delta - delta_b * delta_b) / (2.0 * dur)
-                sum_pos += ki * ((delta - gap) ** 2 - (delta_b - gap) ** 2) / (2.0 * dur)
-        elif mode == SLIDING:
-            if t_sw > t_phase:
-                n_slide += 1
-                slide_time += t_sw - t_phase
-        if -delta > max_pen:
-            max_pen = -delta
+        close_phase(tally, mode, t_phase, t_sw, delta_b, delta, ki, gap)
+        if -delta > tally[T_MAX_PEN]:
+            tally[T_MAX_PEN] = -delta
 
         new_mode = classify(ysw, q, mode, v_tol)
         n_sw += 1
@@ -325,70 +374,25 @@ def integrate(
         t_phase = t
         delta_b = delta
         fb = _eval_rhs(y, mode, q, n, k[0])
-        n_rec = _record(n_rec, cap, t, y, mode, fb, rec_t, rec_y, rec_mode, rec_fb)
+        n_rec = record(rec, n_rec, t, y, mode, fb)
         # Start the new phase with the step that worked at the start of the last phase in
         # this mode: impacts repeat nearly alike, and contact is ~10x faster than flight.
         h = h_entry[mode] if h_entry[mode] > 0.0 else max(h * fac, 1e-12)
         fresh = True
 
-    # Close a phase still open at the end of the run.
+    # Close a phase still open at the end of the run (an open impact's deepest point so far
+    # is its end: switches update the maximum otherwise).
     delta = penetration(y, q)
     if mode == CONTACT and t > t_phase:
-        n_imp += 1
-        dur = t - t_phase
-        sum_pen += ki * (delta * delta - delta_b * delta_b) / (2.0 * dur)
-        sum_pos += ki * ((delta - gap) ** 2 - (delta_b - gap) ** 2) / (2.0 * dur)
-        max_pen = max(max_pen, -delta)
-    elif mode == SLIDING and t > t_phase:
-        n_slide += 1
-        slide_time += t - t_phase
-
-    write_metrics(out, q, status, t_end, t, y, c0, n, sum_pen, sum_pos, n_imp, n_slide,
-                  slide_time, max_pen, n_steps, n_rej, n_sw, n_rec)  # fmt: skip
+        tally[T_MAX_PEN] = max(tally[T_MAX_PEN], -delta)
+    close_phase(tally, mode, t_phase, t, delta_b, delta, ki, gap)
+    write_metrics(out, q, status, t_end, t, y, c0, n, tally, n_steps, n_rej, n_sw, n_rec)
 
 
 @njit(cache=True, fastmath={"contract"})
-def write_metrics(
-    out, q, status, t_end, t, y, c0, n, sum_pen, sum_pos, n_imp, n_slide, slide_time, max_pen,
-    n_steps, n_rej, n_sw, n_rec,
-):  # fmt: skip
-    """Fill one output row (``_layout``); powers are NaN unless the run reached t_end."""
-    ok = status == L.ST_OK
-    int_c = (q[Q_NU] * t - q[Q_KE] * y[0] - q[Q_L] * (y[2] - c0)) / q[Q_R]
-    out[L.O_PI_IMP_PEN] = sum_pen if ok else np.nan
-    out[L.O_PI_IMP_POS] = sum_pos if ok else np.nan
-    out[L.O_PI_ELEC] = q[Q_NU] * int_c / t_end if ok else np.nan
-    out[L.O_N_IMP] = n_imp
-    out[L.O_N_SLIDE] = n_slide
-    out[L.O_SLIDE_TIME] = slide_time
-    out[L.O_MAX_PEN] = max_pen
-    out[L.O_N_STEPS] = n_steps
-    out[L.O_N_REJECTED] = n_rej
-    out[L.O_N_SWITCHES] = n_sw
-    out[L.O_STATUS] = status
-    out[L.O_T_END] = t
-    for m in range(N_PHYS):
-        out[L.O_Y0 + m] = y[m]
-    if n > N_STATE:
-        out[L.O_W_IN] = y[N_STATE]
-        out[L.O_W_DISS] = y[N_STATE + 1]
-        out[L.O_W_BARRIER] = y[N_STATE + 2]
-    else:
-        out[L.O_W_IN] = np.nan
-        out[L.O_W_DISS] = np.nan
-        out[L.O_W_BARRIER] = np.nan
-    out[L.O_N_RECORD] = n_rec
-
-
-@njit(cache=True, fastmath={"contract"})
-def integrate_batch(
-    rows, t_end, rtol, max_steps, max_switches, h_max, a, e, dense, expo, beta, out
-):  # fmt: skip
-    """``integrate`` over each parameter row; one row's failure is only its status."""
-    rec_t = np.empty(0)
-    rec_y = np.empty((0, N_PHYS))
-    rec_mode = np.empty(0, dtype=np.int8)
-    rec_fb = np.empty(0)
+def integrate_batch(rows, tab, opts, out):
+    """``integrate`` over each parameter row, unrecorded; one row's failure is only its
+    status."""
+    rec = no_recorder()
     for i in range(rows.shape[0]):
-        integrate(rows[i], t_end, rtol, max_steps, max_switches, h_max, False, a, e, dense,
-                  expo, beta, rec_t, rec_y, rec_mode, rec_fb, out[i])  # fmt: skip
+        integrate(rows[i], tab, opts, rec, out[i])

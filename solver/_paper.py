@@ -12,23 +12,45 @@ steps' ends.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
 from . import _layout as L
-from ._event import N_PHYS, _record, write_metrics
 from ._model import N_DERIVED, PAPER, Q_D, Q_GAP, Q_KI, Q_NU, Q_R, derive, rhs_angle
+from ._output import (
+    N_PHYS,
+    N_TALLY,
+    T_MAX_PEN,
+    T_N_IMP,
+    T_SUM_PEN,
+    T_SUM_POS,
+    no_recorder,
+    record,
+    write_metrics,
+)
+
+
+class PaperOptions(NamedTuple):
+    """A run's settings as the kernel takes them (the facade validates them)."""
+
+    t_end: float  # s
+    dt_free: float  # s
+    dt_impact: float  # s
+    approach: float  # m
+    max_steps: int
 
 
 @njit(cache=True)
-def integrate_paper(
-    p, t_end, dt_free, dt_impact, approach, max_steps, b, rec_t, rec_y, rec_mode, rec_fb, out
-):  # fmt: skip
-    """RK4 (weights ``b``) from eq. (14) to t_end; metrics into ``out`` as ``_event``."""
+def integrate_paper(p, b, opts, rec, out):
+    """RK4 (weights ``b``) from eq. (14) to ``opts.t_end``; recorded into ``rec`` and the
+    metrics written into ``out`` as by ``_event.integrate``."""
+    t_end, dt_free, dt_impact = opts.t_end, opts.dt_free, opts.dt_impact
+    approach, max_steps = opts.approach, opts.max_steps
     q = np.empty(N_DERIVED)
     derive(p, q)
-    cap = rec_t.shape[0]
+    cap = rec.t.shape[0]
     gap = q[Q_GAP]
     ki = q[Q_KI]
     y = np.zeros(N_PHYS)  # the paper's variables (alpha, alpha_dot, c, h, h_dot)
@@ -44,7 +66,7 @@ def integrate_paper(
     status = L.ST_OK
     n_steps = 0
     fb = rhs_angle(y, PAPER, q, k1)
-    n_rec = _record(0, cap, t, y, 0, fb, rec_t, rec_y, rec_mode, rec_fb)
+    n_rec = record(rec, 0, t, y, 0, fb)
 
     n_imp = 0
     sum_pen = 0.0
@@ -102,23 +124,24 @@ def integrate_paper(
         if cap > 0:
             fb = rhs_angle(y, PAPER, q, yt)
             mode = 1 if fb != 0.0 else 0
-            n_rec = _record(n_rec, cap, t, y, mode, fb, rec_t, rec_y, rec_mode, rec_fb)
+            n_rec = record(rec, n_rec, t, y, mode, fb)
         else:
             n_rec += 1
     if in_run:
         sum_pen += run_pen / run_time
         sum_pos += run_pos / run_time
 
-    write_metrics(out, q, status, t_end, t, y, c0, N_PHYS, sum_pen, sum_pos, n_imp, 0, 0.0,
-                  max_pen, n_steps, 0, 0, n_rec)  # fmt: skip
+    tally = np.zeros(N_TALLY)  # no sliding mode: no sliding phases
+    tally[T_N_IMP] = n_imp
+    tally[T_SUM_PEN] = sum_pen
+    tally[T_SUM_POS] = sum_pos
+    tally[T_MAX_PEN] = max_pen
+    write_metrics(out, q, status, t_end, t, y, c0, N_PHYS, tally, n_steps, 0, 0, n_rec)
 
 
 @njit(cache=True)
-def integrate_paper_batch(rows, t_end, dt_free, dt_impact, approach, max_steps, b, out):
-    rec_t = np.empty(0)
-    rec_y = np.empty((0, N_PHYS))
-    rec_mode = np.empty(0, dtype=np.int8)
-    rec_fb = np.empty(0)
+def integrate_paper_batch(rows, b, opts, out):
+    """``integrate_paper`` over each parameter row, unrecorded."""
+    rec = no_recorder()
     for i in range(rows.shape[0]):
-        integrate_paper(rows[i], t_end, dt_free, dt_impact, approach, max_steps, b, rec_t,
-                        rec_y, rec_mode, rec_fb, out[i])  # fmt: skip
+        integrate_paper(rows[i], b, opts, rec, out[i])

@@ -1,6 +1,9 @@
 """Runge-Kutta methods as data: a frozen Butcher tableau that checks itself.
 
-The event integrator's step loop is generic over the tableau; a new method is a new table.
+The event integrator's step loop is generic over explicit embedded pairs that are FSAL (the
+last stage is f(y1), reused as the next step's first) and have a continuous extension:
+for those a new method is a new table.  ``_event.event_tableau`` refuses any other (RK4,
+the paper's scheme, has its own loop in ``_paper``).
 
 Why Dormand-Prince 5(4) is the default
 --------------------------------------

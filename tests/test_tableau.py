@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from solver._event import dense_eval
+from solver._event import dense_eval, event_tableau
 from solver._tableau import DOPRI5, RK4, ButcherTableau
 
 
@@ -82,3 +82,21 @@ def test_a_broken_tableau_is_refused(change, message):
     fields = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in fields.items()}
     with pytest.raises(ValueError, match=message):
         ButcherTableau(**{**fields, **change})
+
+
+def test_the_event_integrator_refuses_a_tableau_that_is_not_fsal():
+    with pytest.raises(ValueError, match="needs an FSAL tableau.*'rk4' is not FSAL"):
+        event_tableau(RK4)
+
+
+def test_the_event_integrator_refuses_a_pair_without_an_error_estimate():
+    fields = {f.name: getattr(DOPRI5, f.name) for f in dataclasses.fields(DOPRI5)}
+    no_error = ButcherTableau(**{**fields, "name": "dopri5-no-error", "e": np.zeros(7)})
+    with pytest.raises(ValueError, match="embedded error estimate; 'dopri5-no-error' has none"):
+        event_tableau(no_error)
+
+
+def test_dopri5_is_accepted_as_it_is():
+    tab = event_tableau(DOPRI5)
+    assert tab.a is DOPRI5.a and tab.e is DOPRI5.e and tab.dense is DOPRI5.dense
+    assert tab.expo == DOPRI5.controller_exponent == 0.2

@@ -1,0 +1,89 @@
+"""What both integrators write: a trajectory into a ``Recorder``, and a run's metrics, kept
+in a tally while it runs, into one output row (``_layout``).
+
+Shared by ``_event`` and ``_paper`` so that neither imports the other's helpers.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from . import _layout as L
+from ._model import N_STATE, Q_KE, Q_L, Q_NU, Q_R
+
+N_PHYS = 5  # alpha, alpha_dot, c, h, h_dot: what is recorded and returned
+
+# Slots of a run's tally (float64): counts, the impacts' summed mean powers (W), the total
+# sliding time (s) and the largest penetration -delta (m).
+T_N_IMP, T_N_SLIDE, T_SUM_PEN, T_SUM_POS, T_SLIDE_TIME, T_MAX_PEN = range(6)
+N_TALLY = 6
+
+
+class Recorder(NamedTuple):
+    """Trajectory buffers of one capacity, filled row by row; rows beyond the capacity are
+    only counted (so a first pass with capacity 0 sizes the buffers of a second)."""
+
+    t: np.ndarray  # (cap,) s
+    y: np.ndarray  # (cap, N_PHYS) alpha, alpha_dot, c, h, h_dot
+    mode: np.ndarray  # (cap,) int8: 0 free, 1 contact, 2 sliding
+    barrier_force: np.ndarray  # (cap,) N
+
+
+def new_recorder(cap: int) -> Recorder:
+    return Recorder(np.zeros(cap), np.zeros((cap, N_PHYS)), np.zeros(cap, dtype=np.int8),
+                    np.zeros(cap))  # fmt: skip
+
+
+@njit(cache=True)
+def no_recorder():
+    """A recorder of capacity 0, for the batch kernels (the same types as ``new_recorder``)."""
+    return Recorder(np.empty(0), np.empty((0, N_PHYS)), np.empty(0, dtype=np.int8), np.empty(0))
+
+
+@njit(cache=True, fastmath={"contract"})
+def record(rec, idx, t, y, mode, fb):
+    """Write row ``idx`` if it fits; return the next row's index."""
+    if idx < rec.t.shape[0]:
+        rec.t[idx] = t
+        for m in range(N_PHYS):
+            rec.y[idx, m] = y[m]
+        rec.mode[idx] = mode
+        rec.barrier_force[idx] = fb
+    return idx + 1
+
+
+@njit(cache=True, fastmath={"contract"})
+def write_metrics(out, q, status, t_end, t, y, c0, n, tally, n_steps, n_rej, n_sw, n_rec):
+    """Fill one output row (``_layout``); powers are NaN unless the run reached t_end.
+
+    pi_elec = (nu/T) int c dt, and integrating l c' = nu - r c - k_e alpha' over [0, t]
+    gives int c dt = (nu t - k_e (alpha(t) - alpha(0)) - l (c(t) - c(0))) / r, alpha(0) = 0.
+    """
+    ok = status == L.ST_OK
+    int_c = (q[Q_NU] * t - q[Q_KE] * y[0] - q[Q_L] * (y[2] - c0)) / q[Q_R]
+    out[L.O_PI_IMP_PEN] = tally[T_SUM_PEN] if ok else np.nan
+    out[L.O_PI_IMP_POS] = tally[T_SUM_POS] if ok else np.nan
+    out[L.O_PI_ELEC] = q[Q_NU] * int_c / t_end if ok else np.nan
+    out[L.O_N_IMP] = tally[T_N_IMP]
+    out[L.O_N_SLIDE] = tally[T_N_SLIDE]
+    out[L.O_SLIDE_TIME] = tally[T_SLIDE_TIME]
+    out[L.O_MAX_PEN] = tally[T_MAX_PEN]
+    out[L.O_N_STEPS] = n_steps
+    out[L.O_N_REJECTED] = n_rej
+    out[L.O_N_SWITCHES] = n_sw
+    out[L.O_STATUS] = status
+    out[L.O_T_END] = t
+    for m in range(N_PHYS):
+        out[L.O_Y0 + m] = y[m]
+    if n > N_STATE:  # the energy audit's quadratures follow the integrated states
+        out[L.O_W_IN] = y[N_STATE]
+        out[L.O_W_DISS] = y[N_STATE + 1]
+        out[L.O_W_BARRIER] = y[N_STATE + 2]
+    else:
+        out[L.O_W_IN] = np.nan
+        out[L.O_W_DISS] = np.nan
+        out[L.O_W_BARRIER] = np.nan
+    out[L.O_N_RECORD] = n_rec
