@@ -10,11 +10,7 @@ Numerics only: no I/O, no Dask, no configuration objects.  Public API:
 * ``solver.nondim``: the paper's dimensionless form.
 """
 
-from ._cache import invalidate_if_stale
-
-invalidate_if_stale()  # before any kernel module is imported (and its cache consulted)
-
-from ._api import (  # noqa: E402
+from ._api import (
     EVENT_OPTIONS,
     IMPACT_POWERS,
     METHODS,
@@ -29,8 +25,8 @@ from ._api import (  # noqa: E402
     simulate_batch,
     solver_spec,
 )
-from ._layout import MESSAGES, Status  # noqa: E402
-from ._params import FIELDS, UNITS, Parameters  # noqa: E402
+from ._layout import MESSAGES, Status
+from ._params import FIELDS, UNITS, Parameters
 
 __all__ = [
     "EVENT_OPTIONS",
@@ -59,11 +55,8 @@ __version__ = "0.1.0"
 def code_version() -> str:
     """The package version and a digest of every source file of ``solver/``, e.g.
     '0.1.0+3fa2c1d0e9b7': what a stored result was computed with.  Any edit of the solver
-    (a kernel, a tableau, a controller constant in the facade) changes it."""
-    import hashlib
-    from pathlib import Path
+    (a kernel, a tableau, a controller constant in the facade) changes it; the same
+    digest keys the kernels' numba cache (``_cache``)."""
+    from ._cache import source_digest
 
-    digest = hashlib.sha256()
-    for path in sorted(Path(__file__).resolve().parent.glob("*.py")):
-        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
-    return f"{__version__}+{digest.hexdigest()[:12]}"
+    return f"{__version__}+{source_digest()[:12]}"

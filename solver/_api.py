@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from . import _cache
 from . import _layout as L
 from ._event import EventOptions, event_tableau, integrate, integrate_batch
 from ._layout import MESSAGES, Status
@@ -267,6 +268,7 @@ def _is_real(x: Any) -> bool:
 
 
 def _run_one(row: np.ndarray, method: str, t_end: float, opts: dict, rec_cap: int):
+    _cache.enable()
     out = np.zeros(L.N_OUT)
     rec = new_recorder(rec_cap)
     _METHODS[method].run(row, t_end, opts, rec, out)
@@ -414,6 +416,7 @@ def simulate_batch(
     if opts.get("audit"):
         raise TypeError("option 'audit' is for simulate() only")
     rows = parameter_rows(columns, base)
+    _cache.enable()
     out = np.zeros((rows.shape[0], L.N_OUT))
     _METHODS[method].batch(rows, t_end, opts, out)
     pi = out[:, L.O_PI_IMP_PEN if impact_power == "penetration" else L.O_PI_IMP_POS]

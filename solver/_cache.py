@@ -1,48 +1,151 @@
-"""Keep numba's on-disk cache consistent with the kernel sources.
+"""numba's on-disk cache for the kernels, keyed on the solver's sources, so that a stale
+kernel is never loaded.
 
-numba invalidates a cached function only when the file that defines it changes, but
-``_event.integrate`` inlines functions from ``_model`` and constants from ``_layout`` and
-``_params``: after an edit of those alone, the stale machine code would be loaded.  So at
-import the solver hashes all of its kernel sources and, when the hash differs from the one
-stamped beside the cache, removes the cache files first.  The driver imports the solver
-before any worker starts (pipeline.execute), so workers find the cache already settled.
+numba keys a cached function on the file that defines it alone, but ``_event.integrate``
+inlines ``_model`` and reads constants of ``_layout`` and ``_output``: after an edit of
+those only, numba would load the old machine code.  So every kernel is decorated by
+``kernel`` (``numba.njit`` without a cache), and ``enable``, which the facade calls before
+the first kernel call, gives each its cache in a directory named after a digest of every
+``solver/*.py``.  An edited solver looks in a new directory and compiles afresh; nothing
+is ever deleted (an old directory is left to whoever owns it).  ``import solver`` reads and
+writes no file: the directory is chosen, created and probed at the first call.
+
+The directory, tried in numba's own order of locations (the first writable one wins):
+
+1. ``$NUMBA_CACHE_DIR/solver-<digest>`` when NUMBA_CACHE_DIR (``numba.config.CACHE_DIR``)
+   is set, as is usual on clusters;
+2. ``solver/__pycache__/numba-<digest>`` beside the sources (numba's in-tree location);
+3. ``<per-user cache>/numba/solver-<digest>`` (numba's fallback for a read-only install).
+
+With none writable the kernels compile in every process, uncached, as numba does then.
+
+How: while ``enable`` calls each dispatcher's ``enable_caching()`` (what ``cache=True``
+does at decoration), ``numba.config.CACHE_DIR`` names the chosen directory, so numba's
+``UserProvidedCacheLocator`` places the cache there; the previous value is restored at
+once, so other code in the process caches where it did.  Each dispatcher's
+``stats.cache_path`` is then checked to lie inside the chosen directory; one that does not
+(a locator list overridden by NUMBA_CACHE_LOCATOR_CLASSES, say) gets no cache at all,
+never an unkeyed one.  Checked on numba 0.68.1; the only internal used is that last reset
+(``Dispatcher._cache = NullCache()``, what the dispatcher starts with).
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import tempfile
+import threading
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
+import numba
+from numba import njit
+
 _HERE = Path(__file__).resolve().parent
-_KERNEL_SOURCES = ("_event.py", "_layout.py", "_model.py", "_paper.py", "_params.py")
+_KERNELS: list = []  # every dispatcher made by ``kernel``, in decoration order
+_LOCK = threading.Lock()
+_UNSET = object()
+_chosen: object = _UNSET  # the cache directory (Path), None (uncached), or _UNSET
 
 
-def _cache_dir() -> Path:
-    override = os.environ.get("NUMBA_CACHE_DIR")
-    if override:  # numba mirrors the package's absolute path below the override
-        return Path(override) / str(_HERE).lstrip(os.sep)
-    return _HERE / "__pycache__"
+def kernel(**options):
+    """``numba.njit(**options)`` whose cache ``enable`` places; use it instead of
+    ``@njit(cache=True, ...)`` for every function of the solver's kernels."""
+    if "cache" in options:
+        raise TypeError("`kernel` places the cache itself; do not pass `cache`")
+
+    def decorate(fn):
+        disp = njit(**options)(fn)
+        _KERNELS.append(disp)
+        return disp
+
+    return decorate
 
 
 def source_digest() -> str:
-    """SHA-256 of the kernel sources: what a stored result was computed with."""
-    return hashlib.sha256(b"".join((_HERE / f).read_bytes() for f in _KERNEL_SOURCES)).hexdigest()
+    """SHA-256 (hex) of every source file of ``solver/``, names included."""
+    digest = hashlib.sha256()
+    for path in sorted(_HERE.glob("*.py")):
+        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()
 
 
-def invalidate_if_stale() -> None:
-    stamp_text = source_digest()
-    cache = _cache_dir()
-    stamp = cache / "solver-kernels.sha256"
+def _user_cache_dir() -> Path:
+    try:  # where numba's own per-user fallback lives
+        from numba.misc.appdirs import AppDirs
+
+        return Path(AppDirs(appname="numba", appauthor=False).user_cache_dir)
+    except Exception:  # noqa: BLE001 - a numba without it: the XDG default
+        base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+        return Path(base) / "numba"
+
+
+def candidates(digest: str, cache_dir: str = "", package_dir: Path = _HERE,
+               user_dir: Path | None = None) -> Iterator[Path]:  # fmt: skip
+    """The keyed directories to try, in order (see the module docstring)."""
+    key = digest[:16]
+    if cache_dir:
+        yield Path(cache_dir) / f"solver-{key}"
+    yield package_dir / "__pycache__" / f"numba-{key}"
+    yield (_user_cache_dir() if user_dir is None else user_dir) / f"solver-{key}"
+
+
+def usable(path: Path) -> bool:
+    """Whether ``path`` can be created and written, tested as numba tests its own cache
+    directories (``_CacheLocator.ensure_cache_path``)."""
     try:
-        if stamp.read_text() == stamp_text:
-            return
+        os.makedirs(path, exist_ok=True)
+        tempfile.TemporaryFile(dir=path).close()
     except OSError:
-        pass
+        return False
+    return True
+
+
+def choose(paths: Iterable[Path], usable: Callable[[Path], bool] = usable) -> Path | None:
+    """The first usable of ``paths``, or None."""
+    return next((p for p in paths if usable(p)), None)
+
+
+def enable() -> Path | None:
+    """Give every kernel its cache in the keyed directory, once per process; return that
+    directory, or None if no location is writable (the kernels then compile uncached)."""
+    global _chosen
+    if _chosen is not _UNSET:
+        return _chosen  # type: ignore[return-value]
+    with _LOCK:
+        if _chosen is _UNSET:
+            _chosen = _place(_KERNELS)
+    return _chosen  # type: ignore[return-value]
+
+
+def _place(kernels: list) -> Path | None:
+    config = numba.config
+    if getattr(config, "CACHE_LOCATOR_CLASSES", ""):
+        return None  # numba would not ask UserProvidedCacheLocator first
+    root = choose(candidates(source_digest(), config.CACHE_DIR or ""))
+    if root is None:
+        return None
+    saved = config.CACHE_DIR
+    config.CACHE_DIR = str(root)
     try:
-        for f in cache.glob("*.nb[ic]"):
-            f.unlink(missing_ok=True)
-        cache.mkdir(parents=True, exist_ok=True)
-        stamp.write_text(stamp_text)
-    except OSError:  # a read-only install: numba will not write a cache there either
-        pass
+        for disp in kernels:
+            if hasattr(disp, "enable_caching"):  # not with NUMBA_DISABLE_JIT
+                disp.enable_caching()
+    finally:
+        config.CACHE_DIR = saved
+    for disp in kernels:
+        if hasattr(disp, "enable_caching") and not _inside(disp.stats.cache_path, root):
+            from numba.core.caching import NullCache
+
+            disp._cache = NullCache()  # never an unkeyed location
+    return root
+
+
+def _inside(path: str | None, root: Path) -> bool:
+    if not path:
+        return False
+    try:
+        Path(path).resolve().relative_to(root.resolve())
+    except ValueError:
+        return False
+    return True

@@ -28,9 +28,9 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
 from . import _layout as L
+from ._cache import kernel
 from ._model import (
     CONTACT,
     FREE,
@@ -108,7 +108,7 @@ def event_tableau(tab: ButcherTableau) -> EventTableau:
     return EventTableau(tab.a, tab.e, tab.dense, tab.controller_exponent)
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+@kernel(inline="always", fastmath={"contract"})
 def _eval_rhs(y, mode, q, n, out):
     fb = rhs(y, mode, q, out)
     if n > N_STATE:
@@ -119,7 +119,7 @@ def _eval_rhs(y, mode, q, n, out):
     return fb
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+@kernel(inline="always", fastmath={"contract"})
 def rk_step(y, h, mode, q, a, e, k, ytmp, scale, rtol, n):
     """One step of the embedded pair from y with k[0] = f(y).  Writes the stages into k and
     y1 into ytmp (the last stage's argument, FSAL); returns the *square* of the RMS error
@@ -149,7 +149,7 @@ def rk_step(y, h, mode, q, a, e, k, ytmp, scale, rtol, n):
     return err2 / (N_STATE - 1)  # the squared norm: the controller needs only its log
 
 
-@njit(cache=True, fastmath={"contract"})
+@kernel(fastmath={"contract"})
 def pi_control(log_err, log_err_prev, expo, beta, rejected_last):
     """Step factor of Gustafsson's PI controller as in Hairer's DOPRI5, from the logs of
     this and the last accepted step's error norms: 0.9 err^-(expo - 0.75 beta)
@@ -166,7 +166,7 @@ def pi_control(log_err, log_err_prev, expo, beta, rejected_last):
     return max(0.2, 0.9 * math.exp(-expo * log_err))
 
 
-@njit(cache=True, fastmath={"contract"})
+@kernel(fastmath={"contract"})
 def dense_eval(y0, k, h, theta, dense, n, out):
     """The continuous extension y(t0 + theta h) = y0 + h sum_i b_i(theta) k_i."""
     for m in range(n):
@@ -183,7 +183,7 @@ def dense_eval(y0, k, h, theta, dense, n, out):
                 out[m] += h * bi * k[i, m]
 
 
-@njit(cache=True, fastmath={"contract"})
+@kernel(fastmath={"contract"})
 def locate_switch(y0, k, h, mode, q, dense, n, g0, g1, t_tol, out):
     """Root of ``validity(mode)`` along the dense output, with g(0) = g0 > 0 >= g1 = g(1).
 
@@ -221,7 +221,7 @@ def locate_switch(y0, k, h, mode, q, dense, n, g0, g1, t_tol, out):
     return hi
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+@kernel(inline="always", fastmath={"contract"})
 def close_phase(tally, mode, t_b, t_e, delta_b, delta_e, ki, gap):
     """Count the contact or sliding phase [t_b, t_e] that ends at t_e (a switch, or the end
     of the run), if it lasted; delta_b, delta_e are the penetrations (m) at its ends.
@@ -240,7 +240,7 @@ def close_phase(tally, mode, t_b, t_e, delta_b, delta_e, ki, gap):
             tally[T_SLIDE_TIME] += t_e - t_b
 
 
-@njit(cache=True, fastmath={"contract"})
+@kernel(fastmath={"contract"})
 def integrate(p, tab, opts, rec, out):
     """Integrate one run (parameter row ``p``) from paper eq. (14) to ``opts.t_end`` with
     the ``EventTableau`` tab, record it into the ``Recorder`` rec (capacity 0: count the
@@ -389,7 +389,7 @@ def integrate(p, tab, opts, rec, out):
     write_metrics(out, q, status, t_end, t, y, c0, n, tally, n_steps, n_rej, n_sw, n_rec)
 
 
-@njit(cache=True, fastmath={"contract"})
+@kernel(fastmath={"contract"})
 def integrate_batch(rows, tab, opts, out):
     """``integrate`` over each parameter row, unrecorded; one row's failure is only its
     status."""

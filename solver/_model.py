@@ -35,8 +35,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from ._cache import kernel
 from ._params import FIELDS
 
 # Modes of the hybrid system.
@@ -65,7 +65,7 @@ _I_KI, _I_CI, _I_MC, _I_MH = (P[k] for k in ("k_i", "c_i", "m_c", "m_h"))
 _I_D, _I_KH1, _I_GAP = (P[k] for k in ("eccentricity", "k_h1", "gap"))
 
 
-@njit(cache=True, fastmath={"contract"})
+@kernel(fastmath={"contract"})
 def derive(p, q):
     """Fill q with the constants the right-hand side needs, from a parameter row p."""
     d = p[_I_D]
@@ -95,26 +95,26 @@ def derive(p, q):
     q[Q_MH_D] = mh * d
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+@kernel(inline="always", fastmath={"contract"})
 def penetration(y, q):
     """delta = D cos(alpha) + h + g (m); the hammer is inside the barrier when delta < 0."""
     return q[Q_D] * y[I_COS] + y[3] + q[Q_GAP]
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+@kernel(inline="always", fastmath={"contract"})
 def hammer_velocity(y, q):
     """v = h_dot - D alpha_dot sin(alpha) (m/s), the hammer's absolute velocity = delta'."""
     return y[4] - q[Q_D] * y[1] * y[I_SIN]
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+@kernel(inline="always", fastmath={"contract"})
 def suspension_force(y, q):
     """S = c_int h_dot + k_h1 h + k_h3 h^3 (N): what pulls the hammer toward the barrier."""
     h = y[3]
     return q[Q_CINT] * y[4] + h * (q[Q_KH1] + q[Q_KH3] * h * h)
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+@kernel(inline="always", fastmath={"contract"})
 def _physics(y, s, k, mode, q, out):
     """The five physical rates given s = sin(alpha), k = cos(alpha); returns F_b (N),
     positive pushing the hammer out (docs/MODEL.md section 2's table: 0 free,
@@ -147,7 +147,7 @@ def _physics(y, s, k, mode, q, out):
     return fb
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+@kernel(inline="always", fastmath={"contract"})
 def rhs(y, mode, q, out):
     """dy/dt for the seven states (sin and cos of alpha carried); returns F_b (N)."""
     s = y[I_SIN]
@@ -158,14 +158,14 @@ def rhs(y, mode, q, out):
     return fb
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+@kernel(inline="always", fastmath={"contract"})
 def rhs_angle(y, mode, q, out):
     """dy/dt for the five states (alpha, alpha_dot, c, h, h_dot) of the paper's own
     formulation, with sin and cos evaluated from alpha; returns F_b (N)."""
     return _physics(y, math.sin(y[0]), math.cos(y[0]), mode, q, out)
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+@kernel(inline="always", fastmath={"contract"})
 def audit_rates(y, fb, q):
     """(nu c, dissipated power, power taken by the barrier -F_b v) for the energy audit."""
     w = y[1]
@@ -184,7 +184,7 @@ def audit_rates(y, fb, q):
     return q[Q_NU] * c, diss, -fb * v
 
 
-@njit(cache=True, fastmath={"contract"})
+@kernel(fastmath={"contract"})
 def stored_energy(y, q):
     """E = kinetic + suspension + magnetic energy (J), docs/MODEL.md section 2, from the five
     physical states (alpha, alpha_dot, c, h, h_dot)."""
@@ -198,7 +198,7 @@ def stored_energy(y, q):
     return kin + pot + 0.5 * q[Q_L] * y[2] * y[2]
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+@kernel(inline="always", fastmath={"contract"})
 def validity(mode, y, q):
     """A continuous function > 0 inside ``mode``'s region and <= 0 where it must end.
 
@@ -218,7 +218,7 @@ def validity(mode, y, q):
     return min(s_force, -q[Q_KI] * penetration(y, q) - s_force)
 
 
-@njit(cache=True, fastmath={"contract"})
+@kernel(fastmath={"contract"})
 def classify(y, q, exclude, v_tol):
     """The mode that starts at an event, decided from the state (docs/MODEL.md section 2).
 
@@ -253,7 +253,7 @@ def classify(y, q, exclude, v_tol):
     return best
 
 
-@njit(cache=True, fastmath={"contract"})
+@kernel(fastmath={"contract"})
 def initial_state(q, y):
     """Paper eq. (14): alpha = 0, alpha_dot = 0, c = nu / r, h = 0, h_dot = 0."""
     y[:] = 0.0
@@ -261,7 +261,7 @@ def initial_state(q, y):
     y[I_COS] = 1.0
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+@kernel(inline="always", fastmath={"contract"})
 def project_angle(y):
     """Put (sin alpha, cos alpha) back on the unit circle.  They drift by ~rtol per step, so
     one Newton step for 1/sqrt(r2) about r2 = 1 is exact to O(drift^2) and avoids a sqrt

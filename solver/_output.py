@@ -9,9 +9,9 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
 from . import _layout as L
+from ._cache import kernel
 from ._model import N_STATE, Q_KE, Q_L, Q_NU, Q_R
 
 N_PHYS = 5  # alpha, alpha_dot, c, h, h_dot: what is recorded and returned
@@ -37,13 +37,13 @@ def new_recorder(cap: int) -> Recorder:
                     np.zeros(cap))  # fmt: skip
 
 
-@njit(cache=True)
+@kernel()
 def no_recorder():
     """A recorder of capacity 0, for the batch kernels (the same types as ``new_recorder``)."""
     return Recorder(np.empty(0), np.empty((0, N_PHYS)), np.empty(0, dtype=np.int8), np.empty(0))
 
 
-@njit(cache=True, fastmath={"contract"})
+@kernel(fastmath={"contract"})
 def record(rec, idx, t, y, mode, fb):
     """Write row ``idx`` if it fits; return the next row's index."""
     if idx < rec.t.shape[0]:
@@ -55,7 +55,7 @@ def record(rec, idx, t, y, mode, fb):
     return idx + 1
 
 
-@njit(cache=True, fastmath={"contract"})
+@kernel(fastmath={"contract"})
 def write_metrics(out, q, status, t_end, t, y, c0, n, tally, n_steps, n_rej, n_sw, n_rec):
     """Fill one output row (``_layout``); powers are NaN unless the run reached t_end.
 

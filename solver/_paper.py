@@ -15,9 +15,9 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
 from . import _layout as L
+from ._cache import kernel
 from ._model import N_DERIVED, PAPER, Q_D, Q_GAP, Q_KI, Q_NU, Q_R, derive, rhs_angle
 from ._output import (
     N_PHYS,
@@ -42,7 +42,7 @@ class PaperOptions(NamedTuple):
     max_steps: int
 
 
-@njit(cache=True)
+@kernel()
 def integrate_paper(p, b, opts, rec, out):
     """RK4 (weights ``b``) from eq. (14) to ``opts.t_end``; recorded into ``rec`` and the
     metrics written into ``out`` as by ``_event.integrate``."""
@@ -139,7 +139,7 @@ def integrate_paper(p, b, opts, rec, out):
     write_metrics(out, q, status, t_end, t, y, c0, N_PHYS, tally, n_steps, 0, 0, n_rec)
 
 
-@njit(cache=True)
+@kernel()
 def integrate_paper_batch(rows, b, opts, out):
     """``integrate_paper`` over each parameter row, unrecorded."""
     rec = no_recorder()

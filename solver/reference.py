@@ -48,7 +48,10 @@ class _Model:
         self.n_rhs = 0
         self._numba = None
         if use_numba:
+            from ._cache import enable
             from ._model import N_DERIVED, derive, rhs_angle
+
+            enable()
 
             q = np.empty(N_DERIVED)
             derive(p.as_row(), q)
