@@ -1,6 +1,6 @@
 """Benchmark the solver on docs/MODEL.md section 9's points, all methods side by side in one run.
 
-    python scripts/bench_solver.py [--repeat 7] [--no-scipy]
+    python scripts/bench_solver.py [--repeat 7] [--no-scipy] [--json]
 
 For each point: the event method (default rtol, one core), the paper's RK4 scheme (numba),
 and SciPy solve_ivp (DOP853, rtol 1e-8) on the same model and switching logic, with the
@@ -11,11 +11,17 @@ the best of --repeat runs after warm-up; comparisons are ratios taken in this sa
 Then two design checks: the cost of one right-hand side with sin/cos carried as states
 against evaluating them from alpha, and the paper's dimensionless form against SI under
 SciPy at the same tolerance.
+
+``--json`` prints only one JSON object of timings (ms per 10-s run on the four points: the
+event method through ``simulate`` and inside one ``simulate_batch`` call, and paper_rk4
+inside one ``simulate_batch`` call), through API that every revision has, so that
+``scripts/compare_revisions.py`` can time another revision's solver with this harness.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import sys
@@ -25,12 +31,12 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+# This checkout's packages, unless PYTHONPATH names the tree to import (as
+# scripts/compare_revisions.py does, to time another revision with this harness).
+if not os.environ.get("PYTHONPATH"):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import solver  # noqa: E402
-from solver import nondim  # noqa: E402
-from solver._model import N_DERIVED, N_STATE, derive, rhs, rhs_angle  # noqa: E402
-from solver.reference import simulate_scipy  # noqa: E402
 
 # docs/MODEL.md section 9: k_h1/m_h, g, pi_imp (W), pi_elec (W), impacts, sliding phases
 REFERENCE = [
@@ -71,33 +77,51 @@ def machine() -> str:
             f"scipy {scipy.__version__}")  # fmt: skip
 
 
-@njit
-def _rhs_loop(q, n, carried):
-    """n right-hand sides along alpha = 1e-3 i.  The carried form gets sin and cos by a
-    rotation (four flops), as the integrator gets them from its stages; the other
-    evaluates them from alpha inside the right-hand side."""
-    y = np.zeros(N_STATE)
-    out = np.zeros(N_STATE)
-    y[1] = 40.0
-    y[2] = 2.0
-    y[6] = 1.0
-    cd, sd = np.cos(1e-3), np.sin(1e-3)
-    acc = 0.0
-    for i in range(n):
-        y[0] = 1e-3 * i
-        y[3] = 1e-4 * (i % 100)
-        if carried:
-            s, k = y[5], y[6]
-            y[5] = s * cd + k * sd
-            y[6] = k * cd - s * sd
-            acc += rhs(y, 0, q, out)
-        else:
-            acc += rhs_angle(y, 0, q, out)
-        acc += out[1] + out[4]
-    return acc
+def timings(repeat: int) -> dict[str, float]:
+    """ms per 10-s run on the four points, best of ``repeat`` (paper_rk4: of fewer)."""
+    batch = {"stiffness_ratio": [r[0] for r in REFERENCE], "gap": [r[1] for r in REFERENCE]}
+    points = [solver.Parameters.from_ratios(stiffness_ratio=r, gap=g) for r, g, *_ in REFERENCE]
+    for method in ("event", "paper_rk4"):  # compile, or load from the cache
+        solver.simulate(T=0.01, method=method)
+        solver.simulate_batch({"gap": [0.01]}, T=0.01, method=method)
+    n = len(points)
+    t_sim = sum(best_of(lambda p=p: solver.simulate(p, method="event"), repeat)[0] for p in points)
+    t_batch, _ = best_of(lambda: solver.simulate_batch(batch, method="event"), repeat)
+    t_rk4, _ = best_of(lambda: solver.simulate_batch(batch, method="paper_rk4"),
+                       max(1, repeat // 3))  # fmt: skip
+    return {"event_simulate_ms": 1e3 * t_sim / n, "event_batch_ms": 1e3 * t_batch / n,
+            "paper_rk4_batch_ms": 1e3 * t_rk4 / n}  # fmt: skip
 
 
 def rhs_cost(repeat: int) -> tuple[float, float]:
+    # private names, so imported here: --json times only the public API
+    from solver._model import N_DERIVED, N_STATE, derive, rhs, rhs_angle
+
+    @njit
+    def _rhs_loop(q, n, carried):
+        """n right-hand sides along alpha = 1e-3 i.  The carried form gets sin and cos by a
+        rotation (four flops), as the integrator gets them from its stages; the other
+        evaluates them from alpha inside the right-hand side."""
+        y = np.zeros(N_STATE)
+        out = np.zeros(N_STATE)
+        y[1] = 40.0
+        y[2] = 2.0
+        y[6] = 1.0
+        cd, sd = np.cos(1e-3), np.sin(1e-3)
+        acc = 0.0
+        for i in range(n):
+            y[0] = 1e-3 * i
+            y[3] = 1e-4 * (i % 100)
+            if carried:
+                s, k = y[5], y[6]
+                y[5] = s * cd + k * sd
+                y[6] = k * cd - s * sd
+                acc += rhs(y, 0, q, out)
+            else:
+                acc += rhs_angle(y, 0, q, out)
+            acc += out[1] + out[4]
+        return acc
+
     q = np.empty(N_DERIVED)
     derive(solver.Parameters().as_row(), q)
     n = 2_000_000
@@ -112,7 +136,14 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--no-scipy", action="store_true", help="skip the SciPy runs (slow)")
+    ap.add_argument("--json", action="store_true", help="print only the timings, as JSON")
     args = ap.parse_args()
+    if args.json:
+        print(json.dumps(timings(args.repeat)))
+        return
+    from solver import nondim
+    from solver.reference import simulate_scipy
+
     rtol = solver.EVENT_OPTIONS["rtol"]
     print(f"machine: {machine()}")
     print(f"event method: DOPRI5, rtol {rtol:g}; paper_rk4: dt_free 1e-4, dt_impact 1e-5, "
