@@ -69,7 +69,7 @@ def _check_paper(opts: dict[str, Any]) -> None:
 def _event_options(t_end: float, opts: Mapping[str, Any]) -> EventOptions:
     return EventOptions(float(t_end), float(opts["rtol"]), int(opts["max_steps"]),
                         int(opts["max_switches"]), float(opts["max_step"]),
-                        _PI_CONTROL_BETA, bool(opts["audit"]))  # fmt: skip
+                        _PI_CONTROL_BETA)  # fmt: skip
 
 
 def _paper_options(t_end: float, opts: Mapping[str, Any]) -> PaperOptions:
@@ -78,7 +78,7 @@ def _paper_options(t_end: float, opts: Mapping[str, Any]) -> PaperOptions:
 
 
 def _run_event(row, t_end, opts, rec, out) -> None:
-    integrate(row, _EVENT_TABLEAU, _event_options(t_end, opts), rec, out)
+    integrate(row, _EVENT_TABLEAU, _event_options(t_end, opts), bool(opts["audit"]), rec, out)
 
 
 def _batch_event(rows, t_end, opts, out) -> None:

@@ -52,18 +52,7 @@ from ._model import (
     rhs,
     validity,
 )
-from ._output import (
-    N_TALLY,
-    T_MAX_PEN,
-    T_N_IMP,
-    T_N_SLIDE,
-    T_SLIDE_TIME,
-    T_SUM_PEN,
-    T_SUM_POS,
-    no_recorder,
-    record,
-    write_metrics,
-)
+from ._output import Tally, deeper, no_recorder, record, write_metrics
 from ._tableau import ButcherTableau
 
 N_AUDIT = 3  # audit quadratures, after the N_STATE integrated states
@@ -80,7 +69,9 @@ class EventTableau(NamedTuple):
 
 
 class EventOptions(NamedTuple):
-    """A run's settings as the kernel takes them (the facade validates them)."""
+    """A run's settings as the kernel takes them (the facade validates them).  The energy
+    audit is not one of them but an argument of its own: ``integrate_batch`` passes it as
+    the constant False, so numba compiles that call without the audit's branches."""
 
     t_end: float  # s
     rtol: float
@@ -88,7 +79,6 @@ class EventOptions(NamedTuple):
     max_switches: int
     h_max: float  # s
     beta: float  # the PI controller's beta
-    audit: bool  # integrate the energy audit's quadratures too
 
 
 def event_tableau(tab: ButcherTableau) -> EventTableau:
@@ -223,8 +213,9 @@ def locate_switch(y0, k, h, mode, q, dense, n, g0, g1, t_tol, out):
 
 @kernel(inline="always", fastmath={"contract"})
 def close_phase(tally, mode, t_b, t_e, delta_b, delta_e, ki, gap):
-    """Count the contact or sliding phase [t_b, t_e] that ends at t_e (a switch, or the end
-    of the run), if it lasted; delta_b, delta_e are the penetrations (m) at its ends.
+    """``tally`` with the contact or sliding phase [t_b, t_e] counted, if it lasted: it ends
+    at t_e (a switch, or the end of the run); delta_b, delta_e are the penetrations (m) at
+    its ends.
 
     An impact's mean penetration-form power is exact from its ends, because delta' = v:
     (1/(t_e-t_b)) int k_i delta v dt = k_i (delta_e^2 - delta_b^2) / (2 (t_e - t_b)); the
@@ -232,21 +223,24 @@ def close_phase(tally, mode, t_b, t_e, delta_b, delta_e, ki, gap):
     if t_e > t_b:
         if mode == CONTACT:
             dur = t_e - t_b
-            tally[T_N_IMP] += 1.0
-            tally[T_SUM_PEN] += ki * (delta_e * delta_e - delta_b * delta_b) / (2.0 * dur)
-            tally[T_SUM_POS] += ki * ((delta_e - gap) ** 2 - (delta_b - gap) ** 2) / (2.0 * dur)
-        elif mode == SLIDING:
-            tally[T_N_SLIDE] += 1.0
-            tally[T_SLIDE_TIME] += t_e - t_b
+            pen = ki * (delta_e * delta_e - delta_b * delta_b) / (2.0 * dur)
+            pos = ki * ((delta_e - gap) ** 2 - (delta_b - gap) ** 2) / (2.0 * dur)
+            return Tally(tally.n_imp + 1.0, tally.n_slide, tally.sum_pen + pen,
+                         tally.sum_pos + pos, tally.slide_time, tally.max_pen)  # fmt: skip
+        if mode == SLIDING:
+            return Tally(tally.n_imp, tally.n_slide + 1.0, tally.sum_pen, tally.sum_pos,
+                         tally.slide_time + (t_e - t_b), tally.max_pen)  # fmt: skip
+    return tally
 
 
 @kernel(fastmath={"contract"})
-def integrate(p, tab, opts, rec, out):
+def integrate(p, tab, opts, audit, rec, out):
     """Integrate one run (parameter row ``p``) from paper eq. (14) to ``opts.t_end`` with
-    the ``EventTableau`` tab, record it into the ``Recorder`` rec (capacity 0: count the
-    rows only) and write its metrics into the output row ``out``."""
+    the ``EventTableau`` tab, and the energy audit's quadratures if ``audit``; record it
+    into the ``Recorder`` rec (capacity 0: count the rows only) and write its metrics into
+    the output row ``out``."""
     a, e, dense, expo = tab.a, tab.e, tab.dense, tab.expo
-    t_end, rtol, h_max, audit = opts.t_end, opts.rtol, opts.h_max, opts.audit
+    t_end, rtol, h_max = opts.t_end, opts.rtol, opts.h_max
     max_steps, max_switches, beta = opts.max_steps, opts.max_switches, opts.beta
     q = np.empty(N_DERIVED)
     derive(p, q)
@@ -281,7 +275,7 @@ def integrate(p, tab, opts, rec, out):
     h_entry = np.zeros(3)  # first accepted step of the last phase in each mode
     fresh = False
 
-    tally = np.zeros(N_TALLY)
+    tally = Tally(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     t_phase = 0.0  # start of the current contact or sliding phase
     delta_b = 0.0  # penetration at the start of the current contact phase
 
@@ -358,9 +352,7 @@ def integrate(p, tab, opts, rec, out):
             fb = rhs(ysw, mode, q, y1)
         n_rec = record(rec, n_rec, t_sw, ysw, mode, fb)
 
-        close_phase(tally, mode, t_phase, t_sw, delta_b, delta, ki, gap)
-        if -delta > tally[T_MAX_PEN]:
-            tally[T_MAX_PEN] = -delta
+        tally = deeper(close_phase(tally, mode, t_phase, t_sw, delta_b, delta, ki, gap), -delta)
 
         new_mode = classify(ysw, q, mode, v_tol)
         n_sw += 1
@@ -384,8 +376,8 @@ def integrate(p, tab, opts, rec, out):
     # is its end: switches update the maximum otherwise).
     delta = penetration(y, q)
     if mode == CONTACT and t > t_phase:
-        tally[T_MAX_PEN] = max(tally[T_MAX_PEN], -delta)
-    close_phase(tally, mode, t_phase, t, delta_b, delta, ki, gap)
+        tally = deeper(tally, -delta)
+    tally = close_phase(tally, mode, t_phase, t, delta_b, delta, ki, gap)
     write_metrics(out, q, status, t_end, t, y, c0, n, tally, n_steps, n_rej, n_sw, n_rec)
 
 
@@ -395,4 +387,4 @@ def integrate_batch(rows, tab, opts, out):
     status."""
     rec = no_recorder()
     for i in range(rows.shape[0]):
-        integrate(rows[i], tab, opts, rec, out[i])
+        integrate(rows[i], tab, opts, False, rec, out[i])

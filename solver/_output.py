@@ -1,5 +1,5 @@
 """What both integrators write: a trajectory into a ``Recorder``, and a run's metrics, kept
-in a tally while it runs, into one output row (``_layout``).
+in a ``Tally`` while it runs, into one output row (``_layout``).
 
 Shared by ``_event`` and ``_paper`` so that neither imports the other's helpers.
 """
@@ -16,10 +16,6 @@ from ._model import N_STATE, Q_KE, Q_L, Q_NU, Q_R
 
 N_PHYS = 5  # alpha, alpha_dot, c, h, h_dot: what is recorded and returned
 
-# Slots of a run's tally (float64): counts, the impacts' summed mean powers (W), the total
-# sliding time (s) and the largest penetration -delta (m).
-T_N_IMP, T_N_SLIDE, T_SUM_PEN, T_SUM_POS, T_SLIDE_TIME, T_MAX_PEN = range(6)
-N_TALLY = 6
 
 
 class Recorder(NamedTuple):
@@ -30,6 +26,27 @@ class Recorder(NamedTuple):
     y: np.ndarray  # (cap, N_PHYS) alpha, alpha_dot, c, h, h_dot
     mode: np.ndarray  # (cap,) int8: 0 free, 1 contact, 2 sliding
     barrier_force: np.ndarray  # (cap,) N
+
+
+class Tally(NamedTuple):
+    """A run's metrics so far.  All float64, so numba types it as one homogeneous tuple,
+    a value kept in registers (a tally array in memory made the driver ~3% slower)."""
+
+    n_imp: float  # impacts (maximal contact phases)
+    n_slide: float  # sliding phases
+    sum_pen: float  # W, the impacts' mean penetration-form powers, summed
+    sum_pos: float  # W, the same in the position form
+    slide_time: float  # s
+    max_pen: float  # m, the largest penetration -delta
+
+
+@kernel(inline="always")
+def deeper(tally, depth):
+    """``tally`` with the largest penetration raised to ``depth`` (m) if that is deeper."""
+    if depth > tally.max_pen:
+        return Tally(tally.n_imp, tally.n_slide, tally.sum_pen, tally.sum_pos,
+                     tally.slide_time, depth)  # fmt: skip
+    return tally
 
 
 def new_recorder(cap: int) -> Recorder:
@@ -64,13 +81,13 @@ def write_metrics(out, q, status, t_end, t, y, c0, n, tally, n_steps, n_rej, n_s
     """
     ok = status == L.ST_OK
     int_c = (q[Q_NU] * t - q[Q_KE] * y[0] - q[Q_L] * (y[2] - c0)) / q[Q_R]
-    out[L.O_PI_IMP_PEN] = tally[T_SUM_PEN] if ok else np.nan
-    out[L.O_PI_IMP_POS] = tally[T_SUM_POS] if ok else np.nan
+    out[L.O_PI_IMP_PEN] = tally.sum_pen if ok else np.nan
+    out[L.O_PI_IMP_POS] = tally.sum_pos if ok else np.nan
     out[L.O_PI_ELEC] = q[Q_NU] * int_c / t_end if ok else np.nan
-    out[L.O_N_IMP] = tally[T_N_IMP]
-    out[L.O_N_SLIDE] = tally[T_N_SLIDE]
-    out[L.O_SLIDE_TIME] = tally[T_SLIDE_TIME]
-    out[L.O_MAX_PEN] = tally[T_MAX_PEN]
+    out[L.O_N_IMP] = tally.n_imp
+    out[L.O_N_SLIDE] = tally.n_slide
+    out[L.O_SLIDE_TIME] = tally.slide_time
+    out[L.O_MAX_PEN] = tally.max_pen
     out[L.O_N_STEPS] = n_steps
     out[L.O_N_REJECTED] = n_rej
     out[L.O_N_SWITCHES] = n_sw

@@ -19,17 +19,7 @@ import numpy as np
 from . import _layout as L
 from ._cache import kernel
 from ._model import N_DERIVED, PAPER, Q_D, Q_GAP, Q_KI, Q_NU, Q_R, derive, rhs_angle
-from ._output import (
-    N_PHYS,
-    N_TALLY,
-    T_MAX_PEN,
-    T_N_IMP,
-    T_SUM_PEN,
-    T_SUM_POS,
-    no_recorder,
-    record,
-    write_metrics,
-)
+from ._output import N_PHYS, Tally, no_recorder, record, write_metrics
 
 
 class PaperOptions(NamedTuple):
@@ -131,11 +121,7 @@ def integrate_paper(p, b, opts, rec, out):
         sum_pen += run_pen / run_time
         sum_pos += run_pos / run_time
 
-    tally = np.zeros(N_TALLY)  # no sliding mode: no sliding phases
-    tally[T_N_IMP] = n_imp
-    tally[T_SUM_PEN] = sum_pen
-    tally[T_SUM_POS] = sum_pos
-    tally[T_MAX_PEN] = max_pen
+    tally = Tally(float(n_imp), 0.0, sum_pen, sum_pos, 0.0, max_pen)  # no sliding mode
     write_metrics(out, q, status, t_end, t, y, c0, N_PHYS, tally, n_steps, 0, 0, n_rec)
 
 
