@@ -29,8 +29,9 @@ class Recorder(NamedTuple):
 
 
 class Tally(NamedTuple):
-    """A run's metrics so far.  All float64, so numba types it as one homogeneous tuple,
-    a value kept in registers (a tally array in memory made the driver ~3% slower)."""
+    """A run's metrics so far.  All float64, so numba types it as one homogeneous tuple: a
+    value, kept in registers (a tally array in memory timed ~2% slower in simulate_batch,
+    ``scripts/compare_revisions.py``)."""
 
     n_imp: float  # impacts (maximal contact phases)
     n_slide: float  # sliding phases

@@ -73,13 +73,14 @@ def test_too_many_switches_is_zeno_not_a_hang():
     assert "max_switches" in r.message
 
 
-def test_batch_rows_equal_single_runs():
+@pytest.mark.parametrize("method", solver.METHODS)
+def test_batch_rows_equal_single_runs(method):
     ratios = np.array([1580.0, 3830.0, 703.0])
     gaps = np.array([0.011, 0.006, 0.038])
-    b = solver.simulate_batch({"stiffness_ratio": ratios, "gap": gaps}, T=0.5)
+    b = solver.simulate_batch({"stiffness_ratio": ratios, "gap": gaps}, T=0.5, method=method)
     for i in range(3):
         p = solver.Parameters.from_ratios(stiffness_ratio=ratios[i], gap=gaps[i])
-        r = solver.simulate(p, T=0.5)
+        r = solver.simulate(p, T=0.5, method=method)
         assert (b.pi_imp[i], b.pi_elec[i], b.n_imp[i], b.n_slide[i], b.n_steps[i]) == (
             r.pi_imp, r.pi_elec, r.n_imp, r.n_slide, r.n_steps)  # fmt: skip
         assert b.slide_time[i] == r.slide_time and b.max_penetration[i] == r.max_penetration
