@@ -34,7 +34,7 @@ def _q(**kw):
 LOG_1E4 = math.log(1e-4)
 
 
-@pytest.mark.parametrize("err", [1e-6, 0.1, 0.5, 0.99])
+@pytest.mark.parametrize("err", [1e-9, 1e-6, 0.1, 0.5, 0.99])  # 1e-9 reaches the cap of 10
 def test_controller_grows_accepted_steps_within_bounds(err):
     fac = pi_control(math.log(err), LOG_1E4, 0.2, 0.04, False)
     assert 0.2 <= fac <= 10.0

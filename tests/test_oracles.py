@@ -106,6 +106,14 @@ def test_dimensionless_scales_and_groups():
     assert g["gap"] == pytest.approx(p.gap / p.eccentricity)
     y = np.array([0.3, 40.0, 2.0, 0.001, 0.1])
     np.testing.assert_allclose(nondim.from_scaled(nondim.to_scaled(y, p), p), y)
+    # and the scaling itself (a pair of identities would pass the round trip above)
+    stalled = np.array([0.0, 0.0, p.nu / p.r, 0.0, 0.0])
+    np.testing.assert_allclose(nondim.to_scaled(stalled, p), [0, 0, 1, 0, 0], atol=1e-15)
+    np.testing.assert_allclose(
+        nondim.to_scaled(y, p),
+        [0.3, 40 * sc.time, 2 / sc.current, 0.001 / p.eccentricity,
+         0.1 * sc.time / p.eccentricity],
+    )  # fmt: skip
 
 
 @pytest.mark.slow
@@ -130,10 +138,10 @@ def test_model_md_position_form_reference():
 
 @pytest.mark.slow
 def test_paper_scheme_lands_near_the_first_reference_row():
-    """docs/MODEL.md: the paper's scheme (approach 1e-3 m) lands within 0.35% of row 1.  Our
-    impact mean over a run of contact steps (the mean of p at their ends) gives -0.51%;
-    the trapezoid over the same points gives +0.71%: the paper's discrete mean is not
-    defined precisely enough to pin this below 1%."""
+    """docs/MODEL.md section 5: the paper's scheme (approach 1e-3 m) lands within about 0.5%
+    of row 1.  Our impact mean over a run of contact steps (the mean of p at their ends)
+    gives -0.51%; the trapezoid over the same points gives +0.71%: the paper's discrete
+    mean is not defined precisely enough to pin this below 1%."""
     p = solver.Parameters.from_ratios(stiffness_ratio=1485.0, gap=0.010)
     r = solver.simulate(p, T=10.0, method="paper_rk4")
     assert r.n_imp == 59
