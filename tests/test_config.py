@@ -61,6 +61,8 @@ def test_the_solver_defaults_live_in_the_solver_alone():
         set_here = {k for k in defaults if raw.get(k) is not None}
         assert set_here == set(), f"conf/solver/{method}.yaml repeats {set_here}"
         assert dict(make(f"solver={method}").solver.spec.options) == dict(defaults)
+        with pytest.raises(TypeError):  # and no caller can change them for everyone
+            defaults["max_steps"] = 1
 
 
 def test_the_spec_is_resolved_once_and_travels_as_it_is():
