@@ -77,6 +77,9 @@ def report_only(cfg: Config) -> int:
     url = store.normalize(cfg.store_path())
     if not store.exists(url):
         raise ConfigError(f"`store` {url!r} does not exist; run the sweep first")
+    if not store.is_cube(url):
+        raise store.StoreError(f"`store` {url!r} is not a cube made by this pipeline; there is "
+                               "nothing to report")  # fmt: skip
     summarise(url)
     print(f"report: {write_report(url, cfg)}")
     return 0

@@ -45,7 +45,7 @@ def open_client(cl: ClusterConf) -> Iterator[Any]:
     if cl.kind == "address" or cl.address:
         try:
             client = Client(cl.address, timeout="30s")
-        except OSError as exc:
+        except (OSError, ValueError, TypeError) as exc:  # unreachable, or a bad address
             raise ClusterError(
                 f"cannot reach the Dask scheduler at `cluster.address` {cl.address!r} ({exc}); "
                 "start it (`dask scheduler`) or correct the address; what is done is kept"

@@ -16,6 +16,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -31,12 +32,17 @@ CLUSTER_KINDS = ("local", "address", "slurm", "serial")
 ACTIONS = ("run", "report")
 ROBUST_DIMS = ("case", "stiffness_ratio", "gap", "sample")
 SENSITIVITY_DIMS = ("mass_ratio", "stiffness_ratio", "gap", "eccentricity")
-# The options a SolverConf can set, and the method they belong to (null: the solver's
-# default, which lives only in solver.EVENT_OPTIONS / solver.PAPER_OPTIONS).
+# The options a SolverConf can set, per method, as the solver defines them (null takes the
+# solver's default, which lives only in solver.EVENT_OPTIONS / solver.PAPER_OPTIONS).  The
+# energy audit is for single runs only (solver.simulate), never a sweep's.
 _METHOD_OPTIONS = {
-    "event": ("rtol", "max_steps", "max_switches", "max_step"),
-    "paper_rk4": ("dt_free", "dt_impact", "approach", "max_steps"),
+    method: tuple(k for k in defaults if k != "audit")
+    for method, defaults in (("event", solver.EVENT_OPTIONS), ("paper_rk4", solver.PAPER_OPTIONS))
 }
+
+
+# A Dask scheduler address: SCHEME://HOST:PORT (HOST a name, an IPv4 or a [IPv6] address).
+_ADDRESS = re.compile(r"(?:(?:tcp|tls|ucx|ws|wss)://)?(?:\[[0-9A-Fa-f:.]+\]|[\w.-]+):\d{1,5}")
 
 
 class ConfigError(ValueError):
@@ -78,13 +84,33 @@ def _count(key: str, value: Any, minimum: int = 1) -> int:
 # --- the schema ------------------------------------------------------------------------------
 
 
+class _ReadOnly:
+    """Read-only once built and checked: a value changed afterwards would bypass its rule
+    and disagree with what was resolved from it (``SolverConf.spec``, the hash).  Make a
+    changed copy with ``dataclasses.replace``, which checks it anew."""
+
+    def _seal(self) -> None:
+        object.__setattr__(self, "_sealed", True)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if self.__dict__.get("_sealed"):
+            raise dataclasses.FrozenInstanceError(
+                f"the configuration is read-only once loaded; use dataclasses.replace to "
+                f"change `{name}`"
+            )
+        object.__setattr__(self, name, value)
+
+
 @dataclass
-class Linspace:
+class Linspace(_ReadOnly):
     """``num`` values from ``start`` to ``stop``, both included (numpy.linspace)."""
 
     start: float = MISSING
     stop: float = MISSING
     num: int = MISSING
+
+    def __post_init__(self) -> None:
+        self._seal()
 
     def check(self, key: str, unit: str) -> None:
         _number(f"{key}.start", self.start, positive=True, unit=unit)
@@ -99,13 +125,16 @@ class Linspace:
 
 
 @dataclass
-class Case:
+class Case(_ReadOnly):
     """Coefficients of variation of the Gamma-distributed K_i, C_i and K_h1 (docs/MODEL.md
     section 7); 0 means the variable is its mean."""
 
     delta_ki: float = 0.0
     delta_ci: float = 0.0
     delta_kh1: float = 0.0
+
+    def __post_init__(self) -> None:
+        self._seal()
 
     def check(self, key: str) -> None:
         for name, value in dataclasses.asdict(self).items():
@@ -124,7 +153,7 @@ class Case:
 
 
 @dataclass
-class SweepConf:
+class SweepConf(_ReadOnly):
     """What is computed: the design grid, the uncertainty cases (robust) or the other swept
     parameters (sensitivity), the fixed parameters and the chunks (= tasks)."""
 
@@ -172,6 +201,7 @@ class SweepConf:
             self._check_robust()
         else:
             self._check_sensitivity()
+        self._seal()
 
     def _check_robust(self) -> None:
         _count("sweep.samples", self.samples)
@@ -241,7 +271,7 @@ class SweepConf:
 
 
 @dataclass
-class SolverConf:
+class SolverConf(_ReadOnly):
     """How each run is solved.  An option left null takes the solver's default."""
 
     method: str = "event"
@@ -266,6 +296,7 @@ class SolverConf:
                     _fail(f"solver.{k}", getattr(self, k),
                           f"unset for method {self.method!r} (it takes {takes})")  # fmt: skip
         _ = self.spec  # resolved (and validated) once, here
+        self._seal()
 
     @cached_property
     def spec(self) -> solver.SolverSpec:
@@ -279,7 +310,7 @@ class SolverConf:
 
 
 @dataclass
-class ClusterConf:
+class ClusterConf(_ReadOnly):
     """Where the tasks run."""
 
     kind: str = "local"  # local | address | slurm | serial (no Dask, in this process)
@@ -303,12 +334,17 @@ class ClusterConf:
             _count("cluster.n_workers", self.n_workers)
         if self.kind == "address" and not self.address:
             _fail("cluster.address", self.address, "tcp://HOST:PORT of a running dask scheduler")
+        if self.address is not None and not _ADDRESS.fullmatch(str(self.address)):
+            _fail("cluster.address", self.address,
+                  "SCHEME://HOST:PORT of a running dask scheduler (e.g. tcp://10.0.0.5:8786; "
+                  "scheme tcp, tls, ucx, ws or wss)")  # fmt: skip
         _count("cluster.cores", self.cores)
         _count("cluster.processes", self.processes)
+        self._seal()
 
 
 @dataclass
-class Config:
+class Config(_ReadOnly):
     """The whole job."""
 
     sweep: SweepConf = MISSING
@@ -324,6 +360,7 @@ class Config:
     def __post_init__(self) -> None:
         if self.action not in ACTIONS:
             _fail("action", self.action, f"one of {', '.join(ACTIONS)}")
+        self._seal()
 
     def store_path(self) -> str:
         """``store``, or results/<sweep>-<hash>.zarr: the same command finds the same store
@@ -354,6 +391,9 @@ def load(cfg: Any) -> Config:
     if isinstance(cfg, Config):
         return cfg
     try:
+        if OmegaConf.is_config(cfg):
+            # as plain data: a key Hydra let in with `+` must meet the schema here too
+            cfg = OmegaConf.to_container(cfg, resolve=True)
         merged = OmegaConf.merge(OmegaConf.structured(Config), cfg)
         OmegaConf.resolve(merged)
         out = OmegaConf.to_object(merged)
@@ -367,18 +407,28 @@ def load(cfg: Any) -> Config:
 
 # --- what a cube is compared against ----------------------------------------------------------
 
-# The pipeline's modules that decide what is computed (the runs and their parameters).
-_DECIDING = ("plan.py", "sampling.py", "execute.py")
+# The pipeline's modules that decide what is computed: the runs, their parameters and
+# samples (this module's dataclasses give the plan its cases and base parameters).
+_DECIDING = ("config.py", "plan.py", "sampling.py", "execute.py")
+
+
+def _pipeline_digest() -> str:
+    here = Path(__file__).resolve().parent
+    digest = hashlib.sha256()
+    for name in _DECIDING:
+        digest.update(name.encode() + b"\0" + (here / name).read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+# Taken at import, as the solver's: the code in memory is what computes (the modules it
+# covers are imported together with this one).
+_PIPELINE_DIGEST = _pipeline_digest()
 
 
 def code_version() -> str:
     """The solver's code version and a digest of the pipeline's modules that decide what is
     computed, e.g. '0.1.0+3fa2c1d0e9b7 pipeline+5c01e2a4d7f3'."""
-    here = Path(__file__).resolve().parent
-    digest = hashlib.sha256()
-    for name in _DECIDING:
-        digest.update(name.encode() + b"\0" + (here / name).read_bytes() + b"\0")
-    return f"{solver.code_version()} pipeline+{digest.hexdigest()[:12]}"
+    return f"{solver.code_version()} pipeline+{_PIPELINE_DIGEST[:12]}"
 
 
 def result_config(cfg: Config) -> dict[str, Any]:

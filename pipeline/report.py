@@ -76,7 +76,8 @@ def _table(header: list[str], rows: list[list[str]]) -> str:
 
 @dataclass(frozen=True)
 class Cube:
-    """A cube loaded into memory, with the configuration it was made from."""
+    """A cube loaded into memory, with the configuration it was made from (as given) and
+    what that configuration resolved to when the cube was computed."""
 
     url: str
     ds: xr.Dataset
@@ -85,6 +86,22 @@ class Cube:
     @property
     def kind(self) -> str:
         return self.config.sweep.kind
+
+    @property
+    def resolved(self) -> dict[str, Any]:
+        """The cube's ``result_config``: every value that decided its results, defaults
+        included, as they were when it was computed."""
+        return json.loads(self.ds.attrs["result_config"])
+
+    @property
+    def spec(self) -> solver.SolverSpec:
+        """The solver settings the cube was computed with (not today's defaults)."""
+        return solver.solver_spec(**self.resolved["solver"])
+
+    @property
+    def base(self) -> solver.Parameters:
+        """The base parameters the cube was computed with (not today's defaults)."""
+        return solver.Parameters(**self.resolved["sweep"]["fixed"])
 
 
 @dataclass(frozen=True)
@@ -232,10 +249,9 @@ def render_time_history(robust: RobustResults, outdir: Path) -> list[str]:
     first = next((r for r in robust.optimum if r.found), None)
     if first is None:
         return []
-    cfg = robust.cube.config
-    base = cfg.sweep.base
+    base = robust.cube.base
     params = base.replace(k_h1=first.stiffness_ratio * base.m_h, gap=first.gap)
-    spec = cfg.solver.spec
+    spec = robust.cube.spec
     run = solver.simulate(params, spec=spec, record=True)
     start = max(0.0, 0.9 * spec.T)
     title = f"{first.case} optimum ({first.stiffness_ratio:g}, {first.gap:g})"
@@ -294,7 +310,14 @@ def render_provenance(cubes: list[Cube]) -> list[str]:
                 ],
             ),
             "",
-            "<details><summary>resolved configuration</summary>",
+            "<details><summary>resolved configuration (what decided the results)</summary>",
+            "",
+            "```json",
+            json.dumps(cube.resolved, indent=2),
+            "```",
+            "</details>",
+            "",
+            "<details><summary>configuration as given</summary>",
             "",
             "```json",
             json.dumps(json.loads(a["config"]), indent=2),

@@ -232,18 +232,22 @@ def open_existing(url: str, cfg: Config) -> tuple[np.ndarray, Target] | None:
         now = json.loads(canonical(result_config(cfg)))
         stored_code, now_code = stored.pop("code", None), now.pop("code", None)
         keys = differing_keys(stored, now)
-        if not keys and stored_code != now_code:
+        code = ""
+        if stored_code != now_code:
+            code = (f"computed by code version {stored_code}; this is code version {now_code}, "
+                    "whose results may differ")  # fmt: skip
+        if not keys:
             raise StoreError(
-                f"`store` {url!r} holds a cube computed by code version {stored_code}; this "
-                f"is code version {now_code}, whose results may differ, so it is not resumed; "
-                "set overwrite=true to compute it anew, or choose another store"
+                f"`store` {url!r} holds a cube {code or 'of unknown origin'}, so it is not "
+                "resumed; set overwrite=true to compute it anew, or choose another store"
             )
-        keys = keys or ["(unknown)"]
         shown = ", ".join(keys[:12]) + (" ..." if len(keys) > 12 else "")
+        also = f", and it was {code}" if code else ""
+        again = "" if code else "rerun with the same configuration to resume, "
         raise StoreError(
             f"`store` {url!r} holds a cube made from a different configuration "
-            f"(differing keys: {shown}); rerun with the same configuration to resume, "
-            "choose another store, or set overwrite=true to start anew"
+            f"(differing keys: {shown}){also}; {again}choose another store, or set "
+            "overwrite=true to start anew"
         )
     try:
         done = np.asarray(root[PROGRESS]["done"][:])

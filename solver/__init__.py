@@ -57,6 +57,6 @@ def code_version() -> str:
     '0.1.0+3fa2c1d0e9b7': what a stored result was computed with.  Any edit of the solver
     (a kernel, a tableau, a controller constant in the facade) changes it; the same
     digest keys the kernels' numba cache (``_cache``)."""
-    from ._cache import source_digest
+    from ._cache import DIGEST
 
-    return f"{__version__}+{source_digest()[:12]}"
+    return f"{__version__}+{DIGEST[:12]}"

@@ -6,9 +6,12 @@ inlines ``_model`` and reads constants of ``_layout`` and ``_output``: after an 
 those only, numba would load the old machine code.  So every kernel is decorated by
 ``kernel`` (``numba.njit`` without a cache), and ``enable``, which the facade calls before
 the first kernel call, gives each its cache in a directory named after a digest of every
-``solver/*.py``.  An edited solver looks in a new directory and compiles afresh; nothing
-is ever deleted (an old directory is left to whoever owns it).  ``import solver`` reads and
-writes no file: the directory is chosen, created and probed at the first call.
+``solver/*.py``.  The digest is taken once, when the solver is imported (``DIGEST``): the
+code in memory is what gets compiled and cached, so a source edited after the import must
+not name the cache (nor the code version a cube records).  An edited solver looks in a new
+directory and compiles afresh; nothing is ever deleted (an old directory is left to whoever
+owns it).  ``import solver`` reads its own sources for the digest and writes no file: the
+directory is chosen, created and probed at the first call.
 
 The directory, tried in numba's own order of locations (the first writable one wins):
 
@@ -22,7 +25,9 @@ With none writable the kernels compile in every process, uncached, as numba does
 How: while ``enable`` calls each dispatcher's ``enable_caching()`` (what ``cache=True``
 does at decoration), ``numba.config.CACHE_DIR`` names the chosen directory, so numba's
 ``UserProvidedCacheLocator`` places the cache there; the previous value is restored at
-once, so other code in the process caches where it did.  Each dispatcher's
+once, so other code in the process caches where it did.  (For that moment the setting is
+process-wide: a thread decorating its own ``cache=True`` function at the same instant would
+cache in the solver's directory.  numba offers no per-function cache location.)  Each dispatcher's
 ``stats.cache_path`` is then checked to lie inside the chosen directory; one that does not
 (a locator list overridden by NUMBA_CACHE_LOCATOR_CLASSES, say) gets no cache at all,
 never an unkeyed one.  Checked on numba 0.68.1; the only internal used is that last reset
@@ -63,11 +68,17 @@ def kernel(**options):
 
 
 def source_digest() -> str:
-    """SHA-256 (hex) of every source file of ``solver/``, names included."""
+    """SHA-256 (hex) of every source file of ``solver/`` as it is on disk now, names
+    included.  What the code in memory was built from is ``DIGEST``."""
     digest = hashlib.sha256()
     for path in sorted(_HERE.glob("*.py")):
         digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
     return digest.hexdigest()
+
+
+# Taken as the solver is imported (this module is the first of its kernel modules to load,
+# and the whole import takes milliseconds): it keys the cache and the code version.
+DIGEST = source_digest()
 
 
 def _user_cache_dir() -> Path:
@@ -122,7 +133,7 @@ def _place(kernels: list) -> Path | None:
     config = numba.config
     if getattr(config, "CACHE_LOCATOR_CLASSES", ""):
         return None  # numba would not ask UserProvidedCacheLocator first
-    root = choose(candidates(source_digest(), config.CACHE_DIR or ""))
+    root = choose(candidates(DIGEST, config.CACHE_DIR or ""))
     if root is None:
         return None
     saved = config.CACHE_DIR

@@ -235,3 +235,29 @@ def test_the_report_takes_its_parameters_from_the_cube_not_the_command(tmp_path)
     assert [r.n_admissible for r in robust.optimum] != [
         r.n_admissible for r in analysis.robust_optimum(ds, 6.0)
     ]
+
+
+def test_the_report_solves_with_the_settings_the_cube_was_computed_with(cubes, tmp_path):
+    """Not today's defaults: the cube's resolved record (a null option in the
+    configuration took the default of its day, and that value is what the record keeps)."""
+    import json
+    import shutil
+
+    import zarr
+
+    from pipeline.report import load_cube
+
+    root, robust, _ = cubes
+    copy = tmp_path / "copy.zarr"
+    shutil.copytree(robust.store, copy)
+    group = zarr.open_group(str(copy), mode="r+", use_consolidated=False)
+    rc = json.loads(group.attrs["result_config"])
+    rc["solver"]["rtol"] = 1e-3
+    rc["sweep"]["fixed"]["k_e"] = 0.06
+    group.attrs["result_config"] = json.dumps(rc)
+    from pipeline import store
+
+    store.finalize(str(copy))  # consolidated again, as a finished cube is
+    cube = load_cube(str(copy))
+    assert json.loads(cube.ds.attrs["config"])["solver"]["rtol"] is None  # as given
+    assert cube.spec.option("rtol") == 1e-3 and cube.base.k_e == 0.06  # as computed

@@ -164,6 +164,33 @@ def test_read_only_install_falls_back_to_a_keyed_per_user_cache(tmp_path):
         _set_writable(tmp_path / "src", True)
 
 
+EDITED_AFTER_IMPORT = r"""
+import json, pathlib, solver
+from solver import _cache
+model = pathlib.Path(solver.__file__).parent / "_model.py"
+model.write_text(model.read_text().replace(*EDIT))  # edited while this process runs
+b = solver.simulate_batch({"stiffness_ratio": [1580.0, 3830.0], "gap": [0.011, 0.006]}, T=0.2)
+print(json.dumps({"result": [float(x) for x in (*b.pi_imp, *b.pi_elec, *b.max_penetration)],
+                  "dir": str(_cache.enable()), "version": solver.code_version()}))
+""".replace("*EDIT", repr(EDIT).join(["*", ""]))
+
+
+@pytest.mark.slow
+def test_a_source_edited_after_import_never_names_the_cache(tmp_path):
+    """The code in memory is what is compiled: it must be cached under the digest of the
+    sources it was imported from, never under the edited ones' (else every later process
+    with the edited sources would load the old kernel)."""
+    _copy_solver(tmp_path / "src")
+    env = _env(tmp_path / "src", tmp_path / "user-cache")
+    before = _run(RUN, env)
+    during = _run(EDITED_AFTER_IMPORT, env)
+    assert during["result"] == before["result"]  # the old code ran, as imported
+    assert during["dir"] == before["dir"]  # and was cached as the old code
+    after = _run(RUN, env)  # a fresh process with the edited sources
+    assert after["result"] != before["result"] and after["dir"] != before["dir"]
+    assert after["hits"] == 0
+
+
 @pytest.mark.parametrize("numba_cache_dir", [False, True], ids=["in-tree", "NUMBA_CACHE_DIR"])
 def test_import_writes_no_file(tmp_path, numba_cache_dir):
     pkg = _copy_solver(tmp_path / "src")
@@ -201,7 +228,7 @@ def test_an_unusable_location_falls_through_and_none_usable_means_uncached(tmp_p
 
 def test_the_kernels_cache_in_the_keyed_directory_only():
     root = _cache.enable()  # this session's solver (conftest has run the kernels)
-    assert root is not None and root.name.endswith(_cache.source_digest()[:16])
+    assert root is not None and root.name.endswith(_cache.DIGEST[:16])
     from solver._event import integrate, integrate_batch
     from solver._paper import integrate_paper_batch
 

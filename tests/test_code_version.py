@@ -26,7 +26,8 @@ def project(tmp_path):
     ignore = shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc")
     shutil.copytree(ROOT / "solver", dest / "solver", ignore=ignore)
     shutil.copytree(ROOT / "pipeline", dest / "pipeline", ignore=ignore)
-    shutil.copytree(ROOT / "conf", dest / "pipeline" / "conf", ignore=ignore)
+    shutil.copytree(ROOT / "conf", dest / "pipeline" / "conf", ignore=ignore,
+                    dirs_exist_ok=True)  # fmt: skip
     return dest
 
 
@@ -52,7 +53,7 @@ def versions(stderr: str) -> tuple[str, str]:
 
 @pytest.mark.parametrize(
     "edited",
-    ["solver/_tableau.py", "solver/_api.py", "pipeline/sampling.py", "pipeline/plan.py"],
+    ["solver/_tableau.py", "solver/_api.py", "pipeline/sampling.py", "pipeline/config.py"],
     ids=lambda p: f"after-an-edit-of-{p}",
 )
 def test_a_cube_is_not_resumed_by_other_code(project, tmp_path, edited):
@@ -87,6 +88,19 @@ def test_the_code_version_covers_the_whole_solver_and_the_deciding_pipeline_modu
 
     covered = {p.name for p in (ROOT / "solver").glob("*.py")}
     assert {"_tableau.py", "_api.py", "_event.py", "_model.py", "__init__.py"} <= covered
-    assert set(config._DECIDING) == {"plan.py", "sampling.py", "execute.py"}
+    assert set(config._DECIDING) == {"config.py", "plan.py", "sampling.py", "execute.py"}
     version = config.code_version()
     assert version.startswith(solver.code_version() + " pipeline+")
+
+
+def test_other_code_and_another_configuration_are_both_named(project, tmp_path):
+    store = tmp_path / "cube.zarr"
+    assert run(project, f"store={store}").returncode == 0
+    source = project / "solver" / "_tableau.py"
+    source.write_text(source.read_text() + "\n# one more line\n")
+    refused = run(project, f"store={store}", "sweep.seed=1")
+    assert refused.returncode == 2
+    assert "differing keys: sweep.seed" in refused.stderr
+    old, new = versions(refused.stderr)
+    assert old != new
+    assert "rerun with the same configuration" not in refused.stderr  # it would not resume

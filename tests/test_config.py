@@ -188,3 +188,43 @@ def test_a_coefficient_of_variation_above_one_is_refused():
 def test_an_unknown_method_is_named_first():
     with pytest.raises(ConfigError, match=r"`solver.method` must be one of event, paper_rk4"):
         make("solver.method=bogus")
+
+
+def test_the_config_options_are_the_solvers():
+    import dataclasses
+
+    import solver
+    from pipeline.config import _METHOD_OPTIONS
+
+    assert set(_METHOD_OPTIONS) == set(solver.METHODS)
+    fields = {f.name for f in dataclasses.fields(SolverConf)}
+    for method, defaults in (("event", solver.EVENT_OPTIONS), ("paper_rk4", solver.PAPER_OPTIONS)):
+        settable = set(defaults) - {"audit"}  # the energy audit is for single runs only
+        assert set(_METHOD_OPTIONS[method]) == settable and settable <= fields
+
+
+def test_a_loaded_configuration_is_read_only():
+    import dataclasses
+
+    cfg = make("sweep=smoke")
+    for obj, name, value in ((cfg.solver, "T", 2.0), (cfg.sweep, "samples", 3),
+                             (cfg.cluster, "kind", "serial"), (cfg, "store", "x.zarr"),
+                             (cfg.sweep.case_table["ki_ci"], "delta_ki", 0.5)):  # fmt: skip
+        with pytest.raises(dataclasses.FrozenInstanceError, match=name):
+            setattr(obj, name, value)
+    changed = dataclasses.replace(cfg.solver, T=2.0)  # a changed copy, checked and resolved
+    assert changed.spec.T == 2.0 and cfg.solver.spec.T == 10.0
+    with pytest.raises(ConfigError, match="`T` must be finite and > 0 s"):
+        dataclasses.replace(cfg.solver, T=-1.0)
+
+
+@pytest.mark.parametrize("address", ["notaurl", "foo://x:1", "tcp://host", "tcp://h:1:2"])
+def test_a_malformed_scheduler_address_is_refused(address):
+    with pytest.raises(ConfigError, match=r"`cluster.address` must be SCHEME://HOST:PORT"):
+        make(f"cluster.address={address}")
+
+
+@pytest.mark.parametrize("address", ["tcp://127.0.0.1:8786", "tls://sched.example:8786",
+                                     "10.0.0.5:8786", "ucx://node-3:8786"])  # fmt: skip
+def test_well_formed_scheduler_addresses_load(address):
+    assert make(f"cluster.address={address}").cluster.address == address

@@ -362,3 +362,35 @@ def test_an_unreachable_scheduler_is_a_clear_error(tmp_path):
     )
     again = run_pipeline(*QUICK, "cluster=serial", f"store={tmp_path / 'a.zarr'}")
     assert again.returncode == 0 and "found 0 of 9 blocks done" in again.stdout
+
+
+@pytest.mark.parametrize("override", ["+sweep.sampels=50", "+foo=1"], ids=["typo", "top-level"])
+def test_the_cli_refuses_a_key_the_schema_does_not_know(tmp_path, override):
+    url = tmp_path / "never.zarr"
+    out = run_pipeline(*QUICK, "cluster=serial", f"store={url}", override)
+    key = override[1:].split("=")[0]
+    assert out.returncode == 2 and f"error: `{key}`" in out.stderr, out.stderr
+    assert "Traceback" not in out.stderr and not url.exists()
+
+
+def test_a_malformed_scheduler_address_fails_before_any_store(tmp_path):
+    url = tmp_path / "never.zarr"
+    out = run_pipeline(*QUICK, "cluster.address=notaurl", f"store={url}")
+    assert out.returncode == 2 and "`cluster.address` must be SCHEME://HOST:PORT" in out.stderr
+    assert not url.exists()
+
+
+@pytest.mark.parametrize("what", ["empty-dir", "file", "other-zarr"])
+def test_a_report_of_what_is_not_a_cube_is_a_clear_error(tmp_path, what):
+    import zarr
+
+    target = tmp_path / "x"
+    if what == "empty-dir":
+        target.mkdir()
+    elif what == "file":
+        target.write_text("not a cube")
+    else:
+        zarr.open_group(str(target), mode="w").create_array("a", shape=(2,), dtype="f8")
+    out = run_pipeline("action=report", f"store={target}")
+    assert out.returncode == 2 and "is not a cube made by this pipeline" in out.stderr
+    assert "Traceback" not in out.stderr
