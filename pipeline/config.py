@@ -36,8 +36,8 @@ SENSITIVITY_DIMS = ("mass_ratio", "stiffness_ratio", "gap", "eccentricity")
 # solver's default, which lives only in solver.EVENT_OPTIONS / solver.PAPER_OPTIONS).  The
 # energy audit is for single runs only (solver.simulate), never a sweep's.
 _METHOD_OPTIONS = {
-    method: tuple(k for k in defaults if k != "audit")
-    for method, defaults in (("event", solver.EVENT_OPTIONS), ("paper_rk4", solver.PAPER_OPTIONS))
+    method: tuple(k for k in solver.method_options(method) if k != "audit")
+    for method in solver.METHODS
 }
 
 

@@ -114,6 +114,13 @@ _METHODS: Mapping[str, _Method] = MappingProxyType({
 METHODS = tuple(_METHODS)
 
 
+def method_options(method: str) -> Mapping[str, Any]:
+    """A method's options and their defaults (read-only), from the registry."""
+    if method not in _METHODS:
+        raise ValueError(f"`method` must be one of {', '.join(METHODS)}; got {method!r}")
+    return _METHODS[method].defaults
+
+
 @dataclass(frozen=True)
 class Trajectory:
     """A recorded run: one row per accepted step and two per switch (before and after).

@@ -56,7 +56,8 @@ def test_defaults_are_the_papers_robust_study():
 def test_the_solver_defaults_live_in_the_solver_alone():
     import solver
 
-    for method, defaults in (("event", solver.EVENT_OPTIONS), ("paper_rk4", solver.PAPER_OPTIONS)):
+    for method in solver.METHODS:
+        defaults = solver.method_options(method)
         raw = compose_raw(f"solver={method}")["solver"]
         set_here = {k for k in defaults if raw.get(k) is not None}
         assert set_here == set(), f"conf/solver/{method}.yaml repeats {set_here}"
@@ -198,7 +199,10 @@ def test_the_config_options_are_the_solvers():
 
     assert set(_METHOD_OPTIONS) == set(solver.METHODS)
     fields = {f.name for f in dataclasses.fields(SolverConf)}
-    for method, defaults in (("event", solver.EVENT_OPTIONS), ("paper_rk4", solver.PAPER_OPTIONS)):
+    assert solver.method_options("event") is solver.EVENT_OPTIONS
+    assert solver.method_options("paper_rk4") is solver.PAPER_OPTIONS
+    for method in solver.METHODS:
+        defaults = solver.method_options(method)
         settable = set(defaults) - {"audit"}  # the energy audit is for single runs only
         assert set(_METHOD_OPTIONS[method]) == settable and settable <= fields
 
