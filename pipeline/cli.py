@@ -60,6 +60,8 @@ def run(cfg: Config) -> int:
             return print_job_script(cfg)
         if cfg.action == "report":
             return report_only(cfg)
+        if cfg.sweep.kind == "adaptive":
+            return run_adaptive(cfg)
         return run_sweep(cfg)
     except tuple(EXIT_CODES) as exc:
         return exit_code(exc)
@@ -102,6 +104,48 @@ def run_sweep(cfg: Config) -> int:
             f"{len(tally.errors)} blocks did not complete; run the same command again to "
             "compute them"
         )
+    return 0
+
+
+def run_adaptive(cfg: Config) -> int:
+    """The adaptive study (docs/ADAPTIVE.md): open its store, run the rounds, record and
+    print the answer, report."""
+    import json
+
+    from . import adaptive
+
+    t_start = time.perf_counter()
+    study = adaptive.make_study(cfg.sweep)
+    url = store.normalize(cfg.store_path())
+    cube, origin = adaptive.open_cube(url, study, cfg, cfg.overwrite)
+    print(f"store: {url} ({origin})")
+    print(
+        f"plan: adaptive study, cases {', '.join(n for n, _ in study.cases)}; starting grid "
+        f"{len(cfg.sweep.stiffness_ratio)} x {len(cfg.sweep.gap)}, {study.lattice.levels} "
+        f"refinement levels, delta {cfg.sweep.indifference:g} W, target PCS {cfg.sweep.pcs:g}, "
+        f"budget {study.max_runs} runs per case, at most {len(study.schedule)} rounds"
+    )
+    sys.stdout.flush()
+    try:
+        with open_executor(cfg.cluster, announce=_say) as executor:
+            runs = adaptive.Runs(study, cube, executor, cfg.solver.spec)
+            cases = adaptive.run_rounds(study, runs, say=_say, on_round=cube.write_state)
+    except KeyboardInterrupt:
+        raise Interrupted(
+            f"interrupted: the runs computed so far are in {url}; run the same command "
+            "again to resume"
+        ) from None
+    except adaptive.RoundFailed as exc:
+        raise BlocksFailed(f"{exc}; the runs so far are kept: run the same command again "
+                           "to resume") from None  # fmt: skip
+    optimum = {c.name: adaptive.answer(study, c) for c in cases}
+    cube.root.attrs["optimum"] = json.dumps(optimum)
+    cube.root.attrs["wall_seconds"] = time.perf_counter() - t_start
+    store.finalize(url)
+    adaptive.print_answer(optimum, cfg.sweep)
+    if cfg.report:
+        print(f"report: {write_report(url, cfg)}")
+    print(f"wall time {time.perf_counter() - t_start:.1f} s")
     return 0
 
 
@@ -229,6 +273,17 @@ def summarise(url: str) -> None:
     from .report import recorded_config
 
     ds = xr.open_zarr(url, consolidated=False)
+    if "design" in ds.dims:
+        import json
+
+        from .adaptive import print_answer
+
+        optimum = ds.attrs.get("optimum")
+        if optimum is None:
+            print(f"adaptive cube: {url} is unfinished: run the same study again to resume it")
+            return
+        print_answer(json.loads(optimum), recorded_config(ds).sweep)
+        return
     status = ds["status"].values
     run_mask = status >= 0
     print(

@@ -27,11 +27,16 @@ from omegaconf import MISSING
 
 import solver
 
-SWEEP_KINDS = ("robust", "sensitivity")
+SWEEP_KINDS = ("robust", "sensitivity", "adaptive")
 CLUSTER_KINDS = ("local", "address", "slurm", "serial")
 ACTIONS = ("run", "report")
 ROBUST_DIMS = ("case", "stiffness_ratio", "gap", "sample")
 SENSITIVITY_DIMS = ("mass_ratio", "stiffness_ratio", "gap", "eccentricity")
+ADAPTIVE_DIMS = ("case", "design", "sample")
+DESIGN_AXES = ("stiffness_ratio", "gap")
+ADAPTIVE_SETTINGS = ("indifference", "pcs", "n0", "batch", "growth", "max_runs",
+                     "refine_levels", "refine_at", "elec_tolerance")  # fmt: skip
+MAX_REFINE_LEVELS = 6  # 1/64 of the starting spacing; each level quadruples the lattice
 # The options a SolverConf can set, per method, as the solver defines them (null takes the
 # solver's default, which lives only in solver.EVENT_OPTIONS / solver.PAPER_OPTIONS).  The
 # energy audit is for single runs only (solver.simulate), never a sweep's.
@@ -154,11 +159,12 @@ class Case(_ReadOnly):
 
 @dataclass
 class SweepConf(_ReadOnly):
-    """What is computed: the design grid, the uncertainty cases (robust) or the other swept
-    parameters (sensitivity), the fixed parameters and the chunks (= tasks)."""
+    """What is computed: the design grid, the uncertainty cases (robust, adaptive) or the
+    other swept parameters (sensitivity), the adaptive procedure's settings, the fixed
+    parameters and the chunks."""
 
     name: str = MISSING
-    kind: str = MISSING  # robust | sensitivity
+    kind: str = MISSING  # robust | sensitivity | adaptive
     stiffness_ratio: list[float] = MISSING  # k_h1/m_h, rad^2/s^2
     gap: list[float] = MISSING  # g, m
     # robust
@@ -171,6 +177,17 @@ class SweepConf(_ReadOnly):
     # sensitivity
     mass_ratio: list[float] = field(default_factory=list)  # m_c/m_h
     eccentricity: Linspace | None = None  # Delta, m
+    # adaptive (docs/ADAPTIVE.md): the starting grid is stiffness_ratio x gap
+    indifference: float = 10.0  # W, delta: designs within delta of the best are as good
+    pcs: float = 0.95  # the target probability of correct selection, 1 - alpha
+    n0: int = 20  # first-stage samples per design
+    batch: int = 20  # samples added per round, at least ...
+    growth: float = 0.25  # ... or this fraction of the samples so far, if more
+    max_runs: int = 26_000  # per case (the grid study's)
+    refine_levels: int = 2  # halvings of the design spacing around the survivors
+    refine_at: int = 4  # refine once at most this many designs are left in play
+    elec_tolerance: float = 0.05  # W, eps: E{pi_elec} within eps of c_elec may go either way
+    box: dict[str, list[float]] = field(default_factory=dict)  # [lo, hi]; default: the grid's
     # fixed physical parameters (solver.Parameters fields) for every run of the sweep
     fixed: dict[str, float] = field(default_factory=dict)
     # chunk (and task) size along each dimension of the cube
@@ -197,10 +214,12 @@ class SweepConf(_ReadOnly):
                 _fail(f"sweep.chunks.{dim}", size,
                       f"a chunk size for one of {', '.join(self.dims)}")  # fmt: skip
             _count(f"sweep.chunks.{dim}", size)
-        if self.kind == "robust":
-            self._check_robust()
-        else:
+        if self.kind == "sensitivity":
             self._check_sensitivity()
+        else:
+            self._check_robust()
+        if self.kind == "adaptive":
+            self._check_adaptive()
         self._seal()
 
     def _check_robust(self) -> None:
@@ -222,6 +241,44 @@ class SweepConf(_ReadOnly):
                 _fail(f"sweep.fixed.{k}", self.fixed[k],
                       "left to the sweep (it is a design or uncertain variable)")  # fmt: skip
 
+    def _check_adaptive(self) -> None:
+        _number("sweep.indifference", self.indifference, positive=True, unit="W")
+        if isinstance(self.pcs, bool) or not isinstance(self.pcs, (int, float)) or not (
+            0.5 < self.pcs < 1.0
+        ):
+            _fail("sweep.pcs", self.pcs, "a probability > 0.5 and < 1")
+        _count("sweep.n0", self.n0, minimum=2)
+        _count("sweep.batch", self.batch)
+        _number("sweep.growth", self.growth)
+        _count("sweep.max_runs", self.max_runs)
+        if not isinstance(self.refine_levels, int) or isinstance(self.refine_levels, bool) or not (
+            0 <= self.refine_levels <= MAX_REFINE_LEVELS
+        ):
+            _fail("sweep.refine_levels", self.refine_levels,
+                  f"an integer from 0 to {MAX_REFINE_LEVELS}")  # fmt: skip
+        _count("sweep.refine_at", self.refine_at)
+        _number("sweep.elec_tolerance", self.elec_tolerance, positive=True, unit="W")
+        if not self.common_random_numbers:
+            _fail("sweep.common_random_numbers", self.common_random_numbers,
+                  "true for an adaptive study (it compares designs on paired samples)")  # fmt: skip
+        for axis, bounds in self.box.items():
+            key = f"sweep.box.{axis}"
+            if axis not in DESIGN_AXES:
+                _fail(key, bounds, f"a box side for one of {', '.join(DESIGN_AXES)}")
+            if not isinstance(bounds, list) or len(bounds) != 2:
+                _fail(key, bounds, "a pair [lo, hi]")
+            grid = getattr(self, axis)
+            lo = _number(f"{key}[0]", bounds[0], positive=axis == "stiffness_ratio")
+            hi = _number(f"{key}[1]", bounds[1], positive=axis == "stiffness_ratio")
+            if lo > min(grid) or hi < max(grid):
+                _fail(key, bounds, f"a box around the starting grid ({min(grid):g} to "
+                                   f"{max(grid):g})")  # fmt: skip
+        first = len(self.stiffness_ratio) * len(self.gap) * self.n0
+        if self.max_runs < first:
+            _fail("sweep.max_runs", self.max_runs,
+                  f">= the first stage's {first} runs ({len(self.stiffness_ratio)} x "
+                  f"{len(self.gap)} designs x n0 {self.n0})")  # fmt: skip
+
     def _check_sensitivity(self) -> None:
         _grid("sweep.mass_ratio", self.mass_ratio, positive=True, unit="")
         if self.eccentricity is None:
@@ -234,7 +291,7 @@ class SweepConf(_ReadOnly):
     @property
     def dims(self) -> tuple[str, ...]:
         """The cube's dimensions, in order."""
-        return ROBUST_DIMS if self.kind == "robust" else SENSITIVITY_DIMS
+        return {"robust": ROBUST_DIMS, "adaptive": ADAPTIVE_DIMS}.get(self.kind, SENSITIVITY_DIMS)
 
     @property
     def base(self) -> solver.Parameters:
@@ -255,7 +312,18 @@ class SweepConf(_ReadOnly):
             "chunks": {d: int(self.chunks.get(d, 0)) for d in self.dims},
             "fixed": dataclasses.asdict(self.base),
         }
-        if self.kind == "robust":
+        if self.kind == "adaptive":
+            box = {a: [float(min(getattr(self, a))), float(max(getattr(self, a)))]
+                   for a in DESIGN_AXES}  # fmt: skip
+            box.update({a: [float(v) for v in b] for a, b in self.box.items()})
+            out.update(
+                cases={c: dataclasses.asdict(v) for c, v in self.selected_cases().items()},
+                seed=self.seed,
+                c_elec=float(self.c_elec),  # it decides feasibility, so what is computed
+                box=box,
+                **{k: getattr(self, k) for k in ADAPTIVE_SETTINGS},
+            )
+        elif self.kind == "robust":
             out.update(
                 cases={c: dataclasses.asdict(v) for c, v in self.selected_cases().items()},
                 samples=self.samples,

@@ -71,6 +71,14 @@ def run_block(target: store.Target, plan: Plan, block: Block, spec: solver.Solve
     return BlockDone(block.index, block.n_runs, n_failed, time.perf_counter() - t0)
 
 
+def solve_runs(columns: dict[str, np.ndarray], base: solver.Parameters,
+               spec: solver.SolverSpec) -> dict[str, np.ndarray]:  # fmt: skip
+    """Runs given by their parameter columns (the adaptive study's tasks): every result
+    column.  Runs on a worker; everything it gets is plain data."""
+    res = solver.simulate_batch(columns, base=base, spec=spec)
+    return {name: np.asarray(getattr(res, name)) for name in RESULT_NAMES}
+
+
 def warm_kernels(method: str) -> str:
     """Compile (or load from numba's cache) the kernels a task will call."""
     solver.simulate_batch({"gap": [0.01]}, T=1e-3, method=method)
@@ -86,6 +94,9 @@ class Executor(Protocol):
 
     def run(self, target: store.Target, plan: Plan, blocks: Iterable[Block],
             spec: solver.SolverSpec, on_done: OnDone) -> list[BlockFailed]: ...  # fmt: skip
+
+    def solve(self, tasks: list[dict[str, np.ndarray]], base: solver.Parameters,
+              spec: solver.SolverSpec) -> list[dict[str, np.ndarray]]: ...  # fmt: skip
 
 
 def _outcome(fn: Callable[..., BlockDone], *args: Any) -> BlockDone | BaseException:
@@ -118,6 +129,11 @@ class SerialExecutor:
         outcomes = ((b, _outcome(run_block, target, plan, b, spec)) for b in blocks)
         return _record(target, outcomes, on_done)
 
+    def solve(self, tasks: list[dict[str, np.ndarray]], base: solver.Parameters,
+              spec: solver.SolverSpec) -> list[dict[str, np.ndarray]]:  # fmt: skip
+        """Each task's results, in order (a task that raises raises here)."""
+        return [solve_runs(t, base, spec) for t in tasks]
+
 
 class DaskExecutor:
     """Submit one task per block to a ``distributed.Client``; mark blocks done as they
@@ -149,6 +165,17 @@ class DaskExecutor:
         }  # fmt: skip
         outcomes = ((futures[f], _outcome(f.result)) for f in as_completed(futures))
         return _record(target, outcomes, on_done)
+
+    def solve(self, tasks: list[dict[str, np.ndarray]], base: solver.Parameters,
+              spec: solver.SolverSpec) -> list[dict[str, np.ndarray]]:  # fmt: skip
+        """Each task's results, in order; a lost worker's tasks are retried elsewhere, a
+        task that raises raises here."""
+        if self.warm_first:
+            self.warm(spec.method)
+            self.warm_first = False
+        futures = [self.client.submit(solve_runs, t, base, spec, pure=False,
+                                      retries=self.retries) for t in tasks]  # fmt: skip
+        return self.client.gather(futures)
 
 
 @contextlib.contextmanager

@@ -366,3 +366,68 @@ def time_history(
         ax.legend(markerscale=4)
         paths.append(_save(fig, outdir / "phase_portrait.png"))
     return paths
+
+
+# --- the adaptive study ----------------------------------------------------------------------
+
+
+def adaptive_design_map(ds: xr.Dataset, optimum: dict, outdir: Path) -> Path:
+    """Per case, every design evaluated on the (g, k_h1/m_h) plane, coloured by the round in
+    which it left play (beaten: filled; infeasible or failed: crosses), the designs still
+    in play at the end ringed, the answer starred."""
+    cases = [str(c) for c in ds["case"].values]
+    n_rounds = max(1, int(ds.sizes.get("round", 1)))
+    with style():
+        fig, axes = plt.subplots(1, len(cases), figsize=(3.6 * len(cases), 3.6), squeeze=False)
+        cmap = plt.get_cmap("viridis", n_rounds)
+        for ax, case in zip(axes[0], cases, strict=True):
+            sub = ds.sel(case=case)
+            seen = sub["added_round"].values >= 0
+            gap = ds["gap"].values[seen] * 1e3
+            k = ds["stiffness_ratio"].values[seen]
+            left = sub["left"].values[seen]
+            when = sub["left_round"].values[seen]
+            beaten = left == 1
+            sc = ax.scatter(gap[beaten], k[beaten], c=when[beaten], cmap=cmap, vmin=0.5,
+                            vmax=n_rounds + 0.5, s=14)  # fmt: skip
+            out = (left == 2) | (left == 3)
+            ax.scatter(gap[out], k[out], c=when[out], cmap=cmap, vmin=0.5,
+                       vmax=n_rounds + 0.5, marker="x", s=14)  # fmt: skip
+            alive = left == 0
+            ax.scatter(gap[alive], k[alive], facecolors="none", edgecolors="k", s=40,
+                       label="in play at the end")  # fmt: skip
+            o = optimum.get(case, {})
+            if o.get("J") is not None:
+                _star(ax, o["gap"], o["stiffness_ratio"], "answer")
+            ax.set_title(case)
+            ax.set_xlabel(LABELS["gap"])
+            ax.set_ylabel(LABELS["stiffness_ratio"])
+        fig.colorbar(sc, ax=axes[0].tolist(), label="round it left play")
+        axes[0][0].legend(loc="upper right")
+        return _save(fig, outdir / "adaptive_design_map.png")
+
+
+def adaptive_rounds(ds: xr.Dataset, outdir: Path) -> Path:
+    """Per case over the rounds: the estimated probability of correct selection and the
+    half-width of the leader's 95% interval of J, against the runs used."""
+    with style():
+        fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.4))
+        for i, case in enumerate(str(c) for c in ds["case"].values):
+            sub = ds.sel(case=case)
+            runs = sub["round_runs"].values
+            use = runs >= 0
+            if not use.any():
+                continue
+            color = _color(case, i)
+            a1.plot(runs[use], sub["round_pcs_estimate"].values[use], "o-", ms=3,
+                    color=color, label=case)  # fmt: skip
+            half = (sub["round_J_hi"].values - sub["round_J_lo"].values)[use] / 2
+            a2.plot(runs[use], half, "o-", ms=3, color=color, label=case)
+        a1.set_xlabel("runs used")
+        a1.set_ylabel("estimated P(correct selection)")
+        a1.set_ylim(-0.02, 1.02)
+        a1.legend()
+        a2.set_xlabel("runs used")
+        a2.set_ylabel("95% half-width of J at the leader (W)")
+        a2.set_yscale("symlog", linthresh=1.0)
+        return _save(fig, outdir / "adaptive_rounds.png")

@@ -147,6 +147,8 @@ def write_report(url: str, report_dir: Path | None = None, *, n_boot: int = 1000
     """Write ``report.md`` and its figures for the cube at ``url`` (and a companion cube of
     the other kind found beside it); return the report's path."""
     kind = json.loads(_open(url).attrs["result_config"])["sweep"]["kind"]
+    if kind == "adaptive":
+        return write_adaptive_report(url, report_dir)
     robust_url = url if kind == "robust" else find_companion(url, "robust")
     sens_url = url if kind == "sensitivity" else find_companion(url, "sensitivity")
     robust = load_robust(robust_url, n_boot) if robust_url else None
@@ -334,3 +336,78 @@ def _design(point: tuple[float, float] | None) -> str:
 
 def _images(paths: list[Path]) -> list[str]:
     return [f"![{p.stem}]({p.name})\n" for p in paths]
+
+
+# --- the adaptive study ----------------------------------------------------------------------
+
+
+def write_adaptive_report(url: str, report_dir: Path | None = None) -> Path:
+    """``report.md`` for an adaptive cube: the answer per case beside the grid study's (a
+    robust cube beside it made with the same solver settings, if any) and the paper's, the
+    design map and the rounds."""
+    from .analysis import PAPER_OPTIMUM
+    from .figures import adaptive_design_map, adaptive_rounds
+
+    cube = load_cube(url)
+    ds = cube.ds
+    optimum = json.loads(ds.attrs.get("optimum", "{}"))
+    outdir = Path(report_dir) if report_dir else default_dir(url)
+    outdir.mkdir(parents=True, exist_ok=True)
+    grid_url = find_companion(url, "robust")
+    grid = {}
+    if grid_url:
+        c_elec = cube.resolved["sweep"]["c_elec"]
+        grid = {o.case: o for o in robust_optimum(_open(grid_url), c_elec)}
+    rows = []
+    for case, o in optimum.items():
+        g = grid.get(case)
+        paper = PAPER_OPTIMUM.get(case)
+        if o["J"] is None:
+            ours = f"none ({o['outcome']})"
+            j_txt = e_txt = "–"
+        else:
+            ours = f"({o['stiffness_ratio']:.6g}, {o['gap']:.6g})"
+            j_txt = f"{o['J']:.1f} [{o['J_ci'][0]:.1f}, {o['J_ci'][1]:.1f}]"
+            e_txt = f"{o['E_pi_elec']:.3f} [{o['E_pi_elec_ci'][0]:.3f}, {o['E_pi_elec_ci'][1]:.3f}]"
+        rows.append([
+            case, ours, j_txt, e_txt, f"{o['pcs']:.3f} ({o['pcs_kind']})", f"{o['runs']:,}",
+            str(len(o["survivors"])),
+            "–" if g is None or not g.found else f"({g.stiffness_ratio:g}, {g.gap:g}), "
+                                                 f"J {g.J:.1f}",
+            _design(paper),
+        ])  # fmt: skip
+    events = json.loads(ds.attrs.get("events", "{}"))
+    md = [
+        "# Adaptive robust design of the vibro-impact electro-mechanical system",
+        "",
+        "The robust optimum per case to a stated probability of correct selection "
+        "(docs/ADAPTIVE.md): J = E{π_imp} and E{π_elec} with 95% intervals (W), the "
+        "probability of correct selection (certified: the stop rule held; estimated: the "
+        "case stopped at its budget; exact: no Monte Carlo error), the runs used (the grid "
+        "study uses 26,000 per case), the designs left that could not be separated from "
+        "the answer within δ, and the grid study's and the paper's optima.",
+        "",
+        _table(["case", "design (k_h1/m_h, g)", "J (W)", "E{π_elec} (W)", "PCS", "runs",
+                "not separated", "grid study", "paper"], rows),  # fmt: skip
+        "",
+        "" if grid_url else "No grid study (sweep=robust) with the same solver settings was "
+        "found beside this cube; run `python -m pipeline` with the same `solver` options to "
+        "compare.",
+        "",
+        "## Design map",
+        "",
+        *_images([adaptive_design_map(ds, optimum, outdir)]),
+        "## Rounds",
+        "",
+        *_images([adaptive_rounds(ds, outdir)]),
+        "## Events",
+        "",
+        *[f"- {case}: {e}" for case, es in events.items() for e in es],
+        "",
+        *render_provenance([cube]),
+        f"_Written {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC by `python -m pipeline`._",
+        "",
+    ]
+    path = outdir / "report.md"
+    path.write_text("\n".join(md))
+    return path

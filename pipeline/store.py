@@ -213,11 +213,10 @@ def is_cube(url: str) -> bool:
         return False
 
 
-def open_existing(url: str, cfg: Config) -> tuple[np.ndarray, Target] | None:
-    """Check that the store at ``url`` was made from this configuration by this code;
-    return its completion flags and target, or None if its template was never finished (a
-    job stopped while creating it: nothing was computed, it can be made anew).  Raise
-    ``StoreError`` for anything else."""
+def check_same(url: str, cfg: Config) -> dict[str, Any]:
+    """Check that the store at ``url`` is a cube this pipeline made from this configuration
+    with this code; return its root attributes.  Raise ``StoreError`` naming the keys that
+    differ, or both code versions, otherwise."""
     import zarr
 
     if not is_cube(url):
@@ -249,6 +248,18 @@ def open_existing(url: str, cfg: Config) -> tuple[np.ndarray, Target] | None:
             f"(differing keys: {shown}){also}; {again}choose another store, or set "
             "overwrite=true to start anew"
         )
+    return attrs
+
+
+def open_existing(url: str, cfg: Config) -> tuple[np.ndarray, Target] | None:
+    """Check that the store at ``url`` was made from this configuration by this code;
+    return its completion flags and target, or None if its template was never finished (a
+    job stopped while creating it: nothing was computed, it can be made anew).  Raise
+    ``StoreError`` for anything else."""
+    import zarr
+
+    attrs = check_same(url, cfg)
+    root = zarr.open_group(url, mode="r", use_consolidated=False)
     try:
         done = np.asarray(root[PROGRESS]["done"][:])
     except Exception:  # noqa: BLE001 - no record: the template was never finished

@@ -27,13 +27,18 @@ PIPELINE = {
     "analysis": set(),
     "figures": {"analysis"},
     "report": {"analysis", "config", "figures", "store"},
-    "cli": {"analysis", "config", "execute", "plan", "report", "store", "cluster"},
+    "lattice": set(),
+    "selection": set(),
+    "adaptive": {"config", "execute", "lattice", "sampling", "selection", "store"},
+    "cli": {"adaptive", "analysis", "config", "execute", "plan", "report", "store", "cluster"},
     "__main__": {"config", "cli"},
     "__init__": set(),
 }
 # pipeline module -> third-party packages it must not import
 PIPELINE_FORBIDDEN = {
     "sampling": HEAVY | CONFIGURATION | {"solver"},
+    "selection": HEAVY | CONFIGURATION | {"solver"},
+    "lattice": HEAVY | CONFIGURATION | {"solver"},
     "plan": HEAVY | {"hydra"},
     "config": HEAVY,  # hydra only inside register(): see the next test
     "analysis": {"solver", "dask", "distributed", "zarr", "matplotlib", "hydra", "omegaconf"},

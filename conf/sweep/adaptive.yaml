@@ -1,0 +1,29 @@
+# The robust design optimisation, adaptively (docs/ADAPTIVE.md): the robust optimum of each
+# case to a stated probability of correct selection, on a lattice refined around the
+# survivors, within a budget of runs.  Same problem as sweep=robust: maximise E{pi_imp}
+# subject to E{pi_elec} <= c_elec; the starting grid is the paper's 13 x 20.
+name: adaptive
+kind: adaptive
+stiffness_ratio: [703, 826, 957, 1100, 1250, 1410, 1580, 1760, 1950, 2360, 2810, 3300, 3830]  # k_h1/m_h, rad^2/s^2
+gap: [0.0, 0.002, 0.004, 0.005, 0.006, 0.007, 0.008, 0.009, 0.010, 0.011, 0.012, 0.013, 0.014,
+      0.016, 0.018, 0.020, 0.024, 0.028, 0.033, 0.038]  # g, m
+box: {}                 # {stiffness_ratio: [lo, hi], gap: [lo, hi]}; default: the grid's range
+cases: [deterministic, ki_ci, all_0.1, kh1_0.4]
+case_table:  # coefficients of variation of the Gamma variables K_i, C_i, K_h1
+  deterministic: {delta_ki: 0.0, delta_ci: 0.0, delta_kh1: 0.0}
+  ki_ci: {delta_ki: 0.1, delta_ci: 0.1, delta_kh1: 0.0}
+  all_0.1: {delta_ki: 0.1, delta_ci: 0.1, delta_kh1: 0.1}
+  kh1_0.4: {delta_ki: 0.1, delta_ci: 0.1, delta_kh1: 0.4}
+seed: 20100             # the same keyed samples as sweep=robust: sample s is the same draw
+c_elec: 6.0             # W, the bound on E{pi_elec}
+indifference: 10.0      # W, delta: designs within delta of the best count as equally good
+pcs: 0.95               # target probability of correct selection (alpha = 0.05)
+elec_tolerance: 0.05    # W, eps: a design with E{pi_elec} within eps of c_elec may go either way
+n0: 20                  # first-stage samples per design
+batch: 20               # samples added per round: at least batch ...
+growth: 0.25            # ... or this fraction of the samples so far
+max_runs: 26000         # per case, the grid study's
+refine_levels: 2        # halvings of the design spacing (level 2: a quarter of the grid's)
+refine_at: 4            # a level is refined once at most this many designs are in play
+fixed: {m_c: 0.3, m_h: 0.5, eccentricity: 0.01}  # section 7's masses and Delta
+chunks: {case: 1, design: 32, sample: 256}       # storage chunks of the cube

@@ -1,0 +1,638 @@
+"""The adaptive robust optimisation (docs/ADAPTIVE.md): rounds of runs and decisions.
+
+Each round, for every case still open: run the samples the designs in play lack, then
+decide (``selection.assess``): feasibility, eliminations, the leader, whether it is
+certified; then refine the lattice around the survivors or add samples, within the
+budget.  The cases go round by round together, so that one round's runs fill the
+workers.
+
+Restart: every run is stored as it is computed, and every decision is a pure function of
+the stored runs.  A resumed study replays its rounds from round 1, computing only the
+runs the store lacks, so it reaches the same decisions and the same answer bit for bit.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+import uuid
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+import solver
+
+from . import store as cubes
+from .config import Case, Config, SweepConf, canonical, code_version, config_hash, result_config
+from .execute import RESULT_NAMES
+from .lattice import Lattice, make_lattice
+from .sampling import VARIABLES, standard_draws
+from .selection import IN_PLAY, PENDING, Assessment, Rule, assess
+
+FORMAT = "vibro-impact-rdo adaptive cube v1"
+TASK_RUNS = 64  # runs per task: enough to keep a worker busy, small enough to share a round
+Key = tuple[int, int]  # a design: its indices on the finest lattice
+OUTCOMES = {
+    "certified": "reached the target: certified",
+    "budget": "stopped at the budget: the probability is an estimate",
+    "none feasible": "no design is feasible",
+}
+LEFT_MEANINGS = "in_play beaten infeasible failed"
+
+
+class RoundFailed(Exception):
+    """A task raised; the runs stored so far are kept for the next run."""
+
+
+@dataclass(frozen=True)
+class Study:
+    """What the procedure needs besides the runs: the lattice, the rounds' sample counts,
+    the error levels and the budget.  Built from a validated configuration."""
+
+    cases: tuple[tuple[str, Case], ...]
+    lattice: Lattice
+    schedule: tuple[int, ...]  # samples per design in play after round j (j = 1, 2, ...)
+    alpha: float
+    max_runs: int
+    refine_at: int
+    base: solver.Parameters
+    seed: int
+    rules: dict[str, Rule]
+
+    def level(self, design: Key) -> float:
+        """The one-sided error level of each bound on ``design`` in any round: its share of
+        alpha (the lattice's weight), split over the two kinds of bound (comparison,
+        feasibility) and over every round the schedule can hold."""
+        return self.alpha * self.lattice.weight(design) / (2.0 * len(self.schedule))
+
+
+def schedule(n0: int, batch: int, growth: float, max_runs: int) -> tuple[int, ...]:
+    """r_1 = n0, r_{j+1} = r_j + max(batch, ceil(growth r_j)), while r_j <= max_runs."""
+    out = [n0]
+    while True:
+        nxt = out[-1] + max(batch, math.ceil(growth * out[-1]))
+        if nxt > max_runs:
+            return tuple(out)
+        out.append(nxt)
+
+
+def make_study(sweep: SweepConf) -> Study:
+    lattice = make_lattice(sweep.stiffness_ratio, sweep.gap, sweep.refine_levels, sweep.box)
+    cases = tuple(sweep.selected_cases().items())
+    rules = {
+        name: Rule(sweep.indifference, sweep.c_elec, sweep.elec_tolerance, case.random)
+        for name, case in cases
+    }
+    return Study(
+        cases,
+        lattice,
+        schedule(sweep.n0, sweep.batch, sweep.growth, sweep.max_runs),
+        1.0 - sweep.pcs,
+        sweep.max_runs,
+        sweep.refine_at,
+        sweep.base,
+        sweep.seed,
+        rules,
+    )
+
+
+# --- one case's procedure --------------------------------------------------------------------
+
+
+@dataclass
+class CaseRun:
+    """One case's state between rounds."""
+
+    name: str
+    case: Case
+    random: bool
+    in_play: list[Key] = field(default_factory=list)  # the designs sampled this round
+    new: set[Key] = field(default_factory=set)  # ... of which these enter now
+    r: int = 0  # samples of every design in play before this round
+    r_next: int = 0  # ... after it
+    level: int = 0
+    runs: int = 0
+    outcome: str | None = None
+    last: Assessment | None = None
+    feas: dict[Key, int] = field(default_factory=dict)
+    added: dict[Key, int] = field(default_factory=dict)  # round a design entered
+    left: dict[Key, tuple[int, int, Key | None]] = field(default_factory=dict)  # round, how, by
+    feas_round: dict[Key, int] = field(default_factory=dict)
+    events: list[str] = field(default_factory=list)
+    history: list[dict[str, Any]] = field(default_factory=list)
+
+    @property
+    def open(self) -> bool:
+        return self.outcome is None
+
+
+def _begin(study: Study, name: str, case: Case) -> CaseRun:
+    c = CaseRun(name, case, case.random)
+    start = study.lattice.start()
+    c.in_play, c.new = list(start), set(start)
+    c.r_next = study.schedule[0] if c.random else 1
+    return c
+
+
+def _decide(study: Study, c: CaseRun, j: int, a: Assessment) -> None:
+    """Record round j's decisions and set up round j + 1 (or the case's outcome)."""
+    c.last = a
+    for pos, key in enumerate(c.in_play):
+        if c.feas.get(key, PENDING) == PENDING and a.feasibility[pos] != PENDING:
+            c.feas_round[key] = j
+        c.feas[key] = int(a.feasibility[pos])
+        if a.left[pos] != IN_PLAY:
+            by = c.in_play[a.beaten_by[pos]] if a.beaten_by[pos] >= 0 else None
+            c.left[key] = (j, int(a.left[pos]), by)
+    survivors = [c.in_play[i] for i in a.survivors]
+    leader = c.in_play[a.leader] if a.leader >= 0 else None
+    c.history.append(
+        {"round": j, "samples": c.r, "runs": c.runs, "in_play": len(survivors),
+         "level": c.level, "pcs_estimate": a.pcs_estimate, "J": a.J, "J_lo": a.J_ci[0],
+         "J_hi": a.J_ci[1], "leader": leader, "certified": a.certified}
+    )  # fmt: skip
+    if not survivors:
+        c.outcome = "none feasible"
+        return
+    lattice = study.lattice
+    new: list[Key] = []
+    while c.level < lattice.levels and (len(survivors) <= study.refine_at or a.certified) \
+            and not new:  # fmt: skip
+        c.level += 1
+        around = {n for d in survivors for n in lattice.neighbours(d, c.level)}
+        new = sorted(around - set(c.added))
+        c.events.append(f"round {j}: refined to level {c.level}: {len(new)} designs added "
+                        f"around {len(survivors)} in play")  # fmt: skip
+    if a.certified and not new:
+        c.outcome = "certified"
+        return
+    if not c.random:
+        r_next = 1
+    elif j < len(study.schedule):
+        r_next = study.schedule[j]
+    else:
+        c.outcome = "budget"
+        c.events.append(f"round {j}: the schedule's last round: stopped")
+        return
+    cost = len(survivors) * (r_next - c.r) + len(new) * r_next
+    if new and c.runs + cost > study.max_runs:
+        c.events.append(f"round {j}: refinement to level {c.level} not made: its {len(new)} "
+                        f"designs would take the runs past the budget")  # fmt: skip
+        new = []
+        cost = len(survivors) * (r_next - c.r)
+        if a.certified:
+            c.outcome = "certified"
+            return
+    if c.runs + cost > study.max_runs:
+        c.outcome = "budget"
+        c.events.append(f"round {j}: round {j + 1} would take the runs past the budget "
+                        f"({c.runs} + {cost} > {study.max_runs}): stopped")  # fmt: skip
+        return
+    c.in_play = survivors + new
+    c.new = set(new)
+    c.r_next = r_next
+
+
+# --- the runs: in memory, in the store ---------------------------------------------------------
+
+
+class Runs:
+    """The runs of every case and design, in memory and in the store.  Every design's
+    samples are a prefix 0..n-1 (rounds add samples in order)."""
+
+    def __init__(self, study: Study, cube: AdaptiveCube, executor, spec: solver.SolverSpec):
+        self.study = study
+        self.cube = cube
+        self.executor = executor
+        self.spec = spec
+        self.imp: dict[tuple[str, Key], np.ndarray] = {}
+        self.elec: dict[tuple[str, Key], np.ndarray] = {}
+        self.ok: dict[tuple[str, Key], np.ndarray] = {}
+        self.draws: dict[tuple[str, str], np.ndarray] = {}
+        for (case, key), arrays in cube.stored_runs().items():
+            self.imp[case, key], self.elec[case, key], self.ok[case, key] = arrays
+
+    def register(self, keys: list[Key]) -> None:
+        self.cube.register(self.study, keys)
+
+    def have(self, case: str, key: Key) -> int:
+        arr = self.imp.get((case, key))
+        return 0 if arr is None else len(arr)
+
+    def _draw(self, case: str, variable: str, stop: int) -> np.ndarray:
+        have = self.draws.get((case, variable), np.empty(0))
+        if len(have) < stop:
+            delta = dict(self.study.cases)[case].delta(variable)
+            more = standard_draws(self.study.seed, case, variable, delta,
+                                  np.arange(len(have), stop))  # fmt: skip
+            have = np.concatenate([have, more])
+            self.draws[case, variable] = have
+        return have
+
+    def columns(self, case: str, key: Key, s0: int, s1: int) -> dict[str, np.ndarray]:
+        base = self.study.base
+        ratio, gap = self.study.lattice.coords(key)
+        g = {v: self._draw(case, v, s1)[s0:s1] for v in VARIABLES}
+        return {"k_h1": ratio * base.m_h * g["k_h1"], "k_i": base.k_i * g["k_i"],
+                "c_i": base.c_i * g["c_i"], "gap": np.full(s1 - s0, gap)}  # fmt: skip
+
+    def obtain(self, requests: list[tuple[str, Key, int]]) -> int:
+        """Make every (case, design) of ``requests`` hold its first n samples: compute what
+        neither memory nor the store has, store it, keep it.  Returns the runs computed."""
+        jobs = []
+        for case, key, n in requests:
+            have = self.have(case, key)
+            if have < n:
+                jobs.append((case, key, have, n))
+        if not jobs:
+            return 0
+        cols = [self.columns(*job) for job in jobs]
+        names = cols[0].keys()
+        flat = {k: np.concatenate([c[k] for c in cols]) for k in names}
+        total = len(flat["gap"])
+        n_tasks = max(1, math.ceil(total / TASK_RUNS))
+        edges = np.linspace(0, total, n_tasks + 1).round().astype(int)
+        tasks = [{k: v[a:b] for k, v in flat.items()} for a, b in zip(edges[:-1], edges[1:],
+                                                                     strict=True)]  # fmt: skip
+        try:
+            results = self.executor.solve(tasks, self.study.base, self.spec)
+        except (KeyboardInterrupt, SystemExit):
+            raise
+        except Exception as exc:  # noqa: BLE001 - a bug or a store error: reported, kept
+            raise RoundFailed(f"a task raised {type(exc).__name__}: {exc}") from exc
+        out = {k: np.concatenate([r[k] for r in results]) for k in RESULT_NAMES}
+        out.update({k: flat[k] for k in ("k_h1", "k_i", "c_i")})
+        start = 0
+        writes = []
+        for case, key, s0, s1 in jobs:
+            part = {k: v[start : start + s1 - s0] for k, v in out.items()}
+            start += s1 - s0
+            writes.append((case, key, s0, s1, part))
+            ok = part["status"] == 0
+            for store, name in ((self.imp, "pi_imp"), (self.elec, "pi_elec")):
+                store[case, key] = np.concatenate([store.get((case, key), np.empty(0)),
+                                                   part[name]])  # fmt: skip
+            self.ok[case, key] = np.concatenate([self.ok.get((case, key), np.empty(0, bool)), ok])
+        self.cube.write_runs(writes)
+        return total
+
+    def matrices(self, case: str, keys: list[Key], r: int):
+        imp = np.stack([self.imp[case, k][:r] for k in keys])
+        elec = np.stack([self.elec[case, k][:r] for k in keys])
+        ok = np.stack([self.ok[case, k][:r] for k in keys])
+        return imp, elec, ok
+
+
+# --- the store -------------------------------------------------------------------------------
+
+DATA = cubes.RESULTS + cubes.SAMPLED  # (case, design, sample), status written last
+DESIGN_COORDS = (
+    ("stiffness_ratio", "float64", np.nan, "rad^2/s^2", "k_h1 / m_h (design)"),
+    ("gap", "float64", np.nan, "m", "barrier gap g (design)"),
+    ("lattice_k", "int64", -1, "1", "index of k_h1/m_h on the finest lattice"),
+    ("lattice_g", "int64", -1, "1", "index of g on the finest lattice"),
+    ("level", "int8", -1, "1", "coarsest refinement level holding the design (written last)"),
+)
+DECISIONS = (  # (case, design)
+    ("added_round", "int32", -1, "round the design entered play in this case (-1: never)"),
+    ("left_round", "int32", -1, "round the design left play (-1: still in play or never)"),
+    ("left", "int8", -1, f"how it left play: {LEFT_MEANINGS} (-1: never in play)"),
+    ("beaten_by", "int64", -1, "the design (index) that beat it (-1: none)"),
+    ("feasibility", "int8", -1, "0 pending, 1 feasible, 2 infeasible (-1: never in play)"),
+    ("feasibility_round", "int32", -1, "round its feasibility was decided (-1: not yet)"),
+)
+ROUNDS = (  # (case, round)
+    ("round_samples", "int32", -1, "samples per design in play after the round"),
+    ("round_runs", "int64", -1, "runs used so far"),
+    ("round_in_play", "int32", -1, "designs in play after the round"),
+    ("round_level", "int8", -1, "refinement level of the round"),
+    ("round_pcs_estimate", "float64", np.nan, "estimated probability of correct selection"),
+    ("round_J", "float64", np.nan, "the leader's J = E{pi_imp}, W"),
+    ("round_J_lo", "float64", np.nan, "the leader's 95% interval of J, low, W"),
+    ("round_J_hi", "float64", np.nan, "the leader's 95% interval of J, high, W"),
+    ("round_leader", "int64", -1, "the leader (design index; -1: none declared feasible)"),
+    ("round_certified", "int8", -1, "1 if the stop rule held"),
+)
+CHUNK_DESIGNS, CHUNK_SAMPLES, CHUNK_ROUNDS = 32, 256, 64
+
+
+class AdaptiveCube:
+    """The adaptive study's Zarr store: dims case, design, sample (and round); designs and
+    samples are appended as the rounds go.  Only the driver writes it."""
+
+    def __init__(self, url: str, names: list[str]):
+        import zarr
+
+        self.url = url
+        self.root = zarr.open_group(url, mode="r+", use_consolidated=False)
+        self.names = names
+        self.keys: list[Key] = []
+        self.index: dict[Key, int] = {}
+        lk, lg, lv = (np.asarray(self.root[n][:]) for n in ("lattice_k", "lattice_g", "level"))
+        for i in range(len(lv)):
+            if lv[i] < 0:
+                break  # appended but never finished: taken again from here
+            self._add(int(lk[i]), int(lg[i]))
+
+    def _add(self, k: int, g: int) -> int:
+        self.index[(k, g)] = len(self.keys)
+        self.keys.append((k, g))
+        return self.index[(k, g)]
+
+    @staticmethod
+    def create(url: str, study: Study, cfg: Config) -> AdaptiveCube:
+        import xarray as xr
+
+        names = [n for n, _ in study.cases]
+        nc = len(names)
+        coords: dict[str, Any] = {
+            "case": xr.Variable("case", np.asarray(names, dtype=object),
+                                {"long_name": "uncertainty case (docs/MODEL.md section 7)"}),
+            "design": xr.Variable("design", np.arange(0, dtype=np.int64), {"long_name": "design"}),
+            "sample": xr.Variable("sample", np.arange(0, dtype=np.int64),
+                                  {"long_name": "Monte Carlo sample (the same draw everywhere)"}),
+            "round": xr.Variable("round", np.arange(0, dtype=np.int64), {"long_name": "round"}),
+        }  # fmt: skip
+        for key in ("delta_ki", "delta_ci", "delta_kh1"):
+            coords[key] = xr.Variable("case", [getattr(c, key) for _, c in study.cases],
+                                      {"units": "1", "long_name": f"coefficient of variation "
+                                                                 f"{key[6:]}"})  # fmt: skip
+        enc: dict[str, Any] = {
+            "design": {"chunks": (CHUNK_DESIGNS,)},
+            "sample": {"chunks": (CHUNK_SAMPLES,)},
+            "round": {"chunks": (CHUNK_ROUNDS,)},
+        }
+        for name, dtype, fill, units, long in DESIGN_COORDS:
+            coords[name] = xr.Variable("design", np.zeros(0, dtype), {"units": units,
+                                                                      "long_name": long})
+            enc[name] = {"chunks": (CHUNK_DESIGNS,), "fill_value": fill}
+        data = {}
+        for v in DATA:
+            attrs = {"units": v.units, "long_name": v.long_name}
+            if v.name == "status":
+                attrs["flag_values"] = [-1] + [int(s) for s in solver.Status]
+                attrs["flag_meanings"] = "not_run " + " ".join(s.name.lower()
+                                                               for s in solver.Status)
+            data[v.name] = xr.Variable(("case", "design", "sample"),
+                                       np.zeros((nc, 0, 0), v.dtype), attrs)  # fmt: skip
+            enc[v.name] = {"chunks": (1, CHUNK_DESIGNS, CHUNK_SAMPLES), "fill_value": v.fill}
+        for name, dtype, fill, long in DECISIONS:
+            data[name] = xr.Variable(("case", "design"), np.zeros((nc, 0), dtype),
+                                     {"long_name": long})  # fmt: skip
+            enc[name] = {"chunks": (1, CHUNK_DESIGNS), "fill_value": fill}
+        for name, dtype, fill, long in ROUNDS:
+            data[name] = xr.Variable(("case", "round"), np.zeros((nc, 0), dtype),
+                                     {"long_name": long})  # fmt: skip
+            enc[name] = {"chunks": (1, CHUNK_ROUNDS), "fill_value": fill}
+        attrs = {
+            "title": "vibro-impact adaptive robust optimisation",
+            "format": cubes.FORMAT,
+            "cube": FORMAT,
+            "config": canonical(cfg.as_dict()),
+            "result_config": canonical(result_config(cfg)),
+            "config_hash": config_hash(cfg),
+            "code_version": code_version(),
+            "package_version": solver.__version__,
+            "git_commit": cubes.git_commit() or "unknown",
+            "impact_power": cfg.solver.spec.impact_power,
+            "store_id": uuid.uuid4().hex,
+            "alpha": study.alpha,
+            "rounds_max": len(study.schedule),
+            "events": "{}",
+        }
+        ds = xr.Dataset(data, coords, attrs)
+        ds.to_zarr(url, mode="w", consolidated=False, zarr_format=3, encoding=enc)
+        return AdaptiveCube(url, names)
+
+    # -- growing the arrays
+
+    def _resize(self, dim: str, size: int) -> None:
+        for name, arr in self.root.arrays():
+            dims = arr.metadata.dimension_names or ()
+            if dim in dims:
+                shape = list(arr.shape)
+                ax = dims.index(dim)
+                if shape[ax] < size:
+                    shape[ax] = size
+                    arr.resize(tuple(shape))
+                    if name == dim:
+                        arr[:] = np.arange(size, dtype=arr.dtype)
+
+    def register(self, study: Study, keys: list[Key]) -> None:
+        """Give new designs their index; their coordinates are stored before any run."""
+        new = [k for k in keys if k not in self.index]
+        if not new:
+            return
+        first = len(self.keys)
+        for k in new:
+            self._add(*k)
+        self._resize("design", len(self.keys))
+        sl = slice(first, len(self.keys))
+        coords = [study.lattice.coords(k) for k in new]
+        self.root["stiffness_ratio"][sl] = np.array([c[0] for c in coords])
+        self.root["gap"][sl] = np.array([c[1] for c in coords])
+        self.root["lattice_k"][sl] = np.array([k[0] for k in new], dtype=np.int64)
+        self.root["lattice_g"][sl] = np.array([k[1] for k in new], dtype=np.int64)
+        self.root["level"][sl] = np.array([study.lattice.level_of(k) for k in new], np.int8)
+
+    def write_runs(self, writes) -> None:
+        """Store runs: per (case, sample range), every variable for all its designs at once,
+        the status last (a run is stored once its status is)."""
+        if not writes:
+            return
+        self._resize("sample", max(w[3] for w in writes))
+        groups: dict[tuple[int, int, int], list] = {}
+        for case, key, s0, s1, part in writes:
+            groups.setdefault((self.names.index(case), s0, s1), []).append((key, part))
+        order = [v.name for v in DATA if v.name != "status"] + ["status"]
+        for name in order:
+            arr = self.root[name]
+            for (ci, s0, s1), items in groups.items():
+                idx = np.array([self.index[k] for k, _ in items])
+                values = np.stack([p[name] for _, p in items]).astype(arr.dtype)
+                arr.set_orthogonal_selection((ci, idx, slice(s0, s1)), values)
+
+    def stored_runs(self) -> dict[tuple[str, Key], tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """The runs in the store, per case and design: the prefix of samples whose status
+        is stored."""
+        n = len(self.keys)
+        out = {}
+        if n == 0 or self.root["status"].shape[2] == 0:
+            return out
+        status = np.asarray(self.root["status"][:, :n, :])
+        imp = np.asarray(self.root["pi_imp"][:, :n, :])
+        elec = np.asarray(self.root["pi_elec"][:, :n, :])
+        for ci, case in enumerate(self.names):
+            for d, key in enumerate(self.keys):
+                row = status[ci, d]
+                m = int(np.argmin(row >= 0)) if (row < 0).any() else len(row)
+                if m:
+                    out[case, key] = (imp[ci, d, :m], elec[ci, d, :m], row[:m] == 0)
+        return out
+
+    def write_state(self, runs: list[CaseRun]) -> None:
+        """Every decision and round record of the cases, and their event logs."""
+        n_rounds = max((len(c.history) for c in runs), default=0)
+        self._resize("round", n_rounds)
+        n = len(self.keys)
+        for c in runs:
+            ci = self.names.index(c.name)
+            dec = {name: np.full(n, fill, dtype) for name, dtype, fill, _ in DECISIONS}
+            for key, j in c.added.items():
+                d = self.index[key]
+                dec["added_round"][d] = j
+                dec["left"][d] = IN_PLAY
+                dec["feasibility"][d] = c.feas.get(key, PENDING)
+                dec["feasibility_round"][d] = c.feas_round.get(key, -1)
+                if key in c.left:
+                    j_left, how, by = c.left[key]
+                    dec["left_round"][d], dec["left"][d] = j_left, how
+                    dec["beaten_by"][d] = self.index[by] if by is not None else -1
+            for name, *_ in DECISIONS:
+                if n:
+                    self.root[name][ci, :n] = dec[name]
+            if c.history:
+                h = c.history
+                rows = {
+                    "round_samples": [x["samples"] for x in h],
+                    "round_runs": [x["runs"] for x in h],
+                    "round_in_play": [x["in_play"] for x in h],
+                    "round_level": [x["level"] for x in h],
+                    "round_pcs_estimate": [x["pcs_estimate"] for x in h],
+                    "round_J": [x["J"] for x in h],
+                    "round_J_lo": [x["J_lo"] for x in h],
+                    "round_J_hi": [x["J_hi"] for x in h],
+                    "round_leader": [self.index[x["leader"]] if x["leader"] else -1 for x in h],
+                    "round_certified": [int(x["certified"]) for x in h],
+                }
+                for name, values in rows.items():
+                    arr = self.root[name]
+                    arr[ci, : len(h)] = np.asarray(values, dtype=arr.dtype)
+        self.root.attrs["events"] = json.dumps({c.name: c.events for c in runs})
+
+
+def open_cube(url: str, study: Study, cfg: Config, overwrite: bool) -> tuple[AdaptiveCube, str]:
+    """The study's store: new, resumed (same configuration and code), or refused."""
+    if cubes.exists(url):
+        if overwrite:
+            if not cubes.is_cube(url):
+                raise cubes.StoreError(
+                    f"`store` {url!r} exists but is not a cube made by this pipeline; "
+                    "overwrite=true replaces only those: remove it yourself or choose "
+                    "another store"
+                )
+            cubes.remove(url)
+        else:
+            attrs = cubes.check_same(url, cfg)
+            if attrs.get("cube") != FORMAT:
+                raise cubes.StoreError(f"`store` {url!r} is not an adaptive study's cube")
+            return AdaptiveCube(url, [n for n, _ in study.cases]), "resumed"
+    return AdaptiveCube.create(url, study, cfg), "new"
+
+
+# --- the job ---------------------------------------------------------------------------------
+
+
+def _fmt_key(study: Study, key: Key | None) -> str:
+    if key is None:
+        return "none"
+    k, g = study.lattice.coords(key)
+    return f"({k:.6g}, {g:.6g})"
+
+
+def run_rounds(study: Study, runs, say=print, on_round=None) -> list[CaseRun]:
+    """Every case's rounds until its outcome.  ``runs`` gives the samples: ``register(keys)``
+    names new designs, ``obtain([(case, design, n), ...])`` makes each hold its first n
+    samples (computing what is missing; returns the runs computed), and ``matrices(case,
+    designs, r)`` returns their pi_imp, pi_elec and OK flags, (m, r) each (``Runs`` does
+    it with the solver and the store; the tests with a closed form).  ``on_round(cases)``
+    is called after each round's decisions."""
+    cases = [_begin(study, name, case) for name, case in study.cases]
+    j = 0
+    while any(c.open for c in cases):
+        j += 1
+        active = [c for c in cases if c.open]
+        requests = []
+        for c in active:
+            runs.register(c.in_play)
+            for key in c.in_play:
+                c.added.setdefault(key, j)
+                requests.append((c.name, key, c.r_next))
+                c.runs += c.r_next - (0 if key in c.new else c.r)
+        t0 = time.perf_counter()
+        computed = runs.obtain(requests)
+        seconds = time.perf_counter() - t0
+        for c in active:
+            c.r = c.r_next
+            imp, elec, ok = runs.matrices(c.name, c.in_play, c.r)
+            levels = np.array([study.level(k) for k in c.in_play])
+            feas = np.array([c.feas.get(k, PENDING) for k in c.in_play], dtype=np.int8)
+            a = assess(imp, elec, ok, feas, levels, study.rules[c.name])
+            n_in = len(c.in_play)
+            _decide(study, c, j, a)
+            out = n_in - len(a.survivors)
+            lead = c.history[-1]["leader"]
+            say(f"round {j} {c.name}: level {c.history[-1]['level']}, {len(a.survivors)} in "
+                f"play ({out} out), {c.r} samples each, {c.runs} runs, est. PCS "
+                f"{a.pcs_estimate:.3f}, leader {_fmt_key(study, lead)} J {a.J:.1f} W"
+                + (f" [{a.J_ci[0]:.1f}, {a.J_ci[1]:.1f}]" if c.random else "")
+                + (f" -> {OUTCOMES[c.outcome]}" if c.outcome else ""))  # fmt: skip
+        if computed:
+            say(f"round {j}: computed {computed} runs in {seconds:.1f} s")
+        if on_round is not None:
+            on_round(cases)
+    return cases
+
+
+def answer(study: Study, c: CaseRun) -> dict[str, Any]:
+    """The case's answer, as the root attribute ``optimum`` holds it."""
+    a = c.last
+    target = 1.0 - study.alpha
+    base = {"runs": c.runs, "outcome": c.outcome, "indifference": study.rules[c.name].indifference,
+            "rounds": len(c.history), "level": c.level}  # fmt: skip
+    if a is None or a.leader < 0:
+        return {**base, "stiffness_ratio": None, "gap": None, "J": None, "J_ci": None,
+                "E_pi_elec": None, "E_pi_elec_ci": None, "pcs": 0.0, "pcs_kind": "none",
+                "survivors": []}  # fmt: skip
+    keys = c.history[-1]["leader"], [c.in_play[i] for i in a.survivors]
+    lead, surv = keys
+    k, g = study.lattice.coords(lead)
+    certified = c.outcome == "certified"
+    if not c.random:  # no Monte Carlo error: the best of the designs evaluated, exactly
+        pcs, kind = 1.0, "exact"
+    else:
+        pcs, kind = (target, "certified") if certified else (a.pcs_estimate, "estimated")
+    return {
+        **base,
+        "stiffness_ratio": k,
+        "gap": g,
+        "J": a.J,
+        "J_ci": list(a.J_ci),
+        "E_pi_elec": a.E_pi_elec,
+        "E_pi_elec_ci": list(a.E_ci),
+        "pcs": pcs,
+        "pcs_kind": kind,
+        "survivors": [list(study.lattice.coords(s)) for s in surv if s != lead],
+    }
+
+
+GRID_RUNS = 26_000  # the grid study's runs per case (13 x 20 designs x 100 samples)
+
+
+def print_answer(optimum: dict[str, Any], sweep: SweepConf) -> None:
+    print(f"adaptive optimum per case, E{{pi_elec}} <= {sweep.c_elec:g} W, delta "
+          f"{sweep.indifference:g} W, target PCS {sweep.pcs:g}:")  # fmt: skip
+    for case, o in optimum.items():
+        if o["J"] is None:
+            print(f"  {case}: {OUTCOMES[o['outcome']]}; {o['runs']} runs")
+            continue
+        rivals = ", ".join(f"({k:.6g}, {g:.6g})" for k, g in o["survivors"]) or "none"
+        print(
+            f"  {case}: ({o['stiffness_ratio']:.6g}, {o['gap']:.6g}); J {o['J']:.1f} W "
+            f"[{o['J_ci'][0]:.1f}, {o['J_ci'][1]:.1f}], E{{pi_elec}} {o['E_pi_elec']:.3f} W "
+            f"[{o['E_pi_elec_ci'][0]:.3f}, {o['E_pi_elec_ci'][1]:.3f}]; PCS {o['pcs']:.3f} "
+            f"({o['pcs_kind']}; {OUTCOMES[o['outcome']]}); {o['runs']} runs (grid study: "
+            f"{GRID_RUNS}); not separated within delta: {rivals}"
+        )

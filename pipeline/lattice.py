@@ -1,0 +1,152 @@
+"""The design lattice of the adaptive study (docs/ADAPTIVE.md section 3).
+
+Level 0 is the starting grid, which may be irregular (the paper's is).  Level l halves
+every spacing l times: between two neighbouring grid values it places 2**l - 1 points evenly,
+and beyond the grid's ends (when the design box is larger than the grid) it continues with
+the end spacing halved as often.  A design is named by its integer indices on the finest
+lattice (level ``levels``), so that coordinates are exact and the same on every run and
+restart; a point belongs to level l when both indices are multiples of 2**(levels - l).
+
+Pure functions of the configuration: no Dask, no Zarr.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One design variable's lattice: the starting grid (sorted), the number of halvings
+    and the box [lo, hi] that no design may leave."""
+
+    grid: tuple[float, ...]
+    levels: int
+    lo: float
+    hi: float
+
+    @property
+    def step(self) -> int:
+        """Finest-lattice indices between two neighbouring points of the starting grid."""
+        return 2**self.levels
+
+    def value(self, u: int) -> float:
+        """The coordinate of finest-lattice index ``u`` (0 is the first grid value)."""
+        g, n = self.grid, len(self.grid)
+        if n == 1:
+            return g[0]  # a single value: the axis is fixed, it is never refined
+        q, m = divmod(u, self.step)
+        if q < 0:
+            return g[0] + (g[1] - g[0]) * u / self.step
+        if q >= n - 1:
+            return g[-1] + (g[-1] - g[-2]) * (u - (n - 1) * self.step) / self.step
+        return g[q] + (g[q + 1] - g[q]) * m / self.step
+
+    def inside(self, u: int) -> bool:
+        if len(self.grid) == 1:
+            return u == 0
+        v = self.value(u)
+        tol = 1e-12 * max(1.0, abs(self.lo), abs(self.hi))
+        return self.lo - tol <= v <= self.hi + tol
+
+    @cached_property
+    def indices(self) -> tuple[int, ...]:
+        """Every finest-lattice index inside the box, in increasing order."""
+        if len(self.grid) == 1:
+            return (0,)
+        below = 0
+        while self.inside(below - 1):
+            below -= 1
+        above = (len(self.grid) - 1) * self.step
+        while self.inside(above + 1):
+            above += 1
+        return tuple(range(below, above + 1))
+
+    def level_of(self, u: int) -> int:
+        """The coarsest level whose lattice holds index ``u``."""
+        for level in range(self.levels + 1):
+            if u % (2 ** (self.levels - level)) == 0:
+                return level
+        raise AssertionError("unreachable: level `levels` holds every index")
+
+    def start(self) -> tuple[int, ...]:
+        """The starting grid's indices."""
+        return tuple(i * self.step for i in range(len(self.grid)))
+
+
+@dataclass(frozen=True)
+class Lattice:
+    """The two-dimensional design lattice: stiffness ratio k_h1/m_h by gap g."""
+
+    stiffness: Axis
+    gap: Axis
+
+    @property
+    def levels(self) -> int:
+        return self.stiffness.levels
+
+    def coords(self, design: tuple[int, int]) -> tuple[float, float]:
+        return self.stiffness.value(design[0]), self.gap.value(design[1])
+
+    def level_of(self, design: tuple[int, int]) -> int:
+        return max(self.stiffness.level_of(design[0]), self.gap.level_of(design[1]))
+
+    def start(self) -> list[tuple[int, int]]:
+        """The starting grid, stiffness-major (the order of the grid study's cube)."""
+        return [(k, g) for k in self.stiffness.start() for g in self.gap.start()]
+
+    def neighbours(self, design: tuple[int, int], level: int) -> list[tuple[int, int]]:
+        """The points of level ``level`` one step away from ``design`` (the 8 around it),
+        inside the box.  An axis with a single value is not refined."""
+        d = 2 ** (self.levels - level)
+        dk = (-d, 0, d) if len(self.stiffness.grid) > 1 else (0,)
+        dg = (-d, 0, d) if len(self.gap.grid) > 1 else (0,)
+        out = []
+        for a in dk:
+            for b in dg:
+                if a == 0 and b == 0:
+                    continue
+                p = (design[0] + a, design[1] + b)
+                if self.stiffness.inside(p[0]) and self.gap.inside(p[1]):
+                    out.append(p)
+        return out
+
+    @cached_property
+    def level_sizes(self) -> tuple[int, ...]:
+        """How many points of the box first appear at each level (level 0: those of the
+        lattice's coarsest level, including any beyond the starting grid)."""
+        counts = np.zeros(self.levels + 1, dtype=np.int64)
+        lk = np.array([self.stiffness.level_of(u) for u in self.stiffness.indices])
+        lg = np.array([self.gap.level_of(u) for u in self.gap.indices])
+        both = np.maximum.outer(lk, lg)
+        for level in range(self.levels + 1):
+            counts[level] = int((both == level).sum())
+        return tuple(int(c) for c in counts)
+
+    def weight(self, design: tuple[int, int]) -> float:
+        """The share of the error budget each design carries (docs/ADAPTIVE.md section 4):
+        level l < levels shares 2**-(l+1) among its points, the finest level 2**-levels;
+        the weights of all points in the box sum to 1, fixed before any run."""
+        level = self.level_of(design)
+        share = 2.0 ** -(level + 1) if level < self.levels else 2.0**-self.levels
+        return share / self.level_sizes[level]
+
+
+def make_lattice(
+    stiffness_ratio: list[float],
+    gap: list[float],
+    levels: int,
+    box: dict[str, list[float]] | None = None,
+) -> Lattice:
+    """The lattice of a starting grid, refined ``levels`` times, inside ``box`` (default:
+    the grid's own range)."""
+    box = box or {}
+    axes = []
+    for name, grid in (("stiffness_ratio", stiffness_ratio), ("gap", gap)):
+        g = tuple(sorted(float(x) for x in grid))
+        lo, hi = box.get(name, (g[0], g[-1]))
+        axes.append(Axis(g, levels, float(lo), float(hi)))
+    return Lattice(*axes)

@@ -1,0 +1,262 @@
+"""The statistics of the adaptive study: one round's decisions from the samples so far
+(docs/ADAPTIVE.md sections 4 and 5).
+
+A pure function of arrays, so that a resumed study, which replays its rounds from the
+stored samples, reaches the same decisions bit for bit.  No Dask, no Zarr, no solver.
+
+Every decision is a one-sided Student-t bound on a mean of paired (common-random-number)
+differences, at a level that a union bound over every design of the lattice and every
+round of the schedule keeps within the error budget alpha = 1 - pcs:
+
+- feasibility, per design: declared feasible when the upper bound of E{pi_elec} is below
+  c_elec + eps, infeasible when the lower bound is above c_elec - eps (eps the tolerance);
+- elimination: design i leaves when a design declared feasible has a lower bound of
+  J(l) - J(i) above 0;
+- the stop: the leader (the best sample mean among the designs declared feasible) is
+  certified when every other design still in play has an upper bound of J(i) - J(leader)
+  below the indifference zone delta.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+PENDING, FEASIBLE, INFEASIBLE = 0, 1, 2
+# how a design left play: beaten by a design declared feasible, declared infeasible, or no
+# run of it was OK (the solver failed at every sample so far)
+IN_PLAY, BEATEN, EXCLUDED, FAILED = 0, 1, 2, 3
+
+
+# --- Student's t, without SciPy (checked against scipy.stats.t in tests/test_selection.py) --
+
+
+def _beta_cf(a: float, b: float, x: float) -> float:
+    """The continued fraction of the regularised incomplete beta function (modified Lentz),
+    for x < (a + 1) / (a + b + 2)."""
+    tiny = 1e-300
+    c, d = 1.0, 1.0 - (a + b) * x / (a + 1.0)
+    d = 1.0 / (d if abs(d) > tiny else tiny)
+    h = d
+    for m in range(1, 10_000):
+        for num in (
+            m * (b - m) * x / ((a + 2 * m - 1.0) * (a + 2 * m)),
+            -(a + m) * (a + b + m) * x / ((a + 2 * m) * (a + 2 * m + 1.0)),
+        ):
+            d = 1.0 + num * d
+            d = 1.0 / (d if abs(d) > tiny else tiny)
+            c = 1.0 + num / c
+            c = c if abs(c) > tiny else tiny
+            h *= d * c
+        if abs(d * c - 1.0) < 1e-15:
+            break
+    return h
+
+
+def _beta_inc(a: float, b: float, x: float) -> float:
+    """The regularised incomplete beta function I_x(a, b)."""
+    if x <= 0.0:
+        return 0.0
+    if x >= 1.0:
+        return 1.0
+    log_front = (
+        math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b) + a * math.log(x) + b * math.log1p(-x)
+    )
+    if x < (a + 1.0) / (a + b + 2.0):
+        return math.exp(log_front) * _beta_cf(a, b, x) / a
+    return 1.0 - math.exp(log_front) * _beta_cf(b, a, 1.0 - x) / b
+
+
+def t_sf(t: float, dof: float) -> float:
+    """P(T > t) for Student's t with ``dof`` degrees of freedom, t >= 0."""
+    return 0.5 * _beta_inc(dof / 2.0, 0.5, dof / (dof + t * t))
+
+
+def t_quantile(p: float, dof: float) -> float:
+    """The t with P(T > t) = p, for 0 < p < 1/2 (bisection: monotone and exact to 1e-12)."""
+    if not 0.0 < p < 0.5:
+        raise ValueError(f"p must be in (0, 1/2); got {p!r}")
+    lo, hi = 0.0, 1.0
+    while t_sf(hi, dof) > p:
+        lo, hi = hi, 2.0 * hi
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if t_sf(mid, dof) > p:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo <= 1e-12 * hi:
+            break
+    return hi
+
+
+def normal_cdf(x: float) -> float:
+    return 0.5 * math.erfc(-x / math.sqrt(2.0))
+
+
+# --- one round -------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Rule:
+    """What the decisions need besides the samples."""
+
+    indifference: float  # delta, W
+    c_elec: float  # W, the bound on E{pi_elec}
+    elec_tolerance: float  # eps, W
+    random: bool  # False: one exact sample per design, every bound is the value itself
+
+
+@dataclass(frozen=True)
+class Assessment:
+    """One round's outcome for the m designs in play (arrays of length m, in their order)."""
+
+    feasibility: np.ndarray  # PENDING / FEASIBLE / INFEASIBLE, after this round
+    left: np.ndarray  # IN_PLAY / BEATEN / EXCLUDED: how each design leaves this round
+    beaten_by: np.ndarray  # position of the design that beat it, -1 if none
+    leader: int  # position of the leader among the m, -1 if no design is declared feasible
+    certified: bool  # the stop rule holds: every other survivor within delta of the leader
+    pcs_estimate: float  # plug-in normal estimate of P(the leader is within delta of the best)
+    J: float  # the leader's sample mean of pi_imp and its 95% interval (NaN: no leader)
+    J_ci: tuple[float, float]
+    E_pi_elec: float
+    E_ci: tuple[float, float]
+
+    @property
+    def survivors(self) -> np.ndarray:
+        return np.flatnonzero(self.left == IN_PLAY)
+
+
+def _moments(x: np.ndarray, ok: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per row: count, mean and sample standard deviation of the OK entries."""
+    n = ok.sum(axis=1)
+    xs = np.where(ok, x, 0.0)
+    mean = xs.sum(axis=1) / np.maximum(n, 1)
+    dev = np.where(ok, x - mean[:, None], 0.0)
+    var = (dev * dev).sum(axis=1) / np.maximum(n - 1, 1)
+    return n, mean, np.sqrt(var)
+
+
+def _pairs(x: np.ndarray, ok: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For every ordered pair (i, l): the count of samples OK at both, and the mean and
+    standard deviation of x_l - x_i over them.  Rows are centred first (the differences'
+    spread is small beside the values), and the sums use einsum's own loops, not BLAS, so
+    that the result is the same bit for bit whatever the thread count."""
+    w = ok.astype(np.float64)
+    _, centre, _ = _moments(x, ok)
+    xc = np.where(ok, x - centre[:, None], 0.0)
+    n = np.einsum("is,ls->il", w, w)
+    s_own = np.einsum("is,ls->il", xc, w)  # sum of x_i - c_i over the common samples
+    q_own = np.einsum("is,ls->il", xc * xc, w)
+    cross = np.einsum("is,ls->il", xc, xc)
+    diff_sum = s_own.T - s_own  # sum of (x_l - c_l) - (x_i - c_i)
+    diff_sq = q_own.T + q_own - 2.0 * cross
+    nn = np.maximum(n, 1.0)
+    mean = diff_sum / nn + (centre[None, :] - centre[:, None])
+    var = np.maximum(diff_sq - diff_sum**2 / nn, 0.0) / np.maximum(n - 1.0, 1.0)
+    return n, mean, np.sqrt(var)
+
+
+def _bound(level: np.ndarray, n: np.ndarray, sd: np.ndarray, random: bool) -> np.ndarray:
+    """The one-sided bound's half-width t(level, n-1) sd / sqrt(n); inf with fewer than two
+    samples; 0 without randomness."""
+    sd = np.asarray(sd, dtype=np.float64)
+    if not random:
+        return np.zeros(sd.shape)
+    n = np.broadcast_to(np.asarray(n, dtype=np.float64), sd.shape)
+    level = np.broadcast_to(np.asarray(level, dtype=np.float64), sd.shape)
+    out = np.full(sd.shape, np.inf)
+    use = n >= 2
+    if use.any():
+        keys, inverse = np.unique(np.stack([level[use], n[use]]), axis=1, return_inverse=True)
+        t = np.array([t_quantile(lv, nv - 1.0) for lv, nv in keys.T])
+        out[use] = t[inverse.ravel()] * sd[use] / np.sqrt(n[use])
+    return out
+
+
+def _interval(n: int, mean: float, sd: float, random: bool) -> tuple[float, float]:
+    """The two-sided 95% Student-t interval of a mean (the mean itself without noise)."""
+    if not random:
+        return (mean, mean)
+    if n < 2:
+        return (-math.inf, math.inf)
+    h = t_quantile(0.025, n - 1.0) * sd / math.sqrt(n)
+    return (mean - h, mean + h)
+
+
+def assess(
+    imp: np.ndarray,
+    elec: np.ndarray,
+    ok: np.ndarray,
+    feasibility: np.ndarray,
+    level: np.ndarray,
+    rule: Rule,
+) -> Assessment:
+    """One round's decisions for m designs in play with r samples each.
+
+    ``imp``, ``elec`` and ``ok`` are (m, r): pi_imp, pi_elec and whether the run is OK
+    (runs that are not are left out of every statistic, pairwise of both designs).
+    ``feasibility`` is each design's state from the rounds before (decisions are final),
+    ``level`` each design's one-sided error level for this round."""
+    m = imp.shape[0]
+    level = np.asarray(level, dtype=np.float64)
+    feas = np.asarray(feasibility, dtype=np.int8).copy()
+    n, y_mean, y_sd = _moments(elec, ok)
+    hw = _bound(level, n, y_sd, rule.random)
+    c, eps = rule.c_elec, rule.elec_tolerance
+    pending = feas == PENDING
+    yes = pending & (y_mean + hw < c + eps)
+    no = pending & (y_mean - hw > c - eps)
+    both = yes & no  # the bound is inside the tolerance both ways: decide by the mean
+    feas[yes & ~no] = FEASIBLE
+    feas[no & ~yes] = INFEASIBLE
+    feas[both] = np.where(y_mean[both] <= c, FEASIBLE, INFEASIBLE)
+    feas[pending & (n == 0)] = PENDING  # no OK run: nothing is known
+
+    left = np.where(feas == INFEASIBLE, EXCLUDED, IN_PLAY).astype(np.int8)
+    left[n == 0] = FAILED
+    beaten_by = np.full(m, -1, dtype=np.int64)
+    n_p, d_mean, d_sd = _pairs(imp, ok)  # d_mean[i, l] = mean of x_l - x_i
+    pair_level = np.minimum(level[:, None], level[None, :])
+    d_hw = _bound(pair_level, n_p, d_sd, rule.random)
+    lower = d_mean - d_hw  # lower bound of J(l) - J(i)
+    can_beat = (feas == FEASIBLE)[None, :] & (left == IN_PLAY)[:, None]
+    np.fill_diagonal(can_beat, False)
+    margin = np.where(can_beat, lower, -np.inf)
+    beaten = margin.max(axis=1, initial=-np.inf) > 0.0
+    beaten_by[beaten] = np.argmax(margin[beaten], axis=1)
+    left[beaten] = BEATEN
+
+    survivors = np.flatnonzero(left == IN_PLAY)
+    _, x_mean, x_sd = _moments(imp, ok)
+    cand = survivors[feas[survivors] == FEASIBLE]
+    nan2 = (math.nan, math.nan)
+    if cand.size == 0:
+        return Assessment(feas, left, beaten_by, -1, False, 0.0, math.nan, nan2, math.nan, nan2)
+    s = int(cand[np.argmax(x_mean[cand])])  # the first of equal means: deterministic
+    others = survivors[survivors != s]
+    upper = d_mean[s, others] + d_hw[s, others]  # upper bound of J(i) - J(s)
+    certified = bool(np.all(upper < rule.indifference))
+    pcs = 1.0
+    if rule.random:
+        se = d_sd[s, others] / np.sqrt(np.maximum(n_p[s, others], 1.0))
+        for dm, e in zip(d_mean[s, others], se, strict=True):
+            gap = dm - rule.indifference
+            pcs -= normal_cdf(gap / e) if e > 0 else float(gap > 0)
+        se_y = y_sd[s] / math.sqrt(max(n[s], 1))
+        over = y_mean[s] - c - eps
+        pcs -= normal_cdf(over / se_y) if se_y > 0 else float(over > 0)
+    return Assessment(
+        feas,
+        left,
+        beaten_by,
+        s,
+        certified,
+        float(min(1.0, max(0.0, pcs))),
+        float(x_mean[s]),
+        _interval(int(n[s]), float(x_mean[s]), float(x_sd[s]), rule.random),
+        float(y_mean[s]),
+        _interval(int(n[s]), float(y_mean[s]), float(y_sd[s]), rule.random),
+    )

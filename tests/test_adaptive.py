@@ -1,0 +1,277 @@
+"""The adaptive study (docs/ADAPTIVE.md): its statistics against SciPy, its lattice, its
+decisions on their own, its probability of correct selection on a synthetic problem with a
+known truth, and on the real model a driver killed mid-round that resumes to the same
+answer bit for bit."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import scipy.stats as st
+import xarray as xr
+import zarr
+from test_config import make
+from test_pipeline import dask_cluster  # noqa: F401 - the real scheduler and workers
+
+import solver
+from pipeline import cli
+from pipeline.adaptive import Study, answer, run_rounds, schedule
+from pipeline.config import Case, ConfigError
+from pipeline.lattice import make_lattice
+from pipeline.selection import (
+    BEATEN,
+    EXCLUDED,
+    FEASIBLE,
+    IN_PLAY,
+    INFEASIBLE,
+    PENDING,
+    Rule,
+    assess,
+    t_quantile,
+)
+
+# A small real study: 3 x 3 designs, one refinement level, the deterministic case and the
+# noisiest one, short runs.
+SMALL = ["sweep=adaptive", "sweep.cases=[deterministic,kh1_0.4]",
+         "sweep.stiffness_ratio=[957,1580,2360]", "sweep.gap=[0.006,0.011,0.018]",
+         "sweep.n0=8", "sweep.batch=8", "sweep.max_runs=1200", "sweep.refine_levels=1",
+         "solver.T=1.0", "report=false", "progress=false"]  # fmt: skip
+
+
+@pytest.mark.parametrize("dof", [1, 3, 9, 19, 99, 999, 20_000])
+@pytest.mark.parametrize("p", [0.25, 0.025, 1e-3, 1e-6, 1e-10, 1e-14])
+def test_the_t_quantile_is_scipys(p, dof):
+    assert t_quantile(p, dof) == pytest.approx(st.t.isf(p, dof), rel=1e-9)
+
+
+def test_the_lattice_halves_an_irregular_grid_and_its_weights_sum_to_one():
+    lat = make_lattice([1.0, 2.0, 4.0], [0.0, 0.1], 2, {"stiffness_ratio": [0.5, 4.0]})
+    k = lat.stiffness
+    assert [k.value(u) for u in range(0, 9)] == [1, 1.25, 1.5, 1.75, 2, 2.5, 3, 3.5, 4]
+    assert k.value(-2) == 0.5 and k.indices[0] == -2 and k.indices[-1] == 8  # box beyond
+    assert lat.level_of((4, 0)) == 0 and lat.level_of((2, 0)) == 1 and lat.level_of((1, 0)) == 2
+    assert sorted(lat.neighbours((0, 0), 1)) == [(-2, 0), (-2, 2), (0, 2), (2, 0), (2, 2)]
+    every = [(a, b) for a in k.indices for b in lat.gap.indices]
+    assert sum(lat.weight(d) for d in every) == pytest.approx(1.0, rel=1e-12)
+    assert sum(lat.level_sizes) == len(every)
+
+
+def test_the_constraint_logic_on_its_own():
+    """A design of high J but infeasible never eliminates and is excluded; one whose
+    feasibility is still pending cannot eliminate; a feasible better one does."""
+    rng = np.random.default_rng(3)
+    r = 60
+    common = rng.normal(size=r) * 50.0
+    J = np.array([100.0, 500.0, 300.0, 0.0])  # 1: best J, infeasible; 2: pending
+    E = np.array([5.0, 9.0, 6.0, 4.0])  # c_elec = 6: design 2 sits on the bound
+    imp = J[:, None] + common + rng.normal(size=(4, r))
+    elec = E[:, None] + rng.normal(size=(4, r)) * 0.5
+    ok = np.ones((4, r), bool)
+    a = assess(imp, elec, ok, np.zeros(4, np.int8), np.full(4, 1e-4), Rule(10, 6, 0.01, True))
+    assert list(a.feasibility) == [FEASIBLE, INFEASIBLE, PENDING, FEASIBLE]
+    assert a.left[1] == EXCLUDED
+    assert a.left[0] == IN_PLAY  # only the pending design 2 is better: it cannot eliminate
+    assert a.left[3] == BEATEN and a.beaten_by[3] == 0
+    assert a.leader == 0 and not a.certified  # design 2 may be feasible and better
+    # decisions are final: once declared feasible, design 2 beats design 0
+    feas = a.feasibility.copy()
+    feas[2] = FEASIBLE
+    b = assess(imp, elec, ok, feas, np.full(4, 1e-4), Rule(10, 6, 0.01, True))
+    assert b.left[0] == BEATEN and b.beaten_by[0] == 2 and b.leader == 2 and b.certified
+
+
+class Synthetic:
+    """A selection problem with a known truth and no ODE: J(k, g) a closed form, noise
+    shared by all designs at a sample (as common random numbers make it) plus each
+    design's own, and E{pi_elec} rising with k so that the bound cuts off the
+    unconstrained maximum.  Plays the part of ``adaptive.Runs``."""
+
+    def __init__(self, study: Study, seed: int, common: float = 40.0, own: float = 8.0):
+        self.study, self.seed, self.common, self.own = study, seed, common, own
+        self.n_max = study.schedule[-1]
+        rng = np.random.default_rng([seed, 0])
+        self.shared = rng.normal(size=self.n_max)
+        self.shared_e = rng.normal(size=self.n_max)
+        self.data: dict = {}
+
+    @staticmethod
+    def truth(k: float, g: float) -> tuple[float, float]:
+        J = 100.0 - 20.0 * (k - 2.6) ** 2 - 20.0 * (g - 1.4) ** 2  # a plateau within delta
+        return J, 3.0 + 1.25 * k  # E{pi_elec}: c_elec = 6 puts the bound at k = 2.4
+
+    def register(self, keys):
+        pass
+
+    def obtain(self, requests):
+        for case, key, _n in requests:
+            if (case, key) not in self.data:
+                J, E = self.truth(*self.study.lattice.coords(key))
+                rng = np.random.default_rng([self.seed, 1, key[0] + 10_000, key[1] + 10_000])
+                imp = J + self.common * self.shared + self.own * rng.normal(size=self.n_max)
+                noisy = float(self.own > 0)
+                elec = E + noisy * (0.2 * self.shared_e + 0.05 * rng.normal(size=self.n_max))
+                self.data[case, key] = (imp, elec)
+        return 0
+
+    def matrices(self, case, keys, r):
+        imp = np.stack([self.data[case, k][0][:r] for k in keys])
+        elec = np.stack([self.data[case, k][1][:r] for k in keys])
+        return imp, elec, np.ones_like(imp, dtype=bool)
+
+
+def _synthetic_study(random: bool = True, pcs: float = 0.95, levels: int = 1) -> Study:
+    lattice = make_lattice([1.0, 2.0, 3.0, 4.0], [0.0, 1.0, 2.0, 3.0], levels)
+    delta, c, eps = 10.0, 6.0, 0.05
+    case = Case(0.1, 0.0, 0.0) if random else Case()
+    return Study((("syn", case),), lattice, schedule(10, 10, 0.25, 20_000), 1.0 - pcs, 20_000,
+                 4, solver.Parameters(), 0, {"syn": Rule(delta, c, eps, random)})  # fmt: skip
+
+
+def _correct(study: Study, c, evaluated) -> bool:
+    """The guarantee: the answer is declared feasible and within delta of the best J among
+    the evaluated designs whose E{pi_elec} <= c_elec - eps."""
+    rule = study.rules["syn"]
+    o = answer(study, c)
+    J, E = Synthetic.truth(o["stiffness_ratio"], o["gap"])
+    truths = [Synthetic.truth(*study.lattice.coords(k)) for k in evaluated]
+    best = max(j for j, e in truths if e <= rule.c_elec - rule.elec_tolerance)
+    return E <= rule.c_elec + rule.elec_tolerance and J >= best - rule.indifference
+
+
+def test_the_probability_of_correct_selection_reaches_its_target_on_a_known_truth():
+    study = _synthetic_study()
+    # the problem is what it should be: the bound is active and designs tie within delta
+    keys = [(a, b) for a in study.lattice.stiffness.indices for b in study.lattice.gap.indices]
+    truth = np.array([Synthetic.truth(*study.lattice.coords(k)) for k in keys])
+    assert truth[np.argmax(truth[:, 0]), 1] > 6.0  # the unconstrained maximum is infeasible
+    feasible = truth[truth[:, 1] <= 6.0 - 0.05, 0]
+    assert (feasible >= feasible.max() - 10.0).sum() >= 3  # ties within delta
+    n_rep, correct, certified, runs = 200, 0, 0, []
+    for rep in range(n_rep):
+        cases = run_rounds(study, Synthetic(study, seed=rep), say=lambda line: None)
+        c = cases[0]
+        certified += c.outcome == "certified"
+        correct += _correct(study, c, c.added)
+        runs.append(c.runs)
+    p = correct / n_rep
+    target = 0.95
+    assert p >= target - 3 * np.sqrt(target * (1 - target) / n_rep), (p, certified)
+    assert certified == n_rep  # every replication stopped by the rule, within the budget
+    assert max(runs) < 20_000
+
+
+def test_the_deterministic_case_refines_the_lattice_around_the_best_point():
+    study = _synthetic_study(random=False, levels=2)
+    c = run_rounds(study, Synthetic(study, seed=0, common=0.0, own=0.0), say=lambda s: None)[0]
+    o = answer(study, c)
+    assert c.outcome == "certified" and o["pcs_kind"] == "exact" and c.level == 2
+    # the best feasible point of the finest lattice (spacing 1/4) is k = 2.25, g = 1.5
+    assert (o["stiffness_ratio"], o["gap"]) == (2.25, 1.5)
+    assert o["runs"] == len(c.added) < 16 + 2 * 8 + 1  # the grid and two neighbourhoods
+
+
+def _optimum(url: str) -> dict:
+    return json.loads(zarr.open_group(url, mode="r").attrs["optimum"])
+
+
+def _rounds_stored(url: str) -> int:
+    try:
+        return int((zarr.open_group(url, mode="r")["round_runs"][:] >= 0).sum())
+    except Exception:  # noqa: BLE001 - not created yet
+        return 0
+
+
+def test_a_driver_killed_mid_round_resumes_to_the_same_answer_bit_for_bit(tmp_path):
+    ref_url = str(tmp_path / "ref.zarr")
+    assert cli.run(make(*SMALL, "cluster=serial", f"store={ref_url}")) == 0
+    url = str(tmp_path / "killed.zarr")
+    args = [*SMALL, "cluster=serial", f"store={url}"]
+    driver = subprocess.Popen([sys.executable, "-m", "pipeline", *args],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    try:
+        t0 = time.time()
+        while _rounds_stored(url) < 3 and time.time() - t0 < 120:
+            time.sleep(0.01)
+    finally:
+        driver.send_signal(signal.SIGKILL)
+        driver.wait(timeout=30)
+    assert "optimum" not in zarr.open_group(url, mode="r").attrs  # it was killed midway
+    out = subprocess.run([sys.executable, "-m", "pipeline", *args], capture_output=True,
+                         text=True, timeout=300)  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert "(resumed)" in out.stdout
+    assert _optimum(url) == _optimum(ref_url)
+    a, b = (xr.open_zarr(u).load() for u in (ref_url, url))
+    for name in a.data_vars:
+        np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
+
+
+def test_a_worker_killed_mid_round_gives_the_same_answer(tmp_path, dask_cluster):  # noqa: F811
+    import os
+    import threading
+
+    from distributed import Client
+
+    ref_url = str(tmp_path / "ref.zarr")
+    assert cli.run(make(*SMALL, "cluster=serial", f"store={ref_url}")) == 0
+    url = str(tmp_path / "worker.zarr")
+    cfg = make(*SMALL, "cluster=address", f"cluster.address={dask_cluster}", f"store={url}")
+    result = {}
+    job = threading.Thread(target=lambda: result.setdefault("code", cli.run(cfg)))
+    job.start()
+    t0 = time.time()
+    while _rounds_stored(url) < 2 and time.time() - t0 < 120:
+        time.sleep(0.01)
+    with Client(dask_cluster) as client:
+        victim = sorted(client.run(os.getpid).values())[0]
+    os.kill(victim, signal.SIGKILL)
+    job.join(timeout=300)
+    assert not job.is_alive() and result["code"] == 0
+    assert _optimum(url) == _optimum(ref_url)
+    with Client(dask_cluster) as client:  # the nanny brings the worker back
+        client.wait_for_workers(2, timeout=60)
+
+
+def test_plain_xarray_in_a_fresh_process_reads_the_adaptive_cube(tmp_path):
+    url = str(tmp_path / "a.zarr")
+    assert cli.run(make(*SMALL, "cluster=serial", f"store={url}")) == 0
+    code = (
+        "import json, sys, xarray as xr\n"
+        "ds = xr.open_zarr(sys.argv[1])\n"
+        "o = json.loads(ds.attrs['optimum'])\n"
+        "print(sorted(ds.dims), sorted(o), ds['stiffness_ratio'].dims, int((ds.status >= 0).sum()))"
+    )
+    out = subprocess.run([sys.executable, "-c", code, url], capture_output=True, text=True,
+                         check=True, cwd=tmp_path)  # fmt: skip
+    assert "['case', 'design', 'round', 'sample']" in out.stdout
+    assert "['deterministic', 'kh1_0.4']" in out.stdout and "('design',)" in out.stdout
+    o = _optimum(url)
+    ds = xr.open_zarr(url)
+    assert int((ds.status >= 0).sum()) == sum(v["runs"] for v in o.values())
+    for v in o.values():
+        assert set(v) >= {"stiffness_ratio", "gap", "J", "J_ci", "E_pi_elec", "pcs", "runs",
+                          "indifference", "survivors"}  # fmt: skip
+        assert v["runs"] <= 1200
+
+
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("sweep.pcs=1.5", "`sweep.pcs` must be a probability > 0.5 and < 1; got 1.5"),
+        ("sweep.max_runs=50", "`sweep.max_runs` must be >= the first stage's 72 runs"),
+        ("sweep.indifference=0", "`sweep.indifference` must be finite and > 0 W; got 0.0"),
+        ("sweep.refine_levels=9", "`sweep.refine_levels` must be an integer from 0 to 6"),
+        ("+sweep.box.gap=[0.007,0.02]", "`sweep.box.gap` must be a box around the starting"),
+        ("sweep.common_random_numbers=false", "`sweep.common_random_numbers` must be true"),
+    ],
+)
+def test_bad_adaptive_settings_fail_clearly_before_any_store(tmp_path, override, message):
+    with pytest.raises(ConfigError, match=message.replace("[", r"\[").replace("(", r"\(")):
+        make(*SMALL, override, f"store={tmp_path / 'x.zarr'}")
+    assert not (tmp_path / "x.zarr").exists()
