@@ -25,7 +25,16 @@ import numpy as np
 import solver
 
 from . import store as cubes
-from .config import Case, Config, SweepConf, canonical, code_version, config_hash, result_config
+from .config import (
+    Case,
+    Config,
+    ConfigError,
+    SweepConf,
+    canonical,
+    code_version,
+    config_hash,
+    result_config,
+)
 from .execute import RESULT_NAMES
 from .lattice import Lattice, make_lattice
 from .sampling import VARIABLES, standard_draws
@@ -78,8 +87,27 @@ def schedule(n0: int, batch: int, growth: float, max_runs: int) -> tuple[int, ..
         out.append(nxt)
 
 
+MAX_LATTICE = 10_000_000  # points of the finest lattice in the box
+MAX_ROUNDS = 10_000  # rounds the schedule may hold
+
+
 def make_study(sweep: SweepConf) -> Study:
+    """The study of a validated configuration; ``ConfigError`` if its lattice or its
+    schedule would be absurdly large (checked before anything is allocated)."""
     lattice = make_lattice(sweep.stiffness_ratio, sweep.gap, sweep.refine_levels, sweep.box)
+    points = lattice.stiffness.size * lattice.gap.size
+    if points > MAX_LATTICE:
+        raise ConfigError(
+            f"`sweep.refine_levels` must leave at most {MAX_LATTICE:,} designs on the finest "
+            f"lattice in the box; got {sweep.refine_levels}, which makes {points:,} (fewer "
+            "levels, a smaller box or a coarser starting grid)"
+        )
+    if sweep.growth == 0 and (sweep.max_runs - sweep.n0) // sweep.batch + 1 > MAX_ROUNDS:
+        raise ConfigError(
+            f"`sweep.batch` must let the schedule reach max_runs in at most {MAX_ROUNDS:,} "
+            f"rounds; got batch {sweep.batch} with growth 0 and max_runs {sweep.max_runs} "
+            "(raise batch or growth)"
+        )
     cases = tuple(sweep.selected_cases().items())
     rules = {
         name: Rule(sweep.indifference, sweep.c_elec, sweep.elec_tolerance, case.random)
@@ -156,35 +184,19 @@ def _decide(study: Study, c: CaseRun, j: int, a: Assessment) -> None:
     if not survivors:
         c.outcome = "none feasible"
         return
-    lattice = study.lattice
-    new: list[Key] = []
-    while c.level < lattice.levels and (len(survivors) <= study.refine_at or a.certified) \
-            and not new:  # fmt: skip
-        c.level += 1
-        around = {n for d in survivors for n in lattice.neighbours(d, c.level)}
-        new = sorted(around - set(c.added))
-        c.events.append(f"round {j}: refined to level {c.level}: {len(new)} designs added "
-                        f"around {len(survivors)} in play")  # fmt: skip
-    if a.certified and not new:
-        c.outcome = "certified"
-        return
     if not c.random:
         r_next = 1
     elif j < len(study.schedule):
         r_next = study.schedule[j]
     else:
-        c.outcome = "budget"
-        c.events.append(f"round {j}: the schedule's last round: stopped")
+        c.outcome = "certified" if a.certified else "budget"
+        c.events.append(f"round {j}: the schedule's last round")
+        return
+    new = _refine(study, c, j, survivors, leader, a.certified, r_next)
+    if a.certified and not new:
+        c.outcome = "certified"
         return
     cost = len(survivors) * (r_next - c.r) + len(new) * r_next
-    if new and c.runs + cost > study.max_runs:
-        c.events.append(f"round {j}: refinement to level {c.level} not made: its {len(new)} "
-                        f"designs would take the runs past the budget")  # fmt: skip
-        new = []
-        cost = len(survivors) * (r_next - c.r)
-        if a.certified:
-            c.outcome = "certified"
-            return
     if c.runs + cost > study.max_runs:
         c.outcome = "budget"
         c.events.append(f"round {j}: round {j + 1} would take the runs past the budget "
@@ -193,6 +205,41 @@ def _decide(study: Study, c: CaseRun, j: int, a: Assessment) -> None:
     c.in_play = survivors + new
     c.new = set(new)
     c.r_next = r_next
+
+
+def _refine(study: Study, c: CaseRun, j: int, survivors: list[Key], leader: Key | None,
+            certified: bool, r_next: int) -> list[Key]:  # fmt: skip
+    """The designs a refinement adds for round j + 1, if one is due (at most ``refine_at``
+    designs in play, or the stop rule holds below the finest level): the next level's
+    neighbours of the designs in play, or, if those would break the budget, of the leader
+    alone; none if neither fits.  Sets the case's level when it refines."""
+    lattice = study.lattice
+    if not (len(survivors) <= study.refine_at or certified):
+        return []
+    level = c.level
+    while level < lattice.levels:
+        level += 1
+        options = [(survivors, f"the {len(survivors)} in play")]
+        if leader is not None and survivors != [leader]:
+            options.append(([leader], "the leader"))
+        found_any = False
+        for around, label in options:
+            cand = sorted({n for d in around for n in lattice.neighbours(d, level)} - set(c.added))
+            if not cand:
+                continue
+            found_any = True
+            cost = len(survivors) * (r_next - c.r) + len(cand) * r_next
+            if c.runs + cost <= study.max_runs:
+                c.level = level
+                c.events.append(f"round {j}: refined to level {level}: {len(cand)} designs "
+                                f"added around {label}")  # fmt: skip
+                return cand
+            c.events.append(f"round {j}: refinement to level {level} around {label} not "
+                            f"made: its {len(cand)} designs would take the runs past the "
+                            "budget")  # fmt: skip
+        if found_any:
+            return []  # a finer level would cost more still
+    return []
 
 
 # --- the runs: in memory, in the store ---------------------------------------------------------
@@ -315,7 +362,7 @@ ROUNDS = (  # (case, round)
     ("round_leader", "int64", -1, "the leader (design index; -1: none declared feasible)"),
     ("round_certified", "int8", -1, "1 if the stop rule held"),
 )
-CHUNK_DESIGNS, CHUNK_SAMPLES, CHUNK_ROUNDS = 32, 256, 64
+CHUNK_ROUNDS = 64
 
 
 class AdaptiveCube:
@@ -347,6 +394,8 @@ class AdaptiveCube:
 
         names = [n for n, _ in study.cases]
         nc = len(names)
+        chunk_d = cfg.sweep.chunks.get("design", 32)
+        chunk_s = cfg.sweep.chunks.get("sample", 256)
         coords: dict[str, Any] = {
             "case": xr.Variable("case", np.asarray(names, dtype=object),
                                 {"long_name": "uncertainty case (docs/MODEL.md section 7)"}),
@@ -360,14 +409,14 @@ class AdaptiveCube:
                                       {"units": "1", "long_name": f"coefficient of variation "
                                                                  f"{key[6:]}"})  # fmt: skip
         enc: dict[str, Any] = {
-            "design": {"chunks": (CHUNK_DESIGNS,)},
-            "sample": {"chunks": (CHUNK_SAMPLES,)},
+            "design": {"chunks": (chunk_d,)},
+            "sample": {"chunks": (chunk_s,)},
             "round": {"chunks": (CHUNK_ROUNDS,)},
         }
         for name, dtype, fill, units, long in DESIGN_COORDS:
             coords[name] = xr.Variable("design", np.zeros(0, dtype), {"units": units,
                                                                       "long_name": long})
-            enc[name] = {"chunks": (CHUNK_DESIGNS,), "fill_value": fill}
+            enc[name] = {"chunks": (chunk_d,), "fill_value": fill}
         data = {}
         for v in DATA:
             attrs = {"units": v.units, "long_name": v.long_name}
@@ -377,11 +426,11 @@ class AdaptiveCube:
                                                                for s in solver.Status)
             data[v.name] = xr.Variable(("case", "design", "sample"),
                                        np.zeros((nc, 0, 0), v.dtype), attrs)  # fmt: skip
-            enc[v.name] = {"chunks": (1, CHUNK_DESIGNS, CHUNK_SAMPLES), "fill_value": v.fill}
+            enc[v.name] = {"chunks": (1, chunk_d, chunk_s), "fill_value": v.fill}
         for name, dtype, fill, long in DECISIONS:
             data[name] = xr.Variable(("case", "design"), np.zeros((nc, 0), dtype),
                                      {"long_name": long})  # fmt: skip
-            enc[name] = {"chunks": (1, CHUNK_DESIGNS), "fill_value": fill}
+            enc[name] = {"chunks": (1, chunk_d), "fill_value": fill}
         for name, dtype, fill, long in ROUNDS:
             data[name] = xr.Variable(("case", "round"), np.zeros((nc, 0), dtype),
                                      {"long_name": long})  # fmt: skip
@@ -417,8 +466,8 @@ class AdaptiveCube:
                 if shape[ax] < size:
                     shape[ax] = size
                     arr.resize(tuple(shape))
-                    if name == dim:
-                        arr[:] = np.arange(size, dtype=arr.dtype)
+                    if name == dim:  # rounds are numbered from 1, designs and samples from 0
+                        arr[:] = np.arange(size, dtype=arr.dtype) + (dim == "round")
 
     def register(self, study: Study, keys: list[Key]) -> None:
         """Give new designs their index; their coordinates are stored before any run."""
@@ -464,12 +513,15 @@ class AdaptiveCube:
         status = np.asarray(self.root["status"][:, :n, :])
         imp = np.asarray(self.root["pi_imp"][:, :n, :])
         elec = np.asarray(self.root["pi_elec"][:, :n, :])
+        # a run is stored once its status is, and, if OK, its results are finite (a chunk
+        # lost from the store reads back as its fill value: such runs are computed again)
+        whole = (status > 0) | ((status == 0) & np.isfinite(imp) & np.isfinite(elec))
         for ci, case in enumerate(self.names):
             for d, key in enumerate(self.keys):
-                row = status[ci, d]
-                m = int(np.argmin(row >= 0)) if (row < 0).any() else len(row)
+                row = whole[ci, d]
+                m = int(np.argmin(row)) if not row.all() else len(row)
                 if m:
-                    out[case, key] = (imp[ci, d, :m], elec[ci, d, :m], row[:m] == 0)
+                    out[case, key] = (imp[ci, d, :m], elec[ci, d, :m], status[ci, d, :m] == 0)
         return out
 
     def write_state(self, runs: list[CaseRun]) -> None:

@@ -88,8 +88,13 @@ def report_only(cfg: Config) -> int:
 
 
 def run_sweep(cfg: Config) -> int:
-    t_start = time.perf_counter()
     url = store.normalize(cfg.store_path())
+    with store.exclusive(url):
+        return _run_sweep(cfg, url)
+
+
+def _run_sweep(cfg: Config, url: str) -> int:
+    t_start = time.perf_counter()
     plan = make_plan(cfg.sweep)
     opened = store.open_for_run(url, plan, cfg, overwrite=cfg.overwrite)
     todo = announce(opened, plan)
@@ -110,13 +115,20 @@ def run_sweep(cfg: Config) -> int:
 def run_adaptive(cfg: Config) -> int:
     """The adaptive study (docs/ADAPTIVE.md): open its store, run the rounds, record and
     print the answer, report."""
-    import json
-
     from . import adaptive
 
     t_start = time.perf_counter()
     study = adaptive.make_study(cfg.sweep)
     url = store.normalize(cfg.store_path())
+    with store.exclusive(url):
+        return _run_adaptive(cfg, study, url, t_start)
+
+
+def _run_adaptive(cfg: Config, study, url: str, t_start: float) -> int:
+    import json
+
+    from . import adaptive
+
     cube, origin = adaptive.open_cube(url, study, cfg, cfg.overwrite)
     print(f"store: {url} ({origin})")
     print(

@@ -36,6 +36,7 @@ ADAPTIVE_DIMS = ("case", "design", "sample")
 DESIGN_AXES = ("stiffness_ratio", "gap")
 ADAPTIVE_SETTINGS = ("indifference", "pcs", "n0", "batch", "growth", "max_runs",
                      "refine_levels", "refine_at", "elec_tolerance")  # fmt: skip
+MAX_RUNS = 100_000_000  # per case: the adaptive driver keeps every run's pi_imp, pi_elec
 MAX_REFINE_LEVELS = 6  # 1/64 of the starting spacing; each level quadruples the lattice
 # The options a SolverConf can set, per method, as the solver defines them (null takes the
 # solver's default, which lives only in solver.EVENT_OPTIONS / solver.PAPER_OPTIONS).  The
@@ -251,6 +252,9 @@ class SweepConf(_ReadOnly):
         _count("sweep.batch", self.batch)
         _number("sweep.growth", self.growth)
         _count("sweep.max_runs", self.max_runs)
+        if self.max_runs > MAX_RUNS:
+            _fail("sweep.max_runs", self.max_runs,
+                  f"<= {MAX_RUNS:_} runs per case (the driver holds every result)")  # fmt: skip
         if not isinstance(self.refine_levels, int) or isinstance(self.refine_levels, bool) or not (
             0 <= self.refine_levels <= MAX_REFINE_LEVELS
         ):
@@ -261,6 +265,12 @@ class SweepConf(_ReadOnly):
         if not self.common_random_numbers:
             _fail("sweep.common_random_numbers", self.common_random_numbers,
                   "true for an adaptive study (it compares designs on paired samples)")  # fmt: skip
+        if self.chunks.get("case", 1) != 1:
+            _fail("sweep.chunks.case", self.chunks["case"], "1 for an adaptive study (each "
+                  "case is decided on its own)")  # fmt: skip
+        for dim, most in (("design", 4096), ("sample", 65536)):
+            if self.chunks.get(dim, 1) > most:
+                _fail(f"sweep.chunks.{dim}", self.chunks[dim], f"<= {most}")
         for axis, bounds in self.box.items():
             key = f"sweep.box.{axis}"
             if axis not in DESIGN_AXES:

@@ -12,6 +12,7 @@ Pure functions of the configuration: no Dask, no Zarr.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -52,18 +53,34 @@ class Axis:
         tol = 1e-12 * max(1.0, abs(self.lo), abs(self.hi))
         return self.lo - tol <= v <= self.hi + tol
 
+    def _beyond(self, spacing: float, room: float) -> int:
+        """How many finest-lattice points of ``spacing`` fit in ``room`` beyond an end."""
+        if room <= 0.0:
+            return 0
+        n = int(math.floor(room / (spacing / self.step) * (1.0 + 1e-12)))
+        return n
+
     @cached_property
     def indices(self) -> tuple[int, ...]:
         """Every finest-lattice index inside the box, in increasing order."""
+        return tuple(range(self.first, self.last + 1))
+
+    @property
+    def first(self) -> int:
         if len(self.grid) == 1:
-            return (0,)
-        below = 0
-        while self.inside(below - 1):
-            below -= 1
-        above = (len(self.grid) - 1) * self.step
-        while self.inside(above + 1):
-            above += 1
-        return tuple(range(below, above + 1))
+            return 0
+        return -self._beyond(self.grid[1] - self.grid[0], self.grid[0] - self.lo)
+
+    @property
+    def last(self) -> int:
+        if len(self.grid) == 1:
+            return 0
+        end = (len(self.grid) - 1) * self.step
+        return end + self._beyond(self.grid[-1] - self.grid[-2], self.hi - self.grid[-1])
+
+    @property
+    def size(self) -> int:
+        return self.last - self.first + 1
 
     def level_of(self, u: int) -> int:
         """The coarsest level whose lattice holds index ``u``."""

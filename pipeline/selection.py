@@ -4,9 +4,12 @@
 A pure function of arrays, so that a resumed study, which replays its rounds from the
 stored samples, reaches the same decisions bit for bit.  No Dask, no Zarr, no solver.
 
-Every decision is a one-sided Student-t bound on a mean of paired (common-random-number)
-differences, at a level that a union bound over every design of the lattice and every
-round of the schedule keeps within the error budget alpha = 1 - pcs:
+Every decision is a one-sided Student-t bound on a mean or on a mean of paired
+(common-random-number) differences.  Each design carries a level fixed before any run (its
+share of alpha = 1 - pcs, docs/ADAPTIVE.md section 4) and a pair the smaller of its two, so
+that the feasibility bounds of all designs, and the bounds pairing any one fixed design with
+all others, over all rounds, fail with probability at most alpha together (section 7 says
+what that guarantees, and what it does not):
 
 - feasibility, per design: declared feasible when the upper bound of E{pi_elec} is below
   c_elec + eps, infeasible when the lower bound is above c_elec - eps (eps the tolerance);

@@ -18,11 +18,13 @@ by other code is refused, naming both code versions; nothing is deleted unless
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import os
 import subprocess
 import uuid
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -98,6 +100,40 @@ COORD_ATTRS = {
     "mass_ratio": ("1", "m_c / m_h"),
     "eccentricity": ("m", "pin eccentricity Delta"),
 }
+
+
+@contextlib.contextmanager
+def exclusive(url: str) -> Iterator[None]:
+    """Hold the store for one run: a second run on the same local store is refused with
+    ``StoreError`` naming the holder.  The operating system's file lock (flock) on a file
+    beside the store is released when its process ends, however it ends, so a killed run
+    never leaves the store locked.  Stores at remote URLs are not locked."""
+    if "://" in url:
+        yield
+        return
+    import fcntl
+    import socket
+    import time
+
+    path = Path(url)
+    lock_path = path.parent / f".{path.name}.lock"
+    lock_path.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock_path, "a+") as fh:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            fh.seek(0)
+            holder = fh.read().strip() or "another process"
+            raise StoreError(
+                f"`store` {url!r} is in use by another run ({holder}); wait for it to "
+                "finish, or choose another store"
+            ) from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(f"pid {os.getpid()} on {socket.gethostname()} since "
+                 f"{time.strftime('%Y-%m-%d %H:%M:%S')}")  # fmt: skip
+        fh.flush()
+        yield  # the lock goes with the file's closing
 
 
 def normalize(url: str) -> str:

@@ -275,3 +275,65 @@ def test_bad_adaptive_settings_fail_clearly_before_any_store(tmp_path, override,
     with pytest.raises(ConfigError, match=message.replace("[", r"\[").replace("(", r"\(")):
         make(*SMALL, override, f"store={tmp_path / 'x.zarr'}")
     assert not (tmp_path / "x.zarr").exists()
+
+
+def _run(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "pipeline", *SMALL, "cluster=serial", *args],
+                          capture_output=True, text=True, timeout=300)  # fmt: skip
+
+
+def test_a_finished_study_is_not_recomputed_and_a_lost_chunk_is(tmp_path):
+    url = tmp_path / "a.zarr"
+    assert _run(f"store={url}").returncode == 0
+    before = xr.open_zarr(url).load()
+    again = _run(f"store={url}")
+    assert again.returncode == 0 and "(resumed)" in again.stdout
+    assert "computed" not in again.stdout  # every run is in the store
+    chunk = url / "pi_imp" / "c" / "1" / "0" / "0"
+    chunk.unlink()  # a lost chunk: its runs read back as NaN with status OK
+    out = _run(f"store={url}")
+    assert out.returncode == 0 and "round 1: computed" in out.stdout
+    after = xr.open_zarr(url).load()
+    for name in before.data_vars:
+        np.testing.assert_array_equal(before[name].values, after[name].values, err_msg=name)
+    assert json.loads(after.attrs["optimum"]) == json.loads(before.attrs["optimum"])
+
+
+def test_a_second_driver_on_the_same_store_is_refused_and_the_first_finishes(tmp_path):
+    url = tmp_path / "a.zarr"
+    procs = [subprocess.Popen([sys.executable, "-m", "pipeline", *SMALL, "cluster=serial",
+                               f"store={url}"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True) for _ in range(3)]  # fmt: skip
+    results = [(p.wait(timeout=300), p.stderr.read()) for p in procs]
+    codes = sorted(code for code, _ in results)
+    assert codes[0] == 0, results
+    for code, err in results:
+        if code:
+            assert code == 2 and "is in use by another run (pid " in err, err
+    ref = tmp_path / "ref.zarr"
+    assert _run(f"store={ref}").returncode == 0
+    assert _optimum(str(url)) == _optimum(str(ref))
+
+
+def test_a_study_where_no_design_is_feasible_says_so(tmp_path):
+    out = _run("sweep.c_elec=0.5", f"store={tmp_path / 'a.zarr'}")
+    assert out.returncode == 0, out.stderr
+    assert "deterministic: no design is feasible" in out.stdout
+    assert "kh1_0.4: no design is feasible" in out.stdout
+    o = _optimum(str(tmp_path / "a.zarr"))
+    assert o["kh1_0.4"]["J"] is None and o["kh1_0.4"]["outcome"] == "none feasible"
+
+
+def test_ctrl_c_keeps_the_runs_and_exits_130(tmp_path):
+    url = tmp_path / "a.zarr"
+    p = subprocess.Popen([sys.executable, "-m", "pipeline", *SMALL, "cluster=serial",
+                          f"store={url}"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True)  # fmt: skip
+    t0 = time.time()
+    while _rounds_stored(str(url)) < 2 and time.time() - t0 < 120:
+        time.sleep(0.01)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130 and "interrupted: the runs computed so far are in" in err
+    out = _run(f"store={url}")
+    assert out.returncode == 0 and "(resumed)" in out.stdout
