@@ -2,10 +2,11 @@
 #   python -m pipeline                      # the paper's robust study (sweep=robust)
 #   python -m pipeline sweep=sensitivity    # the 20,000-run sensitivity sweep
 #   python -m pipeline sweep=smoke          # a first result in seconds
+#   python -m pipeline sweep=adaptive       # the robust optimum to a stated confidence
 #   python -m pipeline sweep.samples=50 solver.T=5 cluster.n_workers=2 store=results/r.zarr
 defaults:
   - schema          # types and known keys (pipeline/config.py): a typo fails here
-  - sweep: robust   # robust | sensitivity | smoke   (conf/sweep/)
+  - sweep: robust   # robust | sensitivity | smoke | adaptive   (conf/sweep/)
   - solver: event   # event | paper_rk4              (conf/solver/)
   - cluster: local  # local | address | slurm        (conf/cluster/)
   - _self_

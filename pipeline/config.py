@@ -486,8 +486,10 @@ def load(cfg: Any) -> Config:
 # --- what a cube is compared against ----------------------------------------------------------
 
 # The pipeline's modules that decide what is computed: the runs, their parameters and
-# samples (this module's dataclasses give the plan its cases and base parameters).
-_DECIDING = ("config.py", "plan.py", "sampling.py", "execute.py")
+# samples (this module's dataclasses give the plan its cases and base parameters), and the
+# adaptive study's decisions, which decide which runs it makes.
+_DECIDING = ("config.py", "plan.py", "sampling.py", "execute.py", "lattice.py", "selection.py",
+             "adaptive.py")  # fmt: skip
 
 
 def _pipeline_digest() -> str:

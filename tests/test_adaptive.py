@@ -337,3 +337,17 @@ def test_ctrl_c_keeps_the_runs_and_exits_130(tmp_path):
     assert p.returncode == 130 and "interrupted: the runs computed so far are in" in err
     out = _run(f"store={url}")
     assert out.returncode == 0 and "(resumed)" in out.stdout
+
+
+def test_the_report_of_an_adaptive_cube_has_its_answer_map_and_rounds(tmp_path):
+    url = tmp_path / "a.zarr"
+    assert _run(f"store={url}").returncode == 0
+    out = _run("action=report", f"store={url}", f"report_dir={tmp_path / 'rep'}")
+    assert out.returncode == 0, out.stderr
+    assert "adaptive optimum per case" in out.stdout
+    md = (tmp_path / "rep" / "report.md").read_text()
+    o = _optimum(str(url))
+    k, g = o["kh1_0.4"]["stiffness_ratio"], o["kh1_0.4"]["gap"]
+    assert f"| kh1_0.4 | ({k:.6g}, {g:.6g}) |" in md
+    for png in ("adaptive_design_map.png", "adaptive_rounds.png"):
+        assert f"]({png})" in md and (tmp_path / "rep" / png).stat().st_size > 10_000

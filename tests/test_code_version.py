@@ -88,7 +88,8 @@ def test_the_code_version_covers_the_whole_solver_and_the_deciding_pipeline_modu
 
     covered = {p.name for p in (ROOT / "solver").glob("*.py")}
     assert {"_tableau.py", "_api.py", "_event.py", "_model.py", "__init__.py"} <= covered
-    assert set(config._DECIDING) == {"config.py", "plan.py", "sampling.py", "execute.py"}
+    assert set(config._DECIDING) == {"config.py", "plan.py", "sampling.py", "execute.py",
+                                     "lattice.py", "selection.py", "adaptive.py"}
     version = config.code_version()
     assert version.startswith(solver.code_version() + " pipeline+")
 

@@ -15,7 +15,7 @@ from pipeline.config import Config, ConfigError, SolverConf, SweepConf, config_h
 
 register()
 
-SWEEPS = ["robust", "sensitivity", "smoke"]
+SWEEPS = ["robust", "sensitivity", "smoke", "adaptive"]
 SOLVERS = ["event", "paper_rk4"]
 CLUSTERS = ["local", "address", "slurm", "serial"]
 
