@@ -42,6 +42,7 @@ from .selection import IN_PLAY, PENDING, Assessment, Rule, assess
 
 FORMAT = "vibro-impact-rdo adaptive cube v1"
 TASK_RUNS = 64  # runs per task: enough to keep a worker busy, small enough to share a round
+FLUSH_RUNS, FLUSH_SECONDS = 2000, 5.0  # finished runs are stored at least this often
 Key = tuple[int, int]  # a design: its indices on the finest lattice
 OUTCOMES = {
     "certified": "reached the target: certified",
@@ -78,12 +79,19 @@ class Study:
 
 
 def schedule(n0: int, batch: int, growth: float, max_runs: int) -> tuple[int, ...]:
-    """r_1 = n0, r_{j+1} = r_j + max(batch, ceil(growth r_j)), while r_j <= max_runs."""
+    """r_1 = n0, r_{j+1} = r_j + max(batch, ceil(growth r_j)), while r_j <= max_runs;
+    ``ConfigError`` if that is more than ``MAX_ROUNDS`` rounds."""
     out = [n0]
     while True:
         nxt = out[-1] + max(batch, math.ceil(growth * out[-1]))
         if nxt > max_runs:
             return tuple(out)
+        if len(out) == MAX_ROUNDS:
+            raise ConfigError(
+                f"`sweep.batch` and `sweep.growth` must let the samples reach max_runs in at "
+                f"most {MAX_ROUNDS:,} rounds; got batch {batch}, growth {growth:g} and "
+                f"max_runs {max_runs} (raise batch or growth)"
+            )
         out.append(nxt)
 
 
@@ -102,11 +110,12 @@ def make_study(sweep: SweepConf) -> Study:
             f"lattice in the box; got {sweep.refine_levels}, which makes {points:,} (fewer "
             "levels, a smaller box or a coarser starting grid)"
         )
-    if sweep.growth == 0 and (sweep.max_runs - sweep.n0) // sweep.batch + 1 > MAX_ROUNDS:
+    first = len(lattice.start()) * (sweep.n0 if any(c.random for c in
+                                                     sweep.selected_cases().values()) else 1)
+    if sweep.max_runs < first:
         raise ConfigError(
-            f"`sweep.batch` must let the schedule reach max_runs in at most {MAX_ROUNDS:,} "
-            f"rounds; got batch {sweep.batch} with growth 0 and max_runs {sweep.max_runs} "
-            "(raise batch or growth)"
+            f"`sweep.max_runs` must be >= the first round's {first} runs ({len(lattice.start())} "
+            f"designs of the box at the starting spacing x n0 {sweep.n0}); got {sweep.max_runs}"
         )
     cases = tuple(sweep.selected_cases().items())
     rules = {
@@ -116,7 +125,7 @@ def make_study(sweep: SweepConf) -> Study:
     return Study(
         cases,
         lattice,
-        schedule(sweep.n0, sweep.batch, sweep.growth, sweep.max_runs),
+        schedule(sweep.n0, sweep.batch, sweep.growth, sweep.max_runs),  # may refuse
         1.0 - sweep.pcs,
         sweep.max_runs,
         sweep.refine_at,
@@ -287,7 +296,10 @@ class Runs:
 
     def obtain(self, requests: list[tuple[str, Key, int]]) -> int:
         """Make every (case, design) of ``requests`` hold its first n samples: compute what
-        neither memory nor the store has, store it, keep it.  Returns the runs computed."""
+        neither memory nor the store has, keep it.  Finished tasks are stored as they come
+        in (every ``FLUSH_RUNS`` runs or ``FLUSH_SECONDS``, and before an error or Ctrl-C
+        ends the round), so a killed driver loses seconds of work, not a round.  Returns
+        the runs computed."""
         jobs = []
         for case, key, n in requests:
             have = self.have(case, key)
@@ -296,33 +308,53 @@ class Runs:
         if not jobs:
             return 0
         cols = [self.columns(*job) for job in jobs]
-        names = cols[0].keys()
-        flat = {k: np.concatenate([c[k] for c in cols]) for k in names}
+        flat = {k: np.concatenate([c[k] for c in cols]) for k in cols[0]}
         total = len(flat["gap"])
+        where = tuple(np.concatenate(parts) for parts in zip(*(
+            (np.full(s1 - s0, self.cube.names.index(case)), np.full(s1 - s0, self.cube.index[key]),
+             np.arange(s0, s1)) for case, key, s0, s1 in jobs), strict=True))  # fmt: skip
+        self.cube.grow_samples(max(job[3] for job in jobs))
         n_tasks = max(1, math.ceil(total / TASK_RUNS))
         edges = np.linspace(0, total, n_tasks + 1).round().astype(int)
         tasks = [{k: v[a:b] for k, v in flat.items()} for a, b in zip(edges[:-1], edges[1:],
                                                                      strict=True)]  # fmt: skip
+        out = {v.name: np.full(total, v.fill, dtype=v.dtype) for v in cubes.RESULTS}
+        out.update({k: flat[k] for k in ("k_h1", "k_i", "c_i")})
+        unstored: list[int] = []
+        last = time.monotonic()
+
+        def store() -> None:
+            nonlocal last
+            if unstored:
+                idx = np.concatenate([np.arange(edges[i], edges[i + 1]) for i in unstored])
+                self.cube.write_points(tuple(w[idx] for w in where),
+                                       {k: v[idx] for k, v in out.items()})  # fmt: skip
+                unstored.clear()
+            last = time.monotonic()
+
         try:
-            results = self.executor.solve(tasks, self.study.base, self.spec)
+            for i, res in self.executor.solve(tasks, self.study.base, self.spec):
+                for name in RESULT_NAMES:
+                    out[name][edges[i] : edges[i + 1]] = res[name]
+                unstored.append(i)
+                waiting = sum(edges[j + 1] - edges[j] for j in unstored)
+                if waiting >= FLUSH_RUNS or time.monotonic() - last >= FLUSH_SECONDS:
+                    store()
         except (KeyboardInterrupt, SystemExit):
+            store()
             raise
         except Exception as exc:  # noqa: BLE001 - a bug or a store error: reported, kept
+            store()
             raise RoundFailed(f"a task raised {type(exc).__name__}: {exc}") from exc
-        out = {k: np.concatenate([r[k] for r in results]) for k in RESULT_NAMES}
-        out.update({k: flat[k] for k in ("k_h1", "k_i", "c_i")})
+        store()
         start = 0
-        writes = []
         for case, key, s0, s1 in jobs:
-            part = {k: v[start : start + s1 - s0] for k, v in out.items()}
+            part = {k: out[k][start : start + s1 - s0] for k in ("pi_imp", "pi_elec", "status")}
             start += s1 - s0
-            writes.append((case, key, s0, s1, part))
+            for mem, name in ((self.imp, "pi_imp"), (self.elec, "pi_elec")):
+                mem[case, key] = np.concatenate([mem.get((case, key), np.empty(0)), part[name]])
             ok = part["status"] == 0
-            for store, name in ((self.imp, "pi_imp"), (self.elec, "pi_elec")):
-                store[case, key] = np.concatenate([store.get((case, key), np.empty(0)),
-                                                   part[name]])  # fmt: skip
             self.ok[case, key] = np.concatenate([self.ok.get((case, key), np.empty(0, bool)), ok])
-        self.cube.write_runs(writes)
         return total
 
     def matrices(self, case: str, keys: list[Key], r: int):
@@ -453,21 +485,30 @@ class AdaptiveCube:
         }
         ds = xr.Dataset(data, coords, attrs)
         ds.to_zarr(url, mode="w", consolidated=False, zarr_format=3, encoding=enc)
+        import zarr
+
+        zarr.open_group(url, mode="r+").attrs["template"] = "complete"  # written last
         return AdaptiveCube(url, names)
 
     # -- growing the arrays
 
     def _resize(self, dim: str, size: int) -> None:
+        """Grow every array along ``dim`` to at least ``size``, and make the dimension's
+        coordinate right (also when a run was killed between a resize and its write)."""
         for name, arr in self.root.arrays():
             dims = arr.metadata.dimension_names or ()
-            if dim in dims:
+            if dim in dims and name != dim:
                 shape = list(arr.shape)
                 ax = dims.index(dim)
                 if shape[ax] < size:
                     shape[ax] = size
                     arr.resize(tuple(shape))
-                    if name == dim:  # rounds are numbered from 1, designs and samples from 0
-                        arr[:] = np.arange(size, dtype=arr.dtype) + (dim == "round")
+        coord = self.root[dim]
+        n = max(size, coord.shape[0])
+        want = np.arange(n, dtype=coord.dtype) + (dim == "round")  # rounds count from 1
+        if coord.shape[0] != n or not np.array_equal(coord[:], want):
+            coord.resize((n,))
+            coord[:] = want
 
     def register(self, study: Study, keys: list[Key]) -> None:
         """Give new designs their index; their coordinates are stored before any run."""
@@ -486,22 +527,16 @@ class AdaptiveCube:
         self.root["lattice_g"][sl] = np.array([k[1] for k in new], dtype=np.int64)
         self.root["level"][sl] = np.array([study.lattice.level_of(k) for k in new], np.int8)
 
-    def write_runs(self, writes) -> None:
-        """Store runs: per (case, sample range), every variable for all its designs at once,
-        the status last (a run is stored once its status is)."""
-        if not writes:
-            return
-        self._resize("sample", max(w[3] for w in writes))
-        groups: dict[tuple[int, int, int], list] = {}
-        for case, key, s0, s1, part in writes:
-            groups.setdefault((self.names.index(case), s0, s1), []).append((key, part))
+    def grow_samples(self, n: int) -> None:
+        self._resize("sample", n)
+
+    def write_points(self, where: tuple[np.ndarray, ...], values: dict[str, np.ndarray]) -> None:
+        """Store runs at (case, design, sample) points: every variable, the status last (a
+        run is stored once its status is)."""
         order = [v.name for v in DATA if v.name != "status"] + ["status"]
         for name in order:
             arr = self.root[name]
-            for (ci, s0, s1), items in groups.items():
-                idx = np.array([self.index[k] for k, _ in items])
-                values = np.stack([p[name] for _, p in items]).astype(arr.dtype)
-                arr.set_orthogonal_selection((ci, idx, slice(s0, s1)), values)
+            arr.set_coordinate_selection(where, np.asarray(values[name], dtype=arr.dtype))
 
     def stored_runs(self) -> dict[tuple[str, Key], tuple[np.ndarray, np.ndarray, np.ndarray]]:
         """The runs in the store, per case and design: the prefix of samples whose status
@@ -580,7 +615,10 @@ def open_cube(url: str, study: Study, cfg: Config, overwrite: bool) -> tuple[Ada
             attrs = cubes.check_same(url, cfg)
             if attrs.get("cube") != FORMAT:
                 raise cubes.StoreError(f"`store` {url!r} is not an adaptive study's cube")
-            return AdaptiveCube(url, [n for n, _ in study.cases]), "resumed"
+            if attrs.get("template") == "complete":
+                return AdaptiveCube(url, [n for n, _ in study.cases]), "resumed"
+            cubes.remove(url)  # stopped while it was being made: nothing was computed
+            return AdaptiveCube.create(url, study, cfg), "remade"
     return AdaptiveCube.create(url, study, cfg), "new"
 
 

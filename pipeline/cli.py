@@ -129,19 +129,27 @@ def _run_adaptive(cfg: Config, study, url: str, t_start: float) -> int:
 
     from . import adaptive
 
-    cube, origin = adaptive.open_cube(url, study, cfg, cfg.overwrite)
-    print(f"store: {url} ({origin})")
-    print(
-        f"plan: adaptive study, cases {', '.join(n for n, _ in study.cases)}; starting grid "
-        f"{len(cfg.sweep.stiffness_ratio)} x {len(cfg.sweep.gap)}, {study.lattice.levels} "
-        f"refinement levels, delta {cfg.sweep.indifference:g} W, target PCS {cfg.sweep.pcs:g}, "
-        f"budget {study.max_runs} runs per case, at most {len(study.schedule)} rounds"
-    )
-    sys.stdout.flush()
     try:
+        cube, origin = adaptive.open_cube(url, study, cfg, cfg.overwrite)
+        if origin == "remade":
+            print(f"the store at {url} was left before its template was complete (nothing "
+                  "had been computed): making it anew")  # fmt: skip
+        print(f"store: {url} ({origin})")
+        print(
+            f"plan: adaptive study, cases {', '.join(n for n, _ in study.cases)}; "
+            f"{len(study.lattice.start())} starting designs, {study.lattice.levels} "
+            f"refinement levels, delta {cfg.sweep.indifference:g} W, target PCS "
+            f"{cfg.sweep.pcs:g}, budget {study.max_runs} runs per case, at most "
+            f"{len(study.schedule)} rounds"
+        )
+        sys.stdout.flush()
         with open_executor(cfg.cluster, announce=_say) as executor:
             runs = adaptive.Runs(study, cube, executor, cfg.solver.spec)
             cases = adaptive.run_rounds(study, runs, say=_say, on_round=cube.write_state)
+        optimum = {c.name: adaptive.answer(study, c) for c in cases}
+        cube.root.attrs["optimum"] = json.dumps(optimum)
+        cube.root.attrs["wall_seconds"] = time.perf_counter() - t_start
+        store.finalize(url)
     except KeyboardInterrupt:
         raise Interrupted(
             f"interrupted: the runs computed so far are in {url}; run the same command "
@@ -150,10 +158,6 @@ def _run_adaptive(cfg: Config, study, url: str, t_start: float) -> int:
     except adaptive.RoundFailed as exc:
         raise BlocksFailed(f"{exc}; the runs so far are kept: run the same command again "
                            "to resume") from None  # fmt: skip
-    optimum = {c.name: adaptive.answer(study, c) for c in cases}
-    cube.root.attrs["optimum"] = json.dumps(optimum)
-    cube.root.attrs["wall_seconds"] = time.perf_counter() - t_start
-    store.finalize(url)
     adaptive.print_answer(optimum, cfg.sweep)
     if cfg.report:
         print(f"report: {write_report(url, cfg)}")

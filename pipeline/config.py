@@ -244,13 +244,15 @@ class SweepConf(_ReadOnly):
 
     def _check_adaptive(self) -> None:
         _number("sweep.indifference", self.indifference, positive=True, unit="W")
+        if _number("sweep.growth", self.growth) > 10:
+            _fail("sweep.growth", self.growth, "<= 10 (a round adds at most 10 times the "
+                  "samples so far)")  # fmt: skip
         if isinstance(self.pcs, bool) or not isinstance(self.pcs, (int, float)) or not (
             0.5 < self.pcs < 1.0
         ):
             _fail("sweep.pcs", self.pcs, "a probability > 0.5 and < 1")
         _count("sweep.n0", self.n0, minimum=2)
         _count("sweep.batch", self.batch)
-        _number("sweep.growth", self.growth)
         _count("sweep.max_runs", self.max_runs)
         if self.max_runs > MAX_RUNS:
             _fail("sweep.max_runs", self.max_runs,
@@ -275,6 +277,9 @@ class SweepConf(_ReadOnly):
             key = f"sweep.box.{axis}"
             if axis not in DESIGN_AXES:
                 _fail(key, bounds, f"a box side for one of {', '.join(DESIGN_AXES)}")
+            if len(getattr(self, axis)) < 2:
+                _fail(key, bounds, f"left out when sweep.{axis} has a single value (the "
+                      "axis is fixed, it is never refined)")  # fmt: skip
             if not isinstance(bounds, list) or len(bounds) != 2:
                 _fail(key, bounds, "a pair [lo, hi]")
             grid = getattr(self, axis)
@@ -328,6 +333,7 @@ class SweepConf(_ReadOnly):
             box.update({a: [float(v) for v in b] for a, b in self.box.items()})
             out.update(
                 cases={c: dataclasses.asdict(v) for c, v in self.selected_cases().items()},
+                case_order=list(self.cases),  # the cube's case axis: its order matters
                 seed=self.seed,
                 c_elec=float(self.c_elec),  # it decides feasibility, so what is computed
                 box=box,
@@ -336,6 +342,7 @@ class SweepConf(_ReadOnly):
         elif self.kind == "robust":
             out.update(
                 cases={c: dataclasses.asdict(v) for c, v in self.selected_cases().items()},
+                case_order=list(self.cases),  # the cube's case axis: its order matters
                 samples=self.samples,
                 seed=self.seed,
                 common_random_numbers=bool(self.common_random_numbers),

@@ -86,6 +86,7 @@ def warm_kernels(method: str) -> str:
 
 
 OnDone = Callable[[BlockDone], None]
+Solved = tuple[int, dict[str, np.ndarray]]  # a task's index and its results
 
 
 class Executor(Protocol):
@@ -96,7 +97,7 @@ class Executor(Protocol):
             spec: solver.SolverSpec, on_done: OnDone) -> list[BlockFailed]: ...  # fmt: skip
 
     def solve(self, tasks: list[dict[str, np.ndarray]], base: solver.Parameters,
-              spec: solver.SolverSpec) -> list[dict[str, np.ndarray]]: ...  # fmt: skip
+              spec: solver.SolverSpec) -> Iterator[Solved]: ...  # fmt: skip
 
 
 def _outcome(fn: Callable[..., BlockDone], *args: Any) -> BlockDone | BaseException:
@@ -130,9 +131,11 @@ class SerialExecutor:
         return _record(target, outcomes, on_done)
 
     def solve(self, tasks: list[dict[str, np.ndarray]], base: solver.Parameters,
-              spec: solver.SolverSpec) -> list[dict[str, np.ndarray]]:  # fmt: skip
-        """Each task's results, in order (a task that raises raises here)."""
-        return [solve_runs(t, base, spec) for t in tasks]
+              spec: solver.SolverSpec) -> Iterator[Solved]:  # fmt: skip
+        """(task index, its results) as each task finishes; a task that raises raises
+        here."""
+        for i, t in enumerate(tasks):
+            yield i, solve_runs(t, base, spec)
 
 
 class DaskExecutor:
@@ -167,15 +170,20 @@ class DaskExecutor:
         return _record(target, outcomes, on_done)
 
     def solve(self, tasks: list[dict[str, np.ndarray]], base: solver.Parameters,
-              spec: solver.SolverSpec) -> list[dict[str, np.ndarray]]:  # fmt: skip
-        """Each task's results, in order; a lost worker's tasks are retried elsewhere, a
-        task that raises raises here."""
+              spec: solver.SolverSpec) -> Iterator[Solved]:  # fmt: skip
+        """(task index, its results) as each task finishes; a lost worker's tasks are
+        retried elsewhere, a task that raises raises here."""
+        from distributed import as_completed
+
         if self.warm_first:
             self.warm(spec.method)
             self.warm_first = False
-        futures = [self.client.submit(solve_runs, t, base, spec, pure=False,
-                                      retries=self.retries) for t in tasks]  # fmt: skip
-        return self.client.gather(futures)
+        futures = {
+            self.client.submit(solve_runs, t, base, spec, pure=False, retries=self.retries): i
+            for i, t in enumerate(tasks)
+        }
+        for f in as_completed(futures):
+            yield futures[f], f.result()
 
 
 @contextlib.contextmanager

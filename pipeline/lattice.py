@@ -90,8 +90,9 @@ class Axis:
         raise AssertionError("unreachable: level `levels` holds every index")
 
     def start(self) -> tuple[int, ...]:
-        """The starting grid's indices."""
-        return tuple(i * self.step for i in range(len(self.grid)))
+        """The indices of level 0 in the box: the starting grid's, and beyond its ends,
+        when the box is larger, points at the end spacing."""
+        return tuple(u for u in self.indices if u % self.step == 0)
 
 
 @dataclass(frozen=True)
@@ -112,7 +113,8 @@ class Lattice:
         return max(self.stiffness.level_of(design[0]), self.gap.level_of(design[1]))
 
     def start(self) -> list[tuple[int, int]]:
-        """The starting grid, stiffness-major (the order of the grid study's cube)."""
+        """Level 0 in the box (the starting grid, and beyond it at the end spacing when the
+        box is larger), stiffness-major (the order of the grid study's cube)."""
         return [(k, g) for k in self.stiffness.start() for g in self.gap.start()]
 
     def neighbours(self, design: tuple[int, int], level: int) -> list[tuple[int, int]]:

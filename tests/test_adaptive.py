@@ -6,6 +6,7 @@ answer bit for bit."""
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -21,7 +22,7 @@ from test_pipeline import dask_cluster  # noqa: F401 - the real scheduler and wo
 
 import solver
 from pipeline import cli
-from pipeline.adaptive import Study, answer, run_rounds, schedule
+from pipeline.adaptive import DATA, AdaptiveCube, Study, answer, run_rounds, schedule
 from pipeline.config import Case, ConfigError
 from pipeline.lattice import make_lattice
 from pipeline.selection import (
@@ -166,6 +167,56 @@ def test_the_probability_of_correct_selection_reaches_its_target_on_a_known_trut
     assert max(runs) < 20_000
 
 
+class Slippage(Synthetic):
+    """The hardest configuration for a selection at delta: one best design, every other
+    one just over delta below it, and a design better still but infeasible.  Without the
+    union bound's correction the procedure picks a wrong design often (the test below
+    shows it), so this problem can tell."""
+
+    @staticmethod
+    def truth(k: float, g: float) -> tuple[float, float]:
+        if (k, g) == (2.0, 2.0):
+            return 100.0, 5.9  # the best, close to the bound
+        if (k, g) == (3.0, 3.0):
+            return 130.0, 6.5  # better, but infeasible
+        return 100.0 - 10.5, 5.0
+
+
+def _slippage_pcs(n_rep: int = 200) -> tuple[float, int]:
+    lattice = make_lattice([1.0, 2.0, 3.0, 4.0], [1.0, 2.0, 3.0, 4.0], 0)
+    rule = Rule(10.0, 6.0, 0.05, True)
+    study = Study((("syn", Case(0.1)),), lattice, schedule(10, 10, 0.25, 100_000), 0.05,
+                  100_000, 4, solver.Parameters(), 0, {"syn": rule})  # fmt: skip
+    correct = certified = 0
+    for rep in range(n_rep):
+        c = run_rounds(study, Slippage(study, seed=rep, own=30.0), say=lambda s: None)[0]
+        o = answer(study, c)
+        correct += (o["stiffness_ratio"], o["gap"]) == (2.0, 2.0)
+        certified += c.outcome == "certified"
+    return correct / n_rep, certified
+
+
+def test_the_pcs_target_holds_in_the_slippage_configuration():
+    p, certified = _slippage_pcs()
+    assert certified == 200
+    assert p >= 0.95 - 3 * np.sqrt(0.95 * 0.05 / 200), p
+
+
+def test_without_the_union_bound_the_slippage_configuration_fails(monkeypatch):
+    """The test above has power: every bound at the bare level alpha misses the target."""
+    monkeypatch.setattr(Study, "level", lambda self, design: 0.05)
+    p, _ = _slippage_pcs()
+    assert p < 0.9, p
+
+
+def test_the_levels_of_all_bounds_sum_to_alpha():
+    study = _synthetic_study(levels=2)
+    lat = study.lattice
+    every = [(a, b) for a in lat.stiffness.indices for b in lat.gap.indices]
+    total = sum(study.level(d) for d in every) * 2 * len(study.schedule)
+    assert total == pytest.approx(study.alpha, rel=1e-12)
+
+
 def test_the_deterministic_case_refines_the_lattice_around_the_best_point():
     study = _synthetic_study(random=False, levels=2)
     c = run_rounds(study, Synthetic(study, seed=0, common=0.0, own=0.0), say=lambda s: None)[0]
@@ -213,7 +264,6 @@ def test_a_driver_killed_mid_round_resumes_to_the_same_answer_bit_for_bit(tmp_pa
 
 
 def test_a_worker_killed_mid_round_gives_the_same_answer(tmp_path, dask_cluster):  # noqa: F811
-    import os
     import threading
 
     from distributed import Client
@@ -231,6 +281,7 @@ def test_a_worker_killed_mid_round_gives_the_same_answer(tmp_path, dask_cluster)
     with Client(dask_cluster) as client:
         victim = sorted(client.run(os.getpid).values())[0]
     os.kill(victim, signal.SIGKILL)
+    assert "optimum" not in zarr.open_group(url, mode="r").attrs  # killed mid-study
     job.join(timeout=300)
     assert not job.is_alive() and result["code"] == 0
     assert _optimum(url) == _optimum(ref_url)
@@ -268,6 +319,7 @@ def test_plain_xarray_in_a_fresh_process_reads_the_adaptive_cube(tmp_path):
         ("sweep.indifference=0", "`sweep.indifference` must be finite and > 0 W; got 0.0"),
         ("sweep.refine_levels=9", "`sweep.refine_levels` must be an integer from 0 to 6"),
         ("+sweep.box.gap=[0.007,0.02]", "`sweep.box.gap` must be a box around the starting"),
+        ("sweep.growth=1e308", "`sweep.growth` must be <= 10"),
         ("sweep.common_random_numbers=false", "`sweep.common_random_numbers` must be true"),
     ],
 )
@@ -351,3 +403,117 @@ def test_the_report_of_an_adaptive_cube_has_its_answer_map_and_rounds(tmp_path):
     assert f"| kh1_0.4 | ({k:.6g}, {g:.6g}) |" in md
     for png in ("adaptive_design_map.png", "adaptive_rounds.png"):
         assert f"]({png})" in md and (tmp_path / "rep" / png).stat().st_size > 10_000
+
+
+class Killed(BaseException):
+    """Stands for SIGKILL at a chosen write: nothing after it runs, nothing catches it."""
+
+
+@pytest.fixture(scope="module")
+def small_reference(tmp_path_factory):
+    url = str(tmp_path_factory.mktemp("ref") / "ref.zarr")
+    assert cli.run(make(*SMALL, "cluster=serial", f"store={url}")) == 0
+    return _optimum(url), xr.open_zarr(url).load()
+
+
+def _torn_write(self, where, values):
+    """Every variable of a batch of runs but the status, then the end."""
+    for v in DATA:
+        if v.name != "status":
+            self.root[v.name].set_coordinate_selection(where, values[v.name])
+    raise Killed
+
+
+@pytest.mark.parametrize(
+    "where, nth",
+    [("register", 1), ("register", 3), ("write_points", 1), ("write_points", 4),
+     ("torn write_points", 2), ("_resize", 2), ("_resize", 7), ("write_state", 1),
+     ("write_state", 3), ("finalize", 1)],
+)  # fmt: skip
+def test_a_driver_stopped_at_any_write_resumes_to_the_same_answer(
+    tmp_path, monkeypatch, small_reference, where, nth
+):
+    """Deterministic stops at each kind of store write (the SIGKILL test above stops at a
+    random moment): the rerun gives the undisturbed run's answer and cube, bit for bit."""
+    from pipeline import store as cubes
+
+    owner, name = (cubes, "finalize") if where == "finalize" else (AdaptiveCube, where)
+    if where == "torn write_points":
+        owner, name = AdaptiveCube, "write_points"
+    original = getattr(owner, name)
+    calls = {"n": 0}
+
+    def stop_at_nth(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == nth:
+            if where == "torn write_points":
+                _torn_write(*args, **kwargs)
+            raise Killed
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(owner, name, stop_at_nth)
+    url = str(tmp_path / "stopped.zarr")
+    cfg = make(*SMALL, "cluster=serial", f"store={url}")
+    with pytest.raises(Killed):
+        cli.run(cfg)
+    monkeypatch.undo()
+    assert cli.run(cfg) == 0
+    ref_optimum, ref = small_reference
+    assert _optimum(url) == ref_optimum
+    got = xr.open_zarr(url).load()
+    for var in ref.data_vars:
+        np.testing.assert_array_equal(ref[var].values, got[var].values, err_msg=var)
+    for var in ref.coords:
+        np.testing.assert_array_equal(ref[var].values, got[var].values, err_msg=var)
+
+
+def test_a_store_held_by_another_run_is_refused_naming_it(tmp_path):
+    from pipeline import store as cubes
+
+    url = str(tmp_path / "a.zarr")
+    with cubes.exclusive(url):
+        out = _run(f"store={url}")
+    assert out.returncode == 2
+    assert f"`store` '{url}' is in use by another run (pid {os.getpid()} on " in out.stderr
+    assert not (tmp_path / "a.zarr").exists()
+    assert _run(f"store={url}").returncode == 0  # released with its holder
+
+
+def test_a_killed_holder_leaves_no_lock(tmp_path):
+    url = str(tmp_path / "a.zarr")
+    code = ("import sys, time\nfrom pipeline import store\n"
+            "with store.exclusive(sys.argv[1]):\n    print('held', flush=True)\n"
+            "    time.sleep(600)\n")  # fmt: skip
+    holder = subprocess.Popen([sys.executable, "-c", code, url], stdout=subprocess.PIPE,
+                              text=True)  # fmt: skip
+    assert holder.stdout.readline().strip() == "held"
+    assert _run(f"store={url}").returncode == 2
+    holder.send_signal(signal.SIGKILL)
+    holder.wait(timeout=30)
+    assert _run(f"store={url}").returncode == 0
+
+
+def test_the_same_cases_in_another_order_are_not_resumed(tmp_path):
+    url = tmp_path / "a.zarr"
+    assert _run(f"store={url}").returncode == 0
+    out = _run(f"store={url}", "sweep.cases=[kh1_0.4,deterministic]")
+    assert out.returncode == 2 and "differing keys: sweep.case_order" in out.stderr
+
+
+def test_a_store_stopped_while_it_was_made_is_made_anew(tmp_path):
+    url = tmp_path / "a.zarr"
+    assert _run(f"store={url}").returncode == 0
+    root = zarr.open_group(str(url), mode="r+")
+    del root.attrs["template"]  # as if stopped before its template was complete
+    out = _run(f"store={url}")
+    assert out.returncode == 0, out.stderr
+    assert "left before its template was complete" in out.stdout and "(remade)" in out.stdout
+
+
+def test_a_box_larger_than_the_grid_starts_beyond_it_at_the_end_spacing(tmp_path):
+    lat = make_lattice([1.0, 2.0, 4.0], [0.0, 0.1], 1, {"stiffness_ratio": [0.0001, 6.5]})
+    ks = sorted({lat.coords(d)[0] for d in lat.start()})
+    assert ks == [1.0, 2.0, 4.0, 6.0]  # 0 is outside (0.0001); 8 beyond 6.5
+    out = _run(f"store={tmp_path / 'a.zarr'}", "+sweep.box.gap=[0.001,0.026]")
+    assert out.returncode == 0, out.stderr
+    assert "15 starting designs" in out.stdout  # 3 x (0.001, the grid's 3 gaps, 0.025)
