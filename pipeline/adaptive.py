@@ -344,9 +344,15 @@ class Runs:
             store()
             raise
         except Exception as exc:  # noqa: BLE001 - a bug or a store error: reported, kept
+            try:
+                store()  # what finished before it (a store error raises again: reported)
+            except Exception:  # noqa: BLE001, S110 - the first error is the one to report
+                pass
+            raise RoundFailed(f"a task or the store raised {type(exc).__name__}: {exc}") from exc
+        try:
             store()
-            raise RoundFailed(f"a task raised {type(exc).__name__}: {exc}") from exc
-        store()
+        except Exception as exc:  # noqa: BLE001 - the store failed (a full disk, ...)
+            raise RoundFailed(f"storing the runs failed: {type(exc).__name__}: {exc}") from exc
         start = 0
         for case, key, s0, s1 in jobs:
             part = {k: out[k][start : start + s1 - s0] for k in ("pi_imp", "pi_elec", "status")}
@@ -504,7 +510,10 @@ class AdaptiveCube:
                     shape[ax] = size
                     arr.resize(tuple(shape))
         coord = self.root[dim]
-        n = max(size, coord.shape[0])
+        n = max([size, coord.shape[0]] + [
+            arr.shape[(arr.metadata.dimension_names or ()).index(dim)]
+            for _, arr in self.root.arrays() if dim in (arr.metadata.dimension_names or ())
+        ])  # fmt: skip
         want = np.arange(n, dtype=coord.dtype) + (dim == "round")  # rounds count from 1
         if coord.shape[0] != n or not np.array_equal(coord[:], want):
             coord.resize((n,))

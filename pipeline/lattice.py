@@ -47,11 +47,8 @@ class Axis:
         return g[q] + (g[q + 1] - g[q]) * m / self.step
 
     def inside(self, u: int) -> bool:
-        if len(self.grid) == 1:
-            return u == 0
-        v = self.value(u)
-        tol = 1e-12 * max(1.0, abs(self.lo), abs(self.hi))
-        return self.lo - tol <= v <= self.hi + tol
+        """True for the indices of ``indices`` (the one rule for the box's edges)."""
+        return self.first <= u <= self.last
 
     def _beyond(self, spacing: float, room: float) -> int:
         """How many finest-lattice points of ``spacing`` fit in ``room`` beyond an end."""

@@ -514,6 +514,117 @@ def test_a_box_larger_than_the_grid_starts_beyond_it_at_the_end_spacing(tmp_path
     lat = make_lattice([1.0, 2.0, 4.0], [0.0, 0.1], 1, {"stiffness_ratio": [0.0001, 6.5]})
     ks = sorted({lat.coords(d)[0] for d in lat.start()})
     assert ks == [1.0, 2.0, 4.0, 6.0]  # 0 is outside (0.0001); 8 beyond 6.5
-    out = _run(f"store={tmp_path / 'a.zarr'}", "+sweep.box.gap=[0.001,0.026]")
+    url = tmp_path / "a.zarr"
+    out = _run(f"store={url}", "+sweep.box.gap=[0.001,0.026]")
     assert out.returncode == 0, out.stderr
     assert "15 starting designs" in out.stdout  # 3 x (0.001, the grid's 3 gaps, 0.025)
+    ds = xr.open_zarr(url)
+    first = ds["added_round"].sel(case="kh1_0.4").values == 1
+    assert sorted(set(np.round(ds["gap"].values[first], 6))) == [0.001, 0.006, 0.011, 0.018,
+                                                                 0.025]  # fmt: skip
+
+
+class OutOfOrder:
+    """The serial executor's results in reverse order of the tasks (as Dask may return
+    them), and a stop after ``stop_after`` results when it is set."""
+
+    def __init__(self, stop_after: int | None = None):
+        self.stop_after = stop_after
+
+    def solve(self, tasks, base, spec):
+        from pipeline.execute import solve_runs
+
+        for n, i in enumerate(reversed(range(len(tasks)))):
+            if n == self.stop_after:
+                raise Killed
+            yield i, solve_runs(tasks[i], base, spec)
+
+
+def _with_executor(monkeypatch, executor) -> None:
+    import contextlib
+
+    @contextlib.contextmanager
+    def fake(cluster, announce=print):
+        yield executor
+
+    monkeypatch.setattr(cli, "open_executor", fake)
+
+
+@pytest.mark.parametrize("stop_after", [1, 5, 40])
+def test_runs_stored_out_of_order_and_in_parts_resume_to_the_same_answer(
+    tmp_path, monkeypatch, small_reference, stop_after
+):
+    """Tasks finishing out of order, stored after each one (FLUSH_RUNS 1), the driver
+    stopped mid-round: a design can hold later samples without earlier ones; the rerun
+    computes what is missing and gives the undisturbed answer and cube."""
+    import pipeline.adaptive as adaptive
+
+    monkeypatch.setattr(adaptive, "FLUSH_RUNS", 1)
+    monkeypatch.setattr(adaptive, "TASK_RUNS", 7)  # tasks that split designs' samples
+    _with_executor(monkeypatch, OutOfOrder(stop_after))
+    url = str(tmp_path / "parts.zarr")
+    cfg = make(*SMALL, "cluster=serial", f"store={url}")
+    with pytest.raises(Killed):
+        cli.run(cfg)
+    status = zarr.open_group(url, mode="r")["status"][:]
+    assert (status >= 0).sum() >= stop_after  # what finished was stored
+    _with_executor(monkeypatch, OutOfOrder())
+    assert cli.run(cfg) == 0
+    ref_optimum, ref = small_reference
+    assert _optimum(url) == ref_optimum
+    got = xr.open_zarr(url).load()
+    for var in ref.data_vars:
+        np.testing.assert_array_equal(ref[var].values, got[var].values, err_msg=var)
+
+
+@pytest.mark.parametrize("dim", ["design", "sample", "round"])
+def test_a_stop_between_a_resize_and_its_coordinate_resumes(
+    tmp_path, monkeypatch, small_reference, dim
+):
+    """Stopped after the arrays grew along ``dim`` but before the coordinate was written:
+    the unfinished store still opens with xarray, and the rerun is whole."""
+    original = AdaptiveCube._resize
+
+    def grow_then_stop(self, d, size):
+        if d == dim and self.root[dim].shape[0] > 0:
+            for name, arr in self.root.arrays():
+                dims = arr.metadata.dimension_names or ()
+                if d in dims and name != d:
+                    shape = list(arr.shape)
+                    shape[dims.index(d)] = max(shape[dims.index(d)], size)
+                    arr.resize(tuple(shape))
+            raise Killed
+        return original(self, d, size)
+
+    monkeypatch.setattr(AdaptiveCube, "_resize", grow_then_stop)
+    url = str(tmp_path / "torn.zarr")
+    cfg = make(*SMALL, "cluster=serial", f"store={url}")
+    with pytest.raises(Killed):
+        cli.run(cfg)
+    monkeypatch.undo()
+    AdaptiveCube(url, ["deterministic", "kh1_0.4"])._resize(dim, 0)  # what a resume does
+    xr.open_zarr(url, consolidated=False)  # consistent sizes again
+    assert cli.run(cfg) == 0
+    ref_optimum, ref = small_reference
+    assert _optimum(url) == ref_optimum
+    got = xr.open_zarr(url).load()
+    for var in list(ref.data_vars) + list(ref.coords):
+        np.testing.assert_array_equal(ref[var].values, got[var].values, err_msg=var)
+
+
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        (["sweep.growth=1e-9", "sweep.batch=1", "sweep.max_runs=1000000"],
+         "`sweep.batch` and `sweep.growth` must let the samples reach max_runs in at most "
+         "10,000 rounds"),
+        (["+sweep.box.gap=[0.001,0.026]", "sweep.max_runs=100"],
+         "`sweep.max_runs` must be >= the first round's 120 runs (15 designs"),
+        (["sweep.gap=[0.01]", "+sweep.box.gap=[0,0.05]"],
+         "`sweep.box.gap` must be left out when sweep.gap has a single value"),
+    ],
+)  # fmt: skip
+def test_studies_that_could_never_run_are_refused_before_any_store(tmp_path, overrides, message):
+    out = _run(*overrides, f"store={tmp_path / 'x.zarr'}")
+    assert out.returncode == 2 and message in out.stderr, out.stderr
+    assert not (tmp_path / "x.zarr").exists()
