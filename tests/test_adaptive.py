@@ -628,3 +628,16 @@ def test_studies_that_could_never_run_are_refused_before_any_store(tmp_path, ove
     out = _run(*overrides, f"store={tmp_path / 'x.zarr'}")
     assert out.returncode == 2 and message in out.stderr, out.stderr
     assert not (tmp_path / "x.zarr").exists()
+
+
+def test_the_report_sets_the_answer_beside_a_grid_study_found_beside_it(tmp_path):
+    grid = ["sweep.stiffness_ratio=[957,1580,2360]", "sweep.gap=[0.006,0.011,0.018]",
+            "sweep.cases=[deterministic,kh1_0.4]", "sweep.samples=8", "solver.T=1.0",
+            "report=false", "progress=false", "cluster=serial"]  # fmt: skip
+    out = subprocess.run([sys.executable, "-m", "pipeline", *grid,
+                          f"store={tmp_path / 'robust-small.zarr'}"], capture_output=True,
+                         text=True, timeout=300)  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert _run(f"store={tmp_path / 'adaptive.zarr'}", "report=true").returncode == 0
+    md = (tmp_path / "adaptive-report" / "report.md").read_text()
+    assert "| (1580, 0.011), J " in md and "No grid study" not in md
