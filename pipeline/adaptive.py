@@ -483,7 +483,7 @@ class AdaptiveCube:
             "code_version": code_version(),
             "package_version": solver.__version__,
             "git_commit": cubes.git_commit() or "unknown",
-            "impact_power": cfg.solver.spec.impact_power,
+            "impact_power": cfg.spec.impact_power,
             "store_id": uuid.uuid4().hex,
             "alpha": study.alpha,
             "rounds_max": len(study.schedule),

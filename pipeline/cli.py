@@ -144,7 +144,7 @@ def _run_adaptive(cfg: Config, study, url: str, t_start: float) -> int:
         )
         sys.stdout.flush()
         with open_executor(cfg.cluster, announce=_say) as executor:
-            runs = adaptive.Runs(study, cube, executor, cfg.solver.spec)
+            runs = adaptive.Runs(study, cube, executor, cfg.spec)
             cases = adaptive.run_rounds(study, runs, say=_say, on_round=cube.write_state)
         optimum = {c.name: adaptive.answer(study, c) for c in cases}
         cube.root.attrs["optimum"] = json.dumps(optimum)
@@ -219,7 +219,7 @@ def execute(target: store.Target, plan: Plan, todo: list, cfg: Config) -> Tally:
                 tally.add(r)
                 bar.update(r.n_runs)
 
-            tally.errors = executor.run(target, plan, todo, cfg.solver.spec, on_done)
+            tally.errors = executor.run(target, plan, todo, cfg.spec, on_done)
             tally.seconds = time.perf_counter() - t0
     except KeyboardInterrupt:
         n = int(store.done_flags(target.url).sum())

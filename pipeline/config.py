@@ -6,7 +6,8 @@ same shape) into instances of them, once, at the entry point; each dataclass che
 values in ``__post_init__`` and raises ``ConfigError`` naming the key, the value and the
 rule.  Both happen before any store is touched or any worker starts.  Past ``load`` the
 layers pass typed objects: a ``Config`` to the entry point, a ``SweepConf`` to planning, a
-frozen ``solver.SolverSpec`` (``SolverConf.spec``, resolved once) to the executors.
+frozen ``solver.SolverSpec`` (``Config.spec``: the solver's settings and the model's
+switches, resolved once) to the executors.
 Nothing of Hydra or OmegaConf reaches the workers.
 """
 
@@ -92,7 +93,7 @@ def _count(key: str, value: Any, minimum: int = 1) -> int:
 
 class _ReadOnly:
     """Read-only once built and checked: a value changed afterwards would bypass its rule
-    and disagree with what was resolved from it (``SolverConf.spec``, the hash).  Make a
+    and disagree with what was resolved from it (``Config.spec``, the hash).  Make a
     changed copy with ``dataclasses.replace``, which checks it anew."""
 
     def _seal(self) -> None:
@@ -380,18 +381,36 @@ class SolverConf(_ReadOnly):
                     takes = ", ".join(own)
                     _fail(f"solver.{k}", getattr(self, k),
                           f"unset for method {self.method!r} (it takes {takes})")  # fmt: skip
-        _ = self.spec  # resolved (and validated) once, here
+        self.resolve(None)  # validated here, once
         self._seal()
 
-    @cached_property
-    def spec(self) -> solver.SolverSpec:
-        """The settings resolved by the solver, defaults filled in: what every run uses."""
+    def resolve(self, model: dict[str, str] | None) -> solver.SolverSpec:
+        """The settings resolved by the solver, defaults filled in, with the model's
+        switches: what every run uses (``Config.spec``)."""
         options = {k: getattr(self, k) for k in _METHOD_OPTIONS[self.method]}
         options = {k: v for k, v in options.items() if v is not None}
         try:
-            return solver.solver_spec(self.method, self.impact_power, self.T, **options)
+            return solver.solver_spec(self.method, self.impact_power, self.T, model=model,
+                                      **options)  # fmt: skip
         except (ValueError, TypeError) as exc:
             raise ConfigError(f"solver: {exc}") from None
+
+
+@dataclass
+class ModelConf(_ReadOnly):
+    """Which form of the model: each switch selects the corrected form or one the paper
+    prints (docs/MODEL.md section 3; ``solver.MODEL_SWITCHES``)."""
+
+    rail_friction: str = "dissipative"  # dissipative | printed (eq. 11 as printed)
+
+    def __post_init__(self) -> None:
+        for name, choices in solver.MODEL_SWITCHES.items():
+            if getattr(self, name) not in choices:
+                _fail(f"model.{name}", getattr(self, name), f"one of {', '.join(choices)}")
+        self._seal()
+
+    def as_dict(self) -> dict[str, str]:
+        return {name: getattr(self, name) for name in solver.MODEL_SWITCHES}
 
 
 @dataclass
@@ -435,6 +454,7 @@ class Config(_ReadOnly):
     sweep: SweepConf = MISSING
     solver: SolverConf = MISSING
     cluster: ClusterConf = MISSING
+    model: ModelConf = field(default_factory=ModelConf)
     store: str | None = None  # local path or fsspec URL; null -> results/<sweep>-<hash>.zarr
     overwrite: bool = False
     progress: bool = True
@@ -445,7 +465,13 @@ class Config(_ReadOnly):
     def __post_init__(self) -> None:
         if self.action not in ACTIONS:
             _fail("action", self.action, f"one of {', '.join(ACTIONS)}")
+        _ = self.spec  # resolved once, here
         self._seal()
+
+    @cached_property
+    def spec(self) -> solver.SolverSpec:
+        """The solver's settings and the model's switches, resolved: what every run uses."""
+        return self.solver.resolve(self.model.as_dict())
 
     def store_path(self) -> str:
         """``store``, or results/<sweep>-<hash>.zarr: the same command finds the same store
@@ -527,7 +553,7 @@ def result_config(cfg: Config) -> dict[str, Any]:
     resumption.  Keys that do not apply to the sweep's kind are left out too."""
     return {
         "sweep": cfg.sweep.resolved(),
-        "solver": cfg.solver.spec.as_dict(),
+        "solver": cfg.spec.as_dict(),
         "code": code_version(),
     }
 

@@ -215,7 +215,7 @@ def template(plan: Plan, cfg: Config):
         "code_version": code_version(),
         "package_version": solver.__version__,
         "git_commit": git_commit() or "unknown",
-        "impact_power": cfg.solver.spec.impact_power,
+        "impact_power": cfg.spec.impact_power,
         "n_blocks": len(plan.blocks),
         "store_id": uuid.uuid4().hex,  # tasks check it: a replaced store is never written
     }

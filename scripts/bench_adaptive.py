@@ -72,7 +72,7 @@ def fresh_check(cfg, case: str, answer: dict, extra: list[tuple[float, float]], 
     for k, gap in designs:
         cols = {"k_h1": k * base.m_h * g["k_h1"], "k_i": base.k_i * g["k_i"],
                 "c_i": base.c_i * g["c_i"], "gap": np.full(len(samples), gap)}  # fmt: skip
-        res = solver.simulate_batch(cols, base=base, spec=cfg.solver.spec)
+        res = solver.simulate_batch(cols, base=base, spec=cfg.spec)
         imp.append(np.where(res.status == 0, res.pi_imp, np.nan))
     imp = np.array(imp)
     diff = imp[1:] - imp[0]

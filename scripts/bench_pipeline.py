@@ -69,7 +69,7 @@ def pipeline_rate(cfg, plan, n_workers: int, tmp: Path) -> tuple[float, float]:
 
     url = str(tmp / f"bench-{n_workers}.zarr")
     target = store.create(url, plan, cfg)
-    spec = cfg.solver.spec
+    spec = cfg.spec
     with LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
                       dashboard_address=None) as cluster, Client(cluster) as client:  # fmt: skip
         ex = DaskExecutor(client, warm=False)
@@ -142,7 +142,7 @@ def main() -> None:
     print(f"machine: {os.cpu_count()} cores; sweep: robust all_0.1, {len(ratios)} x 20 designs "
           f"x 100 samples = {plan.n_runs} runs in {len(plan.blocks)} blocks, "
           f"T = {cfg.solver.T:g} s")  # fmt: skip
-    rate, n = kernel_rate(plan, cfg.solver.spec)
+    rate, n = kernel_rate(plan, cfg.spec)
     print(f"kernel, one core, in process: {rate:.0f} runs/s ({1e3 / rate:.2f} ms per run)")
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)

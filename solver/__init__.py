@@ -11,9 +11,11 @@ Numerics only: no I/O, no Dask, no configuration objects.  Public API:
 """
 
 from ._api import (
+    DEFAULT_MODEL,
     EVENT_OPTIONS,
     IMPACT_POWERS,
     METHODS,
+    MODEL_SWITCHES,
     PAPER_OPTIONS,
     BatchResult,
     Result,
@@ -32,7 +34,9 @@ from ._params import FIELDS, UNITS, Parameters
 __all__ = [
     "EVENT_OPTIONS",
     "FIELDS",
+    "DEFAULT_MODEL",
     "IMPACT_POWERS",
+    "MODEL_SWITCHES",
     "MESSAGES",
     "METHODS",
     "PAPER_OPTIONS",

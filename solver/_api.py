@@ -21,6 +21,14 @@ from ._params import FIELDS, Parameters, check_column
 from ._tableau import DOPRI5, RK4
 
 IMPACT_POWERS = ("penetration", "position")
+# The model's switches (docs/MODEL.md section 3): each selects the corrected form (first)
+# or a form the paper prints.  ``rail_friction``: the cart-rail friction of eq. (11),
+# +c_ext D^2 s^2 in the bracket (dissipative) or the printed -c_ext D^2 s^2 (a rail that
+# injects energy).
+MODEL_SWITCHES: Mapping[str, tuple[str, ...]] = MappingProxyType({
+    "rail_friction": ("dissipative", "printed"),
+})  # fmt: skip
+DEFAULT_MODEL: Mapping[str, str] = MappingProxyType({k: v[0] for k, v in MODEL_SWITCHES.items()})
 
 # Method options and their defaults.  rtol is the event method's relative tolerance; each
 # state's error is weighted by rtol * max(scale, |y|) with scales (1 rad, nu/k_e, nu/r,
@@ -205,36 +213,82 @@ class SolverSpec:
     impact_power: str
     T: float
     options: tuple[tuple[str, Any], ...]
+    model: tuple[tuple[str, str], ...] = tuple(sorted(DEFAULT_MODEL.items()))
 
     def option(self, name: str) -> Any:
         return dict(self.options)[name]
 
+    def switch(self, name: str) -> str:
+        """The model switch ``name``'s choice (``MODEL_SWITCHES``)."""
+        return dict(self.model)[name]
+
     def as_dict(self) -> dict[str, Any]:
-        """Plain data: ``{"method", "impact_power", "T", **options}``."""
+        """Plain data: ``{"method", "impact_power", "T", "model": {...}, **options}``."""
         return {"method": self.method, "impact_power": self.impact_power, "T": self.T,
-                **dict(self.options)}  # fmt: skip
+                "model": dict(self.model), **dict(self.options)}  # fmt: skip
 
 
 def solver_spec(
-    method: str = "event", impact_power: str = "penetration", T: float = 10.0, **options: Any
+    method: str = "event",
+    impact_power: str = "penetration",
+    T: float = 10.0,
+    *,
+    model: Mapping[str, str] | None = None,
+    **options: Any,
 ) -> SolverSpec:
     """Validate a run's settings as ``simulate`` does and resolve them into a ``SolverSpec``.
+    ``model`` picks model switches (``MODEL_SWITCHES``; the others keep ``DEFAULT_MODEL``).
 
     Raises ``ValueError`` (a bad value) or ``TypeError`` (an option the method does not
     take), naming the setting, the value and the rule."""
     t_end, opts = resolve_options(method, impact_power, T, options)
-    return SolverSpec(method, impact_power, t_end, tuple(sorted(opts.items())))
+    return SolverSpec(method, impact_power, t_end, tuple(sorted(opts.items())),
+                      tuple(sorted(resolve_model(model).items())))  # fmt: skip
+
+
+def resolve_model(model: Mapping[str, str] | None) -> dict[str, str]:
+    """The model switches merged over ``DEFAULT_MODEL``, each checked."""
+    if model is None:
+        return dict(DEFAULT_MODEL)
+    if not isinstance(model, Mapping):
+        raise TypeError(f"`model` must be a mapping of switches; got {type(model).__name__}")
+    unknown = sorted(set(model) - set(MODEL_SWITCHES))
+    if unknown:
+        raise TypeError(f"unknown model switch(es) {', '.join(map(repr, unknown))}; valid: "
+                        f"{', '.join(MODEL_SWITCHES)}")  # fmt: skip
+    for name, choice in model.items():
+        if choice not in MODEL_SWITCHES[name]:
+            raise ValueError(f"`{name}` must be one of {', '.join(MODEL_SWITCHES[name])}; got "
+                             f"{choice!r}")  # fmt: skip
+    return {**DEFAULT_MODEL, **model}
 
 
 def _settings(spec: SolverSpec | None, method: str, impact_power: str, T: float,
-              options: Mapping[str, Any]) -> SolverSpec:  # fmt: skip
+              options: Mapping[str, Any], model: Mapping[str, str] | None,
+              ) -> SolverSpec:  # fmt: skip
     if spec is None:
-        return solver_spec(method, impact_power, T, **options)
+        return solver_spec(method, impact_power, T, model=model, **options)
     if not isinstance(spec, SolverSpec):
         raise TypeError(f"`spec` must be a solver.SolverSpec; got {type(spec).__name__}")
-    if options or (method, impact_power, T) != ("event", "penetration", 10.0):
-        raise TypeError("give either `spec` or method, impact_power, T and options, not both")
+    if options or model is not None or (method, impact_power, T) != ("event", "penetration",
+                                                                      10.0):  # fmt: skip
+        raise TypeError("give either `spec` or method, impact_power, T, model and options, "
+                        "not both")  # fmt: skip
     return spec
+
+
+_I_CEXT = FIELDS.index("c_ext")
+
+
+def _apply_model(rows: np.ndarray, spec: SolverSpec) -> np.ndarray:
+    """The kernel rows of the chosen model.  The printed rail friction is the bracket's
+    c_ext with its sign flipped: the kernels' right-hand side and energy audit both use
+    c_ext D^2 as given, so the audit's dissipation then carries the injected power with its
+    sign and the balance still closes."""
+    if spec.switch("rail_friction") == "printed":
+        rows = rows.copy()
+        rows[..., _I_CEXT] = -rows[..., _I_CEXT]
+    return rows
 
 
 def resolve_options(
@@ -290,6 +344,7 @@ def simulate(
     impact_power: str = "penetration",
     T: float = 10.0,
     record: bool = False,
+    model: Mapping[str, str] | None = None,
     **method_options: Any,
 ) -> Result:
     """Simulate one run from paper eq. (14) over [0, T] (s) and return its metrics.
@@ -300,14 +355,15 @@ def simulate(
     max_steps).  ``impact_power`` picks the impact-power form of docs/MODEL.md section 3 item 4.
     ``spec``: settings resolved once by ``solver_spec``, instead of method, impact_power, T
     and the options.  ``record=True`` adds the trajectory (the run is repeated once to size
-    the buffers).
+    the buffers).  ``model``: model switches (``MODEL_SWITCHES``), by default the corrected
+    model.
     """
     params = Parameters() if params is None else params
     if not isinstance(params, Parameters):
         raise TypeError(f"`params` must be a solver.Parameters; got {type(params).__name__}")
-    spec = _settings(spec, method, impact_power, T, method_options)
+    spec = _settings(spec, method, impact_power, T, method_options, model)
     method, impact_power, t_end, opts = spec.method, spec.impact_power, spec.T, dict(spec.options)
-    row = params.as_row()
+    row = _apply_model(params.as_row(), spec)
     out, _ = _run_one(row, method, t_end, opts, 0)
     traj = None
     if record:
@@ -408,6 +464,7 @@ def simulate_batch(
     method: str = "event",
     impact_power: str = "penetration",
     T: float = 10.0,
+    model: Mapping[str, str] | None = None,
     **method_options: Any,
 ) -> BatchResult:
     """Simulate N runs in one jitted call, without Python per run.
@@ -418,11 +475,11 @@ def simulate_batch(
     numerically gets its status in ``status`` (and NaN powers); the other rows are
     unaffected.
     """
-    spec = _settings(spec, method, impact_power, T, method_options)
+    spec = _settings(spec, method, impact_power, T, method_options, model)
     method, impact_power, t_end, opts = spec.method, spec.impact_power, spec.T, dict(spec.options)
     if opts.get("audit"):
         raise TypeError("option 'audit' is for simulate() only")
-    rows = parameter_rows(columns, base)
+    rows = _apply_model(parameter_rows(columns, base), spec)
     _cache.enable()
     out = np.zeros((rows.shape[0], L.N_OUT))
     _METHODS[method].batch(rows, t_end, opts, out)

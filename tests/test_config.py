@@ -40,7 +40,7 @@ def test_every_group_composes_and_loads_typed(sweep, solver_, cluster):
     cfg = make(f"sweep={sweep}", f"solver={solver_}", f"cluster={cluster}", *extra)
     assert isinstance(cfg, Config) and isinstance(cfg.sweep, SweepConf)
     assert isinstance(cfg.solver, SolverConf) and cfg.cluster.kind == cluster
-    assert cfg.sweep.name == sweep and cfg.solver.spec.method == solver_
+    assert cfg.sweep.name == sweep and cfg.spec.method == solver_
 
 
 def test_defaults_are_the_papers_robust_study():
@@ -61,7 +61,7 @@ def test_the_solver_defaults_live_in_the_solver_alone():
         raw = compose_raw(f"solver={method}")["solver"]
         set_here = {k for k in defaults if raw.get(k) is not None}
         assert set_here == set(), f"conf/solver/{method}.yaml repeats {set_here}"
-        assert dict(make(f"solver={method}").solver.spec.options) == dict(defaults)
+        assert dict(make(f"solver={method}").spec.options) == dict(defaults)
         with pytest.raises(TypeError):  # and no caller can change them for everyone
             defaults["max_steps"] = 1
 
@@ -70,10 +70,10 @@ def test_the_spec_is_resolved_once_and_travels_as_it_is():
     import pickle
 
     cfg = make("sweep=smoke", "solver.rtol=1e-6")
-    assert cfg.solver.spec is cfg.solver.spec  # resolved once, not per use
-    assert cfg.solver.spec.option("rtol") == 1e-6
+    assert cfg.spec is cfg.spec  # resolved once, not per use
+    assert cfg.spec.option("rtol") == 1e-6
     again = pickle.loads(pickle.dumps(cfg))
-    assert again.solver.spec == cfg.solver.spec and again == cfg
+    assert again.spec == cfg.spec and again == cfg
 
 
 def test_overrides_named_by_the_issue():
@@ -86,7 +86,7 @@ def test_overrides_named_by_the_issue():
     plan = make_plan(cfg.sweep)  # the overrides reach what is computed
     assert plan.shape == (2, 13, 2, 7) and plan.seed == 3
     assert list(plan.coords["case"]) == ["ki_ci", "kh1_0.4"]
-    assert cfg.solver.spec.T == 2.5 and cfg.store_path() == "cubes/x.zarr"
+    assert cfg.spec.T == 2.5 and cfg.store_path() == "cubes/x.zarr"
     assert (cfg.sweep.c_elec, cfg.cluster.n_workers, cfg.overwrite) == (5.5, 2, True)
 
 
@@ -216,8 +216,8 @@ def test_a_loaded_configuration_is_read_only():
                              (cfg.sweep.case_table["ki_ci"], "delta_ki", 0.5)):  # fmt: skip
         with pytest.raises(dataclasses.FrozenInstanceError, match=name):
             setattr(obj, name, value)
-    changed = dataclasses.replace(cfg.solver, T=2.0)  # a changed copy, checked and resolved
-    assert changed.spec.T == 2.0 and cfg.solver.spec.T == 10.0
+    changed = dataclasses.replace(cfg, solver=dataclasses.replace(cfg.solver, T=2.0))
+    assert changed.spec.T == 2.0 and cfg.spec.T == 10.0  # a changed copy, checked, resolved
     with pytest.raises(ConfigError, match="`T` must be finite and > 0 s"):
         dataclasses.replace(cfg.solver, T=-1.0)
 

@@ -306,7 +306,7 @@ def test_a_replaced_store_is_never_written_through_old_handles(tmp_path):
     plan = make_plan(cfg.sweep)
     old = store.create(url, plan, cfg)
     block = plan.blocks[1]
-    arrays = solve_block(plan, block, cfg.solver.spec)
+    arrays = solve_block(plan, block, cfg.spec)
     store.write_block(old, plan, block, arrays)  # the handles are now cached
     store.mark_done(old, [block.index])
     other = make_plan(make(*QUICK, "sweep.chunks.gap=1", "cluster=serial").sweep)
