@@ -213,7 +213,7 @@ class SolverSpec:
     impact_power: str
     T: float
     options: tuple[tuple[str, Any], ...]
-    model: tuple[tuple[str, str], ...] = tuple(sorted(DEFAULT_MODEL.items()))
+    model: tuple[tuple[str, str], ...] = tuple(sorted(DEFAULT_MODEL.items()))  # switches
 
     def option(self, name: str) -> Any:
         return dict(self.options)[name]
@@ -278,6 +278,7 @@ def _settings(spec: SolverSpec | None, method: str, impact_power: str, T: float,
 
 
 _I_CEXT = FIELDS.index("c_ext")
+_DEFAULT_SWITCHES = tuple(sorted(DEFAULT_MODEL.items()))
 
 
 def _apply_model(rows: np.ndarray, spec: SolverSpec) -> np.ndarray:
@@ -285,6 +286,8 @@ def _apply_model(rows: np.ndarray, spec: SolverSpec) -> np.ndarray:
     c_ext with its sign flipped: the kernels' right-hand side and energy audit both use
     c_ext D^2 as given, so the audit's dissipation then carries the injected power with its
     sign and the balance still closes."""
+    if spec.model == _DEFAULT_SWITCHES:
+        return rows  # the corrected model: the rows as they are
     if spec.switch("rail_friction") == "printed":
         rows = rows.copy()
         rows[..., _I_CEXT] = -rows[..., _I_CEXT]
