@@ -16,7 +16,6 @@ from __future__ import annotations
 import json
 import math
 import time
-import uuid
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -25,16 +24,7 @@ import numpy as np
 import solver
 
 from . import store as cubes
-from .config import (
-    Case,
-    Config,
-    ConfigError,
-    SweepConf,
-    canonical,
-    code_version,
-    config_hash,
-    result_config,
-)
+from .config import Case, Config, ConfigError, SweepConf
 from .execute import RESULT_NAMES
 from .lattice import Lattice, make_lattice
 from .sampling import VARIABLES, standard_draws
@@ -457,13 +447,9 @@ class AdaptiveCube:
             enc[name] = {"chunks": (chunk_d,), "fill_value": fill}
         data = {}
         for v in DATA:
-            attrs = {"units": v.units, "long_name": v.long_name}
-            if v.name == "status":
-                attrs["flag_values"] = [-1] + [int(s) for s in solver.Status]
-                attrs["flag_meanings"] = "not_run " + " ".join(s.name.lower()
-                                                               for s in solver.Status)
             data[v.name] = xr.Variable(("case", "design", "sample"),
-                                       np.zeros((nc, 0, 0), v.dtype), attrs)  # fmt: skip
+                                       np.zeros((nc, 0, 0), v.dtype),
+                                       cubes.variable_attrs(v))  # fmt: skip
             enc[v.name] = {"chunks": (1, chunk_d, chunk_s), "fill_value": v.fill}
         for name, dtype, fill, long in DECISIONS:
             data[name] = xr.Variable(("case", "design"), np.zeros((nc, 0), dtype),
@@ -475,16 +461,8 @@ class AdaptiveCube:
             enc[name] = {"chunks": (1, CHUNK_ROUNDS), "fill_value": fill}
         attrs = {
             "title": "vibro-impact adaptive robust optimisation",
-            "format": cubes.FORMAT,
+            **cubes.provenance(cfg),
             "cube": FORMAT,
-            "config": canonical(cfg.as_dict()),
-            "result_config": canonical(result_config(cfg)),
-            "config_hash": config_hash(cfg),
-            "code_version": code_version(),
-            "package_version": solver.__version__,
-            "git_commit": cubes.git_commit() or "unknown",
-            "impact_power": cfg.spec.impact_power,
-            "store_id": uuid.uuid4().hex,
             "alpha": study.alpha,
             "rounds_max": len(study.schedule),
             "events": "{}",
@@ -500,7 +478,9 @@ class AdaptiveCube:
 
     def _resize(self, dim: str, size: int) -> None:
         """Grow every array along ``dim`` to at least ``size``, and make the dimension's
-        coordinate right (also when a run was killed between a resize and its write)."""
+        coordinate right, as long as the longest array (also when a run was killed between
+        a resize and its write)."""
+        n = size
         for name, arr in self.root.arrays():
             dims = arr.metadata.dimension_names or ()
             if dim in dims and name != dim:
@@ -509,11 +489,9 @@ class AdaptiveCube:
                 if shape[ax] < size:
                     shape[ax] = size
                     arr.resize(tuple(shape))
+                n = max(n, shape[ax])
         coord = self.root[dim]
-        n = max([size, coord.shape[0]] + [
-            arr.shape[(arr.metadata.dimension_names or ()).index(dim)]
-            for _, arr in self.root.arrays() if dim in (arr.metadata.dimension_names or ())
-        ])  # fmt: skip
+        n = max(n, coord.shape[0])
         want = np.arange(n, dtype=coord.dtype) + (dim == "round")  # rounds count from 1
         if coord.shape[0] != n or not np.array_equal(coord[:], want):
             coord.resize((n,))
@@ -613,13 +591,7 @@ def open_cube(url: str, study: Study, cfg: Config, overwrite: bool) -> tuple[Ada
     """The study's store: new, resumed (same configuration and code), or refused."""
     if cubes.exists(url):
         if overwrite:
-            if not cubes.is_cube(url):
-                raise cubes.StoreError(
-                    f"`store` {url!r} exists but is not a cube made by this pipeline; "
-                    "overwrite=true replaces only those: remove it yourself or choose "
-                    "another store"
-                )
-            cubes.remove(url)
+            cubes.remove_cube(url)
         else:
             attrs = cubes.check_same(url, cfg)
             if attrs.get("cube") != FORMAT:
@@ -695,8 +667,7 @@ def answer(study: Study, c: CaseRun) -> dict[str, Any]:
         return {**base, "stiffness_ratio": None, "gap": None, "J": None, "J_ci": None,
                 "E_pi_elec": None, "E_pi_elec_ci": None, "pcs": 0.0, "pcs_kind": "none",
                 "survivors": []}  # fmt: skip
-    keys = c.history[-1]["leader"], [c.in_play[i] for i in a.survivors]
-    lead, surv = keys
+    lead, surv = c.history[-1]["leader"], [c.in_play[i] for i in a.survivors]
     k, g = study.lattice.coords(lead)
     certified = c.outcome == "certified"
     if not c.random:  # no Monte Carlo error: the best of the designs evaluated, exactly

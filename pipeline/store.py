@@ -201,13 +201,25 @@ def template(plan: Plan, cfg: Config):
     data_vars = {}
     for v in variables(plan):
         arr = da.full(plan.shape, v.fill, dtype=v.dtype, chunks=plan.chunks)
-        attrs = {"units": v.units, "long_name": v.long_name}
-        if v.name == "status":
-            attrs["flag_values"] = [-1] + [int(s) for s in solver.Status]
-            attrs["flag_meanings"] = "not_run " + " ".join(s.name.lower() for s in solver.Status)
-        data_vars[v.name] = xr.Variable(plan.dims, arr, attrs)
-    attrs = {
-        "title": f"vibro-impact {plan.kind} cube",
+        data_vars[v.name] = xr.Variable(plan.dims, arr, variable_attrs(v))
+    attrs = {"title": f"vibro-impact {plan.kind} cube", **provenance(cfg),
+             "n_blocks": len(plan.blocks)}  # fmt: skip
+    return xr.Dataset(data_vars, coords, attrs)
+
+
+def variable_attrs(v: Variable) -> dict[str, Any]:
+    """A result variable's attributes: units, long name, and the status's flags."""
+    attrs: dict[str, Any] = {"units": v.units, "long_name": v.long_name}
+    if v.name == "status":
+        attrs["flag_values"] = [-1] + [int(s) for s in solver.Status]
+        attrs["flag_meanings"] = "not_run " + " ".join(s.name.lower() for s in solver.Status)
+    return attrs
+
+
+def provenance(cfg: Config) -> dict[str, Any]:
+    """The root attributes every cube of this pipeline has: what it is, the configuration
+    (given and resolved) with its hash, the code that computes it, and a fresh store id."""
+    return {
         "format": FORMAT,
         "config": canonical(cfg.as_dict()),
         "result_config": canonical(result_config(cfg)),
@@ -216,10 +228,8 @@ def template(plan: Plan, cfg: Config):
         "package_version": solver.__version__,
         "git_commit": git_commit() or "unknown",
         "impact_power": cfg.spec.impact_power,
-        "n_blocks": len(plan.blocks),
         "store_id": uuid.uuid4().hex,  # tasks check it: a replaced store is never written
     }
-    return xr.Dataset(data_vars, coords, attrs)
 
 
 def create(url: str, plan: Plan, cfg: Config) -> Target:
@@ -311,13 +321,7 @@ def open_for_run(url: str, plan: Plan, cfg: Config, *, overwrite: bool = False) 
     origin = "new"
     if exists(url):
         if overwrite:
-            if not is_cube(url):
-                raise StoreError(
-                    f"`store` {url!r} exists but is not a cube made by this pipeline; "
-                    "overwrite=true replaces only those: remove it yourself or choose "
-                    "another store"
-                )
-            remove(url)
+            remove_cube(url)
         else:
             existing = open_existing(url, cfg)
             if existing is not None:
@@ -326,6 +330,18 @@ def open_for_run(url: str, plan: Plan, cfg: Config, *, overwrite: bool = False) 
             remove(url)
             origin = "remade"
     return Opened(create(url, plan, cfg), np.zeros(len(plan.blocks), dtype=np.int8), origin)
+
+
+def remove_cube(url: str) -> None:
+    """Remove the store at ``url`` for ``overwrite=true``: only a cube this pipeline made
+    (``StoreError`` otherwise, nothing touched)."""
+    if not is_cube(url):
+        raise StoreError(
+            f"`store` {url!r} exists but is not a cube made by this pipeline; "
+            "overwrite=true replaces only those: remove it yourself or choose "
+            "another store"
+        )
+    remove(url)
 
 
 def remove(url: str) -> None:

@@ -18,7 +18,10 @@ import scipy.stats as st
 import xarray as xr
 import zarr
 from test_config import make
-from test_pipeline import dask_cluster  # noqa: F401 - the real scheduler and workers
+from test_pipeline import (
+    assert_same_cube,
+    dask_cluster,  # noqa: F401 - the real scheduler and workers
+)
 
 import solver
 from pipeline import cli
@@ -259,8 +262,7 @@ def test_a_driver_killed_mid_round_resumes_to_the_same_answer_bit_for_bit(tmp_pa
     assert "(resumed)" in out.stdout
     assert _optimum(url) == _optimum(ref_url)
     a, b = (xr.open_zarr(u).load() for u in (ref_url, url))
-    for name in a.data_vars:
-        np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
+    assert_same_cube(a, b)
 
 
 def test_a_worker_killed_mid_round_gives_the_same_answer(tmp_path, dask_cluster):  # noqa: F811
@@ -346,8 +348,7 @@ def test_a_finished_study_is_not_recomputed_and_a_lost_chunk_is(tmp_path):
     out = _run(f"store={url}")
     assert out.returncode == 0 and "round 1: computed" in out.stdout
     after = xr.open_zarr(url).load()
-    for name in before.data_vars:
-        np.testing.assert_array_equal(before[name].values, after[name].values, err_msg=name)
+    assert_same_cube(before, after)
     assert json.loads(after.attrs["optimum"]) == json.loads(before.attrs["optimum"])
 
 
@@ -460,11 +461,7 @@ def test_a_driver_stopped_at_any_write_resumes_to_the_same_answer(
     assert cli.run(cfg) == 0
     ref_optimum, ref = small_reference
     assert _optimum(url) == ref_optimum
-    got = xr.open_zarr(url).load()
-    for var in ref.data_vars:
-        np.testing.assert_array_equal(ref[var].values, got[var].values, err_msg=var)
-    for var in ref.coords:
-        np.testing.assert_array_equal(ref[var].values, got[var].values, err_msg=var)
+    assert_same_cube(ref, xr.open_zarr(url).load())
 
 
 def test_a_store_held_by_another_run_is_refused_naming_it(tmp_path):
@@ -572,9 +569,7 @@ def test_runs_stored_out_of_order_and_in_parts_resume_to_the_same_answer(
     assert cli.run(cfg) == 0
     ref_optimum, ref = small_reference
     assert _optimum(url) == ref_optimum
-    got = xr.open_zarr(url).load()
-    for var in ref.data_vars:
-        np.testing.assert_array_equal(ref[var].values, got[var].values, err_msg=var)
+    assert_same_cube(ref, xr.open_zarr(url).load())
 
 
 @pytest.mark.parametrize("dim", ["design", "sample", "round"])
@@ -607,9 +602,7 @@ def test_a_stop_between_a_resize_and_its_coordinate_resumes(
     assert cli.run(cfg) == 0
     ref_optimum, ref = small_reference
     assert _optimum(url) == ref_optimum
-    got = xr.open_zarr(url).load()
-    for var in list(ref.data_vars) + list(ref.coords):
-        np.testing.assert_array_equal(ref[var].values, got[var].values, err_msg=var)
+    assert_same_cube(ref, xr.open_zarr(url).load())
 
 
 @pytest.mark.parametrize(
