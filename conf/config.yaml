@@ -9,7 +9,7 @@ defaults:
   - sweep: robust   # robust | sensitivity | smoke | adaptive   (conf/sweep/)
   - solver: event   # event | paper_rk4              (conf/solver/)
   - cluster: local  # local | address | slurm        (conf/cluster/)
-  - model: corrected  # corrected                  (conf/model/): the model's switches
+  - model: corrected  # corrected | paper_printed   (conf/model/): the model's switches
   - _self_
 
 store: null       # a path or an fsspec URL; null -> results/<sweep>-<config hash>.zarr

@@ -402,6 +402,7 @@ class ModelConf(_ReadOnly):
     prints (docs/MODEL.md section 3; ``solver.MODEL_SWITCHES``)."""
 
     rail_friction: str = "dissipative"  # dissipative | printed (eq. 11 as printed)
+    contact_velocity: str = "exact"  # exact | printed (eq. 13's velocity decides contact)
 
     def __post_init__(self) -> None:
         for name, choices in solver.MODEL_SWITCHES.items():

@@ -20,13 +20,19 @@ from ._paper import PaperOptions, integrate_paper, integrate_paper_batch
 from ._params import FIELDS, Parameters, check_column
 from ._tableau import DOPRI5, RK4
 
-IMPACT_POWERS = ("penetration", "position")
+# The impact-power forms (docs/MODEL.md section 3 item 4): the barrier spring's power
+# k_i delta v, eq. (16) as printed k_i (x + h) v, and the whole power the barrier absorbs,
+# (k_i delta + c_i v) v.
+IMPACT_POWERS = ("penetration", "position", "barrier_force")
 # The model's switches (docs/MODEL.md section 3): each selects the corrected form (first)
 # or a form the paper prints.  ``rail_friction``: the cart-rail friction of eq. (11),
 # +c_ext D^2 s^2 in the bracket (dissipative) or the printed -c_ext D^2 s^2 (a rail that
-# injects energy).
+# injects energy).  ``contact_velocity``: the velocity whose sign decides contact, the
+# exact v = h_dot - D alpha_dot sin(alpha) or eq. (13)'s printed h_dot - D alpha_dot
+# cos(alpha) (the contact force's damper always acts on v, as eqs. 11-12 print it).
 MODEL_SWITCHES: Mapping[str, tuple[str, ...]] = MappingProxyType({
     "rail_friction": ("dissipative", "printed"),
+    "contact_velocity": ("exact", "printed"),
 })  # fmt: skip
 DEFAULT_MODEL: Mapping[str, str] = MappingProxyType({k: v[0] for k, v in MODEL_SWITCHES.items()})
 
@@ -74,44 +80,51 @@ def _check_paper(opts: dict[str, Any]) -> None:
 
 # The kernels' arguments, typed as numba compiled them (a float given as an int would
 # compile a second specialisation).
-def _event_options(t_end: float, opts: Mapping[str, Any]) -> EventOptions:
-    return EventOptions(float(t_end), float(opts["rtol"]), int(opts["max_steps"]),
-                        int(opts["max_switches"]), float(opts["max_step"]),
-                        _PI_CONTROL_BETA)  # fmt: skip
+def _velocity_mix(spec: SolverSpec) -> float:
+    return 1.0 if spec.switch("contact_velocity") == "printed" else 0.0
 
 
-def _paper_options(t_end: float, opts: Mapping[str, Any]) -> PaperOptions:
-    return PaperOptions(float(t_end), float(opts["dt_free"]), float(opts["dt_impact"]),
-                        float(opts["approach"]), int(opts["max_steps"]))  # fmt: skip
+def _event_options(spec: SolverSpec) -> EventOptions:
+    opts = dict(spec.options)
+    return EventOptions(float(spec.T), float(opts["rtol"]), int(opts["max_steps"]),
+                        int(opts["max_switches"]), float(opts["max_step"]), _PI_CONTROL_BETA,
+                        _velocity_mix(spec), spec.impact_power == "barrier_force")  # fmt: skip
 
 
-def _run_event(row, t_end, opts, rec, out) -> None:
-    integrate(row, _EVENT_TABLEAU, _event_options(t_end, opts), bool(opts["audit"]), rec, out)
+def _paper_options(spec: SolverSpec) -> PaperOptions:
+    opts = dict(spec.options)
+    return PaperOptions(float(spec.T), float(opts["dt_free"]), float(opts["dt_impact"]),
+                        float(opts["approach"]), int(opts["max_steps"]),
+                        _velocity_mix(spec))  # fmt: skip
 
 
-def _batch_event(rows, t_end, opts, out) -> None:
-    integrate_batch(rows, _EVENT_TABLEAU, _event_options(t_end, opts), out)
+def _run_event(row, spec, rec, out) -> None:
+    integrate(row, _EVENT_TABLEAU, _event_options(spec), bool(spec.option("audit")), rec, out)
 
 
-def _run_paper(row, t_end, opts, rec, out) -> None:
-    integrate_paper(row, RK4.b, _paper_options(t_end, opts), rec, out)
+def _batch_event(rows, spec, out) -> None:
+    integrate_batch(rows, _EVENT_TABLEAU, _event_options(spec), out)
 
 
-def _batch_paper(rows, t_end, opts, out) -> None:
-    integrate_paper_batch(rows, RK4.b, _paper_options(t_end, opts), out)
+def _run_paper(row, spec, rec, out) -> None:
+    integrate_paper(row, RK4.b, _paper_options(spec), rec, out)
+
+
+def _batch_paper(rows, spec, out) -> None:
+    integrate_paper_batch(rows, RK4.b, _paper_options(spec), out)
 
 
 @dataclass(frozen=True)
 class _Method:
     """An integration method as the facade sees it: its options with their defaults, the
     checks of its own options (the integer budgets are checked for every method), and its
-    kernels, called as run(row, t_end, opts, recorder, out) and batch(rows, t_end, opts,
-    out)."""
+    kernels, called as run(row, spec, recorder, out) and batch(rows, spec, out) with the
+    run's resolved ``SolverSpec``."""
 
     defaults: Mapping[str, Any]
     check: Callable[[dict[str, Any]], None]
-    run: Callable[[np.ndarray, float, Mapping[str, Any], Recorder, np.ndarray], None]
-    batch: Callable[[np.ndarray, float, Mapping[str, Any], np.ndarray], None]
+    run: Callable[[np.ndarray, SolverSpec, Recorder, np.ndarray], None]
+    batch: Callable[[np.ndarray, SolverSpec, np.ndarray], None]
 
 
 # The one registry of methods: a new method is an entry here (and its kernels).
@@ -166,6 +179,7 @@ class Result:
     method: str
     pi_imp_penetration: float
     pi_imp_position: float
+    pi_imp_barrier_force: float  # NaN unless impact_power="barrier_force" (integrated then)
     n_rejected: int
     n_switches: int
     t_end: float  # s, where the run stopped
@@ -331,12 +345,20 @@ def _is_real(x: Any) -> bool:
     return isinstance(x, numbers.Real) and not isinstance(x, (bool, np.bool_))
 
 
-def _run_one(row: np.ndarray, method: str, t_end: float, opts: dict, rec_cap: int):
+def _run_one(row: np.ndarray, spec: SolverSpec, rec_cap: int):
     _cache.enable()
     out = np.zeros(L.N_OUT)
     rec = new_recorder(rec_cap)
-    _METHODS[method].run(row, t_end, opts, rec, out)
+    _METHODS[spec.method].run(row, spec, rec, out)
     return out, rec
+
+
+def _pi_imp(out: np.ndarray, impact_power: str) -> np.ndarray:
+    return out[..., _IMPACT_SLOTS[impact_power]]
+
+
+_IMPACT_SLOTS = {"penetration": L.O_PI_IMP_PEN, "position": L.O_PI_IMP_POS,
+                 "barrier_force": L.O_PI_IMP_BAR}  # fmt: skip
 
 
 def simulate(
@@ -365,13 +387,13 @@ def simulate(
     if not isinstance(params, Parameters):
         raise TypeError(f"`params` must be a solver.Parameters; got {type(params).__name__}")
     spec = _settings(spec, method, impact_power, T, method_options, model)
-    method, impact_power, t_end, opts = spec.method, spec.impact_power, spec.T, dict(spec.options)
+    method, impact_power, opts = spec.method, spec.impact_power, dict(spec.options)
     row = _apply_model(params.as_row(), spec)
-    out, _ = _run_one(row, method, t_end, opts, 0)
+    out, _ = _run_one(row, spec, 0)
     traj = None
     if record:
         cap = int(out[L.O_N_RECORD])
-        out, (rt, ry, rm, rf) = _run_one(row, method, t_end, opts, cap)
+        out, (rt, ry, rm, rf) = _run_one(row, spec, cap)
         traj = Trajectory(rt, ry[:, 0], ry[:, 1], ry[:, 2], ry[:, 3], ry[:, 4], rm, rf)
     status = Status(int(out[L.O_STATUS]))
     pen, pos = out[L.O_PI_IMP_PEN], out[L.O_PI_IMP_POS]
@@ -383,7 +405,7 @@ def simulate(
             "barrier": float(out[L.O_W_BARRIER]),
         }
     return Result(
-        pi_imp=float(pen if impact_power == "penetration" else pos),
+        pi_imp=float(_pi_imp(out, impact_power)),
         pi_elec=float(out[L.O_PI_ELEC]),
         n_imp=int(out[L.O_N_IMP]),
         n_slide=int(out[L.O_N_SLIDE]),
@@ -396,6 +418,7 @@ def simulate(
         method=method,
         pi_imp_penetration=float(pen),
         pi_imp_position=float(pos),
+        pi_imp_barrier_force=float(out[L.O_PI_IMP_BAR]),
         n_rejected=int(out[L.O_N_REJECTED]),
         n_switches=int(out[L.O_N_SWITCHES]),
         t_end=float(out[L.O_T_END]),
@@ -479,14 +502,14 @@ def simulate_batch(
     unaffected.
     """
     spec = _settings(spec, method, impact_power, T, method_options, model)
-    method, impact_power, t_end, opts = spec.method, spec.impact_power, spec.T, dict(spec.options)
+    method, impact_power, opts = spec.method, spec.impact_power, dict(spec.options)
     if opts.get("audit"):
         raise TypeError("option 'audit' is for simulate() only")
     rows = _apply_model(parameter_rows(columns, base), spec)
     _cache.enable()
     out = np.zeros((rows.shape[0], L.N_OUT))
-    _METHODS[method].batch(rows, t_end, opts, out)
-    pi = out[:, L.O_PI_IMP_PEN if impact_power == "penetration" else L.O_PI_IMP_POS]
+    _METHODS[method].batch(rows, spec, out)
+    pi = _pi_imp(out, impact_power)
     return BatchResult(
         pi_imp=pi.copy(),
         pi_elec=out[:, L.O_PI_ELEC].copy(),

@@ -18,6 +18,10 @@ quadrature states (``close_phase``, ``_output.write_metrics``):
 * impact j's mean penetration-form power: (1/(t_e-t_b)) int k_i delta v dt
   = k_i (delta_e^2 - delta_b^2) / (2 (t_e - t_b)), because delta' = v (``_model``);
   position form: k_i ((delta_e-g)^2 - (delta_b-g)^2) / (2 (t_e - t_b)).
+  The barrier-force form adds the damper's (1/(t_e-t_b)) int c_i v^2 dt, which has no
+  closed form: when asked for (``EventOptions.barrier_power``), 3-point Gauss-Legendre on
+  each contact step's dense output (``_v2_integral``), exact for the step's polynomial to
+  degree 5; the default path pays one untaken branch per step.
 * pi_elec = (nu/T) int c dt, and integrating l c' = nu - r c - k_e alpha' over [0, T] gives
   int c dt = (nu T - k_e (alpha(T) - alpha(0)) - l (c(T) - c(0))) / r.
 """
@@ -36,16 +40,19 @@ from ._model import (
     FREE,
     N_DERIVED,
     N_STATE,
+    Q_CI,
     Q_D,
     Q_GAP,
     Q_KE,
     Q_KI,
     Q_NU,
     Q_R,
+    Q_VMIX,
     SLIDING,
     audit_rates,
     classify,
     derive,
+    hammer_velocity,
     initial_state,
     penetration,
     project_angle,
@@ -79,6 +86,8 @@ class EventOptions(NamedTuple):
     max_switches: int
     h_max: float  # s
     beta: float  # the PI controller's beta
+    velocity_mix: float  # 0: the exact v decides contact; 1: eq. (13)'s printed velocity
+    barrier_power: bool  # integrate int c_i v^2 dt over impacts (the barrier-force form)
 
 
 def event_tableau(tab: ButcherTableau) -> EventTableau:
@@ -211,25 +220,45 @@ def locate_switch(y0, k, h, mode, q, dense, n, g0, g1, t_tol, out):
     return hi
 
 
+_GAUSS_X = (0.5 - 0.5 * math.sqrt(0.6), 0.5, 0.5 + 0.5 * math.sqrt(0.6))
+_GAUSS_W = (5.0 / 18.0, 8.0 / 18.0, 5.0 / 18.0)
+
+
+@kernel(fastmath={"contract"})
+def _v2_integral(y0, k, h, theta, dense, q, tmp):
+    """int v^2 dt (m^2/s) over [t0, t0 + theta h] of a step, on its dense output: 3-point
+    Gauss-Legendre."""
+    acc = 0.0
+    for i in range(3):
+        dense_eval(y0, k, h, theta * _GAUSS_X[i], dense, N_STATE, tmp)
+        v = hammer_velocity(tmp, q)
+        acc += _GAUSS_W[i] * v * v
+    return acc * theta * h
+
+
 @kernel(inline="always", fastmath={"contract"})
-def close_phase(tally, mode, t_b, t_e, delta_b, delta_e, ki, gap):
+def close_phase(tally, mode, t_b, t_e, delta_b, delta_e, ki, gap, damper):
     """``tally`` with the contact or sliding phase [t_b, t_e] counted, if it lasted: it ends
     at t_e (a switch, or the end of the run); delta_b, delta_e are the penetrations (m) at
-    its ends.
+    its ends, and ``damper`` the phase's int c_i v^2 dt (J; 0 unless integrated).
 
     An impact's mean penetration-form power is exact from its ends, because delta' = v:
     (1/(t_e-t_b)) int k_i delta v dt = k_i (delta_e^2 - delta_b^2) / (2 (t_e - t_b)); the
-    position form is k_i ((delta_e-g)^2 - (delta_b-g)^2) / (2 (t_e - t_b))."""
+    position form is k_i ((delta_e-g)^2 - (delta_b-g)^2) / (2 (t_e - t_b)); the
+    barrier-force form, the whole power (k_i delta + c_i v) v the barrier absorbs, is the
+    penetration form plus damper / (t_e - t_b)."""
     if t_e > t_b:
         if mode == CONTACT:
             dur = t_e - t_b
             pen = ki * (delta_e * delta_e - delta_b * delta_b) / (2.0 * dur)
             pos = ki * ((delta_e - gap) ** 2 - (delta_b - gap) ** 2) / (2.0 * dur)
             return Tally(tally.n_imp + 1.0, tally.n_slide, tally.sum_pen + pen,
-                         tally.sum_pos + pos, tally.slide_time, tally.max_pen)  # fmt: skip
+                         tally.sum_pos + pos, tally.slide_time, tally.max_pen,
+                         tally.sum_bar + pen + damper / dur)  # fmt: skip
         if mode == SLIDING:
             return Tally(tally.n_imp, tally.n_slide + 1.0, tally.sum_pen, tally.sum_pos,
-                         tally.slide_time + (t_e - t_b), tally.max_pen)  # fmt: skip
+                         tally.slide_time + (t_e - t_b), tally.max_pen,
+                         tally.sum_bar)  # fmt: skip
     return tally
 
 
@@ -242,14 +271,17 @@ def integrate(p, tab, opts, audit, rec, out):
     a, e, dense, expo = tab.a, tab.e, tab.dense, tab.expo
     t_end, rtol, h_max = opts.t_end, opts.rtol, opts.h_max
     max_steps, max_switches, beta = opts.max_steps, opts.max_switches, opts.beta
+    bar = opts.barrier_power
     q = np.empty(N_DERIVED)
     derive(p, q)
+    q[Q_VMIX] = opts.velocity_mix
     n = N_STATE + N_AUDIT if audit else N_STATE
     s = a.shape[0]
     cap = rec.t.shape[0]
     d = q[Q_D]
     gap = q[Q_GAP]
     ki = q[Q_KI]
+    ci = q[Q_CI]
     w_ref = q[Q_NU] / q[Q_KE]
     scale = np.array([1.0, w_ref, q[Q_NU] / q[Q_R], d, d * w_ref, 1.0, 1.0])
     v_tol = 1e-6 * d * w_ref
@@ -257,6 +289,7 @@ def integrate(p, tab, opts, audit, rec, out):
     y = np.zeros(n)
     y1 = np.zeros(n)
     ysw = np.zeros(n)
+    gtmp = np.zeros(N_STATE)
     k = np.zeros((s, n))
     initial_state(q, y)
     c0 = y[2]
@@ -275,9 +308,10 @@ def integrate(p, tab, opts, audit, rec, out):
     h_entry = np.zeros(3)  # first accepted step of the last phase in each mode
     fresh = False
 
-    tally = Tally(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    tally = Tally(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     t_phase = 0.0  # start of the current contact or sliding phase
     delta_b = 0.0  # penetration at the start of the current contact phase
+    v2 = 0.0  # int v^2 dt over the current contact phase (barrier_power only)
 
     while t < t_end:
         if n_steps >= max_steps:
@@ -317,6 +351,8 @@ def integrate(p, tab, opts, audit, rec, out):
 
         g1 = validity(mode, y1, q)
         if g1 > 0.0:
+            if bar and mode == CONTACT:
+                v2 += _v2_integral(y, k, h, 1.0, dense, q, gtmp)
             t = t + h if t + h < t_end else t_end
             for m in range(n):
                 y[m] = y1[m]
@@ -346,13 +382,17 @@ def integrate(p, tab, opts, audit, rec, out):
             # (no projection of sin/cos here: it would move the state off the bracket's
             # invalid end; the next accepted step projects)
             theta = locate_switch(y, k, h, mode, q, dense, n, g0, g1, 1e-14 * (1.0 + t), ysw)
+            if bar and mode == CONTACT:
+                v2 += _v2_integral(y, k, h, theta, dense, q, gtmp)
         t_sw = t + theta * h
         delta = penetration(ysw, q)
         if cap > 0:
             fb = rhs(ysw, mode, q, y1)
         n_rec = record(rec, n_rec, t_sw, ysw, mode, fb)
 
-        tally = deeper(close_phase(tally, mode, t_phase, t_sw, delta_b, delta, ki, gap), -delta)
+        tally = deeper(close_phase(tally, mode, t_phase, t_sw, delta_b, delta, ki, gap,
+                                   ci * v2), -delta)  # fmt: skip
+        v2 = 0.0
 
         new_mode = classify(ysw, q, mode, v_tol)
         n_sw += 1
@@ -377,8 +417,8 @@ def integrate(p, tab, opts, audit, rec, out):
     delta = penetration(y, q)
     if mode == CONTACT and t > t_phase:
         tally = deeper(tally, -delta)
-    tally = close_phase(tally, mode, t_phase, t, delta_b, delta, ki, gap)
-    write_metrics(out, q, status, t_end, t, y, c0, n, tally, n_steps, n_rej, n_sw, n_rec)
+    tally = close_phase(tally, mode, t_phase, t, delta_b, delta, ki, gap, ci * v2)
+    write_metrics(out, q, status, t_end, t, y, c0, n, tally, n_steps, n_rej, n_sw, n_rec, bar)
 
 
 @kernel(fastmath={"contract"})

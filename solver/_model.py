@@ -28,6 +28,14 @@ so the sliding force that holds v' = 0 is F* = S, the sliding band 0 < S < -k_i 
 the penetration delta = D cos(alpha) + h + g has delta' = v exactly.  That last identity makes
 the integral of the barrier's spring power k_i delta v over an impact the closed form
 k_i (delta_e^2 - delta_b^2) / 2 (see ``_event``).
+
+The printed contact velocity (``contact_velocity: printed``, docs/MODEL.md section 3 item 3)
+lets eq. (13)'s u = h_dot - D a' cos(alpha) decide contact instead of v; the contact force
+keeps its damper on v, as eqs. (11)-(12) print it.  Then u' = (F_b - S) / m_h
+- D (a'' (k - s) - a'^2 (s + k)), so the sliding force that holds u' = 0 is
+F* = S + m_h D (a'' (k - s) - a'^2 (s + k)) (a'' does not depend on F_b), the band is
+0 < F* < -(k_i delta + c_i v), and since delta' = v is no longer u, delta = 0 bounds the
+contact and sliding regions too.  q[Q_VMIX] = 0 selects v, bit for bit the default.
 """
 
 from __future__ import annotations
@@ -55,9 +63,12 @@ P = {name: i for i, name in enumerate(FIELDS)}
 # Indices of the derived-constant array q, built once per run by ``derive``.
 (
     Q_NU, Q_R, Q_L, Q_JM, Q_BM, Q_KE, Q_CPIN_D2, Q_CEXT_D2, Q_CINT, Q_KH1, Q_KH3, Q_KI, Q_CI,
-    Q_MC_D2, Q_M_D2, Q_MH, Q_D, Q_GAP, Q_INV_L, Q_INV_MH, Q_MH_D,
-) = range(21)  # fmt: skip
-N_DERIVED = 21
+    Q_MC_D2, Q_M_D2, Q_MH, Q_D, Q_GAP, Q_INV_L, Q_INV_MH, Q_MH_D, Q_VMIX,
+) = range(22)  # fmt: skip
+N_DERIVED = 22
+# q[Q_VMIX] selects the velocity that decides contact (docs/MODEL.md section 3 item 3):
+# u = h_dot - D alpha_dot (s + f (k - s)), f = 0 the exact v (the default), f = 1 eq. (13)'s
+# printed h_dot - D alpha_dot cos(alpha).  ``derive`` sets 0; the integrators set the choice.
 
 _I_NU, _I_R, _I_L, _I_JM, _I_BM, _I_KE = (P[k] for k in ("nu", "r", "l", "j_m", "b_m", "k_e"))
 _I_CPIN, _I_CEXT, _I_ZETA, _I_RH = (P[k] for k in ("c_pin", "c_ext", "zeta_int", "r_h"))
@@ -93,6 +104,7 @@ def derive(p, q):
     q[Q_INV_L] = 1.0 / p[_I_L]
     q[Q_INV_MH] = 1.0 / mh
     q[Q_MH_D] = mh * d
+    q[Q_VMIX] = 0.0
 
 
 @kernel(inline="always", fastmath={"contract"})
@@ -108,6 +120,14 @@ def hammer_velocity(y, q):
 
 
 @kernel(inline="always", fastmath={"contract"})
+def decision_velocity(y, q):
+    """u (m/s), the velocity whose sign decides contact: v itself, or with f = q[Q_VMIX] = 1
+    the printed h_dot - D alpha_dot cos(alpha) (eq. 13).  f = 0 gives v bit for bit."""
+    s = y[I_SIN]
+    return y[4] - q[Q_D] * y[1] * (s + q[Q_VMIX] * (y[I_COS] - s))
+
+
+@kernel(inline="always", fastmath={"contract"})
 def suspension_force(y, q):
     """S = c_int h_dot + k_h1 h + k_h3 h^3 (N): what pulls the hammer toward the barrier."""
     h = y[3]
@@ -115,30 +135,52 @@ def suspension_force(y, q):
 
 
 @kernel(inline="always", fastmath={"contract"})
+def _accelerations(y, s, k, q):
+    """(S, R2, alpha''): the suspension force S (N), the hammer row's right-hand side
+    without F_b, R2 = m_h D k a'^2 - S (N), and alpha'' (rad/s^2), which F_b never enters."""
+    w = y[1]
+    h = y[3]
+    s_force = q[Q_CINT] * y[4] + h * (q[Q_KH1] + q[Q_KH3] * h * h)
+    r1 = q[Q_KE] * y[2] - w * (q[Q_BM] + q[Q_M_D2] * s * k * w + q[Q_CPIN_D2] * k * k
+                               + q[Q_CEXT_D2] * s * s)  # fmt: skip
+    r2 = q[Q_MH_D] * k * w * w - s_force
+    return s_force, r2, (r1 + q[Q_D] * s * r2) / (q[Q_JM] + q[Q_MC_D2] * s * s)
+
+
+@kernel(inline="always", fastmath={"contract"})
+def _sliding_force(s_force, add, w, s, k, q):
+    """F* (N), the barrier force that holds u' = 0: u' = (F_b - S) / m_h
+    - f D (alpha'' (k - s) - alpha_dot^2 (s + k)) with f = q[Q_VMIX], so F* = S for the exact
+    velocity (f = 0) and F* = S + m_h D (alpha'' (k - s) - alpha_dot^2 (s + k)) for the
+    printed one."""
+    f = q[Q_VMIX]
+    if f == 0.0:
+        return s_force
+    return s_force + f * q[Q_MH_D] * (add * (k - s) - w * w * (s + k))
+
+
+@kernel(inline="always", fastmath={"contract"})
 def _physics(y, s, k, mode, q, out):
     """The five physical rates given s = sin(alpha), k = cos(alpha); returns F_b (N),
     positive pushing the hammer out (docs/MODEL.md section 2's table: 0 free,
-    -(k_i delta + c_i v) in contact, F* = S sliding, which holds v' = 0)."""
+    -(k_i delta + c_i v) in contact, F* sliding, which holds the deciding velocity's
+    rate at 0: F* = S for the exact velocity)."""
     w = y[1]
     c = y[2]
     h = y[3]
     hd = y[4]
     d = q[Q_D]
-    s_force = q[Q_CINT] * hd + h * (q[Q_KH1] + q[Q_KH3] * h * h)
+    s_force, r2, add = _accelerations(y, s, k, q)
     if mode == FREE:
         fb = 0.0
     elif mode == CONTACT:
         fb = -(q[Q_KI] * (d * k + h + q[Q_GAP]) + q[Q_CI] * (hd - d * w * s))
     elif mode == SLIDING:
-        fb = s_force
-    else:  # PAPER: phi = 1 iff delta < 0 and v < 0, decided at this very stage
+        fb = _sliding_force(s_force, add, w, s, k, q)
+    else:  # PAPER: phi = 1 iff delta < 0 and u < 0 (eq. 13), decided at this very stage
         delta = d * k + h + q[Q_GAP]
-        v = hd - d * w * s
-        fb = -(q[Q_KI] * delta + q[Q_CI] * v) if (delta < 0.0 and v < 0.0) else 0.0
-    r1 = q[Q_KE] * c - w * (q[Q_BM] + q[Q_M_D2] * s * k * w + q[Q_CPIN_D2] * k * k
-                            + q[Q_CEXT_D2] * s * s)  # fmt: skip
-    r2 = q[Q_MH_D] * k * w * w - s_force
-    add = (r1 + d * s * r2) / (q[Q_JM] + q[Q_MC_D2] * s * s)
+        u = hd - d * w * (s + q[Q_VMIX] * (k - s))
+        fb = -(q[Q_KI] * delta + q[Q_CI] * (hd - d * w * s)) if (delta < 0.0 and u < 0.0) else 0.0
     out[0] = w
     out[1] = add
     out[2] = (q[Q_NU] - q[Q_R] * c - q[Q_KE] * w) * q[Q_INV_L]
@@ -199,21 +241,42 @@ def stored_energy(y, q):
 
 
 @kernel(inline="always", fastmath={"contract"})
+def _switch_forces(y, q):
+    """(F*, F_c) (N): the sliding force and the contact force -(k_i delta + c_i v)."""
+    s = y[I_SIN]
+    k = y[I_COS]
+    s_force, _, add = _accelerations(y, s, k, q)
+    f_star = _sliding_force(s_force, add, y[1], s, k, q)
+    return f_star, -(q[Q_KI] * penetration(y, q) + q[Q_CI] * hammer_velocity(y, q))
+
+
+@kernel(inline="always", fastmath={"contract"})
 def validity(mode, y, q):
     """A continuous function > 0 inside ``mode``'s region and <= 0 where it must end.
 
-    free:    delta > 0 or v > 0          -> max(delta / D, v / (D * omega_ref))
-    contact: v < 0                        -> -v
-    sliding: 0 < S < -k_i delta           -> min(S, -k_i delta - S)
-    The scalings only make the max() dimensionless; the root does not depend on them.
+    With u the deciding velocity (``decision_velocity``; u = v = delta' for the exact one):
+    free:    delta > 0 or u > 0          -> max(delta / D, u / (D * omega_ref))
+    contact: u < 0                        -> -u
+    sliding: 0 < F* < -k_i delta          -> min(F*, -k_i delta - F*)   (F* = S)
+    With the exact velocity, delta' = u < 0 keeps delta < 0 in contact and sliding; with the
+    printed one delta' = v is not u, so contact also ends at delta = 0, and sliding at
+    delta = 0 or where F* leaves (0, F_c), F_c = -(k_i delta + c_i v) the contact force.
+    The scalings only make the max() and min() dimensionless; the roots do not depend on them.
     """
     if mode == FREE:
         delta = penetration(y, q)
-        v = hammer_velocity(y, q)
-        vs = v / (q[Q_NU] / q[Q_KE])  # v / (no-load speed), in units of D
+        u = decision_velocity(y, q)
+        vs = u / (q[Q_NU] / q[Q_KE])  # u / (no-load speed), in units of D
         return max(delta, vs) / q[Q_D]
+    printed = q[Q_VMIX] != 0.0
     if mode == CONTACT:
-        return -hammer_velocity(y, q)
+        u = decision_velocity(y, q)
+        if printed:
+            return min(-u / (q[Q_NU] / q[Q_KE]), -penetration(y, q)) / q[Q_D]
+        return -u
+    if printed:
+        f_star, f_contact = _switch_forces(y, q)
+        return min(f_star, f_contact - f_star, -q[Q_KI] * penetration(y, q))
     s_force = suspension_force(y, q)
     return min(s_force, -q[Q_KI] * penetration(y, q) - s_force)
 
@@ -222,22 +285,36 @@ def validity(mode, y, q):
 def classify(y, q, exclude, v_tol):
     """The mode that starts at an event, decided from the state (docs/MODEL.md section 2).
 
-    Away from v = 0 the sign of v decides (an event with v < 0 is an entry through
-    delta = 0, hence contact).  At v = 0, free needs v'_free >= 0 (S <= 0), contact needs
-    v'_on <= 0 (S >= -k_i delta), sliding is the band between.  Each mode gets a violation
-    (N, 0 when its condition holds) and the least-violating mode wins.  ``exclude``, the mode
-    whose region the trajectory just left, only breaks ties (violations equal to within
-    rounding): at a sliding exit S = 0 exactly, and rounding must not send the trajectory
-    back into the mode it is leaving.
+    Away from u = 0 the sign of u decides (an event with u < 0 inside the barrier is an
+    entry, hence contact).  At u = 0, free needs u'_free >= 0 (F* <= 0), contact needs
+    u'_on <= 0 (F* >= F_c), sliding is the band between; for the exact velocity F* = S and
+    F_c = -k_i delta (v = 0 there).  Each mode gets a violation (N, 0 when its condition
+    holds) and the least-violating mode wins.  ``exclude``, the mode whose region the
+    trajectory just left, only breaks ties (violations equal to within rounding): at a
+    sliding exit F* = 0 exactly, and rounding must not send the trajectory back into the
+    mode it is leaving.
+
+    With the printed velocity, delta = 0 is a boundary too (delta' = v is not u): there the
+    sign of v says whether the hammer goes in or out.
     """
-    v = hammer_velocity(y, q)
-    if v < -v_tol:
-        return CONTACT  # the free region was left through delta = 0 while moving in
-    if v > v_tol:
-        return FREE
+    u = decision_velocity(y, q)
     delta = penetration(y, q)
-    s_force = suspension_force(y, q)
-    band = -q[Q_KI] * delta
+    if q[Q_VMIX] != 0.0:
+        inside = delta < 0.0 if abs(delta) > 1e-9 * q[Q_D] else hammer_velocity(y, q) < 0.0
+        if not inside:
+            return FREE
+        if u < -v_tol:
+            return CONTACT
+        if u > v_tol:
+            return FREE
+        s_force, band = _switch_forces(y, q)
+    else:
+        if u < -v_tol:
+            return CONTACT  # the free region was left through delta = 0 while moving in
+        if u > v_tol:
+            return FREE
+        s_force = suspension_force(y, q)
+        band = -q[Q_KI] * delta
     viol = np.empty(3)
     viol[FREE] = max(0.0, s_force)
     viol[CONTACT] = max(0.0, band - s_force)

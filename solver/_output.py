@@ -39,6 +39,7 @@ class Tally(NamedTuple):
     sum_pos: float  # W, the same in the position form
     slide_time: float  # s
     max_pen: float  # m, the largest penetration -delta
+    sum_bar: float  # W, the same in the barrier-force form (when it is integrated)
 
 
 @kernel(inline="always")
@@ -46,7 +47,7 @@ def deeper(tally, depth):
     """``tally`` with the largest penetration raised to ``depth`` (m) if that is deeper."""
     if depth > tally.max_pen:
         return Tally(tally.n_imp, tally.n_slide, tally.sum_pen, tally.sum_pos,
-                     tally.slide_time, depth)  # fmt: skip
+                     tally.slide_time, depth, tally.sum_bar)  # fmt: skip
     return tally
 
 
@@ -74,8 +75,10 @@ def record(rec, idx, t, y, mode, fb):
 
 
 @kernel(fastmath={"contract"})
-def write_metrics(out, q, status, t_end, t, y, c0, n, tally, n_steps, n_rej, n_sw, n_rec):
-    """Fill one output row (``_layout``); powers are NaN unless the run reached t_end.
+def write_metrics(out, q, status, t_end, t, y, c0, n, tally, n_steps, n_rej, n_sw, n_rec,
+                  with_bar):
+    """Fill one output row (``_layout``); powers are NaN unless the run reached t_end, and
+    the barrier-force form is NaN unless ``with_bar`` (it was integrated).
 
     pi_elec = (nu/T) int c dt, and integrating l c' = nu - r c - k_e alpha' over [0, t]
     gives int c dt = (nu t - k_e (alpha(t) - alpha(0)) - l (c(t) - c(0))) / r, alpha(0) = 0.
@@ -84,6 +87,7 @@ def write_metrics(out, q, status, t_end, t, y, c0, n, tally, n_steps, n_rej, n_s
     int_c = (q[Q_NU] * t - q[Q_KE] * y[0] - q[Q_L] * (y[2] - c0)) / q[Q_R]
     out[L.O_PI_IMP_PEN] = tally.sum_pen if ok else np.nan
     out[L.O_PI_IMP_POS] = tally.sum_pos if ok else np.nan
+    out[L.O_PI_IMP_BAR] = tally.sum_bar if ok and with_bar else np.nan
     out[L.O_PI_ELEC] = q[Q_NU] * int_c / t_end if ok else np.nan
     out[L.O_N_IMP] = tally.n_imp
     out[L.O_N_SLIDE] = tally.n_slide

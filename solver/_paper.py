@@ -18,7 +18,19 @@ import numpy as np
 
 from . import _layout as L
 from ._cache import kernel
-from ._model import N_DERIVED, PAPER, Q_D, Q_GAP, Q_KI, Q_NU, Q_R, derive, rhs_angle
+from ._model import (
+    N_DERIVED,
+    PAPER,
+    Q_CI,
+    Q_D,
+    Q_GAP,
+    Q_KI,
+    Q_NU,
+    Q_R,
+    Q_VMIX,
+    derive,
+    rhs_angle,
+)  # fmt: skip
 from ._output import N_PHYS, Tally, no_recorder, record, write_metrics
 
 
@@ -30,6 +42,7 @@ class PaperOptions(NamedTuple):
     dt_impact: float  # s
     approach: float  # m
     max_steps: int
+    velocity_mix: float  # 0: the exact v decides contact; 1: eq. (13)'s printed velocity
 
 
 @kernel()
@@ -40,9 +53,12 @@ def integrate_paper(p, b, opts, rec, out):
     approach, max_steps = opts.approach, opts.max_steps
     q = np.empty(N_DERIVED)
     derive(p, q)
+    q[Q_VMIX] = opts.velocity_mix
+    f = opts.velocity_mix
     cap = rec.t.shape[0]
     gap = q[Q_GAP]
     ki = q[Q_KI]
+    ci = q[Q_CI]
     y = np.zeros(N_PHYS)  # the paper's variables (alpha, alpha_dot, c, h, h_dot)
     yt = np.zeros(N_PHYS)
     k1 = np.zeros(N_PHYS)
@@ -61,10 +77,12 @@ def integrate_paper(p, b, opts, rec, out):
     n_imp = 0
     sum_pen = 0.0
     sum_pos = 0.0
+    sum_bar = 0.0
     max_pen = 0.0
     in_run = False
     run_pen = 0.0
     run_pos = 0.0
+    run_bar = 0.0
     run_time = 0.0
     while t < t_end:
         if n_steps >= max_steps:
@@ -94,16 +112,20 @@ def integrate_paper(p, b, opts, rec, out):
             break
 
         delta = d * math.cos(y[0]) + y[3] + gap
-        v = y[4] - d * y[1] * math.sin(y[0])
-        if delta < 0.0 and v < 0.0:
+        sa = math.sin(y[0])
+        v = y[4] - d * y[1] * sa
+        u = y[4] - d * y[1] * (sa + f * (math.cos(y[0]) - sa))  # eq. (13)'s u when f = 1
+        if delta < 0.0 and u < 0.0:
             if not in_run:
                 in_run = True
                 n_imp += 1
                 run_pen = 0.0
                 run_pos = 0.0
+                run_bar = 0.0
                 run_time = 0.0
             run_pen += ki * delta * v * dt
             run_pos += ki * (delta - gap) * v * dt
+            run_bar += (ki * delta + ci * v) * v * dt
             run_time += dt
             if -delta > max_pen:
                 max_pen = -delta
@@ -111,6 +133,7 @@ def integrate_paper(p, b, opts, rec, out):
             in_run = False
             sum_pen += run_pen / run_time
             sum_pos += run_pos / run_time
+            sum_bar += run_bar / run_time
         if cap > 0:
             fb = rhs_angle(y, PAPER, q, yt)
             mode = 1 if fb != 0.0 else 0
@@ -120,9 +143,10 @@ def integrate_paper(p, b, opts, rec, out):
     if in_run:
         sum_pen += run_pen / run_time
         sum_pos += run_pos / run_time
+        sum_bar += run_bar / run_time
 
-    tally = Tally(float(n_imp), 0.0, sum_pen, sum_pos, 0.0, max_pen)  # no sliding mode
-    write_metrics(out, q, status, t_end, t, y, c0, N_PHYS, tally, n_steps, 0, 0, n_rec)
+    tally = Tally(float(n_imp), 0.0, sum_pen, sum_pos, 0.0, max_pen, sum_bar)  # no sliding
+    write_metrics(out, q, status, t_end, t, y, c0, N_PHYS, tally, n_steps, 0, 0, n_rec, True)
 
 
 @kernel()

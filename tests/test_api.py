@@ -18,7 +18,7 @@ def test_unknown_method_lists_the_valid_ones():
 
 
 def test_unknown_impact_power_lists_the_valid_ones():
-    with pytest.raises(ValueError, match="penetration, position; got 'kinetic'"):
+    with pytest.raises(ValueError, match="penetration, position, barrier_force; got 'kinetic'"):
         solver.simulate(impact_power="kinetic")
 
 

@@ -64,17 +64,149 @@ def _stored(p: solver.Parameters, y: np.ndarray) -> float:
 
 @pytest.mark.parametrize("p", [IMPACTING, SLIDING], ids=["impacting", "sliding"])
 @pytest.mark.parametrize("rail", ["dissipative", "printed"])
-def test_the_energy_balance_closes_under_each_rail_friction(p, rail):
+@pytest.mark.parametrize("velocity", ["exact", "printed"])
+def test_the_energy_balance_closes_under_each_variant(p, rail, velocity):
     """int nu c dt = dissipation (the printed rail's term with its sign: energy in) +
-    barrier work + Delta E.  Were the audit's rail term of the other sign than the
-    right-hand side's, the balance would miss by the rail's work."""
+    barrier work + Delta E, under each combination of the switches.  Were the audit's rail
+    term of the other sign than the right-hand side's, the balance would miss by the rail's
+    work; were the printed velocity's sliding force not the one the field uses, by the
+    sliding work."""
     rtol = 1e-8
-    r = solver.simulate(p, T=1.0, rtol=rtol, audit=True, model={"rail_friction": rail})
+    r = solver.simulate(p, T=1.0, rtol=rtol, audit=True,
+                        model={"rail_friction": rail, "contact_velocity": velocity})
     e = r.energy
     y0 = np.array([0.0, 0.0, p.nu / p.r, 0.0, 0.0])
     residual = e["input"] - (e["dissipated"] + e["barrier"] + _stored(p, r.final_state)
                              - _stored(p, y0))  # fmt: skip
     assert abs(residual) <= 10 * rtol * e["input"]
+
+
+def _hybrid_reference(p: solver.Parameters, T: float, printed_velocity: bool,
+                      max_step: float = 2e-5):
+    """The contact law of docs/MODEL.md section 2 written here: free flight and contact
+    (eq. 8, phi = 1 iff delta < 0 and u < 0) as two smooth fields, solve_ivp (DOP853) on
+    each, and the switches as events of max(delta, u) (free) and min(-delta, -u) (contact).
+    u is v = h_dot - D alpha_dot sin(alpha), or eq. (13)'s h_dot - D alpha_dot cos(alpha).
+    ``max_step`` keeps a free step shorter than the shortest contact, so that no contact
+    begins and ends between two step ends unseen.  No sliding mode: the caller picks a
+    design whose switches are all transversal, which this checks at every switch (it
+    raises otherwise).  Quadrature states integrate
+    nu c, k_i delta v and c_i v^2 so the impact powers are independent of the solver's
+    closed forms.  Returns (n_imp, pi_pen, pi_pos, pi_bar, pi_elec, final 5 states)."""
+    big_m, d = p.m_c + p.m_h, p.eccentricity
+    c_int = 2.0 * p.zeta_int * math.sqrt(p.m_h * p.k_h1)
+    k_h3 = p.r_h * p.k_h1
+    w_ref = p.nu / p.k_e
+
+    def kin(y):
+        a, w, _, h, hd = y[:5]
+        s, k = math.sin(a), math.cos(a)
+        delta = d * k + h + p.gap
+        v = hd - d * w * s
+        u = hd - d * w * k if printed_velocity else v
+        return s, k, delta, v, u
+
+    def field(contact):
+        def f(_t, y):
+            a, w, c, h, hd = y[:5]
+            s, k, delta, v, _ = kin(y)
+            fb = -(p.k_i * delta + p.c_i * v) if contact else 0.0
+            susp = c_int * hd + p.k_h1 * h + k_h3 * h**3
+            mass = np.array([[p.j_m + big_m * d * d * s * s, -p.m_h * d * s],
+                             [-p.m_h * d * s, p.m_h]])  # fmt: skip
+            bracket = (p.b_m + big_m * d * d * s * k * w + p.c_pin * d * d * k * k
+                       + p.c_ext * d * d * s * s)  # fmt: skip
+            acc = np.linalg.solve(mass, [p.k_e * c - w * bracket - fb * d * s,
+                                         p.m_h * d * k * w * w - susp + fb])  # fmt: skip
+            on = 1.0 if contact else 0.0
+            return [w, acc[0], (p.nu - p.r * c - p.k_e * w) / p.l, hd, acc[1], p.nu * c,
+                    on * p.k_i * delta * v, on * p.c_i * v * v]  # fmt: skip
+
+        return f
+
+    def u_rate(y, contact):
+        eps = 1e-7  # a forward difference of u along the field: only its sign is used
+        return (kin(y + eps * np.asarray(field(contact)(0.0, y)))[4] - kin(y)[4]) / eps
+
+    def leave_free(_t, y):
+        _, _, delta, _, u = kin(y)
+        return max(delta / d, u / w_ref)
+
+    def leave_contact(_t, y):
+        _, _, delta, _, u = kin(y)
+        return min(-delta / d, -u / w_ref)
+
+    for g in (leave_free, leave_contact):
+        g.terminal, g.direction = True, -1
+
+    y = np.array([0.0, 0.0, p.nu / p.r, 0.0, 0.0, 0.0, 0.0, 0.0])
+    t, contact, n_imp, sums, start = 0.0, False, 0, np.zeros(3), None
+    while t < T:
+        sol = solve_ivp(field(contact), (t, T), y, method="DOP853", rtol=1e-11, atol=1e-13,
+                        max_step=max_step,
+                        events=leave_contact if contact else leave_free)  # fmt: skip
+        t, y = sol.t[-1], sol.y[:, -1]
+        if contact:  # close the impact: its mean powers
+            dur = t - start[0]
+            pen, bar = (y[6] - start[1]) / dur, (y[6] - start[1] + y[7] - start[2]) / dur
+            delta_b, delta_e = kin(start[3])[2], kin(y)[2]
+            pos = p.k_i * ((delta_e - p.gap) ** 2 - (delta_b - p.gap) ** 2) / (2 * dur)
+            sums += (pen, pos, bar)
+        if sol.status != 1:
+            break
+        _, _, delta, _, u = kin(y)
+        if abs(u) < 1e-9 * w_ref and delta < 0.0:  # a switch at u = 0: transversal?
+            if (u_rate(y, False) < 0.0) != (u_rate(y, True) < 0.0):
+                raise AssertionError(f"the reference would slide at t = {t}")
+        contact = not contact
+        if contact:
+            n_imp += 1
+            start = (t, y[6], y[7], y.copy())
+    return n_imp, *sums, y[5] / T, y[:5]
+
+
+@pytest.mark.parametrize("velocity, p", [("exact", IMPACTING), ("printed", SLIDING)],
+                         ids=["exact", "printed"])  # fmt: skip
+def test_the_contact_velocity_switch_against_an_independent_hybrid_reference(velocity, p):
+    """Impact counts, the three impact-power forms, pi_elec and the final state against the
+    reference above; the printed case is a design that impacts without sliding under it
+    (it slides under the exact law, so the switch changes the dynamics)."""
+    T = 1.0
+    n_imp, pen, pos, bar, elec, y_end = _hybrid_reference(p, T, velocity == "printed")
+    model = {"contact_velocity": velocity}
+    run = {ip: solver.simulate(p, T=T, rtol=1e-10, model=model, impact_power=ip)
+           for ip in solver.IMPACT_POWERS}  # fmt: skip
+    r = run["penetration"]
+    assert r.ok and r.n_slide == 0 and r.n_imp == n_imp >= 5
+    assert r.pi_imp == pytest.approx(pen, rel=1e-6)
+    assert run["position"].pi_imp == pytest.approx(pos, rel=1e-6)
+    assert run["barrier_force"].pi_imp == pytest.approx(bar, rel=1e-6)
+    assert bar > 1.5 * pen  # the damper's part is not negligible: a real check
+    assert r.pi_elec == pytest.approx(elec, rel=1e-8)
+    np.testing.assert_allclose(r.final_state, y_end, rtol=1e-6, atol=1e-9)
+    other = solver.simulate(p, T=T, rtol=1e-10, model={"contact_velocity": {
+        "exact": "printed", "printed": "exact"}[velocity]})  # fmt: skip
+    assert (other.n_imp, other.n_slide) != (r.n_imp, r.n_slide)
+
+
+def test_sliding_under_the_printed_velocity_holds_it_at_zero_inside_the_band():
+    """Filippov sliding on u = 0 (u the printed velocity): the recorded sliding rows keep
+    |u| at rounding level while F_b stays between 0 and the contact force."""
+    p = IMPACTING
+    r = solver.simulate(p, T=1.0, record=True, model={"contact_velocity": "printed"})
+    tr = r.trajectory
+    assert r.ok and r.n_slide >= 1
+    on = tr.mode == 2
+    d = p.eccentricity
+    u = tr.h_dot[on] - d * tr.alpha_dot[on] * np.cos(tr.alpha[on])
+    v = tr.h_dot[on] - d * tr.alpha_dot[on] * np.sin(tr.alpha[on])
+    delta = d * np.cos(tr.alpha[on]) + tr.h[on] + p.gap
+    f_contact = -(p.k_i * delta + p.c_i * v)
+    assert on.sum() >= 4
+    assert np.max(np.abs(u)) < 1e-6 * p.nu / p.k_e * d
+    assert np.all(tr.barrier_force[on] >= -1e-9)
+    assert np.all(tr.barrier_force[on] <= f_contact + 1e-6)
+    assert np.max(np.abs(v)) > 1e-3  # the hammer moves while it slides on u = 0
 
 
 def test_the_paper_scheme_honours_the_switch():
@@ -89,11 +221,25 @@ def test_the_paper_scheme_honours_the_switch():
     assert batch.pi_elec[0] == rk.pi_elec
 
 
+@pytest.mark.parametrize("impact_power", solver.IMPACT_POWERS)
+def test_the_paper_scheme_honours_the_contact_velocity_and_every_impact_power(impact_power):
+    """At a design that impacts without sliding under the printed velocity, the paper's RK4
+    scheme and the event method agree on the impacts under it, and not under the other."""
+    p, T, model = SLIDING, 1.0, {"contact_velocity": "printed"}
+    ev = solver.simulate(p, T=T, rtol=1e-10, model=model, impact_power=impact_power)
+    rk = solver.simulate(p, T=T, method="paper_rk4", model=model, impact_power=impact_power)
+    assert rk.n_imp == ev.n_imp == 7
+    assert rk.pi_imp == pytest.approx(ev.pi_imp, rel=2e-2)
+    rk_exact = solver.simulate(p, T=T, method="paper_rk4", impact_power=impact_power)
+    assert rk_exact.n_imp > 2 * rk.n_imp  # the exact law chatters here: a real difference
+
+
 def test_the_default_model_is_the_corrected_one_and_specs_round_trip():
     spec = solver.solver_spec()
     assert spec.switch("rail_friction") == "dissipative" == solver.DEFAULT_MODEL["rail_friction"]
+    assert spec.switch("contact_velocity") == "exact" == solver.DEFAULT_MODEL["contact_velocity"]
     printed = solver.solver_spec(model=PRINTED)
-    assert printed.as_dict()["model"] == PRINTED
+    assert printed.as_dict()["model"] == {**solver.DEFAULT_MODEL, **PRINTED}
     assert solver.solver_spec(**printed.as_dict()) == printed != spec
     assert solver.simulate(IMPACTING, T=0.2).pi_imp == solver.simulate(
         IMPACTING, T=0.2, model={"rail_friction": "dissipative"}).pi_imp  # fmt: skip
@@ -104,7 +250,8 @@ def test_the_default_model_is_the_corrected_one_and_specs_round_trip():
     [
         ({"rail_friction": "sticky"}, ValueError,
          "`rail_friction` must be one of dissipative, printed; got 'sticky'"),
-        ({"rail": "printed"}, TypeError, "unknown model switch(es) 'rail'; valid: rail_friction"),
+        ({"rail": "printed"}, TypeError,
+         "unknown model switch(es) 'rail'; valid: rail_friction, contact_velocity"),
         ("printed", TypeError, "`model` must be a mapping of switches; got str"),
     ],
 )  # fmt: skip
@@ -118,7 +265,21 @@ def test_a_spec_and_a_model_together_are_refused():
         solver.simulate(T=0.1, spec=solver.solver_spec(), model=PRINTED)
 
 
-def test_the_sensitivity_sweep_runs_from_the_cli_with_the_printed_rail(tmp_path):
+# Each switch on the command line, the model it must resolve to, and the impact power.
+CLI_VARIANTS = {
+    "corrected": ([], {}, "penetration"),
+    "printed_rail": (["model.rail_friction=printed"], PRINTED, "penetration"),
+    "printed_velocity": (["model.contact_velocity=printed"], {"contact_velocity": "printed"},
+                         "penetration"),
+    "barrier_force": (["solver.impact_power=barrier_force"], {}, "barrier_force"),
+    "paper_printed": (["model=paper_printed"], {"rail_friction": "printed",
+                                                "contact_velocity": "printed"}, "position"),
+}  # fmt: skip
+
+
+def test_the_sensitivity_sweep_runs_from_the_cli_with_every_switch(tmp_path):
+    """One tiny sensitivity sweep per switch (and the preset), each cube against the solver
+    called directly with the same choices, and each different from the corrected one."""
     import subprocess
     import sys
 
@@ -127,21 +288,22 @@ def test_the_sensitivity_sweep_runs_from_the_cli_with_the_printed_rail(tmp_path)
     tiny = ["sweep=sensitivity", "sweep.mass_ratio=[0.4]", "sweep.stiffness_ratio=[1580]",
             "sweep.gap=[0.011]", "sweep.eccentricity.num=2", "sweep.chunks.eccentricity=2",
             "solver.T=0.5", "cluster=serial", "report=false", "progress=false"]  # fmt: skip
-    cubes = {}
-    for rail in ("dissipative", "printed"):
-        url = tmp_path / f"{rail}.zarr"
-        out = subprocess.run([sys.executable, "-m", "pipeline", *tiny,
-                              f"model.rail_friction={rail}", f"store={url}"],
-                             capture_output=True, text=True, timeout=300)  # fmt: skip
-        assert out.returncode == 0, out.stderr
-        cubes[rail] = xr.open_zarr(url).load()
-    model = json.loads(cubes["printed"].attrs["result_config"])["solver"]["model"]
-    assert model == {"rail_friction": "printed"}
     p = solver.Parameters.from_ratios(stiffness_ratio=1580.0, gap=0.011, mass_ratio=0.4,
                                       m_h=0.5, eccentricity=0.003)  # fmt: skip
-    direct = solver.simulate(p, T=0.5, model=PRINTED)
-    got = cubes["printed"]["pi_elec"].values.ravel()[0]
-    assert got == direct.pi_elec != cubes["dissipative"]["pi_elec"].values.ravel()[0]
+    got = {}
+    for name, (args, model, impact_power) in CLI_VARIANTS.items():
+        url = tmp_path / f"{name}.zarr"
+        out = subprocess.run([sys.executable, "-m", "pipeline", *tiny, *args, f"store={url}"],
+                             capture_output=True, text=True, timeout=300)  # fmt: skip
+        assert out.returncode == 0, out.stderr
+        cube = xr.open_zarr(url).load()
+        recorded = json.loads(cube.attrs["result_config"])["solver"]
+        assert recorded["model"] == {**solver.DEFAULT_MODEL, **model}, name
+        assert recorded["impact_power"] == impact_power, name
+        direct = solver.simulate(p, T=0.5, model=model, impact_power=impact_power)
+        got[name] = (cube["pi_imp"].values.ravel()[0], cube["pi_elec"].values.ravel()[0])
+        assert got[name] == (direct.pi_imp, direct.pi_elec), name
+    assert len(set(got.values())) == len(got)  # every switch changes the result
 
 
 def test_a_bad_switch_on_the_cli_names_it(tmp_path):

@@ -4,4 +4,4 @@
 # override it, e.g. solver.rtol=1e-7; the cube records every option as resolved.
 method: event
 T: 10.0                     # s
-impact_power: penetration   # penetration | position (eq. 16 as printed)
+impact_power: penetration   # penetration | position (eq. 16 as printed) | barrier_force ((k_i delta + c_i v) v)

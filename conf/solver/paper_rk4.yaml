@@ -3,4 +3,4 @@
 # default, solver.PAPER_OPTIONS (dt_free 1e-4 s, dt_impact 1e-5 s, approach 1e-3 m).
 method: paper_rk4
 T: 10.0                     # s
-impact_power: penetration   # penetration | position
+impact_power: penetration   # penetration | position | barrier_force
