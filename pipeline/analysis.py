@@ -7,6 +7,7 @@ error: its standard error is 0.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -270,42 +271,39 @@ def sensitivity_cuts(ds: xr.Dataset) -> dict[str, xr.Dataset]:
     }
 
 
+NO_REPRODUCTION = (
+    "not measured: no reproduction has been run beside this cube; "
+    "`python scripts/reproduce_paper.py` runs one (each model variant, each cause measured)"
+)
+
+
 def comparison_rows(
-    optimum: list[Optimum], sens: dict[str, Any] | None, impact_power: str
-) -> list[dict[str, str]]:
-    """Our results beside the paper's, each difference with its reason where known."""
-    why_power = (
-        "π_imp in the penetration form k_i δ v, where eq. (16) uses the hammer's position "
-        "(docs/MODEL.md §3.4)"
-        if impact_power == "penetration"
-        else "both use eq. (16) as printed"
-    )
-    why_eq = "corrected equations (docs/MODEL.md §3)"
+    optimum: list[Optimum], sens: dict[str, Any] | None,
+    explained: Mapping[str, str] | None = None,
+) -> list[dict[str, str]]:  # fmt: skip
+    """Our results beside the paper's; each row's reason is the reproduction's measured
+    explanation (``pipeline.reproduction``) when one was run beside the cube."""
+
+    def why(what: str) -> str:
+        return explained.get(what, NO_REPRODUCTION) if explained else NO_REPRODUCTION
+
     rows = []
     for r in optimum:
         if r.paper is None:
             continue
-        same = (r.stiffness_ratio, r.gap) == tuple(r.paper)
-        rows.append(
-            {
-                "what": f"optimum, {r.case}",
-                "ours": f"({r.stiffness_ratio:g}, {r.gap:g})",
-                "paper": f"({r.paper[0]:g}, {r.paper[1]:g})",
-                "why": "same design"
-                if same
-                else f"{why_eq}; {why_power}; grid values reconstructed (docs/MODEL.md §8)",
-            }
-        )
+        what = f"optimum, {r.case}"
+        rows.append({"what": what, "ours": f"({r.stiffness_ratio:g}, {r.gap:g})",
+                     "paper": f"({r.paper[0]:g}, {r.paper[1]:g})", "why": why(what)})  # fmt: skip
     if sens is not None:
+        what = "sensitivity maximum π_imp, π_elec"
         rows.append(
             {
-                "what": "sensitivity maximum π_imp, π_elec",
+                "what": what,
                 "ours": f"{sens['pi_imp']:.0f} W, {sens['pi_elec']:.2f} W at "
                 f"({sens['mass_ratio']:g}, {sens['stiffness_ratio']:g}, {sens['gap']:g}, "
                 f"{sens['eccentricity']:.4g})",
                 "paper": paper_sensitivity_text(),
-                "why": f"{why_power}: about 4,300 W at the paper's point; {why_eq}; "
-                "Δ's 20 grid values are not given by the paper",
+                "why": why(what),
             }
         )
     return rows

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -155,11 +156,13 @@ def write_report(url: str, report_dir: Path | None = None, *, n_boot: int = 1000
     sens = load_sensitivity(sens_url) if sens_url else None
     outdir = Path(report_dir) if report_dir else default_dir(url)
     outdir.mkdir(parents=True, exist_ok=True)
-    impact_power = _open(url).attrs.get("impact_power", "penetration")
+    from . import reproduction
+
+    found = reproduction.find(url)
     sections = [
         ["# Robust design of the vibro-impact electro-mechanical system", ""],
         render_answer(robust) if robust else [],
-        render_comparison(robust, sens, impact_power),
+        render_comparison(robust, sens, found["explanations"] if found else None),
         render_robust_figures(robust, outdir) if robust else [],
         render_time_history(robust, outdir) if robust else [],
         render_sensitivity(sens, outdir) if sens else [],
@@ -219,14 +222,21 @@ def render_answer(robust: RobustResults) -> list[str]:
 
 
 def render_comparison(
-    robust: RobustResults | None, sens: SensitivityResults | None, impact_power: str
-) -> list[str]:
+    robust: RobustResults | None, sens: SensitivityResults | None,
+    explained: Mapping[str, str] | None,
+) -> list[str]:  # fmt: skip
+    """Our numbers beside the paper's, each row explained by the reproduction's
+    measurements when one has been run beside the cube (``pipeline.reproduction.find``)."""
     comp = comparison_rows(robust.optimum if robust else [],
-                           sens.maximum if sens else None, impact_power)  # fmt: skip
+                           sens.maximum if sens else None, explained)  # fmt: skip
     if not comp:
         return []
     return [
         "## Beside the paper",
+        "",
+        "Each difference explained by a measurement of the reproduction "
+        "(`scripts/reproduce_paper.py`, its reproduction.md beside the stores)."
+        if explained else "No reproduction has been run beside these cubes.",
         "",
         _table(["", "ours", "paper", "why they differ"],
                [[c["what"], c["ours"], c["paper"], c["why"]] for c in comp]),  # fmt: skip

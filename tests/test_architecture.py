@@ -26,7 +26,8 @@ PIPELINE = {
     "execute": {"config", "plan", "store", "cluster"},
     "analysis": set(),
     "figures": {"analysis"},
-    "report": {"analysis", "config", "figures", "store"},
+    "reproduction": {"analysis", "figures"},
+    "report": {"analysis", "config", "figures", "reproduction", "store"},
     "lattice": set(),
     "selection": set(),
     "adaptive": {"config", "execute", "lattice", "sampling", "selection", "store"},
@@ -42,6 +43,7 @@ PIPELINE_FORBIDDEN = {
     "plan": HEAVY | {"hydra"},
     "config": HEAVY,  # hydra only inside register(): see the next test
     "analysis": {"solver", "dask", "distributed", "zarr", "matplotlib", "hydra", "omegaconf"},
+    "reproduction": {"solver", "dask", "distributed", "hydra", "omegaconf"},
 }
 
 

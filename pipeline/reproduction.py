@@ -1,0 +1,562 @@
+"""The reproduction's measurements: every number and claim the paper publishes, under each
+model variant, and for each the variant closest to the paper with the rest of the
+difference measured (``scripts/reproduce_paper.py`` runs the studies and calls this).
+
+Plain xarray and numpy on finished cubes.  ``analyse`` returns plain data (also written as
+``reproduction.json`` beside the stores, where the main report finds it); ``write`` renders
+``reproduction.md`` and its figures from it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from .analysis import (
+    PAPER_OPTIMUM,
+    PAPER_SENSITIVITY_MAX,
+    bootstrap_argmax,
+    robust_optimum,
+    robust_statistics,
+    sensitivity_maximum,
+)
+
+SENS_DIMS = ("mass_ratio", "stiffness_ratio", "gap", "eccentricity")
+PAPER_C_ELEC = 6.0  # W, section 7's bound
+RIDGE = 0.05  # a design is on the optimum's ridge when its J is within 5% of the optimum's
+N_BOOT = 1000
+JSON_NAME = "reproduction.json"
+
+
+def cube_hash(ds: xr.Dataset) -> str:
+    """The hash of the configuration a cube records (``pipeline.config.config_hash``)."""
+    rc = json.loads(ds.attrs["result_config"])
+    return hashlib.sha256(json.dumps(rc, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def _open(url: Path | str) -> xr.Dataset:
+    return xr.open_zarr(str(url), consolidated=None)
+
+
+# --- rank statistics ------------------------------------------------------------------------
+
+
+def _spearman_lines(x: np.ndarray, axis: int) -> np.ndarray:
+    """Spearman's rank correlation of each line of ``x`` along ``axis`` with its index;
+    NaN for a line with a missing value or no variation."""
+    x = np.moveaxis(np.asarray(x, dtype=float), axis, -1)
+    n = x.shape[-1]
+    flat = x.reshape(-1, n)
+    out = np.full(flat.shape[0], np.nan)
+    usable = np.isfinite(flat).all(axis=1) & (np.ptp(np.nan_to_num(flat), axis=1) > 0)
+    ranks = np.argsort(np.argsort(flat[usable], axis=1), axis=1).astype(float)
+    idx = np.arange(n, dtype=float)
+    rc = ranks - ranks.mean(axis=1, keepdims=True)
+    ic = idx - idx.mean()
+    out[usable] = (rc @ ic) / np.sqrt((rc * rc).sum(axis=1) * (ic @ ic))
+    return out
+
+
+def _local_maxima(a: np.ndarray) -> list[tuple[int, int]]:
+    """Cells of a 2-D array larger than all their (up to 8) finite neighbours."""
+    padded = np.pad(np.where(np.isfinite(a), a, -np.inf), 1, constant_values=-np.inf)
+    found = []
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            c = padded[i + 1, j + 1]
+            block = padded[i : i + 3, j : j + 3].copy()
+            block[1, 1] = -np.inf
+            if np.isfinite(c) and c > block.max():
+                found.append((i, j))
+    return found
+
+
+def _rank_in(values: np.ndarray, i: int) -> tuple[int, int]:
+    """(rank of values[i] from the smallest, 1-based; number of finite values)."""
+    v = np.asarray(values, dtype=float)
+    finite = np.isfinite(v)
+    return int((v[finite] < v[i]).sum()) + 1, int(finite.sum())
+
+
+# --- sensitivity ----------------------------------------------------------------------------
+
+
+def sensitivity_measures(ds: xr.Dataset) -> dict[str, Any]:
+    """The sweep's maximum, the paper's point under this model, and the claims of section 6:
+    the Fig. 3 plane's maxima, the influence of each parameter (median relative spread of
+    pi_imp along it over every line of the grid), and how pi_imp and pi_elec follow Delta."""
+    ds = ds[["pi_imp", "pi_elec", "status"]].load()
+    good = ds["status"] == 0
+    imp = ds["pi_imp"].where(good).transpose(*SENS_DIMS)
+    elec = ds["pi_elec"].where(good).transpose(*SENS_DIMS)
+    m = sensitivity_maximum(ds)
+    paper = {d: PAPER_SENSITIVITY_MAX[d] for d in SENS_DIMS}
+    ip = {d: int(np.argmin(np.abs(ds[d].values - paper[d]))) for d in SENS_DIMS}
+    at_imp = float(imp.isel(ip))
+    at_elec = float(elec.isel(ip))
+    plane = imp.isel(mass_ratio=ip["mass_ratio"], eccentricity=ip["eccentricity"]).values
+    peaks = sorted(_local_maxima(plane), key=lambda c: -plane[c])
+    pk = np.unravel_index(int(np.nanargmax(plane)), plane.shape)
+    spreads = {}
+    for d in SENS_DIMS:
+        hi, lo = imp.max(d), imp.min(d)
+        spreads[d] = float(((hi - lo) / hi).where(hi > 0).median())
+    axis = SENS_DIMS.index("eccentricity")
+    trend = {}
+    for name, x in (("pi_imp", imp), ("pi_elec", elec)):
+        rho = _spearman_lines(x.values, axis)
+        trend[name] = {"increasing": float(np.mean(rho[np.isfinite(rho)] > 0)),
+                       "lines": int(np.isfinite(rho).sum()),
+                       "median_rho": float(np.nanmedian(rho))}  # fmt: skip
+    return {
+        "max": {"pi_imp": m["pi_imp"], "pi_elec": m["pi_elec"],
+                **{d: m[d] for d in SENS_DIMS}},
+        "offset": {d: m["index"][d] - ip[d] for d in SENS_DIMS},
+        "at_paper": {"pi_imp": at_imp, "pi_elec": at_elec,
+                     "rank": int((imp > at_imp).sum()) + 1, "of": int(good.sum())},
+        "plane": {
+            "argmax": [float(ds["stiffness_ratio"][pk[0]]), float(ds["gap"][pk[1]])],
+            "pi_imp": float(plane[pk]),
+            "n_local_maxima": len(peaks),
+            "second_over_first": float(plane[peaks[1]] / plane[peaks[0]]) if len(peaks) > 1
+            else 0.0,
+        },
+        "spread": spreads,
+        "delta_trend": trend,
+        "n_failed": m["n_failed"],
+    }  # fmt: skip
+
+
+# --- robust study ---------------------------------------------------------------------------
+
+
+def _index(values: np.ndarray, x: float) -> int:
+    return int(np.argmin(np.abs(np.asarray(values, dtype=float) - x)))
+
+
+def robust_measures(ds: xr.Dataset, *, samples: int | None = None) -> dict[str, Any]:
+    """Per case: the optimum, the paper's design under this model, their paired difference
+    in J with its standard error, the ridge of near-optimal designs, the bootstrap
+    probability that each is the argmax (the Monte Carlo noise of the sample size), the rank
+    of delta_Pi_imp along its cuts at the optimum (Fig. 12), and how E{Pi_elec} follows g
+    (Figs. 10-11).  ``samples``: use only the first so many samples."""
+    ds = ds[["pi_imp", "pi_elec", "status"] + [c for c in ("delta_ki", "delta_ci", "delta_kh1")
+                                                if c in ds.coords]].load()  # fmt: skip
+    if samples is not None:
+        ds = ds.isel(sample=slice(0, samples))
+    st = robust_statistics(ds)
+    opt = {o.case: o for o in robust_optimum(ds, PAPER_C_ELEC)}
+    boot = bootstrap_argmax(ds, PAPER_C_ELEC, n_boot=N_BOOT)
+    ks, gs = ds["stiffness_ratio"].values, ds["gap"].values
+    out = {}
+    for case, o in opt.items():
+        s = st.sel(case=case)
+        j = s["J"].values
+        e = s["E_pi_elec"].values
+        admissible = (e <= PAPER_C_ELEC) & (s["n_ok"].values > 0)
+        pk, pg = _index(ks, PAPER_OPTIMUM[case][0]), _index(gs, PAPER_OPTIMUM[case][1])
+        if not o.found:
+            out[case] = {"found": False}
+            continue
+        ok_, og = _index(ks, o.stiffness_ratio), _index(gs, o.gap)
+        sub = ds.sel(case=case)
+        a = sub.isel(stiffness_ratio=ok_, gap=og)
+        b = sub.isel(stiffness_ratio=pk, gap=pg)
+        both = ((a["status"] == 0) & (b["status"] == 0)).values
+        diff = (a["pi_imp"].values - b["pi_imp"].values)[both]
+        n = len(diff)
+        se = float(np.std(diff, ddof=1) / math.sqrt(n)) if n > 1 else 0.0
+        ridge = admissible & (j >= (1.0 - RIDGE) * o.J)
+        jr = np.where(admissible, j, -np.inf)
+        paper_rank = int((jr > jr[pk, pg]).sum()) + 1
+        cov = s["cov_pi_imp"].values
+        random = n > 1
+        rho = _spearman_lines(e, axis=1)
+        out[case] = {
+            "found": True,
+            "ours": [o.stiffness_ratio, o.gap], "J": o.J, "E_pi_elec": o.E_pi_elec,
+            "paper_J": float(j[pk, pg]), "paper_E_pi_elec": float(e[pk, pg]),
+            "paper_admissible": bool(admissible[pk, pg]),
+            "offset": [ok_ - pk, og - pg],
+            "diff": float(np.mean(diff)) if n else float("nan"), "diff_se": se, "n": n,
+            "random": random,
+            "paper_rank": paper_rank, "n_admissible": int(admissible.sum()),
+            "ridge": int(ridge.sum()), "paper_on_ridge": bool(ridge[pk, pg]),
+            "p_ours": float(boot.sel(case=case).values[ok_, og]),
+            "p_paper": float(boot.sel(case=case).values[pk, pg]),
+            "cov_rank_g": _rank_in(cov[ok_, :], og) if random else None,
+            "cov_rank_k": _rank_in(cov[:, og], ok_) if random else None,
+            "elec_rho_cut": float(_spearman_lines(e[ok_ : ok_ + 1, :], axis=1)[0]),
+            "elec_increasing_in_g": float(np.mean(rho[np.isfinite(rho)] > 0)),
+            "elec_lines": int(np.isfinite(rho).sum()),
+        }  # fmt: skip
+    return out
+
+
+# --- the RK4 comparison ---------------------------------------------------------------------
+
+
+def rk4_measures(event_sens: xr.Dataset, rk4_sens: xr.Dataset, event_robust: xr.Dataset,
+                 rk4_robust: xr.Dataset) -> dict[str, Any]:  # fmt: skip
+    """The paper's RK4 scheme against the event method on the same runs: the sensitivity
+    slice's maximum and the relative differences of pi_imp, pi_elec and the impact counts,
+    and each case's optimum with the same samples."""
+    sel = {d: rk4_sens[d].values for d in SENS_DIMS}
+    ev = event_sens.sel(sel)[["pi_imp", "pi_elec", "n_imp", "status"]].load()
+    rk = rk4_sens[["pi_imp", "pi_elec", "n_imp", "status"]].load()
+    both = (ev["status"] == 0) & (rk["status"] == 0)
+
+    def rel(name: str) -> float:
+        a, b = ev[name].where(both), rk[name].where(both)
+        r = np.abs(b - a) / np.abs(a).where(np.abs(a) > 0)
+        return float(r.median())
+
+    samples = rk4_robust.sizes["sample"]
+    return {
+        "sensitivity": {
+            "event": sensitivity_maximum(ev), "rk4": sensitivity_maximum(rk),
+            "rel_pi_imp": rel("pi_imp"), "rel_pi_elec": rel("pi_elec"),
+            "imp_count_ratio": float((rk["n_imp"].where(both) / ev["n_imp"].where(
+                both & (ev["n_imp"] > 0))).median()),
+            "runs": int(both.sum()),
+        },
+        "robust": {"samples": samples,
+                   "event": robust_measures(event_robust, samples=samples),
+                   "rk4": robust_measures(rk4_robust)},
+    }  # fmt: skip
+
+
+# --- the whole reproduction -----------------------------------------------------------------
+
+
+def _sens_distance(s: Mapping[str, Any]) -> tuple[float, float]:
+    p = PAPER_SENSITIVITY_MAX
+    loc = float(sum(abs(v) for v in s["offset"].values()))
+    val = abs(math.log(max(s["max"]["pi_imp"], 1e-300) / p["pi_imp"])) + abs(
+        math.log(max(s["max"]["pi_elec"], 1e-300) / p["pi_elec"]))  # fmt: skip
+    return loc, val
+
+
+def _robust_distance(r: Mapping[str, Any]) -> tuple[float, float, float]:
+    if not r.get("found"):
+        return (math.inf, math.inf, math.inf)
+    dk, dg = r["offset"]
+    return (max(abs(dk), abs(dg)), abs(dk) + abs(dg), abs(r["diff"]) / max(abs(r["J"]), 1e-300))
+
+
+def closest(measured: Mapping[str, Any], names: Sequence[str]) -> dict[str, str]:
+    """For each published number, the variant closest to the paper: the sensitivity
+    maximum by its grid distance (index steps summed over the four parameters), then by
+    |log| of its two values' ratios to the paper's; an optimum by its grid distance
+    (Chebyshev, then L1, in index steps), then by the paired difference relative to J."""
+    out = {"sensitivity": min(names, key=lambda n: _sens_distance(measured[n]["sensitivity"]))}
+    for case in PAPER_OPTIMUM:
+        out[case] = min(names, key=lambda n: _robust_distance(measured[n]["robust"][case]))
+    return out
+
+
+def most_rows(near: Mapping[str, str], names: Sequence[str]) -> str:
+    """The variant closest to the paper in the most rows (ties: the sensitivity row's)."""
+    votes = {n: sum(1 for v in near.values() if v == n) for n in names}
+    best = max(votes.values())
+    return near["sensitivity"] if votes[near["sensitivity"]] == best else max(votes,
+                                                                                key=votes.get)
+
+
+def choose_rk4_variant(stores: Mapping[str, Mapping[str, Path]], variants: Sequence) -> str:
+    """The variant the RK4 comparison runs under: ``most_rows`` of the event results."""
+    names = [v.name for v in variants]
+    measured = {n: {"sensitivity": sensitivity_measures(_open(stores[n]["sensitivity"])),
+                    "robust": robust_measures(_open(stores[n]["robust"]))}
+                for n in names}  # fmt: skip
+    return most_rows(closest(measured, names), names)
+
+
+def analyse(stores: Mapping[str, Mapping[str, Path]], variants: Sequence,
+            rk4: Mapping[str, Any] | None) -> dict[str, Any]:  # fmt: skip
+    """Every measurement, as plain data."""
+    names = [v.name for v in variants]
+    measured = {}
+    for n in names:
+        sens, rob = _open(stores[n]["sensitivity"]), _open(stores[n]["robust"])
+        measured[n] = {
+            "sensitivity": sensitivity_measures(sens),
+            "robust": robust_measures(rob),
+            "stores": {"sensitivity": Path(stores[n]["sensitivity"]).name,
+                       "robust": Path(stores[n]["robust"]).name},
+            "hashes": {"sensitivity": cube_hash(sens), "robust": cube_hash(rob)},
+        }  # fmt: skip
+    found = {
+        "variants": [{"name": v.name, "label": v.label, "overrides": list(v.overrides)}
+                     for v in variants],
+        "measured": measured,
+        "closest": closest(measured, names),
+        "rk4": None,
+    }  # fmt: skip
+    if rk4 is not None:
+        v = rk4["variant"]
+        found["rk4"] = {"variant": v, **rk4_measures(
+            _open(stores[v]["sensitivity"]), _open(rk4["sensitivity"]),
+            _open(stores[v]["robust"]), _open(rk4["robust"]))}  # fmt: skip
+    found["explanations"] = explanations(found)
+    return found
+
+
+# --- the sentences: every one from the numbers above ----------------------------------------
+
+SENS_ROW = "sensitivity maximum π_imp, π_elec"
+CLAIMS = {
+    "fig3_global": "Fig. 3: the maximum is global",
+    "mass_ratio": "m_c/m_h has little influence",
+    "delta": "the larger Δ, the larger π_imp and π_elec",
+    "elec_gap": "E{Π_elec} increases with g (Figs. 10-11)",
+    "cov_min": "δ_Πimp near a minimum of its cuts at the optimum (Fig. 12)",
+}
+_SHORT = {"mass_ratio": "m_c/m_h", "stiffness_ratio": "k_h1/m_h", "gap": "g", "eccentricity": "Δ"}
+
+
+def optimum_row(case: str) -> str:
+    return f"optimum, {case}"
+
+
+def _where(m: Mapping[str, Any]) -> str:
+    return "(" + ", ".join(f"{m[d]:.4g}" for d in SENS_DIMS) + ")"
+
+
+def _steps(offset: Mapping[str, int] | Sequence[int]) -> str:
+    vals = list(offset.values()) if isinstance(offset, Mapping) else list(offset)
+    n = sum(abs(v) for v in vals)
+    if n == 0:
+        return "on the paper's point"
+    if isinstance(offset, Mapping):
+        parts = [f"{_SHORT[d]} {v:+d}" for d, v in offset.items() if v]
+    else:
+        parts = [f"{name} {v:+d}" for name, v in zip(("k_h1/m_h", "g"), vals, strict=True) if v]
+    return f"{n} grid step{'s' if n > 1 else ''} from the paper's ({', '.join(parts)})"
+
+
+def claim_values(found: Mapping[str, Any]) -> dict[str, dict[str, tuple[bool, str]]]:
+    """For each claim and variant: (holds, the measurement in a few words)."""
+    out: dict[str, dict[str, tuple[bool, str]]] = {k: {} for k in CLAIMS}
+    for n, m in found["measured"].items():
+        s, r = m["sensitivity"], m["robust"]
+        pl = s["plane"]
+        out["fig3_global"][n] = (
+            pl["n_local_maxima"] == 1 and pl["argmax"] == [1580.0, 0.011],
+            f"{pl['n_local_maxima']} local max.; top at ({pl['argmax'][0]:g}, "
+            f"{pl['argmax'][1]:g}); 2nd/1st {pl['second_over_first']:.2f}")  # fmt: skip
+        sp = s["spread"]
+        out["mass_ratio"][n] = (
+            min(sp, key=sp.get) == "mass_ratio",
+            "spread " + ", ".join(f"{_SHORT[d]} {v:.2f}" for d, v in sp.items()))
+        tr = s["delta_trend"]
+        out["delta"][n] = (
+            tr["pi_imp"]["increasing"] > 0.5 and tr["pi_elec"]["increasing"] > 0.5,
+            f"rising lines: π_imp {tr['pi_imp']['increasing']:.0%}, "
+            f"π_elec {tr['pi_elec']['increasing']:.0%}")
+        fr = {c: (v["elec_rho_cut"], v["elec_increasing_in_g"]) for c, v in r.items()
+              if v.get("found")}  # fmt: skip
+        out["elec_gap"][n] = (
+            bool(fr) and all(rho > 0 for rho, _ in fr.values()),
+            "Spearman ρ along the optimum's g-cut (share of all 13 g-cuts rising): "
+            + ", ".join(f"{c} {rho:+.2f} ({share:.0%})" for c, (rho, share) in fr.items()))
+        ranks = {c: (v["cov_rank_g"], v["cov_rank_k"]) for c, v in r.items()
+                 if v.get("found") and v["cov_rank_g"]}  # fmt: skip
+        out["cov_min"][n] = (
+            bool(ranks) and all(g[0] <= math.ceil(g[1] / 4) and k[0] <= math.ceil(k[1] / 4)
+                                for g, k in ranks.values()),
+            "rank along g, k: " + ", ".join(f"{c} {g[0]}/{g[1]}, {k[0]}/{k[1]}"
+                                            for c, (g, k) in ranks.items()))  # fmt: skip
+    return out
+
+
+def explanations(found: Mapping[str, Any]) -> dict[str, str]:
+    """One paragraph per published number and claim, every statement a measured number."""
+    labels = {v["name"]: v["label"] for v in found["variants"]}
+    meas, near = found["measured"], found["closest"]
+    out = {}
+    p = PAPER_SENSITIVITY_MAX
+    v = near["sensitivity"]
+    s, c = meas[v]["sensitivity"], meas["corrected"]["sensitivity"]
+    forms = ", ".join(
+        f"{labels[n].split(' impact')[0]} {meas[n]['sensitivity']['at_paper']['pi_imp']:,.0f} W"
+        for n in ("corrected", "position", "barrier_force") if n in meas)  # fmt: skip
+    out[SENS_ROW] = (
+        f"Closest: {labels[v]}. Its maximum is {s['max']['pi_imp']:,.0f} W with π_elec "
+        f"{s['max']['pi_elec']:.2f} W at {_where(s['max'])}, {_steps(s['offset'])}. At the "
+        f"paper's point it gives {s['at_paper']['pi_imp']:,.0f} W and "
+        f"{s['at_paper']['pi_elec']:.2f} W (rank {s['at_paper']['rank']:,} of "
+        f"{s['at_paper']['of']:,} runs); the corrected model gives "
+        f"{c['at_paper']['pi_imp']:,.0f} W and {c['at_paper']['pi_elec']:.2f} W there (rank "
+        f"{c['at_paper']['rank']:,}), with its own maximum {c['max']['pi_imp']:,.0f} W at "
+        f"{_where(c['max'])}. The paper's {p['pi_imp']:,.0f} W is "
+        f"{p['pi_imp'] / s['at_paper']['pi_imp']:.2f} times the closest variant's value at "
+        f"its point and its {p['pi_elec']:g} W is "
+        f"{p['pi_elec'] / s['at_paper']['pi_elec']:.3f} times. The impact-power forms on "
+        f"the corrected model at the paper's point: {forms}.")
+    for case in PAPER_OPTIMUM:
+        v = near[case]
+        r = meas[v]["robust"][case]
+        if not r.get("found"):
+            out[optimum_row(case)] = f"No variant has an admissible design for {case}."
+            continue
+        noise = (f"J(ours) − J(paper) = {r['diff']:,.0f} ± {r['diff_se']:,.0f} W (paired, "
+                 f"{r['n']} samples, ± one standard error)" if r["random"] else
+                 f"J(ours) − J(paper) = {r['diff']:,.0f} W, exact (one run per design: no "
+                 "Monte Carlo noise)")  # fmt: skip
+        adm = ("admissible" if r["paper_admissible"] else
+               f"inadmissible (above {PAPER_C_ELEC:g} W)")  # fmt: skip
+        text = (
+            f"Closest: {labels[v]}, optimum ({r['ours'][0]:g}, {r['ours'][1]:g}), "
+            f"{_steps(r['offset'])}. Under it the paper's design has J = "
+            f"{r['paper_J']:,.0f} W and E{{Π_elec}} = {r['paper_E_pi_elec']:.2f} W, {adm}, rank "
+            f"{r['paper_rank']} of {r['n_admissible']} admissible designs; {noise}. "
+            f"{r['ridge']} designs lie within {RIDGE:.0%} of the optimum's J, the paper's "
+            f"{'among them' if r['paper_on_ridge'] else 'not among them'}.")
+        if r["random"]:
+            text += (f" Monte Carlo noise with {r['n']} samples: bootstrap P(argmax) "
+                     f"{r['p_ours']:.2f} for ours, {r['p_paper']:.2f} for the paper's.")
+        if v != "corrected":
+            cr = meas["corrected"]["robust"][case]
+            if cr.get("found"):
+                pm = f" ± {cr['diff_se']:,.0f} W" if cr["random"] else " W, exact"
+                text += (f" Corrected model: optimum ({cr['ours'][0]:g}, "
+                         f"{cr['ours'][1]:g}), J(ours) − J(paper) = {cr['diff']:,.0f}{pm}.")
+        out[optimum_row(case)] = text
+    claims = claim_values(found)
+    for key, title in CLAIMS.items():
+        holds = [labels[n] for n, (ok, _) in claims[key].items() if ok]
+        vals = "; ".join(f"{labels[n]}: {txt}" for n, (_, txt) in claims[key].items())
+        verdict = (f"Holds under {', '.join(holds)}." if holds else
+                   "Holds under no variant.")  # fmt: skip
+        out[title] = f"{verdict} Measured: {vals}."
+    if found.get("rk4"):
+        out["rk4"] = _rk4_text(found["rk4"], labels)
+    return out
+
+
+def _rk4_text(rk: Mapping[str, Any], labels: Mapping[str, str]) -> str:
+    s = rk["sensitivity"]
+    rows = []
+    for case in PAPER_OPTIMUM:
+        e, k = rk["robust"]["event"].get(case, {}), rk["robust"]["rk4"].get(case, {})
+        if e.get("found") and k.get("found"):
+            rows.append(f"{case} ({e['ours'][0]:g}, {e['ours'][1]:g}) vs "
+                        f"({k['ours'][0]:g}, {k['ours'][1]:g})")  # fmt: skip
+    em, km = s["event"], s["rk4"]
+    return (
+        f"Under {labels[rk['variant']]}, on the {s['runs']:,} runs of the m_c/m_h = 0.4 slice: "
+        f"the median relative difference of RK4 from the event method is "
+        f"{s['rel_pi_imp']:.2%} in π_imp and {s['rel_pi_elec']:.2%} in π_elec, and RK4 counts "
+        f"{s['imp_count_ratio']:.2f} times the impacts (median ratio). The slice's maximum: "
+        f"event {em['pi_imp']:,.0f} W at {_where(em)}, RK4 {km['pi_imp']:,.0f} W at "
+        f"{_where(km)}. Optima with the same {rk['robust']['samples']} samples, event vs RK4: "
+        + "; ".join(rows) + ".")
+
+
+# --- the document ---------------------------------------------------------------------------
+
+
+def _cell(x: Any) -> str:
+    return str(x).replace("|", "/")
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> list[str]:
+    return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header),
+            *("| " + " | ".join(_cell(c) for c in r) + " |" for r in rows)]  # fmt: skip
+
+
+def write(found: dict[str, Any], out: Path, results: Path) -> Path:
+    """reproduction.md and its figures in ``out``; reproduction.json in ``results``."""
+    from . import figures
+
+    out.mkdir(parents=True, exist_ok=True)
+    (Path(results) / JSON_NAME).write_text(json.dumps(found, indent=1, default=float))
+    names = [v["name"] for v in found["variants"]]
+    labels = {v["name"]: v["label"] for v in found["variants"]}
+    meas, near, why = found["measured"], found["closest"], found["explanations"]
+    p = PAPER_SENSITIVITY_MAX
+    claims = claim_values(found)
+
+    def sens(n: str, key: str) -> str:
+        m = meas[n]["sensitivity"]["max"]
+        return {"value": f"{m['pi_imp']:,.0f} W", "where": _where(m),
+                "elec": f"{m['pi_elec']:.2f} W"}[key]  # fmt: skip
+
+    def opt(n: str, case: str) -> str:
+        r = meas[n]["robust"][case]
+        return f"({r['ours'][0]:g}, {r['ours'][1]:g})" if r.get("found") else "none admissible"
+
+    rows = [
+        ["sensitivity maximum π_imp", f"{p['pi_imp']:,.0f} W", *(sens(n, "value") for n in names),
+         labels[near["sensitivity"]]],
+        ["its location (m_c/m_h, k_h1/m_h, g, Δ)", _where(p), *(sens(n, "where") for n in names),
+         labels[near["sensitivity"]]],
+        ["its π_elec", f"{p['pi_elec']:g} W", *(sens(n, "elec") for n in names),
+         labels[near["sensitivity"]]],
+    ]  # fmt: skip
+    for case, (k, g) in PAPER_OPTIMUM.items():
+        rows.append([f"robust optimum, {case}", f"({k:g}, {g:g})",
+                     *(opt(n, case) for n in names), labels[near[case]]])  # fmt: skip
+    for key, title in CLAIMS.items():
+        holds = [labels[n] for n in names if claims[key][n][0]]
+        rows.append([title, "holds", *("holds" if claims[key][n][0] else "does not hold"
+                                       for n in names), ", ".join(holds) or "none"])  # fmt: skip
+    figs = figures.reproduction_figures(found, Path(results), out,
+                                        most_rows(near, names))  # fmt: skip
+    md = [
+        "# Reproducing the paper, one cause at a time",
+        "",
+        "Every number and claim the paper publishes, under each variant of the model "
+        "(docs/MODEL.md section 3), each computed through the pipeline in full: the "
+        "20,000-run sensitivity sweep and the 4-case robust study (100 samples per design "
+        "on the 13 × 20 grid).  Written by `python scripts/reproduce_paper.py`; the stores "
+        "are named in the last section.",
+        "",
+        "## The table",
+        "",
+        *_table(["published", "paper", *(labels[n] for n in names), "closest"], rows),
+        "",
+        "## Why each differs: the measurements",
+        "",
+    ]
+    for i, title in enumerate([SENS_ROW, *(optimum_row(c) for c in PAPER_OPTIMUM),
+                               *CLAIMS.values()], 1):  # fmt: skip
+        md += [f"{i}. **{title}.** {why[title]}", ""]
+    if found.get("rk4"):
+        md += ["## The paper's RK4 scheme against the event method", "", why["rk4"], ""]
+    md += ["## Figures", ""]
+    md += [f"![{f.stem}]({f.name})" for f in figs]
+    md += ["", "## The stores", "",
+           *_table(["variant", "overrides", "sensitivity", "robust"],
+                   [[labels[n], " ".join(v["overrides"]) or "(defaults)",
+                     meas[n]["stores"]["sensitivity"], meas[n]["stores"]["robust"]]
+                    for n, v in zip(names, found["variants"], strict=True)]), ""]  # fmt: skip
+    path = out / "reproduction.md"
+    path.write_text("\n".join(md))
+    return path
+
+
+def find(url: str) -> dict[str, Any] | None:
+    """The reproduction run beside the cube at ``url`` (``reproduction.json`` in its
+    directory, made from this very cube or one of its variants' cubes), or None."""
+    here = Path(url.rstrip("/"))
+    cand = here.parent / JSON_NAME
+    if "://" in url or not cand.is_file():
+        return None
+    try:
+        found = json.loads(cand.read_text())
+        mine = cube_hash(_open(url))
+    except (OSError, ValueError, KeyError):
+        return None
+    for m in found.get("measured", {}).values():
+        if mine in m.get("hashes", {}).values():
+            return found
+    return None

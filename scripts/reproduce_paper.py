@@ -1,0 +1,181 @@
+"""Reproduce the paper one cause at a time: its sensitivity sweep and robust study under
+each model variant, and every number and claim it publishes beside ours, each difference
+explained by a measurement.
+
+    python scripts/reproduce_paper.py                  # everything (about 20 min on 2 cores)
+    python scripts/reproduce_paper.py --no-rk4         # the event method only
+    python scripts/reproduce_paper.py --analyse-only   # the table from the stores there are
+
+Every study runs through the pipeline (``python -m pipeline``), into
+``RESULTS/<sweep>-<config hash>.zarr``: the store the same command would use, so a finished
+store is reused (the corrected model's are the main job's own) and a stopped one resumes.
+The variants (docs/MODEL.md section 3):
+
+* corrected: the model of docs/MODEL.md section 2, impact power in the penetration form;
+* printed_rail, printed_velocity, both_printed: eq. (11)'s rail friction, eq. (13)'s contact
+  velocity, both;
+* position, barrier_force: the other impact-power forms, on the corrected model;
+* paper_printed: every printed form at once (``model=paper_printed``);
+* the paper's RK4 scheme against the event method, under the variant closest to the paper:
+  the sensitivity sweep's m_c/m_h = 0.4 slice and the robust study with the first 20
+  samples of each case (the same draws as the event cubes' first 20: common random numbers).
+
+It writes OUT/reproduction.md with its figures, and RESULTS/reproduction.json, from which the
+main job's report takes its "beside the paper" explanations.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+
+@dataclass(frozen=True)
+class Variant:
+    name: str
+    label: str
+    overrides: tuple[str, ...]
+
+
+VARIANTS = (
+    Variant("corrected", "corrected", ()),
+    Variant("printed_rail", "printed rail friction", ("model.rail_friction=printed",)),
+    Variant("printed_velocity", "printed contact velocity", ("model.contact_velocity=printed",)),
+    Variant("both_printed", "both printed", ("model.rail_friction=printed",
+                                             "model.contact_velocity=printed")),
+    Variant("position", "position-form impact power", ("solver.impact_power=position",)),
+    Variant("barrier_force", "barrier-force impact power",
+            ("solver.impact_power=barrier_force",)),
+    Variant("paper_printed", "every printed form", ("model=paper_printed",)),
+)  # fmt: skip
+BY_NAME = {v.name: v for v in VARIANTS}
+# The RK4 comparison's reduced studies (a full RK4 study would take 40x the event's time).
+RK4_SENSITIVITY = ("sweep.mass_ratio=[0.4]",)
+RK4_SAMPLES = 20
+RK4_ROBUST = (f"sweep.samples={RK4_SAMPLES}",)
+
+
+def compose(sweep: str, overrides: tuple[str, ...]):
+    """The typed configuration the pipeline would build from these overrides."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_module
+
+    from pipeline.config import load, register
+
+    register()
+    with initialize_config_module(config_module="pipeline.conf", version_base="1.3"):
+        return load(hydra_compose("config", overrides=[f"sweep={sweep}", *overrides]))
+
+
+def store_for(results: Path, sweep: str, overrides: tuple[str, ...]) -> Path:
+    """RESULTS/<sweep>-<hash>.zarr, the pipeline's own default name for this configuration."""
+    from pipeline.config import config_hash
+
+    cfg = compose(sweep, overrides)
+    return results / f"{cfg.sweep.name}-{config_hash(cfg)[:10]}.zarr"
+
+
+def run_study(results: Path, sweep: str, overrides: tuple[str, ...], log: Path) -> Path:
+    """One study through the pipeline's CLI (resuming or reusing its store); its path."""
+    url = store_for(results, sweep, overrides)
+    cmd = [sys.executable, "-m", "pipeline", f"sweep={sweep}", *overrides, f"store={url}",
+           "report=false", "progress=false"]  # fmt: skip
+    t0 = time.perf_counter()
+    with log.open("a") as fh:
+        fh.write(f"$ {' '.join(cmd[1:])}\n")
+        fh.flush()
+        code = subprocess.run(cmd, cwd=ROOT, stdout=fh, stderr=subprocess.STDOUT).returncode
+    took = time.perf_counter() - t0
+    print(f"  {sweep:<11} {' '.join(overrides) or '(defaults)':<62} {took:6.1f} s  {url.name}",
+          flush=True)  # fmt: skip
+    if code != 0:
+        raise SystemExit(f"error: the study {sweep} {' '.join(overrides)} failed (exit "
+                         f"{code}); its output is in {log}")
+    return url
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--results", type=Path, default=ROOT / "results",
+                    help="where the stores are (default: results/, the pipeline's own)")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="where reproduction.md and its figures go "
+                         "(default: RESULTS/reproduction)")
+    ap.add_argument("--variants", default=",".join(v.name for v in VARIANTS),
+                    help="comma-separated variants (default: all)")
+    ap.add_argument("--no-rk4", action="store_true", help="skip the RK4 comparison")
+    ap.add_argument("--analyse-only", action="store_true",
+                    help="run nothing: analyse the stores already there")
+    ap.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
+                    help="a pipeline override for every study, e.g. cluster=serial "
+                         "(repeatable)")
+    for sweep in ("sensitivity", "robust"):
+        ap.add_argument(f"--{sweep}-override", action="append", default=[],
+                        metavar="KEY=VALUE",
+                        help=f"an override for the {sweep} studies only, e.g. a smaller "
+                             "grid (repeatable)")
+    args = ap.parse_args(argv)  # fmt: skip
+    names = [n.strip() for n in args.variants.split(",") if n.strip()]
+    unknown = sorted(set(names) - set(BY_NAME))
+    if unknown:
+        ap.error(f"--variants: unknown {', '.join(unknown)}; valid: {', '.join(BY_NAME)}")
+    if "corrected" not in names:
+        ap.error("--variants must include corrected (every difference is measured against it)")
+    results = args.results.resolve()
+    out = (args.out or results / "reproduction").resolve()
+    results.mkdir(parents=True, exist_ok=True)
+    out.mkdir(parents=True, exist_ok=True)
+    log = results / "reproduction-runs.log"
+    extra = {s: (*args.override, *getattr(args, f"{s}_override")) for s in ("sensitivity",
+                                                                           "robust")}
+    variants = [BY_NAME[n] for n in names]
+
+    from pipeline.reproduction import analyse, choose_rk4_variant, write
+
+    stores: dict[str, dict[str, Path]] = {}
+    print("the event method, per variant:")
+    for v in variants:
+        stores[v.name] = {}
+        for sweep in ("sensitivity", "robust"):
+            overrides = (*v.overrides, *extra[sweep])
+            if args.analyse_only:
+                url = store_for(results, sweep, overrides)
+                if not url.exists():
+                    raise SystemExit(f"error: no store for {v.name} {sweep} ({url.name}); "
+                                     "run without --analyse-only")  # fmt: skip
+            else:
+                url = run_study(results, sweep, overrides, log)
+            stores[v.name][sweep] = url
+    rk4 = None
+    if not args.no_rk4:
+        chosen = choose_rk4_variant(stores, variants)
+        base = (*BY_NAME[chosen].overrides, "solver=paper_rk4")
+        print(f"the paper's RK4 scheme, under {chosen} (closest to the paper):")
+        rk4 = {"variant": chosen}
+        for sweep, extra in (("sensitivity", RK4_SENSITIVITY), ("robust", RK4_ROBUST)):
+            overrides = (*base, *extra, *args.override, *getattr(args, f"{sweep}_override"))
+            if args.analyse_only:
+                url = store_for(results, sweep, overrides)
+                if not url.exists():
+                    raise SystemExit(f"error: no RK4 {sweep} store ({url.name}); run without "
+                                     "--analyse-only or pass --no-rk4")  # fmt: skip
+            else:
+                url = run_study(results, sweep, overrides, log)
+            rk4[sweep] = url
+    found = analyse(stores, variants, rk4)
+    md = write(found, out, results)
+    digest = hashlib.sha256(md.read_bytes()).hexdigest()[:12]
+    print(f"wrote {md} ({digest}) and {results / 'reproduction.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,135 @@
+"""The reproduction (scripts/reproduce_paper.py, pipeline/reproduction.py): tiny studies
+through the real pipeline under two variants and the RK4 scheme, the document and its
+figures, the reuse of finished stores, and the main report's explanations from it."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline import reproduction as R
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = [
+    "--variants", "corrected,printed_rail",
+    "--override", "solver.T=0.3", "--override", "cluster=serial",
+    "--sensitivity-override", "sweep.mass_ratio=[0.4,1.0]",
+    "--sensitivity-override", "sweep.stiffness_ratio=[1250,1580,1950]",
+    "--sensitivity-override", "sweep.gap=[0.008,0.011,0.013]",
+    "--sensitivity-override", "sweep.eccentricity.start=0.01",
+    "--sensitivity-override", "sweep.eccentricity.num=2",
+    "--sensitivity-override", "sweep.chunks.stiffness_ratio=3",
+    "--sensitivity-override", "sweep.chunks.gap=3",
+    "--sensitivity-override", "sweep.chunks.eccentricity=2",
+    "--robust-override", "sweep.stiffness_ratio=[957,1580,1950,2360]",
+    "--robust-override", "sweep.gap=[0.008,0.011,0.018]",
+    "--robust-override", "sweep.samples=4",
+    "--robust-override", "sweep.chunks.gap=3",
+    "--robust-override", "sweep.chunks.sample=4",
+]  # fmt: skip
+
+
+def _reproduce(results: Path, *extra: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(ROOT / "scripts" / "reproduce_paper.py"),
+                           "--results", str(results), *TINY, *extra],
+                          capture_output=True, text=True, timeout=900, cwd=ROOT)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def reproduced(tmp_path_factory):
+    results = tmp_path_factory.mktemp("repro")
+    out = _reproduce(results)
+    assert out.returncode == 0, out.stdout + out.stderr
+    return results, out
+
+
+def test_the_reproduction_writes_every_published_number_with_its_measurement(reproduced):
+    results, out = reproduced
+    md = (results / "reproduction" / "reproduction.md").read_text()
+    found = json.loads((results / R.JSON_NAME).read_text())
+    for row in ("sensitivity maximum π_imp", "its location", "its π_elec",
+                *(f"robust optimum, {c}" for c in R.PAPER_OPTIMUM), *R.CLAIMS.values()):
+        assert f"| {row}" in md, row
+    why = found["explanations"]
+    assert set(why) == {R.SENS_ROW, *(R.optimum_row(c) for c in R.PAPER_OPTIMUM),
+                        *R.CLAIMS.values(), "rk4"}  # fmt: skip
+    for title, text in why.items():
+        assert any(ch.isdigit() for ch in text), title  # every sentence has its number
+        assert text in md
+    assert found["closest"]["sensitivity"] in ("corrected", "printed_rail")
+    assert found["rk4"]["variant"] in ("corrected", "printed_rail")
+    for name in ("repro_fig3_planes", "repro_cost_maps", "repro_sensitivity_maxima"):
+        png = results / "reproduction" / f"{name}.png"
+        assert png.stat().st_size > 10_000 and f"({name}.png)" in md
+    assert str(results) not in md  # store names only: the document can be committed
+    # the measured values are the cubes': the corrected sensitivity maximum, recomputed
+    import xarray as xr
+
+    stores = found["measured"]["corrected"]["stores"]
+    ds = xr.open_zarr(results / stores["sensitivity"])
+    assert found["measured"]["corrected"]["sensitivity"]["max"]["pi_imp"] == pytest.approx(
+        float(ds["pi_imp"].where(ds["status"] == 0).max()))  # fmt: skip
+
+
+def test_a_second_reproduction_reuses_every_finished_store(reproduced):
+    results, _ = reproduced
+    log = results / "reproduction-runs.log"
+    before = log.read_text()
+    again = _reproduce(results)
+    assert again.returncode == 0, again.stderr
+    new = log.read_text()[len(before):]
+    assert new.count("$ -m pipeline") == 6  # 2 variants x 2 studies + the 2 RK4 studies
+    assert "computing" not in new.replace("computing 0 blocks", "")
+    assert new.count("blocks done") == 6
+
+
+def test_the_main_report_explains_each_row_from_the_reproduction_beside_it(reproduced, tmp_path):
+    results, _ = reproduced
+    found = json.loads((results / R.JSON_NAME).read_text())
+    cube = results / found["measured"]["corrected"]["stores"]["robust"]
+
+    def report(store: Path) -> str:
+        out = subprocess.run([sys.executable, "-m", "pipeline", "action=report",
+                              f"store={store}", f"report_dir={tmp_path / store.stem}"],
+                             capture_output=True, text=True, timeout=300, cwd=ROOT)  # fmt: skip
+        assert out.returncode == 0, out.stderr
+        text = (tmp_path / store.stem / "report.md").read_text()
+        return text[text.index("## Beside the paper"):].split("\n## ")[0]
+
+    beside = report(cube)
+    for case in R.PAPER_OPTIMUM:
+        assert found["explanations"][R.optimum_row(case)] in beside
+    alone = tmp_path / "alone" / cube.name
+    shutil.copytree(cube, alone)  # the same cube with no reproduction beside it
+    text = report(alone)
+    assert "No reproduction has been run" in text and "Closest:" not in text
+    assert "python scripts/reproduce_paper.py" in text
+
+
+def test_bad_arguments_fail_clearly(tmp_path):
+    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "reproduce_paper.py"),
+                          "--results", str(tmp_path), "--variants", "corrected,sticky"],
+                         capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert out.returncode == 2
+    assert "--variants: unknown sticky; valid: corrected, printed_rail" in out.stderr
+    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "reproduce_paper.py"),
+                          "--results", str(tmp_path), "--analyse-only", "--no-rk4"],
+                         capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert out.returncode == 1 and "error: no store for corrected sensitivity" in out.stderr
+
+
+def test_rank_statistics():
+    x = np.array([[1.0, 2.0, 3.0], [3.0, 2.0, 1.0], [1.0, 1.0, 1.0], [1.0, np.nan, 2.0]])
+    rho = R._spearman_lines(x, axis=1)
+    assert rho[0] == pytest.approx(1.0) and rho[1] == pytest.approx(-1.0)
+    assert np.isnan(rho[2]) and np.isnan(rho[3])
+    a = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 2.0]])
+    assert sorted(R._local_maxima(a)) == [(0, 0), (2, 2)]
+    assert R._local_maxima(np.array([[1.0, 2.0], [3.0, 4.0]])) == [(1, 1)]
+    assert R._rank_in(np.array([3.0, 1.0, np.nan, 2.0]), 3) == (2, 3)
