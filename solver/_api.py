@@ -179,7 +179,7 @@ class Result:
     method: str
     pi_imp_penetration: float
     pi_imp_position: float
-    pi_imp_barrier_force: float  # NaN unless impact_power="barrier_force" (integrated then)
+    pi_imp_barrier_force: float  # event: NaN unless impact_power="barrier_force"; paper_rk4: always
     n_rejected: int
     n_switches: int
     t_end: float  # s, where the run stopped

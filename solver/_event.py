@@ -20,8 +20,9 @@ quadrature states (``close_phase``, ``_output.write_metrics``):
   position form: k_i ((delta_e-g)^2 - (delta_b-g)^2) / (2 (t_e - t_b)).
   The barrier-force form adds the damper's (1/(t_e-t_b)) int c_i v^2 dt, which has no
   closed form: when asked for (``EventOptions.barrier_power``), 3-point Gauss-Legendre on
-  each contact step's dense output (``_v2_integral``), exact for the step's polynomial to
-  degree 5; the default path pays one untaken branch per step.
+  each contact step's dense output (``_v2_integral``).  v^2 is not a polynomial of degree
+  <= 5 in theta (v is a product of states), so the rule is not exact, but its error is of
+  high order in the step; the default path pays one untaken branch per step.
 * pi_elec = (nu/T) int c dt, and integrating l c' = nu - r c - k_e alpha' over [0, T] gives
   int c dt = (nu T - k_e (alpha(T) - alpha(0)) - l (c(T) - c(0))) / r.
 """

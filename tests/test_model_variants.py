@@ -69,8 +69,8 @@ def test_the_energy_balance_closes_under_each_variant(p, rail, velocity):
     """int nu c dt = dissipation (the printed rail's term with its sign: energy in) +
     barrier work + Delta E, under each combination of the switches.  Were the audit's rail
     term of the other sign than the right-hand side's, the balance would miss by the rail's
-    work; were the printed velocity's sliding force not the one the field uses, by the
-    sliding work."""
+    work.  (The barrier's work is -F_b v with the F_b the field uses, so the balance alone
+    cannot check the sliding force: the next test does.)"""
     rtol = 1e-8
     r = solver.simulate(p, T=1.0, rtol=rtol, audit=True,
                         model={"rail_friction": rail, "contact_velocity": velocity})
@@ -187,6 +187,36 @@ def test_the_contact_velocity_switch_against_an_independent_hybrid_reference(vel
     other = solver.simulate(p, T=T, rtol=1e-10, model={"contact_velocity": {
         "exact": "printed", "printed": "exact"}[velocity]})  # fmt: skip
     assert (other.n_imp, other.n_slide) != (r.n_imp, r.n_slide)
+
+
+@pytest.mark.parametrize("velocity", ["exact", "printed"])
+def test_the_sliding_force_holds_the_deciding_velocity_still(velocity):
+    """The kernel's sliding field, at random states: its rate of u (the deciding velocity,
+    differentiated here by hand from the field's own rates) is zero, and the free field's
+    rate of u is -F*/m_h, so F* is exactly the force that cancels it."""
+    from solver._model import FREE, I_COS, I_SIN, N_STATE, Q_VMIX, SLIDING, rhs
+
+    p = IMPACTING
+    q = np.empty(N_DERIVED)
+    derive(p.as_row(), q)
+    q[Q_VMIX] = 1.0 if velocity == "printed" else 0.0
+    rng = np.random.default_rng(7)
+    d = p.eccentricity
+    for _ in range(5):
+        a = rng.uniform(0, 2 * math.pi)
+        y = np.array([a, rng.uniform(10, 60), rng.uniform(0, 8), rng.uniform(-3e-3, 3e-3),
+                      0.0, math.sin(a), math.cos(a)])  # fmt: skip
+        mix = math.cos(a) if velocity == "printed" else math.sin(a)
+        y[4] = d * y[1] * mix  # on u = 0
+        rates = {}
+        for mode in (FREE, SLIDING):
+            out = np.empty(N_STATE)
+            fb = rhs(y, mode, q, out)
+            dmix = -y[1] * math.sin(a) if velocity == "printed" else y[1] * math.cos(a)
+            rates[mode] = (out[4] - d * (out[1] * mix + y[1] * dmix), fb)
+        scale = abs(rates[FREE][0]) + 1.0
+        assert abs(rates[SLIDING][0]) < 1e-12 * scale
+        assert rates[FREE][0] == pytest.approx(-rates[SLIDING][1] / p.m_h, rel=1e-10)
 
 
 def test_sliding_under_the_printed_velocity_holds_it_at_zero_inside_the_band():
