@@ -48,6 +48,20 @@ def _open(url: Path | str) -> xr.Dataset:
 # --- rank statistics ------------------------------------------------------------------------
 
 
+def _average_ranks(row: np.ndarray) -> np.ndarray:
+    """Ranks from 0, ties given the mean of the ranks they span (as Spearman's rho needs:
+    pi_imp is exactly 0 along every stretch without impacts)."""
+    order = np.argsort(row, kind="stable")
+    ranks = np.empty(len(row))
+    sorted_row = row[order]
+    start = 0
+    for i in range(1, len(row) + 1):
+        if i == len(row) or sorted_row[i] != sorted_row[start]:
+            ranks[order[start:i]] = 0.5 * (start + i - 1)
+            start = i
+    return ranks
+
+
 def _spearman_lines(x: np.ndarray, axis: int) -> np.ndarray:
     """Spearman's rank correlation of each line of ``x`` along ``axis`` with its index;
     NaN for a line with a missing value or no variation."""
@@ -56,7 +70,7 @@ def _spearman_lines(x: np.ndarray, axis: int) -> np.ndarray:
     flat = x.reshape(-1, n)
     out = np.full(flat.shape[0], np.nan)
     usable = np.isfinite(flat).all(axis=1) & (np.ptp(np.nan_to_num(flat), axis=1) > 0)
-    ranks = np.argsort(np.argsort(flat[usable], axis=1), axis=1).astype(float)
+    ranks = np.array([_average_ranks(r) for r in flat[usable]]).reshape(-1, n)
     idx = np.arange(n, dtype=float)
     rc = ranks - ranks.mean(axis=1, keepdims=True)
     ic = idx - idx.mean()
@@ -126,7 +140,7 @@ def sensitivity_measures(ds: xr.Dataset) -> dict[str, Any]:
             "pi_imp": float(plane[pk]),
             "n_local_maxima": len(peaks),
             "second_over_first": float(plane[peaks[1]] / plane[peaks[0]]) if len(peaks) > 1
-            else 0.0,
+            else None,
         },
         "spread": spreads,
         "delta_trend": trend,
@@ -219,8 +233,12 @@ def rk4_measures(event_sens: xr.Dataset, rk4_sens: xr.Dataset, event_robust: xr.
         return float(r.median())
 
     samples = rk4_robust.sizes["sample"]
+    paper = {d: PAPER_SENSITIVITY_MAX[d] for d in SENS_DIMS}
+    at = {name: {k: float(c[k].where(c["status"] == 0).sel(paper, method="nearest"))
+                 for k in ("pi_imp", "pi_elec")} for name, c in (("event", ev), ("rk4", rk))}
     return {
         "sensitivity": {
+            "at_paper": at,
             "event": sensitivity_maximum(ev), "rk4": sensitivity_maximum(rk),
             "rel_pi_imp": rel("pi_imp"), "rel_pi_elec": rel("pi_elec"),
             "imp_count_ratio": float((rk["n_imp"].where(both) / ev["n_imp"].where(
@@ -292,6 +310,9 @@ def analyse(stores: Mapping[str, Mapping[str, Path]], variants: Sequence,
             "stores": {"sensitivity": Path(stores[n]["sensitivity"]).name,
                        "robust": Path(stores[n]["robust"]).name},
             "hashes": {"sensitivity": cube_hash(sens), "robust": cube_hash(rob)},
+            "sizes": {"sensitivity_runs": int(sens["status"].size),
+                      "cases": int(rob.sizes["case"]), "samples": int(rob.sizes["sample"]),
+                      "grid": [int(rob.sizes["stiffness_ratio"]), int(rob.sizes["gap"])]},
         }  # fmt: skip
     found = {
         "variants": [{"name": v.name, "label": v.label, "overrides": list(v.overrides)}
@@ -319,6 +340,25 @@ CLAIMS = {
     "elec_gap": "E{Π_elec} increases with g (Figs. 10-11)",
     "cov_min": "δ_Πimp near a minimum of its cuts at the optimum (Fig. 12)",
 }
+# How each claim is decided from the cubes.
+CLAIM_RULES = {
+    "fig3_global": "one local maximum (against its 8 neighbours) in Fig. 3's 10 × 10 plane "
+                   "(m_c/m_h = 0.4, Δ = 0.013 m), at the paper's (1580, 0.011); measured: "
+                   "the local maxima, the top, the second-highest local maximum over the "
+                   "highest",
+    "mass_ratio": "m_c/m_h has the smallest median relative spread (max − min) / max of π_imp "
+                  "along the grid's lines in it (over every combination of the other three "
+                  "parameters); measured: that spread per parameter",
+    "delta": "most lines of the grid along Δ rise (Spearman ρ > 0), for π_imp and for "
+             "π_elec; measured: the share of rising lines",
+    "elec_gap": "E{Π_elec} rises along the g-cut through each case's optimum (Spearman ρ > 0 "
+                "in every case), as Figs. 10-11 draw it; measured: ρ per case, and in "
+                "brackets the share of the g-cuts (one per k_h1/m_h) that rise",
+    "cov_min": "at each uncertain case's optimum, δ_Πimp ranks in the lowest quarter of both "
+               "its cuts (along g at the optimum's k_h1/m_h, along k_h1/m_h at its g), as "
+               "Fig. 12 draws them; measured: the rank from the smallest / the designs with "
+               "a finite δ_Πimp, along g then k_h1/m_h",
+}  # fmt: skip
 _SHORT = {"mass_ratio": "m_c/m_h", "stiffness_ratio": "k_h1/m_h", "gap": "g", "eccentricity": "Δ"}
 
 
@@ -348,31 +388,31 @@ def claim_values(found: Mapping[str, Any]) -> dict[str, dict[str, tuple[bool, st
     for n, m in found["measured"].items():
         s, r = m["sensitivity"], m["robust"]
         pl = s["plane"]
+        second = pl["second_over_first"]
         out["fig3_global"][n] = (
             pl["n_local_maxima"] == 1 and pl["argmax"] == [1580.0, 0.011],
             f"{pl['n_local_maxima']} local max.; top at ({pl['argmax'][0]:g}, "
-            f"{pl['argmax'][1]:g}); 2nd/1st {pl['second_over_first']:.2f}")  # fmt: skip
+            f"{pl['argmax'][1]:g}); 2nd/1st {'—' if second is None else f'{second:.2f}'}")
         sp = s["spread"]
         out["mass_ratio"][n] = (
             min(sp, key=sp.get) == "mass_ratio",
-            "spread " + ", ".join(f"{_SHORT[d]} {v:.2f}" for d, v in sp.items()))
+            ", ".join(f"{_SHORT[d]} {v:.2f}" for d, v in sp.items()))
         tr = s["delta_trend"]
         out["delta"][n] = (
             tr["pi_imp"]["increasing"] > 0.5 and tr["pi_elec"]["increasing"] > 0.5,
-            f"rising lines: π_imp {tr['pi_imp']['increasing']:.0%}, "
+            f"π_imp {tr['pi_imp']['increasing']:.0%}, "
             f"π_elec {tr['pi_elec']['increasing']:.0%}")
         fr = {c: (v["elec_rho_cut"], v["elec_increasing_in_g"]) for c, v in r.items()
               if v.get("found")}  # fmt: skip
         out["elec_gap"][n] = (
             bool(fr) and all(rho > 0 for rho, _ in fr.values()),
-            "Spearman ρ along the optimum's g-cut (share of all 13 g-cuts rising): "
-            + ", ".join(f"{c} {rho:+.2f} ({share:.0%})" for c, (rho, share) in fr.items()))
+            ", ".join(f"{c} {rho:+.2f} ({share:.0%})" for c, (rho, share) in fr.items()))
         ranks = {c: (v["cov_rank_g"], v["cov_rank_k"]) for c, v in r.items()
                  if v.get("found") and v["cov_rank_g"]}  # fmt: skip
         out["cov_min"][n] = (
             bool(ranks) and all(g[0] <= math.ceil(g[1] / 4) and k[0] <= math.ceil(k[1] / 4)
                                 for g, k in ranks.values()),
-            "rank along g, k: " + ", ".join(f"{c} {g[0]}/{g[1]}, {k[0]}/{k[1]}"
+            ", ".join(f"{c} {g[0]}/{g[1]}, {k[0]}/{k[1]}"
                                             for c, (g, k) in ranks.items()))  # fmt: skip
     return out
 
@@ -385,9 +425,10 @@ def explanations(found: Mapping[str, Any]) -> dict[str, str]:
     p = PAPER_SENSITIVITY_MAX
     v = near["sensitivity"]
     s, c = meas[v]["sensitivity"], meas["corrected"]["sensitivity"]
+    form = {"corrected": "penetration", "position": "position", "barrier_force": "barrier-force"}
     forms = ", ".join(
-        f"{labels[n].split(' impact')[0]} {meas[n]['sensitivity']['at_paper']['pi_imp']:,.0f} W"
-        for n in ("corrected", "position", "barrier_force") if n in meas)  # fmt: skip
+        f"{form[n]} {meas[n]['sensitivity']['at_paper']['pi_imp']:,.0f} W"
+        for n in form if n in meas)  # fmt: skip
     out[SENS_ROW] = (
         f"Closest: {labels[v]}. Its maximum is {s['max']['pi_imp']:,.0f} W with π_elec "
         f"{s['max']['pi_elec']:.2f} W at {_where(s['max'])}, {_steps(s['offset'])}. At the "
@@ -401,6 +442,14 @@ def explanations(found: Mapping[str, Any]) -> dict[str, str]:
         f"its point and its {p['pi_elec']:g} W is "
         f"{p['pi_elec'] / s['at_paper']['pi_elec']:.3f} times. The impact-power forms on "
         f"the corrected model at the paper's point: {forms}.")
+    rk = found.get("rk4")
+    if rk:
+        at = rk["sensitivity"]["at_paper"]
+        out[SENS_ROW] += (
+            f" The paper's RK4 scheme under {labels[rk['variant']]} gives "
+            f"{at['rk4']['pi_imp']:,.0f} W and {at['rk4']['pi_elec']:.2f} W at the paper's "
+            f"point, against the event method's {at['event']['pi_imp']:,.0f} W and "
+            f"{at['event']['pi_elec']:.2f} W.")
     for case in PAPER_OPTIMUM:
         v = near[case]
         r = meas[v]["robust"][case]
@@ -411,13 +460,14 @@ def explanations(found: Mapping[str, Any]) -> dict[str, str]:
                  f"{r['n']} samples, ± one standard error)" if r["random"] else
                  f"J(ours) − J(paper) = {r['diff']:,.0f} W, exact (one run per design: no "
                  "Monte Carlo noise)")  # fmt: skip
-        adm = ("admissible" if r["paper_admissible"] else
-               f"inadmissible (above {PAPER_C_ELEC:g} W)")  # fmt: skip
+        adm = (f"admissible, rank {r['paper_rank']} of {r['n_admissible']} admissible designs"
+               if r["paper_admissible"] else
+               f"inadmissible (above {PAPER_C_ELEC:g} W), so not ranked")  # fmt: skip
         text = (
             f"Closest: {labels[v]}, optimum ({r['ours'][0]:g}, {r['ours'][1]:g}), "
             f"{_steps(r['offset'])}. Under it the paper's design has J = "
-            f"{r['paper_J']:,.0f} W and E{{Π_elec}} = {r['paper_E_pi_elec']:.2f} W, {adm}, rank "
-            f"{r['paper_rank']} of {r['n_admissible']} admissible designs; {noise}. "
+            f"{r['paper_J']:,.0f} W and E{{Π_elec}} = {r['paper_E_pi_elec']:.2f} W, {adm}; "
+            f"{noise}. "
             f"{r['ridge']} designs lie within {RIDGE:.0%} of the optimum's J, the paper's "
             f"{'among them' if r['paper_on_ridge'] else 'not among them'}.")
         if r["random"]:
@@ -436,7 +486,7 @@ def explanations(found: Mapping[str, Any]) -> dict[str, str]:
         vals = "; ".join(f"{labels[n]}: {txt}" for n, (_, txt) in claims[key].items())
         verdict = (f"Holds under {', '.join(holds)}." if holds else
                    "Holds under no variant.")  # fmt: skip
-        out[title] = f"{verdict} Measured: {vals}."
+        out[title] = f"{verdict} Rule: {CLAIM_RULES[key]}. {vals}."
     if found.get("rk4"):
         out["rk4"] = _rk4_text(found["rk4"], labels)
     return out
@@ -511,14 +561,16 @@ def write(found: dict[str, Any], out: Path, results: Path) -> Path:
                                        for n in names), ", ".join(holds) or "none"])  # fmt: skip
     figs = figures.reproduction_figures(found, Path(results), out,
                                         most_rows(near, names))  # fmt: skip
+    size = meas["corrected"]["sizes"]
     md = [
         "# Reproducing the paper, one cause at a time",
         "",
         "Every number and claim the paper publishes, under each variant of the model "
-        "(docs/MODEL.md section 3), each computed through the pipeline in full: the "
-        "20,000-run sensitivity sweep and the 4-case robust study (100 samples per design "
-        "on the 13 × 20 grid).  Written by `python scripts/reproduce_paper.py`; the stores "
-        "are named in the last section.",
+        "(docs/MODEL.md section 3), each computed through the pipeline: the "
+        f"{size['sensitivity_runs']:,}-run sensitivity sweep and the {size['cases']}-case "
+        f"robust study ({size['samples']} samples per design on the {size['grid'][0]} × "
+        f"{size['grid'][1]} grid).  Written by `python scripts/reproduce_paper.py`; the "
+        "stores are named in the last section.",
         "",
         "## The table",
         "",

@@ -178,4 +178,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    try:
+        raise SystemExit(main())
+    except KeyboardInterrupt:
+        print("interrupted: every finished block is kept; the same command resumes",
+              file=sys.stderr)  # fmt: skip
+        raise SystemExit(130) from None

@@ -106,7 +106,8 @@ def test_the_main_report_explains_each_row_from_the_reproduction_beside_it(repro
     for case in R.PAPER_OPTIMUM:
         assert found["explanations"][R.optimum_row(case)] in beside
     alone = tmp_path / "alone" / cube.name
-    shutil.copytree(cube, alone)  # the same cube with no reproduction beside it
+    shutil.copytree(cube, alone)  # the same cube with no reproduction beside it ...
+    (alone.parent / R.JSON_NAME).write_text('{"measured": {"x": ')  # ... but a damaged one
     text = report(alone)
     assert "No reproduction has been run" in text and "Closest:" not in text
     assert "python scripts/reproduce_paper.py" in text
@@ -129,6 +130,13 @@ def test_rank_statistics():
     rho = R._spearman_lines(x, axis=1)
     assert rho[0] == pytest.approx(1.0) and rho[1] == pytest.approx(-1.0)
     assert np.isnan(rho[2]) and np.isnan(rho[3])
+    # ties (pi_imp is exactly 0 wherever nothing impacts) take their mean rank, as SciPy's
+    from scipy.stats import spearmanr
+
+    tied = np.random.default_rng(1).integers(0, 4, size=(40, 12)).astype(float)
+    tied[0] = [0.0] * 11 + [5.0]
+    want = [spearmanr(np.arange(12), row).statistic for row in tied]
+    np.testing.assert_allclose(R._spearman_lines(tied, axis=1), want, atol=1e-12)
     a = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 2.0]])
     assert sorted(R._local_maxima(a)) == [(0, 0), (2, 2)]
     assert R._local_maxima(np.array([[1.0, 2.0], [3.0, 4.0]])) == [(1, 1)]
