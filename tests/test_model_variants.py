@@ -194,7 +194,7 @@ def test_the_sliding_force_holds_the_deciding_velocity_still(velocity):
     """The kernel's sliding field, at random states: its rate of u (the deciding velocity,
     differentiated here by hand from the field's own rates) is zero, and the free field's
     rate of u is -F*/m_h, so F* is exactly the force that cancels it."""
-    from solver._model import FREE, I_COS, I_SIN, N_STATE, Q_VMIX, SLIDING, rhs
+    from solver._model import FREE, N_STATE, Q_VMIX, SLIDING, rhs
 
     p = IMPACTING
     q = np.empty(N_DERIVED)
