@@ -21,6 +21,7 @@ from test_config import make
 from test_pipeline import (
     assert_same_cube,
     dask_cluster,  # noqa: F401 - the real scheduler and workers
+    sigint_as_at_a_terminal,
 )
 
 import solver
@@ -381,7 +382,7 @@ def test_ctrl_c_keeps_the_runs_and_exits_130(tmp_path):
     url = tmp_path / "a.zarr"
     p = subprocess.Popen([sys.executable, "-m", "pipeline", *SMALL, "cluster=serial",
                           f"store={url}"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True)  # fmt: skip
+                         text=True, preexec_fn=sigint_as_at_a_terminal)  # fmt: skip
     t0 = time.time()
     while _rounds_stored(str(url)) < 2 and time.time() - t0 < 120:
         time.sleep(0.01)

@@ -183,11 +183,20 @@ def test_the_driver_killed_mid_sweep_resumes(tmp_path, dask_cluster):
     assert_same_cube(ref, xr.open_zarr(url, consolidated=False).load())
 
 
+def sigint_as_at_a_terminal() -> None:
+    """In the child before it starts: SIGINT as a terminal delivers it.  A test suite
+    started in the background (``cmd &`` in a non-interactive shell, as some CI runners do)
+    inherits SIGINT ignored, and a Python that starts with SIGINT ignored never raises
+    KeyboardInterrupt: Ctrl-C would then be tested against a process that cannot see it."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_keeps_what_is_done_and_exits_130(tmp_path):
     url = str(tmp_path / "interrupted.zarr")
     args = [*SLOW, "cluster=serial", f"store={url}"]
     driver = subprocess.Popen([sys.executable, "-m", "pipeline", *args], text=True,
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE)  # fmt: skip
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              preexec_fn=sigint_as_at_a_terminal)  # fmt: skip
     try:
         wait_for_blocks(url, 3)
     finally:
