@@ -310,6 +310,7 @@ def analyse(stores: Mapping[str, Mapping[str, Path]], variants: Sequence,
             "stores": {"sensitivity": Path(stores[n]["sensitivity"]).name,
                        "robust": Path(stores[n]["robust"]).name},
             "hashes": {"sensitivity": cube_hash(sens), "robust": cube_hash(rob)},
+            "code": json.loads(rob.attrs["result_config"]).get("code", "?"),
             "sizes": {"sensitivity_runs": int(sens["status"].size),
                       "cases": int(rob.sizes["case"]), "samples": int(rob.sizes["sample"]),
                       "grid": [int(rob.sizes["stiffness_ratio"]), int(rob.sizes["gap"])]},
@@ -570,7 +571,8 @@ def write(found: dict[str, Any], out: Path, results: Path) -> Path:
         f"{size['sensitivity_runs']:,}-run sensitivity sweep and the {size['cases']}-case "
         f"robust study ({size['samples']} samples per design on the {size['grid'][0]} × "
         f"{size['grid'][1]} grid).  Written by `python scripts/reproduce_paper.py`; the "
-        "stores are named in the last section.",
+        "stores are named in the last section.  Code version of the cubes: "
+        f"`{meas['corrected']['code']}`.",
         "",
         "## The table",
         "",

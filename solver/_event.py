@@ -42,9 +42,12 @@ from ._model import (
     N_DERIVED,
     N_STATE,
     Q_CI,
+    Q_CINT,
     Q_D,
     Q_GAP,
     Q_KE,
+    Q_KH1,
+    Q_KH3,
     Q_KI,
     Q_NU,
     Q_R,
@@ -58,6 +61,7 @@ from ._model import (
     penetration,
     project_angle,
     rhs,
+    suspension_force,
     validity,
 )
 from ._output import Tally, deeper, no_recorder, record, write_metrics
@@ -183,15 +187,26 @@ def dense_eval(y0, k, h, theta, dense, n, out):
                 out[m] += h * bi * k[i, m]
 
 
+@kernel(inline="always", fastmath={"contract"})
+def _boundary(mode, which, y, q):
+    """The function whose root is the switch: ``mode``'s validity, or (which >= 0) one edge
+    of its region (``_edge``), for an exit hidden inside a step."""
+    if which < 0:
+        return validity(mode, y, q)
+    return _edge(which, y, y, q)[0]
+
+
 @kernel(fastmath={"contract"})
-def locate_switch(y0, k, h, mode, q, dense, n, g0, g1, t_tol, out):
-    """Root of ``validity(mode)`` along the dense output, with g(0) = g0 > 0 >= g1 = g(1).
+def locate_switch(y0, k, h, mode, which, q, dense, n, g0, g1, th_hi, t_tol, out):
+    """Root of ``validity(mode)`` (which < 0) or of edge ``which`` of its region along the
+    dense output, with g(0) = g0 > 0 >= g1 = g(th_hi), th_hi in (0, 1] (below 1 for an
+    exit hidden inside the step).
 
     Illinois regula falsi; returns theta of the bracket's invalid end (g <= 0) so the state
     handed to the classifier has really left ``mode``'s region; ``out`` holds that state.
     """
     lo = 0.0
-    hi = 1.0
+    hi = th_hi
     glo = g0
     ghi = g1
     side = 0
@@ -202,7 +217,7 @@ def locate_switch(y0, k, h, mode, q, dense, n, g0, g1, t_tol, out):
         if not (lo < th < hi):
             th = 0.5 * (lo + hi)
         dense_eval(y0, k, h, th, dense, n, out)
-        gt = validity(mode, out, q)
+        gt = _boundary(mode, which, out, q)
         if gt > 0.0:
             lo = th
             glo = gt
@@ -235,6 +250,161 @@ def _v2_integral(y0, k, h, theta, dense, q, tmp):
         v = hammer_velocity(tmp, q)
         acc += _GAUSS_W[i] * v * v
     return acc * theta * h
+
+
+_INV_PHI = 0.6180339887498949  # golden section
+
+
+@kernel(inline="always", fastmath={"contract"})
+def _edge(which, y, f, q):
+    """(value, rate) of one edge of a mode's region, from a state y and its rates f: the
+    edges a trajectory can cross and cross back within one step (a hidden exit).
+    0: delta (free; its rate is v), 1: -v (contact, exact velocity), 2: S (the sliding
+    band's lower edge), 3: -k_i delta - S (its upper edge), 4: -delta (contact under the
+    printed velocity, where delta = 0 bounds it)."""
+    d = q[Q_D]
+    v = hammer_velocity(y, q)
+    if which == 0:
+        return penetration(y, q), v
+    if which == 4:
+        return -penetration(y, q), -v
+    if which == 1:
+        dv = f[4] - d * (f[1] * y[5] + y[1] * y[1] * y[6])
+        return -v, -dv
+    ds = q[Q_CINT] * f[4] + (q[Q_KH1] + 3.0 * q[Q_KH3] * y[3] * y[3]) * y[4]
+    if which == 2:
+        return suspension_force(y, q), ds
+    return -q[Q_KI] * penetration(y, q) - suspension_force(y, q), -q[Q_KI] * v - ds
+
+
+@kernel(inline="always", fastmath={"contract"})
+def _hermite_minimum(c0, c1, m0, m1):
+    """The minimum over (0, 1) of the cubic with values c0, c1 and slopes m0 < 0 < m1 at
+    theta = 0, 1: its error against the step's smooth edge is O(h^4), far below the
+    margin the caller leaves (a tenth of h times the edge's rate)."""
+    a = 6.0 * c0 + 3.0 * m0 - 6.0 * c1 + 3.0 * m1
+    b = -6.0 * c0 - 4.0 * m0 + 6.0 * c1 - 2.0 * m1
+    if abs(a) < 1e-300:
+        th = -m0 / b
+    else:
+        disc = math.sqrt(max(b * b - 4.0 * a * m0, 0.0))
+        th = (-b + disc) / (2.0 * a) if a > 0.0 else (-b - disc) / (2.0 * a)
+        if not (0.0 < th < 1.0):
+            th = -m0 / (m1 - m0)
+    t2 = th * th
+    t3 = t2 * th
+    return ((2.0 * t3 - 3.0 * t2 + 1.0) * c0 + (t3 - 2.0 * t2 + th) * m0
+            + (-2.0 * t3 + 3.0 * t2) * c1 + (t3 - t2) * m1)  # fmt: skip
+
+
+@kernel(fastmath={"contract"})
+def _edge_minimum(which, y0, k, h, dense, q, tmp):
+    """theta of the smallest value of edge ``which`` along the step (golden section on the
+    dense output; the caller has seen that edge fall at the step start and rise at its
+    end), and that value."""
+    lo = 0.0
+    hi = 1.0
+    a = hi - _INV_PHI * (hi - lo)
+    b = lo + _INV_PHI * (hi - lo)
+    dense_eval(y0, k, h, a, dense, N_STATE, tmp)
+    fa = _edge(which, tmp, tmp, q)[0]
+    dense_eval(y0, k, h, b, dense, N_STATE, tmp)
+    fb = _edge(which, tmp, tmp, q)[0]
+    for _ in range(40):
+        if (hi - lo) * h <= 1e-9 * h + 1e-15:
+            break
+        if fa <= 0.0 or fb <= 0.0:
+            break  # already below the edge: that is all the caller needs
+        if fa < fb:
+            hi = b
+            b = a
+            fb = fa
+            a = hi - _INV_PHI * (hi - lo)
+            dense_eval(y0, k, h, a, dense, N_STATE, tmp)
+            fa = _edge(which, tmp, tmp, q)[0]
+        else:
+            lo = a
+            a = b
+            fa = fb
+            b = lo + _INV_PHI * (hi - lo)
+            dense_eval(y0, k, h, b, dense, N_STATE, tmp)
+            fb = _edge(which, tmp, tmp, q)[0]
+    return (a, fa) if fa < fb else (b, fb)
+
+
+@kernel(inline="always", fastmath={"contract"})
+def may_hide_exit(mode, y0, y1, k, q):
+    """The cheap first test of ``hidden_exit``, inlined into the step loop: can an edge of
+    the mode's region have a minimum inside this step?  Free: delta > 0 at the start and v
+    (its rate) rising through 0; contact and sliding: an edge's rate changing sign the same
+    way, from the stages.  The same conditions as ``hidden_exit``'s, which repeats them
+    with the values it needs next; the caller has already seen v rise through 0 for free
+    (from the v it carries from step to step)."""
+    if mode == FREE:
+        return (penetration(y0, q) > 0.0 and hammer_velocity(y0, q) < 0.0
+                and hammer_velocity(y1, q) > 0.0)  # fmt: skip
+    if mode == CONTACT:
+        if q[Q_VMIX] != 0.0:  # edge -delta, rate -v
+            return hammer_velocity(y0, q) > 0.0 > hammer_velocity(y1, q)
+        # edge -v, rate -v': v' = h'' - D (alpha'' sin + alpha_dot^2 cos), from the stages
+        s = k.shape[0]
+        d = q[Q_D]
+        a0 = k[0, 4] - d * (k[0, 1] * y0[5] + y0[1] * y0[1] * y0[6])
+        a1 = k[s - 1, 4] - d * (k[s - 1, 1] * y1[5] + y1[1] * y1[1] * y1[6])
+        return a0 > 0.0 > a1
+    if q[Q_VMIX] != 0.0:
+        return False  # sliding on the printed velocity: its edges are not tracked
+    # sliding: S' = c_int h'' + (k_h1 + 3 k_h3 h^2) h_dot, for the edges S and -k_i delta - S
+    s = k.shape[0]
+    ds0 = q[Q_CINT] * k[0, 4] + (q[Q_KH1] + 3.0 * q[Q_KH3] * y0[3] * y0[3]) * y0[4]
+    ds1 = q[Q_CINT] * k[s - 1, 4] + (q[Q_KH1] + 3.0 * q[Q_KH3] * y1[3] * y1[3]) * y1[4]
+    if ds0 < 0.0 < ds1:
+        return True
+    return -q[Q_KI] * hammer_velocity(y0, q) - ds0 < 0.0 < -q[Q_KI] * hammer_velocity(y1, q) - ds1
+
+
+@kernel(fastmath={"contract"})
+def hidden_exit(mode, y0, y1, k, h, dense, q, tmp):
+    """(theta, edge, value at the step start, value at theta) for an edge of ``mode``'s
+    region crossed inside an accepted step whose ends are both inside it (a grazing contact
+    that begins and ends between two step ends): theta in (0, 1) is a point beyond the
+    edge, so the crossing is the edge's root in (0, theta).  (0.0, -1, 0.0, 0.0) if none.
+
+    Each edge that can be crossed and crossed back (``_edge``) is checked from what the
+    step already has: its value and rate at both ends (the rates are the first and last
+    stages, FSAL).  Only an edge positive at the step start (free inside the barrier with
+    v > 0 holds by v, not by delta) that falls at the start and rises at the end, and whose
+    values could reach 0 within the step at the larger end rate (a bound with a 1.5 margin),
+    is searched on the dense output (``_edge_minimum``); the search is done only then, so a
+    step pays a few multiplications.  ``tmp`` is scratch."""
+    s = k.shape[0]
+    printed = q[Q_VMIX] != 0.0
+    first = 0
+    last = 0
+    if mode == FREE:
+        first = 0
+        last = 0
+    elif mode == CONTACT:
+        first = 4 if printed else 1
+        last = first
+    elif printed:
+        return 0.0, -1, 0.0, 0.0  # sliding on the printed velocity: edges not tracked here
+    else:
+        first = 2
+        last = 3
+    for which in range(first, last + 1):
+        c0, r0 = _edge(which, y0, k[0], q)
+        c1, r1 = _edge(which, y1, k[s - 1], q)
+        if not (r0 < 0.0 < r1 and c0 > 0.0):
+            continue  # no interior minimum, or the region holds by another edge here
+        if min(c0, c1) - 1.5 * h * max(-r0, r1) > 0.0:
+            continue  # it cannot reach 0 within this step
+        if _hermite_minimum(c0, c1, h * r0, h * r1) > 0.1 * h * max(-r0, r1):
+            continue  # its cubic through the ends' values and rates stays well above 0
+        th, c = _edge_minimum(which, y0, k, h, dense, q, tmp)
+        if c <= 0.0:
+            return th, which, c0, c
+    return 0.0, -1, 0.0, 0.0
 
 
 @kernel(inline="always", fastmath={"contract"})
@@ -309,6 +479,7 @@ def integrate(p, tab, opts, audit, rec, out):
     h_entry = np.zeros(3)  # first accepted step of the last phase in each mode
     fresh = False
 
+    v_prev = hammer_velocity(y, q)  # v at the current step's start (hidden exits)
     tally = Tally(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     t_phase = 0.0  # start of the current contact or sliding phase
     delta_b = 0.0  # penetration at the start of the current contact phase
@@ -351,6 +522,22 @@ def integrate(p, tab, opts, audit, rec, out):
             fresh = False
 
         g1 = validity(mode, y1, q)
+        th_hi = 1.0
+        edge = -1
+        g0 = 0.0
+        if g1 > 0.0:
+            # both ends inside the mode's region: was it left and re-entered in between?
+            which = -1
+            v_end = hammer_velocity(y1, q)
+            rising = v_prev < 0.0 < v_end  # delta' = v rises through 0: delta's minimum
+            v_prev = v_end
+            if (rising or mode != FREE) and may_hide_exit(mode, y, y1, k, q):
+                th, which, edge0, edge_th = hidden_exit(mode, y, y1, k, h, dense, q, gtmp)
+            if which >= 0:
+                edge = which
+                th_hi = th
+                g0 = edge0
+                g1 = edge_th
         if g1 > 0.0:
             if bar and mode == CONTACT:
                 v2 += _v2_integral(y, k, h, 1.0, dense, q, gtmp)
@@ -368,7 +555,8 @@ def integrate(p, tab, opts, audit, rec, out):
             continue
 
         # The mode's region was left during this step: locate the switch.
-        g0 = validity(mode, y, q)
+        if edge < 0:
+            g0 = validity(mode, y, q)
         if g0 <= 0.0:
             if t == t_phase and h > 1e-10 * (1.0 + t):
                 # A phase that looks invalid at its own start (a grazing switch, rounding):
@@ -382,7 +570,8 @@ def integrate(p, tab, opts, audit, rec, out):
         else:
             # (no projection of sin/cos here: it would move the state off the bracket's
             # invalid end; the next accepted step projects)
-            theta = locate_switch(y, k, h, mode, q, dense, n, g0, g1, 1e-14 * (1.0 + t), ysw)
+            theta = locate_switch(y, k, h, mode, edge, q, dense, n, g0, g1, th_hi,
+                                  1e-14 * (1.0 + t), ysw)  # fmt: skip
             if bar and mode == CONTACT:
                 v2 += _v2_integral(y, k, h, theta, dense, q, gtmp)
         t_sw = t + theta * h
@@ -408,6 +597,7 @@ def integrate(p, tab, opts, audit, rec, out):
         delta_b = delta
         fb = _eval_rhs(y, mode, q, n, k[0])
         n_rec = record(rec, n_rec, t, y, mode, fb)
+        v_prev = hammer_velocity(y, q)
         # Start the new phase with the step that worked at the start of the last phase in
         # this mode: impacts repeat nearly alike, and contact is ~10x faster than flight.
         h = h_entry[mode] if h_entry[mode] > 0.0 else max(h * fac, 1e-12)
