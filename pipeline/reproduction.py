@@ -288,19 +288,9 @@ def most_rows(near: Mapping[str, str], names: Sequence[str]) -> str:
                                                                                 key=votes.get)
 
 
-def choose_rk4_variant(stores: Mapping[str, Mapping[str, Path]], variants: Sequence) -> str:
-    """The variant the RK4 comparison runs under: ``most_rows`` of the event results."""
-    names = [v.name for v in variants]
-    measured = {n: {"sensitivity": sensitivity_measures(_open(stores[n]["sensitivity"])),
-                    "robust": robust_measures(_open(stores[n]["robust"]))}
-                for n in names}  # fmt: skip
-    return most_rows(closest(measured, names), names)
-
-
-def analyse(stores: Mapping[str, Mapping[str, Path]], variants: Sequence,
-            rk4: Mapping[str, Any] | None) -> dict[str, Any]:  # fmt: skip
-    """Every measurement, as plain data."""
-    names = [v.name for v in variants]
+def measure(stores: Mapping[str, Mapping[str, Path]], names: Sequence[str]) -> dict[str, Any]:
+    """Every variant's measurements on its two cubes, once: the RK4 variant is chosen from
+    them and the reproduction is written from them."""
     measured = {}
     for n in names:
         sens, rob = _open(stores[n]["sensitivity"]), _open(stores[n]["robust"])
@@ -315,6 +305,18 @@ def analyse(stores: Mapping[str, Mapping[str, Path]], variants: Sequence,
                       "cases": int(rob.sizes["case"]), "samples": int(rob.sizes["sample"]),
                       "grid": [int(rob.sizes["stiffness_ratio"]), int(rob.sizes["gap"])]},
         }  # fmt: skip
+    return measured
+
+
+def choose_rk4_variant(measured: Mapping[str, Any], names: Sequence[str]) -> str:
+    """The variant the RK4 comparison runs under: ``most_rows`` of the event results."""
+    return most_rows(closest(measured, names), names)
+
+
+def analyse(measured: Mapping[str, Any], stores: Mapping[str, Mapping[str, Path]],
+            variants: Sequence, rk4: Mapping[str, Any] | None) -> dict[str, Any]:  # fmt: skip
+    """Every measurement (``measure``'s, and the RK4 comparison's), as plain data."""
+    names = [v.name for v in variants]
     found = {
         "variants": [{"name": v.name, "label": v.label, "overrides": list(v.overrides)}
                      for v in variants],

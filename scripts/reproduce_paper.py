@@ -138,39 +138,33 @@ def main(argv: list[str] | None = None) -> int:
                                                                            "robust")}
     variants = [BY_NAME[n] for n in names]
 
-    from pipeline.reproduction import analyse, choose_rk4_variant, write
+    from pipeline.reproduction import analyse, choose_rk4_variant, measure, write
 
-    stores: dict[str, dict[str, Path]] = {}
+    def study(sweep: str, overrides: tuple[str, ...], what: str) -> Path:
+        """The store of one study: computed (or resumed, or reused), or with
+        --analyse-only found as it is."""
+        if not args.analyse_only:
+            return run_study(results, sweep, overrides, log)
+        url = store_for(results, sweep, overrides)
+        if not url.exists():
+            hint = " or pass --no-rk4" if what == "RK4" else ""
+            raise SystemExit(f"error: no store for {what} {sweep} ({url.name}); run without "
+                             f"--analyse-only{hint}")  # fmt: skip
+        return url
+
     print("the event method, per variant:")
-    for v in variants:
-        stores[v.name] = {}
-        for sweep in ("sensitivity", "robust"):
-            overrides = (*v.overrides, *extra[sweep])
-            if args.analyse_only:
-                url = store_for(results, sweep, overrides)
-                if not url.exists():
-                    raise SystemExit(f"error: no store for {v.name} {sweep} ({url.name}); "
-                                     "run without --analyse-only")  # fmt: skip
-            else:
-                url = run_study(results, sweep, overrides, log)
-            stores[v.name][sweep] = url
+    stores = {v.name: {sweep: study(sweep, (*v.overrides, *extra[sweep]), v.name)
+                       for sweep in ("sensitivity", "robust")} for v in variants}  # fmt: skip
+    measured = measure(stores, names)
     rk4 = None
     if not args.no_rk4:
-        chosen = choose_rk4_variant(stores, variants)
+        chosen = choose_rk4_variant(measured, names)
         base = (*BY_NAME[chosen].overrides, "solver=paper_rk4")
         print(f"the paper's RK4 scheme, under {chosen} (closest to the paper):")
         rk4 = {"variant": chosen}
-        for sweep, extra in (("sensitivity", RK4_SENSITIVITY), ("robust", RK4_ROBUST)):
-            overrides = (*base, *extra, *args.override, *getattr(args, f"{sweep}_override"))
-            if args.analyse_only:
-                url = store_for(results, sweep, overrides)
-                if not url.exists():
-                    raise SystemExit(f"error: no RK4 {sweep} store ({url.name}); run without "
-                                     "--analyse-only or pass --no-rk4")  # fmt: skip
-            else:
-                url = run_study(results, sweep, overrides, log)
-            rk4[sweep] = url
-    found = analyse(stores, variants, rk4)
+        for sweep, reduced in (("sensitivity", RK4_SENSITIVITY), ("robust", RK4_ROBUST)):
+            rk4[sweep] = study(sweep, (*base, *reduced, *extra[sweep]), "RK4")
+    found = analyse(measured, stores, variants, rk4)
     md = write(found, out, results)
     digest = hashlib.sha256(md.read_bytes()).hexdigest()[:12]
     print(f"wrote {md} ({digest}) and {results / 'reproduction.json'}")
