@@ -1,6 +1,7 @@
 """Benchmark the solver on docs/MODEL.md section 9's points, all methods side by side in one run.
 
     python scripts/bench_solver.py [--repeat 7] [--no-scipy] [--json]
+    python scripts/bench_solver.py --work-precision [--out docs/work_precision.png]
 
 For each point: the event method (default rtol, one core), the paper's RK4 scheme (numba),
 and SciPy solve_ivp (DOP853, rtol 1e-8) on the same model and switching logic, with the
@@ -12,6 +13,14 @@ Then two design checks: the cost of one right-hand side with sin/cos carried as 
 against evaluating them from alpha, and the paper's dimensionless form against SI under
 SciPy at the same tolerance.
 
+``--work-precision`` draws error against time per run for every method over a range of its
+tolerances or step sizes, in the style of SciMLBenchmarks, on two sets of designs: the four
+points of docs/MODEL.md section 9, and three designs at the onset of impacting, where every
+contact is 1-2 micrometres deep (tests/test_grazing.py).  Methods: the event method with
+each integrator (DOPRI5, the default, and the IMEX ARK5(4)), the paper's RK4 scheme at
+several dt_impact, and SciPy's DOP853, Radau and LSODA on the same model and switching, with
+events.  It prints the table and writes the PNG.
+
 ``--json`` prints only one JSON object of timings (ms per 10-s run on the four points: the
 event method through ``simulate`` and inside one ``simulate_batch`` call, and paper_rk4
 inside one ``simulate_batch`` call), through API that every revision has, so that
@@ -21,6 +30,7 @@ inside one ``simulate_batch`` call), through API that every revision has, so tha
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -132,19 +142,133 @@ def rhs_cost(repeat: int) -> tuple[float, float]:
     return t_carried / n * 1e9, t_angle / n * 1e9
 
 
+# The onset-of-impacting designs of tests/test_grazing.py, and their reference: the event
+# method with steps shorter than any of their contacts.
+ONSET = [(957.0, 0.0692632), (1580.0, 0.0430094), (1950.0, 0.0338232)]
+
+
+def _design(ratio: float, gap: float) -> solver.Parameters:
+    return solver.Parameters.from_ratios(stiffness_ratio=ratio, gap=gap)
+
+
+def _wp_methods(scipy: bool):
+    """(family, label, run(p) -> (pi_imp, pi_elec, n_imp, n_slide), repeats) for every
+    method and setting of the diagram."""
+    from solver.reference import simulate_scipy
+
+    def event(integrator, rtol):
+        def run(p):
+            r = solver.simulate(p, integrator=integrator, rtol=rtol)
+            return r.pi_imp, r.pi_elec, r.n_imp, r.n_slide
+
+        return run
+
+    def rk4(dt_impact):
+        def run(p):
+            r = solver.simulate(p, method="paper_rk4", dt_impact=dt_impact)
+            return r.pi_imp, r.pi_elec, r.n_imp, r.n_slide
+
+        return run
+
+    def sp(method, rtol):
+        def run(p):
+            r = simulate_scipy(p, rtol=rtol, atol=rtol * 1e-2, rhs="numba", method=method)
+            return r.pi_imp, r.pi_elec, r.n_imp, r.n_slide
+
+        return run
+
+    out = [("event, DOPRI5", f"rtol {x:g}", event("dopri5", x), 3)
+           for x in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)]  # fmt: skip
+    out += [("event, IMEX ARK5(4)", f"rtol {x:g}", event("ark548", x), 3)
+            for x in (1e-4, 3e-5, 1e-5, 3e-6, 1e-6, 1e-7, 1e-8)]  # fmt: skip
+    out += [("paper RK4", f"dt_impact {x:g}", rk4(x), 1) for x in (1e-5, 3e-6, 1e-6)]
+    if scipy:
+        for m, tols in (("DOP853", (1e-6, 1e-8, 1e-10)), ("Radau", (1e-5, 1e-7)),
+                        ("LSODA", (1e-6, 1e-8))):  # fmt: skip
+            out += [(f"SciPy {m}", f"rtol {x:g}", sp(m, x), 1) for x in tols]
+    return out
+
+
+def work_precision(out_png: Path, scipy: bool) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    print(f"machine: {machine()}\n")
+    sets = {
+        "docs/MODEL.md section 9's four points": [_design(r, g) for r, g, *_ in REFERENCE],
+        "three designs at the onset of impacting": [_design(r, g) for r, g in ONSET],
+    }
+    refs = {
+        name: [solver.simulate(p, rtol=1e-10, max_step=2e-5) for p in ps]
+        for name, ps in sets.items()
+    }
+    solver.simulate(T=0.01, method="paper_rk4")
+    for integrator in solver.INTEGRATORS:
+        solver.simulate(T=0.01, integrator=integrator)
+    results = {name: {} for name in sets}
+    print(f"{'designs':<8} {'method':<20} {'setting':<17} {'ms/run':>9} {'error':>8} "
+          f"{'counts':>6}")  # fmt: skip
+    for family, label, run, repeats in _wp_methods(scipy):
+        for name, points in sets.items():
+            t_total, worst, exact = 0.0, 0.0, True
+            for p, ref in zip(points, refs[name], strict=True):
+                t, (pi_imp, pi_elec, n_imp, n_slide) = best_of(lambda p=p, f=run: f(p),
+                                                               repeats)  # fmt: skip
+                t_total += t
+                worst = max(worst, abs(pi_imp / ref.pi_imp - 1), abs(pi_elec / ref.pi_elec - 1))
+                exact &= (n_imp, n_slide) == (ref.n_imp, ref.n_slide)
+            ms = 1e3 * t_total / len(points)
+            results[name].setdefault(family, []).append((ms, worst, exact, label))
+            short = "sec. 9" if name.startswith("docs") else "onset"
+            print(f"{short:<8} {family:<20} {label:<17} {ms:9.2f} {worst:8.1e} "
+                  f"{'exact' if exact else 'WRONG':>6}", flush=True)  # fmt: skip
+
+    fig, axes = plt.subplots(1, 2, figsize=(13, 5.5), constrained_layout=True)
+    for ax, (name, fams) in zip(axes, results.items(), strict=True):
+        for family, pts in fams.items():
+            ms = [x[0] for x in pts]
+            err = [max(x[1], 1e-12) for x in pts]
+            (line,) = ax.loglog(ms, err, "-", label=family)
+            for m, e, ok, label in [(x[0], max(x[1], 1e-12), x[2], x[3]) for x in pts]:
+                ax.loglog(m, e, "o", color=line.get_color(),
+                          markerfacecolor=line.get_color() if ok else "white")  # fmt: skip
+                ax.annotate(label.split()[-1], (m, e), fontsize=6, xytext=(3, 3),
+                            textcoords="offset points")  # fmt: skip
+        ax.axhline(1e-4, color="grey", lw=0.8, ls=":")
+        ax.set_xlabel("time per 10-s run (ms, one core)")
+        ax.set_ylabel("worst relative error of pi_imp, pi_elec")
+        ax.set_title(name, fontsize=10)
+        ax.grid(True, which="both", lw=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle("Work-precision: filled markers have exact impact and sliding counts, "
+                 "hollow ones do not; dotted: the 1e-4 target", fontsize=10)  # fmt: skip
+    out_png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_png, dpi=130)
+    print(f"\nwrote {out_png}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--no-scipy", action="store_true", help="skip the SciPy runs (slow)")
     ap.add_argument("--json", action="store_true", help="print only the timings, as JSON")
+    ap.add_argument("--work-precision", action="store_true",
+                    help="draw the work-precision diagram (see the docstring)")
+    ap.add_argument("--out", type=Path,
+                    default=Path(__file__).resolve().parents[1] / "docs" / "work_precision.png")
     args = ap.parse_args()
     if args.json:
         print(json.dumps(timings(args.repeat)))
         return
+    if args.work_precision:
+        work_precision(args.out, scipy=not args.no_scipy)
+        return
     from solver import nondim
     from solver.reference import simulate_scipy
 
-    rtol = solver.EVENT_OPTIONS["rtol"]
+    rtol = solver.DEFAULT_RTOL[solver.EVENT_OPTIONS["integrator"]]
     print(f"machine: {machine()}")
     print(f"event method: DOPRI5, rtol {rtol:g}; paper_rk4: dt_free 1e-4, dt_impact 1e-5, "
           f"approach 1e-3 m; SciPy: DOP853 rtol 1e-8, atol 1e-10 (scaled); T = 10 s\n")  # fmt: skip
@@ -214,6 +338,18 @@ def main() -> None:
         print(f"  SciPy DOP853, T = 1 s, rtol 1e-8: SI {si.n_rhs} RHS calls {t_si:.2f} s; "
               f"dimensionless {nd.n_rhs} RHS calls {t_nd:.2f} s "
               f"(ratio {si.n_rhs / nd.n_rhs:.2f})")  # fmt: skip
+
+    print("\nthe circuit's step limit, both integrators at rtol 1e-5 on the paper's point "
+          "(1580, 0.011):")
+    for label, factor in (("the paper's motor", 1.0), ("a tenth of the inductance", 0.1)):
+        base = solver.Parameters.from_ratios(stiffness_ratio=1580.0, gap=0.011)
+        p = dataclasses.replace(base, l=base.l * factor)
+        cells = []
+        for integrator in solver.INTEGRATORS:
+            t, r = best_of(lambda p=p, i=integrator: solver.simulate(p, integrator=i, rtol=1e-5),
+                           args.repeat)  # fmt: skip
+            cells.append(f"{integrator} {r.n_steps:,} steps {1e3 * t:.2f} ms")
+        print(f"  {label}: " + "; ".join(cells))
 
     print("\ntargets:")
     verdict = lambda ok: "met" if ok else "NOT met"  # noqa: E731

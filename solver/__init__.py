@@ -12,8 +12,10 @@ Numerics only: no I/O, no Dask, no configuration objects.  Public API:
 
 from ._api import (
     DEFAULT_MODEL,
+    DEFAULT_RTOL,
     EVENT_OPTIONS,
     IMPACT_POWERS,
+    INTEGRATORS,
     METHODS,
     MODEL_SWITCHES,
     PAPER_OPTIONS,
@@ -32,10 +34,12 @@ from ._layout import MESSAGES, Status
 from ._params import FIELDS, UNITS, Parameters
 
 __all__ = [
+    "DEFAULT_RTOL",
     "EVENT_OPTIONS",
     "FIELDS",
     "DEFAULT_MODEL",
     "IMPACT_POWERS",
+    "INTEGRATORS",
     "MODEL_SWITCHES",
     "MESSAGES",
     "METHODS",

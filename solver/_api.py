@@ -13,12 +13,20 @@ import numpy as np
 
 from . import _cache
 from . import _layout as L
-from ._event import EventOptions, event_tableau, integrate, integrate_batch
+from ._event import (
+    IMEX,
+    EventOptions,
+    event_tableau,
+    integrate,
+    integrate_batch,
+    integrate_batch_imex,
+    integrate_imex,
+)
 from ._layout import MESSAGES, Status
 from ._output import N_PHYS, Recorder, new_recorder
 from ._paper import PaperOptions, integrate_paper, integrate_paper_batch
 from ._params import FIELDS, Parameters, check_column
-from ._tableau import DOPRI5, RK4
+from ._tableau import ARK548, DOPRI5, RK4
 
 # The impact-power forms (docs/MODEL.md section 3 item 4): the barrier spring's power
 # k_i delta v, eq. (16) as printed k_i (x + h) v, and the whole power the barrier absorbs,
@@ -40,7 +48,8 @@ DEFAULT_MODEL: Mapping[str, str] = MappingProxyType({k: v[0] for k, v in MODEL_S
 # state's error is weighted by rtol * max(scale, |y|) with scales (1 rad, nu/k_e, nu/r,
 # Delta, Delta nu/k_e), so it is also the absolute tolerance in those units.
 EVENT_OPTIONS: Mapping[str, Any] = MappingProxyType({
-    "rtol": 1e-5,  # pi_imp, pi_elec within 1.5e-5 of docs/MODEL.md section 9 (bench_solver.py)
+    "integrator": "dopri5",  # the step: see _EVENT_TABLEAUS
+    "rtol": None,  # None: the integrator's own, DEFAULT_RTOL
     "max_steps": 1_000_000,
     "max_switches": 100_000,
     "max_step": math.inf,
@@ -53,10 +62,29 @@ PAPER_OPTIONS: Mapping[str, Any] = MappingProxyType({
     "max_steps": 50_000_000,
 })
 _PI_CONTROL_BETA = 0.04  # Hairer's DOPRI5 value
-_EVENT_TABLEAU = event_tableau(DOPRI5)
+# The event method's steps (solver/_tableau.py says which to use when, with the
+# measurements): the explicit Dormand-Prince 5(4), the default, whose steps the armature
+# circuit's stability bounds to ~2 ms on the paper's motor, and the IMEX ARK5(4)8L[2]SA,
+# implicit in the circuit, which no such bound holds.
+_EVENT_TABLEAUS: Mapping[str, Any] = MappingProxyType({
+    "ark548": event_tableau(ARK548),
+    "dopri5": event_tableau(DOPRI5),
+})  # fmt: skip
+INTEGRATORS = tuple(_EVENT_TABLEAUS)
+# Each integrator's default rtol: the loosest at which the grazing designs of
+# tests/test_grazing.py keep exact counts (the study's most demanding accuracy), which puts
+# pi_imp and pi_elec within 1.5e-5 of docs/MODEL.md section 9 (scripts/bench_solver.py).
+# DOPRI5's stability-bound steps beat its tolerance by far; the IMEX step, free of that
+# bound, meets it, so it needs a tighter one.
+DEFAULT_RTOL: Mapping[str, float] = MappingProxyType({"dopri5": 1e-5, "ark548": 3e-6})
 
 
 def _check_event(opts: dict[str, Any]) -> None:
+    i = opts["integrator"]
+    if not (isinstance(i, str) and i in _EVENT_TABLEAUS):
+        raise ValueError(f"`integrator` must be one of {', '.join(INTEGRATORS)}; got {i!r}")
+    if opts["rtol"] is None:
+        opts["rtol"] = DEFAULT_RTOL[i]
     r = opts["rtol"]
     if not (_is_real(r) and 1e-13 <= r <= 1e-2):
         raise ValueError(f"`rtol` must be a number in [1e-13, 1e-2]; got {r!r}")
@@ -99,11 +127,15 @@ def _paper_options(spec: SolverSpec) -> PaperOptions:
 
 
 def _run_event(row, spec, rec, out) -> None:
-    integrate(row, _EVENT_TABLEAU, _event_options(spec), bool(spec.option("audit")), rec, out)
+    tab = _EVENT_TABLEAUS[spec.option("integrator")]
+    run = integrate_imex if tab.kind == IMEX else integrate
+    run(row, tab, _event_options(spec), bool(spec.option("audit")), rec, out)
 
 
 def _batch_event(rows, spec, out) -> None:
-    integrate_batch(rows, _EVENT_TABLEAU, _event_options(spec), out)
+    tab = _EVENT_TABLEAUS[spec.option("integrator")]
+    batch = integrate_batch_imex if tab.kind == IMEX else integrate_batch
+    batch(rows, tab, _event_options(spec), out)
 
 
 def _run_paper(row, spec, rec, out) -> None:

@@ -4,8 +4,9 @@ and a driver that finds mode switches by root-finding on the dense output.
 Three pieces, each testable alone (``rk_step``, ``pi_control``, ``integrate``):
 
 * the step computes y1 and the embedded error estimate from a tableau (``_tableau``): any
-  explicit embedded pair that is FSAL and has a continuous extension (``event_tableau``
-  checks);
+  explicit embedded pair that is FSAL and has a continuous extension (``rk_step``,
+  ``dense_eval``), or an additive IMEX pair implicit in the armature circuit (``_ark``);
+  ``event_tableau`` checks;
 * the controller accepts or rejects and picks the next step;
 * the driver, after each accepted step, evaluates the current mode's validity function
   (``_model.validity``).  If it is <= 0 at the step end, the switch time is the root of the
@@ -35,6 +36,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import _layout as L
+from ._ark import _GAUSS_W, _GAUSS_X, ark_step, hermite_dense
 from ._cache import kernel
 from ._model import (
     CONTACT,
@@ -53,10 +55,10 @@ from ._model import (
     Q_R,
     Q_VMIX,
     SLIDING,
-    audit_rates,
     classify,
     derive,
     hammer_velocity,
+    hold_sliding,
     initial_state,
     penetration,
     project_angle,
@@ -64,20 +66,29 @@ from ._model import (
     suspension_force,
     validity,
 )
+from ._model import eval_rhs as _eval_rhs
 from ._output import Tally, deeper, no_recorder, record, write_metrics
-from ._tableau import ButcherTableau
+from ._tableau import AdditiveTableau, ButcherTableau
 
 N_AUDIT = 3  # audit quadratures, after the N_STATE integrated states
 
 
 class EventTableau(NamedTuple):
-    """A tableau as the kernel takes it (``event_tableau``): an embedded pair whose last
-    stage is f(y1) (FSAL) and whose continuous extension locates the switches."""
+    """A method as the kernel takes it (``event_tableau``).  kind 0 (EXPLICIT): an explicit
+    embedded pair whose last stage is f(y1) (FSAL) and whose continuous extension locates
+    the switches (``rk_step``, ``dense_eval``).  kind 1 (IMEX): an additive pair, implicit
+    in the electrical block, with the Hermite extension (``_ark``).  Either way ``k`` has
+    ``rows`` rows, the first f(y0) and the last f(y1) once a step is accepted."""
 
-    a: np.ndarray  # (s, s)
+    kind: int
+    a: np.ndarray  # (s, s) the explicit table
+    ad: np.ndarray  # (s, s) implicit minus explicit table (IMEX; empty otherwise)
+    b: np.ndarray  # (s,)
     e: np.ndarray  # (s,) error weights b - b_hat
-    dense: np.ndarray  # (s, d) dense-output coefficients
+    gamma: float  # the implicit diagonal (IMEX)
+    dense: np.ndarray  # (s, d) dense-output coefficients (EXPLICIT; empty otherwise)
     expo: float  # the controller exponent 1 / (error_order + 1)
+    rows: int  # rows of the stage array k
 
 
 class EventOptions(NamedTuple):
@@ -95,12 +106,28 @@ class EventOptions(NamedTuple):
     barrier_power: bool  # integrate int c_i v^2 dt over impacts (the barrier-force form)
 
 
-def event_tableau(tab: ButcherTableau) -> EventTableau:
+EXPLICIT = 0
+IMEX = 1
+
+
+def _frozen(arr: np.ndarray) -> np.ndarray:
+    out = np.ascontiguousarray(arr, dtype=np.float64)
+    out.setflags(write=False)  # one numba type for every method's arrays
+    return out
+
+
+def event_tableau(tab: ButcherTableau | AdditiveTableau) -> EventTableau:
     """Check that the driver can step with ``tab`` and return its kernel arrays.
 
-    The driver reuses the last stage as the next step's first (``k[0] = k[s-1]`` after an
-    accepted step), so it needs an FSAL pair; it also needs an error estimate and a dense
-    output to locate switches on."""
+    For an explicit pair the driver reuses the last stage as the next step's first
+    (``k[0] = k[s-1]`` after an accepted step), so it needs an FSAL pair; it also needs an
+    error estimate and a dense output to locate switches on.  An additive pair brings its
+    own f(y1) and continuous extension (``_ark``)."""
+    if isinstance(tab, AdditiveTableau):
+        s = tab.stages
+        return EventTableau(IMEX, _frozen(tab.a), _frozen(np.tril(tab.ai - tab.a, -1)),
+                            _frozen(tab.b), _frozen(tab.e), tab.gamma,
+                            _frozen(np.zeros((0, 0))), tab.controller_exponent, s + 2)
     if not tab.fsal:
         raise ValueError(
             f"the event integrator needs an FSAL tableau (its last stage f(y1) is reused as "
@@ -109,18 +136,9 @@ def event_tableau(tab: ButcherTableau) -> EventTableau:
     if tab.error_order < 1 or not np.any(tab.e):
         raise ValueError(f"the event integrator needs an embedded error estimate; "
                          f"{tab.name!r} has none")  # fmt: skip
-    return EventTableau(tab.a, tab.e, tab.dense, tab.controller_exponent)
-
-
-@kernel(inline="always", fastmath={"contract"})
-def _eval_rhs(y, mode, q, n, out):
-    fb = rhs(y, mode, q, out)
-    if n > N_STATE:
-        w_in, diss, bar = audit_rates(y, fb, q)
-        out[N_STATE] = w_in
-        out[N_STATE + 1] = diss
-        out[N_STATE + 2] = bar
-    return fb
+    return EventTableau(EXPLICIT, _frozen(tab.a), _frozen(np.zeros((0, 0))), _frozen(tab.b),
+                        _frozen(tab.e), 0.0, _frozen(tab.dense), tab.controller_exponent,
+                        tab.stages)  # fmt: skip
 
 
 @kernel(inline="always", fastmath={"contract"})
@@ -188,6 +206,15 @@ def dense_eval(y0, k, h, theta, dense, n, out):
 
 
 @kernel(inline="always", fastmath={"contract"})
+def continuous(tab, y0, k, h, theta, mode, q, n, out):
+    """The method's continuous extension y(t0 + theta h) on an accepted step in ``mode``."""
+    if tab.kind == EXPLICIT:
+        dense_eval(y0, k, h, theta, tab.dense, n, out)
+    else:
+        hermite_dense(y0, k, h, theta, mode, q, n, out)
+
+
+@kernel(inline="always", fastmath={"contract"})
 def _boundary(mode, which, y, q):
     """The function whose root is the switch: ``mode``'s validity, or (which >= 0) one edge
     of its region (``_edge``), for an exit hidden inside a step."""
@@ -197,7 +224,7 @@ def _boundary(mode, which, y, q):
 
 
 @kernel(fastmath={"contract"})
-def locate_switch(y0, k, h, mode, which, q, dense, n, g0, g1, th_hi, t_tol, out):
+def locate_switch(y0, k, h, mode, which, q, tab, n, g0, g1, th_hi, t_tol, out):
     """Root of ``validity(mode)`` (which < 0) or of edge ``which`` of its region along the
     dense output, with g(0) = g0 > 0 >= g1 = g(th_hi), th_hi in (0, 1] (below 1 for an
     exit hidden inside the step).
@@ -216,7 +243,7 @@ def locate_switch(y0, k, h, mode, which, q, dense, n, g0, g1, th_hi, t_tol, out)
         th = (lo * ghi - hi * glo) / (ghi - glo)
         if not (lo < th < hi):
             th = 0.5 * (lo + hi)
-        dense_eval(y0, k, h, th, dense, n, out)
+        continuous(tab, y0, k, h, th, mode, q, n, out)
         gt = _boundary(mode, which, out, q)
         if gt > 0.0:
             lo = th
@@ -232,21 +259,17 @@ def locate_switch(y0, k, h, mode, which, q, dense, n, g0, g1, th_hi, t_tol, out)
             side = 1
             if gt == 0.0:
                 break
-    dense_eval(y0, k, h, hi, dense, n, out)
+    continuous(tab, y0, k, h, hi, mode, q, n, out)
     return hi
 
 
-_GAUSS_X = (0.5 - 0.5 * math.sqrt(0.6), 0.5, 0.5 + 0.5 * math.sqrt(0.6))
-_GAUSS_W = (5.0 / 18.0, 8.0 / 18.0, 5.0 / 18.0)
-
-
 @kernel(fastmath={"contract"})
-def _v2_integral(y0, k, h, theta, dense, q, tmp):
+def _v2_integral(y0, k, h, theta, tab, q, tmp):
     """int v^2 dt (m^2/s) over [t0, t0 + theta h] of a step, on its dense output: 3-point
     Gauss-Legendre."""
     acc = 0.0
     for i in range(3):
-        dense_eval(y0, k, h, theta * _GAUSS_X[i], dense, N_STATE, tmp)
+        continuous(tab, y0, k, h, theta * _GAUSS_X[i], CONTACT, q, N_STATE, tmp)
         v = hammer_velocity(tmp, q)
         acc += _GAUSS_W[i] * v * v
     return acc * theta * h
@@ -298,7 +321,7 @@ def _hermite_minimum(c0, c1, m0, m1):
 
 
 @kernel(fastmath={"contract"})
-def _edge_minimum(which, y0, k, h, dense, q, tmp):
+def _edge_minimum(which, y0, k, h, tab, q, tmp):
     """theta of the smallest value of edge ``which`` along the step (golden section on the
     dense output; the caller has seen that edge fall at the step start and rise at its
     end), and that value."""
@@ -306,9 +329,9 @@ def _edge_minimum(which, y0, k, h, dense, q, tmp):
     hi = 1.0
     a = hi - _INV_PHI * (hi - lo)
     b = lo + _INV_PHI * (hi - lo)
-    dense_eval(y0, k, h, a, dense, N_STATE, tmp)
+    continuous(tab, y0, k, h, a, FREE, q, N_STATE, tmp)
     fa = _edge(which, tmp, tmp, q)[0]
-    dense_eval(y0, k, h, b, dense, N_STATE, tmp)
+    continuous(tab, y0, k, h, b, FREE, q, N_STATE, tmp)
     fb = _edge(which, tmp, tmp, q)[0]
     for _ in range(40):
         if (hi - lo) * h <= 1e-9 * h + 1e-15:
@@ -320,14 +343,14 @@ def _edge_minimum(which, y0, k, h, dense, q, tmp):
             b = a
             fb = fa
             a = hi - _INV_PHI * (hi - lo)
-            dense_eval(y0, k, h, a, dense, N_STATE, tmp)
+            continuous(tab, y0, k, h, a, FREE, q, N_STATE, tmp)
             fa = _edge(which, tmp, tmp, q)[0]
         else:
             lo = a
             a = b
             fa = fb
             b = lo + _INV_PHI * (hi - lo)
-            dense_eval(y0, k, h, b, dense, N_STATE, tmp)
+            continuous(tab, y0, k, h, b, FREE, q, N_STATE, tmp)
             fb = _edge(which, tmp, tmp, q)[0]
     return (a, fa) if fa < fb else (b, fb)
 
@@ -364,7 +387,7 @@ def may_hide_exit(mode, y0, y1, k, q):
 
 
 @kernel(fastmath={"contract"})
-def hidden_exit(mode, y0, y1, k, h, dense, q, tmp):
+def hidden_exit(mode, y0, y1, k, h, tab, q, tmp):
     """(theta, edge, value at the step start, value at theta) for an edge of ``mode``'s
     region crossed inside an accepted step whose ends are both inside it (a grazing contact
     that begins and ends between two step ends): theta in (0, 1) is a point beyond the
@@ -401,7 +424,7 @@ def hidden_exit(mode, y0, y1, k, h, dense, q, tmp):
             continue  # it cannot reach 0 within this step
         if _hermite_minimum(c0, c1, h * r0, h * r1) > 0.1 * h * max(-r0, r1):
             continue  # its cubic through the ends' values and rates stays well above 0
-        th, c = _edge_minimum(which, y0, k, h, dense, q, tmp)
+        th, c = _edge_minimum(which, y0, k, h, tab, q, tmp)
         if c <= 0.0:
             return th, which, c0, c
     return 0.0, -1, 0.0, 0.0
@@ -433,189 +456,229 @@ def close_phase(tally, mode, t_b, t_e, delta_b, delta_e, ki, gap, damper):
     return tally
 
 
-@kernel(fastmath={"contract"})
-def integrate(p, tab, opts, audit, rec, out):
-    """Integrate one run (parameter row ``p``) from paper eq. (14) to ``opts.t_end`` with
-    the ``EventTableau`` tab, and the energy audit's quadratures if ``audit``; record it
-    into the ``Recorder`` rec (capacity 0: count the rows only) and write its metrics into
-    the output row ``out``."""
-    a, e, dense, expo = tab.a, tab.e, tab.dense, tab.expo
-    t_end, rtol, h_max = opts.t_end, opts.rtol, opts.h_max
-    max_steps, max_switches, beta = opts.max_steps, opts.max_switches, opts.beta
-    bar = opts.barrier_power
-    q = np.empty(N_DERIVED)
-    derive(p, q)
-    q[Q_VMIX] = opts.velocity_mix
-    n = N_STATE + N_AUDIT if audit else N_STATE
-    s = a.shape[0]
-    cap = rec.t.shape[0]
-    d = q[Q_D]
-    gap = q[Q_GAP]
-    ki = q[Q_KI]
-    ci = q[Q_CI]
-    w_ref = q[Q_NU] / q[Q_KE]
-    scale = np.array([1.0, w_ref, q[Q_NU] / q[Q_R], d, d * w_ref, 1.0, 1.0])
-    v_tol = 1e-6 * d * w_ref
+def _driver(imex):
+    """The driver for one kind of method: ``imex`` is a constant of the compiled code, so
+    the explicit driver carries no IMEX code (it would nearly double its compile time)."""
 
-    y = np.zeros(n)
-    y1 = np.zeros(n)
-    ysw = np.zeros(n)
-    gtmp = np.zeros(N_STATE)
-    k = np.zeros((s, n))
-    initial_state(q, y)
-    c0 = y[2]
-    mode = FREE
-    fb = _eval_rhs(y, mode, q, n, k[0])
+    @kernel(fastmath={"contract"})
+    def integrate(p, tab, opts, audit, rec, out):
+        """Integrate one run (parameter row ``p``) from paper eq. (14) to ``opts.t_end`` with
+        the ``EventTableau`` tab, and the energy audit's quadratures if ``audit``; record it
+        into the ``Recorder`` rec (capacity 0: count the rows only) and write its metrics into
+        the output row ``out``."""
+        a, e, expo = tab.a, tab.e, tab.expo
+        t_end, rtol, h_max = opts.t_end, opts.rtol, opts.h_max
+        max_steps, max_switches, beta = opts.max_steps, opts.max_switches, opts.beta
+        bar = opts.barrier_power
+        q = np.empty(N_DERIVED)
+        derive(p, q)
+        q[Q_VMIX] = opts.velocity_mix
+        n = N_STATE + N_AUDIT if audit else N_STATE
+        last = tab.rows - 1  # k's row of f(y1)
+        cap = rec.t.shape[0]
+        d = q[Q_D]
+        gap = q[Q_GAP]
+        ki = q[Q_KI]
+        ci = q[Q_CI]
+        w_ref = q[Q_NU] / q[Q_KE]
+        scale = np.array([1.0, w_ref, q[Q_NU] / q[Q_R], d, d * w_ref, 1.0, 1.0])
+        v_tol = 1e-6 * d * w_ref
 
-    t = 0.0
-    h = min(1e-5, h_max, t_end)
-    log_err_prev = math.log(1e-4)
-    rejected_last = False
-    status = L.ST_OK
-    n_steps = 0
-    n_rej = 0
-    n_sw = 0
-    n_rec = record(rec, 0, t, y, mode, fb)
-    h_entry = np.zeros(3)  # first accepted step of the last phase in each mode
-    fresh = False
-
-    v_prev = hammer_velocity(y, q)  # v at the current step's start (hidden exits)
-    tally = Tally(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    t_phase = 0.0  # start of the current contact or sliding phase
-    delta_b = 0.0  # penetration at the start of the current contact phase
-    v2 = 0.0  # int v^2 dt over the current contact phase (barrier_power only)
-
-    while t < t_end:
-        if n_steps >= max_steps:
-            status = L.ST_MAX_STEPS
-            break
-        h = min(h, h_max)
-        if t + 1.01 * h >= t_end:
-            h = t_end - t
-        n_steps += 1
-        if audit:
-            err2 = rk_step(y, h, mode, q, a, e, k, y1, scale, rtol, N_STATE + N_AUDIT)
-        else:
-            err2 = rk_step(y, h, mode, q, a, e, k, y1, scale, rtol, N_STATE)
-        if not math.isfinite(err2):
-            n_rej += 1
-            rejected_last = True
-            h *= 0.2
-            if h < 1e-14 * (1.0 + t):
-                status = L.ST_NONFINITE
-                break
-            continue
-        log_err = 0.5 * math.log(max(err2, 1e-300))
-        fac = pi_control(log_err, log_err_prev, expo, beta, rejected_last)
-        if err2 > 1.0:
-            n_rej += 1
-            rejected_last = True
-            h *= fac
-            if h < 1e-14 * (1.0 + t):
-                status = L.ST_STEP_TOO_SMALL
-                break
-            continue
-        rejected_last = False
-        log_err_prev = max(log_err, -9.210340371976182)  # err_prev >= 1e-4
-        if fresh:
-            h_entry[mode] = h
-            fresh = False
-
-        g1 = validity(mode, y1, q)
-        th_hi = 1.0
-        edge = -1
-        g0 = 0.0
-        if g1 > 0.0:
-            # both ends inside the mode's region: was it left and re-entered in between?
-            which = -1
-            v_end = hammer_velocity(y1, q)
-            rising = v_prev < 0.0 < v_end  # delta' = v rises through 0: delta's minimum
-            v_prev = v_end
-            if (rising or mode != FREE) and may_hide_exit(mode, y, y1, k, q):
-                th, which, edge0, edge_th = hidden_exit(mode, y, y1, k, h, dense, q, gtmp)
-            if which >= 0:
-                edge = which
-                th_hi = th
-                g0 = edge0
-                g1 = edge_th
-        if g1 > 0.0:
-            if bar and mode == CONTACT:
-                v2 += _v2_integral(y, k, h, 1.0, dense, q, gtmp)
-            t = t + h if t + h < t_end else t_end
-            for m in range(n):
-                y[m] = y1[m]
-                k[0, m] = k[s - 1, m]
-            project_angle(y)
-            if cap > 0:
-                fb = rhs(y, mode, q, y1)
-                n_rec = record(rec, n_rec, t, y, mode, fb)
-            else:
-                n_rec += 1  # count only: the facade sizes the buffers from a first pass
-            h *= fac
-            continue
-
-        # The mode's region was left during this step: locate the switch.
-        if edge < 0:
-            g0 = validity(mode, y, q)
-        if g0 <= 0.0:
-            if t == t_phase and h > 1e-10 * (1.0 + t):
-                # A phase that looks invalid at its own start (a grazing switch, rounding):
-                # look closer with a shorter step instead of switching back at once.
-                h *= 0.25
-                n_rej += 1
-                continue
-            theta = 0.0  # already outside at the step start
-            for m in range(n):
-                ysw[m] = y[m]
-        else:
-            # (no projection of sin/cos here: it would move the state off the bracket's
-            # invalid end; the next accepted step projects)
-            theta = locate_switch(y, k, h, mode, edge, q, dense, n, g0, g1, th_hi,
-                                  1e-14 * (1.0 + t), ysw)  # fmt: skip
-            if bar and mode == CONTACT:
-                v2 += _v2_integral(y, k, h, theta, dense, q, gtmp)
-        t_sw = t + theta * h
-        delta = penetration(ysw, q)
-        if cap > 0:
-            fb = rhs(ysw, mode, q, y1)
-        n_rec = record(rec, n_rec, t_sw, ysw, mode, fb)
-
-        tally = deeper(close_phase(tally, mode, t_phase, t_sw, delta_b, delta, ki, gap,
-                                   ci * v2), -delta)  # fmt: skip
-        v2 = 0.0
-
-        new_mode = classify(ysw, q, mode, v_tol)
-        n_sw += 1
-        t = t_sw
-        for m in range(n):
-            y[m] = ysw[m]
-        if n_sw > max_switches:
-            status = L.ST_ZENO
-            break
-        mode = new_mode
-        t_phase = t
-        delta_b = delta
+        y = np.zeros(n)
+        y1 = np.zeros(n)
+        ysw = np.zeros(n)
+        gtmp = np.zeros(N_STATE)
+        k = np.zeros((tab.rows, n))
+        fi = np.zeros(a.shape[0])  # the IMEX step's implicit part at each stage
+        initial_state(q, y)
+        c0 = y[2]
+        mode = FREE
         fb = _eval_rhs(y, mode, q, n, k[0])
-        n_rec = record(rec, n_rec, t, y, mode, fb)
-        v_prev = hammer_velocity(y, q)
-        # Start the new phase with the step that worked at the start of the last phase in
-        # this mode: impacts repeat nearly alike, and contact is ~10x faster than flight.
-        h = h_entry[mode] if h_entry[mode] > 0.0 else max(h * fac, 1e-12)
-        fresh = True
 
-    # Close a phase still open at the end of the run (an open impact's deepest point so far
-    # is its end: switches update the maximum otherwise).
-    delta = penetration(y, q)
-    if mode == CONTACT and t > t_phase:
-        tally = deeper(tally, -delta)
-    tally = close_phase(tally, mode, t_phase, t, delta_b, delta, ki, gap, ci * v2)
-    write_metrics(out, q, status, t_end, t, y, c0, n, tally, n_steps, n_rej, n_sw, n_rec, bar)
+        t = 0.0
+        h = min(1e-5, h_max, t_end)
+        log_err_prev = math.log(1e-4)
+        rejected_last = False
+        status = L.ST_OK
+        n_steps = 0
+        n_rej = 0
+        n_sw = 0
+        n_rec = record(rec, 0, t, y, mode, fb)
+        h_entry = np.zeros(3)  # first accepted step of the last phase in each mode
+        fresh = False
+
+        v_prev = hammer_velocity(y, q)  # v at the current step's start (hidden exits)
+        tally = Tally(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        t_phase = 0.0  # start of the current contact or sliding phase
+        delta_b = 0.0  # penetration at the start of the current contact phase
+        v2 = 0.0  # int v^2 dt over the current contact phase (barrier_power only)
+
+        while t < t_end:
+            if n_steps >= max_steps:
+                status = L.ST_MAX_STEPS
+                break
+            h = min(h, h_max)
+            if t + 1.01 * h >= t_end:
+                h = t_end - t
+            n_steps += 1
+            if imex:
+                if audit:
+                    err2 = ark_step(y, h, mode, q, a, tab.ad, tab.b, e, tab.gamma, k, fi, y1,
+                                    scale, rtol, N_STATE + N_AUDIT)  # fmt: skip
+                else:
+                    err2 = ark_step(y, h, mode, q, a, tab.ad, tab.b, e, tab.gamma, k, fi, y1,
+                                    scale, rtol, N_STATE)  # fmt: skip
+            elif audit:
+                err2 = rk_step(y, h, mode, q, a, e, k, y1, scale, rtol, N_STATE + N_AUDIT)
+            else:
+                err2 = rk_step(y, h, mode, q, a, e, k, y1, scale, rtol, N_STATE)
+            if not math.isfinite(err2):
+                n_rej += 1
+                rejected_last = True
+                h *= 0.2
+                if h < 1e-14 * (1.0 + t):
+                    status = L.ST_NONFINITE
+                    break
+                continue
+            log_err = 0.5 * math.log(max(err2, 1e-300))
+            fac = pi_control(log_err, log_err_prev, expo, beta, rejected_last)
+            if err2 > 1.0:
+                n_rej += 1
+                rejected_last = True
+                h *= fac
+                if h < 1e-14 * (1.0 + t):
+                    status = L.ST_STEP_TOO_SMALL
+                    break
+                continue
+            rejected_last = False
+            log_err_prev = max(log_err, -9.210340371976182)  # err_prev >= 1e-4
+            if fresh:
+                h_entry[mode] = h
+                fresh = False
+
+            g1 = validity(mode, y1, q)
+            th_hi = 1.0
+            edge = -1
+            g0 = 0.0
+            if g1 > 0.0:
+                # both ends inside the mode's region: was it left and re-entered in between?
+                which = -1
+                v_end = hammer_velocity(y1, q)
+                rising = v_prev < 0.0 < v_end  # delta' = v rises through 0: delta's minimum
+                v_prev = v_end
+                if (rising or mode != FREE) and may_hide_exit(mode, y, y1, k, q):
+                    th, which, edge0, edge_th = hidden_exit(mode, y, y1, k, h, tab, q, gtmp)
+                if which >= 0:
+                    edge = which
+                    th_hi = th
+                    g0 = edge0
+                    g1 = edge_th
+            if g1 > 0.0:
+                if bar and mode == CONTACT:
+                    v2 += _v2_integral(y, k, h, 1.0, tab, q, gtmp)
+                t = t + h if t + h < t_end else t_end
+                for m in range(n):
+                    y[m] = y1[m]
+                    k[0, m] = k[last, m]
+                project_angle(y)
+                if imex:
+                    if mode == SLIDING:
+                        # back onto the sliding surface u = 0, which the IMEX stages hold only to
+                        # the step's error (the explicit pair keeps it to rounding)
+                        hold_sliding(y, q)
+                        _eval_rhs(y, mode, q, n, k[0])
+                if cap > 0:
+                    fb = rhs(y, mode, q, y1)
+                    n_rec = record(rec, n_rec, t, y, mode, fb)
+                else:
+                    n_rec += 1  # count only: the facade sizes the buffers from a first pass
+                h *= fac
+                continue
+
+            # The mode's region was left during this step: locate the switch.
+            if edge < 0:
+                g0 = validity(mode, y, q)
+            if g0 <= 0.0:
+                if t == t_phase and h > 1e-10 * (1.0 + t):
+                    # A phase that looks invalid at its own start (a grazing switch, rounding):
+                    # look closer with a shorter step instead of switching back at once.
+                    h *= 0.25
+                    n_rej += 1
+                    continue
+                theta = 0.0  # already outside at the step start
+                for m in range(n):
+                    ysw[m] = y[m]
+            else:
+                # (no projection of sin/cos here: it would move the state off the bracket's
+                # invalid end; the next accepted step projects)
+                theta = locate_switch(y, k, h, mode, edge, q, tab, n, g0, g1, th_hi,
+                                      1e-14 * (1.0 + t), ysw)  # fmt: skip
+                if bar and mode == CONTACT:
+                    v2 += _v2_integral(y, k, h, theta, tab, q, gtmp)
+            t_sw = t + theta * h
+            if imex:
+                if mode == SLIDING:
+                    # A sliding phase holds u = 0 exactly: what the integrator left of u at its
+                    # end is error (and its sign would decide the next mode).  Back onto u = 0.
+                    hold_sliding(ysw, q)
+            delta = penetration(ysw, q)
+            if cap > 0:
+                fb = rhs(ysw, mode, q, y1)
+            n_rec = record(rec, n_rec, t_sw, ysw, mode, fb)
+
+            tally = deeper(close_phase(tally, mode, t_phase, t_sw, delta_b, delta, ki, gap,
+                                       ci * v2), -delta)  # fmt: skip
+            v2 = 0.0
+
+            new_mode = classify(ysw, q, mode, v_tol)
+            n_sw += 1
+            t = t_sw
+            for m in range(n):
+                y[m] = ysw[m]
+            if n_sw > max_switches:
+                status = L.ST_ZENO
+                break
+            if imex:
+                if new_mode == SLIDING:
+                    hold_sliding(y, q)  # the grazing u at its start, within v_tol of 0, is 0
+            mode = new_mode
+            t_phase = t
+            delta_b = delta
+            fb = _eval_rhs(y, mode, q, n, k[0])
+            n_rec = record(rec, n_rec, t, y, mode, fb)
+            v_prev = hammer_velocity(y, q)
+            # Start the new phase with the step that worked at the start of the last phase in
+            # this mode: impacts repeat nearly alike, and contact is ~10x faster than flight.
+            h = h_entry[mode] if h_entry[mode] > 0.0 else max(h * fac, 1e-12)
+            fresh = True
+
+        # Close a phase still open at the end of the run (an open impact's deepest point so far
+        # is its end: switches update the maximum otherwise).
+        delta = penetration(y, q)
+        if mode == CONTACT and t > t_phase:
+            tally = deeper(tally, -delta)
+        tally = close_phase(tally, mode, t_phase, t, delta_b, delta, ki, gap, ci * v2)
+        write_metrics(out, q, status, t_end, t, y, c0, n, tally, n_steps, n_rej, n_sw, n_rec, bar)
+
+    return integrate
+
+
+integrate = _driver(False)
+integrate_imex = _driver(True)
 
 
 @kernel(fastmath={"contract"})
 def integrate_batch(rows, tab, opts, out):
-    """``integrate`` over each parameter row, unrecorded; one row's failure is only its
-    status."""
+    """``integrate`` over each parameter row with an explicit pair, unrecorded; one row's
+    failure is only its status."""
     rec = no_recorder()
     for i in range(rows.shape[0]):
         integrate(rows[i], tab, opts, False, rec, out[i])
+
+
+@kernel(fastmath={"contract"})
+def integrate_batch_imex(rows, tab, opts, out):
+    """``integrate_batch`` with an additive IMEX pair."""
+    rec = no_recorder()
+    for i in range(rows.shape[0]):
+        integrate_imex(rows[i], tab, opts, False, rec, out[i])

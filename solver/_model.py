@@ -286,13 +286,14 @@ def classify(y, q, exclude, v_tol):
     """The mode that starts at an event, decided from the state (docs/MODEL.md section 2).
 
     Away from u = 0 the sign of u decides (an event with u < 0 inside the barrier is an
-    entry, hence contact).  At u = 0, free needs u'_free >= 0 (F* <= 0), contact needs
-    u'_on <= 0 (F* >= F_c), sliding is the band between; for the exact velocity F* = S and
-    F_c = -k_i delta (v = 0 there).  Each mode gets a violation (N, 0 when its condition
-    holds) and the least-violating mode wins.  ``exclude``, the mode whose region the
-    trajectory just left, only breaks ties (violations equal to within rounding): at a
-    sliding exit F* = 0 exactly, and rounding must not send the trajectory back into the
-    mode it is leaving.
+    entry, hence contact), except at the end of a sliding phase, which holds v = 0: there
+    any v left is the integrator's error, and the forces decide.  At u = 0, free needs
+    u'_free >= 0 (F* <= 0), contact needs u'_on <= 0 (F* >= F_c), sliding is the band
+    between; for the exact velocity F* = S and F_c = -k_i delta (v = 0 there).  Each mode
+    gets a violation (N, 0 when its condition holds) and the least-violating mode
+    wins.  ``exclude``, the mode whose region the trajectory just left, only breaks ties
+    (violations equal to within rounding): at a sliding exit F* = 0 exactly, and rounding
+    must not send the trajectory back into the mode it is leaving.
 
     With the printed velocity, delta = 0 is a boundary too (delta' = v is not u): there the
     sign of v says whether the hammer goes in or out.
@@ -309,10 +310,13 @@ def classify(y, q, exclude, v_tol):
             return FREE
         s_force, band = _switch_forces(y, q)
     else:
-        if u < -v_tol:
-            return CONTACT  # the free region was left through delta = 0 while moving in
-        if u > v_tol:
-            return FREE
+        # Leaving sliding, v = 0 exactly (sliding holds it; what is left is integration
+        # error), so the forces alone decide.
+        if exclude != SLIDING:
+            if u < -v_tol:
+                return CONTACT  # the free region was left through delta = 0 while moving in
+            if u > v_tol:
+                return FREE
         s_force = suspension_force(y, q)
         band = -q[Q_KI] * delta
     viol = np.empty(3)
@@ -339,6 +343,14 @@ def initial_state(q, y):
 
 
 @kernel(inline="always", fastmath={"contract"})
+def hold_sliding(y, q):
+    """Put the state on the sliding surface u = 0 (``decision_velocity``) through h_dot:
+    sliding holds u' = 0 exactly, so any u left is the integrator's error."""
+    s = y[I_SIN]
+    y[4] = q[Q_D] * y[1] * (s + q[Q_VMIX] * (y[I_COS] - s))
+
+
+@kernel(inline="always", fastmath={"contract"})
 def project_angle(y):
     """Put (sin alpha, cos alpha) back on the unit circle.  They drift by ~rtol per step, so
     one Newton step for 1/sqrt(r2) about r2 = 1 is exact to O(drift^2) and avoids a sqrt
@@ -346,3 +358,16 @@ def project_angle(y):
     f = 1.5 - 0.5 * (y[I_SIN] * y[I_SIN] + y[I_COS] * y[I_COS])
     y[I_SIN] *= f
     y[I_COS] *= f
+
+
+@kernel(inline="always", fastmath={"contract"})
+def eval_rhs(y, mode, q, n, out):
+    """``rhs``, and with n > N_STATE the energy audit's three rates after the states;
+    returns F_b (N)."""
+    fb = rhs(y, mode, q, out)
+    if n > N_STATE:
+        w_in, diss, bar = audit_rates(y, fb, q)
+        out[N_STATE] = w_in
+        out[N_STATE + 1] = diss
+        out[N_STATE + 2] = bar
+    return fb

@@ -198,19 +198,22 @@ def simulate_scipy(
     impact_power: str = "penetration",
     rhs: str = "matrix",
     max_switches: int = 100_000,
+    method: str = "DOP853",
 ) -> ReferenceResult:
     """SciPy DOP853 with event-located switches and the sliding mode (docs/MODEL.md section 9's
     recipe).  ``atol`` applies to states scaled to O(1) (angle in rad, speeds by nu/k_e,
-    current by nu/r, lengths by the eccentricity)."""
+    current by nu/r, lengths by the eccentricity).  ``method``: any of ``solve_ivp``'s (the
+    work-precision diagram of ``scripts/bench_solver.py`` also runs Radau and LSODA)."""
     p = Parameters() if params is None else params
     if rhs not in ("matrix", "numba"):
         raise ValueError(f"`rhs` must be 'matrix' or 'numba'; got {rhs!r}")
     model = _Model(p, use_numba=(rhs == "numba"))
     return drive(model, T, rtol=rtol, atol=atol, impact_power=impact_power,
-                 max_switches=max_switches)  # fmt: skip
+                 max_switches=max_switches, method=method)  # fmt: skip
 
 
-def drive(model, T, *, rtol, atol, impact_power="penetration", max_switches=100_000):
+def drive(model, T, *, rtol, atol, impact_power="penetration", max_switches=100_000,
+          method="DOP853"):  # fmt: skip
     """Integrate ``model`` (the protocol of ``_Model``: initial_state, state_scale,
     exit_event, classify, penetration, unit_factors, and f(t, y, mode)) over [0, T] s,
     mode by mode, and return the metrics in SI."""
@@ -225,7 +228,7 @@ def drive(model, T, *, rtol, atol, impact_power="penetration", max_switches=100_
     sum_pen = sum_pos = slide_time = max_pen = 0.0
     for _ in range(max_switches):
         sol = solve_ivp(
-            model, (t, t_end), y, method="DOP853", rtol=rtol, atol=atol * scale,
+            model, (t, t_end), y, method=method, rtol=rtol, atol=atol * scale,
             events=model.exit_event(mode), args=(mode,),
         )  # fmt: skip
         if sol.status == -1:

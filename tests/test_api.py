@@ -94,15 +94,17 @@ def test_batch_rows_equal_single_runs(method):
 )
 def test_one_failing_row_leaves_the_others_untouched(method, failure):
     # A barrier damped so hard (c_i = 1e9 N s/m) that contact needs ~1e-9 s steps: the
-    # adaptive method spends its budget, the fixed-step one goes unstable.
+    # adaptive explicit method spends its budget, the fixed-step one goes unstable.
     c_i = np.array([1e3, 1e9, 1e3])
-    b = solver.simulate_batch({"c_i": c_i}, base=IMPACTING, method=method, T=0.5,
-                              max_steps=300_000 if method == "event" else 60_000)  # fmt: skip
+    extra = {"max_steps": 300_000, "integrator": "dopri5"} if method == "event" else {
+        "max_steps": 60_000}
+    b = solver.simulate_batch({"c_i": c_i}, base=IMPACTING, method=method, T=0.5, **extra)
     assert b.status.tolist() == [Status.OK, failure, Status.OK]
     assert np.isnan(b.pi_imp[1]) and np.isnan(b.pi_elec[1])
     assert b.pi_imp[0] == b.pi_imp[2] and b.pi_imp[0] > 0
     assert b.messages()[1] == solver.MESSAGES[failure]
-    good = solver.simulate(IMPACTING, method=method, T=0.5)
+    extra.pop("max_steps")
+    good = solver.simulate(IMPACTING, method=method, T=0.5, **extra)
     assert b.pi_imp[0] == good.pi_imp and b.pi_elec[0] == good.pi_elec
 
 

@@ -61,7 +61,11 @@ def test_the_solver_defaults_live_in_the_solver_alone():
         raw = compose_raw(f"solver={method}")["solver"]
         set_here = {k for k in defaults if raw.get(k) is not None}
         assert set_here == set(), f"conf/solver/{method}.yaml repeats {set_here}"
-        assert dict(make(f"solver={method}").spec.options) == dict(defaults)
+        # null takes the solver's default (rtol: the integrator's, solver.DEFAULT_RTOL)
+        resolved = solver.resolve_options(method, "penetration", 10.0, {})[1]
+        assert dict(make(f"solver={method}").spec.options) == resolved
+        assert {k: resolved[k] for k in defaults if defaults[k] is not None} == {
+            k: v for k, v in defaults.items() if v is not None}
         with pytest.raises(TypeError):  # and no caller can change them for everyone
             defaults["max_steps"] = 1
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from solver import Parameters
-from solver._event import locate_switch, pi_control, rk_step
+from solver._event import event_tableau, locate_switch, pi_control, rk_step
 from solver._model import (
     CONTACT,
     FREE,
@@ -119,7 +119,8 @@ def test_a_switch_is_located_where_the_validity_function_vanishes():
     g0, g1 = validity(FREE, y0, q), validity(FREE, y1, q)
     assert g0 > 0 >= g1
     out = np.zeros(n)
-    theta = locate_switch(y0, k, h, FREE, -1, q, DOPRI5.dense, n, g0, g1, 1.0, 1e-15, out)
+    tab = event_tableau(DOPRI5)
+    theta = locate_switch(y0, k, h, FREE, -1, q, tab, n, g0, g1, 1.0, 1e-15, out)
     assert 0.0 < theta < 1.0
     assert abs(penetration(out, q)) < 1e-12  # the entry is located on delta = 0
     assert hammer_velocity(out, q) < 0.0

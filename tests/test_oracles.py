@@ -3,6 +3,8 @@ convergence in the tolerance, the dimensionless form, and docs/MODEL.md section 
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 from conftest import IMPACTING, NO_IMPACT, REFERENCE_ROWS, SLIDING
@@ -22,11 +24,21 @@ def _stored(p: solver.Parameters, y: np.ndarray) -> float:
     return stored_energy(np.ascontiguousarray(y), q)
 
 
+@functools.cache
+def _scipy(p: solver.Parameters, T: float, rtol: float, atol: float = 1e-12):
+    return simulate_scipy(p, T=T, rtol=rtol, atol=atol)
+
+
+# Every oracle holds for each integrator of the event method.
+each_integrator = pytest.mark.parametrize("integrator", solver.INTEGRATORS)
+
+
+@each_integrator
 @pytest.mark.parametrize("p", CASES[1:], ids=CASE_IDS[1:])
 @pytest.mark.parametrize("rtol", [1e-5, 1e-7, 1e-9])
-def test_work_energy_balance(p, rtol):
+def test_work_energy_balance(p, rtol, integrator):
     """int nu c dt = dissipation + barrier work + Delta E (docs/MODEL.md section 2)."""
-    r = solver.simulate(p, T=1.0, rtol=rtol, audit=True)
+    r = solver.simulate(p, T=1.0, rtol=rtol, audit=True, integrator=integrator)
     e = r.energy
     y0 = np.array([0.0, 0.0, p.nu / p.r, 0.0, 0.0])
     d_stored = _stored(p, r.final_state) - _stored(p, y0)
@@ -37,11 +49,12 @@ def test_work_energy_balance(p, rtol):
     assert r.pi_elec * 1.0 == pytest.approx(e["input"], rel=1e-12)
 
 
+@each_integrator
 @pytest.mark.parametrize("p", CASES, ids=CASE_IDS)
-def test_event_method_matches_scipy_dop853(p):
+def test_event_method_matches_scipy_dop853(p, integrator):
     """SciPy DOP853 at rtol 1e-10 on docs/MODEL.md's mass-matrix equations, written separately."""
-    ref = simulate_scipy(p, T=0.5, rtol=1e-10, atol=1e-12)
-    ev = solver.simulate(p, T=0.5, rtol=1e-9)
+    ref = _scipy(p, 0.5, 1e-10)
+    ev = solver.simulate(p, T=0.5, rtol=1e-9, integrator=integrator)
     assert ev.ok
     assert (ev.n_imp, ev.n_slide) == (ref.n_imp, ref.n_slide)
     assert ev.pi_elec == pytest.approx(ref.pi_elec, rel=1e-8)
@@ -58,13 +71,14 @@ def test_the_sliding_case_really_slides_and_the_others_do_not():
     assert solver.simulate(NO_IMPACT, T=0.5).n_imp == 0
 
 
+@each_integrator
 @pytest.mark.parametrize("p", CASES[1:], ids=CASE_IDS[1:])
-def test_metrics_converge_as_rtol_tightens(p):
-    tight = solver.simulate(p, T=1.0, rtol=1e-11)
+def test_metrics_converge_as_rtol_tightens(p, integrator):
+    tight = solver.simulate(p, T=1.0, rtol=1e-11, integrator="dopri5")
     rtols = [1e-4, 1e-6, 1e-8]
     errs = []
     for rtol in rtols:
-        r = solver.simulate(p, T=1.0, rtol=rtol)
+        r = solver.simulate(p, T=1.0, rtol=rtol, integrator=integrator)
         assert (r.n_imp, r.n_slide) == (tight.n_imp, tight.n_slide)
         err = max(abs(r.pi_imp / tight.pi_imp - 1), abs(r.pi_elec / tight.pi_elec - 1))
         errs.append(err)
@@ -116,17 +130,43 @@ def test_dimensionless_scales_and_groups():
     )  # fmt: skip
 
 
+# Each integrator at the default rtol lands within 1.5e-5 of the reference values
+# (scripts/bench_solver.py); the project asks for 1e-4.
+ACCURACY = {"ark548": 3e-5, "dopri5": 3e-5}
+
+
 @pytest.mark.slow
+@pytest.mark.parametrize("integrator", solver.INTEGRATORS)
 @pytest.mark.parametrize("row", REFERENCE_ROWS, ids=lambda r: f"kh1_mh={r[0]:g}-g={r[1]:g}")
-def test_model_md_reference_values(row):
+def test_model_md_reference_values(row, integrator):
     ratio, gap, pi_imp, pi_elec, n_imp, n_slide, slide_time = row
-    r = solver.simulate(solver.Parameters.from_ratios(stiffness_ratio=ratio, gap=gap), T=10.0)
+    r = solver.simulate(solver.Parameters.from_ratios(stiffness_ratio=ratio, gap=gap), T=10.0,
+                        integrator=integrator)  # fmt: skip
     assert r.ok
     assert (r.n_imp, r.n_slide) == (n_imp, n_slide)
-    # the issue's target is 1e-4; the default rtol = 1e-5 lands within 1.5e-5
-    assert r.pi_imp == pytest.approx(pi_imp, rel=3e-5)
-    assert r.pi_elec == pytest.approx(pi_elec, rel=3e-5)
+    assert r.pi_imp == pytest.approx(pi_imp, rel=ACCURACY[integrator])
+    assert r.pi_elec == pytest.approx(pi_elec, rel=ACCURACY[integrator])
     assert r.slide_time == pytest.approx(slide_time, abs=1e-4)
+
+
+def test_the_imex_integrator_is_free_of_the_electrical_step_limit():
+    """DOPRI5's steps are capped at ~2 ms by the armature circuit (~5,500 per 10-s run); the
+    IMEX step is not (at most 4,000 at the same rtol, 1e-5).  With a tenth of the inductance the
+    cap falls tenfold and DOPRI5 needs ~50,000 steps; the IMEX step fewer than 8,000."""
+    rows = np.array([r[:2] for r in REFERENCE_ROWS])
+    cols = {"stiffness_ratio": rows[:, 0], "gap": rows[:, 1]}
+    imex = solver.simulate_batch(cols, T=10.0, integrator="ark548", rtol=1e-5)
+    dopri = solver.simulate_batch(cols, T=10.0, integrator="dopri5", rtol=1e-5)
+    assert (imex.status == 0).all() and (dopri.status == 0).all()
+    assert imex.n_steps.max() <= 4000 and dopri.n_steps.min() > 5000, (imex.n_steps,
+                                                                        dopri.n_steps)
+    cols["l"] = np.full(len(rows), solver.Parameters().l / 10)
+    imex = solver.simulate_batch(cols, T=10.0, integrator="ark548", rtol=1e-5)
+    dopri = solver.simulate_batch(cols, T=10.0, integrator="dopri5", rtol=1e-5)
+    assert imex.n_steps.max() <= 8000 and dopri.n_steps.min() > 40_000, (imex.n_steps,
+                                                                         dopri.n_steps)
+    np.testing.assert_allclose(imex.pi_imp, dopri.pi_imp, rtol=1e-4)
+    np.testing.assert_allclose(imex.pi_elec, dopri.pi_elec, rtol=1e-4)
 
 
 @pytest.mark.slow
@@ -184,10 +224,11 @@ def test_scipy_with_the_jitted_rhs_is_the_same_model():
     ],
     ids=["robust-2810-0.005", "sensitivity-3300-0.004"],
 )
-def test_grazing_switches_complete_and_match_scipy(p, T):
-    ev = solver.simulate(p, T=T, rtol=1e-9)
-    ref = simulate_scipy(p, T=T, rtol=1e-10)
-    assert ev.ok and solver.simulate(p, T=T).ok
+@each_integrator
+def test_grazing_switches_complete_and_match_scipy(p, T, integrator):
+    ev = solver.simulate(p, T=T, rtol=1e-9, integrator=integrator)
+    ref = _scipy(p, T, 1e-10)
+    assert ev.ok and solver.simulate(p, T=T, integrator=integrator).ok
     assert (ev.n_imp, ev.n_slide) == (ref.n_imp, ref.n_slide)
     assert ev.pi_imp == pytest.approx(ref.pi_imp, rel=1e-7)
     assert ev.slide_time == pytest.approx(ref.slide_time, abs=1e-8)
