@@ -2,6 +2,7 @@
 
     python scripts/bench_solver.py [--repeat 7] [--no-scipy] [--json]
     python scripts/bench_solver.py --work-precision [--out docs/work_precision.png]
+    python scripts/bench_solver.py --grazing
 
 For each point: the event method (default rtol, one core), the paper's RK4 scheme (numba),
 and SciPy solve_ivp (DOP853, rtol 1e-8) on the same model and switching logic, with the
@@ -20,6 +21,9 @@ contact is 1-2 micrometres deep (tests/test_grazing.py).  Methods: the event met
 each integrator (DOPRI5, the default, and the IMEX ARK5(4)), the paper's RK4 scheme at
 several dt_impact, and SciPy's DOP853, Radau and LSODA on the same model and switching, with
 events.  It prints the table and writes the PNG.
+
+``--grazing`` prints the grazing designs' counts and pi_imp with each integrator at its
+default, against a reference whose steps are shorter than any contact (tests/test_grazing.py).
 
 ``--json`` prints only one JSON object of timings (ms per 10-s run on the four points: the
 event method through ``simulate`` and inside one ``simulate_batch`` call, and paper_rk4
@@ -189,6 +193,28 @@ def _wp_methods(scipy: bool):
     return out
 
 
+# The designs where the default once missed contacts, then the onset designs.
+GRAZING = [(957.0, 0.0692), (1760.0, 0.038), *ONSET]
+
+
+def grazing() -> None:
+    print(f"machine: {machine()}\n")
+    runs = [("dopri5, default", {"integrator": "dopri5"}),
+            ("ark548, default", {"integrator": "ark548"}),
+            ("ark548, rtol 1e-5", {"integrator": "ark548", "rtol": 1e-5})]  # fmt: skip
+    print("| design (k_h1/m_h, g) | reference (max_step 2e-5) | "
+          + " | ".join(name for name, _ in runs) + " |")  # fmt: skip
+    print("|---" * (2 + len(runs)) + "|")
+    for ratio, gap in GRAZING:
+        p = _design(ratio, gap)
+        ref = solver.simulate(p, rtol=1e-9, max_step=2e-5)
+        cells = [f"{ref.n_imp} impacts, {ref.pi_imp:.5g} W"]
+        for _, kw in runs:
+            r = solver.simulate(p, **kw)
+            cells.append(f"{r.n_imp} impacts, {r.pi_imp:.5g} W ({r.pi_imp / ref.pi_imp - 1:+.1e})")
+        print(f"| ({ratio:g}, {gap:g}) | " + " | ".join(cells) + " |", flush=True)
+
+
 def work_precision(out_png: Path, scipy: bool) -> None:
     import matplotlib
 
@@ -256,6 +282,7 @@ def main() -> None:
     ap.add_argument("--json", action="store_true", help="print only the timings, as JSON")
     ap.add_argument("--work-precision", action="store_true",
                     help="draw the work-precision diagram (see the docstring)")
+    ap.add_argument("--grazing", action="store_true", help="the grazing designs' table")
     ap.add_argument("--out", type=Path,
                     default=Path(__file__).resolve().parents[1] / "docs" / "work_precision.png")
     args = ap.parse_args()
@@ -264,6 +291,9 @@ def main() -> None:
         return
     if args.work_precision:
         work_precision(args.out, scipy=not args.no_scipy)
+        return
+    if args.grazing:
+        grazing()
         return
     from solver import nondim
     from solver.reference import simulate_scipy
