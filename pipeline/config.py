@@ -363,7 +363,7 @@ class SolverConf(_ReadOnly):
     method: str = "event"
     T: float = 10.0  # s
     impact_power: str = "penetration"
-    integrator: str | None = None  # event: ark548 (default) | dopri5
+    integrator: str | None = None  # event: dopri5 (default) | ark548
     rtol: float | None = None  # event
     max_steps: int | None = None
     max_switches: int | None = None  # event

@@ -33,8 +33,11 @@ are quintic Hermite polynomials through their values, first and second derivativ
 ends (alpha'' and h'' are rates of the state, c'' = -(r c' + k_e alpha'') / l follows from the
 circuit), so their error is O(h^6) on top of the ends' own; alpha_dot and h_dot are the
 derivatives of those polynomials, so that v = delta' holds exactly along the step; sin and
-cos are taken of the interpolated alpha.  The energy audit's integrals are consistent with
-it (``hermite_dense``).
+cos are taken of the interpolated alpha (the carried pair at the step's ends differs from
+them by its drift, ~1e-6 rad per 0.6 s; the start's pair turned by the change of alpha,
+consistent at theta = 0, was tried: it moved one onset design's pi_imp error from -5.1e-4
+to -5.0e-3, which is what those designs' 1-2 um contacts make of a 1e-8 m change).  The
+energy audit's integrals are consistent with the extension (``hermite_dense``).
 """
 
 from __future__ import annotations

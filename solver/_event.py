@@ -458,7 +458,8 @@ def close_phase(tally, mode, t_b, t_e, delta_b, delta_e, ki, gap, damper):
 
 def _driver(imex):
     """The driver for one kind of method: ``imex`` is a constant of the compiled code, so
-    the explicit driver carries no IMEX code (it would nearly double its compile time)."""
+    the explicit driver carries no IMEX step (which nearly doubled its compile time); only
+    ``continuous`` still dispatches on the kind at run time."""
 
     @kernel(fastmath={"contract"})
     def integrate(p, tab, opts, audit, rec, out):

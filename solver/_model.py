@@ -286,8 +286,7 @@ def classify(y, q, exclude, v_tol):
     """The mode that starts at an event, decided from the state (docs/MODEL.md section 2).
 
     Away from u = 0 the sign of u decides (an event with u < 0 inside the barrier is an
-    entry, hence contact), except at the end of a sliding phase, which holds v = 0: there
-    any v left is the integrator's error, and the forces decide.  At u = 0, free needs
+    entry, hence contact).  At u = 0, free needs
     u'_free >= 0 (F* <= 0), contact needs u'_on <= 0 (F* >= F_c), sliding is the band
     between; for the exact velocity F* = S and F_c = -k_i delta (v = 0 there).  Each mode
     gets a violation (N, 0 when its condition holds) and the least-violating mode
@@ -310,13 +309,10 @@ def classify(y, q, exclude, v_tol):
             return FREE
         s_force, band = _switch_forces(y, q)
     else:
-        # Leaving sliding, v = 0 exactly (sliding holds it; what is left is integration
-        # error), so the forces alone decide.
-        if exclude != SLIDING:
-            if u < -v_tol:
-                return CONTACT  # the free region was left through delta = 0 while moving in
-            if u > v_tol:
-                return FREE
+        if u < -v_tol:
+            return CONTACT  # the free region was left through delta = 0 while moving in
+        if u > v_tol:
+            return FREE
         s_force = suspension_force(y, q)
         band = -q[Q_KI] * delta
     viol = np.empty(3)

@@ -242,7 +242,7 @@ def _additive(name, order, c, a, ai, b, b_hat) -> AdditiveTableau:
 
 # Kennedy & Carpenter (2003), "Additive Runge-Kutta schemes for convection-diffusion-reaction
 # equations", Appl. Numer. Math. 44: ARK4(3)6L[2]SA and ARK5(4)8L[2]SA, explicit (ERK) and
-# implicit (ESDIRK) tables.  ``tests/test_tableau.py`` checks every order condition of both
+# implicit (ESDIRK) tables.  ``tests/test_imex.py`` checks every order condition of both
 # pairs, the coupling conditions included.
 _G4 = Fr(1, 4)
 _ARK4_B = [Fr(82889, 524892), Fr(0), Fr(15625, 83664), Fr(69875, 102672), Fr(-2260, 8211),

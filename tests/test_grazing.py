@@ -91,4 +91,4 @@ def test_a_free_hammer_inside_the_barrier_is_not_a_hidden_contact():
     for integrator in solver.INTEGRATORS:
         r = solver.simulate(_design(3830.0, 0.006), integrator=integrator)
         assert r.ok and (r.n_imp, r.n_slide) == (121, 61)
-    assert r.n_steps < 10_000
+        assert r.n_steps < 10_000

@@ -172,7 +172,7 @@ def test_a_step_ten_times_past_the_explicit_limit_is_stable(tab):
 def test_the_hermite_extension_converges_inside_the_step(tab, slopes):
     """Inside a step the positions' error falls like h^(p+1) (the ends' own error; the
     quintic's is h^6), the velocities' like h^p: they are the positions' derivatives, so
-    the ends' error counts divided by h.  For ARK5(4) (the default) that is an extension of
+    the ends' error counts divided by h.  For ARK5(4) (the one offered) that is an extension of
     order 4 in every state; ARK4(3)'s velocities have order 3."""
     q, y, scale = _setup()
     hs = np.array([1e-3, 5e-4, 2.5e-4])
