@@ -37,6 +37,24 @@ def slurm_cluster(cl: ClusterConf):
     return SLURMCluster(**kwargs)
 
 
+def first_worker(client: Any, cl: ClusterConf, where: str, remedy: str,
+                 say: Any = print) -> None:  # fmt: skip
+    """Wait for ``client``'s first worker up to ``cluster.worker_timeout``, saying what it
+    waits for; a ``ClusterError`` naming the wait and the way out if none joins."""
+    if client.scheduler_info()["workers"]:
+        return
+    say(f"dask: waiting up to {cl.worker_timeout:g} s (cluster.worker_timeout) for a first "
+        f"worker of {where}", flush=True)  # fmt: skip
+    try:
+        client.wait_for_workers(1, timeout=cl.worker_timeout)
+    except TimeoutError:
+        raise ClusterError(
+            f"no Dask worker joined {where} within `cluster.worker_timeout` = "
+            f"{cl.worker_timeout:g} s; {remedy}, or raise cluster.worker_timeout; what is "
+            "done is kept"
+        ) from None
+
+
 @contextlib.contextmanager
 def open_client(cl: ClusterConf) -> Iterator[Any]:
     """A ``distributed.Client`` for the cluster configuration, closed on exit."""
@@ -44,18 +62,22 @@ def open_client(cl: ClusterConf) -> Iterator[Any]:
 
     if cl.kind == "address" or cl.address:
         try:
-            client = Client(cl.address, timeout="30s")
+            client = Client(cl.address, timeout=f"{cl.worker_timeout}s")
         except (OSError, ValueError, TypeError) as exc:  # unreachable, or a bad address
             raise ClusterError(
                 f"cannot reach the Dask scheduler at `cluster.address` {cl.address!r} ({exc}); "
                 "start it (`dask scheduler`) or correct the address; what is done is kept"
             ) from None
         with client:
+            first_worker(client, cl, f"the scheduler at {cl.address}",
+                         f"start one (`dask worker {cl.address}`)")  # fmt: skip
             yield client
     elif cl.kind == "slurm":
         with slurm_cluster(cl) as cluster:
             cluster.scale(jobs=cl.n_workers or 1)
             with Client(cluster) as client:
+                first_worker(client, cl, "the SLURM jobs",
+                             "check the jobs' state (`squeue`) and the queue's limits")
                 yield client
     else:
         n = cl.n_workers or os.cpu_count() or 1

@@ -422,6 +422,9 @@ class ClusterConf(_ReadOnly):
     kind: str = "local"  # local | address | slurm | serial (no Dask, in this process)
     n_workers: int | None = None  # local: default one per core; slurm: number of jobs
     address: str | None = None  # address: tcp://HOST:PORT of a running dask scheduler
+    # address and slurm: how long to wait (s) to reach the scheduler, then for its first
+    # worker, before stopping with an error (a scheduler with no workers waits forever)
+    worker_timeout: float = 60.0
     dashboard_address: str = ":8787"
     # slurm (dask_jobqueue.SLURMCluster)
     queue: str | None = None
@@ -446,6 +449,10 @@ class ClusterConf(_ReadOnly):
                   "scheme tcp, tls, ucx, ws or wss)")  # fmt: skip
         _count("cluster.cores", self.cores)
         _count("cluster.processes", self.processes)
+        t = self.worker_timeout
+        if isinstance(t, bool) or not isinstance(t, (int, float)) or not 0 < t <= 3600:
+            _fail("cluster.worker_timeout", t, "a number of seconds in (0, 3600]")
+        self.worker_timeout = float(t)
         self._seal()
 
 

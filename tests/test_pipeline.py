@@ -363,14 +363,43 @@ def test_a_sensitivity_sweep_whose_runs_all_fail_still_reports(tmp_path):
 
 def test_an_unreachable_scheduler_is_a_clear_error(tmp_path):
     port = _free_port()  # nothing listens there
+    t0 = time.monotonic()
     out = run_pipeline(*QUICK, f"cluster.address=tcp://127.0.0.1:{port}",
-                       f"store={tmp_path / 'a.zarr'}")  # fmt: skip
+                       "cluster.worker_timeout=5", f"store={tmp_path / 'a.zarr'}")  # fmt: skip
+    assert time.monotonic() - t0 < 30  # the timeout, the start and the compile-free exit
     assert out.returncode == 2 and "Traceback" not in out.stderr
     assert f"cannot reach the Dask scheduler at `cluster.address` 'tcp://127.0.0.1:{port}'" in (
         out.stderr
     )
     again = run_pipeline(*QUICK, "cluster=serial", f"store={tmp_path / 'a.zarr'}")
     assert again.returncode == 0 and "found 0 of 9 blocks done" in again.stdout
+
+
+def test_a_scheduler_without_workers_stops_with_a_clear_error(tmp_path):
+    """A real `dask scheduler` on loopback with no worker: the driver says what it waits
+    for, waits `cluster.worker_timeout`, then stops with one error line (it used to wait
+    forever)."""
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    sched = subprocess.Popen([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port",
+                              str(port), "--no-dashboard"], stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL)  # fmt: skip
+    try:
+        with Client(address, timeout="60s"):
+            pass  # the scheduler is up
+        t0 = time.monotonic()
+        out = run_pipeline(*QUICK, f"cluster.address={address}", "cluster.worker_timeout=3",
+                           f"store={tmp_path / 'a.zarr'}")  # fmt: skip
+        waited = time.monotonic() - t0
+    finally:
+        sched.terminate()
+        sched.wait(timeout=20)
+    assert out.returncode == 2 and "Traceback" not in out.stderr, out.stderr
+    assert f"waiting up to 3 s (cluster.worker_timeout) for a first worker of the scheduler " \
+           f"at {address}" in out.stdout  # fmt: skip
+    assert (f"error: no Dask worker joined the scheduler at {address} within "
+            "`cluster.worker_timeout` = 3 s; start one") in out.stderr  # fmt: skip
+    assert 3 <= waited < 60
 
 
 @pytest.mark.parametrize("override", ["+sweep.sampels=50", "+foo=1"], ids=["typo", "top-level"])

@@ -11,3 +11,4 @@ memory: 4GB
 walltime: "01:00:00"
 job_extra_directives: []
 dry_run: false
+worker_timeout: 60         # s: for the first worker job to start
