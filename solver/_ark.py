@@ -63,6 +63,17 @@ from ._model import (
 
 
 @kernel(inline="always", fastmath={"contract"})
+def explicit_stage(y, h, a, k, i, n, out):
+    """out = y + h sum_j<i a[i, j] k[j]: stage i's argument from the stages before it (the
+    explicit part of any Runge-Kutta step here; inlined, so n stays a constant)."""
+    for m in range(n):
+        acc = 0.0
+        for j in range(i):
+            acc += a[i, j] * k[j, m]
+        out[m] = y[m] + h * acc
+
+
+@kernel(inline="always", fastmath={"contract"})
 def ark_step(y, h, mode, q, a, ad, b, e, gamma, k, fi, ytmp, scale, rtol, n):
     """One step of the additive pair from y with k[0] = f(y): explicit table ``a``,
     ``ad`` = implicit table minus explicit below the diagonal, diagonal ``gamma``.  Writes
@@ -82,11 +93,7 @@ def ark_step(y, h, mode, q, a, ad, b, e, gamma, k, fi, ytmp, scale, rtol, n):
     den = 1.0 / (1.0 + hg * r_l)
     fi[0] = nu_l - r_l * y[2] - ke_l * y[1]
     for i in range(1, s):
-        for m in range(n):
-            acc = 0.0
-            for j in range(i):
-                acc += a[i, j] * k[j, m]
-            ytmp[m] = y[m] + h * acc
+        explicit_stage(y, h, a, k, i, n, ytmp)
         acc = 0.0
         for j in range(i):
             acc += ad[i, j] * fi[j]

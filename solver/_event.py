@@ -36,7 +36,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import _layout as L
-from ._ark import _GAUSS_W, _GAUSS_X, ark_step, hermite_dense
+from ._ark import _GAUSS_W, _GAUSS_X, ark_step, explicit_stage, hermite_dense
 from ._cache import kernel
 from ._model import (
     CONTACT,
@@ -154,11 +154,7 @@ def rk_step(y, h, mode, q, a, e, k, ytmp, scale, rtol, n):
     that halves the cost of a step against a runtime ``n`` (``scripts/bench_solver.py``)."""
     s = a.shape[0]
     for i in range(1, s):
-        for m in range(n):
-            acc = 0.0
-            for j in range(i):
-                acc += a[i, j] * k[j, m]
-            ytmp[m] = y[m] + h * acc
+        explicit_stage(y, h, a, k, i, n, ytmp)
         _eval_rhs(ytmp, mode, q, n, k[i])
     err2 = 0.0
     for m in range(1, N_STATE):

@@ -38,9 +38,9 @@ there it is no faster than DOPRI5 at 1e-5 on the paper's motor.
 So DOPRI5 stays the default: on the paper's motor it is the fastest method at the accuracy
 the study needs.  ``integrator="ark548"`` is the choice for a stiffer circuit (smaller l/r,
 where DOPRI5's cap falls with it: 4.8x faster at l/10) or a looser tolerance (rtol 1e-4:
-1,300-2,000 steps, pi within 3e-4).  ARK4(3) is kept for the measurements only: it needs
-more steps than ARK5(4) for the same error, and its velocities' continuous extension has
-order 3.
+1,300-2,000 steps, pi within 3e-4).  ARK4(3) is kept and tested (``tests/test_imex.py``)
+but not offered: in development runs it needed more steps than ARK5(4) for the same
+error, and its velocities' continuous extension has order 3.
 
 DOPRI5 over other explicit pairs: a higher-order pair (DOP853, real stability interval
 ~6) cannot stretch its steps by more than about 2x against the same bound and pays 12

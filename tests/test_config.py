@@ -131,6 +131,8 @@ def test_unknown_sweep_fails_listing_the_options():
         ("solver.dt_free=1e-4", r"`solver.dt_free` must be unset for method 'event'"),
         ("cluster.kind=cloud", r"`cluster.kind` must be one of local, address, slurm, serial"),
         ("cluster.n_workers=0", r"`cluster.n_workers` must be an integer >= 1"),
+        ("solver.integrator=rk45", r"solver: `integrator` must be one of ark548, dopri5; "
+                                   r"got 'rk45'"),
         ("cluster.worker_timeout=0", r"`cluster.worker_timeout` must be a number of seconds "
                                      r"in \(0, 3600\]; got 0"),
     ],
