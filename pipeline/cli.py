@@ -4,8 +4,10 @@ exceptions in one place (``exit_code``)."""
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -13,7 +15,7 @@ from typing import Any
 from . import store
 from .cluster import ClusterError
 from .config import Config, ConfigError, load
-from .execute import BlockDone, BlockFailed, open_executor
+from .execute import BlockDone, BlockFailed, Executor, StoreWriteFailed, open_executor
 from .plan import Plan, make_plan
 
 
@@ -25,22 +27,23 @@ class Interrupted(Exception):
     """The user stopped the run (Ctrl-C); what is done is kept."""
 
 
-# The exceptions a job ends with, and their exit codes (2: the input is wrong).
-EXIT_CODES: dict[type[BaseException], int] = {
-    ConfigError: 2,
-    store.StoreError: 2,
-    ClusterError: 2,
-    BlocksFailed: 1,
-    Interrupted: 130,
+# The exceptions a job ends with, their exit codes (2: the input is wrong) and whether
+# their message is an `error:` line.
+EXIT_CODES: dict[type[BaseException], tuple[int, bool]] = {
+    ConfigError: (2, True),
+    store.StoreError: (2, True),
+    ClusterError: (2, True),
+    StoreWriteFailed: (1, True),
+    BlocksFailed: (1, False),
+    Interrupted: (130, False),
 }
 
 
 def exit_code(exc: BaseException) -> int:
     """Print the message of an exception that ends the job; return the exit code."""
-    for kind, code in EXIT_CODES.items():
+    for kind, (code, is_error) in EXIT_CODES.items():
         if isinstance(exc, kind):
-            prefix = "error: " if code == 2 else ""
-            print(f"{prefix}{exc}", file=sys.stderr)
+            print(f"{'error: ' if is_error else ''}{exc}", file=sys.stderr)
             return code
     raise exc
 
@@ -79,12 +82,30 @@ def report_only(cfg: Config) -> int:
     url = store.normalize(cfg.store_path())
     if not store.exists(url):
         raise ConfigError(f"`store` {url!r} does not exist; run the sweep first")
-    if not store.is_cube(url):
+    if not str(store.root_attrs(url).get("format", "")).startswith(store.FAMILY):
         raise store.StoreError(f"`store` {url!r} is not a cube made by this pipeline; there is "
                                "nothing to report")  # fmt: skip
-    summarise(url)
-    print(f"report: {write_report(url, cfg)}")
+    store.check_whole(url)
+    with reading(url):
+        summarise(url)
+        print(f"report: {write_report(url, cfg)}")
     return 0
+
+
+@contextlib.contextmanager
+def reading(url: str) -> Iterator[None]:
+    """Turn a failed read of the cube into a ``StoreError`` naming the chunks that cannot be
+    read back, and the way out."""
+    try:
+        yield
+    except (ValueError, OSError, RuntimeError) as exc:
+        damage = store.unreadable(url)
+        if not damage:
+            raise
+        raise store.StoreError(
+            f"`store` {url!r}: {store.describe(damage)}; delete those files and run the "
+            "same sweep again: their blocks are computed again"
+        ) from exc
 
 
 def run_sweep(cfg: Config) -> int:
@@ -96,13 +117,20 @@ def run_sweep(cfg: Config) -> int:
 def _run_sweep(cfg: Config, url: str) -> int:
     t_start = time.perf_counter()
     plan = make_plan(cfg.sweep)
-    opened = store.open_for_run(url, plan, cfg, overwrite=cfg.overwrite)
-    todo = announce(opened, plan)
-    tally = execute(opened.target, plan, todo, cfg)
+    store.check_usable(url, cfg, overwrite=cfg.overwrite)  # refusals before the cluster
+    try:
+        with open_executor(cfg.cluster, announce=_say) as executor:  # no store before it
+            opened = store.open_for_run(url, plan, cfg, overwrite=cfg.overwrite)
+            todo = announce(opened, plan)
+            tally = execute(executor, opened.target, plan, todo, cfg)
+    except KeyboardInterrupt:  # before the first block: the runs' own case is in execute
+        raise Interrupted(f"interrupted before any block was computed; {url} holds "
+                          "nothing new: run the same command again") from None  # fmt: skip
     finish(opened.target, tally, todo, t_start)
-    summarise(url)
-    if cfg.report and not tally.errors:
-        print(f"report: {write_report(url, cfg)}")
+    with reading(url):
+        summarise(url)
+        if cfg.report and not tally.errors:
+            print(f"report: {write_report(url, cfg)}")
     print(f"wall time {time.perf_counter() - t_start:.1f} s")
     if tally.errors:
         raise BlocksFailed(
@@ -130,20 +158,20 @@ def _run_adaptive(cfg: Config, study, url: str, t_start: float) -> int:
     from . import adaptive
 
     try:
-        cube, origin = adaptive.open_cube(url, study, cfg, cfg.overwrite)
-        if origin == "remade":
-            print(f"the store at {url} was left before its template was complete (nothing "
-                  "had been computed): making it anew")  # fmt: skip
-        print(f"store: {url} ({origin})")
-        print(
-            f"plan: adaptive study, cases {', '.join(n for n, _ in study.cases)}; "
-            f"{len(study.lattice.start())} starting designs, {study.lattice.levels} "
-            f"refinement levels, delta {cfg.sweep.indifference:g} W, target PCS "
-            f"{cfg.sweep.pcs:g}, budget {study.max_runs} runs per case, at most "
-            f"{len(study.schedule)} rounds"
-        )
-        sys.stdout.flush()
-        with open_executor(cfg.cluster, announce=_say) as executor:
+        with open_executor(cfg.cluster, announce=_say) as executor:  # no store before it
+            cube, origin = adaptive.open_cube(url, study, cfg, cfg.overwrite)
+            if origin == "remade":
+                print(f"the store at {url} was left before its template was complete "
+                      "(nothing had been computed): making it anew")  # fmt: skip
+            print(f"store: {url} ({origin})")
+            print(
+                f"plan: adaptive study, cases {', '.join(n for n, _ in study.cases)}; "
+                f"{len(study.lattice.start())} starting designs, {study.lattice.levels} "
+                f"refinement levels, delta {cfg.sweep.indifference:g} W, target PCS "
+                f"{cfg.sweep.pcs:g}, budget {study.max_runs} runs per case, at most "
+                f"{len(study.schedule)} rounds"
+            )
+            sys.stdout.flush()
             runs = adaptive.Runs(study, cube, executor, cfg.spec)
             cases = adaptive.run_rounds(study, runs, say=_say, on_round=cube.write_state)
         optimum = {c.name: adaptive.answer(study, c) for c in cases}
@@ -173,6 +201,8 @@ def announce(opened: store.Opened, plan: Plan) -> list:
             f"the store at {url} was left before its completion record was written "
             "(nothing had been computed): making it anew"
         )
+    if opened.damage:
+        print(f"{store.describe(list(opened.damage))}: computing again")
     done = opened.done
     todo = [b for b in plan.blocks if not done[b.index]]
     runs_done = sum(b.n_runs for b in plan.blocks if done[b.index])
@@ -206,30 +236,39 @@ class Tally:
         self.compute_seconds += r.seconds
 
 
-def execute(target: store.Target, plan: Plan, todo: list, cfg: Config) -> Tally:
-    """Run the blocks on the configured executor, with a progress bar."""
+def execute(executor: Executor, target: store.Target, plan: Plan, todo: list,
+            cfg: Config) -> Tally:  # fmt: skip
+    """Run the blocks on the executor, with a progress bar on a terminal and progress lines
+    in a log."""
     tally = Tally()
-    bar = None
+    total = sum(b.n_runs for b in todo)
+    bar = _progress(total, cfg.progress)
+    log = ProgressLog(total) if cfg.progress and bar.disable else None
     try:
-        with open_executor(cfg.cluster, announce=_say) as executor:
-            t0 = time.perf_counter()
-            bar = _progress(sum(b.n_runs for b in todo), cfg.progress)
+        t0 = time.perf_counter()
 
-            def on_done(r: BlockDone) -> None:
-                tally.add(r)
-                bar.update(r.n_runs)
+        def on_done(r: BlockDone) -> None:
+            tally.add(r)
+            bar.update(r.n_runs)
+            if log is not None:
+                log.update(r.n_runs)
 
-            tally.errors = executor.run(target, plan, todo, cfg.spec, on_done)
-            tally.seconds = time.perf_counter() - t0
+        tally.errors = executor.run(target, plan, todo, cfg.spec, on_done)
+        tally.seconds = time.perf_counter() - t0
     except KeyboardInterrupt:
         n = int(store.done_flags(target.url).sum())
         raise Interrupted(
             f"interrupted: {n} of {len(plan.blocks)} blocks are in {target.url}; run the "
             "same command again to resume"
         ) from None
+    except StoreWriteFailed as exc:
+        with contextlib.suppress(Exception):
+            exc.args = (f"{exc}; the blocks recorded before it are kept ("
+                        f"{int(store.done_flags(target.url).sum())} of {len(plan.blocks)}): "
+                        "make room (or fix the store) and run the same command again",)  # fmt: skip
+        raise
     finally:
-        if bar is not None:
-            bar.close()
+        bar.close()
     rate = tally.runs / tally.seconds if tally.seconds > 0 else float("nan")
     print(
         f"computed {tally.runs} runs in {tally.seconds:.1f} s ({rate:.0f} runs/s, warm-up "
@@ -249,6 +288,37 @@ def finish(target: store.Target, tally: Tally, todo: list, t_start: float) -> No
         store.finalize(target.url)
 
 
+class ProgressLog:
+    """Progress as lines, for output that is not a terminal (batch jobs, SLURM, CI), where
+    the bar is off: a line once both ``every`` seconds and ``step`` of the runs have passed
+    since the last one, and one at the end.  ``clock`` is injectable for tests."""
+
+    def __init__(self, total: int, every: float = 10.0, step: float = 0.1,
+                 clock: Callable[[], float] = time.monotonic, say=None):  # fmt: skip
+        self.total, self.every, self.step, self.clock = total, every, step, clock
+        self.say = say or _say
+        self.done = 0
+        self.t0 = self.t_last = clock()
+        self.n_last = 0
+
+    def update(self, n: int) -> None:
+        self.done += n
+        now = self.clock()
+        end = self.done >= self.total
+        if end or (now - self.t_last >= self.every
+                   and self.done - self.n_last >= self.step * self.total):  # fmt: skip
+            self.say(self.line(now))
+            self.t_last, self.n_last = now, self.done
+
+    def line(self, now: float) -> str:
+        elapsed = now - self.t0
+        rate = self.done / elapsed if elapsed > 0 else float("nan")
+        left = self.total - self.done
+        eta = f"{left / rate:.0f} s" if rate > 0 else "unknown"
+        pct = 100 * self.done // max(self.total, 1)
+        return f"progress: {self.done}/{self.total} runs ({pct}%), {rate:.0f} runs/s, ETA {eta}"
+
+
 def _say(line: str) -> None:
     print(line)
     sys.stdout.flush()
@@ -261,9 +331,12 @@ def write_report(url: str, cfg: Config) -> Path:
 
 
 def _consolidated(url: str) -> bool:
-    import zarr
+    """True if the root holds consolidated metadata (read from the root file itself)."""
+    import json
 
-    return zarr.open_group(url, mode="r").metadata.consolidated_metadata is not None
+    fs, path = store._fs(url)
+    meta = json.loads(fs.cat_file(f"{path.rstrip('/')}/zarr.json"))
+    return meta.get("consolidated_metadata") is not None
 
 
 def _progress(total: int, enabled: bool):

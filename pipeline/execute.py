@@ -36,6 +36,7 @@ class BlockDone:
     n_runs: int
     n_failed: int  # runs whose status is not OK
     seconds: float
+    nbytes: tuple[int, ...] = ()  # stored size of each of its chunks (the completion record)
 
 
 @dataclass(frozen=True)
@@ -66,9 +67,9 @@ def run_block(target: store.Target, plan: Plan, block: Block, spec: solver.Solve
     """Solve one block and write it.  Runs on a worker; everything it gets is plain data."""
     t0 = time.perf_counter()
     arrays = solve_block(plan, block, spec)
-    store.write_block(target, plan, block, arrays)
+    nbytes = store.write_block(target, plan, block, arrays)
     n_failed = int(np.count_nonzero(arrays["status"] > 0))
-    return BlockDone(block.index, block.n_runs, n_failed, time.perf_counter() - t0)
+    return BlockDone(block.index, block.n_runs, n_failed, time.perf_counter() - t0, nbytes)
 
 
 def solve_runs(columns: dict[str, np.ndarray], base: solver.Parameters,
@@ -107,17 +108,53 @@ def _outcome(fn: Callable[..., BlockDone], *args: Any) -> BlockDone | BaseExcept
         return exc
 
 
+class StoreWriteFailed(Exception):
+    """A block's write into the store failed (a full disk, no permission, the store gone):
+    the run stops there, the blocks recorded so far are kept."""
+
+    def __init__(self, what: str, error: BaseException):
+        super().__init__(f"writing {what} failed: {type(error).__name__}: {error}")
+        self.error = error
+
+
+FLUSH_SECONDS = 1.0  # the completion record is written at most this often, and at the end
+
+
 def _record(target: store.Target, outcomes: Iterable[tuple[Block, BlockDone | BaseException]],
             on_done: OnDone) -> list[BlockFailed]:  # fmt: skip
-    """Mark each block done after its data is written (the task returned); collect the
-    blocks whose task raised, which stay undone for the next run."""
+    """Record each block as done after its data is written (the task returned), in batches
+    at most every ``FLUSH_SECONDS`` and whenever the loop ends, however it ends; collect the
+    blocks whose task raised, which stay undone for the next run.  A failed write into the
+    store (``OSError``: a full disk, say) stops the loop at once: the remaining blocks
+    would fail the same way."""
     errors: list[BlockFailed] = []
-    for block, outcome in outcomes:
-        if isinstance(outcome, BaseException):
-            errors.append(BlockFailed(block.index, outcome))
-            continue
-        store.mark_done(target, [block.index])
-        on_done(outcome)
+    pending: list[tuple[int, tuple[int, ...]]] = []
+
+    def flush() -> None:
+        try:
+            store.mark_done(target, pending)
+        except OSError as exc:
+            raise StoreWriteFailed("the completion record", exc) from None
+        pending.clear()
+
+    last = time.monotonic()
+    try:
+        for block, outcome in outcomes:
+            if isinstance(outcome, OSError):
+                raise StoreWriteFailed(f"block {block.index}", outcome)
+            if isinstance(outcome, BaseException):
+                errors.append(BlockFailed(block.index, outcome))
+                continue
+            pending.append((block.index, outcome.nbytes))
+            on_done(outcome)
+            if time.monotonic() - last >= FLUSH_SECONDS:
+                flush()
+                last = time.monotonic()
+    except BaseException:
+        with contextlib.suppress(Exception):  # keep what is done; the first error is told
+            flush()
+        raise
+    flush()
     return errors
 
 
@@ -167,7 +204,10 @@ class DaskExecutor:
             for b in blocks
         }  # fmt: skip
         outcomes = ((futures[f], _outcome(f.result)) for f in as_completed(futures))
-        return _record(target, outcomes, on_done)
+        try:
+            return _record(target, outcomes, on_done)
+        finally:  # a run stopped early (a failed write, Ctrl-C) leaves no task running
+            self.client.cancel(list(futures))
 
     def solve(self, tasks: list[dict[str, np.ndarray]], base: solver.Parameters,
               spec: solver.SolverSpec) -> Iterator[Solved]:  # fmt: skip

@@ -2,12 +2,21 @@
 
 Order of writes, so that a job stopped anywhere loses nothing and mixes nothing:
 
-1. the template: every coordinate, every variable (filled with its fill value, no chunk
-   stored yet), units and long names, the resolved configuration, its hash, versions;
-2. per block, its region of every variable (one whole chunk each, by one task);
-3. per block, after its data, a flag in ``_progress/done`` (a child group, which
-   ``xarray.open_zarr`` does not read).  Chunk presence is never taken to mean "done":
-   Zarr skips chunks that hold only the fill value.
+1. the template, metadata only (its cost does not grow with the number of blocks): every
+   coordinate, every variable (no chunk stored yet), units and long names, the resolved
+   configuration, its hash, versions; then the empty completion record, and last the root
+   attribute ``complete``, so that a store stopped before it is known to hold nothing;
+2. per block, its region of every variable (one whole chunk each, by one task, stored even
+   where it holds only fill values), each chunk ending in a CRC-32C checksum;
+3. per block, after its data, the stored size of each of its chunks and then its flag, in
+   the completion record ``_progress`` (a child group, which ``xarray.open_zarr`` does not
+   read; chunked in thousands of blocks, so it is read in a few requests).
+
+A block counts as done only if its flag is set *and* each of its chunks is in the store at
+the size recorded for it (``verify``): a chunk deleted or truncated since is found by a
+listing of the store, before anything is summarised, and its block is computed again.  A
+chunk damaged in place fails its checksum when read.  The record and the flags are always
+read from the store itself, never from the consolidated metadata of a finished cube.
 
 ``open_for_run`` is the store's whole lifecycle for a run: it creates the cube, resumes
 it, remakes one left before its completion record, or refuses (``StoreError``).  A store
@@ -37,7 +46,9 @@ from .config import Config, canonical, code_version, config_hash, differing_keys
 from .plan import Block, Plan
 
 PROGRESS = "_progress"
-FORMAT = "vibro-impact-rdo cube v1"
+FORMAT = "vibro-impact-rdo cube v2"
+FAMILY = "vibro-impact-rdo cube"  # earlier formats start so: told apart, never resumed
+RECORD_CHUNK = 8192  # blocks per chunk of the completion record
 
 
 @dataclass(frozen=True)
@@ -88,8 +99,9 @@ class Opened:
     (``new``, ``resumed``, or ``remade``: left before its completion record, made anew)."""
 
     target: Target
-    done: np.ndarray  # int8 flag per block of the plan
+    done: np.ndarray  # int8 flag per block of the plan (damaged blocks undone)
     origin: str
+    damage: tuple[Damage, ...] = ()  # done blocks found not as written, to compute again
 
 
 COORD_ATTRS = {
@@ -116,6 +128,12 @@ def exclusive(url: str) -> Iterator[None]:
     import time
 
     path = Path(url)
+    for above in path.parents:  # the nearest that exists must be a directory
+        if above.exists():
+            if not above.is_dir():
+                raise StoreError(f"`store` {url!r} cannot be made: {str(above)!r} is a file, "
+                                 "not a directory; choose another store")  # fmt: skip
+            break
     lock_path = path.parent / f".{path.name}.lock"
     lock_path.parent.mkdir(parents=True, exist_ok=True)
     with open(lock_path, "a+") as fh:
@@ -178,7 +196,9 @@ def git_commit() -> str | None:
 
 
 def template(plan: Plan, cfg: Config):
-    """The empty cube as a lazy xarray Dataset (dask arrays of fill values)."""
+    """The empty cube as a lazy xarray Dataset.  Each variable is one dask chunk of fill
+    values that is never computed (the template is written with ``compute=False``), so its
+    cost does not grow with the number of blocks."""
     import dask.array as da
     import xarray as xr
 
@@ -200,7 +220,7 @@ def template(plan: Plan, cfg: Config):
         )
     data_vars = {}
     for v in variables(plan):
-        arr = da.full(plan.shape, v.fill, dtype=v.dtype, chunks=plan.chunks)
+        arr = da.full(plan.shape, v.fill, dtype=v.dtype, chunks=plan.shape)
         data_vars[v.name] = xr.Variable(plan.dims, arr, variable_attrs(v))
     attrs = {"title": f"vibro-impact {plan.kind} cube", **provenance(cfg),
              "n_blocks": len(plan.blocks)}  # fmt: skip
@@ -232,30 +252,65 @@ def provenance(cfg: Config) -> dict[str, Any]:
     }
 
 
+
+
+def _codecs() -> list[Any]:
+    """Each chunk compressed, then checksummed: a chunk damaged in place fails when read."""
+    from zarr.codecs import Crc32cCodec, ZstdCodec
+
+    return [ZstdCodec(), Crc32cCodec()]
+
+
 def create(url: str, plan: Plan, cfg: Config) -> Target:
-    """Write the template and an all-zero completion record; return the new store."""
+    """Write the template (metadata only) and an empty completion record, then mark the
+    store complete; return the new store."""
     import zarr
 
     _arrays.cache_clear()
     ds = template(plan, cfg)
-    encoding = {v.name: {"chunks": plan.chunks, "fill_value": v.fill} for v in variables(plan)}
+    encoding = {v.name: {"chunks": plan.chunks, "fill_value": v.fill, "compressors": _codecs()}
+                for v in variables(plan)}  # fmt: skip
     ds.to_zarr(url, mode="w", compute=False, consolidated=False, zarr_format=3, encoding=encoding)
-    root = zarr.open_group(url, mode="r+")
+    root = zarr.open_group(url, mode="r+", use_consolidated=False)
     prog = root.create_group(PROGRESS)
-    done = prog.create_array(
-        "done", shape=(len(plan.blocks),), chunks=(1,), dtype="int8", fill_value=0
-    )
+    n = len(plan.blocks)
+    rows = min(n, RECORD_CHUNK)
+    done = prog.create_array("done", shape=(n,), chunks=(rows,), dtype="int8", fill_value=0)
     done.attrs["long_name"] = "1 once block i's data is written (written after the data)"
+    names = [v.name for v in variables(plan)]
+    sizes = prog.create_array("nbytes", shape=(n, len(names)), chunks=(rows, len(names)),
+                              dtype="int64", fill_value=0)  # fmt: skip
+    sizes.attrs.update({"long_name": "stored bytes of block i's chunk of each variable",
+                        "variables": names})  # fmt: skip
+    root.attrs["complete"] = True  # last: the template and its record are whole
     return Target(url, str(ds.attrs["store_id"]))
 
 
-def is_cube(url: str) -> bool:
-    """True if ``url`` holds a store this pipeline made (its root says so)."""
+def root_attrs(url: str) -> dict[str, Any]:
+    """The root attributes, read from the store itself; empty where there is no Zarr root
+    (a plain directory, a file).  A root that is there but cannot be read is a
+    ``StoreError`` naming its file."""
     import zarr
 
+    fs, path = _fs(url)
+    file = f"{path.rstrip('/')}/zarr.json"
+    if not fs.isfile(file):
+        return {}
     try:
-        return zarr.open_group(url, mode="r").attrs.get("format") == FORMAT
-    except Exception:  # noqa: BLE001 - unreadable: not ours
+        return dict(zarr.open_group(url, mode="r", use_consolidated=False).attrs)
+    except Exception as exc:  # noqa: BLE001 - unreadable root: say which file
+        raise StoreError(
+            f"`store` {url!r} cannot be read: its root metadata {file} is damaged "
+            f"({type(exc).__name__}: {exc}); restore it, or remove the store yourself "
+            "(overwrite=true replaces only what it can tell is a cube)"
+        ) from None
+
+
+def is_cube(url: str) -> bool:
+    """True if ``url`` holds a store this pipeline made, of any format (its root says so)."""
+    try:
+        return str(root_attrs(url).get("format", "")).startswith(FAMILY)
+    except StoreError:
         return False
 
 
@@ -263,15 +318,19 @@ def check_same(url: str, cfg: Config) -> dict[str, Any]:
     """Check that the store at ``url`` is a cube this pipeline made from this configuration
     with this code; return its root attributes.  Raise ``StoreError`` naming the keys that
     differ, or both code versions, otherwise."""
-    import zarr
-
-    if not is_cube(url):
+    attrs = root_attrs(url)
+    kind = str(attrs.get("format", ""))
+    if not kind.startswith(FAMILY):
         raise StoreError(
             f"`store` {url!r} exists but is not a cube made by this pipeline; choose "
             "another store (overwrite=true replaces only this pipeline's cubes)"
         )
-    root = zarr.open_group(url, mode="r", use_consolidated=False)
-    attrs = dict(root.attrs)
+    if kind != FORMAT:
+        raise StoreError(
+            f"`store` {url!r} is a cube of an earlier format ({kind!r}; this pipeline writes "
+            f"{FORMAT!r}), so it is not resumed; set overwrite=true to compute it anew, or "
+            "choose another store"
+        )
     if attrs.get("config_hash") != config_hash(cfg):
         stored = json.loads(attrs["result_config"])
         now = json.loads(canonical(result_config(cfg)))
@@ -297,39 +356,175 @@ def check_same(url: str, cfg: Config) -> dict[str, Any]:
     return attrs
 
 
-def open_existing(url: str, cfg: Config) -> tuple[np.ndarray, Target] | None:
-    """Check that the store at ``url`` was made from this configuration by this code;
-    return its completion flags and target, or None if its template was never finished (a
-    job stopped while creating it: nothing was computed, it can be made anew).  Raise
-    ``StoreError`` for anything else."""
+@dataclass(frozen=True)
+class Record:
+    """A store's completion record: the flag of each block and the stored size of each of
+    its chunks (one column per variable, in ``names`` order)."""
+
+    done: np.ndarray  # int8 (n_blocks,)
+    nbytes: np.ndarray  # int64 (n_blocks, n_variables)
+    names: tuple[str, ...]
+
+
+def read_record(url: str, n_blocks: int | None = None) -> Record | None:
+    """The completion record, read from the store itself in a few requests; None if the
+    store has none.  A record that is there but unreadable, or of the wrong length, is a
+    ``StoreError``."""
     import zarr
 
-    attrs = check_same(url, cfg)
     root = zarr.open_group(url, mode="r", use_consolidated=False)
     try:
-        done = np.asarray(root[PROGRESS]["done"][:])
-    except Exception:  # noqa: BLE001 - no record: the template was never finished
+        prog = root[PROGRESS]
+    except KeyError:
         return None
-    return done, Target(url, str(attrs["store_id"]))
+    try:
+        done, sizes = prog["done"], prog["nbytes"]
+        record = Record(np.asarray(done[:]), np.asarray(sizes[:]),
+                        tuple(sizes.attrs["variables"]))  # fmt: skip
+    except Exception as exc:  # noqa: BLE001 - say which part and what to do
+        raise StoreError(_record_damaged(url, f"{type(exc).__name__}: {exc}")) from None
+    if n_blocks is not None and len(record.done) != n_blocks:
+        raise StoreError(_record_damaged(url, f"it has {len(record.done)} blocks, the plan "
+                                         f"{n_blocks}"))  # fmt: skip
+    return record
+
+
+def _record_damaged(url: str, why: str) -> str:
+    return (
+        f"`store` {url!r}: its completion record {url.rstrip('/')}/{PROGRESS} is damaged "
+        f"({why}); which blocks are whole cannot be told, so nothing was computed or "
+        "removed: set overwrite=true to compute the cube anew, or choose another store"
+    )
+
+
+def chunk_key(plan: Plan, block: Block) -> str:
+    """The key of the block's chunk within a variable (Zarr v3's default encoding)."""
+    return "c/" + "/".join(str(s.start // c) for s, c in zip(block.region, plan.chunks,
+                                                              strict=True))  # fmt: skip
+
+
+def _chunk_sizes(url: str, name: str) -> dict[str, int]:
+    """Every stored chunk of a variable and its size in bytes, by one listing."""
+    fs, path = _fs(url)
+    base = f"{path.rstrip('/')}/{name}/"
+    if "://" not in url:
+        out: dict[str, int] = {}
+        for top, _dirs, files in os.walk(base + "c"):
+            rel = top[len(base):]
+            for f in files:
+                with contextlib.suppress(OSError):  # gone between the listing and the stat
+                    out[f"{rel}/{f}"] = os.stat(os.path.join(top, f)).st_size
+        return out
+    try:
+        found = fs.find(base + "c", detail=True)
+    except FileNotFoundError:
+        return {}
+    strip = base.split("://", 1)[-1]
+    return {k.split("://", 1)[-1][len(strip):]: int(v["size"]) for k, v in found.items()}
+
+
+@dataclass(frozen=True)
+class Damage:
+    """A block marked done whose chunk of a variable is not as it was written."""
+
+    block: int
+    file: str  # the chunk's path within the store
+    why: str
+
+
+def verify(url: str, plan: Plan, record: Record) -> list[Damage]:
+    """The done blocks whose chunks are missing or not at their recorded size (one listing
+    per variable).  A variable whose metadata is damaged is a ``StoreError`` naming its
+    file."""
+    done = np.flatnonzero(record.done)
+    damage: list[Damage] = []
+    if len(done) == 0:
+        return damage
+    keys = [chunk_key(plan, plan.blocks[i]) for i in done]
+    for j, name in enumerate(record.names):
+        _check_metadata(url, plan, name)
+        stored = _chunk_sizes(url, name)
+        for i, key in zip(done, keys, strict=True):
+            want = int(record.nbytes[i, j])
+            have = stored.get(key)
+            if have is None:
+                damage.append(Damage(int(i), f"{name}/{key}", "missing"))
+            elif have != want:
+                damage.append(Damage(int(i), f"{name}/{key}", f"{have} bytes, written as {want}"))
+    return damage
+
+
+def _check_metadata(url: str, plan: Plan, name: str) -> None:
+    fs, path = _fs(url)
+    file = f"{path.rstrip('/')}/{name}/zarr.json"
+    try:
+        meta = json.loads(fs.cat_file(file))
+        ok = (tuple(meta["shape"]) == plan.shape
+              and tuple(meta["chunk_grid"]["configuration"]["chunk_shape"]) == plan.chunks
+              and meta["chunk_key_encoding"] == {"name": "default",
+                                                 "configuration": {"separator": "/"}})  # fmt: skip
+        why = "its shape, chunks or key encoding are not the plan's"
+    except Exception as exc:  # noqa: BLE001 - missing or not JSON: named below
+        ok, why = False, f"{type(exc).__name__}: {exc}"
+    if not ok:
+        raise StoreError(
+            f"`store` {url!r}: the metadata {file} of variable {name!r} is damaged ({why}); "
+            "restore it, or set overwrite=true to compute the cube anew"
+        )
+
+
+def describe(damage: list[Damage], most: int = 4) -> str:
+    """The damaged chunks in a few words: the first few files, and how many blocks."""
+    blocks = sorted({d.block for d in damage})
+    files = ", ".join(f"{d.file} ({d.why})" for d in damage[:most])
+    more = f" and {len(damage) - most} more" if len(damage) > most else ""
+    n = len(blocks)
+    some = f"{n} blocks marked done have" if n != 1 else f"block {blocks[0]}, marked done, has"
+    return f"{some} chunks not as written: {files}{more}"
+
+
+def open_existing(url: str, plan: Plan, cfg: Config) -> Opened | None:
+    """Check that the store at ``url`` was made from this configuration by this code and
+    verify its done blocks; return it ready to resume (blocks found damaged are undone), or
+    None if its template was never finished (a job stopped while creating it: nothing was
+    computed, it can be made anew).  Raise ``StoreError`` for anything else."""
+    attrs = check_same(url, cfg)
+    record = read_record(url, len(plan.blocks))
+    if record is None or not attrs.get("complete"):
+        if attrs.get("complete"):
+            raise StoreError(_record_damaged(url, "it is missing"))
+        return None
+    damage = verify(url, plan, record)
+    done = record.done.copy()
+    for d in damage:
+        done[d.block] = 0
+    return Opened(Target(url, str(attrs["store_id"])), done, "resumed", tuple(damage))
 
 
 def open_for_run(url: str, plan: Plan, cfg: Config, *, overwrite: bool = False) -> Opened:
     """The store at ``url`` ready for ``plan``: created if absent; replaced if ``overwrite``
-    (only a cube this pipeline made); remade if it was left before its completion record;
-    otherwise resumed if it was made from the same configuration by the same code.  Raises
-    ``StoreError`` (nothing touched) when it cannot be used."""
+    (only a cube this pipeline made); remade if it was left before its template was
+    complete; otherwise resumed if it was made from the same configuration by the same
+    code, its damaged blocks undone.  Raises ``StoreError`` (nothing touched) when it
+    cannot be used."""
     origin = "new"
     if exists(url):
         if overwrite:
             remove_cube(url)
         else:
-            existing = open_existing(url, cfg)
+            existing = open_existing(url, plan, cfg)
             if existing is not None:
-                done, target = existing
-                return Opened(target, done, "resumed")
+                return existing
             remove(url)
             origin = "remade"
-    return Opened(create(url, plan, cfg), np.zeros(len(plan.blocks), dtype=np.int8), origin)
+    try:
+        target = create(url, plan, cfg)
+    except OSError as exc:  # a full disk, no permission: the half-made store is remade later
+        raise StoreError(
+            f"`store` {url!r} could not be made ({type(exc).__name__}: {exc}); nothing was "
+            "computed: make room (or fix the location) and run the same command again"
+        ) from None
+    return Opened(target, np.zeros(len(plan.blocks), dtype=np.int8), origin)
 
 
 def remove_cube(url: str) -> None:
@@ -351,15 +546,18 @@ def remove(url: str) -> None:
         fs.rm(path, recursive=True)
 
 
+
+
 @functools.lru_cache(maxsize=8)
 def _arrays(url: str, store_id: str, names: tuple[str, ...]) -> dict[str, Any]:
     """The store's arrays, opened once per process: their metadata never changes after the
-    template, and opening them costs more than writing a chunk."""
+    template, and opening them costs more than writing a chunk.  Every chunk is stored,
+    even one of fill values only, so that a done block has all its chunks."""
     import zarr
 
     _check_id(url, store_id)
-    root = zarr.open_group(url, mode="r+")
-    return {n: root[n] for n in names}
+    root = zarr.open_group(url, mode="r+", use_consolidated=False)
+    return {n: root[n].with_config({"write_empty_chunks": True}) for n in names}
 
 
 def _check_id(url: str, store_id: str) -> None:
@@ -372,31 +570,46 @@ def _check_id(url: str, store_id: str) -> None:
         raise StoreReplaced(f"the store at {url!r} was replaced; this task belongs to the old one")
 
 
-def write_block(target: Target, plan: Plan, block: Block, arrays: dict[str, np.ndarray]) -> None:
-    """Write one block's region of every variable (one whole chunk each)."""
-    opened = _arrays(target.url, target.store_id, tuple(v.name for v in variables(plan)))
+def write_block(target: Target, plan: Plan, block: Block,
+                arrays: dict[str, np.ndarray]) -> tuple[int, ...]:  # fmt: skip
+    """Write one block's region of every variable (one whole chunk each); return the
+    stored size of each chunk, for the completion record."""
+    names = tuple(v.name for v in variables(plan))
+    opened = _arrays(target.url, target.store_id, names)
     _check_id(target.url, target.store_id)
     for name, arr in opened.items():
         arr[block.region] = arrays[name]
+    fs, path = _fs(target.url)
+    key = chunk_key(plan, block)
+    if "://" not in target.url:
+        return tuple(os.stat(f"{path}/{n}/{key}").st_size for n in names)
+    return tuple(int(fs.size(f"{path.rstrip('/')}/{n}/{key}")) for n in names)
 
 
-def mark_done(target: Target, indices: list[int]) -> None:
-    """Set the completion flags of blocks whose data is written (checking, as the block
-    writes do, that the store is still the one they were written into)."""
-    key = f"{PROGRESS}/done"
-    done = _arrays(target.url, target.store_id, (key,))[key]
+def mark_done(target: Target, written: list[tuple[int, tuple[int, ...]]]) -> None:
+    """Record blocks whose data is written, given as (block index, chunk sizes): the sizes,
+    then the flags.  Checks, as the block writes do, that the store is still the one they
+    were written into."""
+    if not written:
+        return
+    keys = (f"{PROGRESS}/nbytes", f"{PROGRESS}/done")
+    opened = _arrays(target.url, target.store_id, keys)
     _check_id(target.url, target.store_id)
-    for i in indices:
-        done[i] = 1
+    written = sorted(written)
+    index = np.array([i for i, _ in written], dtype=np.int64)
+    sizes = np.array([s for _, s in written], dtype=np.int64)
+    opened[keys[0]].set_orthogonal_selection((index, slice(None)), sizes)
+    opened[keys[1]].set_coordinate_selection(index, np.ones(len(index), dtype=np.int8))
 
 
 def add_run_time(url: str, compute_seconds: float, wall_seconds: float) -> None:
     """Accumulate the workers' compute time over runs and keep the last run's wall time."""
     import zarr
 
-    root = zarr.open_group(url, mode="r+")
+    root = zarr.open_group(url, mode="r+", use_consolidated=False)
     before = float(root.attrs.get("compute_seconds", 0.0))
     root.attrs.update({"compute_seconds": before + compute_seconds, "wall_seconds": wall_seconds})
+
 
 
 def finalize(url: str) -> None:
@@ -413,7 +626,71 @@ def finalize(url: str) -> None:
         zarr.consolidate_metadata(url)
 
 
+
+
 def done_flags(url: str) -> np.ndarray:
+    """The blocks' flags, read from the store itself (never its consolidated metadata)."""
+    record = read_record(url)
+    if record is None:
+        raise StoreError(_record_damaged(url, "it is missing"))
+    return record.done
+
+
+def check_whole(url: str) -> None:
+    """Raise ``StoreError``, naming the files, if a block the grid cube at ``url`` records
+    as done is not in the store as it was written (one listing per variable).  An adaptive
+    cube keeps no such record, and passes."""
+    from .config import load
+    from .plan import make_plan
+
+    attrs = root_attrs(url)
+    if "cube" in attrs or "config" not in attrs:
+        return
+    plan = make_plan(load(json.loads(attrs["config"])).sweep)
+    record = read_record(url, len(plan.blocks))
+    if record is None:
+        raise StoreError(_record_damaged(url, "it is missing"))
+    damage = verify(url, plan, record)
+    if damage:
+        raise StoreError(f"`store` {url!r}: {describe(damage)}; run the same sweep again "
+                         "(not action=report) to compute them again")  # fmt: skip
+
+
+def unreadable(url: str) -> list[Damage]:
+    """The done blocks' chunks that cannot be read back (a checksum that fails, a chunk
+    that does not decode), found by reading each; for naming them after a failed read."""
     import zarr
 
-    return np.asarray(zarr.open_group(url, mode="r")[PROGRESS]["done"][:])
+    from .config import load
+    from .plan import make_plan
+
+    attrs = root_attrs(url)
+    if "cube" in attrs or "config" not in attrs:
+        return []
+    plan = make_plan(load(json.loads(attrs["config"])).sweep)
+    root = zarr.open_group(url, mode="r", use_consolidated=False)
+    damage: list[Damage] = []
+    for v in variables(plan):
+        arr = root[v.name]
+        for b in plan.blocks:
+            try:
+                arr[b.region]
+            except Exception as exc:  # noqa: BLE001 - each is named
+                why = "fails its checksum" if "checksum" in str(exc) else type(exc).__name__
+                damage.append(Damage(b.index, f"{v.name}/{chunk_key(plan, b)}", why))
+    return damage
+
+
+def check_usable(url: str, cfg: Config, *, overwrite: bool = False) -> None:
+    """The refusals of ``open_for_run`` that need no writing, made before a cluster is
+    started: a store of another configuration or code, or not a cube, is a ``StoreError``
+    while nothing has been made or started."""
+    if not exists(url):
+        return
+    if overwrite:
+        if not is_cube(url):
+            remove_cube(url)  # raises, naming the rule
+        return
+    attrs = check_same(url, cfg)
+    if attrs.get("complete") and read_record(url) is None:
+        raise StoreError(_record_damaged(url, "it is missing"))

@@ -316,8 +316,8 @@ def test_a_replaced_store_is_never_written_through_old_handles(tmp_path):
     old = store.create(url, plan, cfg)
     block = plan.blocks[1]
     arrays = solve_block(plan, block, cfg.spec)
-    store.write_block(old, plan, block, arrays)  # the handles are now cached
-    store.mark_done(old, [block.index])
+    sizes = store.write_block(old, plan, block, arrays)  # the handles are now cached
+    store.mark_done(old, [(block.index, sizes)])
     other = make_plan(make(*QUICK, "sweep.chunks.gap=1", "cluster=serial").sweep)
     subprocess.run(  # replaced by another process, as a second job would
         [sys.executable, "-c", "import sys, pickle; from pipeline import store; "
@@ -327,19 +327,22 @@ def test_a_replaced_store_is_never_written_through_old_handles(tmp_path):
     with pytest.raises(store.StoreReplaced):
         store.write_block(old, plan, block, arrays)
     with pytest.raises(store.StoreReplaced):  # the completion record is checked as well
-        store.mark_done(old, [block.index])
+        store.mark_done(old, [(block.index, sizes)])
     assert int(store.done_flags(url).sum()) == 0
 
 
 def test_a_store_left_before_its_completion_record_is_made_anew(tmp_path):
     import shutil
 
+    import zarr
+
     from pipeline.plan import make_plan
 
     url = tmp_path / "half.zarr"
     cfg = make(*QUICK, "cluster=serial", f"store={url}")
     store.create(str(url), make_plan(cfg.sweep), cfg)
-    shutil.rmtree(url / "_progress")  # as if killed between the template and the record
+    shutil.rmtree(url / "_progress")  # as if killed between the template and the record,
+    del zarr.open_group(str(url), mode="r+").attrs["complete"]  # before it was marked whole
     out = run_pipeline(*QUICK, "cluster=serial", f"store={url}")
     assert out.returncode == 0, out.stderr
     assert "making it anew" in out.stdout and "found 0 of 9 blocks done" in out.stdout

@@ -1,0 +1,252 @@
+"""A store tells the truth about itself (issue 11): a chunk lost, truncated or damaged in
+place, damaged metadata, a lost completion record, a full disk, concurrent drivers.  Each
+case is made on a real Zarr store by the means a user or a machine would (deleting,
+truncating, flipping bytes, filling a real tmpfs), and the pipeline is run as a user runs
+it: the CLI in a subprocess."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+from test_config import make
+from test_pipeline import QUICK, assert_same_cube, run_pipeline, serial_reference
+
+from pipeline import cli, store
+
+SERIAL = [*QUICK, "cluster=serial"]
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> xr.Dataset:
+    return serial_reference(tmp_path_factory.mktemp("ref"), *QUICK)
+
+
+@pytest.fixture
+def finished(tmp_path) -> Path:
+    """A finished (and consolidated) QUICK cube."""
+    url = tmp_path / "c.zarr"
+    out = run_pipeline(*SERIAL, f"store={url}")
+    assert out.returncode == 0, out.stderr
+    return url
+
+
+def _chunks(url: Path, name: str) -> list[Path]:
+    return sorted(p for p in (url / name / "c").rglob("*") if p.is_file())
+
+
+def _no_traceback(out: subprocess.CompletedProcess) -> None:
+    assert "Traceback" not in out.stderr and "Traceback" not in out.stdout, out.stderr
+
+
+def test_a_lost_chunk_is_found_and_computed_again(finished, reference):
+    lost = _chunks(finished, "pi_imp")[4]
+    lost.unlink()
+    out = run_pipeline(*SERIAL, f"store={finished}")
+    assert out.returncode == 0, out.stderr
+    rel = lost.relative_to(finished).as_posix()
+    assert f"chunks not as written: {rel} (missing): computing again" in out.stdout
+    assert "found 8 of 9 blocks done" in out.stdout and "computing 1 blocks" in out.stdout
+    assert_same_cube(xr.open_zarr(finished).load(), reference)
+
+
+def test_a_truncated_chunk_is_computed_again_and_named_by_the_report(finished, reference):
+    cut = _chunks(finished, "n_imp")[2]
+    data = cut.read_bytes()
+    cut.write_bytes(data[: len(data) // 2])
+    rel = cut.relative_to(finished).as_posix()
+    report = run_pipeline("action=report", f"store={finished}")
+    assert report.returncode == 2, report.stderr
+    _no_traceback(report)
+    assert (f"{rel} ({len(data) // 2} bytes, written as {len(data)}); run the same sweep "
+            "again") in report.stderr  # fmt: skip
+    out = run_pipeline(*SERIAL, f"store={finished}")
+    assert out.returncode == 0, out.stderr
+    assert f"{rel} ({len(data) // 2} bytes, written as {len(data)}): computing again" in out.stdout
+    assert_same_cube(xr.open_zarr(finished).load(), reference)
+
+
+def test_a_chunk_damaged_in_place_fails_its_checksum_with_a_clear_error(finished, reference):
+    hit = _chunks(finished, "pi_elec")[7]
+    data = bytearray(hit.read_bytes())
+    data[len(data) // 2] ^= 0xFF  # same size: only the checksum can tell
+    hit.write_bytes(bytes(data))
+    rel = hit.relative_to(finished).as_posix()
+    for args in (["action=report"], SERIAL):
+        out = run_pipeline(*args, f"store={finished}")
+        assert out.returncode == 2, out.stderr
+        _no_traceback(out)
+        assert (f"{rel} (fails its checksum); delete those files and run the same sweep "
+                "again") in out.stderr  # fmt: skip
+    hit.unlink()  # the way out the message gives
+    out = run_pipeline(*SERIAL, f"store={finished}")
+    assert out.returncode == 0 and "computing 1 blocks" in out.stdout, out.stderr
+    assert_same_cube(xr.open_zarr(finished).load(), reference)
+
+
+@pytest.mark.parametrize("which", ["pi_imp/zarr.json", "zarr.json"])
+def test_damaged_metadata_is_named_and_nothing_is_touched(finished, which):
+    (finished / which).write_text('{"zarr_format": 3, "node_ty')
+    before = sorted(p.relative_to(finished) for p in finished.rglob("*"))
+    for args in (SERIAL, ["action=report"]):
+        out = run_pipeline(*args, f"store={finished}")
+        assert out.returncode == 2, out.stderr
+        _no_traceback(out)
+        assert out.stderr.startswith("error: ") and f"{finished / which}" in out.stderr
+        assert "is damaged" in out.stderr and "restore it" in out.stderr
+    assert sorted(p.relative_to(finished) for p in finished.rglob("*")) == before
+
+
+def test_a_lost_completion_record_is_an_error_not_a_deletion(finished):
+    shutil.rmtree(finished / "_progress")  # the consolidated metadata still lists it
+    for args in (SERIAL, ["action=report"]):
+        out = run_pipeline(*args, f"store={finished}")
+        assert out.returncode == 2, out.stderr
+        _no_traceback(out)
+        assert f"its completion record {finished}/_progress is damaged (it is missing)" in (
+            out.stderr)  # fmt: skip
+        assert "nothing was computed or removed" in out.stderr
+    assert len(_chunks(finished, "pi_imp")) == 9  # the data is still there
+
+
+def test_flags_are_read_from_the_store_not_its_consolidated_metadata(finished):
+    import zarr
+
+    assert cli._consolidated(str(finished))
+    done = zarr.open_group(str(finished), mode="r+", use_consolidated=False)["_progress/done"]
+    done[3] = 0  # written after the consolidation
+    assert store.done_flags(str(finished)).tolist() == [1, 1, 1, 0, 1, 1, 1, 1, 1]
+    out = run_pipeline(*SERIAL, f"store={finished}")
+    assert out.returncode == 0 and "found 8 of 9 blocks done" in out.stdout, out.stderr
+
+
+def test_the_completion_record_is_read_in_a_few_requests(tmp_path):
+    from pipeline.plan import make_plan
+
+    cfg = make("sweep=smoke", "sweep.samples=40000", "sweep.chunks.sample=2",
+               "sweep.chunks.gap=1", "cluster=serial")  # fmt: skip
+    plan = make_plan(cfg.sweep)
+    assert len(plan.blocks) == 9 + 2 * 9 * 20_000
+    url = tmp_path / "big.zarr"
+    store.create(str(url), plan, cfg)
+    files = [p for p in (url / "_progress").rglob("*") if p.is_file()]
+    assert len(files) <= 3 + 2 * -(-len(plan.blocks) // store.RECORD_CHUNK)
+    assert len([p for p in url.rglob("*") if p.is_file()]) < 60  # metadata, no chunk
+
+
+@contextlib.contextmanager
+def tmpfs(where: Path, size: str):
+    where.mkdir()
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(where)],
+                             capture_output=True, text=True)  # fmt: skip
+    if mounted.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {mounted.stderr.strip()}")
+    try:
+        yield where
+    finally:
+        subprocess.run(["umount", "-l", str(where)], check=False)
+
+
+def test_a_full_disk_stops_at_the_first_failed_write_and_keeps_what_is_done(tmp_path):
+    # 81 blocks of one run each, 50 ms a run: the disk fills after some seconds of blocks
+    many = [*SERIAL, "sweep.chunks.gap=1", "sweep.chunks.sample=1", "solver=paper_rk4",
+            "solver.T=10"]  # fmt: skip
+    reference = serial_reference(tmp_path, *many)
+    with tmpfs(tmp_path / "disk", "1500k") as disk:
+        url = disk / "c.zarr"
+        out = run_pipeline(*many, f"store={url}")
+        _no_traceback(out)
+        errors = [line for line in out.stderr.splitlines() if line.startswith("error:")]
+        assert out.returncode == 1 and len(errors) == 1, out.stderr  # not one per block
+        assert "No space left on device" in errors[0] and "run the same command again" in errors[0]
+        n_done = int(store.done_flags(str(url)).sum())
+        assert n_done < 81 and f"({n_done} of 81)" in errors[0]
+        subprocess.run(["mount", "-o", "remount,size=64m", str(disk)], check=True)
+        again = run_pipeline(*many, f"store={url}")
+        assert again.returncode == 0, again.stderr
+        assert f"found {n_done} of 81 blocks done" in again.stdout
+        assert_same_cube(xr.open_zarr(url).load(), reference)
+
+
+def test_a_disk_full_before_the_template_is_a_clear_error(tmp_path):
+    with tmpfs(tmp_path / "disk", "16k") as disk:
+        out = run_pipeline(*SERIAL, f"store={disk / 'c.zarr'}")
+    _no_traceback(out)
+    assert out.returncode == 2, out.stderr
+    assert "could not be made (OSError: [Errno 28] No space left on device" in out.stderr
+
+
+def test_concurrent_drivers_one_holds_the_store_and_none_breaks_it(tmp_path, reference):
+    url = tmp_path / "c.zarr"
+    procs = [subprocess.Popen([sys.executable, "-m", "pipeline", *SERIAL, f"store={url}"],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for _ in range(4)]  # fmt: skip
+    outs = [(p.communicate(timeout=300)[1], p.returncode) for p in procs]
+    for stderr, code in outs:
+        assert "Traceback" not in stderr, stderr
+        assert code == 0 or (code == 2 and "is in use by another run (pid " in stderr), stderr
+    assert sum(code == 0 for _, code in outs) >= 1
+    again = run_pipeline(*SERIAL, f"store={url}")
+    assert again.returncode == 0 and "found 9 of 9 blocks done" in again.stdout
+    assert_same_cube(xr.open_zarr(url).load(), reference)
+
+
+def test_a_store_below_a_regular_file_is_a_clear_error(tmp_path):
+    (tmp_path / "afile").write_text("x")
+    out = run_pipeline(*SERIAL, f"store={tmp_path / 'afile' / 'c.zarr'}")
+    _no_traceback(out)
+    assert out.returncode == 2 and "is a file, not a directory" in out.stderr, out.stderr
+
+
+def test_an_earlier_format_is_refused_not_resumed(finished):
+    import zarr
+
+    root = zarr.open_group(str(finished), mode="r+", use_consolidated=False)
+    root.attrs["format"] = "vibro-impact-rdo cube v1"
+    out = run_pipeline(*SERIAL, f"store={finished}")
+    assert out.returncode == 2 and "a cube of an earlier format" in out.stderr, out.stderr
+    again = run_pipeline(*SERIAL, f"store={finished}", "overwrite=true")
+    assert again.returncode == 0 and "found 0 of 9 blocks done" in again.stdout
+
+
+def test_progress_lines_in_a_log():
+    lines: list[str] = []
+    now = [0.0]
+    log = cli.ProgressLog(1000, clock=lambda: now[0], say=lines.append)
+    for _ in range(100):  # 10 runs per second for 100 s: a line every 10 s and 10 %
+        now[0] += 1.0
+        log.update(10)
+    assert len(lines) == 10 and lines[-1] == "progress: 1000/1000 runs (100%), 10 runs/s, ETA 0 s"
+    assert lines[0] == "progress: 100/1000 runs (10%), 10 runs/s, ETA 90 s"
+    lines.clear()
+    log = cli.ProgressLog(1000, clock=lambda: now[0], say=lines.append)
+    for _ in range(10):  # fast: 10 % every 0.1 s, so the 10 s rule spaces the lines
+        now[0] += 0.1
+        log.update(100)
+    assert lines == ["progress: 1000/1000 runs (100%), 1000 runs/s, ETA 0 s"]
+
+
+def test_progress_lines_when_output_is_not_a_terminal(tmp_path):
+    out = run_pipeline(*SERIAL, f"store={tmp_path / 'c.zarr'}")
+    assert out.returncode == 0, out.stderr
+    last = [line for line in out.stdout.splitlines() if line.startswith("progress: ")]
+    assert last and last[-1].startswith("progress: 81/81 runs (100%), ")
+    quiet = run_pipeline(*SERIAL, f"store={tmp_path / 'd.zarr'}", "progress=false")
+    assert "progress: " not in quiet.stdout
+
+
+def test_stored_sizes_match_the_chunks(finished):
+    record = store.read_record(str(finished))
+    for j, name in enumerate(record.names):
+        sizes = sorted(p.stat().st_size for p in _chunks(finished, name))
+        assert sizes == sorted(record.nbytes[:, j].tolist()), name
+    assert json.loads((finished / "pi_imp" / "zarr.json").read_text())["codecs"][-1]["name"] == (
+        "crc32c")  # fmt: skip
+    assert np.all(record.done == 1)
