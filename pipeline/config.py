@@ -38,6 +38,12 @@ DESIGN_AXES = ("stiffness_ratio", "gap")
 ADAPTIVE_SETTINGS = ("indifference", "pcs", "n0", "batch", "growth", "max_runs",
                      "refine_levels", "refine_at", "elec_tolerance")  # fmt: skip
 MAX_RUNS = 100_000_000  # per case: the adaptive driver keeps every run's pi_imp, pi_elec
+# A grid plan's limits (docs/SCALING.md): past them a plan is refused with its figures unless
+# sweep.allow_large is set; past the hard limit on blocks the driver cannot hold it at all.
+PLAN_RUNS = 1_000_000_000  # about 300 core-hours of the event method, a 60 GB cube
+PLAN_BLOCKS = 1_000_000  # the driver holds one small record per block (about 0.5 GB here)
+HARD_BLOCKS = 10_000_000
+CELL_BYTES = {"robust": 69, "sensitivity": 45}  # the cube's bytes per cell, uncompressed
 MAX_REFINE_LEVELS = 6  # 1/64 of the starting spacing; each level quadruples the lattice
 # The options a SolverConf can set, per method, as the solver defines them (null takes the
 # solver's default, which lives only in solver.EVENT_OPTIONS / solver.PAPER_OPTIONS).  The
@@ -194,6 +200,8 @@ class SweepConf(_ReadOnly):
     fixed: dict[str, float] = field(default_factory=dict)
     # chunk (and task) size along each dimension of the cube
     chunks: dict[str, int] = field(default_factory=dict)
+    # run a grid plan beyond PLAN_RUNS runs or PLAN_BLOCKS blocks (docs/SCALING.md)
+    allow_large: bool = False
 
     def __post_init__(self) -> None:
         if self.kind not in SWEEP_KINDS:
@@ -222,7 +230,43 @@ class SweepConf(_ReadOnly):
             self._check_robust()
         if self.kind == "adaptive":
             self._check_adaptive()
+        else:
+            self._check_size()
         self._seal()
+
+    def size(self) -> tuple[int, int, int]:
+        """A grid plan's (runs, blocks, cells), by arithmetic: nothing is allocated."""
+        if self.kind == "sensitivity":
+            e = self.eccentricity
+            shape = [len(self.mass_ratio), len(self.stiffness_ratio), len(self.gap), e.num]
+            runs = math.prod(shape)
+        else:
+            shape = [len(self.cases), len(self.stiffness_ratio), len(self.gap), self.samples]
+            random = sum(1 for c in self.cases if self.case_table[c].random)
+            designs = shape[1] * shape[2]
+            runs = designs * (random * self.samples + len(self.cases) - random)
+        chunk = [min(int(self.chunks.get(d, n)), n) for d, n in zip(self.dims, shape, strict=True)]
+        grid = [-(-n // c) for n, c in zip(shape, chunk, strict=True)]
+        blocks = math.prod(grid)
+        if self.kind == "robust":  # a deterministic case fills only its first sample chunk
+            fixed = sum(1 for c in self.cases if not self.case_table[c].random)
+            blocks -= fixed * math.prod(grid[1:3]) * (grid[3] - 1)
+        return runs, blocks, math.prod(shape)
+
+    def _check_size(self) -> None:
+        runs, blocks, cells = self.size()
+        figures = (f"{runs:,} runs in {blocks:,} blocks, a cube of about "
+                   f"{cells * CELL_BYTES[self.kind] / 1e9:,.1f} GB uncompressed")  # fmt: skip
+        if blocks > HARD_BLOCKS:
+            _fail("sweep.chunks", dict(self.chunks),
+                  f"large enough for at most {HARD_BLOCKS:,} blocks (the plan has {figures}; "
+                  "a block is a chunk of the cube: enlarge them)")  # fmt: skip
+        if (runs > PLAN_RUNS or blocks > PLAN_BLOCKS) and not self.allow_large:
+            raise ConfigError(
+                f"`sweep` plans {figures}, beyond the limits of {PLAN_RUNS:,} runs and "
+                f"{PLAN_BLOCKS:,} blocks (docs/SCALING.md); reduce it (sweep.samples, the "
+                "grids), enlarge sweep.chunks, or set sweep.allow_large=true to run it anyway"
+            )
 
     def _check_robust(self) -> None:
         _count("sweep.samples", self.samples)

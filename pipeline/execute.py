@@ -10,6 +10,7 @@ kinds of cluster.
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import dataclasses
 import logging
@@ -72,6 +73,44 @@ def run_block(target: store.Target, plan: Plan, block: Block, spec: solver.Solve
     return BlockDone(block.index, block.n_runs, n_failed, time.perf_counter() - t0, nbytes)
 
 
+def run_blocks(target: store.Target, plan: Plan, blocks: list[Block],
+               spec: solver.SolverSpec) -> list[BlockDone | BaseException]:  # fmt: skip
+    """Solve and write several blocks (one task); each block's outcome, a ``BlockDone`` or
+    the exception it raised.  A failed write into the store (``OSError``) is raised, for
+    the task to be retried and the run to stop: the blocks after it would fail alike."""
+    out: list[BlockDone | BaseException] = []
+    for b in blocks:
+        try:
+            out.append(run_block(target, plan, b, spec))
+        except OSError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - reported per block, the block left undone
+            out.append(exc)
+    return out
+
+
+@dataclass
+class TaskSizer:
+    """How many blocks a task takes: enough that a task lasts about ``seconds`` (measured
+    from the tasks done so far; one block per task until the first has returned), and no
+    more than leaves every worker several tasks of what remains."""
+
+    seconds: float
+    per_block: float | None = None  # measured seconds of compute per block
+
+    def observe(self, done: list[BlockDone]) -> None:
+        if done:
+            mean = sum(d.seconds for d in done) / len(done)
+            self.per_block = mean if self.per_block is None else 0.7 * self.per_block + 0.3 * mean
+
+    def size(self, remaining: int, slots: int) -> int:
+        if self.per_block is None or self.per_block <= 0:
+            return 1
+        want = max(1, int(self.seconds / self.per_block))
+        fair = max(1, remaining // (4 * max(slots, 1)))
+        return min(want, fair)
+
+
 def solve_runs(columns: dict[str, np.ndarray], base: solver.Parameters,
                spec: solver.SolverSpec) -> dict[str, np.ndarray]:  # fmt: skip
     """Runs given by their parameter columns (the adaptive study's tasks): every result
@@ -84,6 +123,19 @@ def warm_kernels(method: str) -> str:
     """Compile (or load from numba's cache) the kernels a task will call."""
     solver.simulate_batch({"gap": [0.01]}, T=1e-3, method=method)
     return method
+
+
+# The scheduler's cost per task, measured by scripts/bench_scaling.py (docs/SCALING.md), and
+# the share of the scheduler's time that tasks may take: a task lasts at least as long as
+# the scheduler needs for one task from every worker, divided by that share.
+SCHEDULER_SECONDS_PER_TASK = 0.001
+SCHEDULER_SHARE = 0.1
+MIN_TASK_SECONDS = 1.0
+
+
+def task_seconds(n_threads: int) -> float:
+    """How long a task should last on a cluster of ``n_threads`` worker threads."""
+    return max(MIN_TASK_SECONDS, n_threads * SCHEDULER_SECONDS_PER_TASK / SCHEDULER_SHARE)
 
 
 OnDone = Callable[[BlockDone], None]
@@ -193,21 +245,59 @@ class DaskExecutor:
 
     def run(self, target: store.Target, plan: Plan, blocks: Iterable[Block],
             spec: solver.SolverSpec, on_done: OnDone) -> list[BlockFailed]:  # fmt: skip
+        """Keep each worker thread about two tasks ahead, submitting the next as each
+        finishes, so that the scheduler holds a few tasks at any plan size, the first block
+        starts at once, and a run stopped early leaves little in flight.  Tasks take as
+        many blocks as last about ``task_seconds()`` (docs/SCALING.md)."""
         from distributed import as_completed
 
         if self.warm_first:
             self.warm(spec.method)
         light = dataclasses.replace(plan, blocks=())  # what a task needs, a few kB
-        futures = {
-            self.client.submit(run_block, target, light, b, spec, pure=False,
-                               retries=self.retries, key=f"block-{b.index}-{time.time_ns()}"): b
-            for b in blocks
-        }  # fmt: skip
-        outcomes = ((futures[f], _outcome(f.result)) for f in as_completed(futures))
+        queue = collections.deque(blocks)
+        running = as_completed()
+        futures: dict[Any, list[Block]] = {}
+        slots = self.slots()
+        sizer = TaskSizer(task_seconds(slots // 2))
+        checked = time.monotonic()
+
+        def submit() -> None:
+            n = min(sizer.size(len(queue), slots), len(queue))
+            if n:
+                group = [queue.popleft() for _ in range(n)]
+                f = self.client.submit(run_blocks, target, light, group, spec, pure=False,
+                                       retries=self.retries,
+                                       key=f"blocks-{group[0].index}-{time.time_ns()}")  # fmt: skip
+                futures[f] = group
+                running.add(f)
+
+        def outcomes() -> Iterator[tuple[Block, BlockDone | BaseException]]:
+            nonlocal slots, checked
+            for _ in range(slots):
+                submit()
+            for f in running:
+                group = futures.pop(f)
+                try:
+                    results = f.result()
+                except Exception as exc:  # noqa: BLE001 - every block of the task failed
+                    results = [exc] * len(group)
+                sizer.observe([r for r in results if isinstance(r, BlockDone)])
+                if time.monotonic() - checked > 5.0:  # workers that joined since
+                    slots, checked = self.slots(), time.monotonic()
+                    sizer.seconds = task_seconds(slots // 2)
+                while queue and len(futures) < slots:
+                    submit()
+                yield from zip(group, results, strict=True)
+
         try:
-            return _record(target, outcomes, on_done)
+            return _record(target, outcomes(), on_done)
         finally:  # a run stopped early (a failed write, Ctrl-C) leaves no task running
             self.client.cancel(list(futures))
+
+    def slots(self) -> int:
+        """Tasks kept in flight: two per worker thread."""
+        workers = self.client.scheduler_info()["workers"].values()
+        return max(2, 2 * sum(int(w.get("nthreads", 1)) for w in workers))
 
     def solve(self, tasks: list[dict[str, np.ndarray]], base: solver.Parameters,
               spec: solver.SolverSpec) -> Iterator[Solved]:  # fmt: skip
@@ -224,6 +314,23 @@ class DaskExecutor:
         }
         for f in as_completed(futures):
             yield futures[f], f.result()
+
+
+def dashboard(client) -> str | None:
+    """The dashboard's link if it opens a dashboard from here, else None.  A scheduler
+    started without one still serves HTTP (its health and metrics), so the link is opened
+    to tell, and a page that says what the dashboard lacks does not count."""
+    import urllib.request
+
+    if "dashboard" not in client.scheduler_info().get("services", {}):
+        return None
+    link = client.dashboard_link
+    try:
+        with urllib.request.urlopen(link, timeout=5) as page:
+            ok = page.status == 200 and b"needs bokeh" not in page.read(4096)
+    except Exception:  # noqa: BLE001 - no page (404), not reachable from here
+        return None
+    return link if ok else None
 
 
 @contextlib.contextmanager
@@ -243,6 +350,7 @@ def open_executor(
         if name.startswith("distributed"):
             logging.getLogger(name).setLevel(logging.WARNING)
     with open_client(cluster) as client:
-        n_workers = len(client.scheduler_info()["workers"])
-        announce(f"dask: {n_workers} workers, dashboard {client.dashboard_link}")
+        info = client.scheduler_info()
+        board = f"dashboard {link}" if (link := dashboard(client)) else "no dashboard"
+        announce(f"dask: {len(info['workers'])} workers, {board}")
         yield DaskExecutor(client)

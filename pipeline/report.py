@@ -33,8 +33,10 @@ from .config import Config, ConfigError, load
 
 
 def default_dir(url: str) -> Path:
-    p = Path(url.rstrip("/"))
-    return p.parent / f"{p.stem}-report"
+    """Beside a local store; in the working directory for a store at a URL (an object
+    store holds the cube, the report is for reading here)."""
+    p = Path(url.rstrip("/").split("://", 1)[-1])
+    return (p.parent if "://" not in url else Path.cwd()) / f"{p.stem}-report"
 
 
 def _open(url: str) -> xr.Dataset:
@@ -54,13 +56,10 @@ def find_companion(url: str, kind: str) -> str | None:
         try:
             attrs = _open(str(cand)).attrs
             rc = json.loads(attrs["result_config"])
-        except Exception:  # noqa: BLE001 - not a cube, or an unfinished one
+            whole = store.done_flags(str(cand)).all()
+        except Exception:  # noqa: BLE001 - not a cube, an unfinished or an older one
             continue
-        if (
-            rc["sweep"]["kind"] == kind
-            and rc["solver"] == mine
-            and store.done_flags(str(cand)).all()
-        ):
+        if rc["sweep"]["kind"] == kind and rc["solver"] == mine and whole:
             found.append((cand.stat().st_mtime, str(cand)))
     return max(found)[1] if found else None
 

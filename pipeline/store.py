@@ -32,6 +32,7 @@ import functools
 import json
 import os
 import subprocess
+import time
 import uuid
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -119,13 +120,13 @@ def exclusive(url: str) -> Iterator[None]:
     """Hold the store for one run: a second run on the same local store is refused with
     ``StoreError`` naming the holder.  The operating system's file lock (flock) on a file
     beside the store is released when its process ends, however it ends, so a killed run
-    never leaves the store locked.  Stores at remote URLs are not locked."""
+    never leaves the store locked.  A store at a URL (S3) is held by a lease beside it
+    (``lease``)."""
     if "://" in url:
-        yield
+        with lease(url):
+            yield
         return
     import fcntl
-    import socket
-    import time
 
     path = Path(url)
     for above in path.parents:  # the nearest that exists must be a directory
@@ -148,10 +149,84 @@ def exclusive(url: str) -> Iterator[None]:
             ) from None
         fh.seek(0)
         fh.truncate()
-        fh.write(f"pid {os.getpid()} on {socket.gethostname()} since "
-                 f"{time.strftime('%Y-%m-%d %H:%M:%S')}")  # fmt: skip
+        fh.write(_holder())
         fh.flush()
         yield  # the lock goes with the file's closing
+
+
+def _holder() -> str:
+    import socket
+
+    return (f"pid {os.getpid()} on {socket.gethostname()} since "
+            f"{time.strftime('%Y-%m-%d %H:%M:%S')}")  # fmt: skip
+
+
+LEASE_SECONDS = 60.0  # a lease not renewed for this long is taken to be a killed run's
+RENEW_SECONDS = 10.0
+SETTLE_SECONDS = 1.0  # after writing a lease, read it back this much later
+
+
+@contextlib.contextmanager
+def lease(url: str) -> Iterator[None]:
+    """Hold a store at a URL by a lease object beside it (``<store>.lock``): the holder,
+    a token and the time it was last renewed, renewed every ``RENEW_SECONDS`` by a thread.
+    A second run finds a fresh lease and is refused, naming the holder; a lease left by a
+    killed run is stale after ``LEASE_SECONDS`` and is taken over.  Two runs that write a
+    lease at once both read it back ``SETTLE_SECONDS`` later, and only the last writer
+    goes on (object stores give read-after-write consistency)."""
+    import threading
+
+    fs, path = _fs(url)
+    file = f"{path.rstrip('/')}.lock"
+    token = uuid.uuid4().hex
+    holder = _holder()
+
+    def read() -> dict[str, Any] | None:
+        fs.invalidate_cache()
+        try:
+            return json.loads(fs.cat_file(file))
+        except FileNotFoundError:
+            return None
+        except ValueError:  # a torn or foreign object: treated as no lease
+            return None
+
+    def write() -> None:
+        fs.pipe_file(file, json.dumps({"holder": holder, "token": token,
+                                       "renewed": time.time()}).encode())  # fmt: skip
+
+    def refuse(held: dict[str, Any]) -> None:
+        age = time.time() - float(held.get("renewed", 0))
+        raise StoreError(
+            f"`store` {url!r} is in use by another run ({held.get('holder', 'unknown')}; "
+            f"its lease {file} was renewed {age:.0f} s ago); wait for it to finish, or "
+            f"choose another store (a lease not renewed for {LEASE_SECONDS:.0f} s is free)"
+        )
+
+    held = read()
+    if held and time.time() - float(held.get("renewed", 0)) < LEASE_SECONDS:
+        refuse(held)
+    write()
+    time.sleep(SETTLE_SECONDS)
+    held = read()
+    if not held or held.get("token") != token:
+        refuse(held or {})
+    stop = threading.Event()
+
+    def renew() -> None:
+        while not stop.wait(RENEW_SECONDS):
+            with contextlib.suppress(Exception):  # a missed renewal is retried
+                write()
+
+    thread = threading.Thread(target=renew, name="store-lease", daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join(timeout=5)
+        with contextlib.suppress(Exception):
+            if (read() or {}).get("token") == token:
+                fs.rm_file(file)
 
 
 def normalize(url: str) -> str:
@@ -177,6 +252,7 @@ def _fs(url: str):
 
 def exists(url: str) -> bool:
     fs, path = _fs(url)
+    fs.invalidate_cache()  # an object store's listing cache may predate another process
     return fs.exists(path)
 
 
@@ -415,6 +491,7 @@ def _chunk_sizes(url: str, name: str) -> dict[str, int]:
                 with contextlib.suppress(OSError):  # gone between the listing and the stat
                     out[f"{rel}/{f}"] = os.stat(os.path.join(top, f)).st_size
         return out
+    fs.invalidate_cache()
     try:
         found = fs.find(base + "c", detail=True)
     except FileNotFoundError:

@@ -374,6 +374,7 @@ def test_an_unreachable_scheduler_is_a_clear_error(tmp_path):
     assert f"cannot reach the Dask scheduler at `cluster.address` 'tcp://127.0.0.1:{port}'" in (
         out.stderr
     )
+    assert not (tmp_path / "a.zarr").exists()  # no store before the cluster is reached
     again = run_pipeline(*QUICK, "cluster=serial", f"store={tmp_path / 'a.zarr'}")
     assert again.returncode == 0 and "found 0 of 9 blocks done" in again.stdout
 
@@ -403,6 +404,7 @@ def test_a_scheduler_without_workers_stops_with_a_clear_error(tmp_path):
     assert (f"error: no Dask worker joined the scheduler at {address} within "
             "`cluster.worker_timeout` = 3 s; start one") in out.stderr  # fmt: skip
     assert 3 <= waited < 60
+    assert not (tmp_path / "a.zarr").exists()  # no store before a worker is there
 
 
 @pytest.mark.parametrize("override", ["+sweep.sampels=50", "+foo=1"], ids=["typo", "top-level"])

@@ -1,0 +1,143 @@
+"""Stores on S3, against a real S3 API: moto's server on loopback, started here.  The
+pipeline reaches it as a user's would, through fsspec and s3fs, with the endpoint and the
+credentials from the standard AWS environment variables (never the config file); the
+workers are real Dask worker processes; the cube is reopened by plain xarray in a fresh
+process."""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import xarray as xr
+from test_pipeline import QUICK, serial_reference
+
+pytest.importorskip("s3fs")
+pytest.importorskip("moto")
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def s3_env():
+    """moto's S3 server on 127.0.0.1 and the environment that points at it."""
+    port = _free_port()
+    server = subprocess.Popen(
+        [sys.executable, "-m", "moto.server", "-H", "127.0.0.1", "-p", str(port)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    env = {"AWS_ENDPOINT_URL": f"http://127.0.0.1:{port}", "AWS_ACCESS_KEY_ID": "testing",
+           "AWS_SECRET_ACCESS_KEY": "testing", "AWS_DEFAULT_REGION": "us-east-1"}  # fmt: skip
+    try:
+        t0 = time.time()
+        while True:
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=1).close()
+                break
+            except OSError:
+                if time.time() - t0 > 60:
+                    raise
+                time.sleep(0.2)
+        yield {**os.environ, **env}
+    finally:
+        server.terminate()
+        server.wait(timeout=20)
+
+
+def _fs(env):
+    import s3fs
+
+    return s3fs.S3FileSystem(endpoint_url=env["AWS_ENDPOINT_URL"], key="testing",
+                             secret="testing", use_listings_cache=False)  # fmt: skip
+
+
+@pytest.fixture
+def bucket(s3_env, request) -> str:
+    name = f"b-{request.node.name.lower().replace('_', '-')[:40]}-{os.getpid()}"
+    _fs(s3_env).mkdir(name)
+    return name
+
+
+def run(env, *overrides: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "pipeline", *overrides], capture_output=True,
+                          text=True, env=env, timeout=600)  # fmt: skip
+
+
+def reopen(env, url: str) -> dict:
+    """The cube's values, read by plain xarray in a fresh process."""
+    code = ("import json, sys, xarray as xr; ds = xr.open_zarr(sys.argv[1]); "
+            "print(json.dumps({k: ds[k].values.tolist() for k in ds.data_vars}))")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code, url], capture_output=True, text=True,
+                         env=env, timeout=120)  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout)
+
+
+def assert_same_values(values: dict, reference: xr.Dataset) -> None:
+    assert set(values) == set(reference.data_vars)
+    for name, got in values.items():
+        np.testing.assert_array_equal(np.asarray(got, dtype=reference[name].dtype),
+                                      reference[name].values, err_msg=name)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> xr.Dataset:
+    return serial_reference(tmp_path_factory.mktemp("ref"), *QUICK)
+
+
+def test_a_sweep_on_s3_is_created_written_by_workers_resumed_and_reopened(
+    s3_env, bucket, reference, tmp_path
+):
+    url = f"s3://{bucket}/c.zarr"
+    local = [*QUICK, "cluster=local", "cluster.n_workers=2", "cluster.dashboard_address=:0",
+             f"store={url}", f"report_dir={tmp_path / 'report'}"]  # fmt: skip
+    out = run(s3_env, *local)
+    assert out.returncode == 0, out.stderr
+    assert "found 0 of 9 blocks done" in out.stdout and "computed 81 runs" in out.stdout
+    assert_same_values(reopen(s3_env, url), reference)
+    again = run(s3_env, *local)
+    assert again.returncode == 0 and "found 9 of 9 blocks done" in again.stdout, again.stderr
+    fs = _fs(s3_env)
+    assert not fs.exists(f"{bucket}/c.zarr.lock")  # the lease is given back
+
+
+def test_a_lost_chunk_on_s3_is_computed_again(s3_env, bucket, reference):
+    url = f"s3://{bucket}/c.zarr"
+    serial = [*QUICK, "cluster=serial", f"store={url}"]
+    assert run(s3_env, *serial).returncode == 0
+    fs = _fs(s3_env)
+    lost = sorted(fs.find(f"{bucket}/c.zarr/pi_imp/c"))[3]
+    fs.rm(lost)
+    out = run(s3_env, *serial)
+    assert out.returncode == 0, out.stderr
+    assert f"{lost.split('c.zarr/', 1)[1]} (missing): computing again" in out.stdout
+    assert_same_values(reopen(s3_env, url), reference)
+
+
+def test_a_held_lease_refuses_a_second_driver_and_a_stale_one_is_taken_over(s3_env, bucket):
+    url = f"s3://{bucket}/c.zarr"
+    serial = [*QUICK, "cluster=serial", f"store={url}"]
+    fs = _fs(s3_env)
+    lock = f"{bucket}/c.zarr.lock"
+    fs.pipe_file(lock, json.dumps({"holder": "pid 4242 on elsewhere since then",
+                                   "token": "x", "renewed": time.time()}).encode())  # fmt: skip
+    out = run(s3_env, *serial)
+    assert out.returncode == 2 and "Traceback" not in out.stderr, out.stderr
+    assert "is in use by another run (pid 4242 on elsewhere since then; its lease" in out.stderr
+    assert not fs.exists(f"{bucket}/c.zarr")  # nothing made
+    stale = {"holder": "pid 4242 on elsewhere since then", "token": "x",
+             "renewed": time.time() - 600}  # fmt: skip
+    fs.pipe_file(lock, json.dumps(stale).encode())
+    out = run(s3_env, *serial)  # a killed run's lease: stale, taken over
+    assert out.returncode == 0 and "found 0 of 9 blocks done" in out.stdout, out.stderr
+    assert not fs.exists(lock)
