@@ -128,7 +128,7 @@ def warm_kernels(method: str) -> str:
 # The scheduler's cost per task, measured by scripts/bench_scaling.py (docs/SCALING.md), and
 # the share of the scheduler's time that tasks may take: a task lasts at least as long as
 # the scheduler needs for one task from every worker, divided by that share.
-SCHEDULER_SECONDS_PER_TASK = 0.001
+SCHEDULER_SECONDS_PER_TASK = 0.002  # 1.74 ms measured here, rounded up
 SCHEDULER_SHARE = 0.1
 MIN_TASK_SECONDS = 1.0
 

@@ -250,3 +250,16 @@ def test_stored_sizes_match_the_chunks(finished):
     assert json.loads((finished / "pi_imp" / "zarr.json").read_text())["codecs"][-1]["name"] == (
         "crc32c")  # fmt: skip
     assert np.all(record.done == 1)
+
+
+def test_tasks_grow_with_the_measured_block_time_and_with_the_cluster():
+    from pipeline.execute import BlockDone, TaskSizer, task_seconds
+
+    assert task_seconds(2) == 1.0 and task_seconds(100) == pytest.approx(2.0)
+    assert task_seconds(1000) == pytest.approx(20.0)
+    sizer = TaskSizer(task_seconds(2))
+    assert sizer.size(remaining=1000, slots=4) == 1  # nothing measured yet: one block
+    sizer.observe([BlockDone(0, 500, 0, 0.1), BlockDone(1, 500, 0, 0.1)])
+    assert sizer.size(remaining=1000, slots=4) == 10  # 1 s of 0.1-s blocks
+    assert sizer.size(remaining=40, slots=4) == 2  # but every slot keeps four tasks' worth
+    assert sizer.size(remaining=3, slots=4) == 1

@@ -135,3 +135,35 @@ def test_draws_are_reproducible_and_keyed():
     assert a[0] != standard_draws(2, "ki_ci", "k_i", 0.1, np.array([3]))[0]
     assert a[0] != standard_draws(1, "ki_ci", "c_i", 0.1, np.array([3]))[0]
     assert np.all(standard_draws(1, "x", "k_i", 0.0, np.arange(5)) == 1.0)
+
+
+@pytest.mark.parametrize("overrides", [
+    ("sweep=smoke",), ("sweep=sensitivity",), (), ("sweep.samples=7", "sweep.chunks.sample=3"),
+    ("sweep=smoke", "sweep.cases=[deterministic]", "sweep.chunks.gap=2"),
+    ("sweep=sensitivity", "sweep.chunks.eccentricity=7", "sweep.chunks.mass_ratio=3"),
+])  # fmt: skip
+def test_the_plans_size_by_arithmetic_is_the_plans(overrides):
+    cfg = make(*overrides)
+    plan = make_plan(cfg.sweep)
+    runs, blocks, cells = cfg.sweep.size()
+    assert (runs, blocks, cells) == (plan.n_runs, len(plan.blocks), int(np.prod(plan.shape)))
+
+
+def test_a_plan_beyond_the_limits_is_refused_with_its_figures_before_anything_is_allocated():
+    from pipeline.config import ConfigError
+
+    with pytest.raises(ConfigError) as e:  # 10^9 samples: 1.56e9 blocks, refused outright
+        make("sweep.samples=1000000000")
+    assert "at most 10,000,000 blocks (the plan has 780,000,000,260 runs in 1,560,000,052" in (
+        str(e.value))  # fmt: skip
+    # 780 million runs: within the limit on runs; in chunks of 1,000 samples, on blocks too
+    assert make("sweep.samples=1000000", "sweep.chunks.sample=1000").sweep.size()[1] == 156_052
+    with pytest.raises(ConfigError) as e:  # in the production chunks, beyond it on blocks
+        make("sweep.samples=1000000")
+    assert "780,000,260 runs in 1,560,052 blocks" in str(e.value)
+    with pytest.raises(ConfigError) as e:
+        make("sweep.samples=700000")
+    msg = str(e.value)
+    assert "`sweep` plans 546,000,260 runs in 1,092,052 blocks" in msg
+    assert "set sweep.allow_large=true to run it anyway" in msg
+    assert make("sweep.samples=700000", "sweep.allow_large=true").sweep.size()[1] == 1_092_052
