@@ -136,8 +136,14 @@ def exclusive(url: str) -> Iterator[None]:
                                  "not a directory; choose another store")  # fmt: skip
             break
     lock_path = path.parent / f".{path.name}.lock"
-    lock_path.parent.mkdir(parents=True, exist_ok=True)
-    with open(lock_path, "a+") as fh:
+    try:
+        lock_path.parent.mkdir(parents=True, exist_ok=True)
+        fh = open(lock_path, "a+")  # noqa: SIM115 - closed by the with below
+    except OSError as exc:
+        raise StoreError(f"`store` {url!r} cannot be used: its lock {str(lock_path)!r} cannot "
+                         f"be made ({type(exc).__name__}: {exc}); choose a store in a "
+                         "directory you can write to") from None  # fmt: skip
+    with fh:
         try:
             fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:

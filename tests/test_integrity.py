@@ -142,10 +142,10 @@ def test_the_completion_record_is_read_in_a_few_requests(tmp_path):
 
 
 @contextlib.contextmanager
-def tmpfs(where: Path, size: str):
+def tmpfs(where: Path, size: str, *options: str):
     where.mkdir()
-    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(where)],
-                             capture_output=True, text=True)  # fmt: skip
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", ",".join([f"size={size}", *options]),
+                              "tmpfs", str(where)], capture_output=True, text=True)  # fmt: skip
     if mounted.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs here: {mounted.stderr.strip()}")
     try:
@@ -181,6 +181,23 @@ def test_a_disk_full_before_the_template_is_a_clear_error(tmp_path):
     _no_traceback(out)
     assert out.returncode == 2, out.stderr
     assert "could not be made (OSError: [Errno 28] No space left on device" in out.stderr
+
+
+def test_a_read_only_location_is_a_clear_error(tmp_path):
+    with tmpfs(tmp_path / "ro", "1m", "ro") as ro:
+        out = run_pipeline(*SERIAL, f"store={ro / 'c.zarr'}")
+    _no_traceback(out)
+    assert out.returncode == 2 and "cannot be made (OSError: [Errno 30] Read-only" in out.stderr
+
+
+def test_a_damaged_completion_record_is_named(finished):
+    chunk = finished / "_progress" / "done" / "c" / "0"
+    chunk.write_bytes(chunk.read_bytes()[:3])
+    out = run_pipeline(*SERIAL, f"store={finished}")
+    _no_traceback(out)
+    assert out.returncode == 2, out.stderr
+    assert f"its completion record {finished}/_progress is damaged (" in out.stderr
+    assert len(_chunks(finished, "pi_imp")) == 9
 
 
 def test_concurrent_drivers_one_holds_the_store_and_none_breaks_it(tmp_path, reference):

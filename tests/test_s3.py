@@ -141,3 +141,18 @@ def test_a_held_lease_refuses_a_second_driver_and_a_stale_one_is_taken_over(s3_e
     out = run(s3_env, *serial)  # a killed run's lease: stale, taken over
     assert out.returncode == 0 and "found 0 of 9 blocks done" in out.stdout, out.stderr
     assert not fs.exists(lock)
+
+
+def test_two_drivers_at_once_on_one_s3_store(s3_env, bucket, reference):
+    url = f"s3://{bucket}/c.zarr"
+    cmd = [sys.executable, "-m", "pipeline", *QUICK, "cluster=serial", f"store={url}"]
+    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                              env=s3_env) for _ in range(2)]  # fmt: skip
+    outs = [(p.communicate(timeout=300)[1], p.returncode) for p in procs]
+    for stderr, code in outs:
+        assert "Traceback" not in stderr, stderr
+        assert code == 0 or (code == 2 and "is in use by another run (pid " in stderr), stderr
+    assert any(code == 0 for _, code in outs)
+    again = run(s3_env, *QUICK, "cluster=serial", f"store={url}")
+    assert again.returncode == 0 and "found 9 of 9 blocks done" in again.stdout, again.stderr
+    assert_same_values(reopen(s3_env, url), reference)
