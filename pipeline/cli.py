@@ -102,10 +102,12 @@ def reading(url: str) -> Iterator[None]:
         damage = store.unreadable(url)
         if not damage:
             raise
-        raise store.StoreError(
-            f"`store` {url!r}: {store.describe(damage)}; delete those files and run the "
-            "same sweep again: their blocks are computed again"
-        ) from exc
+        try:
+            store.undo(url, [d.block for d in damage])
+            way = "their blocks are marked not done: run the same sweep again to compute them"
+        except Exception:  # noqa: BLE001 - a store we cannot write: the user's way out
+            way = "delete those files and run the same sweep again: their blocks are computed"
+        raise store.StoreError(f"`store` {url!r}: {store.describe(damage)}; {way}") from exc
 
 
 def run_sweep(cfg: Config) -> int:
@@ -126,7 +128,10 @@ def _run_sweep(cfg: Config, url: str) -> int:
     except KeyboardInterrupt:  # before the first block: the runs' own case is in execute
         raise Interrupted(f"interrupted before any block was computed; {url} holds "
                           "nothing new: run the same command again") from None  # fmt: skip
-    finish(opened.target, tally, todo, t_start)
+    try:
+        finish(opened.target, tally, todo, t_start)
+    except OSError as exc:  # a full disk after the last block: every block is recorded
+        raise StoreWriteFailed("the cube's closing metadata", exc) from None
     with reading(url):
         summarise(url)
         if cfg.report and not tally.errors:

@@ -40,7 +40,7 @@ ADAPTIVE_SETTINGS = ("indifference", "pcs", "n0", "batch", "growth", "max_runs",
 MAX_RUNS = 100_000_000  # per case: the adaptive driver keeps every run's pi_imp, pi_elec
 # A grid plan's limits (docs/SCALING.md): past them a plan is refused with its figures unless
 # sweep.allow_large is set; past the hard limit on blocks the driver cannot hold it at all.
-PLAN_RUNS = 1_000_000_000  # about 300 core-hours of the event method, a 60 GB cube
+PLAN_RUNS = 1_000_000_000  # about 330 core-hours of the event method, a 90 GB robust cube
 PLAN_BLOCKS = 1_000_000  # the driver holds one small record per block (about 0.5 GB here)
 HARD_BLOCKS = 10_000_000
 CELL_BYTES = {"robust": 69, "sensitivity": 45}  # the cube's bytes per cell, uncompressed
@@ -248,9 +248,11 @@ class SweepConf(_ReadOnly):
         chunk = [min(int(self.chunks.get(d, n)), n) for d, n in zip(self.dims, shape, strict=True)]
         grid = [-(-n // c) for n, c in zip(shape, chunk, strict=True)]
         blocks = math.prod(grid)
-        if self.kind == "robust":  # a deterministic case fills only its first sample chunk
-            fixed = sum(1 for c in self.cases if not self.case_table[c].random)
-            blocks -= fixed * math.prod(grid[1:3]) * (grid[3] - 1)
+        if self.kind == "robust":  # a chunk of deterministic cases only: one sample chunk
+            blocks = 0
+            for i in range(0, len(self.cases), chunk[0]):
+                random = any(self.case_table[c].random for c in self.cases[i : i + chunk[0]])
+                blocks += grid[1] * grid[2] * (grid[3] if random else 1)
         return runs, blocks, math.prod(shape)
 
     def _check_size(self) -> None:

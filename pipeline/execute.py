@@ -76,16 +76,17 @@ def run_block(target: store.Target, plan: Plan, block: Block, spec: solver.Solve
 def run_blocks(target: store.Target, plan: Plan, blocks: list[Block],
                spec: solver.SolverSpec) -> list[BlockDone | BaseException]:  # fmt: skip
     """Solve and write several blocks (one task); each block's outcome, a ``BlockDone`` or
-    the exception it raised.  A failed write into the store (``OSError``) is raised, for
-    the task to be retried and the run to stop: the blocks after it would fail alike."""
+    the exception it raised.  After a failed write into the store (``StoreWriteError``)
+    the task stops and returns what it has: the blocks after it would fail alike, and the
+    ones before it are written."""
     out: list[BlockDone | BaseException] = []
     for b in blocks:
         try:
             out.append(run_block(target, plan, b, spec))
-        except OSError:
-            raise
         except Exception as exc:  # noqa: BLE001 - reported per block, the block left undone
             out.append(exc)
+            if isinstance(exc, store.StoreWriteError):
+                break
     return out
 
 
@@ -165,20 +166,24 @@ class StoreWriteFailed(Exception):
     the run stops there, the blocks recorded so far are kept."""
 
     def __init__(self, what: str, error: BaseException):
-        super().__init__(f"writing {what} failed: {type(error).__name__}: {error}")
+        told = str(error) if isinstance(error, store.StoreWriteError) else (
+            f"{type(error).__name__}: {error}")  # fmt: skip
+        super().__init__(f"writing {what} failed: {told}")
         self.error = error
 
 
 FLUSH_SECONDS = 1.0  # the completion record is written at most this often, and at the end
 
 
-def _record(target: store.Target, outcomes: Iterable[tuple[Block, BlockDone | BaseException]],
+def _record(target: store.Target,
+            outcomes: Iterable[tuple[Block, BlockDone | BaseException] | None],
             on_done: OnDone) -> list[BlockFailed]:  # fmt: skip
     """Record each block as done after its data is written (the task returned), in batches
     at most every ``FLUSH_SECONDS`` and whenever the loop ends, however it ends; collect the
-    blocks whose task raised, which stay undone for the next run.  A failed write into the
-    store (``OSError``: a full disk, say) stops the loop at once: the remaining blocks
-    would fail the same way."""
+    blocks whose task raised, which stay undone for the next run.  ``None`` among the
+    outcomes is a tick: nothing finished, but a batch may be due.  A failed write into the
+    store (``StoreWriteError``: a full disk, say) stops the loop at once: the remaining
+    blocks would fail the same way."""
     errors: list[BlockFailed] = []
     pending: list[tuple[int, tuple[int, ...]]] = []
 
@@ -191,14 +196,16 @@ def _record(target: store.Target, outcomes: Iterable[tuple[Block, BlockDone | Ba
 
     last = time.monotonic()
     try:
-        for block, outcome in outcomes:
-            if isinstance(outcome, OSError):
-                raise StoreWriteFailed(f"block {block.index}", outcome)
-            if isinstance(outcome, BaseException):
-                errors.append(BlockFailed(block.index, outcome))
-                continue
-            pending.append((block.index, outcome.nbytes))
-            on_done(outcome)
+        for item in outcomes:
+            if item is not None:
+                block, outcome = item
+                if isinstance(outcome, store.StoreWriteError):
+                    raise StoreWriteFailed(f"block {block.index}", outcome)
+                if isinstance(outcome, BaseException):
+                    errors.append(BlockFailed(block.index, outcome))
+                    continue
+                pending.append((block.index, outcome.nbytes))
+                on_done(outcome)
             if time.monotonic() - last >= FLUSH_SECONDS:
                 flush()
                 last = time.monotonic()
@@ -249,13 +256,12 @@ class DaskExecutor:
         finishes, so that the scheduler holds a few tasks at any plan size, the first block
         starts at once, and a run stopped early leaves little in flight.  Tasks take as
         many blocks as last about ``task_seconds()`` (docs/SCALING.md)."""
-        from distributed import as_completed
+        from distributed import wait
 
         if self.warm_first:
             self.warm(spec.method)
         light = dataclasses.replace(plan, blocks=())  # what a task needs, a few kB
         queue = collections.deque(blocks)
-        running = as_completed()
         futures: dict[Any, list[Block]] = {}
         slots = self.slots()
         sizer = TaskSizer(task_seconds(slots // 2))
@@ -269,25 +275,34 @@ class DaskExecutor:
                                        retries=self.retries,
                                        key=f"blocks-{group[0].index}-{time.time_ns()}")  # fmt: skip
                 futures[f] = group
-                running.add(f)
 
-        def outcomes() -> Iterator[tuple[Block, BlockDone | BaseException]]:
+        def outcomes() -> Iterator[tuple[Block, BlockDone | BaseException] | None]:
             nonlocal slots, checked
             for _ in range(slots):
                 submit()
-            for f in running:
-                group = futures.pop(f)
-                try:
-                    results = f.result()
-                except Exception as exc:  # noqa: BLE001 - every block of the task failed
-                    results = [exc] * len(group)
-                sizer.observe([r for r in results if isinstance(r, BlockDone)])
+            while futures:
+                try:  # wake at least every FLUSH_SECONDS, for the record's batches
+                    finished = wait(list(futures), timeout=FLUSH_SECONDS,
+                                    return_when="FIRST_COMPLETED").done  # fmt: skip
+                except TimeoutError:
+                    yield None
+                    continue
+                for f in finished:
+                    group = futures.pop(f)
+                    try:
+                        results = f.result()
+                    except Exception as exc:  # noqa: BLE001 - every block of the task failed
+                        results = [exc] * len(group)
+                    sizer.observe([r for r in results if isinstance(r, BlockDone)])
+                    if len(results) < len(group):  # it stopped at a failed write
+                        queue.extendleft(reversed(group[len(results):]))
+                        group = group[: len(results)]
+                    yield from zip(group, results, strict=True)
                 if time.monotonic() - checked > 5.0:  # workers that joined since
                     slots, checked = self.slots(), time.monotonic()
                     sizer.seconds = task_seconds(slots // 2)
                 while queue and len(futures) < slots:
                     submit()
-                yield from zip(group, results, strict=True)
 
         try:
             return _record(target, outcomes(), on_done)

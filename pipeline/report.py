@@ -57,6 +57,7 @@ def find_companion(url: str, kind: str) -> str | None:
             attrs = _open(str(cand)).attrs
             rc = json.loads(attrs["result_config"])
             whole = store.done_flags(str(cand)).all()
+            store.check_whole(str(cand))  # its chunks as recorded, or it is left out
         except Exception:  # noqa: BLE001 - not a cube, an unfinished or an older one
             continue
         if rc["sweep"]["kind"] == kind and rc["solver"] == mine and whole:

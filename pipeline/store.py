@@ -32,6 +32,8 @@ import functools
 import json
 import os
 import subprocess
+import sys
+import threading
 import time
 import uuid
 from collections.abc import Iterator
@@ -167,61 +169,82 @@ def _holder() -> str:
             f"{time.strftime('%Y-%m-%d %H:%M:%S')}")  # fmt: skip
 
 
-LEASE_SECONDS = 60.0  # a lease not renewed for this long is taken to be a killed run's
-RENEW_SECONDS = 10.0
-SETTLE_SECONDS = 1.0  # after writing a lease, read it back this much later
+# A lease not renewed for LEASE_SECONDS is taken to be a killed run's; it is renewed every
+# RENEW_SECONDS.  VIBRO_RDO_LEASE_SECONDS sets another length (the tests shorten it).
+LEASE_SECONDS = float(os.environ.get("VIBRO_RDO_LEASE_SECONDS", "60"))
+RENEW_SECONDS = min(10.0, LEASE_SECONDS / 6)
+_LEASES: dict[str, threading.Event] = {}  # url -> set once this process's lease is lost
+
+
+class LeaseLost(StoreError):
+    """This run's lease on its store was taken over or could not be renewed in time."""
 
 
 @contextlib.contextmanager
 def lease(url: str) -> Iterator[None]:
-    """Hold a store at a URL by a lease object beside it (``<store>.lock``): the holder,
-    a token and the time it was last renewed, renewed every ``RENEW_SECONDS`` by a thread.
-    A second run finds a fresh lease and is refused, naming the holder; a lease left by a
-    killed run is stale after ``LEASE_SECONDS`` and is taken over.  Two runs that write a
-    lease at once both read it back ``SETTLE_SECONDS`` later, and only the last writer
-    goes on (object stores give read-after-write consistency)."""
-    import threading
-
+    """Hold a store at a URL by a lease object beside it (``<store>.lock``: the holder and
+    a token), renewed every ``RENEW_SECONDS`` by a thread.  On S3 every write of it is
+    conditional: created only if absent (``If-None-Match``), renewed or taken over only if
+    unchanged since it was read (``If-Match`` on its ETag), so of two runs at once exactly
+    one holds it.  A lease not renewed for ``LEASE_SECONDS`` (by the object store's own
+    time stamp) is a killed run's and is taken over.  A run whose renewal finds another
+    holder, or that could not renew for ``LEASE_SECONDS - RENEW_SECONDS``, has lost it:
+    its next record of finished blocks raises ``LeaseLost`` and the run stops."""
     fs, path = _fs(url)
     file = f"{path.rstrip('/')}.lock"
     token = uuid.uuid4().hex
-    holder = _holder()
+    body = json.dumps({"holder": _holder(), "token": token}).encode()
+    conditional = "s3" in (fs.protocol if isinstance(fs.protocol, tuple) else (fs.protocol,))
 
-    def read() -> dict[str, Any] | None:
+    def read() -> tuple[dict[str, Any], dict[str, Any]] | None:
         fs.invalidate_cache()
         try:
-            return json.loads(fs.cat_file(file))
+            info = fs.info(file)
+            held = json.loads(fs.cat_file(file))
         except FileNotFoundError:
             return None
-        except ValueError:  # a torn or foreign object: treated as no lease
-            return None
+        except ValueError:  # torn or foreign: a lease of unknown holder
+            held = {}
+        return held, info
 
-    def write() -> None:
-        fs.pipe_file(file, json.dumps({"holder": holder, "token": token,
-                                       "renewed": time.time()}).encode())  # fmt: skip
+    def put(**match: Any) -> str | None:
+        fs.pipe_file(file, body, **match)
+        fs.invalidate_cache()
+        return fs.info(file).get("ETag") if conditional else None
 
-    def refuse(held: dict[str, Any]) -> None:
-        age = time.time() - float(held.get("renewed", 0))
+    def refuse(held: dict[str, Any], age: float) -> None:
         raise StoreError(
             f"`store` {url!r} is in use by another run ({held.get('holder', 'unknown')}; "
             f"its lease {file} was renewed {age:.0f} s ago); wait for it to finish, or "
             f"choose another store (a lease not renewed for {LEASE_SECONDS:.0f} s is free)"
         )
 
-    held = read()
-    if held and time.time() - float(held.get("renewed", 0)) < LEASE_SECONDS:
-        refuse(held)
-    write()
-    time.sleep(SETTLE_SECONDS)
-    held = read()
-    if not held or held.get("token") != token:
-        refuse(held or {})
+    try:
+        etag = _acquire(fs, file, read, put, refuse, conditional)
+    except OSError as exc:  # no such bucket, no permission, no endpoint
+        raise StoreError(f"`store` {url!r} cannot be used: its lease {file} cannot be "
+                         f"written ({type(exc).__name__}: {exc}); check the bucket and the "
+                         "AWS_* environment variables") from None  # fmt: skip
+    lost = _LEASES[url] = threading.Event()
     stop = threading.Event()
 
     def renew() -> None:
+        nonlocal etag
+        last = time.monotonic()
         while not stop.wait(RENEW_SECONDS):
-            with contextlib.suppress(Exception):  # a missed renewal is retried
-                write()
+            try:
+                etag = put(IfMatch=etag) if conditional else put()
+                last = time.monotonic()
+            except FileExistsError:
+                lost.set()  # another run holds it now
+                return
+            except Exception:  # noqa: BLE001 - a missed renewal is retried, within limits
+                if conditional and _precondition_failed(sys.exc_info()[1]):
+                    lost.set()
+                    return
+                if time.monotonic() - last > LEASE_SECONDS - RENEW_SECONDS:
+                    lost.set()
+                    return
 
     thread = threading.Thread(target=renew, name="store-lease", daemon=True)
     thread.start()
@@ -229,10 +252,62 @@ def lease(url: str) -> Iterator[None]:
         yield
     finally:
         stop.set()
-        thread.join(timeout=5)
+        thread.join(timeout=30)
+        _LEASES.pop(url, None)
         with contextlib.suppress(Exception):
-            if (read() or {}).get("token") == token:
+            if not lost.is_set() and ((read() or ({}, {}))[0]).get("token") == token:
                 fs.rm_file(file)
+
+
+def _precondition_failed(exc: BaseException | None) -> bool:
+    return exc is not None and "pre-condition" in str(exc).lower()
+
+
+def _acquire(fs, file: str, read, put, refuse, conditional: bool) -> str | None:
+    """Take the lease: create it if absent, take it over if stale; return its ETag."""
+    import datetime
+
+    if conditional:
+        try:
+            return put(mode="create")
+        except FileExistsError:
+            pass
+    found = read()
+    if found is None:
+        if conditional:  # deleted between the two: try once more
+            try:
+                return put(mode="create")
+            except FileExistsError:
+                found = read() or ({}, {})
+        else:
+            return put()
+    held, info = found
+    stamp = info.get("LastModified") or info.get("mtime") or info.get("created")
+    if isinstance(stamp, datetime.datetime):
+        stamp = stamp.timestamp()
+    age = time.time() - float(stamp) if stamp is not None else float("inf")
+    if age < LEASE_SECONDS:
+        refuse(held, age)
+    if not conditional:
+        return put()
+    try:
+        return put(IfMatch=info.get("ETag"))  # exactly one of several takers wins
+    except Exception as exc:  # noqa: BLE001 - another taker was first
+        if _precondition_failed(exc) or isinstance(exc, FileExistsError):
+            again = read() or ({}, {})
+            refuse(again[0], 0.0)
+        raise
+
+
+def check_lease(url: str) -> None:
+    """Raise ``LeaseLost`` if this process held a lease on ``url`` and has lost it."""
+    lost = _LEASES.get(url)
+    if lost is not None and lost.is_set():
+        raise LeaseLost(
+            f"`store` {url!r}: this run lost its lease on the store (another run took it "
+            "over, or it could not be renewed); it stopped, keeping what it recorded: run "
+            "the same command again when the other has finished"
+        )
 
 
 def normalize(url: str) -> str:
@@ -253,13 +328,28 @@ def variables(plan: Plan) -> tuple[Variable, ...]:
 def _fs(url: str):
     import fsspec
 
-    return fsspec.core.url_to_fs(url)
+    try:
+        return fsspec.core.url_to_fs(url)
+    except (ImportError, ValueError) as exc:  # no filesystem for the scheme
+        raise StoreError(f"`store` {url!r} cannot be opened ({exc}); for S3 install the s3 "
+                         "extra (pip install -e '.[s3]')") from None  # fmt: skip
 
 
 def exists(url: str) -> bool:
     fs, path = _fs(url)
     fs.invalidate_cache()  # an object store's listing cache may predate another process
-    return fs.exists(path)
+    try:
+        return fs.exists(path)
+    except OSError as exc:  # no endpoint, no permission
+        raise StoreError(f"`store` {url!r} cannot be reached ({type(exc).__name__}: {exc}); "
+                         "check the location and, for S3, the AWS_* environment "
+                         "variables") from None  # fmt: skip
+
+
+class StoreWriteError(Exception):
+    """A block's chunks could not be written into the store (a full disk, no permission,
+    the object store refusing): raised by ``write_block`` only, so that it is told apart
+    from other failures of a task."""
 
 
 def git_commit() -> str | None:
@@ -454,12 +544,11 @@ def read_record(url: str, n_blocks: int | None = None) -> Record | None:
     ``StoreError``."""
     import zarr
 
-    root = zarr.open_group(url, mode="r", use_consolidated=False)
-    try:
-        prog = root[PROGRESS]
-    except KeyError:
+    fs, path = _fs(url)
+    if not fs.exists(f"{path.rstrip('/')}/{PROGRESS}"):
         return None
     try:
+        prog = zarr.open_group(url, mode="r", use_consolidated=False, zarr_format=3)[PROGRESS]
         done, sizes = prog["done"], prog["nbytes"]
         record = Record(np.asarray(done[:]), np.asarray(sizes[:]),
                         tuple(sizes.attrs["variables"]))  # fmt: skip
@@ -502,6 +591,8 @@ def _chunk_sizes(url: str, name: str) -> dict[str, int]:
         found = fs.find(base + "c", detail=True)
     except FileNotFoundError:
         return {}
+    finally:
+        fs.invalidate_cache()  # the listing must not answer later questions
     strip = base.split("://", 1)[-1]
     return {k.split("://", 1)[-1][len(strip):]: int(v["size"]) for k, v in found.items()}
 
@@ -519,13 +610,16 @@ def verify(url: str, plan: Plan, record: Record) -> list[Damage]:
     """The done blocks whose chunks are missing or not at their recorded size (one listing
     per variable).  A variable whose metadata is damaged is a ``StoreError`` naming its
     file."""
+    for name in COORDS_OF[plan.kind]:
+        _check_metadata(url, plan, name, coordinate=True)
+    for name in record.names:
+        _check_metadata(url, plan, name)
     done = np.flatnonzero(record.done)
     damage: list[Damage] = []
     if len(done) == 0:
         return damage
     keys = [chunk_key(plan, plan.blocks[i]) for i in done]
     for j, name in enumerate(record.names):
-        _check_metadata(url, plan, name)
         stored = _chunk_sizes(url, name)
         for i, key in zip(done, keys, strict=True):
             want = int(record.nbytes[i, j])
@@ -537,12 +631,21 @@ def verify(url: str, plan: Plan, record: Record) -> list[Damage]:
     return damage
 
 
-def _check_metadata(url: str, plan: Plan, name: str) -> None:
+# The coordinate arrays of each kind of grid cube (their metadata is checked too).
+COORDS_OF = {
+    "robust": ("case", "stiffness_ratio", "gap", "sample", "delta_ki", "delta_ci", "delta_kh1",
+               "n_computed"),
+    "sensitivity": ("mass_ratio", "stiffness_ratio", "gap", "eccentricity"),
+}  # fmt: skip
+
+
+def _check_metadata(url: str, plan: Plan, name: str, coordinate: bool = False) -> None:
     fs, path = _fs(url)
     file = f"{path.rstrip('/')}/{name}/zarr.json"
     try:
         meta = json.loads(fs.cat_file(file))
-        ok = (tuple(meta["shape"]) == plan.shape
+        ok = coordinate and meta.get("node_type") == "array"
+        ok = ok or (tuple(meta["shape"]) == plan.shape
               and tuple(meta["chunk_grid"]["configuration"]["chunk_shape"]) == plan.chunks
               and meta["chunk_key_encoding"] == {"name": "default",
                                                  "configuration": {"separator": "/"}})  # fmt: skip
@@ -551,7 +654,7 @@ def _check_metadata(url: str, plan: Plan, name: str) -> None:
         ok, why = False, f"{type(exc).__name__}: {exc}"
     if not ok:
         raise StoreError(
-            f"`store` {url!r}: the metadata {file} of variable {name!r} is damaged ({why}); "
+            f"`store` {url!r}: the metadata {file} of {name!r} is damaged ({why}); "
             "restore it, or set overwrite=true to compute the cube anew"
         )
 
@@ -576,6 +679,12 @@ def open_existing(url: str, plan: Plan, cfg: Config) -> Opened | None:
     if record is None or not attrs.get("complete"):
         if attrs.get("complete"):
             raise StoreError(_record_damaged(url, "it is missing"))
+        if record is not None and record.done.any():  # never made that way: not ours to drop
+            raise StoreError(
+                f"`store` {url!r} is not marked complete, yet records "
+                f"{int(record.done.sum())} blocks done; nothing was removed: set "
+                "overwrite=true to compute it anew, or choose another store"
+            )
         return None
     damage = verify(url, plan, record)
     done = record.done.copy()
@@ -649,7 +758,8 @@ def _check_id(url: str, store_id: str) -> None:
     One small metadata read per block."""
     import zarr
 
-    if zarr.open_group(url, mode="r", use_consolidated=False).attrs.get("store_id") != store_id:
+    root = zarr.open_group(url, mode="r", use_consolidated=False, zarr_format=3)
+    if root.attrs.get("store_id") != store_id:
         raise StoreReplaced(f"the store at {url!r} was replaced; this task belongs to the old one")
 
 
@@ -660,19 +770,24 @@ def write_block(target: Target, plan: Plan, block: Block,
     names = tuple(v.name for v in variables(plan))
     opened = _arrays(target.url, target.store_id, names)
     _check_id(target.url, target.store_id)
-    for name, arr in opened.items():
-        arr[block.region] = arrays[name]
     fs, path = _fs(target.url)
     key = chunk_key(plan, block)
-    if "://" not in target.url:
-        return tuple(os.stat(f"{path}/{n}/{key}").st_size for n in names)
-    return tuple(int(fs.size(f"{path.rstrip('/')}/{n}/{key}")) for n in names)
+    try:
+        for name, arr in opened.items():
+            arr[block.region] = arrays[name]
+        if "://" not in target.url:
+            return tuple(os.stat(f"{path}/{n}/{key}").st_size for n in names)
+        fs.invalidate_cache()  # a listing cached by this process predates these chunks
+        return tuple(int(fs.size(f"{path.rstrip('/')}/{n}/{key}")) for n in names)
+    except OSError as exc:
+        raise StoreWriteError(f"{type(exc).__name__}: {exc}") from exc
 
 
 def mark_done(target: Target, written: list[tuple[int, tuple[int, ...]]]) -> None:
     """Record blocks whose data is written, given as (block index, chunk sizes): the sizes,
     then the flags.  Checks, as the block writes do, that the store is still the one they
     were written into."""
+    check_lease(target.url)
     if not written:
         return
     keys = (f"{PROGRESS}/nbytes", f"{PROGRESS}/done")
@@ -729,6 +844,11 @@ def check_whole(url: str) -> None:
     attrs = root_attrs(url)
     if "cube" in attrs or "config" not in attrs:
         return
+    if attrs.get("format") != FORMAT:
+        raise StoreError(f"`store` {url!r} is a cube of an earlier format "
+                         f"({attrs.get('format')!r}; this pipeline reads {FORMAT!r}); report it "
+                         "with the version that made it, or compute it anew with "
+                         "overwrite=true")  # fmt: skip
     plan = make_plan(load(json.loads(attrs["config"])).sweep)
     record = read_record(url, len(plan.blocks))
     if record is None:
@@ -777,3 +897,13 @@ def check_usable(url: str, cfg: Config, *, overwrite: bool = False) -> None:
     attrs = check_same(url, cfg)
     if attrs.get("complete") and read_record(url) is None:
         raise StoreError(_record_damaged(url, "it is missing"))
+
+
+def undo(url: str, blocks: list[int]) -> None:
+    """Clear the flags of ``blocks`` (found damaged), so that the next run computes them."""
+    import zarr
+
+    if blocks:
+        done = zarr.open_group(url, mode="r+", use_consolidated=False)[f"{PROGRESS}/done"]
+        index = np.array(sorted(set(blocks)), dtype=np.int64)
+        done.set_coordinate_selection(index, np.zeros(len(index), dtype=np.int8))

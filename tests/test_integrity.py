@@ -2,7 +2,9 @@
 place, damaged metadata, a lost completion record, a full disk, concurrent drivers.  Each
 case is made on a real Zarr store by the means a user or a machine would (deleting,
 truncating, flipping bytes, filling a real tmpfs), and the pipeline is run as a user runs
-it: the CLI in a subprocess."""
+it: its entry point (``cli.main`` on the composed configuration, in this process, which
+keeps the suite fast), and the CLI in a subprocess where a process boundary matters (the
+full disk, concurrent drivers, exit codes)."""
 
 from __future__ import annotations
 
@@ -16,12 +18,25 @@ from pathlib import Path
 import numpy as np
 import pytest
 import xarray as xr
-from test_config import make
+from test_config import compose_raw, make
 from test_pipeline import QUICK, assert_same_cube, run_pipeline, serial_reference
 
 from pipeline import cli, store
 
 SERIAL = [*QUICK, "cluster=serial"]
+
+
+@pytest.fixture
+def cli_run(capsys):
+    """Run the pipeline's entry point in this process: a CompletedProcess-like result."""
+
+    def go(*overrides: str) -> subprocess.CompletedProcess:
+        capsys.readouterr()
+        code = cli.main(compose_raw(*overrides))
+        out = capsys.readouterr()
+        return subprocess.CompletedProcess(overrides, code, out.out, out.err)
+
+    return go
 
 
 @pytest.fixture(scope="module")
@@ -30,10 +45,10 @@ def reference(tmp_path_factory) -> xr.Dataset:
 
 
 @pytest.fixture
-def finished(tmp_path) -> Path:
+def finished(tmp_path, cli_run) -> Path:
     """A finished (and consolidated) QUICK cube."""
     url = tmp_path / "c.zarr"
-    out = run_pipeline(*SERIAL, f"store={url}")
+    out = cli_run(*SERIAL, f"store={url}")
     assert out.returncode == 0, out.stderr
     return url
 
@@ -46,10 +61,10 @@ def _no_traceback(out: subprocess.CompletedProcess) -> None:
     assert "Traceback" not in out.stderr and "Traceback" not in out.stdout, out.stderr
 
 
-def test_a_lost_chunk_is_found_and_computed_again(finished, reference):
+def test_a_lost_chunk_is_found_and_computed_again(finished, reference, cli_run):
     lost = _chunks(finished, "pi_imp")[4]
     lost.unlink()
-    out = run_pipeline(*SERIAL, f"store={finished}")
+    out = cli_run(*SERIAL, f"store={finished}")
     assert out.returncode == 0, out.stderr
     rel = lost.relative_to(finished).as_posix()
     assert f"chunks not as written: {rel} (missing): computing again" in out.stdout
@@ -57,57 +72,74 @@ def test_a_lost_chunk_is_found_and_computed_again(finished, reference):
     assert_same_cube(xr.open_zarr(finished).load(), reference)
 
 
-def test_a_truncated_chunk_is_computed_again_and_named_by_the_report(finished, reference):
+def test_a_truncated_chunk_is_computed_again_and_named_by_the_report(finished, reference, cli_run):
     cut = _chunks(finished, "n_imp")[2]
     data = cut.read_bytes()
     cut.write_bytes(data[: len(data) // 2])
     rel = cut.relative_to(finished).as_posix()
-    report = run_pipeline("action=report", f"store={finished}")
+    report = cli_run("action=report", f"store={finished}")
     assert report.returncode == 2, report.stderr
     _no_traceback(report)
     assert (f"{rel} ({len(data) // 2} bytes, written as {len(data)}); run the same sweep "
             "again") in report.stderr  # fmt: skip
-    out = run_pipeline(*SERIAL, f"store={finished}")
+    out = cli_run(*SERIAL, f"store={finished}")
     assert out.returncode == 0, out.stderr
     assert f"{rel} ({len(data) // 2} bytes, written as {len(data)}): computing again" in out.stdout
     assert_same_cube(xr.open_zarr(finished).load(), reference)
 
 
-def test_a_chunk_damaged_in_place_fails_its_checksum_with_a_clear_error(finished, reference):
+def test_a_chunk_damaged_in_place_fails_its_checksum_with_a_clear_error(
+    finished, reference, cli_run
+):
     hit = _chunks(finished, "pi_elec")[7]
     data = bytearray(hit.read_bytes())
     data[len(data) // 2] ^= 0xFF  # same size: only the checksum can tell
     hit.write_bytes(bytes(data))
     rel = hit.relative_to(finished).as_posix()
-    for args in (["action=report"], SERIAL):
-        out = run_pipeline(*args, f"store={finished}")
-        assert out.returncode == 2, out.stderr
-        _no_traceback(out)
-        assert (f"{rel} (fails its checksum); delete those files and run the same sweep "
-                "again") in out.stderr  # fmt: skip
-    hit.unlink()  # the way out the message gives
-    out = run_pipeline(*SERIAL, f"store={finished}")
+    out = cli_run("action=report", f"store={finished}")
+    assert out.returncode == 2, out.stderr
+    _no_traceback(out)
+    assert (f"{rel} (fails its checksum); their blocks are marked not done: run the same "
+            "sweep again to compute them") in out.stderr  # fmt: skip
+    out = cli_run(*SERIAL, f"store={finished}")  # the way out the message gives
     assert out.returncode == 0 and "computing 1 blocks" in out.stdout, out.stderr
     assert_same_cube(xr.open_zarr(finished).load(), reference)
 
 
-@pytest.mark.parametrize("which", ["pi_imp/zarr.json", "zarr.json"])
-def test_damaged_metadata_is_named_and_nothing_is_touched(finished, which):
+def test_a_chunk_damaged_in_place_is_found_by_the_run_that_reads_it(finished, reference, cli_run):
+    hit = _chunks(finished, "pi_imp")[2]
+    data = bytearray(hit.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    hit.write_bytes(bytes(data))
+    out = cli_run(*SERIAL, f"store={finished}")
+    assert out.returncode == 2 and "(fails its checksum)" in out.stderr, out.stderr
+    _no_traceback(out)
+    again = cli_run(*SERIAL, f"store={finished}")
+    assert again.returncode == 0 and "found 8 of 9 blocks done" in again.stdout, again.stderr
+    assert_same_cube(xr.open_zarr(finished).load(), reference)
+
+
+@pytest.mark.parametrize("which", ["pi_imp/zarr.json", "zarr.json", "gap/zarr.json",
+                                   "_progress/zarr.json", "_progress/done/zarr.json"])
+def test_damaged_metadata_is_named_and_nothing_is_touched(finished, which, cli_run):
     (finished / which).write_text('{"zarr_format": 3, "node_ty')
     before = sorted(p.relative_to(finished) for p in finished.rglob("*"))
     for args in (SERIAL, ["action=report"]):
-        out = run_pipeline(*args, f"store={finished}")
+        out = cli_run(*args, f"store={finished}")
         assert out.returncode == 2, out.stderr
         _no_traceback(out)
-        assert out.stderr.startswith("error: ") and f"{finished / which}" in out.stderr
-        assert "is damaged" in out.stderr and "restore it" in out.stderr
+        assert out.stderr.startswith("error: ") and "is damaged" in out.stderr, out.stderr
+        if which.startswith("_progress"):  # the record as a whole is named
+            assert f"its completion record {finished}/_progress is damaged" in out.stderr
+        else:
+            assert f"{finished / which}" in out.stderr and "restore it" in out.stderr
     assert sorted(p.relative_to(finished) for p in finished.rglob("*")) == before
 
 
-def test_a_lost_completion_record_is_an_error_not_a_deletion(finished):
+def test_a_lost_completion_record_is_an_error_not_a_deletion(finished, cli_run):
     shutil.rmtree(finished / "_progress")  # the consolidated metadata still lists it
     for args in (SERIAL, ["action=report"]):
-        out = run_pipeline(*args, f"store={finished}")
+        out = cli_run(*args, f"store={finished}")
         assert out.returncode == 2, out.stderr
         _no_traceback(out)
         assert f"its completion record {finished}/_progress is damaged (it is missing)" in (
@@ -116,15 +148,16 @@ def test_a_lost_completion_record_is_an_error_not_a_deletion(finished):
     assert len(_chunks(finished, "pi_imp")) == 9  # the data is still there
 
 
-def test_flags_are_read_from_the_store_not_its_consolidated_metadata(finished):
+def test_flags_are_read_from_the_store_not_its_consolidated_metadata(finished, cli_run):
     import zarr
 
     assert cli._consolidated(str(finished))
     done = zarr.open_group(str(finished), mode="r+", use_consolidated=False)["_progress/done"]
     done[3] = 0  # written after the consolidation
     assert store.done_flags(str(finished)).tolist() == [1, 1, 1, 0, 1, 1, 1, 1, 1]
-    out = run_pipeline(*SERIAL, f"store={finished}")
-    assert out.returncode == 0 and "found 8 of 9 blocks done" in out.stdout, out.stderr
+    shutil.rmtree(finished / "_progress" / "nbytes")  # the consolidated copy still lists it
+    with pytest.raises(store.StoreError, match="completion record .* is damaged"):
+        store.done_flags(str(finished))
 
 
 def test_the_completion_record_is_read_in_a_few_requests(tmp_path):
@@ -135,10 +168,15 @@ def test_the_completion_record_is_read_in_a_few_requests(tmp_path):
     plan = make_plan(cfg.sweep)
     assert len(plan.blocks) == 9 + 2 * 9 * 20_000
     url = tmp_path / "big.zarr"
-    store.create(str(url), plan, cfg)
-    files = [p for p in (url / "_progress").rglob("*") if p.is_file()]
-    assert len(files) <= 3 + 2 * -(-len(plan.blocks) // store.RECORD_CHUNK)
+    target = store.create(str(url), plan, cfg)
     assert len([p for p in url.rglob("*") if p.is_file()]) < 60  # metadata, no chunk
+    meta = json.loads((url / "_progress" / "done" / "zarr.json").read_text())
+    assert meta["chunk_grid"]["configuration"]["chunk_shape"] == [8192]
+    store.mark_done(target, [(b.index, (1,) * 11) for b in plan.blocks])
+    files = [p for p in (url / "_progress").rglob("*") if p.is_file()]
+    n_chunks = -(-len(plan.blocks) // 8192)
+    assert len(files) == 3 + 2 * n_chunks  # the group's and arrays' metadata, and the chunks
+    assert store.done_flags(str(url)).all()
 
 
 @contextlib.contextmanager
@@ -183,17 +221,17 @@ def test_a_disk_full_before_the_template_is_a_clear_error(tmp_path):
     assert "could not be made (OSError: [Errno 28] No space left on device" in out.stderr
 
 
-def test_a_read_only_location_is_a_clear_error(tmp_path):
+def test_a_read_only_location_is_a_clear_error(tmp_path, cli_run):
     with tmpfs(tmp_path / "ro", "1m", "ro") as ro:
-        out = run_pipeline(*SERIAL, f"store={ro / 'c.zarr'}")
+        out = cli_run(*SERIAL, f"store={ro / 'c.zarr'}")
     _no_traceback(out)
     assert out.returncode == 2 and "cannot be made (OSError: [Errno 30] Read-only" in out.stderr
 
 
-def test_a_damaged_completion_record_is_named(finished):
+def test_a_damaged_completion_record_is_named(finished, cli_run):
     chunk = finished / "_progress" / "done" / "c" / "0"
     chunk.write_bytes(chunk.read_bytes()[:3])
-    out = run_pipeline(*SERIAL, f"store={finished}")
+    out = cli_run(*SERIAL, f"store={finished}")
     _no_traceback(out)
     assert out.returncode == 2, out.stderr
     assert f"its completion record {finished}/_progress is damaged (" in out.stderr
@@ -215,21 +253,23 @@ def test_concurrent_drivers_one_holds_the_store_and_none_breaks_it(tmp_path, ref
     assert_same_cube(xr.open_zarr(url).load(), reference)
 
 
-def test_a_store_below_a_regular_file_is_a_clear_error(tmp_path):
+def test_a_store_below_a_regular_file_is_a_clear_error(tmp_path, cli_run):
     (tmp_path / "afile").write_text("x")
-    out = run_pipeline(*SERIAL, f"store={tmp_path / 'afile' / 'c.zarr'}")
+    out = cli_run(*SERIAL, f"store={tmp_path / 'afile' / 'c.zarr'}")
     _no_traceback(out)
     assert out.returncode == 2 and "is a file, not a directory" in out.stderr, out.stderr
 
 
-def test_an_earlier_format_is_refused_not_resumed(finished):
+def test_an_earlier_format_is_refused_not_resumed(finished, cli_run):
     import zarr
 
     root = zarr.open_group(str(finished), mode="r+", use_consolidated=False)
     root.attrs["format"] = "vibro-impact-rdo cube v1"
-    out = run_pipeline(*SERIAL, f"store={finished}")
+    out = cli_run(*SERIAL, f"store={finished}")
     assert out.returncode == 2 and "a cube of an earlier format" in out.stderr, out.stderr
-    again = run_pipeline(*SERIAL, f"store={finished}", "overwrite=true")
+    report = cli_run("action=report", f"store={finished}")
+    assert report.returncode == 2 and "a cube of an earlier format" in report.stderr
+    again = cli_run(*SERIAL, f"store={finished}", "overwrite=true")
     assert again.returncode == 0 and "found 0 of 9 blocks done" in again.stdout
 
 
@@ -250,12 +290,12 @@ def test_progress_lines_in_a_log():
     assert lines == ["progress: 1000/1000 runs (100%), 1000 runs/s, ETA 0 s"]
 
 
-def test_progress_lines_when_output_is_not_a_terminal(tmp_path):
-    out = run_pipeline(*SERIAL, f"store={tmp_path / 'c.zarr'}")
+def test_progress_lines_when_output_is_not_a_terminal(tmp_path, cli_run):
+    out = cli_run(*SERIAL, f"store={tmp_path / 'c.zarr'}")
     assert out.returncode == 0, out.stderr
     last = [line for line in out.stdout.splitlines() if line.startswith("progress: ")]
     assert last and last[-1].startswith("progress: 81/81 runs (100%), ")
-    quiet = run_pipeline(*SERIAL, f"store={tmp_path / 'd.zarr'}", "progress=false")
+    quiet = cli_run(*SERIAL, f"store={tmp_path / 'd.zarr'}", "progress=false")
     assert "progress: " not in quiet.stdout
 
 
@@ -280,3 +320,12 @@ def test_tasks_grow_with_the_measured_block_time_and_with_the_cluster():
     assert sizer.size(remaining=1000, slots=4) == 10  # 1 s of 0.1-s blocks
     assert sizer.size(remaining=40, slots=4) == 2  # but every slot keeps four tasks' worth
     assert sizer.size(remaining=3, slots=4) == 1
+
+
+def test_a_store_not_marked_complete_but_with_done_blocks_is_not_removed(finished, cli_run):
+    import zarr
+
+    del zarr.open_group(str(finished), mode="r+", use_consolidated=False).attrs["complete"]
+    out = cli_run(*SERIAL, f"store={finished}")
+    assert out.returncode == 2 and "is not marked complete, yet records 9 blocks" in out.stderr
+    assert len(_chunks(finished, "pi_imp")) == 9

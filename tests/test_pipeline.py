@@ -7,12 +7,14 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import signal
 import socket
 import subprocess
 import sys
 import threading
 import time
+import urllib.request
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +24,8 @@ from distributed import Client
 from test_config import make
 
 from pipeline import cli, store
+from pipeline.config import ClusterConf
+from pipeline.execute import open_executor
 
 BIN = Path(sys.executable).parent
 # A sweep whose blocks take long enough to be interrupted: the paper's RK4 for 2 s,
@@ -437,3 +441,33 @@ def test_a_report_of_what_is_not_a_cube_is_a_clear_error(tmp_path, what):
     out = run_pipeline("action=report", f"store={target}")
     assert out.returncode == 2 and "is not a cube made by this pipeline" in out.stderr
     assert "Traceback" not in out.stderr
+
+
+# The dashboard link is printed only when there is a dashboard, and it opens one (bokeh is
+# installed with the project): a real LocalCluster, and the real `dask scheduler` above.
+
+
+def _announced(conf: ClusterConf) -> str:
+    lines: list[str] = []
+    with open_executor(conf, announce=lines.append):
+        pass
+    (line,) = [ln for ln in lines if ln.startswith("dask: ")]
+    return line
+
+
+def test_the_printed_link_opens_the_dashboard():
+    lines: list[str] = []
+    conf = ClusterConf(kind="local", n_workers=1, dashboard_address="127.0.0.1:0")
+    with open_executor(conf, announce=lines.append):  # opened while the cluster is up
+        m = re.fullmatch(r"dask: 1 workers, dashboard (http://127\.0\.0\.1:\d+/status)",
+                         lines[-1])  # fmt: skip
+        assert m, lines
+        with urllib.request.urlopen(m.group(1), timeout=60) as page:
+            status, body = page.status, page.read().decode()
+    assert status == 200 and "needs bokeh" not in body and "Dask" in body
+
+
+def test_no_link_when_the_scheduler_has_no_dashboard(dask_cluster):
+    # `dask scheduler --no-dashboard` still serves HTTP (health, metrics), not a dashboard
+    assert _announced(ClusterConf(kind="address", address=dask_cluster)) == (
+        "dask: 2 workers, no dashboard")  # fmt: skip

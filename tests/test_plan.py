@@ -141,6 +141,8 @@ def test_draws_are_reproducible_and_keyed():
     ("sweep=smoke",), ("sweep=sensitivity",), (), ("sweep.samples=7", "sweep.chunks.sample=3"),
     ("sweep=smoke", "sweep.cases=[deterministic]", "sweep.chunks.gap=2"),
     ("sweep=sensitivity", "sweep.chunks.eccentricity=7", "sweep.chunks.mass_ratio=3"),
+    ("sweep.samples=300", "sweep.chunks.case=4"), ("sweep.samples=300", "sweep.chunks.case=2"),
+    ("sweep.samples=300", "sweep.chunks.case=3"),
 ])  # fmt: skip
 def test_the_plans_size_by_arithmetic_is_the_plans(overrides):
     cfg = make(*overrides)

@@ -111,19 +111,6 @@ def test_a_sweep_on_s3_is_created_written_by_workers_resumed_and_reopened(
     assert not fs.exists(f"{bucket}/c.zarr.lock")  # the lease is given back
 
 
-def test_a_lost_chunk_on_s3_is_computed_again(s3_env, bucket, reference):
-    url = f"s3://{bucket}/c.zarr"
-    serial = [*QUICK, "cluster=serial", f"store={url}"]
-    assert run(s3_env, *serial).returncode == 0
-    fs = _fs(s3_env)
-    lost = sorted(fs.find(f"{bucket}/c.zarr/pi_imp/c"))[3]
-    fs.rm(lost)
-    out = run(s3_env, *serial)
-    assert out.returncode == 0, out.stderr
-    assert f"{lost.split('c.zarr/', 1)[1]} (missing): computing again" in out.stdout
-    assert_same_values(reopen(s3_env, url), reference)
-
-
 def test_a_held_lease_refuses_a_second_driver_and_a_stale_one_is_taken_over(s3_env, bucket):
     url = f"s3://{bucket}/c.zarr"
     serial = [*QUICK, "cluster=serial", f"store={url}"]
@@ -135,10 +122,10 @@ def test_a_held_lease_refuses_a_second_driver_and_a_stale_one_is_taken_over(s3_e
     assert out.returncode == 2 and "Traceback" not in out.stderr, out.stderr
     assert "is in use by another run (pid 4242 on elsewhere since then; its lease" in out.stderr
     assert not fs.exists(f"{bucket}/c.zarr")  # nothing made
-    stale = {"holder": "pid 4242 on elsewhere since then", "token": "x",
-             "renewed": time.time() - 600}  # fmt: skip
-    fs.pipe_file(lock, json.dumps(stale).encode())
-    out = run(s3_env, *serial)  # a killed run's lease: stale, taken over
+    # a killed run's lease: stale once it is older than the lease (shortened to 3 s here)
+    short = {**s3_env, "VIBRO_RDO_LEASE_SECONDS": "3"}
+    time.sleep(3.5)
+    out = run(short, *serial)
     assert out.returncode == 0 and "found 0 of 9 blocks done" in out.stdout, out.stderr
     assert not fs.exists(lock)
 
@@ -155,4 +142,22 @@ def test_two_drivers_at_once_on_one_s3_store(s3_env, bucket, reference):
     assert any(code == 0 for _, code in outs)
     again = run(s3_env, *QUICK, "cluster=serial", f"store={url}")
     assert again.returncode == 0 and "found 9 of 9 blocks done" in again.stdout, again.stderr
+    assert_same_values(reopen(s3_env, url), reference)
+
+
+def test_a_partial_resume_on_s3_with_many_chunks_per_directory(s3_env, bucket, reference):
+    """Blocks beside one another in one directory of the object store, some lost: a resume
+    lists them, computes the lost ones again and writes them (a listing cached in the
+    process must not answer for the new chunks' sizes)."""
+    url = f"s3://{bucket}/c.zarr"
+    many = [*QUICK, "cluster=serial", "sweep.chunks.sample=1", f"store={url}"]
+    assert run(s3_env, *many).returncode == 0
+    fs = _fs(s3_env)
+    lost = sorted(fs.find(f"{bucket}/c.zarr/c_i/c"))[5:8] + sorted(
+        fs.find(f"{bucket}/c.zarr/pi_imp/c"))[20:22]  # fmt: skip
+    fs.rm(lost)
+    out = run(s3_env, *many)
+    assert out.returncode == 0 and "computing again" in out.stdout, out.stderr
+    again = run(s3_env, *many)
+    assert again.returncode == 0 and "found 27 of 27 blocks done" in again.stdout, again.stderr
     assert_same_values(reopen(s3_env, url), reference)
