@@ -52,11 +52,11 @@ def versions(stderr: str) -> tuple[str, str]:
 
 
 @pytest.mark.parametrize(
-    "edited",
-    ["solver/_tableau.py", "solver/_api.py", "pipeline/sampling.py", "pipeline/config.py"],
-    ids=lambda p: f"after-an-edit-of-{p}",
+    "edited", ["solver/_api.py", "pipeline/config.py"], ids=lambda p: f"after-an-edit-of-{p}"
 )
 def test_a_cube_is_not_resumed_by_other_code(project, tmp_path, edited):
+    """End to end, for one file of each part (the version's two digests); that every other
+    covered file counts is checked below, without a run."""
     store = tmp_path / "cube.zarr"
     first = run(project, f"store={store}")
     assert first.returncode == 0, first.stderr
@@ -92,6 +92,29 @@ def test_the_code_version_covers_the_whole_solver_and_the_deciding_pipeline_modu
                                      "lattice.py", "selection.py", "adaptive.py"}
     version = config.code_version()
     assert version.startswith(solver.code_version() + " pipeline+")
+
+
+def test_an_edit_of_any_covered_file_changes_the_code_version(project):
+    from pipeline import config
+
+    def version() -> str:
+        env = {**os.environ, "PYTHONPATH": str(project)}
+        out = subprocess.run([sys.executable, "-c", "import pipeline.config as c; "
+                              "print(c.code_version())"], cwd=project, env=env,
+                             capture_output=True, text=True, timeout=120)  # fmt: skip
+        assert out.returncode == 0, out.stderr
+        return out.stdout.strip()
+
+    files = [f"solver/{p.name}" for p in sorted((ROOT / "solver").glob("*.py"))]
+    files += [f"pipeline/{name}" for name in config._DECIDING]
+    base = version()
+    for rel in files:
+        source = project / rel
+        original = source.read_text()
+        source.write_text(original + "\n# one more line\n")
+        assert version() != base, rel
+        source.write_text(original)
+    assert version() == base
 
 
 def test_other_code_and_another_configuration_are_both_named(project, tmp_path):
