@@ -289,7 +289,7 @@ def finish(target: store.Target, tally: Tally, todo: list, t_start: float) -> No
     """Record the run's times; consolidate the metadata of a cube that is now whole."""
     if todo:
         store.add_run_time(target.url, tally.compute_seconds, time.perf_counter() - t_start)
-    if not tally.errors and (todo or not _consolidated(target.url)):
+    if not tally.errors and (todo or not store.consolidated(target.url)):
         store.finalize(target.url)
 
 
@@ -333,15 +333,6 @@ def write_report(url: str, cfg: Config) -> Path:
     from .report import write_report as write
 
     return write(url, Path(cfg.report_dir) if cfg.report_dir else None)
-
-
-def _consolidated(url: str) -> bool:
-    """True if the root holds consolidated metadata (read from the root file itself)."""
-    import json
-
-    fs, path = store._fs(url)
-    meta = json.loads(fs.cat_file(f"{path.rstrip('/')}/zarr.json"))
-    return meta.get("consolidated_metadata") is not None
 
 
 def _progress(total: int, enabled: bool):

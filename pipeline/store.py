@@ -838,9 +838,6 @@ def check_whole(url: str) -> None:
     """Raise ``StoreError``, naming the files, if a block the grid cube at ``url`` records
     as done is not in the store as it was written (one listing per variable).  An adaptive
     cube keeps no such record, and passes."""
-    from .config import load
-    from .plan import make_plan
-
     attrs = root_attrs(url)
     if "cube" in attrs or "config" not in attrs:
         return
@@ -849,7 +846,7 @@ def check_whole(url: str) -> None:
                          f"({attrs.get('format')!r}; this pipeline reads {FORMAT!r}); report it "
                          "with the version that made it, or compute it anew with "
                          "overwrite=true")  # fmt: skip
-    plan = make_plan(load(json.loads(attrs["config"])).sweep)
+    plan = _recorded_plan(attrs)
     record = read_record(url, len(plan.blocks))
     if record is None:
         raise StoreError(_record_damaged(url, "it is missing"))
@@ -859,18 +856,30 @@ def check_whole(url: str) -> None:
                          "(not action=report) to compute them again")  # fmt: skip
 
 
+def _recorded_plan(attrs: dict[str, Any]) -> Plan:
+    """The plan of the configuration a grid cube records (its root's ``config``)."""
+    from .config import load
+    from .plan import make_plan
+
+    return make_plan(load(json.loads(attrs["config"])).sweep)
+
+
+def consolidated(url: str) -> bool:
+    """True if the root holds consolidated metadata (read from the root file itself)."""
+    fs, path = _fs(url)
+    meta = json.loads(fs.cat_file(f"{path.rstrip('/')}/zarr.json"))
+    return meta.get("consolidated_metadata") is not None
+
+
 def unreadable(url: str) -> list[Damage]:
     """The done blocks' chunks that cannot be read back (a checksum that fails, a chunk
     that does not decode), found by reading each; for naming them after a failed read."""
     import zarr
 
-    from .config import load
-    from .plan import make_plan
-
     attrs = root_attrs(url)
     if "cube" in attrs or "config" not in attrs:
         return []
-    plan = make_plan(load(json.loads(attrs["config"])).sweep)
+    plan = _recorded_plan(attrs)
     root = zarr.open_group(url, mode="r", use_consolidated=False)
     damage: list[Damage] = []
     for v in variables(plan):

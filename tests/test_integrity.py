@@ -57,6 +57,13 @@ def _chunks(url: Path, name: str) -> list[Path]:
     return sorted(p for p in (url / name / "c").rglob("*") if p.is_file())
 
 
+def _flip_a_byte(chunk: Path) -> None:
+    """Damage a chunk in place, keeping its size: only its checksum can tell."""
+    data = bytearray(chunk.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    chunk.write_bytes(bytes(data))
+
+
 def _no_traceback(out: subprocess.CompletedProcess) -> None:
     assert "Traceback" not in out.stderr and "Traceback" not in out.stdout, out.stderr
 
@@ -92,9 +99,7 @@ def test_a_chunk_damaged_in_place_fails_its_checksum_with_a_clear_error(
     finished, reference, cli_run
 ):
     hit = _chunks(finished, "pi_elec")[7]
-    data = bytearray(hit.read_bytes())
-    data[len(data) // 2] ^= 0xFF  # same size: only the checksum can tell
-    hit.write_bytes(bytes(data))
+    _flip_a_byte(hit)
     rel = hit.relative_to(finished).as_posix()
     out = cli_run("action=report", f"store={finished}")
     assert out.returncode == 2, out.stderr
@@ -107,10 +112,7 @@ def test_a_chunk_damaged_in_place_fails_its_checksum_with_a_clear_error(
 
 
 def test_a_chunk_damaged_in_place_is_found_by_the_run_that_reads_it(finished, reference, cli_run):
-    hit = _chunks(finished, "pi_imp")[2]
-    data = bytearray(hit.read_bytes())
-    data[len(data) // 2] ^= 0xFF
-    hit.write_bytes(bytes(data))
+    _flip_a_byte(_chunks(finished, "pi_imp")[2])
     out = cli_run(*SERIAL, f"store={finished}")
     assert out.returncode == 2 and "(fails its checksum)" in out.stderr, out.stderr
     _no_traceback(out)
@@ -151,7 +153,7 @@ def test_a_lost_completion_record_is_an_error_not_a_deletion(finished, cli_run):
 def test_flags_are_read_from_the_store_not_its_consolidated_metadata(finished, cli_run):
     import zarr
 
-    assert cli._consolidated(str(finished))
+    assert store.consolidated(str(finished))
     done = zarr.open_group(str(finished), mode="r+", use_consolidated=False)["_progress/done"]
     done[3] = 0  # written after the consolidation
     assert store.done_flags(str(finished)).tolist() == [1, 1, 1, 0, 1, 1, 1, 1, 1]

@@ -16,16 +16,10 @@ import time
 import numpy as np
 import pytest
 import xarray as xr
-from test_pipeline import QUICK, serial_reference
+from test_pipeline import QUICK, _free_port, serial_reference
 
 pytest.importorskip("s3fs")
 pytest.importorskip("moto")
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture(scope="module")
