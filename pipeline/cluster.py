@@ -3,11 +3,19 @@
 from __future__ import annotations
 
 import contextlib
+import copy
 import os
-from collections.abc import Iterator
+import shutil
+import time
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
 from typing import Any
 
 from .config import ClusterConf
+
+
+def _print(line: str) -> None:
+    print(line, flush=True)
 
 
 class ClusterError(RuntimeError):
@@ -21,42 +29,217 @@ def slurm_cluster(cl: ClusterConf):
         raise SystemExit(
             "cluster=slurm needs dask-jobqueue: pip install 'vibro-impact-rdo[slurm]'"
         ) from None
+    # one single-threaded worker per process: numba kernels, no GIL contention
+    args = ["--nthreads", "1"]
+    if life := cl.worker_lifetime():  # leave between tasks, before SLURM ends the job
+        args += ["--lifetime", f"{life[0]}s", "--lifetime-stagger", f"{life[1]}s"]
     kwargs = dict(
         cores=cl.cores,
         processes=cl.processes,
         memory=cl.memory,
         walltime=cl.walltime,
         job_extra_directives=list(cl.job_extra_directives),
-        # one single-threaded worker per process: numba kernels, no GIL contention
-        worker_extra_args=["--nthreads", "1"],
+        worker_extra_args=args,
+        scheduler_options={"dashboard_address": cl.dashboard_address},
     )
-    if cl.queue:
-        kwargs["queue"] = cl.queue
-    if cl.account:
-        kwargs["account"] = cl.account
+    for key in ("queue", "account", "interface"):
+        if value := getattr(cl, key):
+            kwargs[key] = value
     return SLURMCluster(**kwargs)
 
 
+class JobKeeper:
+    """Keep ``jobs`` worker jobs queued or running while the study runs: a job that ends
+    (its workers' lifetime, the walltime, ``scancel``, a failed node) is replaced by a new
+    one.  Jobs that keep ending before their worker joins are a ``ClusterError`` from
+    ``check()``, not jobs submitted for ever."""
+
+    SECONDS = 2.0  # between looks at the queue
+    FAILED_STARTS = 3  # jobs in a row that end before their worker joined
+
+    def __init__(self, cluster: Any, jobs: int, say: Callable[[str], None] = _print):
+        import threading
+
+        self.cluster, self.jobs, self.say = cluster, jobs, say
+        self.seen: set[str] = set()  # job names whose workers joined
+        self.failed_starts = 0
+        self.failed: list[str] = []  # ids of those jobs
+        self.gone: set[str] = set()  # ids of the jobs seen to end
+        self.named = 0  # jobs named so far: job-0, job-1, ...
+        self.error: ClusterError | None = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, name="slurm-jobs", daemon=True)
+
+    def __enter__(self) -> JobKeeper:
+        return self
+
+    def start(self) -> None:
+        """Look at the queue every ``SECONDS`` from now on, until the exit."""
+        self._thread.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join()
+
+    def check(self) -> None:
+        if self.error is not None:
+            raise self.error
+
+    def _loop(self) -> None:
+        while not self._stop.wait(self.SECONDS):
+            try:
+                self.tick()
+            except Exception as exc:  # noqa: BLE001 - a failed look at the queue: look again
+                self.say(f"dask: cannot read the SLURM queue ({exc}); trying again")
+
+    def states(self) -> dict[str, str]:
+        """State of each of this user's jobs that SLURM still lists."""
+        import subprocess
+
+        out = subprocess.run(["squeue", "--me", "--noheader", "--states=all", "--format=%i %T"],
+                             capture_output=True, text=True, timeout=30, check=True).stdout
+        return dict(line.split(None, 1) for line in out.splitlines() if line.strip())
+
+    def tick(self) -> None:
+        names = {str(w.get("name", "")) for w in self.cluster.scheduler_info["workers"].values()}
+        jobs = dict(self.cluster.workers)
+        self.seen |= {n for n in jobs if str(n) in names or
+                      any(m.startswith(f"{n}-") for m in names)}  # fmt: skip
+        states = self.states()
+        ended = {}
+        for name, job in jobs.items():
+            jid = getattr(job, "job_id", None)
+            state = states.get(jid, "ENDED") if jid else "PENDING"
+            if jid not in self.gone and state.split()[0] not in LIVE_STATES:
+                ended[name] = (jid, state)
+        if self._stop.is_set():
+            return
+        for name, (jid, state) in ended.items():
+            self.gone.add(jid)
+            if name in self.seen:
+                self.failed_starts, self.failed = 0, []
+            else:
+                self.failed_starts += 1
+                self.failed.append(jid)
+            self.say(f"dask: worker job {jid} ended ({state}); submitting another")
+        if self.failed_starts >= self.FAILED_STARTS:
+            ids = ", ".join(self.failed)
+            self.error = ClusterError(
+                f"{self.failed_starts} SLURM worker jobs in a row ended before their Dask "
+                f"worker joined (jobs {ids}); see their output (slurm-JOBID.out, by default "
+                "in the directory the run started in) and check `cluster.*`; what is done "
+                "is kept"
+            )
+        elif ended or len(self.cluster.worker_spec) < self.jobs:
+            try:
+                self.submit(ended)
+            except ClusterError as exc:
+                self.failed_starts += 1
+                self.say(f"dask: {exc}; trying again")
+                if self.failed_starts >= self.FAILED_STARTS:
+                    self.error = exc
+
+    def submit(self, ended: Iterable[str] = ()) -> None:
+        """Replace the ``ended`` jobs and bring the jobs up to ``jobs``, waiting for
+        ``sbatch``; jobs it refused are a ``ClusterError`` that quotes it."""
+        said = ""
+        try:
+            self.cluster.sync(self._submit, list(ended))
+        except RuntimeError as exc:  # dask-jobqueue's "sbatch exited non-zero"
+            said = "; ".join(ln.strip() for ln in str(exc).splitlines() if "error" in ln.lower())
+        refused = self.cluster.sync(self._forget_refused)
+        if refused:
+            raise ClusterError(f"sbatch refused {refused} of the {self.jobs} SLURM worker "
+                               f"jobs ({said or 'no reason given'})")  # fmt: skip
+
+    async def _submit(self, ended: list[str]) -> None:
+        # in the cluster's event loop, like its own scaling; each new job has a name never
+        # used before, else distributed's clean-up of the old worker would close it
+        spec = self.cluster.worker_spec
+        for name in ended:
+            spec.pop(name, None)  # its job is closed (scancel) and dropped below
+        while len(spec) < self.jobs:
+            spec[f"job-{self.named}"] = copy.copy(self.cluster.new_spec)
+            self.named += 1
+        await self.cluster._correct_state()
+
+    async def _forget_refused(self) -> int:
+        refused = [name for name, job in self.cluster.workers.items()
+                   if getattr(job, "job_id", None) is None]  # fmt: skip
+        for name in refused:
+            self.cluster.worker_spec.pop(name, None)
+            self.cluster.workers.pop(name, None)
+        return len(refused)
+
+    def test_submission(self) -> None:
+        """``sbatch --test-only`` on the job script: what the queue refuses (a partition,
+        an account, a size) is a ``ClusterError`` quoting sbatch, before any job."""
+        import subprocess
+        import tempfile
+
+        missing = [c for c in ("sbatch", "squeue", "scancel") if shutil.which(c) is None]
+        if missing:
+            raise ClusterError(
+                f"cluster=slurm needs SLURM's commands, and {', '.join(missing)} is not on "
+                "PATH; run the driver where jobs can be submitted (a login node)"
+            )
+        with tempfile.NamedTemporaryFile("w", suffix=".sh") as script:
+            script.write(self.cluster.job_script())
+            script.flush()
+            done = subprocess.run(["sbatch", "--test-only", script.name], capture_output=True,
+                                  text=True, timeout=60)  # fmt: skip
+        if done.returncode != 0:
+            said = " ".join(done.stderr.split()) or f"exit code {done.returncode}"
+            raise ClusterError(
+                f"SLURM refuses the worker jobs ({said}); check `cluster.queue`, "
+                "`cluster.account`, `cluster.cores`, `cluster.memory`, `cluster.walltime` and "
+                "`cluster.job_extra_directives` against the queue's limits (`sinfo`); what is "
+                "done is kept"
+            )
+
+
+# squeue's states of a job that may still run a worker
+LIVE_STATES = {"PENDING", "CONFIGURING", "RUNNING", "REQUEUED", "REQUEUE_HOLD", "REQUEUE_FED",
+               "RESIZING", "SUSPENDED", "SIGNALING", "STAGE_OUT"}  # fmt: skip
+
+
 def first_worker(client: Any, cl: ClusterConf, where: str, remedy: str,
-                 say: Any = print) -> None:  # fmt: skip
+                 say: Callable[[str], None] = _print,
+                 check: Callable[[], None] = lambda: None) -> None:  # fmt: skip
     """Wait for ``client``'s first worker up to ``cluster.worker_timeout``, saying what it
-    waits for; a ``ClusterError`` naming the wait and the way out if none joins."""
+    waits for; a ``ClusterError`` naming the wait and the way out if none joins, or
+    ``check()``'s as soon as it raises."""
     if client.scheduler_info()["workers"]:
         return
     say(f"dask: waiting up to {cl.worker_timeout:g} s (cluster.worker_timeout) for a first "
-        f"worker of {where}", flush=True)  # fmt: skip
-    try:
-        client.wait_for_workers(1, timeout=cl.worker_timeout)
-    except TimeoutError:
-        raise ClusterError(
-            f"no Dask worker joined {where} within `cluster.worker_timeout` = "
-            f"{cl.worker_timeout:g} s; {remedy}, or raise cluster.worker_timeout; what is "
-            "done is kept"
-        ) from None
+        f"worker of {where}")  # fmt: skip
+    deadline = time.monotonic() + cl.worker_timeout
+    while (left := deadline - time.monotonic()) > 0:
+        try:
+            client.wait_for_workers(1, timeout=min(left, 1.0))
+            return
+        except TimeoutError:
+            check()
+    raise ClusterError(
+        f"no Dask worker joined {where} within `cluster.worker_timeout` = "
+        f"{cl.worker_timeout:g} s; {remedy}, or raise cluster.worker_timeout; what is "
+        "done is kept"
+    )
+
+
+@dataclass
+class Connected:
+    """An open client; ``check()`` raises a ``ClusterError`` once the cluster cannot go on;
+    ``jobs`` is the number of SLURM jobs kept (None elsewhere)."""
+
+    client: Any
+    check: Callable[[], None] = lambda: None
+    jobs: int | None = None
 
 
 @contextlib.contextmanager
-def open_client(cl: ClusterConf) -> Iterator[Any]:
+def open_client(cl: ClusterConf, say: Callable[[str], None] = _print) -> Iterator[Connected]:
     """A ``distributed.Client`` for the cluster configuration, closed on exit."""
     from distributed import Client, LocalCluster
 
@@ -70,15 +253,26 @@ def open_client(cl: ClusterConf) -> Iterator[Any]:
             ) from None
         with client:
             first_worker(client, cl, f"the scheduler at {cl.address}",
-                         f"start one (`dask worker {cl.address}`)")  # fmt: skip
-            yield client
+                         f"start one (`dask worker {cl.address}`)", say)  # fmt: skip
+            yield Connected(client)
     elif cl.kind == "slurm":
-        with slurm_cluster(cl) as cluster:
-            cluster.scale(jobs=cl.n_workers or 1)
+        jobs = cl.n_workers or 1
+        with slurm_cluster(cl) as cluster, JobKeeper(cluster, jobs, say) as keeper:
+            keeper.test_submission()
+            try:
+                keeper.submit()
+            except ClusterError as exc:  # a limit on jobs per user: go on with those taken
+                if not cluster.workers:
+                    raise ClusterError(f"{exc}; check the queue's limits (`sacctmgr show "
+                                       "qos`); what is done is kept") from None  # fmt: skip
+                keeper.jobs = len(cluster.workers)
+                say(f"dask: {exc}; going on with {keeper.jobs}")
+            keeper.start()
             with Client(cluster) as client:
                 first_worker(client, cl, "the SLURM jobs",
-                             "check the jobs' state (`squeue`) and the queue's limits")
-                yield client
+                             "check the jobs' state (`squeue`) and the queue's limits", say,
+                             keeper.check)  # fmt: skip
+                yield Connected(client, keeper.check, jobs)
     else:
         n = cl.n_workers or os.cpu_count() or 1
         with (
@@ -90,4 +284,4 @@ def open_client(cl: ClusterConf) -> Iterator[Any]:
             ) as cluster,
             Client(cluster) as client,
         ):
-            yield client
+            yield Connected(client)

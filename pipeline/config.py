@@ -88,6 +88,23 @@ def _grid(key: str, values: Any, *, positive: bool, unit: str) -> list[float]:
     return out
 
 
+_TIME_RULE = "a SLURM time: MM, MM:SS, HH:MM:SS, D-HH, D-HH:MM or D-HH:MM:SS"
+
+
+def slurm_seconds(text: str) -> int | None:
+    """Seconds of a SLURM time limit (``sbatch --time``'s formats), or None if it is not
+    one."""
+    m = re.fullmatch(r"(?:(\d+)-)?(\d+)(?::(\d+))?(?::(\d+))?", str(text).strip())
+    if m is None:
+        return None
+    days, a, b, c = (int(g) if g is not None else None for g in m.groups())
+    if days is None:  # M, M:S, H:M:S
+        h, mi, s = (0, a, b or 0) if c is None else (a, b, c)
+    else:  # D-H, D-H:M, D-H:M:S
+        h, mi, s = a, b or 0, c or 0
+    return (((days or 0) * 24 + h) * 60 + mi) * 60 + s
+
+
 def _count(key: str, value: Any, minimum: int = 1) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
         _fail(key, value, f"an integer >= {minimum}")
@@ -479,6 +496,11 @@ class ClusterConf(_ReadOnly):
     processes: int = 1
     memory: str = "4GB"
     walltime: str = "01:00:00"
+    # how long each worker runs before it leaves its job, so that it leaves between tasks
+    # and not when SLURM ends the job: null is the walltime less a margin (a tenth of it,
+    # 20 s to 10 min); 0 keeps it until the job ends.  Ended jobs are replaced meanwhile.
+    lifetime: str | None = None
+    interface: str | None = None  # network interface of scheduler and workers: ib0, lo
     job_extra_directives: list[str] = field(default_factory=list)
     dry_run: bool = False  # print the job script and exit
 
@@ -499,7 +521,30 @@ class ClusterConf(_ReadOnly):
         if isinstance(t, bool) or not isinstance(t, (int, float)) or not 0 < t <= 3600:
             _fail("cluster.worker_timeout", t, "a number of seconds in (0, 3600]")
         self.worker_timeout = float(t)
+        if not re.fullmatch(r"\d+(\.\d+)?\s*([kmgtp]i?)?b?", str(self.memory).strip(), re.I):
+            _fail("cluster.memory", self.memory, "a size such as 4GB, 500MB or 2GiB")
+        if not slurm_seconds(self.walltime):
+            _fail("cluster.walltime", self.walltime, f"{_TIME_RULE}, above 0")
+        if self.lifetime is not None:
+            life = slurm_seconds(self.lifetime)
+            if life is None or life >= slurm_seconds(self.walltime):
+                _fail("cluster.lifetime", self.lifetime, f"null, 0 or {_TIME_RULE}, below "
+                      f"`cluster.walltime` {self.walltime!r}")  # fmt: skip
         self._seal()
+
+    def worker_lifetime(self) -> tuple[int, int] | None:
+        """(lifetime, stagger) in seconds for each worker of a SLURM job, or None to keep
+        it until the job ends.  A worker leaves at lifetime +/- stagger: at most a quarter
+        of the way into the margin left before the walltime."""
+        wall = slurm_seconds(self.walltime) or 0
+        if self.lifetime is None:
+            margin = min(max(wall // 10, min(20, wall // 2)), 600)
+        else:
+            life = slurm_seconds(self.lifetime) or 0
+            if life == 0:
+                return None
+            margin = wall - life
+        return wall - margin, min(margin, wall - margin) // 4
 
 
 @dataclass

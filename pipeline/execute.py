@@ -239,8 +239,10 @@ class DaskExecutor:
     complete.  Numerical failures are statuses inside the cube; a task that raises is
     reported and its block stays undone for the next run."""
 
-    def __init__(self, client, retries: int = 2, warm: bool = True):
+    def __init__(self, client, retries: int = 2, warm: bool = True,
+                 check: Callable[[], None] = lambda: None):  # fmt: skip
         self.client = client
+        self.check = check  # raises once the cluster cannot go on (cluster.Connected)
         self.retries = retries
         self.warm_first = warm
 
@@ -285,6 +287,7 @@ class DaskExecutor:
                     finished = wait(list(futures), timeout=FLUSH_SECONDS,
                                     return_when="FIRST_COMPLETED").done  # fmt: skip
                 except TimeoutError:
+                    self.check()
                     yield None
                     continue
                 for f in finished:
@@ -318,7 +321,7 @@ class DaskExecutor:
               spec: solver.SolverSpec) -> Iterator[Solved]:  # fmt: skip
         """(task index, its results) as each task finishes; a lost worker's tasks are
         retried elsewhere, a task that raises raises here."""
-        from distributed import as_completed
+        from distributed import wait
 
         if self.warm_first:
             self.warm(spec.method)
@@ -327,8 +330,17 @@ class DaskExecutor:
             self.client.submit(solve_runs, t, base, spec, pure=False, retries=self.retries): i
             for i, t in enumerate(tasks)
         }
-        for f in as_completed(futures):
-            yield futures[f], f.result()
+        pending = set(futures)
+        while pending:
+            try:
+                finished = wait(list(pending), timeout=FLUSH_SECONDS,
+                                return_when="FIRST_COMPLETED").done  # fmt: skip
+            except TimeoutError:
+                self.check()
+                continue
+            for f in finished:
+                pending.discard(f)
+                yield futures[f], f.result()
 
 
 def dashboard(client) -> str | None:
@@ -364,8 +376,14 @@ def open_executor(
     for name in ["distributed", *logging.root.manager.loggerDict]:
         if name.startswith("distributed"):
             logging.getLogger(name).setLevel(logging.WARNING)
-    with open_client(cluster) as client:
-        info = client.scheduler_info()
+    with open_client(cluster, announce) as connected:
+        client = connected.client
+        n = len(client.scheduler_info()["workers"])
+        workers = f"{n} worker{'' if n == 1 else 's'}"
         board = f"dashboard {link}" if (link := dashboard(client)) else "no dashboard"
-        announce(f"dask: {len(info['workers'])} workers, {board}")
-        yield DaskExecutor(client)
+        if connected.jobs is None:
+            announce(f"dask: {workers}, {board}")
+        else:  # the rest join as SLURM starts their jobs
+            announce(f"dask: {workers} so far, of {connected.jobs} SLURM jobs kept queued or "
+                     f"running, {board}")  # fmt: skip
+        yield DaskExecutor(client, check=connected.check)

@@ -4,6 +4,7 @@ their key, the value and the rule."""
 from __future__ import annotations
 
 import itertools
+import re
 
 import pytest
 from hydra import compose, initialize_config_module
@@ -11,7 +12,16 @@ from hydra.errors import ConfigCompositionException
 from omegaconf import OmegaConf
 from omegaconf.errors import ValidationError
 
-from pipeline.config import Config, ConfigError, SolverConf, SweepConf, config_hash, load, register
+from pipeline.config import (
+    ClusterConf,
+    Config,
+    ConfigError,
+    SolverConf,
+    SweepConf,
+    config_hash,
+    load,
+    register,
+)
 
 register()
 
@@ -240,3 +250,35 @@ def test_a_malformed_scheduler_address_is_refused(address):
                                      "10.0.0.5:8786", "ucx://node-3:8786"])  # fmt: skip
 def test_well_formed_scheduler_addresses_load(address):
     assert make(f"cluster.address={address}").cluster.address == address
+
+
+@pytest.mark.parametrize(
+    ("walltime", "lifetime", "expected"),
+    [
+        ("01:00:00", None, (3240, 90)),  # a margin of a tenth: 6 min, staggered by 90 s
+        ("1-00:00:00", None, (85800, 150)),  # at most 10 min
+        ("00:01:00", None, (40, 5)),  # at least 20 s
+        ("0:20", None, (10, 2)),  # at most half the walltime
+        ("60", "45", (2700, 225)),  # MM: an hour; an explicit lifetime of 45 min
+        ("01:00:00", "0", None),  # stays until the job ends
+    ],
+)
+def test_a_worker_leaves_its_job_before_the_walltime(walltime, lifetime, expected):
+    conf = ClusterConf(kind="slurm", walltime=walltime, lifetime=lifetime)
+    assert conf.worker_lifetime() == expected
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "rule"),
+    [
+        ("walltime", "1h", "must be a SLURM time: MM, MM:SS, HH:MM:SS"),
+        ("walltime", "0", "above 0"),
+        ("lifetime", "02:00:00", "below `cluster.walltime` '01:00:00'"),
+        ("lifetime", "soon", "must be null, 0 or a SLURM time"),
+        ("memory", "lots", "must be a size such as 4GB"),
+    ],
+)
+def test_bad_slurm_times_are_named(key, value, rule):
+    with pytest.raises(ConfigError, match=re.escape(f"`cluster.{key}` ")) as err:
+        ClusterConf(kind="slurm", **{key: value})
+    assert rule in str(err.value) and repr(value) in str(err.value)

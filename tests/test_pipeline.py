@@ -287,6 +287,8 @@ def test_slurm_dry_run_prints_the_job_script():
     assert "#SBATCH -p short" in out.stdout and "#SBATCH -t 00:30:00" in out.stdout
     worker = next(line for line in out.stdout.splitlines() if "dask_worker" in line)
     assert worker.split("--nthreads")[-1].split()[0] == "1"  # single-threaded numba workers
+    # a 30-min walltime: each worker leaves 27 min +/- 45 s after it starts
+    assert "--lifetime 1620s --lifetime-stagger 45s" in worker
 
 
 @pytest.mark.parametrize("scheme", ["file", "memory"])
@@ -459,7 +461,7 @@ def test_the_printed_link_opens_the_dashboard():
     lines: list[str] = []
     conf = ClusterConf(kind="local", n_workers=1, dashboard_address="127.0.0.1:0")
     with open_executor(conf, announce=lines.append):  # opened while the cluster is up
-        m = re.fullmatch(r"dask: 1 workers, dashboard (http://127\.0\.0\.1:\d+/status)",
+        m = re.fullmatch(r"dask: 1 worker, dashboard (http://127\.0\.0\.1:\d+/status)",
                          lines[-1])  # fmt: skip
         assert m, lines
         with urllib.request.urlopen(m.group(1), timeout=60) as page:

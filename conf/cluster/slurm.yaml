@@ -8,7 +8,9 @@ account: null
 cores: 1
 processes: 1
 memory: 4GB
-walltime: "01:00:00"
+walltime: "01:00:00"        # each job's; a study may outlast it: ended jobs are replaced
+lifetime: null             # a worker leaves its job then: null = walltime less a margin; 0 = never
+interface: null            # network interface of scheduler and workers, e.g. ib0
 job_extra_directives: []
 dry_run: false
 worker_timeout: 60         # s: for the first worker job to start

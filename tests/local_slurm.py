@@ -1,0 +1,176 @@
+"""A real single-node SLURM for the tests: munged, slurmctld and slurmd of the Debian
+packages, run in the foreground from a directory of their own (key, socket, state, logs and
+``slurm.conf``), on loopback ports that are free, and stopped afterwards.  Nothing of the
+machine's own SLURM or munge configuration is read or changed; clients find this one
+through ``SLURM_CONF``.
+
+``python tests/local_slurm.py DIR`` starts one by hand and prints the ``export`` to use it,
+until Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+COMMANDS = ("munged", "slurmctld", "slurmd", "sbatch", "squeue", "scancel", "sinfo")
+PARTITION = "debug"
+
+
+class Unavailable(RuntimeError):
+    """This machine cannot run the local SLURM (no root, no packages); the message says
+    why."""
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def install() -> None:
+    """The packages, from scripts/install_slurm.sh, if any command is missing."""
+    if all(shutil.which(c) for c in COMMANDS):
+        return
+    if os.geteuid() != 0:
+        raise Unavailable("the SLURM daemons are not installed, and installing them needs root")
+    done = subprocess.run(["bash", str(ROOT / "scripts" / "install_slurm.sh")],
+                          capture_output=True, text=True)  # fmt: skip
+    if done.returncode != 0 or not all(shutil.which(c) for c in COMMANDS):
+        raise Unavailable(f"scripts/install_slurm.sh failed: {done.stderr.strip()[-500:]}")
+
+
+class LocalSlurm:
+    """One node (this machine, ``CPUs`` = its cores) in one partition, ``debug``."""
+
+    def __init__(self, root: Path, cpus: int | None = None):
+        self.root = Path(root)
+        self.cpus = cpus or os.cpu_count() or 1
+        self.conf = self.root / "slurm.conf"
+        self.procs: list[subprocess.Popen] = []
+        self.env = {**os.environ, "SLURM_CONF": str(self.conf)}
+
+    def start(self, timeout: float = 60.0) -> LocalSlurm:
+        if os.geteuid() != 0:
+            raise Unavailable("slurmd runs jobs as their users, so it needs root")
+        install()
+        munge = self.root / "munge"
+        for d in (munge, self.root / "state", self.root / "spool", self.root / "log"):
+            d.mkdir(parents=True, exist_ok=True)
+        munge.chmod(0o755)  # the socket's directory: munged wants it searchable by all
+        key = munge / "munge.key"
+        key.write_bytes(os.urandom(1024))
+        key.chmod(0o400)
+        socket_path = munge / "socket"
+        self._daemon(["munged", "--foreground", "--force", f"--key-file={key}",
+                      f"--socket={socket_path}", f"--log-file={munge / 'log'}",
+                      f"--pid-file={munge / 'pid'}", f"--seed-file={munge / 'seed'}"])  # fmt: skip
+        self._wait(lambda: socket_path.exists(), timeout, "munged's socket")
+        self.conf.write_text(self._conf(socket_path))
+        self._daemon(["slurmctld", "-D", "-f", str(self.conf)])
+        self._daemon(["slurmd", "-D", "-f", str(self.conf)])
+        self._wait(self._idle, timeout, "the node to be idle in `sinfo`")
+        return self
+
+    def _conf(self, socket_path: Path) -> str:
+        host = socket.gethostname().split(".")[0]
+        kib = next(int(line.split()[1]) for line in Path("/proc/meminfo").read_text().splitlines()
+                   if line.startswith("MemTotal:"))  # fmt: skip
+        r = self.root
+        return "\n".join([
+            "ClusterName=local",
+            f"SlurmctldHost={host}(127.0.0.1)",
+            f"SlurmctldPort={_free_port()}",
+            f"SlurmdPort={_free_port()}",
+            "AuthType=auth/munge",
+            "CredType=cred/munge",
+            f"AuthInfo=socket={socket_path}",
+            "SlurmUser=root",
+            "SlurmdUser=root",
+            f"StateSaveLocation={r / 'state'}",
+            f"SlurmdSpoolDir={r / 'spool'}",
+            f"SlurmctldPidFile={r / 'slurmctld.pid'}",
+            f"SlurmdPidFile={r / 'slurmd.pid'}",
+            f"SlurmctldLogFile={r / 'log' / 'slurmctld.log'}",
+            f"SlurmdLogFile={r / 'log' / 'slurmd.log'}",
+            "ProctrackType=proctrack/linuxproc",
+            "TaskPlugin=task/none",
+            "SelectType=select/cons_tres",
+            "SelectTypeParameters=CR_Core",
+            "MpiDefault=none",
+            "ReturnToService=2",
+            "KillWait=2",  # s from a job's SIGTERM (scancel, its time limit) to its SIGKILL
+            "MinJobAge=300",  # s that an ended job stays listed (squeue --states=all)
+            "JobAcctGatherType=jobacct_gather/none",
+            "AccountingStorageType=accounting_storage/none",
+            f"NodeName={host} NodeAddr=127.0.0.1 CPUs={self.cpus} "
+            f"RealMemory={kib // 1024 // 2} State=UNKNOWN",
+            f"PartitionName={PARTITION} Nodes={host} Default=YES MaxTime=INFINITE State=UP",
+            "",
+        ])  # fmt: skip
+
+    def _daemon(self, argv: list[str]) -> None:
+        log = open(self.root / "log" / f"{argv[0]}.out", "ab")  # noqa: SIM115 - the daemon's
+        self.procs.append(subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT,
+                                           env=self.env, start_new_session=True))  # fmt: skip
+        log.close()
+
+    def _idle(self) -> bool:
+        for p in self.procs:
+            if p.poll() is not None:
+                raise Unavailable(f"{p.args[0]} exited with {p.returncode}; see its log in "
+                                  f"{self.root / 'log'}: {self.logs()[-2000:]}")  # fmt: skip
+        out = self.run("sinfo", "--noheader", "--format=%t", check=False).stdout
+        return out.strip() == "idle"
+
+    @staticmethod
+    def _wait(ready, timeout: float, what: str) -> None:
+        t0 = time.monotonic()
+        while not ready():
+            if time.monotonic() - t0 > timeout:
+                raise Unavailable(f"timed out after {timeout:g} s waiting for {what}")
+            time.sleep(0.2)
+
+    def run(self, *argv: str, check: bool = True) -> subprocess.CompletedProcess:
+        """A SLURM client command against this cluster."""
+        return subprocess.run(list(argv), capture_output=True, text=True, env=self.env,
+                              check=check, timeout=60)  # fmt: skip
+
+    def jobs(self) -> dict[str, str]:
+        """State of each job SLURM lists (ended ones for MinJobAge), by job id."""
+        out = self.run("squeue", "--noheader", "--states=all", "--format=%i %T").stdout
+        return dict(line.split(None, 1) for line in out.splitlines() if line.strip())
+
+    def running(self) -> list[str]:
+        return [j for j, state in self.jobs().items() if state == "RUNNING"]
+
+    def logs(self) -> str:
+        return "".join(f.read_text(errors="replace") for f in sorted((self.root / "log").glob("*")))
+
+    def stop(self) -> None:
+        self.run("scancel", "--full", f"--partition={PARTITION}", check=False)
+        for p in reversed(self.procs):
+            p.terminate()
+        for p in self.procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+
+if __name__ == "__main__":  # pragma: no cover - by hand
+    where = Path(sys.argv[1] if len(sys.argv) > 1 else "local-slurm").resolve()
+    cluster = LocalSlurm(where).start()
+    print(f"export SLURM_CONF={cluster.conf}   # Ctrl-C stops it", flush=True)
+    try:
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        cluster.stop()

@@ -1,0 +1,182 @@
+"""The SLURM path against a real single-node SLURM (tests/local_slurm.py): `dask-worker`
+jobs submitted with `sbatch`, one lost to `scancel`, workers that leave before their
+walltime and are replaced, and the cube identical to the serial one each time.
+
+Where the machine cannot run SLURM (no root, no packages) these tests skip, unless
+``VIBRO_RDO_REQUIRE_SLURM=1`` (as `.ci/run` sets), where that is a failure."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+import time
+
+import pytest
+import xarray as xr
+from local_slurm import LocalSlurm, Unavailable
+from test_pipeline import assert_same_cube, serial_reference, wait_for_blocks
+
+from pipeline import store
+
+pytestmark = pytest.mark.slurm
+
+# 2 single-core jobs on the 2-CPU node; loopback only; SLURM's own queue
+ON_SLURM = ["cluster=slurm", "cluster.queue=debug", "cluster.n_workers=2", "cluster.memory=1GB",
+            "cluster.interface=lo", "progress=false"]  # fmt: skip
+# about 15 s on two workers: long enough to lose a worker mid-study (279 blocks)
+STUDY = ["sweep=smoke", "sweep.samples=90", "sweep.chunks.sample=6", "sweep.chunks.gap=1",
+         "solver=paper_rk4", "solver.T=2.0", "report=false"]  # fmt: skip
+SMOKE = ["sweep=smoke", "report=false"]
+
+
+@pytest.fixture(scope="module")
+def slurm(tmp_path_factory):
+    try:
+        cluster = LocalSlurm(tmp_path_factory.mktemp("slurm")).start()
+    except Unavailable as exc:
+        if os.environ.get("VIBRO_RDO_REQUIRE_SLURM") == "1":
+            pytest.fail(f"VIBRO_RDO_REQUIRE_SLURM=1, but no local SLURM: {exc}")
+        pytest.skip(f"no local SLURM: {exc}")
+    try:
+        yield cluster
+    finally:
+        cluster.stop()
+
+
+@pytest.fixture(scope="module")
+def study_reference(tmp_path_factory):
+    return serial_reference(tmp_path_factory.mktemp("reference"), *STUDY)
+
+
+def start(slurm, tmp_path, *overrides: str) -> subprocess.Popen:
+    """`python -m pipeline` on the SLURM cluster, from tmp_path (the jobs' output files)."""
+    argv = [sys.executable, "-m", "pipeline", *ON_SLURM, *overrides,
+            f"store={tmp_path / 'cube.zarr'}"]  # fmt: skip
+    return subprocess.Popen(argv, cwd=tmp_path, env=slurm.env, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)  # fmt: skip
+
+
+def finished(proc: subprocess.Popen, timeout: float = 300) -> tuple[str, str, int]:
+    out, err = proc.communicate(timeout=timeout)
+    return out, err, proc.returncode
+
+
+def pipeline(slurm, tmp_path, *overrides: str) -> tuple[str, str, int]:
+    return finished(start(slurm, tmp_path, *overrides))
+
+
+def cube(tmp_path) -> xr.Dataset:
+    return xr.open_zarr(tmp_path / "cube.zarr", consolidated=False).load()
+
+
+def no_job_left(slurm, timeout: float = 30) -> None:
+    """The driver's exit cancels its jobs: none is left running or pending."""
+    t0 = time.monotonic()
+    while any(s in ("RUNNING", "PENDING", "COMPLETING") for s in slurm.jobs().values()):
+        assert time.monotonic() - t0 < timeout, slurm.jobs()
+        time.sleep(0.5)
+
+
+def test_a_smoke_sweep_on_slurm_jobs_is_the_serial_cube(slurm, tmp_path):
+    ref = serial_reference(tmp_path, *SMOKE)
+    out, err, code = pipeline(slurm, tmp_path, *SMOKE)
+    assert code == 0, out + err
+    assert_same_cube(ref, cube(tmp_path))
+    lines = out.splitlines()
+    # it waits for a first worker before it says how many it has
+    wait = next(i for i, ln in enumerate(lines) if ln.startswith("dask: waiting up to 60 s"))
+    said = re.compile(r"dask: [12] workers? so far, of 2 SLURM jobs kept queued or running, "
+                      r"dashboard http://127\.0\.0\.1:\d+/status")  # fmt: skip
+    count = next(i for i, ln in enumerate(lines) if said.fullmatch(ln))
+    assert wait < count
+    assert "dask: 0 workers" not in out
+    no_job_left(slurm)
+
+
+def test_a_worker_job_cancelled_mid_study_is_replaced(slurm, tmp_path, study_reference):
+    before = set(slurm.jobs())
+    proc = start(slurm, tmp_path, *STUDY)
+    url = str(tmp_path / "cube.zarr")
+    wait_for_blocks(url, 5)
+    victim = slurm.running()[0]
+    slurm.run("scancel", victim)
+    at_cancel = int(store.done_flags(url).sum())
+    out, err, code = finished(proc)
+    assert code == 0, out + err
+    assert at_cancel < 279  # it really was mid-study
+    assert f"dask: worker job {victim} ended (CANCELLED); submitting another" in out
+    assert len(set(slurm.jobs()) - before) == 3  # the two, and one in the victim's place
+    assert_same_cube(study_reference, cube(tmp_path))
+    no_job_left(slurm)
+
+
+def test_after_the_allocation_ends_the_same_command_resumes(slurm, tmp_path, study_reference):
+    # the allocation ends: the driver is killed, and SLURM ends its worker jobs with it
+    proc = start(slurm, tmp_path, *STUDY)
+    url = str(tmp_path / "cube.zarr")
+    wait_for_blocks(url, 5)
+    proc.kill()
+    proc.wait()
+    slurm.run("scancel", "--full", "--partition=debug")
+    kept = int(store.done_flags(url).sum())
+    assert 5 <= kept < 279
+    out, err, code = pipeline(slurm, tmp_path, *STUDY)
+    assert code == 0, out + err
+    found = re.search(r"found (\d+) of 279 blocks done", out)
+    assert found and int(found.group(1)) >= kept, out
+    assert_same_cube(study_reference, cube(tmp_path))
+    no_job_left(slurm)
+
+
+def test_workers_leave_before_their_walltime_and_the_study_goes_on(slurm, tmp_path,
+                                                                   study_reference):  # fmt: skip
+    # a 20-s walltime: each worker leaves 10 +/- 2 s after it starts, between tasks, and
+    # its job ends; the driver submits another in its place
+    before = set(slurm.jobs())
+    out, err, code = pipeline(slurm, tmp_path, *STUDY, "cluster.walltime=0:20")
+    assert code == 0, out + err
+    assert_same_cube(study_reference, cube(tmp_path))
+    ended = re.findall(r"dask: worker job (\d+) ended \((\w+)\); submitting another", out)
+    assert ended, out
+    states = {j: s for j, s in slurm.jobs().items() if j not in before}
+    assert len(states) == 2 + len(ended)  # each job that ended had another in its place
+    assert "TIMEOUT" not in states.values(), states  # none ran into SLURM's time limit
+    no_job_left(slurm)
+
+
+def test_a_job_the_queue_refuses_is_a_clear_error_and_no_store(slurm, tmp_path):
+    out, err, code = pipeline(slurm, tmp_path, *SMOKE, "cluster.queue=nosuch")
+    assert code != 0
+    assert "SLURM refuses the worker jobs (sbatch: error:" in err
+    assert "invalid partition" in (err + out).lower()
+    assert "Traceback" not in err
+    assert not (tmp_path / "cube.zarr").exists()
+    no_job_left(slurm)
+
+
+def test_jobs_that_end_before_their_worker_joins_are_a_clear_error(slurm, tmp_path):
+    # SLURM cannot open the jobs' output file, so every job fails as it starts
+    out, err, code = pipeline(slurm, tmp_path, *SMOKE,
+                              'cluster.job_extra_directives=["--output=/nonexistent/x.out"]')
+    assert code != 0
+    said = re.search(r"error: (\d) SLURM worker jobs in a row ended before their Dask worker "
+                     r"joined \(jobs ([\d, ]+)\)", err)  # fmt: skip
+    assert said and int(said.group(1)) >= 3, err  # 3, or 4 when the last two end together
+    failed = re.findall(r"dask: worker job (\d+) ended \(FAILED\)", out)
+    assert said.group(2) == ", ".join(failed), out
+    assert not (tmp_path / "cube.zarr").exists()
+    no_job_left(slurm)
+
+
+def test_without_slurms_commands_on_path_the_error_says_so(tmp_path):
+    env = {**os.environ, "PATH": os.path.dirname(sys.executable)}  # the venv's, no sbatch
+    out = subprocess.run([sys.executable, "-m", "pipeline", *SMOKE, *ON_SLURM,
+                          f"store={tmp_path / 'cube.zarr'}"], cwd=tmp_path, env=env,
+                         capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert out.returncode == 2, out.stdout + out.stderr
+    assert "cluster=slurm needs SLURM's commands, and sbatch, squeue, scancel is not on PATH" \
+        in out.stderr  # fmt: skip
+    assert "Traceback" not in out.stderr
+    assert not (tmp_path / "cube.zarr").exists()
