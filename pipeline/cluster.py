@@ -29,9 +29,18 @@ def slurm_cluster(cl: ClusterConf):
         raise SystemExit(
             "cluster=slurm needs dask-jobqueue: pip install 'vibro-impact-rdo[slurm]'"
         ) from None
+    if cl.interface:
+        import psutil
+
+        if cl.interface not in (have := sorted(psutil.net_if_addrs())):
+            raise ClusterError(
+                f"`cluster.interface` {cl.interface!r} is not a network interface of this "
+                f"host (it has {', '.join(have)}); name one the workers' nodes share, or "
+                "null for the host's default"
+            )
     # one single-threaded worker per process: numba kernels, no GIL contention
     args = ["--nthreads", "1"]
-    if life := cl.worker_lifetime():  # leave between tasks, before SLURM ends the job
+    if life := cl.worker_lifetime():  # leave before SLURM ends the job
         args += ["--lifetime", f"{life[0]}s", "--lifetime-stagger", f"{life[1]}s"]
     kwargs = dict(
         cores=cl.cores,
@@ -41,11 +50,27 @@ def slurm_cluster(cl: ClusterConf):
         job_extra_directives=list(cl.job_extra_directives),
         worker_extra_args=args,
         scheduler_options={"dashboard_address": cl.dashboard_address},
+        job_cls=_job_class(),
     )
     for key in ("queue", "account", "interface"):
         if value := getattr(cl, key):
             kwargs[key] = value
     return SLURMCluster(**kwargs)
+
+
+def _job_class():
+    """dask-jobqueue's SLURM job, marked closed once cancelled: distributed checks at its
+    close that every job it made is, and a job kept alive by a refused ``sbatch``'s
+    traceback would otherwise fail that check."""
+    from dask_jobqueue.slurm import SLURMJob
+    from distributed.core import Status
+
+    class Job(SLURMJob):
+        async def close(self):
+            await super().close()
+            self.status = Status.closed
+
+    return Job
 
 
 class JobKeeper:
@@ -66,6 +91,7 @@ class JobKeeper:
         self.failed: list[str] = []  # ids of those jobs
         self.gone: set[str] = set()  # ids of the jobs seen to end
         self.named = 0  # jobs named so far: job-0, job-1, ...
+        self.refusals = 0  # submissions in a row that sbatch refused
         self.error: ClusterError | None = None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, name="slurm-jobs", daemon=True)
@@ -90,8 +116,8 @@ class JobKeeper:
         while not self._stop.wait(self.SECONDS):
             try:
                 self.tick()
-            except Exception as exc:  # noqa: BLE001 - a failed look at the queue: look again
-                self.say(f"dask: cannot read the SLURM queue ({exc}); trying again")
+            except Exception as exc:  # noqa: BLE001 - a failed look (squeue): look again
+                self.say(f"dask: cannot look at the SLURM jobs ({exc}); trying again")
 
     def states(self) -> dict[str, str]:
         """State of each of this user's jobs that SLURM still lists."""
@@ -102,8 +128,9 @@ class JobKeeper:
         return dict(line.split(None, 1) for line in out.splitlines() if line.strip())
 
     def tick(self) -> None:
-        names = {str(w.get("name", "")) for w in self.cluster.scheduler_info["workers"].values()}
-        jobs = dict(self.cluster.workers)
+        if self.error is not None or self._stop.is_set():
+            return
+        names, jobs, spec = self.cluster.sync(self._snapshot)
         self.seen |= {n for n in jobs if str(n) in names or
                       any(m.startswith(f"{n}-") for m in names)}  # fmt: skip
         states = self.states()
@@ -113,32 +140,49 @@ class JobKeeper:
             state = states.get(jid, "ENDED") if jid else "PENDING"
             if jid not in self.gone and state.split()[0] not in LIVE_STATES:
                 ended[name] = (jid, state)
+        # a job that distributed itself closed and dropped (its worker lost for 15 s)
+        lost = spec - set(jobs)
         if self._stop.is_set():
             return
-        for name, (jid, state) in ended.items():
+        for name, (jid, _) in ended.items():
             self.gone.add(jid)
             if name in self.seen:
                 self.failed_starts, self.failed = 0, []
             else:
                 self.failed_starts += 1
                 self.failed.append(jid)
-            self.say(f"dask: worker job {jid} ended ({state}); submitting another")
         if self.failed_starts >= self.FAILED_STARTS:
-            ids = ", ".join(self.failed)
+            for jid, state in ended.values():
+                self.say(f"dask: worker job {jid} ended ({state})")
             self.error = ClusterError(
                 f"{self.failed_starts} SLURM worker jobs in a row ended before their Dask "
-                f"worker joined (jobs {ids}); see their output (slurm-JOBID.out, by default "
-                "in the directory the run started in) and check `cluster.*`; what is done "
-                "is kept"
+                f"worker joined (jobs {', '.join(self.failed)}); see their output "
+                "(slurm-JOBID.out, by default in the directory the run started in) and check "
+                "`cluster.*`; what is done is kept"
             )
-        elif ended or len(self.cluster.worker_spec) < self.jobs:
+            return
+        for jid, state in ended.values():
+            self.say(f"dask: worker job {jid} ended ({state}); submitting another")
+        for _ in lost:
+            self.say("dask: a worker job was closed after its worker was lost; submitting "
+                     "another")  # fmt: skip
+        if ended or lost or len(spec) < self.jobs:
             try:
-                self.submit(ended)
+                self.submit([*ended, *lost])
+                self.refusals = 0
             except ClusterError as exc:
-                self.failed_starts += 1
-                self.say(f"dask: {exc}; trying again")
-                if self.failed_starts >= self.FAILED_STARTS:
-                    self.error = exc
+                self.refusals += 1
+                if self.refusals >= self.FAILED_STARTS:
+                    self.error = ClusterError(f"{exc}, {self.refusals} times in a row; what "
+                                              "is done is kept")  # fmt: skip
+                else:
+                    self.say(f"dask: {exc}; trying again in {self.SECONDS:g} s")
+
+    async def _snapshot(self) -> tuple[set[str], dict[str, Any], set[str]]:
+        # in the cluster's event loop, where distributed changes these
+        info = self.cluster.scheduler_info.get("workers", {})
+        names = {str(w.get("name", "")) for w in info.values()}
+        return names, dict(self.cluster.workers), set(self.cluster.worker_spec)
 
     def submit(self, ended: Iterable[str] = ()) -> None:
         """Replace the ``ended`` jobs and bring the jobs up to ``jobs``, waiting for
@@ -165,11 +209,15 @@ class JobKeeper:
         await self.cluster._correct_state()
 
     async def _forget_refused(self) -> int:
+        from distributed.core import Status
+
         refused = [name for name, job in self.cluster.workers.items()
                    if getattr(job, "job_id", None) is None]  # fmt: skip
         for name in refused:
             self.cluster.worker_spec.pop(name, None)
-            self.cluster.workers.pop(name, None)
+            job = self.cluster.workers.pop(name)
+            job.status = Status.failed  # never submitted: nothing to cancel
+            self.cluster._created.discard(job)
         return len(refused)
 
     def test_submission(self) -> None:
@@ -272,7 +320,7 @@ def open_client(cl: ClusterConf, say: Callable[[str], None] = _print) -> Iterato
                 first_worker(client, cl, "the SLURM jobs",
                              "check the jobs' state (`squeue`) and the queue's limits", say,
                              keeper.check)  # fmt: skip
-                yield Connected(client, keeper.check, jobs)
+                yield Connected(client, keeper.check, keeper.jobs)
     else:
         n = cl.n_workers or os.cpu_count() or 1
         with (

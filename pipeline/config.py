@@ -496,9 +496,9 @@ class ClusterConf(_ReadOnly):
     processes: int = 1
     memory: str = "4GB"
     walltime: str = "01:00:00"
-    # how long each worker runs before it leaves its job, so that it leaves between tasks
-    # and not when SLURM ends the job: null is the walltime less a margin (a tenth of it,
-    # 20 s to 10 min); 0 keeps it until the job ends.  Ended jobs are replaced meanwhile.
+    # how long each worker runs before it leaves its job, so that it leaves on its own and
+    # not when SLURM kills the job: null is the walltime less a margin (a tenth of it, 20 s
+    # to 10 min); 0 keeps it until the job ends.  Ended jobs are replaced meanwhile.
     lifetime: str | None = None
     interface: str | None = None  # network interface of scheduler and workers: ib0, lo
     job_extra_directives: list[str] = field(default_factory=list)

@@ -283,11 +283,11 @@ class DaskExecutor:
             for _ in range(slots):
                 submit()
             while futures:
+                self.check()
                 try:  # wake at least every FLUSH_SECONDS, for the record's batches
                     finished = wait(list(futures), timeout=FLUSH_SECONDS,
                                     return_when="FIRST_COMPLETED").done  # fmt: skip
                 except TimeoutError:
-                    self.check()
                     yield None
                     continue
                 for f in finished:
@@ -332,11 +332,11 @@ class DaskExecutor:
         }
         pending = set(futures)
         while pending:
+            self.check()
             try:
                 finished = wait(list(pending), timeout=FLUSH_SECONDS,
                                 return_when="FIRST_COMPLETED").done  # fmt: skip
             except TimeoutError:
-                self.check()
                 continue
             for f in finished:
                 pending.discard(f)

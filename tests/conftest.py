@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import os
 import tempfile
 from pathlib import Path
 
@@ -33,7 +34,7 @@ SLIDING = solver.Parameters.from_ratios(stiffness_ratio=3830.0, gap=0.006)
 def _one_compiler():
     where = _cache.enable() or Path(tempfile.gettempdir())
     where.mkdir(parents=True, exist_ok=True)
-    with open(where / ".compile.lock", "a") as lock:
+    with open(where / f".compile-{os.getuid()}.lock", "a") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         yield
 

@@ -51,7 +51,7 @@ class LocalSlurm:
 
     def __init__(self, root: Path, cpus: int | None = None):
         self.root = Path(root)
-        self.cpus = cpus or os.cpu_count() or 1
+        self.cpus = cpus or len(os.sched_getaffinity(0))  # what slurmd will find
         self.conf = self.root / "slurm.conf"
         self.procs: list[subprocess.Popen] = []
         self.env = {**os.environ, "SLURM_CONF": str(self.conf)}
@@ -60,6 +60,14 @@ class LocalSlurm:
         if os.geteuid() != 0:
             raise Unavailable("slurmd runs jobs as their users, so it needs root")
         install()
+        try:
+            self._start(timeout)
+        except BaseException:
+            self.stop()  # no daemon left behind by a start that failed halfway
+            raise
+        return self
+
+    def _start(self, timeout: float) -> None:
         munge = self.root / "munge"
         for d in (munge, self.root / "state", self.root / "spool", self.root / "log"):
             d.mkdir(parents=True, exist_ok=True)
@@ -76,7 +84,6 @@ class LocalSlurm:
         self._daemon(["slurmctld", "-D", "-f", str(self.conf)])
         self._daemon(["slurmd", "-D", "-f", str(self.conf)])
         self._wait(self._idle, timeout, "the node to be idle in `sinfo`")
-        return self
 
     def _conf(self, socket_path: Path) -> str:
         host = socket.gethostname().split(".")[0]
@@ -147,6 +154,18 @@ class LocalSlurm:
         out = self.run("squeue", "--noheader", "--states=all", "--format=%i %T").stdout
         return dict(line.split(None, 1) for line in out.splitlines() if line.strip())
 
+    def elapsed(self) -> dict[str, int]:
+        """Seconds each listed job has run (squeue's %M: [D-][H:]M:S)."""
+        out = self.run("squeue", "--noheader", "--states=all", "--format=%i %M").stdout
+        got = {}
+        for line in out.splitlines():
+            if line.strip():
+                jid, spent = line.split()
+                days, _, clock = spent.rpartition("-")
+                h, m, sec = ([0, 0] + [int(x) for x in clock.split(":")])[-3:]
+                got[jid] = ((int(days or 0) * 24 + h) * 60 + m) * 60 + sec
+        return got
+
     def running(self) -> list[str]:
         return [j for j, state in self.jobs().items() if state == "RUNNING"]
 
@@ -154,7 +173,11 @@ class LocalSlurm:
         return "".join(f.read_text(errors="replace") for f in sorted((self.root / "log").glob("*")))
 
     def stop(self) -> None:
-        self.run("scancel", "--full", f"--partition={PARTITION}", check=False)
+        if self.conf.exists():
+            try:
+                self.run("scancel", "--full", f"--partition={PARTITION}", check=False)
+            except subprocess.TimeoutExpired:  # slurmctld is gone: its jobs went with it
+                pass
         for p in reversed(self.procs):
             p.terminate()
         for p in self.procs:

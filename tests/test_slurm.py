@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import re
+import shutil
 import subprocess
 import sys
 import time
@@ -50,11 +51,11 @@ def study_reference(tmp_path_factory):
     return serial_reference(tmp_path_factory.mktemp("reference"), *STUDY)
 
 
-def start(slurm, tmp_path, *overrides: str) -> subprocess.Popen:
+def start(slurm, tmp_path, *overrides: str, env: dict | None = None) -> subprocess.Popen:
     """`python -m pipeline` on the SLURM cluster, from tmp_path (the jobs' output files)."""
     argv = [sys.executable, "-m", "pipeline", *ON_SLURM, *overrides,
             f"store={tmp_path / 'cube.zarr'}"]  # fmt: skip
-    return subprocess.Popen(argv, cwd=tmp_path, env=slurm.env, text=True,
+    return subprocess.Popen(argv, cwd=tmp_path, env={**slurm.env, **(env or {})}, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)  # fmt: skip
 
 
@@ -63,8 +64,8 @@ def finished(proc: subprocess.Popen, timeout: float = 300) -> tuple[str, str, in
     return out, err, proc.returncode
 
 
-def pipeline(slurm, tmp_path, *overrides: str) -> tuple[str, str, int]:
-    return finished(start(slurm, tmp_path, *overrides))
+def pipeline(slurm, tmp_path, *overrides: str, env: dict | None = None) -> tuple[str, str, int]:
+    return finished(start(slurm, tmp_path, *overrides, env=env))
 
 
 def cube(tmp_path) -> xr.Dataset:
@@ -112,16 +113,19 @@ def test_a_worker_job_cancelled_mid_study_is_replaced(slurm, tmp_path, study_ref
     no_job_left(slurm)
 
 
-def test_after_the_allocation_ends_the_same_command_resumes(slurm, tmp_path, study_reference):
-    # the allocation ends: the driver is killed, and SLURM ends its worker jobs with it
-    proc = start(slurm, tmp_path, *STUDY)
+def test_a_killed_driver_s_jobs_stop_and_the_same_command_resumes(slurm, tmp_path,
+                                                                  study_reference):  # fmt: skip
+    # the driver's allocation ends under it: its worker jobs find no scheduler and stop by
+    # themselves (dask-jobqueue's --death-timeout, 60 s by default, 10 s here)
+    short = {"DASK_JOBQUEUE__SLURM__DEATH_TIMEOUT": "10"}
+    proc = start(slurm, tmp_path, *STUDY, env=short)
     url = str(tmp_path / "cube.zarr")
     wait_for_blocks(url, 5)
     proc.kill()
     proc.wait()
-    slurm.run("scancel", "--full", "--partition=debug")
     kept = int(store.done_flags(url).sum())
     assert 5 <= kept < 279
+    no_job_left(slurm, timeout=60)
     out, err, code = pipeline(slurm, tmp_path, *STUDY)
     assert code == 0, out + err
     found = re.search(r"found (\d+) of 279 blocks done", out)
@@ -142,7 +146,9 @@ def test_workers_leave_before_their_walltime_and_the_study_goes_on(slurm, tmp_pa
     assert ended, out
     states = {j: s for j, s in slurm.jobs().items() if j not in before}
     assert len(states) == 2 + len(ended)  # each job that ended had another in its place
-    assert "TIMEOUT" not in states.values(), states  # none ran into SLURM's time limit
+    assert {s for _, s in ended} == {"COMPLETED"}  # its worker left, none was killed
+    ran = slurm.elapsed()
+    assert all(ran[j] < 20 for j, _ in ended), ran  # and each left before its walltime
     no_job_left(slurm)
 
 
@@ -180,3 +186,40 @@ def test_without_slurms_commands_on_path_the_error_says_so(tmp_path):
         in out.stderr  # fmt: skip
     assert "Traceback" not in out.stderr
     assert not (tmp_path / "cube.zarr").exists()
+
+
+def test_a_queue_that_takes_fewer_jobs_than_asked_runs_on_those_it_took(slurm, tmp_path):
+    # an sbatch that takes one job and refuses the next, as a per-user submit limit does
+    shim = tmp_path / "bin"
+    shim.mkdir()
+    (shim / "sbatch").write_text(f"""#!/bin/bash
+for a in "$@"; do [ "$a" = --test-only ] && exec {shutil.which("sbatch")} "$@"; done
+exec 9>"{shim}/lock"; flock 9
+n=$(cat "{shim}/count" 2>/dev/null || echo 0); echo $((n + 1)) > "{shim}/count"
+if [ "$n" -ge 1 ]; then
+  echo "sbatch: error: Batch job submission failed: Job violates accounting/QOS policy" >&2
+  exit 1
+fi
+exec {shutil.which("sbatch")} "$@"
+""")
+    (shim / "sbatch").chmod(0o755)
+    ref = serial_reference(tmp_path, *SMOKE)
+    out, err, code = pipeline(slurm, tmp_path, *SMOKE,
+                              env={"PATH": f"{shim}:{os.environ['PATH']}"})  # fmt: skip
+    assert code == 0, out + err
+    assert ("dask: sbatch refused 1 of the 2 SLURM worker jobs (sbatch: error: Batch job "
+            "submission failed: Job violates accounting/QOS policy); going on with 1") in out
+    assert re.search(r"dask: 1 worker so far, of 1 SLURM jobs", out), out
+    assert "Traceback" not in err, err
+    assert_same_cube(ref, cube(tmp_path))
+    no_job_left(slurm)
+
+
+def test_an_interface_this_host_lacks_is_named(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "pipeline", *SMOKE, "cluster=slurm",
+                          "cluster.interface=nosuch0", "cluster.dry_run=true"],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert out.returncode == 2, out.stdout + out.stderr
+    assert "`cluster.interface` 'nosuch0' is not a network interface of this host (it has " \
+        in out.stderr and "lo" in out.stderr  # fmt: skip
+    assert "Traceback" not in out.stderr
