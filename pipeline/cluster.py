@@ -22,13 +22,30 @@ class ClusterError(RuntimeError):
     """The cluster cannot be reached or started; the message says which and what to check."""
 
 
-def slurm_cluster(cl: ClusterConf):
+def _import_jobqueue():
+    """``dask_jobqueue.SLURMCluster``.  Importing dask-jobqueue sets SIGINT to exit the
+    process quietly with status 0 (its ``runner`` module does, for its own runner), which
+    would make Ctrl-C look like success and skip the driver's own handling: the handler it
+    found is put back."""
+    import signal
+    import threading
+
+    before = signal.getsignal(signal.SIGINT)
     try:
         from dask_jobqueue import SLURMCluster
     except ImportError:  # pragma: no cover - depends on the install
         raise SystemExit(
             "cluster=slurm needs dask-jobqueue: pip install 'vibro-impact-rdo[slurm]'"
         ) from None
+    finally:
+        main = threading.current_thread() is threading.main_thread()
+        if main and before is not None and signal.getsignal(signal.SIGINT) is not before:
+            signal.signal(signal.SIGINT, before)
+    return SLURMCluster
+
+
+def slurm_cluster(cl: ClusterConf):
+    SLURMCluster = _import_jobqueue()  # noqa: N806 - the class
     if cl.interface:
         import psutil
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -17,7 +18,12 @@ import time
 import pytest
 import xarray as xr
 from local_slurm import LocalSlurm, Unavailable
-from test_pipeline import assert_same_cube, serial_reference, wait_for_blocks
+from test_pipeline import (
+    assert_same_cube,
+    serial_reference,
+    sigint_as_at_a_terminal,
+    wait_for_blocks,
+)
 
 from pipeline import store
 
@@ -110,6 +116,21 @@ def test_a_worker_job_cancelled_mid_study_is_replaced(slurm, tmp_path, study_ref
     assert f"dask: worker job {victim} ended (CANCELLED); submitting another" in out
     assert len(set(slurm.jobs()) - before) == 3  # the two, and one in the victim's place
     assert_same_cube(study_reference, cube(tmp_path))
+    no_job_left(slurm)
+
+
+def test_ctrl_c_on_slurm_keeps_what_is_done_cancels_the_jobs_and_exits_130(slurm, tmp_path):
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "pipeline", *ON_SLURM, *STUDY, f"store={tmp_path / 'cube.zarr'}"],
+        cwd=tmp_path, env=slurm.env, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        preexec_fn=sigint_as_at_a_terminal,
+    )  # fmt: skip
+    wait_for_blocks(str(tmp_path / "cube.zarr"), 5)
+    proc.send_signal(signal.SIGINT)
+    out, err, code = finished(proc)
+    assert code == 130, out + err  # dask-jobqueue's import made it exit 0, quietly
+    said = re.search(r"interrupted: (\d+) of 279 blocks are in", err + out)
+    assert said and int(said.group(1)) >= 5, out + err
     no_job_left(slurm)
 
 
