@@ -104,8 +104,7 @@ class JobKeeper:
 
         self.cluster, self.jobs, self.say = cluster, jobs, say
         self.seen: set[str] = set()  # job names whose workers joined
-        self.failed_starts = 0
-        self.failed: list[str] = []  # ids of those jobs
+        self.failed: list[str] = []  # ids of jobs in a row that ended before a worker joined
         self.gone: set[str] = set()  # ids of the jobs seen to end
         self.named = 0  # jobs named so far: job-0, job-1, ...
         self.refusals = 0  # submissions in a row that sbatch refused
@@ -163,16 +162,12 @@ class JobKeeper:
             return
         for name, (jid, _) in ended.items():
             self.gone.add(jid)
-            if name in self.seen:
-                self.failed_starts, self.failed = 0, []
-            else:
-                self.failed_starts += 1
-                self.failed.append(jid)
-        if self.failed_starts >= self.FAILED_STARTS:
+            self.failed = [] if name in self.seen else [*self.failed, jid]
+        if len(self.failed) >= self.FAILED_STARTS:
             for jid, state in ended.values():
                 self.say(f"dask: worker job {jid} ended ({state})")
             self.error = ClusterError(
-                f"{self.failed_starts} SLURM worker jobs in a row ended before their Dask "
+                f"{len(self.failed)} SLURM worker jobs in a row ended before their Dask "
                 f"worker joined (jobs {', '.join(self.failed)}); see their output "
                 "(slurm-JOBID.out, by default in the directory the run started in) and check "
                 "`cluster.*`; what is done is kept"
@@ -204,38 +199,35 @@ class JobKeeper:
     def submit(self, ended: Iterable[str] = ()) -> None:
         """Replace the ``ended`` jobs and bring the jobs up to ``jobs``, waiting for
         ``sbatch``; jobs it refused are a ``ClusterError`` that quotes it."""
-        said = ""
-        try:
-            self.cluster.sync(self._submit, list(ended))
-        except RuntimeError as exc:  # dask-jobqueue's "sbatch exited non-zero"
-            said = "; ".join(ln.strip() for ln in str(exc).splitlines() if "error" in ln.lower())
-        refused = self.cluster.sync(self._forget_refused)
+        refused, said = self.cluster.sync(self._submit, list(ended))
         if refused:
             raise ClusterError(f"sbatch refused {refused} of the {self.jobs} SLURM worker "
                                f"jobs ({said or 'no reason given'})")  # fmt: skip
 
-    async def _submit(self, ended: list[str]) -> None:
+    async def _submit(self, ended: list[str]) -> tuple[int, str]:
         # in the cluster's event loop, like its own scaling; each new job has a name never
         # used before, else distributed's clean-up of the old worker would close it
+        from distributed.core import Status
+
         spec = self.cluster.worker_spec
         for name in ended:
             spec.pop(name, None)  # its job is closed (scancel) and dropped below
         while len(spec) < self.jobs:
             spec[f"job-{self.named}"] = copy.copy(self.cluster.new_spec)
             self.named += 1
-        await self.cluster._correct_state()
-
-    async def _forget_refused(self) -> int:
-        from distributed.core import Status
-
+        said = ""
+        try:
+            await self.cluster._correct_state()
+        except RuntimeError as exc:  # dask-jobqueue's "sbatch exited non-zero"
+            said = "; ".join(ln.strip() for ln in str(exc).splitlines() if "error" in ln.lower())
         refused = [name for name, job in self.cluster.workers.items()
                    if getattr(job, "job_id", None) is None]  # fmt: skip
         for name in refused:
-            self.cluster.worker_spec.pop(name, None)
+            spec.pop(name, None)
             job = self.cluster.workers.pop(name)
             job.status = Status.failed  # never submitted: nothing to cancel
             self.cluster._created.discard(job)
-        return len(refused)
+        return len(refused), said
 
     def test_submission(self) -> None:
         """``sbatch --test-only`` on the job script: what the queue refuses (a partition,

@@ -523,11 +523,11 @@ class ClusterConf(_ReadOnly):
         self.worker_timeout = float(t)
         if not re.fullmatch(r"\d+(\.\d+)?\s*([kmgtp]i?)?b?", str(self.memory).strip(), re.I):
             _fail("cluster.memory", self.memory, "a size such as 4GB, 500MB or 2GiB")
-        if not slurm_seconds(self.walltime):
+        if not (wall := slurm_seconds(self.walltime)):
             _fail("cluster.walltime", self.walltime, f"{_TIME_RULE}, above 0")
         if self.lifetime is not None:
             life = slurm_seconds(self.lifetime)
-            if life is None or life >= slurm_seconds(self.walltime):
+            if life is None or life >= wall:
                 _fail("cluster.lifetime", self.lifetime, f"null, 0 or {_TIME_RULE}, below "
                       f"`cluster.walltime` {self.walltime!r}")  # fmt: skip
         self._seal()

@@ -258,8 +258,6 @@ class DaskExecutor:
         finishes, so that the scheduler holds a few tasks at any plan size, the first block
         starts at once, and a run stopped early leaves little in flight.  Tasks take as
         many blocks as last about ``task_seconds()`` (docs/SCALING.md)."""
-        from distributed import wait
-
         if self.warm_first:
             self.warm(spec.method)
         light = dataclasses.replace(plan, blocks=())  # what a task needs, a few kB
@@ -283,11 +281,8 @@ class DaskExecutor:
             for _ in range(slots):
                 submit()
             while futures:
-                self.check()
-                try:  # wake at least every FLUSH_SECONDS, for the record's batches
-                    finished = wait(list(futures), timeout=FLUSH_SECONDS,
-                                    return_when="FIRST_COMPLETED").done  # fmt: skip
-                except TimeoutError:
+                finished = self._finished(futures)
+                if not finished:  # woken by the timeout: for the record's batches
                     yield None
                     continue
                 for f in finished:
@@ -321,8 +316,6 @@ class DaskExecutor:
               spec: solver.SolverSpec) -> Iterator[Solved]:  # fmt: skip
         """(task index, its results) as each task finishes; a lost worker's tasks are
         retried elsewhere, a task that raises raises here."""
-        from distributed import wait
-
         if self.warm_first:
             self.warm(spec.method)
             self.warm_first = False
@@ -332,15 +325,20 @@ class DaskExecutor:
         }
         pending = set(futures)
         while pending:
-            self.check()
-            try:
-                finished = wait(list(pending), timeout=FLUSH_SECONDS,
-                                return_when="FIRST_COMPLETED").done  # fmt: skip
-            except TimeoutError:
-                continue
-            for f in finished:
+            for f in self._finished(pending):
                 pending.discard(f)
                 yield futures[f], f.result()
+
+    def _finished(self, futures: Iterable[Any]) -> set[Any]:
+        """The futures done within ``FLUSH_SECONDS`` (none if none is), after ``check()``:
+        the loops that wait on tasks wake at least that often."""
+        from distributed import wait
+
+        self.check()
+        try:
+            return wait(list(futures), timeout=FLUSH_SECONDS, return_when="FIRST_COMPLETED").done
+        except TimeoutError:
+            return set()
 
 
 def dashboard(client) -> str | None:
