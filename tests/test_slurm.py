@@ -113,7 +113,7 @@ def test_a_worker_job_cancelled_mid_study_is_replaced(slurm, tmp_path, study_ref
     out, err, code = finished(proc)
     assert code == 0, out + err
     assert at_cancel < 279  # it really was mid-study
-    assert f"dask: worker job {victim} ended (CANCELLED); submitting another" in out
+    assert f"dask: worker job {victim} ended (CANCELLED); submitting another" in out, out + err
     assert len(set(slurm.jobs()) - before) == 3  # the two, and one in the victim's place
     assert_same_cube(study_reference, cube(tmp_path))
     no_job_left(slurm)
