@@ -14,11 +14,8 @@ Nothing of Hydra or OmegaConf reaches the workers.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 import math
 import re
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -27,6 +24,8 @@ from typing import Any
 from omegaconf import MISSING
 
 import solver
+
+from .provenance import config_hash
 
 SWEEP_KINDS = ("robust", "sensitivity", "adaptive")
 CLUSTER_KINDS = ("local", "address", "slurm", "serial")
@@ -614,68 +613,3 @@ def load(cfg: Any) -> Config:
         raise ConfigError(f"{where}{str(exc).splitlines()[0]}") from None
     assert isinstance(out, Config)
     return out
-
-
-# --- what a cube is compared against ----------------------------------------------------------
-
-# The pipeline's modules that decide what is computed: the runs, their parameters and
-# samples (this module's dataclasses give the plan its cases and base parameters), and the
-# adaptive study's decisions, which decide which runs it makes.
-_DECIDING = ("config.py", "plan.py", "sampling.py", "execute.py", "lattice.py", "selection.py",
-             "adaptive.py")  # fmt: skip
-
-
-def _pipeline_digest() -> str:
-    here = Path(__file__).resolve().parent
-    digest = hashlib.sha256()
-    for name in _DECIDING:
-        digest.update(name.encode() + b"\0" + (here / name).read_bytes() + b"\0")
-    return digest.hexdigest()
-
-
-# Taken at import, as the solver's: the code in memory is what computes (the modules it
-# covers are imported together with this one).
-_PIPELINE_DIGEST = _pipeline_digest()
-
-
-def code_version() -> str:
-    """The solver's code version and a digest of the pipeline's modules that decide what is
-    computed, e.g. '0.1.0+3fa2c1d0e9b7 pipeline+5c01e2a4d7f3'."""
-    return f"{solver.code_version()} pipeline+{_PIPELINE_DIGEST[:12]}"
-
-
-def result_config(cfg: Config) -> dict[str, Any]:
-    """What determines the cube's values, resolved: what a stored cube is compared against
-    on restart.  Grids, the selected cases' coefficients of variation, the sampling, the
-    chunks (they define the blocks), every physical parameter (defaults included), the
-    solver's settings (defaults included) and the code version.  Cluster, store, progress
-    and c_elec (analysis only) are left out: they may change between a run and its
-    resumption.  Keys that do not apply to the sweep's kind are left out too."""
-    return {
-        "sweep": cfg.sweep.resolved(),
-        "solver": cfg.spec.as_dict(),
-        "code": code_version(),
-    }
-
-
-def canonical(data: Any) -> str:
-    """The JSON text configurations are stored and hashed as."""
-    return json.dumps(data, sort_keys=True, default=str)
-
-
-def config_hash(cfg: Config) -> str:
-    return hashlib.sha256(canonical(result_config(cfg)).encode()).hexdigest()
-
-
-def differing_keys(a: Any, b: Any, prefix: str = "") -> list[str]:
-    """Dotted keys where two nested configurations differ."""
-    if isinstance(a, Mapping) and isinstance(b, Mapping):
-        out: list[str] = []
-        for k in sorted(set(a) | set(b), key=str):
-            key = f"{prefix}.{k}" if prefix else str(k)
-            if k not in a or k not in b:
-                out.append(key)
-            else:
-                out.extend(differing_keys(a[k], b[k], key))
-        return out
-    return [] if a == b else [prefix]

@@ -222,6 +222,9 @@ class SerialExecutor:
 
     def run(self, target: store.Target, plan: Plan, blocks: Iterable[Block],
             spec: solver.SolverSpec, on_done: OnDone) -> list[BlockFailed]:  # fmt: skip
+        blocks = list(blocks)
+        if not blocks:  # nothing to compute: nothing to compile
+            return []
         warm_kernels(spec.method)
         outcomes = ((b, _outcome(run_block, target, plan, b, spec)) for b in blocks)
         return _record(target, outcomes, on_done)
@@ -258,10 +261,12 @@ class DaskExecutor:
         finishes, so that the scheduler holds a few tasks at any plan size, the first block
         starts at once, and a run stopped early leaves little in flight.  Tasks take as
         many blocks as last about ``task_seconds()`` (docs/SCALING.md)."""
+        queue = collections.deque(blocks)
+        if not queue:  # nothing to compute: nothing to compile
+            return []
         if self.warm_first:
             self.warm(spec.method)
         light = dataclasses.replace(plan, blocks=())  # what a task needs, a few kB
-        queue = collections.deque(blocks)
         futures: dict[Any, list[Block]] = {}
         slots = self.slots()
         sizer = TaskSizer(task_seconds(slots // 2))

@@ -31,7 +31,6 @@ import contextlib
 import functools
 import json
 import os
-import subprocess
 import sys
 import threading
 import time
@@ -45,8 +44,10 @@ import numpy as np
 
 import solver
 
-from .config import Config, canonical, code_version, config_hash, differing_keys, result_config
+from . import provenance as prov
+from .config import Config
 from .plan import Block, Plan
+from .provenance import canonical, config_hash, differing_keys, result_config
 
 PROGRESS = "_progress"
 FORMAT = "vibro-impact-rdo cube v2"
@@ -352,21 +353,6 @@ class StoreWriteError(Exception):
     from other failures of a task."""
 
 
-def git_commit() -> str | None:
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "HEAD"],
-            cwd=Path(__file__).parent,
-            capture_output=True,
-            text=True,
-            timeout=5,
-            check=True,
-        )
-        return out.stdout.strip() or None
-    except (OSError, subprocess.SubprocessError):
-        return None
-
-
 def template(plan: Plan, cfg: Config):
     """The empty cube as a lazy xarray Dataset.  Each variable is one dask chunk of fill
     values that is never computed (the template is written with ``compute=False``), so its
@@ -409,21 +395,8 @@ def variable_attrs(v: Variable) -> dict[str, Any]:
 
 
 def provenance(cfg: Config) -> dict[str, Any]:
-    """The root attributes every cube of this pipeline has: what it is, the configuration
-    (given and resolved) with its hash, the code that computes it, and a fresh store id."""
-    return {
-        "format": FORMAT,
-        "config": canonical(cfg.as_dict()),
-        "result_config": canonical(result_config(cfg)),
-        "config_hash": config_hash(cfg),
-        "code_version": code_version(),
-        "package_version": solver.__version__,
-        "git_commit": git_commit() or "unknown",
-        "impact_power": cfg.spec.impact_power,
-        "store_id": uuid.uuid4().hex,  # tasks check it: a replaced store is never written
-    }
-
-
+    """The root attributes of a grid cube (``provenance.attributes``)."""
+    return prov.attributes(cfg, FORMAT)
 
 
 def _codecs() -> list[Any]:

@@ -77,7 +77,7 @@ def compose(sweep: str, overrides: tuple[str, ...]):
 
 def store_for(results: Path, sweep: str, overrides: tuple[str, ...]) -> Path:
     """RESULTS/<sweep>-<hash>.zarr, the pipeline's own default name for this configuration."""
-    from pipeline.config import config_hash
+    from pipeline.provenance import config_hash
 
     cfg = compose(sweep, overrides)
     return results / f"{cfg.sweep.name}-{config_hash(cfg)[:10]}.zarr"

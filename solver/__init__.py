@@ -57,16 +57,28 @@ __all__ = [
     "simulate",
     "simulate_batch",
     "solver_spec",
+    "code_version",
+    "syntax_digest",
 ]
 
 __version__ = "0.1.0"
 
 
 def code_version() -> str:
-    """The package version and a digest of every source file of ``solver/``, e.g.
-    '0.1.0+3fa2c1d0e9b7': what a stored result was computed with.  Any edit of the solver
-    (a kernel, a tableau, a controller constant in the facade) changes it; the same
-    digest keys the kernels' numba cache (``_cache``)."""
-    from ._cache import DIGEST
+    """The package version and the syntax digest of the solver's computing modules, e.g.
+    '0.1.0+3fa2c1d0e9b7': what a stored result was computed with.  An edit that can change
+    a result (a kernel, a tableau, a controller constant in the facade) changes it; a
+    docstring, a comment or a reformatting does not.  The same digest keys the kernels'
+    numba cache (``_cache``)."""
+    from ._cache import digest
 
-    return f"{__version__}+{DIGEST[:12]}"
+    return f"{__version__}+{digest()[:12]}"
+
+
+def syntax_digest(paths) -> str:
+    """SHA-256 of Python sources as normalised syntax trees, keyed by definition name
+    (docstrings, comments, layout, imports and the files' order left out): the digest the
+    code version is made of, for the pipeline's modules too."""
+    from ._cache import syntax_digest as digest
+
+    return digest(paths)

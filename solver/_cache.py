@@ -5,8 +5,11 @@ numba keys a cached function on the file that defines it alone, but ``_event.int
 inlines ``_model`` and reads constants of ``_layout`` and ``_output``: after an edit of
 those only, numba would load the old machine code.  So every kernel is decorated by
 ``kernel`` (``numba.njit`` without a cache), and ``enable``, which the facade calls before
-the first kernel call, gives each its cache in a directory named after a digest of every
-``solver/*.py``.  The digest is taken once, when the solver is imported (``DIGEST``): the
+the first kernel call, gives each its cache in a directory named after a digest of the
+solver's computing modules (``syntax_digest``: their syntax trees without docstrings,
+comments or layout, so an edit that cannot change a kernel keeps its cache, and numba
+itself recompiles a kernel whose own file changed).  The digest is taken once, when the
+solver is imported (``digest()``): the
 code in memory is what gets compiled and cached, so a source edited after the import must
 not name the cache (nor the code version a cube records).  An edited solver looks in a new
 directory and compiles afresh; nothing is ever deleted (an old directory is left to whoever
@@ -36,6 +39,8 @@ never an unkeyed one.  Checked on numba 0.68.1; the only internal used is that l
 
 from __future__ import annotations
 
+import ast
+import functools
 import hashlib
 import os
 import tempfile
@@ -67,18 +72,87 @@ def kernel(**options):
     return decorate
 
 
-def source_digest() -> str:
-    """SHA-256 (hex) of every source file of ``solver/`` as it is on disk now, names
-    included.  What the code in memory was built from is ``DIGEST``."""
+class _Normalise(ast.NodeTransformer):
+    """Drop what cannot change a value: docstrings and imports (comments and layout are
+    not in the syntax tree at all)."""
+
+    def _body(self, node: ast.AST) -> ast.AST:
+        self.generic_visit(node)
+        body = node.body  # type: ignore[attr-defined]
+        if (body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant)
+                and isinstance(body[0].value.value, str)):
+            body = body[1:]
+        node.body = body or [ast.Pass()]  # type: ignore[attr-defined]
+        return node
+
+    visit_Module = visit_ClassDef = visit_FunctionDef = visit_AsyncFunctionDef = _body
+
+    def visit_Import(self, node: ast.AST) -> None:
+        return None
+
+    visit_ImportFrom = visit_Import
+
+
+def _entries(tree: ast.Module) -> Iterator[tuple[str, str]]:
+    """(name, normalised syntax) of each top-level statement: a definition under its
+    name, an assignment under its targets, anything else under its own text."""
+    for node in _Normalise().visit(tree).body:
+        if isinstance(node, ast.Pass):
+            continue
+        text = ast.dump(node)  # no line numbers: layout is not in it
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            yield node.name, text
+        elif isinstance(node, (ast.Assign, ast.AnnAssign, ast.AugAssign)):
+            targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+            yield ", ".join(ast.unparse(t) for t in targets), text
+        else:
+            yield "", text
+
+
+def syntax_digest(sources: Iterable[Path | bytes]) -> str:
+    """SHA-256 (hex) of the code in ``sources`` (files, or their bytes) as normalised syntax
+    trees: every top-level definition and statement, keyed by its name, without
+    docstrings, comments, layout or imports, and in no order of files or definitions.  So a
+    docstring edit, a comment, a reformatting or moving a definition from one of the files
+    to another keeps it; a changed constant, expression or signature changes it."""
+    entries = sorted(
+        e
+        for src in sources
+        for e in _entries(ast.parse(src if isinstance(src, bytes) else Path(src).read_bytes()))
+    )
     digest = hashlib.sha256()
-    for path in sorted(_HERE.glob("*.py")):
-        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    for name, text in entries:
+        digest.update(name.encode() + b"\0" + text.encode() + b"\0")
     return digest.hexdigest()
 
 
-# Taken as the solver is imported (this module is the first of its kernel modules to load,
-# and the whole import takes milliseconds): it keys the cache and the code version.
-DIGEST = source_digest()
+# The modules whose code the kernels run, or which decide a run's inputs and outputs: every
+# module of the package but the SciPy oracle (reference) and the dimensionless form built
+# on it (nondim), which no run calls.
+NOT_COMPUTING = ("reference.py", "nondim.py")
+
+
+def computing_sources() -> list[Path]:
+    return [p for p in sorted(_HERE.glob("*.py")) if p.name not in NOT_COMPUTING]
+
+
+def source_digest() -> str:
+    """The syntax digest of the solver's computing modules as they are on disk now.  What
+    the code in memory was built from is ``digest()``."""
+    return syntax_digest(computing_sources())
+
+
+# The sources as the solver is imported (this module is the first of its kernel modules to
+# load, and the whole import takes milliseconds): the code in memory is what they say, and
+# their digest keys the cache and the code version.  Read now (a millisecond), digested at
+# the first need (tens of milliseconds).
+_SOURCES = tuple(p.read_bytes() for p in computing_sources())
+
+
+@functools.cache
+def digest() -> str:
+    """The syntax digest of the solver's computing modules as they were imported."""
+    return syntax_digest(_SOURCES)
 
 
 def _user_cache_dir() -> Path:
@@ -133,7 +207,7 @@ def _place(kernels: list) -> Path | None:
     config = numba.config
     if getattr(config, "CACHE_LOCATOR_CLASSES", ""):
         return None  # numba would not ask UserProvidedCacheLocator first
-    root = choose(candidates(DIGEST, config.CACHE_DIR or ""))
+    root = choose(candidates(digest(), config.CACHE_DIR or ""))
     if root is None:
         return None
     saved = config.CACHE_DIR

@@ -19,9 +19,10 @@ CONFIGURATION = {"hydra", "omegaconf"}
 # pipeline module -> the pipeline modules it may import (anything else is a layer violation)
 PIPELINE = {
     "sampling": set(),
-    "config": set(),
+    "provenance": set(),
+    "config": {"provenance"},
     "plan": {"config", "sampling"},
-    "store": {"config", "plan"},
+    "store": {"config", "plan", "provenance"},
     "cluster": {"config"},
     "execute": {"config", "plan", "store", "cluster"},
     "analysis": set(),
@@ -41,6 +42,7 @@ PIPELINE_FORBIDDEN = {
     "selection": HEAVY | CONFIGURATION | {"solver"},
     "lattice": HEAVY | CONFIGURATION | {"solver"},
     "plan": HEAVY | {"hydra"},
+    "provenance": HEAVY | CONFIGURATION,
     "config": HEAVY,  # hydra only inside register(): see the next test
     "analysis": {"solver", "dask", "distributed", "zarr", "matplotlib", "hydra", "omegaconf"},
     "reproduction": {"solver", "dask", "distributed", "hydra", "omegaconf"},

@@ -228,7 +228,7 @@ def test_an_unusable_location_falls_through_and_none_usable_means_uncached(tmp_p
 
 def test_the_kernels_cache_in_the_keyed_directory_only():
     root = _cache.enable()  # this session's solver (conftest has run the kernels)
-    assert root is not None and root.name.endswith(_cache.DIGEST[:16])
+    assert root is not None and root.name.endswith(_cache.digest()[:16])
     from solver._event import integrate, integrate_batch
     from solver._paper import integrate_paper_batch
 

@@ -1,6 +1,9 @@
-"""A cube is resumed only by the code that computed it: the code version recorded in a cube
-covers every source file of solver/ and the pipeline's modules that decide what is computed,
-and a resume under another version is refused, naming both and the ways on."""
+"""A cube is resumed only by code that computes the same numbers.  The code version is a
+syntax digest of the code that decides them (the solver's computing modules, and the
+pipeline's sampling, columns, plan, tasks, lattice, selection and rounds): a docstring, a
+comment, a reformatting or a function moved between covered modules keeps it, so a cube
+made before such an edit resumes; a changed constant or expression changes it, and the
+resume is refused, naming both versions and the ways on."""
 
 from __future__ import annotations
 
@@ -10,34 +13,155 @@ import re
 import shutil
 import subprocess
 import sys
+import textwrap
 from pathlib import Path
 
 import pytest
 
+import solver
+from pipeline import provenance
+from solver import _cache
+
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ["sweep=smoke", "sweep.samples=2", "solver.T=0.5", "cluster=serial", "report=false",
          "progress=false"]  # fmt: skip
+# c_int = 2 zeta_int sqrt(m_h k_h1): a changed factor changes every impacting run.
+CONSTANT = ("q[Q_CINT] = 2.0 * p[_I_ZETA]", "q[Q_CINT] = 2.5 * p[_I_ZETA]")
+
+
+def _digest(*sources: str) -> str:
+    return solver.syntax_digest([textwrap.dedent(s).encode() for s in sources])
+
+
+A = '''
+"""Module a."""
+import math
+
+K = 2.0
+
+
+def f(x, y=1):
+    """Twice x."""
+    return K * x + y  # a comment
+
+
+class C:
+    """A class."""
+
+    def g(self):
+        return math.sqrt(2.0)
+'''
+B = '''
+def h(z):
+    return -z
+'''
+
+
+@pytest.mark.parametrize(
+    "a, b",
+    [
+        (A.replace('"""Twice x."""', '"""Twice x, and more words."""'), B),
+        (A.replace('"""Module a."""', ""), B),
+        (A.replace('"""A class."""\n', ""), B),
+        (A.replace("# a comment", "# another comment\n    # and one more"), B),
+        (A.replace("return K * x + y", "return (\n        K * x\n        + y\n    )"), B),
+        (A.replace("import math", "from math import pi\nimport math"), B),
+        # f moved from a to b, and the files in the other order
+        (B + "\n\n" + A[A.index("def f") : A.index("class C")], A.replace(
+            A[A.index("def f") : A.index("class C")], "")),
+    ],
+    ids=["docstring", "module-docstring", "class-docstring", "comment", "layout", "import",
+         "moved"],
+)  # fmt: skip
+def test_the_syntax_digest_keeps_what_cannot_change_a_value(a, b):
+    assert _digest(a, b) == _digest(A, B)
+
+
+@pytest.mark.parametrize(
+    "a",
+    [
+        A.replace("K = 2.0", "K = 2.5"),
+        A.replace("K * x + y", "K * x - y"),
+        A.replace("y=1", "y=2"),
+        A.replace("def f(", "def f2("),
+        A.replace("math.sqrt(2.0)", "math.sqrt(3.0)"),
+        A + "\nL = 1\n",
+    ],
+    ids=["constant", "expression", "default", "renamed", "method", "new-assignment"],
+)
+def test_the_syntax_digest_follows_what_can(a):
+    assert _digest(a, B) != _digest(A, B)
+
+
+def test_the_code_version_covers_the_solver_and_the_deciding_pipeline_code():
+    computing = {p.name for p in _cache.computing_sources()}
+    every = {p.name for p in (ROOT / "solver").glob("*.py")}
+    assert computing == every - {"reference.py", "nondim.py"}
+    assert set(provenance.DECIDING) == {"sampling.py", "plan.py", "execute.py", "lattice.py",
+                                        "selection.py", "adaptive.py"}  # fmt: skip
+    assert provenance.code_version().startswith(solver.code_version() + " pipeline+")
+    # the digests are of the files as imported, which are the files on disk here
+    assert _cache.digest() == _cache.source_digest()
+    files = [ROOT / "pipeline" / n for n in provenance.DECIDING]
+    assert provenance.pipeline_digest() == solver.syntax_digest(files)
+
+
+@pytest.mark.parametrize(
+    "rel",
+    [f"solver/{p.name}" for p in _cache.computing_sources()]
+    + [f"pipeline/{n}" for n in provenance.DECIDING],
+)
+def test_a_changed_value_in_any_covered_file_changes_its_digest(rel):
+    part = "solver" if rel.startswith("solver/") else "pipeline"
+    files = ([p for p in _cache.computing_sources()] if part == "solver"
+             else [ROOT / "pipeline" / n for n in provenance.DECIDING])  # fmt: skip
+    sources = [p.read_bytes() for p in files]
+    i = [str(p.relative_to(ROOT)) for p in files].index(rel)
+    base = solver.syntax_digest(sources)
+    commented = sources.copy()
+    commented[i] += b"\n# one more comment\n"
+    assert solver.syntax_digest(commented) == base
+    changed = sources.copy()
+    changed[i] += b"\n_ONE_MORE = 1\n"
+    assert solver.syntax_digest(changed) != base
+
+
+# --- end to end: a cube made by this checkout, resumed (or refused) by an edited copy -----------
+
+
+@pytest.fixture(scope="module")
+def made(tmp_path_factory):
+    """A finished smoke cube made by this checkout (its kernels are compiled already)."""
+    store = tmp_path_factory.mktemp("made") / "cube.zarr"
+    out = subprocess.run([sys.executable, "-m", "pipeline", *SMALL, f"store={store}"],
+                         cwd=store.parent, capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    return store
 
 
 @pytest.fixture
-def project(tmp_path):
-    """A copy of the project's packages, importable ahead of the installed ones."""
+def project(tmp_path, made):
+    """A copy of the project's packages, importable ahead of the installed ones, and a copy
+    of the finished cube."""
     dest = tmp_path / "proj"
     ignore = shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc")
     shutil.copytree(ROOT / "solver", dest / "solver", ignore=ignore)
     shutil.copytree(ROOT / "pipeline", dest / "pipeline", ignore=ignore)
     shutil.copytree(ROOT / "conf", dest / "pipeline" / "conf", ignore=ignore,
                     dirs_exist_ok=True)  # fmt: skip
+    shutil.copytree(made, tmp_path / "cube.zarr")
     return dest
 
 
 def run(project: Path, *overrides: str) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(project)}
-    return subprocess.run([sys.executable, "-m", "pipeline", *SMALL, *overrides], cwd=project,
-                          env=env, capture_output=True, text=True, timeout=600)  # fmt: skip
+    store = project.parent / "cube.zarr"
+    return subprocess.run([sys.executable, "-m", "pipeline", *SMALL, f"store={store}",
+                           *overrides], cwd=project, env=env, capture_output=True, text=True,
+                          timeout=600)  # fmt: skip
 
 
-def digest(path: Path) -> str:
+def tree_digest(path: Path) -> str:
     h = hashlib.sha256()
     for p in sorted(path.rglob("*")):
         if p.is_file():
@@ -51,80 +175,66 @@ def versions(stderr: str) -> tuple[str, str]:
     return m.group(1), m.group(2)
 
 
-@pytest.mark.parametrize(
-    "edited", ["solver/_api.py", "pipeline/config.py"], ids=lambda p: f"after-an-edit-of-{p}"
-)
-def test_a_cube_is_not_resumed_by_other_code(project, tmp_path, edited):
-    """End to end, for one file of each part (the version's two digests); that every other
-    covered file counts is checked below, without a run."""
-    store = tmp_path / "cube.zarr"
-    first = run(project, f"store={store}")
-    assert first.returncode == 0, first.stderr
-    before = digest(store)
-    source = project / edited
-    original = source.read_text()
-    source.write_text(original + "\n# one more line\n")
+def edit(path: Path, old: str, new: str) -> None:
+    text = path.read_text()
+    assert text.count(old) == 1, (path, old)
+    path.write_text(text.replace(old, new))
 
-    refused = run(project, f"store={store}")
+
+def test_a_cube_resumes_after_docstring_comment_and_move_edits(project):
+    event = project / "solver" / "_event.py"
+    text = event.read_text()
+    first = text.index('"""') + 3
+    event.write_text(text[:first] + "Edited: " + text[first:] + "\n# one more comment\n")
+    execute = project / "pipeline" / "execute.py"
+    edit(execute, '"""Solve one block and write it.', '"""Solve one block, and then write it.')
+    # a function moved from one covered module to another
+    src = execute.read_text()
+    start = src.index("def _outcome(")
+    end = src.index("\n\n\n", start) + 3
+    moved = src[start:end]
+    execute.write_text(src[:start] + src[end:])
+    edit(execute, "from .plan import Block, Plan, block_runs",
+         "from .plan import Block, Plan, _outcome, block_runs")
+    plan = project / "pipeline" / "plan.py"
+    plan.write_text(plan.read_text() + "\n\n" + moved)
+    again = run(project)
+    assert again.returncode == 0, again.stderr
+    assert "found 9 of 9 blocks done" in again.stdout
+
+
+def test_a_cube_resumes_after_a_reformatting(project):
+    for part in ("solver", "pipeline"):
+        subprocess.run([sys.executable, "-m", "ruff", "format", "--quiet", "--line-length", "79",
+                        str(project / part)], check=True)  # fmt: skip
+    assert (project / "solver" / "_event.py").read_text() != (ROOT / "solver" /
+                                                             "_event.py").read_text()
+    again = run(project)
+    assert again.returncode == 0, again.stderr
+    assert "found 9 of 9 blocks done" in again.stdout
+
+
+def test_a_cube_is_not_resumed_after_a_changed_constant(project):
+    store = project.parent / "cube.zarr"
+    before = tree_digest(store)
+    edit(project / "solver" / "_model.py", *CONSTANT)
+    refused = run(project)
     assert refused.returncode == 2, refused.stdout + refused.stderr
     assert "found 9 of 9 blocks done" not in refused.stdout
     old, new = versions(refused.stderr)
-    assert old != new
+    assert old != new and old.split()[1] == new.split()[1]  # the solver's part differs
     assert "overwrite=true" in refused.stderr and "another store" in refused.stderr
-    assert digest(store) == before  # the finished results are untouched
-
-    source.write_text(original)  # the same code again: it resumes
-    again = run(project, f"store={store}")
+    assert tree_digest(store) == before  # the finished results are untouched
+    edit(project / "solver" / "_model.py", *CONSTANT[::-1])  # the same code again: resumes
+    again = run(project)
     assert again.returncode == 0 and "found 9 of 9 blocks done" in again.stdout, again.stderr
 
-    source.write_text(original + "\n# one more line\n")  # and overwrite=true starts anew
-    anew = run(project, f"store={store}", "overwrite=true")
-    assert anew.returncode == 0 and "found 0 of 9 blocks done" in anew.stdout, anew.stderr
 
-
-def test_the_code_version_covers_the_whole_solver_and_the_deciding_pipeline_modules():
-    import solver
-    from pipeline import config
-
-    covered = {p.name for p in (ROOT / "solver").glob("*.py")}
-    assert {"_tableau.py", "_api.py", "_event.py", "_model.py", "__init__.py"} <= covered
-    assert set(config._DECIDING) == {"config.py", "plan.py", "sampling.py", "execute.py",
-                                     "lattice.py", "selection.py", "adaptive.py"}
-    version = config.code_version()
-    assert version.startswith(solver.code_version() + " pipeline+")
-
-
-def test_an_edit_of_any_covered_file_changes_the_code_version(project):
-    from pipeline import config
-
-    def version() -> str:
-        env = {**os.environ, "PYTHONPATH": str(project)}
-        out = subprocess.run([sys.executable, "-c", "import pipeline.config as c; "
-                              "print(c.code_version())"], cwd=project, env=env,
-                             capture_output=True, text=True, timeout=120)  # fmt: skip
-        assert out.returncode == 0, out.stderr
-        return out.stdout.strip()
-
-    files = [f"solver/{p.name}" for p in sorted((ROOT / "solver").glob("*.py"))]
-    files += [f"pipeline/{name}" for name in config._DECIDING]
-    base = version()
-    for rel in files:
-        source = project / rel
-        original = source.read_text()
-        source.write_text(original + "\n# one more line\n")
-        assert version() != base, rel
-        source.write_text(original)
-    assert version() == base
-
-
-def test_other_code_and_another_configuration_are_both_named(project, tmp_path):
-    store = tmp_path / "cube.zarr"
-    assert run(project, f"store={store}").returncode == 0
-    source = project / "solver" / "_tableau.py"
-    source.write_text(source.read_text() + "\n# one more line\n")
-    refused = run(project, f"store={store}", "sweep.seed=1")
+def test_other_code_and_another_configuration_are_both_named(project):
+    edit(project / "pipeline" / "sampling.py", "VARIABLES = (", "VARIABLES: tuple = (")
+    refused = run(project, "sweep.seed=1")
     assert refused.returncode == 2
     assert "differing keys: sweep.seed" in refused.stderr
     old, new = versions(refused.stderr)
-    assert old != new
+    assert old != new and old.split()[0] == new.split()[0]  # the pipeline's part differs
     assert "rerun with the same configuration" not in refused.stderr  # it would not resume

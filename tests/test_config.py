@@ -18,10 +18,10 @@ from pipeline.config import (
     ConfigError,
     SolverConf,
     SweepConf,
-    config_hash,
     load,
     register,
 )
+from pipeline.provenance import config_hash
 
 register()
 
