@@ -100,8 +100,9 @@ def make_study(sweep: SweepConf) -> Study:
             f"lattice in the box; got {sweep.refine_levels}, which makes {points:,} (fewer "
             "levels, a smaller box or a coarser starting grid)"
         )
-    first = len(lattice.start()) * (sweep.n0 if any(c.random for c in
-                                                     sweep.selected_cases().values()) else 1)
+    first = len(lattice.start()) * (
+        sweep.n0 if any(c.random for c in sweep.selected_cases().values()) else 1
+    )
     if sweep.max_runs < first:
         raise ConfigError(
             f"`sweep.max_runs` must be >= the first round's {first} runs ({len(lattice.start())} "
@@ -176,10 +177,20 @@ def _decide(study: Study, c: CaseRun, j: int, a: Assessment) -> None:
     survivors = [c.in_play[i] for i in a.survivors]
     leader = c.in_play[a.leader] if a.leader >= 0 else None
     c.history.append(
-        {"round": j, "samples": c.r, "runs": c.runs, "in_play": len(survivors),
-         "level": c.level, "pcs_estimate": a.pcs_estimate, "J": a.J, "J_lo": a.J_ci[0],
-         "J_hi": a.J_ci[1], "leader": leader, "certified": a.certified}
-    )  # fmt: skip
+        {
+            "round": j,
+            "samples": c.r,
+            "runs": c.runs,
+            "in_play": len(survivors),
+            "level": c.level,
+            "pcs_estimate": a.pcs_estimate,
+            "J": a.J,
+            "J_lo": a.J_ci[0],
+            "J_hi": a.J_ci[1],
+            "leader": leader,
+            "certified": a.certified,
+        }
+    )
     if not survivors:
         c.outcome = "none feasible"
         return
@@ -198,16 +209,25 @@ def _decide(study: Study, c: CaseRun, j: int, a: Assessment) -> None:
     cost = len(survivors) * (r_next - c.r) + len(new) * r_next
     if c.runs + cost > study.max_runs:
         c.outcome = "budget"
-        c.events.append(f"round {j}: round {j + 1} would take the runs past the budget "
-                        f"({c.runs} + {cost} > {study.max_runs}): stopped")  # fmt: skip
+        c.events.append(
+            f"round {j}: round {j + 1} would take the runs past the budget "
+            f"({c.runs} + {cost} > {study.max_runs}): stopped"
+        )
         return
     c.in_play = survivors + new
     c.new = set(new)
     c.r_next = r_next
 
 
-def _refine(study: Study, c: CaseRun, j: int, survivors: list[Key], leader: Key | None,
-            certified: bool, r_next: int) -> list[Key]:  # fmt: skip
+def _refine(
+    study: Study,
+    c: CaseRun,
+    j: int,
+    survivors: list[Key],
+    leader: Key | None,
+    certified: bool,
+    r_next: int,
+) -> list[Key]:
     """The designs a refinement adds for round j + 1, if one is due (at most ``refine_at``
     designs in play, or the stop rule holds below the finest level): the next level's
     neighbours of the designs in play, or, if those would break the budget, of the leader
@@ -230,12 +250,15 @@ def _refine(study: Study, c: CaseRun, j: int, survivors: list[Key], leader: Key 
             cost = len(survivors) * (r_next - c.r) + len(cand) * r_next
             if c.runs + cost <= study.max_runs:
                 c.level = level
-                c.events.append(f"round {j}: refined to level {level}: {len(cand)} designs "
-                                f"added around {label}")  # fmt: skip
+                c.events.append(
+                    f"round {j}: refined to level {level}: {len(cand)} designs added around {label}"
+                )
                 return cand
-            c.events.append(f"round {j}: refinement to level {level} around {label} not "
-                            f"made: its {len(cand)} designs would take the runs past the "
-                            "budget")  # fmt: skip
+            c.events.append(
+                f"round {j}: refinement to level {level} around {label} not "
+                f"made: its {len(cand)} designs would take the runs past the "
+                "budget"
+            )
         if found_any:
             return []  # a finer level would cost more still
     return []
@@ -271,8 +294,9 @@ class Runs:
         have = self.draws.get((case, variable), np.empty(0))
         if len(have) < stop:
             delta = dict(self.study.cases)[case].delta(variable)
-            more = standard_draws(self.study.seed, case, variable, delta,
-                                  np.arange(len(have), stop))  # fmt: skip
+            more = standard_draws(
+                self.study.seed, case, variable, delta, np.arange(len(have), stop)
+            )
             have = np.concatenate([have, more])
             self.draws[case, variable] = have
         return have
@@ -281,8 +305,12 @@ class Runs:
         base = self.study.base
         ratio, gap = self.study.lattice.coords(key)
         g = {v: self._draw(case, v, s1)[s0:s1] for v in VARIABLES}
-        return {"k_h1": ratio * base.m_h * g["k_h1"], "k_i": base.k_i * g["k_i"],
-                "c_i": base.c_i * g["c_i"], "gap": np.full(s1 - s0, gap)}  # fmt: skip
+        return {
+            "k_h1": ratio * base.m_h * g["k_h1"],
+            "k_i": base.k_i * g["k_i"],
+            "c_i": base.c_i * g["c_i"],
+            "gap": np.full(s1 - s0, gap),
+        }
 
     def obtain(self, requests: list[tuple[str, Key, int]]) -> int:
         """Make every (case, design) of ``requests`` hold its first n samples: compute what
@@ -300,14 +328,26 @@ class Runs:
         cols = [self.columns(*job) for job in jobs]
         flat = {k: np.concatenate([c[k] for c in cols]) for k in cols[0]}
         total = len(flat["gap"])
-        where = tuple(np.concatenate(parts) for parts in zip(*(
-            (np.full(s1 - s0, self.cube.names.index(case)), np.full(s1 - s0, self.cube.index[key]),
-             np.arange(s0, s1)) for case, key, s0, s1 in jobs), strict=True))  # fmt: skip
+        where = tuple(
+            np.concatenate(parts)
+            for parts in zip(
+                *(
+                    (
+                        np.full(s1 - s0, self.cube.names.index(case)),
+                        np.full(s1 - s0, self.cube.index[key]),
+                        np.arange(s0, s1),
+                    )
+                    for case, key, s0, s1 in jobs
+                ),
+                strict=True,
+            )
+        )
         self.cube.grow_samples(max(job[3] for job in jobs))
         n_tasks = max(1, math.ceil(total / TASK_RUNS))
         edges = np.linspace(0, total, n_tasks + 1).round().astype(int)
-        tasks = [{k: v[a:b] for k, v in flat.items()} for a, b in zip(edges[:-1], edges[1:],
-                                                                     strict=True)]  # fmt: skip
+        tasks = [
+            {k: v[a:b] for k, v in flat.items()} for a, b in zip(edges[:-1], edges[1:], strict=True)
+        ]
         out = {v.name: np.full(total, v.fill, dtype=v.dtype) for v in cubes.RESULTS}
         out.update({k: flat[k] for k in ("k_h1", "k_i", "c_i")})
         unstored: list[int] = []
@@ -317,8 +357,9 @@ class Runs:
             nonlocal last
             if unstored:
                 idx = np.concatenate([np.arange(edges[i], edges[i + 1]) for i in unstored])
-                self.cube.write_points(tuple(w[idx] for w in where),
-                                       {k: v[idx] for k, v in out.items()})  # fmt: skip
+                self.cube.write_points(
+                    tuple(w[idx] for w in where), {k: v[idx] for k, v in out.items()}
+                )
                 unstored.clear()
             last = time.monotonic()
 
@@ -425,39 +466,50 @@ class AdaptiveCube:
         chunk_d = cfg.sweep.chunks.get("design", 32)
         chunk_s = cfg.sweep.chunks.get("sample", 256)
         coords: dict[str, Any] = {
-            "case": xr.Variable("case", np.asarray(names, dtype=object),
-                                {"long_name": "uncertainty case (docs/MODEL.md section 7)"}),
+            "case": xr.Variable(
+                "case",
+                np.asarray(names, dtype=object),
+                {"long_name": "uncertainty case (docs/MODEL.md section 7)"},
+            ),
             "design": xr.Variable("design", np.arange(0, dtype=np.int64), {"long_name": "design"}),
-            "sample": xr.Variable("sample", np.arange(0, dtype=np.int64),
-                                  {"long_name": "Monte Carlo sample (the same draw everywhere)"}),
+            "sample": xr.Variable(
+                "sample",
+                np.arange(0, dtype=np.int64),
+                {"long_name": "Monte Carlo sample (the same draw everywhere)"},
+            ),
             "round": xr.Variable("round", np.arange(0, dtype=np.int64), {"long_name": "round"}),
-        }  # fmt: skip
+        }
         for key in ("delta_ki", "delta_ci", "delta_kh1"):
-            coords[key] = xr.Variable("case", [getattr(c, key) for _, c in study.cases],
-                                      {"units": "1", "long_name": f"coefficient of variation "
-                                                                 f"{key[6:]}"})  # fmt: skip
+            coords[key] = xr.Variable(
+                "case",
+                [getattr(c, key) for _, c in study.cases],
+                {"units": "1", "long_name": f"coefficient of variation {key[6:]}"},
+            )
         enc: dict[str, Any] = {
             "design": {"chunks": (chunk_d,)},
             "sample": {"chunks": (chunk_s,)},
             "round": {"chunks": (CHUNK_ROUNDS,)},
         }
         for name, dtype, fill, units, long in DESIGN_COORDS:
-            coords[name] = xr.Variable("design", np.zeros(0, dtype), {"units": units,
-                                                                      "long_name": long})
+            coords[name] = xr.Variable(
+                "design", np.zeros(0, dtype), {"units": units, "long_name": long}
+            )
             enc[name] = {"chunks": (chunk_d,), "fill_value": fill}
         data = {}
         for v in DATA:
-            data[v.name] = xr.Variable(("case", "design", "sample"),
-                                       np.zeros((nc, 0, 0), v.dtype),
-                                       cubes.variable_attrs(v))  # fmt: skip
+            data[v.name] = xr.Variable(
+                ("case", "design", "sample"), np.zeros((nc, 0, 0), v.dtype), cubes.variable_attrs(v)
+            )
             enc[v.name] = {"chunks": (1, chunk_d, chunk_s), "fill_value": v.fill}
         for name, dtype, fill, long in DECISIONS:
-            data[name] = xr.Variable(("case", "design"), np.zeros((nc, 0), dtype),
-                                     {"long_name": long})  # fmt: skip
+            data[name] = xr.Variable(
+                ("case", "design"), np.zeros((nc, 0), dtype), {"long_name": long}
+            )
             enc[name] = {"chunks": (1, chunk_d), "fill_value": fill}
         for name, dtype, fill, long in ROUNDS:
-            data[name] = xr.Variable(("case", "round"), np.zeros((nc, 0), dtype),
-                                     {"long_name": long})  # fmt: skip
+            data[name] = xr.Variable(
+                ("case", "round"), np.zeros((nc, 0), dtype), {"long_name": long}
+            )
             enc[name] = {"chunks": (1, CHUNK_ROUNDS), "fill_value": fill}
         attrs = {
             "title": "vibro-impact adaptive robust optimisation",
@@ -645,11 +697,13 @@ def run_rounds(study: Study, runs, say=print, on_round=None) -> list[CaseRun]:
             _decide(study, c, j, a)
             out = n_in - len(a.survivors)
             lead = c.history[-1]["leader"]
-            say(f"round {j} {c.name}: level {c.history[-1]['level']}, {len(a.survivors)} in "
+            say(
+                f"round {j} {c.name}: level {c.history[-1]['level']}, {len(a.survivors)} in "
                 f"play ({out} out), {c.r} samples each, {c.runs} runs, est. PCS "
                 f"{a.pcs_estimate:.3f}, leader {_fmt_key(study, lead)} J {a.J:.1f} W"
                 + (f" [{a.J_ci[0]:.1f}, {a.J_ci[1]:.1f}]" if c.random else "")
-                + (f" -> {OUTCOMES[c.outcome]}" if c.outcome else ""))  # fmt: skip
+                + (f" -> {OUTCOMES[c.outcome]}" if c.outcome else "")
+            )
         if computed:
             say(f"round {j}: computed {computed} runs in {seconds:.1f} s")
         if on_round is not None:
@@ -661,12 +715,26 @@ def answer(study: Study, c: CaseRun) -> dict[str, Any]:
     """The case's answer, as the root attribute ``optimum`` holds it."""
     a = c.last
     target = 1.0 - study.alpha
-    base = {"runs": c.runs, "outcome": c.outcome, "indifference": study.rules[c.name].indifference,
-            "rounds": len(c.history), "level": c.level}  # fmt: skip
+    base = {
+        "runs": c.runs,
+        "outcome": c.outcome,
+        "indifference": study.rules[c.name].indifference,
+        "rounds": len(c.history),
+        "level": c.level,
+    }
     if a is None or a.leader < 0:
-        return {**base, "stiffness_ratio": None, "gap": None, "J": None, "J_ci": None,
-                "E_pi_elec": None, "E_pi_elec_ci": None, "pcs": 0.0, "pcs_kind": "none",
-                "survivors": []}  # fmt: skip
+        return {
+            **base,
+            "stiffness_ratio": None,
+            "gap": None,
+            "J": None,
+            "J_ci": None,
+            "E_pi_elec": None,
+            "E_pi_elec_ci": None,
+            "pcs": 0.0,
+            "pcs_kind": "none",
+            "survivors": [],
+        }
     lead, surv = c.history[-1]["leader"], [c.in_play[i] for i in a.survivors]
     k, g = study.lattice.coords(lead)
     certified = c.outcome == "certified"
@@ -692,8 +760,10 @@ GRID_RUNS = 26_000  # the grid study's runs per case (13 x 20 designs x 100 samp
 
 
 def print_answer(optimum: dict[str, Any], sweep: SweepConf) -> None:
-    print(f"adaptive optimum per case, E{{pi_elec}} <= {sweep.c_elec:g} W, delta "
-          f"{sweep.indifference:g} W, target PCS {sweep.pcs:g}:")  # fmt: skip
+    print(
+        f"adaptive optimum per case, E{{pi_elec}} <= {sweep.c_elec:g} W, delta "
+        f"{sweep.indifference:g} W, target PCS {sweep.pcs:g}:"
+    )
     for case, o in optimum.items():
         if o["J"] is None:
             print(f"  {case}: {OUTCOMES[o['outcome']]}; {o['runs']} runs")

@@ -155,9 +155,11 @@ def robust_optimum(
         row.update(
             stiffness_ratio=float(s["stiffness_ratio"][ik]),
             gap=float(s["gap"][ig]),
-            **{k: float(at[k]) for k in ("J", "J_lo", "J_hi", "se_J", "E_pi_elec",
-                                         "se_E_pi_elec", "cov_pi_imp")},
-        )  # fmt: skip
+            **{
+                k: float(at[k])
+                for k in ("J", "J_lo", "J_hi", "se_J", "E_pi_elec", "se_E_pi_elec", "cov_pi_imp")
+            },
+        )
         rest = j.copy()
         rest[ik, ig] = np.nan
         second = _argmax2(rest)
@@ -278,9 +280,10 @@ NO_REPRODUCTION = (
 
 
 def comparison_rows(
-    optimum: list[Optimum], sens: dict[str, Any] | None,
+    optimum: list[Optimum],
+    sens: dict[str, Any] | None,
     explained: Mapping[str, str] | None = None,
-) -> list[dict[str, str]]:  # fmt: skip
+) -> list[dict[str, str]]:
     """Our results beside the paper's; each row's reason is the reproduction's measured
     explanation (``pipeline.reproduction``) when one was run beside the cube."""
 
@@ -292,8 +295,14 @@ def comparison_rows(
         if r.paper is None:
             continue
         what = f"optimum, {r.case}"
-        rows.append({"what": what, "ours": f"({r.stiffness_ratio:g}, {r.gap:g})",
-                     "paper": f"({r.paper[0]:g}, {r.paper[1]:g})", "why": why(what)})  # fmt: skip
+        rows.append(
+            {
+                "what": what,
+                "ours": f"({r.stiffness_ratio:g}, {r.gap:g})",
+                "paper": f"({r.paper[0]:g}, {r.paper[1]:g})",
+                "why": why(what),
+            }
+        )
     if sens is not None:
         what = "sensitivity maximum π_imp, π_elec"
         rows.append(

@@ -83,8 +83,9 @@ def report_only(cfg: Config) -> int:
     if not store.exists(url):
         raise ConfigError(f"`store` {url!r} does not exist; run the sweep first")
     if not str(store.root_attrs(url).get("format", "")).startswith(store.FAMILY):
-        raise store.StoreError(f"`store` {url!r} is not a cube made by this pipeline; there is "
-                               "nothing to report")  # fmt: skip
+        raise store.StoreError(
+            f"`store` {url!r} is not a cube made by this pipeline; there is nothing to report"
+        )
     store.check_whole(url)
     with reading(url):
         summarise(url)
@@ -126,8 +127,10 @@ def _run_sweep(cfg: Config, url: str) -> int:
             todo = announce(opened, plan)
             tally = execute(executor, opened.target, plan, todo, cfg)
     except KeyboardInterrupt:  # before the first block: the runs' own case is in execute
-        raise Interrupted(f"interrupted before any block was computed; {url} holds "
-                          "nothing new: run the same command again") from None  # fmt: skip
+        raise Interrupted(
+            f"interrupted before any block was computed; {url} holds "
+            "nothing new: run the same command again"
+        ) from None
     try:
         finish(opened.target, tally, todo, t_start)
     except OSError as exc:  # a full disk after the last block: every block is recorded
@@ -166,8 +169,10 @@ def _run_adaptive(cfg: Config, study, url: str, t_start: float) -> int:
         with open_executor(cfg.cluster, announce=_say) as executor:  # no store before it
             cube, origin = adaptive.open_cube(url, study, cfg, cfg.overwrite)
             if origin == "remade":
-                print(f"the store at {url} was left before its template was complete "
-                      "(nothing had been computed): making it anew")  # fmt: skip
+                print(
+                    f"the store at {url} was left before its template was complete "
+                    "(nothing had been computed): making it anew"
+                )
             print(f"store: {url} ({origin})")
             print(
                 f"plan: adaptive study, cases {', '.join(n for n, _ in study.cases)}; "
@@ -189,8 +194,9 @@ def _run_adaptive(cfg: Config, study, url: str, t_start: float) -> int:
             "again to resume"
         ) from None
     except adaptive.RoundFailed as exc:
-        raise BlocksFailed(f"{exc}; the runs so far are kept: run the same command again "
-                           "to resume") from None  # fmt: skip
+        raise BlocksFailed(
+            f"{exc}; the runs so far are kept: run the same command again to resume"
+        ) from None
     adaptive.print_answer(optimum, cfg.sweep)
     if cfg.report:
         print(f"report: {write_report(url, cfg)}")
@@ -241,8 +247,7 @@ class Tally:
         self.compute_seconds += r.seconds
 
 
-def execute(executor: Executor, target: store.Target, plan: Plan, todo: list,
-            cfg: Config) -> Tally:  # fmt: skip
+def execute(executor: Executor, target: store.Target, plan: Plan, todo: list, cfg: Config) -> Tally:
     """Run the blocks on the executor, with a progress bar on a terminal and progress lines
     in a log."""
     tally = Tally()
@@ -268,9 +273,11 @@ def execute(executor: Executor, target: store.Target, plan: Plan, todo: list,
         ) from None
     except StoreWriteFailed as exc:
         with contextlib.suppress(Exception):
-            exc.args = (f"{exc}; the blocks recorded before it are kept ("
-                        f"{int(store.done_flags(target.url).sum())} of {len(plan.blocks)}): "
-                        "make room (or fix the store) and run the same command again",)  # fmt: skip
+            exc.args = (
+                f"{exc}; the blocks recorded before it are kept ("
+                f"{int(store.done_flags(target.url).sum())} of {len(plan.blocks)}): "
+                "make room (or fix the store) and run the same command again",
+            )
         raise
     finally:
         bar.close()
@@ -280,8 +287,7 @@ def execute(executor: Executor, target: store.Target, plan: Plan, todo: list,
         f"included); {tally.failed} runs failed numerically (their status is in the cube)"
     )
     for e in tally.errors:
-        print(f"error: block {e.index} raised {type(e.error).__name__}: {e.error}",
-              file=sys.stderr)  # fmt: skip
+        print(f"error: block {e.index} raised {type(e.error).__name__}: {e.error}", file=sys.stderr)
     return tally
 
 
@@ -298,8 +304,14 @@ class ProgressLog:
     the bar is off: a line once both ``every`` seconds and ``step`` of the runs have passed
     since the last one, and one at the end.  ``clock`` is injectable for tests."""
 
-    def __init__(self, total: int, every: float = 10.0, step: float = 0.1,
-                 clock: Callable[[], float] = time.monotonic, say=None):  # fmt: skip
+    def __init__(
+        self,
+        total: int,
+        every: float = 10.0,
+        step: float = 0.1,
+        clock: Callable[[], float] = time.monotonic,
+        say=None,
+    ):
         self.total, self.every, self.step, self.clock = total, every, step, clock
         self.say = say or _say
         self.done = 0
@@ -310,8 +322,9 @@ class ProgressLog:
         self.done += n
         now = self.clock()
         end = self.done >= self.total
-        if end or (now - self.t_last >= self.every
-                   and self.done - self.n_last >= self.step * self.total):  # fmt: skip
+        if end or (
+            now - self.t_last >= self.every and self.done - self.n_last >= self.step * self.total
+        ):
             self.say(self.line(now))
             self.t_last, self.n_last = now, self.done
 

@@ -139,16 +139,22 @@ class JobKeeper:
         """State of each of this user's jobs that SLURM still lists."""
         import subprocess
 
-        out = subprocess.run(["squeue", "--me", "--noheader", "--states=all", "--format=%i %T"],
-                             capture_output=True, text=True, timeout=30, check=True).stdout
+        out = subprocess.run(
+            ["squeue", "--me", "--noheader", "--states=all", "--format=%i %T"],
+            capture_output=True,
+            text=True,
+            timeout=30,
+            check=True,
+        ).stdout
         return dict(line.split(None, 1) for line in out.splitlines() if line.strip())
 
     def tick(self) -> None:
         if self.error is not None or self._stop.is_set():
             return
         names, jobs, spec = self.cluster.sync(self._snapshot)
-        self.seen |= {n for n in jobs if str(n) in names or
-                      any(m.startswith(f"{n}-") for m in names)}  # fmt: skip
+        self.seen |= {
+            n for n in jobs if str(n) in names or any(m.startswith(f"{n}-") for m in names)
+        }
         states = self.states()
         ended = {}
         for name, job in jobs.items():
@@ -176,8 +182,7 @@ class JobKeeper:
         for jid, state in ended.values():
             self.say(f"dask: worker job {jid} ended ({state}); submitting another")
         for _ in lost:
-            self.say("dask: a worker job was closed after its worker was lost; submitting "
-                     "another")  # fmt: skip
+            self.say("dask: a worker job was closed after its worker was lost; submitting another")
         if ended or lost or len(spec) < self.jobs:
             try:
                 self.submit([*ended, *lost])
@@ -185,8 +190,9 @@ class JobKeeper:
             except ClusterError as exc:
                 self.refusals += 1
                 if self.refusals >= self.FAILED_STARTS:
-                    self.error = ClusterError(f"{exc}, {self.refusals} times in a row; what "
-                                              "is done is kept")  # fmt: skip
+                    self.error = ClusterError(
+                        f"{exc}, {self.refusals} times in a row; what is done is kept"
+                    )
                 else:
                     self.say(f"dask: {exc}; trying again in {self.SECONDS:g} s")
 
@@ -201,8 +207,10 @@ class JobKeeper:
         ``sbatch``; jobs it refused are a ``ClusterError`` that quotes it."""
         refused, said = self.cluster.sync(self._submit, list(ended))
         if refused:
-            raise ClusterError(f"sbatch refused {refused} of the {self.jobs} SLURM worker "
-                               f"jobs ({said or 'no reason given'})")  # fmt: skip
+            raise ClusterError(
+                f"sbatch refused {refused} of the {self.jobs} SLURM worker "
+                f"jobs ({said or 'no reason given'})"
+            )
 
     async def _submit(self, ended: list[str]) -> tuple[int, str]:
         # in the cluster's event loop, like its own scaling; each new job has a name never
@@ -220,8 +228,11 @@ class JobKeeper:
             await self.cluster._correct_state()
         except RuntimeError as exc:  # dask-jobqueue's "sbatch exited non-zero"
             said = "; ".join(ln.strip() for ln in str(exc).splitlines() if "error" in ln.lower())
-        refused = [name for name, job in self.cluster.workers.items()
-                   if getattr(job, "job_id", None) is None]  # fmt: skip
+        refused = [
+            name
+            for name, job in self.cluster.workers.items()
+            if getattr(job, "job_id", None) is None
+        ]
         for name in refused:
             spec.pop(name, None)
             job = self.cluster.workers.pop(name)
@@ -244,8 +255,9 @@ class JobKeeper:
         with tempfile.NamedTemporaryFile("w", suffix=".sh") as script:
             script.write(self.cluster.job_script())
             script.flush()
-            done = subprocess.run(["sbatch", "--test-only", script.name], capture_output=True,
-                                  text=True, timeout=60)  # fmt: skip
+            done = subprocess.run(
+                ["sbatch", "--test-only", script.name], capture_output=True, text=True, timeout=60
+            )
         if done.returncode != 0:
             said = " ".join(done.stderr.split()) or f"exit code {done.returncode}"
             raise ClusterError(
@@ -257,20 +269,37 @@ class JobKeeper:
 
 
 # squeue's states of a job that may still run a worker
-LIVE_STATES = {"PENDING", "CONFIGURING", "RUNNING", "REQUEUED", "REQUEUE_HOLD", "REQUEUE_FED",
-               "RESIZING", "SUSPENDED", "SIGNALING", "STAGE_OUT"}  # fmt: skip
+LIVE_STATES = {
+    "PENDING",
+    "CONFIGURING",
+    "RUNNING",
+    "REQUEUED",
+    "REQUEUE_HOLD",
+    "REQUEUE_FED",
+    "RESIZING",
+    "SUSPENDED",
+    "SIGNALING",
+    "STAGE_OUT",
+}
 
 
-def first_worker(client: Any, cl: ClusterConf, where: str, remedy: str,
-                 say: Callable[[str], None] = _print,
-                 check: Callable[[], None] = lambda: None) -> None:  # fmt: skip
+def first_worker(
+    client: Any,
+    cl: ClusterConf,
+    where: str,
+    remedy: str,
+    say: Callable[[str], None] = _print,
+    check: Callable[[], None] = lambda: None,
+) -> None:
     """Wait for ``client``'s first worker up to ``cluster.worker_timeout``, saying what it
     waits for; a ``ClusterError`` naming the wait and the way out if none joins, or
     ``check()``'s as soon as it raises."""
     if client.scheduler_info()["workers"]:
         return
-    say(f"dask: waiting up to {cl.worker_timeout:g} s (cluster.worker_timeout) for a first "
-        f"worker of {where}")  # fmt: skip
+    say(
+        f"dask: waiting up to {cl.worker_timeout:g} s (cluster.worker_timeout) for a first "
+        f"worker of {where}"
+    )
     deadline = time.monotonic() + cl.worker_timeout
     while (left := deadline - time.monotonic()) > 0:
         try:
@@ -309,8 +338,13 @@ def open_client(cl: ClusterConf, say: Callable[[str], None] = _print) -> Iterato
                 "start it (`dask scheduler`) or correct the address; what is done is kept"
             ) from None
         with client:
-            first_worker(client, cl, f"the scheduler at {cl.address}",
-                         f"start one (`dask worker {cl.address}`)", say)  # fmt: skip
+            first_worker(
+                client,
+                cl,
+                f"the scheduler at {cl.address}",
+                f"start one (`dask worker {cl.address}`)",
+                say,
+            )
             yield Connected(client)
     elif cl.kind == "slurm":
         jobs = cl.n_workers or 1
@@ -320,15 +354,22 @@ def open_client(cl: ClusterConf, say: Callable[[str], None] = _print) -> Iterato
                 keeper.submit()
             except ClusterError as exc:  # a limit on jobs per user: go on with those taken
                 if not cluster.workers:
-                    raise ClusterError(f"{exc}; check the queue's limits (`sacctmgr show "
-                                       "qos`); what is done is kept") from None  # fmt: skip
+                    raise ClusterError(
+                        f"{exc}; check the queue's limits (`sacctmgr show "
+                        "qos`); what is done is kept"
+                    ) from None
                 keeper.jobs = len(cluster.workers)
                 say(f"dask: {exc}; going on with {keeper.jobs}")
             keeper.start()
             with Client(cluster) as client:
-                first_worker(client, cl, "the SLURM jobs",
-                             "check the jobs' state (`squeue`) and the queue's limits", say,
-                             keeper.check)  # fmt: skip
+                first_worker(
+                    client,
+                    cl,
+                    "the SLURM jobs",
+                    "check the jobs' state (`squeue`) and the queue's limits",
+                    say,
+                    keeper.check,
+                )
                 yield Connected(client, keeper.check, keeper.jobs)
     else:
         n = cl.n_workers or os.cpu_count() or 1

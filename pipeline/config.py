@@ -34,8 +34,17 @@ ROBUST_DIMS = ("case", "stiffness_ratio", "gap", "sample")
 SENSITIVITY_DIMS = ("mass_ratio", "stiffness_ratio", "gap", "eccentricity")
 ADAPTIVE_DIMS = ("case", "design", "sample")
 DESIGN_AXES = ("stiffness_ratio", "gap")
-ADAPTIVE_SETTINGS = ("indifference", "pcs", "n0", "batch", "growth", "max_runs",
-                     "refine_levels", "refine_at", "elec_tolerance")  # fmt: skip
+ADAPTIVE_SETTINGS = (
+    "indifference",
+    "pcs",
+    "n0",
+    "batch",
+    "growth",
+    "max_runs",
+    "refine_levels",
+    "refine_at",
+    "elec_tolerance",
+)
 MAX_RUNS = 100_000_000  # per case: the adaptive driver keeps every run's pi_imp, pi_elec
 # A grid plan's limits (docs/SCALING.md): past them a plan is refused with its figures unless
 # sweep.allow_large is set; past the hard limit on blocks the driver cannot hold it at all.
@@ -237,8 +246,9 @@ class SweepConf(_ReadOnly):
                 raise ConfigError(f"sweep.fixed.{name}: {exc}") from None
         for dim, size in self.chunks.items():
             if dim not in self.dims:
-                _fail(f"sweep.chunks.{dim}", size,
-                      f"a chunk size for one of {', '.join(self.dims)}")  # fmt: skip
+                _fail(
+                    f"sweep.chunks.{dim}", size, f"a chunk size for one of {', '.join(self.dims)}"
+                )
             _count(f"sweep.chunks.{dim}", size)
         if self.kind == "sensitivity":
             self._check_sensitivity()
@@ -273,12 +283,17 @@ class SweepConf(_ReadOnly):
 
     def _check_size(self) -> None:
         runs, blocks, cells = self.size()
-        figures = (f"{runs:,} runs in {blocks:,} blocks, a cube of about "
-                   f"{cells * CELL_BYTES[self.kind] / 1e9:,.1f} GB uncompressed")  # fmt: skip
+        figures = (
+            f"{runs:,} runs in {blocks:,} blocks, a cube of about "
+            f"{cells * CELL_BYTES[self.kind] / 1e9:,.1f} GB uncompressed"
+        )
         if blocks > HARD_BLOCKS:
-            _fail("sweep.chunks", dict(self.chunks),
-                  f"large enough for at most {HARD_BLOCKS:,} blocks (the plan has {figures}; "
-                  "a block is a chunk of the cube: enlarge them)")  # fmt: skip
+            _fail(
+                "sweep.chunks",
+                dict(self.chunks),
+                f"large enough for at most {HARD_BLOCKS:,} blocks (the plan has {figures}; "
+                "a block is a chunk of the cube: enlarge them)",
+            )
         if (runs > PLAN_RUNS or blocks > PLAN_BLOCKS) and not self.allow_large:
             raise ConfigError(
                 f"`sweep` plans {figures}, beyond the limits of {PLAN_RUNS:,} runs and "
@@ -294,45 +309,68 @@ class SweepConf(_ReadOnly):
             _fail("sweep.cases", self.cases, "a non-empty list of case names")
         for c in self.cases:
             if c not in self.case_table:
-                _fail("sweep.cases", c,
-                      f"a case of sweep.case_table ({', '.join(self.case_table)})")  # fmt: skip
+                _fail(
+                    "sweep.cases", c, f"a case of sweep.case_table ({', '.join(self.case_table)})"
+                )
         if len(set(self.cases)) != len(self.cases):
             _fail("sweep.cases", self.cases, "a list without repeated names")
         for name, case in self.case_table.items():
             case.check(f"sweep.case_table.{name}")
         for k in ("k_h1", "k_i", "c_i", "gap"):
             if k in self.fixed:
-                _fail(f"sweep.fixed.{k}", self.fixed[k],
-                      "left to the sweep (it is a design or uncertain variable)")  # fmt: skip
+                _fail(
+                    f"sweep.fixed.{k}",
+                    self.fixed[k],
+                    "left to the sweep (it is a design or uncertain variable)",
+                )
 
     def _check_adaptive(self) -> None:
         _number("sweep.indifference", self.indifference, positive=True, unit="W")
         if _number("sweep.growth", self.growth) > 10:
-            _fail("sweep.growth", self.growth, "<= 10 (a round adds at most 10 times the "
-                  "samples so far)")  # fmt: skip
-        if isinstance(self.pcs, bool) or not isinstance(self.pcs, (int, float)) or not (
-            0.5 < self.pcs < 1.0
+            _fail(
+                "sweep.growth",
+                self.growth,
+                "<= 10 (a round adds at most 10 times the samples so far)",
+            )
+        if (
+            isinstance(self.pcs, bool)
+            or not isinstance(self.pcs, (int, float))
+            or not (0.5 < self.pcs < 1.0)
         ):
             _fail("sweep.pcs", self.pcs, "a probability > 0.5 and < 1")
         _count("sweep.n0", self.n0, minimum=2)
         _count("sweep.batch", self.batch)
         _count("sweep.max_runs", self.max_runs)
         if self.max_runs > MAX_RUNS:
-            _fail("sweep.max_runs", self.max_runs,
-                  f"<= {MAX_RUNS:_} runs per case (the driver holds every result)")  # fmt: skip
-        if not isinstance(self.refine_levels, int) or isinstance(self.refine_levels, bool) or not (
-            0 <= self.refine_levels <= MAX_REFINE_LEVELS
+            _fail(
+                "sweep.max_runs",
+                self.max_runs,
+                f"<= {MAX_RUNS:_} runs per case (the driver holds every result)",
+            )
+        if (
+            not isinstance(self.refine_levels, int)
+            or isinstance(self.refine_levels, bool)
+            or not (0 <= self.refine_levels <= MAX_REFINE_LEVELS)
         ):
-            _fail("sweep.refine_levels", self.refine_levels,
-                  f"an integer from 0 to {MAX_REFINE_LEVELS}")  # fmt: skip
+            _fail(
+                "sweep.refine_levels",
+                self.refine_levels,
+                f"an integer from 0 to {MAX_REFINE_LEVELS}",
+            )
         _count("sweep.refine_at", self.refine_at)
         _number("sweep.elec_tolerance", self.elec_tolerance, positive=True, unit="W")
         if not self.common_random_numbers:
-            _fail("sweep.common_random_numbers", self.common_random_numbers,
-                  "true for an adaptive study (it compares designs on paired samples)")  # fmt: skip
+            _fail(
+                "sweep.common_random_numbers",
+                self.common_random_numbers,
+                "true for an adaptive study (it compares designs on paired samples)",
+            )
         if self.chunks.get("case", 1) != 1:
-            _fail("sweep.chunks.case", self.chunks["case"], "1 for an adaptive study (each "
-                  "case is decided on its own)")  # fmt: skip
+            _fail(
+                "sweep.chunks.case",
+                self.chunks["case"],
+                "1 for an adaptive study (each case is decided on its own)",
+            )
         for dim, most in (("design", 4096), ("sample", 65536)):
             if self.chunks.get(dim, 1) > most:
                 _fail(f"sweep.chunks.{dim}", self.chunks[dim], f"<= {most}")
@@ -341,21 +379,29 @@ class SweepConf(_ReadOnly):
             if axis not in DESIGN_AXES:
                 _fail(key, bounds, f"a box side for one of {', '.join(DESIGN_AXES)}")
             if len(getattr(self, axis)) < 2:
-                _fail(key, bounds, f"left out when sweep.{axis} has a single value (the "
-                      "axis is fixed, it is never refined)")  # fmt: skip
+                _fail(
+                    key,
+                    bounds,
+                    f"left out when sweep.{axis} has a single value (the "
+                    "axis is fixed, it is never refined)",
+                )
             if not isinstance(bounds, list) or len(bounds) != 2:
                 _fail(key, bounds, "a pair [lo, hi]")
             grid = getattr(self, axis)
             lo = _number(f"{key}[0]", bounds[0], positive=axis == "stiffness_ratio")
             hi = _number(f"{key}[1]", bounds[1], positive=axis == "stiffness_ratio")
             if lo > min(grid) or hi < max(grid):
-                _fail(key, bounds, f"a box around the starting grid ({min(grid):g} to "
-                                   f"{max(grid):g})")  # fmt: skip
+                _fail(
+                    key, bounds, f"a box around the starting grid ({min(grid):g} to {max(grid):g})"
+                )
         first = len(self.stiffness_ratio) * len(self.gap) * self.n0
         if self.max_runs < first:
-            _fail("sweep.max_runs", self.max_runs,
-                  f">= the first stage's {first} runs ({len(self.stiffness_ratio)} x "
-                  f"{len(self.gap)} designs x n0 {self.n0})")  # fmt: skip
+            _fail(
+                "sweep.max_runs",
+                self.max_runs,
+                f">= the first stage's {first} runs ({len(self.stiffness_ratio)} x "
+                f"{len(self.gap)} designs x n0 {self.n0})",
+            )
 
     def _check_sensitivity(self) -> None:
         _grid("sweep.mass_ratio", self.mass_ratio, positive=True, unit="")
@@ -391,8 +437,9 @@ class SweepConf(_ReadOnly):
             "fixed": dataclasses.asdict(self.base),
         }
         if self.kind == "adaptive":
-            box = {a: [float(min(getattr(self, a))), float(max(getattr(self, a)))]
-                   for a in DESIGN_AXES}  # fmt: skip
+            box = {
+                a: [float(min(getattr(self, a))), float(max(getattr(self, a)))] for a in DESIGN_AXES
+            }
             box.update({a: [float(v) for v in b] for a, b in self.box.items()})
             out.update(
                 cases={c: dataclasses.asdict(v) for c, v in self.selected_cases().items()},
@@ -442,8 +489,11 @@ class SolverConf(_ReadOnly):
             for k in names:
                 if getattr(self, k) is not None and k not in own:
                     takes = ", ".join(own)
-                    _fail(f"solver.{k}", getattr(self, k),
-                          f"unset for method {self.method!r} (it takes {takes})")  # fmt: skip
+                    _fail(
+                        f"solver.{k}",
+                        getattr(self, k),
+                        f"unset for method {self.method!r} (it takes {takes})",
+                    )
         self.resolve(None)  # validated here, once
         self._seal()
 
@@ -453,8 +503,9 @@ class SolverConf(_ReadOnly):
         options = {k: getattr(self, k) for k in _METHOD_OPTIONS[self.method]}
         options = {k: v for k, v in options.items() if v is not None}
         try:
-            return solver.solver_spec(self.method, self.impact_power, self.T, model=model,
-                                      **options)  # fmt: skip
+            return solver.solver_spec(
+                self.method, self.impact_power, self.T, model=model, **options
+            )
         except (ValueError, TypeError) as exc:
             raise ConfigError(f"solver: {exc}") from None
 
@@ -511,9 +562,12 @@ class ClusterConf(_ReadOnly):
         if self.kind == "address" and not self.address:
             _fail("cluster.address", self.address, "tcp://HOST:PORT of a running dask scheduler")
         if self.address is not None and not _ADDRESS.fullmatch(str(self.address)):
-            _fail("cluster.address", self.address,
-                  "SCHEME://HOST:PORT of a running dask scheduler (e.g. tcp://10.0.0.5:8786; "
-                  "scheme tcp, tls, ucx, ws or wss)")  # fmt: skip
+            _fail(
+                "cluster.address",
+                self.address,
+                "SCHEME://HOST:PORT of a running dask scheduler (e.g. tcp://10.0.0.5:8786; "
+                "scheme tcp, tls, ucx, ws or wss)",
+            )
         _count("cluster.cores", self.cores)
         _count("cluster.processes", self.processes)
         t = self.worker_timeout
@@ -527,8 +581,11 @@ class ClusterConf(_ReadOnly):
         if self.lifetime is not None:
             life = slurm_seconds(self.lifetime)
             if life is None or life >= wall:
-                _fail("cluster.lifetime", self.lifetime, f"null, 0 or {_TIME_RULE}, below "
-                      f"`cluster.walltime` {self.walltime!r}")  # fmt: skip
+                _fail(
+                    "cluster.lifetime",
+                    self.lifetime,
+                    f"null, 0 or {_TIME_RULE}, below `cluster.walltime` {self.walltime!r}",
+                )
         self._seal()
 
     def worker_lifetime(self) -> tuple[int, int] | None:

@@ -27,8 +27,16 @@ from . import store
 from .config import ClusterConf
 from .plan import Block, Plan, block_runs
 
-RESULT_NAMES = ("pi_imp", "pi_elec", "n_imp", "n_slide", "slide_time", "max_penetration",
-                "n_steps", "status")  # fmt: skip
+RESULT_NAMES = (
+    "pi_imp",
+    "pi_elec",
+    "n_imp",
+    "n_slide",
+    "slide_time",
+    "max_penetration",
+    "n_steps",
+    "status",
+)
 
 
 @dataclass(frozen=True)
@@ -73,8 +81,9 @@ def run_block(target: store.Target, plan: Plan, block: Block, spec: solver.Solve
     return BlockDone(block.index, block.n_runs, n_failed, time.perf_counter() - t0, nbytes)
 
 
-def run_blocks(target: store.Target, plan: Plan, blocks: list[Block],
-               spec: solver.SolverSpec) -> list[BlockDone | BaseException]:  # fmt: skip
+def run_blocks(
+    target: store.Target, plan: Plan, blocks: list[Block], spec: solver.SolverSpec
+) -> list[BlockDone | BaseException]:
     """Solve and write several blocks (one task); each block's outcome, a ``BlockDone`` or
     the exception it raised.  After a failed write into the store (``StoreWriteError``)
     the task stops and returns what it has: the blocks after it would fail alike, and the
@@ -112,8 +121,9 @@ class TaskSizer:
         return min(want, fair)
 
 
-def solve_runs(columns: dict[str, np.ndarray], base: solver.Parameters,
-               spec: solver.SolverSpec) -> dict[str, np.ndarray]:  # fmt: skip
+def solve_runs(
+    columns: dict[str, np.ndarray], base: solver.Parameters, spec: solver.SolverSpec
+) -> dict[str, np.ndarray]:
     """Runs given by their parameter columns (the adaptive study's tasks): every result
     column.  Runs on a worker; everything it gets is plain data."""
     res = solver.simulate_batch(columns, base=base, spec=spec)
@@ -147,11 +157,18 @@ class Executor(Protocol):
     """Runs blocks of a plan into a store; calls ``on_done`` as each block is marked done
     and returns the blocks whose task raised."""
 
-    def run(self, target: store.Target, plan: Plan, blocks: Iterable[Block],
-            spec: solver.SolverSpec, on_done: OnDone) -> list[BlockFailed]: ...  # fmt: skip
+    def run(
+        self,
+        target: store.Target,
+        plan: Plan,
+        blocks: Iterable[Block],
+        spec: solver.SolverSpec,
+        on_done: OnDone,
+    ) -> list[BlockFailed]: ...
 
-    def solve(self, tasks: list[dict[str, np.ndarray]], base: solver.Parameters,
-              spec: solver.SolverSpec) -> Iterator[Solved]: ...  # fmt: skip
+    def solve(
+        self, tasks: list[dict[str, np.ndarray]], base: solver.Parameters, spec: solver.SolverSpec
+    ) -> Iterator[Solved]: ...
 
 
 def _outcome(fn: Callable[..., BlockDone], *args: Any) -> BlockDone | BaseException:
@@ -166,8 +183,11 @@ class StoreWriteFailed(Exception):
     the run stops there, the blocks recorded so far are kept."""
 
     def __init__(self, what: str, error: BaseException):
-        told = str(error) if isinstance(error, store.StoreWriteError) else (
-            f"{type(error).__name__}: {error}")  # fmt: skip
+        told = (
+            str(error)
+            if isinstance(error, store.StoreWriteError)
+            else (f"{type(error).__name__}: {error}")
+        )
         super().__init__(f"writing {what} failed: {told}")
         self.error = error
 
@@ -175,9 +195,11 @@ class StoreWriteFailed(Exception):
 FLUSH_SECONDS = 1.0  # the completion record is written at most this often, and at the end
 
 
-def _record(target: store.Target,
-            outcomes: Iterable[tuple[Block, BlockDone | BaseException] | None],
-            on_done: OnDone) -> list[BlockFailed]:  # fmt: skip
+def _record(
+    target: store.Target,
+    outcomes: Iterable[tuple[Block, BlockDone | BaseException] | None],
+    on_done: OnDone,
+) -> list[BlockFailed]:
     """Record each block as done after its data is written (the task returned), in batches
     at most every ``FLUSH_SECONDS`` and whenever the loop ends, however it ends; collect the
     blocks whose task raised, which stay undone for the next run.  ``None`` among the
@@ -220,8 +242,14 @@ def _record(target: store.Target,
 class SerialExecutor:
     """Run the blocks one after the other in this process."""
 
-    def run(self, target: store.Target, plan: Plan, blocks: Iterable[Block],
-            spec: solver.SolverSpec, on_done: OnDone) -> list[BlockFailed]:  # fmt: skip
+    def run(
+        self,
+        target: store.Target,
+        plan: Plan,
+        blocks: Iterable[Block],
+        spec: solver.SolverSpec,
+        on_done: OnDone,
+    ) -> list[BlockFailed]:
         blocks = list(blocks)
         if not blocks:  # nothing to compute: nothing to compile
             return []
@@ -229,8 +257,9 @@ class SerialExecutor:
         outcomes = ((b, _outcome(run_block, target, plan, b, spec)) for b in blocks)
         return _record(target, outcomes, on_done)
 
-    def solve(self, tasks: list[dict[str, np.ndarray]], base: solver.Parameters,
-              spec: solver.SolverSpec) -> Iterator[Solved]:  # fmt: skip
+    def solve(
+        self, tasks: list[dict[str, np.ndarray]], base: solver.Parameters, spec: solver.SolverSpec
+    ) -> Iterator[Solved]:
         """(task index, its results) as each task finishes; a task that raises raises
         here."""
         for i, t in enumerate(tasks):
@@ -242,8 +271,9 @@ class DaskExecutor:
     complete.  Numerical failures are statuses inside the cube; a task that raises is
     reported and its block stays undone for the next run."""
 
-    def __init__(self, client, retries: int = 2, warm: bool = True,
-                 check: Callable[[], None] = lambda: None):  # fmt: skip
+    def __init__(
+        self, client, retries: int = 2, warm: bool = True, check: Callable[[], None] = lambda: None
+    ):
         self.client = client
         self.check = check  # raises once the cluster cannot go on (cluster.Connected)
         self.retries = retries
@@ -255,8 +285,14 @@ class DaskExecutor:
         warm_kernels(method)
         self.client.run(warm_kernels, method)
 
-    def run(self, target: store.Target, plan: Plan, blocks: Iterable[Block],
-            spec: solver.SolverSpec, on_done: OnDone) -> list[BlockFailed]:  # fmt: skip
+    def run(
+        self,
+        target: store.Target,
+        plan: Plan,
+        blocks: Iterable[Block],
+        spec: solver.SolverSpec,
+        on_done: OnDone,
+    ) -> list[BlockFailed]:
         """Keep each worker thread about two tasks ahead, submitting the next as each
         finishes, so that the scheduler holds a few tasks at any plan size, the first block
         starts at once, and a run stopped early leaves little in flight.  Tasks take as
@@ -276,9 +312,16 @@ class DaskExecutor:
             n = min(sizer.size(len(queue), slots), len(queue))
             if n:
                 group = [queue.popleft() for _ in range(n)]
-                f = self.client.submit(run_blocks, target, light, group, spec, pure=False,
-                                       retries=self.retries,
-                                       key=f"blocks-{group[0].index}-{time.time_ns()}")  # fmt: skip
+                f = self.client.submit(
+                    run_blocks,
+                    target,
+                    light,
+                    group,
+                    spec,
+                    pure=False,
+                    retries=self.retries,
+                    key=f"blocks-{group[0].index}-{time.time_ns()}",
+                )
                 futures[f] = group
 
         def outcomes() -> Iterator[tuple[Block, BlockDone | BaseException] | None]:
@@ -298,7 +341,7 @@ class DaskExecutor:
                         results = [exc] * len(group)
                     sizer.observe([r for r in results if isinstance(r, BlockDone)])
                     if len(results) < len(group):  # it stopped at a failed write
-                        queue.extendleft(reversed(group[len(results):]))
+                        queue.extendleft(reversed(group[len(results) :]))
                         group = group[: len(results)]
                     yield from zip(group, results, strict=True)
                 if time.monotonic() - checked > 5.0:  # workers that joined since
@@ -317,8 +360,9 @@ class DaskExecutor:
         workers = self.client.scheduler_info()["workers"].values()
         return max(2, 2 * sum(int(w.get("nthreads", 1)) for w in workers))
 
-    def solve(self, tasks: list[dict[str, np.ndarray]], base: solver.Parameters,
-              spec: solver.SolverSpec) -> Iterator[Solved]:  # fmt: skip
+    def solve(
+        self, tasks: list[dict[str, np.ndarray]], base: solver.Parameters, spec: solver.SolverSpec
+    ) -> Iterator[Solved]:
         """(task index, its results) as each task finishes; a lost worker's tasks are
         retried elsewhere, a task that raises raises here."""
         if self.warm_first:
@@ -387,6 +431,8 @@ def open_executor(
         if connected.jobs is None:
             announce(f"dask: {workers}, {board}")
         else:  # the rest join as SLURM starts their jobs
-            announce(f"dask: {workers} so far, of {connected.jobs} SLURM jobs kept queued or "
-                     f"running, {board}")  # fmt: skip
+            announce(
+                f"dask: {workers} so far, of {connected.jobs} SLURM jobs kept queued or "
+                f"running, {board}"
+            )
         yield DaskExecutor(client, check=connected.check)

@@ -201,9 +201,7 @@ def fig8_9_cost_maps(
     return paths
 
 
-def fig10to12_optimum_cuts(
-    ds: xr.Dataset, optimum: list[Optimum], outdir: Path
-) -> list[Path]:
+def fig10to12_optimum_cuts(ds: xr.Dataset, optimum: list[Optimum], outdir: Path) -> list[Path]:
     """Cuts of J (with 95% intervals), E{pi_elec} and delta_pi_imp through each case's
     optimum: (a) over g at the optimal k_h1/m_h, (b) over k_h1/m_h at the optimal g."""
     st = robust_statistics(ds)
@@ -388,14 +386,35 @@ def adaptive_design_map(ds: xr.Dataset, optimum: dict, outdir: Path) -> Path:
             left = sub["left"].values[seen]
             when = sub["left_round"].values[seen]
             beaten = left == 1
-            sc = ax.scatter(gap[beaten], k[beaten], c=when[beaten], cmap=cmap, vmin=0.5,
-                            vmax=n_rounds + 0.5, s=14)  # fmt: skip
+            sc = ax.scatter(
+                gap[beaten],
+                k[beaten],
+                c=when[beaten],
+                cmap=cmap,
+                vmin=0.5,
+                vmax=n_rounds + 0.5,
+                s=14,
+            )
             out = (left == 2) | (left == 3)
-            ax.scatter(gap[out], k[out], c=when[out], cmap=cmap, vmin=0.5,
-                       vmax=n_rounds + 0.5, marker="x", s=14)  # fmt: skip
+            ax.scatter(
+                gap[out],
+                k[out],
+                c=when[out],
+                cmap=cmap,
+                vmin=0.5,
+                vmax=n_rounds + 0.5,
+                marker="x",
+                s=14,
+            )
             alive = left == 0
-            ax.scatter(gap[alive], k[alive], facecolors="none", edgecolors="k", s=40,
-                       label="in play at the end")  # fmt: skip
+            ax.scatter(
+                gap[alive],
+                k[alive],
+                facecolors="none",
+                edgecolors="k",
+                s=40,
+                label="in play at the end",
+            )
             o = optimum.get(case, {})
             if o.get("J") is not None:
                 _star(ax, o["gap"], o["stiffness_ratio"], "answer")
@@ -419,8 +438,14 @@ def adaptive_rounds(ds: xr.Dataset, outdir: Path) -> Path:
             if not use.any():
                 continue
             color = _color(case, i)
-            a1.plot(runs[use], sub["round_pcs_estimate"].values[use], "o-", ms=3,
-                    color=color, label=case)  # fmt: skip
+            a1.plot(
+                runs[use],
+                sub["round_pcs_estimate"].values[use],
+                "o-",
+                ms=3,
+                color=color,
+                label=case,
+            )
             half = (sub["round_J_hi"].values - sub["round_J_lo"].values)[use] / 2
             a2.plot(runs[use], half, "o-", ms=3, color=color, label=case)
         a1.set_xlabel("runs used")
@@ -450,34 +475,47 @@ def reproduction_figures(found: dict, results: Path, outdir: Path, closest: str)
     with style():
         cols = 4
         rows = -(-len(names) // cols)
-        fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.4 * rows), squeeze=False,
-                                 layout="constrained")  # fmt: skip
+        fig, axes = plt.subplots(
+            rows, cols, figsize=(4.2 * cols, 3.4 * rows), squeeze=False, layout="constrained"
+        )
         for ax, n in zip(axes.flat, names, strict=False):
             ds = xr.open_zarr(str(results / meas[n]["stores"]["sensitivity"]), consolidated=None)
-            plane = (ds["pi_imp"].where(ds["status"] == 0)
-                     .sel(mass_ratio=p["mass_ratio"], eccentricity=p["eccentricity"],
-                          method="nearest").transpose("stiffness_ratio", "gap"))  # fmt: skip
-            mesh = ax.pcolormesh(_x("gap", ds["gap"].values), ds["stiffness_ratio"].values,
-                                 plane.values, shading="nearest", cmap="viridis")  # fmt: skip
+            plane = (
+                ds["pi_imp"]
+                .where(ds["status"] == 0)
+                .sel(mass_ratio=p["mass_ratio"], eccentricity=p["eccentricity"], method="nearest")
+                .transpose("stiffness_ratio", "gap")
+            )
+            mesh = ax.pcolormesh(
+                _x("gap", ds["gap"].values),
+                ds["stiffness_ratio"].values,
+                plane.values,
+                shading="nearest",
+                cmap="viridis",
+            )
             fig.colorbar(mesh, ax=ax, label=LABELS["pi_imp"])
             top = meas[n]["sensitivity"]["plane"]
             _star(ax, top["argmax"][1], top["argmax"][0], f"max {top['pi_imp']:,.0f} W")
-            ax.plot(p["gap"] * 1e3, p["stiffness_ratio"], "wo", ms=8, mfc="none", mew=1.5,
-                    label="paper")  # fmt: skip
+            ax.plot(
+                p["gap"] * 1e3, p["stiffness_ratio"], "wo", ms=8, mfc="none", mew=1.5, label="paper"
+            )
             ax.set(xlabel=LABELS["gap"], ylabel=LABELS["stiffness_ratio"], title=labels[n])
             ax.grid(False)
             ax.legend(loc="upper right", labelcolor="w", fontsize=8)
-        for ax in list(axes.flat)[len(names):]:
+        for ax in list(axes.flat)[len(names) :]:
             ax.axis("off")
-        fig.suptitle(f"Fig. 3's plane ($m_c/m_h$ = {p['mass_ratio']:g}, $\\Delta$ = "
-                     f"{p['eccentricity'] * 1e3:g} mm) under each variant")  # fmt: skip
+        fig.suptitle(
+            f"Fig. 3's plane ($m_c/m_h$ = {p['mass_ratio']:g}, $\\Delta$ = "
+            f"{p['eccentricity'] * 1e3:g} mm) under each variant"
+        )
         paths.append(_save(fig, outdir / "repro_fig3_planes.png"))
 
         shown = ["corrected"] + ([closest] if closest != "corrected" else [])
         cases = list(PAPER_OPTIMUM)
         size = (4.2 * len(cases), 3.4 * len(shown))
-        fig, axes = plt.subplots(len(shown), len(cases), figsize=size, squeeze=False,
-                                 layout="constrained")  # fmt: skip
+        fig, axes = plt.subplots(
+            len(shown), len(cases), figsize=size, squeeze=False, layout="constrained"
+        )
         for row, n in zip(axes, shown, strict=True):
             ds = xr.open_zarr(str(results / meas[n]["stores"]["robust"]), consolidated=None)
             st = robust_statistics(ds)
@@ -494,8 +532,11 @@ def reproduction_figures(found: dict, results: Path, outdir: Path, closest: str)
                     _star(ax, r["ours"][1], r["ours"][0], f"optimum {r['J']:,.0f} W")
                 pk, pg = PAPER_OPTIMUM[case]
                 ax.plot(pg * 1e3, pk, "wo", ms=8, mfc="none", mew=1.5, label="paper")
-                ax.set(xlabel=LABELS["gap"], ylabel=LABELS["stiffness_ratio"],
-                       title=f"{labels[n]}: {case}")  # fmt: skip
+                ax.set(
+                    xlabel=LABELS["gap"],
+                    ylabel=LABELS["stiffness_ratio"],
+                    title=f"{labels[n]}: {case}",
+                )
                 ax.grid(False)
                 ax.legend(loc="upper right", labelcolor="w", fontsize=8)
                 fig.colorbar(mesh, ax=ax, label=r"$J$ (W)")
@@ -507,9 +548,12 @@ def reproduction_figures(found: dict, results: Path, outdir: Path, closest: str)
             m = meas[n]["sensitivity"]["max"]
             ax.plot(m["pi_imp"], m["pi_elec"], "o", color=f"C{i}", ms=8, label=labels[n])
         ax.plot(p["pi_imp"], p["pi_elec"], "k*", ms=14, label="paper")
-        ax.set(xscale="log", xlabel=r"largest $\pi_{imp}$ of the sweep (W)",
-               ylabel=r"its $\pi_{elec}$ (W)",
-               title="The sensitivity maximum under each variant")  # fmt: skip
+        ax.set(
+            xscale="log",
+            xlabel=r"largest $\pi_{imp}$ of the sweep (W)",
+            ylabel=r"its $\pi_{elec}$ (W)",
+            title="The sensitivity maximum under each variant",
+        )
         ax.legend(fontsize=8)
         paths.append(_save(fig, outdir / "repro_sensitivity_maxima.png"))
     return paths

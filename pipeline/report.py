@@ -167,9 +167,8 @@ def write_report(url: str, report_dir: Path | None = None, *, n_boot: int = 1000
         render_time_history(robust, outdir) if robust else [],
         render_sensitivity(sens, outdir) if sens else [],
         render_provenance([r.cube for r in (robust, sens) if r is not None]),
-        [f"_Written {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC by `python -m pipeline`._",
-         ""],
-    ]  # fmt: skip
+        [f"_Written {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC by `python -m pipeline`._", ""],
+    ]
     path = outdir / "report.md"
     path.write_text("\n".join(line for section in sections for line in section))
     return path
@@ -196,21 +195,34 @@ def render_answer(robust: RobustResults) -> list[str]:
     rows = []
     for r in robust.optimum:
         ci = f"{r.J:.0f} [{r.J_lo:.0f}, {r.J_hi:.0f}]" if r.found else "no admissible design"
-        rows.append([
-            r.case,
-            f"({_fmt(r.stiffness_ratio, 'g')}, {_fmt(r.gap, 'g')})",
-            ci,
-            _fmt(r.E_pi_elec, ".3f"),
-            _fmt(r.cov_pi_imp, ".3f"),
-            _fmt(r.p_argmax, ".2f"),
-            _fmt(r.se_over_gap, ".2f"),
-            _fmt(r.paired_se_over_gap, ".2f"),
-            _design(r.runner_up),
-            _design(r.paper),
-            f"{r.n_failed}",
-        ])  # fmt: skip
-    header = ["case", "optimum (k_h1/m_h, g)", "J (W) [95% CI]", "E{Π_elec} (W)", "δ_Πimp",
-              "P(opt)", "SE/gap", "paired SE/gap", "runner-up", "paper", "failed runs"]  # fmt: skip
+        rows.append(
+            [
+                r.case,
+                f"({_fmt(r.stiffness_ratio, 'g')}, {_fmt(r.gap, 'g')})",
+                ci,
+                _fmt(r.E_pi_elec, ".3f"),
+                _fmt(r.cov_pi_imp, ".3f"),
+                _fmt(r.p_argmax, ".2f"),
+                _fmt(r.se_over_gap, ".2f"),
+                _fmt(r.paired_se_over_gap, ".2f"),
+                _design(r.runner_up),
+                _design(r.paper),
+                f"{r.n_failed}",
+            ]
+        )
+    header = [
+        "case",
+        "optimum (k_h1/m_h, g)",
+        "J (W) [95% CI]",
+        "E{Π_elec} (W)",
+        "δ_Πimp",
+        "P(opt)",
+        "SE/gap",
+        "paired SE/gap",
+        "runner-up",
+        "paper",
+        "failed runs",
+    ]
     n_failed = sum(r.n_failed for r in robust.optimum)
     return md + [
         _table(header, rows),
@@ -222,13 +234,15 @@ def render_answer(robust: RobustResults) -> list[str]:
 
 
 def render_comparison(
-    robust: RobustResults | None, sens: SensitivityResults | None,
+    robust: RobustResults | None,
+    sens: SensitivityResults | None,
     explained: Mapping[str, str] | None,
-) -> list[str]:  # fmt: skip
+) -> list[str]:
     """Our numbers beside the paper's, each row explained by the reproduction's
     measurements when one has been run beside the cube (``pipeline.reproduction.find``)."""
-    comp = comparison_rows(robust.optimum if robust else [],
-                           sens.maximum if sens else None, explained)  # fmt: skip
+    comp = comparison_rows(
+        robust.optimum if robust else [], sens.maximum if sens else None, explained
+    )
     if not comp:
         return []
     return [
@@ -236,10 +250,13 @@ def render_comparison(
         "",
         "Each difference explained by a measurement of the reproduction "
         "(`scripts/reproduce_paper.py`, its reproduction.md beside the stores)."
-        if explained else "No reproduction has been run beside these cubes.",
+        if explained
+        else "No reproduction has been run beside these cubes.",
         "",
-        _table(["", "ours", "paper", "why they differ"],
-               [[c["what"], c["ours"], c["paper"], c["why"]] for c in comp]),  # fmt: skip
+        _table(
+            ["", "ours", "paper", "why they differ"],
+            [[c["what"], c["ours"], c["paper"], c["why"]] for c in comp],
+        ),
         "",
     ]
 
@@ -379,13 +396,21 @@ def write_adaptive_report(url: str, report_dir: Path | None = None) -> Path:
             ours = f"({o['stiffness_ratio']:.6g}, {o['gap']:.6g})"
             j_txt = f"{o['J']:.1f} [{o['J_ci'][0]:.1f}, {o['J_ci'][1]:.1f}]"
             e_txt = f"{o['E_pi_elec']:.3f} [{o['E_pi_elec_ci'][0]:.3f}, {o['E_pi_elec_ci'][1]:.3f}]"
-        rows.append([
-            case, ours, j_txt, e_txt, f"{o['pcs']:.3f} ({o['pcs_kind']})", f"{o['runs']:,}",
-            str(len(o["survivors"])),
-            "–" if g is None or not g.found else f"({g.stiffness_ratio:g}, {g.gap:g}), "
-                                                 f"J {g.J:.1f}",
-            _design(paper),
-        ])  # fmt: skip
+        rows.append(
+            [
+                case,
+                ours,
+                j_txt,
+                e_txt,
+                f"{o['pcs']:.3f} ({o['pcs_kind']})",
+                f"{o['runs']:,}",
+                str(len(o["survivors"])),
+                "–"
+                if g is None or not g.found
+                else f"({g.stiffness_ratio:g}, {g.gap:g}), J {g.J:.1f}",
+                _design(paper),
+            ]
+        )
     events = json.loads(ds.attrs.get("events", "{}"))
     md = [
         "# Adaptive robust design of the vibro-impact electro-mechanical system",
@@ -397,10 +422,24 @@ def write_adaptive_report(url: str, report_dir: Path | None = None) -> Path:
         "study uses 26,000 per case), the designs left that could not be separated from "
         "the answer within δ, and the grid study's and the paper's optima.",
         "",
-        _table(["case", "design (k_h1/m_h, g)", "J (W)", "E{π_elec} (W)", "PCS", "runs",
-                "not separated", "grid study", "paper"], rows),  # fmt: skip
+        _table(
+            [
+                "case",
+                "design (k_h1/m_h, g)",
+                "J (W)",
+                "E{π_elec} (W)",
+                "PCS",
+                "runs",
+                "not separated",
+                "grid study",
+                "paper",
+            ],
+            rows,
+        ),
         "",
-        "" if grid_url else "No grid study (sweep=robust) with the same solver settings was "
+        ""
+        if grid_url
+        else "No grid study (sweep=robust) with the same solver settings was "
         "found beside this cube; run `python -m pipeline` with the same `solver` options to "
         "compare.",
         "",

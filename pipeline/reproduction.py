@@ -126,26 +126,32 @@ def sensitivity_measures(ds: xr.Dataset) -> dict[str, Any]:
     trend = {}
     for name, x in (("pi_imp", imp), ("pi_elec", elec)):
         rho = _spearman_lines(x.values, axis)
-        trend[name] = {"increasing": float(np.mean(rho[np.isfinite(rho)] > 0)),
-                       "lines": int(np.isfinite(rho).sum()),
-                       "median_rho": float(np.nanmedian(rho))}  # fmt: skip
+        trend[name] = {
+            "increasing": float(np.mean(rho[np.isfinite(rho)] > 0)),
+            "lines": int(np.isfinite(rho).sum()),
+            "median_rho": float(np.nanmedian(rho)),
+        }
     return {
-        "max": {"pi_imp": m["pi_imp"], "pi_elec": m["pi_elec"],
-                **{d: m[d] for d in SENS_DIMS}},
+        "max": {"pi_imp": m["pi_imp"], "pi_elec": m["pi_elec"], **{d: m[d] for d in SENS_DIMS}},
         "offset": {d: m["index"][d] - ip[d] for d in SENS_DIMS},
-        "at_paper": {"pi_imp": at_imp, "pi_elec": at_elec,
-                     "rank": int((imp > at_imp).sum()) + 1, "of": int(good.sum())},
+        "at_paper": {
+            "pi_imp": at_imp,
+            "pi_elec": at_elec,
+            "rank": int((imp > at_imp).sum()) + 1,
+            "of": int(good.sum()),
+        },
         "plane": {
             "argmax": [float(ds["stiffness_ratio"][pk[0]]), float(ds["gap"][pk[1]])],
             "pi_imp": float(plane[pk]),
             "n_local_maxima": len(peaks),
-            "second_over_first": float(plane[peaks[1]] / plane[peaks[0]]) if len(peaks) > 1
+            "second_over_first": float(plane[peaks[1]] / plane[peaks[0]])
+            if len(peaks) > 1
             else None,
         },
         "spread": spreads,
         "delta_trend": trend,
         "n_failed": m["n_failed"],
-    }  # fmt: skip
+    }
 
 
 # --- robust study ---------------------------------------------------------------------------
@@ -161,8 +167,10 @@ def robust_measures(ds: xr.Dataset, *, samples: int | None = None) -> dict[str, 
     probability that each is the argmax (the Monte Carlo noise of the sample size), the rank
     of delta_Pi_imp along its cuts at the optimum (Fig. 12), and how E{Pi_elec} follows g
     (Figs. 10-11).  ``samples``: use only the first so many samples."""
-    ds = ds[["pi_imp", "pi_elec", "status"] + [c for c in ("delta_ki", "delta_ci", "delta_kh1")
-                                                if c in ds.coords]].load()  # fmt: skip
+    ds = ds[
+        ["pi_imp", "pi_elec", "status"]
+        + [c for c in ("delta_ki", "delta_ci", "delta_kh1") if c in ds.coords]
+    ].load()
     if samples is not None:
         ds = ds.isel(sample=slice(0, samples))
     st = robust_statistics(ds)
@@ -195,14 +203,21 @@ def robust_measures(ds: xr.Dataset, *, samples: int | None = None) -> dict[str, 
         rho = _spearman_lines(e, axis=1)
         out[case] = {
             "found": True,
-            "ours": [o.stiffness_ratio, o.gap], "J": o.J, "E_pi_elec": o.E_pi_elec,
-            "paper_J": float(j[pk, pg]), "paper_E_pi_elec": float(e[pk, pg]),
+            "ours": [o.stiffness_ratio, o.gap],
+            "J": o.J,
+            "E_pi_elec": o.E_pi_elec,
+            "paper_J": float(j[pk, pg]),
+            "paper_E_pi_elec": float(e[pk, pg]),
             "paper_admissible": bool(admissible[pk, pg]),
             "offset": [ok_ - pk, og - pg],
-            "diff": float(np.mean(diff)) if n else float("nan"), "diff_se": se, "n": n,
+            "diff": float(np.mean(diff)) if n else float("nan"),
+            "diff_se": se,
+            "n": n,
             "random": random,
-            "paper_rank": paper_rank, "n_admissible": int(admissible.sum()),
-            "ridge": int(ridge.sum()), "paper_on_ridge": bool(ridge[pk, pg]),
+            "paper_rank": paper_rank,
+            "n_admissible": int(admissible.sum()),
+            "ridge": int(ridge.sum()),
+            "paper_on_ridge": bool(ridge[pk, pg]),
             "p_ours": float(boot.sel(case=case).values[ok_, og]),
             "p_paper": float(boot.sel(case=case).values[pk, pg]),
             "cov_rank_g": _rank_in(cov[ok_, :], og) if random else None,
@@ -210,15 +225,16 @@ def robust_measures(ds: xr.Dataset, *, samples: int | None = None) -> dict[str, 
             "elec_rho_cut": float(_spearman_lines(e[ok_ : ok_ + 1, :], axis=1)[0]),
             "elec_increasing_in_g": float(np.mean(rho[np.isfinite(rho)] > 0)),
             "elec_lines": int(np.isfinite(rho).sum()),
-        }  # fmt: skip
+        }
     return out
 
 
 # --- the RK4 comparison ---------------------------------------------------------------------
 
 
-def rk4_measures(event_sens: xr.Dataset, rk4_sens: xr.Dataset, event_robust: xr.Dataset,
-                 rk4_robust: xr.Dataset) -> dict[str, Any]:  # fmt: skip
+def rk4_measures(
+    event_sens: xr.Dataset, rk4_sens: xr.Dataset, event_robust: xr.Dataset, rk4_robust: xr.Dataset
+) -> dict[str, Any]:
     """The paper's RK4 scheme against the event method on the same runs: the sensitivity
     slice's maximum and the relative differences of pi_imp, pi_elec and the impact counts,
     and each case's optimum with the same samples."""
@@ -234,21 +250,31 @@ def rk4_measures(event_sens: xr.Dataset, rk4_sens: xr.Dataset, event_robust: xr.
 
     samples = rk4_robust.sizes["sample"]
     paper = {d: PAPER_SENSITIVITY_MAX[d] for d in SENS_DIMS}
-    at = {name: {k: float(c[k].where(c["status"] == 0).sel(paper, method="nearest"))
-                 for k in ("pi_imp", "pi_elec")} for name, c in (("event", ev), ("rk4", rk))}
+    at = {
+        name: {
+            k: float(c[k].where(c["status"] == 0).sel(paper, method="nearest"))
+            for k in ("pi_imp", "pi_elec")
+        }
+        for name, c in (("event", ev), ("rk4", rk))
+    }
     return {
         "sensitivity": {
             "at_paper": at,
-            "event": sensitivity_maximum(ev), "rk4": sensitivity_maximum(rk),
-            "rel_pi_imp": rel("pi_imp"), "rel_pi_elec": rel("pi_elec"),
-            "imp_count_ratio": float((rk["n_imp"].where(both) / ev["n_imp"].where(
-                both & (ev["n_imp"] > 0))).median()),
+            "event": sensitivity_maximum(ev),
+            "rk4": sensitivity_maximum(rk),
+            "rel_pi_imp": rel("pi_imp"),
+            "rel_pi_elec": rel("pi_elec"),
+            "imp_count_ratio": float(
+                (rk["n_imp"].where(both) / ev["n_imp"].where(both & (ev["n_imp"] > 0))).median()
+            ),
             "runs": int(both.sum()),
         },
-        "robust": {"samples": samples,
-                   "event": robust_measures(event_robust, samples=samples),
-                   "rk4": robust_measures(rk4_robust)},
-    }  # fmt: skip
+        "robust": {
+            "samples": samples,
+            "event": robust_measures(event_robust, samples=samples),
+            "rk4": robust_measures(rk4_robust),
+        },
+    }
 
 
 # --- the whole reproduction -----------------------------------------------------------------
@@ -258,7 +284,8 @@ def _sens_distance(s: Mapping[str, Any]) -> tuple[float, float]:
     p = PAPER_SENSITIVITY_MAX
     loc = float(sum(abs(v) for v in s["offset"].values()))
     val = abs(math.log(max(s["max"]["pi_imp"], 1e-300) / p["pi_imp"])) + abs(
-        math.log(max(s["max"]["pi_elec"], 1e-300) / p["pi_elec"]))  # fmt: skip
+        math.log(max(s["max"]["pi_elec"], 1e-300) / p["pi_elec"])
+    )
     return loc, val
 
 
@@ -284,8 +311,7 @@ def most_rows(near: Mapping[str, str], names: Sequence[str]) -> str:
     """The variant closest to the paper in the most rows (ties: the sensitivity row's)."""
     votes = {n: sum(1 for v in near.values() if v == n) for n in names}
     best = max(votes.values())
-    return near["sensitivity"] if votes[near["sensitivity"]] == best else max(votes,
-                                                                                key=votes.get)
+    return near["sensitivity"] if votes[near["sensitivity"]] == best else max(votes, key=votes.get)
 
 
 def measure(stores: Mapping[str, Mapping[str, Path]], names: Sequence[str]) -> dict[str, Any]:
@@ -297,14 +323,19 @@ def measure(stores: Mapping[str, Mapping[str, Path]], names: Sequence[str]) -> d
         measured[n] = {
             "sensitivity": sensitivity_measures(sens),
             "robust": robust_measures(rob),
-            "stores": {"sensitivity": Path(stores[n]["sensitivity"]).name,
-                       "robust": Path(stores[n]["robust"]).name},
+            "stores": {
+                "sensitivity": Path(stores[n]["sensitivity"]).name,
+                "robust": Path(stores[n]["robust"]).name,
+            },
             "hashes": {"sensitivity": cube_hash(sens), "robust": cube_hash(rob)},
             "code": json.loads(rob.attrs["result_config"]).get("code", "?"),
-            "sizes": {"sensitivity_runs": int(sens["status"].size),
-                      "cases": int(rob.sizes["case"]), "samples": int(rob.sizes["sample"]),
-                      "grid": [int(rob.sizes["stiffness_ratio"]), int(rob.sizes["gap"])]},
-        }  # fmt: skip
+            "sizes": {
+                "sensitivity_runs": int(sens["status"].size),
+                "cases": int(rob.sizes["case"]),
+                "samples": int(rob.sizes["sample"]),
+                "grid": [int(rob.sizes["stiffness_ratio"]), int(rob.sizes["gap"])],
+            },
+        }
     return measured
 
 
@@ -313,22 +344,33 @@ def choose_rk4_variant(measured: Mapping[str, Any], names: Sequence[str]) -> str
     return most_rows(closest(measured, names), names)
 
 
-def analyse(measured: Mapping[str, Any], stores: Mapping[str, Mapping[str, Path]],
-            variants: Sequence, rk4: Mapping[str, Any] | None) -> dict[str, Any]:  # fmt: skip
+def analyse(
+    measured: Mapping[str, Any],
+    stores: Mapping[str, Mapping[str, Path]],
+    variants: Sequence,
+    rk4: Mapping[str, Any] | None,
+) -> dict[str, Any]:
     """Every measurement (``measure``'s, and the RK4 comparison's), as plain data."""
     names = [v.name for v in variants]
     found = {
-        "variants": [{"name": v.name, "label": v.label, "overrides": list(v.overrides)}
-                     for v in variants],
+        "variants": [
+            {"name": v.name, "label": v.label, "overrides": list(v.overrides)} for v in variants
+        ],
         "measured": measured,
         "closest": closest(measured, names),
         "rk4": None,
-    }  # fmt: skip
+    }
     if rk4 is not None:
         v = rk4["variant"]
-        found["rk4"] = {"variant": v, **rk4_measures(
-            _open(stores[v]["sensitivity"]), _open(rk4["sensitivity"]),
-            _open(stores[v]["robust"]), _open(rk4["robust"]))}  # fmt: skip
+        found["rk4"] = {
+            "variant": v,
+            **rk4_measures(
+                _open(stores[v]["sensitivity"]),
+                _open(rk4["sensitivity"]),
+                _open(stores[v]["robust"]),
+                _open(rk4["robust"]),
+            ),
+        }
     found["explanations"] = explanations(found)
     return found
 
@@ -346,22 +388,22 @@ CLAIMS = {
 # How each claim is decided from the cubes.
 CLAIM_RULES = {
     "fig3_global": "one local maximum (against its 8 neighbours) in Fig. 3's 10 × 10 plane "
-                   "(m_c/m_h = 0.4, Δ = 0.013 m), at the paper's (1580, 0.011); measured: "
-                   "the local maxima, the top, the second-highest local maximum over the "
-                   "highest",
+    "(m_c/m_h = 0.4, Δ = 0.013 m), at the paper's (1580, 0.011); measured: "
+    "the local maxima, the top, the second-highest local maximum over the "
+    "highest",
     "mass_ratio": "m_c/m_h has the smallest median relative spread (max − min) / max of π_imp "
-                  "along the grid's lines in it (over every combination of the other three "
-                  "parameters); measured: that spread per parameter",
+    "along the grid's lines in it (over every combination of the other three "
+    "parameters); measured: that spread per parameter",
     "delta": "most lines of the grid along Δ rise (Spearman ρ > 0), for π_imp and for "
-             "π_elec; measured: the share of rising lines",
+    "π_elec; measured: the share of rising lines",
     "elec_gap": "E{Π_elec} rises along the g-cut through each case's optimum (Spearman ρ > 0 "
-                "in every case), as Figs. 10-11 draw it; measured: ρ per case, and in "
-                "brackets the share of the g-cuts (one per k_h1/m_h) that rise",
+    "in every case), as Figs. 10-11 draw it; measured: ρ per case, and in "
+    "brackets the share of the g-cuts (one per k_h1/m_h) that rise",
     "cov_min": "at each uncertain case's optimum, δ_Πimp ranks in the lowest quarter of both "
-               "its cuts (along g at the optimum's k_h1/m_h, along k_h1/m_h at its g), as "
-               "Fig. 12 draws them; measured: the rank from the smallest / the designs with "
-               "a finite δ_Πimp, along g then k_h1/m_h",
-}  # fmt: skip
+    "its cuts (along g at the optimum's k_h1/m_h, along k_h1/m_h at its g), as "
+    "Fig. 12 draws them; measured: the rank from the smallest / the designs with "
+    "a finite δ_Πimp, along g then k_h1/m_h",
+}
 _SHORT = {"mass_ratio": "m_c/m_h", "stiffness_ratio": "k_h1/m_h", "gap": "g", "eccentricity": "Δ"}
 
 
@@ -395,28 +437,40 @@ def claim_values(found: Mapping[str, Any]) -> dict[str, dict[str, tuple[bool, st
         out["fig3_global"][n] = (
             pl["n_local_maxima"] == 1 and pl["argmax"] == [1580.0, 0.011],
             f"{pl['n_local_maxima']} local max.; top at ({pl['argmax'][0]:g}, "
-            f"{pl['argmax'][1]:g}); 2nd/1st {'—' if second is None else f'{second:.2f}'}")
+            f"{pl['argmax'][1]:g}); 2nd/1st {'—' if second is None else f'{second:.2f}'}",
+        )
         sp = s["spread"]
         out["mass_ratio"][n] = (
             min(sp, key=sp.get) == "mass_ratio",
-            ", ".join(f"{_SHORT[d]} {v:.2f}" for d, v in sp.items()))
+            ", ".join(f"{_SHORT[d]} {v:.2f}" for d, v in sp.items()),
+        )
         tr = s["delta_trend"]
         out["delta"][n] = (
             tr["pi_imp"]["increasing"] > 0.5 and tr["pi_elec"]["increasing"] > 0.5,
-            f"π_imp {tr['pi_imp']['increasing']:.0%}, "
-            f"π_elec {tr['pi_elec']['increasing']:.0%}")
-        fr = {c: (v["elec_rho_cut"], v["elec_increasing_in_g"]) for c, v in r.items()
-              if v.get("found")}  # fmt: skip
+            f"π_imp {tr['pi_imp']['increasing']:.0%}, π_elec {tr['pi_elec']['increasing']:.0%}",
+        )
+        fr = {
+            c: (v["elec_rho_cut"], v["elec_increasing_in_g"])
+            for c, v in r.items()
+            if v.get("found")
+        }
         out["elec_gap"][n] = (
             bool(fr) and all(rho > 0 for rho, _ in fr.values()),
-            ", ".join(f"{c} {rho:+.2f} ({share:.0%})" for c, (rho, share) in fr.items()))
-        ranks = {c: (v["cov_rank_g"], v["cov_rank_k"]) for c, v in r.items()
-                 if v.get("found") and v["cov_rank_g"]}  # fmt: skip
+            ", ".join(f"{c} {rho:+.2f} ({share:.0%})" for c, (rho, share) in fr.items()),
+        )
+        ranks = {
+            c: (v["cov_rank_g"], v["cov_rank_k"])
+            for c, v in r.items()
+            if v.get("found") and v["cov_rank_g"]
+        }
         out["cov_min"][n] = (
-            bool(ranks) and all(g[0] <= math.ceil(g[1] / 4) and k[0] <= math.ceil(k[1] / 4)
-                                for g, k in ranks.values()),
-            ", ".join(f"{c} {g[0]}/{g[1]}, {k[0]}/{k[1]}"
-                                            for c, (g, k) in ranks.items()))  # fmt: skip
+            bool(ranks)
+            and all(
+                g[0] <= math.ceil(g[1] / 4) and k[0] <= math.ceil(k[1] / 4)
+                for g, k in ranks.values()
+            ),
+            ", ".join(f"{c} {g[0]}/{g[1]}, {k[0]}/{k[1]}" for c, (g, k) in ranks.items()),
+        )
     return out
 
 
@@ -431,7 +485,9 @@ def explanations(found: Mapping[str, Any]) -> dict[str, str]:
     form = {"corrected": "penetration", "position": "position", "barrier_force": "barrier-force"}
     forms = ", ".join(
         f"{form[n]} {meas[n]['sensitivity']['at_paper']['pi_imp']:,.0f} W"
-        for n in form if n in meas)  # fmt: skip
+        for n in form
+        if n in meas
+    )
     out[SENS_ROW] = (
         f"Closest: {labels[v]}. Its maximum is {s['max']['pi_imp']:,.0f} W with π_elec "
         f"{s['max']['pi_elec']:.2f} W at {_where(s['max'])}, {_steps(s['offset'])}. At the "
@@ -444,7 +500,8 @@ def explanations(found: Mapping[str, Any]) -> dict[str, str]:
         f"{p['pi_imp'] / s['at_paper']['pi_imp']:.2f} times the closest variant's value at "
         f"its point and its {p['pi_elec']:g} W is "
         f"{p['pi_elec'] / s['at_paper']['pi_elec']:.3f} times. The impact-power forms on "
-        f"the corrected model at the paper's point: {forms}.")
+        f"the corrected model at the paper's point: {forms}."
+    )
     rk = found.get("rk4")
     if rk:
         at = rk["sensitivity"]["at_paper"]
@@ -452,43 +509,53 @@ def explanations(found: Mapping[str, Any]) -> dict[str, str]:
             f" The paper's RK4 scheme under {labels[rk['variant']]} gives "
             f"{at['rk4']['pi_imp']:,.0f} W and {at['rk4']['pi_elec']:.2f} W at the paper's "
             f"point, against the event method's {at['event']['pi_imp']:,.0f} W and "
-            f"{at['event']['pi_elec']:.2f} W.")
+            f"{at['event']['pi_elec']:.2f} W."
+        )
     for case in PAPER_OPTIMUM:
         v = near[case]
         r = meas[v]["robust"][case]
         if not r.get("found"):
             out[optimum_row(case)] = f"No variant has an admissible design for {case}."
             continue
-        noise = (f"J(ours) − J(paper) = {r['diff']:,.0f} ± {r['diff_se']:,.0f} W (paired, "
-                 f"{r['n']} samples, ± one standard error)" if r["random"] else
-                 f"J(ours) − J(paper) = {r['diff']:,.0f} W, exact (one run per design: no "
-                 "Monte Carlo noise)")  # fmt: skip
-        adm = (f"admissible, rank {r['paper_rank']} of {r['n_admissible']} admissible designs"
-               if r["paper_admissible"] else
-               f"inadmissible (above {PAPER_C_ELEC:g} W), so not ranked")  # fmt: skip
+        noise = (
+            f"J(ours) − J(paper) = {r['diff']:,.0f} ± {r['diff_se']:,.0f} W (paired, "
+            f"{r['n']} samples, ± one standard error)"
+            if r["random"]
+            else f"J(ours) − J(paper) = {r['diff']:,.0f} W, exact (one run per design: no "
+            "Monte Carlo noise)"
+        )
+        adm = (
+            f"admissible, rank {r['paper_rank']} of {r['n_admissible']} admissible designs"
+            if r["paper_admissible"]
+            else f"inadmissible (above {PAPER_C_ELEC:g} W), so not ranked"
+        )
         text = (
             f"Closest: {labels[v]}, optimum ({r['ours'][0]:g}, {r['ours'][1]:g}), "
             f"{_steps(r['offset'])}. Under it the paper's design has J = "
             f"{r['paper_J']:,.0f} W and E{{Π_elec}} = {r['paper_E_pi_elec']:.2f} W, {adm}; "
             f"{noise}. "
             f"{r['ridge']} designs lie within {RIDGE:.0%} of the optimum's J, the paper's "
-            f"{'among them' if r['paper_on_ridge'] else 'not among them'}.")
+            f"{'among them' if r['paper_on_ridge'] else 'not among them'}."
+        )
         if r["random"]:
-            text += (f" Monte Carlo noise with {r['n']} samples: bootstrap P(argmax) "
-                     f"{r['p_ours']:.2f} for ours, {r['p_paper']:.2f} for the paper's.")
+            text += (
+                f" Monte Carlo noise with {r['n']} samples: bootstrap P(argmax) "
+                f"{r['p_ours']:.2f} for ours, {r['p_paper']:.2f} for the paper's."
+            )
         if v != "corrected":
             cr = meas["corrected"]["robust"][case]
             if cr.get("found"):
                 pm = f" ± {cr['diff_se']:,.0f} W" if cr["random"] else " W, exact"
-                text += (f" Corrected model: optimum ({cr['ours'][0]:g}, "
-                         f"{cr['ours'][1]:g}), J(ours) − J(paper) = {cr['diff']:,.0f}{pm}.")
+                text += (
+                    f" Corrected model: optimum ({cr['ours'][0]:g}, "
+                    f"{cr['ours'][1]:g}), J(ours) − J(paper) = {cr['diff']:,.0f}{pm}."
+                )
         out[optimum_row(case)] = text
     claims = claim_values(found)
     for key, title in CLAIMS.items():
         holds = [labels[n] for n, (ok, _) in claims[key].items() if ok]
         vals = "; ".join(f"{labels[n]}: {txt}" for n, (_, txt) in claims[key].items())
-        verdict = (f"Holds under {', '.join(holds)}." if holds else
-                   "Holds under no variant.")  # fmt: skip
+        verdict = f"Holds under {', '.join(holds)}." if holds else "Holds under no variant."
         out[title] = f"{verdict} Rule: {CLAIM_RULES[key]}. {vals}."
     if found.get("rk4"):
         out["rk4"] = _rk4_text(found["rk4"], labels)
@@ -501,8 +568,10 @@ def _rk4_text(rk: Mapping[str, Any], labels: Mapping[str, str]) -> str:
     for case in PAPER_OPTIMUM:
         e, k = rk["robust"]["event"].get(case, {}), rk["robust"]["rk4"].get(case, {})
         if e.get("found") and k.get("found"):
-            rows.append(f"{case} ({e['ours'][0]:g}, {e['ours'][1]:g}) vs "
-                        f"({k['ours'][0]:g}, {k['ours'][1]:g})")  # fmt: skip
+            rows.append(
+                f"{case} ({e['ours'][0]:g}, {e['ours'][1]:g}) vs "
+                f"({k['ours'][0]:g}, {k['ours'][1]:g})"
+            )
     em, km = s["event"], s["rk4"]
     return (
         f"Under {labels[rk['variant']]}, on the {s['runs']:,} runs of the m_c/m_h = 0.4 slice: "
@@ -511,7 +580,9 @@ def _rk4_text(rk: Mapping[str, Any], labels: Mapping[str, str]) -> str:
         f"{s['imp_count_ratio']:.2f} times the impacts (median ratio). The slice's maximum: "
         f"event {em['pi_imp']:,.0f} W at {_where(em)}, RK4 {km['pi_imp']:,.0f} W at "
         f"{_where(km)}. Optima with the same {rk['robust']['samples']} samples, event vs RK4: "
-        + "; ".join(rows) + ".")
+        + "; ".join(rows)
+        + "."
+    )
 
 
 # --- the document ---------------------------------------------------------------------------
@@ -522,8 +593,11 @@ def _cell(x: Any) -> str:
 
 
 def _table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> list[str]:
-    return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header),
-            *("| " + " | ".join(_cell(c) for c in r) + " |" for r in rows)]  # fmt: skip
+    return [
+        "| " + " | ".join(header) + " |",
+        "|" + "---|" * len(header),
+        *("| " + " | ".join(_cell(c) for c in r) + " |" for r in rows),
+    ]
 
 
 def write(found: dict[str, Any], out: Path, results: Path) -> Path:
@@ -540,30 +614,56 @@ def write(found: dict[str, Any], out: Path, results: Path) -> Path:
 
     def sens(n: str, key: str) -> str:
         m = meas[n]["sensitivity"]["max"]
-        return {"value": f"{m['pi_imp']:,.0f} W", "where": _where(m),
-                "elec": f"{m['pi_elec']:.2f} W"}[key]  # fmt: skip
+        return {
+            "value": f"{m['pi_imp']:,.0f} W",
+            "where": _where(m),
+            "elec": f"{m['pi_elec']:.2f} W",
+        }[key]
 
     def opt(n: str, case: str) -> str:
         r = meas[n]["robust"][case]
         return f"({r['ours'][0]:g}, {r['ours'][1]:g})" if r.get("found") else "none admissible"
 
     rows = [
-        ["sensitivity maximum π_imp", f"{p['pi_imp']:,.0f} W", *(sens(n, "value") for n in names),
-         labels[near["sensitivity"]]],
-        ["its location (m_c/m_h, k_h1/m_h, g, Δ)", _where(p), *(sens(n, "where") for n in names),
-         labels[near["sensitivity"]]],
-        ["its π_elec", f"{p['pi_elec']:g} W", *(sens(n, "elec") for n in names),
-         labels[near["sensitivity"]]],
-    ]  # fmt: skip
+        [
+            "sensitivity maximum π_imp",
+            f"{p['pi_imp']:,.0f} W",
+            *(sens(n, "value") for n in names),
+            labels[near["sensitivity"]],
+        ],
+        [
+            "its location (m_c/m_h, k_h1/m_h, g, Δ)",
+            _where(p),
+            *(sens(n, "where") for n in names),
+            labels[near["sensitivity"]],
+        ],
+        [
+            "its π_elec",
+            f"{p['pi_elec']:g} W",
+            *(sens(n, "elec") for n in names),
+            labels[near["sensitivity"]],
+        ],
+    ]
     for case, (k, g) in PAPER_OPTIMUM.items():
-        rows.append([f"robust optimum, {case}", f"({k:g}, {g:g})",
-                     *(opt(n, case) for n in names), labels[near[case]]])  # fmt: skip
+        rows.append(
+            [
+                f"robust optimum, {case}",
+                f"({k:g}, {g:g})",
+                *(opt(n, case) for n in names),
+                labels[near[case]],
+            ]
+        )
     for key, title in CLAIMS.items():
         holds = [labels[n] for n in names if claims[key][n][0]]
-        rows.append([title, "holds", *("holds" if claims[key][n][0] else "does not hold"
-                                       for n in names), ", ".join(holds) or "none"])  # fmt: skip
-    figs = figures.reproduction_figures(found, Path(results), out,
-                                        most_rows(near, names))  # fmt: skip
+        rows.append(
+            [
+                title,
+                "holds",
+                *("holds" if claims[key][n][0] else "does not hold" for n in names),
+                ", ".join(holds) or "none",
+            ]
+        )
+    figs = figures.reproduction_figures(found, Path(results), out, most_rows(near, names))
     size = meas["corrected"]["sizes"]
     md = [
         "# Reproducing the paper, one cause at a time",
@@ -583,18 +683,32 @@ def write(found: dict[str, Any], out: Path, results: Path) -> Path:
         "## Why each differs: the measurements",
         "",
     ]
-    for i, title in enumerate([SENS_ROW, *(optimum_row(c) for c in PAPER_OPTIMUM),
-                               *CLAIMS.values()], 1):  # fmt: skip
+    for i, title in enumerate(
+        [SENS_ROW, *(optimum_row(c) for c in PAPER_OPTIMUM), *CLAIMS.values()], 1
+    ):
         md += [f"{i}. **{title}.** {why[title]}", ""]
     if found.get("rk4"):
         md += ["## The paper's RK4 scheme against the event method", "", why["rk4"], ""]
     md += ["## Figures", ""]
     md += [f"![{f.stem}]({f.name})" for f in figs]
-    md += ["", "## The stores", "",
-           *_table(["variant", "overrides", "sensitivity", "robust"],
-                   [[labels[n], " ".join(v["overrides"]) or "(defaults)",
-                     meas[n]["stores"]["sensitivity"], meas[n]["stores"]["robust"]]
-                    for n, v in zip(names, found["variants"], strict=True)]), ""]  # fmt: skip
+    md += [
+        "",
+        "## The stores",
+        "",
+        *_table(
+            ["variant", "overrides", "sensitivity", "robust"],
+            [
+                [
+                    labels[n],
+                    " ".join(v["overrides"]) or "(defaults)",
+                    meas[n]["stores"]["sensitivity"],
+                    meas[n]["stores"]["robust"],
+                ]
+                for n, v in zip(names, found["variants"], strict=True)
+            ],
+        ),
+        "",
+    ]
     path = out / "reproduction.md"
     path.write_text("\n".join(md))
     return path

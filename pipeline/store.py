@@ -79,6 +79,8 @@ SAMPLED = (
     Variable("k_i", "float64", np.nan, "N/m", "sampled barrier stiffness K_i"),
     Variable("c_i", "float64", np.nan, "N s/m", "sampled barrier damping C_i"),
 )
+
+
 class StoreError(Exception):
     """The store at ``store`` cannot be used for this run; the message says why and what to
     do instead."""
@@ -135,17 +137,21 @@ def exclusive(url: str) -> Iterator[None]:
     for above in path.parents:  # the nearest that exists must be a directory
         if above.exists():
             if not above.is_dir():
-                raise StoreError(f"`store` {url!r} cannot be made: {str(above)!r} is a file, "
-                                 "not a directory; choose another store")  # fmt: skip
+                raise StoreError(
+                    f"`store` {url!r} cannot be made: {str(above)!r} is a file, "
+                    "not a directory; choose another store"
+                )
             break
     lock_path = path.parent / f".{path.name}.lock"
     try:
         lock_path.parent.mkdir(parents=True, exist_ok=True)
         fh = open(lock_path, "a+")  # noqa: SIM115 - closed by the with below
     except OSError as exc:
-        raise StoreError(f"`store` {url!r} cannot be used: its lock {str(lock_path)!r} cannot "
-                         f"be made ({type(exc).__name__}: {exc}); choose a store in a "
-                         "directory you can write to") from None  # fmt: skip
+        raise StoreError(
+            f"`store` {url!r} cannot be used: its lock {str(lock_path)!r} cannot "
+            f"be made ({type(exc).__name__}: {exc}); choose a store in a "
+            "directory you can write to"
+        ) from None
     with fh:
         try:
             fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -166,8 +172,7 @@ def exclusive(url: str) -> Iterator[None]:
 def _holder() -> str:
     import socket
 
-    return (f"pid {os.getpid()} on {socket.gethostname()} since "
-            f"{time.strftime('%Y-%m-%d %H:%M:%S')}")  # fmt: skip
+    return f"pid {os.getpid()} on {socket.gethostname()} since {time.strftime('%Y-%m-%d %H:%M:%S')}"
 
 
 # A lease not renewed for LEASE_SECONDS is taken to be a killed run's; it is renewed every
@@ -223,9 +228,11 @@ def lease(url: str) -> Iterator[None]:
     try:
         etag = _acquire(fs, file, read, put, refuse, conditional)
     except OSError as exc:  # no such bucket, no permission, no endpoint
-        raise StoreError(f"`store` {url!r} cannot be used: its lease {file} cannot be "
-                         f"written ({type(exc).__name__}: {exc}); check the bucket and the "
-                         "AWS_* environment variables") from None  # fmt: skip
+        raise StoreError(
+            f"`store` {url!r} cannot be used: its lease {file} cannot be "
+            f"written ({type(exc).__name__}: {exc}); check the bucket and the "
+            "AWS_* environment variables"
+        ) from None
     lost = _LEASES[url] = threading.Event()
     stop = threading.Event()
 
@@ -332,8 +339,10 @@ def _fs(url: str):
     try:
         return fsspec.core.url_to_fs(url)
     except (ImportError, ValueError) as exc:  # no filesystem for the scheme
-        raise StoreError(f"`store` {url!r} cannot be opened ({exc}); for S3 install the s3 "
-                         "extra (pip install -e '.[s3]')") from None  # fmt: skip
+        raise StoreError(
+            f"`store` {url!r} cannot be opened ({exc}); for S3 install the s3 "
+            "extra (pip install -e '.[s3]')"
+        ) from None
 
 
 def exists(url: str) -> bool:
@@ -342,9 +351,11 @@ def exists(url: str) -> bool:
     try:
         return fs.exists(path)
     except OSError as exc:  # no endpoint, no permission
-        raise StoreError(f"`store` {url!r} cannot be reached ({type(exc).__name__}: {exc}); "
-                         "check the location and, for S3, the AWS_* environment "
-                         "variables") from None  # fmt: skip
+        raise StoreError(
+            f"`store` {url!r} cannot be reached ({type(exc).__name__}: {exc}); "
+            "check the location and, for S3, the AWS_* environment "
+            "variables"
+        ) from None
 
 
 class StoreWriteError(Exception):
@@ -380,8 +391,11 @@ def template(plan: Plan, cfg: Config):
     for v in variables(plan):
         arr = da.full(plan.shape, v.fill, dtype=v.dtype, chunks=plan.shape)
         data_vars[v.name] = xr.Variable(plan.dims, arr, variable_attrs(v))
-    attrs = {"title": f"vibro-impact {plan.kind} cube", **provenance(cfg),
-             "n_blocks": len(plan.blocks)}  # fmt: skip
+    attrs = {
+        "title": f"vibro-impact {plan.kind} cube",
+        **provenance(cfg),
+        "n_blocks": len(plan.blocks),
+    }
     return xr.Dataset(data_vars, coords, attrs)
 
 
@@ -413,8 +427,10 @@ def create(url: str, plan: Plan, cfg: Config) -> Target:
 
     _arrays.cache_clear()
     ds = template(plan, cfg)
-    encoding = {v.name: {"chunks": plan.chunks, "fill_value": v.fill, "compressors": _codecs()}
-                for v in variables(plan)}  # fmt: skip
+    encoding = {
+        v.name: {"chunks": plan.chunks, "fill_value": v.fill, "compressors": _codecs()}
+        for v in variables(plan)
+    }
     ds.to_zarr(url, mode="w", compute=False, consolidated=False, zarr_format=3, encoding=encoding)
     root = zarr.open_group(url, mode="r+", use_consolidated=False)
     prog = root.create_group(PROGRESS)
@@ -423,10 +439,12 @@ def create(url: str, plan: Plan, cfg: Config) -> Target:
     done = prog.create_array("done", shape=(n,), chunks=(rows,), dtype="int8", fill_value=0)
     done.attrs["long_name"] = "1 once block i's data is written (written after the data)"
     names = [v.name for v in variables(plan)]
-    sizes = prog.create_array("nbytes", shape=(n, len(names)), chunks=(rows, len(names)),
-                              dtype="int64", fill_value=0)  # fmt: skip
-    sizes.attrs.update({"long_name": "stored bytes of block i's chunk of each variable",
-                        "variables": names})  # fmt: skip
+    sizes = prog.create_array(
+        "nbytes", shape=(n, len(names)), chunks=(rows, len(names)), dtype="int64", fill_value=0
+    )
+    sizes.attrs.update(
+        {"long_name": "stored bytes of block i's chunk of each variable", "variables": names}
+    )
     root.attrs["complete"] = True  # last: the template and its record are whole
     return Target(url, str(ds.attrs["store_id"]))
 
@@ -483,8 +501,10 @@ def check_same(url: str, cfg: Config) -> dict[str, Any]:
         keys = differing_keys(stored, now)
         code = ""
         if stored_code != now_code:
-            code = (f"computed by code version {stored_code}; this is code version {now_code}, "
-                    "whose results may differ")  # fmt: skip
+            code = (
+                f"computed by code version {stored_code}; this is code version {now_code}, "
+                "whose results may differ"
+            )
         if not keys:
             raise StoreError(
                 f"`store` {url!r} holds a cube {code or 'of unknown origin'}, so it is not "
@@ -523,13 +543,13 @@ def read_record(url: str, n_blocks: int | None = None) -> Record | None:
     try:
         prog = zarr.open_group(url, mode="r", use_consolidated=False, zarr_format=3)[PROGRESS]
         done, sizes = prog["done"], prog["nbytes"]
-        record = Record(np.asarray(done[:]), np.asarray(sizes[:]),
-                        tuple(sizes.attrs["variables"]))  # fmt: skip
+        record = Record(np.asarray(done[:]), np.asarray(sizes[:]), tuple(sizes.attrs["variables"]))
     except Exception as exc:  # noqa: BLE001 - say which part and what to do
         raise StoreError(_record_damaged(url, f"{type(exc).__name__}: {exc}")) from None
     if n_blocks is not None and len(record.done) != n_blocks:
-        raise StoreError(_record_damaged(url, f"it has {len(record.done)} blocks, the plan "
-                                         f"{n_blocks}"))  # fmt: skip
+        raise StoreError(
+            _record_damaged(url, f"it has {len(record.done)} blocks, the plan {n_blocks}")
+        )
     return record
 
 
@@ -543,8 +563,9 @@ def _record_damaged(url: str, why: str) -> str:
 
 def chunk_key(plan: Plan, block: Block) -> str:
     """The key of the block's chunk within a variable (Zarr v3's default encoding)."""
-    return "c/" + "/".join(str(s.start // c) for s, c in zip(block.region, plan.chunks,
-                                                              strict=True))  # fmt: skip
+    return "c/" + "/".join(
+        str(s.start // c) for s, c in zip(block.region, plan.chunks, strict=True)
+    )
 
 
 def _chunk_sizes(url: str, name: str) -> dict[str, int]:
@@ -554,7 +575,7 @@ def _chunk_sizes(url: str, name: str) -> dict[str, int]:
     if "://" not in url:
         out: dict[str, int] = {}
         for top, _dirs, files in os.walk(base + "c"):
-            rel = top[len(base):]
+            rel = top[len(base) :]
             for f in files:
                 with contextlib.suppress(OSError):  # gone between the listing and the stat
                     out[f"{rel}/{f}"] = os.stat(os.path.join(top, f)).st_size
@@ -567,7 +588,7 @@ def _chunk_sizes(url: str, name: str) -> dict[str, int]:
     finally:
         fs.invalidate_cache()  # the listing must not answer later questions
     strip = base.split("://", 1)[-1]
-    return {k.split("://", 1)[-1][len(strip):]: int(v["size"]) for k, v in found.items()}
+    return {k.split("://", 1)[-1][len(strip) :]: int(v["size"]) for k, v in found.items()}
 
 
 @dataclass(frozen=True)
@@ -606,10 +627,18 @@ def verify(url: str, plan: Plan, record: Record) -> list[Damage]:
 
 # The coordinate arrays of each kind of grid cube (their metadata is checked too).
 COORDS_OF = {
-    "robust": ("case", "stiffness_ratio", "gap", "sample", "delta_ki", "delta_ci", "delta_kh1",
-               "n_computed"),
+    "robust": (
+        "case",
+        "stiffness_ratio",
+        "gap",
+        "sample",
+        "delta_ki",
+        "delta_ci",
+        "delta_kh1",
+        "n_computed",
+    ),
     "sensitivity": ("mass_ratio", "stiffness_ratio", "gap", "eccentricity"),
-}  # fmt: skip
+}
 
 
 def _check_metadata(url: str, plan: Plan, name: str, coordinate: bool = False) -> None:
@@ -618,10 +647,12 @@ def _check_metadata(url: str, plan: Plan, name: str, coordinate: bool = False) -
     try:
         meta = json.loads(fs.cat_file(file))
         ok = coordinate and meta.get("node_type") == "array"
-        ok = ok or (tuple(meta["shape"]) == plan.shape
-              and tuple(meta["chunk_grid"]["configuration"]["chunk_shape"]) == plan.chunks
-              and meta["chunk_key_encoding"] == {"name": "default",
-                                                 "configuration": {"separator": "/"}})  # fmt: skip
+        ok = ok or (
+            tuple(meta["shape"]) == plan.shape
+            and tuple(meta["chunk_grid"]["configuration"]["chunk_shape"]) == plan.chunks
+            and meta["chunk_key_encoding"]
+            == {"name": "default", "configuration": {"separator": "/"}}
+        )
         why = "its shape, chunks or key encoding are not the plan's"
     except Exception as exc:  # noqa: BLE001 - missing or not JSON: named below
         ok, why = False, f"{type(exc).__name__}: {exc}"
@@ -711,8 +742,6 @@ def remove(url: str) -> None:
         fs.rm(path, recursive=True)
 
 
-
-
 @functools.lru_cache(maxsize=8)
 def _arrays(url: str, store_id: str, names: tuple[str, ...]) -> dict[str, Any]:
     """The store's arrays, opened once per process: their metadata never changes after the
@@ -736,8 +765,9 @@ def _check_id(url: str, store_id: str) -> None:
         raise StoreReplaced(f"the store at {url!r} was replaced; this task belongs to the old one")
 
 
-def write_block(target: Target, plan: Plan, block: Block,
-                arrays: dict[str, np.ndarray]) -> tuple[int, ...]:  # fmt: skip
+def write_block(
+    target: Target, plan: Plan, block: Block, arrays: dict[str, np.ndarray]
+) -> tuple[int, ...]:
     """Write one block's region of every variable (one whole chunk each); return the
     stored size of each chunk, for the completion record."""
     names = tuple(v.name for v in variables(plan))
@@ -782,7 +812,6 @@ def add_run_time(url: str, compute_seconds: float, wall_seconds: float) -> None:
     root.attrs.update({"compute_seconds": before + compute_seconds, "wall_seconds": wall_seconds})
 
 
-
 def finalize(url: str) -> None:
     """Consolidate the metadata of a finished cube, so that a plain ``xarray.open_zarr``
     opens it in one read and without a warning.  Zarr 3 warns that consolidated metadata
@@ -795,8 +824,6 @@ def finalize(url: str) -> None:
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="Consolidated metadata is currently not")
         zarr.consolidate_metadata(url)
-
-
 
 
 def done_flags(url: str) -> np.ndarray:
@@ -815,18 +842,22 @@ def check_whole(url: str) -> None:
     if "cube" in attrs or "config" not in attrs:
         return
     if attrs.get("format") != FORMAT:
-        raise StoreError(f"`store` {url!r} is a cube of an earlier format "
-                         f"({attrs.get('format')!r}; this pipeline reads {FORMAT!r}); report it "
-                         "with the version that made it, or compute it anew with "
-                         "overwrite=true")  # fmt: skip
+        raise StoreError(
+            f"`store` {url!r} is a cube of an earlier format "
+            f"({attrs.get('format')!r}; this pipeline reads {FORMAT!r}); report it "
+            "with the version that made it, or compute it anew with "
+            "overwrite=true"
+        )
     plan = _recorded_plan(attrs)
     record = read_record(url, len(plan.blocks))
     if record is None:
         raise StoreError(_record_damaged(url, "it is missing"))
     damage = verify(url, plan, record)
     if damage:
-        raise StoreError(f"`store` {url!r}: {describe(damage)}; run the same sweep again "
-                         "(not action=report) to compute them again")  # fmt: skip
+        raise StoreError(
+            f"`store` {url!r}: {describe(damage)}; run the same sweep again "
+            "(not action=report) to compute them again"
+        )
 
 
 def _recorded_plan(attrs: dict[str, Any]) -> Plan:

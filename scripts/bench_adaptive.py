@@ -43,8 +43,12 @@ FRESH_START = 10**9
 
 def run_cli(*overrides: str) -> float:
     t0 = time.perf_counter()
-    out = subprocess.run([sys.executable, "-m", "pipeline", *overrides, "report=false",
-                          "progress=false"], cwd=ROOT, capture_output=True, text=True)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-m", "pipeline", *overrides, "report=false", "progress=false"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
     if out.returncode != 0:
         sys.exit(f"python -m pipeline {' '.join(overrides)} failed:\n{out.stdout}\n{out.stderr}")
     return time.perf_counter() - t0
@@ -70,8 +74,12 @@ def fresh_check(cfg, case: str, answer: dict, extra: list[tuple[float, float]], 
     base = cfg.sweep.base
     imp = []
     for k, gap in designs:
-        cols = {"k_h1": k * base.m_h * g["k_h1"], "k_i": base.k_i * g["k_i"],
-                "c_i": base.c_i * g["c_i"], "gap": np.full(len(samples), gap)}  # fmt: skip
+        cols = {
+            "k_h1": k * base.m_h * g["k_h1"],
+            "k_i": base.k_i * g["k_i"],
+            "c_i": base.c_i * g["c_i"],
+            "gap": np.full(len(samples), gap),
+        }
         res = solver.simulate_batch(cols, base=base, spec=cfg.spec)
         imp.append(np.where(res.status == 0, res.pi_imp, np.nan))
     imp = np.array(imp)
@@ -117,31 +125,41 @@ def main() -> None:
             go = grid_opt[case]
             runs_grid = int((grid["status"].sel(case=case) >= 0).sum())
             check = fresh_check(cfg, case, o, [(go.stiffness_ratio, go.gap)], args.fresh)
-            rows.append({
-                "case": case,
-                "answer": [o["stiffness_ratio"], o["gap"]],
-                "grid_answer": [go.stiffness_ratio, go.gap],
-                "runs": o["runs"],
-                "runs_grid": runs_grid,
-                "pcs": o["pcs"],
-                "pcs_kind": o["pcs_kind"],
-                "outcome": o["outcome"],
-                "J": o["J"],
-                "J_halfwidth": (o["J_ci"][1] - o["J_ci"][0]) / 2,
-                "J_grid": go.J,
-                "J_halfwidth_grid": (go.J_hi - go.J_lo) / 2,
-                "not_separated": len(o["survivors"]),
-                "fresh_check": check,
-            })  # fmt: skip
-    result = {"wall_seconds_grid": t_grid, "wall_seconds_adaptive": t_ad,
-              "wall_ratio": t_ad / t_grid, "cases": rows}  # fmt: skip
+            rows.append(
+                {
+                    "case": case,
+                    "answer": [o["stiffness_ratio"], o["gap"]],
+                    "grid_answer": [go.stiffness_ratio, go.gap],
+                    "runs": o["runs"],
+                    "runs_grid": runs_grid,
+                    "pcs": o["pcs"],
+                    "pcs_kind": o["pcs_kind"],
+                    "outcome": o["outcome"],
+                    "J": o["J"],
+                    "J_halfwidth": (o["J_ci"][1] - o["J_ci"][0]) / 2,
+                    "J_grid": go.J,
+                    "J_halfwidth_grid": (go.J_hi - go.J_lo) / 2,
+                    "not_separated": len(o["survivors"]),
+                    "fresh_check": check,
+                }
+            )
+    result = {
+        "wall_seconds_grid": t_grid,
+        "wall_seconds_adaptive": t_ad,
+        "wall_ratio": t_ad / t_grid,
+        "cases": rows,
+    }
     if args.json:
         print(json.dumps(result, indent=2))
         return
-    print(f"wall time, whole study through the CLI: grid {t_grid:.1f} s, adaptive {t_ad:.1f} s "
-          f"(ratio {t_ad / t_grid:.2f})")  # fmt: skip
-    print(f"{'case':<14}{'adaptive answer':>20}{'grid answer':>16}{'runs':>8}{'grid':>8}"
-          f"{'PCS':>14}{'J +- (W)':>18}{'grid J +- (W)':>18}{'fresh check: max gain':>30}")
+    print(
+        f"wall time, whole study through the CLI: grid {t_grid:.1f} s, adaptive {t_ad:.1f} s "
+        f"(ratio {t_ad / t_grid:.2f})"
+    )
+    print(
+        f"{'case':<14}{'adaptive answer':>20}{'grid answer':>16}{'runs':>8}{'grid':>8}"
+        f"{'PCS':>14}{'J +- (W)':>18}{'grid J +- (W)':>18}{'fresh check: max gain':>30}"
+    )
     for r in rows:
         c = r["fresh_check"]
         print(

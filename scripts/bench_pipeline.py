@@ -70,8 +70,12 @@ def pipeline_rate(cfg, plan, n_workers: int, tmp: Path) -> tuple[float, float]:
     url = str(tmp / f"bench-{n_workers}.zarr")
     target = store.create(url, plan, cfg)
     spec = cfg.spec
-    with LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster, Client(cluster) as client:  # fmt: skip
+    with (
+        LocalCluster(
+            n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        Client(cluster) as client,
+    ):
         ex = DaskExecutor(client, warm=False)
         t0 = time.perf_counter()
         ex.warm(spec.method)
@@ -87,8 +91,12 @@ def full_study(tmp: Path) -> None:
     total = 0.0
     for args in (["sweep=sensitivity"], []):
         t0 = time.perf_counter()
-        out = subprocess.run([sys.executable, "-m", "pipeline", *args, "progress=false"],
-                             cwd=tmp, capture_output=True, text=True)  # fmt: skip
+        out = subprocess.run(
+            [sys.executable, "-m", "pipeline", *args, "progress=false"],
+            cwd=tmp,
+            capture_output=True,
+            text=True,
+        )
         seconds = time.perf_counter() - t0
         total += seconds
         if out.returncode != 0:
@@ -104,18 +112,26 @@ def cli_rates(designs: int) -> dict[str, float]:
     """The benchmark sweep through the CLI, serial and on 2 local workers: runs/s as the
     command prints it, and the command's wall time (s)."""
     ratios = ",".join(map(str, ROBUST_RATIOS[:designs]))
-    sweep = ["sweep.cases=[all_0.1]", f"sweep.stiffness_ratio=[{ratios}]", "report=false",
-             "progress=false", "overwrite=true"]  # fmt: skip
+    sweep = [
+        "sweep.cases=[all_0.1]",
+        f"sweep.stiffness_ratio=[{ratios}]",
+        "report=false",
+        "progress=false",
+        "overwrite=true",
+    ]
     out: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as d:
-        for name, cluster in (("serial", ["cluster=serial"]),
-                              ("local2", ["cluster=local", "cluster.n_workers=2",
-                                          "cluster.dashboard_address=:0"])):  # fmt: skip
+        for name, cluster in (
+            ("serial", ["cluster=serial"]),
+            ("local2", ["cluster=local", "cluster.n_workers=2", "cluster.dashboard_address=:0"]),
+        ):
             t0 = time.perf_counter()
             run = subprocess.run(
                 [sys.executable, "-m", "pipeline", *sweep, *cluster, f"store={d}/{name}.zarr"],
-                capture_output=True, text=True, cwd=d,
-            )  # fmt: skip
+                capture_output=True,
+                text=True,
+                cwd=d,
+            )
             wall = time.perf_counter() - t0
             if run.returncode != 0:
                 raise SystemExit(run.stderr)
@@ -139,9 +155,11 @@ def main() -> None:
     ratios = ROBUST_RATIOS[: args.designs]
     cfg = config("sweep.cases=[all_0.1]", f"sweep.stiffness_ratio=[{','.join(map(str, ratios))}]")
     plan = make_plan(cfg.sweep)
-    print(f"machine: {os.cpu_count()} cores; sweep: robust all_0.1, {len(ratios)} x 20 designs "
-          f"x 100 samples = {plan.n_runs} runs in {len(plan.blocks)} blocks, "
-          f"T = {cfg.solver.T:g} s")  # fmt: skip
+    print(
+        f"machine: {os.cpu_count()} cores; sweep: robust all_0.1, {len(ratios)} x 20 designs "
+        f"x 100 samples = {plan.n_runs} runs in {len(plan.blocks)} blocks, "
+        f"T = {cfg.solver.T:g} s"
+    )
     rate, n = kernel_rate(plan, cfg.spec)
     print(f"kernel, one core, in process: {rate:.0f} runs/s ({1e3 / rate:.2f} ms per run)")
     with tempfile.TemporaryDirectory() as d:
@@ -152,9 +170,11 @@ def main() -> None:
             eff = results[w] / (w * rate)
             with_warm = plan.n_runs / (plan.n_runs / results[w] + warm) / (w * rate)
             verdict = "met" if eff >= 0.9 else "NOT met"
-            print(f"pipeline, {w} worker{'s' if w > 1 else ''}: {results[w]:.0f} runs/s, "
-                  f"{100 * eff:.1f}% of {w} x kernel (target >= 90%: {verdict}); "
-                  f"kernel warm-up {warm:.2f} s once, {100 * with_warm:.1f}% with it")  # fmt: skip
+            print(
+                f"pipeline, {w} worker{'s' if w > 1 else ''}: {results[w]:.0f} runs/s, "
+                f"{100 * eff:.1f}% of {w} x kernel (target >= 90%: {verdict}); "
+                f"kernel warm-up {warm:.2f} s once, {100 * with_warm:.1f}% with it"
+            )
         if args.full:
             print("full study through the CLI:")
             full_study(tmp)

@@ -54,8 +54,12 @@ def scheduler(n_tasks: int) -> dict[str, float]:
     from distributed import Client, LocalCluster, as_completed
 
     out = {}
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster, Client(cluster) as client:  # fmt: skip
+    with (
+        LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        Client(cluster) as client,
+    ):
         client.gather(client.map(_noop, range(50), pure=False))  # warm the connections
         t0 = time.perf_counter()
         client.gather(client.map(_noop, range(n_tasks), pure=False))
@@ -96,9 +100,13 @@ def store_costs(n_blocks: int, tmp: Path) -> dict[str, float]:
     t0 = time.perf_counter()
     store.mark_done(target, list(zip([b.index for b in blocks[:100]], sizes, strict=False)))
     flush100 = time.perf_counter() - t0
-    return {"write": write, "flush1": flush1, "flush100": flush100,
-            "variables": len(store.variables(plan)),
-            "chunk_bytes": float(np.mean([sum(s) for s in sizes]))}  # fmt: skip
+    return {
+        "write": write,
+        "flush1": flush1,
+        "flush100": flush100,
+        "variables": len(store.variables(plan)),
+        "chunk_bytes": float(np.mean([sum(s) for s in sizes])),
+    }
 
 
 def resume(samples: int, tmp: Path) -> dict[str, float]:
@@ -135,8 +143,14 @@ def resume(samples: int, tmp: Path) -> dict[str, float]:
     verify = time.perf_counter() - t0
     assert opened is not None and int(opened.done.sum()) == len(plan.blocks), "not all done"
     assert not opened.damage
-    return {"blocks": len(plan.blocks), "files": len(plan.blocks) * len(names),
-            "create": create, "fill": fill, "record": record, "verify": verify}  # fmt: skip
+    return {
+        "blocks": len(plan.blocks),
+        "files": len(plan.blocks) * len(names),
+        "create": create,
+        "fill": fill,
+        "record": record,
+        "verify": verify,
+    }
 
 
 def cli(samples: int, tmp: Path) -> None:
@@ -146,11 +160,20 @@ def cli(samples: int, tmp: Path) -> None:
     from pipeline import store
 
     url = str(tmp / "cli.zarr")
-    cmd = [sys.executable, "-u", "-m", "pipeline", f"sweep.samples={samples}", f"store={url}",
-           "report=false", "cluster.dashboard_address=:0"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-u",
+        "-m",
+        "pipeline",
+        f"sweep.samples={samples}",
+        f"store={url}",
+        "report=false",
+        "cluster.dashboard_address=:0",
+    ]
     t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            cwd=tmp)  # fmt: skip
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp
+    )
     first = None
     while first is None and proc.poll() is None:
         try:
@@ -163,16 +186,21 @@ def cli(samples: int, tmp: Path) -> None:
     out = proc.communicate(timeout=120)[0]
     plan_line = next((ln for ln in out.splitlines() if ln.startswith("plan:")), "")
     print(f"cli: {plan_line}")
-    print(f"cli: first block recorded {first:.1f} s after the command started; stopped with "
-          f"Ctrl-C ({int(store.done_flags(url).sum())} blocks recorded)")  # fmt: skip
+    print(
+        f"cli: first block recorded {first:.1f} s after the command started; stopped with "
+        f"Ctrl-C ({int(store.done_flags(url).sum())} blocks recorded)"
+    )
     t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            cwd=tmp)  # fmt: skip
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp
+    )
     for line in proc.stdout:
         if line.startswith("found "):
             found = time.perf_counter() - t0
-            print(f"cli: resume re-read its progress {found:.1f} s after the command "
-                  f"started: {line.strip()}")  # fmt: skip
+            print(
+                f"cli: resume re-read its progress {found:.1f} s after the command "
+                f"started: {line.strip()}"
+            )
             break
     proc.send_signal(signal.SIGINT)
     proc.communicate(timeout=120)
@@ -191,25 +219,33 @@ def main() -> None:
             cli(args.resume_samples, Path(d))
         return
     s = scheduler(args.tasks)
-    print(f"scheduler, {args.tasks} no-op tasks on 2 workers: "
-          f"bulk {1e3 * s['bulk']:.2f} ms per task ({1 / s['bulk']:.0f} tasks/s); "
-          f"windowed {1e3 * s['windowed']:.2f} ms per task ({1 / s['windowed']:.0f} tasks/s)")
+    print(
+        f"scheduler, {args.tasks} no-op tasks on 2 workers: "
+        f"bulk {1e3 * s['bulk']:.2f} ms per task ({1 / s['bulk']:.0f} tasks/s); "
+        f"windowed {1e3 * s['windowed']:.2f} ms per task ({1 / s['windowed']:.0f} tasks/s)"
+    )
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         w = store_costs(args.blocks, tmp)
         nv = int(w["variables"])
-        print(f"store, local: write_block {1e3 * w['write']:.2f} ms per 500-run block "
-              f"({nv} chunks, {w['chunk_bytes']:.0f} bytes in all); completion record flush "
-              f"{1e3 * w['flush1']:.2f} ms for 1 block, {1e3 * w['flush100']:.2f} ms for 100")
-        print(f"store, requests on an object store: per block {nv} PUT (chunks) + {nv} HEAD "
-              "(their sizes) + 1 GET (the store id); per flush 2 GET + 2 PUT (record chunks) "
-              "+ 1 GET (the store id)")  # fmt: skip
+        print(
+            f"store, local: write_block {1e3 * w['write']:.2f} ms per 500-run block "
+            f"({nv} chunks, {w['chunk_bytes']:.0f} bytes in all); completion record flush "
+            f"{1e3 * w['flush1']:.2f} ms for 1 block, {1e3 * w['flush100']:.2f} ms for 100"
+        )
+        print(
+            f"store, requests on an object store: per block {nv} PUT (chunks) + {nv} HEAD "
+            "(their sizes) + 1 GET (the store id); per flush 2 GET + 2 PUT (record chunks) "
+            "+ 1 GET (the store id)"
+        )
         shutil.rmtree(tmp / "write.zarr")
         r = resume(args.resume_samples, tmp)
-        print(f"resume, {args.resume_samples:,}-sample plan: {r['blocks']:,} blocks, "
-              f"{r['files']:,} chunk files; template {r['create']:.2f} s; record of every "
-              f"block written in {r['record']:.2f} s; record read and every block verified "
-              f"in {r['verify']:.1f} s (chunk files written directly in {r['fill']:.0f} s)")
+        print(
+            f"resume, {args.resume_samples:,}-sample plan: {r['blocks']:,} blocks, "
+            f"{r['files']:,} chunk files; template {r['create']:.2f} s; record of every "
+            f"block written in {r['record']:.2f} s; record read and every block verified "
+            f"in {r['verify']:.1f} s (chunk files written directly in {r['fill']:.0f} s)"
+        )
 
 
 if __name__ == "__main__":

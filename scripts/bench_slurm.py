@@ -36,8 +36,14 @@ RATIOS = "[703,826,957,1100,1250]"
 def run(argv: list[str], env: dict[str, str], cwd: Path) -> dict[str, float]:
     t0 = time.perf_counter()
     first = None
-    proc = subprocess.Popen([sys.executable, "-u", "-m", "pipeline", *argv], env=env, cwd=cwd,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-u", "-m", "pipeline", *argv],
+        env=env,
+        cwd=cwd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     out = []
     for line in proc.stdout:
         out.append(line)
@@ -47,8 +53,11 @@ def run(argv: list[str], env: dict[str, str], cwd: Path) -> dict[str, float]:
     if proc.wait() != 0:
         raise SystemExit("".join(out))
     m = re.search(r"computed (\d+) runs in ([\d.]+) s", "".join(out))
-    return {"first_worker_s": first, "runs_per_s": int(m.group(1)) / float(m.group(2)),
-            "wall_s": wall}
+    return {
+        "first_worker_s": first,
+        "runs_per_s": int(m.group(1)) / float(m.group(2)),
+        "wall_s": wall,
+    }
 
 
 def main() -> None:
@@ -58,12 +67,22 @@ def main() -> None:
     args = ap.parse_args()
     from local_slurm import LocalSlurm
 
-    sweep = ["sweep.cases=[all_0.1]", f"sweep.stiffness_ratio={RATIOS}",
-             f"sweep.samples={args.samples}", "report=false", "progress=false"]
+    sweep = [
+        "sweep.cases=[all_0.1]",
+        f"sweep.stiffness_ratio={RATIOS}",
+        f"sweep.samples={args.samples}",
+        "report=false",
+        "progress=false",
+    ]
     kinds = {
         "local": ["cluster=local", "cluster.n_workers=2"],
-        "slurm": ["cluster=slurm", "cluster.queue=debug", "cluster.n_workers=2",
-                  "cluster.memory=1GB", "cluster.interface=lo"],
+        "slurm": [
+            "cluster=slurm",
+            "cluster.queue=debug",
+            "cluster.n_workers=2",
+            "cluster.memory=1GB",
+            "cluster.interface=lo",
+        ],
     }
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -74,12 +93,13 @@ def main() -> None:
                 for kind, cluster in kinds.items():
                     where = tmp / f"{kind}-{r}"
                     where.mkdir()
-                    res = run([*sweep, *cluster, f"store={where / 'cube.zarr'}"], slurm.env,
-                              where)
+                    res = run([*sweep, *cluster, f"store={where / 'cube.zarr'}"], slurm.env, where)
                     got[kind].append(res)
-                    print(f"round {r + 1} {kind:5s}: first worker {res['first_worker_s']:5.1f} s, "
-                          f"{res['runs_per_s']:6.0f} runs/s, wall {res['wall_s']:5.1f} s",
-                          flush=True)
+                    print(
+                        f"round {r + 1} {kind:5s}: first worker {res['first_worker_s']:5.1f} s, "
+                        f"{res['runs_per_s']:6.0f} runs/s, wall {res['wall_s']:5.1f} s",
+                        flush=True,
+                    )
         finally:
             slurm.stop()
     print(f"\n{5 * 20 * args.samples} runs a sweep, medians of {args.rounds} rounds:")

@@ -86,9 +86,11 @@ def machine() -> str:
     import numba
     import scipy
 
-    return (f"{cpu}, {os.cpu_count()} cores; Python {platform.python_version()}, "
-            f"numpy {np.__version__}, numba {numba.__version__}, "
-            f"scipy {scipy.__version__}")  # fmt: skip
+    return (
+        f"{cpu}, {os.cpu_count()} cores; Python {platform.python_version()}, "
+        f"numpy {np.__version__}, numba {numba.__version__}, "
+        f"scipy {scipy.__version__}"
+    )
 
 
 def timings(repeat: int) -> dict[str, float]:
@@ -101,10 +103,14 @@ def timings(repeat: int) -> dict[str, float]:
     n = len(points)
     t_sim = sum(best_of(lambda p=p: solver.simulate(p, method="event"), repeat)[0] for p in points)
     t_batch, _ = best_of(lambda: solver.simulate_batch(batch, method="event"), repeat)
-    t_rk4, _ = best_of(lambda: solver.simulate_batch(batch, method="paper_rk4"),
-                       max(1, repeat // 3))  # fmt: skip
-    return {"event_simulate_ms": 1e3 * t_sim / n, "event_batch_ms": 1e3 * t_batch / n,
-            "paper_rk4_batch_ms": 1e3 * t_rk4 / n}  # fmt: skip
+    t_rk4, _ = best_of(
+        lambda: solver.simulate_batch(batch, method="paper_rk4"), max(1, repeat // 3)
+    )
+    return {
+        "event_simulate_ms": 1e3 * t_sim / n,
+        "event_batch_ms": 1e3 * t_batch / n,
+        "paper_rk4_batch_ms": 1e3 * t_rk4 / n,
+    }
 
 
 def rhs_cost(repeat: int) -> tuple[float, float]:
@@ -181,14 +187,21 @@ def _wp_methods(scipy: bool):
 
         return run
 
-    out = [("event, DOPRI5", f"rtol {x:g}", event("dopri5", x), 3)
-           for x in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)]  # fmt: skip
-    out += [("event, IMEX ARK5(4)", f"rtol {x:g}", event("ark548", x), 3)
-            for x in (1e-4, 3e-5, 1e-5, 3e-6, 1e-6, 1e-7, 1e-8)]  # fmt: skip
+    out = [
+        ("event, DOPRI5", f"rtol {x:g}", event("dopri5", x), 3)
+        for x in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)
+    ]
+    out += [
+        ("event, IMEX ARK5(4)", f"rtol {x:g}", event("ark548", x), 3)
+        for x in (1e-4, 3e-5, 1e-5, 3e-6, 1e-6, 1e-7, 1e-8)
+    ]
     out += [("paper RK4", f"dt_impact {x:g}", rk4(x), 1) for x in (1e-5, 3e-6, 1e-6)]
     if scipy:
-        for m, tols in (("DOP853", (1e-6, 1e-8, 1e-10)), ("Radau", (1e-5, 1e-7)),
-                        ("LSODA", (1e-6, 1e-8))):  # fmt: skip
+        for m, tols in (
+            ("DOP853", (1e-6, 1e-8, 1e-10)),
+            ("Radau", (1e-5, 1e-7)),
+            ("LSODA", (1e-6, 1e-8)),
+        ):
             out += [(f"SciPy {m}", f"rtol {x:g}", sp(m, x), 1) for x in tols]
     return out
 
@@ -199,11 +212,16 @@ GRAZING = [(957.0, 0.0692), (1760.0, 0.038), *ONSET]
 
 def grazing() -> None:
     print(f"machine: {machine()}\n")
-    runs = [("dopri5, default", {"integrator": "dopri5"}),
-            ("ark548, default", {"integrator": "ark548"}),
-            ("ark548, rtol 1e-5", {"integrator": "ark548", "rtol": 1e-5})]  # fmt: skip
-    print("| design (k_h1/m_h, g) | reference (max_step 2e-5) | "
-          + " | ".join(name for name, _ in runs) + " |")  # fmt: skip
+    runs = [
+        ("dopri5, default", {"integrator": "dopri5"}),
+        ("ark548, default", {"integrator": "ark548"}),
+        ("ark548, rtol 1e-5", {"integrator": "ark548", "rtol": 1e-5}),
+    ]
+    print(
+        "| design (k_h1/m_h, g) | reference (max_step 2e-5) | "
+        + " | ".join(name for name, _ in runs)
+        + " |"
+    )
     print("|---" * (2 + len(runs)) + "|")
     for ratio, gap in GRAZING:
         p = _design(ratio, gap)
@@ -234,22 +252,23 @@ def work_precision(out_png: Path, scipy: bool) -> None:
     for integrator in solver.INTEGRATORS:
         solver.simulate(T=0.01, integrator=integrator)
     results = {name: {} for name in sets}
-    print(f"{'designs':<8} {'method':<20} {'setting':<17} {'ms/run':>9} {'error':>8} "
-          f"{'counts':>6}")  # fmt: skip
+    print(f"{'designs':<8} {'method':<20} {'setting':<17} {'ms/run':>9} {'error':>8} {'counts':>6}")
     for family, label, run, repeats in _wp_methods(scipy):
         for name, points in sets.items():
             t_total, worst, exact = 0.0, 0.0, True
             for p, ref in zip(points, refs[name], strict=True):
-                t, (pi_imp, pi_elec, n_imp, n_slide) = best_of(lambda p=p, f=run: f(p),
-                                                               repeats)  # fmt: skip
+                t, (pi_imp, pi_elec, n_imp, n_slide) = best_of(lambda p=p, f=run: f(p), repeats)
                 t_total += t
                 worst = max(worst, abs(pi_imp / ref.pi_imp - 1), abs(pi_elec / ref.pi_elec - 1))
                 exact &= (n_imp, n_slide) == (ref.n_imp, ref.n_slide)
             ms = 1e3 * t_total / len(points)
             results[name].setdefault(family, []).append((ms, worst, exact, label))
             short = "sec. 9" if name.startswith("docs") else "onset"
-            print(f"{short:<8} {family:<20} {label:<17} {ms:9.2f} {worst:8.1e} "
-                  f"{'exact' if exact else 'WRONG':>6}", flush=True)  # fmt: skip
+            print(
+                f"{short:<8} {family:<20} {label:<17} {ms:9.2f} {worst:8.1e} "
+                f"{'exact' if exact else 'WRONG':>6}",
+                flush=True,
+            )
 
     fig, axes = plt.subplots(1, 2, figsize=(13, 5.5), constrained_layout=True)
     for ax, (name, fams) in zip(axes, results.items(), strict=True):
@@ -258,18 +277,27 @@ def work_precision(out_png: Path, scipy: bool) -> None:
             err = [max(x[1], 1e-12) for x in pts]
             (line,) = ax.loglog(ms, err, "-", label=family)
             for m, e, ok, label in [(x[0], max(x[1], 1e-12), x[2], x[3]) for x in pts]:
-                ax.loglog(m, e, "o", color=line.get_color(),
-                          markerfacecolor=line.get_color() if ok else "white")  # fmt: skip
-                ax.annotate(label.split()[-1], (m, e), fontsize=6, xytext=(3, 3),
-                            textcoords="offset points")  # fmt: skip
+                ax.loglog(
+                    m,
+                    e,
+                    "o",
+                    color=line.get_color(),
+                    markerfacecolor=line.get_color() if ok else "white",
+                )
+                ax.annotate(
+                    label.split()[-1], (m, e), fontsize=6, xytext=(3, 3), textcoords="offset points"
+                )
         ax.axhline(1e-4, color="grey", lw=0.8, ls=":")
         ax.set_xlabel("time per 10-s run (ms, one core)")
         ax.set_ylabel("worst relative error of pi_imp, pi_elec")
         ax.set_title(name, fontsize=10)
         ax.grid(True, which="both", lw=0.3)
     axes[0].legend(fontsize=8)
-    fig.suptitle("Work-precision: filled markers have exact impact and sliding counts, "
-                 "hollow ones do not; dotted: the 1e-4 target", fontsize=10)  # fmt: skip
+    fig.suptitle(
+        "Work-precision: filled markers have exact impact and sliding counts, "
+        "hollow ones do not; dotted: the 1e-4 target",
+        fontsize=10,
+    )
     out_png.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out_png, dpi=130)
     print(f"\nwrote {out_png}")
@@ -280,11 +308,17 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--no-scipy", action="store_true", help="skip the SciPy runs (slow)")
     ap.add_argument("--json", action="store_true", help="print only the timings, as JSON")
-    ap.add_argument("--work-precision", action="store_true",
-                    help="draw the work-precision diagram (see the docstring)")
+    ap.add_argument(
+        "--work-precision",
+        action="store_true",
+        help="draw the work-precision diagram (see the docstring)",
+    )
     ap.add_argument("--grazing", action="store_true", help="the grazing designs' table")
-    ap.add_argument("--out", type=Path,
-                    default=Path(__file__).resolve().parents[1] / "docs" / "work_precision.png")
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=Path(__file__).resolve().parents[1] / "docs" / "work_precision.png",
+    )
     args = ap.parse_args()
     if args.json:
         print(json.dumps(timings(args.repeat)))
@@ -300,49 +334,60 @@ def main() -> None:
 
     rtol = solver.DEFAULT_RTOL[solver.EVENT_OPTIONS["integrator"]]
     print(f"machine: {machine()}")
-    print(f"event method: DOPRI5, rtol {rtol:g}; paper_rk4: dt_free 1e-4, dt_impact 1e-5, "
-          f"approach 1e-3 m; SciPy: DOP853 rtol 1e-8, atol 1e-10 (scaled); T = 10 s\n")  # fmt: skip
+    print(
+        f"event method: DOPRI5, rtol {rtol:g}; paper_rk4: dt_free 1e-4, dt_impact 1e-5, "
+        f"approach 1e-3 m; SciPy: DOP853 rtol 1e-8, atol 1e-10 (scaled); T = 10 s\n"
+    )
 
     solver.simulate(T=0.01)
     solver.simulate(T=0.01, method="paper_rk4")
     solver.simulate_batch({"gap": [0.01]}, T=0.01)
 
     rows = []
-    head = (f"{'k_h1/m_h':>8} {'g':>6} {'method':<9} {'ms/run':>9} {'err pi_imp':>10} "
-            f"{'err pi_elec':>11} {'impacts':>7} {'sliding':>7}")  # fmt: skip
+    head = (
+        f"{'k_h1/m_h':>8} {'g':>6} {'method':<9} {'ms/run':>9} {'err pi_imp':>10} "
+        f"{'err pi_elec':>11} {'impacts':>7} {'sliding':>7}"
+    )
     print(head)
     for ratio, gap, ref_imp, ref_elec, ref_n, ref_s in REFERENCE:
         p = solver.Parameters.from_ratios(stiffness_ratio=ratio, gap=gap)
         truth = solver.simulate(p, rtol=1e-10)
         t_ev, ev = best_of(lambda p=p: solver.simulate(p), args.repeat)
         t_rk, rk = best_of(lambda p=p: solver.simulate(p, method="paper_rk4"), 2)
-        results = [("event", t_ev, ev.pi_imp, ev.pi_elec, ev.n_imp, ev.n_slide),
-                   ("paper_rk4", t_rk, rk.pi_imp, rk.pi_elec, rk.n_imp, rk.n_slide)]  # fmt: skip
+        results = [
+            ("event", t_ev, ev.pi_imp, ev.pi_elec, ev.n_imp, ev.n_slide),
+            ("paper_rk4", t_rk, rk.pi_imp, rk.pi_elec, rk.n_imp, rk.n_slide),
+        ]
         t_sp = np.nan
         if not args.no_scipy:
-            t_sp, sp = best_of(lambda p=p: simulate_scipy(p, rtol=1e-8, atol=1e-10,
-                                                          rhs="numba"), 1)  # fmt: skip
+            t_sp, sp = best_of(lambda p=p: simulate_scipy(p, rtol=1e-8, atol=1e-10, rhs="numba"), 1)
             results.append(("scipy", t_sp, sp.pi_imp, sp.pi_elec, sp.n_imp, sp.n_slide))
         for name, t, pi_imp, pi_elec, n_imp, n_slide in results:
             e_imp = pi_imp / truth.pi_imp - 1
             e_elec = pi_elec / truth.pi_elec - 1
-            print(f"{ratio:8g} {gap:6g} {name:<9} {1e3 * t:9.2f} {e_imp:+10.1e} "
-                  f"{e_elec:+11.1e} {n_imp:7d} {n_slide:7d}")  # fmt: skip
-        rows.append(dict(t_ev=t_ev, t_rk=t_rk, t_sp=t_sp, ev=ev, ref=(ref_imp, ref_elec, ref_n,
-                                                                      ref_s)))  # fmt: skip
+            print(
+                f"{ratio:8g} {gap:6g} {name:<9} {1e3 * t:9.2f} {e_imp:+10.1e} "
+                f"{e_elec:+11.1e} {n_imp:7d} {n_slide:7d}"
+            )
+        rows.append(
+            dict(t_ev=t_ev, t_rk=t_rk, t_sp=t_sp, ev=ev, ref=(ref_imp, ref_elec, ref_n, ref_s))
+        )
 
     ratios = np.array([r["t_rk"] / r["t_ev"] for r in rows])
     mean_ms = 1e3 * np.mean([r["t_ev"] for r in rows])
     batch = {"stiffness_ratio": [r[0] for r in REFERENCE], "gap": [r[1] for r in REFERENCE]}
     t_batch, _ = best_of(lambda: solver.simulate_batch(batch), args.repeat)
-    print(f"\nevent method, mean over the 4 points: {mean_ms:.2f} ms per 10-s run "
-          f"(simulate); {1e3 * t_batch / 4:.2f} ms per run inside one simulate_batch call")
-    print(f"paper_rk4 / event: {', '.join(f'{x:.1f}x' for x in ratios)} "
-          f"(min {ratios.min():.1f}x)")
+    print(
+        f"\nevent method, mean over the 4 points: {mean_ms:.2f} ms per 10-s run "
+        f"(simulate); {1e3 * t_batch / 4:.2f} ms per run inside one simulate_batch call"
+    )
+    print(f"paper_rk4 / event: {', '.join(f'{x:.1f}x' for x in ratios)} (min {ratios.min():.1f}x)")
     if not args.no_scipy:
         sp_ratios = np.array([r["t_sp"] / r["t_ev"] for r in rows])
-        print(f"scipy / event: {', '.join(f'{x:.0f}x' for x in sp_ratios)} "
-              f"(min {sp_ratios.min():.0f}x)")
+        print(
+            f"scipy / event: {', '.join(f'{x:.0f}x' for x in sp_ratios)} "
+            f"(min {sp_ratios.min():.0f}x)"
+        )
 
     print("\nevent method vs docs/MODEL.md section 9:")
     worst = 0.0
@@ -353,47 +398,64 @@ def main() -> None:
         e1, e2 = ev.pi_imp / ref_imp - 1, ev.pi_elec / ref_elec - 1
         worst = max(worst, abs(e1), abs(e2))
         exact &= (ev.n_imp, ev.n_slide) == (ref_n, ref_s)
-        print(f"  {ratio:6g} {gap:6g}: pi_imp {ev.pi_imp:10.3f} ({e1:+.1e})  pi_elec "
-              f"{ev.pi_elec:.6f} ({e2:+.1e})  impacts {ev.n_imp}/{ref_n}  sliding "
-              f"{ev.n_slide}/{ref_s}")  # fmt: skip
+        print(
+            f"  {ratio:6g} {gap:6g}: pi_imp {ev.pi_imp:10.3f} ({e1:+.1e})  pi_elec "
+            f"{ev.pi_elec:.6f} ({e2:+.1e})  impacts {ev.n_imp}/{ref_n}  sliding "
+            f"{ev.n_slide}/{ref_s}"
+        )
 
     print("\ndesign checks:")
     ns_carried, ns_angle = rhs_cost(args.repeat)
-    print(f"  one right-hand side: {ns_carried:.1f} ns with sin/cos carried as states, "
-          f"{ns_angle:.1f} ns evaluating them from alpha ({ns_angle / ns_carried:.2f}x)")
+    print(
+        f"  one right-hand side: {ns_carried:.1f} ns with sin/cos carried as states, "
+        f"{ns_angle:.1f} ns evaluating them from alpha ({ns_angle / ns_carried:.2f}x)"
+    )
     if not args.no_scipy:
         p = solver.Parameters()
         t_si, si = best_of(lambda: simulate_scipy(p, T=1.0, rtol=1e-8, atol=1e-10), 1)
         t_nd, nd = best_of(lambda: nondim.simulate_scaled(p, T=1.0, rtol=1e-8, atol=1e-10), 1)
-        print(f"  SciPy DOP853, T = 1 s, rtol 1e-8: SI {si.n_rhs} RHS calls {t_si:.2f} s; "
-              f"dimensionless {nd.n_rhs} RHS calls {t_nd:.2f} s "
-              f"(ratio {si.n_rhs / nd.n_rhs:.2f})")  # fmt: skip
+        print(
+            f"  SciPy DOP853, T = 1 s, rtol 1e-8: SI {si.n_rhs} RHS calls {t_si:.2f} s; "
+            f"dimensionless {nd.n_rhs} RHS calls {t_nd:.2f} s "
+            f"(ratio {si.n_rhs / nd.n_rhs:.2f})"
+        )
 
-    print("\nthe circuit's step limit, both integrators at rtol 1e-5 on the paper's point "
-          "(1580, 0.011):")
+    print(
+        "\nthe circuit's step limit, both integrators at rtol 1e-5 on the paper's point "
+        "(1580, 0.011):"
+    )
     for label, factor in (("the paper's motor", 1.0), ("a tenth of the inductance", 0.1)):
         base = solver.Parameters.from_ratios(stiffness_ratio=1580.0, gap=0.011)
         p = dataclasses.replace(base, l=base.l * factor)
         cells = []
         for integrator in solver.INTEGRATORS:
-            t, r = best_of(lambda p=p, i=integrator: solver.simulate(p, integrator=i, rtol=1e-5),
-                           args.repeat)  # fmt: skip
+            t, r = best_of(
+                lambda p=p, i=integrator: solver.simulate(p, integrator=i, rtol=1e-5), args.repeat
+            )
             cells.append(f"{integrator} {r.n_steps:,} steps {1e3 * t:.2f} ms")
         print(f"  {label}: " + "; ".join(cells))
 
     print("\ntargets:")
     verdict = lambda ok: "met" if ok else "NOT met"  # noqa: E731
     batch_ms = 1e3 * t_batch / 4
-    print(f"  event <= {TARGET_MS} ms per run: simulate() {verdict(mean_ms <= TARGET_MS)} "
-          f"({mean_ms:.3f} ms), simulate_batch {verdict(batch_ms <= TARGET_MS)} "
-          f"({batch_ms:.3f} ms)")
-    print(f"  >= {TARGET_RK4:g}x the paper scheme: {verdict(ratios.min() >= TARGET_RK4)} "
-          f"(min {ratios.min():.1f}x)")
+    print(
+        f"  event <= {TARGET_MS} ms per run: simulate() {verdict(mean_ms <= TARGET_MS)} "
+        f"({mean_ms:.3f} ms), simulate_batch {verdict(batch_ms <= TARGET_MS)} "
+        f"({batch_ms:.3f} ms)"
+    )
+    print(
+        f"  >= {TARGET_RK4:g}x the paper scheme: {verdict(ratios.min() >= TARGET_RK4)} "
+        f"(min {ratios.min():.1f}x)"
+    )
     if not args.no_scipy:
-        print(f"  >= {TARGET_SCIPY:g}x SciPy: {verdict(sp_ratios.min() >= TARGET_SCIPY)} "
-              f"(min {sp_ratios.min():.0f}x)")
-    print(f"  within {TARGET_ERR:g} of docs/MODEL.md, counts exact: "
-          f"{verdict(worst <= TARGET_ERR and exact)} (worst {worst:.1e})")
+        print(
+            f"  >= {TARGET_SCIPY:g}x SciPy: {verdict(sp_ratios.min() >= TARGET_SCIPY)} "
+            f"(min {sp_ratios.min():.0f}x)"
+        )
+    print(
+        f"  within {TARGET_ERR:g} of docs/MODEL.md, counts exact: "
+        f"{verdict(worst <= TARGET_ERR and exact)} (worst {worst:.1e})"
+    )
 
 
 if __name__ == "__main__":

@@ -37,8 +37,9 @@ DEFAULT_COMMAND = ["scripts/bench_solver.py", "--json"]
 
 
 def git(*args: str, cwd: Path = ROOT) -> str:
-    return subprocess.run(["git", *args], cwd=cwd, check=True, capture_output=True,
-                          text=True).stdout.strip()  # fmt: skip
+    return subprocess.run(
+        ["git", *args], cwd=cwd, check=True, capture_output=True, text=True
+    ).stdout.strip()
 
 
 def command_line(command: list[str]) -> list[str]:
@@ -83,8 +84,9 @@ def compare(base: str, rounds: int, command: list[str]) -> None:
                 (tmp_path / f"run-{name}").mkdir()
 
             def run(name: str) -> dict[str, float]:
-                return run_once(argv, trees[name], tmp_path / f"numba-{name}",
-                                tmp_path / f"run-{name}")  # fmt: skip
+                return run_once(
+                    argv, trees[name], tmp_path / f"numba-{name}", tmp_path / f"run-{name}"
+                )
 
             print(f"command: {' '.join(command)}  (harness from this tree)")
             print(f"base:    {base} = {sha[:10]}")
@@ -105,14 +107,18 @@ def compare(base: str, rounds: int, command: list[str]) -> None:
 def report(samples: dict[str, list[dict[str, float]]]) -> None:
     metrics = [m for m in samples["current"][0] if m in samples["base"][0]]
     width = max(len(m) for m in metrics)
-    print(f"\n{'metric':<{width}} {'base':>10} {'current':>10} {'current/base':>13}"
-          f"   (medians; range over rounds)")  # fmt: skip
+    print(
+        f"\n{'metric':<{width}} {'base':>10} {'current':>10} {'current/base':>13}"
+        f"   (medians; range over rounds)"
+    )
     for m in metrics:
         b = [s[m] for s in samples["base"]]
         c = [s[m] for s in samples["current"]]
         mb, mc = statistics.median(b), statistics.median(c)
-        print(f"{m:<{width}} {mb:10.3f} {mc:10.3f} {mc / mb:13.3f}   "
-              f"base {min(b):.3f}-{max(b):.3f}, current {min(c):.3f}-{max(c):.3f}")
+        print(
+            f"{m:<{width}} {mb:10.3f} {mc:10.3f} {mc / mb:13.3f}   "
+            f"base {min(b):.3f}-{max(b):.3f}, current {min(c):.3f}-{max(c):.3f}"
+        )
     only = sorted(set(samples["base"][0]) ^ set(samples["current"][0]))
     if only:
         print(f"(metrics in one revision only, not compared: {', '.join(only)})")

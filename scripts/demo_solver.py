@@ -25,8 +25,10 @@ def main() -> None:
     args = ap.parse_args()
     solver.simulate(T=0.01)  # compile (or load from cache) before timing
     solver.simulate(T=0.01, method="paper_rk4")
-    head = f"{'method':<10} {'pi_imp (W)':>12} {'pi_elec (W)':>12} {'impacts':>8} " \
-           f"{'sliding':>8} {'slide (s)':>9} {'steps':>9} {'wall (ms)':>10}"  # fmt: skip
+    head = (
+        f"{'method':<10} {'pi_imp (W)':>12} {'pi_elec (W)':>12} {'impacts':>8} "
+        f"{'sliding':>8} {'slide (s)':>9} {'steps':>9} {'wall (ms)':>10}"
+    )
     for label, ratio, gap in CASES:
         p = solver.Parameters.from_ratios(stiffness_ratio=ratio, gap=gap)
         print(f"\n{label}: k_h1/m_h = {ratio:g} rad^2/s^2, g = {gap:g} m, T = {args.T:g} s")
@@ -35,8 +37,10 @@ def main() -> None:
             t0 = time.perf_counter()
             r = solver.simulate(p, method=method, T=args.T)
             ms = 1e3 * (time.perf_counter() - t0)
-            print(f"{method:<10} {r.pi_imp:12.3f} {r.pi_elec:12.6f} {r.n_imp:8d} "
-                  f"{r.n_slide:8d} {r.slide_time:9.4f} {r.n_steps:9d} {ms:10.1f}")  # fmt: skip
+            print(
+                f"{method:<10} {r.pi_imp:12.3f} {r.pi_elec:12.6f} {r.n_imp:8d} "
+                f"{r.n_slide:8d} {r.slide_time:9.4f} {r.n_steps:9d} {ms:10.1f}"
+            )
             if not r.ok:
                 print(f"  status {r.status.name}: {r.message}")
 

@@ -49,13 +49,15 @@ VARIANTS = (
     Variant("corrected", "corrected", ()),
     Variant("printed_rail", "printed rail friction", ("model.rail_friction=printed",)),
     Variant("printed_velocity", "printed contact velocity", ("model.contact_velocity=printed",)),
-    Variant("both_printed", "both printed", ("model.rail_friction=printed",
-                                             "model.contact_velocity=printed")),
+    Variant(
+        "both_printed",
+        "both printed",
+        ("model.rail_friction=printed", "model.contact_velocity=printed"),
+    ),
     Variant("position", "position-form impact power", ("solver.impact_power=position",)),
-    Variant("barrier_force", "barrier-force impact power",
-            ("solver.impact_power=barrier_force",)),
+    Variant("barrier_force", "barrier-force impact power", ("solver.impact_power=barrier_force",)),
     Variant("paper_printed", "every printed form", ("model=paper_printed",)),
-)  # fmt: skip
+)
 BY_NAME = {v.name: v for v in VARIANTS}
 # The RK4 comparison's reduced studies (a full RK4 study would take 40x the event's time).
 RK4_SENSITIVITY = ("sweep.mass_ratio=[0.4]",)
@@ -86,43 +88,73 @@ def store_for(results: Path, sweep: str, overrides: tuple[str, ...]) -> Path:
 def run_study(results: Path, sweep: str, overrides: tuple[str, ...], log: Path) -> Path:
     """One study through the pipeline's CLI (resuming or reusing its store); its path."""
     url = store_for(results, sweep, overrides)
-    cmd = [sys.executable, "-m", "pipeline", f"sweep={sweep}", *overrides, f"store={url}",
-           "report=false", "progress=false"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "pipeline",
+        f"sweep={sweep}",
+        *overrides,
+        f"store={url}",
+        "report=false",
+        "progress=false",
+    ]
     t0 = time.perf_counter()
     with log.open("a") as fh:
         fh.write(f"$ {' '.join(cmd[1:])}\n")
         fh.flush()
         code = subprocess.run(cmd, cwd=ROOT, stdout=fh, stderr=subprocess.STDOUT).returncode
     took = time.perf_counter() - t0
-    print(f"  {sweep:<11} {' '.join(overrides) or '(defaults)':<62} {took:6.1f} s  {url.name}",
-          flush=True)  # fmt: skip
+    print(
+        f"  {sweep:<11} {' '.join(overrides) or '(defaults)':<62} {took:6.1f} s  {url.name}",
+        flush=True,
+    )
     if code != 0:
-        raise SystemExit(f"error: the study {sweep} {' '.join(overrides)} failed (exit "
-                         f"{code}); its output is in {log}")
+        raise SystemExit(
+            f"error: the study {sweep} {' '.join(overrides)} failed (exit "
+            f"{code}); its output is in {log}"
+        )
     return url
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--results", type=Path, default=ROOT / "results",
-                    help="where the stores are (default: results/, the pipeline's own)")
-    ap.add_argument("--out", type=Path, default=None,
-                    help="where reproduction.md and its figures go "
-                         "(default: RESULTS/reproduction)")
-    ap.add_argument("--variants", default=",".join(v.name for v in VARIANTS),
-                    help="comma-separated variants (default: all)")
+    ap.add_argument(
+        "--results",
+        type=Path,
+        default=ROOT / "results",
+        help="where the stores are (default: results/, the pipeline's own)",
+    )
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="where reproduction.md and its figures go (default: RESULTS/reproduction)",
+    )
+    ap.add_argument(
+        "--variants",
+        default=",".join(v.name for v in VARIANTS),
+        help="comma-separated variants (default: all)",
+    )
     ap.add_argument("--no-rk4", action="store_true", help="skip the RK4 comparison")
-    ap.add_argument("--analyse-only", action="store_true",
-                    help="run nothing: analyse the stores already there")
-    ap.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
-                    help="a pipeline override for every study, e.g. cluster=serial "
-                         "(repeatable)")
+    ap.add_argument(
+        "--analyse-only", action="store_true", help="run nothing: analyse the stores already there"
+    )
+    ap.add_argument(
+        "--override",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a pipeline override for every study, e.g. cluster=serial (repeatable)",
+    )
     for sweep in ("sensitivity", "robust"):
-        ap.add_argument(f"--{sweep}-override", action="append", default=[],
-                        metavar="KEY=VALUE",
-                        help=f"an override for the {sweep} studies only, e.g. a smaller "
-                             "grid (repeatable)")
-    args = ap.parse_args(argv)  # fmt: skip
+        ap.add_argument(
+            f"--{sweep}-override",
+            action="append",
+            default=[],
+            metavar="KEY=VALUE",
+            help=f"an override for the {sweep} studies only, e.g. a smaller grid (repeatable)",
+        )
+    args = ap.parse_args(argv)
     names = [n.strip() for n in args.variants.split(",") if n.strip()]
     unknown = sorted(set(names) - set(BY_NAME))
     if unknown:
@@ -134,8 +166,9 @@ def main(argv: list[str] | None = None) -> int:
     results.mkdir(parents=True, exist_ok=True)
     out.mkdir(parents=True, exist_ok=True)
     log = results / "reproduction-runs.log"
-    extra = {s: (*args.override, *getattr(args, f"{s}_override")) for s in ("sensitivity",
-                                                                           "robust")}
+    extra = {
+        s: (*args.override, *getattr(args, f"{s}_override")) for s in ("sensitivity", "robust")
+    }
     variants = [BY_NAME[n] for n in names]
 
     from pipeline.reproduction import analyse, choose_rk4_variant, measure, write
@@ -148,13 +181,19 @@ def main(argv: list[str] | None = None) -> int:
         url = store_for(results, sweep, overrides)
         if not url.exists():
             hint = " or pass --no-rk4" if what == "RK4" else ""
-            raise SystemExit(f"error: no store for {what} {sweep} ({url.name}); run without "
-                             f"--analyse-only{hint}")  # fmt: skip
+            raise SystemExit(
+                f"error: no store for {what} {sweep} ({url.name}); run without --analyse-only{hint}"
+            )
         return url
 
     print("the event method, per variant:")
-    stores = {v.name: {sweep: study(sweep, (*v.overrides, *extra[sweep]), v.name)
-                       for sweep in ("sensitivity", "robust")} for v in variants}  # fmt: skip
+    stores = {
+        v.name: {
+            sweep: study(sweep, (*v.overrides, *extra[sweep]), v.name)
+            for sweep in ("sensitivity", "robust")
+        }
+        for v in variants
+    }
     measured = measure(stores, names)
     rk4 = None
     if not args.no_rk4:
@@ -175,6 +214,7 @@ if __name__ == "__main__":
     try:
         raise SystemExit(main())
     except KeyboardInterrupt:
-        print("interrupted: every finished block is kept; the same command resumes",
-              file=sys.stderr)  # fmt: skip
+        print(
+            "interrupted: every finished block is kept; the same command resumes", file=sys.stderr
+        )
         raise SystemExit(130) from None

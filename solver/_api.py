@@ -38,38 +38,46 @@ IMPACT_POWERS = ("penetration", "position", "barrier_force")
 # injects energy).  ``contact_velocity``: the velocity whose sign decides contact, the
 # exact v = h_dot - D alpha_dot sin(alpha) or eq. (13)'s printed h_dot - D alpha_dot
 # cos(alpha) (the contact force's damper always acts on v, as eqs. 11-12 print it).
-MODEL_SWITCHES: Mapping[str, tuple[str, ...]] = MappingProxyType({
-    "rail_friction": ("dissipative", "printed"),
-    "contact_velocity": ("exact", "printed"),
-})  # fmt: skip
+MODEL_SWITCHES: Mapping[str, tuple[str, ...]] = MappingProxyType(
+    {
+        "rail_friction": ("dissipative", "printed"),
+        "contact_velocity": ("exact", "printed"),
+    }
+)
 DEFAULT_MODEL: Mapping[str, str] = MappingProxyType({k: v[0] for k, v in MODEL_SWITCHES.items()})
 
 # Method options and their defaults.  rtol is the event method's relative tolerance; each
 # state's error is weighted by rtol * max(scale, |y|) with scales (1 rad, nu/k_e, nu/r,
 # Delta, Delta nu/k_e), so it is also the absolute tolerance in those units.
-EVENT_OPTIONS: Mapping[str, Any] = MappingProxyType({
-    "integrator": "dopri5",  # the step: see _EVENT_TABLEAUS
-    "rtol": None,  # None: the integrator's own, DEFAULT_RTOL
-    "max_steps": 1_000_000,
-    "max_switches": 100_000,
-    "max_step": math.inf,
-    "audit": False,
-})
-PAPER_OPTIONS: Mapping[str, Any] = MappingProxyType({
-    "dt_free": 1e-4,
-    "dt_impact": 1e-5,
-    "approach": 1e-3,
-    "max_steps": 50_000_000,
-})
+EVENT_OPTIONS: Mapping[str, Any] = MappingProxyType(
+    {
+        "integrator": "dopri5",  # the step: see _EVENT_TABLEAUS
+        "rtol": None,  # None: the integrator's own, DEFAULT_RTOL
+        "max_steps": 1_000_000,
+        "max_switches": 100_000,
+        "max_step": math.inf,
+        "audit": False,
+    }
+)
+PAPER_OPTIONS: Mapping[str, Any] = MappingProxyType(
+    {
+        "dt_free": 1e-4,
+        "dt_impact": 1e-5,
+        "approach": 1e-3,
+        "max_steps": 50_000_000,
+    }
+)
 _PI_CONTROL_BETA = 0.04  # Hairer's DOPRI5 value
 # The event method's steps (solver/_tableau.py says which to use when, with the
 # measurements): the explicit Dormand-Prince 5(4), the default, whose steps the armature
 # circuit's stability bounds to ~2 ms on the paper's motor, and the IMEX ARK5(4)8L[2]SA,
 # implicit in the circuit, which no such bound holds.
-_EVENT_TABLEAUS: Mapping[str, Any] = MappingProxyType({
-    "ark548": event_tableau(ARK548),
-    "dopri5": event_tableau(DOPRI5),
-})  # fmt: skip
+_EVENT_TABLEAUS: Mapping[str, Any] = MappingProxyType(
+    {
+        "ark548": event_tableau(ARK548),
+        "dopri5": event_tableau(DOPRI5),
+    }
+)
 INTEGRATORS = tuple(_EVENT_TABLEAUS)
 # Each integrator's default rtol: the loosest at which the grazing designs of
 # tests/test_grazing.py keep exact counts (the study's most demanding accuracy), which puts
@@ -114,16 +122,28 @@ def _velocity_mix(spec: SolverSpec) -> float:
 
 def _event_options(spec: SolverSpec) -> EventOptions:
     opts = dict(spec.options)
-    return EventOptions(float(spec.T), float(opts["rtol"]), int(opts["max_steps"]),
-                        int(opts["max_switches"]), float(opts["max_step"]), _PI_CONTROL_BETA,
-                        _velocity_mix(spec), spec.impact_power == "barrier_force")  # fmt: skip
+    return EventOptions(
+        float(spec.T),
+        float(opts["rtol"]),
+        int(opts["max_steps"]),
+        int(opts["max_switches"]),
+        float(opts["max_step"]),
+        _PI_CONTROL_BETA,
+        _velocity_mix(spec),
+        spec.impact_power == "barrier_force",
+    )
 
 
 def _paper_options(spec: SolverSpec) -> PaperOptions:
     opts = dict(spec.options)
-    return PaperOptions(float(spec.T), float(opts["dt_free"]), float(opts["dt_impact"]),
-                        float(opts["approach"]), int(opts["max_steps"]),
-                        _velocity_mix(spec))  # fmt: skip
+    return PaperOptions(
+        float(spec.T),
+        float(opts["dt_free"]),
+        float(opts["dt_impact"]),
+        float(opts["approach"]),
+        int(opts["max_steps"]),
+        _velocity_mix(spec),
+    )
 
 
 def _run_event(row, spec, rec, out) -> None:
@@ -160,10 +180,12 @@ class _Method:
 
 
 # The one registry of methods: a new method is an entry here (and its kernels).
-_METHODS: Mapping[str, _Method] = MappingProxyType({
-    "event": _Method(EVENT_OPTIONS, _check_event, _run_event, _batch_event),
-    "paper_rk4": _Method(PAPER_OPTIONS, _check_paper, _run_paper, _batch_paper),
-})  # fmt: skip
+_METHODS: Mapping[str, _Method] = MappingProxyType(
+    {
+        "event": _Method(EVENT_OPTIONS, _check_event, _run_event, _batch_event),
+        "paper_rk4": _Method(PAPER_OPTIONS, _check_paper, _run_paper, _batch_paper),
+    }
+)
 METHODS = tuple(_METHODS)
 
 
@@ -270,8 +292,13 @@ class SolverSpec:
 
     def as_dict(self) -> dict[str, Any]:
         """Plain data: ``{"method", "impact_power", "T", "model": {...}, **options}``."""
-        return {"method": self.method, "impact_power": self.impact_power, "T": self.T,
-                "model": dict(self.model), **dict(self.options)}  # fmt: skip
+        return {
+            "method": self.method,
+            "impact_power": self.impact_power,
+            "T": self.T,
+            "model": dict(self.model),
+            **dict(self.options),
+        }
 
 
 def solver_spec(
@@ -288,8 +315,13 @@ def solver_spec(
     Raises ``ValueError`` (a bad value) or ``TypeError`` (an option the method does not
     take), naming the setting, the value and the rule."""
     t_end, opts = resolve_options(method, impact_power, T, options)
-    return SolverSpec(method, impact_power, t_end, tuple(sorted(opts.items())),
-                      tuple(sorted(resolve_model(model).items())))  # fmt: skip
+    return SolverSpec(
+        method,
+        impact_power,
+        t_end,
+        tuple(sorted(opts.items())),
+        tuple(sorted(resolve_model(model).items())),
+    )
 
 
 def resolve_model(model: Mapping[str, str] | None) -> dict[str, str]:
@@ -300,26 +332,34 @@ def resolve_model(model: Mapping[str, str] | None) -> dict[str, str]:
         raise TypeError(f"`model` must be a mapping of switches; got {type(model).__name__}")
     unknown = sorted(set(model) - set(MODEL_SWITCHES))
     if unknown:
-        raise TypeError(f"unknown model switch(es) {', '.join(map(repr, unknown))}; valid: "
-                        f"{', '.join(MODEL_SWITCHES)}")  # fmt: skip
+        raise TypeError(
+            f"unknown model switch(es) {', '.join(map(repr, unknown))}; valid: "
+            f"{', '.join(MODEL_SWITCHES)}"
+        )
     for name, choice in model.items():
         if choice not in MODEL_SWITCHES[name]:
-            raise ValueError(f"`{name}` must be one of {', '.join(MODEL_SWITCHES[name])}; got "
-                             f"{choice!r}")  # fmt: skip
+            raise ValueError(
+                f"`{name}` must be one of {', '.join(MODEL_SWITCHES[name])}; got {choice!r}"
+            )
     return {**DEFAULT_MODEL, **model}
 
 
-def _settings(spec: SolverSpec | None, method: str, impact_power: str, T: float,
-              options: Mapping[str, Any], model: Mapping[str, str] | None,
-              ) -> SolverSpec:  # fmt: skip
+def _settings(
+    spec: SolverSpec | None,
+    method: str,
+    impact_power: str,
+    T: float,
+    options: Mapping[str, Any],
+    model: Mapping[str, str] | None,
+) -> SolverSpec:
     if spec is None:
         return solver_spec(method, impact_power, T, model=model, **options)
     if not isinstance(spec, SolverSpec):
         raise TypeError(f"`spec` must be a solver.SolverSpec; got {type(spec).__name__}")
-    if options or model is not None or (method, impact_power, T) != ("event", "penetration",
-                                                                      10.0):  # fmt: skip
-        raise TypeError("give either `spec` or method, impact_power, T, model and options, "
-                        "not both")  # fmt: skip
+    if options or model is not None or (method, impact_power, T) != ("event", "penetration", 10.0):
+        raise TypeError(
+            "give either `spec` or method, impact_power, T, model and options, not both"
+        )
     return spec
 
 
@@ -389,8 +429,11 @@ def _pi_imp(out: np.ndarray, impact_power: str) -> np.ndarray:
     return out[..., _IMPACT_SLOTS[impact_power]]
 
 
-_IMPACT_SLOTS = {"penetration": L.O_PI_IMP_PEN, "position": L.O_PI_IMP_POS,
-                 "barrier_force": L.O_PI_IMP_BAR}  # fmt: skip
+_IMPACT_SLOTS = {
+    "penetration": L.O_PI_IMP_PEN,
+    "position": L.O_PI_IMP_POS,
+    "barrier_force": L.O_PI_IMP_BAR,
+}
 
 
 def simulate(

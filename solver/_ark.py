@@ -155,13 +155,11 @@ def _hermite_states(y0, k, h, theta, q, out):
         sy0 = hh * f0[vel]
         sy1 = hh * f1[vel]
         out[pos] = p0 * y0[pos] + p1 * y1[pos] + d0 * dy0 + d1 * dy1 + s0 * sy0 + s1 * sy1
-        out[vel] = (gp * (y1[pos] - y0[pos]) + gd0 * dy0 + gd1 * dy1 + gs0 * sy0
-                    + gs1 * sy1) / h  # fmt: skip
+        out[vel] = (gp * (y1[pos] - y0[pos]) + gd0 * dy0 + gd1 * dy1 + gs0 * sy0 + gs1 * sy1) / h
     inv_l = q[Q_INV_L]
     sc0 = -hh * (q[Q_R] * f0[2] + q[Q_KE] * f0[1]) * inv_l
     sc1 = -hh * (q[Q_R] * f1[2] + q[Q_KE] * f1[1]) * inv_l
-    out[2] = (p0 * y0[2] + p1 * y1[2] + d0 * h * f0[2] + d1 * h * f1[2] + s0 * sc0
-              + s1 * sc1)  # fmt: skip
+    out[2] = p0 * y0[2] + p1 * y1[2] + d0 * h * f0[2] + d1 * h * f1[2] + s0 * sc0 + s1 * sc1
     out[I_SIN] = math.sin(out[0])
     out[I_COS] = math.cos(out[0])
 
@@ -182,8 +180,12 @@ def hermite_dense(y0, k, h, theta, mode, q, n, out):
     _hermite_states(y0, k, h, theta, q, out)
     if n > N_STATE:
         dt = theta * h
-        out[N_STATE] = y0[N_STATE] + q[Q_NU] * (
-            q[Q_NU] * dt - q[Q_KE] * (out[0] - y0[0]) - q[Q_L] * (out[2] - y0[2])) / q[Q_R]
+        out[N_STATE] = (
+            y0[N_STATE]
+            + q[Q_NU]
+            * (q[Q_NU] * dt - q[Q_KE] * (out[0] - y0[0]) - q[Q_L] * (out[2] - y0[2]))
+            / q[Q_R]
+        )
         node = np.empty(N_STATE)
         rates = np.empty(N_STATE)
         diss = 0.0

@@ -79,8 +79,12 @@ class _Normalise(ast.NodeTransformer):
     def _body(self, node: ast.AST) -> ast.AST:
         self.generic_visit(node)
         body = node.body  # type: ignore[attr-defined]
-        if (body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant)
-                and isinstance(body[0].value.value, str)):
+        if (
+            body
+            and isinstance(body[0], ast.Expr)
+            and isinstance(body[0].value, ast.Constant)
+            and isinstance(body[0].value.value, str)
+        ):
             body = body[1:]
         node.body = body or [ast.Pass()]  # type: ignore[attr-defined]
         return node
@@ -165,8 +169,9 @@ def _user_cache_dir() -> Path:
         return Path(base) / "numba"
 
 
-def candidates(digest: str, cache_dir: str = "", package_dir: Path = _HERE,
-               user_dir: Path | None = None) -> Iterator[Path]:  # fmt: skip
+def candidates(
+    digest: str, cache_dir: str = "", package_dir: Path = _HERE, user_dir: Path | None = None
+) -> Iterator[Path]:
     """The keyed directories to try, in order (see the module docstring)."""
     key = digest[:16]
     if cache_dir:

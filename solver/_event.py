@@ -125,20 +125,37 @@ def event_tableau(tab: ButcherTableau | AdditiveTableau) -> EventTableau:
     own f(y1) and continuous extension (``_ark``)."""
     if isinstance(tab, AdditiveTableau):
         s = tab.stages
-        return EventTableau(IMEX, _frozen(tab.a), _frozen(np.tril(tab.ai - tab.a, -1)),
-                            _frozen(tab.b), _frozen(tab.e), tab.gamma,
-                            _frozen(np.zeros((0, 0))), tab.controller_exponent, s + 2)
+        return EventTableau(
+            IMEX,
+            _frozen(tab.a),
+            _frozen(np.tril(tab.ai - tab.a, -1)),
+            _frozen(tab.b),
+            _frozen(tab.e),
+            tab.gamma,
+            _frozen(np.zeros((0, 0))),
+            tab.controller_exponent,
+            s + 2,
+        )
     if not tab.fsal:
         raise ValueError(
             f"the event integrator needs an FSAL tableau (its last stage f(y1) is reused as "
             f"the next step's first); {tab.name!r} is not FSAL"
         )
     if tab.error_order < 1 or not np.any(tab.e):
-        raise ValueError(f"the event integrator needs an embedded error estimate; "
-                         f"{tab.name!r} has none")  # fmt: skip
-    return EventTableau(EXPLICIT, _frozen(tab.a), _frozen(np.zeros((0, 0))), _frozen(tab.b),
-                        _frozen(tab.e), 0.0, _frozen(tab.dense), tab.controller_exponent,
-                        tab.stages)  # fmt: skip
+        raise ValueError(
+            f"the event integrator needs an embedded error estimate; {tab.name!r} has none"
+        )
+    return EventTableau(
+        EXPLICIT,
+        _frozen(tab.a),
+        _frozen(np.zeros((0, 0))),
+        _frozen(tab.b),
+        _frozen(tab.e),
+        0.0,
+        _frozen(tab.dense),
+        tab.controller_exponent,
+        tab.stages,
+    )
 
 
 @kernel(inline="always", fastmath={"contract"})
@@ -312,8 +329,12 @@ def _hermite_minimum(c0, c1, m0, m1):
             th = -m0 / (m1 - m0)
     t2 = th * th
     t3 = t2 * th
-    return ((2.0 * t3 - 3.0 * t2 + 1.0) * c0 + (t3 - 2.0 * t2 + th) * m0
-            + (-2.0 * t3 + 3.0 * t2) * c1 + (t3 - t2) * m1)  # fmt: skip
+    return (
+        (2.0 * t3 - 3.0 * t2 + 1.0) * c0
+        + (t3 - 2.0 * t2 + th) * m0
+        + (-2.0 * t3 + 3.0 * t2) * c1
+        + (t3 - t2) * m1
+    )
 
 
 @kernel(fastmath={"contract"})
@@ -360,8 +381,11 @@ def may_hide_exit(mode, y0, y1, k, q):
     with the values it needs next; the caller has already seen v rise through 0 for free
     (from the v it carries from step to step)."""
     if mode == FREE:
-        return (penetration(y0, q) > 0.0 and hammer_velocity(y0, q) < 0.0
-                and hammer_velocity(y1, q) > 0.0)  # fmt: skip
+        return (
+            penetration(y0, q) > 0.0
+            and hammer_velocity(y0, q) < 0.0
+            and hammer_velocity(y1, q) > 0.0
+        )
     if mode == CONTACT:
         if q[Q_VMIX] != 0.0:  # edge -delta, rate -v
             return hammer_velocity(y0, q) > 0.0 > hammer_velocity(y1, q)
@@ -442,13 +466,25 @@ def close_phase(tally, mode, t_b, t_e, delta_b, delta_e, ki, gap, damper):
             dur = t_e - t_b
             pen = ki * (delta_e * delta_e - delta_b * delta_b) / (2.0 * dur)
             pos = ki * ((delta_e - gap) ** 2 - (delta_b - gap) ** 2) / (2.0 * dur)
-            return Tally(tally.n_imp + 1.0, tally.n_slide, tally.sum_pen + pen,
-                         tally.sum_pos + pos, tally.slide_time, tally.max_pen,
-                         tally.sum_bar + pen + damper / dur)  # fmt: skip
+            return Tally(
+                tally.n_imp + 1.0,
+                tally.n_slide,
+                tally.sum_pen + pen,
+                tally.sum_pos + pos,
+                tally.slide_time,
+                tally.max_pen,
+                tally.sum_bar + pen + damper / dur,
+            )
         if mode == SLIDING:
-            return Tally(tally.n_imp, tally.n_slide + 1.0, tally.sum_pen, tally.sum_pos,
-                         tally.slide_time + (t_e - t_b), tally.max_pen,
-                         tally.sum_bar)  # fmt: skip
+            return Tally(
+                tally.n_imp,
+                tally.n_slide + 1.0,
+                tally.sum_pen,
+                tally.sum_pos,
+                tally.slide_time + (t_e - t_b),
+                tally.max_pen,
+                tally.sum_bar,
+            )
     return tally
 
 
@@ -520,11 +556,41 @@ def _driver(imex):
             n_steps += 1
             if imex:
                 if audit:
-                    err2 = ark_step(y, h, mode, q, a, tab.ad, tab.b, e, tab.gamma, k, fi, y1,
-                                    scale, rtol, N_STATE + N_AUDIT)  # fmt: skip
+                    err2 = ark_step(
+                        y,
+                        h,
+                        mode,
+                        q,
+                        a,
+                        tab.ad,
+                        tab.b,
+                        e,
+                        tab.gamma,
+                        k,
+                        fi,
+                        y1,
+                        scale,
+                        rtol,
+                        N_STATE + N_AUDIT,
+                    )
                 else:
-                    err2 = ark_step(y, h, mode, q, a, tab.ad, tab.b, e, tab.gamma, k, fi, y1,
-                                    scale, rtol, N_STATE)  # fmt: skip
+                    err2 = ark_step(
+                        y,
+                        h,
+                        mode,
+                        q,
+                        a,
+                        tab.ad,
+                        tab.b,
+                        e,
+                        tab.gamma,
+                        k,
+                        fi,
+                        y1,
+                        scale,
+                        rtol,
+                        N_STATE,
+                    )
             elif audit:
                 err2 = rk_step(y, h, mode, q, a, e, k, y1, scale, rtol, N_STATE + N_AUDIT)
             else:
@@ -608,8 +674,9 @@ def _driver(imex):
             else:
                 # (no projection of sin/cos here: it would move the state off the bracket's
                 # invalid end; the next accepted step projects)
-                theta = locate_switch(y, k, h, mode, edge, q, tab, n, g0, g1, th_hi,
-                                      1e-14 * (1.0 + t), ysw)  # fmt: skip
+                theta = locate_switch(
+                    y, k, h, mode, edge, q, tab, n, g0, g1, th_hi, 1e-14 * (1.0 + t), ysw
+                )
                 if bar and mode == CONTACT:
                     v2 += _v2_integral(y, k, h, theta, tab, q, gtmp)
             t_sw = t + theta * h
@@ -623,8 +690,9 @@ def _driver(imex):
                 fb = rhs(ysw, mode, q, y1)
             n_rec = record(rec, n_rec, t_sw, ysw, mode, fb)
 
-            tally = deeper(close_phase(tally, mode, t_phase, t_sw, delta_b, delta, ki, gap,
-                                       ci * v2), -delta)  # fmt: skip
+            tally = deeper(
+                close_phase(tally, mode, t_phase, t_sw, delta_b, delta, ki, gap, ci * v2), -delta
+            )
             v2 = 0.0
 
             new_mode = classify(ysw, q, mode, v_tol)

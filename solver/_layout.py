@@ -44,8 +44,27 @@ ST_OK, ST_MAX_STEPS, ST_NONFINITE, ST_ZENO, ST_STEP_TOO_SMALL = (int(s) for s in
 
 # Output row slots.
 (
-    O_PI_IMP_PEN, O_PI_IMP_POS, O_PI_ELEC, O_N_IMP, O_N_SLIDE, O_SLIDE_TIME, O_MAX_PEN,
-    O_N_STEPS, O_N_REJECTED, O_N_SWITCHES, O_STATUS, O_T_END,
-    O_Y0, O_Y1, O_Y2, O_Y3, O_Y4, O_W_IN, O_W_DISS, O_W_BARRIER, O_N_RECORD, O_PI_IMP_BAR,
-) = range(22)  # fmt: skip
+    O_PI_IMP_PEN,
+    O_PI_IMP_POS,
+    O_PI_ELEC,
+    O_N_IMP,
+    O_N_SLIDE,
+    O_SLIDE_TIME,
+    O_MAX_PEN,
+    O_N_STEPS,
+    O_N_REJECTED,
+    O_N_SWITCHES,
+    O_STATUS,
+    O_T_END,
+    O_Y0,
+    O_Y1,
+    O_Y2,
+    O_Y3,
+    O_Y4,
+    O_W_IN,
+    O_W_DISS,
+    O_W_BARRIER,
+    O_N_RECORD,
+    O_PI_IMP_BAR,
+) = range(22)
 N_OUT = 22

@@ -62,9 +62,29 @@ P = {name: i for i, name in enumerate(FIELDS)}
 
 # Indices of the derived-constant array q, built once per run by ``derive``.
 (
-    Q_NU, Q_R, Q_L, Q_JM, Q_BM, Q_KE, Q_CPIN_D2, Q_CEXT_D2, Q_CINT, Q_KH1, Q_KH3, Q_KI, Q_CI,
-    Q_MC_D2, Q_M_D2, Q_MH, Q_D, Q_GAP, Q_INV_L, Q_INV_MH, Q_MH_D, Q_VMIX,
-) = range(22)  # fmt: skip
+    Q_NU,
+    Q_R,
+    Q_L,
+    Q_JM,
+    Q_BM,
+    Q_KE,
+    Q_CPIN_D2,
+    Q_CEXT_D2,
+    Q_CINT,
+    Q_KH1,
+    Q_KH3,
+    Q_KI,
+    Q_CI,
+    Q_MC_D2,
+    Q_M_D2,
+    Q_MH,
+    Q_D,
+    Q_GAP,
+    Q_INV_L,
+    Q_INV_MH,
+    Q_MH_D,
+    Q_VMIX,
+) = range(22)
 N_DERIVED = 22
 # q[Q_VMIX] selects the velocity that decides contact (docs/MODEL.md section 3 item 3):
 # u = h_dot - D alpha_dot (s + f (k - s)), f = 0 the exact v (the default), f = 1 eq. (13)'s
@@ -141,8 +161,9 @@ def _accelerations(y, s, k, q):
     w = y[1]
     h = y[3]
     s_force = q[Q_CINT] * y[4] + h * (q[Q_KH1] + q[Q_KH3] * h * h)
-    r1 = q[Q_KE] * y[2] - w * (q[Q_BM] + q[Q_M_D2] * s * k * w + q[Q_CPIN_D2] * k * k
-                               + q[Q_CEXT_D2] * s * s)  # fmt: skip
+    r1 = q[Q_KE] * y[2] - w * (
+        q[Q_BM] + q[Q_M_D2] * s * k * w + q[Q_CPIN_D2] * k * k + q[Q_CEXT_D2] * s * s
+    )
     r2 = q[Q_MH_D] * k * w * w - s_force
     return s_force, r2, (r1 + q[Q_D] * s * r2) / (q[Q_JM] + q[Q_MC_D2] * s * s)
 

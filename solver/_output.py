@@ -17,7 +17,6 @@ from ._model import N_STATE, Q_KE, Q_L, Q_NU, Q_R
 N_PHYS = 5  # alpha, alpha_dot, c, h, h_dot: what is recorded and returned
 
 
-
 class Recorder(NamedTuple):
     """Trajectory buffers of one capacity, filled row by row; rows beyond the capacity are
     only counted (so a first pass with capacity 0 sizes the buffers of a second)."""
@@ -46,14 +45,22 @@ class Tally(NamedTuple):
 def deeper(tally, depth):
     """``tally`` with the largest penetration raised to ``depth`` (m) if that is deeper."""
     if depth > tally.max_pen:
-        return Tally(tally.n_imp, tally.n_slide, tally.sum_pen, tally.sum_pos,
-                     tally.slide_time, depth, tally.sum_bar)  # fmt: skip
+        return Tally(
+            tally.n_imp,
+            tally.n_slide,
+            tally.sum_pen,
+            tally.sum_pos,
+            tally.slide_time,
+            depth,
+            tally.sum_bar,
+        )
     return tally
 
 
 def new_recorder(cap: int) -> Recorder:
-    return Recorder(np.zeros(cap), np.zeros((cap, N_PHYS)), np.zeros(cap, dtype=np.int8),
-                    np.zeros(cap))  # fmt: skip
+    return Recorder(
+        np.zeros(cap), np.zeros((cap, N_PHYS)), np.zeros(cap, dtype=np.int8), np.zeros(cap)
+    )
 
 
 @kernel()
@@ -75,8 +82,7 @@ def record(rec, idx, t, y, mode, fb):
 
 
 @kernel(fastmath={"contract"})
-def write_metrics(out, q, status, t_end, t, y, c0, n, tally, n_steps, n_rej, n_sw, n_rec,
-                  with_bar):
+def write_metrics(out, q, status, t_end, t, y, c0, n, tally, n_steps, n_rej, n_sw, n_rec, with_bar):
     """Fill one output row (``_layout``); powers are NaN unless the run reached t_end, and
     the barrier-force form is NaN unless ``with_bar`` (it was integrated).
 

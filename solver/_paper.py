@@ -30,7 +30,7 @@ from ._model import (
     Q_VMIX,
     derive,
     rhs_angle,
-)  # fmt: skip
+)
 from ._output import N_PHYS, Tally, no_recorder, record, write_metrics
 
 

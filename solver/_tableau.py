@@ -212,8 +212,7 @@ class AdditiveTableau:
         if not np.isclose(self.e.sum(), 0.0, rtol=0, atol=1e-14):
             raise ValueError(f"{self.name}: error weights `e` must sum to 0")
         if not np.allclose(self.ai[-1], self.b, rtol=0, atol=1e-15):
-            raise ValueError(f"{self.name}: the last row of `ai` must equal `b` "
-                             f"(stiffly accurate)")  # fmt: skip
+            raise ValueError(f"{self.name}: the last row of `ai` must equal `b` (stiffly accurate)")
         for arr in (self.c, self.a, self.ai, self.b, self.e):
             arr.setflags(write=False)
 

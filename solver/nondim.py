@@ -80,17 +80,15 @@ def to_scaled(y: np.ndarray, p: Parameters) -> np.ndarray:
     """SI state (alpha, alpha_dot, c, h, h_dot) -> scaled state."""
     sc = scales(p)
     return np.array(
-        [y[0], y[1] * sc.time, y[2] / sc.current, y[3] / sc.length,
-         y[4] * sc.time / sc.length]
-    )  # fmt: skip
+        [y[0], y[1] * sc.time, y[2] / sc.current, y[3] / sc.length, y[4] * sc.time / sc.length]
+    )
 
 
 def from_scaled(y: np.ndarray, p: Parameters) -> np.ndarray:
     sc = scales(p)
     return np.array(
-        [y[0], y[1] / sc.time, y[2] * sc.current, y[3] * sc.length,
-         y[4] * sc.length / sc.time]
-    )  # fmt: skip
+        [y[0], y[1] / sc.time, y[2] * sc.current, y[3] * sc.length, y[4] * sc.length / sc.time]
+    )
 
 
 def accelerations(y, g: dict[str, float], fb: float) -> tuple[float, float]:
@@ -102,10 +100,9 @@ def accelerations(y, g: dict[str, float], fb: float) -> tuple[float, float]:
     m21 = -s
     r1 = (
         g["kappa"] * c
-        - w * (g["beta_m"] + g["mu_M"] * s * k * w + g["beta_pin"] * k * k
-               + g["beta_ext"] * s * s)
+        - w * (g["beta_m"] + g["mu_M"] * s * k * w + g["beta_pin"] * k * k + g["beta_ext"] * s * s)
         - g["mu_h"] * fb * s
-    )  # fmt: skip
+    )
     r2 = k * w * w - g["zeta"] * hd - g["omega2"] * h - g["k3"] * h**3 + fb
     det = m11 - m12 * m21
     return (r1 - m12 * r2) / det, (m11 * r2 - m21 * r1) / det
@@ -160,18 +157,28 @@ class ScaledModel(_Model):
         add, hdd = self.accelerations(y, fb)
         delta, v = self.penetration(y), self.velocity(y)
         inside = mode == "contact"
-        return np.array([
-            y[1], add, current_rate(y, self.g), y[4], hdd,
-            delta * v if inside else 0.0,
-            (delta - self.g["gap"]) * v if inside else 0.0,
-            y[2],
-        ])  # fmt: skip
+        return np.array(
+            [
+                y[1],
+                add,
+                current_rate(y, self.g),
+                y[4],
+                hdd,
+                delta * v if inside else 0.0,
+                (delta - self.g["gap"]) * v if inside else 0.0,
+                y[2],
+            ]
+        )
 
 
 def simulate_scaled(
-    params: Parameters | None = None, *, T: float = 10.0, rtol: float = 1e-10,
-    atol: float = 1e-12, impact_power: str = "penetration",
-) -> ReferenceResult:  # fmt: skip
+    params: Parameters | None = None,
+    *,
+    T: float = 10.0,
+    rtol: float = 1e-10,
+    atol: float = 1e-12,
+    impact_power: str = "penetration",
+) -> ReferenceResult:
     """Integrate the scaled problem with SciPy DOP853 and return the metrics in SI."""
     p = Parameters() if params is None else params
     return drive(ScaledModel(p), T, rtol=rtol, atol=atol, impact_power=impact_power)

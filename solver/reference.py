@@ -90,10 +90,15 @@ class _Model:
         m22 = p.m_h
         r1 = (
             p.k_e * c
-            - w * (p.b_m + big_m * d * d * s * k * w + p.c_pin * d * d * k * k
-                   + p.c_ext * d * d * s * s)
+            - w
+            * (
+                p.b_m
+                + big_m * d * d * s * k * w
+                + p.c_pin * d * d * k * k
+                + p.c_ext * d * d * s * s
+            )
             - fb * d * s
-        )  # fmt: skip
+        )
         r2 = p.m_h * d * k * w * w - self.c_int * hd - p.k_h1 * h - self.k_h3 * h**3 + fb
         det = m11 * m22 - m12 * m12
         return (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
@@ -208,12 +213,20 @@ def simulate_scipy(
     if rhs not in ("matrix", "numba"):
         raise ValueError(f"`rhs` must be 'matrix' or 'numba'; got {rhs!r}")
     model = _Model(p, use_numba=(rhs == "numba"))
-    return drive(model, T, rtol=rtol, atol=atol, impact_power=impact_power,
-                 max_switches=max_switches, method=method)  # fmt: skip
+    return drive(
+        model,
+        T,
+        rtol=rtol,
+        atol=atol,
+        impact_power=impact_power,
+        max_switches=max_switches,
+        method=method,
+    )
 
 
-def drive(model, T, *, rtol, atol, impact_power="penetration", max_switches=100_000,
-          method="DOP853"):  # fmt: skip
+def drive(
+    model, T, *, rtol, atol, impact_power="penetration", max_switches=100_000, method="DOP853"
+):
     """Integrate ``model`` (the protocol of ``_Model``: initial_state, state_scale,
     exit_event, classify, penetration, unit_factors, and f(t, y, mode)) over [0, T] s,
     mode by mode, and return the metrics in SI."""
@@ -228,9 +241,15 @@ def drive(model, T, *, rtol, atol, impact_power="penetration", max_switches=100_
     sum_pen = sum_pos = slide_time = max_pen = 0.0
     for _ in range(max_switches):
         sol = solve_ivp(
-            model, (t, t_end), y, method=method, rtol=rtol, atol=atol * scale,
-            events=model.exit_event(mode), args=(mode,),
-        )  # fmt: skip
+            model,
+            (t, t_end),
+            y,
+            method=method,
+            rtol=rtol,
+            atol=atol * scale,
+            events=model.exit_event(mode),
+            args=(mode,),
+        )
         if sol.status == -1:
             raise RuntimeError(f"solve_ivp failed at t={t}: {sol.message}")
         t_new, y_new = sol.t[-1], sol.y[:, -1].copy()

@@ -40,8 +40,9 @@ def install() -> None:
         return
     if os.geteuid() != 0:
         raise Unavailable("the SLURM daemons are not installed, and installing them needs root")
-    done = subprocess.run(["bash", str(ROOT / "scripts" / "install_slurm.sh")],
-                          capture_output=True, text=True)  # fmt: skip
+    done = subprocess.run(
+        ["bash", str(ROOT / "scripts" / "install_slurm.sh")], capture_output=True, text=True
+    )
     if done.returncode != 0 or not all(shutil.which(c) for c in COMMANDS):
         raise Unavailable(f"scripts/install_slurm.sh failed: {done.stderr.strip()[-500:]}")
 
@@ -76,9 +77,18 @@ class LocalSlurm:
         key.write_bytes(os.urandom(1024))
         key.chmod(0o400)
         socket_path = munge / "socket"
-        self._daemon(["munged", "--foreground", "--force", f"--key-file={key}",
-                      f"--socket={socket_path}", f"--log-file={munge / 'log'}",
-                      f"--pid-file={munge / 'pid'}", f"--seed-file={munge / 'seed'}"])  # fmt: skip
+        self._daemon(
+            [
+                "munged",
+                "--foreground",
+                "--force",
+                f"--key-file={key}",
+                f"--socket={socket_path}",
+                f"--log-file={munge / 'log'}",
+                f"--pid-file={munge / 'pid'}",
+                f"--seed-file={munge / 'seed'}",
+            ]
+        )
         self._wait(lambda: socket_path.exists(), timeout, "munged's socket")
         self.conf.write_text(self._conf(socket_path))
         self._daemon(["slurmctld", "-D", "-f", str(self.conf)])
@@ -87,52 +97,62 @@ class LocalSlurm:
 
     def _conf(self, socket_path: Path) -> str:
         host = socket.gethostname().split(".")[0]
-        kib = next(int(line.split()[1]) for line in Path("/proc/meminfo").read_text().splitlines()
-                   if line.startswith("MemTotal:"))  # fmt: skip
+        kib = next(
+            int(line.split()[1])
+            for line in Path("/proc/meminfo").read_text().splitlines()
+            if line.startswith("MemTotal:")
+        )
         r = self.root
-        return "\n".join([
-            "ClusterName=local",
-            f"SlurmctldHost={host}(127.0.0.1)",
-            f"SlurmctldPort={_free_port()}",
-            f"SlurmdPort={_free_port()}",
-            "AuthType=auth/munge",
-            "CredType=cred/munge",
-            f"AuthInfo=socket={socket_path}",
-            "SlurmUser=root",
-            "SlurmdUser=root",
-            f"StateSaveLocation={r / 'state'}",
-            f"SlurmdSpoolDir={r / 'spool'}",
-            f"SlurmctldPidFile={r / 'slurmctld.pid'}",
-            f"SlurmdPidFile={r / 'slurmd.pid'}",
-            f"SlurmctldLogFile={r / 'log' / 'slurmctld.log'}",
-            f"SlurmdLogFile={r / 'log' / 'slurmd.log'}",
-            "ProctrackType=proctrack/linuxproc",
-            "TaskPlugin=task/none",
-            "SelectType=select/cons_tres",
-            "SelectTypeParameters=CR_Core",
-            "MpiDefault=none",
-            "ReturnToService=2",
-            "KillWait=2",  # s from a job's SIGTERM (scancel, its time limit) to its SIGKILL
-            "MinJobAge=300",  # s that an ended job stays listed (squeue --states=all)
-            "JobAcctGatherType=jobacct_gather/none",
-            "AccountingStorageType=accounting_storage/none",
-            f"NodeName={host} NodeAddr=127.0.0.1 CPUs={self.cpus} "
-            f"RealMemory={kib // 1024 // 2} State=UNKNOWN",
-            f"PartitionName={PARTITION} Nodes={host} Default=YES MaxTime=INFINITE State=UP",
-            "",
-        ])  # fmt: skip
+        return "\n".join(
+            [
+                "ClusterName=local",
+                f"SlurmctldHost={host}(127.0.0.1)",
+                f"SlurmctldPort={_free_port()}",
+                f"SlurmdPort={_free_port()}",
+                "AuthType=auth/munge",
+                "CredType=cred/munge",
+                f"AuthInfo=socket={socket_path}",
+                "SlurmUser=root",
+                "SlurmdUser=root",
+                f"StateSaveLocation={r / 'state'}",
+                f"SlurmdSpoolDir={r / 'spool'}",
+                f"SlurmctldPidFile={r / 'slurmctld.pid'}",
+                f"SlurmdPidFile={r / 'slurmd.pid'}",
+                f"SlurmctldLogFile={r / 'log' / 'slurmctld.log'}",
+                f"SlurmdLogFile={r / 'log' / 'slurmd.log'}",
+                "ProctrackType=proctrack/linuxproc",
+                "TaskPlugin=task/none",
+                "SelectType=select/cons_tres",
+                "SelectTypeParameters=CR_Core",
+                "MpiDefault=none",
+                "ReturnToService=2",
+                "KillWait=2",  # s from a job's SIGTERM (scancel, its time limit) to its SIGKILL
+                "MinJobAge=300",  # s that an ended job stays listed (squeue --states=all)
+                "JobAcctGatherType=jobacct_gather/none",
+                "AccountingStorageType=accounting_storage/none",
+                f"NodeName={host} NodeAddr=127.0.0.1 CPUs={self.cpus} "
+                f"RealMemory={kib // 1024 // 2} State=UNKNOWN",
+                f"PartitionName={PARTITION} Nodes={host} Default=YES MaxTime=INFINITE State=UP",
+                "",
+            ]
+        )
 
     def _daemon(self, argv: list[str]) -> None:
         log = open(self.root / "log" / f"{argv[0]}.out", "ab")  # noqa: SIM115 - the daemon's
-        self.procs.append(subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT,
-                                           env=self.env, start_new_session=True))  # fmt: skip
+        self.procs.append(
+            subprocess.Popen(
+                argv, stdout=log, stderr=subprocess.STDOUT, env=self.env, start_new_session=True
+            )
+        )
         log.close()
 
     def _idle(self) -> bool:
         for p in self.procs:
             if p.poll() is not None:
-                raise Unavailable(f"{p.args[0]} exited with {p.returncode}; see its log in "
-                                  f"{self.root / 'log'}: {self.logs()[-2000:]}")  # fmt: skip
+                raise Unavailable(
+                    f"{p.args[0]} exited with {p.returncode}; see its log in "
+                    f"{self.root / 'log'}: {self.logs()[-2000:]}"
+                )
         out = self.run("sinfo", "--noheader", "--format=%t", check=False).stdout
         return out.strip() == "idle"
 
@@ -146,8 +166,9 @@ class LocalSlurm:
 
     def run(self, *argv: str, check: bool = True) -> subprocess.CompletedProcess:
         """A SLURM client command against this cluster."""
-        return subprocess.run(list(argv), capture_output=True, text=True, env=self.env,
-                              check=check, timeout=60)  # fmt: skip
+        return subprocess.run(
+            list(argv), capture_output=True, text=True, env=self.env, check=check, timeout=60
+        )
 
     def jobs(self) -> dict[str, str]:
         """State of each job SLURM lists (ended ones for MinJobAge), by job id."""

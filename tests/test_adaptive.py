@@ -43,10 +43,19 @@ from pipeline.selection import (
 
 # A small real study: 3 x 3 designs, one refinement level, the deterministic case and the
 # noisiest one, short runs.
-SMALL = ["sweep=adaptive", "sweep.cases=[deterministic,kh1_0.4]",
-         "sweep.stiffness_ratio=[957,1580,2360]", "sweep.gap=[0.006,0.011,0.018]",
-         "sweep.n0=8", "sweep.batch=8", "sweep.max_runs=1200", "sweep.refine_levels=1",
-         "solver.T=1.0", "report=false", "progress=false"]  # fmt: skip
+SMALL = [
+    "sweep=adaptive",
+    "sweep.cases=[deterministic,kh1_0.4]",
+    "sweep.stiffness_ratio=[957,1580,2360]",
+    "sweep.gap=[0.006,0.011,0.018]",
+    "sweep.n0=8",
+    "sweep.batch=8",
+    "sweep.max_runs=1200",
+    "sweep.refine_levels=1",
+    "solver.T=1.0",
+    "report=false",
+    "progress=false",
+]
 
 
 @pytest.mark.parametrize("dof", [1, 3, 9, 19, 99, 999, 20_000])
@@ -134,8 +143,17 @@ def _synthetic_study(random: bool = True, pcs: float = 0.95, levels: int = 1) ->
     lattice = make_lattice([1.0, 2.0, 3.0, 4.0], [0.0, 1.0, 2.0, 3.0], levels)
     delta, c, eps = 10.0, 6.0, 0.05
     case = Case(0.1, 0.0, 0.0) if random else Case()
-    return Study((("syn", case),), lattice, schedule(10, 10, 0.25, 20_000), 1.0 - pcs, 20_000,
-                 4, solver.Parameters(), 0, {"syn": Rule(delta, c, eps, random)})  # fmt: skip
+    return Study(
+        (("syn", case),),
+        lattice,
+        schedule(10, 10, 0.25, 20_000),
+        1.0 - pcs,
+        20_000,
+        4,
+        solver.Parameters(),
+        0,
+        {"syn": Rule(delta, c, eps, random)},
+    )
 
 
 def _correct(study: Study, c, evaluated) -> bool:
@@ -189,8 +207,17 @@ class Slippage(Synthetic):
 def _slippage_pcs(n_rep: int = 200) -> tuple[float, int]:
     lattice = make_lattice([1.0, 2.0, 3.0, 4.0], [1.0, 2.0, 3.0, 4.0], 0)
     rule = Rule(10.0, 6.0, 0.05, True)
-    study = Study((("syn", Case(0.1)),), lattice, schedule(10, 10, 0.25, 100_000), 0.05,
-                  100_000, 4, solver.Parameters(), 0, {"syn": rule})  # fmt: skip
+    study = Study(
+        (("syn", Case(0.1)),),
+        lattice,
+        schedule(10, 10, 0.25, 100_000),
+        0.05,
+        100_000,
+        4,
+        solver.Parameters(),
+        0,
+        {"syn": rule},
+    )
     correct = certified = 0
     for rep in range(n_rep):
         c = run_rounds(study, Slippage(study, seed=rep, own=30.0), say=lambda s: None)[0]
@@ -247,8 +274,11 @@ def test_a_driver_killed_mid_round_resumes_to_the_same_answer_bit_for_bit(tmp_pa
     assert cli.run(make(*SMALL, "cluster=serial", f"store={ref_url}")) == 0
     url = str(tmp_path / "killed.zarr")
     args = [*SMALL, "cluster=serial", f"store={url}"]
-    driver = subprocess.Popen([sys.executable, "-m", "pipeline", *args],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    driver = subprocess.Popen(
+        [sys.executable, "-m", "pipeline", *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         t0 = time.time()
         while _rounds_stored(url) < 3 and time.time() - t0 < 120:
@@ -257,8 +287,9 @@ def test_a_driver_killed_mid_round_resumes_to_the_same_answer_bit_for_bit(tmp_pa
         driver.send_signal(signal.SIGKILL)
         driver.wait(timeout=30)
     assert "optimum" not in zarr.open_group(url, mode="r").attrs  # it was killed midway
-    out = subprocess.run([sys.executable, "-m", "pipeline", *args], capture_output=True,
-                         text=True, timeout=300)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-m", "pipeline", *args], capture_output=True, text=True, timeout=300
+    )
     assert out.returncode == 0, out.stderr
     assert "(resumed)" in out.stdout
     assert _optimum(url) == _optimum(ref_url)
@@ -301,16 +332,26 @@ def test_plain_xarray_in_a_fresh_process_reads_the_adaptive_cube(tmp_path):
         "o = json.loads(ds.attrs['optimum'])\n"
         "print(sorted(ds.dims), sorted(o), ds['stiffness_ratio'].dims, int((ds.status >= 0).sum()))"
     )
-    out = subprocess.run([sys.executable, "-c", code, url], capture_output=True, text=True,
-                         check=True, cwd=tmp_path)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-c", code, url], capture_output=True, text=True, check=True, cwd=tmp_path
+    )
     assert "['case', 'design', 'round', 'sample']" in out.stdout
     assert "['deterministic', 'kh1_0.4']" in out.stdout and "('design',)" in out.stdout
     o = _optimum(url)
     ds = xr.open_zarr(url)
     assert int((ds.status >= 0).sum()) == sum(v["runs"] for v in o.values())
     for v in o.values():
-        assert set(v) >= {"stiffness_ratio", "gap", "J", "J_ci", "E_pi_elec", "pcs", "runs",
-                          "indifference", "survivors"}  # fmt: skip
+        assert set(v) >= {
+            "stiffness_ratio",
+            "gap",
+            "J",
+            "J_ci",
+            "E_pi_elec",
+            "pcs",
+            "runs",
+            "indifference",
+            "survivors",
+        }
         assert v["runs"] <= 1200
 
 
@@ -333,8 +374,12 @@ def test_bad_adaptive_settings_fail_clearly_before_any_store(tmp_path, override,
 
 
 def _run(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "pipeline", *SMALL, "cluster=serial", *args],
-                          capture_output=True, text=True, timeout=300)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-m", "pipeline", *SMALL, "cluster=serial", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
 
 
 def test_a_finished_study_is_not_recomputed_and_a_lost_chunk_is(tmp_path):
@@ -355,9 +400,15 @@ def test_a_finished_study_is_not_recomputed_and_a_lost_chunk_is(tmp_path):
 
 def test_a_second_driver_on_the_same_store_is_refused_and_the_first_finishes(tmp_path):
     url = tmp_path / "a.zarr"
-    procs = [subprocess.Popen([sys.executable, "-m", "pipeline", *SMALL, "cluster=serial",
-                               f"store={url}"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                              text=True) for _ in range(3)]  # fmt: skip
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-m", "pipeline", *SMALL, "cluster=serial", f"store={url}"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for _ in range(3)
+    ]
     results = [(p.wait(timeout=300), p.stderr.read()) for p in procs]
     codes = sorted(code for code, _ in results)
     assert codes[0] == 0, results
@@ -380,9 +431,13 @@ def test_a_study_where_no_design_is_feasible_says_so(tmp_path):
 
 def test_ctrl_c_keeps_the_runs_and_exits_130(tmp_path):
     url = tmp_path / "a.zarr"
-    p = subprocess.Popen([sys.executable, "-m", "pipeline", *SMALL, "cluster=serial",
-                          f"store={url}"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True, preexec_fn=sigint_as_at_a_terminal)  # fmt: skip
+    p = subprocess.Popen(
+        [sys.executable, "-m", "pipeline", *SMALL, "cluster=serial", f"store={url}"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=sigint_as_at_a_terminal,
+    )
     t0 = time.time()
     while _rounds_stored(str(url)) < 2 and time.time() - t0 < 120:
         time.sleep(0.01)
@@ -428,10 +483,19 @@ def _torn_write(self, where, values):
 
 @pytest.mark.parametrize(
     "where, nth",
-    [("register", 1), ("register", 3), ("write_points", 1), ("write_points", 4),
-     ("torn write_points", 2), ("_resize", 2), ("_resize", 7), ("write_state", 1),
-     ("write_state", 3), ("finalize", 1)],
-)  # fmt: skip
+    [
+        ("register", 1),
+        ("register", 3),
+        ("write_points", 1),
+        ("write_points", 4),
+        ("torn write_points", 2),
+        ("_resize", 2),
+        ("_resize", 7),
+        ("write_state", 1),
+        ("write_state", 3),
+        ("finalize", 1),
+    ],
+)
 def test_a_driver_stopped_at_any_write_resumes_to_the_same_answer(
     tmp_path, monkeypatch, small_reference, where, nth
 ):
@@ -479,11 +543,12 @@ def test_a_store_held_by_another_run_is_refused_naming_it(tmp_path):
 
 def test_a_killed_holder_leaves_no_lock(tmp_path):
     url = str(tmp_path / "a.zarr")
-    code = ("import sys, time\nfrom pipeline import store\n"
-            "with store.exclusive(sys.argv[1]):\n    print('held', flush=True)\n"
-            "    time.sleep(600)\n")  # fmt: skip
-    holder = subprocess.Popen([sys.executable, "-c", code, url], stdout=subprocess.PIPE,
-                              text=True)  # fmt: skip
+    code = (
+        "import sys, time\nfrom pipeline import store\n"
+        "with store.exclusive(sys.argv[1]):\n    print('held', flush=True)\n"
+        "    time.sleep(600)\n"
+    )
+    holder = subprocess.Popen([sys.executable, "-c", code, url], stdout=subprocess.PIPE, text=True)
     assert holder.stdout.readline().strip() == "held"
     assert _run(f"store={url}").returncode == 2
     holder.send_signal(signal.SIGKILL)
@@ -518,8 +583,7 @@ def test_a_box_larger_than_the_grid_starts_beyond_it_at_the_end_spacing(tmp_path
     assert "15 starting designs" in out.stdout  # 3 x (0.001, the grid's 3 gaps, 0.025)
     ds = xr.open_zarr(url)
     first = ds["added_round"].sel(case="kh1_0.4").values == 1
-    assert sorted(set(np.round(ds["gap"].values[first], 6))) == [0.001, 0.006, 0.011, 0.018,
-                                                                 0.025]  # fmt: skip
+    assert sorted(set(np.round(ds["gap"].values[first], 6))) == [0.001, 0.006, 0.011, 0.018, 0.025]
 
 
 class OutOfOrder:
@@ -609,15 +673,21 @@ def test_a_stop_between_a_resize_and_its_coordinate_resumes(
 @pytest.mark.parametrize(
     "overrides, message",
     [
-        (["sweep.growth=1e-9", "sweep.batch=1", "sweep.max_runs=1000000"],
-         "`sweep.batch` and `sweep.growth` must let the samples reach max_runs in at most "
-         "10,000 rounds"),
-        (["+sweep.box.gap=[0.001,0.026]", "sweep.max_runs=100"],
-         "`sweep.max_runs` must be >= the first round's 120 runs (15 designs"),
-        (["sweep.gap=[0.01]", "+sweep.box.gap=[0,0.05]"],
-         "`sweep.box.gap` must be left out when sweep.gap has a single value"),
+        (
+            ["sweep.growth=1e-9", "sweep.batch=1", "sweep.max_runs=1000000"],
+            "`sweep.batch` and `sweep.growth` must let the samples reach max_runs in at most "
+            "10,000 rounds",
+        ),
+        (
+            ["+sweep.box.gap=[0.001,0.026]", "sweep.max_runs=100"],
+            "`sweep.max_runs` must be >= the first round's 120 runs (15 designs",
+        ),
+        (
+            ["sweep.gap=[0.01]", "+sweep.box.gap=[0,0.05]"],
+            "`sweep.box.gap` must be left out when sweep.gap has a single value",
+        ),
     ],
-)  # fmt: skip
+)
 def test_studies_that_could_never_run_are_refused_before_any_store(tmp_path, overrides, message):
     out = _run(*overrides, f"store={tmp_path / 'x.zarr'}")
     assert out.returncode == 2 and message in out.stderr, out.stderr
@@ -625,12 +695,22 @@ def test_studies_that_could_never_run_are_refused_before_any_store(tmp_path, ove
 
 
 def test_the_report_sets_the_answer_beside_a_grid_study_found_beside_it(tmp_path):
-    grid = ["sweep.stiffness_ratio=[957,1580,2360]", "sweep.gap=[0.006,0.011,0.018]",
-            "sweep.cases=[deterministic,kh1_0.4]", "sweep.samples=8", "solver.T=1.0",
-            "report=false", "progress=false", "cluster=serial"]  # fmt: skip
-    out = subprocess.run([sys.executable, "-m", "pipeline", *grid,
-                          f"store={tmp_path / 'robust-small.zarr'}"], capture_output=True,
-                         text=True, timeout=300)  # fmt: skip
+    grid = [
+        "sweep.stiffness_ratio=[957,1580,2360]",
+        "sweep.gap=[0.006,0.011,0.018]",
+        "sweep.cases=[deterministic,kh1_0.4]",
+        "sweep.samples=8",
+        "solver.T=1.0",
+        "report=false",
+        "progress=false",
+        "cluster=serial",
+    ]
+    out = subprocess.run(
+        [sys.executable, "-m", "pipeline", *grid, f"store={tmp_path / 'robust-small.zarr'}"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert out.returncode == 0, out.stderr
     assert _run(f"store={tmp_path / 'adaptive.zarr'}", "report=true").returncode == 0
     md = (tmp_path / "adaptive-report" / "report.md").read_text()

@@ -42,9 +42,14 @@ def synthetic_robust(n_samples: int = 60, seed: int = 1) -> xr.Dataset:
     dims = ("case", "stiffness_ratio", "gap", "sample")
     return xr.Dataset(
         {"pi_imp": (dims, imp), "pi_elec": (dims, el), "status": (dims, status)},
-        coords={"case": ["deterministic", "ki_ci"], "stiffness_ratio": K, "gap": G,
-                "sample": np.arange(n_samples), "n_computed": ("case", [1, n_samples])},
-    )  # fmt: skip
+        coords={
+            "case": ["deterministic", "ki_ci"],
+            "stiffness_ratio": K,
+            "gap": G,
+            "sample": np.arange(n_samples),
+            "n_computed": ("case", [1, n_samples]),
+        },
+    )
 
 
 def test_the_optimum_is_the_best_admissible_design_and_failures_are_excluded():
@@ -101,18 +106,28 @@ def test_bootstrap_is_reproducible_and_a_probability():
 
 def test_sensitivity_maximum_and_cuts():
     dims = ("mass_ratio", "stiffness_ratio", "gap", "eccentricity")
-    coords = {"mass_ratio": [0.2, 0.4], "stiffness_ratio": K, "gap": G,
-              "eccentricity": [0.005, 0.01, 0.013]}  # fmt: skip
+    coords = {
+        "mass_ratio": [0.2, 0.4],
+        "stiffness_ratio": K,
+        "gap": G,
+        "eccentricity": [0.005, 0.01, 0.013],
+    }
     shape = tuple(len(v) for v in coords.values())
     imp = np.arange(np.prod(shape), dtype=float).reshape(shape)
     imp[1, 2, 3, 2] = np.nan  # the would-be maximum failed
     status = np.where(np.isnan(imp), 2, 0).astype(np.int8)
     imp[1, 2, 3, 2] = 1e12
-    ds = xr.Dataset({"pi_imp": (dims, imp), "pi_elec": (dims, imp / 1e3),
-                     "status": (dims, status)}, coords=coords)  # fmt: skip
+    ds = xr.Dataset(
+        {"pi_imp": (dims, imp), "pi_elec": (dims, imp / 1e3), "status": (dims, status)},
+        coords=coords,
+    )
     m = analysis.sensitivity_maximum(ds)
     assert (m["mass_ratio"], m["stiffness_ratio"], m["gap"], m["eccentricity"]) == (
-        0.4, 2400.0, 0.016, 0.01)  # fmt: skip
+        0.4,
+        2400.0,
+        0.016,
+        0.01,
+    )
     assert m["n_failed"] == 1
     good = np.where(status == 0, imp, np.nan)
     assert (m["pi_imp"], m["pi_elec"]) == (good[1, 2, 3, 1], good[1, 2, 3, 1] / 1e3)
@@ -127,14 +142,27 @@ def test_sensitivity_maximum_and_cuts():
 def cubes(tmp_path_factory):
     """A real robust smoke cube and a tiny sensitivity cube, side by side."""
     root = tmp_path_factory.mktemp("cubes")
-    robust = make("sweep=smoke", "sweep.samples=6", "solver.T=2.0", "cluster=serial",
-                           f"store={root / 'robust-smoke.zarr'}", "progress=false",
-                           "report=false")  # fmt: skip
-    sens = make("sweep=sensitivity", "sweep.mass_ratio=[0.2,0.4]",
-                         "sweep.stiffness_ratio=[957,1580]", "sweep.gap=[0.006,0.011,0.016]",
-                         "sweep.eccentricity.num=3", "solver.T=2.0", "cluster=serial",
-                         f"store={root / 'sensitivity-tiny.zarr'}", "progress=false",
-                         "report=false")  # fmt: skip
+    robust = make(
+        "sweep=smoke",
+        "sweep.samples=6",
+        "solver.T=2.0",
+        "cluster=serial",
+        f"store={root / 'robust-smoke.zarr'}",
+        "progress=false",
+        "report=false",
+    )
+    sens = make(
+        "sweep=sensitivity",
+        "sweep.mass_ratio=[0.2,0.4]",
+        "sweep.stiffness_ratio=[957,1580]",
+        "sweep.gap=[0.006,0.011,0.016]",
+        "sweep.eccentricity.num=3",
+        "solver.T=2.0",
+        "cluster=serial",
+        f"store={root / 'sensitivity-tiny.zarr'}",
+        "progress=false",
+        "report=false",
+    )
     assert cli.run(robust) == 0 and cli.run(sens) == 0
     return root, robust, sens
 
@@ -166,10 +194,21 @@ def test_every_figure_is_a_non_empty_png(cubes, tmp_path):
 def test_the_report_command_on_a_smoke_store(cubes, tmp_path):
     root, robust, _ = cubes
     out = subprocess.run(
-        [sys.executable, "-m", "pipeline", "action=report", f"store={robust.store}",
-         f"report_dir={tmp_path / 'rep'}", "sweep=smoke", "sweep.samples=6", "solver.T=2.0"],
-        capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "pipeline",
+            "action=report",
+            f"store={robust.store}",
+            f"report_dir={tmp_path / 'rep'}",
+            "sweep=smoke",
+            "sweep.samples=6",
+            "solver.T=2.0",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert out.returncode == 0, out.stderr
     report = tmp_path / "rep" / "report.md"
     assert f"report: {report}" in out.stdout
@@ -199,10 +238,20 @@ def test_the_report_command_on_a_smoke_store(cubes, tmp_path):
 
 def test_the_main_job_writes_its_report(tmp_path):
     out = subprocess.run(
-        [sys.executable, "-m", "pipeline", "sweep=smoke", "sweep.samples=2", "solver.T=1.0",
-         "cluster=serial", f"store={tmp_path / 'main.zarr'}"],
-        capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "pipeline",
+            "sweep=smoke",
+            "sweep.samples=2",
+            "solver.T=1.0",
+            "cluster=serial",
+            f"store={tmp_path / 'main.zarr'}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert out.returncode == 0, out.stderr
     assert (tmp_path / "main-report" / "report.md").exists()
     assert f"report: {tmp_path / 'main-report' / 'report.md'}" in out.stdout
@@ -210,15 +259,31 @@ def test_the_main_job_writes_its_report(tmp_path):
 
 def test_the_report_takes_its_parameters_from_the_cube_not_the_command(tmp_path):
     url = tmp_path / "c35.zarr"
-    cfg = make("sweep=smoke", "sweep.samples=2", "sweep.c_elec=3.2", "sweep.seed=11",
-               "solver.T=0.5", "cluster=serial", f"store={url}", "progress=false",
-               "report=false")  # fmt: skip
+    cfg = make(
+        "sweep=smoke",
+        "sweep.samples=2",
+        "sweep.c_elec=3.2",
+        "sweep.seed=11",
+        "solver.T=0.5",
+        "cluster=serial",
+        f"store={url}",
+        "progress=false",
+        "report=false",
+    )
     assert cli.run(cfg) == 0
     out = subprocess.run(  # the report command with the defaults: c_elec 6 W, seed 20100
-        [sys.executable, "-m", "pipeline", "action=report", f"store={url}",
-         f"report_dir={tmp_path / 'rep'}"],
-        capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "pipeline",
+            "action=report",
+            f"store={url}",
+            f"report_dir={tmp_path / 'rep'}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert out.returncode == 0, out.stderr
     assert "E{pi_elec} <= 3.2 W" in out.stdout
     text = (tmp_path / "rep" / "report.md").read_text()

@@ -82,7 +82,12 @@ def test_batch_rows_equal_single_runs(method):
         p = solver.Parameters.from_ratios(stiffness_ratio=ratios[i], gap=gaps[i])
         r = solver.simulate(p, T=0.5, method=method)
         assert (b.pi_imp[i], b.pi_elec[i], b.n_imp[i], b.n_slide[i], b.n_steps[i]) == (
-            r.pi_imp, r.pi_elec, r.n_imp, r.n_slide, r.n_steps)  # fmt: skip
+            r.pi_imp,
+            r.pi_elec,
+            r.n_imp,
+            r.n_slide,
+            r.n_steps,
+        )
         assert b.slide_time[i] == r.slide_time and b.max_penetration[i] == r.max_penetration
     assert b.status.tolist() == [0, 0, 0]
 
@@ -96,8 +101,11 @@ def test_one_failing_row_leaves_the_others_untouched(method, failure):
     # A barrier damped so hard (c_i = 1e9 N s/m) that contact needs ~1e-9 s steps: the
     # adaptive explicit method spends its budget, the fixed-step one goes unstable.
     c_i = np.array([1e3, 1e9, 1e3])
-    extra = {"max_steps": 300_000, "integrator": "dopri5"} if method == "event" else {
-        "max_steps": 60_000}
+    extra = (
+        {"max_steps": 300_000, "integrator": "dopri5"}
+        if method == "event"
+        else {"max_steps": 60_000}
+    )
     b = solver.simulate_batch({"c_i": c_i}, base=IMPACTING, method=method, T=0.5, **extra)
     assert b.status.tolist() == [Status.OK, failure, Status.OK]
     assert np.isnan(b.pi_imp[1]) and np.isnan(b.pi_elec[1])
@@ -145,7 +153,7 @@ def test_the_position_form_is_the_formula_as_printed():
         ({"max_step": True}, "max_step"),
         ({"audit": "no"}, "audit"),
         ({"max_steps": 1.5e6 + 0.5}, "max_steps"),
-    ],  # fmt: skip
+    ],
 )
 def test_booleans_strings_and_fractions_are_not_numbers(kw, field):
     with pytest.raises(ValueError, match=f"`{field}` must be"):

@@ -12,8 +12,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-HEAVY = {"dask", "distributed", "zarr", "xarray", "fsspec", "matplotlib", "tqdm",
-         "dask_jobqueue"}  # fmt: skip
+HEAVY = {"dask", "distributed", "zarr", "xarray", "fsspec", "matplotlib", "tqdm", "dask_jobqueue"}
 CONFIGURATION = {"hydra", "omegaconf"}
 
 # pipeline module -> the pipeline modules it may import (anything else is a layer violation)
@@ -94,8 +93,13 @@ def test_hydra_is_imported_by_config_only_to_register_the_schema():
     for fn in ast.walk(tree):
         if isinstance(fn, ast.FunctionDef):
             for n in ast.walk(fn):
-                names = ({a.name for a in n.names} if isinstance(n, ast.Import)
-                         else {n.module} if isinstance(n, ast.ImportFrom) else set())  # fmt: skip
+                names = (
+                    {a.name for a in n.names}
+                    if isinstance(n, ast.Import)
+                    else {n.module}
+                    if isinstance(n, ast.ImportFrom)
+                    else set()
+                )
                 if "hydra" in top(names):
                     users.add(fn.name)
     assert users == {"register"}
@@ -111,8 +115,7 @@ def test_hydra_is_imported_by_config_only_to_register_the_schema():
     ids=["solver", "pipeline.plan", "pipeline.config"],
 )
 def test_what_an_import_loads(module, forbidden):
-    code = (f"import sys, {module}; "
-            "print(sorted({m.split('.')[0] for m in sys.modules}))")  # fmt: skip
+    code = f"import sys, {module}; print(sorted({{m.split('.')[0] for m in sys.modules}}))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     loaded = set(eval(out.stdout))  # noqa: S307 - our own subprocess's repr of a list
     assert not loaded & forbidden, f"import {module} loads {sorted(loaded & forbidden)}"

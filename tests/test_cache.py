@@ -60,9 +60,14 @@ def _env(root: Path, user_cache: Path, numba_cache: Path | None = None) -> dict[
 
 def _run(code: str, env: dict[str, str], prefix: list[str] | None = None) -> dict:
     # run in the copy's root: with -c, the working directory comes first on sys.path
-    out = subprocess.run([*(prefix or []), sys.executable, "-B", "-c", code], env=env,
-                         cwd=env["PYTHONPATH"], capture_output=True, text=True,
-                         timeout=900)  # fmt: skip
+    out = subprocess.run(
+        [*(prefix or []), sys.executable, "-B", "-c", code],
+        env=env,
+        cwd=env["PYTHONPATH"],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert out.returncode == 0, out.stderr
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -77,8 +82,9 @@ def _edit_model(pkg: Path) -> None:
     model.chmod(mode)
 
 
-def _check_never_stale(pkg: Path, env: dict[str, str], where: Path,
-                       prefix: list[str] | None = None) -> dict:  # fmt: skip
+def _check_never_stale(
+    pkg: Path, env: dict[str, str], where: Path, prefix: list[str] | None = None
+) -> dict:
     """Run, edit _model.py, run twice more: the edit is seen, and its kernel is cached."""
     first = _run(RUN, env, prefix)
     assert Path(first["solver"]).parent == pkg  # the copy, not the checkout
@@ -137,8 +143,10 @@ def _read_only_prefix() -> list[str]:
     try:
         subprocess.run([*DROP_OVERRIDES, "true"], check=True, capture_output=True)
     except (OSError, subprocess.SubprocessError) as exc:
-        pytest.skip(f"root, and cannot drop CAP_DAC_OVERRIDE ({exc}): the package cannot be "
-                    "made read-only; the unit tests below cover the fallback")  # fmt: skip
+        pytest.skip(
+            f"root, and cannot drop CAP_DAC_OVERRIDE ({exc}): the package cannot be "
+            "made read-only; the unit tests below cover the fallback"
+        )
     return DROP_OVERRIDES
 
 
@@ -156,8 +164,9 @@ def test_read_only_install_falls_back_to_a_keyed_per_user_cache(tmp_path):
     user_cache = tmp_path / "user-cache"
     _set_writable(tmp_path / "src", False)
     try:
-        first = _check_never_stale(pkg, _env(tmp_path / "src", user_cache), user_cache / "numba",
-                                   prefix)  # fmt: skip
+        first = _check_never_stale(
+            pkg, _env(tmp_path / "src", user_cache), user_cache / "numba", prefix
+        )
         assert not first["in_tree_writable"]  # the runs really could not write in-tree
         assert not (pkg / "__pycache__").exists()
     finally:
@@ -194,8 +203,11 @@ def test_a_source_edited_after_import_never_names_the_cache(tmp_path):
 @pytest.mark.parametrize("numba_cache_dir", [False, True], ids=["in-tree", "NUMBA_CACHE_DIR"])
 def test_import_writes_no_file(tmp_path, numba_cache_dir):
     pkg = _copy_solver(tmp_path / "src")
-    env = _env(tmp_path / "src", tmp_path / "user-cache",
-               tmp_path / "numba-cache" if numba_cache_dir else None)  # fmt: skip
+    env = _env(
+        tmp_path / "src",
+        tmp_path / "user-cache",
+        tmp_path / "numba-cache" if numba_cache_dir else None,
+    )
     before = sorted(tmp_path.rglob("*"))
     out = _run("import json, solver; print(json.dumps(solver.__file__))", env)
     assert Path(out).parent == pkg

@@ -23,8 +23,14 @@ from pipeline import provenance
 from solver import _cache
 
 ROOT = Path(__file__).resolve().parents[1]
-SMALL = ["sweep=smoke", "sweep.samples=2", "solver.T=0.5", "cluster=serial", "report=false",
-         "progress=false"]  # fmt: skip
+SMALL = [
+    "sweep=smoke",
+    "sweep.samples=2",
+    "solver.T=0.5",
+    "cluster=serial",
+    "report=false",
+    "progress=false",
+]
 # c_int = 2 zeta_int sqrt(m_h k_h1): a changed factor changes every impacting run.
 CONSTANT = ("q[Q_CINT] = 2.0 * p[_I_ZETA]", "q[Q_CINT] = 2.5 * p[_I_ZETA]")
 
@@ -51,10 +57,10 @@ class C:
     def g(self):
         return math.sqrt(2.0)
 '''
-B = '''
+B = """
 def h(z):
     return -z
-'''
+"""
 
 
 @pytest.mark.parametrize(
@@ -67,12 +73,21 @@ def h(z):
         (A.replace("return K * x + y", "return (\n        K * x\n        + y\n    )"), B),
         (A.replace("import math", "from math import pi\nimport math"), B),
         # f moved from a to b, and the files in the other order
-        (B + "\n\n" + A[A.index("def f") : A.index("class C")], A.replace(
-            A[A.index("def f") : A.index("class C")], "")),
+        (
+            B + "\n\n" + A[A.index("def f") : A.index("class C")],
+            A.replace(A[A.index("def f") : A.index("class C")], ""),
+        ),
     ],
-    ids=["docstring", "module-docstring", "class-docstring", "comment", "layout", "import",
-         "moved"],
-)  # fmt: skip
+    ids=[
+        "docstring",
+        "module-docstring",
+        "class-docstring",
+        "comment",
+        "layout",
+        "import",
+        "moved",
+    ],
+)
 def test_the_syntax_digest_keeps_what_cannot_change_a_value(a, b):
     assert _digest(a, b) == _digest(A, B)
 
@@ -97,8 +112,14 @@ def test_the_code_version_covers_the_solver_and_the_deciding_pipeline_code():
     computing = {p.name for p in _cache.computing_sources()}
     every = {p.name for p in (ROOT / "solver").glob("*.py")}
     assert computing == every - {"reference.py", "nondim.py"}
-    assert set(provenance.DECIDING) == {"sampling.py", "plan.py", "execute.py", "lattice.py",
-                                        "selection.py", "adaptive.py"}  # fmt: skip
+    assert set(provenance.DECIDING) == {
+        "sampling.py",
+        "plan.py",
+        "execute.py",
+        "lattice.py",
+        "selection.py",
+        "adaptive.py",
+    }
     assert provenance.code_version().startswith(solver.code_version() + " pipeline+")
     # the digests are of the files as imported, which are the files on disk here
     assert _cache.digest() == _cache.source_digest()
@@ -113,8 +134,11 @@ def test_the_code_version_covers_the_solver_and_the_deciding_pipeline_code():
 )
 def test_a_changed_value_in_any_covered_file_changes_its_digest(rel):
     part = "solver" if rel.startswith("solver/") else "pipeline"
-    files = ([p for p in _cache.computing_sources()] if part == "solver"
-             else [ROOT / "pipeline" / n for n in provenance.DECIDING])  # fmt: skip
+    files = (
+        [p for p in _cache.computing_sources()]
+        if part == "solver"
+        else [ROOT / "pipeline" / n for n in provenance.DECIDING]
+    )
     sources = [p.read_bytes() for p in files]
     i = [str(p.relative_to(ROOT)) for p in files].index(rel)
     base = solver.syntax_digest(sources)
@@ -133,8 +157,13 @@ def test_a_changed_value_in_any_covered_file_changes_its_digest(rel):
 def made(tmp_path_factory):
     """A finished smoke cube made by this checkout (its kernels are compiled already)."""
     store = tmp_path_factory.mktemp("made") / "cube.zarr"
-    out = subprocess.run([sys.executable, "-m", "pipeline", *SMALL, f"store={store}"],
-                         cwd=store.parent, capture_output=True, text=True, timeout=600)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-m", "pipeline", *SMALL, f"store={store}"],
+        cwd=store.parent,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert out.returncode == 0, out.stderr
     return store
 
@@ -147,8 +176,7 @@ def project(tmp_path, made):
     ignore = shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc")
     shutil.copytree(ROOT / "solver", dest / "solver", ignore=ignore)
     shutil.copytree(ROOT / "pipeline", dest / "pipeline", ignore=ignore)
-    shutil.copytree(ROOT / "conf", dest / "pipeline" / "conf", ignore=ignore,
-                    dirs_exist_ok=True)  # fmt: skip
+    shutil.copytree(ROOT / "conf", dest / "pipeline" / "conf", ignore=ignore, dirs_exist_ok=True)
     shutil.copytree(made, tmp_path / "cube.zarr")
     return dest
 
@@ -156,9 +184,14 @@ def project(tmp_path, made):
 def run(project: Path, *overrides: str) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(project)}
     store = project.parent / "cube.zarr"
-    return subprocess.run([sys.executable, "-m", "pipeline", *SMALL, f"store={store}",
-                           *overrides], cwd=project, env=env, capture_output=True, text=True,
-                          timeout=600)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-m", "pipeline", *SMALL, f"store={store}", *overrides],
+        cwd=project,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
 
 
 def tree_digest(path: Path) -> str:
@@ -194,8 +227,11 @@ def test_a_cube_resumes_after_docstring_comment_and_move_edits(project):
     end = src.index("\n\n\n", start) + 3
     moved = src[start:end]
     execute.write_text(src[:start] + src[end:])
-    edit(execute, "from .plan import Block, Plan, block_runs",
-         "from .plan import Block, Plan, _outcome, block_runs")
+    edit(
+        execute,
+        "from .plan import Block, Plan, block_runs",
+        "from .plan import Block, Plan, _outcome, block_runs",
+    )
     plan = project / "pipeline" / "plan.py"
     plan.write_text(plan.read_text() + "\n\n" + moved)
     again = run(project)
@@ -205,10 +241,22 @@ def test_a_cube_resumes_after_docstring_comment_and_move_edits(project):
 
 def test_a_cube_resumes_after_a_reformatting(project):
     for part in ("solver", "pipeline"):
-        subprocess.run([sys.executable, "-m", "ruff", "format", "--quiet", "--line-length", "79",
-                        str(project / part)], check=True)  # fmt: skip
-    assert (project / "solver" / "_event.py").read_text() != (ROOT / "solver" /
-                                                             "_event.py").read_text()
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "ruff",
+                "format",
+                "--quiet",
+                "--line-length",
+                "79",
+                str(project / part),
+            ],
+            check=True,
+        )
+    assert (project / "solver" / "_event.py").read_text() != (
+        ROOT / "solver" / "_event.py"
+    ).read_text()
     again = run(project)
     assert again.returncode == 0, again.stderr
     assert "found 9 of 9 blocks done" in again.stdout

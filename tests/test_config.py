@@ -75,7 +75,8 @@ def test_the_solver_defaults_live_in_the_solver_alone():
         resolved = solver.resolve_options(method, "penetration", 10.0, {})[1]
         assert dict(make(f"solver={method}").spec.options) == resolved
         assert {k: resolved[k] for k in defaults if defaults[k] is not None} == {
-            k: v for k, v in defaults.items() if v is not None}
+            k: v for k, v in defaults.items() if v is not None
+        }
         with pytest.raises(TypeError):  # and no caller can change them for everyone
             defaults["max_steps"] = 1
 
@@ -91,10 +92,18 @@ def test_the_spec_is_resolved_once_and_travels_as_it_is():
 
 
 def test_overrides_named_by_the_issue():
-    cfg = make("sweep.samples=7", "sweep.cases=[ki_ci,kh1_0.4]", "sweep.seed=3",
-               "sweep.c_elec=5.5", "store=cubes/x.zarr", "solver.T=2.5",
-               "cluster.n_workers=2", "cluster.address=tcp://127.0.0.1:9999",
-               "overwrite=true", "sweep.gap=[0.01,0.02]")  # fmt: skip
+    cfg = make(
+        "sweep.samples=7",
+        "sweep.cases=[ki_ci,kh1_0.4]",
+        "sweep.seed=3",
+        "sweep.c_elec=5.5",
+        "store=cubes/x.zarr",
+        "solver.T=2.5",
+        "cluster.n_workers=2",
+        "cluster.address=tcp://127.0.0.1:9999",
+        "overwrite=true",
+        "sweep.gap=[0.01,0.02]",
+    )
     from pipeline.plan import make_plan
 
     plan = make_plan(cfg.sweep)  # the overrides reach what is computed
@@ -141,10 +150,16 @@ def test_unknown_sweep_fails_listing_the_options():
         ("solver.dt_free=1e-4", r"`solver.dt_free` must be unset for method 'event'"),
         ("cluster.kind=cloud", r"`cluster.kind` must be one of local, address, slurm, serial"),
         ("cluster.n_workers=0", r"`cluster.n_workers` must be an integer >= 1"),
-        ("solver.integrator=rk45", r"solver: `integrator` must be one of ark548, dopri5; "
-                                   r"got 'rk45'"),
-        ("cluster.worker_timeout=0", r"`cluster.worker_timeout` must be a number of seconds "
-                                     r"in \(0, 3600\]; got 0"),
+        (
+            "solver.integrator=rk45",
+            r"solver: `integrator` must be one of ark548, dopri5; "
+            r"got 'rk45'",
+        ),
+        (
+            "cluster.worker_timeout=0",
+            r"`cluster.worker_timeout` must be a number of seconds "
+            r"in \(0, 3600\]; got 0",
+        ),
     ],
 )
 def test_bad_values_name_the_key_the_value_and_the_rule(override, message):
@@ -173,8 +188,13 @@ def test_a_mapping_with_a_wrong_type_or_an_unknown_key_is_a_config_error():
 
 def test_the_hash_ignores_what_does_not_change_results():
     a = make("sweep=smoke")
-    b = make("sweep=smoke", "cluster=serial", "store=/elsewhere.zarr", "progress=false",
-             "sweep.c_elec=4.0")  # fmt: skip
+    b = make(
+        "sweep=smoke",
+        "cluster=serial",
+        "store=/elsewhere.zarr",
+        "progress=false",
+        "sweep.c_elec=4.0",
+    )
     assert config_hash(a) == config_hash(b)
     assert config_hash(a) != config_hash(make("sweep=smoke", "solver.T=5.0"))
 
@@ -229,9 +249,13 @@ def test_a_loaded_configuration_is_read_only():
     import dataclasses
 
     cfg = make("sweep=smoke")
-    for obj, name, value in ((cfg.solver, "T", 2.0), (cfg.sweep, "samples", 3),
-                             (cfg.cluster, "kind", "serial"), (cfg, "store", "x.zarr"),
-                             (cfg.sweep.case_table["ki_ci"], "delta_ki", 0.5)):  # fmt: skip
+    for obj, name, value in (
+        (cfg.solver, "T", 2.0),
+        (cfg.sweep, "samples", 3),
+        (cfg.cluster, "kind", "serial"),
+        (cfg, "store", "x.zarr"),
+        (cfg.sweep.case_table["ki_ci"], "delta_ki", 0.5),
+    ):
         with pytest.raises(dataclasses.FrozenInstanceError, match=name):
             setattr(obj, name, value)
     changed = dataclasses.replace(cfg, solver=dataclasses.replace(cfg.solver, T=2.0))
@@ -246,8 +270,10 @@ def test_a_malformed_scheduler_address_is_refused(address):
         make(f"cluster.address={address}")
 
 
-@pytest.mark.parametrize("address", ["tcp://127.0.0.1:8786", "tls://sched.example:8786",
-                                     "10.0.0.5:8786", "ucx://node-3:8786"])  # fmt: skip
+@pytest.mark.parametrize(
+    "address",
+    ["tcp://127.0.0.1:8786", "tls://sched.example:8786", "10.0.0.5:8786", "ucx://node-3:8786"],
+)
 def test_well_formed_scheduler_addresses_load(address):
     assert make(f"cluster.address={address}").cluster.address == address
 

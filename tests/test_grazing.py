@@ -51,8 +51,11 @@ def test_grazing_designs_have_exact_counts_at_default_options(design, reference,
 @pytest.mark.parametrize("design", DESIGNS, ids=[f"{k:g}-{g:g}" for k, g in DESIGNS])
 def test_counts_do_not_change_as_the_tolerance_is_loosened(design, integrator):
     rtols = sorted({1e-8, 1e-7, 1e-6, solver.DEFAULT_RTOL[integrator]})
-    counts = {rtol: (r.n_imp, r.n_slide) for rtol in rtols
-              for r in [solver.simulate(_design(*design), rtol=rtol, integrator=integrator)]}
+    counts = {
+        rtol: (r.n_imp, r.n_slide)
+        for rtol in rtols
+        for r in [solver.simulate(_design(*design), rtol=rtol, integrator=integrator)]
+    }
     assert len(set(counts.values())) == 1, counts
 
 

@@ -55,8 +55,9 @@ def _weights(tree, tables):
     if not tree:
         yield np.ones(tables[0].shape[0]), 1
         return
-    per_child = [[(a @ phi, g) for phi, g in _weights(child, tables) for a in tables]
-                 for child in tree]  # fmt: skip
+    per_child = [
+        [(a @ phi, g) for phi, g in _weights(child, tables) for a in tables] for child in tree
+    ]
     for combo in itertools.product(*per_child):
         phi = np.ones(tables[0].shape[0])
         gamma = _size(tree)
@@ -67,8 +68,12 @@ def _weights(tree, tables):
 
 
 def _worst_defect(b, tables, order) -> float:
-    return max(abs(b @ phi - 1.0 / g) for p in range(1, order + 1) for t in _trees(p)
-               for phi, g in _weights(t, tables))  # fmt: skip
+    return max(
+        abs(b @ phi - 1.0 / g)
+        for p in range(1, order + 1)
+        for t in _trees(p)
+        for phi, g in _weights(t, tables)
+    )
 
 
 def test_the_tree_count_is_right():
@@ -133,8 +138,7 @@ def _step(tab, q, y, h):
     fi = np.zeros(tab.stages)
     y1 = np.zeros(7)
     _, _, scale = _setup()
-    err2 = ark_step(y, h, FREE, q, et.a, et.ad, et.b, et.e, et.gamma, k, fi, y1, scale,
-                    1.0, 7)  # fmt: skip
+    err2 = ark_step(y, h, FREE, q, et.a, et.ad, et.b, et.e, et.gamma, k, fi, y1, scale, 1.0, 7)
     return y1, err2, k
 
 
@@ -167,8 +171,11 @@ def test_a_step_ten_times_past_the_explicit_limit_is_stable(tab):
     assert np.max(np.abs(y1 - _exact(q, y, 2e-2)) / scale) > 1.0
 
 
-@pytest.mark.parametrize(("tab", "slopes"), [(ARK548, (4.7, 4.0)), (ARK436, (3.9, 3.2))],
-                         ids=lambda x: getattr(x, "name", ""))  # fmt: skip
+@pytest.mark.parametrize(
+    ("tab", "slopes"),
+    [(ARK548, (4.7, 4.0)), (ARK436, (3.9, 3.2))],
+    ids=lambda x: getattr(x, "name", ""),
+)
 def test_the_hermite_extension_converges_inside_the_step(tab, slopes):
     """Inside a step the positions' error falls like h^(p+1) (the ends' own error; the
     quintic's is h^6), the velocities' like h^p: they are the positions' derivatives, so
@@ -200,12 +207,14 @@ def test_the_hermite_extension_matches_both_ends_and_is_exact_for_quintic_motion
 
     def state(t):
         a = poly(ca, t)
-        return np.array([a, poly(ca, t, 1), 0.0, poly(ch, t), poly(ch, t, 1), math.sin(a),
-                         math.cos(a)])  # fmt: skip
+        return np.array(
+            [a, poly(ca, t, 1), 0.0, poly(ch, t), poly(ch, t, 1), math.sin(a), math.cos(a)]
+        )
 
     def rate(t):
-        return np.array([poly(ca, t, 1), poly(ca, t, 2), 0.0, poly(ch, t, 1), poly(ch, t, 2),
-                         0.0, 0.0])  # fmt: skip
+        return np.array(
+            [poly(ca, t, 1), poly(ca, t, 2), 0.0, poly(ch, t, 1), poly(ch, t, 2), 0.0, 0.0]
+        )
 
     k = np.zeros((event_tableau(ARK548).rows, 7))
     k[0], k[-2], k[-1] = rate(0.0), state(h), rate(h)
@@ -214,5 +223,6 @@ def test_the_hermite_extension_matches_both_ends_and_is_exact_for_quintic_motion
         out = np.zeros(7)
         hermite_dense(y0, k, h, theta, FREE, q, 7, out)
         want = state(theta * h)
-        assert out[[0, 1, 3, 4, 5, 6]] == pytest.approx(want[[0, 1, 3, 4, 5, 6]], rel=1e-10,
-                                                        abs=1e-13)  # fmt: skip
+        assert out[[0, 1, 3, 4, 5, 6]] == pytest.approx(
+            want[[0, 1, 3, 4, 5, 6]], rel=1e-10, abs=1e-13
+        )

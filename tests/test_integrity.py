@@ -87,8 +87,9 @@ def test_a_truncated_chunk_is_computed_again_and_named_by_the_report(finished, r
     report = cli_run("action=report", f"store={finished}")
     assert report.returncode == 2, report.stderr
     _no_traceback(report)
-    assert (f"{rel} ({len(data) // 2} bytes, written as {len(data)}); run the same sweep "
-            "again") in report.stderr  # fmt: skip
+    assert (
+        f"{rel} ({len(data) // 2} bytes, written as {len(data)}); run the same sweep again"
+    ) in report.stderr
     out = cli_run(*SERIAL, f"store={finished}")
     assert out.returncode == 0, out.stderr
     assert f"{rel} ({len(data) // 2} bytes, written as {len(data)}): computing again" in out.stdout
@@ -104,8 +105,10 @@ def test_a_chunk_damaged_in_place_fails_its_checksum_with_a_clear_error(
     out = cli_run("action=report", f"store={finished}")
     assert out.returncode == 2, out.stderr
     _no_traceback(out)
-    assert (f"{rel} (fails its checksum); their blocks are marked not done: run the same "
-            "sweep again to compute them") in out.stderr  # fmt: skip
+    assert (
+        f"{rel} (fails its checksum); their blocks are marked not done: run the same "
+        "sweep again to compute them"
+    ) in out.stderr
     out = cli_run(*SERIAL, f"store={finished}")  # the way out the message gives
     assert out.returncode == 0 and "computing 1 blocks" in out.stdout, out.stderr
     assert_same_cube(xr.open_zarr(finished).load(), reference)
@@ -121,8 +124,16 @@ def test_a_chunk_damaged_in_place_is_found_by_the_run_that_reads_it(finished, re
     assert_same_cube(xr.open_zarr(finished).load(), reference)
 
 
-@pytest.mark.parametrize("which", ["pi_imp/zarr.json", "zarr.json", "gap/zarr.json",
-                                   "_progress/zarr.json", "_progress/done/zarr.json"])
+@pytest.mark.parametrize(
+    "which",
+    [
+        "pi_imp/zarr.json",
+        "zarr.json",
+        "gap/zarr.json",
+        "_progress/zarr.json",
+        "_progress/done/zarr.json",
+    ],
+)
 def test_damaged_metadata_is_named_and_nothing_is_touched(finished, which, cli_run):
     (finished / which).write_text('{"zarr_format": 3, "node_ty')
     before = sorted(p.relative_to(finished) for p in finished.rglob("*"))
@@ -145,7 +156,8 @@ def test_a_lost_completion_record_is_an_error_not_a_deletion(finished, cli_run):
         assert out.returncode == 2, out.stderr
         _no_traceback(out)
         assert f"its completion record {finished}/_progress is damaged (it is missing)" in (
-            out.stderr)  # fmt: skip
+            out.stderr
+        )
         assert "nothing was computed or removed" in out.stderr
     assert len(_chunks(finished, "pi_imp")) == 9  # the data is still there
 
@@ -165,8 +177,13 @@ def test_flags_are_read_from_the_store_not_its_consolidated_metadata(finished, c
 def test_the_completion_record_is_read_in_a_few_requests(tmp_path):
     from pipeline.plan import make_plan
 
-    cfg = make("sweep=smoke", "sweep.samples=40000", "sweep.chunks.sample=2",
-               "sweep.chunks.gap=1", "cluster=serial")  # fmt: skip
+    cfg = make(
+        "sweep=smoke",
+        "sweep.samples=40000",
+        "sweep.chunks.sample=2",
+        "sweep.chunks.gap=1",
+        "cluster=serial",
+    )
     plan = make_plan(cfg.sweep)
     assert len(plan.blocks) == 9 + 2 * 9 * 20_000
     url = tmp_path / "big.zarr"
@@ -184,8 +201,11 @@ def test_the_completion_record_is_read_in_a_few_requests(tmp_path):
 @contextlib.contextmanager
 def tmpfs(where: Path, size: str, *options: str):
     where.mkdir()
-    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", ",".join([f"size={size}", *options]),
-                              "tmpfs", str(where)], capture_output=True, text=True)  # fmt: skip
+    mounted = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", ",".join([f"size={size}", *options]), "tmpfs", str(where)],
+        capture_output=True,
+        text=True,
+    )
     if mounted.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs here: {mounted.stderr.strip()}")
     try:
@@ -196,8 +216,13 @@ def tmpfs(where: Path, size: str, *options: str):
 
 def test_a_full_disk_stops_at_the_first_failed_write_and_keeps_what_is_done(tmp_path):
     # 81 blocks of one run each, 50 ms a run: the disk fills after some seconds of blocks
-    many = [*SERIAL, "sweep.chunks.gap=1", "sweep.chunks.sample=1", "solver=paper_rk4",
-            "solver.T=10"]  # fmt: skip
+    many = [
+        *SERIAL,
+        "sweep.chunks.gap=1",
+        "sweep.chunks.sample=1",
+        "solver=paper_rk4",
+        "solver.T=10",
+    ]
     reference = serial_reference(tmp_path, *many)
     with tmpfs(tmp_path / "disk", "1500k") as disk:
         url = disk / "c.zarr"
@@ -242,9 +267,15 @@ def test_a_damaged_completion_record_is_named(finished, cli_run):
 
 def test_concurrent_drivers_one_holds_the_store_and_none_breaks_it(tmp_path, reference):
     url = tmp_path / "c.zarr"
-    procs = [subprocess.Popen([sys.executable, "-m", "pipeline", *SERIAL, f"store={url}"],
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-             for _ in range(4)]  # fmt: skip
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-m", "pipeline", *SERIAL, f"store={url}"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for _ in range(4)
+    ]
     outs = [(p.communicate(timeout=300)[1], p.returncode) for p in procs]
     for stderr, code in outs:
         assert "Traceback" not in stderr, stderr
@@ -307,7 +338,8 @@ def test_stored_sizes_match_the_chunks(finished):
         sizes = sorted(p.stat().st_size for p in _chunks(finished, name))
         assert sizes == sorted(record.nbytes[:, j].tolist()), name
     assert json.loads((finished / "pi_imp" / "zarr.json").read_text())["codecs"][-1]["name"] == (
-        "crc32c")  # fmt: skip
+        "crc32c"
+    )
     assert np.all(record.done == 1)
 
 

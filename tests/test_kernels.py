@@ -62,8 +62,9 @@ def test_step_error_estimate_is_fifth_order_in_h():
     for h in hs:
         k = np.zeros((DOPRI5.stages, n))
         rhs(y0, FREE, q, k[0])
-        norms.append(rk_step(y0, h, FREE, q, DOPRI5.a, DOPRI5.e, k, np.zeros(n), np.ones(n),
-                             1e-6, n))  # fmt: skip
+        norms.append(
+            rk_step(y0, h, FREE, q, DOPRI5.a, DOPRI5.e, k, np.zeros(n), np.ones(n), 1e-6, n)
+        )
     slope = np.polyfit(np.log(hs), np.log(norms), 1)[0]
     assert slope == pytest.approx(10.0, abs=0.6)
 

@@ -30,10 +30,13 @@ def _free_rhs(p: solver.Parameters, rail_sign: float):
         a, w, c, h, hd, _ = y
         s, k = math.sin(a), math.cos(a)
         susp = c_int * hd + p.k_h1 * h + k_h3 * h**3
-        mass = np.array([[p.j_m + big_m * d * d * s * s, -p.m_h * d * s],
-                         [-p.m_h * d * s, p.m_h]])  # fmt: skip
-        bracket = (p.b_m + big_m * d * d * s * k * w + p.c_pin * d * d * k * k
-                   + rail_sign * p.c_ext * d * d * s * s)  # fmt: skip
+        mass = np.array([[p.j_m + big_m * d * d * s * s, -p.m_h * d * s], [-p.m_h * d * s, p.m_h]])
+        bracket = (
+            p.b_m
+            + big_m * d * d * s * k * w
+            + p.c_pin * d * d * k * k
+            + rail_sign * p.c_ext * d * d * s * s
+        )
         rhs = np.array([p.k_e * c - w * bracket, p.m_h * d * k * w * w - susp])
         acc = np.linalg.solve(mass, rhs)
         return [w, acc[0], (p.nu - p.r * c - p.k_e * w) / p.l, hd, acc[1], c]
@@ -45,14 +48,17 @@ def _free_rhs(p: solver.Parameters, rail_sign: float):
 def test_the_rail_friction_switch_against_an_independent_right_hand_side(rail, sign):
     p, T = NO_IMPACT, 0.5
     y0 = [0.0, 0.0, p.nu / p.r, 0.0, 0.0, 0.0]
-    ref = solve_ivp(_free_rhs(p, sign), (0.0, T), y0, method="DOP853", rtol=1e-11,
-                    atol=1e-13)  # fmt: skip
+    ref = solve_ivp(_free_rhs(p, sign), (0.0, T), y0, method="DOP853", rtol=1e-11, atol=1e-13)
     run = solver.simulate(p, T=T, rtol=1e-10, model={"rail_friction": rail})
     assert run.ok and run.n_imp == 0
     np.testing.assert_allclose(run.final_state, ref.y[:5, -1], rtol=1e-7, atol=1e-10)
     assert run.pi_elec == pytest.approx(p.nu * ref.y[5, -1] / T, rel=1e-8)
-    other = solver.simulate(p, T=T, rtol=1e-10, model={"rail_friction": {
-        "dissipative": "printed", "printed": "dissipative"}[rail]})  # fmt: skip
+    other = solver.simulate(
+        p,
+        T=T,
+        rtol=1e-10,
+        model={"rail_friction": {"dissipative": "printed", "printed": "dissipative"}[rail]},
+    )
     assert abs(other.final_state[1] - run.final_state[1]) > 1e-3 * abs(run.final_state[1])
 
 
@@ -72,17 +78,20 @@ def test_the_energy_balance_closes_under_each_variant(p, rail, velocity):
     work.  (The barrier's work is -F_b v with the F_b the field uses, so the balance alone
     cannot check the sliding force: the next test does.)"""
     rtol = 1e-8
-    r = solver.simulate(p, T=1.0, rtol=rtol, audit=True,
-                        model={"rail_friction": rail, "contact_velocity": velocity})
+    r = solver.simulate(
+        p, T=1.0, rtol=rtol, audit=True, model={"rail_friction": rail, "contact_velocity": velocity}
+    )
     e = r.energy
     y0 = np.array([0.0, 0.0, p.nu / p.r, 0.0, 0.0])
-    residual = e["input"] - (e["dissipated"] + e["barrier"] + _stored(p, r.final_state)
-                             - _stored(p, y0))  # fmt: skip
+    residual = e["input"] - (
+        e["dissipated"] + e["barrier"] + _stored(p, r.final_state) - _stored(p, y0)
+    )
     assert abs(residual) <= 10 * rtol * e["input"]
 
 
-def _hybrid_reference(p: solver.Parameters, T: float, printed_velocity: bool,
-                      max_step: float = 2e-5):
+def _hybrid_reference(
+    p: solver.Parameters, T: float, printed_velocity: bool, max_step: float = 2e-5
+):
     """The contact law of docs/MODEL.md section 2 written here: free flight and contact
     (eq. 8, phi = 1 iff delta < 0 and u < 0) as two smooth fields, solve_ivp (DOP853) on
     each, and the switches as events of max(delta, u) (free) and min(-delta, -u) (contact).
@@ -112,15 +121,29 @@ def _hybrid_reference(p: solver.Parameters, T: float, printed_velocity: bool,
             s, k, delta, v, _ = kin(y)
             fb = -(p.k_i * delta + p.c_i * v) if contact else 0.0
             susp = c_int * hd + p.k_h1 * h + k_h3 * h**3
-            mass = np.array([[p.j_m + big_m * d * d * s * s, -p.m_h * d * s],
-                             [-p.m_h * d * s, p.m_h]])  # fmt: skip
-            bracket = (p.b_m + big_m * d * d * s * k * w + p.c_pin * d * d * k * k
-                       + p.c_ext * d * d * s * s)  # fmt: skip
-            acc = np.linalg.solve(mass, [p.k_e * c - w * bracket - fb * d * s,
-                                         p.m_h * d * k * w * w - susp + fb])  # fmt: skip
+            mass = np.array(
+                [[p.j_m + big_m * d * d * s * s, -p.m_h * d * s], [-p.m_h * d * s, p.m_h]]
+            )
+            bracket = (
+                p.b_m
+                + big_m * d * d * s * k * w
+                + p.c_pin * d * d * k * k
+                + p.c_ext * d * d * s * s
+            )
+            acc = np.linalg.solve(
+                mass, [p.k_e * c - w * bracket - fb * d * s, p.m_h * d * k * w * w - susp + fb]
+            )
             on = 1.0 if contact else 0.0
-            return [w, acc[0], (p.nu - p.r * c - p.k_e * w) / p.l, hd, acc[1], p.nu * c,
-                    on * p.k_i * delta * v, on * p.c_i * v * v]  # fmt: skip
+            return [
+                w,
+                acc[0],
+                (p.nu - p.r * c - p.k_e * w) / p.l,
+                hd,
+                acc[1],
+                p.nu * c,
+                on * p.k_i * delta * v,
+                on * p.c_i * v * v,
+            ]
 
         return f
 
@@ -142,9 +165,16 @@ def _hybrid_reference(p: solver.Parameters, T: float, printed_velocity: bool,
     y = np.array([0.0, 0.0, p.nu / p.r, 0.0, 0.0, 0.0, 0.0, 0.0])
     t, contact, n_imp, sums, start = 0.0, False, 0, np.zeros(3), None
     while t < T:
-        sol = solve_ivp(field(contact), (t, T), y, method="DOP853", rtol=1e-11, atol=1e-13,
-                        max_step=max_step,
-                        events=leave_contact if contact else leave_free)  # fmt: skip
+        sol = solve_ivp(
+            field(contact),
+            (t, T),
+            y,
+            method="DOP853",
+            rtol=1e-11,
+            atol=1e-13,
+            max_step=max_step,
+            events=leave_contact if contact else leave_free,
+        )
         t, y = sol.t[-1], sol.y[:, -1]
         if contact:  # close the impact: its mean powers
             dur = t - start[0]
@@ -165,8 +195,9 @@ def _hybrid_reference(p: solver.Parameters, T: float, printed_velocity: bool,
     return n_imp, *sums, y[5] / T, y[:5]
 
 
-@pytest.mark.parametrize("velocity, p", [("exact", IMPACTING), ("printed", SLIDING)],
-                         ids=["exact", "printed"])  # fmt: skip
+@pytest.mark.parametrize(
+    "velocity, p", [("exact", IMPACTING), ("printed", SLIDING)], ids=["exact", "printed"]
+)
 def test_the_contact_velocity_switch_against_an_independent_hybrid_reference(velocity, p):
     """Impact counts, the three impact-power forms, pi_elec and the final state against the
     reference above; the printed case is a design that impacts without sliding under it
@@ -174,8 +205,10 @@ def test_the_contact_velocity_switch_against_an_independent_hybrid_reference(vel
     T = 1.0
     n_imp, pen, pos, bar, elec, y_end = _hybrid_reference(p, T, velocity == "printed")
     model = {"contact_velocity": velocity}
-    run = {ip: solver.simulate(p, T=T, rtol=1e-10, model=model, impact_power=ip)
-           for ip in solver.IMPACT_POWERS}  # fmt: skip
+    run = {
+        ip: solver.simulate(p, T=T, rtol=1e-10, model=model, impact_power=ip)
+        for ip in solver.IMPACT_POWERS
+    }
     r = run["penetration"]
     assert r.ok and r.n_slide == 0 and r.n_imp == n_imp >= 5
     assert r.pi_imp == pytest.approx(pen, rel=1e-6)
@@ -184,8 +217,12 @@ def test_the_contact_velocity_switch_against_an_independent_hybrid_reference(vel
     assert bar > 1.5 * pen  # the damper's part is not negligible: a real check
     assert r.pi_elec == pytest.approx(elec, rel=1e-8)
     np.testing.assert_allclose(r.final_state, y_end, rtol=1e-6, atol=1e-9)
-    other = solver.simulate(p, T=T, rtol=1e-10, model={"contact_velocity": {
-        "exact": "printed", "printed": "exact"}[velocity]})  # fmt: skip
+    other = solver.simulate(
+        p,
+        T=T,
+        rtol=1e-10,
+        model={"contact_velocity": {"exact": "printed", "printed": "exact"}[velocity]},
+    )
     assert (other.n_imp, other.n_slide) != (r.n_imp, r.n_slide)
 
 
@@ -204,8 +241,17 @@ def test_the_sliding_force_holds_the_deciding_velocity_still(velocity):
     d = p.eccentricity
     for _ in range(5):
         a = rng.uniform(0, 2 * math.pi)
-        y = np.array([a, rng.uniform(10, 60), rng.uniform(0, 8), rng.uniform(-3e-3, 3e-3),
-                      0.0, math.sin(a), math.cos(a)])  # fmt: skip
+        y = np.array(
+            [
+                a,
+                rng.uniform(10, 60),
+                rng.uniform(0, 8),
+                rng.uniform(-3e-3, 3e-3),
+                0.0,
+                math.sin(a),
+                math.cos(a),
+            ]
+        )
         mix = math.cos(a) if velocity == "printed" else math.sin(a)
         y[4] = d * y[1] * mix  # on u = 0
         rates = {}
@@ -246,8 +292,7 @@ def test_the_paper_scheme_honours_the_switch():
     rk_d = solver.simulate(p, T=T, method="paper_rk4")
     assert rk.pi_elec == pytest.approx(ev.pi_elec, rel=1e-5)
     assert abs(rk.pi_elec - rk_d.pi_elec) > 100 * abs(rk.pi_elec - ev.pi_elec)
-    batch = solver.simulate_batch({"gap": [p.gap]}, base=p, T=T, method="paper_rk4",
-                                  model=PRINTED)  # fmt: skip
+    batch = solver.simulate_batch({"gap": [p.gap]}, base=p, T=T, method="paper_rk4", model=PRINTED)
     assert batch.pi_elec[0] == rk.pi_elec
 
 
@@ -271,20 +316,28 @@ def test_the_default_model_is_the_corrected_one_and_specs_round_trip():
     printed = solver.solver_spec(model=PRINTED)
     assert printed.as_dict()["model"] == {**solver.DEFAULT_MODEL, **PRINTED}
     assert solver.solver_spec(**printed.as_dict()) == printed != spec
-    assert solver.simulate(IMPACTING, T=0.2).pi_imp == solver.simulate(
-        IMPACTING, T=0.2, model={"rail_friction": "dissipative"}).pi_imp  # fmt: skip
+    assert (
+        solver.simulate(IMPACTING, T=0.2).pi_imp
+        == solver.simulate(IMPACTING, T=0.2, model={"rail_friction": "dissipative"}).pi_imp
+    )
 
 
 @pytest.mark.parametrize(
     "model, error, message",
     [
-        ({"rail_friction": "sticky"}, ValueError,
-         "`rail_friction` must be one of dissipative, printed; got 'sticky'"),
-        ({"rail": "printed"}, TypeError,
-         "unknown model switch(es) 'rail'; valid: rail_friction, contact_velocity"),
+        (
+            {"rail_friction": "sticky"},
+            ValueError,
+            "`rail_friction` must be one of dissipative, printed; got 'sticky'",
+        ),
+        (
+            {"rail": "printed"},
+            TypeError,
+            "unknown model switch(es) 'rail'; valid: rail_friction, contact_velocity",
+        ),
         ("printed", TypeError, "`model` must be a mapping of switches; got str"),
     ],
-)  # fmt: skip
+)
 def test_bad_model_switches_fail_clearly(model, error, message):
     with pytest.raises(error, match=message.replace("(", r"\(").replace(")", r"\)")):
         solver.simulate(T=0.1, model=model)
@@ -299,12 +352,18 @@ def test_a_spec_and_a_model_together_are_refused():
 CLI_VARIANTS = {
     "corrected": ([], {}, "penetration"),
     "printed_rail": (["model.rail_friction=printed"], PRINTED, "penetration"),
-    "printed_velocity": (["model.contact_velocity=printed"], {"contact_velocity": "printed"},
-                         "penetration"),
+    "printed_velocity": (
+        ["model.contact_velocity=printed"],
+        {"contact_velocity": "printed"},
+        "penetration",
+    ),
     "barrier_force": (["solver.impact_power=barrier_force"], {}, "barrier_force"),
-    "paper_printed": (["model=paper_printed"], {"rail_friction": "printed",
-                                                "contact_velocity": "printed"}, "position"),
-}  # fmt: skip
+    "paper_printed": (
+        ["model=paper_printed"],
+        {"rail_friction": "printed", "contact_velocity": "printed"},
+        "position",
+    ),
+}
 
 
 def test_the_sensitivity_sweep_runs_from_the_cli_with_every_switch(tmp_path):
@@ -315,16 +374,30 @@ def test_the_sensitivity_sweep_runs_from_the_cli_with_every_switch(tmp_path):
 
     import xarray as xr
 
-    tiny = ["sweep=sensitivity", "sweep.mass_ratio=[0.4]", "sweep.stiffness_ratio=[1580]",
-            "sweep.gap=[0.011]", "sweep.eccentricity.num=2", "sweep.chunks.eccentricity=2",
-            "solver.T=0.5", "cluster=serial", "report=false", "progress=false"]  # fmt: skip
-    p = solver.Parameters.from_ratios(stiffness_ratio=1580.0, gap=0.011, mass_ratio=0.4,
-                                      m_h=0.5, eccentricity=0.003)  # fmt: skip
+    tiny = [
+        "sweep=sensitivity",
+        "sweep.mass_ratio=[0.4]",
+        "sweep.stiffness_ratio=[1580]",
+        "sweep.gap=[0.011]",
+        "sweep.eccentricity.num=2",
+        "sweep.chunks.eccentricity=2",
+        "solver.T=0.5",
+        "cluster=serial",
+        "report=false",
+        "progress=false",
+    ]
+    p = solver.Parameters.from_ratios(
+        stiffness_ratio=1580.0, gap=0.011, mass_ratio=0.4, m_h=0.5, eccentricity=0.003
+    )
     got = {}
     for name, (args, model, impact_power) in CLI_VARIANTS.items():
         url = tmp_path / f"{name}.zarr"
-        out = subprocess.run([sys.executable, "-m", "pipeline", *tiny, *args, f"store={url}"],
-                             capture_output=True, text=True, timeout=300)  # fmt: skip
+        out = subprocess.run(
+            [sys.executable, "-m", "pipeline", *tiny, *args, f"store={url}"],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
         assert out.returncode == 0, out.stderr
         cube = xr.open_zarr(url).load()
         recorded = json.loads(cube.attrs["result_config"])["solver"]
@@ -340,9 +413,19 @@ def test_a_bad_switch_on_the_cli_names_it(tmp_path):
     import subprocess
     import sys
 
-    out = subprocess.run([sys.executable, "-m", "pipeline", "sweep=smoke",
-                          "model.rail_friction=sticky", f"store={tmp_path / 'x.zarr'}"],
-                         capture_output=True, text=True, timeout=120)  # fmt: skip
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pipeline",
+            "sweep=smoke",
+            "model.rail_friction=sticky",
+            f"store={tmp_path / 'x.zarr'}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert out.returncode == 2
     assert "`model.rail_friction` must be one of dissipative, printed; got 'sticky'" in out.stderr
     assert not (tmp_path / "x.zarr").exists()

@@ -125,9 +125,8 @@ def test_dimensionless_scales_and_groups():
     np.testing.assert_allclose(nondim.to_scaled(stalled, p), [0, 0, 1, 0, 0], atol=1e-15)
     np.testing.assert_allclose(
         nondim.to_scaled(y, p),
-        [0.3, 40 * sc.time, 2 / sc.current, 0.001 / p.eccentricity,
-         0.1 * sc.time / p.eccentricity],
-    )  # fmt: skip
+        [0.3, 40 * sc.time, 2 / sc.current, 0.001 / p.eccentricity, 0.1 * sc.time / p.eccentricity],
+    )
 
 
 # Each integrator at the default rtol lands within 1.5e-5 of the reference values
@@ -140,8 +139,9 @@ ACCURACY = {"ark548": 3e-5, "dopri5": 3e-5}
 @pytest.mark.parametrize("row", REFERENCE_ROWS, ids=lambda r: f"kh1_mh={r[0]:g}-g={r[1]:g}")
 def test_model_md_reference_values(row, integrator):
     ratio, gap, pi_imp, pi_elec, n_imp, n_slide, slide_time = row
-    r = solver.simulate(solver.Parameters.from_ratios(stiffness_ratio=ratio, gap=gap), T=10.0,
-                        integrator=integrator)  # fmt: skip
+    r = solver.simulate(
+        solver.Parameters.from_ratios(stiffness_ratio=ratio, gap=gap), T=10.0, integrator=integrator
+    )
     assert r.ok
     assert (r.n_imp, r.n_slide) == (n_imp, n_slide)
     assert r.pi_imp == pytest.approx(pi_imp, rel=ACCURACY[integrator])
@@ -158,13 +158,14 @@ def test_the_imex_integrator_is_free_of_the_electrical_step_limit():
     imex = solver.simulate_batch(cols, T=10.0, integrator="ark548", rtol=1e-5)
     dopri = solver.simulate_batch(cols, T=10.0, integrator="dopri5", rtol=1e-5)
     assert (imex.status == 0).all() and (dopri.status == 0).all()
-    assert imex.n_steps.max() <= 4000 and dopri.n_steps.min() > 5000, (imex.n_steps,
-                                                                        dopri.n_steps)
+    assert imex.n_steps.max() <= 4000 and dopri.n_steps.min() > 5000, (imex.n_steps, dopri.n_steps)
     cols["l"] = np.full(len(rows), solver.Parameters().l / 10)
     imex = solver.simulate_batch(cols, T=10.0, integrator="ark548", rtol=1e-5)
     dopri = solver.simulate_batch(cols, T=10.0, integrator="dopri5", rtol=1e-5)
-    assert imex.n_steps.max() <= 8000 and dopri.n_steps.min() > 40_000, (imex.n_steps,
-                                                                         dopri.n_steps)
+    assert imex.n_steps.max() <= 8000 and dopri.n_steps.min() > 40_000, (
+        imex.n_steps,
+        dopri.n_steps,
+    )
     np.testing.assert_allclose(imex.pi_imp, dopri.pi_imp, rtol=1e-4)
     np.testing.assert_allclose(imex.pi_elec, dopri.pi_elec, rtol=1e-4)
 
@@ -220,7 +221,7 @@ def test_scipy_with_the_jitted_rhs_is_the_same_model():
                 stiffness_ratio=3300.0, mass_ratio=0.1, gap=0.004, eccentricity=0.00932
             ),
             0.3,
-        ),  # fmt: skip
+        ),
     ],
     ids=["robust-2810-0.005", "sensitivity-3300-0.004"],
 )

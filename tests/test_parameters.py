@@ -16,10 +16,15 @@ NON_NEGATIVE = ["b_m", "c_pin", "c_ext", "zeta_int", "r_h", "c_i", "gap"]
 
 def test_defaults_are_model_md_section_6_with_section_7_masses():
     p = Parameters()
-    assert (p.nu, p.r, p.l, p.j_m, p.b_m, p.k_e) == (2.4, 0.307, 1.88e-4, 1.21e-4, 1.5452e-4,
-                                                      0.0533)  # fmt: skip
-    assert (p.c_pin, p.c_ext, p.zeta_int, p.r_h, p.k_i, p.c_i) == (5.0, 5.0, 0.05, 0.30, 1e6,
-                                                                    1e3)  # fmt: skip
+    assert (p.nu, p.r, p.l, p.j_m, p.b_m, p.k_e) == (
+        2.4,
+        0.307,
+        1.88e-4,
+        1.21e-4,
+        1.5452e-4,
+        0.0533,
+    )
+    assert (p.c_pin, p.c_ext, p.zeta_int, p.r_h, p.k_i, p.c_i) == (5.0, 5.0, 0.05, 0.30, 1e6, 1e3)
     assert (p.m_c, p.m_h, p.eccentricity, p.gap) == (0.3, 0.5, 0.01, 0.011)
     assert p.k_h1 == pytest.approx(1580 * 0.5)
     assert set(solver.FIELDS) == set(solver.UNITS)

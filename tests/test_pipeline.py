@@ -30,8 +30,15 @@ from pipeline.execute import open_executor
 BIN = Path(sys.executable).parent
 # A sweep whose blocks take long enough to be interrupted: the paper's RK4 for 2 s,
 # 3 x 3 designs, 3 cases, 24 samples in chunks of 4 (9 + 2 x 9 x 6 = 117 blocks).
-SLOW = ["sweep=smoke", "sweep.samples=24", "sweep.chunks.sample=4", "sweep.chunks.gap=1",
-        "solver=paper_rk4", "solver.T=2.0", "report=false"]  # fmt: skip
+SLOW = [
+    "sweep=smoke",
+    "sweep.samples=24",
+    "sweep.chunks.sample=4",
+    "sweep.chunks.gap=1",
+    "solver=paper_rk4",
+    "solver.T=2.0",
+    "report=false",
+]
 QUICK = ["sweep=smoke", "sweep.samples=4", "solver.T=1.0", "report=false"]
 
 
@@ -47,14 +54,40 @@ def dask_cluster():
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
     env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
-    procs = [subprocess.Popen([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1",
-                               "--port", str(port), "--no-dashboard"], env=env,
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]  # fmt: skip
+    procs = [
+        subprocess.Popen(
+            [
+                str(BIN / "dask"),
+                "scheduler",
+                "--host",
+                "127.0.0.1",
+                "--port",
+                str(port),
+                "--no-dashboard",
+            ],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+    ]
     for _ in range(2):
-        procs.append(subprocess.Popen(
-            [str(BIN / "dask"), "worker", address, "--nthreads", "1", "--host", "127.0.0.1",
-             "--no-dashboard"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-        ))  # fmt: skip
+        procs.append(
+            subprocess.Popen(
+                [
+                    str(BIN / "dask"),
+                    "worker",
+                    address,
+                    "--nthreads",
+                    "1",
+                    "--host",
+                    "127.0.0.1",
+                    "--no-dashboard",
+                ],
+                env=env,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
+        )
     try:
         with Client(address, timeout="60s") as client:
             client.wait_for_workers(2, timeout=120)
@@ -71,14 +104,17 @@ def dask_cluster():
 
 def run_pipeline(*overrides: str, timeout: float = 300) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "pipeline", *overrides], capture_output=True, text=True,
+        [sys.executable, "-m", "pipeline", *overrides],
+        capture_output=True,
+        text=True,
         timeout=timeout,
-    )  # fmt: skip
+    )
 
 
 def serial_reference(tmp_path: Path, *overrides: str) -> xr.Dataset:
-    cfg = make(*overrides, "cluster=serial", f"store={tmp_path / 'reference.zarr'}",
-                        "progress=false")  # fmt: skip
+    cfg = make(
+        *overrides, "cluster=serial", f"store={tmp_path / 'reference.zarr'}", "progress=false"
+    )
     assert cli.run(cfg) == 0
     return xr.open_zarr(cfg.store, consolidated=False).load()
 
@@ -115,8 +151,13 @@ def wait_for_blocks(url: str, at_least: int, timeout: float = 120) -> int:
 
 def test_dask_and_serial_executors_give_identical_cubes(tmp_path, dask_cluster):
     ref = serial_reference(tmp_path, *QUICK)
-    cfg = make(*QUICK, "cluster=address", f"cluster.address={dask_cluster}",
-                        f"store={tmp_path / 'dask.zarr'}", "progress=false")  # fmt: skip
+    cfg = make(
+        *QUICK,
+        "cluster=address",
+        f"cluster.address={dask_cluster}",
+        f"store={tmp_path / 'dask.zarr'}",
+        "progress=false",
+    )
     assert cli.run(cfg) == 0
     assert_same_cube(ref, xr.open_zarr(cfg.store, consolidated=False).load())
     assert int((ref["status"] == 0).sum()) == 9 + 2 * 9 * 4
@@ -124,8 +165,7 @@ def test_dask_and_serial_executors_give_identical_cubes(tmp_path, dask_cluster):
 
 def test_the_cli_on_a_running_scheduler_and_plain_xarray_in_a_fresh_process(tmp_path, dask_cluster):
     url = str(tmp_path / "cube.zarr")
-    out = run_pipeline(*QUICK, "cluster=address", f"cluster.address={dask_cluster}",
-                       f"store={url}")  # fmt: skip
+    out = run_pipeline(*QUICK, "cluster=address", f"cluster.address={dask_cluster}", f"store={url}")
     assert out.returncode == 0, out.stderr
     assert "found 0 of 9 blocks done" in out.stdout
     assert "optimum per case" in out.stdout and "deterministic" in out.stdout
@@ -136,8 +176,9 @@ def test_the_cli_on_a_running_scheduler_and_plain_xarray_in_a_fresh_process(tmp_
         " 'units': ds['pi_imp'].attrs['units'], 'ok': int((ds.status == 0).sum()),"
         " 'mods': sorted(m for m in sys.modules if m.split('.')[0] in ('pipeline', 'solver'))}))"
     )
-    fresh = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                           cwd=tmp_path, check=True)  # fmt: skip
+    fresh = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, check=True
+    )
     info = json.loads(fresh.stdout)
     assert info["dims"] == {"case": 3, "stiffness_ratio": 3, "gap": 3, "sample": 4}
     assert {"pi_imp", "pi_elec", "status", "k_h1", "k_i", "c_i"} <= set(info["vars"])
@@ -147,8 +188,13 @@ def test_the_cli_on_a_running_scheduler_and_plain_xarray_in_a_fresh_process(tmp_
 
 def test_a_worker_killed_mid_sweep(tmp_path, dask_cluster):
     ref = serial_reference(tmp_path, *SLOW)
-    cfg = make(*SLOW, "cluster=address", f"cluster.address={dask_cluster}",
-                        f"store={tmp_path / 'killed-worker.zarr'}", "progress=false")  # fmt: skip
+    cfg = make(
+        *SLOW,
+        "cluster=address",
+        f"cluster.address={dask_cluster}",
+        f"store={tmp_path / 'killed-worker.zarr'}",
+        "progress=false",
+    )
     result = {}
     job = threading.Thread(target=lambda: result.setdefault("code", cli.run(cfg)))
     job.start()
@@ -170,8 +216,11 @@ def test_the_driver_killed_mid_sweep_resumes(tmp_path, dask_cluster):
     ref = serial_reference(tmp_path, *SLOW)
     url = str(tmp_path / "killed-driver.zarr")
     args = [*SLOW, "cluster=address", f"cluster.address={dask_cluster}", f"store={url}"]
-    driver = subprocess.Popen([sys.executable, "-m", "pipeline", *args],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    driver = subprocess.Popen(
+        [sys.executable, "-m", "pipeline", *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         wait_for_blocks(url, 10)
     finally:
@@ -198,9 +247,13 @@ def sigint_as_at_a_terminal() -> None:
 def test_ctrl_c_keeps_what_is_done_and_exits_130(tmp_path):
     url = str(tmp_path / "interrupted.zarr")
     args = [*SLOW, "cluster=serial", f"store={url}"]
-    driver = subprocess.Popen([sys.executable, "-m", "pipeline", *args], text=True,
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                              preexec_fn=sigint_as_at_a_terminal)  # fmt: skip
+    driver = subprocess.Popen(
+        [sys.executable, "-m", "pipeline", *args],
+        text=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        preexec_fn=sigint_as_at_a_terminal,
+    )
     try:
         wait_for_blocks(url, 3)
     finally:
@@ -240,7 +293,7 @@ def test_a_finished_store_is_not_recomputed(tmp_path):
         "unknown-sweep",
         "non-numeric-samples",
         "two-differences",
-    ],  # fmt: skip
+    ],
 )
 def test_bad_runs_fail_clearly_and_leave_the_store_alone(tmp_path, overrides, message):
     url = str(tmp_path / "kept.zarr")
@@ -255,8 +308,9 @@ def test_bad_runs_fail_clearly_and_leave_the_store_alone(tmp_path, overrides, me
 def test_overwrite_starts_anew(tmp_path):
     url = str(tmp_path / "o.zarr")
     assert run_pipeline(*QUICK, "cluster=serial", f"store={url}").returncode == 0
-    out = run_pipeline(*QUICK, "cluster=serial", f"store={url}", "sweep.samples=2",
-                       "overwrite=true")  # fmt: skip
+    out = run_pipeline(
+        *QUICK, "cluster=serial", f"store={url}", "sweep.samples=2", "overwrite=true"
+    )
     assert out.returncode == 0, out.stderr
     assert xr.open_zarr(url).sizes["sample"] == 2
 
@@ -270,10 +324,22 @@ def test_a_bad_config_never_creates_a_store(tmp_path):
 
 def test_multirun_gives_each_job_its_own_store(tmp_path):
     out = subprocess.run(
-        [sys.executable, "-m", "pipeline", "--multirun", *QUICK, "sweep.samples=2",
-         "cluster=serial", "solver.T=0.5,1.0", f"hydra.sweep.dir={tmp_path / 'multirun'}"],
-        capture_output=True, text=True, timeout=300, cwd=tmp_path,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "pipeline",
+            "--multirun",
+            *QUICK,
+            "sweep.samples=2",
+            "cluster=serial",
+            "solver.T=0.5,1.0",
+            f"hydra.sweep.dir={tmp_path / 'multirun'}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=tmp_path,
+    )
     assert out.returncode == 0, out.stderr
     stores = sorted((tmp_path / "results").glob("smoke-*.zarr"))
     assert len(stores) == 2
@@ -281,8 +347,13 @@ def test_multirun_gives_each_job_its_own_store(tmp_path):
 
 
 def test_slurm_dry_run_prints_the_job_script():
-    out = run_pipeline("cluster=slurm", "cluster.dry_run=true", "cluster.queue=short",
-                       "cluster.walltime=00:30:00", "cluster.cores=2")  # fmt: skip
+    out = run_pipeline(
+        "cluster=slurm",
+        "cluster.dry_run=true",
+        "cluster.queue=short",
+        "cluster.walltime=00:30:00",
+        "cluster.cores=2",
+    )
     assert out.returncode == 0, out.stderr
     assert "#SBATCH -p short" in out.stdout and "#SBATCH -t 00:30:00" in out.stdout
     worker = next(line for line in out.stdout.splitlines() if "dask_worker" in line)
@@ -326,10 +397,16 @@ def test_a_replaced_store_is_never_written_through_old_handles(tmp_path):
     store.mark_done(old, [(block.index, sizes)])
     other = make_plan(make(*QUICK, "sweep.chunks.gap=1", "cluster=serial").sweep)
     subprocess.run(  # replaced by another process, as a second job would
-        [sys.executable, "-c", "import sys, pickle; from pipeline import store; "
-         "plan, cfg = pickle.load(sys.stdin.buffer); store.create(sys.argv[1], plan, cfg)",
-         url], input=__import__("pickle").dumps((other, cfg)), check=True,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-c",
+            "import sys, pickle; from pipeline import store; "
+            "plan, cfg = pickle.load(sys.stdin.buffer); store.create(sys.argv[1], plan, cfg)",
+            url,
+        ],
+        input=__import__("pickle").dumps((other, cfg)),
+        check=True,
+    )
     with pytest.raises(store.StoreReplaced):
         store.write_block(old, plan, block, arrays)
     with pytest.raises(store.StoreReplaced):  # the completion record is checked as well
@@ -362,10 +439,16 @@ def test_relative_store_paths_are_made_absolute_for_remote_workers():
 
 def test_a_sensitivity_sweep_whose_runs_all_fail_still_reports(tmp_path):
     out = run_pipeline(
-        "sweep=sensitivity", "sweep.mass_ratio=[0.4]", "sweep.stiffness_ratio=[957]",
-        "sweep.gap=[0.01]", "sweep.eccentricity.num=2", "solver.max_steps=1", "cluster=serial",
-        f"store={tmp_path / 's.zarr'}", "report=false",
-    )  # fmt: skip
+        "sweep=sensitivity",
+        "sweep.mass_ratio=[0.4]",
+        "sweep.stiffness_ratio=[957]",
+        "sweep.gap=[0.01]",
+        "sweep.eccentricity.num=2",
+        "solver.max_steps=1",
+        "cluster=serial",
+        f"store={tmp_path / 's.zarr'}",
+        "report=false",
+    )
     assert out.returncode == 0, out.stderr
     assert "2 runs failed numerically" in out.stdout and "no run of this cube is OK" in out.stdout
 
@@ -373,8 +456,12 @@ def test_a_sensitivity_sweep_whose_runs_all_fail_still_reports(tmp_path):
 def test_an_unreachable_scheduler_is_a_clear_error(tmp_path):
     port = _free_port()  # nothing listens there
     t0 = time.monotonic()
-    out = run_pipeline(*QUICK, f"cluster.address=tcp://127.0.0.1:{port}",
-                       "cluster.worker_timeout=5", f"store={tmp_path / 'a.zarr'}")  # fmt: skip
+    out = run_pipeline(
+        *QUICK,
+        f"cluster.address=tcp://127.0.0.1:{port}",
+        "cluster.worker_timeout=5",
+        f"store={tmp_path / 'a.zarr'}",
+    )
     assert time.monotonic() - t0 < 30  # the timeout, the start and the compile-free exit
     assert out.returncode == 2 and "Traceback" not in out.stderr
     assert f"cannot reach the Dask scheduler at `cluster.address` 'tcp://127.0.0.1:{port}'" in (
@@ -391,24 +478,42 @@ def test_a_scheduler_without_workers_stops_with_a_clear_error(tmp_path):
     forever)."""
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
-    sched = subprocess.Popen([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port",
-                              str(port), "--no-dashboard"], stdout=subprocess.DEVNULL,
-                             stderr=subprocess.DEVNULL)  # fmt: skip
+    sched = subprocess.Popen(
+        [
+            str(BIN / "dask"),
+            "scheduler",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            str(port),
+            "--no-dashboard",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         with Client(address, timeout="60s"):
             pass  # the scheduler is up
         t0 = time.monotonic()
-        out = run_pipeline(*QUICK, f"cluster.address={address}", "cluster.worker_timeout=3",
-                           f"store={tmp_path / 'a.zarr'}")  # fmt: skip
+        out = run_pipeline(
+            *QUICK,
+            f"cluster.address={address}",
+            "cluster.worker_timeout=3",
+            f"store={tmp_path / 'a.zarr'}",
+        )
         waited = time.monotonic() - t0
     finally:
         sched.terminate()
         sched.wait(timeout=20)
     assert out.returncode == 2 and "Traceback" not in out.stderr, out.stderr
-    assert f"waiting up to 3 s (cluster.worker_timeout) for a first worker of the scheduler " \
-           f"at {address}" in out.stdout  # fmt: skip
-    assert (f"error: no Dask worker joined the scheduler at {address} within "
-            "`cluster.worker_timeout` = 3 s; start one") in out.stderr  # fmt: skip
+    assert (
+        f"waiting up to 3 s (cluster.worker_timeout) for a first worker of the scheduler "
+        f"at {address}" in out.stdout
+    )
+    assert (
+        f"error: no Dask worker joined the scheduler at {address} within "
+        "`cluster.worker_timeout` = 3 s; start one"
+    ) in out.stderr
     assert 3 <= waited < 60
     assert not (tmp_path / "a.zarr").exists()  # no store before a worker is there
 
@@ -461,8 +566,7 @@ def test_the_printed_link_opens_the_dashboard():
     lines: list[str] = []
     conf = ClusterConf(kind="local", n_workers=1, dashboard_address="127.0.0.1:0")
     with open_executor(conf, announce=lines.append):  # opened while the cluster is up
-        m = re.fullmatch(r"dask: 1 worker, dashboard (http://127\.0\.0\.1:\d+/status)",
-                         lines[-1])  # fmt: skip
+        m = re.fullmatch(r"dask: 1 worker, dashboard (http://127\.0\.0\.1:\d+/status)", lines[-1])
         assert m, lines
         with urllib.request.urlopen(m.group(1), timeout=60) as page:
             status, body = page.status, page.read().decode()
@@ -472,4 +576,5 @@ def test_the_printed_link_opens_the_dashboard():
 def test_no_link_when_the_scheduler_has_no_dashboard(dask_cluster):
     # `dask scheduler --no-dashboard` still serves HTTP (health, metrics), not a dashboard
     assert _announced(ClusterConf(kind="address", address=dask_cluster)) == (
-        "dask: 2 workers, no dashboard")  # fmt: skip
+        "dask: 2 workers, no dashboard"
+    )

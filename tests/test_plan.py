@@ -59,8 +59,10 @@ def test_block_runs_match_their_counts_and_positions():
         assert len(idx[0]) == b.n_runs and all(len(v) == b.n_runs for v in cols.values())
         for axis, i in enumerate(idx):
             assert np.all((0 <= i) & (i < b.shape()[axis]))
-        cells = {tuple(int(i) + r.start for i, r in zip(p, b.region, strict=True))
-                 for p in zip(*idx, strict=True)}  # fmt: skip
+        cells = {
+            tuple(int(i) + r.start for i, r in zip(p, b.region, strict=True))
+            for p in zip(*idx, strict=True)
+        }
         assert len(cells) == b.n_runs  # every run its own cell of the cube
         seen |= cells
     assert len(seen) == 9 + 2 * 9 * 8  # deterministic: one sample per design
@@ -137,13 +139,20 @@ def test_draws_are_reproducible_and_keyed():
     assert np.all(standard_draws(1, "x", "k_i", 0.0, np.arange(5)) == 1.0)
 
 
-@pytest.mark.parametrize("overrides", [
-    ("sweep=smoke",), ("sweep=sensitivity",), (), ("sweep.samples=7", "sweep.chunks.sample=3"),
-    ("sweep=smoke", "sweep.cases=[deterministic]", "sweep.chunks.gap=2"),
-    ("sweep=sensitivity", "sweep.chunks.eccentricity=7", "sweep.chunks.mass_ratio=3"),
-    ("sweep.samples=300", "sweep.chunks.case=4"), ("sweep.samples=300", "sweep.chunks.case=2"),
-    ("sweep.samples=300", "sweep.chunks.case=3"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        ("sweep=smoke",),
+        ("sweep=sensitivity",),
+        (),
+        ("sweep.samples=7", "sweep.chunks.sample=3"),
+        ("sweep=smoke", "sweep.cases=[deterministic]", "sweep.chunks.gap=2"),
+        ("sweep=sensitivity", "sweep.chunks.eccentricity=7", "sweep.chunks.mass_ratio=3"),
+        ("sweep.samples=300", "sweep.chunks.case=4"),
+        ("sweep.samples=300", "sweep.chunks.case=2"),
+        ("sweep.samples=300", "sweep.chunks.case=3"),
+    ],
+)
 def test_the_plans_size_by_arithmetic_is_the_plans(overrides):
     cfg = make(*overrides)
     plan = make_plan(cfg.sweep)
@@ -157,7 +166,8 @@ def test_a_plan_beyond_the_limits_is_refused_with_its_figures_before_anything_is
     with pytest.raises(ConfigError) as e:  # 10^9 samples: 1.56e9 blocks, refused outright
         make("sweep.samples=1000000000")
     assert "at most 10,000,000 blocks (the plan has 780,000,000,260 runs in 1,560,000,052" in (
-        str(e.value))  # fmt: skip
+        str(e.value)
+    )
     # 780 million runs: within the limit on runs; in chunks of 1,000 samples, on blocks too
     assert make("sweep.samples=1000000", "sweep.chunks.sample=1000").sweep.size()[1] == 156_052
     with pytest.raises(ConfigError) as e:  # in the production chunks, beyond it on blocks

@@ -17,28 +17,56 @@ from pipeline import reproduction as R
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = [
-    "--variants", "corrected,printed_rail",
-    "--override", "solver.T=0.3", "--override", "cluster=serial",
-    "--sensitivity-override", "sweep.mass_ratio=[0.4,1.0]",
-    "--sensitivity-override", "sweep.stiffness_ratio=[1250,1580,1950]",
-    "--sensitivity-override", "sweep.gap=[0.008,0.011,0.013]",
-    "--sensitivity-override", "sweep.eccentricity.start=0.01",
-    "--sensitivity-override", "sweep.eccentricity.num=2",
-    "--sensitivity-override", "sweep.chunks.stiffness_ratio=3",
-    "--sensitivity-override", "sweep.chunks.gap=3",
-    "--sensitivity-override", "sweep.chunks.eccentricity=2",
-    "--robust-override", "sweep.stiffness_ratio=[957,1580,1950,2360]",
-    "--robust-override", "sweep.gap=[0.008,0.011,0.018]",
-    "--robust-override", "sweep.samples=4",
-    "--robust-override", "sweep.chunks.gap=3",
-    "--robust-override", "sweep.chunks.sample=4",
-]  # fmt: skip
+    "--variants",
+    "corrected,printed_rail",
+    "--override",
+    "solver.T=0.3",
+    "--override",
+    "cluster=serial",
+    "--sensitivity-override",
+    "sweep.mass_ratio=[0.4,1.0]",
+    "--sensitivity-override",
+    "sweep.stiffness_ratio=[1250,1580,1950]",
+    "--sensitivity-override",
+    "sweep.gap=[0.008,0.011,0.013]",
+    "--sensitivity-override",
+    "sweep.eccentricity.start=0.01",
+    "--sensitivity-override",
+    "sweep.eccentricity.num=2",
+    "--sensitivity-override",
+    "sweep.chunks.stiffness_ratio=3",
+    "--sensitivity-override",
+    "sweep.chunks.gap=3",
+    "--sensitivity-override",
+    "sweep.chunks.eccentricity=2",
+    "--robust-override",
+    "sweep.stiffness_ratio=[957,1580,1950,2360]",
+    "--robust-override",
+    "sweep.gap=[0.008,0.011,0.018]",
+    "--robust-override",
+    "sweep.samples=4",
+    "--robust-override",
+    "sweep.chunks.gap=3",
+    "--robust-override",
+    "sweep.chunks.sample=4",
+]
 
 
 def _reproduce(results: Path, *extra: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, str(ROOT / "scripts" / "reproduce_paper.py"),
-                           "--results", str(results), *TINY, *extra],
-                          capture_output=True, text=True, timeout=900, cwd=ROOT)  # fmt: skip
+    return subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "scripts" / "reproduce_paper.py"),
+            "--results",
+            str(results),
+            *TINY,
+            *extra,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=900,
+        cwd=ROOT,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -53,12 +81,21 @@ def test_the_reproduction_writes_every_published_number_with_its_measurement(rep
     results, out = reproduced
     md = (results / "reproduction" / "reproduction.md").read_text()
     found = json.loads((results / R.JSON_NAME).read_text())
-    for row in ("sensitivity maximum π_imp", "its location", "its π_elec",
-                *(f"robust optimum, {c}" for c in R.PAPER_OPTIMUM), *R.CLAIMS.values()):
+    for row in (
+        "sensitivity maximum π_imp",
+        "its location",
+        "its π_elec",
+        *(f"robust optimum, {c}" for c in R.PAPER_OPTIMUM),
+        *R.CLAIMS.values(),
+    ):
         assert f"| {row}" in md, row
     why = found["explanations"]
-    assert set(why) == {R.SENS_ROW, *(R.optimum_row(c) for c in R.PAPER_OPTIMUM),
-                        *R.CLAIMS.values(), "rk4"}  # fmt: skip
+    assert set(why) == {
+        R.SENS_ROW,
+        *(R.optimum_row(c) for c in R.PAPER_OPTIMUM),
+        *R.CLAIMS.values(),
+        "rk4",
+    }
     for title, text in why.items():
         assert any(ch.isdigit() for ch in text), title  # every sentence has its number
         assert text in md
@@ -74,7 +111,8 @@ def test_the_reproduction_writes_every_published_number_with_its_measurement(rep
     stores = found["measured"]["corrected"]["stores"]
     ds = xr.open_zarr(results / stores["sensitivity"])
     assert found["measured"]["corrected"]["sensitivity"]["max"]["pi_imp"] == pytest.approx(
-        float(ds["pi_imp"].where(ds["status"] == 0).max()))  # fmt: skip
+        float(ds["pi_imp"].where(ds["status"] == 0).max())
+    )
 
 
 def test_a_second_reproduction_reuses_every_finished_store(reproduced):
@@ -83,7 +121,7 @@ def test_a_second_reproduction_reuses_every_finished_store(reproduced):
     before = log.read_text()
     again = _reproduce(results)
     assert again.returncode == 0, again.stderr
-    new = log.read_text()[len(before):]
+    new = log.read_text()[len(before) :]
     assert new.count("$ -m pipeline") == 6  # 2 variants x 2 studies + the 2 RK4 studies
     assert "computing" not in new.replace("computing 0 blocks", "")
     assert new.count("blocks done") == 6
@@ -95,12 +133,23 @@ def test_the_main_report_explains_each_row_from_the_reproduction_beside_it(repro
     cube = results / found["measured"]["corrected"]["stores"]["robust"]
 
     def report(store: Path) -> str:
-        out = subprocess.run([sys.executable, "-m", "pipeline", "action=report",
-                              f"store={store}", f"report_dir={tmp_path / store.stem}"],
-                             capture_output=True, text=True, timeout=300, cwd=ROOT)  # fmt: skip
+        out = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "pipeline",
+                "action=report",
+                f"store={store}",
+                f"report_dir={tmp_path / store.stem}",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=300,
+            cwd=ROOT,
+        )
         assert out.returncode == 0, out.stderr
         text = (tmp_path / store.stem / "report.md").read_text()
-        return text[text.index("## Beside the paper"):].split("\n## ")[0]
+        return text[text.index("## Beside the paper") :].split("\n## ")[0]
 
     beside = report(cube)
     for case in R.PAPER_OPTIMUM:
@@ -114,14 +163,34 @@ def test_the_main_report_explains_each_row_from_the_reproduction_beside_it(repro
 
 
 def test_bad_arguments_fail_clearly(tmp_path):
-    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "reproduce_paper.py"),
-                          "--results", str(tmp_path), "--variants", "corrected,sticky"],
-                         capture_output=True, text=True, timeout=120)  # fmt: skip
+    out = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "scripts" / "reproduce_paper.py"),
+            "--results",
+            str(tmp_path),
+            "--variants",
+            "corrected,sticky",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert out.returncode == 2
     assert "--variants: unknown sticky; valid: corrected, printed_rail" in out.stderr
-    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "reproduce_paper.py"),
-                          "--results", str(tmp_path), "--analyse-only", "--no-rk4"],
-                         capture_output=True, text=True, timeout=120)  # fmt: skip
+    out = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "scripts" / "reproduce_paper.py"),
+            "--results",
+            str(tmp_path),
+            "--analyse-only",
+            "--no-rk4",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert out.returncode == 1 and "error: no store for corrected sensitivity" in out.stderr
 
 

@@ -28,10 +28,15 @@ def s3_env():
     port = _free_port()
     server = subprocess.Popen(
         [sys.executable, "-m", "moto.server", "-H", "127.0.0.1", "-p", str(port)],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-    )  # fmt: skip
-    env = {"AWS_ENDPOINT_URL": f"http://127.0.0.1:{port}", "AWS_ACCESS_KEY_ID": "testing",
-           "AWS_SECRET_ACCESS_KEY": "testing", "AWS_DEFAULT_REGION": "us-east-1"}  # fmt: skip
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    env = {
+        "AWS_ENDPOINT_URL": f"http://127.0.0.1:{port}",
+        "AWS_ACCESS_KEY_ID": "testing",
+        "AWS_SECRET_ACCESS_KEY": "testing",
+        "AWS_DEFAULT_REGION": "us-east-1",
+    }
     try:
         t0 = time.time()
         while True:
@@ -51,8 +56,12 @@ def s3_env():
 def _fs(env):
     import s3fs
 
-    return s3fs.S3FileSystem(endpoint_url=env["AWS_ENDPOINT_URL"], key="testing",
-                             secret="testing", use_listings_cache=False)  # fmt: skip
+    return s3fs.S3FileSystem(
+        endpoint_url=env["AWS_ENDPOINT_URL"],
+        key="testing",
+        secret="testing",
+        use_listings_cache=False,
+    )
 
 
 @pytest.fixture
@@ -63,16 +72,24 @@ def bucket(s3_env, request) -> str:
 
 
 def run(env, *overrides: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "pipeline", *overrides], capture_output=True,
-                          text=True, env=env, timeout=600)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-m", "pipeline", *overrides],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=600,
+    )
 
 
 def reopen(env, url: str) -> dict:
     """The cube's values, read by plain xarray in a fresh process."""
-    code = ("import json, sys, xarray as xr; ds = xr.open_zarr(sys.argv[1]); "
-            "print(json.dumps({k: ds[k].values.tolist() for k in ds.data_vars}))")  # fmt: skip
-    out = subprocess.run([sys.executable, "-c", code, url], capture_output=True, text=True,
-                         env=env, timeout=120)  # fmt: skip
+    code = (
+        "import json, sys, xarray as xr; ds = xr.open_zarr(sys.argv[1]); "
+        "print(json.dumps({k: ds[k].values.tolist() for k in ds.data_vars}))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code, url], capture_output=True, text=True, env=env, timeout=120
+    )
     assert out.returncode == 0, out.stderr
     return json.loads(out.stdout)
 
@@ -80,8 +97,9 @@ def reopen(env, url: str) -> dict:
 def assert_same_values(values: dict, reference: xr.Dataset) -> None:
     assert set(values) == set(reference.data_vars)
     for name, got in values.items():
-        np.testing.assert_array_equal(np.asarray(got, dtype=reference[name].dtype),
-                                      reference[name].values, err_msg=name)  # fmt: skip
+        np.testing.assert_array_equal(
+            np.asarray(got, dtype=reference[name].dtype), reference[name].values, err_msg=name
+        )
 
 
 @pytest.fixture(scope="module")
@@ -93,8 +111,14 @@ def test_a_sweep_on_s3_is_created_written_by_workers_resumed_and_reopened(
     s3_env, bucket, reference, tmp_path
 ):
     url = f"s3://{bucket}/c.zarr"
-    local = [*QUICK, "cluster=local", "cluster.n_workers=2", "cluster.dashboard_address=:0",
-             f"store={url}", f"report_dir={tmp_path / 'report'}"]  # fmt: skip
+    local = [
+        *QUICK,
+        "cluster=local",
+        "cluster.n_workers=2",
+        "cluster.dashboard_address=:0",
+        f"store={url}",
+        f"report_dir={tmp_path / 'report'}",
+    ]
     out = run(s3_env, *local)
     assert out.returncode == 0, out.stderr
     assert "found 0 of 9 blocks done" in out.stdout and "computed 81 runs" in out.stdout
@@ -110,8 +134,12 @@ def test_a_held_lease_refuses_a_second_driver_and_a_stale_one_is_taken_over(s3_e
     serial = [*QUICK, "cluster=serial", f"store={url}"]
     fs = _fs(s3_env)
     lock = f"{bucket}/c.zarr.lock"
-    fs.pipe_file(lock, json.dumps({"holder": "pid 4242 on elsewhere since then",
-                                   "token": "x", "renewed": time.time()}).encode())  # fmt: skip
+    fs.pipe_file(
+        lock,
+        json.dumps(
+            {"holder": "pid 4242 on elsewhere since then", "token": "x", "renewed": time.time()}
+        ).encode(),
+    )
     out = run(s3_env, *serial)
     assert out.returncode == 2 and "Traceback" not in out.stderr, out.stderr
     assert "is in use by another run (pid 4242 on elsewhere since then; its lease" in out.stderr
@@ -127,8 +155,10 @@ def test_a_held_lease_refuses_a_second_driver_and_a_stale_one_is_taken_over(s3_e
 def test_two_drivers_at_once_on_one_s3_store(s3_env, bucket, reference):
     url = f"s3://{bucket}/c.zarr"
     cmd = [sys.executable, "-m", "pipeline", *QUICK, "cluster=serial", f"store={url}"]
-    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                              env=s3_env) for _ in range(2)]  # fmt: skip
+    procs = [
+        subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=s3_env)
+        for _ in range(2)
+    ]
     outs = [(p.communicate(timeout=300)[1], p.returncode) for p in procs]
     for stderr, code in outs:
         assert "Traceback" not in stderr, stderr
@@ -147,8 +177,10 @@ def test_a_partial_resume_on_s3_with_many_chunks_per_directory(s3_env, bucket, r
     many = [*QUICK, "cluster=serial", "sweep.chunks.sample=1", f"store={url}"]
     assert run(s3_env, *many).returncode == 0
     fs = _fs(s3_env)
-    lost = sorted(fs.find(f"{bucket}/c.zarr/c_i/c"))[5:8] + sorted(
-        fs.find(f"{bucket}/c.zarr/pi_imp/c"))[20:22]  # fmt: skip
+    lost = (
+        sorted(fs.find(f"{bucket}/c.zarr/c_i/c"))[5:8]
+        + sorted(fs.find(f"{bucket}/c.zarr/pi_imp/c"))[20:22]
+    )
     fs.rm(lost)
     out = run(s3_env, *many)
     assert out.returncode == 0 and "computing again" in out.stdout, out.stderr

@@ -30,11 +30,24 @@ from pipeline import store
 pytestmark = pytest.mark.slurm
 
 # 2 single-core jobs on the 2-CPU node; loopback only; SLURM's own queue
-ON_SLURM = ["cluster=slurm", "cluster.queue=debug", "cluster.n_workers=2", "cluster.memory=1GB",
-            "cluster.interface=lo", "progress=false"]  # fmt: skip
+ON_SLURM = [
+    "cluster=slurm",
+    "cluster.queue=debug",
+    "cluster.n_workers=2",
+    "cluster.memory=1GB",
+    "cluster.interface=lo",
+    "progress=false",
+]
 # about 15 s on two workers: long enough to lose a worker mid-study (279 blocks)
-STUDY = ["sweep=smoke", "sweep.samples=90", "sweep.chunks.sample=6", "sweep.chunks.gap=1",
-         "solver=paper_rk4", "solver.T=2.0", "report=false"]  # fmt: skip
+STUDY = [
+    "sweep=smoke",
+    "sweep.samples=90",
+    "sweep.chunks.sample=6",
+    "sweep.chunks.gap=1",
+    "solver=paper_rk4",
+    "solver.T=2.0",
+    "report=false",
+]
 SMOKE = ["sweep=smoke", "report=false"]
 
 
@@ -59,10 +72,22 @@ def study_reference(tmp_path_factory):
 
 def start(slurm, tmp_path, *overrides: str, env: dict | None = None) -> subprocess.Popen:
     """`python -m pipeline` on the SLURM cluster, from tmp_path (the jobs' output files)."""
-    argv = [sys.executable, "-m", "pipeline", *ON_SLURM, *overrides,
-            f"store={tmp_path / 'cube.zarr'}"]  # fmt: skip
-    return subprocess.Popen(argv, cwd=tmp_path, env={**slurm.env, **(env or {})}, text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)  # fmt: skip
+    argv = [
+        sys.executable,
+        "-m",
+        "pipeline",
+        *ON_SLURM,
+        *overrides,
+        f"store={tmp_path / 'cube.zarr'}",
+    ]
+    return subprocess.Popen(
+        argv,
+        cwd=tmp_path,
+        env={**slurm.env, **(env or {})},
+        text=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
 
 
 def finished(proc: subprocess.Popen, timeout: float = 300) -> tuple[str, str, int]:
@@ -94,8 +119,10 @@ def test_a_smoke_sweep_on_slurm_jobs_is_the_serial_cube(slurm, tmp_path):
     lines = out.splitlines()
     # it waits for a first worker before it says how many it has
     wait = next(i for i, ln in enumerate(lines) if ln.startswith("dask: waiting up to 60 s"))
-    said = re.compile(r"dask: [12] workers? so far, of 2 SLURM jobs kept queued or running, "
-                      r"dashboard http://127\.0\.0\.1:\d+/status")  # fmt: skip
+    said = re.compile(
+        r"dask: [12] workers? so far, of 2 SLURM jobs kept queued or running, "
+        r"dashboard http://127\.0\.0\.1:\d+/status"
+    )
     count = next(i for i, ln in enumerate(lines) if said.fullmatch(ln))
     assert wait < count
     assert "dask: 0 workers" not in out
@@ -122,9 +149,13 @@ def test_a_worker_job_cancelled_mid_study_is_replaced(slurm, tmp_path, study_ref
 def test_ctrl_c_on_slurm_keeps_what_is_done_cancels_the_jobs_and_exits_130(slurm, tmp_path):
     proc = subprocess.Popen(
         [sys.executable, "-m", "pipeline", *ON_SLURM, *STUDY, f"store={tmp_path / 'cube.zarr'}"],
-        cwd=tmp_path, env=slurm.env, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        cwd=tmp_path,
+        env=slurm.env,
+        text=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
         preexec_fn=sigint_as_at_a_terminal,
-    )  # fmt: skip
+    )
     wait_for_blocks(str(tmp_path / "cube.zarr"), 5)
     proc.send_signal(signal.SIGINT)
     out, err, code = finished(proc)
@@ -134,8 +165,7 @@ def test_ctrl_c_on_slurm_keeps_what_is_done_cancels_the_jobs_and_exits_130(slurm
     no_job_left(slurm)
 
 
-def test_a_killed_driver_s_jobs_stop_and_the_same_command_resumes(slurm, tmp_path,
-                                                                  study_reference):  # fmt: skip
+def test_a_killed_driver_s_jobs_stop_and_the_same_command_resumes(slurm, tmp_path, study_reference):
     # the driver's allocation ends under it: its worker jobs find no scheduler and stop by
     # themselves (dask-jobqueue's --death-timeout, 60 s by default, 10 s here)
     short = {"DASK_JOBQUEUE__SLURM__DEATH_TIMEOUT": "10"}
@@ -155,8 +185,9 @@ def test_a_killed_driver_s_jobs_stop_and_the_same_command_resumes(slurm, tmp_pat
     no_job_left(slurm)
 
 
-def test_workers_leave_before_their_walltime_and_the_study_goes_on(slurm, tmp_path,
-                                                                   study_reference):  # fmt: skip
+def test_workers_leave_before_their_walltime_and_the_study_goes_on(
+    slurm, tmp_path, study_reference
+):
     # a 20-s walltime: each worker leaves 10 +/- 2 s after it starts, between tasks, and
     # its job ends; the driver submits another in its place
     before = set(slurm.jobs())
@@ -185,11 +216,15 @@ def test_a_job_the_queue_refuses_is_a_clear_error_and_no_store(slurm, tmp_path):
 
 def test_jobs_that_end_before_their_worker_joins_are_a_clear_error(slurm, tmp_path):
     # SLURM cannot open the jobs' output file, so every job fails as it starts
-    out, err, code = pipeline(slurm, tmp_path, *SMOKE,
-                              'cluster.job_extra_directives=["--output=/nonexistent/x.out"]')
+    out, err, code = pipeline(
+        slurm, tmp_path, *SMOKE, 'cluster.job_extra_directives=["--output=/nonexistent/x.out"]'
+    )
     assert code != 0
-    said = re.search(r"error: (\d) SLURM worker jobs in a row ended before their Dask worker "
-                     r"joined \(jobs ([\d, ]+)\)", err)  # fmt: skip
+    said = re.search(
+        r"error: (\d) SLURM worker jobs in a row ended before their Dask worker "
+        r"joined \(jobs ([\d, ]+)\)",
+        err,
+    )
     assert said and int(said.group(1)) >= 3, err  # 3, or 4 when the last two end together
     failed = re.findall(r"dask: worker job (\d+) ended \(FAILED\)", out)
     assert said.group(2) == ", ".join(failed), out
@@ -199,12 +234,19 @@ def test_jobs_that_end_before_their_worker_joins_are_a_clear_error(slurm, tmp_pa
 
 def test_without_slurms_commands_on_path_the_error_says_so(tmp_path):
     env = {**os.environ, "PATH": os.path.dirname(sys.executable)}  # the venv's, no sbatch
-    out = subprocess.run([sys.executable, "-m", "pipeline", *SMOKE, *ON_SLURM,
-                          f"store={tmp_path / 'cube.zarr'}"], cwd=tmp_path, env=env,
-                         capture_output=True, text=True, timeout=120)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-m", "pipeline", *SMOKE, *ON_SLURM, f"store={tmp_path / 'cube.zarr'}"],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert out.returncode == 2, out.stdout + out.stderr
-    assert "cluster=slurm needs SLURM's commands, and sbatch, squeue, scancel is not on PATH" \
-        in out.stderr  # fmt: skip
+    assert (
+        "cluster=slurm needs SLURM's commands, and sbatch, squeue, scancel is not on PATH"
+        in out.stderr
+    )
     assert "Traceback" not in out.stderr
     assert not (tmp_path / "cube.zarr").exists()
 
@@ -225,11 +267,12 @@ exec {shutil.which("sbatch")} "$@"
 """)
     (shim / "sbatch").chmod(0o755)
     ref = serial_reference(tmp_path, *SMOKE)
-    out, err, code = pipeline(slurm, tmp_path, *SMOKE,
-                              env={"PATH": f"{shim}:{os.environ['PATH']}"})  # fmt: skip
+    out, err, code = pipeline(slurm, tmp_path, *SMOKE, env={"PATH": f"{shim}:{os.environ['PATH']}"})
     assert code == 0, out + err
-    assert ("dask: sbatch refused 1 of the 2 SLURM worker jobs (sbatch: error: Batch job "
-            "submission failed: Job violates accounting/QOS policy); going on with 1") in out
+    assert (
+        "dask: sbatch refused 1 of the 2 SLURM worker jobs (sbatch: error: Batch job "
+        "submission failed: Job violates accounting/QOS policy); going on with 1"
+    ) in out
     assert re.search(r"dask: 1 worker so far, of 1 SLURM jobs", out), out
     assert "Traceback" not in err, err
     assert_same_cube(ref, cube(tmp_path))
@@ -237,10 +280,25 @@ exec {shutil.which("sbatch")} "$@"
 
 
 def test_an_interface_this_host_lacks_is_named(tmp_path):
-    out = subprocess.run([sys.executable, "-m", "pipeline", *SMOKE, "cluster=slurm",
-                          "cluster.interface=nosuch0", "cluster.dry_run=true"],
-                         cwd=tmp_path, capture_output=True, text=True, timeout=120)  # fmt: skip
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pipeline",
+            *SMOKE,
+            "cluster=slurm",
+            "cluster.interface=nosuch0",
+            "cluster.dry_run=true",
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert out.returncode == 2, out.stdout + out.stderr
-    assert "`cluster.interface` 'nosuch0' is not a network interface of this host (it has " \
-        in out.stderr and "lo" in out.stderr  # fmt: skip
+    assert (
+        "`cluster.interface` 'nosuch0' is not a network interface of this host (it has "
+        in out.stderr
+        and "lo" in out.stderr
+    )
     assert "Traceback" not in out.stderr
