@@ -1,6 +1,11 @@
 """numba's cache never serves a stale kernel: each setup in fresh processes, each with its
-own copy of the solver package, edited between runs in ``_model.py`` only (which the
-event kernel inlines, and which numba alone would not notice)."""
+own copy of the solver package, edited between runs in ``_model.py`` only, which a kernel
+of another file calls and which numba alone would not notice.  That kernel is a small one
+of the copy's own (``_probe.probe``, which calls ``_model.derive``, the function the
+event kernels call first), made by the same ``_cache.kernel`` and cached by the same
+``_cache.enable`` as every kernel of the solver, so that each setup compiles in a second
+rather than the event kernels' minute; ``test_the_kernels_cache_in_the_keyed_directory_only``
+checks that the solver's own kernels are cached there too."""
 
 from __future__ import annotations
 
@@ -19,19 +24,36 @@ from solver import _cache
 
 SOLVER_DIR = Path(solver.__file__).resolve().parent
 
+# A kernel of the copy's own, in a file of its own: it calls _model.derive, so numba caches
+# derive's code inside it, keyed on _probe.py's stamp alone.
+PROBE = """
+import numpy as np
+
+from ._cache import kernel
+from ._model import N_DERIVED, Q_CINT, derive
+
+
+@kernel()
+def probe(row):
+    q = np.empty(N_DERIVED)
+    derive(row, q)
+    return q[Q_CINT]
+"""
+
 RUN = r"""
 import json, os, numba
 before = numba.config.CACHE_DIR
 import solver
 from solver import _cache
-from solver._event import integrate_batch
-b = solver.simulate_batch({"stiffness_ratio": [1580.0, 3830.0], "gap": [0.011, 0.006]}, T=0.2)
+from solver._probe import probe
+root = _cache.enable()
+row = solver.Parameters.from_ratios(stiffness_ratio=1580.0, gap=0.011).as_row()
 print(json.dumps({
     "solver": solver.__file__,
-    "result": [float(x) for x in (*b.pi_imp, *b.pi_elec, *b.max_penetration)],
-    "dir": str(_cache.enable()),
-    "cache_path": integrate_batch.stats.cache_path,
-    "hits": sum(integrate_batch.stats.cache_hits.values()),
+    "result": [float(probe(row))],
+    "dir": str(root),
+    "cache_path": probe.stats.cache_path,
+    "hits": sum(probe.stats.cache_hits.values()),
     "config_restored": numba.config.CACHE_DIR == before,
     "in_tree_writable": os.access(os.path.dirname(solver.__file__), os.W_OK),
 }))
@@ -47,6 +69,7 @@ def _copy_solver(root: Path) -> Path:
     pkg.mkdir(parents=True)
     for f in SOLVER_DIR.glob("*.py"):
         shutil.copy2(f, pkg / f.name)
+    (pkg / "_probe.py").write_text(PROBE)
     return pkg
 
 
@@ -97,12 +120,11 @@ def _check_never_stale(
     again = _run(RUN, env, prefix)
     assert again["result"] == edited["result"]
     assert again["hits"] >= 1  # loaded from the cache, not compiled
-    assert list(Path(again["cache_path"]).glob("_event.integrate_batch-*.nbi"))
+    assert list(Path(again["cache_path"]).glob("_probe.probe-*.nbi"))
     assert Path(again["cache_path"]).is_relative_to(Path(again["dir"]))
     return first
 
 
-@pytest.mark.slow
 def test_in_tree_cache_is_keyed_on_the_sources(tmp_path):
     pkg = _copy_solver(tmp_path / "src")
     env = _env(tmp_path / "src", tmp_path / "user-cache")
@@ -110,7 +132,6 @@ def test_in_tree_cache_is_keyed_on_the_sources(tmp_path):
     assert not (tmp_path / "user-cache").exists()
 
 
-@pytest.mark.slow
 def test_numba_cache_dir_is_keyed_on_the_sources(tmp_path):
     pkg = _copy_solver(tmp_path / "src")
     numba_cache = tmp_path / "numba-cache"
@@ -157,7 +178,6 @@ def _set_writable(path: Path, writable: bool) -> None:
         p.chmod(mode | stat.S_IWUSR if writable else mode & ~w)
 
 
-@pytest.mark.slow
 def test_read_only_install_falls_back_to_a_keyed_per_user_cache(tmp_path):
     prefix = _read_only_prefix()
     pkg = _copy_solver(tmp_path / "src")
@@ -176,15 +196,15 @@ def test_read_only_install_falls_back_to_a_keyed_per_user_cache(tmp_path):
 EDITED_AFTER_IMPORT = r"""
 import json, pathlib, solver
 from solver import _cache
+from solver._probe import probe
 model = pathlib.Path(solver.__file__).parent / "_model.py"
 model.write_text(model.read_text().replace(*EDIT))  # edited while this process runs
-b = solver.simulate_batch({"stiffness_ratio": [1580.0, 3830.0], "gap": [0.011, 0.006]}, T=0.2)
-print(json.dumps({"result": [float(x) for x in (*b.pi_imp, *b.pi_elec, *b.max_penetration)],
-                  "dir": str(_cache.enable()), "version": solver.code_version()}))
+row = solver.Parameters.from_ratios(stiffness_ratio=1580.0, gap=0.011).as_row()
+print(json.dumps({"result": [float(probe(row))], "dir": str(_cache.enable()),
+                  "version": solver.code_version()}))
 """.replace("*EDIT", repr(EDIT).join(["*", ""]))
 
 
-@pytest.mark.slow
 def test_a_source_edited_after_import_never_names_the_cache(tmp_path):
     """The code in memory is what is compiled: it must be cached under the digest of the
     sources it was imported from, never under the edited ones' (else every later process
