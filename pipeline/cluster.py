@@ -99,10 +99,13 @@ class JobKeeper:
     SECONDS = 2.0  # between looks at the queue
     FAILED_STARTS = 3  # jobs in a row that end before their worker joined
 
-    def __init__(self, cluster: Any, jobs: int, say: Callable[[str], None] = _print):
+    def __init__(
+        self, cluster: Any, jobs: int, say: Callable[[str], None] = _print, timeout: float = 60.0
+    ):
         import threading
 
         self.cluster, self.jobs, self.say = cluster, jobs, say
+        self.timeout = timeout  # s without a look at the queue before the run stops
         self.seen: set[str] = set()  # job names whose workers joined
         self.failed: list[str] = []  # ids of jobs in a row that ended before a worker joined
         self.gone: set[str] = set()  # ids of the jobs seen to end
@@ -129,23 +132,37 @@ class JobKeeper:
             raise self.error
 
     def _loop(self) -> None:
+        looked = time.monotonic()
         while not self._stop.wait(self.SECONDS):
             try:
                 self.tick()
+                looked = time.monotonic()
             except Exception as exc:  # noqa: BLE001 - a failed look (squeue): look again
-                self.say(f"dask: cannot look at the SLURM jobs ({exc}); trying again")
+                said = " ".join(str(exc).split())[:300]
+                if time.monotonic() - looked < self.timeout:
+                    self.say(f"dask: cannot look at the SLURM jobs ({said}); trying again")
+                    continue
+                self.error = ClusterError(
+                    f"the SLURM jobs could not be looked at for {self.timeout:g} s "
+                    f"(`cluster.worker_timeout`; {said}): is the SLURM controller up "
+                    "(`sinfo`)? What is done is kept: run the same command again once it is"
+                )
+                return
 
     def states(self) -> dict[str, str]:
         """State of each of this user's jobs that SLURM still lists."""
         import subprocess
 
-        out = subprocess.run(
-            ["squeue", "--me", "--noheader", "--states=all", "--format=%i %T"],
-            capture_output=True,
-            text=True,
-            timeout=30,
-            check=True,
-        ).stdout
+        try:
+            out = subprocess.run(
+                ["squeue", "--me", "--noheader", "--states=all", "--format=%i %T"],
+                capture_output=True,
+                text=True,
+                timeout=min(30.0, self.timeout),
+                check=True,
+            ).stdout
+        except subprocess.CalledProcessError as exc:
+            raise RuntimeError(f"squeue: {exc.stderr.strip() or exc}") from None
         return dict(line.split(None, 1) for line in out.splitlines() if line.strip())
 
     def tick(self) -> None:
@@ -348,7 +365,10 @@ def open_client(cl: ClusterConf, say: Callable[[str], None] = _print) -> Iterato
             yield Connected(client)
     elif cl.kind == "slurm":
         jobs = cl.n_workers or 1
-        with slurm_cluster(cl) as cluster, JobKeeper(cluster, jobs, say) as keeper:
+        with (
+            slurm_cluster(cl) as cluster,
+            JobKeeper(cluster, jobs, say, cl.worker_timeout) as keeper,
+        ):
             keeper.test_submission()
             try:
                 keeper.submit()

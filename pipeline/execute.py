@@ -272,18 +272,38 @@ class DaskExecutor:
     reported and its block stays undone for the next run."""
 
     def __init__(
-        self, client, retries: int = 2, warm: bool = True, check: Callable[[], None] = lambda: None
+        self,
+        client,
+        retries: int = 2,
+        warm: bool = True,
+        check: Callable[[], None] = lambda: None,
+        say: Callable[[str], None] = print,
+        loader: Callable[[str], Any] = warm_kernels,
     ):
         self.client = client
         self.check = check  # raises once the cluster cannot go on (cluster.Connected)
         self.retries = retries
         self.warm_first = warm
+        self.say = say
+        self.loader = loader  # what loads the kernels in a worker
 
     def warm(self, method: str) -> None:
         """Compile here first (numba's on-disk cache is then warm, and no two workers
-        compile at once), then load the kernels once in every worker."""
+        compile at once), then load the kernels once in every worker.  A worker lost
+        meanwhile (its job cancelled, its node gone) is said and left out: the run goes on
+        with the others, as it does when a worker is lost later; a worker that cannot load
+        the kernels is an error."""
         warm_kernels(method)
-        self.client.run(warm_kernels, method)
+        answers = self.client.run(self.loader, method, on_error="return")
+        for worker, answer in answers.items():
+            if not isinstance(answer, BaseException):
+                continue
+            if not isinstance(answer, OSError):  # the connection is what a lost worker loses
+                raise answer
+            self.say(
+                f"dask: worker {worker} was lost while it loaded the kernels "
+                f"({type(answer).__name__}); going on with the others"
+            )
 
     def run(
         self,
@@ -435,4 +455,4 @@ def open_executor(
                 f"dask: {workers} so far, of {connected.jobs} SLURM jobs kept queued or "
                 f"running, {board}"
             )
-        yield DaskExecutor(client, check=connected.check)
+        yield DaskExecutor(client, check=connected.check, say=announce)

@@ -1,16 +1,30 @@
-"""Shared fixtures.  The numba kernels compile once per session (and load from the on-disk
-cache after the first session), on the first call below.  Under pytest-xdist the workers
-take turns, by a file lock beside the cache: the first compiles, the others load what it
-cached (numba's cache is not safe against processes compiling the same kernel at once)."""
+"""Shared fixtures.
+
+* The numba kernels compile once per session (and load from the on-disk cache after the
+  first session), on the first call below.  Under pytest-xdist the workers take turns, by a
+  file lock beside the cache: the first compiles, the others load what it cached (numba's
+  cache is not safe against processes compiling the same kernel at once).
+* No test leaves a process behind (``no_process_left``): each test process is a child
+  subreaper, so that what a killed child leaves (a driver's LocalCluster workers, say) is
+  still its descendant; whatever a test started and did not end is killed after it, with
+  its whole tree, and the test fails naming it.
+* ``scaled(seconds)``: a time limit stretched by how loaded the machine is (and by
+  ``VIBRO_RDO_TIME_SCALE``), for the limits that guard against a hang.
+"""
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import fcntl
 import os
+import signal
+import sys
 import tempfile
+import time
 from pathlib import Path
 
+import psutil
 import pytest
 
 import solver
@@ -53,3 +67,95 @@ def _compile() -> None:
     solver.simulate_batch({"gap": [0.01]}, T=1e-3, method="paper_rk4")
     solver.simulate(T=1e-3, integrator="ark548")
     solver.simulate_batch({"gap": [0.01]}, T=1e-3, integrator="ark548")
+
+
+def scaled(seconds: float) -> float:
+    """``seconds``, stretched by the machine's load per core (at least 1) and by
+    ``VIBRO_RDO_TIME_SCALE`` (default 1): a limit that guards against a hang, not a
+    measure of speed."""
+    load = os.getloadavg()[0] / (os.cpu_count() or 1)
+    return seconds * max(1.0, load) * float(os.environ.get("VIBRO_RDO_TIME_SCALE", "1"))
+
+
+# Processes of the interpreter's own machinery, started once and kept for the session.
+_KEPT = ("multiprocessing.resource_tracker", "multiprocessing.forkserver")
+_GRACE = 15.0  # s for what a test closed to exit on its own
+
+
+def _subreaper() -> None:
+    """Make this process adopt its orphaned descendants (Linux's PR_SET_CHILD_SUBREAPER),
+    so that a child killed with children of its own leaves them in sight."""
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None, use_errno=True).prctl(36, 1, 0, 0, 0)
+
+
+_subreaper()
+
+
+def _descendants() -> dict[int, psutil.Process]:
+    out = {}
+    for p in psutil.Process().children(recursive=True):
+        try:
+            if p.status() == psutil.STATUS_ZOMBIE:
+                if p.ppid() == os.getpid():
+                    with contextlib.suppress(ChildProcessError):
+                        os.waitpid(p.pid, os.WNOHANG)  # an adopted orphan that ended
+                continue
+            if not any(k in " ".join(p.cmdline()) for k in _KEPT):
+                out[p.pid] = p
+        except psutil.Error:
+            continue
+    return out
+
+
+def _started_since(before: set[int]) -> list[psutil.Process]:
+    """The descendants started since ``before`` by the test itself: not those that a
+    process alive before it started (a module's scheduler whose nanny restarts a killed
+    worker, say)."""
+    out = []
+    for pid, p in _descendants().items():
+        if pid in before:
+            continue
+        try:
+            owners = {a.pid for a in p.parents()}
+        except psutil.Error:
+            continue
+        if not owners & before:
+            out.append(p)
+    return out
+
+
+def kill_tree(procs: list[psutil.Process]) -> None:
+    """SIGTERM, then SIGKILL after 5 s, to each of ``procs`` and their descendants."""
+    every = {p.pid: p for p in procs}
+    for p in procs:
+        with contextlib.suppress(psutil.Error):
+            every.update({c.pid: c for c in p.children(recursive=True)})
+    for p in every.values():
+        with contextlib.suppress(psutil.Error):
+            p.send_signal(signal.SIGTERM)
+    _, alive = psutil.wait_procs(list(every.values()), timeout=5)
+    for p in alive:
+        with contextlib.suppress(psutil.Error):
+            p.kill()
+    psutil.wait_procs(alive, timeout=5)
+    _descendants()  # reaps the adopted ones
+
+
+@pytest.fixture(autouse=True)
+def no_process_left():
+    """Whatever a test started is gone after it: what is left after a grace period is
+    killed with its tree, and the test fails naming it."""
+    before = set(_descendants())
+    yield
+    deadline = time.monotonic() + _GRACE
+    while (left := _started_since(before)) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    if left:
+        named = []
+        for p in left:
+            with contextlib.suppress(psutil.Error):
+                named.append(f"pid {p.pid}: {' '.join(p.cmdline())[:200]}")
+        kill_tree(left)
+        pytest.fail(f"the test left {len(left)} processes running (killed now): {named}")

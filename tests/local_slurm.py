@@ -10,6 +10,7 @@ until Ctrl-C.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import socket
@@ -199,6 +200,7 @@ class LocalSlurm:
                 self.run("scancel", "--full", f"--partition={PARTITION}", check=False)
             except subprocess.TimeoutExpired:  # slurmctld is gone: its jobs went with it
                 pass
+        jobs = self._job_processes()  # found while the daemons that ran them are there
         for p in reversed(self.procs):
             p.terminate()
         for p in self.procs:
@@ -207,6 +209,42 @@ class LocalSlurm:
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
+        self._end(jobs)
+
+    def _job_processes(self) -> list:
+        """Every process that runs a job of this cluster (slurmstepd and what it started)
+        or against it (a driver, found by its ``SLURM_CONF``): a job outlives the daemons
+        that ran it."""
+        import psutil
+
+        found = {}
+        for d in self.procs:
+            with contextlib.suppress(psutil.Error):
+                found.update({c.pid: c for c in psutil.Process(d.pid).children(recursive=True)})
+        for p in psutil.process_iter():
+            with contextlib.suppress(psutil.Error):
+                if p.pid != os.getpid() and p.environ().get("SLURM_CONF") == str(self.conf):
+                    found[p.pid] = p
+                elif p.cmdline()[:1] == ["slurmstepd:"] and self._ours(p):
+                    found[p.pid] = p  # a job's step daemon, which daemonized
+        return list(found.values())
+
+    def _ours(self, step) -> bool:
+        """Whether a slurmstepd is this cluster's: it keeps this cluster's slurmd log open,
+        and its socket in this cluster's spool directory."""
+        root = str(self.root)
+        paths = [f.path for f in step.open_files()]
+        paths += [str(c.laddr) for c in step.net_connections(kind="unix")]
+        return any(p.startswith(root) for p in paths)
+
+    @staticmethod
+    def _end(procs: list) -> None:
+        import psutil
+
+        for p in procs:
+            with contextlib.suppress(psutil.Error):
+                p.kill()
+        psutil.wait_procs(procs, timeout=10)
 
 
 if __name__ == "__main__":  # pragma: no cover - by hand

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import xarray as xr
+from conftest import scaled
 from distributed import Client
 from test_config import make
 
@@ -107,7 +108,7 @@ def run_pipeline(*overrides: str, timeout: float = 300) -> subprocess.CompletedP
         [sys.executable, "-m", "pipeline", *overrides],
         capture_output=True,
         text=True,
-        timeout=timeout,
+        timeout=scaled(timeout),
     )
 
 
@@ -137,7 +138,7 @@ def tree_digest(path: Path) -> str:
 
 
 def wait_for_blocks(url: str, at_least: int, timeout: float = 120) -> int:
-    t0 = time.time()
+    t0, timeout = time.time(), scaled(timeout)
     while time.time() - t0 < timeout:
         try:
             n = int(store.done_flags(url).sum())
@@ -210,6 +211,44 @@ def test_a_worker_killed_mid_sweep(tmp_path, dask_cluster):
     assert_same_cube(ref, xr.open_zarr(cfg.store, consolidated=False).load())
     with Client(dask_cluster) as client:  # the nanny brought the worker back
         client.wait_for_workers(2, timeout=60)
+
+
+def _lose_while_loading(victim: str):
+    """A kernel loader that ends the worker at ``victim`` as it loads: a worker lost during
+    the warm-up broadcast, as a job cancelled 2 s after it joined is."""
+    from pipeline.execute import warm_kernels
+
+    def load(method: str, dask_worker=None) -> str:  # client.run passes the worker
+        if dask_worker.address == victim:
+            os._exit(1)
+        return warm_kernels(method)
+
+    return load
+
+
+@pytest.mark.parametrize("where", ["local", "scheduler"])
+def test_a_worker_lost_while_the_kernels_load(tmp_path, where, request):
+    """The run goes on with the workers it has, and the cube is the serial one."""
+    from pipeline.plan import make_plan
+
+    ref = serial_reference(tmp_path, *QUICK)
+    cluster = (
+        ["cluster=local", "cluster.n_workers=2"]
+        if where == "local"
+        else ["cluster=address", f"cluster.address={request.getfixturevalue('dask_cluster')}"]
+    )
+    url = str(tmp_path / "lost.zarr")
+    cfg = make(*QUICK, *cluster, f"store={url}", "progress=false")
+    plan = make_plan(cfg.sweep)
+    said: list[str] = []
+    with open_executor(cfg.cluster, announce=said.append) as executor:
+        victim = sorted(executor.client.scheduler_info()["workers"])[0]
+        executor.loader = _lose_while_loading(victim)  # a closure: it goes to them by value
+        opened = store.open_for_run(url, plan, cfg)
+        tally = cli.execute(executor, opened.target, plan, list(plan.blocks), cfg)
+    assert not tally.errors and tally.runs == plan.n_runs
+    assert any(f"worker {victim} was lost while it loaded the kernels" in s for s in said), said
+    assert_same_cube(ref, xr.open_zarr(url, consolidated=False).load())
 
 
 def test_the_driver_killed_mid_sweep_resumes(tmp_path, dask_cluster):

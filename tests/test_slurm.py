@@ -17,7 +17,9 @@ import time
 
 import pytest
 import xarray as xr
-from local_slurm import LocalSlurm, Unavailable
+from conftest import scaled
+from local_slurm import PARTITION, LocalSlurm, Unavailable
+from test_config import make
 from test_pipeline import (
     assert_same_cube,
     serial_reference,
@@ -25,7 +27,9 @@ from test_pipeline import (
     wait_for_blocks,
 )
 
-from pipeline import store
+from pipeline import cli, store
+from pipeline.execute import open_executor, warm_kernels
+from pipeline.plan import make_plan
 
 pytestmark = pytest.mark.slurm
 
@@ -51,18 +55,36 @@ STUDY = [
 SMOKE = ["sweep=smoke", "report=false"]
 
 
-@pytest.fixture(scope="module")
-def slurm(tmp_path_factory):
+def local_slurm(root) -> LocalSlurm:
+    """A started single-node SLURM, or the test skipped (failed under
+    VIBRO_RDO_REQUIRE_SLURM=1) where none can run."""
     try:
-        cluster = LocalSlurm(tmp_path_factory.mktemp("slurm")).start()
+        return LocalSlurm(root).start()
     except Unavailable as exc:
         if os.environ.get("VIBRO_RDO_REQUIRE_SLURM") == "1":
             pytest.fail(f"VIBRO_RDO_REQUIRE_SLURM=1, but no local SLURM: {exc}")
         pytest.skip(f"no local SLURM: {exc}")
+
+
+@pytest.fixture(scope="module")
+def slurm(tmp_path_factory):
+    cluster = local_slurm(tmp_path_factory.mktemp("slurm"))
     try:
         yield cluster
     finally:
         cluster.stop()
+
+
+@pytest.fixture(autouse=True)
+def empty_queue(request):
+    """Each test starts with an empty queue, however the one before it ended: its jobs are
+    cancelled, and waited for."""
+    yield
+    if "slurm" not in request.fixturenames:
+        return
+    cluster = request.getfixturevalue("slurm")
+    cluster.run("scancel", "--full", f"--partition={PARTITION}", check=False)
+    no_job_left(cluster, timeout=scaled(60))
 
 
 @pytest.fixture(scope="module")
@@ -91,7 +113,12 @@ def start(slurm, tmp_path, *overrides: str, env: dict | None = None) -> subproce
 
 
 def finished(proc: subprocess.Popen, timeout: float = 300) -> tuple[str, str, int]:
-    out, err = proc.communicate(timeout=timeout)
+    try:
+        out, err = proc.communicate(timeout=scaled(timeout))
+    except subprocess.TimeoutExpired:  # the guard of conftest ends its tree
+        proc.kill()
+        out, err = proc.communicate()
+        pytest.fail(f"the driver did not end within {scaled(timeout):.0f} s:\n{out}\n{err}")
     return out, err, proc.returncode
 
 
@@ -107,7 +134,7 @@ def no_job_left(slurm, timeout: float = 30) -> None:
     """The driver's exit cancels its jobs: none is left running or pending."""
     t0 = time.monotonic()
     while any(s in ("RUNNING", "PENDING", "COMPLETING") for s in slurm.jobs().values()):
-        assert time.monotonic() - t0 < timeout, slurm.jobs()
+        assert time.monotonic() - t0 < scaled(timeout), slurm.jobs()
         time.sleep(0.5)
 
 
@@ -143,6 +170,44 @@ def test_a_worker_job_cancelled_mid_study_is_replaced(slurm, tmp_path, study_ref
     assert f"dask: worker job {victim} ended (CANCELLED); submitting another" in out, out + err
     assert len(set(slurm.jobs()) - before) == 3  # the two, and one in the victim's place
     assert_same_cube(study_reference, cube(tmp_path))
+    no_job_left(slurm)
+
+
+def _cancel_own_job_while_loading(victim: str):
+    """A kernel loader under which the worker at ``victim`` has its job cancelled
+    (`scancel`) as it loads the kernels: a job lost during the warm-up broadcast."""
+
+    def load(method: str, dask_worker=None) -> str:  # client.run passes the worker
+        if dask_worker.address == victim:
+            subprocess.run(["scancel", os.environ["SLURM_JOB_ID"]], check=True, timeout=60)
+            time.sleep(60)  # SLURM ends the job meanwhile
+        return warm_kernels(method)
+
+    return load
+
+
+def test_a_worker_job_cancelled_while_the_kernels_load(slurm, tmp_path, monkeypatch):
+    """The driver goes on with the workers it has, and with the job put in its place."""
+    for key, value in slurm.env.items():
+        monkeypatch.setenv(key, value)
+    monkeypatch.chdir(tmp_path)  # the jobs' output files
+    ref = serial_reference(tmp_path, *SMOKE)
+    url = str(tmp_path / "cube.zarr")
+    cfg = make(*SMOKE, *ON_SLURM, f"store={url}")
+    plan = make_plan(cfg.sweep)
+    said: list[str] = []
+    with open_executor(cfg.cluster, announce=said.append) as executor:
+        victim = sorted(executor.client.scheduler_info()["workers"])[0]
+        executor.loader = _cancel_own_job_while_loading(victim)
+        opened = store.open_for_run(url, plan, cfg)
+        tally = cli.execute(executor, opened.target, plan, list(plan.blocks), cfg)
+    assert not tally.errors and tally.runs == plan.n_runs
+    assert any(f"worker {victim} was lost while it loaded the kernels" in s for s in said), said
+    assert any(
+        re.fullmatch(r"dask: worker job \d+ ended \(CANCELLED\); submitting another", s)
+        for s in said
+    ), said
+    assert_same_cube(ref, cube(tmp_path))
     no_job_left(slurm)
 
 
@@ -302,3 +367,31 @@ def test_an_interface_this_host_lacks_is_named(tmp_path):
         and "lo" in out.stderr
     )
     assert "Traceback" not in out.stderr
+
+
+def test_a_driver_whose_slurm_controller_goes_away_stops_with_one_error_line(tmp_path):
+    """slurmctld killed mid-study (a cluster of its own, so that the others' goes on): the
+    driver stops within `cluster.worker_timeout` of its last look at the queue, with one
+    `error:` line, and keeps what is done."""
+    own = local_slurm(tmp_path / "slurm")
+    try:
+        proc = start(own, tmp_path, *STUDY, "cluster.worker_timeout=10")
+        url = str(tmp_path / "cube.zarr")
+        wait_for_blocks(url, 5)
+        controller = next(p for p in own.procs if p.args[0] == "slurmctld")
+        controller.kill()
+        controller.wait()
+        t0 = time.monotonic()
+        out, err, code = finished(proc, timeout=180)
+        took = time.monotonic() - t0
+    finally:
+        own.stop()
+    assert code == 2, out + err
+    errors = [ln for ln in err.splitlines() if ln.startswith("error:")]
+    assert len(errors) == 1, err
+    assert "the SLURM jobs could not be looked at for 10 s" in errors[0], err
+    assert "is the SLURM controller up" in errors[0] and "What is done is kept" in errors[0]
+    assert "Traceback" not in err
+    assert took < scaled(90), took  # its 10 s, the looks' own timeouts, and the shutdown
+    kept = int(store.done_flags(url).sum())
+    assert 5 <= kept < 279
