@@ -13,7 +13,6 @@ runs the store lacks, so it reaches the same decisions and the same answer bit f
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -24,13 +23,13 @@ import numpy as np
 import solver
 
 from . import store as cubes
-from .config import Case, Config, ConfigError, SweepConf
+from .config import Case, ConfigError, SweepConf
 from .execute import RESULT_NAMES
 from .lattice import Lattice, make_lattice
 from .sampling import VARIABLES, standard_draws
 from .selection import IN_PLAY, PENDING, Assessment, Rule, assess
+from .store import AdaptiveCube
 
-FORMAT = "vibro-impact-rdo adaptive cube v1"
 TASK_RUNS = 64  # runs per task: enough to keep a worker busy, small enough to share a round
 FLUSH_RUNS, FLUSH_SECONDS = 2000, 5.0  # finished runs are stored at least this often
 Key = tuple[int, int]  # a design: its indices on the finest lattice
@@ -39,7 +38,6 @@ OUTCOMES = {
     "budget": "stopped at the budget: the probability is an estimate",
     "none feasible": "no design is feasible",
 }
-LEFT_MEANINGS = "in_play beaten infeasible failed"
 
 
 class RoundFailed(Exception):
@@ -399,260 +397,6 @@ class Runs:
         elec = np.stack([self.elec[case, k][:r] for k in keys])
         ok = np.stack([self.ok[case, k][:r] for k in keys])
         return imp, elec, ok
-
-
-# --- the store -------------------------------------------------------------------------------
-
-DATA = cubes.RESULTS + cubes.SAMPLED  # (case, design, sample), status written last
-DESIGN_COORDS = (
-    ("stiffness_ratio", "float64", np.nan, "rad^2/s^2", "k_h1 / m_h (design)"),
-    ("gap", "float64", np.nan, "m", "barrier gap g (design)"),
-    ("lattice_k", "int64", -1, "1", "index of k_h1/m_h on the finest lattice"),
-    ("lattice_g", "int64", -1, "1", "index of g on the finest lattice"),
-    ("level", "int8", -1, "1", "coarsest refinement level holding the design (written last)"),
-)
-DECISIONS = (  # (case, design)
-    ("added_round", "int32", -1, "round the design entered play in this case (-1: never)"),
-    ("left_round", "int32", -1, "round the design left play (-1: still in play or never)"),
-    ("left", "int8", -1, f"how it left play: {LEFT_MEANINGS} (-1: never in play)"),
-    ("beaten_by", "int64", -1, "the design (index) that beat it (-1: none)"),
-    ("feasibility", "int8", -1, "0 pending, 1 feasible, 2 infeasible (-1: never in play)"),
-    ("feasibility_round", "int32", -1, "round its feasibility was decided (-1: not yet)"),
-)
-ROUNDS = (  # (case, round)
-    ("round_samples", "int32", -1, "samples per design in play after the round"),
-    ("round_runs", "int64", -1, "runs used so far"),
-    ("round_in_play", "int32", -1, "designs in play after the round"),
-    ("round_level", "int8", -1, "refinement level of the round"),
-    ("round_pcs_estimate", "float64", np.nan, "estimated probability of correct selection"),
-    ("round_J", "float64", np.nan, "the leader's J = E{pi_imp}, W"),
-    ("round_J_lo", "float64", np.nan, "the leader's 95% interval of J, low, W"),
-    ("round_J_hi", "float64", np.nan, "the leader's 95% interval of J, high, W"),
-    ("round_leader", "int64", -1, "the leader (design index; -1: none declared feasible)"),
-    ("round_certified", "int8", -1, "1 if the stop rule held"),
-)
-CHUNK_ROUNDS = 64
-
-
-class AdaptiveCube:
-    """The adaptive study's Zarr store: dims case, design, sample (and round); designs and
-    samples are appended as the rounds go.  Only the driver writes it."""
-
-    def __init__(self, url: str, names: list[str]):
-        import zarr
-
-        self.url = url
-        self.root = zarr.open_group(url, mode="r+", use_consolidated=False)
-        self.names = names
-        self.keys: list[Key] = []
-        self.index: dict[Key, int] = {}
-        lk, lg, lv = (np.asarray(self.root[n][:]) for n in ("lattice_k", "lattice_g", "level"))
-        for i in range(len(lv)):
-            if lv[i] < 0:
-                break  # appended but never finished: taken again from here
-            self._add(int(lk[i]), int(lg[i]))
-
-    def _add(self, k: int, g: int) -> int:
-        self.index[(k, g)] = len(self.keys)
-        self.keys.append((k, g))
-        return self.index[(k, g)]
-
-    @staticmethod
-    def create(url: str, study: Study, cfg: Config) -> AdaptiveCube:
-        import xarray as xr
-
-        names = [n for n, _ in study.cases]
-        nc = len(names)
-        chunk_d = cfg.sweep.chunks.get("design", 32)
-        chunk_s = cfg.sweep.chunks.get("sample", 256)
-        coords: dict[str, Any] = {
-            "case": xr.Variable(
-                "case",
-                np.asarray(names, dtype=object),
-                {"long_name": "uncertainty case (docs/MODEL.md section 7)"},
-            ),
-            "design": xr.Variable("design", np.arange(0, dtype=np.int64), {"long_name": "design"}),
-            "sample": xr.Variable(
-                "sample",
-                np.arange(0, dtype=np.int64),
-                {"long_name": "Monte Carlo sample (the same draw everywhere)"},
-            ),
-            "round": xr.Variable("round", np.arange(0, dtype=np.int64), {"long_name": "round"}),
-        }
-        for key in ("delta_ki", "delta_ci", "delta_kh1"):
-            coords[key] = xr.Variable(
-                "case",
-                [getattr(c, key) for _, c in study.cases],
-                {"units": "1", "long_name": f"coefficient of variation {key[6:]}"},
-            )
-        enc: dict[str, Any] = {
-            "design": {"chunks": (chunk_d,)},
-            "sample": {"chunks": (chunk_s,)},
-            "round": {"chunks": (CHUNK_ROUNDS,)},
-        }
-        for name, dtype, fill, units, long in DESIGN_COORDS:
-            coords[name] = xr.Variable(
-                "design", np.zeros(0, dtype), {"units": units, "long_name": long}
-            )
-            enc[name] = {"chunks": (chunk_d,), "fill_value": fill}
-        data = {}
-        for v in DATA:
-            data[v.name] = xr.Variable(
-                ("case", "design", "sample"), np.zeros((nc, 0, 0), v.dtype), cubes.variable_attrs(v)
-            )
-            enc[v.name] = {"chunks": (1, chunk_d, chunk_s), "fill_value": v.fill}
-        for name, dtype, fill, long in DECISIONS:
-            data[name] = xr.Variable(
-                ("case", "design"), np.zeros((nc, 0), dtype), {"long_name": long}
-            )
-            enc[name] = {"chunks": (1, chunk_d), "fill_value": fill}
-        for name, dtype, fill, long in ROUNDS:
-            data[name] = xr.Variable(
-                ("case", "round"), np.zeros((nc, 0), dtype), {"long_name": long}
-            )
-            enc[name] = {"chunks": (1, CHUNK_ROUNDS), "fill_value": fill}
-        attrs = {
-            "title": "vibro-impact adaptive robust optimisation",
-            **cubes.provenance(cfg),
-            "cube": FORMAT,
-            "alpha": study.alpha,
-            "rounds_max": len(study.schedule),
-            "events": "{}",
-        }
-        ds = xr.Dataset(data, coords, attrs)
-        ds.to_zarr(url, mode="w", consolidated=False, zarr_format=3, encoding=enc)
-        import zarr
-
-        zarr.open_group(url, mode="r+").attrs["template"] = "complete"  # written last
-        return AdaptiveCube(url, names)
-
-    # -- growing the arrays
-
-    def _resize(self, dim: str, size: int) -> None:
-        """Grow every array along ``dim`` to at least ``size``, and make the dimension's
-        coordinate right, as long as the longest array (also when a run was killed between
-        a resize and its write)."""
-        n = size
-        for name, arr in self.root.arrays():
-            dims = arr.metadata.dimension_names or ()
-            if dim in dims and name != dim:
-                shape = list(arr.shape)
-                ax = dims.index(dim)
-                if shape[ax] < size:
-                    shape[ax] = size
-                    arr.resize(tuple(shape))
-                n = max(n, shape[ax])
-        coord = self.root[dim]
-        n = max(n, coord.shape[0])
-        want = np.arange(n, dtype=coord.dtype) + (dim == "round")  # rounds count from 1
-        if coord.shape[0] != n or not np.array_equal(coord[:], want):
-            coord.resize((n,))
-            coord[:] = want
-
-    def register(self, study: Study, keys: list[Key]) -> None:
-        """Give new designs their index; their coordinates are stored before any run."""
-        new = [k for k in keys if k not in self.index]
-        if not new:
-            return
-        first = len(self.keys)
-        for k in new:
-            self._add(*k)
-        self._resize("design", len(self.keys))
-        sl = slice(first, len(self.keys))
-        coords = [study.lattice.coords(k) for k in new]
-        self.root["stiffness_ratio"][sl] = np.array([c[0] for c in coords])
-        self.root["gap"][sl] = np.array([c[1] for c in coords])
-        self.root["lattice_k"][sl] = np.array([k[0] for k in new], dtype=np.int64)
-        self.root["lattice_g"][sl] = np.array([k[1] for k in new], dtype=np.int64)
-        self.root["level"][sl] = np.array([study.lattice.level_of(k) for k in new], np.int8)
-
-    def grow_samples(self, n: int) -> None:
-        self._resize("sample", n)
-
-    def write_points(self, where: tuple[np.ndarray, ...], values: dict[str, np.ndarray]) -> None:
-        """Store runs at (case, design, sample) points: every variable, the status last (a
-        run is stored once its status is)."""
-        order = [v.name for v in DATA if v.name != "status"] + ["status"]
-        for name in order:
-            arr = self.root[name]
-            arr.set_coordinate_selection(where, np.asarray(values[name], dtype=arr.dtype))
-
-    def stored_runs(self) -> dict[tuple[str, Key], tuple[np.ndarray, np.ndarray, np.ndarray]]:
-        """The runs in the store, per case and design: the prefix of samples whose status
-        is stored."""
-        n = len(self.keys)
-        out = {}
-        if n == 0 or self.root["status"].shape[2] == 0:
-            return out
-        status = np.asarray(self.root["status"][:, :n, :])
-        imp = np.asarray(self.root["pi_imp"][:, :n, :])
-        elec = np.asarray(self.root["pi_elec"][:, :n, :])
-        # a run is stored once its status is, and, if OK, its results are finite (a chunk
-        # lost from the store reads back as its fill value: such runs are computed again)
-        whole = (status > 0) | ((status == 0) & np.isfinite(imp) & np.isfinite(elec))
-        for ci, case in enumerate(self.names):
-            for d, key in enumerate(self.keys):
-                row = whole[ci, d]
-                m = int(np.argmin(row)) if not row.all() else len(row)
-                if m:
-                    out[case, key] = (imp[ci, d, :m], elec[ci, d, :m], status[ci, d, :m] == 0)
-        return out
-
-    def write_state(self, runs: list[CaseRun]) -> None:
-        """Every decision and round record of the cases, and their event logs."""
-        n_rounds = max((len(c.history) for c in runs), default=0)
-        self._resize("round", n_rounds)
-        n = len(self.keys)
-        for c in runs:
-            ci = self.names.index(c.name)
-            dec = {name: np.full(n, fill, dtype) for name, dtype, fill, _ in DECISIONS}
-            for key, j in c.added.items():
-                d = self.index[key]
-                dec["added_round"][d] = j
-                dec["left"][d] = IN_PLAY
-                dec["feasibility"][d] = c.feas.get(key, PENDING)
-                dec["feasibility_round"][d] = c.feas_round.get(key, -1)
-                if key in c.left:
-                    j_left, how, by = c.left[key]
-                    dec["left_round"][d], dec["left"][d] = j_left, how
-                    dec["beaten_by"][d] = self.index[by] if by is not None else -1
-            for name, *_ in DECISIONS:
-                if n:
-                    self.root[name][ci, :n] = dec[name]
-            if c.history:
-                h = c.history
-                rows = {
-                    "round_samples": [x["samples"] for x in h],
-                    "round_runs": [x["runs"] for x in h],
-                    "round_in_play": [x["in_play"] for x in h],
-                    "round_level": [x["level"] for x in h],
-                    "round_pcs_estimate": [x["pcs_estimate"] for x in h],
-                    "round_J": [x["J"] for x in h],
-                    "round_J_lo": [x["J_lo"] for x in h],
-                    "round_J_hi": [x["J_hi"] for x in h],
-                    "round_leader": [self.index[x["leader"]] if x["leader"] else -1 for x in h],
-                    "round_certified": [int(x["certified"]) for x in h],
-                }
-                for name, values in rows.items():
-                    arr = self.root[name]
-                    arr[ci, : len(h)] = np.asarray(values, dtype=arr.dtype)
-        self.root.attrs["events"] = json.dumps({c.name: c.events for c in runs})
-
-
-def open_cube(url: str, study: Study, cfg: Config, overwrite: bool) -> tuple[AdaptiveCube, str]:
-    """The study's store: new, resumed (same configuration and code), or refused."""
-    if cubes.exists(url):
-        if overwrite:
-            cubes.remove_cube(url)
-        else:
-            attrs = cubes.check_same(url, cfg)
-            if attrs.get("cube") != FORMAT:
-                raise cubes.StoreError(f"`store` {url!r} is not an adaptive study's cube")
-            if attrs.get("template") == "complete":
-                return AdaptiveCube(url, [n for n, _ in study.cases]), "resumed"
-            cubes.remove(url)  # stopped while it was being made: nothing was computed
-            return AdaptiveCube.create(url, study, cfg), "remade"
-    return AdaptiveCube.create(url, study, cfg), "new"
 
 
 # --- the job ---------------------------------------------------------------------------------

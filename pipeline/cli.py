@@ -167,7 +167,7 @@ def _run_adaptive(cfg: Config, study, url: str, t_start: float) -> int:
 
     try:
         with open_executor(cfg.cluster, announce=_say) as executor:  # no store before it
-            cube, origin = adaptive.open_cube(url, study, cfg, cfg.overwrite)
+            cube, origin = store.open_cube(url, study, cfg, cfg.overwrite)
             if origin == "remade":
                 print(
                     f"the store at {url} was left before its template was complete "

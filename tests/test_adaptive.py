@@ -26,7 +26,7 @@ from test_pipeline import (
 
 import solver
 from pipeline import cli
-from pipeline.adaptive import DATA, AdaptiveCube, Study, answer, run_rounds, schedule
+from pipeline.adaptive import Study, answer, run_rounds, schedule
 from pipeline.config import Case, ConfigError
 from pipeline.lattice import make_lattice
 from pipeline.selection import (
@@ -40,6 +40,7 @@ from pipeline.selection import (
     assess,
     t_quantile,
 )
+from pipeline.store.adaptive import DATA, AdaptiveCube
 
 # A small real study: 3 x 3 designs, one refinement level, the deterministic case and the
 # noisiest one, short runs.

@@ -21,7 +21,7 @@ PIPELINE = {
     "provenance": set(),
     "config": {"provenance"},
     "plan": {"config", "sampling"},
-    "store": {"config", "plan", "provenance"},
+    "store": {"config", "plan", "provenance", "selection"},  # a package
     "cluster": {"config"},
     "execute": {"config", "plan", "store", "cluster"},
     "analysis": set(),
@@ -77,14 +77,31 @@ def test_the_solver_imports_nothing_but_numerics(path):
     assert not bad, f"solver/{path.name} imports {sorted(bad)}"
 
 
-@pytest.mark.parametrize("name", sorted(PIPELINE), ids=lambda n: f"pipeline/{n}.py")
+def units() -> set[str]:
+    """The pipeline's modules: its files, and its packages (a package is one unit)."""
+    pipe = ROOT / "pipeline"
+    files = {p.stem for p in pipe.glob("*.py")}
+    packages = {p.parent.name for p in pipe.glob("*/__init__.py")}
+    return files | packages
+
+
+def unit_imports(name: str) -> set[str]:
+    """Every module a unit imports, its own modules (a package's) left out."""
+    path = ROOT / "pipeline" / name
+    if path.is_dir():  # a package
+        found = set().union(*(imports(f, f"pipeline.{name}") for f in sorted(path.glob("*.py"))))
+        return {m for m in found if not m.startswith(f"pipeline.{name}")}
+    return imports(path.with_suffix(".py"), "pipeline")
+
+
+@pytest.mark.parametrize("name", sorted(PIPELINE), ids=lambda n: f"pipeline/{n}")
 def test_pipeline_modules_import_only_the_layers_below(name):
-    assert {p.stem for p in (ROOT / "pipeline").glob("*.py")} == set(PIPELINE)  # table complete
-    found = imports(ROOT / "pipeline" / f"{name}.py", "pipeline")
+    assert units() == set(PIPELINE)  # the table is complete
+    found = unit_imports(name)
     internal = {m.split(".")[1] for m in found if m.startswith("pipeline.")}
-    assert internal <= PIPELINE[name], f"pipeline/{name}.py imports {internal - PIPELINE[name]}"
+    assert internal <= PIPELINE[name], f"pipeline/{name} imports {internal - PIPELINE[name]}"
     bad = top(found) & PIPELINE_FORBIDDEN.get(name, set())
-    assert not bad, f"pipeline/{name}.py imports {sorted(bad)}"
+    assert not bad, f"pipeline/{name} imports {sorted(bad)}"
 
 
 def test_hydra_is_imported_by_config_only_to_register_the_schema():

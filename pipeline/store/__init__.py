@@ -1,0 +1,114 @@
+"""The store layer: Zarr v3 cubes through xarray, locally or at a URL (S3).
+
+* ``base``: locations, filesystems, root attributes, the errors;
+* ``lock``: one run at a time per store (a file lock, or an S3 lease);
+* ``schema``: the variables, codecs and root attributes every cube has;
+* ``grid``: the grid cube's template, block writes, completion record and damage;
+* ``lifecycle``: ``open_for_run`` and ``check_usable``, the store's lifecycle for a run;
+* ``adaptive``: the adaptive study's cube (``AdaptiveCube``, ``open_cube``).
+
+The names below are the layer's interface; the rest of the pipeline imports this package
+(``from pipeline import store``) and nothing inside it.
+"""
+
+from .adaptive import AdaptiveCube, open_cube
+from .base import (
+    FAMILY,
+    StoreError,
+    StoreReplaced,
+    StoreWriteError,
+    consolidated,
+    exists,
+    finalize,
+    is_cube,
+    normalize,
+    root_attrs,
+)
+from .grid import (
+    PROGRESS,
+    RECORD_CHUNK,
+    Damage,
+    Opened,
+    Record,
+    Target,
+    add_run_time,
+    check_whole,
+    chunk_key,
+    create,
+    describe,
+    done_flags,
+    mark_done,
+    read_record,
+    remove,
+    template,
+    undo,
+    unreadable,
+    variables,
+    verify,
+    write_block,
+)
+from .lifecycle import check_same, check_usable, open_existing, open_for_run, remove_cube
+from .lock import LEASE_SECONDS, RENEW_SECONDS, LeaseLost, check_lease, exclusive, lease
+from .schema import (
+    COORD_ATTRS,
+    FORMAT,
+    RESULTS,
+    SAMPLED,
+    Variable,
+    provenance,
+    variable_attrs,
+)
+
+__all__ = [
+    "AdaptiveCube",
+    "open_cube",
+    "COORD_ATTRS",
+    "FAMILY",
+    "FORMAT",
+    "LEASE_SECONDS",
+    "PROGRESS",
+    "RECORD_CHUNK",
+    "RENEW_SECONDS",
+    "RESULTS",
+    "SAMPLED",
+    "Damage",
+    "LeaseLost",
+    "Opened",
+    "Record",
+    "StoreError",
+    "StoreReplaced",
+    "StoreWriteError",
+    "Target",
+    "Variable",
+    "add_run_time",
+    "check_lease",
+    "check_same",
+    "check_usable",
+    "check_whole",
+    "chunk_key",
+    "consolidated",
+    "create",
+    "describe",
+    "done_flags",
+    "exclusive",
+    "exists",
+    "finalize",
+    "is_cube",
+    "lease",
+    "mark_done",
+    "normalize",
+    "open_existing",
+    "open_for_run",
+    "provenance",
+    "read_record",
+    "remove",
+    "remove_cube",
+    "root_attrs",
+    "template",
+    "undo",
+    "unreadable",
+    "variable_attrs",
+    "variables",
+    "verify",
+    "write_block",
+]

@@ -1,0 +1,110 @@
+"""Where a store is: its location (local path or fsspec URL), its filesystem, its root
+attributes, and the errors every part of the store layer raises."""
+
+from __future__ import annotations
+
+import json
+import os
+from typing import Any
+
+FAMILY = "vibro-impact-rdo cube"  # earlier formats start so: told apart, never resumed
+
+
+class StoreError(Exception):
+    """The store at ``store`` cannot be used for this run; the message says why and what to
+    do instead."""
+
+
+class StoreReplaced(RuntimeError):
+    """The store at a URL is no longer the one a task was planned for."""
+
+
+def normalize(url: str) -> str:
+    """A local path or ``file://`` URL becomes an absolute plain path (Zarr's local store
+    creates its directories, fsspec's local filesystem would not; and workers elsewhere
+    must not resolve it against their own working directory).  Other URLs pass."""
+    if url.startswith("file://"):
+        url = url[len("file://") :]
+    if "://" in url:
+        return url
+    return os.path.abspath(url)
+
+
+def _fs(url: str):
+    import fsspec
+
+    try:
+        return fsspec.core.url_to_fs(url)
+    except (ImportError, ValueError) as exc:  # no filesystem for the scheme
+        raise StoreError(
+            f"`store` {url!r} cannot be opened ({exc}); for S3 install the s3 "
+            "extra (pip install -e '.[s3]')"
+        ) from None
+
+
+def exists(url: str) -> bool:
+    fs, path = _fs(url)
+    fs.invalidate_cache()  # an object store's listing cache may predate another process
+    try:
+        return fs.exists(path)
+    except OSError as exc:  # no endpoint, no permission
+        raise StoreError(
+            f"`store` {url!r} cannot be reached ({type(exc).__name__}: {exc}); "
+            "check the location and, for S3, the AWS_* environment "
+            "variables"
+        ) from None
+
+
+class StoreWriteError(Exception):
+    """A block's chunks could not be written into the store (a full disk, no permission,
+    the object store refusing): raised by ``write_block`` only, so that it is told apart
+    from other failures of a task."""
+
+
+def root_attrs(url: str) -> dict[str, Any]:
+    """The root attributes, read from the store itself; empty where there is no Zarr root
+    (a plain directory, a file).  A root that is there but cannot be read is a
+    ``StoreError`` naming its file."""
+    import zarr
+
+    fs, path = _fs(url)
+    file = f"{path.rstrip('/')}/zarr.json"
+    if not fs.isfile(file):
+        return {}
+    try:
+        return dict(zarr.open_group(url, mode="r", use_consolidated=False).attrs)
+    except Exception as exc:  # noqa: BLE001 - unreadable root: say which file
+        raise StoreError(
+            f"`store` {url!r} cannot be read: its root metadata {file} is damaged "
+            f"({type(exc).__name__}: {exc}); restore it, or remove the store yourself "
+            "(overwrite=true replaces only what it can tell is a cube)"
+        ) from None
+
+
+def is_cube(url: str) -> bool:
+    """True if ``url`` holds a store this pipeline made, of any format (its root says so)."""
+    try:
+        return str(root_attrs(url).get("format", "")).startswith(FAMILY)
+    except StoreError:
+        return False
+
+
+def finalize(url: str) -> None:
+    """Consolidate the metadata of a finished cube, so that a plain ``xarray.open_zarr``
+    opens it in one read and without a warning.  Zarr 3 warns that consolidated metadata
+    is an extension of its v3 format: that is the deliberate choice here, taken once per
+    finished store (the arrays are readable without it)."""
+    import warnings
+
+    import zarr
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Consolidated metadata is currently not")
+        zarr.consolidate_metadata(url)
+
+
+def consolidated(url: str) -> bool:
+    """True if the root holds consolidated metadata (read from the root file itself)."""
+    fs, path = _fs(url)
+    meta = json.loads(fs.cat_file(f"{path.rstrip('/')}/zarr.json"))
+    return meta.get("consolidated_metadata") is not None

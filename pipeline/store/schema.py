@@ -1,0 +1,76 @@
+"""What every cube holds: its result and sampled variables (units, long names, fill
+values), the coordinates' attributes, the codecs (each chunk compressed, then checksummed)
+and the root attributes (``provenance``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+import solver
+
+from .. import provenance as prov
+from ..config import Config
+
+FORMAT = "vibro-impact-rdo cube v2"
+
+
+@dataclass(frozen=True)
+class Variable:
+    name: str
+    dtype: str
+    fill: Any
+    units: str
+    long_name: str
+
+
+RESULTS = (
+    Variable("pi_imp", "float64", np.nan, "W", "sum of the impacts' mean powers (pi_imp)"),
+    Variable("pi_elec", "float64", np.nan, "W", "mean electric power (pi_elec)"),
+    Variable("n_imp", "int32", -1, "1", "number of impacts"),
+    Variable("n_slide", "int32", -1, "1", "number of sliding phases"),
+    Variable("slide_time", "float64", np.nan, "s", "time spent sliding"),
+    Variable("max_penetration", "float64", np.nan, "m", "largest penetration into the barrier"),
+    Variable("n_steps", "int32", -1, "1", "integrator steps attempted"),
+    Variable("status", "int8", -1, "1", "run status (solver.Status; -1 not run)"),
+)
+
+
+SAMPLED = (
+    Variable("k_h1", "float64", np.nan, "N/m", "sampled hammer suspension stiffness K_h1"),
+    Variable("k_i", "float64", np.nan, "N/m", "sampled barrier stiffness K_i"),
+    Variable("c_i", "float64", np.nan, "N s/m", "sampled barrier damping C_i"),
+)
+
+
+COORD_ATTRS = {
+    "case": ("1", "uncertainty case (docs/MODEL.md section 7)"),
+    "stiffness_ratio": ("rad^2/s^2", "k_h1 / m_h (design)"),
+    "gap": ("m", "barrier gap g (design)"),
+    "sample": ("1", "Monte Carlo sample"),
+    "mass_ratio": ("1", "m_c / m_h"),
+    "eccentricity": ("m", "pin eccentricity Delta"),
+}
+
+
+def variable_attrs(v: Variable) -> dict[str, Any]:
+    """A result variable's attributes: units, long name, and the status's flags."""
+    attrs: dict[str, Any] = {"units": v.units, "long_name": v.long_name}
+    if v.name == "status":
+        attrs["flag_values"] = [-1] + [int(s) for s in solver.Status]
+        attrs["flag_meanings"] = "not_run " + " ".join(s.name.lower() for s in solver.Status)
+    return attrs
+
+
+def provenance(cfg: Config) -> dict[str, Any]:
+    """The root attributes of a grid cube (``provenance.attributes``)."""
+    return prov.attributes(cfg, FORMAT)
+
+
+def _codecs() -> list[Any]:
+    """Each chunk compressed, then checksummed: a chunk damaged in place fails when read."""
+    from zarr.codecs import Crc32cCodec, ZstdCodec
+
+    return [ZstdCodec(), Crc32cCodec()]
