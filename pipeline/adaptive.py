@@ -26,6 +26,7 @@ from . import store as cubes
 from .config import Case, ConfigError, SweepConf
 from .execute import RESULT_NAMES
 from .lattice import Lattice, make_lattice
+from .plan import sampled_columns
 from .sampling import VARIABLES, standard_draws
 from .selection import IN_PLAY, PENDING, Assessment, Rule, assess
 from .store import AdaptiveCube
@@ -300,15 +301,9 @@ class Runs:
         return have
 
     def columns(self, case: str, key: Key, s0: int, s1: int) -> dict[str, np.ndarray]:
-        base = self.study.base
         ratio, gap = self.study.lattice.coords(key)
         g = {v: self._draw(case, v, s1)[s0:s1] for v in VARIABLES}
-        return {
-            "k_h1": ratio * base.m_h * g["k_h1"],
-            "k_i": base.k_i * g["k_i"],
-            "c_i": base.c_i * g["c_i"],
-            "gap": np.full(s1 - s0, gap),
-        }
+        return sampled_columns(self.study.base, ratio, gap, g)
 
     def obtain(self, requests: list[tuple[str, Key, int]]) -> int:
         """Make every (case, design) of ``requests`` hold its first n samples: compute what
@@ -377,11 +372,15 @@ class Runs:
                 store()  # what finished before it (a store error raises again: reported)
             except Exception:  # noqa: BLE001, S110 - the first error is the one to report
                 pass
+            if isinstance(exc, cubes.StoreError):  # a lost lease: its own line
+                raise
+            if isinstance(exc, OSError):  # the store's write (a full disk, ...)
+                raise cubes.StoreWriteError(f"{type(exc).__name__}: {exc}") from exc
             raise RoundFailed(f"a task or the store raised {type(exc).__name__}: {exc}") from exc
         try:
             store()
-        except Exception as exc:  # noqa: BLE001 - the store failed (a full disk, ...)
-            raise RoundFailed(f"storing the runs failed: {type(exc).__name__}: {exc}") from exc
+        except OSError as exc:  # the store failed (a full disk, ...)
+            raise cubes.StoreWriteError(f"{type(exc).__name__}: {exc}") from exc
         start = 0
         for case, key, s0, s1 in jobs:
             part = {k: out[k][start : start + s1 - s0] for k in ("pi_imp", "pi_elec", "status")}
@@ -500,9 +499,6 @@ def answer(study: Study, c: CaseRun) -> dict[str, Any]:
     }
 
 
-GRID_RUNS = 26_000  # the grid study's runs per case (13 x 20 designs x 100 samples)
-
-
 def print_answer(optimum: dict[str, Any], sweep: SweepConf) -> None:
     print(
         f"adaptive optimum per case, E{{pi_elec}} <= {sweep.c_elec:g} W, delta "
@@ -517,6 +513,7 @@ def print_answer(optimum: dict[str, Any], sweep: SweepConf) -> None:
             f"  {case}: ({o['stiffness_ratio']:.6g}, {o['gap']:.6g}); J {o['J']:.1f} W "
             f"[{o['J_ci'][0]:.1f}, {o['J_ci'][1]:.1f}], E{{pi_elec}} {o['E_pi_elec']:.3f} W "
             f"[{o['E_pi_elec_ci'][0]:.3f}, {o['E_pi_elec_ci'][1]:.3f}]; PCS {o['pcs']:.3f} "
-            f"({o['pcs_kind']}; {OUTCOMES[o['outcome']]}); {o['runs']} runs (grid study: "
-            f"{GRID_RUNS}); not separated within delta: {rivals}"
+            f"({o['pcs_kind']}; {OUTCOMES[o['outcome']]}); {o['runs']} runs (a grid study "
+            f"of the starting designs: {sweep.grid_runs(case)}); not separated within delta: "
+            f"{rivals}"
         )

@@ -87,6 +87,7 @@ def report_only(cfg: Config) -> int:
             f"`store` {url!r} is not a cube made by this pipeline; there is nothing to report"
         )
     store.check_whole(url)
+    check_report_dir(url, cfg)
     with reading(url):
         summarise(url)
         print(f"report: {write_report(url, cfg)}")
@@ -113,6 +114,8 @@ def reading(url: str) -> Iterator[None]:
 
 def run_sweep(cfg: Config) -> int:
     url = store.normalize(cfg.store_path())
+    if cfg.report:
+        check_report_dir(url, cfg)  # not after the whole sweep
     with store.exclusive(url):
         return _run_sweep(cfg, url)
 
@@ -156,7 +159,10 @@ def run_adaptive(cfg: Config) -> int:
     t_start = time.perf_counter()
     study = adaptive.make_study(cfg.sweep)
     url = store.normalize(cfg.store_path())
+    if cfg.report:
+        check_report_dir(url, cfg)
     with store.exclusive(url):
+        store.check_usable(url, cfg, overwrite=cfg.overwrite)  # refusals before the cluster
         return _run_adaptive(cfg, study, url, t_start)
 
 
@@ -173,6 +179,8 @@ def _run_adaptive(cfg: Config, study, url: str, t_start: float) -> int:
                     f"the store at {url} was left before its template was complete "
                     "(nothing had been computed): making it anew"
                 )
+            if cube.damage:
+                print(f"{cube.describe_damage()}: computing again")
             print(f"store: {url} ({origin})")
             print(
                 f"plan: adaptive study, cases {', '.join(n for n, _ in study.cases)}; "
@@ -197,6 +205,13 @@ def _run_adaptive(cfg: Config, study, url: str, t_start: float) -> int:
         raise BlocksFailed(
             f"{exc}; the runs so far are kept: run the same command again to resume"
         ) from None
+    except (store.StoreWriteError, OSError) as exc:  # a full disk, the store gone
+        failed = StoreWriteFailed("the adaptive cube", exc)
+        failed.args = (
+            f"{failed}; the runs stored before it are kept: make room (or fix the store) "
+            "and run the same command again",
+        )
+        raise failed from None
     adaptive.print_answer(optimum, cfg.sweep)
     if cfg.report:
         print(f"report: {write_report(url, cfg)}")
@@ -212,6 +227,8 @@ def announce(opened: store.Opened, plan: Plan) -> list:
             f"the store at {url} was left before its completion record was written "
             "(nothing had been computed): making it anew"
         )
+    if opened.coordinates:
+        print(f"{store.describe_coordinates(list(opened.coordinates))}: written again")
     if opened.damage:
         print(f"{store.describe(list(opened.damage))}: computing again")
     done = opened.done
@@ -342,10 +359,28 @@ def _say(line: str) -> None:
     sys.stdout.flush()
 
 
+def report_dir(url: str, cfg: Config) -> Path:
+    """Where the report goes: ``report_dir``, or beside the store."""
+    return Path(cfg.report_dir) if cfg.report_dir else store.report_dir_for(url)
+
+
+def check_report_dir(url: str, cfg: Config) -> None:
+    """Refuse, before any run, a report that could not be written."""
+    key = "report_dir" if cfg.report_dir else "report_dir (by default beside the store)"
+    store.check_writable_dir(report_dir(url, cfg), key)
+
+
 def write_report(url: str, cfg: Config) -> Path:
     from .report import write_report as write
 
-    return write(url, Path(cfg.report_dir) if cfg.report_dir else None)
+    where = report_dir(url, cfg)
+    try:
+        return write(url, where)
+    except OSError as exc:  # the location went away, or filled up, after the check
+        raise store.StoreError(
+            f"the report could not be written to {str(where)!r} ({type(exc).__name__}: "
+            f"{exc}); set report_dir to a directory you can write, and run action=report"
+        ) from None
 
 
 def _progress(total: int, enabled: bool):

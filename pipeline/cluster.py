@@ -44,7 +44,17 @@ def _import_jobqueue():
     return SLURMCluster
 
 
+# A task on a worker that leaves at its lifetime is run again elsewhere, and distributed
+# counts that worker as one that died running it: after `allowed-failures` (3 by default)
+# the task is failed.  With short lifetimes on a loaded cluster a task can be caught by
+# several planned departures, so a SLURM run allows more.
+SLURM_ALLOWED_FAILURES = 10
+
+
 def slurm_cluster(cl: ClusterConf):
+    import dask
+
+    dask.config.set({"distributed.scheduler.allowed-failures": SLURM_ALLOWED_FAILURES})
     SLURMCluster = _import_jobqueue()  # noqa: N806 - the class
     if cl.interface:
         import psutil

@@ -422,6 +422,13 @@ class SweepConf(_ReadOnly):
         """The parameters every run starts from: the defaults with ``fixed`` applied."""
         return solver.Parameters(**self.fixed)
 
+    def grid_runs(self, case: str) -> int:
+        """The runs a grid study of the starting designs takes for ``case``: every design
+        at ``samples`` samples, or at one if the case has no uncertainty (what an adaptive
+        study's runs are set beside)."""
+        designs = len(self.stiffness_ratio) * len(self.gap)
+        return designs * (self.samples if self.case_table[case].random else 1)
+
     def selected_cases(self) -> dict[str, Case]:
         """The selected cases, in the order of ``cases``."""
         return {c: self.case_table[c] for c in self.cases}

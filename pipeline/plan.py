@@ -117,6 +117,20 @@ def _count_runs(plan: Plan, region: tuple[slice, ...]) -> int:
     )
 
 
+def sampled_columns(
+    base: solver.Parameters, ratio: np.ndarray, gap: np.ndarray, draws: dict[str, np.ndarray]
+) -> dict[str, np.ndarray]:
+    """The parameter columns of runs at designs (k_h1/m_h, g) with standardised draws G of
+    the uncertain variables (docs/MODEL.md section 7: K = mean x G): the one column builder
+    of every study, the grid's blocks and the adaptive study's runs alike."""
+    return {
+        "k_h1": ratio * base.m_h * draws["k_h1"],
+        "k_i": base.k_i * draws["k_i"],
+        "c_i": base.c_i * draws["c_i"],
+        "gap": np.broadcast_to(np.asarray(gap, dtype=np.float64), np.shape(draws["k_h1"])).copy(),
+    }
+
+
 def block_runs(plan: Plan, block: Block) -> tuple[dict[str, np.ndarray], tuple[np.ndarray, ...]]:
     """The block's runs: ``simulate_batch`` columns and, for each run, its index within the
     block along every dimension."""
@@ -165,10 +179,9 @@ def _robust_runs(plan: Plan, block: Block):
             for v in VARIABLES
         }
         ratio = plan.coords["stiffness_ratio"][k_sl.start + k_loc]
-        cols["k_h1"].append(ratio * base.m_h * draw["k_h1"])
-        cols["k_i"].append(base.k_i * draw["k_i"])
-        cols["c_i"].append(base.c_i * draw["c_i"])
-        cols["gap"].append(plan.coords["gap"][g_sl.start + g_loc])
+        built = sampled_columns(base, ratio, plan.coords["gap"][g_sl.start + g_loc], draw)
+        for name, column in built.items():
+            cols[name].append(column)
         for lst, arr in zip(index, (np.full_like(k_loc, ci), k_loc, g_loc, s_loc), strict=True):
             lst.append(arr)
     columns = {k: np.concatenate(v) if v else np.empty(0) for k, v in cols.items()}

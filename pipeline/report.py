@@ -33,10 +33,8 @@ from .config import Config, ConfigError, load
 
 
 def default_dir(url: str) -> Path:
-    """Beside a local store; in the working directory for a store at a URL (an object
-    store holds the cube, the report is for reading here)."""
-    p = Path(url.rstrip("/").split("://", 1)[-1])
-    return (p.parent if "://" not in url else Path.cwd()) / f"{p.stem}-report"
+    """Beside a local store; in the working directory for a store at a URL."""
+    return store.report_dir_for(url)
 
 
 def _open(url: str) -> xr.Dataset:
@@ -412,15 +410,19 @@ def write_adaptive_report(url: str, report_dir: Path | None = None) -> Path:
             ]
         )
     events = json.loads(ds.attrs.get("events", "{}"))
+    sweep = recorded_config(ds).sweep
+    designs = len(sweep.stiffness_ratio) * len(sweep.gap)
     md = [
         "# Adaptive robust design of the vibro-impact electro-mechanical system",
         "",
         "The robust optimum per case to a stated probability of correct selection "
         "(docs/ADAPTIVE.md): J = E{π_imp} and E{π_elec} with 95% intervals (W), the "
         "probability of correct selection (certified: the stop rule held; estimated: the "
-        "case stopped at its budget; exact: no Monte Carlo error), the runs used (the grid "
-        "study uses 26,000 per case), the designs left that could not be separated from "
-        "the answer within δ, and the grid study's and the paper's optima.",
+        "case stopped at its budget; exact: no Monte Carlo error), the runs used (a grid "
+        f"study of the {designs:,} starting designs at {sweep.samples} samples takes "
+        f"{designs * sweep.samples:,} per uncertain case, {designs:,} for a deterministic one), "
+        "the designs left that could not be separated from the answer within δ, and the grid "
+        "study's and the paper's optima.",
         "",
         _table(
             [

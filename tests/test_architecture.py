@@ -30,7 +30,7 @@ PIPELINE = {
     "report": {"analysis", "config", "figures", "reproduction", "store"},
     "lattice": set(),
     "selection": set(),
-    "adaptive": {"config", "execute", "lattice", "sampling", "selection", "store"},
+    "adaptive": {"config", "execute", "lattice", "plan", "sampling", "selection", "store"},
     "cli": {"adaptive", "analysis", "config", "execute", "plan", "report", "store", "cluster"},
     "__main__": {"config", "cli"},
     "__init__": set(),

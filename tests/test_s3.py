@@ -187,3 +187,35 @@ def test_a_partial_resume_on_s3_with_many_chunks_per_directory(s3_env, bucket, r
     again = run(s3_env, *many)
     assert again.returncode == 0 and "found 27 of 27 blocks done" in again.stdout, again.stderr
     assert_same_values(reopen(s3_env, url), reference)
+
+
+def test_an_adaptive_driver_that_loses_its_lease_stops_at_its_next_write(s3_env, bucket):
+    """The first driver is paused past its lease (3 s here); a second takes the stale lease
+    over and runs.  The first, resumed, stops at its next write with one `error:` line,
+    and never writes beside the second."""
+    import signal
+
+    from test_adaptive import SMALL
+
+    url = f"s3://{bucket}/a.zarr"
+    short = {**s3_env, "VIBRO_RDO_LEASE_SECONDS": "3"}
+    study = [*SMALL, "sweep.cases=[kh1_0.4]", "sweep.max_runs=300", "cluster=serial"]
+    argv = [sys.executable, "-m", "pipeline", *study, f"store={url}"]
+    first = subprocess.Popen(
+        argv, env=short, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    try:
+        for line in first.stdout:  # mid-study: its first round is stored
+            if line.startswith("round 1:"):
+                break
+        first.send_signal(signal.SIGSTOP)
+        time.sleep(4)  # its lease is stale now
+        second = run(short, *study, f"store={url}")
+        assert second.returncode == 0, second.stderr
+    finally:
+        first.send_signal(signal.SIGCONT)
+    out, err = first.communicate(timeout=300)
+    assert first.returncode == 2, out + err
+    assert "Traceback" not in err
+    errors = [ln for ln in err.splitlines() if ln.startswith("error:")]
+    assert len(errors) == 1 and "lost its lease on the store" in errors[0], err

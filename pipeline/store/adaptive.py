@@ -1,9 +1,20 @@
 """The adaptive study's cube: dims case, design, sample (and round); designs and samples
 are appended as the rounds go, and only the driver writes it.  It holds every run, every
-decision (added, eliminated, why, by which design, in which round) and the answer."""
+decision (added, eliminated, why, by which design, in which round) and the answer.
+
+Every chunk ends in a CRC-32C checksum, as the grid cube's do.  Its arrays come in groups
+written together (the runs' variables; the designs' coordinates; the decisions; the
+rounds' records), so a chunk that one array of a group has and another lacks is damage,
+and so is a chunk that does not decode (a flipped bit, a truncation).  A resume finds
+them (``scan``), names them, removes the chunk from every array of its group and computes
+again what it held: the runs are computed again, and the designs, decisions and rounds are
+written again as the rounds are replayed.  A run killed while the arrays grew leaves
+arrays of different lengths along a dimension; the resume grows them all to the longest.
+``check`` is the read-only side of both, for the report."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 from typing import Any
 
@@ -11,16 +22,17 @@ import numpy as np
 
 from ..config import Config
 from ..selection import IN_PLAY, PENDING
-from .base import StoreError, exists
-from .grid import remove
-from .lifecycle import check_same, remove_cube
-from .schema import RESULTS, SAMPLED, provenance, variable_attrs
+from .base import StoreError, _fs, exists
+from .grid import Damage, _chunk_sizes, remove
+from .lifecycle import check_same, half_made, remove_cube
+from .lock import check_lease
+from .schema import RESULTS, SAMPLED, _codecs, provenance, variable_attrs
 
 # The study and its cases (pipeline.adaptive's Study and CaseRun) reach the cube as objects:
 # the store sits below the study in the layers, and reads only their fields.
 Study = CaseRun = Any
 
-FORMAT = "vibro-impact-rdo adaptive cube v1"
+FORMAT = "vibro-impact-rdo adaptive cube v2"  # v2: every chunk checksummed
 LEFT_MEANINGS = "in_play beaten infeasible failed"
 Key = tuple[int, int]  # a design: its indices on the finest lattice
 
@@ -54,6 +66,82 @@ ROUNDS = (  # (case, round)
     ("round_certified", "int8", -1, "1 if the stop rule held"),
 )
 CHUNK_ROUNDS = 64
+GROWING = ("design", "sample", "round")  # the dimensions the rounds append to
+# Arrays written together; each dimension's coordinate is a group of its own.
+GROUPS = (
+    tuple(v.name for v in DATA),
+    tuple(d[0] for d in DESIGN_COORDS),
+    tuple(d[0] for d in DECISIONS),
+    tuple(d[0] for d in ROUNDS),
+    *((d,) for d in GROWING),
+)
+
+
+def torn(root) -> list[str]:
+    """The growing dimensions along which the arrays are not all of one length (a run
+    killed while they grew)."""
+    out = []
+    for dim in GROWING:
+        sizes = {
+            arr.shape[(arr.metadata.dimension_names or ()).index(dim)]
+            for _, arr in root.arrays()
+            if dim in (arr.metadata.dimension_names or ())
+        }
+        if len(sizes) > 1:
+            out.append(dim)
+    return out
+
+
+def scan(url: str, root) -> list[Damage]:
+    """The chunks not as written: in a group, one that some of its arrays have and others
+    lack (missing), and every one that does not decode (a checksum that fails, a chunk
+    cut short).  One listing per array, and one read per chunk."""
+    damage: list[Damage] = []
+    for group in GROUPS:
+        listed = {name: _chunk_sizes(url, name) for name in group}
+        every = set().union(*listed.values())
+        for name in group:
+            arr = root[name]
+            for key in sorted(every):
+                if key not in listed[name]:
+                    damage.append(Damage(-1, f"{name}/{key}", "missing"))
+                    continue
+                try:
+                    arr.get_block_selection(tuple(int(i) for i in key[2:].split("/")))
+                except Exception as exc:  # noqa: BLE001 - each is named
+                    text = str(exc).lower()
+                    why = (
+                        "fails its checksum"
+                        if "checksum" in text
+                        else (f"does not decode: {type(exc).__name__}")
+                    )
+                    damage.append(Damage(-1, f"{name}/{key}", why))
+    return damage
+
+
+def check(url: str) -> None:
+    """Raise ``StoreError``, naming them, if the adaptive cube at ``url`` has arrays of
+    different lengths or chunks not as written (read-only: for the report)."""
+    import zarr
+
+    root = zarr.open_group(url, mode="r", use_consolidated=False)
+    if dims := torn(root):
+        raise StoreError(
+            f"`store` {url!r} was stopped while it grew (its arrays have different lengths "
+            f"along {', '.join(dims)}); run the same study again (not action=report) to "
+            "repair it"
+        )
+    if damage := scan(url, root):
+        raise StoreError(
+            f"`store` {url!r}: {_named(damage)}; run the same study again (not "
+            "action=report) to compute them again"
+        )
+
+
+def _named(damage: list[Damage], most: int = 4) -> str:
+    files = ", ".join(f"{d.file} ({d.why})" for d in damage[:most])
+    more = f" and {len(damage) - most} more" if len(damage) > most else ""
+    return f"adaptive cube chunks not as written: {files}{more}"
 
 
 class AdaptiveCube:
@@ -68,11 +156,38 @@ class AdaptiveCube:
         self.names = names
         self.keys: list[Key] = []
         self.index: dict[Key, int] = {}
+        self.damage = self._repair()
         lk, lg, lv = (np.asarray(self.root[n][:]) for n in ("lattice_k", "lattice_g", "level"))
         for i in range(len(lv)):
             if lv[i] < 0:
                 break  # appended but never finished: taken again from here
             self._add(int(lk[i]), int(lg[i]))
+
+    def _repair(self) -> list[Damage]:
+        """Remove every chunk not as written from each array of its group (what it held is
+        computed or written again), then grow torn arrays to one length per dimension;
+        return the damage found."""
+        damage = scan(self.url, self.root)
+        if damage:
+            fs, path = _fs(self.url)
+            group_of = {name: g for g in GROUPS for name in g}
+            for d in damage:
+                name, key = d.file.split("/", 1)
+                for other in group_of[name]:
+                    with contextlib.suppress(FileNotFoundError):
+                        fs.rm_file(f"{path.rstrip('/')}/{other}/{key}")
+            fs.invalidate_cache()
+        for dim in GROWING:
+            self._resize(dim, 0)
+        return damage
+
+    def _array(self, name: str):
+        """An array to write: every chunk is stored, even one of fill values only, so that
+        the arrays of a group hold the same chunks (``scan``)."""
+        return self.root[name].with_config({"write_empty_chunks": True})
+
+    def describe_damage(self) -> str:
+        return _named(self.damage)
 
     def _add(self, k: int, g: int) -> int:
         self.index[(k, g)] = len(self.keys)
@@ -107,32 +222,34 @@ class AdaptiveCube:
                 [getattr(c, key) for _, c in study.cases],
                 {"units": "1", "long_name": f"coefficient of variation {key[6:]}"},
             )
+        codecs = {"compressors": _codecs()}  # each chunk compressed, then checksummed
         enc: dict[str, Any] = {
-            "design": {"chunks": (chunk_d,)},
-            "sample": {"chunks": (chunk_s,)},
-            "round": {"chunks": (CHUNK_ROUNDS,)},
+            "design": {"chunks": (chunk_d,), **codecs},
+            "sample": {"chunks": (chunk_s,), **codecs},
+            "round": {"chunks": (CHUNK_ROUNDS,), **codecs},
+            **{key: codecs for key in ("delta_ki", "delta_ci", "delta_kh1")},
         }
         for name, dtype, fill, units, long in DESIGN_COORDS:
             coords[name] = xr.Variable(
                 "design", np.zeros(0, dtype), {"units": units, "long_name": long}
             )
-            enc[name] = {"chunks": (chunk_d,), "fill_value": fill}
+            enc[name] = {"chunks": (chunk_d,), "fill_value": fill, **codecs}
         data = {}
         for v in DATA:
             data[v.name] = xr.Variable(
                 ("case", "design", "sample"), np.zeros((nc, 0, 0), v.dtype), variable_attrs(v)
             )
-            enc[v.name] = {"chunks": (1, chunk_d, chunk_s), "fill_value": v.fill}
+            enc[v.name] = {"chunks": (1, chunk_d, chunk_s), "fill_value": v.fill, **codecs}
         for name, dtype, fill, long in DECISIONS:
             data[name] = xr.Variable(
                 ("case", "design"), np.zeros((nc, 0), dtype), {"long_name": long}
             )
-            enc[name] = {"chunks": (1, chunk_d), "fill_value": fill}
+            enc[name] = {"chunks": (1, chunk_d), "fill_value": fill, **codecs}
         for name, dtype, fill, long in ROUNDS:
             data[name] = xr.Variable(
                 ("case", "round"), np.zeros((nc, 0), dtype), {"long_name": long}
             )
-            enc[name] = {"chunks": (1, CHUNK_ROUNDS), "fill_value": fill}
+            enc[name] = {"chunks": (1, CHUNK_ROUNDS), "fill_value": fill, **codecs}
         attrs = {
             "title": "vibro-impact adaptive robust optimisation",
             **provenance(cfg),
@@ -151,21 +268,20 @@ class AdaptiveCube:
     # -- growing the arrays
 
     def _resize(self, dim: str, size: int) -> None:
-        """Grow every array along ``dim`` to at least ``size``, and make the dimension's
-        coordinate right, as long as the longest array (also when a run was killed between
-        a resize and its write)."""
-        n = size
+        """Grow every array along ``dim`` to ``size``, or to the longest of them if that is
+        longer (a run killed while they grew), and make the dimension's coordinate right."""
+        growing = []
         for name, arr in self.root.arrays():
             dims = arr.metadata.dimension_names or ()
-            if dim in dims and name != dim:
+            if dim in dims:
+                growing.append((name, arr, dims.index(dim)))
+        n = max([size] + [arr.shape[ax] for _, arr, ax in growing])
+        for name, arr, ax in growing:
+            if name != dim and arr.shape[ax] < n:
                 shape = list(arr.shape)
-                ax = dims.index(dim)
-                if shape[ax] < size:
-                    shape[ax] = size
-                    arr.resize(tuple(shape))
-                n = max(n, shape[ax])
-        coord = self.root[dim]
-        n = max(n, coord.shape[0])
+                shape[ax] = n
+                arr.resize(tuple(shape))
+        coord = self._array(dim)
         want = np.arange(n, dtype=coord.dtype) + (dim == "round")  # rounds count from 1
         if coord.shape[0] != n or not np.array_equal(coord[:], want):
             coord.resize((n,))
@@ -182,11 +298,11 @@ class AdaptiveCube:
         self._resize("design", len(self.keys))
         sl = slice(first, len(self.keys))
         coords = [study.lattice.coords(k) for k in new]
-        self.root["stiffness_ratio"][sl] = np.array([c[0] for c in coords])
-        self.root["gap"][sl] = np.array([c[1] for c in coords])
-        self.root["lattice_k"][sl] = np.array([k[0] for k in new], dtype=np.int64)
-        self.root["lattice_g"][sl] = np.array([k[1] for k in new], dtype=np.int64)
-        self.root["level"][sl] = np.array([study.lattice.level_of(k) for k in new], np.int8)
+        self._array("stiffness_ratio")[sl] = np.array([c[0] for c in coords])
+        self._array("gap")[sl] = np.array([c[1] for c in coords])
+        self._array("lattice_k")[sl] = np.array([k[0] for k in new], dtype=np.int64)
+        self._array("lattice_g")[sl] = np.array([k[1] for k in new], dtype=np.int64)
+        self._array("level")[sl] = np.array([study.lattice.level_of(k) for k in new], np.int8)
 
     def grow_samples(self, n: int) -> None:
         self._resize("sample", n)
@@ -194,9 +310,10 @@ class AdaptiveCube:
     def write_points(self, where: tuple[np.ndarray, ...], values: dict[str, np.ndarray]) -> None:
         """Store runs at (case, design, sample) points: every variable, the status last (a
         run is stored once its status is)."""
+        check_lease(self.url)  # a run that lost its store's lease stops here
         order = [v.name for v in DATA if v.name != "status"] + ["status"]
         for name in order:
-            arr = self.root[name]
+            arr = self._array(name)
             arr.set_coordinate_selection(where, np.asarray(values[name], dtype=arr.dtype))
 
     def stored_runs(self) -> dict[tuple[str, Key], tuple[np.ndarray, np.ndarray, np.ndarray]]:
@@ -222,6 +339,7 @@ class AdaptiveCube:
 
     def write_state(self, runs: list[CaseRun]) -> None:
         """Every decision and round record of the cases, and their event logs."""
+        check_lease(self.url)
         n_rounds = max((len(c.history) for c in runs), default=0)
         self._resize("round", n_rounds)
         n = len(self.keys)
@@ -240,7 +358,7 @@ class AdaptiveCube:
                     dec["beaten_by"][d] = self.index[by] if by is not None else -1
             for name, *_ in DECISIONS:
                 if n:
-                    self.root[name][ci, :n] = dec[name]
+                    self._array(name)[ci, :n] = dec[name]
             if c.history:
                 h = c.history
                 rows = {
@@ -256,13 +374,16 @@ class AdaptiveCube:
                     "round_certified": [int(x["certified"]) for x in h],
                 }
                 for name, values in rows.items():
-                    arr = self.root[name]
+                    arr = self._array(name)
                     arr[ci, : len(h)] = np.asarray(values, dtype=arr.dtype)
         self.root.attrs["events"] = json.dumps({c.name: c.events for c in runs})
 
 
 def open_cube(url: str, study: Study, cfg: Config, overwrite: bool) -> tuple[AdaptiveCube, str]:
     """The study's store: new, resumed (same configuration and code), or refused."""
+    if exists(url) and half_made(url):
+        remove(url)  # stopped before its root's attributes: nothing was computed
+        return AdaptiveCube.create(url, study, cfg), "remade"
     if exists(url):
         if overwrite:
             remove_cube(url)

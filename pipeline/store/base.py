@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+from pathlib import Path
 from typing import Any
 
 FAMILY = "vibro-impact-rdo cube"  # earlier formats start so: told apart, never resumed
@@ -108,3 +109,29 @@ def consolidated(url: str) -> bool:
     fs, path = _fs(url)
     meta = json.loads(fs.cat_file(f"{path.rstrip('/')}/zarr.json"))
     return meta.get("consolidated_metadata") is not None
+
+
+def report_dir_for(url: str) -> Path:
+    """Where a cube's report goes by default: beside a local store; in the working
+    directory for a store at a URL (an object store holds the cube, the report is for
+    reading here)."""
+    p = Path(url.rstrip("/").split("://", 1)[-1])
+    return (p.parent if "://" not in url else Path.cwd()) / f"{p.stem}-report"
+
+
+def check_writable_dir(where: Path, key: str) -> None:
+    """``StoreError`` unless the directory ``where`` exists or can be made: the nearest
+    existing path above it must be a directory this process can write into."""
+    for above in [where, *where.parents]:
+        if above.exists():
+            if not above.is_dir():
+                raise StoreError(
+                    f"`{key}` {str(where)!r} cannot be made: {str(above)!r} is a file, not a "
+                    f"directory; set {key} to a directory you can write"
+                )
+            if not os.access(above, os.W_OK | os.X_OK):
+                raise StoreError(
+                    f"`{key}` {str(where)!r} cannot be made: {str(above)!r} is not writable; "
+                    f"set {key} to a directory you can write"
+                )
+            return

@@ -70,6 +70,7 @@ class Opened:
     done: np.ndarray  # int8 flag per block of the plan (damaged blocks undone)
     origin: str
     damage: tuple[Damage, ...] = ()  # done blocks found not as written, to compute again
+    coordinates: tuple[Damage, ...] = ()  # coordinate chunks found not as written, rewritten
 
 
 def variables(plan: Plan) -> tuple[Variable, ...]:
@@ -122,16 +123,24 @@ def create(url: str, plan: Plan, cfg: Config) -> Target:
         v.name: {"chunks": plan.chunks, "fill_value": v.fill, "compressors": _codecs()}
         for v in variables(plan)
     }
+    encoding.update({name: {"compressors": _codecs()} for name in COORDS_OF[plan.kind]})
     ds.to_zarr(url, mode="w", compute=False, consolidated=False, zarr_format=3, encoding=encoding)
     root = zarr.open_group(url, mode="r+", use_consolidated=False)
     prog = root.create_group(PROGRESS)
     n = len(plan.blocks)
     rows = min(n, RECORD_CHUNK)
-    done = prog.create_array("done", shape=(n,), chunks=(rows,), dtype="int8", fill_value=0)
+    done = prog.create_array(
+        "done", shape=(n,), chunks=(rows,), dtype="int8", fill_value=0, compressors=_codecs()
+    )
     done.attrs["long_name"] = "1 once block i's data is written (written after the data)"
     names = [v.name for v in variables(plan)]
     sizes = prog.create_array(
-        "nbytes", shape=(n, len(names)), chunks=(rows, len(names)), dtype="int64", fill_value=0
+        "nbytes",
+        shape=(n, len(names)),
+        chunks=(rows, len(names)),
+        dtype="int64",
+        fill_value=0,
+        compressors=_codecs(),
     )
     sizes.attrs.update(
         {"long_name": "stored bytes of block i's chunk of each variable", "variables": names}
@@ -372,10 +381,15 @@ def done_flags(url: str) -> np.ndarray:
 
 def check_whole(url: str) -> None:
     """Raise ``StoreError``, naming the files, if a block the grid cube at ``url`` records
-    as done is not in the store as it was written (one listing per variable).  An adaptive
-    cube keeps no such record, and passes."""
+    as done is not in the store as it was written (one listing per variable); for an
+    adaptive cube, ``adaptive.check``."""
     attrs = root_attrs(url)
-    if "cube" in attrs or "config" not in attrs:
+    if "cube" in attrs:  # the adaptive study's: its own checks
+        from .adaptive import check
+
+        check(url)
+        return
+    if "config" not in attrs:
         return
     if attrs.get("format") != FORMAT:
         raise StoreError(
@@ -388,7 +402,12 @@ def check_whole(url: str) -> None:
     record = read_record(url, len(plan.blocks))
     if record is None:
         raise StoreError(_record_damaged(url, "it is missing"))
-    damage = verify(url, plan, record)
+    damage = verify(url, plan, record)  # the metadata first: damaged, it is named
+    if coords := coordinate_damage(url, plan, _recorded_config(attrs)):
+        raise StoreError(
+            f"`store` {url!r}: {describe_coordinates(coords)}; run the same sweep again "
+            "(not action=report) to write them again"
+        )
     if damage:
         raise StoreError(
             f"`store` {url!r}: {describe(damage)}; run the same sweep again "
@@ -396,12 +415,18 @@ def check_whole(url: str) -> None:
         )
 
 
-def _recorded_plan(attrs: dict[str, Any]) -> Plan:
-    """The plan of the configuration a grid cube records (its root's ``config``)."""
+def _recorded_config(attrs: dict[str, Any]) -> Config:
+    """The configuration a cube records (its root's ``config``)."""
     from ..config import load
+
+    return load(json.loads(attrs["config"]))
+
+
+def _recorded_plan(attrs: dict[str, Any]) -> Plan:
+    """The plan of the configuration a grid cube records."""
     from ..plan import make_plan
 
-    return make_plan(load(json.loads(attrs["config"])).sweep)
+    return make_plan(_recorded_config(attrs).sweep)
 
 
 def unreadable(url: str) -> list[Damage]:
@@ -442,3 +467,60 @@ def remove(url: str) -> None:
     fs, path = _fs(url)
     if fs.exists(path):
         fs.rm(path, recursive=True)
+
+
+def coordinate_damage(url: str, plan: Plan, cfg: Config) -> list[Damage]:
+    """The coordinates' chunks that are not the plan's: missing, failing their checksum or
+    not decoding, or holding other values.  Every coordinate follows from the plan, so
+    they are checked against it, chunk by chunk."""
+    import zarr
+
+    want = template(plan, cfg)
+    root = zarr.open_group(url, mode="r", use_consolidated=False)
+    damage: list[Damage] = []
+    for name in COORDS_OF[plan.kind]:
+        expected = np.asarray(want[name].values)
+        arr = root[name]
+        listed = _chunk_sizes(url, name)
+        step = arr.chunks[0]
+        for i in range(-(-len(expected) // step)):
+            key = f"c/{i}"
+            if key not in listed:
+                damage.append(Damage(-1, f"{name}/{key}", "missing"))
+                continue
+            try:
+                got = np.asarray(arr.get_block_selection((i,)))
+            except Exception as exc:  # noqa: BLE001 - each is named
+                why = (
+                    "fails its checksum"
+                    if "checksum" in str(exc).lower()
+                    else (f"does not decode: {type(exc).__name__}")
+                )
+                damage.append(Damage(-1, f"{name}/{key}", why))
+                continue
+            if not np.array_equal(got, expected[i * step : (i + 1) * step]):
+                damage.append(Damage(-1, f"{name}/{key}", "not the plan's values"))
+    return damage
+
+
+def rewrite_coordinates(url: str, plan: Plan, cfg: Config, damage: list[Damage]) -> None:
+    """Write the damaged coordinates again from the plan (their chunks removed first, so
+    that none is read back)."""
+    import zarr
+
+    fs, path = _fs(url)
+    names = sorted({d.file.split("/", 1)[0] for d in damage})
+    for d in damage:
+        with contextlib.suppress(FileNotFoundError):
+            fs.rm_file(f"{path.rstrip('/')}/{d.file}")
+    fs.invalidate_cache()
+    want = template(plan, cfg)
+    root = zarr.open_group(url, mode="r+", use_consolidated=False)
+    for name in names:
+        root[name].with_config({"write_empty_chunks": True})[:] = np.asarray(want[name].values)
+
+
+def describe_coordinates(damage: list[Damage], most: int = 4) -> str:
+    files = ", ".join(f"{d.file} ({d.why})" for d in damage[:most])
+    more = f" and {len(damage) - most} more" if len(damage) > most else ""
+    return f"coordinates not as written: {files}{more}"

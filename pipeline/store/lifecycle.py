@@ -15,9 +15,20 @@ import numpy as np
 from ..config import Config
 from ..plan import Plan
 from ..provenance import canonical, config_hash, differing_keys, result_config
-from .base import FAMILY, StoreError, exists, is_cube, root_attrs
-from .grid import Opened, Target, _record_damaged, create, read_record, remove, verify
-from .schema import FORMAT
+from .base import FAMILY, StoreError, _fs, exists, is_cube, root_attrs
+from .grid import (
+    Opened,
+    Target,
+    _chunk_sizes,
+    _record_damaged,
+    coordinate_damage,
+    create,
+    read_record,
+    remove,
+    rewrite_coordinates,
+    verify,
+)
+from .schema import FORMAT, RESULTS
 
 
 def check_same(url: str, cfg: Config) -> dict[str, Any]:
@@ -64,6 +75,23 @@ def check_same(url: str, cfg: Config) -> dict[str, Any]:
     return attrs
 
 
+def half_made(url: str) -> bool:
+    """A cube of ours stopped before its root's attributes were written: the root has no
+    format, every result variable's metadata is there, and no chunk of any of them is.
+    Nothing was computed in it, so it is remade like any store left before its template
+    was complete."""
+    if "format" in root_attrs(url):
+        return False
+    fs, path = _fs(url)
+    base = path.rstrip("/")
+    try:
+        if not all(fs.isfile(f"{base}/{v.name}/zarr.json") for v in RESULTS):
+            return False
+    except OSError:
+        return False
+    return not any(_chunk_sizes(url, v.name) for v in RESULTS)
+
+
 def open_for_run(url: str, plan: Plan, cfg: Config, *, overwrite: bool = False) -> Opened:
     """The store at ``url`` ready for ``plan``: created if absent; replaced if ``overwrite``
     (only a cube this pipeline made); remade if it was left before its template was
@@ -71,7 +99,10 @@ def open_for_run(url: str, plan: Plan, cfg: Config, *, overwrite: bool = False) 
     code, its damaged blocks undone.  Raises ``StoreError`` (nothing touched) when it
     cannot be used."""
     origin = "new"
-    if exists(url):
+    if exists(url) and half_made(url):
+        remove(url)
+        origin = "remade"
+    elif exists(url):
         if overwrite:
             remove_cube(url)
         else:
@@ -93,7 +124,7 @@ def open_for_run(url: str, plan: Plan, cfg: Config, *, overwrite: bool = False) 
 def remove_cube(url: str) -> None:
     """Remove the store at ``url`` for ``overwrite=true``: only a cube this pipeline made
     (``StoreError`` otherwise, nothing touched)."""
-    if not is_cube(url):
+    if not is_cube(url) and not half_made(url):
         raise StoreError(
             f"`store` {url!r} exists but is not a cube made by this pipeline; "
             "overwrite=true replaces only those: remove it yourself or choose "
@@ -106,7 +137,7 @@ def check_usable(url: str, cfg: Config, *, overwrite: bool = False) -> None:
     """The refusals of ``open_for_run`` that need no writing, made before a cluster is
     started: a store of another configuration or code, or not a cube, is a ``StoreError``
     while nothing has been made or started."""
-    if not exists(url):
+    if not exists(url) or half_made(url):
         return
     if overwrite:
         if not is_cube(url):
@@ -134,8 +165,13 @@ def open_existing(url: str, plan: Plan, cfg: Config) -> Opened | None:
                 "overwrite=true to compute it anew, or choose another store"
             )
         return None
-    damage = verify(url, plan, record)
+    damage = verify(url, plan, record)  # the metadata first: damaged, it is named
+    coordinates = coordinate_damage(url, plan, cfg)
+    if coordinates:
+        rewrite_coordinates(url, plan, cfg, coordinates)
     done = record.done.copy()
     for d in damage:
         done[d.block] = 0
-    return Opened(Target(url, str(attrs["store_id"])), done, "resumed", tuple(damage))
+    return Opened(
+        Target(url, str(attrs["store_id"])), done, "resumed", tuple(damage), tuple(coordinates)
+    )

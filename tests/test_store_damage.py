@@ -1,0 +1,321 @@
+"""What an adversarial pass broke in the stores, each made the way a user or a machine
+would (a kill mid-resize, a flipped bit, a truncated or deleted chunk, a damaged
+coordinate, a half-made root), and the pipeline run as a user runs it, in this process
+(``cli.main`` on the composed configuration).  Each damage is named, by the report as an
+`error:` line and by the resume, which computes again what it held; the answer and the
+cube are then those of an undisturbed run, bit for bit."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+import zarr
+from test_adaptive import SMALL
+from test_config import compose_raw
+from test_pipeline import QUICK, assert_same_cube, serial_reference
+
+from pipeline import cli
+
+ADAPTIVE = [*SMALL, "cluster=serial"]
+GRID = [*QUICK, "cluster=serial", "progress=false"]
+
+
+@pytest.fixture
+def cli_run(capsys):
+    """The pipeline's entry point in this process: a CompletedProcess-like result."""
+
+    def go(*overrides: str) -> subprocess.CompletedProcess:
+        capsys.readouterr()
+        code = cli.main(compose_raw(*overrides))
+        out = capsys.readouterr()
+        return subprocess.CompletedProcess(overrides, code, out.out, out.err)
+
+    return go
+
+
+@pytest.fixture(scope="module")
+def adaptive_reference(tmp_path_factory) -> tuple[Path, dict, xr.Dataset]:
+    url = tmp_path_factory.mktemp("adaptive") / "ref.zarr"
+    assert cli.main(compose_raw(*ADAPTIVE, f"store={url}")) == 0
+    return url, _optimum(url), xr.open_zarr(url).load()
+
+
+@pytest.fixture
+def adaptive(tmp_path, adaptive_reference) -> Path:
+    """A copy of the finished small adaptive study."""
+    url = tmp_path / "a.zarr"
+    shutil.copytree(adaptive_reference[0], url)
+    return url
+
+
+def _optimum(url: Path) -> dict:
+    return json.loads(zarr.open_group(str(url), mode="r").attrs["optimum"])
+
+
+def _chunk(url: Path, name: str, nth: int = 0) -> Path:
+    return sorted(p for p in (url / name / "c").rglob("*") if p.is_file())[nth]
+
+
+def _no_traceback(out: subprocess.CompletedProcess) -> None:
+    assert "Traceback" not in out.stderr + out.stdout, out.stderr
+
+
+def _same_as_undisturbed(url: Path, reference) -> None:
+    _, optimum, cube = reference
+    assert _optimum(url) == optimum
+    assert_same_cube(cube, xr.open_zarr(url).load())
+
+
+def _flip_a_bit(chunk: Path) -> None:
+    data = bytearray(chunk.read_bytes())
+    data[len(data) // 2] ^= 0x01
+    chunk.write_bytes(bytes(data))
+
+
+# every group of arrays (runs, designs, decisions, rounds) loses a chunk; a run variable and
+# a design coordinate are also truncated and damaged in place
+DAMAGE = [
+    ("deleted", n)
+    for n in ("pi_imp", "status", "n_imp", "k_h1", "lattice_k", "level", "left", "round_J")
+]
+DAMAGE += [(how, n) for how in ("truncated", "bit flipped") for n in ("pi_imp", "lattice_k")]
+
+
+@pytest.mark.parametrize("how, name", DAMAGE)
+def test_a_damaged_adaptive_chunk_is_named_by_the_report_and_computed_again(
+    adaptive, adaptive_reference, cli_run, name, how
+):
+    chunk = _chunk(adaptive, name, nth=-1)
+    rel = chunk.relative_to(adaptive).as_posix()
+    if how == "deleted":
+        chunk.unlink()
+    elif how == "truncated":
+        chunk.write_bytes(chunk.read_bytes()[: chunk.stat().st_size // 2])
+    else:
+        _flip_a_bit(chunk)
+    report = cli_run("action=report", f"store={adaptive}", f"report_dir={adaptive}-report")
+    assert report.returncode == 2, report.stdout + report.stderr
+    _no_traceback(report)
+    assert rel in report.stderr and "run the same study again" in report.stderr
+    out = cli_run(*ADAPTIVE, f"store={adaptive}")
+    assert out.returncode == 0, out.stderr
+    _no_traceback(out)
+    assert rel in out.stdout and "computing again" in out.stdout
+    _same_as_undisturbed(adaptive, adaptive_reference)
+
+
+def test_every_adaptive_array_is_checksummed(adaptive):
+    for meta in adaptive.rglob("zarr.json"):
+        node = json.loads(meta.read_text())
+        if node.get("node_type") == "array" and meta.parent != adaptive / "case":
+            names = [c["name"] for c in node["codecs"]]
+            assert "crc32c" in names, (meta, names)
+
+
+@pytest.mark.parametrize("dim", ["sample", "design"])
+def test_a_kill_while_the_cube_grows_is_repaired_by_the_resume(
+    adaptive, adaptive_reference, cli_run, dim
+):
+    """Killed after some arrays grew along ``dim`` and before the others did: arrays of
+    different lengths.  The report says so in one line; the resume repairs it."""
+    root = zarr.open_group(str(adaptive), mode="r+", use_consolidated=False)
+    grown = root["pi_imp"]
+    axis = ("case", "design", "sample").index(dim)
+    shape = list(grown.shape)
+    shape[axis] += 17
+    grown.resize(tuple(shape))  # this one grew; the kill came before the others did
+    report = cli_run("action=report", f"store={adaptive}", f"report_dir={adaptive}-report")
+    assert report.returncode == 2, report.stdout + report.stderr
+    _no_traceback(report)
+    assert "was stopped while it grew" in report.stderr
+    out = cli_run(*ADAPTIVE, f"store={adaptive}")
+    assert out.returncode == 0, out.stderr
+    xr.open_zarr(adaptive, consolidated=False)  # one length per dimension again
+    _, optimum, cube = adaptive_reference
+    assert _optimum(adaptive) == optimum
+    again = xr.open_zarr(adaptive).load()
+    for v in cube.data_vars:  # the same values where the undisturbed cube has them
+        ref = cube[v].values
+        got = again[v].values[tuple(slice(0, n) for n in ref.shape)]
+        np.testing.assert_array_equal(got, ref, err_msg=v)
+
+
+# --- the grid cube ------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def grid_reference(tmp_path_factory) -> tuple[Path, xr.Dataset]:
+    where = tmp_path_factory.mktemp("grid")
+    ref = serial_reference(where, *QUICK)
+    return where / "reference.zarr", ref
+
+
+@pytest.fixture
+def grid(tmp_path, grid_reference) -> Path:
+    url = tmp_path / "c.zarr"
+    shutil.copytree(grid_reference[0], url)
+    return url
+
+
+@pytest.mark.parametrize("how", ["deleted", "bit flipped"])
+def test_a_damaged_coordinate_is_named_and_written_again(grid, grid_reference, cli_run, how):
+    chunk = _chunk(grid, "gap")
+    if how == "deleted":
+        chunk.unlink()
+    else:
+        _flip_a_bit(chunk)
+    report = cli_run("action=report", f"store={grid}", f"report_dir={grid}-report")
+    assert report.returncode == 2, report.stdout + report.stderr
+    _no_traceback(report)
+    assert "gap/c/0" in report.stderr and "run the same sweep again" in report.stderr
+    out = cli_run(*GRID, f"store={grid}")
+    assert out.returncode == 0, out.stderr
+    assert "gap/c/0" in out.stdout and "found 9 of 9 blocks done" in out.stdout
+    assert_same_cube(grid_reference[1], xr.open_zarr(grid).load())
+
+
+def test_every_grid_array_is_checksummed(grid):
+    for meta in grid.rglob("zarr.json"):
+        node = json.loads(meta.read_text())
+        if node.get("node_type") == "array" and meta.parent != grid / "case":
+            names = [c["name"] for c in node["codecs"]]
+            assert "crc32c" in names, (meta, names)
+
+
+def _left_before_its_attributes(url: Path) -> None:
+    """What a kill leaves while the template is written, before the root's attributes:
+    the arrays' metadata and no result chunk, and an empty root ``zarr.json``."""
+    for v in (
+        "pi_imp",
+        "pi_elec",
+        "n_imp",
+        "n_slide",
+        "slide_time",
+        "max_penetration",
+        "n_steps",
+        "status",
+        "k_h1",
+        "k_i",
+        "c_i",
+    ):
+        shutil.rmtree(url / v / "c", ignore_errors=True)
+    shutil.rmtree(url / "_progress", ignore_errors=True)
+    meta = json.loads((url / "zarr.json").read_text())
+    meta["attributes"] = {}
+    meta.pop("consolidated_metadata", None)
+    (url / "zarr.json").write_text(json.dumps(meta))
+
+
+def _without_attributes(url: Path) -> None:
+    meta = json.loads((url / "zarr.json").read_text())
+    meta["attributes"] = {}
+    meta.pop("consolidated_metadata", None)
+    (url / "zarr.json").write_text(json.dumps(meta))
+
+
+@pytest.mark.parametrize("overwrite", ["overwrite=false", "overwrite=true"])
+@pytest.mark.parametrize("kind", ["grid", "adaptive"])
+def test_a_root_left_without_its_attributes_is_made_anew(tmp_path, cli_run, kind, overwrite):
+    """Killed before the root's attributes were written: an empty root `zarr.json`.  It is
+    a half-made cube, remade as others are, with or without overwrite=true.  One that holds
+    results is never removed."""
+    args = GRID if kind == "grid" else ADAPTIVE
+    url = tmp_path / "c.zarr"
+    assert cli_run(*args, f"store={url}").returncode == 0
+    _left_before_its_attributes(url)
+    out = cli_run(*args, f"store={url}", overwrite)
+    assert out.returncode == 0, out.stderr
+    assert "making it anew" in out.stdout or overwrite == "overwrite=true", out.stdout
+    _without_attributes(url)  # results in it, but no attributes: not ours to remove
+    out = cli_run(*args, f"store={url}", overwrite)
+    assert out.returncode == 2 and "is not a cube made by this pipeline" in out.stderr
+    assert (url / "pi_imp" / "c").exists()
+
+
+def test_a_report_dir_below_a_file_is_refused_before_any_run(tmp_path, cli_run):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    url = tmp_path / "c.zarr"
+    out = cli_run(*GRID, f"store={url}", "report=true", f"report_dir={blocker / 'rep'}")
+    assert out.returncode == 2, out.stderr
+    _no_traceback(out)
+    assert "report_dir" in out.stderr and "is a file" in out.stderr
+    assert not url.exists()  # refused before anything was computed
+
+
+def test_a_report_that_cannot_be_written_is_one_error_line(grid, cli_run, tmp_path):
+    """Where the report cannot go (a read-only location; here below a regular file, which
+    even root cannot write into), one `error:` line names it and the way out."""
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    out = cli_run("action=report", f"store={grid}", f"report_dir={blocker / 'rep'}")
+    assert out.returncode == 2, out.stderr
+    _no_traceback(out)
+    assert out.stderr.startswith("error:") and "report_dir" in out.stderr, out.stderr
+
+
+def test_an_adaptive_study_that_fills_the_disk_stops_with_one_error_line(
+    tmp_path, adaptive_reference
+):
+    """A real tmpfs that fills mid-study: one `error:` line, what was stored is kept, and
+    with room again the same command finishes with the undisturbed answer."""
+    from test_integrity import tmpfs
+    from test_pipeline import run_pipeline
+
+    with tmpfs(tmp_path / "disk", "400k") as disk:
+        url = disk / "a.zarr"
+        out = run_pipeline(*ADAPTIVE, f"store={url}")
+        _no_traceback(out)
+        errors = [line for line in out.stderr.splitlines() if line.startswith("error:")]
+        assert out.returncode == 1 and len(errors) == 1, out.stdout + out.stderr
+        assert "No space left on device" in errors[0] and "run the same command again" in errors[0]
+        assert "round 1" in out.stdout  # it stopped mid-study, not at its start
+        subprocess.run(["mount", "-o", "remount,size=64m", str(disk)], check=True)
+        again = run_pipeline(*ADAPTIVE, f"store={url}")
+        assert again.returncode == 0 and "(resumed)" in again.stdout, again.stderr
+        assert _optimum(url) == adaptive_reference[1]
+
+
+def test_the_adaptive_studys_sampled_inputs_are_the_grid_plans(adaptive_reference):
+    """At every (case, design, sample) the adaptive study ran, its stored k_h1, k_i and
+    c_i are the grid plan's for the same seed: one column builder, one sampling (swapping
+    two of them, or a case's draws, fails here)."""
+    from test_config import make
+
+    from pipeline.plan import block_runs, make_plan
+
+    _, _, cube = adaptive_reference
+    n = cube.sizes["sample"]
+    ratios = sorted(set(cube["stiffness_ratio"].values.tolist()))
+    gaps = sorted(set(cube["gap"].values.tolist()))
+    cfg = make(
+        "sweep=robust",
+        "sweep.cases=[deterministic,kh1_0.4]",
+        f"sweep.stiffness_ratio=[{','.join(map(repr, ratios))}]",
+        f"sweep.gap=[{','.join(map(repr, gaps))}]",
+        f"sweep.samples={n}",
+    )
+    plan = make_plan(cfg.sweep)
+    grid = {name: np.full(plan.shape, np.nan) for name in ("k_h1", "k_i", "c_i")}
+    for block in plan.blocks:
+        columns, idx = block_runs(plan, block)
+        where = tuple(i + s.start for i, s in zip(idx, block.region, strict=True))
+        for name in grid:
+            grid[name][where] = columns[name]
+    checked = 0
+    for ci in range(cube.sizes["case"]):
+        for d in range(cube.sizes["design"]):
+            k = ratios.index(float(cube["stiffness_ratio"][d]))
+            g = gaps.index(float(cube["gap"][d]))
+            ran = cube["status"].values[ci, d] >= 0
+            for name in grid:
+                stored = cube[name].values[ci, d][ran]
+                np.testing.assert_array_equal(stored, grid[name][ci, k, g, : len(ran)][ran])
+            checked += int(ran.sum())
+    assert checked > 1000
