@@ -69,6 +69,25 @@ def _compile() -> None:
     solver.simulate_batch({"gap": [0.01]}, T=1e-3, integrator="ark548")
 
 
+@pytest.fixture
+def cli_run(capsys):
+    """The pipeline's entry point (``cli.main`` on the composed configuration) in this
+    process, which keeps the suite fast: a CompletedProcess-like result."""
+    import subprocess
+
+    from test_config import compose_raw
+
+    from pipeline import cli
+
+    def go(*overrides: str) -> subprocess.CompletedProcess:
+        capsys.readouterr()
+        code = cli.main(compose_raw(*overrides))
+        out = capsys.readouterr()
+        return subprocess.CompletedProcess(overrides, code, out.out, out.err)
+
+    return go
+
+
 def scaled(seconds: float) -> float:
     """``seconds``, stretched by the machine's load per core (at least 1) and by
     ``VIBRO_RDO_TIME_SCALE`` (default 1): a limit that guards against a hang, not a

@@ -18,25 +18,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import xarray as xr
-from test_config import compose_raw, make
+from test_config import make
 from test_pipeline import QUICK, assert_same_cube, run_pipeline, serial_reference
 
 from pipeline import cli, store
 
 SERIAL = [*QUICK, "cluster=serial"]
-
-
-@pytest.fixture
-def cli_run(capsys):
-    """Run the pipeline's entry point in this process: a CompletedProcess-like result."""
-
-    def go(*overrides: str) -> subprocess.CompletedProcess:
-        capsys.readouterr()
-        code = cli.main(compose_raw(*overrides))
-        out = capsys.readouterr()
-        return subprocess.CompletedProcess(overrides, code, out.out, out.err)
-
-    return go
 
 
 @pytest.fixture(scope="module")

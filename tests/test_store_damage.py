@@ -20,23 +20,10 @@ from test_adaptive import SMALL
 from test_config import compose_raw
 from test_pipeline import QUICK, assert_same_cube, serial_reference
 
-from pipeline import cli
+from pipeline import cli, store
 
 ADAPTIVE = [*SMALL, "cluster=serial"]
 GRID = [*QUICK, "cluster=serial", "progress=false"]
-
-
-@pytest.fixture
-def cli_run(capsys):
-    """The pipeline's entry point in this process: a CompletedProcess-like result."""
-
-    def go(*overrides: str) -> subprocess.CompletedProcess:
-        capsys.readouterr()
-        code = cli.main(compose_raw(*overrides))
-        out = capsys.readouterr()
-        return subprocess.CompletedProcess(overrides, code, out.out, out.err)
-
-    return go
 
 
 @pytest.fixture(scope="module")
@@ -188,35 +175,20 @@ def test_every_grid_array_is_checksummed(grid):
             assert "crc32c" in names, (meta, names)
 
 
-def _left_before_its_attributes(url: Path) -> None:
-    """What a kill leaves while the template is written, before the root's attributes:
-    the arrays' metadata and no result chunk, and an empty root ``zarr.json``."""
-    for v in (
-        "pi_imp",
-        "pi_elec",
-        "n_imp",
-        "n_slide",
-        "slide_time",
-        "max_penetration",
-        "n_steps",
-        "status",
-        "k_h1",
-        "k_i",
-        "c_i",
-    ):
-        shutil.rmtree(url / v / "c", ignore_errors=True)
-    shutil.rmtree(url / "_progress", ignore_errors=True)
-    meta = json.loads((url / "zarr.json").read_text())
-    meta["attributes"] = {}
-    meta.pop("consolidated_metadata", None)
-    (url / "zarr.json").write_text(json.dumps(meta))
-
-
 def _without_attributes(url: Path) -> None:
     meta = json.loads((url / "zarr.json").read_text())
     meta["attributes"] = {}
     meta.pop("consolidated_metadata", None)
     (url / "zarr.json").write_text(json.dumps(meta))
+
+
+def _left_before_its_attributes(url: Path) -> None:
+    """What a kill leaves while the template is written, before the root's attributes:
+    the arrays' metadata and no result chunk, and an empty root ``zarr.json``."""
+    for v in store.RESULTS + store.SAMPLED:
+        shutil.rmtree(url / v.name / "c", ignore_errors=True)
+    shutil.rmtree(url / "_progress", ignore_errors=True)
+    _without_attributes(url)
 
 
 @pytest.mark.parametrize("overwrite", ["overwrite=false", "overwrite=true"])
