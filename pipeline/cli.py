@@ -50,6 +50,12 @@ def exit_code(exc: BaseException) -> int:
 
 def main(raw: Any) -> int:
     """The entry point: a composed configuration (or a plain mapping) to an exit code."""
+    import logging
+
+    # zarr writes chunks in asyncio tasks; when one write fails (a full disk), the others'
+    # failures are logged by asyncio as never retrieved, with their tracebacks, after the
+    # run's own `error:` line has said what happened.
+    logging.getLogger("asyncio").setLevel(logging.CRITICAL)
     try:
         return run(load(raw))
     except tuple(EXIT_CODES) as exc:
