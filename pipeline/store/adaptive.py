@@ -23,7 +23,7 @@ import numpy as np
 from ..config import Config
 from ..selection import IN_PLAY, PENDING
 from .base import StoreError, _fs, exists
-from .grid import Damage, _chunk_sizes, remove
+from .grid import Damage, _chunk_sizes, files, remove, why_unreadable
 from .lifecycle import check_same, half_made, remove_cube
 from .lock import check_lease
 from .schema import RESULTS, SAMPLED, _codecs, provenance, variable_attrs
@@ -109,12 +109,7 @@ def scan(url: str, root) -> list[Damage]:
                 try:
                     arr.get_block_selection(tuple(int(i) for i in key[2:].split("/")))
                 except Exception as exc:  # noqa: BLE001 - each is named
-                    text = str(exc).lower()
-                    why = (
-                        "fails its checksum"
-                        if "checksum" in text
-                        else (f"does not decode: {type(exc).__name__}")
-                    )
+                    why = why_unreadable(exc)
                     damage.append(Damage(-1, f"{name}/{key}", why))
     return damage
 
@@ -139,9 +134,7 @@ def check(url: str) -> None:
 
 
 def _named(damage: list[Damage], most: int = 4) -> str:
-    files = ", ".join(f"{d.file} ({d.why})" for d in damage[:most])
-    more = f" and {len(damage) - most} more" if len(damage) > most else ""
-    return f"adaptive cube chunks not as written: {files}{more}"
+    return f"adaptive cube chunks not as written: {files(damage, most)}"
 
 
 class AdaptiveCube:

@@ -291,14 +291,26 @@ def _check_metadata(url: str, plan: Plan, name: str, coordinate: bool = False) -
         )
 
 
+def files(damage: list[Damage], most: int = 4) -> str:
+    """The first few damaged files, each with why, and how many more."""
+    named = ", ".join(f"{d.file} ({d.why})" for d in damage[:most])
+    return named + (f" and {len(damage) - most} more" if len(damage) > most else "")
+
+
+def why_unreadable(exc: BaseException) -> str:
+    """Why a chunk could not be read back, in a few words."""
+    if "checksum" in str(exc).lower():
+        return "fails its checksum"
+    return f"does not decode: {type(exc).__name__}"
+
+
 def describe(damage: list[Damage], most: int = 4) -> str:
     """The damaged chunks in a few words: the first few files, and how many blocks."""
     blocks = sorted({d.block for d in damage})
-    files = ", ".join(f"{d.file} ({d.why})" for d in damage[:most])
-    more = f" and {len(damage) - most} more" if len(damage) > most else ""
+    listed = files(damage, most)
     n = len(blocks)
     some = f"{n} blocks marked done have" if n != 1 else f"block {blocks[0]}, marked done, has"
-    return f"{some} chunks not as written: {files}{more}"
+    return f"{some} chunks not as written: {listed}"
 
 
 @functools.lru_cache(maxsize=8)
@@ -491,11 +503,7 @@ def coordinate_damage(url: str, plan: Plan, cfg: Config) -> list[Damage]:
             try:
                 got = np.asarray(arr.get_block_selection((i,)))
             except Exception as exc:  # noqa: BLE001 - each is named
-                why = (
-                    "fails its checksum"
-                    if "checksum" in str(exc).lower()
-                    else (f"does not decode: {type(exc).__name__}")
-                )
+                why = why_unreadable(exc)
                 damage.append(Damage(-1, f"{name}/{key}", why))
                 continue
             if not np.array_equal(got, expected[i * step : (i + 1) * step]):
@@ -521,6 +529,4 @@ def rewrite_coordinates(url: str, plan: Plan, cfg: Config, damage: list[Damage])
 
 
 def describe_coordinates(damage: list[Damage], most: int = 4) -> str:
-    files = ", ".join(f"{d.file} ({d.why})" for d in damage[:most])
-    more = f" and {len(damage) - most} more" if len(damage) > most else ""
-    return f"coordinates not as written: {files}{more}"
+    return f"coordinates not as written: {files(damage, most)}"
