@@ -13,9 +13,10 @@ runs the store lacks, so it reaches the same decisions and the same answer bit f
 
 from __future__ import annotations
 
+import functools
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -23,8 +24,8 @@ import numpy as np
 import solver
 
 from . import store as cubes
-from .config import Case, ConfigError, SweepConf
-from .execute import RESULT_NAMES
+from .config import AdaptiveSweep, Case, ConfigError
+from .execute import RESULT_NAMES, record, solve_tasks
 from .lattice import Lattice, make_lattice
 from .plan import sampled_columns
 from .sampling import VARIABLES, standard_draws
@@ -46,7 +47,7 @@ class RoundFailed(Exception):
 
 
 @dataclass(frozen=True)
-class Study:
+class Procedure:
     """What the procedure needs besides the runs: the lattice, the rounds' sample counts,
     the error levels and the budget.  Built from a validated configuration."""
 
@@ -88,7 +89,7 @@ MAX_LATTICE = 10_000_000  # points of the finest lattice in the box
 MAX_ROUNDS = 10_000  # rounds the schedule may hold
 
 
-def make_study(sweep: SweepConf) -> Study:
+def make_procedure(sweep: AdaptiveSweep) -> Procedure:
     """The study of a validated configuration; ``ConfigError`` if its lattice or its
     schedule would be absurdly large (checked before anything is allocated)."""
     lattice = make_lattice(sweep.stiffness_ratio, sweep.gap, sweep.refine_levels, sweep.box)
@@ -112,7 +113,7 @@ def make_study(sweep: SweepConf) -> Study:
         name: Rule(sweep.indifference, sweep.c_elec, sweep.elec_tolerance, case.random)
         for name, case in cases
     }
-    return Study(
+    return Procedure(
         cases,
         lattice,
         schedule(sweep.n0, sweep.batch, sweep.growth, sweep.max_runs),  # may refuse
@@ -126,6 +127,23 @@ def make_study(sweep: SweepConf) -> Study:
 
 
 # --- one case's procedure --------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RoundRecord:
+    """One round of one case, as its decisions left it (the cube's ``round_*`` arrays)."""
+
+    round: int
+    samples: int  # per design in play
+    runs: int  # used so far
+    in_play: int  # designs in play after the round
+    level: int
+    pcs_estimate: float
+    J: float  # the leader's J = E{pi_imp}, W
+    J_lo: float  # its 95% interval, W
+    J_hi: float
+    leader: Key | None  # None: no design declared feasible
+    certified: bool
 
 
 @dataclass
@@ -148,14 +166,14 @@ class CaseRun:
     left: dict[Key, tuple[int, int, Key | None]] = field(default_factory=dict)  # round, how, by
     feas_round: dict[Key, int] = field(default_factory=dict)
     events: list[str] = field(default_factory=list)
-    history: list[dict[str, Any]] = field(default_factory=list)
+    history: list[RoundRecord] = field(default_factory=list)
 
     @property
     def open(self) -> bool:
         return self.outcome is None
 
 
-def _begin(study: Study, name: str, case: Case) -> CaseRun:
+def _begin(study: Procedure, name: str, case: Case) -> CaseRun:
     c = CaseRun(name, case, case.random)
     start = study.lattice.start()
     c.in_play, c.new = list(start), set(start)
@@ -163,7 +181,7 @@ def _begin(study: Study, name: str, case: Case) -> CaseRun:
     return c
 
 
-def _decide(study: Study, c: CaseRun, j: int, a: Assessment) -> None:
+def _decide(study: Procedure, c: CaseRun, j: int, a: Assessment) -> None:
     """Record round j's decisions and set up round j + 1 (or the case's outcome)."""
     c.last = a
     for pos, key in enumerate(c.in_play):
@@ -176,19 +194,19 @@ def _decide(study: Study, c: CaseRun, j: int, a: Assessment) -> None:
     survivors = [c.in_play[i] for i in a.survivors]
     leader = c.in_play[a.leader] if a.leader >= 0 else None
     c.history.append(
-        {
-            "round": j,
-            "samples": c.r,
-            "runs": c.runs,
-            "in_play": len(survivors),
-            "level": c.level,
-            "pcs_estimate": a.pcs_estimate,
-            "J": a.J,
-            "J_lo": a.J_ci[0],
-            "J_hi": a.J_ci[1],
-            "leader": leader,
-            "certified": a.certified,
-        }
+        RoundRecord(
+            j,
+            c.r,
+            c.runs,
+            len(survivors),
+            c.level,
+            a.pcs_estimate,
+            a.J,
+            a.J_ci[0],
+            a.J_ci[1],
+            leader,
+            bool(a.certified),
+        )
     )
     if not survivors:
         c.outcome = "none feasible"
@@ -219,7 +237,7 @@ def _decide(study: Study, c: CaseRun, j: int, a: Assessment) -> None:
 
 
 def _refine(
-    study: Study,
+    study: Procedure,
     c: CaseRun,
     j: int,
     survivors: list[Key],
@@ -270,7 +288,7 @@ class Runs:
     """The runs of every case and design, in memory and in the store.  Every design's
     samples are a prefix 0..n-1 (rounds add samples in order)."""
 
-    def __init__(self, study: Study, cube: AdaptiveCube, executor, spec: solver.SolverSpec):
+    def __init__(self, study: Procedure, cube: AdaptiveCube, executor, spec: solver.SolverSpec):
         self.study = study
         self.cube = cube
         self.executor = executor
@@ -309,8 +327,8 @@ class Runs:
         """Make every (case, design) of ``requests`` hold its first n samples: compute what
         neither memory nor the store has, keep it.  Finished tasks are stored as they come
         in (every ``FLUSH_RUNS`` runs or ``FLUSH_SECONDS``, and before an error or Ctrl-C
-        ends the round), so a killed driver loses seconds of work, not a round.  Returns
-        the runs computed."""
+        ends the round: ``execute.record``), so a killed driver loses seconds of work, not
+        a round.  Returns the runs computed."""
         jobs = []
         for case, key, n in requests:
             have = self.have(case, key)
@@ -339,48 +357,47 @@ class Runs:
         n_tasks = max(1, math.ceil(total / TASK_RUNS))
         edges = np.linspace(0, total, n_tasks + 1).round().astype(int)
         tasks = [
-            {k: v[a:b] for k, v in flat.items()} for a, b in zip(edges[:-1], edges[1:], strict=True)
+            (i, {k: v[a:b] for k, v in flat.items()})
+            for i, (a, b) in enumerate(zip(edges[:-1], edges[1:], strict=True))
         ]
         out = {v.name: np.full(total, v.fill, dtype=v.dtype) for v in cubes.RESULTS}
         out.update({k: flat[k] for k in ("k_h1", "k_i", "c_i")})
         unstored: list[int] = []
-        last = time.monotonic()
 
-        def store() -> None:
-            nonlocal last
+        def flush() -> None:
             if unstored:
                 idx = np.concatenate([np.arange(edges[i], edges[i + 1]) for i in unstored])
                 self.cube.write_points(
                     tuple(w[idx] for w in where), {k: v[idx] for k, v in out.items()}
                 )
                 unstored.clear()
-            last = time.monotonic()
 
+        def accept(task: tuple[int, Any], res: dict[str, np.ndarray] | BaseException) -> None:
+            if isinstance(res, BaseException):
+                raise res
+            i = task[0]
+            for name in RESULT_NAMES:
+                out[name][edges[i] : edges[i + 1]] = res[name]
+            unstored.append(i)
+            if sum(edges[j + 1] - edges[j] for j in unstored) >= FLUSH_RUNS:
+                flush()
+
+        fn = functools.partial(solve_tasks, self.study.base, self.spec)
+        finished = self.executor.map(fn, tasks, method=self.spec.method)
         try:
-            for i, res in self.executor.solve(tasks, self.study.base, self.spec):
-                for name in RESULT_NAMES:
-                    out[name][edges[i] : edges[i + 1]] = res[name]
-                unstored.append(i)
-                waiting = sum(edges[j + 1] - edges[j] for j in unstored)
-                if waiting >= FLUSH_RUNS or time.monotonic() - last >= FLUSH_SECONDS:
-                    store()
+            record(finished, accept, flush, FLUSH_SECONDS)
         except (KeyboardInterrupt, SystemExit):
-            store()
             raise
-        except Exception as exc:  # noqa: BLE001 - a bug or a store error: reported, kept
-            try:
-                store()  # what finished before it (a store error raises again: reported)
-            except Exception:  # noqa: BLE001, S110 - the first error is the one to report
-                pass
-            if isinstance(exc, cubes.StoreError):  # a lost lease: its own line
-                raise
-            if isinstance(exc, OSError):  # the store's write (a full disk, ...)
-                raise cubes.StoreWriteError(f"{type(exc).__name__}: {exc}") from exc
-            raise RoundFailed(f"a task or the store raised {type(exc).__name__}: {exc}") from exc
-        try:
-            store()
-        except OSError as exc:  # the store failed (a full disk, ...)
+        except cubes.StoreError:  # a lost lease: its own line
+            raise
+        except OSError as exc:  # the store's write (a full disk, ...)
             raise cubes.StoreWriteError(f"{type(exc).__name__}: {exc}") from exc
+        except Exception as exc:  # noqa: BLE001 - a bug or a store error: reported, kept
+            raise RoundFailed(f"a task or the store raised {type(exc).__name__}: {exc}") from exc
+        finally:
+            close = getattr(finished, "close", None)
+            if close is not None:  # a round stopped early leaves no task running
+                close()
         start = 0
         for case, key, s0, s1 in jobs:
             part = {k: out[k][start : start + s1 - s0] for k in ("pi_imp", "pi_elec", "status")}
@@ -401,14 +418,14 @@ class Runs:
 # --- the job ---------------------------------------------------------------------------------
 
 
-def _fmt_key(study: Study, key: Key | None) -> str:
+def _fmt_key(study: Procedure, key: Key | None) -> str:
     if key is None:
         return "none"
     k, g = study.lattice.coords(key)
     return f"({k:.6g}, {g:.6g})"
 
 
-def run_rounds(study: Study, runs, say=print, on_round=None) -> list[CaseRun]:
+def run_rounds(study: Procedure, runs, say=print, on_round=None) -> list[CaseRun]:
     """Every case's rounds until its outcome.  ``runs`` gives the samples: ``register(keys)``
     names new designs, ``obtain([(case, design, n), ...])`` makes each hold its first n
     samples (computing what is missing; returns the runs computed), and ``matrices(case,
@@ -439,9 +456,9 @@ def run_rounds(study: Study, runs, say=print, on_round=None) -> list[CaseRun]:
             n_in = len(c.in_play)
             _decide(study, c, j, a)
             out = n_in - len(a.survivors)
-            lead = c.history[-1]["leader"]
+            lead = c.history[-1].leader
             say(
-                f"round {j} {c.name}: level {c.history[-1]['level']}, {len(a.survivors)} in "
+                f"round {j} {c.name}: level {c.history[-1].level}, {len(a.survivors)} in "
                 f"play ({out} out), {c.r} samples each, {c.runs} runs, est. PCS "
                 f"{a.pcs_estimate:.3f}, leader {_fmt_key(study, lead)} J {a.J:.1f} W"
                 + (f" [{a.J_ci[0]:.1f}, {a.J_ci[1]:.1f}]" if c.random else "")
@@ -454,8 +471,62 @@ def run_rounds(study: Study, runs, say=print, on_round=None) -> list[CaseRun]:
     return cases
 
 
-def answer(study: Study, c: CaseRun) -> dict[str, Any]:
-    """The case's answer, as the root attribute ``optimum`` holds it."""
+@dataclass(frozen=True)
+class Answer:
+    """A case's answer, as the cube's root attribute ``optimum`` holds it (per case).  A case
+    with no feasible design has no design, J or interval (None)."""
+
+    runs: int
+    outcome: str  # certified | budget | none feasible (OUTCOMES)
+    indifference: float  # W, delta
+    rounds: int
+    level: int
+    stiffness_ratio: float | None
+    gap: float | None
+    J: float | None
+    J_ci: tuple[float, float] | None
+    E_pi_elec: float | None
+    E_pi_elec_ci: tuple[float, float] | None
+    pcs: float
+    pcs_kind: str  # certified | estimated | exact | none
+    survivors: tuple[tuple[float, float], ...]  # designs not separated within delta
+
+    @property
+    def found(self) -> bool:
+        return self.J is not None
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain data, for JSON."""
+        out = asdict(self)
+        for k in ("J_ci", "E_pi_elec_ci"):
+            out[k] = None if out[k] is None else list(out[k])
+        out["survivors"] = [list(s) for s in self.survivors]
+        return out
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Answer:
+        def pair(x):
+            return None if x is None else (float(x[0]), float(x[1]))
+
+        return cls(
+            **{
+                **d,
+                "J_ci": pair(d["J_ci"]),
+                "E_pi_elec_ci": pair(d["E_pi_elec_ci"]),
+                "survivors": tuple(pair(x) for x in d["survivors"]),
+            }
+        )
+
+
+def answers(text: str) -> dict[str, Answer]:
+    """The answers a cube's ``optimum`` attribute holds, per case."""
+    import json
+
+    return {case: Answer.from_dict(d) for case, d in json.loads(text).items()}
+
+
+def answer(study: Procedure, c: CaseRun) -> Answer:
+    """The case's answer."""
     a = c.last
     target = 1.0 - study.alpha
     base = {
@@ -466,54 +537,54 @@ def answer(study: Study, c: CaseRun) -> dict[str, Any]:
         "level": c.level,
     }
     if a is None or a.leader < 0:
-        return {
+        return Answer(
             **base,
-            "stiffness_ratio": None,
-            "gap": None,
-            "J": None,
-            "J_ci": None,
-            "E_pi_elec": None,
-            "E_pi_elec_ci": None,
-            "pcs": 0.0,
-            "pcs_kind": "none",
-            "survivors": [],
-        }
-    lead, surv = c.history[-1]["leader"], [c.in_play[i] for i in a.survivors]
+            stiffness_ratio=None,
+            gap=None,
+            J=None,
+            J_ci=None,
+            E_pi_elec=None,
+            E_pi_elec_ci=None,
+            pcs=0.0,
+            pcs_kind="none",
+            survivors=(),
+        )
+    lead, surv = c.history[-1].leader, [c.in_play[i] for i in a.survivors]
     k, g = study.lattice.coords(lead)
     certified = c.outcome == "certified"
     if not c.random:  # no Monte Carlo error: the best of the designs evaluated, exactly
         pcs, kind = 1.0, "exact"
     else:
         pcs, kind = (target, "certified") if certified else (a.pcs_estimate, "estimated")
-    return {
+    return Answer(
         **base,
-        "stiffness_ratio": k,
-        "gap": g,
-        "J": a.J,
-        "J_ci": list(a.J_ci),
-        "E_pi_elec": a.E_pi_elec,
-        "E_pi_elec_ci": list(a.E_ci),
-        "pcs": pcs,
-        "pcs_kind": kind,
-        "survivors": [list(study.lattice.coords(s)) for s in surv if s != lead],
-    }
+        stiffness_ratio=k,
+        gap=g,
+        J=a.J,
+        J_ci=(a.J_ci[0], a.J_ci[1]),
+        E_pi_elec=a.E_pi_elec,
+        E_pi_elec_ci=(a.E_ci[0], a.E_ci[1]),
+        pcs=pcs,
+        pcs_kind=kind,
+        survivors=tuple(study.lattice.coords(s) for s in surv if s != lead),
+    )
 
 
-def print_answer(optimum: dict[str, Any], sweep: SweepConf) -> None:
+def print_answer(optimum: dict[str, Answer], sweep: AdaptiveSweep) -> None:
     print(
         f"adaptive optimum per case, E{{pi_elec}} <= {sweep.c_elec:g} W, delta "
         f"{sweep.indifference:g} W, target PCS {sweep.pcs:g}:"
     )
     for case, o in optimum.items():
-        if o["J"] is None:
-            print(f"  {case}: {OUTCOMES[o['outcome']]}; {o['runs']} runs")
+        if not o.found:
+            print(f"  {case}: {OUTCOMES[o.outcome]}; {o.runs} runs")
             continue
-        rivals = ", ".join(f"({k:.6g}, {g:.6g})" for k, g in o["survivors"]) or "none"
+        rivals = ", ".join(f"({k:.6g}, {g:.6g})" for k, g in o.survivors) or "none"
         print(
-            f"  {case}: ({o['stiffness_ratio']:.6g}, {o['gap']:.6g}); J {o['J']:.1f} W "
-            f"[{o['J_ci'][0]:.1f}, {o['J_ci'][1]:.1f}], E{{pi_elec}} {o['E_pi_elec']:.3f} W "
-            f"[{o['E_pi_elec_ci'][0]:.3f}, {o['E_pi_elec_ci'][1]:.3f}]; PCS {o['pcs']:.3f} "
-            f"({o['pcs_kind']}; {OUTCOMES[o['outcome']]}); {o['runs']} runs (a grid study "
+            f"  {case}: ({o.stiffness_ratio:.6g}, {o.gap:.6g}); J {o.J:.1f} W "
+            f"[{o.J_ci[0]:.1f}, {o.J_ci[1]:.1f}], E{{pi_elec}} {o.E_pi_elec:.3f} W "
+            f"[{o.E_pi_elec_ci[0]:.3f}, {o.E_pi_elec_ci[1]:.3f}]; PCS {o.pcs:.3f} "
+            f"({o.pcs_kind}; {OUTCOMES[o.outcome]}); {o.runs} runs (a grid study "
             f"of the starting designs: {sweep.grid_runs(case)}); not separated within delta: "
             f"{rivals}"
         )

@@ -19,7 +19,7 @@ import re
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 from omegaconf import MISSING
 
@@ -27,12 +27,8 @@ import solver
 
 from .provenance import config_hash
 
-SWEEP_KINDS = ("robust", "sensitivity", "adaptive")
 CLUSTER_KINDS = ("local", "address", "slurm", "serial")
 ACTIONS = ("run", "report")
-ROBUST_DIMS = ("case", "stiffness_ratio", "gap", "sample")
-SENSITIVITY_DIMS = ("mass_ratio", "stiffness_ratio", "gap", "eccentricity")
-ADAPTIVE_DIMS = ("case", "design", "sample")
 DESIGN_AXES = ("stiffness_ratio", "gap")
 ADAPTIVE_SETTINGS = (
     "indifference",
@@ -51,7 +47,6 @@ MAX_RUNS = 100_000_000  # per case: the adaptive driver keeps every run's pi_imp
 PLAN_RUNS = 1_000_000_000  # about 330 core-hours of the event method, a 90 GB robust cube
 PLAN_BLOCKS = 1_000_000  # the driver holds one small record per block (about 0.5 GB here)
 HARD_BLOCKS = 10_000_000
-CELL_BYTES = {"robust": 69, "sensitivity": 45}  # the cube's bytes per cell, uncompressed
 MAX_REFINE_LEVELS = 6  # 1/64 of the starting spacing; each level quadruples the lattice
 # The options a SolverConf can set, per method, as the solver defines them (null takes the
 # solver's default, which lives only in solver.EVENT_OPTIONS / solver.PAPER_OPTIONS).  The
@@ -192,45 +187,25 @@ class Case(_ReadOnly):
 
 @dataclass
 class SweepConf(_ReadOnly):
-    """What is computed: the design grid, the uncertainty cases (robust, adaptive) or the
-    other swept parameters (sensitivity), the adaptive procedure's settings, the fixed
-    parameters and the chunks."""
+    """What every study computes over: the design grid (the starting grid of an adaptive
+    study), the fixed parameters and the chunks.  Each kind of study has its own subclass
+    (``RobustSweep``, ``SensitivitySweep``, ``AdaptiveSweep``) with its own fields and
+    rules; ``load`` chooses it from ``kind`` (``SWEEPS``)."""
+
+    DIMS: ClassVar[tuple[str, ...]] = ()  # the cube's dimensions, in order
+    LEFT_TO_THE_SWEEP: ClassVar[tuple[str, ...]] = ()  # fields that may not be fixed
+    WHY_NOT_FIXED: ClassVar[str] = ""
 
     name: str = MISSING
-    kind: str = MISSING  # robust | sensitivity | adaptive
+    kind: str = MISSING  # robust | sensitivity | adaptive (SWEEPS)
     stiffness_ratio: list[float] = MISSING  # k_h1/m_h, rad^2/s^2
     gap: list[float] = MISSING  # g, m
-    # robust
-    cases: list[str] = field(default_factory=list)
-    case_table: dict[str, Case] = field(default_factory=dict)
-    samples: int = 100
-    seed: int = 0
-    common_random_numbers: bool = True
-    c_elec: float = 6.0  # W, the bound on E{pi_elec} (analysis only)
-    # sensitivity
-    mass_ratio: list[float] = field(default_factory=list)  # m_c/m_h
-    eccentricity: Linspace | None = None  # Delta, m
-    # adaptive (docs/ADAPTIVE.md): the starting grid is stiffness_ratio x gap
-    indifference: float = 10.0  # W, delta: designs within delta of the best are as good
-    pcs: float = 0.95  # the target probability of correct selection, 1 - alpha
-    n0: int = 20  # first-stage samples per design
-    batch: int = 20  # samples added per round, at least ...
-    growth: float = 0.25  # ... or this fraction of the samples so far, if more
-    max_runs: int = 26_000  # per case (the grid study's)
-    refine_levels: int = 2  # halvings of the design spacing around the survivors
-    refine_at: int = 4  # refine once at most this many designs are left in play
-    elec_tolerance: float = 0.05  # W, eps: E{pi_elec} within eps of c_elec may go either way
-    box: dict[str, list[float]] = field(default_factory=dict)  # [lo, hi]; default: the grid's
     # fixed physical parameters (solver.Parameters fields) for every run of the sweep
     fixed: dict[str, float] = field(default_factory=dict)
     # chunk (and task) size along each dimension of the cube
     chunks: dict[str, int] = field(default_factory=dict)
-    # run a grid plan beyond PLAN_RUNS runs or PLAN_BLOCKS blocks (docs/SCALING.md)
-    allow_large: bool = False
 
     def __post_init__(self) -> None:
-        if self.kind not in SWEEP_KINDS:
-            _fail("sweep.kind", self.kind, f"one of {', '.join(SWEEP_KINDS)}")
         _grid("sweep.stiffness_ratio", self.stiffness_ratio, positive=True, unit="rad^2/s^2")
         _grid("sweep.gap", self.gap, positive=False, unit="m")
         for name, value in self.fixed.items():
@@ -244,48 +219,71 @@ class SweepConf(_ReadOnly):
                 solver.Parameters(**{name: value})
             except ValueError as exc:
                 raise ConfigError(f"sweep.fixed.{name}: {exc}") from None
+        for k in self.LEFT_TO_THE_SWEEP:
+            if k in self.fixed:
+                _fail(f"sweep.fixed.{k}", self.fixed[k], self.WHY_NOT_FIXED)
         for dim, size in self.chunks.items():
             if dim not in self.dims:
                 _fail(
                     f"sweep.chunks.{dim}", size, f"a chunk size for one of {', '.join(self.dims)}"
                 )
             _count(f"sweep.chunks.{dim}", size)
-        if self.kind == "sensitivity":
-            self._check_sensitivity()
-        else:
-            self._check_robust()
-        if self.kind == "adaptive":
-            self._check_adaptive()
-        else:
-            self._check_size()
+        self._check()
         self._seal()
+
+    def _check(self) -> None:
+        """The kind's own rules."""
+
+    @property
+    def dims(self) -> tuple[str, ...]:
+        """The cube's dimensions, in order."""
+        return self.DIMS
+
+    @property
+    def base(self) -> solver.Parameters:
+        """The parameters every run starts from: the defaults with ``fixed`` applied."""
+        return solver.Parameters(**self.fixed)
+
+    def resolved(self) -> dict[str, Any]:
+        """What of the sweep determines the cube's values, as plain data (see
+        ``result_config``)."""
+        return {
+            "kind": self.kind,
+            "stiffness_ratio": [float(x) for x in self.stiffness_ratio],
+            "gap": [float(x) for x in self.gap],
+            "chunks": {d: int(self.chunks.get(d, 0)) for d in self.dims},
+            "fixed": dataclasses.asdict(self.base),
+            **self._resolved(),
+        }
+
+    def _resolved(self) -> dict[str, Any]:
+        """The kind's own part of ``resolved``."""
+        return {}
+
+
+class _GridSize:
+    """A grid plan's size by arithmetic, and its limits (docs/SCALING.md)."""
+
+    CELL_BYTES: ClassVar[int] = 0  # the cube's bytes per cell, uncompressed
+
+    def _shape(self) -> tuple[list[int], int]:
+        raise NotImplementedError
+
+    def _blocks(self, chunk: list[int], grid: list[int]) -> int:
+        return math.prod(grid)
 
     def size(self) -> tuple[int, int, int]:
         """A grid plan's (runs, blocks, cells), by arithmetic: nothing is allocated."""
-        if self.kind == "sensitivity":
-            e = self.eccentricity
-            shape = [len(self.mass_ratio), len(self.stiffness_ratio), len(self.gap), e.num]
-            runs = math.prod(shape)
-        else:
-            shape = [len(self.cases), len(self.stiffness_ratio), len(self.gap), self.samples]
-            random = sum(1 for c in self.cases if self.case_table[c].random)
-            designs = shape[1] * shape[2]
-            runs = designs * (random * self.samples + len(self.cases) - random)
+        shape, runs = self._shape()
         chunk = [min(int(self.chunks.get(d, n)), n) for d, n in zip(self.dims, shape, strict=True)]
         grid = [-(-n // c) for n, c in zip(shape, chunk, strict=True)]
-        blocks = math.prod(grid)
-        if self.kind == "robust":  # a chunk of deterministic cases only: one sample chunk
-            blocks = 0
-            for i in range(0, len(self.cases), chunk[0]):
-                random = any(self.case_table[c].random for c in self.cases[i : i + chunk[0]])
-                blocks += grid[1] * grid[2] * (grid[3] if random else 1)
-        return runs, blocks, math.prod(shape)
+        return runs, self._blocks(chunk, grid), math.prod(shape)
 
     def _check_size(self) -> None:
         runs, blocks, cells = self.size()
         figures = (
             f"{runs:,} runs in {blocks:,} blocks, a cube of about "
-            f"{cells * CELL_BYTES[self.kind] / 1e9:,.1f} GB uncompressed"
+            f"{cells * self.CELL_BYTES / 1e9:,.1f} GB uncompressed"
         )
         if blocks > HARD_BLOCKS:
             _fail(
@@ -301,7 +299,23 @@ class SweepConf(_ReadOnly):
                 "grids), enlarge sweep.chunks, or set sweep.allow_large=true to run it anyway"
             )
 
-    def _check_robust(self) -> None:
+
+@dataclass
+class UncertainSweep(SweepConf):
+    """A study of designs under uncertainty (robust, adaptive): the uncertainty cases, the
+    sampling, and the bound on E{pi_elec}."""
+
+    LEFT_TO_THE_SWEEP: ClassVar[tuple[str, ...]] = ("k_h1", "k_i", "c_i", "gap")
+    WHY_NOT_FIXED: ClassVar[str] = "left to the sweep (it is a design or uncertain variable)"
+
+    cases: list[str] = field(default_factory=list)
+    case_table: dict[str, Case] = field(default_factory=dict)
+    samples: int = 100  # per design (an adaptive study: the grid study it is set beside)
+    seed: int = 0
+    common_random_numbers: bool = True
+    c_elec: float = 6.0  # W, the bound on E{pi_elec}
+
+    def _check(self) -> None:
         _count("sweep.samples", self.samples)
         _count("sweep.seed", self.seed, minimum=0)
         _number("sweep.c_elec", self.c_elec, positive=True, unit="W")
@@ -316,15 +330,118 @@ class SweepConf(_ReadOnly):
             _fail("sweep.cases", self.cases, "a list without repeated names")
         for name, case in self.case_table.items():
             case.check(f"sweep.case_table.{name}")
-        for k in ("k_h1", "k_i", "c_i", "gap"):
-            if k in self.fixed:
-                _fail(
-                    f"sweep.fixed.{k}",
-                    self.fixed[k],
-                    "left to the sweep (it is a design or uncertain variable)",
-                )
 
-    def _check_adaptive(self) -> None:
+    def grid_runs(self, case: str) -> int:
+        """The runs a grid study of the starting designs takes for ``case``: every design
+        at ``samples`` samples, or at one if the case has no uncertainty (what an adaptive
+        study's runs are set beside)."""
+        designs = len(self.stiffness_ratio) * len(self.gap)
+        return designs * (self.samples if self.case_table[case].random else 1)
+
+    def selected_cases(self) -> dict[str, Case]:
+        """The selected cases, in the order of ``cases``."""
+        return {c: self.case_table[c] for c in self.cases}
+
+    def _resolved(self) -> dict[str, Any]:
+        return {
+            "cases": {c: dataclasses.asdict(v) for c, v in self.selected_cases().items()},
+            "case_order": list(self.cases),  # the cube's case axis: its order matters
+            "seed": self.seed,
+        }
+
+
+@dataclass
+class RobustSweep(_GridSize, UncertainSweep):
+    """The grid study of the robust design optimisation (docs/MODEL.md section 8): every
+    design of the grid at ``samples`` samples per uncertainty case."""
+
+    DIMS: ClassVar[tuple[str, ...]] = ("case", "stiffness_ratio", "gap", "sample")
+    CELL_BYTES: ClassVar[int] = 69
+
+    kind: str = "robust"
+    # run a grid plan beyond PLAN_RUNS runs or PLAN_BLOCKS blocks (docs/SCALING.md)
+    allow_large: bool = False
+
+    def _check(self) -> None:
+        super()._check()
+        self._check_size()
+
+    def _shape(self) -> tuple[list[int], int]:
+        shape = [len(self.cases), len(self.stiffness_ratio), len(self.gap), self.samples]
+        random = sum(1 for c in self.cases if self.case_table[c].random)
+        runs = shape[1] * shape[2] * (random * self.samples + len(self.cases) - random)
+        return shape, runs
+
+    def _blocks(self, chunk: list[int], grid: list[int]) -> int:
+        blocks = 0  # a chunk of deterministic cases only: one sample chunk
+        for i in range(0, len(self.cases), chunk[0]):
+            random = any(self.case_table[c].random for c in self.cases[i : i + chunk[0]])
+            blocks += grid[1] * grid[2] * (grid[3] if random else 1)
+        return blocks
+
+    def _resolved(self) -> dict[str, Any]:
+        return {
+            **super()._resolved(),
+            "samples": self.samples,
+            "common_random_numbers": bool(self.common_random_numbers),
+        }
+
+
+@dataclass
+class SensitivitySweep(_GridSize, SweepConf):
+    """The sensitivity sweep (docs/MODEL.md section 6): a deterministic grid over four
+    parameters."""
+
+    DIMS: ClassVar[tuple[str, ...]] = ("mass_ratio", "stiffness_ratio", "gap", "eccentricity")
+    CELL_BYTES: ClassVar[int] = 45
+    LEFT_TO_THE_SWEEP: ClassVar[tuple[str, ...]] = ("k_h1", "m_c", "gap", "eccentricity")
+    WHY_NOT_FIXED: ClassVar[str] = "left to the sweep (it is swept)"
+
+    kind: str = "sensitivity"
+    mass_ratio: list[float] = field(default_factory=list)  # m_c/m_h
+    eccentricity: Linspace | None = None  # Delta, m
+    allow_large: bool = False
+
+    def _check(self) -> None:
+        _grid("sweep.mass_ratio", self.mass_ratio, positive=True, unit="")
+        if self.eccentricity is None:
+            _fail("sweep.eccentricity", None, "a linspace {start, stop, num} in m")
+        self.eccentricity.check("sweep.eccentricity", "m")
+        self._check_size()
+
+    def _shape(self) -> tuple[list[int], int]:
+        e = self.eccentricity
+        shape = [len(self.mass_ratio), len(self.stiffness_ratio), len(self.gap), e.num]
+        return shape, math.prod(shape)
+
+    def _resolved(self) -> dict[str, Any]:
+        return {
+            "mass_ratio": [float(x) for x in self.mass_ratio],
+            "eccentricity": dataclasses.asdict(self.eccentricity),
+        }
+
+
+@dataclass
+class AdaptiveSweep(UncertainSweep):
+    """The adaptive robust optimisation (docs/ADAPTIVE.md): the starting grid is
+    stiffness_ratio x gap, refined around the survivors within ``box``."""
+
+    DIMS: ClassVar[tuple[str, ...]] = ("case", "design", "sample")
+
+    kind: str = "adaptive"
+    indifference: float = 10.0  # W, delta: designs within delta of the best are as good
+    pcs: float = 0.95  # the target probability of correct selection, 1 - alpha
+    n0: int = 20  # first-stage samples per design
+    batch: int = 20  # samples added per round, at least ...
+    growth: float = 0.25  # ... or this fraction of the samples so far, if more
+    max_runs: int = 26_000  # per case (the grid study's)
+    refine_levels: int = 2  # halvings of the design spacing around the survivors
+    refine_at: int = 4  # refine once at most this many designs are left in play
+    elec_tolerance: float = 0.05  # W, eps: E{pi_elec} within eps of c_elec may go either way
+    box: dict[str, list[float]] = field(default_factory=dict)  # [lo, hi]; default: the grid's
+
+    def _check(self) -> None:
+        super()._check()
         _number("sweep.indifference", self.indifference, positive=True, unit="W")
         if _number("sweep.growth", self.growth) > 10:
             _fail(
@@ -403,73 +520,23 @@ class SweepConf(_ReadOnly):
                 f"{len(self.gap)} designs x n0 {self.n0})",
             )
 
-    def _check_sensitivity(self) -> None:
-        _grid("sweep.mass_ratio", self.mass_ratio, positive=True, unit="")
-        if self.eccentricity is None:
-            _fail("sweep.eccentricity", None, "a linspace {start, stop, num} in m")
-        self.eccentricity.check("sweep.eccentricity", "m")
-        for k in ("k_h1", "m_c", "gap", "eccentricity"):
-            if k in self.fixed:
-                _fail(f"sweep.fixed.{k}", self.fixed[k], "left to the sweep (it is swept)")
-
-    @property
-    def dims(self) -> tuple[str, ...]:
-        """The cube's dimensions, in order."""
-        return {"robust": ROBUST_DIMS, "adaptive": ADAPTIVE_DIMS}.get(self.kind, SENSITIVITY_DIMS)
-
-    @property
-    def base(self) -> solver.Parameters:
-        """The parameters every run starts from: the defaults with ``fixed`` applied."""
-        return solver.Parameters(**self.fixed)
-
-    def grid_runs(self, case: str) -> int:
-        """The runs a grid study of the starting designs takes for ``case``: every design
-        at ``samples`` samples, or at one if the case has no uncertainty (what an adaptive
-        study's runs are set beside)."""
-        designs = len(self.stiffness_ratio) * len(self.gap)
-        return designs * (self.samples if self.case_table[case].random else 1)
-
-    def selected_cases(self) -> dict[str, Case]:
-        """The selected cases, in the order of ``cases``."""
-        return {c: self.case_table[c] for c in self.cases}
-
-    def resolved(self) -> dict[str, Any]:
-        """What of the sweep determines the cube's values, as plain data (see
-        ``result_config``)."""
-        out: dict[str, Any] = {
-            "kind": self.kind,
-            "stiffness_ratio": [float(x) for x in self.stiffness_ratio],
-            "gap": [float(x) for x in self.gap],
-            "chunks": {d: int(self.chunks.get(d, 0)) for d in self.dims},
-            "fixed": dataclasses.asdict(self.base),
+    def _resolved(self) -> dict[str, Any]:
+        box = {a: [float(min(getattr(self, a))), float(max(getattr(self, a)))] for a in DESIGN_AXES}
+        box.update({a: [float(v) for v in b] for a, b in self.box.items()})
+        return {
+            **super()._resolved(),
+            "c_elec": float(self.c_elec),  # it decides feasibility, so what is computed
+            "box": box,
+            **{k: getattr(self, k) for k in ADAPTIVE_SETTINGS},
         }
-        if self.kind == "adaptive":
-            box = {
-                a: [float(min(getattr(self, a))), float(max(getattr(self, a)))] for a in DESIGN_AXES
-            }
-            box.update({a: [float(v) for v in b] for a, b in self.box.items()})
-            out.update(
-                cases={c: dataclasses.asdict(v) for c, v in self.selected_cases().items()},
-                case_order=list(self.cases),  # the cube's case axis: its order matters
-                seed=self.seed,
-                c_elec=float(self.c_elec),  # it decides feasibility, so what is computed
-                box=box,
-                **{k: getattr(self, k) for k in ADAPTIVE_SETTINGS},
-            )
-        elif self.kind == "robust":
-            out.update(
-                cases={c: dataclasses.asdict(v) for c, v in self.selected_cases().items()},
-                case_order=list(self.cases),  # the cube's case axis: its order matters
-                samples=self.samples,
-                seed=self.seed,
-                common_random_numbers=bool(self.common_random_numbers),
-            )
-        else:
-            out.update(
-                mass_ratio=[float(x) for x in self.mass_ratio],
-                eccentricity=dataclasses.asdict(self.eccentricity),
-            )
-        return out
+
+
+# The kinds of study and their configuration classes: ``load`` chooses one by ``kind``.
+SWEEPS: dict[str, type[SweepConf]] = {
+    c.kind: c  # type: ignore[misc] - each class's default kind
+    for c in (RobustSweep, SensitivitySweep, AdaptiveSweep)
+}
+SWEEP_KINDS = tuple(SWEEPS)
 
 
 @dataclass
@@ -648,10 +715,25 @@ class Config(_ReadOnly):
 
 
 def register() -> None:
-    """Put the schema in Hydra's ConfigStore as ``schema`` (conf/config.yaml loads it)."""
+    """Put the schema in Hydra's ConfigStore: ``schema`` (conf/config.yaml loads it) and
+    each kind's sweep schema as ``sweep/<kind>_schema`` (conf/sweep/<kind>.yaml loads it),
+    so that Hydra refuses a key the kind does not have."""
     from hydra.core.config_store import ConfigStore
 
-    ConfigStore.instance().store(name="schema", node=Config)
+    store = ConfigStore.instance()
+    store.store(name="schema", node=Config)
+    for kind, cls in SWEEPS.items():
+        store.store(group="sweep", name=f"{kind}_schema", node=cls)
+
+
+def sweep_class(cfg: Any) -> type[SweepConf]:
+    """The configuration class of a composed configuration's (or a mapping's) sweep, chosen
+    by its ``kind``; ``ConfigError`` if it names no kind of study."""
+    sweep = cfg.get("sweep") if hasattr(cfg, "get") else None
+    kind = sweep.get("kind", MISSING) if hasattr(sweep, "get") else MISSING
+    if kind not in SWEEPS:
+        _fail("sweep.kind", kind, f"one of {', '.join(SWEEPS)}")
+    return SWEEPS[kind]
 
 
 def load(cfg: Any) -> Config:
@@ -668,7 +750,10 @@ def load(cfg: Any) -> Config:
         if OmegaConf.is_config(cfg):
             # as plain data: a key Hydra let in with `+` must meet the schema here too
             cfg = OmegaConf.to_container(cfg, resolve=True)
-        merged = OmegaConf.merge(OmegaConf.structured(Config), cfg)
+        schema = OmegaConf.merge(
+            OmegaConf.structured(Config), {"sweep": OmegaConf.structured(sweep_class(cfg))}
+        )
+        merged = OmegaConf.merge(schema, cfg)
         OmegaConf.resolve(merged)
         out = OmegaConf.to_object(merged)
     except OmegaConfBaseException as exc:
@@ -677,3 +762,15 @@ def load(cfg: Any) -> Config:
         raise ConfigError(f"{where}{str(exc).splitlines()[0]}") from None
     assert isinstance(out, Config)
     return out
+
+
+def load_recorded(raw: dict[str, Any]) -> Config:
+    """The configuration a cube records (its ``config`` attribute, as plain data), typed.
+    A cube made before each kind of study had its own class records the fields of every
+    kind; the ones its kind does not have are left out (they had their defaults and
+    decided nothing)."""
+    raw = dict(raw)
+    sweep = dict(raw.get("sweep") or {})
+    known = {f.name for f in dataclasses.fields(sweep_class(raw))}
+    raw["sweep"] = {k: v for k, v in sweep.items() if k in known}
+    return load(raw)

@@ -1,11 +1,19 @@
-"""Execution: each task solves one block with ``solver.simulate_batch`` and writes its chunk.
+"""Execution: one primitive, ``Executor.map(fn, items)``, and one recording loop.
 
-An ``Executor`` runs a plan's blocks into a store and reports each finished block.
-``SerialExecutor`` runs them in this process (for debugging, and as the oracle the Dask
-executor is tested against); ``DaskExecutor`` farms the same tasks to a
-``distributed.Client``.  Both mark a block done only after its data is written.
-``open_executor`` picks one for a cluster configuration, the one place that knows the
-kinds of cluster.
+``map`` applies ``fn`` to groups of items (a task) and yields each item with its outcome
+as its task finishes, keeping a few tasks per worker thread in flight (``TaskSizer`` says
+how many items a task takes), checking that the cluster can go on, and cancelling what is
+left when the caller stops.  ``record`` is the loop every study records with: it hands
+each outcome to the study and flushes what it has gathered at most every few seconds and
+whenever the loop ends, however it ends.
+
+The grid studies pass ``run_blocks`` (a task solves its blocks with
+``solver.simulate_batch`` and writes their chunks; ``run_plan`` marks a block done only
+after its data is written); the adaptive study passes ``solve_tasks`` (a task returns its
+runs' results, the driver stores them).  ``SerialExecutor`` runs the tasks in this process
+(for debugging, and as the oracle the Dask executor is tested against); ``DaskExecutor``
+farms them to a ``distributed.Client``.  ``open_executor`` picks one for a cluster
+configuration, the one place that knows the kinds of cluster.
 """
 
 from __future__ import annotations
@@ -13,11 +21,12 @@ from __future__ import annotations
 import collections
 import contextlib
 import dataclasses
+import functools
 import logging
 import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 
@@ -66,9 +75,8 @@ def solve_block(plan: Plan, block: Block, spec: solver.SolverSpec) -> dict[str, 
     res = solver.simulate_batch(columns, base=plan.base, spec=spec)
     for name in RESULT_NAMES:
         out[name][idx] = getattr(res, name)
-    if plan.kind == "robust":
-        for name in ("k_h1", "k_i", "c_i"):
-            out[name][idx] = columns[name]
+    for name in plan.sampled:
+        out[name][idx] = columns[name]
     return out
 
 
@@ -82,12 +90,12 @@ def run_block(target: store.Target, plan: Plan, block: Block, spec: solver.Solve
 
 
 def run_blocks(
-    target: store.Target, plan: Plan, blocks: list[Block], spec: solver.SolverSpec
+    target: store.Target, plan: Plan, spec: solver.SolverSpec, blocks: list[Block]
 ) -> list[BlockDone | BaseException]:
     """Solve and write several blocks (one task); each block's outcome, a ``BlockDone`` or
     the exception it raised.  After a failed write into the store (``StoreWriteError``)
-    the task stops and returns what it has: the blocks after it would fail alike, and the
-    ones before it are written."""
+    the task stops and returns what it has: the blocks after it would fail alike (they are
+    given to another task), and the ones before it are written."""
     out: list[BlockDone | BaseException] = []
     for b in blocks:
         try:
@@ -99,35 +107,51 @@ def run_blocks(
     return out
 
 
-@dataclass
-class TaskSizer:
-    """How many blocks a task takes: enough that a task lasts about ``seconds`` (measured
-    from the tasks done so far; one block per task until the first has returned), and no
-    more than leaves every worker several tasks of what remains."""
-
-    seconds: float
-    per_block: float | None = None  # measured seconds of compute per block
-
-    def observe(self, done: list[BlockDone]) -> None:
-        if done:
-            mean = sum(d.seconds for d in done) / len(done)
-            self.per_block = mean if self.per_block is None else 0.7 * self.per_block + 0.3 * mean
-
-    def size(self, remaining: int, slots: int) -> int:
-        if self.per_block is None or self.per_block <= 0:
-            return 1
-        want = max(1, int(self.seconds / self.per_block))
-        fair = max(1, remaining // (4 * max(slots, 1)))
-        return min(want, fair)
-
-
 def solve_runs(
     columns: dict[str, np.ndarray], base: solver.Parameters, spec: solver.SolverSpec
 ) -> dict[str, np.ndarray]:
-    """Runs given by their parameter columns (the adaptive study's tasks): every result
-    column.  Runs on a worker; everything it gets is plain data."""
+    """Runs given by their parameter columns: every result column."""
     res = solver.simulate_batch(columns, base=base, spec=spec)
     return {name: np.asarray(getattr(res, name)) for name in RESULT_NAMES}
+
+
+def solve_tasks(
+    base: solver.Parameters,
+    spec: solver.SolverSpec,
+    tasks: list[tuple[Any, dict[str, np.ndarray]]],
+) -> list[dict[str, np.ndarray] | BaseException]:
+    """Several sets of runs, each (its key, its parameter columns) (the adaptive study's
+    tasks): each set's results, or the exception it raised.  Runs on a worker; everything
+    it gets is plain data."""
+    out: list[dict[str, np.ndarray] | BaseException] = []
+    for _, columns in tasks:
+        try:
+            out.append(solve_runs(columns, base, spec))
+        except Exception as exc:  # noqa: BLE001 - reported by the caller's record
+            out.append(exc)
+    return out
+
+
+@dataclass
+class TaskSizer:
+    """How many items a task takes: enough that a task lasts about ``seconds`` (measured
+    from the tasks done so far; one item per task until the first has returned), and no
+    more than leaves every worker several tasks of what remains."""
+
+    seconds: float
+    per_item: float | None = None  # measured seconds of compute per item
+
+    def observe(self, seconds: list[float]) -> None:
+        if seconds:
+            mean = sum(seconds) / len(seconds)
+            self.per_item = mean if self.per_item is None else 0.7 * self.per_item + 0.3 * mean
+
+    def size(self, remaining: int, slots: int) -> int:
+        if self.per_item is None or self.per_item <= 0:
+            return 1
+        want = max(1, int(self.seconds / self.per_item))
+        fair = max(1, remaining // (4 * max(slots, 1)))
+        return min(want, fair)
 
 
 def warm_kernels(method: str) -> str:
@@ -149,33 +173,55 @@ def task_seconds(n_threads: int) -> float:
     return max(MIN_TASK_SECONDS, n_threads * SCHEDULER_SECONDS_PER_TASK / SCHEDULER_SHARE)
 
 
-OnDone = Callable[[BlockDone], None]
-Solved = tuple[int, dict[str, np.ndarray]]  # a task's index and its results
+T = TypeVar("T")
+Finished = tuple[T, Any] | None  # an item and its outcome (or exception); None: a tick
+TaskFn = Callable[[list[T]], list[Any]]  # a task: its items' outcomes, in order
 
 
 class Executor(Protocol):
-    """Runs blocks of a plan into a store; calls ``on_done`` as each block is marked done
-    and returns the blocks whose task raised."""
+    """Runs tasks: ``map(fn, items, method=, seconds=)`` applies ``fn`` to groups of the
+    items and yields ``(item, outcome)`` for each item as its task finishes (the outcome
+    is what ``fn`` returned for it, or the exception the task raised), and ``None`` when a
+    second has passed with nothing finished.  ``fn`` returns one outcome per item, in
+    order; a shorter list leaves the rest for another task.  ``method``: the kernels to
+    load first.  ``seconds``: how long a task should last (several items a task, as many
+    as ``TaskSizer`` finds; from what ``seconds_of`` says each outcome took), or None for
+    one item per task.  Stopping the iteration cancels what is in flight."""
 
-    def run(
+    def map(
         self,
-        target: store.Target,
-        plan: Plan,
-        blocks: Iterable[Block],
-        spec: solver.SolverSpec,
-        on_done: OnDone,
-    ) -> list[BlockFailed]: ...
-
-    def solve(
-        self, tasks: list[dict[str, np.ndarray]], base: solver.Parameters, spec: solver.SolverSpec
-    ) -> Iterator[Solved]: ...
+        fn: TaskFn,
+        items: Iterable[T],
+        *,
+        method: str,
+        grouped: bool = False,
+        seconds_of: Callable[[Any], float | None] = lambda outcome: None,
+    ) -> Iterator[Finished]: ...
 
 
-def _outcome(fn: Callable[..., BlockDone], *args: Any) -> BlockDone | BaseException:
+def record(
+    finished: Iterable[Finished],
+    accept: Callable[[Any, Any], None],
+    flush: Callable[[], None],
+    every: float,
+) -> None:
+    """The one recording loop: ``accept(item, outcome)`` for each finished item, and
+    ``flush()`` at most every ``every`` seconds and whenever the loop ends, however it ends
+    (an exception from ``accept`` or the executor, Ctrl-C): what finished before it is
+    kept, and the first error is the one raised."""
+    last = time.monotonic()
     try:
-        return fn(*args)
-    except Exception as exc:  # noqa: BLE001 - reported by _record, the block left undone
-        return exc
+        for item in finished:
+            if item is not None:
+                accept(*item)
+            if time.monotonic() - last >= every:
+                flush()
+                last = time.monotonic()
+    except BaseException:
+        with contextlib.suppress(Exception):  # keep what is done; the first error is told
+            flush()
+        raise
+    flush()
 
 
 class StoreWriteFailed(Exception):
@@ -193,21 +239,37 @@ class StoreWriteFailed(Exception):
 
 
 FLUSH_SECONDS = 1.0  # the completion record is written at most this often, and at the end
+OnDone = Callable[[BlockDone], None]
 
 
-def _record(
+def run_plan(
+    executor: Executor,
     target: store.Target,
-    outcomes: Iterable[tuple[Block, BlockDone | BaseException] | None],
+    plan: Plan,
+    blocks: Iterable[Block],
+    spec: solver.SolverSpec,
     on_done: OnDone,
 ) -> list[BlockFailed]:
-    """Record each block as done after its data is written (the task returned), in batches
-    at most every ``FLUSH_SECONDS`` and whenever the loop ends, however it ends; collect the
-    blocks whose task raised, which stay undone for the next run.  ``None`` among the
-    outcomes is a tick: nothing finished, but a batch may be due.  A failed write into the
-    store (``StoreWriteError``: a full disk, say) stops the loop at once: the remaining
-    blocks would fail the same way."""
+    """Run blocks of a plan into a store on the executor; call ``on_done`` as each block is
+    recorded, which is after its data is written, in batches at most every
+    ``FLUSH_SECONDS``; return the blocks whose task raised (they stay undone for the next
+    run).  A failed write into the store (``StoreWriteError``: a full disk, say) stops the
+    run at once: the remaining blocks would fail the same way."""
+    blocks = list(blocks)
+    if not blocks:  # nothing to compute: nothing to compile
+        return []
+    light = dataclasses.replace(plan, blocks=())  # what a task needs, a few kB
     errors: list[BlockFailed] = []
     pending: list[tuple[int, tuple[int, ...]]] = []
+
+    def accept(block: Block, outcome: BlockDone | BaseException) -> None:
+        if isinstance(outcome, store.StoreWriteError):
+            raise StoreWriteFailed(f"block {block.index}", outcome)
+        if isinstance(outcome, BaseException):
+            errors.append(BlockFailed(block.index, outcome))
+            return
+        pending.append((block.index, outcome.nbytes))
+        on_done(outcome)
 
     def flush() -> None:
         try:
@@ -216,60 +278,55 @@ def _record(
             raise StoreWriteFailed("the completion record", exc) from None
         pending.clear()
 
-    last = time.monotonic()
+    fn = functools.partial(run_blocks, target, light, spec)
+    finished = executor.map(
+        fn,
+        blocks,
+        method=spec.method,
+        grouped=True,
+        seconds_of=lambda o: o.seconds if isinstance(o, BlockDone) else None,
+    )
     try:
-        for item in outcomes:
-            if item is not None:
-                block, outcome = item
-                if isinstance(outcome, store.StoreWriteError):
-                    raise StoreWriteFailed(f"block {block.index}", outcome)
-                if isinstance(outcome, BaseException):
-                    errors.append(BlockFailed(block.index, outcome))
-                    continue
-                pending.append((block.index, outcome.nbytes))
-                on_done(outcome)
-            if time.monotonic() - last >= FLUSH_SECONDS:
-                flush()
-                last = time.monotonic()
-    except BaseException:
-        with contextlib.suppress(Exception):  # keep what is done; the first error is told
-            flush()
-        raise
-    flush()
+        record(finished, accept, flush, FLUSH_SECONDS)
+    finally:
+        close = getattr(finished, "close", None)
+        if close is not None:  # a run stopped early leaves no task running
+            close()
     return errors
 
 
+def _outcomes(fn: TaskFn, group: list) -> list[Any]:
+    """``fn(group)``, or the exception it raised for each of the group's items."""
+    try:
+        return fn(group)
+    except Exception as exc:  # noqa: BLE001 - every item of the task failed
+        return [exc] * len(group)
+
+
 class SerialExecutor:
-    """Run the blocks one after the other in this process."""
+    """Run the tasks one after the other in this process."""
 
-    def run(
+    def map(
         self,
-        target: store.Target,
-        plan: Plan,
-        blocks: Iterable[Block],
-        spec: solver.SolverSpec,
-        on_done: OnDone,
-    ) -> list[BlockFailed]:
-        blocks = list(blocks)
-        if not blocks:  # nothing to compute: nothing to compile
-            return []
-        warm_kernels(spec.method)
-        outcomes = ((b, _outcome(run_block, target, plan, b, spec)) for b in blocks)
-        return _record(target, outcomes, on_done)
-
-    def solve(
-        self, tasks: list[dict[str, np.ndarray]], base: solver.Parameters, spec: solver.SolverSpec
-    ) -> Iterator[Solved]:
-        """(task index, its results) as each task finishes; a task that raises raises
-        here."""
-        for i, t in enumerate(tasks):
-            yield i, solve_runs(t, base, spec)
+        fn: TaskFn,
+        items: Iterable[T],
+        *,
+        method: str,
+        grouped: bool = False,
+        seconds_of: Callable[[Any], float | None] = lambda outcome: None,
+    ) -> Iterator[Finished]:
+        queue = collections.deque(items)
+        if queue:  # nothing to compute: nothing to compile
+            warm_kernels(method)
+        while queue:
+            group = [queue.popleft()]
+            results = _outcomes(fn, group)
+            yield group[0], results[0]
 
 
 class DaskExecutor:
-    """Submit one task per block to a ``distributed.Client``; mark blocks done as they
-    complete.  Numerical failures are statuses inside the cube; a task that raises is
-    reported and its block stays undone for the next run."""
+    """Submit tasks to a ``distributed.Client`` and yield their items' outcomes as they
+    complete.  A lost worker's tasks are retried elsewhere (``retries``)."""
 
     def __init__(
         self,
@@ -305,49 +362,43 @@ class DaskExecutor:
                 f"({type(answer).__name__}); going on with the others"
             )
 
-    def run(
+    def map(
         self,
-        target: store.Target,
-        plan: Plan,
-        blocks: Iterable[Block],
-        spec: solver.SolverSpec,
-        on_done: OnDone,
-    ) -> list[BlockFailed]:
+        fn: TaskFn,
+        items: Iterable[T],
+        *,
+        method: str,
+        grouped: bool = False,
+        seconds_of: Callable[[Any], float | None] = lambda outcome: None,
+    ) -> Iterator[Finished]:
         """Keep each worker thread about two tasks ahead, submitting the next as each
-        finishes, so that the scheduler holds a few tasks at any plan size, the first block
-        starts at once, and a run stopped early leaves little in flight.  Tasks take as
-        many blocks as last about ``task_seconds()`` (docs/SCALING.md)."""
-        queue = collections.deque(blocks)
+        finishes, so that the scheduler holds a few tasks at any plan size, the first task
+        starts at once, and a run stopped early leaves little in flight.  Grouped, a task
+        takes as many items as last about ``task_seconds()`` (docs/SCALING.md)."""
+        queue = collections.deque(items)
         if not queue:  # nothing to compute: nothing to compile
-            return []
+            return
         if self.warm_first:
-            self.warm(spec.method)
-        light = dataclasses.replace(plan, blocks=())  # what a task needs, a few kB
-        futures: dict[Any, list[Block]] = {}
+            self.warm(method)
+            self.warm_first = False
+        futures: dict[Any, list] = {}
         slots = self.slots()
         sizer = TaskSizer(task_seconds(slots // 2))
         checked = time.monotonic()
 
         def submit() -> None:
-            n = min(sizer.size(len(queue), slots), len(queue))
+            n = min(sizer.size(len(queue), slots), len(queue)) if grouped else 1
             if n:
                 group = [queue.popleft() for _ in range(n)]
                 f = self.client.submit(
-                    run_blocks,
-                    target,
-                    light,
-                    group,
-                    spec,
-                    pure=False,
-                    retries=self.retries,
-                    key=f"blocks-{group[0].index}-{time.time_ns()}",
+                    fn, group, pure=False, retries=self.retries, key=f"task-{time.time_ns()}"
                 )
                 futures[f] = group
 
-        def outcomes() -> Iterator[tuple[Block, BlockDone | BaseException] | None]:
-            nonlocal slots, checked
+        try:
             for _ in range(slots):
-                submit()
+                if queue:
+                    submit()
             while futures:
                 finished = self._finished(futures)
                 if not finished:  # woken by the timeout: for the record's batches
@@ -357,10 +408,10 @@ class DaskExecutor:
                     group = futures.pop(f)
                     try:
                         results = f.result()
-                    except Exception as exc:  # noqa: BLE001 - every block of the task failed
+                    except Exception as exc:  # noqa: BLE001 - every item of the task failed
                         results = [exc] * len(group)
-                    sizer.observe([r for r in results if isinstance(r, BlockDone)])
-                    if len(results) < len(group):  # it stopped at a failed write
+                    sizer.observe([s for r in results if (s := seconds_of(r)) is not None])
+                    if len(results) < len(group):  # it stopped early: the rest go again
                         queue.extendleft(reversed(group[len(results) :]))
                         group = group[: len(results)]
                     yield from zip(group, results, strict=True)
@@ -369,34 +420,13 @@ class DaskExecutor:
                     sizer.seconds = task_seconds(slots // 2)
                 while queue and len(futures) < slots:
                     submit()
-
-        try:
-            return _record(target, outcomes(), on_done)
-        finally:  # a run stopped early (a failed write, Ctrl-C) leaves no task running
+        finally:  # stopped early (a failed write, Ctrl-C, the caller's error): cancel the rest
             self.client.cancel(list(futures))
 
     def slots(self) -> int:
         """Tasks kept in flight: two per worker thread."""
         workers = self.client.scheduler_info()["workers"].values()
         return max(2, 2 * sum(int(w.get("nthreads", 1)) for w in workers))
-
-    def solve(
-        self, tasks: list[dict[str, np.ndarray]], base: solver.Parameters, spec: solver.SolverSpec
-    ) -> Iterator[Solved]:
-        """(task index, its results) as each task finishes; a lost worker's tasks are
-        retried elsewhere, a task that raises raises here."""
-        if self.warm_first:
-            self.warm(spec.method)
-            self.warm_first = False
-        futures = {
-            self.client.submit(solve_runs, t, base, spec, pure=False, retries=self.retries): i
-            for i, t in enumerate(tasks)
-        }
-        pending = set(futures)
-        while pending:
-            for f in self._finished(pending):
-                pending.discard(f)
-                yield futures[f], f.result()
 
     def _finished(self, futures: Iterable[Any]) -> set[Any]:
         """The futures done within ``FLUSH_SECONDS`` (none if none is), after ``check()``:

@@ -369,10 +369,12 @@ def time_history(
 # --- the adaptive study ----------------------------------------------------------------------
 
 
-def adaptive_design_map(ds: xr.Dataset, optimum: dict, outdir: Path) -> Path:
+def adaptive_design_map(
+    ds: xr.Dataset, answers: dict[str, tuple[float, float] | None], outdir: Path
+) -> Path:
     """Per case, every design evaluated on the (g, k_h1/m_h) plane, coloured by the round in
     which it left play (beaten: filled; infeasible or failed: crosses), the designs still
-    in play at the end ringed, the answer starred."""
+    in play at the end ringed, the answer ((k_h1/m_h, g) per case, None if none) starred."""
     cases = [str(c) for c in ds["case"].values]
     n_rounds = max(1, int(ds.sizes.get("round", 1)))
     with style():
@@ -415,9 +417,8 @@ def adaptive_design_map(ds: xr.Dataset, optimum: dict, outdir: Path) -> Path:
                 s=40,
                 label="in play at the end",
             )
-            o = optimum.get(case, {})
-            if o.get("J") is not None:
-                _star(ax, o["gap"], o["stiffness_ratio"], "answer")
+            if (found := answers.get(case)) is not None:
+                _star(ax, found[1], found[0], "answer")
             ax.set_title(case)
             ax.set_xlabel(LABELS["gap"])
             ax.set_ylabel(LABELS["stiffness_ratio"])

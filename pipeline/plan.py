@@ -4,6 +4,10 @@ Pure functions of typed values: no Dask, no Zarr.  A block is one chunk of the c
 task writes exactly one chunk of every variable and no two tasks share one.  What a block
 computes (its parameter columns) is also a pure function of the plan and the block, so the
 serial and the Dask executors, and a restart, compute the same thing.
+
+The layouts of the grid studies (their coordinates, and the runs of a block) are here;
+each study of ``pipeline.studies`` makes its plan from its own with ``grid_plan``, and
+nothing here asks which kind a sweep is.
 """
 
 from __future__ import annotations
@@ -11,13 +15,14 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 import solver
 
-from .config import Case, SweepConf
+from .config import Case, RobustSweep, SensitivitySweep, SweepConf
 from .sampling import VARIABLES, standard_draws
 
 
@@ -31,19 +36,26 @@ class Block:
         return tuple(s.stop - s.start for s in self.region)
 
 
+Columns = dict[str, np.ndarray]
+BlockRuns = tuple[Columns, tuple[np.ndarray, ...]]  # simulate_batch columns, run indices
+
+
 @dataclass(frozen=True)
 class Plan:
     """The cube (dims, coordinates, chunks), its blocks, and what a block needs to compute
-    its runs: the base parameters and, for a robust cube, the cases and the sampling."""
+    its runs: the base parameters, the study's function that gives a block's runs and,
+    for a study under uncertainty, the cases and the sampling."""
 
-    kind: str  # robust | sensitivity
+    kind: str  # the study's name: a label of messages and of the cube's title
     dims: tuple[str, ...]
     coords: dict[str, np.ndarray]
     chunks: tuple[int, ...]
     blocks: tuple[Block, ...]
     base: solver.Parameters  # every run's parameters before the swept and sampled ones
-    cases: tuple[tuple[str, Case], ...] = ()  # robust: the selected cases, in cube order
-    seed: int = 0  # robust: the root of every sample's SeedSequence
+    runs: Callable[[Plan, Block], BlockRuns]  # a block's runs (a module-level function)
+    sampled: tuple[str, ...] = ()  # the sampled inputs stored beside the results
+    cases: tuple[tuple[str, Case], ...] = ()  # the uncertainty cases, in cube order
+    seed: int = 0  # the root of every sample's SeedSequence
     common_random_numbers: bool = True
 
     @property
@@ -62,25 +74,39 @@ class Plan:
         return dict(self.cases)[name]
 
 
-def _coords(sweep: SweepConf) -> dict[str, np.ndarray]:
-    c = {
+def robust_coords(sweep: RobustSweep) -> dict[str, np.ndarray]:
+    return {
+        "case": np.asarray(sweep.cases, dtype=object),  # Zarr v3 variable-length UTF-8
         "stiffness_ratio": np.asarray(sweep.stiffness_ratio, dtype=np.float64),
         "gap": np.asarray(sweep.gap, dtype=np.float64),
+        "sample": np.arange(sweep.samples, dtype=np.int64),
     }
-    if sweep.kind == "robust":
-        c["case"] = np.asarray(sweep.cases, dtype=object)  # Zarr v3 variable-length UTF-8
-        c["sample"] = np.arange(sweep.samples, dtype=np.int64)
-    else:
-        e = sweep.eccentricity
-        c["mass_ratio"] = np.asarray(sweep.mass_ratio, dtype=np.float64)
-        c["eccentricity"] = np.linspace(e.start, e.stop, e.num)
-    return c
 
 
-def make_plan(sweep: SweepConf) -> Plan:
-    """The cube and its blocks for a validated sweep configuration."""
+def sensitivity_coords(sweep: SensitivitySweep) -> dict[str, np.ndarray]:
+    e = sweep.eccentricity
+    return {
+        "mass_ratio": np.asarray(sweep.mass_ratio, dtype=np.float64),
+        "stiffness_ratio": np.asarray(sweep.stiffness_ratio, dtype=np.float64),
+        "gap": np.asarray(sweep.gap, dtype=np.float64),
+        "eccentricity": np.linspace(e.start, e.stop, e.num),
+    }
+
+
+def grid_plan(
+    sweep: SweepConf,
+    coords: dict[str, np.ndarray],
+    runs: Callable[[Plan, Block], BlockRuns],
+    *,
+    sampled: tuple[str, ...] = (),
+    cases: tuple[tuple[str, Case], ...] = (),
+    seed: int = 0,
+    common_random_numbers: bool = True,
+) -> Plan:
+    """The cube and its blocks for a validated sweep configuration, from its study's
+    coordinates and runs.  A chunk with nothing to run (a deterministic case's extra
+    samples) is no block: it stays at the fill values."""
     dims = sweep.dims
-    coords = _coords(sweep)
     shape = tuple(len(coords[d]) for d in dims)
     chunks = tuple(min(int(sweep.chunks.get(d, n)), n) for d, n in zip(dims, shape, strict=True))
     plan = Plan(
@@ -90,9 +116,11 @@ def make_plan(sweep: SweepConf) -> Plan:
         chunks,
         (),
         sweep.base,
-        tuple(sweep.selected_cases().items()) if sweep.kind == "robust" else (),
-        sweep.seed,
-        bool(sweep.common_random_numbers),
+        runs,
+        sampled,
+        cases,
+        seed,
+        common_random_numbers,
     )
     blocks: list[Block] = []
     starts = [range(0, n, c) for n, c in zip(shape, chunks, strict=True)]
@@ -101,14 +129,16 @@ def make_plan(sweep: SweepConf) -> Plan:
             slice(a, min(a + c, n)) for a, c, n in zip(corner, chunks, shape, strict=True)
         )
         n_runs = _count_runs(plan, region)
-        if n_runs:  # a chunk with nothing to run (a deterministic case's extra samples)
-            blocks.append(Block(len(blocks), region, n_runs))  # stays at the fill values
+        if n_runs:
+            blocks.append(Block(len(blocks), region, n_runs))
     return dataclasses.replace(plan, blocks=tuple(blocks))
 
 
 def _count_runs(plan: Plan, region: tuple[slice, ...]) -> int:
+    """The runs of a region: every cell, or, along the cases, only the samples a case
+    computes."""
     n = math.prod(s.stop - s.start for s in region)
-    if plan.kind != "robust":
+    if not plan.cases:
         return n
     per_case = n // (region[0].stop - region[0].start) // (region[3].stop - region[3].start)
     return sum(
@@ -131,15 +161,14 @@ def sampled_columns(
     }
 
 
-def block_runs(plan: Plan, block: Block) -> tuple[dict[str, np.ndarray], tuple[np.ndarray, ...]]:
+def block_runs(plan: Plan, block: Block) -> BlockRuns:
     """The block's runs: ``simulate_batch`` columns and, for each run, its index within the
-    block along every dimension."""
-    if plan.kind == "sensitivity":
-        return _sensitivity_runs(plan, block)
-    return _robust_runs(plan, block)
+    block along every dimension (the plan's study says how)."""
+    return plan.runs(plan, block)
 
 
-def _sensitivity_runs(plan: Plan, block: Block):
+def sensitivity_runs(plan: Plan, block: Block) -> BlockRuns:
+    """Every cell of the block is one run at its grid point."""
     grids = [plan.coords[d][r] for d, r in zip(plan.dims, block.region, strict=True)]
     idx = np.indices(block.shape()).reshape(len(plan.dims), -1)
     values = {d: g[i] for d, g, i in zip(plan.dims, grids, idx, strict=True)}
@@ -152,7 +181,10 @@ def _sensitivity_runs(plan: Plan, block: Block):
     return columns, tuple(idx)
 
 
-def _robust_runs(plan: Plan, block: Block):
+def robust_runs(plan: Plan, block: Block) -> BlockRuns:
+    """The block's (case, design, sample) runs: every design at the samples its case
+    computes, the draws keyed by (case, variable, sample), and by design too without
+    common random numbers."""
     base = plan.base
     c_sl, k_sl, g_sl, s_sl = block.region
     n_gap = len(plan.coords["gap"])

@@ -33,7 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import solver  # noqa: E402
-from pipeline.adaptive import make_study  # noqa: E402
+from pipeline.adaptive import make_procedure  # noqa: E402
 from pipeline.analysis import Z95, robust_optimum  # noqa: E402
 from pipeline.report import recorded_config  # noqa: E402
 from pipeline.sampling import VARIABLES, standard_draws  # noqa: E402
@@ -57,7 +57,7 @@ def run_cli(*overrides: str) -> float:
 def fresh_check(cfg, case: str, answer: dict, extra: list[tuple[float, float]], n: int):
     """The answer and the designs near it, on n fresh paired samples: the largest mean
     difference J(d) - J(answer), and the largest lower 95% bound of it."""
-    study = make_study(cfg.sweep)
+    study = make_procedure(cfg.sweep)
     lat = study.lattice
     deltas = dict(study.cases)[case]
     key = None

@@ -65,7 +65,7 @@ def pipeline_rate(cfg, plan, n_workers: int, tmp: Path) -> tuple[float, float]:
     from distributed import Client, LocalCluster
 
     from pipeline import store
-    from pipeline.execute import DaskExecutor
+    from pipeline.execute import DaskExecutor, run_plan
 
     url = str(tmp / f"bench-{n_workers}.zarr")
     target = store.create(url, plan, cfg)
@@ -80,7 +80,7 @@ def pipeline_rate(cfg, plan, n_workers: int, tmp: Path) -> tuple[float, float]:
         t0 = time.perf_counter()
         ex.warm(spec.method)
         t1 = time.perf_counter()
-        errors = ex.run(target, plan, plan.blocks, spec, lambda r: None)
+        errors = run_plan(ex, target, plan, plan.blocks, spec, lambda r: None)
         t2 = time.perf_counter()
     assert not errors, errors
     assert int(store.done_flags(url).sum()) == len(plan.blocks)
@@ -150,7 +150,7 @@ def main() -> None:
     if args.json:
         print(json.dumps(cli_rates(args.designs)))
         return
-    from pipeline.plan import make_plan
+    from pipeline.studies import make_plan
 
     ratios = ROBUST_RATIOS[: args.designs]
     cfg = config("sweep.cases=[all_0.1]", f"sweep.stiffness_ratio=[{','.join(map(str, ratios))}]")

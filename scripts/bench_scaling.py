@@ -81,7 +81,7 @@ def scheduler(n_tasks: int) -> dict[str, float]:
 def store_costs(n_blocks: int, tmp: Path) -> dict[str, float]:
     from pipeline import store
     from pipeline.execute import solve_block
-    from pipeline.plan import make_plan
+    from pipeline.studies import make_plan
 
     cfg = config()
     plan = make_plan(cfg.sweep)
@@ -112,7 +112,7 @@ def store_costs(n_blocks: int, tmp: Path) -> dict[str, float]:
 def resume(samples: int, tmp: Path) -> dict[str, float]:
     from pipeline import store
     from pipeline.execute import solve_block
-    from pipeline.plan import make_plan
+    from pipeline.studies import make_plan
 
     cfg = config(f"sweep.samples={samples}")
     plan = make_plan(cfg.sweep)

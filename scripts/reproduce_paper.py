@@ -171,7 +171,8 @@ def main(argv: list[str] | None = None) -> int:
     }
     variants = [BY_NAME[n] for n in names]
 
-    from pipeline.reproduction import analyse, choose_rk4_variant, measure, write
+    from pipeline.report.reproduction import write
+    from pipeline.reproduction import analyse, choose_rk4_variant, measure
 
     def study(sweep: str, overrides: tuple[str, ...], what: str) -> Path:
         """The store of one study: computed (or resumed, or reused), or with

@@ -26,7 +26,7 @@ from test_pipeline import (
 
 import solver
 from pipeline import cli
-from pipeline.adaptive import Study, answer, run_rounds, schedule
+from pipeline.adaptive import Procedure, answer, run_rounds, schedule
 from pipeline.config import Case, ConfigError
 from pipeline.lattice import make_lattice
 from pipeline.selection import (
@@ -107,7 +107,7 @@ class Synthetic:
     design's own, and E{pi_elec} rising with k so that the bound cuts off the
     unconstrained maximum.  Plays the part of ``adaptive.Runs``."""
 
-    def __init__(self, study: Study, seed: int, common: float = 40.0, own: float = 8.0):
+    def __init__(self, study: Procedure, seed: int, common: float = 40.0, own: float = 8.0):
         self.study, self.seed, self.common, self.own = study, seed, common, own
         self.n_max = study.schedule[-1]
         rng = np.random.default_rng([seed, 0])
@@ -140,11 +140,11 @@ class Synthetic:
         return imp, elec, np.ones_like(imp, dtype=bool)
 
 
-def _synthetic_study(random: bool = True, pcs: float = 0.95, levels: int = 1) -> Study:
+def _synthetic_study(random: bool = True, pcs: float = 0.95, levels: int = 1) -> Procedure:
     lattice = make_lattice([1.0, 2.0, 3.0, 4.0], [0.0, 1.0, 2.0, 3.0], levels)
     delta, c, eps = 10.0, 6.0, 0.05
     case = Case(0.1, 0.0, 0.0) if random else Case()
-    return Study(
+    return Procedure(
         (("syn", case),),
         lattice,
         schedule(10, 10, 0.25, 20_000),
@@ -157,12 +157,12 @@ def _synthetic_study(random: bool = True, pcs: float = 0.95, levels: int = 1) ->
     )
 
 
-def _correct(study: Study, c, evaluated) -> bool:
+def _correct(study: Procedure, c, evaluated) -> bool:
     """The guarantee: the answer is declared feasible and within delta of the best J among
     the evaluated designs whose E{pi_elec} <= c_elec - eps."""
     rule = study.rules["syn"]
     o = answer(study, c)
-    J, E = Synthetic.truth(o["stiffness_ratio"], o["gap"])
+    J, E = Synthetic.truth(o.stiffness_ratio, o.gap)
     truths = [Synthetic.truth(*study.lattice.coords(k)) for k in evaluated]
     best = max(j for j, e in truths if e <= rule.c_elec - rule.elec_tolerance)
     return E <= rule.c_elec + rule.elec_tolerance and J >= best - rule.indifference
@@ -208,7 +208,7 @@ class Slippage(Synthetic):
 def _slippage_pcs(n_rep: int = 200) -> tuple[float, int]:
     lattice = make_lattice([1.0, 2.0, 3.0, 4.0], [1.0, 2.0, 3.0, 4.0], 0)
     rule = Rule(10.0, 6.0, 0.05, True)
-    study = Study(
+    study = Procedure(
         (("syn", Case(0.1)),),
         lattice,
         schedule(10, 10, 0.25, 100_000),
@@ -223,7 +223,7 @@ def _slippage_pcs(n_rep: int = 200) -> tuple[float, int]:
     for rep in range(n_rep):
         c = run_rounds(study, Slippage(study, seed=rep, own=30.0), say=lambda s: None)[0]
         o = answer(study, c)
-        correct += (o["stiffness_ratio"], o["gap"]) == (2.0, 2.0)
+        correct += (o.stiffness_ratio, o.gap) == (2.0, 2.0)
         certified += c.outcome == "certified"
     return correct / n_rep, certified
 
@@ -236,7 +236,7 @@ def test_the_pcs_target_holds_in_the_slippage_configuration():
 
 def test_without_the_union_bound_the_slippage_configuration_fails(monkeypatch):
     """The test above has power: every bound at the bare level alpha misses the target."""
-    monkeypatch.setattr(Study, "level", lambda self, design: 0.05)
+    monkeypatch.setattr(Procedure, "level", lambda self, design: 0.05)
     p, _ = _slippage_pcs()
     assert p < 0.9, p
 
@@ -253,10 +253,10 @@ def test_the_deterministic_case_refines_the_lattice_around_the_best_point():
     study = _synthetic_study(random=False, levels=2)
     c = run_rounds(study, Synthetic(study, seed=0, common=0.0, own=0.0), say=lambda s: None)[0]
     o = answer(study, c)
-    assert c.outcome == "certified" and o["pcs_kind"] == "exact" and c.level == 2
+    assert c.outcome == "certified" and o.pcs_kind == "exact" and c.level == 2
     # the best feasible point of the finest lattice (spacing 1/4) is k = 2.25, g = 1.5
-    assert (o["stiffness_ratio"], o["gap"]) == (2.25, 1.5)
-    assert o["runs"] == len(c.added) < 16 + 2 * 8 + 1  # the grid and two neighbourhoods
+    assert (o.stiffness_ratio, o.gap) == (2.25, 1.5)
+    assert o.runs == len(c.added) < 16 + 2 * 8 + 1  # the grid and two neighbourhoods
 
 
 def _optimum(url: str) -> dict:
@@ -474,6 +474,54 @@ def small_reference(tmp_path_factory):
     return _optimum(url), xr.open_zarr(url).load()
 
 
+def test_the_adaptive_runs_are_the_grid_plans_runs_for_the_same_seed(small_reference):
+    """One column builder for every study: sample s of a case has the same K_i, C_i and
+    K_h1 / (k_h1/m_h) in the adaptive cube as in the grid plan with the same seed, at every
+    design (common random numbers), and the same K_h1 at the starting grid's designs."""
+    from pipeline.plan import block_runs
+    from pipeline.studies import make_plan
+
+    _, ds = small_reference
+    adaptive_sweep = make(*SMALL).sweep
+    n = ds.sizes["sample"]
+    grid_sweep = make(
+        "sweep=robust",
+        "sweep.cases=[deterministic,kh1_0.4]",
+        "sweep.stiffness_ratio=[957,1580,2360]",
+        "sweep.gap=[0.006,0.011,0.018]",
+        f"sweep.samples={n}",
+        f"sweep.seed={adaptive_sweep.seed}",
+    ).sweep
+    plan = make_plan(grid_sweep)
+    grid = {v: np.full(plan.shape, np.nan) for v in ("k_h1", "k_i", "c_i")}
+    for block in plan.blocks:
+        columns, idx = block_runs(plan, block)
+        at = tuple(i + r.start for i, r in zip(idx, block.region, strict=True))
+        for v in grid:
+            grid[v][at] = columns[v]
+    m_h = adaptive_sweep.base.m_h
+    ratios = list(plan.coords["stiffness_ratio"])
+    gaps = list(plan.coords["gap"])
+    checked = 0
+    for c, case in enumerate(ds["case"].values):
+        for d in range(ds.sizes["design"]):
+            ratio, gap = float(ds["stiffness_ratio"][d]), float(ds["gap"][d])
+            have = np.isfinite(ds["k_i"].values[c, d])
+            if not have.any():
+                continue
+            s = np.flatnonzero(have)
+            want = {v: grid[v][c, 0, 0, s] for v in grid}
+            assert np.array_equal(ds["k_i"].values[c, d, s], want["k_i"]), (case, d)
+            assert np.array_equal(ds["c_i"].values[c, d, s], want["c_i"]), (case, d)
+            G = ds["k_h1"].values[c, d, s] / (ratio * m_h)
+            np.testing.assert_allclose(G, want["k_h1"] / (ratios[0] * m_h), rtol=1e-13)
+            if ratio in ratios and gap in gaps:  # a design of the starting grid
+                k, g = ratios.index(ratio), gaps.index(gap)
+                assert np.array_equal(ds["k_h1"].values[c, d, s], grid["k_h1"][c, k, g, s])
+            checked += len(s)
+    assert checked > 1000  # every stored run was compared
+
+
 def _torn_write(self, where, values):
     """Every variable of a batch of runs but the status, then the end."""
     for v in DATA:
@@ -588,29 +636,29 @@ def test_a_box_larger_than_the_grid_starts_beyond_it_at_the_end_spacing(tmp_path
 
 
 class OutOfOrder:
-    """The serial executor's results in reverse order of the tasks (as Dask may return
+    """The serial executor's outcomes in reverse order of the tasks (as Dask may return
     them), and a stop after ``stop_after`` results when it is set."""
 
     def __init__(self, stop_after: int | None = None):
         self.stop_after = stop_after
 
-    def solve(self, tasks, base, spec):
-        from pipeline.execute import solve_runs
-
-        for n, i in enumerate(reversed(range(len(tasks)))):
+    def map(self, fn, items, *, method, grouped=False, seconds_of=None):
+        for n, item in enumerate(reversed(list(items))):
             if n == self.stop_after:
                 raise Killed
-            yield i, solve_runs(tasks[i], base, spec)
+            yield item, fn([item])[0]
 
 
 def _with_executor(monkeypatch, executor) -> None:
     import contextlib
 
+    from pipeline.studies import adaptive as study
+
     @contextlib.contextmanager
     def fake(cluster, announce=print):
         yield executor
 
-    monkeypatch.setattr(cli, "open_executor", fake)
+    monkeypatch.setattr(study, "open_executor", fake)
 
 
 @pytest.mark.parametrize("stop_after", [1, 5, 40])

@@ -288,7 +288,7 @@ def test_the_report_takes_its_parameters_from_the_cube_not_the_command(tmp_path)
     assert "E{pi_elec} <= 3.2 W" in out.stdout
     text = (tmp_path / "rep" / "report.md").read_text()
     assert "E{Π_elec} ≤ 3.2 W" in text and "![time_history]" in text
-    from pipeline.report import load_robust
+    from pipeline.report.grid import load_robust
 
     robust = load_robust(str(url), n_boot=50)
     assert robust.c_elec == 3.2 and robust.cube.config.sweep.seed == 11

@@ -27,11 +27,22 @@ PIPELINE = {
     "analysis": set(),
     "figures": {"analysis"},
     "reproduction": {"analysis", "figures"},
-    "report": {"analysis", "config", "figures", "reproduction", "store"},
     "lattice": set(),
     "selection": set(),
     "adaptive": {"config", "execute", "lattice", "plan", "sampling", "selection", "store"},
-    "cli": {"adaptive", "analysis", "config", "execute", "plan", "report", "store", "cluster"},
+    "report": {"adaptive", "analysis", "config", "figures", "reproduction"},  # a package
+    "job": {"config", "plan", "store"},
+    "studies": {  # a package: the study registry, the one place that knows the kinds
+        "adaptive",
+        "analysis",
+        "config",
+        "execute",
+        "job",
+        "plan",
+        "report",
+        "store",
+    },
+    "cli": {"cluster", "config", "execute", "job", "store", "studies"},
     "__main__": {"config", "cli"},
     "__init__": set(),
 }
@@ -136,3 +147,38 @@ def test_what_an_import_loads(module, forbidden):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     loaded = set(eval(out.stdout))  # noqa: S307 - our own subprocess's repr of a list
     assert not loaded & forbidden, f"import {module} loads {sorted(loaded & forbidden)}"
+
+
+SWEEP_KINDS = {"robust", "sensitivity", "adaptive"}
+CLUSTER_KINDS = {"local", "address", "slurm", "serial", "CLUSTER_KINDS"}
+
+
+def _kind_comparisons(path: Path) -> list[str]:
+    """Comparisons in a file that ask which kind a sweep is: with a kind's name, or with a
+    ``kind`` that is not the cluster's."""
+    found = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if not isinstance(node, ast.Compare):
+            continue
+        sides = [node.left, *node.comparators]
+        if any(ast.unparse(x).strip("'") in CLUSTER_KINDS for x in sides):
+            continue  # which kind of cluster
+        for side in sides:
+            text = ast.unparse(side)
+            named = isinstance(side, ast.Constant) and side.value in SWEEP_KINDS
+            kind = (isinstance(side, ast.Attribute) and side.attr == "kind") or (
+                isinstance(side, ast.Subscript) and ast.unparse(side.slice) == "'kind'"
+            )
+            if named or (kind and "cluster" not in text):
+                found.append(f"{path.relative_to(ROOT)}:{node.lineno}: {ast.unparse(node)}")
+    return found
+
+
+def test_no_module_outside_the_study_registry_asks_which_kind_a_sweep_is():
+    """The entry point chooses the study once (pipeline.studies); the rest is told by it."""
+    outside = [p for p in sorted((ROOT / "pipeline").rglob("*.py")) if "studies" not in p.parts]
+    found = [line for p in outside for line in _kind_comparisons(p)]
+    assert not found, "\n".join(found)
+    # the rule can fail: the registry itself compares kinds
+    inside = sorted((ROOT / "pipeline" / "studies").glob("*.py"))
+    assert any(_kind_comparisons(p) for p in inside)

@@ -223,14 +223,14 @@ def test_a_cube_resumes_after_docstring_comment_and_move_edits(project):
     edit(execute, '"""Solve one block and write it.', '"""Solve one block, and then write it.')
     # a function moved from one covered module to another
     src = execute.read_text()
-    start = src.index("def _outcome(")
+    start = src.index("def _outcomes(")
     end = src.index("\n\n\n", start) + 3
     moved = src[start:end]
     execute.write_text(src[:start] + src[end:])
     edit(
         execute,
         "from .plan import Block, Plan, block_runs",
-        "from .plan import Block, Plan, _outcome, block_runs",
+        "from .plan import Block, Plan, _outcomes, block_runs",
     )
     plan = project / "pipeline" / "plan.py"
     plan.write_text(plan.read_text() + "\n\n" + moved)

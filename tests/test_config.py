@@ -104,7 +104,7 @@ def test_overrides_named_by_the_issue():
         "overwrite=true",
         "sweep.gap=[0.01,0.02]",
     )
-    from pipeline.plan import make_plan
+    from pipeline.studies import make_plan
 
     plan = make_plan(cfg.sweep)  # the overrides reach what is computed
     assert plan.shape == (2, 13, 2, 7) and plan.seed == 3
@@ -199,16 +199,36 @@ def test_the_hash_ignores_what_does_not_change_results():
     assert config_hash(a) != config_hash(make("sweep=smoke", "solver.T=5.0"))
 
 
-def test_the_hash_resolves_defaults_and_drops_keys_of_the_other_kind():
+def test_the_hash_resolves_defaults_and_drops_what_does_not_decide_values():
     base = config_hash(make("sweep=smoke"))
     assert config_hash(make("sweep=smoke", "solver.rtol=1e-5")) == base  # = the default
     assert config_hash(make("sweep=smoke", "solver.rtol=1e-6")) != base
-    assert config_hash(make("sweep=smoke", "sweep.mass_ratio=[1.0]")) == base  # robust
     raw = compose_raw("sweep=smoke")
     raw["sweep"]["case_table"]["all_0.1"]["delta_ki"] = 0.3  # a case smoke does not select
     assert config_hash(load(raw)) == base
     assert config_hash(make("sweep=smoke", "+sweep.fixed.k_e=0.0533")) == base  # = default
     assert config_hash(make("sweep=smoke", "+sweep.fixed.k_e=0.06")) != base
+
+
+@pytest.mark.parametrize(
+    "sweep, name, text, value",
+    [
+        ("smoke", "mass_ratio", "[1.0]", [1.0]),
+        ("sensitivity", "samples", "3", 3),
+        ("robust", "pcs", "0.9", 0.9),
+    ],
+)
+def test_each_kind_of_study_has_only_its_own_keys(sweep, name, text, value):
+    """Each kind is its own configuration class: a key of another kind is refused by
+    Hydra's composition and by ``load`` alike."""
+    from hydra.errors import ConfigCompositionException
+
+    with pytest.raises(ConfigCompositionException, match=name):
+        make(f"sweep={sweep}", f"sweep.{name}={text}")
+    raw = compose_raw(f"sweep={sweep}")
+    raw["sweep"][name] = value
+    with pytest.raises(ConfigError, match=name):
+        load(raw)
 
 
 def test_the_hash_follows_the_solver_code(monkeypatch):

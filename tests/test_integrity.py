@@ -21,7 +21,8 @@ import xarray as xr
 from test_config import make
 from test_pipeline import QUICK, assert_same_cube, run_pipeline, serial_reference
 
-from pipeline import cli, store
+from pipeline import store
+from pipeline.job import ProgressLog
 
 SERIAL = [*QUICK, "cluster=serial"]
 
@@ -162,7 +163,7 @@ def test_flags_are_read_from_the_store_not_its_consolidated_metadata(finished, c
 
 
 def test_the_completion_record_is_read_in_a_few_requests(tmp_path):
-    from pipeline.plan import make_plan
+    from pipeline.studies import make_plan
 
     cfg = make(
         "sweep=smoke",
@@ -296,14 +297,14 @@ def test_an_earlier_format_is_refused_not_resumed(finished, cli_run):
 def test_progress_lines_in_a_log():
     lines: list[str] = []
     now = [0.0]
-    log = cli.ProgressLog(1000, clock=lambda: now[0], say=lines.append)
+    log = ProgressLog(1000, clock=lambda: now[0], say=lines.append)
     for _ in range(100):  # 10 runs per second for 100 s: a line every 10 s and 10 %
         now[0] += 1.0
         log.update(10)
     assert len(lines) == 10 and lines[-1] == "progress: 1000/1000 runs (100%), 10 runs/s, ETA 0 s"
     assert lines[0] == "progress: 100/1000 runs (10%), 10 runs/s, ETA 90 s"
     lines.clear()
-    log = cli.ProgressLog(1000, clock=lambda: now[0], say=lines.append)
+    log = ProgressLog(1000, clock=lambda: now[0], say=lines.append)
     for _ in range(10):  # fast: 10 % every 0.1 s, so the 10 s rule spaces the lines
         now[0] += 0.1
         log.update(100)
@@ -331,13 +332,13 @@ def test_stored_sizes_match_the_chunks(finished):
 
 
 def test_tasks_grow_with_the_measured_block_time_and_with_the_cluster():
-    from pipeline.execute import BlockDone, TaskSizer, task_seconds
+    from pipeline.execute import TaskSizer, task_seconds
 
     assert task_seconds(2) == 1.0 and task_seconds(100) == pytest.approx(2.0)
     assert task_seconds(1000) == pytest.approx(20.0)
     sizer = TaskSizer(task_seconds(2))
     assert sizer.size(remaining=1000, slots=4) == 1  # nothing measured yet: one block
-    sizer.observe([BlockDone(0, 500, 0, 0.1), BlockDone(1, 500, 0, 0.1)])
+    sizer.observe([0.1, 0.1])  # the seconds of two blocks
     assert sizer.size(remaining=1000, slots=4) == 10  # 1 s of 0.1-s blocks
     assert sizer.size(remaining=40, slots=4) == 2  # but every slot keeps four tasks' worth
     assert sizer.size(remaining=3, slots=4) == 1

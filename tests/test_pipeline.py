@@ -27,6 +27,7 @@ from test_config import make
 from pipeline import cli, store
 from pipeline.config import ClusterConf
 from pipeline.execute import open_executor
+from pipeline.studies.grid import execute
 
 BIN = Path(sys.executable).parent
 # A sweep whose blocks take long enough to be interrupted: the paper's RK4 for 2 s,
@@ -226,17 +227,21 @@ def _lose_while_loading(victim: str):
     return load
 
 
-@pytest.mark.parametrize("where", ["local", "scheduler"])
-def test_a_worker_lost_while_the_kernels_load(tmp_path, where, request):
+def test_a_worker_lost_while_the_kernels_load_on_a_local_cluster(tmp_path):
     """The run goes on with the workers it has, and the cube is the serial one."""
-    from pipeline.plan import make_plan
+    _lose_a_worker_while_loading(tmp_path, ["cluster=local", "cluster.n_workers=2"])
+
+
+def test_a_worker_lost_while_the_kernels_load_on_a_scheduler(tmp_path, dask_cluster):
+    """The same on a running scheduler (its fixture started before the test, so that the
+    test's own processes are told from it)."""
+    _lose_a_worker_while_loading(tmp_path, ["cluster=address", f"cluster.address={dask_cluster}"])
+
+
+def _lose_a_worker_while_loading(tmp_path, cluster: list[str]) -> None:
+    from pipeline.studies import make_plan
 
     ref = serial_reference(tmp_path, *QUICK)
-    cluster = (
-        ["cluster=local", "cluster.n_workers=2"]
-        if where == "local"
-        else ["cluster=address", f"cluster.address={request.getfixturevalue('dask_cluster')}"]
-    )
     url = str(tmp_path / "lost.zarr")
     cfg = make(*QUICK, *cluster, f"store={url}", "progress=false")
     plan = make_plan(cfg.sweep)
@@ -245,7 +250,7 @@ def test_a_worker_lost_while_the_kernels_load(tmp_path, where, request):
         victim = sorted(executor.client.scheduler_info()["workers"])[0]
         executor.loader = _lose_while_loading(victim)  # a closure: it goes to them by value
         opened = store.open_for_run(url, plan, cfg)
-        tally = cli.execute(executor, opened.target, plan, list(plan.blocks), cfg)
+        tally = execute(executor, opened.target, plan, list(plan.blocks), cfg)
     assert not tally.errors and tally.runs == plan.n_runs
     assert any(f"worker {victim} was lost while it loaded the kernels" in s for s in said), said
     assert_same_cube(ref, xr.open_zarr(url, consolidated=False).load())
@@ -424,7 +429,7 @@ def test_overwrite_never_deletes_what_is_not_a_cube(tmp_path):
 
 def test_a_replaced_store_is_never_written_through_old_handles(tmp_path):
     from pipeline.execute import solve_block
-    from pipeline.plan import make_plan
+    from pipeline.studies import make_plan
 
     cfg = make(*QUICK, "cluster=serial", "progress=false")
     url = str(tmp_path / "r.zarr")
@@ -458,7 +463,7 @@ def test_a_store_left_before_its_completion_record_is_made_anew(tmp_path):
 
     import zarr
 
-    from pipeline.plan import make_plan
+    from pipeline.studies import make_plan
 
     url = tmp_path / "half.zarr"
     cfg = make(*QUICK, "cluster=serial", f"store={url}")

@@ -9,8 +9,9 @@ import pytest
 from scipy import stats
 from test_config import make
 
-from pipeline.plan import block_runs, make_plan
+from pipeline.plan import block_runs
 from pipeline.sampling import standard_draws
+from pipeline.studies import make_plan
 
 
 def plan_for(*overrides):

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from pipeline import reproduction as R
+from pipeline.report import reproduction as D
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = [
@@ -86,14 +87,14 @@ def test_the_reproduction_writes_every_published_number_with_its_measurement(rep
         "its location",
         "its π_elec",
         *(f"robust optimum, {c}" for c in R.PAPER_OPTIMUM),
-        *R.CLAIMS.values(),
+        *D.CLAIMS.values(),
     ):
         assert f"| {row}" in md, row
-    why = found["explanations"]
+    why = D.explanations(found)
     assert set(why) == {
-        R.SENS_ROW,
-        *(R.optimum_row(c) for c in R.PAPER_OPTIMUM),
-        *R.CLAIMS.values(),
+        D.SENS_ROW,
+        *(D.optimum_row(c) for c in R.PAPER_OPTIMUM),
+        *D.CLAIMS.values(),
         "rk4",
     }
     for title, text in why.items():
@@ -153,7 +154,7 @@ def test_the_main_report_explains_each_row_from_the_reproduction_beside_it(repro
 
     beside = report(cube)
     for case in R.PAPER_OPTIMUM:
-        assert found["explanations"][R.optimum_row(case)] in beside
+        assert D.explanations(found)[D.optimum_row(case)] in beside
     alone = tmp_path / "alone" / cube.name
     shutil.copytree(cube, alone)  # the same cube with no reproduction beside it ...
     (alone.parent / R.JSON_NAME).write_text('{"measured": {"x": ')  # ... but a damaged one

@@ -27,9 +27,10 @@ from test_pipeline import (
     wait_for_blocks,
 )
 
-from pipeline import cli, store
+from pipeline import store
 from pipeline.execute import open_executor, warm_kernels
-from pipeline.plan import make_plan
+from pipeline.studies import make_plan
+from pipeline.studies.grid import execute
 
 pytestmark = pytest.mark.slurm
 
@@ -200,7 +201,7 @@ def test_a_worker_job_cancelled_while_the_kernels_load(slurm, tmp_path, monkeypa
         victim = sorted(executor.client.scheduler_info()["workers"])[0]
         executor.loader = _cancel_own_job_while_loading(victim)
         opened = store.open_for_run(url, plan, cfg)
-        tally = cli.execute(executor, opened.target, plan, list(plan.blocks), cfg)
+        tally = execute(executor, opened.target, plan, list(plan.blocks), cfg)
     assert not tally.errors and tally.runs == plan.n_runs
     assert any(f"worker {victim} was lost while it loaded the kernels" in s for s in said), said
     assert any(

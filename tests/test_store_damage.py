@@ -260,7 +260,8 @@ def test_the_adaptive_studys_sampled_inputs_are_the_grid_plans(adaptive_referenc
     two of them, or a case's draws, fails here)."""
     from test_config import make
 
-    from pipeline.plan import block_runs, make_plan
+    from pipeline.plan import block_runs
+    from pipeline.studies import make_plan
 
     _, _, cube = adaptive_reference
     n = cube.sizes["sample"]

@@ -2,6 +2,10 @@
 # case to a stated probability of correct selection, on a lattice refined around the
 # survivors, within a budget of runs.  Same problem as sweep=robust: maximise E{pi_imp}
 # subject to E{pi_elec} <= c_elec; the starting grid is the paper's 13 x 20.
+defaults:
+  - adaptive_schema  # the kind's keys and types (pipeline/config.py)
+  - _self_
+
 name: adaptive
 kind: adaptive
 stiffness_ratio: [703, 826, 957, 1100, 1250, 1410, 1580, 1760, 1950, 2360, 2810, 3300, 3830]  # k_h1/m_h, rad^2/s^2

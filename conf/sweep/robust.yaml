@@ -1,6 +1,10 @@
 # The paper's robust design optimisation (docs/MODEL.md sections 7 and 8): maximise E{pi_imp}
 # subject to E{pi_elec} <= c_elec over 13 x 20 designs, 100 Monte Carlo samples per design,
 # for four uncertainty cases (the deterministic one needs a single sample per design).
+defaults:
+  - robust_schema  # the kind's keys and types (pipeline/config.py)
+  - _self_
+
 name: robust
 kind: robust
 stiffness_ratio: [703, 826, 957, 1100, 1250, 1410, 1580, 1760, 1950, 2360, 2810, 3300, 3830]  # k_h1/m_h, rad^2/s^2

@@ -1,5 +1,9 @@
 # The paper's sensitivity sweep (docs/MODEL.md section 8): 10 x 10 x 10 x 20 = 20,000
 # deterministic runs over m_c/m_h, k_h1/m_h, g and Delta, with m_h = 0.5 kg.
+defaults:
+  - sensitivity_schema  # the kind's keys and types (pipeline/config.py)
+  - _self_
+
 name: sensitivity
 kind: sensitivity
 mass_ratio: [0.1, 0.2, 0.3, 0.4, 0.6, 0.8, 1.0, 1.3, 1.6, 2.0]              # m_c/m_h

@@ -12,6 +12,7 @@ The names below are the layer's interface; the rest of the pipeline imports this
 """
 
 from .adaptive import AdaptiveCube, open_cube
+from .adaptive import check as check_adaptive
 from .base import (
     FAMILY,
     StoreError,
@@ -54,20 +55,23 @@ from .lifecycle import check_same, check_usable, open_existing, open_for_run, re
 from .lock import LEASE_SECONDS, RENEW_SECONDS, LeaseLost, check_lease, exclusive, lease
 from .schema import (
     COORD_ATTRS,
-    FORMAT,
     RESULTS,
     SAMPLED,
+    VERSION,
     Variable,
+    format_of,
     provenance,
     variable_attrs,
 )
 
 __all__ = [
     "AdaptiveCube",
+    "check_adaptive",
     "open_cube",
     "COORD_ATTRS",
     "FAMILY",
-    "FORMAT",
+    "VERSION",
+    "format_of",
     "LEASE_SECONDS",
     "PROGRESS",
     "RECORD_CHUNK",

@@ -28,11 +28,10 @@ from .lifecycle import check_same, half_made, remove_cube
 from .lock import check_lease
 from .schema import RESULTS, SAMPLED, _codecs, provenance, variable_attrs
 
-# The study and its cases (pipeline.adaptive's Study and CaseRun) reach the cube as objects:
+# The procedure and its cases (pipeline.adaptive's Procedure and CaseRun) reach the cube as objects:
 # the store sits below the study in the layers, and reads only their fields.
-Study = CaseRun = Any
+Procedure = CaseRun = Any
 
-FORMAT = "vibro-impact-rdo adaptive cube v2"  # v2: every chunk checksummed
 LEFT_MEANINGS = "in_play beaten infeasible failed"
 Key = tuple[int, int]  # a design: its indices on the finest lattice
 
@@ -188,7 +187,7 @@ class AdaptiveCube:
         return self.index[(k, g)]
 
     @staticmethod
-    def create(url: str, study: Study, cfg: Config) -> AdaptiveCube:
+    def create(url: str, study: Procedure, cfg: Config) -> AdaptiveCube:
         import xarray as xr
 
         names = [n for n, _ in study.cases]
@@ -246,7 +245,6 @@ class AdaptiveCube:
         attrs = {
             "title": "vibro-impact adaptive robust optimisation",
             **provenance(cfg),
-            "cube": FORMAT,
             "alpha": study.alpha,
             "rounds_max": len(study.schedule),
             "events": "{}",
@@ -280,7 +278,7 @@ class AdaptiveCube:
             coord.resize((n,))
             coord[:] = want
 
-    def register(self, study: Study, keys: list[Key]) -> None:
+    def register(self, study: Procedure, keys: list[Key]) -> None:
         """Give new designs their index; their coordinates are stored before any run."""
         new = [k for k in keys if k not in self.index]
         if not new:
@@ -354,25 +352,17 @@ class AdaptiveCube:
                     self._array(name)[ci, :n] = dec[name]
             if c.history:
                 h = c.history
-                rows = {
-                    "round_samples": [x["samples"] for x in h],
-                    "round_runs": [x["runs"] for x in h],
-                    "round_in_play": [x["in_play"] for x in h],
-                    "round_level": [x["level"] for x in h],
-                    "round_pcs_estimate": [x["pcs_estimate"] for x in h],
-                    "round_J": [x["J"] for x in h],
-                    "round_J_lo": [x["J_lo"] for x in h],
-                    "round_J_hi": [x["J_hi"] for x in h],
-                    "round_leader": [self.index[x["leader"]] if x["leader"] else -1 for x in h],
-                    "round_certified": [int(x["certified"]) for x in h],
-                }
+                # each round_* array holds the field of each round's record of that name
+                rows = {name: [getattr(x, name[6:]) for x in h] for name, *_ in ROUNDS}
+                rows["round_leader"] = [-1 if x.leader is None else self.index[x.leader] for x in h]
+                rows["round_certified"] = [int(x.certified) for x in h]
                 for name, values in rows.items():
                     arr = self._array(name)
                     arr[ci, : len(h)] = np.asarray(values, dtype=arr.dtype)
         self.root.attrs["events"] = json.dumps({c.name: c.events for c in runs})
 
 
-def open_cube(url: str, study: Study, cfg: Config, overwrite: bool) -> tuple[AdaptiveCube, str]:
+def open_cube(url: str, study: Procedure, cfg: Config, overwrite: bool) -> tuple[AdaptiveCube, str]:
     """The study's store: new, resumed (same configuration and code), or refused."""
     if exists(url) and half_made(url):
         remove(url)  # stopped before its root's attributes: nothing was computed
@@ -382,8 +372,6 @@ def open_cube(url: str, study: Study, cfg: Config, overwrite: bool) -> tuple[Ada
             remove_cube(url)
         else:
             attrs = check_same(url, cfg)
-            if attrs.get("cube") != FORMAT:
-                raise StoreError(f"`store` {url!r} is not an adaptive study's cube")
             if attrs.get("template") == "complete":
                 return AdaptiveCube(url, [n for n, _ in study.cases]), "resumed"
             remove(url)  # stopped while it was being made: nothing was computed

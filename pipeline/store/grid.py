@@ -37,11 +37,11 @@ from .base import StoreError, StoreReplaced, StoreWriteError, _fs, root_attrs
 from .lock import check_lease
 from .schema import (
     COORD_ATTRS,
-    FORMAT,
     RESULTS,
     SAMPLED,
     Variable,
     _codecs,
+    format_of,
     provenance,
     variable_attrs,
 )
@@ -74,7 +74,8 @@ class Opened:
 
 
 def variables(plan: Plan) -> tuple[Variable, ...]:
-    return RESULTS + (SAMPLED if plan.kind == "robust" else ())
+    """The cube's variables: the results, and the sampled inputs the plan stores."""
+    return RESULTS + tuple(v for v in SAMPLED if v.name in plan.sampled)
 
 
 def template(plan: Plan, cfg: Config):
@@ -88,8 +89,8 @@ def template(plan: Plan, cfg: Config):
     for d in plan.dims:
         units, long_name = COORD_ATTRS[d]
         coords[d] = xr.Variable(d, plan.coords[d], {"units": units, "long_name": long_name})
-    if plan.kind == "robust":
-        for key in ("delta_ki", "delta_ci", "delta_kh1"):
+    if plan.cases:
+        for key in CASE_COORDS[:3]:
             coords[key] = xr.Variable(
                 "case",
                 [getattr(case, key) for _, case in plan.cases],
@@ -123,7 +124,7 @@ def create(url: str, plan: Plan, cfg: Config) -> Target:
         v.name: {"chunks": plan.chunks, "fill_value": v.fill, "compressors": _codecs()}
         for v in variables(plan)
     }
-    encoding.update({name: {"compressors": _codecs()} for name in COORDS_OF[plan.kind]})
+    encoding.update({name: {"compressors": _codecs()} for name in coordinate_names(plan)})
     ds.to_zarr(url, mode="w", compute=False, consolidated=False, zarr_format=3, encoding=encoding)
     root = zarr.open_group(url, mode="r+", use_consolidated=False)
     prog = root.create_group(PROGRESS)
@@ -232,7 +233,7 @@ def verify(url: str, plan: Plan, record: Record) -> list[Damage]:
     """The done blocks whose chunks are missing or not at their recorded size (one listing
     per variable).  A variable whose metadata is damaged is a ``StoreError`` naming its
     file."""
-    for name in COORDS_OF[plan.kind]:
+    for name in coordinate_names(plan):
         _check_metadata(url, plan, name, coordinate=True)
     for name in record.names:
         _check_metadata(url, plan, name)
@@ -253,20 +254,13 @@ def verify(url: str, plan: Plan, record: Record) -> list[Damage]:
     return damage
 
 
-# The coordinate arrays of each kind of grid cube (their metadata is checked too).
-COORDS_OF = {
-    "robust": (
-        "case",
-        "stiffness_ratio",
-        "gap",
-        "sample",
-        "delta_ki",
-        "delta_ci",
-        "delta_kh1",
-        "n_computed",
-    ),
-    "sensitivity": ("mass_ratio", "stiffness_ratio", "gap", "eccentricity"),
-}
+# The coordinates along the cases of a cube that has them (besides the dimensions).
+CASE_COORDS = ("delta_ki", "delta_ci", "delta_kh1", "n_computed")
+
+
+def coordinate_names(plan: Plan) -> tuple[str, ...]:
+    """The cube's coordinate arrays (their metadata is checked too)."""
+    return plan.dims + (CASE_COORDS if plan.cases else ())
 
 
 def _check_metadata(url: str, plan: Plan, name: str, coordinate: bool = False) -> None:
@@ -391,26 +385,20 @@ def done_flags(url: str) -> np.ndarray:
     return record.done
 
 
-def check_whole(url: str) -> None:
-    """Raise ``StoreError``, naming the files, if a block the grid cube at ``url`` records
-    as done is not in the store as it was written (one listing per variable); for an
-    adaptive cube, ``adaptive.check``."""
+def check_whole(url: str, plan: Plan) -> None:
+    """Raise ``StoreError``, naming the files, if a block the grid cube at ``url`` (made for
+    ``plan``) records as done is not in the store as it was written (one listing per
+    variable)."""
     attrs = root_attrs(url)
-    if "cube" in attrs:  # the adaptive study's: its own checks
-        from .adaptive import check
-
-        check(url)
-        return
     if "config" not in attrs:
         return
-    if attrs.get("format") != FORMAT:
+    if attrs.get("format") != format_of(plan.kind):
         raise StoreError(
             f"`store` {url!r} is a cube of an earlier format "
-            f"({attrs.get('format')!r}; this pipeline reads {FORMAT!r}); report it "
-            "with the version that made it, or compute it anew with "
+            f"({attrs.get('format')!r}; this pipeline reads {format_of(plan.kind)!r}); "
+            "report it with the version that made it, or compute it anew with "
             "overwrite=true"
         )
-    plan = _recorded_plan(attrs)
     record = read_record(url, len(plan.blocks))
     if record is None:
         raise StoreError(_record_damaged(url, "it is missing"))
@@ -429,27 +417,19 @@ def check_whole(url: str) -> None:
 
 def _recorded_config(attrs: dict[str, Any]) -> Config:
     """The configuration a cube records (its root's ``config``)."""
-    from ..config import load
+    from ..config import load_recorded
 
-    return load(json.loads(attrs["config"]))
-
-
-def _recorded_plan(attrs: dict[str, Any]) -> Plan:
-    """The plan of the configuration a grid cube records."""
-    from ..plan import make_plan
-
-    return make_plan(_recorded_config(attrs).sweep)
+    return load_recorded(json.loads(attrs["config"]))
 
 
-def unreadable(url: str) -> list[Damage]:
-    """The done blocks' chunks that cannot be read back (a checksum that fails, a chunk
-    that does not decode), found by reading each; for naming them after a failed read."""
+def unreadable(url: str, plan: Plan) -> list[Damage]:
+    """The done blocks' chunks of the grid cube at ``url`` (made for ``plan``) that cannot
+    be read back (a checksum that fails, a chunk that does not decode), found by reading
+    each; for naming them after a failed read."""
     import zarr
 
-    attrs = root_attrs(url)
-    if "cube" in attrs or "config" not in attrs:
+    if "config" not in root_attrs(url):
         return []
-    plan = _recorded_plan(attrs)
     root = zarr.open_group(url, mode="r", use_consolidated=False)
     damage: list[Damage] = []
     for v in variables(plan):
@@ -490,7 +470,7 @@ def coordinate_damage(url: str, plan: Plan, cfg: Config) -> list[Damage]:
     want = template(plan, cfg)
     root = zarr.open_group(url, mode="r", use_consolidated=False)
     damage: list[Damage] = []
-    for name in COORDS_OF[plan.kind]:
+    for name in coordinate_names(plan):
         expected = np.asarray(want[name].values)
         arr = root[name]
         listed = _chunk_sizes(url, name)

@@ -28,7 +28,7 @@ from .grid import (
     rewrite_coordinates,
     verify,
 )
-from .schema import FORMAT, RESULTS
+from .schema import RESULTS, format_of
 
 
 def check_same(url: str, cfg: Config) -> dict[str, Any]:
@@ -42,11 +42,12 @@ def check_same(url: str, cfg: Config) -> dict[str, Any]:
             f"`store` {url!r} exists but is not a cube made by this pipeline; choose "
             "another store (overwrite=true replaces only this pipeline's cubes)"
         )
-    if kind != FORMAT:
+    want = format_of(cfg.sweep.kind)
+    if kind != want:
         raise StoreError(
-            f"`store` {url!r} is a cube of an earlier format ({kind!r}; this pipeline writes "
-            f"{FORMAT!r}), so it is not resumed; set overwrite=true to compute it anew, or "
-            "choose another store"
+            f"`store` {url!r} is a cube of an earlier format or of another kind ({kind!r}; "
+            f"this study writes {want!r}), so it is not resumed; set overwrite=true to "
+            "compute it anew, or choose another store"
         )
     if attrs.get("config_hash") != config_hash(cfg):
         stored = json.loads(attrs["result_config"])

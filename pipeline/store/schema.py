@@ -13,8 +13,15 @@ import solver
 
 from .. import provenance as prov
 from ..config import Config
+from .base import FAMILY
 
-FORMAT = "vibro-impact-rdo cube v2"
+# v3: the format names the kind of cube; every chunk of every kind checksummed
+VERSION = "v3"
+
+
+def format_of(kind: str) -> str:
+    """The ``format`` attribute of a cube of the study ``kind``."""
+    return f"{FAMILY} {VERSION}: {kind}"
 
 
 @dataclass(frozen=True)
@@ -65,8 +72,9 @@ def variable_attrs(v: Variable) -> dict[str, Any]:
 
 
 def provenance(cfg: Config) -> dict[str, Any]:
-    """The root attributes of a grid cube (``provenance.attributes``)."""
-    return prov.attributes(cfg, FORMAT)
+    """The root attributes of every cube (``provenance.attributes``), its format naming
+    its kind."""
+    return prov.attributes(cfg, format_of(cfg.sweep.kind))
 
 
 def _codecs() -> list[Any]:

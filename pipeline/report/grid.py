@@ -1,0 +1,229 @@
+"""The grid studies' report: the answer first (the optimum per case, how sure, beside the
+paper's), then the paper's figures redrawn from the cubes, then where the numbers came from.
+
+Two steps: the cubes are loaded into typed records (``Cube``, ``RobustResults``,
+``SensitivityResults``), then each section is rendered from them by its own function.
+Every parameter of the analysis (c_elec, the seed, the solver settings of the time
+history) comes from the configuration recorded in the cube, not from the command that asks
+for the report."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import solver
+
+from ..analysis import (
+    Optimum,
+    comparison_rows,
+    paper_sensitivity_text,
+    robust_optimum,
+    sensitivity_maximum,
+)
+from .markdown import Cube, design, fmt, images, load_cube, render_provenance, table, written
+
+
+@dataclass(frozen=True)
+class RobustResults:
+    cube: Cube
+    c_elec: float  # W, the bound on E{pi_elec} the cube was made with
+    n_boot: int
+    optimum: list[Optimum]
+
+
+@dataclass(frozen=True)
+class SensitivityResults:
+    cube: Cube
+    maximum: dict[str, Any]
+
+
+def load_robust(url: str, n_boot: int) -> RobustResults:
+    cube = load_cube(url)
+    sweep = cube.config.sweep
+    optimum = robust_optimum(cube.ds, sweep.c_elec, n_boot=n_boot, seed=sweep.seed)
+    return RobustResults(cube, sweep.c_elec, n_boot, optimum)
+
+
+def load_sensitivity(url: str) -> SensitivityResults:
+    cube = load_cube(url)
+    return SensitivityResults(cube, sensitivity_maximum(cube.ds))
+
+
+def write(
+    url: str,
+    robust_url: str | None,
+    sens_url: str | None,
+    outdir: Path,
+    *,
+    n_boot: int = 1000,
+) -> Path:
+    """Write ``report.md`` and its figures into ``outdir`` for the grid cube at ``url``: the
+    robust cube's answer and figures, the sensitivity cube's, or both when one is found
+    beside the other; its path."""
+    from .. import reproduction
+    from .reproduction import explanations
+
+    robust = load_robust(robust_url, n_boot) if robust_url else None
+    sens = load_sensitivity(sens_url) if sens_url else None
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    found = reproduction.find(url)
+    sections = [
+        ["# Robust design of the vibro-impact electro-mechanical system", ""],
+        render_answer(robust) if robust else [],
+        render_comparison(robust, sens, explanations(found) if found else None),
+        render_robust_figures(robust, outdir) if robust else [],
+        render_time_history(robust, outdir) if robust else [],
+        render_sensitivity(sens, outdir) if sens else [],
+        render_provenance([r.cube for r in (robust, sens) if r is not None]),
+        written(),
+    ]
+    path = outdir / "report.md"
+    path.write_text("\n".join(line for section in sections for line in section))
+    return path
+
+
+def render_answer(robust: RobustResults) -> list[str]:
+    """The optimum per case: J with its interval, E{pi_elec}, how sure, the paper's."""
+    ds = robust.cube.ds
+    md = [
+        "## The answer: the robust optimum per case",
+        "",
+        f"Maximise J = E{{Π_imp}} subject to E{{Π_elec}} ≤ {robust.c_elec:g} W over the "
+        f"{ds.sizes['stiffness_ratio']} × {ds.sizes['gap']} design grid, "
+        f"{ds.sizes['sample']} Monte Carlo samples per design (one for a case without "
+        "uncertainty).  J ± its 95% Monte Carlo interval; P(opt) is the probability that "
+        f"the design is the optimum when the samples are resampled ({robust.n_boot} "
+        "bootstrap replicates, all designs resampled together).  SE/gap is J's standard "
+        "error over its lead on the runner-up; paired SE/gap uses the standard error of the "
+        "per-sample difference instead, which is what counts with common random numbers "
+        "(the designs share their samples): well below 1 means the samples were enough "
+        "to tell the two apart.",
+        "",
+    ]
+    rows = []
+    for r in robust.optimum:
+        ci = f"{r.J:.0f} [{r.J_lo:.0f}, {r.J_hi:.0f}]" if r.found else "no admissible design"
+        rows.append(
+            [
+                r.case,
+                f"({fmt(r.stiffness_ratio, 'g')}, {fmt(r.gap, 'g')})",
+                ci,
+                fmt(r.E_pi_elec, ".3f"),
+                fmt(r.cov_pi_imp, ".3f"),
+                fmt(r.p_argmax, ".2f"),
+                fmt(r.se_over_gap, ".2f"),
+                fmt(r.paired_se_over_gap, ".2f"),
+                design(r.runner_up),
+                design(r.paper),
+                f"{r.n_failed}",
+            ]
+        )
+    header = [
+        "case",
+        "optimum (k_h1/m_h, g)",
+        "J (W) [95% CI]",
+        "E{Π_elec} (W)",
+        "δ_Πimp",
+        "P(opt)",
+        "SE/gap",
+        "paired SE/gap",
+        "runner-up",
+        "paper",
+        "failed runs",
+    ]
+    n_failed = sum(r.n_failed for r in robust.optimum)
+    return md + [
+        table(header, rows),
+        "",
+        f"Runs whose status is not OK are left out of every mean: {n_failed} of "
+        f"{int((ds['status'] >= 0).sum())} here.",
+        "",
+    ]
+
+
+def render_comparison(
+    robust: RobustResults | None,
+    sens: SensitivityResults | None,
+    explained: Mapping[str, str] | None,
+) -> list[str]:
+    """Our numbers beside the paper's, each row explained by the reproduction's
+    measurements when one has been run beside the cube (``pipeline.reproduction.find``)."""
+    comp = comparison_rows(
+        robust.optimum if robust else [], sens.maximum if sens else None, explained
+    )
+    if not comp:
+        return []
+    return [
+        "## Beside the paper",
+        "",
+        "Each difference explained by a measurement of the reproduction "
+        "(`scripts/reproduce_paper.py`, its reproduction.md beside the stores)."
+        if explained
+        else "No reproduction has been run beside these cubes.",
+        "",
+        table(
+            ["", "ours", "paper", "why they differ"],
+            [[c["what"], c["ours"], c["paper"], c["why"]] for c in comp],
+        ),
+        "",
+    ]
+
+
+def render_robust_figures(robust: RobustResults, outdir: Path) -> list[str]:
+    from .. import figures
+
+    ds = robust.cube.ds
+    figs = figures.fig8_9_cost_maps(ds, robust.c_elec, outdir, robust.optimum)
+    figs += figures.fig10to12_optimum_cuts(ds, robust.optimum, outdir)
+    return ["## The robust study (paper Figs. 8–12)", "", *images(figs)]
+
+
+def render_time_history(robust: RobustResults, outdir: Path) -> list[str]:
+    """The first case's optimum design (mean parameters) in time, solved with the cube's
+    solver settings."""
+    from .. import figures
+
+    first = next((r for r in robust.optimum if r.found), None)
+    if first is None:
+        return []
+    base = robust.cube.base
+    params = base.replace(k_h1=first.stiffness_ratio * base.m_h, gap=first.gap)
+    spec = robust.cube.spec
+    run = solver.simulate(params, spec=spec, record=True)
+    start = max(0.0, 0.9 * spec.T)
+    title = f"{first.case} optimum ({first.stiffness_ratio:g}, {first.gap:g})"
+    paths = figures.time_history(run, params, outdir, title=title, window=(start, start + 0.6))
+    return [
+        "## The optimum design in time",
+        "",
+        "Impacts shaded red, sliding phases green (mean parameters).",
+        "",
+        *images(paths),
+    ]
+
+
+def render_sensitivity(sens: SensitivityResults, outdir: Path) -> list[str]:
+    from .. import figures
+
+    m = sens.maximum
+    ds = sens.cube.ds
+    md = ["## The sensitivity sweep (paper Figs. 3–7)", ""]
+    if m["index"] is not None:
+        md += [
+            f"Largest π_imp: **{m['pi_imp']:.0f} W** (π_elec {m['pi_elec']:.3f} W) at "
+            f"m_c/m_h = {m['mass_ratio']:g}, k_h1/m_h = {m['stiffness_ratio']:g} "
+            f"rad²/s², g = {m['gap']:g} m, Δ = {m['eccentricity']:.4g} m "
+            f"({m['n_failed']} runs not OK, left out).  The paper: "
+            f"{paper_sensitivity_text()}.",
+            "",
+        ]
+        figs = [figures.fig3_sensitivity_map(ds, outdir)]
+        figs += figures.fig4to7_sensitivity_cuts(ds, outdir)
+        md += images(figs)
+    else:
+        md += [f"No run of this cube is OK ({m['n_failed']} not OK): nothing to draw.", ""]
+    return md

@@ -1,0 +1,133 @@
+"""What every renderer of the report package shares: the markdown helpers, a cube loaded
+with the configuration it records (``Cube``), and the provenance section."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import xarray as xr
+
+import solver
+
+from ..config import Config, ConfigError, load_recorded
+
+
+def open_cube(url: str) -> xr.Dataset:
+    return xr.open_zarr(url, consolidated=None)
+
+
+def fmt(x: Any, spec: str = ".1f") -> str:
+    return "–" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, spec)
+
+
+def table(header: list[str], rows: list[list[str]]) -> str:
+    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    out += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(out)
+
+
+@dataclass(frozen=True)
+class Cube:
+    """A cube loaded into memory, with the configuration it was made from (as given) and
+    what that configuration resolved to when the cube was computed."""
+
+    url: str
+    ds: xr.Dataset
+    config: Config
+
+    @property
+    def kind(self) -> str:
+        return self.config.sweep.kind
+
+    @property
+    def resolved(self) -> dict[str, Any]:
+        """The cube's ``result_config``: every value that decided its results, defaults
+        included, as they were when it was computed."""
+        return json.loads(self.ds.attrs["result_config"])
+
+    @property
+    def spec(self) -> solver.SolverSpec:
+        """The solver settings the cube was computed with (not today's defaults)."""
+        return solver.solver_spec(**self.resolved["solver"])
+
+    @property
+    def base(self) -> solver.Parameters:
+        """The base parameters the cube was computed with (not today's defaults)."""
+        return solver.Parameters(**self.resolved["sweep"]["fixed"])
+
+
+def recorded_config(attrs: Mapping[str, Any]) -> Config:
+    """The configuration a cube records (the ``config`` of its root attributes, or of a
+    Dataset's ``attrs``), as a typed ``Config``."""
+    attrs = getattr(attrs, "attrs", attrs)
+    try:
+        return load_recorded(json.loads(attrs["config"]))
+    except (KeyError, ValueError) as exc:  # ConfigError is a ValueError, as is bad JSON
+        raise ConfigError(f"the cube's recorded configuration cannot be read: {exc}") from None
+
+
+def load_cube(url: str) -> Cube:
+    ds = open_cube(url).load()
+    return Cube(url, ds, recorded_config(ds))
+
+
+def render_provenance(cubes: list[Cube]) -> list[str]:
+    md = ["## Provenance", ""]
+    for cube in cubes:
+        a = cube.ds.attrs
+        st = cube.ds["status"]
+        md += [
+            f"**{cube.kind} cube**: `{cube.url}`",
+            "",
+            table(
+                ["", ""],
+                [
+                    ["config hash", f"`{a.get('config_hash', '?')[:16]}`"],
+                    ["code version", f"`{a.get('code_version', '?')}`"],
+                    ["package version", a.get("package_version", "?")],
+                    ["git commit", f"`{a.get('git_commit', '?')}`"],
+                    ["runs (not OK)", f"{int((st >= 0).sum())} ({int((st > 0).sum())})"],
+                    ["compute time", f"{fmt(a.get('compute_seconds'))} s over the workers"],
+                    ["last run's wall time", f"{fmt(a.get('wall_seconds'))} s"],
+                    ["impact power", a.get("impact_power", "?")],
+                ],
+            ),
+            "",
+            "<details><summary>resolved configuration (what decided the results)</summary>",
+            "",
+            "```json",
+            json.dumps(cube.resolved, indent=2),
+            "```",
+            "</details>",
+            "",
+            "<details><summary>configuration as given</summary>",
+            "",
+            "```json",
+            json.dumps(json.loads(a["config"]), indent=2),
+            "```",
+            "</details>",
+            "",
+        ]
+    return md
+
+
+def design(point: tuple[float, float] | None) -> str:
+    return "–" if point is None else f"({point[0]:g}, {point[1]:g})"
+
+
+def images(paths: list[Path]) -> list[str]:
+    return [f"![{p.stem}]({p.name})\n" for p in paths]
+
+
+def written() -> list[str]:
+    """The report's last line."""
+    return [
+        f"_Written {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC by `python -m pipeline`._",
+        "",
+    ]

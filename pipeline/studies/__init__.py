@@ -1,0 +1,66 @@
+"""The study registry: each kind of study is one module of this package, behind the one
+store layer (``pipeline.store``), the one executor (``pipeline.execute``) and the one
+report package (``pipeline.report``).
+
+A study says what its kind must say (``Study``): its configuration class, its layout (the
+plan of its runs), the runs of a task, its decisions, its summary and its report.  The
+entry point chooses the study once, from the configuration's class (``study_of``) or
+from what a cube records (``study_of_cube``); no module outside this package asks which
+kind a sweep is.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from .. import store
+from ..config import SweepConf
+from .adaptive import ADAPTIVE
+from .base import Study
+from .robust import ROBUST
+from .sensitivity import SENSITIVITY
+
+STUDIES: dict[type[SweepConf], Study] = {s.conf: s for s in (ROBUST, SENSITIVITY, ADAPTIVE)}
+BY_KIND: dict[str, Study] = {s.conf.kind: s for s in STUDIES.values()}  # type: ignore[misc]
+
+
+def study_of(sweep: SweepConf) -> Study:
+    """The study of a loaded sweep configuration."""
+    return STUDIES[type(sweep)]
+
+
+def study_of_cube(url: str) -> Study:
+    """The study that made the cube at ``url``, from the configuration it records;
+    ``StoreError`` for a store that records none this pipeline knows."""
+    try:
+        kind = json.loads(store.root_attrs(url)["result_config"])["sweep"]["kind"]
+        return BY_KIND[kind]
+    except (KeyError, TypeError, ValueError):
+        raise store.StoreError(
+            f"`store` {url!r} is not a cube made by this pipeline; there is nothing to report"
+        ) from None
+
+
+def make_plan(sweep: SweepConf):
+    """The plan of a loaded sweep configuration: its study's layout."""
+    return study_of(sweep).plan(sweep)
+
+
+def write_report(url: str, report_dir: Path | None = None) -> Path:
+    """The report of the cube at ``url`` (beside it unless ``report_dir``)."""
+    return study_of_cube(url).report(url, report_dir or store.report_dir_for(url))
+
+
+__all__ = [
+    "ADAPTIVE",
+    "BY_KIND",
+    "ROBUST",
+    "SENSITIVITY",
+    "STUDIES",
+    "Study",
+    "make_plan",
+    "study_of",
+    "study_of_cube",
+    "write_report",
+]

@@ -1,0 +1,106 @@
+"""The adaptive study (docs/ADAPTIVE.md): rounds of runs and decisions on a lattice of
+designs refined around the survivors, until the optimum per case is certified to the
+target probability of correct selection or the budget is spent.  The procedure is
+``pipeline.adaptive``; this is its job, summary and report."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+from .. import adaptive, store
+from ..config import AdaptiveSweep, Config
+from ..execute import StoreWriteFailed, open_executor
+from ..job import BlocksFailed, Interrupted, check_report_dir, say, write_report
+from .base import Study, companion
+
+
+class AdaptiveStudy(Study):
+    conf = AdaptiveSweep
+
+    def plan(self, sweep: AdaptiveSweep) -> adaptive.Procedure:
+        return adaptive.make_procedure(sweep)
+
+    def run(self, cfg: Config) -> int:
+        t_start = time.perf_counter()
+        procedure = self.plan(cfg.sweep)
+        url = store.normalize(cfg.store_path())
+        if cfg.report:
+            check_report_dir(url, cfg)
+        with store.exclusive(url):
+            store.check_usable(url, cfg, overwrite=cfg.overwrite)  # refusals before the cluster
+            return self._run(cfg, procedure, url, t_start)
+
+    def _run(self, cfg: Config, procedure: adaptive.Procedure, url: str, t_start: float) -> int:
+        try:
+            with open_executor(cfg.cluster, announce=say) as executor:  # no store before it
+                cube, origin = store.open_cube(url, procedure, cfg, cfg.overwrite)
+                if origin == "remade":
+                    print(
+                        f"the store at {url} was left before its template was complete "
+                        "(nothing had been computed): making it anew"
+                    )
+                if cube.damage:
+                    print(f"{cube.describe_damage()}: computing again")
+                print(f"store: {url} ({origin})")
+                print(
+                    f"plan: adaptive study, cases {', '.join(n for n, _ in procedure.cases)}; "
+                    f"{len(procedure.lattice.start())} starting designs, "
+                    f"{procedure.lattice.levels} refinement levels, delta "
+                    f"{cfg.sweep.indifference:g} W, target PCS {cfg.sweep.pcs:g}, budget "
+                    f"{procedure.max_runs} runs per case, at most {len(procedure.schedule)} rounds"
+                )
+                sys.stdout.flush()
+                runs = adaptive.Runs(procedure, cube, executor, cfg.spec)
+                cases = adaptive.run_rounds(procedure, runs, say=say, on_round=cube.write_state)
+            optimum = {c.name: adaptive.answer(procedure, c) for c in cases}
+            cube.root.attrs["optimum"] = json.dumps({n: a.as_dict() for n, a in optimum.items()})
+            cube.root.attrs["wall_seconds"] = time.perf_counter() - t_start
+            store.finalize(url)
+        except KeyboardInterrupt:
+            raise Interrupted(
+                f"interrupted: the runs computed so far are in {url}; run the same command "
+                "again to resume"
+            ) from None
+        except adaptive.RoundFailed as exc:
+            raise BlocksFailed(
+                f"{exc}; the runs so far are kept: run the same command again to resume"
+            ) from None
+        except (store.StoreWriteError, OSError) as exc:  # a full disk, the store gone
+            failed = StoreWriteFailed("the adaptive cube", exc)
+            failed.args = (
+                f"{failed}; the runs stored before it are kept: make room (or fix the store) "
+                "and run the same command again",
+            )
+            raise failed from None
+        adaptive.print_answer(optimum, cfg.sweep)
+        if cfg.report:
+            print(f"report: {write_report(self, url, cfg)}")
+        print(f"wall time {time.perf_counter() - t_start:.1f} s")
+        return 0
+
+    def check(self, url: str) -> None:
+        store.check_adaptive(url)
+
+    def summarise(self, url: str) -> None:
+        from ..report import recorded_config
+
+        attrs = store.root_attrs(url)
+        if "optimum" not in attrs:
+            print(f"adaptive cube: {url} is unfinished: run the same study again to resume it")
+            return
+        sweep = recorded_config(attrs).sweep
+        adaptive.print_answer(adaptive.answers(attrs["optimum"]), sweep)
+
+    def report(self, url: str, outdir: Path) -> Path:
+        """The adaptive report, beside the grid study's optimum if a robust cube made with
+        the same solver settings is beside it."""
+        from ..report import adaptive as render
+        from .robust import ROBUST
+
+        return render.write(url, companion(url, ROBUST), outdir)
+
+
+ADAPTIVE = AdaptiveStudy()

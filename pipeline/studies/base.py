@@ -1,0 +1,75 @@
+"""What a kind of study must say (``Study``), and what finds a finished cube of a kind
+beside another (``companion``)."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+from pathlib import Path
+from typing import Any, ClassVar
+
+from .. import store
+from ..config import Config, SweepConf
+
+
+class Study:
+    """A kind of study: its configuration class, its layout (``plan``), its job (``run``:
+    the runs of its tasks and its decisions), its summary and its report."""
+
+    conf: ClassVar[type[SweepConf]]
+
+    @property
+    def kind(self) -> str:
+        return str(self.conf.kind)
+
+    def plan(self, sweep: SweepConf) -> Any:
+        """The layout of the study's cube and of its runs."""
+        raise NotImplementedError
+
+    def run(self, cfg: Config) -> int:
+        """The job: open the store, compute what it lacks, decide, record, summarise and
+        report; the exit code."""
+        raise NotImplementedError
+
+    def check(self, url: str) -> None:
+        """Raise ``StoreError``, naming what, if the finished cube at ``url`` is not as
+        written (read-only: before a report)."""
+        raise NotImplementedError
+
+    def reading(self, url: str) -> contextlib.AbstractContextManager:
+        """What turns a failed read of the cube into a ``StoreError`` naming the damage
+        (nothing, unless the study has its way to name it)."""
+        return contextlib.nullcontext()
+
+    def summarise(self, url: str) -> None:
+        """Print the cube's counts and its answer."""
+        raise NotImplementedError
+
+    def report(self, url: str, outdir: Path) -> Path:
+        """Write ``report.md`` and its figures into ``outdir``; its path."""
+        raise NotImplementedError
+
+    def __repr__(self) -> str:
+        return f"<{self.kind} study>"
+
+
+def companion(url: str, study: Study) -> str | None:
+    """A finished cube of ``study`` beside ``url`` (same directory) computed with the same
+    solver settings, the newest if several: a report then includes it."""
+    here = Path(store.normalize(url))
+    if "://" in url or not here.parent.is_dir():
+        return None
+    mine = json.loads(store.root_attrs(url)["result_config"])["solver"]
+    found = []
+    for cand in here.parent.glob(f"{study.kind}*.zarr"):
+        try:
+            rc = json.loads(store.root_attrs(str(cand))["result_config"])
+            if rc["sweep"]["kind"] != study.kind or rc["solver"] != mine:
+                continue
+            if not store.done_flags(str(cand)).all():
+                continue
+            study.check(str(cand))  # its chunks as recorded, or it is left out
+        except Exception:  # noqa: BLE001, S112 - not a cube, an unfinished or an older one
+            continue
+        found.append((cand.stat().st_mtime, str(cand)))
+    return max(found)[1] if found else None

@@ -1,0 +1,55 @@
+"""The robust study (docs/MODEL.md section 8): every design of the grid at ``samples``
+samples per uncertainty case; its decision is the optimum per case."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..config import RobustSweep
+from ..plan import Plan, grid_plan, robust_coords, robust_runs
+from .base import companion
+from .grid import GridStudy
+
+SAMPLED = ("k_h1", "k_i", "c_i")  # the sampled inputs stored beside the results
+
+
+class RobustStudy(GridStudy):
+    conf = RobustSweep
+
+    def plan(self, sweep: RobustSweep) -> Plan:
+        return grid_plan(
+            sweep,
+            robust_coords(sweep),
+            robust_runs,
+            sampled=SAMPLED,
+            cases=tuple(sweep.selected_cases().items()),
+            seed=sweep.seed,
+            common_random_numbers=bool(sweep.common_random_numbers),
+        )
+
+    def print_answer(self, ds) -> None:
+        from ..analysis import robust_optimum
+        from ..report import recorded_config
+
+        c_elec = recorded_config(ds).sweep.c_elec
+        print(f"optimum per case, E{{pi_elec}} <= {c_elec:g} W:")
+        print(
+            f"  {'case':<14} {'k_h1/m_h':>9} {'g (m)':>7} {'J = E{pi_imp} (W)':>18} "
+            f"{'E{pi_elec} (W)':>14} {'paper':>15}"
+        )
+        for r in robust_optimum(ds, c_elec):
+            paper = "" if r.paper is None else f"({r.paper[0]:g}, {r.paper[1]:g})"
+            print(
+                f"  {r.case:<14} {r.stiffness_ratio:9g} {r.gap:7g} {r.J:18.1f} "
+                f"{r.E_pi_elec:14.3f} {paper:>15}"
+            )
+
+    def report(self, url: str, outdir: Path) -> Path:
+        """The robust report, with the sensitivity sweep's if one is beside it."""
+        from ..report import grid
+        from .sensitivity import SENSITIVITY
+
+        return grid.write(url, url, companion(url, SENSITIVITY), outdir)
+
+
+ROBUST = RobustStudy()
