@@ -90,7 +90,7 @@ MAX_ROUNDS = 10_000  # rounds the schedule may hold
 
 
 def make_procedure(sweep: AdaptiveSweep) -> Procedure:
-    """The study of a validated configuration; ``ConfigError`` if its lattice or its
+    """The procedure of a validated configuration; ``ConfigError`` if its lattice or its
     schedule would be absurdly large (checked before anything is allocated)."""
     lattice = make_lattice(sweep.stiffness_ratio, sweep.gap, sweep.refine_levels, sweep.box)
     points = lattice.stiffness.size * lattice.gap.size
@@ -363,6 +363,7 @@ class Runs:
         out = {v.name: np.full(total, v.fill, dtype=v.dtype) for v in cubes.RESULTS}
         out.update({k: flat[k] for k in ("k_h1", "k_i", "c_i")})
         unstored: list[int] = []
+        accepted: set[int] = set()
 
         def flush() -> None:
             if unstored:
@@ -376,6 +377,7 @@ class Runs:
             if isinstance(res, BaseException):
                 raise res
             i = task[0]
+            accepted.add(i)
             for name in RESULT_NAMES:
                 out[name][edges[i] : edges[i + 1]] = res[name]
             unstored.append(i)
@@ -386,8 +388,10 @@ class Runs:
         finished = self.executor.map(fn, tasks, method=self.spec.method)
         try:
             record(finished, accept, flush, FLUSH_SECONDS)
-        except (KeyboardInterrupt, SystemExit):
-            raise
+            if len(accepted) < len(tasks):  # never so with our executors: a bug, told
+                raise RuntimeError(
+                    f"the executor returned {len(accepted)} of {len(tasks)} tasks' results"
+                )
         except cubes.StoreError:  # a lost lease: its own line
             raise
         except OSError as exc:  # the store's write (a full disk, ...)

@@ -536,7 +536,6 @@ SWEEPS: dict[str, type[SweepConf]] = {
     c.kind: c  # type: ignore[misc] - each class's default kind
     for c in (RobustSweep, SensitivitySweep, AdaptiveSweep)
 }
-SWEEP_KINDS = tuple(SWEEPS)
 
 
 @dataclass

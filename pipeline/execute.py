@@ -24,6 +24,7 @@ import dataclasses
 import functools
 import logging
 import time
+import uuid
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from typing import Any, Protocol, TypeVar
@@ -179,14 +180,15 @@ TaskFn = Callable[[list[T]], list[Any]]  # a task: its items' outcomes, in order
 
 
 class Executor(Protocol):
-    """Runs tasks: ``map(fn, items, method=, seconds=)`` applies ``fn`` to groups of the
-    items and yields ``(item, outcome)`` for each item as its task finishes (the outcome
-    is what ``fn`` returned for it, or the exception the task raised), and ``None`` when a
-    second has passed with nothing finished.  ``fn`` returns one outcome per item, in
-    order; a shorter list leaves the rest for another task.  ``method``: the kernels to
-    load first.  ``seconds``: how long a task should last (several items a task, as many
-    as ``TaskSizer`` finds; from what ``seconds_of`` says each outcome took), or None for
-    one item per task.  Stopping the iteration cancels what is in flight."""
+    """Runs tasks: ``map(fn, items, method=, grouped=, seconds_of=)`` applies ``fn`` to
+    groups of the items and yields ``(item, outcome)`` for each item as its task finishes
+    (the outcome is what ``fn`` returned for it, or the exception the task raised), and
+    ``None`` when a second has passed with nothing finished.  ``fn`` returns one outcome
+    per item, in order; a shorter list leaves the rest for another task.  ``method``: the
+    kernels to load first (once per executor and method).  ``grouped``: a task takes as
+    many items as last about ``task_seconds()`` (``TaskSizer``, from the seconds
+    ``seconds_of`` reads in each outcome); otherwise one item a task.  Closing the
+    iteration early cancels what is in flight."""
 
     def map(
         self,
@@ -304,7 +306,10 @@ def _outcomes(fn: TaskFn, group: list) -> list[Any]:
 
 
 class SerialExecutor:
-    """Run the tasks one after the other in this process."""
+    """Run the tasks one after the other in this process, one item a task."""
+
+    def __init__(self) -> None:
+        self.warmed: set[str] = set()
 
     def map(
         self,
@@ -316,12 +321,15 @@ class SerialExecutor:
         seconds_of: Callable[[Any], float | None] = lambda outcome: None,
     ) -> Iterator[Finished]:
         queue = collections.deque(items)
-        if queue:  # nothing to compute: nothing to compile
+        if queue and method not in self.warmed:  # nothing to compute: nothing to compile
             warm_kernels(method)
+            self.warmed.add(method)
         while queue:
-            group = [queue.popleft()]
-            results = _outcomes(fn, group)
-            yield group[0], results[0]
+            item = queue.popleft()
+            results = _outcomes(fn, [item])
+            if not results:  # it stopped before the item (a failed write): it is told so
+                results = [RuntimeError("the task returned no outcome")]
+            yield item, results[0]
 
 
 class DaskExecutor:
@@ -343,6 +351,7 @@ class DaskExecutor:
         self.warm_first = warm
         self.say = say
         self.loader = loader  # what loads the kernels in a worker
+        self.warmed: set[str] = set()  # the methods whose kernels the workers have loaded
 
     def warm(self, method: str) -> None:
         """Compile here first (numba's on-disk cache is then warm, and no two workers
@@ -378,10 +387,11 @@ class DaskExecutor:
         queue = collections.deque(items)
         if not queue:  # nothing to compute: nothing to compile
             return
-        if self.warm_first:
+        if self.warm_first and method not in self.warmed:
             self.warm(method)
-            self.warm_first = False
+            self.warmed.add(method)
         futures: dict[Any, list] = {}
+        name = getattr(fn, "func", fn).__name__  # a partial's function names its tasks
         slots = self.slots()
         sizer = TaskSizer(task_seconds(slots // 2))
         checked = time.monotonic()
@@ -391,7 +401,7 @@ class DaskExecutor:
             if n:
                 group = [queue.popleft() for _ in range(n)]
                 f = self.client.submit(
-                    fn, group, pure=False, retries=self.retries, key=f"task-{time.time_ns()}"
+                    fn, group, pure=False, retries=self.retries, key=f"{name}-{uuid.uuid4().hex}"
                 )
                 futures[f] = group
 

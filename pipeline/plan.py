@@ -46,7 +46,7 @@ class Plan:
     its runs: the base parameters, the study's function that gives a block's runs and,
     for a study under uncertainty, the cases and the sampling."""
 
-    kind: str  # the study's name: a label of messages and of the cube's title
+    kind: str  # the study's name: in messages, the cube's title and its format
     dims: tuple[str, ...]
     coords: dict[str, np.ndarray]
     chunks: tuple[int, ...]
@@ -132,6 +132,28 @@ def grid_plan(
         if n_runs:
             blocks.append(Block(len(blocks), region, n_runs))
     return dataclasses.replace(plan, blocks=tuple(blocks))
+
+
+SAMPLED = ("k_h1", "k_i", "c_i")  # the sampled inputs a robust cube stores
+
+
+def robust_plan(sweep: RobustSweep) -> Plan:
+    """The robust cube: every design at the samples of each case (one for a case without
+    uncertainty), the draws keyed by the seed."""
+    return grid_plan(
+        sweep,
+        robust_coords(sweep),
+        robust_runs,
+        sampled=SAMPLED,
+        cases=tuple(sweep.selected_cases().items()),
+        seed=sweep.seed,
+        common_random_numbers=bool(sweep.common_random_numbers),
+    )
+
+
+def sensitivity_plan(sweep: SensitivitySweep) -> Plan:
+    """The sensitivity cube: one deterministic run at every point of the four grids."""
+    return grid_plan(sweep, sensitivity_coords(sweep), sensitivity_runs)
 
 
 def _count_runs(plan: Plan, region: tuple[slice, ...]) -> int:

@@ -661,6 +661,27 @@ def _with_executor(monkeypatch, executor) -> None:
     monkeypatch.setattr(study, "open_executor", fake)
 
 
+class LosesOne(OutOfOrder):
+    """An executor that never returns the last task's results."""
+
+    def map(self, fn, items, *, method, grouped=False, seconds_of=None):
+        for item in list(items)[:-1]:
+            yield item, fn([item])[0]
+
+
+def test_an_executor_that_loses_a_result_is_an_error_not_a_missing_run(
+    tmp_path, monkeypatch, cli_run
+):
+    """Runs the executor never returned are not taken for failed runs: the round fails,
+    naming it, and what was returned is kept."""
+    _with_executor(monkeypatch, LosesOne())
+    url = tmp_path / "lost.zarr"
+    out = cli_run(*SMALL, "cluster=serial", f"store={url}")
+    assert out.returncode == 1, out.stderr
+    assert "the executor returned" in out.stderr and "tasks' results" in out.stderr
+    assert (zarr.open_group(str(url), mode="r")["status"][:] >= 0).sum() > 0
+
+
 @pytest.mark.parametrize("stop_after", [1, 5, 40])
 def test_runs_stored_out_of_order_and_in_parts_resume_to_the_same_answer(
     tmp_path, monkeypatch, small_reference, stop_after

@@ -11,6 +11,8 @@ from pathlib import Path
 
 import pytest
 
+from pipeline.config import SWEEPS
+
 ROOT = Path(__file__).resolve().parents[1]
 HEAVY = {"dask", "distributed", "zarr", "xarray", "fsspec", "matplotlib", "tqdm", "dask_jobqueue"}
 CONFIGURATION = {"hydra", "omegaconf"}
@@ -35,6 +37,7 @@ PIPELINE = {
     "studies": {  # a package: the study registry, the one place that knows the kinds
         "adaptive",
         "analysis",
+        "cluster",
         "config",
         "execute",
         "job",
@@ -149,7 +152,7 @@ def test_what_an_import_loads(module, forbidden):
     assert not loaded & forbidden, f"import {module} loads {sorted(loaded & forbidden)}"
 
 
-SWEEP_KINDS = {"robust", "sensitivity", "adaptive"}
+SWEEP_KINDS = set(SWEEPS)
 CLUSTER_KINDS = {"local", "address", "slurm", "serial", "CLUSTER_KINDS"}
 
 

@@ -294,6 +294,16 @@ def test_an_earlier_format_is_refused_not_resumed(finished, cli_run):
     assert again.returncode == 0 and "found 0 of 9 blocks done" in again.stdout
 
 
+def test_an_earlier_format_is_told_before_its_configuration_is_read(finished, cli_run):
+    import zarr
+
+    root = zarr.open_group(str(finished), mode="r+", use_consolidated=False)
+    root.attrs["format"] = "vibro-impact-rdo cube v1"
+    root.attrs["config"] = '{"sweep": {"kind": "robust", "no such key": 1}}'
+    report = cli_run("action=report", f"store={finished}")
+    assert report.returncode == 2 and "a cube of an earlier format" in report.stderr
+
+
 def test_progress_lines_in_a_log():
     lines: list[str] = []
     now = [0.0]

@@ -71,10 +71,14 @@ def write(
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     found = reproduction.find(url)
+    try:
+        why = explanations(found) if found else None
+    except (KeyError, TypeError, ValueError, IndexError):  # a reproduction of other code
+        why = None
     sections = [
         ["# Robust design of the vibro-impact electro-mechanical system", ""],
         render_answer(robust) if robust else [],
-        render_comparison(robust, sens, explanations(found) if found else None),
+        render_comparison(robust, sens, why),
         render_robust_figures(robust, outdir) if robust else [],
         render_time_history(robust, outdir) if robust else [],
         render_sensitivity(sens, outdir) if sens else [],

@@ -41,7 +41,7 @@ from .schema import (
     SAMPLED,
     Variable,
     _codecs,
-    format_of,
+    check_format,
     provenance,
     variable_attrs,
 )
@@ -389,21 +389,12 @@ def check_whole(url: str, plan: Plan) -> None:
     """Raise ``StoreError``, naming the files, if a block the grid cube at ``url`` (made for
     ``plan``) records as done is not in the store as it was written (one listing per
     variable)."""
-    attrs = root_attrs(url)
-    if "config" not in attrs:
-        return
-    if attrs.get("format") != format_of(plan.kind):
-        raise StoreError(
-            f"`store` {url!r} is a cube of an earlier format "
-            f"({attrs.get('format')!r}; this pipeline reads {format_of(plan.kind)!r}); "
-            "report it with the version that made it, or compute it anew with "
-            "overwrite=true"
-        )
+    check_format(url, plan.kind)
     record = read_record(url, len(plan.blocks))
     if record is None:
         raise StoreError(_record_damaged(url, "it is missing"))
     damage = verify(url, plan, record)  # the metadata first: damaged, it is named
-    if coords := coordinate_damage(url, plan, _recorded_config(attrs)):
+    if coords := coordinate_damage(url, plan, _recorded_config(root_attrs(url))):
         raise StoreError(
             f"`store` {url!r}: {describe_coordinates(coords)}; run the same sweep again "
             "(not action=report) to write them again"

@@ -13,7 +13,7 @@ import solver
 
 from .. import provenance as prov
 from ..config import Config
-from .base import FAMILY
+from .base import FAMILY, StoreError, root_attrs
 
 # v3: the format names the kind of cube; every chunk of every kind checksummed
 VERSION = "v3"
@@ -60,6 +60,18 @@ COORD_ATTRS = {
     "mass_ratio": ("1", "m_c / m_h"),
     "eccentricity": ("m", "pin eccentricity Delta"),
 }
+
+
+def check_format(url: str, kind: str) -> None:
+    """Raise ``StoreError`` unless the cube at ``url`` is of this pipeline's format for a
+    study of ``kind`` (read-only: before a report)."""
+    have = root_attrs(url).get("format")
+    if have != format_of(kind):
+        raise StoreError(
+            f"`store` {url!r} is a cube of an earlier format or of another kind ({have!r}; "
+            f"this pipeline reads {format_of(kind)!r}); report it with the version that made "
+            "it, or compute it anew with overwrite=true"
+        )
 
 
 def variable_attrs(v: Variable) -> dict[str, Any]:

@@ -2,8 +2,9 @@
 store layer (``pipeline.store``), the one executor (``pipeline.execute``) and the one
 report package (``pipeline.report``).
 
-A study says what its kind must say (``Study``): its configuration class, its layout (the
-plan of its runs), the runs of a task, its decisions, its summary and its report.  The
+A study says what its kind must say (``Study``): its configuration class, its layout
+(``plan``: the cube, and the runs of each task), its job (``run``: the tasks and the
+decisions), its checks, its summary and its report.  The
 entry point chooses the study once, from the configuration's class (``study_of``) or
 from what a cube records (``study_of_cube``); no module outside this package asks which
 kind a sweep is.

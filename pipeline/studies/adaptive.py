@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 from .. import adaptive, store
+from ..cluster import ClusterError
 from ..config import AdaptiveSweep, Config
 from ..execute import StoreWriteFailed, open_executor
 from ..job import BlocksFailed, Interrupted, check_report_dir, say, write_report
@@ -65,6 +66,8 @@ class AdaptiveStudy(Study):
                 "again to resume"
             ) from None
         except adaptive.RoundFailed as exc:
+            if isinstance(exc.__cause__, ClusterError):  # the cluster cannot go on: exit 2
+                raise exc.__cause__ from None
             raise BlocksFailed(
                 f"{exc}; the runs so far are kept: run the same command again to resume"
             ) from None
@@ -82,6 +85,7 @@ class AdaptiveStudy(Study):
         return 0
 
     def check(self, url: str) -> None:
+        store.check_format(url, self.kind)
         store.check_adaptive(url)
 
     def summarise(self, url: str) -> None:

@@ -75,10 +75,18 @@ class GridStudy(Study):
         return 0
 
     def recorded_plan(self, url: str) -> Plan:
-        """The plan of the configuration the cube at ``url`` records."""
-        return self.plan(load_recorded(json.loads(store.root_attrs(url)["config"])).sweep)
+        """The plan of the configuration the cube at ``url`` records (``StoreError`` if it
+        records none that can be read)."""
+        try:
+            return self.plan(load_recorded(json.loads(store.root_attrs(url)["config"])).sweep)
+        except (KeyError, ValueError) as exc:  # ConfigError is a ValueError, as is bad JSON
+            raise store.StoreError(
+                f"`store` {url!r}: its recorded configuration cannot be read ({exc}); "
+                "compute it anew with overwrite=true"
+            ) from None
 
     def check(self, url: str) -> None:
+        store.check_format(url, self.kind)  # an earlier format is told before its config
         store.check_whole(url, self.recorded_plan(url))
 
     def reading(self, url: str):

@@ -6,26 +6,16 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..config import RobustSweep
-from ..plan import Plan, grid_plan, robust_coords, robust_runs
+from ..plan import Plan, robust_plan
 from .base import companion
 from .grid import GridStudy
-
-SAMPLED = ("k_h1", "k_i", "c_i")  # the sampled inputs stored beside the results
 
 
 class RobustStudy(GridStudy):
     conf = RobustSweep
 
     def plan(self, sweep: RobustSweep) -> Plan:
-        return grid_plan(
-            sweep,
-            robust_coords(sweep),
-            robust_runs,
-            sampled=SAMPLED,
-            cases=tuple(sweep.selected_cases().items()),
-            seed=sweep.seed,
-            common_random_numbers=bool(sweep.common_random_numbers),
-        )
+        return robust_plan(sweep)  # what it computes is decided there (the code version)
 
     def print_answer(self, ds) -> None:
         from ..analysis import robust_optimum

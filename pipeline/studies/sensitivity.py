@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..config import SensitivitySweep
-from ..plan import Plan, grid_plan, sensitivity_coords, sensitivity_runs
+from ..plan import Plan, sensitivity_plan
 from .base import companion
 from .grid import GridStudy
 
@@ -15,7 +15,7 @@ class SensitivityStudy(GridStudy):
     conf = SensitivitySweep
 
     def plan(self, sweep: SensitivitySweep) -> Plan:
-        return grid_plan(sweep, sensitivity_coords(sweep), sensitivity_runs)
+        return sensitivity_plan(sweep)  # what it computes is decided there (the code version)
 
     def print_answer(self, ds) -> None:
         from ..analysis import paper_sensitivity_text, sensitivity_maximum
