@@ -462,15 +462,15 @@ def adaptive_rounds(ds: xr.Dataset, outdir: Path) -> Path:
 # --- the reproduction (scripts/reproduce_paper.py) ------------------------------------------
 
 
-def reproduction_figures(found: dict, results: Path, outdir: Path, closest: str) -> list[Path]:
+def reproduction_figures(found, results: Path, outdir: Path, closest: str) -> list[Path]:
     """The reproduction's figures: the Fig. 3 plane under each variant, the cost maps
     under the corrected model and the variant closest to the paper, and the sensitivity
     maximum of every variant beside the paper's."""
     from .analysis import PAPER_SENSITIVITY_MAX
 
-    labels = {v["name"]: v["label"] for v in found["variants"]}
-    names = list(labels)
-    meas = found["measured"]
+    labels = found.labels  # a pipeline.reproduction.Reproduction
+    names = found.names
+    meas = found.measured
     p = PAPER_SENSITIVITY_MAX
     paths = []
     with style():
@@ -480,7 +480,7 @@ def reproduction_figures(found: dict, results: Path, outdir: Path, closest: str)
             rows, cols, figsize=(4.2 * cols, 3.4 * rows), squeeze=False, layout="constrained"
         )
         for ax, n in zip(axes.flat, names, strict=False):
-            ds = xr.open_zarr(str(results / meas[n]["stores"]["sensitivity"]), consolidated=None)
+            ds = xr.open_zarr(str(results / meas[n].stores["sensitivity"]), consolidated=None)
             plane = (
                 ds["pi_imp"]
                 .where(ds["status"] == 0)
@@ -495,8 +495,8 @@ def reproduction_figures(found: dict, results: Path, outdir: Path, closest: str)
                 cmap="viridis",
             )
             fig.colorbar(mesh, ax=ax, label=LABELS["pi_imp"])
-            top = meas[n]["sensitivity"]["plane"]
-            _star(ax, top["argmax"][1], top["argmax"][0], f"max {top['pi_imp']:,.0f} W")
+            top = meas[n].sensitivity.plane
+            _star(ax, top.argmax[1], top.argmax[0], f"max {top.pi_imp:,.0f} W")
             ax.plot(
                 p["gap"] * 1e3, p["stiffness_ratio"], "wo", ms=8, mfc="none", mew=1.5, label="paper"
             )
@@ -518,7 +518,7 @@ def reproduction_figures(found: dict, results: Path, outdir: Path, closest: str)
             len(shown), len(cases), figsize=size, squeeze=False, layout="constrained"
         )
         for row, n in zip(axes, shown, strict=True):
-            ds = xr.open_zarr(str(results / meas[n]["stores"]["robust"]), consolidated=None)
+            ds = xr.open_zarr(str(results / meas[n].stores["robust"]), consolidated=None)
             st = robust_statistics(ds)
             for ax, case in zip(row, cases, strict=True):
                 s = st.sel(case=case)
@@ -528,9 +528,9 @@ def reproduction_figures(found: dict, results: Path, outdir: Path, closest: str)
                 mesh = ax.pcolormesh(g, k, j, shading="nearest", cmap="viridis")
                 if np.nanmax(e) > 6.0:
                     ax.contourf(g, k, e, levels=[6.0, np.inf], colors="none", hatches=["///"])
-                r = meas[n]["robust"][case]
-                if r.get("found"):
-                    _star(ax, r["ours"][1], r["ours"][0], f"optimum {r['J']:,.0f} W")
+                r = meas[n].robust[case]
+                if r.found:
+                    _star(ax, r.ours[1], r.ours[0], f"optimum {r.J:,.0f} W")
                 pk, pg = PAPER_OPTIMUM[case]
                 ax.plot(pg * 1e3, pk, "wo", ms=8, mfc="none", mew=1.5, label="paper")
                 ax.set(
@@ -546,7 +546,7 @@ def reproduction_figures(found: dict, results: Path, outdir: Path, closest: str)
 
         fig, ax = plt.subplots(figsize=(6.4, 4.4))
         for i, n in enumerate(names):
-            m = meas[n]["sensitivity"]["max"]
+            m = meas[n].sensitivity.max
             ax.plot(m["pi_imp"], m["pi_elec"], "o", color=f"C{i}", ms=8, label=labels[n])
         ax.plot(p["pi_imp"], p["pi_elec"], "k*", ms=14, label="paper")
         ax.set(

@@ -4,7 +4,6 @@ figures, the reuse of finished stores, and the main report's explanations from i
 
 from __future__ import annotations
 
-import json
 import shutil
 import subprocess
 import sys
@@ -81,7 +80,8 @@ def reproduced(tmp_path_factory):
 def test_the_reproduction_writes_every_published_number_with_its_measurement(reproduced):
     results, out = reproduced
     md = (results / "reproduction" / "reproduction.md").read_text()
-    found = json.loads((results / R.JSON_NAME).read_text())
+    found = R.Reproduction.from_json((results / R.JSON_NAME).read_text())
+    assert R.Reproduction.from_json(found.to_json()) == found  # the record round-trips
     for row in (
         "sensitivity maximum π_imp",
         "its location",
@@ -100,8 +100,8 @@ def test_the_reproduction_writes_every_published_number_with_its_measurement(rep
     for title, text in why.items():
         assert any(ch.isdigit() for ch in text), title  # every sentence has its number
         assert text in md
-    assert found["closest"]["sensitivity"] in ("corrected", "printed_rail")
-    assert found["rk4"]["variant"] in ("corrected", "printed_rail")
+    assert found.closest["sensitivity"] in ("corrected", "printed_rail")
+    assert found.rk4.variant in ("corrected", "printed_rail")
     for name in ("repro_fig3_planes", "repro_cost_maps", "repro_sensitivity_maxima"):
         png = results / "reproduction" / f"{name}.png"
         assert png.stat().st_size > 10_000 and f"({name}.png)" in md
@@ -109,9 +109,9 @@ def test_the_reproduction_writes_every_published_number_with_its_measurement(rep
     # the measured values are the cubes': the corrected sensitivity maximum, recomputed
     import xarray as xr
 
-    stores = found["measured"]["corrected"]["stores"]
+    stores = found.measured["corrected"].stores
     ds = xr.open_zarr(results / stores["sensitivity"])
-    assert found["measured"]["corrected"]["sensitivity"]["max"]["pi_imp"] == pytest.approx(
+    assert found.measured["corrected"].sensitivity.max["pi_imp"] == pytest.approx(
         float(ds["pi_imp"].where(ds["status"] == 0).max())
     )
 
@@ -130,8 +130,8 @@ def test_a_second_reproduction_reuses_every_finished_store(reproduced):
 
 def test_the_main_report_explains_each_row_from_the_reproduction_beside_it(reproduced, tmp_path):
     results, _ = reproduced
-    found = json.loads((results / R.JSON_NAME).read_text())
-    cube = results / found["measured"]["corrected"]["stores"]["robust"]
+    found = R.Reproduction.from_json((results / R.JSON_NAME).read_text())
+    cube = results / found.measured["corrected"].stores["robust"]
 
     def report(store: Path) -> str:
         out = subprocess.run(
