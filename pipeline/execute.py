@@ -135,24 +135,35 @@ def solve_tasks(
 
 @dataclass
 class TaskSizer:
-    """How many items a task takes: enough that a task lasts about ``seconds`` (measured
-    from the tasks done so far; one item per task until the first has returned), and no
-    more than leaves every worker several tasks of what remains."""
+    """How many items a task takes: enough that a task lasts about ``seconds``, from the
+    seconds per unit of work (a run) measured on the tasks done so far, each item weighed
+    by its units (one item per task until the first has returned); and no more than
+    leaves every worker several tasks of what remains.  Items of unequal work (a block of
+    a deterministic case holds one run, one of a random case many) are so sized by what
+    they hold, not by the last ones measured."""
 
     seconds: float
-    per_item: float | None = None  # measured seconds of compute per item
+    per_unit: float | None = None  # measured seconds of compute per unit of work
 
-    def observe(self, seconds: list[float]) -> None:
-        if seconds:
-            mean = sum(seconds) / len(seconds)
-            self.per_item = mean if self.per_item is None else 0.7 * self.per_item + 0.3 * mean
+    def observe(self, done: list[tuple[float, float]]) -> None:
+        """Items done: (seconds, units) each."""
+        units = sum(u for _, u in done)
+        if units > 0:
+            mean = sum(s for s, _ in done) / units
+            self.per_unit = mean if self.per_unit is None else 0.7 * self.per_unit + 0.3 * mean
 
-    def size(self, remaining: int, slots: int) -> int:
-        if self.per_item is None or self.per_item <= 0:
+    def size(self, weights: Iterable[float], remaining: int, slots: int) -> int:
+        """How many of the next items (``weights``: their units, in order) make a task."""
+        if self.per_unit is None or self.per_unit <= 0:
             return 1
-        want = max(1, int(self.seconds / self.per_item))
         fair = max(1, remaining // (4 * max(slots, 1)))
-        return min(want, fair)
+        want = self.seconds / self.per_unit  # units
+        n, total = 0, 0.0
+        for w in weights:
+            if n >= fair or (n and total + w > want):
+                break
+            n, total = n + 1, total + w
+        return max(1, n)
 
 
 def warm_kernels(method: str) -> str:
@@ -187,7 +198,8 @@ class Executor(Protocol):
     per item, in order; a shorter list leaves the rest for another task.  ``method``: the
     kernels to load first (once per executor and method).  ``grouped``: a task takes as
     many items as last about ``task_seconds()`` (``TaskSizer``, from the seconds
-    ``seconds_of`` reads in each outcome); otherwise one item a task.  Closing the
+    ``seconds_of`` reads in each outcome and the work ``weight_of`` gives each item);
+    otherwise one item a task.  Closing the
     iteration early cancels what is in flight."""
 
     def map(
@@ -198,6 +210,7 @@ class Executor(Protocol):
         method: str,
         grouped: bool = False,
         seconds_of: Callable[[Any], float | None] = lambda outcome: None,
+        weight_of: Callable[[Any], float] = lambda item: 1.0,
     ) -> Iterator[Finished]: ...
 
 
@@ -287,6 +300,7 @@ def run_plan(
         method=spec.method,
         grouped=True,
         seconds_of=lambda o: o.seconds if isinstance(o, BlockDone) else None,
+        weight_of=lambda b: b.n_runs,
     )
     try:
         record(finished, accept, flush, FLUSH_SECONDS)
@@ -319,6 +333,7 @@ class SerialExecutor:
         method: str,
         grouped: bool = False,
         seconds_of: Callable[[Any], float | None] = lambda outcome: None,
+        weight_of: Callable[[Any], float] = lambda item: 1.0,
     ) -> Iterator[Finished]:
         queue = collections.deque(items)
         if queue and method not in self.warmed:  # nothing to compute: nothing to compile
@@ -379,6 +394,7 @@ class DaskExecutor:
         method: str,
         grouped: bool = False,
         seconds_of: Callable[[Any], float | None] = lambda outcome: None,
+        weight_of: Callable[[Any], float] = lambda item: 1.0,
     ) -> Iterator[Finished]:
         """Keep each worker thread about two tasks ahead, submitting the next as each
         finishes, so that the scheduler holds a few tasks at any plan size, the first task
@@ -397,7 +413,10 @@ class DaskExecutor:
         checked = time.monotonic()
 
         def submit() -> None:
-            n = min(sizer.size(len(queue), slots), len(queue)) if grouped else 1
+            n = 1
+            if grouped:
+                ahead = (weight_of(x) for x in queue)
+                n = min(sizer.size(ahead, len(queue), slots), len(queue))
             if n:
                 group = [queue.popleft() for _ in range(n)]
                 f = self.client.submit(
@@ -420,7 +439,13 @@ class DaskExecutor:
                         results = f.result()
                     except Exception as exc:  # noqa: BLE001 - every item of the task failed
                         results = [exc] * len(group)
-                    sizer.observe([s for r in results if (s := seconds_of(r)) is not None])
+                    sizer.observe(
+                        [
+                            (s, weight_of(item))
+                            for item, r in zip(group, results, strict=False)
+                            if (s := seconds_of(r)) is not None
+                        ]
+                    )
                     if len(results) < len(group):  # it stopped early: the rest go again
                         queue.extendleft(reversed(group[len(results) :]))
                         group = group[: len(results)]

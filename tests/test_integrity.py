@@ -347,11 +347,18 @@ def test_tasks_grow_with_the_measured_block_time_and_with_the_cluster():
     assert task_seconds(2) == 1.0 and task_seconds(100) == pytest.approx(2.0)
     assert task_seconds(1000) == pytest.approx(20.0)
     sizer = TaskSizer(task_seconds(2))
-    assert sizer.size(remaining=1000, slots=4) == 1  # nothing measured yet: one block
-    sizer.observe([0.1, 0.1])  # the seconds of two blocks
-    assert sizer.size(remaining=1000, slots=4) == 10  # 1 s of 0.1-s blocks
-    assert sizer.size(remaining=40, slots=4) == 2  # but every slot keeps four tasks' worth
-    assert sizer.size(remaining=3, slots=4) == 1
+    ones = [1.0] * 1000  # blocks of one run each
+    assert sizer.size(ones, remaining=1000, slots=4) == 1  # nothing measured yet: one block
+    sizer.observe([(0.1, 1.0), (0.1, 1.0)])  # two blocks of one run, 0.1 s each
+    assert sizer.size(ones, remaining=1000, slots=4) == 10  # 1 s of 0.1-s blocks
+    assert sizer.size(ones, remaining=40, slots=4) == 2  # but every slot keeps four tasks'
+    assert sizer.size(ones, remaining=3, slots=4) == 1
+    # blocks that hold more runs are fewer to a task: measured on one-run blocks (a
+    # deterministic case), a task of six-run blocks (a random case) still lasts about 1 s
+    assert sizer.size([6.0] * 1000, remaining=1000, slots=4) == 1
+    assert sizer.size([6.0] * 1000, remaining=1000, slots=1) == 1
+    sizer.observe([(0.6, 6.0)] * 4)
+    assert sizer.size([3.0] * 1000, remaining=1000, slots=4) == 3
 
 
 def test_a_store_not_marked_complete_but_with_done_blocks_is_not_removed(finished, cli_run):

@@ -197,17 +197,20 @@ def test_a_worker_job_cancelled_while_the_kernels_load(slurm, tmp_path, monkeypa
     cfg = make(*SMOKE, *ON_SLURM, f"store={url}")
     plan = make_plan(cfg.sweep)
     said: list[str] = []
+    replaced = re.compile(r"dask: worker job \d+ ended \(CANCELLED\); submitting another")
     with open_executor(cfg.cluster, announce=said.append) as executor:
         victim = sorted(executor.client.scheduler_info()["workers"])[0]
         executor.loader = _cancel_own_job_while_loading(victim)
         opened = store.open_for_run(url, plan, cfg)
         tally = execute(executor, opened.target, plan, list(plan.blocks), cfg)
+        # the study may end before the keeper's next look at the queue (every 2 s): the
+        # cancelled job is replaced all the same
+        deadline = time.monotonic() + scaled(30)
+        while not any(replaced.fullmatch(s) for s in said) and time.monotonic() < deadline:
+            time.sleep(0.5)
     assert not tally.errors and tally.runs == plan.n_runs
     assert any(f"worker {victim} was lost while it loaded the kernels" in s for s in said), said
-    assert any(
-        re.fullmatch(r"dask: worker job \d+ ended \(CANCELLED\); submitting another", s)
-        for s in said
-    ), said
+    assert any(replaced.fullmatch(s) for s in said), said
     assert_same_cube(ref, cube(tmp_path))
     no_job_left(slurm)
 
