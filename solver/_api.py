@@ -14,13 +14,12 @@ import numpy as np
 from . import _cache
 from . import _layout as L
 from ._event import (
+    DRIVERS,
     IMEX,
     EventOptions,
     event_tableau,
-    integrate,
     integrate_batch,
     integrate_batch_imex,
-    integrate_imex,
 )
 from ._layout import MESSAGES, Status
 from ._output import N_PHYS, Recorder, new_recorder
@@ -148,8 +147,8 @@ def _paper_options(spec: SolverSpec) -> PaperOptions:
 
 def _run_event(row, spec, rec, out) -> None:
     tab = _EVENT_TABLEAUS[spec.option("integrator")]
-    run = integrate_imex if tab.kind == IMEX else integrate
-    run(row, tab, _event_options(spec), bool(spec.option("audit")), rec, out)
+    run = DRIVERS[tab.kind == IMEX, bool(spec.option("audit"))]
+    run(row, tab, _event_options(spec), rec, out)
 
 
 def _batch_event(rows, spec, out) -> None:

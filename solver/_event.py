@@ -34,6 +34,7 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+from numba.extending import overload
 
 from . import _layout as L
 from ._ark import _GAUSS_W, _GAUSS_X, ark_step, explicit_stage, hermite_dense
@@ -62,9 +63,10 @@ from ._model import (
     initial_state,
     penetration,
     project_angle,
-    rhs,
+    rates,
     suspension_force,
     validity,
+    validity_at,
 )
 from ._model import eval_rhs as _eval_rhs
 from ._output import Tally, deeper, no_recorder, record, write_metrics
@@ -77,8 +79,9 @@ class EventTableau(NamedTuple):
     """A method as the kernel takes it (``event_tableau``).  kind 0 (EXPLICIT): an explicit
     embedded pair whose last stage is f(y1) (FSAL) and whose continuous extension locates
     the switches (``rk_step``, ``dense_eval``).  kind 1 (IMEX): an additive pair, implicit
-    in the electrical block, with the Hermite extension (``_ark``).  Either way ``k`` has
-    ``rows`` rows, the first f(y0) and the last f(y1) once a step is accepted."""
+    in the electrical block, with the Hermite extension (``_ark``), as an ``ImexTableau``.
+    Either way ``k`` has ``rows`` rows, the first f(y0) and the last f(y1) once a step is
+    accepted."""
 
     kind: int
     a: np.ndarray  # (s, s) the explicit table
@@ -93,8 +96,8 @@ class EventTableau(NamedTuple):
 
 class EventOptions(NamedTuple):
     """A run's settings as the kernel takes them (the facade validates them).  The energy
-    audit is not one of them but an argument of its own: ``integrate_batch`` passes it as
-    the constant False, so numba compiles that call without the audit's branches."""
+    audit is not one of them: it is a constant of each driver (``DRIVERS``), so a run without
+    it compiles none of the audit's branches."""
 
     t_end: float  # s
     rtol: float
@@ -104,6 +107,14 @@ class EventOptions(NamedTuple):
     beta: float  # the PI controller's beta
     velocity_mix: float  # 0: the exact v decides contact; 1: eq. (13)'s printed velocity
     barrier_power: bool  # integrate int c_i v^2 dt over impacts (the barrier-force form)
+
+
+class ImexTableau(EventTableau):
+    """An ``EventTableau`` of kind IMEX.  Its own class is its own numba type, so each kernel
+    that takes a tableau is compiled for the one continuous extension its kind has
+    (``continuous``), and an explicit run compiles no Hermite extension."""
+
+    __slots__ = ()
 
 
 EXPLICIT = 0
@@ -125,7 +136,7 @@ def event_tableau(tab: ButcherTableau | AdditiveTableau) -> EventTableau:
     own f(y1) and continuous extension (``_ark``)."""
     if isinstance(tab, AdditiveTableau):
         s = tab.stages
-        return EventTableau(
+        return ImexTableau(
             IMEX,
             _frozen(tab.a),
             _frozen(np.tril(tab.ai - tab.a, -1)),
@@ -218,13 +229,31 @@ def dense_eval(y0, k, h, theta, dense, n, out):
                 out[m] += h * bi * k[i, m]
 
 
-@kernel(inline="always", fastmath={"contract"})
 def continuous(tab, y0, k, h, theta, mode, q, n, out):
-    """The method's continuous extension y(t0 + theta h) on an accepted step in ``mode``."""
-    if tab.kind == EXPLICIT:
-        dense_eval(y0, k, h, theta, tab.dense, n, out)
-    else:
+    """The method's continuous extension y(t0 + theta h) on an accepted step in ``mode``:
+    ``dense_eval`` for an explicit pair, ``hermite_dense`` for an ``ImexTableau``.  In
+    compiled code the tableau's type chooses (``_continuous``)."""
+    if isinstance(tab, ImexTableau):
         hermite_dense(y0, k, h, theta, mode, q, n, out)
+    else:
+        dense_eval(y0, k, h, theta, tab.dense, n, out)
+
+
+@overload(continuous, inline="always", jit_options={"fastmath": {"contract"}})
+def _continuous(tab, y0, k, h, theta, mode, q, n, out):
+    """``continuous`` in compiled code, chosen when the caller is typed: a kernel compiled
+    for an explicit tableau holds no IMEX extension, and the other way round."""
+    if getattr(tab, "instance_class", None) is ImexTableau:
+
+        def imex(tab, y0, k, h, theta, mode, q, n, out):
+            hermite_dense(y0, k, h, theta, mode, q, n, out)
+
+        return imex
+
+    def explicit(tab, y0, k, h, theta, mode, q, n, out):
+        dense_eval(y0, k, h, theta, tab.dense, n, out)
+
+    return explicit
 
 
 @kernel(inline="always", fastmath={"contract"})
@@ -281,8 +310,9 @@ def _v2_integral(y0, k, h, theta, tab, q, tmp):
     """int v^2 dt (m^2/s) over [t0, t0 + theta h] of a step, on its dense output: 3-point
     Gauss-Legendre."""
     acc = 0.0
+    contact, n = np.int64(CONTACT), np.int64(N_STATE)  # not literals (``integrate``)
     for i in range(3):
-        continuous(tab, y0, k, h, theta * _GAUSS_X[i], CONTACT, q, N_STATE, tmp)
+        continuous(tab, y0, k, h, theta * _GAUSS_X[i], contact, q, n, tmp)
         v = hammer_velocity(tmp, q)
         acc += _GAUSS_W[i] * v * v
     return acc * theta * h
@@ -291,7 +321,7 @@ def _v2_integral(y0, k, h, theta, tab, q, tmp):
 _INV_PHI = 0.6180339887498949  # golden section
 
 
-@kernel(inline="always", fastmath={"contract"})
+@kernel(fastmath={"contract"})
 def _edge(which, y, f, q):
     """(value, rate) of one edge of a mode's region, from a state y and its rates f: the
     edges a trajectory can cross and cross back within one step (a hidden exit).
@@ -342,13 +372,14 @@ def _edge_minimum(which, y0, k, h, tab, q, tmp):
     """theta of the smallest value of edge ``which`` along the step (golden section on the
     dense output; the caller has seen that edge fall at the step start and rise at its
     end), and that value."""
+    free, n = np.int64(FREE), np.int64(N_STATE)  # not literals (``integrate``)
     lo = 0.0
     hi = 1.0
     a = hi - _INV_PHI * (hi - lo)
     b = lo + _INV_PHI * (hi - lo)
-    continuous(tab, y0, k, h, a, FREE, q, N_STATE, tmp)
+    continuous(tab, y0, k, h, a, free, q, n, tmp)
     fa = _edge(which, tmp, tmp, q)[0]
-    continuous(tab, y0, k, h, b, FREE, q, N_STATE, tmp)
+    continuous(tab, y0, k, h, b, free, q, n, tmp)
     fb = _edge(which, tmp, tmp, q)[0]
     for _ in range(40):
         if (hi - lo) * h <= 1e-9 * h + 1e-15:
@@ -360,14 +391,14 @@ def _edge_minimum(which, y0, k, h, tab, q, tmp):
             b = a
             fb = fa
             a = hi - _INV_PHI * (hi - lo)
-            continuous(tab, y0, k, h, a, FREE, q, N_STATE, tmp)
+            continuous(tab, y0, k, h, a, free, q, n, tmp)
             fa = _edge(which, tmp, tmp, q)[0]
         else:
             lo = a
             a = b
             fa = fb
             b = lo + _INV_PHI * (hi - lo)
-            continuous(tab, y0, k, h, b, FREE, q, N_STATE, tmp)
+            continuous(tab, y0, k, h, b, free, q, n, tmp)
             fb = _edge(which, tmp, tmp, q)[0]
     return (a, fa) if fa < fb else (b, fb)
 
@@ -488,17 +519,18 @@ def close_phase(tally, mode, t_b, t_e, delta_b, delta_e, ki, gap, damper):
     return tally
 
 
-def _driver(imex):
-    """The driver for one kind of method: ``imex`` is a constant of the compiled code, so
-    the explicit driver carries no IMEX step (which nearly doubled its compile time); only
-    ``continuous`` still dispatches on the kind at run time."""
+def _driver(imex, audit):
+    """The driver for one kind of method, with or without the energy audit: ``imex`` and
+    ``audit`` are constants of the compiled code, so the explicit driver carries no IMEX
+    step (which nearly doubled its compile time) and a driver without the audit none of its
+    branches; only ``continuous`` still dispatches on the kind at run time."""
 
     @kernel(fastmath={"contract"})
-    def integrate(p, tab, opts, audit, rec, out):
+    def integrate(p, tab, opts, rec, out):
         """Integrate one run (parameter row ``p``) from paper eq. (14) to ``opts.t_end`` with
-        the ``EventTableau`` tab, and the energy audit's quadratures if ``audit``; record it
-        into the ``Recorder`` rec (capacity 0: count the rows only) and write its metrics into
-        the output row ``out``."""
+        the ``EventTableau`` tab, and the energy audit's quadratures if the driver's
+        ``audit``; record it into the ``Recorder`` rec (capacity 0: count the rows only) and
+        write its metrics into the output row ``out``."""
         a, e, expo = tab.a, tab.e, tab.expo
         t_end, rtol, h_max = opts.t_end, opts.rtol, opts.h_max
         max_steps, max_switches, beta = opts.max_steps, opts.max_switches, opts.beta
@@ -506,7 +538,10 @@ def _driver(imex):
         q = np.empty(N_DERIVED)
         derive(p, q)
         q[Q_VMIX] = opts.velocity_mix
-        n = N_STATE + N_AUDIT if audit else N_STATE
+        # the integrated states (and the audit's after them), and the states alone; int64s,
+        # not literals (a literal n made a slower step loop, scripts/bench_solver.py)
+        n = np.int64(N_STATE + N_AUDIT if audit else N_STATE)
+        n_rhs = np.int64(N_STATE)
         last = tab.rows - 1  # k's row of f(y1)
         cap = rec.t.shape[0]
         d = q[Q_D]
@@ -525,18 +560,20 @@ def _driver(imex):
         fi = np.zeros(a.shape[0])  # the IMEX step's implicit part at each stage
         initial_state(q, y)
         c0 = y[2]
-        mode = FREE
-        fb = _eval_rhs(y, mode, q, n, k[0])
+        # np.int64 and np.bool_, not literals: a literal argument would have numba compile each
+        # callee once for it and once more for the int64 the loop's phases unify it to
+        mode = np.int64(FREE)
+        fb = rates(y, mode, q, n, k[0])
 
         t = 0.0
         h = min(1e-5, h_max, t_end)
         log_err_prev = math.log(1e-4)
-        rejected_last = False
+        rejected_last = np.bool_(False)
         status = L.ST_OK
         n_steps = 0
         n_rej = 0
         n_sw = 0
-        n_rec = record(rec, 0, t, y, mode, fb)
+        n_rec = record(rec, np.int64(0), t, y, mode, fb)
         h_entry = np.zeros(3)  # first accepted step of the last phase in each mode
         fresh = False
 
@@ -649,9 +686,9 @@ def _driver(imex):
                         # back onto the sliding surface u = 0, which the IMEX stages hold only to
                         # the step's error (the explicit pair keeps it to rounding)
                         hold_sliding(y, q)
-                        _eval_rhs(y, mode, q, n, k[0])
+                        rates(y, mode, q, n, k[0])
                 if cap > 0:
-                    fb = rhs(y, mode, q, y1)
+                    fb = rates(y, mode, q, n_rhs, y1)
                     n_rec = record(rec, n_rec, t, y, mode, fb)
                 else:
                     n_rec += 1  # count only: the facade sizes the buffers from a first pass
@@ -660,7 +697,7 @@ def _driver(imex):
 
             # The mode's region was left during this step: locate the switch.
             if edge < 0:
-                g0 = validity(mode, y, q)
+                g0 = validity_at(mode, y, q)
             if g0 <= 0.0:
                 if t == t_phase and h > 1e-10 * (1.0 + t):
                     # A phase that looks invalid at its own start (a grazing switch, rounding):
@@ -687,7 +724,7 @@ def _driver(imex):
                     hold_sliding(ysw, q)
             delta = penetration(ysw, q)
             if cap > 0:
-                fb = rhs(ysw, mode, q, y1)
+                fb = rates(ysw, mode, q, n_rhs, y1)
             n_rec = record(rec, n_rec, t_sw, ysw, mode, fb)
 
             tally = deeper(
@@ -709,7 +746,7 @@ def _driver(imex):
             mode = new_mode
             t_phase = t
             delta_b = delta
-            fb = _eval_rhs(y, mode, q, n, k[0])
+            fb = rates(y, mode, q, n, k[0])
             n_rec = record(rec, n_rec, t, y, mode, fb)
             v_prev = hammer_velocity(y, q)
             # Start the new phase with the step that worked at the start of the last phase in
@@ -728,8 +765,10 @@ def _driver(imex):
     return integrate
 
 
-integrate = _driver(False)
-integrate_imex = _driver(True)
+# The drivers, keyed by (imex, audit)
+DRIVERS = {(imex, audit): _driver(imex, audit) for imex in (False, True) for audit in (False, True)}
+integrate = DRIVERS[False, False]
+integrate_imex = DRIVERS[True, False]
 
 
 @kernel(fastmath={"contract"})
@@ -738,7 +777,7 @@ def integrate_batch(rows, tab, opts, out):
     failure is only its status."""
     rec = no_recorder()
     for i in range(rows.shape[0]):
-        integrate(rows[i], tab, opts, False, rec, out[i])
+        integrate(rows[i], tab, opts, rec, out[i])
 
 
 @kernel(fastmath={"contract"})
@@ -746,4 +785,4 @@ def integrate_batch_imex(rows, tab, opts, out):
     """``integrate_batch`` with an additive IMEX pair."""
     rec = no_recorder()
     for i in range(rows.shape[0]):
-        integrate_imex(rows[i], tab, opts, False, rec, out[i])
+        integrate_imex(rows[i], tab, opts, rec, out[i])

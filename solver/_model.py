@@ -388,3 +388,16 @@ def eval_rhs(y, mode, q, n, out):
         out[N_STATE + 1] = diss
         out[N_STATE + 2] = bar
     return fb
+
+
+@kernel(fastmath={"contract"})
+def rates(y, mode, q, n, out):
+    """``eval_rhs`` as a call of its own rather than inlined, for the places a run reaches
+    once per phase or per recorded row: it is compiled once, not once per place."""
+    return eval_rhs(y, mode, q, n, out)
+
+
+@kernel(fastmath={"contract"})
+def validity_at(mode, y, q):
+    """``validity`` as a call of its own rather than inlined (``rates``)."""
+    return validity(mode, y, q)
