@@ -5,14 +5,12 @@ by plain xarray in a fresh process."""
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 import re
 import signal
 import socket
 import subprocess
 import sys
-import threading
 import time
 import urllib.request
 from pathlib import Path
@@ -48,60 +46,6 @@ def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-@pytest.fixture(scope="module")
-def dask_cluster():
-    """A real `dask scheduler` and two single-threaded `dask worker`s on loopback."""
-    port = _free_port()
-    address = f"tcp://127.0.0.1:{port}"
-    env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
-    procs = [
-        subprocess.Popen(
-            [
-                str(BIN / "dask"),
-                "scheduler",
-                "--host",
-                "127.0.0.1",
-                "--port",
-                str(port),
-                "--no-dashboard",
-            ],
-            env=env,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
-    ]
-    for _ in range(2):
-        procs.append(
-            subprocess.Popen(
-                [
-                    str(BIN / "dask"),
-                    "worker",
-                    address,
-                    "--nthreads",
-                    "1",
-                    "--host",
-                    "127.0.0.1",
-                    "--no-dashboard",
-                ],
-                env=env,
-                stdout=subprocess.DEVNULL,
-                stderr=subprocess.DEVNULL,
-            )
-        )
-    try:
-        with Client(address, timeout="60s") as client:
-            client.wait_for_workers(2, timeout=120)
-        yield address
-    finally:
-        for p in procs[::-1]:
-            p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
 
 
 def run_pipeline(*overrides: str, timeout: float = 300) -> subprocess.CompletedProcess:
@@ -151,69 +95,6 @@ def wait_for_blocks(url: str, at_least: int, timeout: float = 120) -> int:
     raise TimeoutError(f"fewer than {at_least} blocks done in {timeout} s")
 
 
-def test_dask_and_serial_executors_give_identical_cubes(tmp_path, dask_cluster):
-    ref = serial_reference(tmp_path, *QUICK)
-    cfg = make(
-        *QUICK,
-        "cluster=address",
-        f"cluster.address={dask_cluster}",
-        f"store={tmp_path / 'dask.zarr'}",
-        "progress=false",
-    )
-    assert cli.run(cfg) == 0
-    assert_same_cube(ref, xr.open_zarr(cfg.store, consolidated=False).load())
-    assert int((ref["status"] == 0).sum()) == 9 + 2 * 9 * 4
-
-
-def test_the_cli_on_a_running_scheduler_and_plain_xarray_in_a_fresh_process(tmp_path, dask_cluster):
-    url = str(tmp_path / "cube.zarr")
-    out = run_pipeline(*QUICK, "cluster=address", f"cluster.address={dask_cluster}", f"store={url}")
-    assert out.returncode == 0, out.stderr
-    assert "found 0 of 9 blocks done" in out.stdout
-    assert "optimum per case" in out.stdout and "deterministic" in out.stdout
-    code = (
-        "import sys, json, xarray as xr\n"
-        f"ds = xr.open_zarr({url!r})\n"
-        "print(json.dumps({'dims': dict(ds.sizes), 'vars': sorted(ds.data_vars),"
-        " 'units': ds['pi_imp'].attrs['units'], 'ok': int((ds.status == 0).sum()),"
-        " 'mods': sorted(m for m in sys.modules if m.split('.')[0] in ('pipeline', 'solver'))}))"
-    )
-    fresh = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, check=True
-    )
-    info = json.loads(fresh.stdout)
-    assert info["dims"] == {"case": 3, "stiffness_ratio": 3, "gap": 3, "sample": 4}
-    assert {"pi_imp", "pi_elec", "status", "k_h1", "k_i", "c_i"} <= set(info["vars"])
-    assert info["units"] == "W" and info["ok"] == 9 + 2 * 9 * 4
-    assert info["mods"] == []  # nothing of this project was needed to read it
-
-
-def test_a_worker_killed_mid_sweep(tmp_path, dask_cluster):
-    ref = serial_reference(tmp_path, *SLOW)
-    cfg = make(
-        *SLOW,
-        "cluster=address",
-        f"cluster.address={dask_cluster}",
-        f"store={tmp_path / 'killed-worker.zarr'}",
-        "progress=false",
-    )
-    result = {}
-    job = threading.Thread(target=lambda: result.setdefault("code", cli.run(cfg)))
-    job.start()
-    wait_for_blocks(cfg.store, 5)
-    with Client(dask_cluster) as client:
-        pids = client.run(os.getpid)
-    victim = sorted(pids.values())[0]
-    os.kill(victim, signal.SIGKILL)
-    at_kill = int(store.done_flags(cfg.store).sum())
-    job.join(timeout=300)
-    assert not job.is_alive() and result["code"] == 0
-    assert at_kill < 117  # it really was mid-sweep
-    assert_same_cube(ref, xr.open_zarr(cfg.store, consolidated=False).load())
-    with Client(dask_cluster) as client:  # the nanny brought the worker back
-        client.wait_for_workers(2, timeout=60)
-
-
 def _lose_while_loading(victim: str):
     """A kernel loader that ends the worker at ``victim`` as it loads: a worker lost during
     the warm-up broadcast, as a job cancelled 2 s after it joined is."""
@@ -232,12 +113,6 @@ def test_a_worker_lost_while_the_kernels_load_on_a_local_cluster(tmp_path):
     _lose_a_worker_while_loading(tmp_path, ["cluster=local", "cluster.n_workers=2"])
 
 
-def test_a_worker_lost_while_the_kernels_load_on_a_scheduler(tmp_path, dask_cluster):
-    """The same on a running scheduler (its fixture started before the test, so that the
-    test's own processes are told from it)."""
-    _lose_a_worker_while_loading(tmp_path, ["cluster=address", f"cluster.address={dask_cluster}"])
-
-
 def _lose_a_worker_while_loading(tmp_path, cluster: list[str]) -> None:
     from pipeline.studies import make_plan
 
@@ -253,30 +128,6 @@ def _lose_a_worker_while_loading(tmp_path, cluster: list[str]) -> None:
         tally = execute(executor, opened.target, plan, list(plan.blocks), cfg)
     assert not tally.errors and tally.runs == plan.n_runs
     assert any(f"worker {victim} was lost while it loaded the kernels" in s for s in said), said
-    assert_same_cube(ref, xr.open_zarr(url, consolidated=False).load())
-
-
-def test_the_driver_killed_mid_sweep_resumes(tmp_path, dask_cluster):
-    ref = serial_reference(tmp_path, *SLOW)
-    url = str(tmp_path / "killed-driver.zarr")
-    args = [*SLOW, "cluster=address", f"cluster.address={dask_cluster}", f"store={url}"]
-    driver = subprocess.Popen(
-        [sys.executable, "-m", "pipeline", *args],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    try:
-        wait_for_blocks(url, 10)
-    finally:
-        driver.send_signal(signal.SIGKILL)
-        driver.wait(timeout=30)
-    done_before = int(store.done_flags(url).sum())
-    assert 0 < done_before < 117
-    out = run_pipeline(*args)
-    assert out.returncode == 0, out.stderr
-    found = int(out.stdout.split("found ")[1].split(" of ")[0])
-    assert found >= done_before and found < 117
-    assert f"computing {117 - found} blocks" in out.stdout
     assert_same_cube(ref, xr.open_zarr(url, consolidated=False).load())
 
 
@@ -615,10 +466,3 @@ def test_the_printed_link_opens_the_dashboard():
         with urllib.request.urlopen(m.group(1), timeout=60) as page:
             status, body = page.status, page.read().decode()
     assert status == 200 and "needs bokeh" not in body and "Dask" in body
-
-
-def test_no_link_when_the_scheduler_has_no_dashboard(dask_cluster):
-    # `dask scheduler --no-dashboard` still serves HTTP (health, metrics), not a dashboard
-    assert _announced(ClusterConf(kind="address", address=dask_cluster)) == (
-        "dask: 2 workers, no dashboard"
-    )

@@ -195,7 +195,7 @@ def test_an_adaptive_driver_that_loses_its_lease_stops_at_its_next_write(s3_env,
     and never writes beside the second."""
     import signal
 
-    from test_adaptive import SMALL
+    from test_adaptive_study import SMALL
 
     url = f"s3://{bucket}/a.zarr"
     short = {**s3_env, "VIBRO_RDO_LEASE_SECONDS": "3"}

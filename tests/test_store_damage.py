@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import xarray as xr
 import zarr
-from test_adaptive import SMALL
+from test_adaptive_study import SMALL
 from test_config import compose_raw
 from test_pipeline import QUICK, assert_same_cube, serial_reference
 
