@@ -44,6 +44,17 @@ IMPACTING = solver.Parameters.from_ratios(stiffness_ratio=1580.0, gap=0.011)
 SLIDING = solver.Parameters.from_ratios(stiffness_ratio=3830.0, gap=0.006)
 
 
+def pytest_xdist_auto_num_workers(config) -> int | None:
+    """``-n auto``: one xdist worker more than the cores (the README's command caps it at 4).
+    Many tests spend part of their time waiting on processes of their own (a driver, a
+    SLURM job, a scheduler), so one worker per core left a core partly idle: on the 2-core
+    machine ``.ci/run`` took 806 s of pytest with 2 workers and 745 s with 3.
+    ``PYTEST_XDIST_AUTO_NUM_WORKERS`` still decides when it is set."""
+    if os.environ.get("PYTEST_XDIST_AUTO_NUM_WORKERS"):
+        return None  # xdist's own hook reads it
+    return (os.cpu_count() or 1) + 1
+
+
 @contextlib.contextmanager
 def _one_compiler():
     where = _cache.enable() or Path(tempfile.gettempdir())
