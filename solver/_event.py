@@ -523,7 +523,7 @@ def _driver(imex, audit):
     """The driver for one kind of method, with or without the energy audit: ``imex`` and
     ``audit`` are constants of the compiled code, so the explicit driver carries no IMEX
     step (which nearly doubled its compile time) and a driver without the audit none of its
-    branches; only ``continuous`` still dispatches on the kind at run time."""
+    branches; the tableau's type picks the continuous extension (``continuous``)."""
 
     @kernel(fastmath={"contract"})
     def integrate(p, tab, opts, rec, out):

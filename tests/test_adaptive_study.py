@@ -233,11 +233,24 @@ def small_reference(tmp_path_factory):
     return _optimum(url), xr.open_zarr(url).load()
 
 
+def plan_inputs(plan) -> dict[str, np.ndarray]:
+    """The sampled K_h1, K_i and C_i of every run of a grid plan, over the plan's shape,
+    from its blocks' parameter columns."""
+    from pipeline.plan import block_runs
+
+    inputs = {v: np.full(plan.shape, np.nan) for v in ("k_h1", "k_i", "c_i")}
+    for block in plan.blocks:
+        columns, idx = block_runs(plan, block)
+        at = tuple(i + r.start for i, r in zip(idx, block.region, strict=True))
+        for v in inputs:
+            inputs[v][at] = columns[v]
+    return inputs
+
+
 def test_the_adaptive_runs_are_the_grid_plans_runs_for_the_same_seed(small_reference):
     """One column builder for every study: sample s of a case has the same K_i, C_i and
     K_h1 / (k_h1/m_h) in the adaptive cube as in the grid plan with the same seed, at every
     design (common random numbers), and the same K_h1 at the starting grid's designs."""
-    from pipeline.plan import block_runs
     from pipeline.studies import make_plan
 
     _, ds = small_reference
@@ -252,12 +265,7 @@ def test_the_adaptive_runs_are_the_grid_plans_runs_for_the_same_seed(small_refer
         f"sweep.seed={adaptive_sweep.seed}",
     ).sweep
     plan = make_plan(grid_sweep)
-    grid = {v: np.full(plan.shape, np.nan) for v in ("k_h1", "k_i", "c_i")}
-    for block in plan.blocks:
-        columns, idx = block_runs(plan, block)
-        at = tuple(i + r.start for i, r in zip(idx, block.region, strict=True))
-        for v in grid:
-            grid[v][at] = columns[v]
+    grid = plan_inputs(plan)
     m_h = adaptive_sweep.base.m_h
     ratios = list(plan.coords["stiffness_ratio"])
     gaps = list(plan.coords["gap"])

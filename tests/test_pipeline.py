@@ -48,6 +48,17 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def start_scheduler(port: int, env: dict | None = None) -> subprocess.Popen:
+    """A real `dask scheduler` on 127.0.0.1:``port``, without a dashboard."""
+    return subprocess.Popen(
+        [str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", str(port)]
+        + ["--no-dashboard"],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+
+
 def run_pipeline(*overrides: str, timeout: float = 300) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, "-m", "pipeline", *overrides],
@@ -373,19 +384,7 @@ def test_a_scheduler_without_workers_stops_with_a_clear_error(tmp_path):
     forever)."""
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
-    sched = subprocess.Popen(
-        [
-            str(BIN / "dask"),
-            "scheduler",
-            "--host",
-            "127.0.0.1",
-            "--port",
-            str(port),
-            "--no-dashboard",
-        ],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
+    sched = start_scheduler(port)
     try:
         with Client(address, timeout="60s"):
             pass  # the scheduler is up

@@ -30,6 +30,7 @@ from test_pipeline import (
     assert_same_cube,
     run_pipeline,
     serial_reference,
+    start_scheduler,
     wait_for_blocks,
 )
 
@@ -43,22 +44,7 @@ def dask_cluster():
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
     env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
-    procs = [
-        subprocess.Popen(
-            [
-                str(BIN / "dask"),
-                "scheduler",
-                "--host",
-                "127.0.0.1",
-                "--port",
-                str(port),
-                "--no-dashboard",
-            ],
-            env=env,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
-    ]
+    procs = [start_scheduler(port, env)]
     for _ in range(2):
         procs.append(
             subprocess.Popen(

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import xarray as xr
 import zarr
-from test_adaptive_study import SMALL
+from test_adaptive_study import SMALL, plan_inputs
 from test_config import compose_raw
 from test_pipeline import QUICK, assert_same_cube, serial_reference
 
@@ -260,7 +260,6 @@ def test_the_adaptive_studys_sampled_inputs_are_the_grid_plans(adaptive_referenc
     two of them, or a case's draws, fails here)."""
     from test_config import make
 
-    from pipeline.plan import block_runs
     from pipeline.studies import make_plan
 
     _, _, cube = adaptive_reference
@@ -275,12 +274,7 @@ def test_the_adaptive_studys_sampled_inputs_are_the_grid_plans(adaptive_referenc
         f"sweep.samples={n}",
     )
     plan = make_plan(cfg.sweep)
-    grid = {name: np.full(plan.shape, np.nan) for name in ("k_h1", "k_i", "c_i")}
-    for block in plan.blocks:
-        columns, idx = block_runs(plan, block)
-        where = tuple(i + s.start for i, s in zip(idx, block.region, strict=True))
-        for name in grid:
-            grid[name][where] = columns[name]
+    grid = plan_inputs(plan)
     checked = 0
     for ci in range(cube.sizes["case"]):
         for d in range(cube.sizes["design"]):
