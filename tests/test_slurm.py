@@ -265,12 +265,15 @@ def test_workers_leave_before_their_walltime_and_the_study_goes_on(
     assert_same_cube(study_reference, cube(tmp_path))
     ended = re.findall(r"dask: worker job (\d+) ended \((\w+)\); submitting another", out)
     assert ended, out
+    # the driver may see a job while SLURM is still closing it (COMPLETING): read the
+    # final states once the queue has settled
+    assert {s for _, s in ended} <= {"COMPLETED", "COMPLETING"}, ended
+    no_job_left(slurm)
     states = {j: s for j, s in slurm.jobs().items() if j not in before}
     assert len(states) == 2 + len(ended)  # each job that ended had another in its place
-    assert {s for _, s in ended} == {"COMPLETED"}  # its worker left, none was killed
+    assert {states[j] for j, _ in ended} == {"COMPLETED"}  # its worker left, none was killed
     ran = slurm.elapsed()
     assert all(ran[j] < 20 for j, _ in ended), ran  # and each left before its walltime
-    no_job_left(slurm)
 
 
 def test_a_job_the_queue_refuses_is_a_clear_error_and_no_store(slurm, tmp_path):
