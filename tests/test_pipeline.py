@@ -174,13 +174,14 @@ def test_ctrl_c_keeps_what_is_done_and_exits_130(tmp_path):
     assert f"found {n} of 117 blocks done" in out.stdout
 
 
-def test_a_finished_store_is_not_recomputed(tmp_path):
+def test_a_finished_store_is_not_recomputed_and_starts_no_cluster(tmp_path):
     url = str(tmp_path / "c.zarr")
     first = run_pipeline(*QUICK, "cluster=serial", f"store={url}")
     assert first.returncode == 0, first.stderr
     digest = tree_digest(Path(url))
-    again = run_pipeline(*QUICK, "cluster=serial", f"store={url}")
+    again = run_pipeline(*QUICK, "cluster=local", "cluster.n_workers=2", f"store={url}")
     assert again.returncode == 0 and "found 9 of 9 blocks done" in again.stdout
+    assert "dask:" not in again.stdout + again.stderr  # what it lacks is known first
     assert tree_digest(Path(url)) == digest
 
 

@@ -134,19 +134,21 @@ def remove_cube(url: str) -> None:
     remove(url)
 
 
-def check_usable(url: str, cfg: Config, *, overwrite: bool = False) -> None:
+def check_usable(url: str, cfg: Config, *, overwrite: bool = False) -> bool:
     """The refusals of ``open_for_run`` that need no writing, made before a cluster is
     started: a store of another configuration or code, or not a cube, is a ``StoreError``
-    while nothing has been made or started."""
+    while nothing has been made or started.  True if ``open_for_run`` will resume the
+    store as it is (it makes nothing), so that what it lacks is known before a cluster."""
     if not exists(url) or half_made(url):
-        return
+        return False
     if overwrite:
         if not is_cube(url):
             remove_cube(url)  # raises, naming the rule
-        return
+        return False
     attrs = check_same(url, cfg)
     if attrs.get("complete") and read_record(url) is None:
         raise StoreError(_record_damaged(url, "it is missing"))
+    return bool(attrs.get("complete"))
 
 
 def open_existing(url: str, plan: Plan, cfg: Config) -> Opened | None:

@@ -5,6 +5,7 @@ and its check."""
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import sys
 import time
@@ -47,12 +48,16 @@ class GridStudy(Study):
     def _run(self, cfg: Config, url: str) -> int:
         t_start = time.perf_counter()
         plan = self.plan(cfg.sweep)
-        store.check_usable(url, cfg, overwrite=cfg.overwrite)  # refusals before the cluster
+        resumes = store.check_usable(url, cfg, overwrite=cfg.overwrite)  # before a cluster
         try:
-            with open_executor(cfg.cluster, announce=say) as executor:  # no store before it
+            with contextlib.ExitStack() as stack:
+                start = functools.partial(open_executor, cfg.cluster, announce=say)
+                executor = None if resumes else stack.enter_context(start())  # no store before it
                 opened = store.open_for_run(url, plan, cfg, overwrite=cfg.overwrite)
                 todo = announce(opened, plan)
-                tally = execute(executor, opened.target, plan, todo, cfg)
+                if todo and executor is None:  # a store found finished starts no cluster
+                    executor = stack.enter_context(start())
+                tally = execute(executor, opened.target, plan, todo, cfg) if todo else Tally()
         except KeyboardInterrupt:  # before the first block: the runs' own case is in execute
             raise Interrupted(
                 f"interrupted before any block was computed; {url} holds "
