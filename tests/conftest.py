@@ -55,6 +55,36 @@ def pytest_xdist_auto_num_workers(config) -> int | None:
     return (os.cpu_count() or 1) + 1
 
 
+# Under ``--dist loadfile`` each module is one xdist worker's, and a module is handed out
+# when a worker is free, in collection order.  These take the longest (wall time, on the
+# 2-core machine), so they go first: started last, test_slurm (minutes of waiting on its
+# jobs) ran alone at the end.  test_adaptive needs no kernel, so the second worker runs it
+# while the first compiles them.  The rest follow in their own order.
+LONGEST_FIRST = (
+    "test_slurm.py",
+    "test_adaptive.py",
+    "test_adaptive_study.py",
+    "test_s3.py",
+    "test_pipeline.py",
+    "test_reproduction.py",
+    "test_scheduler.py",
+    "test_integrity.py",
+    "test_store_damage.py",
+    "test_model_variants.py",
+    "test_analysis.py",
+)
+
+
+def pytest_configure(config) -> None:
+    if hasattr(config.option, "loadscopereorder"):  # xdist would order modules by size
+        config.option.loadscopereorder = False
+
+
+def pytest_collection_modifyitems(items) -> None:
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # a stable sort
+
+
 @contextlib.contextmanager
 def _one_compiler():
     where = _cache.enable() or Path(tempfile.gettempdir())
@@ -64,10 +94,37 @@ def _one_compiler():
         yield
 
 
-@pytest.fixture(scope="session", autouse=True)
-def compiled_kernels():
-    with _one_compiler():
-        _compile()
+_compiled = False
+
+
+@pytest.fixture(autouse=True)
+def compiled_kernels(request):
+    """The kernels compiled (or loaded) once per process before its first test that may
+    call them; a module marked ``kernel_free`` runs without them, and fails a test of its
+    own that reached one (it would have compiled unguarded, beside another process)."""
+    global _compiled
+    if request.node.get_closest_marker("kernel_free") is not None:
+        yield
+        if not _compiled and (used := _kernels_used()):
+            pytest.fail(f"a kernel_free test called numba kernels: {used}")
+        return
+    if not _compiled:
+        with _one_compiler():
+            _compile()
+        _compiled = True
+    yield
+
+
+def _kernels_used() -> list[str]:
+    from numba.core.dispatcher import Dispatcher
+
+    return sorted(
+        f"{name}.{attr}"
+        for name, module in list(sys.modules.items())
+        if name == "solver" or name.startswith("solver.")
+        for attr, obj in list(vars(module).items())
+        if isinstance(obj, Dispatcher) and obj.overloads
+    )
 
 
 def _compile() -> None:

@@ -25,6 +25,8 @@ from pipeline.selection import (
     t_quantile,
 )
 
+pytestmark = pytest.mark.kernel_free  # synthetic truths only: no kernel to wait for (conftest)
+
 
 @pytest.mark.parametrize("dof", [1, 3, 9, 19, 99, 999, 20_000])
 @pytest.mark.parametrize("p", [0.25, 0.025, 1e-3, 1e-6, 1e-10, 1e-14])
