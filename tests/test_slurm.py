@@ -157,23 +157,6 @@ def test_a_smoke_sweep_on_slurm_jobs_is_the_serial_cube(slurm, tmp_path):
     no_job_left(slurm)
 
 
-def test_a_worker_job_cancelled_mid_study_is_replaced(slurm, tmp_path, study_reference):
-    before = set(slurm.jobs())
-    proc = start(slurm, tmp_path, *STUDY)
-    url = str(tmp_path / "cube.zarr")
-    wait_for_blocks(url, 5)
-    victim = slurm.running()[0]
-    slurm.run("scancel", victim)
-    at_cancel = int(store.done_flags(url).sum())
-    out, err, code = finished(proc)
-    assert code == 0, out + err
-    assert at_cancel < 279  # it really was mid-study
-    assert f"dask: worker job {victim} ended (CANCELLED); submitting another" in out, out + err
-    assert len(set(slurm.jobs()) - before) == 3  # the two, and one in the victim's place
-    assert_same_cube(study_reference, cube(tmp_path))
-    no_job_left(slurm)
-
-
 def _cancel_own_job_while_loading(victim: str):
     """A kernel loader under which the worker at ``victim`` has its job cancelled
     (`scancel`) as it loads the kernels: a job lost during the warm-up broadcast."""
@@ -254,26 +237,37 @@ def test_a_killed_driver_s_jobs_stop_and_the_same_command_resumes(slurm, tmp_pat
     no_job_left(slurm)
 
 
-def test_workers_leave_before_their_walltime_and_the_study_goes_on(
+def test_worker_jobs_that_end_mid_study_are_replaced_and_the_cube_is_the_serial_one(
     slurm, tmp_path, study_reference
 ):
-    # a 20-s walltime: each worker leaves 10 +/- 2 s after it starts, between tasks, and
-    # its job ends; the driver submits another in its place
+    """Both ways a worker job ends under a study, in one study: one job cancelled
+    (`scancel`) as the study starts, and, with a 20-s walltime, workers that leave 10 +/- 2 s
+    after they start, between tasks, so that their jobs end.  The driver puts a new job in
+    the place of each, and the cube is the serial one."""
     before = set(slurm.jobs())
-    out, err, code = pipeline(slurm, tmp_path, *STUDY, "cluster.walltime=0:20")
+    proc = start(slurm, tmp_path, *STUDY, "cluster.walltime=0:20")
+    url = str(tmp_path / "cube.zarr")
+    wait_for_blocks(url, 5)
+    victim = slurm.running()[0]
+    slurm.run("scancel", victim)
+    at_cancel = int(store.done_flags(url).sum())
+    out, err, code = finished(proc)
     assert code == 0, out + err
+    assert at_cancel < 279  # it really was mid-study
     assert_same_cube(study_reference, cube(tmp_path))
-    ended = re.findall(r"dask: worker job (\d+) ended \((\w+)\); submitting another", out)
-    assert ended, out
-    # the driver may see a job while SLURM is still closing it (COMPLETING): read the
-    # final states once the queue has settled
-    assert {s for _, s in ended} <= {"COMPLETED", "COMPLETING"}, ended
+    ended = dict(re.findall(r"dask: worker job (\d+) ended \((\w+)\); submitting another", out))
+    # the driver may see a job while SLURM is still closing it (COMPLETING): the final
+    # states are read once the queue has settled
+    assert ended.get(victim) in ("CANCELLED", "COMPLETING"), out + err
+    left = {j: s for j, s in ended.items() if j != victim}
+    assert left and set(left.values()) <= {"COMPLETED", "COMPLETING"}, out + err
     no_job_left(slurm)
     states = {j: s for j, s in slurm.jobs().items() if j not in before}
     assert len(states) == 2 + len(ended)  # each job that ended had another in its place
-    assert {states[j] for j, _ in ended} == {"COMPLETED"}  # its worker left, none was killed
+    assert states[victim] == "CANCELLED"
+    assert {states[j] for j in left} == {"COMPLETED"}  # each worker left, none was killed
     ran = slurm.elapsed()
-    assert all(ran[j] < 20 for j, _ in ended), ran  # and each left before its walltime
+    assert all(ran[j] < 20 for j in left), ran  # and each left before its walltime
 
 
 def test_a_job_the_queue_refuses_is_a_clear_error_and_no_store(slurm, tmp_path):
