@@ -85,6 +85,22 @@ def template(plan: Plan, cfg: Config):
     import dask.array as da
     import xarray as xr
 
+    data_vars = {}
+    for v in variables(plan):
+        arr = da.full(plan.shape, v.fill, dtype=v.dtype, chunks=plan.shape)
+        data_vars[v.name] = xr.Variable(plan.dims, arr, variable_attrs(v))
+    attrs = {
+        "title": f"vibro-impact {plan.kind} cube",
+        **provenance(cfg),
+        "n_blocks": len(plan.blocks),
+    }
+    return xr.Dataset(data_vars, coordinates(plan), attrs)
+
+
+def coordinates(plan: Plan) -> dict[str, Any]:
+    """The cube's coordinates, as xarray Variables: every one follows from the plan."""
+    import xarray as xr
+
     coords: dict[str, Any] = {}
     for d in plan.dims:
         units, long_name = COORD_ATTRS[d]
@@ -101,16 +117,7 @@ def template(plan: Plan, cfg: Config):
             [plan.computed_samples(c) for c in plan.coords["case"]],
             {"units": "1", "long_name": "samples computed per design"},
         )
-    data_vars = {}
-    for v in variables(plan):
-        arr = da.full(plan.shape, v.fill, dtype=v.dtype, chunks=plan.shape)
-        data_vars[v.name] = xr.Variable(plan.dims, arr, variable_attrs(v))
-    attrs = {
-        "title": f"vibro-impact {plan.kind} cube",
-        **provenance(cfg),
-        "n_blocks": len(plan.blocks),
-    }
-    return xr.Dataset(data_vars, coords, attrs)
+    return coords
 
 
 def create(url: str, plan: Plan, cfg: Config) -> Target:
@@ -394,7 +401,7 @@ def check_whole(url: str, plan: Plan) -> None:
     if record is None:
         raise StoreError(_record_damaged(url, "it is missing"))
     damage = verify(url, plan, record)  # the metadata first: damaged, it is named
-    if coords := coordinate_damage(url, plan, _recorded_config(root_attrs(url))):
+    if coords := coordinate_damage(url, plan):
         raise StoreError(
             f"`store` {url!r}: {describe_coordinates(coords)}; run the same sweep again "
             "(not action=report) to write them again"
@@ -404,13 +411,6 @@ def check_whole(url: str, plan: Plan) -> None:
             f"`store` {url!r}: {describe(damage)}; run the same sweep again "
             "(not action=report) to compute them again"
         )
-
-
-def _recorded_config(attrs: dict[str, Any]) -> Config:
-    """The configuration a cube records (its root's ``config``)."""
-    from ..config import load_recorded
-
-    return load_recorded(json.loads(attrs["config"]))
 
 
 def unreadable(url: str, plan: Plan) -> list[Damage]:
@@ -452,13 +452,13 @@ def remove(url: str) -> None:
         fs.rm(path, recursive=True)
 
 
-def coordinate_damage(url: str, plan: Plan, cfg: Config) -> list[Damage]:
+def coordinate_damage(url: str, plan: Plan) -> list[Damage]:
     """The coordinates' chunks that are not the plan's: missing, failing their checksum or
     not decoding, or holding other values.  Every coordinate follows from the plan, so
     they are checked against it, chunk by chunk."""
     import zarr
 
-    want = template(plan, cfg)
+    want = coordinates(plan)
     root = zarr.open_group(url, mode="r", use_consolidated=False)
     damage: list[Damage] = []
     for name in coordinate_names(plan):
@@ -482,7 +482,7 @@ def coordinate_damage(url: str, plan: Plan, cfg: Config) -> list[Damage]:
     return damage
 
 
-def rewrite_coordinates(url: str, plan: Plan, cfg: Config, damage: list[Damage]) -> None:
+def rewrite_coordinates(url: str, plan: Plan, damage: list[Damage]) -> None:
     """Write the damaged coordinates again from the plan (their chunks removed first, so
     that none is read back)."""
     import zarr
@@ -493,7 +493,7 @@ def rewrite_coordinates(url: str, plan: Plan, cfg: Config, damage: list[Damage])
         with contextlib.suppress(FileNotFoundError):
             fs.rm_file(f"{path.rstrip('/')}/{d.file}")
     fs.invalidate_cache()
-    want = template(plan, cfg)
+    want = coordinates(plan)
     root = zarr.open_group(url, mode="r+", use_consolidated=False)
     for name in names:
         root[name].with_config({"write_empty_chunks": True})[:] = np.asarray(want[name].values)

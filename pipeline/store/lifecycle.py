@@ -169,9 +169,9 @@ def open_existing(url: str, plan: Plan, cfg: Config) -> Opened | None:
             )
         return None
     damage = verify(url, plan, record)  # the metadata first: damaged, it is named
-    coordinates = coordinate_damage(url, plan, cfg)
+    coordinates = coordinate_damage(url, plan)
     if coordinates:
-        rewrite_coordinates(url, plan, cfg, coordinates)
+        rewrite_coordinates(url, plan, coordinates)
     done = record.done.copy()
     for d in damage:
         done[d.block] = 0

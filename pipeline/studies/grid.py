@@ -101,7 +101,7 @@ class GridStudy(Study):
         """The cube's counts, whether it is partial, then the study's answer."""
         import xarray as xr
 
-        ds = xr.open_zarr(url, consolidated=False)
+        ds = xr.open_zarr(url, consolidated=False, chunks=None)  # numpy: no dask to import
         status = ds["status"].values
         run_mask = status >= 0
         print(
