@@ -146,6 +146,8 @@ class AdaptiveCube:
         self.url = url
         self.root = zarr.open_group(url, mode="r+", use_consolidated=False)
         self.names = names
+        self._open: dict[str, Any] = {}  # name -> the array's one handle (``_array``)
+        self._dims: dict[str, tuple[str, ...]] | None = None  # name -> its dimensions
         self.keys: list[Key] = []
         self.index: dict[Key, int] = {}
         self.damage = self._repair()
@@ -175,8 +177,19 @@ class AdaptiveCube:
 
     def _array(self, name: str):
         """An array to write: every chunk is stored, even one of fill values only, so that
-        the arrays of a group hold the same chunks (``scan``)."""
-        return self.root[name].with_config({"write_empty_chunks": True})
+        the arrays of a group hold the same chunks (``scan``).  Each is opened once (its
+        metadata read once, a request on an object store) and resized through the same
+        handle, which then knows its new shape: only this driver writes the store."""
+        if name not in self._open:
+            self._open[name] = self.root[name].with_config({"write_empty_chunks": True})
+        return self._open[name]
+
+    def _dimensions(self) -> dict[str, tuple[str, ...]]:
+        if self._dims is None:
+            self._dims = {
+                name: tuple(arr.metadata.dimension_names or ()) for name, arr in self.root.arrays()
+            }
+        return self._dims
 
     def describe_damage(self) -> str:
         return _named(self.damage)
@@ -261,11 +274,11 @@ class AdaptiveCube:
     def _resize(self, dim: str, size: int) -> None:
         """Grow every array along ``dim`` to ``size``, or to the longest of them if that is
         longer (a run killed while they grew), and make the dimension's coordinate right."""
-        growing = []
-        for name, arr in self.root.arrays():
-            dims = arr.metadata.dimension_names or ()
-            if dim in dims:
-                growing.append((name, arr, dims.index(dim)))
+        growing = [
+            (name, self._array(name), dims.index(dim))
+            for name, dims in self._dimensions().items()
+            if dim in dims
+        ]
         n = max([size] + [arr.shape[ax] for _, arr, ax in growing])
         for name, arr, ax in growing:
             if name != dim and arr.shape[ax] < n:
