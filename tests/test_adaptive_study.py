@@ -134,6 +134,7 @@ def test_bad_adaptive_settings_fail_clearly_before_any_store(tmp_path, override,
 
 
 def _run(*args: str) -> subprocess.CompletedProcess:
+    """The small study in a process of its own (beside a holder of its store's lock)."""
     return subprocess.run(
         [sys.executable, "-m", "pipeline", *SMALL, "cluster=serial", *args],
         capture_output=True,
@@ -142,23 +143,31 @@ def _run(*args: str) -> subprocess.CompletedProcess:
     )
 
 
-def test_a_finished_study_is_not_recomputed_and_a_lost_chunk_is(tmp_path):
+@pytest.fixture
+def run(cli_run):
+    """The small study through the pipeline's entry point in this process, whose kernels
+    are loaded already: a CompletedProcess-like result."""
+    return lambda *args: cli_run(*SMALL, "cluster=serial", *args)
+
+
+def test_a_finished_study_is_not_recomputed_and_a_lost_chunk_is(run, cli_run, tmp_path):
     url = tmp_path / "a.zarr"
-    assert _run(f"store={url}").returncode == 0
+    assert run(f"store={url}").returncode == 0
     before = xr.open_zarr(url).load()
-    again = _run(f"store={url}")
+    again = cli_run(*SMALL, "cluster=local", "cluster.n_workers=1", f"store={url}")
     assert again.returncode == 0 and "(resumed)" in again.stdout
     assert "computed" not in again.stdout  # every run is in the store
+    assert "dask:" not in again.stdout + again.stderr  # so no cluster is started
     chunk = url / "pi_imp" / "c" / "1" / "0" / "0"
     chunk.unlink()  # a lost chunk: its runs read back as NaN with status OK
-    out = _run(f"store={url}")
+    out = run(f"store={url}")
     assert out.returncode == 0 and "round 1: computed" in out.stdout
     after = xr.open_zarr(url).load()
     assert_same_cube(before, after)
     assert json.loads(after.attrs["optimum"]) == json.loads(before.attrs["optimum"])
 
 
-def test_a_second_driver_on_the_same_store_is_refused_and_the_first_finishes(tmp_path):
+def test_a_second_driver_on_the_same_store_is_refused_and_the_first_finishes(run, tmp_path):
     url = tmp_path / "a.zarr"
     procs = [
         subprocess.Popen(
@@ -176,12 +185,12 @@ def test_a_second_driver_on_the_same_store_is_refused_and_the_first_finishes(tmp
         if code:
             assert code == 2 and "is in use by another run (pid " in err, err
     ref = tmp_path / "ref.zarr"
-    assert _run(f"store={ref}").returncode == 0
+    assert run(f"store={ref}").returncode == 0
     assert _optimum(str(url)) == _optimum(str(ref))
 
 
-def test_a_study_where_no_design_is_feasible_says_so(tmp_path):
-    out = _run("sweep.c_elec=0.5", f"store={tmp_path / 'a.zarr'}")
+def test_a_study_where_no_design_is_feasible_says_so(run, tmp_path):
+    out = run("sweep.c_elec=0.5", f"store={tmp_path / 'a.zarr'}")
     assert out.returncode == 0, out.stderr
     assert "deterministic: no design is feasible" in out.stdout
     assert "kh1_0.4: no design is feasible" in out.stdout
@@ -189,7 +198,7 @@ def test_a_study_where_no_design_is_feasible_says_so(tmp_path):
     assert o["kh1_0.4"]["J"] is None and o["kh1_0.4"]["outcome"] == "none feasible"
 
 
-def test_ctrl_c_keeps_the_runs_and_exits_130(tmp_path):
+def test_ctrl_c_keeps_the_runs_and_exits_130(run, tmp_path):
     url = tmp_path / "a.zarr"
     p = subprocess.Popen(
         [sys.executable, "-m", "pipeline", *SMALL, "cluster=serial", f"store={url}"],
@@ -204,14 +213,14 @@ def test_ctrl_c_keeps_the_runs_and_exits_130(tmp_path):
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=60)
     assert p.returncode == 130 and "interrupted: the runs computed so far are in" in err
-    out = _run(f"store={url}")
+    out = run(f"store={url}")
     assert out.returncode == 0 and "(resumed)" in out.stdout
 
 
-def test_the_report_of_an_adaptive_cube_has_its_answer_map_and_rounds(tmp_path):
+def test_the_report_of_an_adaptive_cube_has_its_answer_map_and_rounds(run, tmp_path):
     url = tmp_path / "a.zarr"
-    assert _run(f"store={url}").returncode == 0
-    out = _run("action=report", f"store={url}", f"report_dir={tmp_path / 'rep'}")
+    assert run(f"store={url}").returncode == 0
+    out = run("action=report", f"store={url}", f"report_dir={tmp_path / 'rep'}")
     assert out.returncode == 0, out.stderr
     assert "adaptive optimum per case" in out.stdout
     md = (tmp_path / "rep" / "report.md").read_text()
@@ -372,29 +381,29 @@ def test_a_killed_holder_leaves_no_lock(tmp_path):
     assert _run(f"store={url}").returncode == 0
 
 
-def test_the_same_cases_in_another_order_are_not_resumed(tmp_path):
+def test_the_same_cases_in_another_order_are_not_resumed(run, tmp_path):
     url = tmp_path / "a.zarr"
-    assert _run(f"store={url}").returncode == 0
-    out = _run(f"store={url}", "sweep.cases=[kh1_0.4,deterministic]")
+    assert run(f"store={url}").returncode == 0
+    out = run(f"store={url}", "sweep.cases=[kh1_0.4,deterministic]")
     assert out.returncode == 2 and "differing keys: sweep.case_order" in out.stderr
 
 
-def test_a_store_stopped_while_it_was_made_is_made_anew(tmp_path):
+def test_a_store_stopped_while_it_was_made_is_made_anew(run, tmp_path):
     url = tmp_path / "a.zarr"
-    assert _run(f"store={url}").returncode == 0
+    assert run(f"store={url}").returncode == 0
     root = zarr.open_group(str(url), mode="r+")
     del root.attrs["template"]  # as if stopped before its template was complete
-    out = _run(f"store={url}")
+    out = run(f"store={url}")
     assert out.returncode == 0, out.stderr
     assert "left before its template was complete" in out.stdout and "(remade)" in out.stdout
 
 
-def test_a_box_larger_than_the_grid_starts_beyond_it_at_the_end_spacing(tmp_path):
+def test_a_box_larger_than_the_grid_starts_beyond_it_at_the_end_spacing(run, tmp_path):
     lat = make_lattice([1.0, 2.0, 4.0], [0.0, 0.1], 1, {"stiffness_ratio": [0.0001, 6.5]})
     ks = sorted({lat.coords(d)[0] for d in lat.start()})
     assert ks == [1.0, 2.0, 4.0, 6.0]  # 0 is outside (0.0001); 8 beyond 6.5
     url = tmp_path / "a.zarr"
-    out = _run(f"store={url}", "+sweep.box.gap=[0.001,0.026]")
+    out = run(f"store={url}", "+sweep.box.gap=[0.001,0.026]")
     assert out.returncode == 0, out.stderr
     assert "15 starting designs" in out.stdout  # 3 x (0.001, the grid's 3 gaps, 0.025)
     ds = xr.open_zarr(url)
@@ -525,13 +534,15 @@ def test_a_stop_between_a_resize_and_its_coordinate_resumes(
         ),
     ],
 )
-def test_studies_that_could_never_run_are_refused_before_any_store(tmp_path, overrides, message):
-    out = _run(*overrides, f"store={tmp_path / 'x.zarr'}")
+def test_studies_that_could_never_run_are_refused_before_any_store(
+    run, tmp_path, overrides, message
+):
+    out = run(*overrides, f"store={tmp_path / 'x.zarr'}")
     assert out.returncode == 2 and message in out.stderr, out.stderr
     assert not (tmp_path / "x.zarr").exists()
 
 
-def test_the_report_sets_the_answer_beside_a_grid_study_found_beside_it(tmp_path):
+def test_the_report_sets_the_answer_beside_a_grid_study_found_beside_it(run, tmp_path):
     grid = [
         "sweep.stiffness_ratio=[957,1580,2360]",
         "sweep.gap=[0.006,0.011,0.018]",
@@ -549,6 +560,6 @@ def test_the_report_sets_the_answer_beside_a_grid_study_found_beside_it(tmp_path
         timeout=300,
     )
     assert out.returncode == 0, out.stderr
-    assert _run(f"store={tmp_path / 'adaptive.zarr'}", "report=true").returncode == 0
+    assert run(f"store={tmp_path / 'adaptive.zarr'}", "report=true").returncode == 0
     md = (tmp_path / "adaptive-report" / "report.md").read_text()
     assert "| (1580, 0.011), J " in md and "No grid study" not in md

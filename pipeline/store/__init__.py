@@ -13,6 +13,7 @@ The names below are the layer's interface; the rest of the pipeline imports this
 
 from .adaptive import AdaptiveCube, open_cube
 from .adaptive import check as check_adaptive
+from .adaptive import resumable as resumable_adaptive
 from .base import (
     FAMILY,
     StoreError,
@@ -68,6 +69,7 @@ from .schema import (
 __all__ = [
     "AdaptiveCube",
     "check_adaptive",
+    "resumable_adaptive",
     "open_cube",
     "COORD_ATTRS",
     "FAMILY",

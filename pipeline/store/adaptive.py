@@ -22,7 +22,7 @@ import numpy as np
 
 from ..config import Config
 from ..selection import IN_PLAY, PENDING
-from .base import StoreError, _fs, exists
+from .base import StoreError, _fs, exists, root_attrs
 from .grid import Damage, _chunk_sizes, files, remove, why_unreadable
 from .lifecycle import check_same, half_made, remove_cube
 from .lock import check_lease
@@ -373,6 +373,14 @@ class AdaptiveCube:
                     arr = self._array(name)
                     arr[ci, : len(h)] = np.asarray(values, dtype=arr.dtype)
         self.root.attrs["events"] = json.dumps({c.name: c.events for c in runs})
+
+
+def resumable(url: str, *, overwrite: bool = False) -> bool:
+    """True if ``open_cube`` will resume the store at ``url`` as it is (it makes nothing):
+    a cube of ours whose template is complete (``check_usable`` has checked the rest)."""
+    if overwrite or not exists(url) or half_made(url):
+        return False
+    return root_attrs(url).get("template") == "complete"
 
 
 def open_cube(url: str, study: Procedure, cfg: Config, overwrite: bool) -> tuple[AdaptiveCube, str]:

@@ -5,6 +5,8 @@ target probability of correct selection or the budget is spent.  The procedure i
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import json
 import sys
 import time
@@ -13,7 +15,7 @@ from pathlib import Path
 from .. import adaptive, store
 from ..cluster import ClusterError
 from ..config import AdaptiveSweep, Config
-from ..execute import StoreWriteFailed, open_executor
+from ..execute import OnDemand, StoreWriteFailed, open_executor
 from ..job import BlocksFailed, Interrupted, check_report_dir, say, write_report
 from .base import Study, companion
 
@@ -32,11 +34,19 @@ class AdaptiveStudy(Study):
             check_report_dir(url, cfg)
         with store.exclusive(url):
             store.check_usable(url, cfg, overwrite=cfg.overwrite)  # refusals before the cluster
-            return self._run(cfg, procedure, url, t_start)
+            resumes = store.resumable_adaptive(url, overwrite=cfg.overwrite)
+            return self._run(cfg, procedure, url, t_start, resumes)
 
-    def _run(self, cfg: Config, procedure: adaptive.Procedure, url: str, t_start: float) -> int:
+    def _run(
+        self, cfg: Config, procedure: adaptive.Procedure, url: str, t_start: float, resumes: bool
+    ) -> int:
         try:
-            with open_executor(cfg.cluster, announce=say) as executor:  # no store before it
+            with contextlib.ExitStack() as stack:
+                start = functools.partial(open_executor, cfg.cluster, announce=say)
+                if resumes:  # a cluster only for runs the store lacks
+                    executor = OnDemand(lambda: stack.enter_context(start()))
+                else:  # no store before the cluster
+                    executor = stack.enter_context(start())
                 cube, origin = store.open_cube(url, procedure, cfg, cfg.overwrite)
                 if origin == "remade":
                     print(
