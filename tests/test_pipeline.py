@@ -176,8 +176,7 @@ def test_ctrl_c_keeps_what_is_done_and_exits_130(tmp_path):
 
 def test_a_finished_store_is_not_recomputed_and_starts_no_cluster(tmp_path):
     url = str(tmp_path / "c.zarr")
-    first = run_pipeline(*QUICK, "cluster=serial", f"store={url}")
-    assert first.returncode == 0, first.stderr
+    assert cli.run(make(*QUICK, "cluster=serial", f"store={url}")) == 0
     digest = tree_digest(Path(url))
     again = run_pipeline(*QUICK, "cluster=local", "cluster.n_workers=2", f"store={url}")
     assert again.returncode == 0 and "found 9 of 9 blocks done" in again.stdout
@@ -204,7 +203,7 @@ def test_a_finished_store_is_not_recomputed_and_starts_no_cluster(tmp_path):
 )
 def test_bad_runs_fail_clearly_and_leave_the_store_alone(tmp_path, overrides, message):
     url = str(tmp_path / "kept.zarr")
-    assert run_pipeline(*QUICK, "cluster=serial", f"store={url}").returncode == 0
+    assert cli.run(make(*QUICK, "cluster=serial", f"store={url}")) == 0  # made in this process
     digest = tree_digest(Path(url))
     out = run_pipeline(*QUICK, "cluster=serial", f"store={url}", *overrides)
     assert out.returncode != 0
@@ -214,7 +213,7 @@ def test_bad_runs_fail_clearly_and_leave_the_store_alone(tmp_path, overrides, me
 
 def test_overwrite_starts_anew(tmp_path):
     url = str(tmp_path / "o.zarr")
-    assert run_pipeline(*QUICK, "cluster=serial", f"store={url}").returncode == 0
+    assert cli.run(make(*QUICK, "cluster=serial", f"store={url}")) == 0
     out = run_pipeline(
         *QUICK, "cluster=serial", f"store={url}", "sweep.samples=2", "overwrite=true"
     )

@@ -43,14 +43,15 @@ ON_SLURM = [
     "cluster.interface=lo",
     "progress=false",
 ]
-# about 15 s on two workers: long enough to lose a worker mid-study (279 blocks)
+# 1,629 runs in 279 blocks: long enough on two workers to lose one mid-study, and for
+# workers to leave at their lifetime
 STUDY = [
     "sweep=smoke",
     "sweep.samples=90",
     "sweep.chunks.sample=6",
     "sweep.chunks.gap=1",
     "solver=paper_rk4",
-    "solver.T=2.0",
+    "solver.T=1.5",
     "report=false",
 ]
 SMOKE = ["sweep=smoke", "report=false"]
@@ -376,7 +377,8 @@ def test_a_driver_whose_slurm_controller_goes_away_stops_with_one_error_line(tmp
     `error:` line, and keeps what is done."""
     own = local_slurm(tmp_path / "slurm")
     try:
-        proc = start(own, tmp_path, *STUDY, "cluster.worker_timeout=10")
+        # one worker: the study outlasts the driver's 10 s without the controller
+        proc = start(own, tmp_path, *STUDY, "cluster.worker_timeout=10", "cluster.n_workers=1")
         url = str(tmp_path / "cube.zarr")
         wait_for_blocks(url, 5)
         controller = next(p for p in own.procs if p.args[0] == "slurmctld")
