@@ -242,11 +242,13 @@ def test_worker_jobs_that_end_mid_study_are_replaced_and_the_cube_is_the_serial_
     slurm, tmp_path, study_reference
 ):
     """Both ways a worker job ends under a study, in one study: one job cancelled
-    (`scancel`) as the study starts, and, with a 20-s walltime, workers that leave 10 +/- 2 s
-    after they start, between tasks, so that their jobs end.  The driver puts a new job in
-    the place of each, and the cube is the serial one."""
+    (`scancel`) as the study starts, and workers that leave at their lifetime, 8 +/- 2 s
+    after they start, between tasks, so that their jobs end well before the 30-s walltime
+    (on the loaded 2-core machine, a job's start and close added 8 s or more to a 12-s
+    lifetime).  The driver puts a new job in the place of each, and the cube is the serial
+    one."""
     before = set(slurm.jobs())
-    proc = start(slurm, tmp_path, *STUDY, "cluster.walltime=0:20")
+    proc = start(slurm, tmp_path, *STUDY, "cluster.walltime=0:30", "cluster.lifetime=0:08")
     url = str(tmp_path / "cube.zarr")
     wait_for_blocks(url, 5)
     victim = slurm.running()[0]
@@ -268,7 +270,7 @@ def test_worker_jobs_that_end_mid_study_are_replaced_and_the_cube_is_the_serial_
     assert states[victim] == "CANCELLED"
     assert {states[j] for j in left} == {"COMPLETED"}  # each worker left, none was killed
     ran = slurm.elapsed()
-    assert all(ran[j] < 20 for j in left), ran  # and each left before its walltime
+    assert all(ran[j] < 30 for j in left), ran  # and each left before its walltime
 
 
 def test_a_job_the_queue_refuses_is_a_clear_error_and_no_store(slurm, tmp_path):
