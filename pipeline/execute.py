@@ -492,24 +492,6 @@ def dashboard(client) -> str | None:
     return link if ok else None
 
 
-class OnDemand:
-    """An executor started at its first ``map`` (by ``start()``, which also decides how
-    long it stays open): a study that finds every run it needs in its store starts no
-    cluster.  A map of no items starts none either."""
-
-    def __init__(self, start: Callable[[], Executor]) -> None:
-        self._start = start
-        self._executor: Executor | None = None
-
-    def map(self, fn: TaskFn, items: Iterable[T], **options: Any) -> Iterator[Finished]:
-        items = list(items)
-        if not items:
-            return iter(())
-        if self._executor is None:
-            self._executor = self._start()
-        return self._executor.map(fn, items, **options)
-
-
 @contextlib.contextmanager
 def open_executor(
     cluster: ClusterConf, announce: Callable[[str], None] = print

@@ -15,8 +15,8 @@ from pathlib import Path
 from .. import adaptive, store
 from ..cluster import ClusterError
 from ..config import AdaptiveSweep, Config
-from ..execute import OnDemand, StoreWriteFailed, open_executor
-from ..job import BlocksFailed, Interrupted, check_report_dir, say, write_report
+from ..execute import StoreWriteFailed, open_executor
+from ..job import BlocksFailed, Interrupted, OnDemand, check_report_dir, say, write_report
 from .base import Study, companion
 
 
