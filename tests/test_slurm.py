@@ -242,13 +242,13 @@ def test_worker_jobs_that_end_mid_study_are_replaced_and_the_cube_is_the_serial_
     slurm, tmp_path, study_reference
 ):
     """Both ways a worker job ends under a study, in one study: one job cancelled
-    (`scancel`) as the study starts, and workers that leave at their lifetime, 8 +/- 2 s
+    (`scancel`) as the study starts, and workers that leave at their lifetime, 10 +/- 2 s
     after they start, between tasks, so that their jobs end well before the 30-s walltime
     (on the loaded 2-core machine, a job's start and close added 8 s or more to a 12-s
     lifetime).  The driver puts a new job in the place of each, and the cube is the serial
     one."""
     before = set(slurm.jobs())
-    proc = start(slurm, tmp_path, *STUDY, "cluster.walltime=0:30", "cluster.lifetime=0:08")
+    proc = start(slurm, tmp_path, *STUDY, "cluster.walltime=0:30", "cluster.lifetime=0:10")
     url = str(tmp_path / "cube.zarr")
     wait_for_blocks(url, 5)
     victim = slurm.running()[0]
