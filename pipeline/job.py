@@ -15,7 +15,6 @@ from . import store
 
 if TYPE_CHECKING:
     from .config import Config
-    from .execute import Executor
     from .plan import Plan
 
 
@@ -44,9 +43,9 @@ class OnDemand:
     long it stays open): a study that finds every run it needs in its store starts no
     cluster.  A map of no items starts none either."""
 
-    def __init__(self, start: Callable[[], Executor]) -> None:
+    def __init__(self, start: Callable[[], Any]) -> None:  # an execute.Executor
         self._start = start
-        self._executor: Executor | None = None
+        self._executor: Any = None
 
     def map(self, fn: Callable, items: Iterable, **options: Any) -> Iterator:
         items = list(items)
