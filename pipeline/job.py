@@ -7,9 +7,9 @@ from __future__ import annotations
 import contextlib
 import sys
 import time
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Protocol
 
 from . import store
 
@@ -36,24 +36,6 @@ def say(line: str) -> None:
     """A line of the job's output, flushed at once (the output may be a log)."""
     print(line)
     sys.stdout.flush()
-
-
-class OnDemand:
-    """An executor started at its first ``map`` (by ``start()``, which also decides how
-    long it stays open): a study that finds every run it needs in its store starts no
-    cluster.  A map of no items starts none either."""
-
-    def __init__(self, start: Callable[[], Any]) -> None:  # an execute.Executor
-        self._start = start
-        self._executor: Any = None
-
-    def map(self, fn: Callable, items: Iterable, **options: Any) -> Iterator:
-        items = list(items)
-        if not items:
-            return iter(())
-        if self._executor is None:
-            self._executor = self._start()
-        return self._executor.map(fn, items, **options)
 
 
 class ProgressLog:

@@ -428,13 +428,13 @@ class OutOfOrder:
 def _with_executor(monkeypatch, executor) -> None:
     import contextlib
 
-    from pipeline.studies import adaptive as study
+    from pipeline.studies import base
 
     @contextlib.contextmanager
     def fake(cluster, announce=print):
         yield executor
 
-    monkeypatch.setattr(study, "open_executor", fake)
+    monkeypatch.setattr(base, "open_executor", fake)  # what study_executor starts
 
 
 class LosesOne(OutOfOrder):

@@ -6,7 +6,6 @@ target probability of correct selection or the budget is spent.  The procedure i
 from __future__ import annotations
 
 import contextlib
-import functools
 import json
 import sys
 import time
@@ -15,9 +14,9 @@ from pathlib import Path
 from .. import adaptive, store
 from ..cluster import ClusterError
 from ..config import AdaptiveSweep, Config
-from ..execute import StoreWriteFailed, open_executor
-from ..job import BlocksFailed, Interrupted, OnDemand, check_report_dir, say, write_report
-from .base import Study, companion
+from ..execute import StoreWriteFailed
+from ..job import BlocksFailed, Interrupted, check_report_dir, say, write_report
+from .base import Study, companion, study_executor
 
 
 class AdaptiveStudy(Study):
@@ -42,11 +41,7 @@ class AdaptiveStudy(Study):
     ) -> int:
         try:
             with contextlib.ExitStack() as stack:
-                start = functools.partial(open_executor, cfg.cluster, announce=say)
-                if resumes:  # a cluster only for runs the store lacks
-                    executor = OnDemand(lambda: stack.enter_context(start()))
-                else:  # no store before the cluster
-                    executor = stack.enter_context(start())
+                executor = study_executor(stack, cfg.cluster, resumes=resumes)
                 cube, origin = store.open_cube(url, procedure, cfg, cfg.overwrite)
                 if origin == "remade":
                     print(

@@ -4,12 +4,16 @@ beside another (``companion``)."""
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any, ClassVar
 
 from .. import store
-from ..config import Config, SweepConf
+from ..config import ClusterConf, Config, SweepConf
+from ..execute import Executor, open_executor
+from ..job import say
 
 
 class Study:
@@ -51,6 +55,36 @@ class Study:
 
     def __repr__(self) -> str:
         return f"<{self.kind} study>"
+
+
+class OnDemand:
+    """An executor started at its first ``map`` that has items (by ``start()``, which also
+    decides how long it stays open)."""
+
+    def __init__(self, start: Callable[[], Executor]) -> None:
+        self._start = start
+        self._executor: Executor | None = None
+
+    def map(self, fn: Callable, items: Iterable, **options: Any) -> Iterator:
+        items = list(items)
+        if not items:
+            return iter(())
+        if self._executor is None:
+            self._executor = self._start()
+        return self._executor.map(fn, items, **options)
+
+
+def study_executor(
+    stack: contextlib.ExitStack, cluster: ClusterConf, *, resumes: bool
+) -> Executor | OnDemand:
+    """A study's executor, closed with ``stack``.  Started now, so that no store is made
+    for a cluster that is not there; or, for a store that is resumed as it is, at its first
+    map that has runs to compute, so that a study that finds them all stored starts no
+    cluster."""
+    start = functools.partial(open_executor, cluster, announce=say)
+    if resumes:
+        return OnDemand(lambda: stack.enter_context(start()))
+    return stack.enter_context(start())
 
 
 def companion(url: str, study: Study) -> str | None:

@@ -5,7 +5,6 @@ and its check."""
 from __future__ import annotations
 
 import contextlib
-import functools
 import json
 import sys
 import time
@@ -18,7 +17,6 @@ from ..execute import (
     BlockFailed,
     Executor,
     StoreWriteFailed,
-    open_executor,
     run_plan,
 )
 from ..job import (
@@ -28,11 +26,10 @@ from ..job import (
     check_report_dir,
     progress_bar,
     reading,
-    say,
     write_report,
 )
 from ..plan import Plan
-from .base import Study
+from .base import Study, study_executor
 
 
 class GridStudy(Study):
@@ -51,13 +48,10 @@ class GridStudy(Study):
         resumes = store.check_usable(url, cfg, overwrite=cfg.overwrite)  # before a cluster
         try:
             with contextlib.ExitStack() as stack:
-                start = functools.partial(open_executor, cfg.cluster, announce=say)
-                executor = None if resumes else stack.enter_context(start())  # no store before it
+                executor = study_executor(stack, cfg.cluster, resumes=resumes)
                 opened = store.open_for_run(url, plan, cfg, overwrite=cfg.overwrite)
                 todo = announce(opened, plan)
-                if todo and executor is None:  # a store found finished starts no cluster
-                    executor = stack.enter_context(start())
-                tally = execute(executor, opened.target, plan, todo, cfg) if todo else Tally()
+                tally = execute(executor, opened.target, plan, todo, cfg)
         except KeyboardInterrupt:  # before the first block: the runs' own case is in execute
             raise Interrupted(
                 f"interrupted before any block was computed; {url} holds "
