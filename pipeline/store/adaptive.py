@@ -148,6 +148,13 @@ class AdaptiveCube:
         self.names = names
         self._open: dict[str, Any] = {}  # name -> the array's one handle (``_array``)
         self._dims: dict[str, tuple[str, ...]] | None = None  # name -> its dimensions
+        # What this driver has written, so that a round writes only what changed: the
+        # length each growing dimension's coordinate is right at, each case's decisions
+        # (its row of every decision array) and its number of round records, the events.
+        self._coord_at: dict[str, int] = {}
+        self._decided: dict[int, dict[str, np.ndarray]] = {}
+        self._recorded: dict[int, int] = {}
+        self._events: str | None = None
         self.keys: list[Key] = []
         self.index: dict[Key, int] = {}
         self.damage = self._repair()
@@ -273,23 +280,29 @@ class AdaptiveCube:
 
     def _resize(self, dim: str, size: int) -> None:
         """Grow every array along ``dim`` to ``size``, or to the longest of them if that is
-        longer (a run killed while they grew), and make the dimension's coordinate right."""
+        longer (a run killed while they grew), and make the dimension's coordinate right.
+        The arrays grow at once (one round of metadata writes)."""
         growing = [
             (name, self._array(name), dims.index(dim))
             for name, dims in self._dimensions().items()
             if dim in dims
         ]
         n = max([size] + [arr.shape[ax] for _, arr, ax in growing])
+        resizes = []
         for name, arr, ax in growing:
             if name != dim and arr.shape[ax] < n:
                 shape = list(arr.shape)
                 shape[ax] = n
-                arr.resize(tuple(shape))
+                resizes.append(arr.async_array.resize(tuple(shape)))
+        _at_once(resizes)
+        if self._coord_at.get(dim) == n:
+            return  # written (or found right) at this length by this driver
         coord = self._array(dim)
         want = np.arange(n, dtype=coord.dtype) + (dim == "round")  # rounds count from 1
         if coord.shape[0] != n or not np.array_equal(coord[:], want):
             coord.resize((n,))
             coord[:] = want
+        self._coord_at[dim] = n
 
     def register(self, study: Procedure, keys: list[Key]) -> None:
         """Give new designs their index; their coordinates are stored before any run."""
@@ -302,10 +315,13 @@ class AdaptiveCube:
         self._resize("design", len(self.keys))
         sl = slice(first, len(self.keys))
         coords = [study.lattice.coords(k) for k in new]
-        self._array("stiffness_ratio")[sl] = np.array([c[0] for c in coords])
-        self._array("gap")[sl] = np.array([c[1] for c in coords])
-        self._array("lattice_k")[sl] = np.array([k[0] for k in new], dtype=np.int64)
-        self._array("lattice_g")[sl] = np.array([k[1] for k in new], dtype=np.int64)
+        columns = {
+            "stiffness_ratio": np.array([c[0] for c in coords]),
+            "gap": np.array([c[1] for c in coords]),
+            "lattice_k": np.array([k[0] for k in new], dtype=np.int64),
+            "lattice_g": np.array([k[1] for k in new], dtype=np.int64),
+        }
+        _at_once([self._array(name).async_array.setitem(sl, v) for name, v in columns.items()])
         self._array("level")[sl] = np.array([study.lattice.level_of(k) for k in new], np.int8)
 
     def grow_samples(self, n: int) -> None:
@@ -342,11 +358,13 @@ class AdaptiveCube:
         return out
 
     def write_state(self, runs: list[CaseRun]) -> None:
-        """Every decision and round record of the cases, and their event logs."""
+        """Every decision and round record of the cases, and their event logs: what changed
+        since this driver last wrote them, at once."""
         check_lease(self.url)
         n_rounds = max((len(c.history) for c in runs), default=0)
         self._resize("round", n_rounds)
         n = len(self.keys)
+        writes, decided, recorded = [], {}, {}
         for c in runs:
             ci = self.names.index(c.name)
             dec = {name: np.full(n, fill, dtype) for name, dtype, fill, _ in DECISIONS}
@@ -360,19 +378,49 @@ class AdaptiveCube:
                     j_left, how, by = c.left[key]
                     dec["left_round"][d], dec["left"][d] = j_left, how
                     dec["beaten_by"][d] = self.index[by] if by is not None else -1
-            for name, *_ in DECISIONS:
-                if n:
-                    self._array(name)[ci, :n] = dec[name]
-            if c.history:
-                h = c.history
+            before = self._decided.get(ci)
+            if n and (
+                before is None or any(not np.array_equal(before[k], v) for k, v in dec.items())
+            ):
+                # every array of the group, or none: they hold the same chunks
+                writes += [
+                    self._array(k).async_array.setitem((ci, slice(0, n)), v) for k, v in dec.items()
+                ]
+                decided[ci] = dec
+            h = c.history[self._recorded.get(ci, 0) :]
+            if h:
+                lo = self._recorded.get(ci, 0)
                 # each round_* array holds the field of each round's record of that name
                 rows = {name: [getattr(x, name[6:]) for x in h] for name, *_ in ROUNDS}
                 rows["round_leader"] = [-1 if x.leader is None else self.index[x.leader] for x in h]
                 rows["round_certified"] = [int(x.certified) for x in h]
                 for name, values in rows.items():
                     arr = self._array(name)
-                    arr[ci, : len(h)] = np.asarray(values, dtype=arr.dtype)
-        self.root.attrs["events"] = json.dumps({c.name: c.events for c in runs})
+                    at = (ci, slice(lo, lo + len(h)))
+                    writes.append(arr.async_array.setitem(at, np.asarray(values, dtype=arr.dtype)))
+                recorded[ci] = len(c.history)
+        _at_once(writes)
+        self._decided.update(decided)
+        self._recorded.update(recorded)
+        events = json.dumps({c.name: c.events for c in runs})
+        if events != self._events:
+            self.root.attrs["events"] = events
+            self._events = events
+
+
+def _at_once(operations: list) -> None:
+    """Await zarr's operations (coroutines of its async arrays) together, in one trip to
+    its event loop: on an object store their requests go out together."""
+    if not operations:
+        return
+    import asyncio
+
+    from zarr.core.sync import sync
+
+    async def every() -> None:
+        await asyncio.gather(*operations)
+
+    sync(every())
 
 
 def resumable(url: str, *, overwrite: bool = False) -> bool:
