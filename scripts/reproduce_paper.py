@@ -6,7 +6,8 @@ explained by a measurement.
     python scripts/reproduce_paper.py --no-rk4         # the event method only
     python scripts/reproduce_paper.py --analyse-only   # the table from the stores there are
 
-Every study runs through the pipeline (``python -m pipeline``), into
+Every study runs through the pipeline's entry point (what ``python -m pipeline`` runs, here in
+this one process, so that the kernels are loaded once), into
 ``RESULTS/<sweep>-<config hash>.zarr``: the store the same command would use, so a finished
 store is reused (the corrected model's are the main job's own) and a stopped one resumes.
 The variants (docs/MODEL.md section 3):
@@ -27,10 +28,11 @@ main job's report takes its "beside the paper" explanations.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import hashlib
-import subprocess
 import sys
 import time
+import traceback
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -65,16 +67,23 @@ RK4_SAMPLES = 20
 RK4_ROBUST = (f"sweep.samples={RK4_SAMPLES}",)
 
 
-def compose(sweep: str, overrides: tuple[str, ...]):
-    """The typed configuration the pipeline would build from these overrides."""
+def composed(sweep: str, overrides: tuple[str, ...]):
+    """The configuration Hydra composes for ``python -m pipeline sweep=SWEEP OVERRIDES``."""
     from hydra import compose as hydra_compose
     from hydra import initialize_config_module
 
-    from pipeline.config import load, register
+    from pipeline.config import register
 
     register()
     with initialize_config_module(config_module="pipeline.conf", version_base="1.3"):
-        return load(hydra_compose("config", overrides=[f"sweep={sweep}", *overrides]))
+        return hydra_compose("config", overrides=[f"sweep={sweep}", *overrides])
+
+
+def compose(sweep: str, overrides: tuple[str, ...]):
+    """The typed configuration the pipeline would build from these overrides."""
+    from pipeline.config import load
+
+    return load(composed(sweep, overrides))
 
 
 def store_for(results: Path, sweep: str, overrides: tuple[str, ...]) -> Path:
@@ -86,28 +95,29 @@ def store_for(results: Path, sweep: str, overrides: tuple[str, ...]) -> Path:
 
 
 def run_study(results: Path, sweep: str, overrides: tuple[str, ...], log: Path) -> Path:
-    """One study through the pipeline's CLI (resuming or reusing its store); its path."""
+    """One study through the pipeline's entry point (resuming or reusing its store), its
+    output into ``log`` after the command that does the same; its path."""
+    from pipeline import cli
+
     url = store_for(results, sweep, overrides)
-    cmd = [
-        sys.executable,
-        "-m",
-        "pipeline",
-        f"sweep={sweep}",
-        *overrides,
-        f"store={url}",
-        "report=false",
-        "progress=false",
-    ]
+    argv = (*overrides, f"store={url}", "report=false", "progress=false")
     t0 = time.perf_counter()
     with log.open("a") as fh:
-        fh.write(f"$ {' '.join(cmd[1:])}\n")
+        fh.write(f"$ -m pipeline sweep={sweep} {' '.join(argv)}\n")
         fh.flush()
-        code = subprocess.run(cmd, cwd=ROOT, stdout=fh, stderr=subprocess.STDOUT).returncode
+        with contextlib.redirect_stdout(fh), contextlib.redirect_stderr(fh):
+            try:
+                code = cli.main(composed(sweep, argv))
+            except Exception:  # noqa: BLE001 - a bug: its traceback goes to the log
+                traceback.print_exc()
+                code = 1
     took = time.perf_counter() - t0
     print(
         f"  {sweep:<11} {' '.join(overrides) or '(defaults)':<62} {took:6.1f} s  {url.name}",
         flush=True,
     )
+    if code == 130:  # Ctrl-C: what is done is kept (the study has said so in the log)
+        raise KeyboardInterrupt
     if code != 0:
         raise SystemExit(
             f"error: the study {sweep} {' '.join(overrides)} failed (exit "
