@@ -191,23 +191,15 @@ def test_every_figure_is_a_non_empty_png(cubes, tmp_path):
         _png(path)
 
 
-def test_the_report_command_on_a_smoke_store(cubes, tmp_path):
+def test_the_report_command_on_a_smoke_store(cubes, tmp_path, cli_run):
     root, robust, _ = cubes
-    out = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pipeline",
-            "action=report",
-            f"store={robust.store}",
-            f"report_dir={tmp_path / 'rep'}",
-            "sweep=smoke",
-            "sweep.samples=6",
-            "solver.T=2.0",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
+    out = cli_run(
+        "action=report",
+        f"store={robust.store}",
+        f"report_dir={tmp_path / 'rep'}",
+        "sweep=smoke",
+        "sweep.samples=6",
+        "solver.T=2.0",
     )
     assert out.returncode == 0, out.stderr
     report = tmp_path / "rep" / "report.md"
@@ -257,7 +249,7 @@ def test_the_main_job_writes_its_report(tmp_path):
     assert f"report: {tmp_path / 'main-report' / 'report.md'}" in out.stdout
 
 
-def test_the_report_takes_its_parameters_from_the_cube_not_the_command(tmp_path):
+def test_the_report_takes_its_parameters_from_the_cube_not_the_command(tmp_path, cli_run):
     url = tmp_path / "c35.zarr"
     cfg = make(
         "sweep=smoke",
@@ -271,19 +263,8 @@ def test_the_report_takes_its_parameters_from_the_cube_not_the_command(tmp_path)
         "report=false",
     )
     assert cli.run(cfg) == 0
-    out = subprocess.run(  # the report command with the defaults: c_elec 6 W, seed 20100
-        [
-            sys.executable,
-            "-m",
-            "pipeline",
-            "action=report",
-            f"store={url}",
-            f"report_dir={tmp_path / 'rep'}",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    # the report command with the defaults: c_elec 6 W, seed 20100
+    out = cli_run("action=report", f"store={url}", f"report_dir={tmp_path / 'rep'}")
     assert out.returncode == 0, out.stderr
     assert "E{pi_elec} <= 3.2 W" in out.stdout
     text = (tmp_path / "rep" / "report.md").read_text()

@@ -366,12 +366,9 @@ CLI_VARIANTS = {
 }
 
 
-def test_the_sensitivity_sweep_runs_from_the_cli_with_every_switch(tmp_path):
+def test_the_sensitivity_sweep_runs_from_the_cli_with_every_switch(tmp_path, cli_run):
     """One tiny sensitivity sweep per switch (and the preset), each cube against the solver
     called directly with the same choices, and each different from the corrected one."""
-    import subprocess
-    import sys
-
     import xarray as xr
 
     tiny = [
@@ -392,12 +389,7 @@ def test_the_sensitivity_sweep_runs_from_the_cli_with_every_switch(tmp_path):
     got = {}
     for name, (args, model, impact_power) in CLI_VARIANTS.items():
         url = tmp_path / f"{name}.zarr"
-        out = subprocess.run(
-            [sys.executable, "-m", "pipeline", *tiny, *args, f"store={url}"],
-            capture_output=True,
-            text=True,
-            timeout=300,
-        )
+        out = cli_run(*tiny, *args, f"store={url}")
         assert out.returncode == 0, out.stderr
         cube = xr.open_zarr(url).load()
         recorded = json.loads(cube.attrs["result_config"])["solver"]

@@ -128,26 +128,15 @@ def test_a_second_reproduction_reuses_every_finished_store(reproduced):
     assert new.count("blocks done") == 6
 
 
-def test_the_main_report_explains_each_row_from_the_reproduction_beside_it(reproduced, tmp_path):
+def test_the_main_report_explains_each_row_from_the_reproduction_beside_it(
+    reproduced, tmp_path, cli_run
+):
     results, _ = reproduced
     found = R.Reproduction.from_json((results / R.JSON_NAME).read_text())
     cube = results / found.measured["corrected"].stores["robust"]
 
     def report(store: Path) -> str:
-        out = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "pipeline",
-                "action=report",
-                f"store={store}",
-                f"report_dir={tmp_path / store.stem}",
-            ],
-            capture_output=True,
-            text=True,
-            timeout=300,
-            cwd=ROOT,
-        )
+        out = cli_run("action=report", f"store={store}", f"report_dir={tmp_path / store.stem}")
         assert out.returncode == 0, out.stderr
         text = (tmp_path / store.stem / "report.md").read_text()
         return text[text.index("## Beside the paper") :].split("\n## ")[0]

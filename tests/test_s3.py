@@ -1,8 +1,9 @@
 """Stores on S3, against a real S3 API: moto's server on loopback, started here.  The
 pipeline reaches it as a user's would, through fsspec and s3fs, with the endpoint and the
-credentials from the standard AWS environment variables (never the config file); the
-workers are real Dask worker processes; the cube is reopened by plain xarray in a fresh
-process."""
+credentials from the standard AWS environment variables (never the config file), in this
+process or, where two drivers at once, a paused one or the variables' own reading are the
+point, in processes of its own; the workers are real Dask worker processes; the cube is
+reopened by plain xarray in a fresh process."""
 
 from __future__ import annotations
 
@@ -71,6 +72,22 @@ def bucket(s3_env, request) -> str:
     return name
 
 
+@pytest.fixture
+def here(s3_env, monkeypatch, cli_run):
+    """The pipeline's entry point in this process (``cli_run``), with the same standard AWS
+    environment variables."""
+    for key, value in s3_env.items():
+        if key.startswith("AWS_"):
+            monkeypatch.setenv(key, value)
+    return cli_run
+
+
+def values(url: str) -> dict:
+    """The cube's values, read by xarray in this process."""
+    ds = xr.open_zarr(url).load()
+    return {k: ds[k].values.tolist() for k in ds.data_vars}
+
+
 def run(env, *overrides: str) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, "-m", "pipeline", *overrides],
@@ -108,7 +125,7 @@ def reference(tmp_path_factory) -> xr.Dataset:
 
 
 def test_a_sweep_on_s3_is_created_written_by_workers_resumed_and_reopened(
-    s3_env, bucket, reference, tmp_path
+    s3_env, here, bucket, reference, tmp_path
 ):
     url = f"s3://{bucket}/c.zarr"
     local = [
@@ -119,17 +136,17 @@ def test_a_sweep_on_s3_is_created_written_by_workers_resumed_and_reopened(
         f"store={url}",
         f"report_dir={tmp_path / 'report'}",
     ]
-    out = run(s3_env, *local)
+    out = here(*local)
     assert out.returncode == 0, out.stderr
     assert "found 0 of 9 blocks done" in out.stdout and "computed 81 runs" in out.stdout
     assert_same_values(reopen(s3_env, url), reference)
-    again = run(s3_env, *local)
+    again = here(*local)
     assert again.returncode == 0 and "found 9 of 9 blocks done" in again.stdout, again.stderr
     fs = _fs(s3_env)
     assert not fs.exists(f"{bucket}/c.zarr.lock")  # the lease is given back
 
 
-def test_a_held_lease_refuses_a_second_driver_and_a_stale_one_is_taken_over(s3_env, bucket):
+def test_a_held_lease_refuses_a_second_driver_and_a_stale_one_is_taken_over(s3_env, here, bucket):
     url = f"s3://{bucket}/c.zarr"
     serial = [*QUICK, "cluster=serial", f"store={url}"]
     fs = _fs(s3_env)
@@ -140,7 +157,7 @@ def test_a_held_lease_refuses_a_second_driver_and_a_stale_one_is_taken_over(s3_e
             {"holder": "pid 4242 on elsewhere since then", "token": "x", "renewed": time.time()}
         ).encode(),
     )
-    out = run(s3_env, *serial)
+    out = here(*serial)
     assert out.returncode == 2 and "Traceback" not in out.stderr, out.stderr
     assert "is in use by another run (pid 4242 on elsewhere since then; its lease" in out.stderr
     assert not fs.exists(f"{bucket}/c.zarr")  # nothing made
@@ -152,7 +169,7 @@ def test_a_held_lease_refuses_a_second_driver_and_a_stale_one_is_taken_over(s3_e
     assert not fs.exists(lock)
 
 
-def test_two_drivers_at_once_on_one_s3_store(s3_env, bucket, reference):
+def test_two_drivers_at_once_on_one_s3_store(s3_env, here, bucket, reference):
     url = f"s3://{bucket}/c.zarr"
     cmd = [sys.executable, "-m", "pipeline", *QUICK, "cluster=serial", f"store={url}"]
     procs = [
@@ -164,29 +181,29 @@ def test_two_drivers_at_once_on_one_s3_store(s3_env, bucket, reference):
         assert "Traceback" not in stderr, stderr
         assert code == 0 or (code == 2 and "is in use by another run (pid " in stderr), stderr
     assert any(code == 0 for _, code in outs)
-    again = run(s3_env, *QUICK, "cluster=serial", f"store={url}")
+    again = here(*QUICK, "cluster=serial", f"store={url}")
     assert again.returncode == 0 and "found 9 of 9 blocks done" in again.stdout, again.stderr
-    assert_same_values(reopen(s3_env, url), reference)
+    assert_same_values(values(url), reference)
 
 
-def test_a_partial_resume_on_s3_with_many_chunks_per_directory(s3_env, bucket, reference):
+def test_a_partial_resume_on_s3_with_many_chunks_per_directory(s3_env, here, bucket, reference):
     """Blocks beside one another in one directory of the object store, some lost: a resume
     lists them, computes the lost ones again and writes them (a listing cached in the
     process must not answer for the new chunks' sizes)."""
     url = f"s3://{bucket}/c.zarr"
     many = [*QUICK, "cluster=serial", "sweep.chunks.sample=1", f"store={url}"]
-    assert run(s3_env, *many).returncode == 0
+    assert here(*many).returncode == 0
     fs = _fs(s3_env)
     lost = (
         sorted(fs.find(f"{bucket}/c.zarr/c_i/c"))[5:8]
         + sorted(fs.find(f"{bucket}/c.zarr/pi_imp/c"))[20:22]
     )
     fs.rm(lost)
-    out = run(s3_env, *many)
+    out = here(*many)
     assert out.returncode == 0 and "computing again" in out.stdout, out.stderr
-    again = run(s3_env, *many)
+    again = here(*many)
     assert again.returncode == 0 and "found 27 of 27 blocks done" in again.stdout, again.stderr
-    assert_same_values(reopen(s3_env, url), reference)
+    assert_same_values(values(url), reference)
 
 
 def test_an_adaptive_driver_that_loses_its_lease_stops_at_its_next_write(s3_env, bucket):
