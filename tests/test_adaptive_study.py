@@ -7,10 +7,12 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -55,9 +57,31 @@ def _rounds_stored(url: str) -> int:
         return 0
 
 
-def test_a_driver_killed_mid_round_resumes_to_the_same_answer_bit_for_bit(tmp_path):
-    ref_url = str(tmp_path / "ref.zarr")
-    assert cli.run(make(*SMALL, "cluster=serial", f"store={ref_url}")) == 0
+@pytest.fixture(scope="module")
+def small_store(tmp_path_factory) -> str:
+    """The small study, run once for the module; its store is only read."""
+    url = str(tmp_path_factory.mktemp("ref") / "ref.zarr")
+    assert cli.run(make(*SMALL, "cluster=serial", f"store={url}")) == 0
+    return url
+
+
+@pytest.fixture(scope="module")
+def small_reference(small_store):
+    """The small study's answer and cube, undisturbed."""
+    return _optimum(small_store), xr.open_zarr(small_store).load()
+
+
+@pytest.fixture
+def finished(small_store, tmp_path) -> Path:
+    """A copy of the finished small study's store, for a test to change."""
+    url = tmp_path / "a.zarr"
+    shutil.copytree(small_store, url)
+    return url
+
+
+def test_a_driver_killed_mid_round_resumes_to_the_same_answer_bit_for_bit(
+    tmp_path, small_reference, cli_run
+):
     url = str(tmp_path / "killed.zarr")
     args = [*SMALL, "cluster=serial", f"store={url}"]
     driver = subprocess.Popen(
@@ -73,19 +97,16 @@ def test_a_driver_killed_mid_round_resumes_to_the_same_answer_bit_for_bit(tmp_pa
         driver.send_signal(signal.SIGKILL)
         driver.wait(timeout=30)
     assert "optimum" not in zarr.open_group(url, mode="r").attrs  # it was killed midway
-    out = subprocess.run(
-        [sys.executable, "-m", "pipeline", *args], capture_output=True, text=True, timeout=300
-    )
+    out = cli_run(*args)  # the same command
     assert out.returncode == 0, out.stderr
     assert "(resumed)" in out.stdout
-    assert _optimum(url) == _optimum(ref_url)
-    a, b = (xr.open_zarr(u).load() for u in (ref_url, url))
-    assert_same_cube(a, b)
+    ref_optimum, ref = small_reference
+    assert _optimum(url) == ref_optimum
+    assert_same_cube(ref, xr.open_zarr(url).load())
 
 
-def test_plain_xarray_in_a_fresh_process_reads_the_adaptive_cube(tmp_path):
-    url = str(tmp_path / "a.zarr")
-    assert cli.run(make(*SMALL, "cluster=serial", f"store={url}")) == 0
+def test_plain_xarray_in_a_fresh_process_reads_the_adaptive_cube(small_store, tmp_path):
+    url = small_store
     code = (
         "import json, sys, xarray as xr\n"
         "ds = xr.open_zarr(sys.argv[1])\n"
@@ -150,9 +171,8 @@ def run(cli_run):
     return lambda *args: cli_run(*SMALL, "cluster=serial", *args)
 
 
-def test_a_finished_study_is_not_recomputed_and_a_lost_chunk_is(run, cli_run, tmp_path):
-    url = tmp_path / "a.zarr"
-    assert run(f"store={url}").returncode == 0
+def test_a_finished_study_is_not_recomputed_and_a_lost_chunk_is(run, cli_run, finished):
+    url = finished
     before = xr.open_zarr(url).load()
     again = cli_run(*SMALL, "cluster=local", "cluster.n_workers=1", f"store={url}")
     assert again.returncode == 0 and "(resumed)" in again.stdout
@@ -167,7 +187,9 @@ def test_a_finished_study_is_not_recomputed_and_a_lost_chunk_is(run, cli_run, tm
     assert json.loads(after.attrs["optimum"]) == json.loads(before.attrs["optimum"])
 
 
-def test_a_second_driver_on_the_same_store_is_refused_and_the_first_finishes(run, tmp_path):
+def test_a_second_driver_on_the_same_store_is_refused_and_the_first_finishes(
+    small_reference, tmp_path
+):
     url = tmp_path / "a.zarr"
     procs = [
         subprocess.Popen(
@@ -184,9 +206,7 @@ def test_a_second_driver_on_the_same_store_is_refused_and_the_first_finishes(run
     for code, err in results:
         if code:
             assert code == 2 and "is in use by another run (pid " in err, err
-    ref = tmp_path / "ref.zarr"
-    assert run(f"store={ref}").returncode == 0
-    assert _optimum(str(url)) == _optimum(str(ref))
+    assert _optimum(str(url)) == small_reference[0]
 
 
 def test_a_study_where_no_design_is_feasible_says_so(run, tmp_path):
@@ -217,9 +237,8 @@ def test_ctrl_c_keeps_the_runs_and_exits_130(run, tmp_path):
     assert out.returncode == 0 and "(resumed)" in out.stdout
 
 
-def test_the_report_of_an_adaptive_cube_has_its_answer_map_and_rounds(run, tmp_path):
-    url = tmp_path / "a.zarr"
-    assert run(f"store={url}").returncode == 0
+def test_the_report_of_an_adaptive_cube_has_its_answer_map_and_rounds(run, finished, tmp_path):
+    url = finished
     out = run("action=report", f"store={url}", f"report_dir={tmp_path / 'rep'}")
     assert out.returncode == 0, out.stderr
     assert "adaptive optimum per case" in out.stdout
@@ -233,13 +252,6 @@ def test_the_report_of_an_adaptive_cube_has_its_answer_map_and_rounds(run, tmp_p
 
 class Killed(BaseException):
     """Stands for SIGKILL at a chosen write: nothing after it runs, nothing catches it."""
-
-
-@pytest.fixture(scope="module")
-def small_reference(tmp_path_factory):
-    url = str(tmp_path_factory.mktemp("ref") / "ref.zarr")
-    assert cli.run(make(*SMALL, "cluster=serial", f"store={url}")) == 0
-    return _optimum(url), xr.open_zarr(url).load()
 
 
 def plan_inputs(plan) -> dict[str, np.ndarray]:
@@ -366,7 +378,7 @@ def test_a_store_held_by_another_run_is_refused_naming_it(tmp_path):
     assert _run(f"store={url}").returncode == 0  # released with its holder
 
 
-def test_a_killed_holder_leaves_no_lock(tmp_path):
+def test_a_killed_holder_leaves_no_lock(tmp_path, run):
     url = str(tmp_path / "a.zarr")
     code = (
         "import sys, time\nfrom pipeline import store\n"
@@ -375,22 +387,20 @@ def test_a_killed_holder_leaves_no_lock(tmp_path):
     )
     holder = subprocess.Popen([sys.executable, "-c", code, url], stdout=subprocess.PIPE, text=True)
     assert holder.stdout.readline().strip() == "held"
-    assert _run(f"store={url}").returncode == 2
+    assert run(f"store={url}").returncode == 2
     holder.send_signal(signal.SIGKILL)
     holder.wait(timeout=30)
-    assert _run(f"store={url}").returncode == 0
-
-
-def test_the_same_cases_in_another_order_are_not_resumed(run, tmp_path):
-    url = tmp_path / "a.zarr"
     assert run(f"store={url}").returncode == 0
+
+
+def test_the_same_cases_in_another_order_are_not_resumed(run, finished):
+    url = finished
     out = run(f"store={url}", "sweep.cases=[kh1_0.4,deterministic]")
     assert out.returncode == 2 and "differing keys: sweep.case_order" in out.stderr
 
 
-def test_a_store_stopped_while_it_was_made_is_made_anew(run, tmp_path):
-    url = tmp_path / "a.zarr"
-    assert run(f"store={url}").returncode == 0
+def test_a_store_stopped_while_it_was_made_is_made_anew(run, finished):
+    url = finished
     root = zarr.open_group(str(url), mode="r+")
     del root.attrs["template"]  # as if stopped before its template was complete
     out = run(f"store={url}")
