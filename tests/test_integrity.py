@@ -202,7 +202,7 @@ def tmpfs(where: Path, size: str, *options: str):
         subprocess.run(["umount", "-l", str(where)], check=False)
 
 
-def test_a_full_disk_stops_at_the_first_failed_write_and_keeps_what_is_done(tmp_path):
+def test_a_full_disk_stops_at_the_first_failed_write_and_keeps_what_is_done(tmp_path, cli_run):
     # 81 blocks of one run each, 50 ms a run: the disk fills after some seconds of blocks
     many = [
         *SERIAL,
@@ -222,7 +222,7 @@ def test_a_full_disk_stops_at_the_first_failed_write_and_keeps_what_is_done(tmp_
         n_done = int(store.done_flags(str(url)).sum())
         assert n_done < 81 and f"({n_done} of 81)" in errors[0]
         subprocess.run(["mount", "-o", "remount,size=64m", str(disk)], check=True)
-        again = run_pipeline(*many, f"store={url}")
+        again = cli_run(*many, f"store={url}")  # the same command
         assert again.returncode == 0, again.stderr
         assert f"found {n_done} of 81 blocks done" in again.stdout
         assert_same_cube(xr.open_zarr(url).load(), reference)

@@ -150,7 +150,7 @@ def sigint_as_at_a_terminal() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
-def test_ctrl_c_keeps_what_is_done_and_exits_130(tmp_path):
+def test_ctrl_c_keeps_what_is_done_and_exits_130(tmp_path, cli_run):
     url = str(tmp_path / "interrupted.zarr")
     args = [*SLOW, "cluster=serial", f"store={url}"]
     driver = subprocess.Popen(
@@ -169,16 +169,16 @@ def test_ctrl_c_keeps_what_is_done_and_exits_130(tmp_path):
     n = int(stderr.split("interrupted: ")[1].split(" of ")[0])
     assert 3 <= n < 117 and "run the same command again to resume" in stderr
     assert "Traceback" not in stderr
-    out = run_pipeline(*args)
+    out = cli_run(*args)  # the same command
     assert out.returncode == 0, out.stderr
     assert f"found {n} of 117 blocks done" in out.stdout
 
 
-def test_a_finished_store_is_not_recomputed_and_starts_no_cluster(tmp_path):
+def test_a_finished_store_is_not_recomputed_and_starts_no_cluster(tmp_path, cli_run):
     url = str(tmp_path / "c.zarr")
     assert cli.run(make(*QUICK, "cluster=serial", f"store={url}")) == 0
     digest = tree_digest(Path(url))
-    again = run_pipeline(*QUICK, "cluster=local", "cluster.n_workers=2", f"store={url}")
+    again = cli_run(*QUICK, "cluster=local", "cluster.n_workers=2", f"store={url}")
     assert again.returncode == 0 and "found 9 of 9 blocks done" in again.stdout
     assert "dask:" not in again.stdout + again.stderr  # what it lacks is known first
     assert tree_digest(Path(url)) == digest

@@ -146,7 +146,7 @@ def test_a_worker_lost_while_the_kernels_load_on_a_scheduler(tmp_path, dask_clus
     _lose_a_worker_while_loading(tmp_path, ["cluster=address", f"cluster.address={dask_cluster}"])
 
 
-def test_the_driver_killed_mid_sweep_resumes(tmp_path, dask_cluster):
+def test_the_driver_killed_mid_sweep_resumes(tmp_path, dask_cluster, cli_run):
     ref = serial_reference(tmp_path, *SLOW)
     url = str(tmp_path / "killed-driver.zarr")
     args = [*SLOW, "cluster=address", f"cluster.address={dask_cluster}", f"store={url}"]
@@ -162,7 +162,7 @@ def test_the_driver_killed_mid_sweep_resumes(tmp_path, dask_cluster):
         driver.wait(timeout=30)
     done_before = int(store.done_flags(url).sum())
     assert 0 < done_before < 117
-    out = run_pipeline(*args)
+    out = cli_run(*args)  # the same command
     assert out.returncode == 0, out.stderr
     found = int(out.stdout.split("found ")[1].split(" of ")[0])
     assert found >= done_before and found < 117
