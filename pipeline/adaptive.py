@@ -28,7 +28,7 @@ from .config import AdaptiveSweep, Case, ConfigError
 from .execute import RESULT_NAMES, record, solve_tasks
 from .lattice import Lattice, make_lattice
 from .plan import sampled_columns
-from .sampling import VARIABLES, standard_draws
+from .sampling import PLAIN, VARIABLES, Sampling, draws
 from .selection import IN_PLAY, PENDING, Assessment, Rule, assess
 from .store import AdaptiveCube
 
@@ -60,6 +60,7 @@ class Procedure:
     base: solver.Parameters
     seed: int
     rules: dict[str, Rule]
+    sampling: Sampling = PLAIN  # how the samples are drawn (pipeline.sampling)
 
     def level(self, design: Key) -> float:
         """The one-sided error level of each bound on ``design`` in any round: its share of
@@ -123,6 +124,7 @@ def make_procedure(sweep: AdaptiveSweep) -> Procedure:
         sweep.base,
         sweep.seed,
         rules,
+        sweep.sampler,
     )
 
 
@@ -296,7 +298,7 @@ class Runs:
         self.imp: dict[tuple[str, Key], np.ndarray] = {}
         self.elec: dict[tuple[str, Key], np.ndarray] = {}
         self.ok: dict[tuple[str, Key], np.ndarray] = {}
-        self.draws: dict[tuple[str, str], np.ndarray] = {}
+        self.draws: dict[str, dict[str, np.ndarray]] = {}
         for (case, key), arrays in cube.stored_runs().items():
             self.imp[case, key], self.elec[case, key], self.ok[case, key] = arrays
 
@@ -307,20 +309,21 @@ class Runs:
         arr = self.imp.get((case, key))
         return 0 if arr is None else len(arr)
 
-    def _draw(self, case: str, variable: str, stop: int) -> np.ndarray:
-        have = self.draws.get((case, variable), np.empty(0))
-        if len(have) < stop:
-            delta = dict(self.study.cases)[case].delta(variable)
-            more = standard_draws(
-                self.study.seed, case, variable, delta, np.arange(len(have), stop)
-            )
-            have = np.concatenate([have, more])
-            self.draws[case, variable] = have
+    def _draw(self, case: str, stop: int) -> dict[str, np.ndarray]:
+        """The standardised draws of the case's first ``stop`` samples (the same at every
+        design: common random numbers)."""
+        have = self.draws.get(case, {v: np.empty(0) for v in VARIABLES})
+        n = len(have[VARIABLES[0]])
+        if n < stop:
+            deltas = dict(self.study.cases)[case]
+            more = draws(self.study.sampling, self.study.seed, case, deltas, np.arange(n, stop))
+            have = {v: np.concatenate([have[v], more[v]]) for v in VARIABLES}
+            self.draws[case] = have
         return have
 
     def columns(self, case: str, key: Key, s0: int, s1: int) -> dict[str, np.ndarray]:
         ratio, gap = self.study.lattice.coords(key)
-        g = {v: self._draw(case, v, s1)[s0:s1] for v in VARIABLES}
+        g = {v: d[s0:s1] for v, d in self._draw(case, s1).items()}
         return sampled_columns(self.study.base, ratio, gap, g)
 
     def obtain(self, requests: list[tuple[str, Key, int]]) -> int:

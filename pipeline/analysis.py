@@ -3,6 +3,13 @@
 Runs whose status is not OK are excluded from every mean and counted, never dropped
 silently.  A case without uncertainty (one computed sample per design) has no Monte Carlo
 error: its standard error is 0.
+
+The independent units of every statistic are the samples of a plain-Monte-Carlo cube and
+the replicate means of an RQMC cube (its root attribute ``points_per_replicate`` says how
+many samples a replicate holds; docs/MODEL.md section 7).  Means are means of the units,
+standard errors their spread over the square root of their number, intervals Student-t with
+one degree of freedom fewer than the units, and bootstraps resample units, jointly at every
+design (common random numbers).
 """
 
 from __future__ import annotations
@@ -79,25 +86,57 @@ def ok(ds: xr.Dataset) -> xr.DataArray:
     return ds["status"] == 0
 
 
+def points_per_unit(ds: xr.Dataset) -> int:
+    """The samples of one independent unit: an RQMC replicate's points, or 1."""
+    return int(ds.attrs.get("points_per_replicate", 1))
+
+
+def unit_means(ds: xr.Dataset) -> xr.Dataset:
+    """pi_imp, pi_elec and status over the independent units (the ``sample`` dimension
+    then counts units): plain draws as they are; RQMC replicates as the mean of their OK
+    points, with status 0 where a replicate has one, the largest status of its points
+    where none is OK (-1: not run)."""
+    ds = ds[["pi_imp", "pi_elec", "status"]]
+    m = points_per_unit(ds)
+    if m == 1:
+        return ds
+    good = ok(ds)
+    means = ds[["pi_imp", "pi_elec"]].where(good).coarsen(sample=m, boundary="trim").mean()
+    any_ok = good.coarsen(sample=m, boundary="trim").any()
+    worst = ds["status"].coarsen(sample=m, boundary="trim").max()
+    means["status"] = xr.where(any_ok, 0, worst).astype(ds["status"].dtype)
+    return means
+
+
+def t95(dof: xr.DataArray | np.ndarray | float):
+    """The two-sided 95% Student-t quantile with ``dof`` degrees of freedom (NaN below 1)."""
+    from scipy.stats import t
+
+    dof = np.asarray(dof, dtype=float)
+    with np.errstate(invalid="ignore"):
+        return np.where(dof >= 1, t.ppf(0.975, np.maximum(dof, 1)), np.nan)
+
+
 def robust_statistics(ds: xr.Dataset) -> xr.Dataset:
     """Per case and design, over the OK samples: J = E{pi_imp}, E{pi_elec}, standard
     deviations, the coefficient of variation delta_pi_imp (paper Fig. 12), the Monte Carlo
     standard error and 95% interval of each mean, and the counts of OK and failed runs."""
     ds = ds[["pi_imp", "pi_elec", "status"]].load()
-    good = ok(ds)
-    n_ok = good.sum("sample")
+    units = unit_means(ds)
+    good, unit_ok = ok(ds), ok(units)
+    n_ok, n_units = good.sum("sample"), unit_ok.sum("sample")
     random = _is_random(ds)
-    out = {"n_ok": n_ok, "n_failed": (ds["status"] > 0).sum("sample")}
+    out = {"n_ok": n_ok, "n_failed": (ds["status"] > 0).sum("sample"), "n_units": n_units}
+    half = xr.DataArray(t95(n_units - 1), dims=n_units.dims, coords=n_units.coords)
     for name, key in (("pi_imp", "J"), ("pi_elec", "E_pi_elec")):
-        x = ds[name].where(good)
+        x = units[name].where(unit_ok)
         mean = x.mean("sample")
-        std = _std(x, n_ok).where(random, 0.0)
-        se = (std / np.sqrt(n_ok)).where(random, 0.0)
+        se = (_std(x, n_units) / np.sqrt(n_units)).where(random, 0.0)
         out[key] = mean
-        out[f"std_{name}"] = std
+        out[f"std_{name}"] = _std(ds[name].where(good), n_ok).where(random, 0.0)
         out[f"se_{key}"] = se
-        out[f"{key}_lo"] = mean - Z95 * se
-        out[f"{key}_hi"] = mean + Z95 * se
+        out[f"{key}_lo"] = mean - (half * se).where(se > 0, 0.0)
+        out[f"{key}_hi"] = mean + (half * se).where(se > 0, 0.0)
     out["cov_pi_imp"] = out["std_pi_imp"] / out["J"]
     return xr.Dataset(out)
 
@@ -165,7 +204,7 @@ def robust_optimum(
         second = _argmax2(rest)
         if second is not None:
             gap_j = row["J"] - float(rest[second])
-            paired = _paired_se(ds, str(case), (ik, ig), second)
+            paired = _paired_se(unit_means(ds), str(case), (ik, ig), second)
             row.update(
                 runner_up=(float(s["stiffness_ratio"][second[0]]), float(s["gap"][second[1]])),
                 gap_to_runner_up=gap_j,
@@ -180,7 +219,7 @@ def robust_optimum(
 
 
 def _paired_se(ds: xr.Dataset, case: str, a: tuple[int, int], b: tuple[int, int]) -> float:
-    """Standard error of J(a) - J(b) from the per-sample differences.  With common random
+    """Standard error of J(a) - J(b) from the per-unit differences.  With common random
     numbers the two designs share their samples, so this is what decides whether the
     samples tell them apart (the SE of J alone counts noise the two have in common)."""
     sub = ds.sel(case=case)
@@ -196,12 +235,13 @@ def _paired_se(ds: xr.Dataset, case: str, a: tuple[int, int], b: tuple[int, int]
 def bootstrap_argmax(
     ds: xr.Dataset, c_elec: float, *, n_boot: int = 1000, seed: int = 0
 ) -> xr.DataArray:
-    """P(design is the admissible argmax of J) under resampling the samples with
-    replacement, per case.  Sample s is resampled jointly at every design, which keeps the
-    common-random-number coupling between designs.  Reproducible for a given seed."""
+    """P(design is the admissible argmax of J) under resampling the units (samples, or
+    RQMC replicates) with replacement, per case.  Unit s is resampled jointly at every
+    design, which keeps the common-random-number coupling between designs.  Reproducible
+    for a given seed."""
     import zlib
 
-    ds = ds[["pi_imp", "pi_elec", "status"]].load()
+    ds = unit_means(ds[["pi_imp", "pi_elec", "status"]].load())
     good = ok(ds).values
     imp = np.where(good, ds["pi_imp"].values, 0.0)
     elec = np.where(good, ds["pi_elec"].values, 0.0)

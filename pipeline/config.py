@@ -26,6 +26,8 @@ from omegaconf import MISSING
 import solver
 
 from .provenance import config_hash
+from .sampling import PLAIN, Sampling
+from .sampling import SCHEMES as SAMPLINGS
 
 CLUSTER_KINDS = ("local", "address", "slurm", "serial")
 ACTIONS = ("run", "report")
@@ -47,6 +49,7 @@ MAX_RUNS = 100_000_000  # per case: the adaptive driver keeps every run's pi_imp
 PLAN_RUNS = 1_000_000_000  # about 330 core-hours of the event method, a 90 GB robust cube
 PLAN_BLOCKS = 1_000_000  # the driver holds one small record per block (about 0.5 GB here)
 HARD_BLOCKS = 10_000_000
+MAX_POINTS = 4096  # the points of an RQMC replicate (a Sobol net of 2^12 points)
 MAX_REFINE_LEVELS = 6  # 1/64 of the starting spacing; each level quadruples the lattice
 # The options a SolverConf can set, per method, as the solver defines them (null takes the
 # solver's default, which lives only in solver.EVENT_OPTIONS / solver.PAPER_OPTIONS).  The
@@ -314,10 +317,19 @@ class UncertainSweep(SweepConf):
     seed: int = 0
     common_random_numbers: bool = True
     c_elec: float = 6.0  # W, the bound on E{pi_elec}
+    sampling: str = "mc"  # mc: plain draws; rqmc: replicates of scrambled Sobol nets
+    points: int = 16  # rqmc: the points of a replicate (a power of 2)
 
     def _check(self) -> None:
         _count("sweep.samples", self.samples)
         _count("sweep.seed", self.seed, minimum=0)
+        if self.sampling not in SAMPLINGS:
+            _fail("sweep.sampling", self.sampling, f"one of {', '.join(SAMPLINGS)}")
+        if self.sampling == "rqmc":
+            if _count("sweep.points", self.points, minimum=2) & (self.points - 1):
+                _fail("sweep.points", self.points, "a power of 2 (the points of a Sobol net)")
+            if self.points > MAX_POINTS:
+                _fail("sweep.points", self.points, f"<= {MAX_POINTS}")
         _number("sweep.c_elec", self.c_elec, positive=True, unit="W")
         if not self.cases:
             _fail("sweep.cases", self.cases, "a non-empty list of case names")
@@ -342,11 +354,22 @@ class UncertainSweep(SweepConf):
         """The selected cases, in the order of ``cases``."""
         return {c: self.case_table[c] for c in self.cases}
 
+    @property
+    def sampler(self) -> Sampling:
+        """How the samples are drawn (``pipeline.sampling``)."""
+        if self.sampling == "mc":
+            return PLAIN
+        return Sampling(self.sampling, self.points)
+
     def _resolved(self) -> dict[str, Any]:
+        # plain draws add nothing: a plain-Monte-Carlo study hashes as before sampling was
+        # a choice
+        drawn = {} if self.sampling == "mc" else {"sampling": self.sampling, "points": self.points}
         return {
             "cases": {c: dataclasses.asdict(v) for c, v in self.selected_cases().items()},
             "case_order": list(self.cases),  # the cube's case axis: its order matters
             "seed": self.seed,
+            **drawn,
         }
 
 
@@ -364,6 +387,13 @@ class RobustSweep(_GridSize, UncertainSweep):
 
     def _check(self) -> None:
         super()._check()
+        if self.sampling == "rqmc" and self.samples % self.points:
+            _fail(
+                "sweep.samples",
+                self.samples,
+                f"a multiple of sweep.points ({self.points}) with sweep.sampling=rqmc "
+                "(whole replicates)",
+            )
         self._check_size()
 
     def _shape(self) -> tuple[list[int], int]:
@@ -482,6 +512,9 @@ class AdaptiveSweep(UncertainSweep):
                 self.common_random_numbers,
                 "true for an adaptive study (it compares designs on paired samples)",
             )
+        if self.sampling != "mc":
+            # its rounds and bounds count samples as the independent units
+            _fail("sweep.sampling", self.sampling, "mc for an adaptive study, for now")
         if self.chunks.get("case", 1) != 1:
             _fail(
                 "sweep.chunks.case",

@@ -23,7 +23,7 @@ import numpy as np
 import solver
 
 from .config import Case, RobustSweep, SensitivitySweep, SweepConf
-from .sampling import VARIABLES, standard_draws
+from .sampling import PLAIN, Sampling, draws
 
 
 @dataclass(frozen=True)
@@ -57,6 +57,7 @@ class Plan:
     cases: tuple[tuple[str, Case], ...] = ()  # the uncertainty cases, in cube order
     seed: int = 0  # the root of every sample's SeedSequence
     common_random_numbers: bool = True
+    sampling: Sampling = PLAIN  # plain draws, or replicates of RQMC nets
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -102,6 +103,7 @@ def grid_plan(
     cases: tuple[tuple[str, Case], ...] = (),
     seed: int = 0,
     common_random_numbers: bool = True,
+    sampling: Sampling = PLAIN,
 ) -> Plan:
     """The cube and its blocks for a validated sweep configuration, from its study's
     coordinates and runs.  A chunk with nothing to run (a deterministic case's extra
@@ -121,6 +123,7 @@ def grid_plan(
         cases,
         seed,
         common_random_numbers,
+        sampling,
     )
     blocks: list[Block] = []
     starts = [range(0, n, c) for n, c in zip(shape, chunks, strict=True)]
@@ -148,6 +151,7 @@ def robust_plan(sweep: RobustSweep) -> Plan:
         cases=tuple(sweep.selected_cases().items()),
         seed=sweep.seed,
         common_random_numbers=bool(sweep.common_random_numbers),
+        sampling=sweep.sampler,
     )
 
 
@@ -205,8 +209,8 @@ def sensitivity_runs(plan: Plan, block: Block) -> BlockRuns:
 
 def robust_runs(plan: Plan, block: Block) -> BlockRuns:
     """The block's (case, design, sample) runs: every design at the samples its case
-    computes, the draws keyed by (case, variable, sample), and by design too without
-    common random numbers."""
+    computes, the draws keyed by (case, variable, sample) (plain draws) or by (case,
+    replicate) and the point (RQMC), and by design too without common random numbers."""
     base = plan.base
     c_sl, k_sl, g_sl, s_sl = block.region
     n_gap = len(plan.coords["gap"])
@@ -228,10 +232,7 @@ def robust_runs(plan: Plan, block: Block) -> BlockRuns:
         design = None
         if not plan.common_random_numbers:
             design = (k_sl.start + k_loc) * n_gap + (g_sl.start + g_loc)
-        draw = {
-            v: standard_draws(plan.seed, str(case), v, deltas.delta(v), sample, design)
-            for v in VARIABLES
-        }
+        draw = draws(plan.sampling, plan.seed, str(case), deltas, sample, design)
         ratio = plan.coords["stiffness_ratio"][k_sl.start + k_loc]
         built = sampled_columns(base, ratio, plan.coords["gap"][g_sl.start + g_loc], draw)
         for name, column in built.items():

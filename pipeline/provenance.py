@@ -106,7 +106,15 @@ def git_commit() -> str | None:
 
 def attributes(cfg: Any, form: str) -> dict[str, Any]:
     """The root attributes every cube of this pipeline has: its format, the configuration
-    (given and resolved) with its hash, the code that computes it, and a fresh store id."""
+    (given and resolved) with its hash, the code that computes it, and a fresh store id;
+    a study under uncertainty adds its sampling (``sampling``, and the samples of one
+    independent unit, ``points_per_replicate``: 1 for plain draws)."""
+    sampler = getattr(cfg.sweep, "sampler", None)
+    drawn = (
+        {}
+        if sampler is None
+        else {"sampling": sampler.scheme, "points_per_replicate": sampler.points}
+    )
     return {
         "format": form,
         "config": canonical(cfg.as_dict()),
@@ -117,4 +125,5 @@ def attributes(cfg: Any, form: str) -> dict[str, Any]:
         "git_commit": git_commit() or "unknown",
         "impact_power": cfg.spec.impact_power,
         "store_id": uuid.uuid4().hex,  # tasks check it: a replaced store is never written
+        **drawn,
     }

@@ -64,7 +64,9 @@ def test_the_optimum_is_the_best_admissible_design_and_failures_are_excluded():
     assert float(st["J"]) == pytest.approx(ok.mean())
     assert int(st["n_ok"]) == 57
     assert float(st["se_J"]) == pytest.approx(ok.std(ddof=1) / np.sqrt(57))
-    assert float(st["J_hi"] - st["J_lo"]) == pytest.approx(2 * 1.959964 * float(st["se_J"]))
+    # a Student-t interval on the 57 units (the samples of a plain-Monte-Carlo cube)
+    t975 = 2.003240718847872  # scipy.stats.t.ppf(0.975, 56)
+    assert float(st["J_hi"] - st["J_lo"]) == pytest.approx(2 * t975 * float(st["se_J"]))
     assert float(st["cov_pi_imp"]) == pytest.approx(ok.std(ddof=1) / ok.mean())
 
 

@@ -19,6 +19,7 @@ case_table:  # coefficients of variation of the Gamma variables K_i, C_i, K_h1
   all_0.1: {delta_ki: 0.1, delta_ci: 0.1, delta_kh1: 0.1}
   kh1_0.4: {delta_ki: 0.1, delta_ci: 0.1, delta_kh1: 0.4}
 seed: 20100             # the same keyed samples as sweep=robust: sample s is the same draw
+sampling: mc            # plain draws (rqmc: not yet for the adaptive study)
 c_elec: 6.0             # W, the bound on E{pi_elec}
 indifference: 10.0      # W, delta: designs within delta of the best count as equally good
 pcs: 0.95               # target probability of correct selection (alpha = 0.05)
