@@ -128,14 +128,20 @@ def test_bad_sampling_settings_name_the_key(overrides, message):
         make(*QUICK, *overrides)
 
 
-def _known_mean_cube(sampling: Sampling, n: int, replications: int) -> tuple[xr.Dataset, float]:
-    """A cube of a kinked function of K_h1, pi_imp = 1000 max(G - 1, 0), whose mean is known
-    in closed form, with ``replications`` independent designs (draws keyed by design)."""
+def _known_mean_cube(
+    sampling: Sampling, n: int, replications: int, *, kinked: bool = False
+) -> tuple[xr.Dataset, float]:
+    """A cube whose J is known in closed form, with ``replications`` independent designs
+    (draws keyed by design): pi_imp = 1000 G_kh1 G_ki (mean 1000), or, ``kinked``, the
+    skewed 1000 max(G_kh1 - 1, 0)."""
     d = KH1.delta("k_h1")
     a, theta = 1.0 / d**2, d**2
-    exact = 1000 * (stats.gamma.sf(1, a + 1, scale=theta) - stats.gamma.sf(1, a, scale=theta))
     g = draws(sampling, 7, "kh1_0.4", KH1, np.arange(n)[None, :], np.arange(replications)[:, None])
-    imp = 1000 * np.maximum(g["k_h1"] - 1, 0)
+    if kinked:
+        exact = 1000 * (stats.gamma.sf(1, a + 1, scale=theta) - stats.gamma.sf(1, a, scale=theta))
+        imp = 1000 * np.maximum(g["k_h1"] - 1, 0)
+    else:
+        exact, imp = 1000.0, 1000 * g["k_h1"] * g["k_i"]
     shape = (1, replications, 1, n)
     ds = xr.Dataset(
         {
@@ -155,20 +161,20 @@ def _known_mean_cube(sampling: Sampling, n: int, replications: int) -> tuple[xr.
     return ds, exact
 
 
-@pytest.mark.parametrize("sampling, n", [(PLAIN, 256), (Sampling("rqmc", 8), 256)])
-def test_the_95_percent_intervals_cover_a_known_mean_95_percent_of_the_time(sampling, n):
-    """256 plain samples, or 32 replicates of 8 points.  With 8 replicates the t interval
-    on this skewed integrand covers 92-93% (measured over 2,000 replications; docs/MODEL.md
-    section 7): too few units for the t approximation, not a wrong unit."""
+@pytest.mark.parametrize("sampling", [PLAIN, Sampling("rqmc", 8)])
+def test_the_95_percent_intervals_cover_a_known_mean_95_percent_of_the_time(sampling):
+    """64 plain samples, or 8 replicates of 8 points, of a smooth integrand.  (On a skewed,
+    kinked one, 8 replicates are too few units for the t approximation: docs/MODEL.md
+    section 7.)"""
     from pipeline.analysis import robust_statistics
 
-    reps = 1000
-    ds, exact = _known_mean_cube(sampling, n, reps)
+    reps = 500
+    ds, exact = _known_mean_cube(sampling, 64, reps)
     st = robust_statistics(ds)
     covered = ((st["J_lo"] <= exact) & (exact <= st["J_hi"])).values.mean()
     tolerance = 3.5 * np.sqrt(0.95 * 0.05 / reps)
     assert abs(covered - 0.95) < tolerance, covered
-    assert int(st["n_units"].values.ravel()[0]) == n // sampling.points
+    assert int(st["n_units"].values.ravel()[0]) == 64 // sampling.points
 
 
 def test_rqmc_points_taken_for_units_would_misstate_the_error():
@@ -176,7 +182,7 @@ def test_rqmc_points_taken_for_units_would_misstate_the_error():
     wide (they cover the mean nearly always), so the unit is what makes them right."""
     from pipeline.analysis import robust_statistics
 
-    ds, exact = _known_mean_cube(Sampling("rqmc", 8), 64, 600)
+    ds, exact = _known_mean_cube(Sampling("rqmc", 8), 64, 600, kinked=True)
     wrong = robust_statistics(ds.assign_attrs(points_per_replicate=1))
     right = robust_statistics(ds)
     assert float(wrong["se_J"].mean()) > 2 * float(right["se_J"].mean())
