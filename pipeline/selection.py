@@ -33,66 +33,23 @@ PENDING, FEASIBLE, INFEASIBLE = 0, 1, 2
 IN_PLAY, BEATEN, EXCLUDED, FAILED = 0, 1, 2, 3
 
 
-# --- Student's t, without SciPy (checked against scipy.stats.t in tests/test_selection.py) --
+# --- Student's t (SciPy's) ------------------------------------------------------------------
 
 
-def _beta_cf(a: float, b: float, x: float) -> float:
-    """The continued fraction of the regularised incomplete beta function (modified Lentz),
-    for x < (a + 1) / (a + b + 2)."""
-    tiny = 1e-300
-    c, d = 1.0, 1.0 - (a + b) * x / (a + 1.0)
-    d = 1.0 / (d if abs(d) > tiny else tiny)
-    h = d
-    for m in range(1, 10_000):
-        for num in (
-            m * (b - m) * x / ((a + 2 * m - 1.0) * (a + 2 * m)),
-            -(a + m) * (a + b + m) * x / ((a + 2 * m) * (a + 2 * m + 1.0)),
-        ):
-            d = 1.0 + num * d
-            d = 1.0 / (d if abs(d) > tiny else tiny)
-            c = 1.0 + num / c
-            c = c if abs(c) > tiny else tiny
-            h *= d * c
-        if abs(d * c - 1.0) < 1e-15:
-            break
-    return h
+def t_quantiles(p: np.ndarray, dof: np.ndarray) -> np.ndarray:
+    """The t with P(T > t) = p for Student's t with ``dof`` degrees of freedom, for
+    0 < p < 1/2 (``scipy.stats.t.isf``), elementwise."""
+    from scipy.stats import t
 
-
-def _beta_inc(a: float, b: float, x: float) -> float:
-    """The regularised incomplete beta function I_x(a, b)."""
-    if x <= 0.0:
-        return 0.0
-    if x >= 1.0:
-        return 1.0
-    log_front = (
-        math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b) + a * math.log(x) + b * math.log1p(-x)
-    )
-    if x < (a + 1.0) / (a + b + 2.0):
-        return math.exp(log_front) * _beta_cf(a, b, x) / a
-    return 1.0 - math.exp(log_front) * _beta_cf(b, a, 1.0 - x) / b
-
-
-def t_sf(t: float, dof: float) -> float:
-    """P(T > t) for Student's t with ``dof`` degrees of freedom, t >= 0."""
-    return 0.5 * _beta_inc(dof / 2.0, 0.5, dof / (dof + t * t))
+    p = np.asarray(p, dtype=np.float64)
+    if not ((p > 0.0) & (p < 0.5)).all():
+        raise ValueError(f"p must be in (0, 1/2); got {p!r}")
+    return np.asarray(t.isf(p, dof), dtype=np.float64)
 
 
 def t_quantile(p: float, dof: float) -> float:
-    """The t with P(T > t) = p, for 0 < p < 1/2 (bisection: monotone and exact to 1e-12)."""
-    if not 0.0 < p < 0.5:
-        raise ValueError(f"p must be in (0, 1/2); got {p!r}")
-    lo, hi = 0.0, 1.0
-    while t_sf(hi, dof) > p:
-        lo, hi = hi, 2.0 * hi
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        if t_sf(mid, dof) > p:
-            lo = mid
-        else:
-            hi = mid
-        if hi - lo <= 1e-12 * hi:
-            break
-    return hi
+    """The t with P(T > t) = p, for 0 < p < 1/2."""
+    return float(t_quantiles(np.asarray(p), np.asarray(dof)))
 
 
 def normal_cdf(x: float) -> float:
@@ -174,7 +131,7 @@ def _bound(level: np.ndarray, n: np.ndarray, sd: np.ndarray, random: bool) -> np
     use = n >= 2
     if use.any():
         keys, inverse = np.unique(np.stack([level[use], n[use]]), axis=1, return_inverse=True)
-        t = np.array([t_quantile(lv, nv - 1.0) for lv, nv in keys.T])
+        t = t_quantiles(keys[0], keys[1] - 1.0)
         out[use] = t[inverse.ravel()] * sd[use] / np.sqrt(n[use])
     return out
 

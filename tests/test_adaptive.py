@@ -23,6 +23,7 @@ from pipeline.selection import (
     Rule,
     assess,
     t_quantile,
+    t_quantiles,
 )
 
 pytestmark = pytest.mark.kernel_free  # synthetic truths only: no kernel to wait for (conftest)
@@ -30,8 +31,16 @@ pytestmark = pytest.mark.kernel_free  # synthetic truths only: no kernel to wait
 
 @pytest.mark.parametrize("dof", [1, 3, 9, 19, 99, 999, 20_000])
 @pytest.mark.parametrize("p", [0.25, 0.025, 1e-3, 1e-6, 1e-10, 1e-14])
-def test_the_t_quantile_is_scipys(p, dof):
-    assert t_quantile(p, dof) == pytest.approx(st.t.isf(p, dof), rel=1e-9)
+def test_the_t_quantile_is_the_upper_tail_point(p, dof):
+    t = t_quantile(p, dof)
+    assert t > 0 and st.t.sf(t, dof) == pytest.approx(p, rel=1e-9)
+    assert t_quantiles(np.array([p, p]), np.array([dof, dof])).tolist() == [t, t]
+
+
+@pytest.mark.parametrize("p", [0.0, 0.5, 0.7, -1e-3])
+def test_a_t_quantile_outside_the_upper_half_is_refused(p):
+    with pytest.raises(ValueError, match="p must be in"):
+        t_quantile(p, 5)
 
 
 def test_the_lattice_halves_an_irregular_grid_and_its_weights_sum_to_one():
