@@ -171,6 +171,7 @@ def robust_optimum(
     95% interval, the runner-up, the standard error of J at the optimum relative to the gap
     to the runner-up, and (n_boot > 0) the bootstrap probability that it is the argmax."""
     st = robust_statistics(ds)
+    units = unit_means(ds)  # the paired differences' units, once for every case
     rows = []
     boot = bootstrap_argmax(ds, c_elec, n_boot=n_boot, seed=seed) if n_boot else None
     for case in st["case"].values:
@@ -204,7 +205,7 @@ def robust_optimum(
         second = _argmax2(rest)
         if second is not None:
             gap_j = row["J"] - float(rest[second])
-            paired = _paired_se(unit_means(ds), str(case), (ik, ig), second)
+            paired = _paired_se(units, str(case), (ik, ig), second)
             row.update(
                 runner_up=(float(s["stiffness_ratio"][second[0]]), float(s["gap"][second[1]])),
                 gap_to_runner_up=gap_j,

@@ -51,15 +51,6 @@ class Sampling:
         if self.points < 1 or self.points & (self.points - 1):
             raise ValueError(f"points per replicate must be a power of 2; got {self.points}")
 
-    @property
-    def unit(self) -> int:
-        """Samples per independent unit (a replicate): 1 for plain Monte Carlo."""
-        return self.points
-
-    def units(self, samples: int) -> int:
-        """The whole units in the first ``samples`` samples."""
-        return samples // self.points
-
 
 def case_key(name: str) -> int:
     return zlib.crc32(name.encode("utf-8"))
