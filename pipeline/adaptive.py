@@ -53,7 +53,8 @@ class Procedure:
 
     cases: tuple[tuple[str, Case], ...]
     lattice: Lattice
-    schedule: tuple[int, ...]  # samples per design in play after round j (j = 1, 2, ...)
+    schedule: tuple[int, ...]  # samples per design in play after round j (j = 1, 2, ...):
+    # whole units (``sampling.points`` samples each)
     alpha: float
     max_runs: int
     refine_at: int
@@ -69,14 +70,15 @@ class Procedure:
         return self.alpha * self.lattice.weight(design) / (2.0 * len(self.schedule))
 
 
-def schedule(n0: int, batch: int, growth: float, max_runs: int) -> tuple[int, ...]:
-    """r_1 = n0, r_{j+1} = r_j + max(batch, ceil(growth r_j)), while r_j <= max_runs;
+def schedule(n0: int, batch: int, growth: float, max_runs: int, unit: int = 1) -> tuple[int, ...]:
+    """The samples per design after each round: u_1 = n0, u_{j+1} = u_j + max(batch,
+    ceil(growth u_j)) units of ``unit`` samples, while u_j unit <= max_runs;
     ``ConfigError`` if that is more than ``MAX_ROUNDS`` rounds."""
     out = [n0]
     while True:
         nxt = out[-1] + max(batch, math.ceil(growth * out[-1]))
-        if nxt > max_runs:
-            return tuple(out)
+        if nxt * unit > max_runs:
+            return tuple(u * unit for u in out)
         if len(out) == MAX_ROUNDS:
             raise ConfigError(
                 f"`sweep.batch` and `sweep.growth` must let the samples reach max_runs in at "
@@ -93,7 +95,9 @@ MAX_ROUNDS = 10_000  # rounds the schedule may hold
 def make_procedure(sweep: AdaptiveSweep) -> Procedure:
     """The procedure of a validated configuration; ``ConfigError`` if its lattice or its
     schedule would be absurdly large (checked before anything is allocated)."""
-    lattice = make_lattice(sweep.stiffness_ratio, sweep.gap, sweep.refine_levels, sweep.box)
+    lattice = make_lattice(
+        sweep.stiffness_ratio, sweep.gap, sweep.refine_levels, sweep.box, sweep.coarsen
+    )
     points = lattice.stiffness.size * lattice.gap.size
     if points > MAX_LATTICE:
         raise ConfigError(
@@ -102,12 +106,14 @@ def make_procedure(sweep: AdaptiveSweep) -> Procedure:
             "levels, a smaller box or a coarser starting grid)"
         )
     first = len(lattice.start()) * (
-        sweep.n0 if any(c.random for c in sweep.selected_cases().values()) else 1
+        sweep.n0 * sweep.unit if any(c.random for c in sweep.selected_cases().values()) else 1
     )
     if sweep.max_runs < first:
+        unit = f" x {sweep.unit} points" if sweep.unit > 1 else ""
         raise ConfigError(
             f"`sweep.max_runs` must be >= the first round's {first} runs ({len(lattice.start())} "
-            f"designs of the box at the starting spacing x n0 {sweep.n0}); got {sweep.max_runs}"
+            f"designs of the box at the starting spacing x n0 {sweep.n0}{unit}); got "
+            f"{sweep.max_runs}"
         )
     cases = tuple(sweep.selected_cases().items())
     rules = {
@@ -117,7 +123,7 @@ def make_procedure(sweep: AdaptiveSweep) -> Procedure:
     return Procedure(
         cases,
         lattice,
-        schedule(sweep.n0, sweep.batch, sweep.growth, sweep.max_runs),  # may refuse
+        schedule(sweep.n0, sweep.batch, sweep.growth, sweep.max_runs, sweep.unit),  # may refuse
         1.0 - sweep.pcs,
         sweep.max_runs,
         sweep.refine_at,
@@ -416,10 +422,29 @@ class Runs:
         return total
 
     def matrices(self, case: str, keys: list[Key], r: int):
+        """pi_imp, pi_elec and the OK flags of the designs' first r samples, (m, r) each;
+        with RQMC, of their first r / points replicates' means (``unit_means``)."""
         imp = np.stack([self.imp[case, k][:r] for k in keys])
         elec = np.stack([self.elec[case, k][:r] for k in keys])
         ok = np.stack([self.ok[case, k][:r] for k in keys])
+        random = dict(self.study.cases)[case].random  # else one exact sample per design
+        return unit_means(imp, elec, ok, self.study.sampling.points if random else 1)
+
+
+def unit_means(imp: np.ndarray, elec: np.ndarray, ok: np.ndarray, points: int):
+    """The independent units of (m, r) runs: plain draws as they are; RQMC replicates of
+    ``points`` samples as the means of their OK points, a replicate OK when one of its
+    points is (as ``analysis.unit_means`` forms them for a grid cube)."""
+    if points == 1:
         return imp, elec, ok
+    m, r = imp.shape
+    shape = (m, r // points, points)
+    okr = ok.reshape(shape)
+    count = okr.sum(axis=2)
+    mean = [
+        np.where(okr, x.reshape(shape), 0.0).sum(axis=2) / np.maximum(count, 1) for x in (imp, elec)
+    ]
+    return mean[0], mean[1], count > 0
 
 
 # --- the job ---------------------------------------------------------------------------------

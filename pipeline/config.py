@@ -51,6 +51,7 @@ PLAN_BLOCKS = 1_000_000  # the driver holds one small record per block (about 0.
 HARD_BLOCKS = 10_000_000
 MAX_POINTS = 4096  # the points of an RQMC replicate (a Sobol net of 2^12 points)
 MAX_REFINE_LEVELS = 6  # 1/64 of the starting spacing; each level quadruples the lattice
+MAX_COARSEN = 3  # the first round at every 8th grid value at the coarsest
 # The options a SolverConf can set, per method, as the solver defines them (null takes the
 # solver's default, which lives only in solver.EVENT_OPTIONS / solver.PAPER_OPTIONS).  The
 # energy audit is for single runs only (solver.simulate), never a sweep's.
@@ -461,11 +462,12 @@ class AdaptiveSweep(UncertainSweep):
     kind: str = "adaptive"
     indifference: float = 10.0  # W, delta: designs within delta of the best are as good
     pcs: float = 0.95  # the target probability of correct selection, 1 - alpha
-    n0: int = 20  # first-stage samples per design
-    batch: int = 20  # samples added per round, at least ...
-    growth: float = 0.25  # ... or this fraction of the samples so far, if more
+    n0: int = 20  # first-stage units per design (samples; rqmc: replicates)
+    batch: int = 20  # units added per round, at least ...
+    growth: float = 0.25  # ... or this fraction of the units so far, if more
     max_runs: int = 26_000  # per case (the grid study's)
     refine_levels: int = 2  # halvings of the design spacing around the survivors
+    coarsen: int = 0  # the first round takes every 2**coarsen-th value of each grid axis
     refine_at: int = 4  # refine once at most this many designs are left in play
     elec_tolerance: float = 0.05  # W, eps: E{pi_elec} within eps of c_elec may go either way
     box: dict[str, list[float]] = field(default_factory=dict)  # [lo, hi]; default: the grid's
@@ -504,6 +506,12 @@ class AdaptiveSweep(UncertainSweep):
                 self.refine_levels,
                 f"an integer from 0 to {MAX_REFINE_LEVELS}",
             )
+        if (
+            not isinstance(self.coarsen, int)
+            or isinstance(self.coarsen, bool)
+            or not (0 <= self.coarsen <= MAX_COARSEN)
+        ):
+            _fail("sweep.coarsen", self.coarsen, f"an integer from 0 to {MAX_COARSEN}")
         _count("sweep.refine_at", self.refine_at)
         _number("sweep.elec_tolerance", self.elec_tolerance, positive=True, unit="W")
         if not self.common_random_numbers:
@@ -512,9 +520,6 @@ class AdaptiveSweep(UncertainSweep):
                 self.common_random_numbers,
                 "true for an adaptive study (it compares designs on paired samples)",
             )
-        if self.sampling != "mc":
-            # its rounds and bounds count samples as the independent units
-            _fail("sweep.sampling", self.sampling, "mc for an adaptive study, for now")
         if self.chunks.get("case", 1) != 1:
             _fail(
                 "sweep.chunks.case",
@@ -544,14 +549,20 @@ class AdaptiveSweep(UncertainSweep):
                 _fail(
                     key, bounds, f"a box around the starting grid ({min(grid):g} to {max(grid):g})"
                 )
-        first = len(self.stiffness_ratio) * len(self.gap) * self.n0
+        k, g = (1 + (len(getattr(self, a)) - 1) // 2**self.coarsen for a in DESIGN_AXES)
+        first = k * g * self.n0 * self.unit
         if self.max_runs < first:
+            unit = f" x {self.unit} points" if self.unit > 1 else ""
             _fail(
                 "sweep.max_runs",
                 self.max_runs,
-                f">= the first stage's {first} runs ({len(self.stiffness_ratio)} x "
-                f"{len(self.gap)} designs x n0 {self.n0})",
+                f">= the first stage's {first} runs ({k} x {g} designs x n0 {self.n0}{unit})",
             )
+
+    @property
+    def unit(self) -> int:
+        """The runs of one unit: the points of a replicate with rqmc, else 1."""
+        return self.sampler.points
 
     def _resolved(self) -> dict[str, Any]:
         box = {a: [float(min(getattr(self, a))), float(max(getattr(self, a)))] for a in DESIGN_AXES}
@@ -561,6 +572,9 @@ class AdaptiveSweep(UncertainSweep):
             "c_elec": float(self.c_elec),  # it decides feasibility, so what is computed
             "box": box,
             **{k: getattr(self, k) for k in ADAPTIVE_SETTINGS},
+            # the first round on the whole grid adds nothing: such a study hashes as before
+            # it was a choice
+            **({"coarsen": self.coarsen} if self.coarsen else {}),
         }
 
 

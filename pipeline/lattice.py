@@ -1,11 +1,14 @@
 """The design lattice of the adaptive study (docs/ADAPTIVE.md section 3).
 
-Level 0 is the starting grid, which may be irregular (the paper's is).  Level l halves
-every spacing l times: between two neighbouring grid values it places 2**l - 1 points evenly,
-and beyond the grid's ends (when the design box is larger than the grid) it continues with
-the end spacing halved as often.  A design is named by its integer indices on the finest
-lattice (level ``levels``), so that coordinates are exact and the same on every run and
-restart; a point belongs to level l when both indices are multiples of 2**(levels - l).
+The starting grid may be irregular (the paper's is).  Level 0, the first round's, takes every
+2**coarsen-th value of it (every value by default); level ``coarsen`` is the grid itself,
+and each level after that halves every spacing once more: level coarsen + h places 2**h - 1
+points evenly between two neighbouring grid values, and beyond the grid's ends (when the
+design box is larger than the grid) continues with the end spacing halved as often.  A
+design is named by its integer indices on the finest lattice (level ``levels`` = coarsen +
+the halvings), so that coordinates are exact and the same on every run and restart; index
+0 is the first grid value and index i * 2**halvings the i-th one, and a point belongs to
+level l when both indices are multiples of 2**(levels - l).
 
 Pure functions of the configuration: no Dask, no Zarr.
 """
@@ -22,17 +25,24 @@ import numpy as np
 @dataclass(frozen=True)
 class Axis:
     """One design variable's lattice: the starting grid (sorted), the number of halvings
-    and the box [lo, hi] that no design may leave."""
+    of its spacing, the box [lo, hi] that no design may leave, and how many times the first
+    round's lattice doubles the grid's spacing (``coarsen``)."""
 
     grid: tuple[float, ...]
-    levels: int
+    halvings: int
     lo: float
     hi: float
+    coarsen: int = 0
+
+    @property
+    def levels(self) -> int:
+        """The finest level: the first round's is 0, the starting grid's ``coarsen``."""
+        return self.coarsen + self.halvings
 
     @property
     def step(self) -> int:
         """Finest-lattice indices between two neighbouring points of the starting grid."""
-        return 2**self.levels
+        return 2**self.halvings
 
     def value(self, u: int) -> float:
         """The coordinate of finest-lattice index ``u`` (0 is the first grid value)."""
@@ -87,9 +97,9 @@ class Axis:
         raise AssertionError("unreachable: level `levels` holds every index")
 
     def start(self) -> tuple[int, ...]:
-        """The indices of level 0 in the box: the starting grid's, and beyond its ends,
-        when the box is larger, points at the end spacing."""
-        return tuple(u for u in self.indices if u % self.step == 0)
+        """The indices of level 0 in the box: every 2**coarsen-th value of the starting
+        grid, and beyond its ends, when the box is larger, points at that spacing."""
+        return tuple(u for u in self.indices if u % (self.step << self.coarsen) == 0)
 
 
 @dataclass(frozen=True)
@@ -117,7 +127,7 @@ class Lattice:
     def neighbours(self, design: tuple[int, int], level: int) -> list[tuple[int, int]]:
         """The points of level ``level`` one step away from ``design`` (the 8 around it),
         inside the box.  An axis with a single value is not refined."""
-        d = 2 ** (self.levels - level)
+        d = 2 ** (self.levels - level)  # finest-lattice indices per step at this level
         dk = (-d, 0, d) if len(self.stiffness.grid) > 1 else (0,)
         dg = (-d, 0, d) if len(self.gap.grid) > 1 else (0,)
         out = []
@@ -154,15 +164,17 @@ class Lattice:
 def make_lattice(
     stiffness_ratio: list[float],
     gap: list[float],
-    levels: int,
+    halvings: int,
     box: dict[str, list[float]] | None = None,
+    coarsen: int = 0,
 ) -> Lattice:
-    """The lattice of a starting grid, refined ``levels`` times, inside ``box`` (default:
-    the grid's own range)."""
+    """The lattice of a starting grid, its spacing halved ``halvings`` times, inside ``box``
+    (default: the grid's own range), starting ``coarsen`` levels coarser than the grid.  An
+    axis with a single value is fixed: it has neither halvings nor coarsening."""
     box = box or {}
     axes = []
     for name, grid in (("stiffness_ratio", stiffness_ratio), ("gap", gap)):
         g = tuple(sorted(float(x) for x in grid))
         lo, hi = box.get(name, (g[0], g[-1]))
-        axes.append(Axis(g, levels, float(lo), float(hi)))
+        axes.append(Axis(g, halvings, float(lo), float(hi), coarsen))
     return Lattice(*axes)

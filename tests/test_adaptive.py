@@ -10,9 +10,10 @@ import pytest
 import scipy.stats as st
 
 import solver
-from pipeline.adaptive import Procedure, answer, run_rounds, schedule
+from pipeline.adaptive import Procedure, answer, run_rounds, schedule, unit_means
 from pipeline.config import Case
 from pipeline.lattice import make_lattice
+from pipeline.sampling import PLAIN, Sampling
 from pipeline.selection import (
     BEATEN,
     EXCLUDED,
@@ -55,6 +56,31 @@ def test_the_lattice_halves_an_irregular_grid_and_its_weights_sum_to_one():
     assert sum(lat.level_sizes) == len(every)
 
 
+def test_a_coarsened_start_takes_every_other_grid_value_and_refines_to_the_grid():
+    lat = make_lattice([1.0, 2.0, 4.0, 5.0, 6.0], [0.0, 0.1, 0.2], 1, None, coarsen=1)
+    assert lat.levels == 2 and lat.stiffness.step == 2  # grid value i at index 2 i
+    assert sorted({lat.coords(d) for d in lat.start()}) == [
+        (k, g) for k in (1.0, 4.0, 6.0) for g in (0.0, 0.2)
+    ]
+    assert lat.level_of((2, 0)) == 1 and lat.level_of((2, 2)) == 1  # the grid: level 1
+    assert lat.level_of((1, 0)) == 2 and lat.coords((1, 0)) == (1.5, 0.0)
+    assert sorted(lat.neighbours((0, 0), 1)) == [(0, 2), (2, 0), (2, 2)]
+    every = [(a, b) for a in lat.stiffness.indices for b in lat.gap.indices]
+    assert sum(lat.weight(d) for d in every) == pytest.approx(1.0, rel=1e-12)
+    assert lat.level_sizes == (6, 9, 30)
+
+
+def test_replicate_means_are_the_units_of_rqmc_runs():
+    imp = np.arange(12.0).reshape(2, 6)
+    ok = np.ones((2, 6), bool)
+    ok[0, :3] = False  # the first replicate of design 0 failed at every point
+    ok[1, 4] = False
+    u_imp, u_elec, u_ok = unit_means(imp, -imp, ok, 3)
+    assert u_ok.tolist() == [[False, True], [True, True]]
+    assert u_imp[0, 1] == 4.0 and u_imp[1].tolist() == [7.0, 10.0] and u_elec[1, 1] == -10.0
+    assert unit_means(imp, imp, ok, 1)[0] is imp  # plain draws: each sample a unit
+
+
 def test_the_constraint_logic_on_its_own():
     """A design of high J but infeasible never eliminates and is excluded; one whose
     feasibility is still pending cannot eliminate; a feasible better one does."""
@@ -88,10 +114,21 @@ class Synthetic:
     def __init__(self, study: Procedure, seed: int, common: float = 40.0, own: float = 8.0):
         self.study, self.seed, self.common, self.own = study, seed, common, own
         self.n_max = study.schedule[-1]
+        self.points = study.sampling.points
         rng = np.random.default_rng([seed, 0])
-        self.shared = rng.normal(size=self.n_max)
-        self.shared_e = rng.normal(size=self.n_max)
+        self.shared = self._units(rng)
+        self.shared_e = self._units(rng)
         self.data: dict = {}
+
+    def _units(self, rng) -> np.ndarray:
+        """Unit-variance noise per sample.  In units of several points it is mostly the
+        unit's own (correlation 0.9 within a unit), so that statistics that took the points
+        for independent units would understate the noise by a factor of about the points."""
+        if self.points == 1:
+            return rng.normal(size=self.n_max)
+        n_units = self.n_max // self.points
+        unit = np.repeat(rng.normal(size=n_units), self.points)
+        return np.sqrt(0.9) * unit + np.sqrt(0.1) * rng.normal(size=self.n_max)
 
     @staticmethod
     def truth(k: float, g: float) -> tuple[float, float]:
@@ -115,7 +152,7 @@ class Synthetic:
     def matrices(self, case, keys, r):
         imp = np.stack([self.data[case, k][0][:r] for k in keys])
         elec = np.stack([self.data[case, k][1][:r] for k in keys])
-        return imp, elec, np.ones_like(imp, dtype=bool)
+        return unit_means(imp, elec, np.ones_like(imp, dtype=bool), self.points)
 
 
 def _synthetic_study(random: bool = True, pcs: float = 0.95, levels: int = 1) -> Procedure:
@@ -183,40 +220,65 @@ class Slippage(Synthetic):
         return 100.0 - 10.5, 5.0
 
 
-def _slippage_pcs(n_rep: int = 200) -> tuple[float, int]:
+def _slippage_pcs(n_rep: int = 200, sampling: Sampling = PLAIN) -> tuple[float, int, float]:
+    """The share of correct selections, the certified count, and the share of answers
+    whose 95% interval of J covers the answer's true J."""
     lattice = make_lattice([1.0, 2.0, 3.0, 4.0], [1.0, 2.0, 3.0, 4.0], 0)
     rule = Rule(10.0, 6.0, 0.05, True)
     study = Procedure(
         (("syn", Case(0.1)),),
         lattice,
-        schedule(10, 10, 0.25, 100_000),
+        schedule(10, 10, 0.25, 100_000, sampling.points),
         0.05,
         100_000,
         4,
         solver.Parameters(),
         0,
         {"syn": rule},
+        sampling,
     )
-    correct = certified = 0
+    correct = certified = covered = 0
     for rep in range(n_rep):
         c = run_rounds(study, Slippage(study, seed=rep, own=30.0), say=lambda s: None)[0]
         o = answer(study, c)
         correct += (o.stiffness_ratio, o.gap) == (2.0, 2.0)
         certified += c.outcome == "certified"
-    return correct / n_rep, certified
+        covered += o.J_ci[0] <= Slippage.truth(o.stiffness_ratio, o.gap)[0] <= o.J_ci[1]
+    return correct / n_rep, certified, covered / n_rep
 
 
-def test_the_pcs_target_holds_in_the_slippage_configuration():
-    p, certified = _slippage_pcs()
+@pytest.mark.parametrize("sampling", [PLAIN, Sampling("rqmc", 4)], ids=["mc", "rqmc"])
+def test_the_pcs_target_holds_in_the_slippage_configuration(sampling):
+    """With RQMC the units are replicates of 4 points whose noise is mostly shared.  The
+    answer's 95% interval of J covers its truth as often as it should, too."""
+    p, certified, covered = _slippage_pcs(sampling=sampling)
     assert certified == 200
     assert p >= 0.95 - 3 * np.sqrt(0.95 * 0.05 / 200), p
+    assert covered >= 0.95 - 3 * np.sqrt(0.95 * 0.05 / 200), covered
 
 
 def test_without_the_union_bound_the_slippage_configuration_fails(monkeypatch):
     """The test above has power: every bound at the bare level alpha misses the target."""
     monkeypatch.setattr(Procedure, "level", lambda self, design: 0.05)
-    p, _ = _slippage_pcs()
+    p, _, _ = _slippage_pcs()
     assert p < 0.9, p
+
+
+def test_taking_the_points_of_a_replicate_for_units_fails_the_target(monkeypatch):
+    """The RQMC test above has power: intervals over points, not replicates, are too
+    narrow (the bounds at their union levels are so conservative that the selection
+    itself survives it)."""
+    monkeypatch.setattr(
+        Synthetic,
+        "matrices",
+        lambda self, case, keys, r: unit_means(
+            *(np.stack([self.data[case, k][i][:r] for k in keys]) for i in (0, 1)),
+            np.ones((len(keys), r), bool),
+            1,
+        ),
+    )
+    _, _, covered = _slippage_pcs(100, Sampling("rqmc", 4))
+    assert covered < 0.85, covered
 
 
 def test_the_levels_of_all_bounds_sum_to_alpha():

@@ -118,8 +118,13 @@ def test_the_sampling_is_part_of_the_configuration_only_when_it_is_rqmc():
             "`sweep.samples` must be a multiple of sweep.points (8) with sweep.sampling=rqmc",
         ),
         (
-            ["sweep=adaptive", "sweep.sampling=rqmc"],
-            "`sweep.sampling` must be mc for an adaptive study, for now",
+            ["sweep=adaptive", "sweep.sampling=rqmc", "sweep.points=16", "sweep.n0=20"],
+            "`sweep.max_runs` must be >= the first stage's 83200 runs (13 x 20 designs x n0 "
+            "20 x 16 points)",
+        ),
+        (
+            ["sweep=adaptive", "sweep.coarsen=4"],
+            "`sweep.coarsen` must be an integer from 0 to 3; got 4",
         ),
     ],
 )
