@@ -1,12 +1,13 @@
 # The pipeline's configuration: one option per group below, and any key overridable.
-#   python -m pipeline                      # the paper's robust study (sweep=robust)
+#   python -m pipeline                      # the adaptive study, each case decided (sweep=adaptive)
+#   python -m pipeline sweep=robust         # the paper's 13 x 20 grid study (RQMC draws)
+#   python -m pipeline sweep=robust sweep.sampling=mc  # ... with the paper's plain draws
 #   python -m pipeline sweep=sensitivity    # the 20,000-run sensitivity sweep
 #   python -m pipeline sweep=smoke          # a first result in seconds
-#   python -m pipeline sweep=adaptive       # the robust optimum to a stated confidence
 #   python -m pipeline sweep.samples=50 solver.T=5 cluster.n_workers=2 store=results/r.zarr
 defaults:
   - schema          # types and known keys (pipeline/config.py): a typo fails here
-  - sweep: robust   # robust | sensitivity | smoke | adaptive   (conf/sweep/)
+  - sweep: adaptive # adaptive | robust | sensitivity | smoke   (conf/sweep/)
   - solver: event   # event | paper_rk4              (conf/solver/)
   - cluster: local  # local | address | slurm        (conf/cluster/)
   - model: corrected  # corrected | paper_printed   (conf/model/): the model's switches

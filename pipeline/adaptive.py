@@ -13,6 +13,7 @@ runs the store lacks, so it reaches the same decisions and the same answer bit f
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import time
@@ -37,7 +38,7 @@ FLUSH_RUNS, FLUSH_SECONDS = 2000, 5.0  # finished runs are stored at least this 
 Key = tuple[int, int]  # a design: its indices on the finest lattice
 OUTCOMES = {
     "certified": "reached the target: certified",
-    "budget": "stopped at the budget: the probability is an estimate",
+    "budget": "stopped at the budget: not certified within delta",
     "none feasible": "no design is feasible",
 }
 
@@ -156,15 +157,19 @@ class RoundRecord:
 
 @dataclass
 class CaseRun:
-    """One case's state between rounds."""
+    """One case's state between rounds.  A design's samples follow the schedule from its
+    first round in play: it holds ``schedule[0]`` samples after that round, and goes one
+    step further (``step``) in each round after which it is among the survivors with the
+    fewest samples; the others wait for them.  Every count is a step of the schedule, so
+    every design, and every pair, is judged on at most one set of data per step
+    (docs/ADAPTIVE.md section 4)."""
 
     name: str
     case: Case
     random: bool
     in_play: list[Key] = field(default_factory=list)  # the designs sampled this round
-    new: set[Key] = field(default_factory=set)  # ... of which these enter now
-    r: int = 0  # samples of every design in play before this round
-    r_next: int = 0  # ... after it
+    step: dict[Key, int] = field(default_factory=dict)  # schedule steps of each in play
+    held: dict[Key, int] = field(default_factory=dict)  # samples counted in ``runs``
     level: int = 0
     runs: int = 0
     outcome: str | None = None
@@ -180,12 +185,17 @@ class CaseRun:
     def open(self) -> bool:
         return self.outcome is None
 
+    def samples(self, study: Procedure, key: Key, ahead: int = 0) -> int:
+        """The samples ``key`` holds after this round (``ahead`` rounds later)."""
+        if not self.random:
+            return 1
+        return study.schedule[self.step.get(key, 0) + ahead]
+
 
 def _begin(study: Procedure, name: str, case: Case) -> CaseRun:
     c = CaseRun(name, case, case.random)
     start = study.lattice.start()
-    c.in_play, c.new = list(start), set(start)
-    c.r_next = study.schedule[0] if c.random else 1
+    c.in_play = list(start)
     return c
 
 
@@ -204,7 +214,7 @@ def _decide(study: Procedure, c: CaseRun, j: int, a: Assessment) -> None:
     c.history.append(
         RoundRecord(
             j,
-            c.r,
+            max(c.samples(study, k) for k in c.in_play),
             c.runs,
             len(survivors),
             c.level,
@@ -219,19 +229,18 @@ def _decide(study: Procedure, c: CaseRun, j: int, a: Assessment) -> None:
     if not survivors:
         c.outcome = "none feasible"
         return
-    if not c.random:
-        r_next = 1
-    elif j < len(study.schedule):
-        r_next = study.schedule[j]
-    else:
+    lowest = min(c.step.get(k, 0) for k in survivors)
+    advance = [k for k in survivors if c.random and c.step.get(k, 0) == lowest]
+    if advance and lowest + 1 >= len(study.schedule):
         c.outcome = "certified" if a.certified else "budget"
-        c.events.append(f"round {j}: the schedule's last round")
+        c.events.append(f"round {j}: the survivors reached the schedule's last step")
         return
-    new = _refine(study, c, j, survivors, leader, a.certified, r_next)
+    more = sum(c.samples(study, k, 1) - c.samples(study, k) for k in advance)
+    new = _refine(study, c, j, survivors, leader, a.certified, more)
     if a.certified and not new:
         c.outcome = "certified"
         return
-    cost = len(survivors) * (r_next - c.r) + len(new) * r_next
+    cost = more + len(new) * _first(study, c)
     if c.runs + cost > study.max_runs:
         c.outcome = "budget"
         c.events.append(
@@ -239,9 +248,14 @@ def _decide(study: Procedure, c: CaseRun, j: int, a: Assessment) -> None:
             f"({c.runs} + {cost} > {study.max_runs}): stopped"
         )
         return
+    for k in advance:
+        c.step[k] = c.step.get(k, 0) + 1
     c.in_play = survivors + new
-    c.new = set(new)
-    c.r_next = r_next
+
+
+def _first(study: Procedure, c: CaseRun) -> int:
+    """The samples of a design's first round."""
+    return study.schedule[0] if c.random else 1
 
 
 def _refine(
@@ -251,12 +265,13 @@ def _refine(
     survivors: list[Key],
     leader: Key | None,
     certified: bool,
-    r_next: int,
+    more: int,
 ) -> list[Key]:
     """The designs a refinement adds for round j + 1, if one is due (at most ``refine_at``
     designs in play, or the stop rule holds below the finest level): the next level's
     neighbours of the designs in play, or, if those would break the budget, of the leader
-    alone; none if neither fits.  Sets the case's level when it refines."""
+    alone; none if neither fits.  ``more`` is the survivors' own runs of round j + 1.  Sets
+    the case's level when it refines."""
     lattice = study.lattice
     if not (len(survivors) <= study.refine_at or certified):
         return []
@@ -272,7 +287,7 @@ def _refine(
             if not cand:
                 continue
             found_any = True
-            cost = len(survivors) * (r_next - c.r) + len(cand) * r_next
+            cost = more + len(cand) * _first(study, c)
             if c.runs + cost <= study.max_runs:
                 c.level = level
                 c.events.append(
@@ -421,14 +436,26 @@ class Runs:
             self.ok[case, key] = np.concatenate([self.ok.get((case, key), np.empty(0, bool)), ok])
         return total
 
-    def matrices(self, case: str, keys: list[Key], r: int):
-        """pi_imp, pi_elec and the OK flags of the designs' first r samples, (m, r) each;
-        with RQMC, of their first r / points replicates' means (``unit_means``)."""
-        imp = np.stack([self.imp[case, k][:r] for k in keys])
-        elec = np.stack([self.elec[case, k][:r] for k in keys])
-        ok = np.stack([self.ok[case, k][:r] for k in keys])
+    def matrices(self, case: str, keys: list[Key], counts: list[int]):
+        """pi_imp, pi_elec and the OK flags of each design's first ``counts`` samples, (m,
+        r) each with r the largest count (a design's later entries are not OK); with RQMC,
+        of their replicates' means (``unit_means``)."""
+        imp, elec, ok = stacked(
+            [(self.imp[case, k], self.elec[case, k], self.ok[case, k]) for k in keys], counts
+        )
         random = dict(self.study.cases)[case].random  # else one exact sample per design
         return unit_means(imp, elec, ok, self.study.sampling.points if random else 1)
+
+
+def stacked(rows, counts: list[int]):
+    """(pi_imp, pi_elec, ok) rows cut to their counts and stacked, (m, max count) each; the
+    entries past a row's count are NaN and not OK."""
+    r = max(counts)
+    imp, elec = np.full((2, len(rows), r), np.nan)
+    ok = np.zeros((len(rows), r), dtype=bool)
+    for i, ((x, y, o), n) in enumerate(zip(rows, counts, strict=True)):
+        imp[i, :n], elec[i, :n], ok[i, :n] = x[:n], y[:n], o[:n]
+    return imp, elec, ok
 
 
 def unit_means(imp: np.ndarray, elec: np.ndarray, ok: np.ndarray, points: int):
@@ -457,6 +484,11 @@ def _fmt_key(study: Procedure, key: Key | None) -> str:
     return f"({k:.6g}, {g:.6g})"
 
 
+def _span(counts: list[int]) -> str:
+    lo, hi = min(counts), max(counts)
+    return f"{lo}" if lo == hi else f"{lo} to {hi}"
+
+
 def run_rounds(study: Procedure, runs, say=print, on_round=None) -> list[CaseRun]:
     """Every case's rounds until its outcome.  ``runs`` gives the samples: ``register(keys)``
     names new designs, ``obtain([(case, design, n), ...])`` makes each hold its first n
@@ -474,14 +506,16 @@ def run_rounds(study: Procedure, runs, say=print, on_round=None) -> list[CaseRun
             runs.register(c.in_play)
             for key in c.in_play:
                 c.added.setdefault(key, j)
-                requests.append((c.name, key, c.r_next))
-                c.runs += c.r_next - (0 if key in c.new else c.r)
+                n = c.samples(study, key)
+                requests.append((c.name, key, n))
+                c.runs += n - c.held.get(key, 0)
+                c.held[key] = n
         t0 = time.perf_counter()
         computed = runs.obtain(requests)
         seconds = time.perf_counter() - t0
         for c in active:
-            c.r = c.r_next
-            imp, elec, ok = runs.matrices(c.name, c.in_play, c.r)
+            counts = [c.samples(study, k) for k in c.in_play]
+            imp, elec, ok = runs.matrices(c.name, c.in_play, counts)
             levels = np.array([study.level(k) for k in c.in_play])
             feas = np.array([c.feas.get(k, PENDING) for k in c.in_play], dtype=np.int8)
             a = assess(imp, elec, ok, feas, levels, study.rules[c.name])
@@ -491,7 +525,7 @@ def run_rounds(study: Procedure, runs, say=print, on_round=None) -> list[CaseRun
             lead = c.history[-1].leader
             say(
                 f"round {j} {c.name}: level {c.history[-1].level}, {len(a.survivors)} in "
-                f"play ({out} out), {c.r} samples each, {c.runs} runs, est. PCS "
+                f"play ({out} out), {_span(counts)} samples each, {c.runs} runs, est. PCS "
                 f"{a.pcs_estimate:.3f}, leader {_fmt_key(study, lead)} J {a.J:.1f} W"
                 + (f" [{a.J_ci[0]:.1f}, {a.J_ci[1]:.1f}]" if c.random else "")
                 + (f" -> {OUTCOMES[c.outcome]}" if c.outcome else "")
@@ -520,8 +554,33 @@ class Answer:
     E_pi_elec: float | None
     E_pi_elec_ci: tuple[float, float] | None
     pcs: float
-    pcs_kind: str  # certified | estimated | exact | none
+    pcs_kind: str  # certified | within (stopped at the budget) | exact | none
     survivors: tuple[tuple[float, float], ...]  # designs not separated within delta
+    # W: at probability ``pcs``, J(answer) >= J(p*) - within (docs/ADAPTIVE.md section 7);
+    # below delta when certified; inf when a survivor has too few samples; None: exact/none
+    within: float | None = None
+    # the paper's optimum of the case, and J(answer) - J(paper's) paired on the answer's
+    # samples with its 95% interval (None: not on the lattice, or no answer)
+    paper: tuple[float, float] | None = None
+    vs_paper: float | None = None
+    vs_paper_ci: tuple[float, float] | None = None
+    paper_runs: int = 0  # runs of the paper's design beyond those the procedure made
+
+    def pcs_text(self, target: float) -> str:
+        """The probability of correct selection as a report gives it, with the digits the
+        target needs (0.9999 is not rounded to 1.000)."""
+        digits = max(3, len(f"{target:g}".partition(".")[2]))
+        if self.pcs_kind == "exact":
+            return "1 (exact)"
+        if self.pcs_kind == "certified":
+            return f"{self.pcs:.{digits}f} (certified)"
+        if self.pcs_kind == "within":
+            if self.within is None or not math.isfinite(self.within):
+                return "not certified"
+            return f"not certified ({self.pcs:.{digits}f} within {self.within:.1f} W)"
+        if self.pcs_kind == "estimated":  # a cube of an earlier version
+            return f"{self.pcs:.{digits}f} (estimated)"
+        return "none"
 
     @property
     def found(self) -> bool:
@@ -530,7 +589,7 @@ class Answer:
     def as_dict(self) -> dict[str, Any]:
         """Plain data, for JSON."""
         out = asdict(self)
-        for k in ("J_ci", "E_pi_elec_ci"):
+        for k in ("J_ci", "E_pi_elec_ci", "paper", "vs_paper_ci"):
             out[k] = None if out[k] is None else list(out[k])
         out["survivors"] = [list(s) for s in self.survivors]
         return out
@@ -545,6 +604,8 @@ class Answer:
                 **d,
                 "J_ci": pair(d["J_ci"]),
                 "E_pi_elec_ci": pair(d["E_pi_elec_ci"]),
+                "paper": pair(d.get("paper")),
+                "vs_paper_ci": pair(d.get("vs_paper_ci")),
                 "survivors": tuple(pair(x) for x in d["survivors"]),
             }
         )
@@ -584,10 +645,11 @@ def answer(study: Procedure, c: CaseRun) -> Answer:
     lead, surv = c.history[-1].leader, [c.in_play[i] for i in a.survivors]
     k, g = study.lattice.coords(lead)
     certified = c.outcome == "certified"
+    within: float | None = a.within
     if not c.random:  # no Monte Carlo error: the best of the designs evaluated, exactly
-        pcs, kind = 1.0, "exact"
-    else:
-        pcs, kind = (target, "certified") if certified else (a.pcs_estimate, "estimated")
+        pcs, kind, within = 1.0, "exact", None
+    else:  # a stop at the budget guarantees the weaker statement: within ``within`` W
+        pcs, kind = target, ("certified" if certified else "within")
     return Answer(
         **base,
         stiffness_ratio=k,
@@ -599,7 +661,45 @@ def answer(study: Procedure, c: CaseRun) -> Answer:
         pcs=pcs,
         pcs_kind=kind,
         survivors=tuple(study.lattice.coords(s) for s in surv if s != lead),
+        within=within,
     )
+
+
+def answers_beside(
+    study: Procedure, runs, cases: list[CaseRun], designs: dict[str, tuple[float, float]]
+) -> dict[str, Answer]:
+    """Each case's answer, with J(answer) - J(``designs[case]``) paired on the answer's
+    samples and its two-sided 95% interval over the units.  The design is evaluated at the
+    answer's samples, computing only what it lacks (all cases in one go), and the answer
+    says what that cost beyond the procedure's own runs.  An answer stays as it is when
+    there is none, or the case's design is not a point of the lattice."""
+    from .selection import _interval
+
+    out = {c.name: answer(study, c) for c in cases}
+    pairs = {}
+    for c in cases:
+        design = designs.get(c.name)
+        key = None if design is None else study.lattice.key_of(*design)
+        if out[c.name].found and key is not None:
+            pairs[c.name] = (c, c.history[-1].leader, key)
+    if not pairs:
+        return out
+    runs.register([key for _, _, key in pairs.values()])
+    runs.obtain([(name, key, c.held[lead]) for name, (c, lead, key) in pairs.items()])
+    for name, (c, lead, key) in pairs.items():
+        n = c.held[lead]
+        imp, _, ok = runs.matrices(name, [lead, key], [n, n])
+        d = (imp[0] - imp[1])[ok[0] & ok[1]]
+        mean = float(d.mean()) if d.size else math.nan
+        sd = float(d.std(ddof=1)) if d.size > 1 else math.nan
+        out[name] = dataclasses.replace(
+            out[name],
+            paper=study.lattice.coords(key),
+            vs_paper=mean,
+            vs_paper_ci=_interval(int(d.size), mean, sd, c.random),
+            paper_runs=max(0, n - c.held.get(key, 0)),
+        )
+    return out
 
 
 def print_answer(optimum: dict[str, Answer], sweep: AdaptiveSweep) -> None:
@@ -615,8 +715,18 @@ def print_answer(optimum: dict[str, Answer], sweep: AdaptiveSweep) -> None:
         print(
             f"  {case}: ({o.stiffness_ratio:.6g}, {o.gap:.6g}); J {o.J:.1f} W "
             f"[{o.J_ci[0]:.1f}, {o.J_ci[1]:.1f}], E{{pi_elec}} {o.E_pi_elec:.3f} W "
-            f"[{o.E_pi_elec_ci[0]:.3f}, {o.E_pi_elec_ci[1]:.3f}]; PCS {o.pcs:.3f} "
-            f"({o.pcs_kind}; {OUTCOMES[o.outcome]}); {o.runs} runs (a grid study "
+            f"[{o.E_pi_elec_ci[0]:.3f}, {o.E_pi_elec_ci[1]:.3f}]; PCS {o.pcs_text(sweep.pcs)}"
+            f" ({OUTCOMES[o.outcome]}); {o.runs} runs (a grid study "
             f"of the starting designs: {sweep.grid_runs(case)}); not separated within delta: "
             f"{rivals}"
+            + (
+                ""
+                if o.vs_paper is None
+                else f"; J - J(paper's {_fmt_pair(o.paper)}) {o.vs_paper:+.1f} W "
+                f"[{o.vs_paper_ci[0]:+.1f}, {o.vs_paper_ci[1]:+.1f}] (paired)"
+            )
         )
+
+
+def _fmt_pair(design: tuple[float, float]) -> str:
+    return f"({design[0]:.6g}, {design[1]:.6g})"

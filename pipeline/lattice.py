@@ -116,6 +116,17 @@ class Lattice:
     def coords(self, design: tuple[int, int]) -> tuple[float, float]:
         return self.stiffness.value(design[0]), self.gap.value(design[1])
 
+    def key_of(self, stiffness_ratio: float, gap: float) -> tuple[int, int] | None:
+        """The indices of the lattice point at these coordinates in the box (to a relative
+        1e-9), or None if there is none."""
+        out = []
+        for axis, x in ((self.stiffness, stiffness_ratio), (self.gap, gap)):
+            near = [u for u in axis.indices if math.isclose(axis.value(u), x, rel_tol=1e-9)]
+            if not near:
+                return None
+            out.append(near[0])
+        return out[0], out[1]
+
     def level_of(self, design: tuple[int, int]) -> int:
         return max(self.stiffness.level_of(design[0]), self.gap.level_of(design[1]))
 

@@ -78,6 +78,8 @@ class Assessment:
     beaten_by: np.ndarray  # position of the design that beat it, -1 if none
     leader: int  # position of the leader among the m, -1 if no design is declared feasible
     certified: bool  # the stop rule holds: every other survivor within delta of the leader
+    within: float  # the largest upper bound of J(i) - J(leader) over the other survivors
+    # (0 without any; inf while one has too few samples); the stop rule: within < delta
     pcs_estimate: float  # plug-in normal estimate of P(the leader is within delta of the best)
     J: float  # the leader's sample mean of pi_imp and its 95% interval (NaN: no leader)
     J_ci: tuple[float, float]
@@ -194,11 +196,14 @@ def assess(
     cand = survivors[feas[survivors] == FEASIBLE]
     nan2 = (math.nan, math.nan)
     if cand.size == 0:
-        return Assessment(feas, left, beaten_by, -1, False, 0.0, math.nan, nan2, math.nan, nan2)
+        return Assessment(
+            feas, left, beaten_by, -1, False, math.inf, 0.0, math.nan, nan2, math.nan, nan2
+        )
     s = int(cand[np.argmax(x_mean[cand])])  # the first of equal means: deterministic
     others = survivors[survivors != s]
     upper = d_mean[s, others] + d_hw[s, others]  # upper bound of J(i) - J(s)
     certified = bool(np.all(upper < rule.indifference))
+    within = float(max(0.0, upper.max(initial=0.0)))
     pcs = 1.0
     if rule.random:
         se = d_sd[s, others] / np.sqrt(np.maximum(n_p[s, others], 1.0))
@@ -214,6 +219,7 @@ def assess(
         beaten_by,
         s,
         certified,
+        within,
         float(min(1.0, max(0.0, pcs))),
         float(x_mean[s]),
         _interval(int(n[s]), float(x_mean[s]), float(x_sd[s]), rule.random),

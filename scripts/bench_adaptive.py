@@ -1,18 +1,21 @@
-"""The adaptive study against the grid study, side by side in one run, and an independent
-check of its answers with fresh samples.
+"""The adaptive study against the grid study, side by side in one run, over several seeds
+and both samplings, and an independent check of its answers with fresh samples.
 
-    python scripts/bench_adaptive.py [--fresh 1000] [--json] [-- OVERRIDE ...]
+    python scripts/bench_adaptive.py [--fresh 2000] [--seeds 20100,1,2,3,4]
+        [--samplings rqmc,mc] [--json] [-- OVERRIDE ...]
 
-1. ``python -m pipeline`` (the grid study: 13 x 20 designs x 100 samples per case) and
-   ``python -m pipeline sweep=adaptive``, one after the other through the CLI, each into a
-   new store, on the same machine and cluster (the OVERRIDEs go to both).
+1. ``python -m pipeline sweep=robust`` (the grid study: 13 x 20 designs x 100 samples per
+   case), then ``python -m pipeline`` (the adaptive study, RQMC, its defaults) for each
+   seed, and the adaptive study with plain Monte Carlo and the settings it had before RQMC
+   (``MC_SETTINGS``) for each seed, one after the other through the CLI, each into a new
+   store, on the same machine and cluster (the OVERRIDEs go to all).
 2. Per case: runs used and wall time of each, the probability of correct selection the
    adaptive study reached (and whether certified), the half-width of the 95% interval of
    J at each answer.
 3. The independent check: the adaptive answer, its neighbours on the finest lattice, the
    designs it could not separate from it, and the grid study's optimum, each run with
-   ``--fresh`` new samples (sample indices from 10**9 on, never used by either study),
-   paired.  A design beats the answer by more than delta if the lower 95% bound of
+   ``--fresh`` new plain-Monte-Carlo samples (sample indices from 10**9 on, never used by
+   either study), paired.  A design beats the answer by more than delta if the lower 95% bound of
    J(design) - J(answer) exceeds delta; the check reports the largest such difference.
 """
 
@@ -105,72 +108,163 @@ def _pair(p) -> str:
     return f"({p[0]:g}, {p[1]:g})"
 
 
+# The plain-Monte-Carlo adaptive study as it was before RQMC (its defaults then).
+MC_SETTINGS = (
+    "sweep.sampling=mc",
+    "sweep.n0=20",
+    "sweep.batch=20",
+    "sweep.growth=0.25",
+    "sweep.coarsen=0",
+    "sweep.refine_levels=2",
+)
+TARGET_RUNS = 5000  # per uncertain case (issue 22)
+GRID_RUNS = 78_260  # the paper's grid study, all four cases
+
+
+def adaptive_rows(url: str, grid, fresh: int) -> list[dict]:
+    ad = xr.open_zarr(url)
+    cfg = recorded_config(ad)
+    optimum = json.loads(ad.attrs["optimum"])
+    grid_opt = {o.case: o for o in robust_optimum(grid, cfg.sweep.c_elec)} if grid else {}
+    rows = []
+    for case, o in optimum.items():
+        go = grid_opt.get(case)
+        extra = [] if go is None else [(go.stiffness_ratio, go.gap)]
+        rows.append(
+            {
+                "case": case,
+                "answer": [o["stiffness_ratio"], o["gap"]],
+                "grid_answer": None if go is None else [go.stiffness_ratio, go.gap],
+                "runs": o["runs"] + o.get("paper_runs", 0),
+                "pcs": o["pcs"],
+                "pcs_kind": o["pcs_kind"],
+                "within": o.get("within"),
+                "outcome": o["outcome"],
+                "J": o["J"],
+                "J_halfwidth": (o["J_ci"][1] - o["J_ci"][0]) / 2,
+                "J_grid": None if go is None else go.J,
+                "J_halfwidth_grid": None if go is None else (go.J_hi - go.J_lo) / 2,
+                "vs_paper": o.get("vs_paper"),
+                "not_separated": len(o["survivors"]),
+                "fresh_check": fresh_check(cfg, case, o, extra, fresh) if fresh else None,
+            }
+        )
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--fresh", type=int, default=1000, help="fresh samples per design")
+    ap.add_argument("--fresh", type=int, default=2000, help="fresh samples per design (0: none)")
+    ap.add_argument("--seeds", default="20100,1,2,3,4", help="seeds of the adaptive study")
+    ap.add_argument(
+        "--samplings", default="rqmc,mc", help="rqmc (the defaults) and/or mc (as before RQMC)"
+    )
+    ap.add_argument("--fresh-mc", action="store_true", help="the fresh check for mc too")
+    ap.add_argument("--no-grid", action="store_true", help="skip the grid study")
     ap.add_argument("--json", action="store_true", help="print the table as JSON only")
-    ap.add_argument("overrides", nargs="*", help="overrides for both studies (after --)")
+    ap.add_argument("overrides", nargs="*", help="overrides for every study (after --)")
     args = ap.parse_args()
+    seeds = [int(x) for x in args.seeds.split(",")]
+    samplings = args.samplings.split(",")
+    result: dict = {"studies": []}
     with tempfile.TemporaryDirectory(prefix="bench-adaptive-") as tmp:
-        grid_url, ad_url = str(Path(tmp) / "grid.zarr"), str(Path(tmp) / "adaptive.zarr")
-        t_grid = run_cli(f"store={grid_url}", *args.overrides)
-        t_ad = run_cli("sweep=adaptive", f"store={ad_url}", *args.overrides)
-        grid = xr.open_zarr(grid_url).load()
-        ad = xr.open_zarr(ad_url)
-        cfg = recorded_config(ad)
-        optimum = json.loads(ad.attrs["optimum"])
-        grid_opt = {o.case: o for o in robust_optimum(grid, cfg.sweep.c_elec)}
-        rows = []
-        for case, o in optimum.items():
-            go = grid_opt[case]
-            runs_grid = int((grid["status"].sel(case=case) >= 0).sum())
-            check = fresh_check(cfg, case, o, [(go.stiffness_ratio, go.gap)], args.fresh)
-            rows.append(
-                {
-                    "case": case,
-                    "answer": [o["stiffness_ratio"], o["gap"]],
-                    "grid_answer": [go.stiffness_ratio, go.gap],
-                    "runs": o["runs"],
-                    "runs_grid": runs_grid,
-                    "pcs": o["pcs"],
-                    "pcs_kind": o["pcs_kind"],
-                    "outcome": o["outcome"],
-                    "J": o["J"],
-                    "J_halfwidth": (o["J_ci"][1] - o["J_ci"][0]) / 2,
-                    "J_grid": go.J,
-                    "J_halfwidth_grid": (go.J_hi - go.J_lo) / 2,
-                    "not_separated": len(o["survivors"]),
-                    "fresh_check": check,
-                }
+        grid = None
+        if not args.no_grid:
+            grid_url = str(Path(tmp) / "grid.zarr")
+            result["wall_seconds_grid"] = run_cli(
+                "sweep=robust", f"store={grid_url}", *args.overrides
             )
-    result = {
-        "wall_seconds_grid": t_grid,
-        "wall_seconds_adaptive": t_ad,
-        "wall_ratio": t_ad / t_grid,
-        "cases": rows,
-    }
+            grid = xr.open_zarr(grid_url).load()
+            result["runs_grid"] = int((grid["status"] >= 0).sum())
+        for sampling in samplings:
+            settings = MC_SETTINGS if sampling == "mc" else ()
+            fresh = args.fresh if sampling == "rqmc" or args.fresh_mc else 0
+            for seed in seeds:
+                url = str(Path(tmp) / f"adaptive-{sampling}-{seed}.zarr")
+                wall = run_cli(
+                    "sweep=adaptive",
+                    *settings,
+                    f"sweep.seed={seed}",
+                    f"store={url}",
+                    *args.overrides,
+                )
+                rows = adaptive_rows(url, grid, fresh)
+                result["studies"].append(
+                    {"sampling": sampling, "seed": seed, "wall_seconds": wall, "cases": rows}
+                )
+                if not args.json:
+                    print_study(result["studies"][-1], flush=True)
     if args.json:
         print(json.dumps(result, indent=2))
         return
-    print(
-        f"wall time, whole study through the CLI: grid {t_grid:.1f} s, adaptive {t_ad:.1f} s "
-        f"(ratio {t_ad / t_grid:.2f})"
-    )
-    print(
-        f"{'case':<14}{'adaptive answer':>20}{'grid answer':>16}{'runs':>8}{'grid':>8}"
-        f"{'PCS':>14}{'J +- (W)':>18}{'grid J +- (W)':>18}{'fresh check: max gain':>30}"
-    )
-    for r in rows:
-        c = r["fresh_check"]
+    if grid is not None:
         print(
-            f"{r['case']:<14}{_pair(r['answer']):>20}"
-            f"{_pair(r['grid_answer']):>16}{r['runs']:>8}{r['runs_grid']:>8}"
-            f"{r['pcs']:>8.3f} {r['pcs_kind'][:5]:>5}"
-            f"{r['J']:>10.1f} +-{r['J_halfwidth']:>5.1f}{r['J_grid']:>10.1f} +-"
-            f"{r['J_halfwidth_grid']:>5.1f}"
-            f"{c['max_mean_gain']:>12.1f} (lower {c['max_lower_bound_gain']:.1f}) over "
-            f"{c['designs_checked']} designs"
-            + ("  BEATEN BY MORE THAN DELTA" if c["beaten_by_more_than_delta"] else "")
+            f"grid study (sweep=robust, its defaults): {result['runs_grid']:,} runs, "
+            f"{result['wall_seconds_grid']:.1f} s"
+        )
+    print_summary(result["studies"])
+
+
+def print_study(st: dict, flush: bool = False) -> None:
+    total = sum(r["runs"] for r in st["cases"])
+    print(
+        f"\n{st['sampling']} seed {st['seed']}: {total:,} runs in all ({total / GRID_RUNS:.1%} "
+        f"of the grid study's {GRID_RUNS:,}), {st['wall_seconds']:.1f} s"
+    )
+    print(
+        f"{'case':<14}{'answer':>20}{'runs':>8}  {'PCS':<28}{'J +- (W)':>18}"
+        f"{'- paper (W)':>13}  fresh check: largest gain of a rival (lower 95%)"
+    )
+    for r in st["cases"]:
+        c = r["fresh_check"]
+        kind = r["pcs_kind"]
+        pcs = (
+            f"{r['pcs']:.3f} {kind}" if kind != "within" else f"not certified ({r['within']:.1f} W)"
+        )
+        print(
+            f"{r['case']:<14}{_pair(r['answer']):>20}{r['runs']:>8}  {pcs:<28}"
+            f"{r['J']:>10.1f} +-{r['J_halfwidth']:>6.1f}"
+            + (f"{r['vs_paper']:>+13.1f}" if r["vs_paper"] is not None else f"{'-':>13}")
+            + (
+                ""
+                if c is None
+                else f"  {c['max_mean_gain']:+.1f} ({c['max_lower_bound_gain']:+.1f}) over "
+                f"{c['designs_checked']} designs, {c['fresh_samples']} samples"
+                + ("  BEATEN BY MORE THAN DELTA" if c["beaten_by_more_than_delta"] else "")
+            ),
+            flush=flush,
+        )
+
+
+def print_summary(studies: list[dict]) -> None:
+    """Per sampling and case over the seeds: the runs, how many certified, how many met
+    the target, and whether every fresh check passed."""
+    print("\nsummary over the seeds (target: certified in at most 5,000 runs per uncertain case)")
+    print(
+        f"{'sampling':<10}{'case':<14}{'runs (min-max)':>18}{'certified':>11}{'<= 5,000':>10}"
+        f"{'fresh check':>13}"
+    )
+    for sampling in dict.fromkeys(s["sampling"] for s in studies):
+        mine = [s for s in studies if s["sampling"] == sampling]
+        for case in [r["case"] for r in mine[0]["cases"]]:
+            rows = [r for s in mine for r in s["cases"] if r["case"] == case]
+            runs = [r["runs"] for r in rows]
+            cert = sum(r["outcome"] == "certified" for r in rows)
+            met = sum(r["outcome"] == "certified" and r["runs"] <= TARGET_RUNS for r in rows)
+            checks = [r["fresh_check"] for r in rows if r["fresh_check"] is not None]
+            passed = (
+                "-"
+                if not checks
+                else f"{sum(not c['beaten_by_more_than_delta'] for c in checks)}/{len(checks)}"
+            )
+            print(
+                f"{sampling:<10}{case:<14}{f'{min(runs):,}-{max(runs):,}':>18}"
+                f"{f'{cert}/{len(rows)}':>11}{f'{met}/{len(rows)}':>10}{passed:>13}"
+            )
+        totals = [sum(r["runs"] for r in s["cases"]) for s in mine]
+        print(
+            f"{sampling:<10}{'all cases':<14}{f'{min(totals):,}-{max(totals):,}':>18}"
+            f"   (a third of the grid study: {GRID_RUNS // 3:,})"
         )
 
 

@@ -11,7 +11,8 @@
    single-threaded workers (cluster start-up excluded, worker warm-up included), runs per
    second and the efficiency against workers x the kernel's rate.
 3. With --full: the paper's whole study through the CLI, as a user runs it
-   (``python -m pipeline sweep=sensitivity`` then ``python -m pipeline``: 20,000 + 78,260
+   (``python -m pipeline sweep=sensitivity`` then ``python -m pipeline sweep=robust
+   sweep.sampling=mc``: 20,000 + 78,260
    runs), wall time end to end, cluster start included.
 
 ``--json`` times only what every revision of the project has, the CLI: the benchmark sweep
@@ -89,7 +90,7 @@ def pipeline_rate(cfg, plan, n_workers: int, tmp: Path) -> tuple[float, float]:
 
 def full_study(tmp: Path) -> None:
     total = 0.0
-    for args in (["sweep=sensitivity"], []):
+    for args in (["sweep=sensitivity"], ["sweep=robust", "sweep.sampling=mc"]):
         t0 = time.perf_counter()
         out = subprocess.run(
             [sys.executable, "-m", "pipeline", *args, "progress=false"],
@@ -102,7 +103,7 @@ def full_study(tmp: Path) -> None:
         if out.returncode != 0:
             raise SystemExit(out.stderr)
         lines = [ln for ln in out.stdout.splitlines() if ln.startswith(("computed", "cube:"))]
-        print(f"  python -m pipeline {' '.join(args) or '(robust)'}: {seconds:.1f} s wall")
+        print(f"  python -m pipeline {' '.join(args)}: {seconds:.1f} s wall")
         for ln in lines:
             print(f"    {ln}")
     print(f"  the paper's whole study (98,260 runs): {total:.1f} s = {total / 60:.2f} min wall")
@@ -113,6 +114,8 @@ def cli_rates(designs: int) -> dict[str, float]:
     command prints it, and the command's wall time (s)."""
     ratios = ",".join(map(str, ROBUST_RATIOS[:designs]))
     sweep = [
+        "sweep=robust",
+        "sweep.sampling=mc",
         "sweep.cases=[all_0.1]",
         f"sweep.stiffness_ratio=[{ratios}]",
         "report=false",

@@ -19,6 +19,14 @@ the standard deviation of the R estimates, so it is the standard error of a mean
 under each sampling, and their ratio squared is the variance ratio at equal runs.  The SE of
 the R estimates is itself uncertain: with R = 12 it is within about +-20% (one sigma).
 The OVERRIDEs go to the configuration (``sweep=robust``), e.g. ``solver.T=5``.
+
+It then prints, from the same estimates, the 95% half-width of J at each optimum with 128
+runs per design split into replicates of m points (Student-t over 128 / m replicates); the
+cost of the adaptive study's bounds (``selection.assess`` on a first round of 70 designs,
+and SciPy's Student-t quantiles within it); and, unless ``--no-adaptive``, the adaptive
+study's runs per case under each sampling (``python -m pipeline``, RQMC, and the
+plain-Monte-Carlo study with its settings from before RQMC, ``bench_adaptive.MC_SETTINGS``;
+``scripts/bench_adaptive.py`` runs them over several seeds).
 """
 
 from __future__ import annotations
@@ -33,6 +41,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "scripts"))  # bench_adaptive
 
 # (case, optimum, rival): the grid study's optima of the main job's cube (100 plain samples
 # per design) and their neighbours along g
@@ -83,6 +92,7 @@ def main() -> None:
     ap.add_argument("--replicates", type=int, default=12, help="estimates per SE (R)")
     ap.add_argument("--points", default="8,16,32,64", help="points per replicate (m), powers of 2")
     ap.add_argument("--json", action="store_true", help="print the rows as JSON only")
+    ap.add_argument("--no-adaptive", action="store_true", help="skip the adaptive studies")
     ap.add_argument("overrides", nargs="*", help="configuration overrides (after --)")
     args = ap.parse_args()
     points = [int(p) for p in args.points.split(",")]
@@ -141,6 +151,91 @@ def main() -> None:
             f"{r['se_mc']:>10.1f}{r['se_rqmc']:>10.1f}{r['variance_ratio']:>16.1f}"
             + (f"  ({r['failed_runs']} runs failed)" if r["failed_runs"] else "")
         )
+    half_widths(rows, points, 128)
+    bound_cost()
+    if not args.no_adaptive:
+        adaptive_runs(args.overrides)
+
+
+def half_widths(rows: list[dict], points: list[int], runs: int) -> None:
+    """The 95% half-width of J at each optimum with ``runs`` per design as runs / m
+    replicates of m points: t(0.975, R - 1) SE_m / sqrt(R)."""
+    from scipy.stats import t
+
+    print(f"\n95% half-width of J with {runs} runs per design, as replicates of m points")
+    print(
+        f"{'case, design':<26}" + "".join(f"{f'm = {m}':>14}" for m in points) + f"{'plain MC':>12}"
+    )
+    for r0 in (r for r in rows if r["what"] == "J" and r["points"] == points[0]):
+        cells = []
+        for m in points:
+            r = next(
+                x for x in rows if x["case"] == r0["case"] and x["what"] == "J" and x["points"] == m
+            )
+            n = runs // m
+            cells.append(
+                f"{t.ppf(0.975, n - 1) * r['se_rqmc'] / np.sqrt(n):>9.1f} ({n:>2})"
+                if n >= 2
+                else f"{'-':>14}"
+            )
+        # plain draws: m = 1, the SE of one sample from the SE of a mean over m0 runs
+        sd = r0["se_mc"] * np.sqrt(r0["points"])
+        plain = t.ppf(0.975, runs - 1) * sd / np.sqrt(runs)
+        where = f"{r0['case']}, ({r0['design'][0]:g}, {r0['design'][1]:g})"
+        print(f"{where:<26}" + "".join(f"{c:>14}" for c in cells) + f"{plain:>12.1f}")
+    print("(in brackets: the replicates, whose count - 1 is the interval's degrees of freedom)")
+
+
+def bound_cost(repeat: int = 200) -> None:
+    """What the adaptive study's bounds cost: ``selection.assess`` on a first round of 70
+    designs with 32 units each (its pairs' Student-t quantiles from SciPy included), and
+    ``t_quantiles`` alone on that round's distinct levels and counts."""
+    from pipeline.selection import Rule, assess, t_quantiles
+
+    rng = np.random.default_rng(0)
+    m, r = 70, 32
+    imp = 3000 + rng.normal(size=(m, r)) * 300 + rng.normal(size=r) * 500
+    elec = 3 + rng.normal(size=(m, r)) * 0.1
+    ok = np.ones((m, r), bool)
+    level = rng.choice([1e-5, 2e-6, 5e-7], size=m)
+    rule = Rule(10.0, 6.0, 0.05, True)
+    t0 = time.perf_counter()
+    for _ in range(repeat):
+        assess(imp, elec, ok, np.zeros(m, np.int8), level, rule)
+    per_round = (time.perf_counter() - t0) / repeat
+    keys = np.unique(np.minimum.outer(level, level))
+    t0 = time.perf_counter()
+    for _ in range(repeat):
+        t_quantiles(keys, np.full(keys.shape, r - 1.0))
+    per_t = (time.perf_counter() - t0) / repeat
+    print(
+        f"\nthe adaptive study's bounds: selection.assess on {m} designs x {r} units "
+        f"{per_round * 1e3:.2f} ms per round; SciPy's Student-t quantiles for its "
+        f"{keys.size} distinct levels {per_t * 1e3:.3f} ms"
+    )
+
+
+def adaptive_runs(overrides: list[str]) -> None:
+    """The adaptive study's runs per case under each sampling, default seed."""
+    import tempfile
+
+    import xarray as xr
+    from bench_adaptive import MC_SETTINGS, run_cli
+
+    print("\nthe adaptive study, runs per case (default seed; scripts/bench_adaptive.py: seeds)")
+    out = {}
+    with tempfile.TemporaryDirectory(prefix="bench-sampling-") as tmp:
+        for name, settings in (("rqmc", ()), ("mc", MC_SETTINGS)):
+            url = str(Path(tmp) / f"{name}.zarr")
+            wall = run_cli("sweep=adaptive", *settings, f"store={url}", *overrides)
+            optimum = json.loads(xr.open_zarr(url).attrs["optimum"])
+            out[name] = (optimum, wall)
+    cases = list(out["rqmc"][0])
+    print(f"{'sampling':<10}" + "".join(f"{c:>16}" for c in cases) + f"{'all':>10}{'wall':>9}")
+    for name, (optimum, wall) in out.items():
+        cells = [f"{optimum[c]['runs']:,} {optimum[c]['outcome'][:4]}" for c in cases]
+        total = sum(optimum[c]["runs"] for c in cases)
+        print(f"{name:<10}" + "".join(f"{x:>16}" for x in cells) + f"{total:>10,}{wall:>8.1f}s")
 
 
 if __name__ == "__main__":

@@ -68,6 +68,8 @@ def main() -> None:
     from local_slurm import LocalSlurm
 
     sweep = [
+        "sweep=robust",
+        "sweep.sampling=mc",
         "sweep.cases=[all_0.1]",
         f"sweep.stiffness_ratio={RATIOS}",
         f"sweep.samples={args.samples}",

@@ -67,8 +67,15 @@ RK4_SAMPLES = 20
 RK4_ROBUST = (f"sweep.samples={RK4_SAMPLES}",)
 
 
+def paper_method(sweep: str, overrides: tuple[str, ...]) -> tuple[str, ...]:
+    """The overrides with the paper's sampling: a robust study reproduces the paper with
+    plain Monte Carlo draws (the pipeline's default is RQMC)."""
+    return ("sweep.sampling=mc", *overrides) if sweep == "robust" else tuple(overrides)
+
+
 def composed(sweep: str, overrides: tuple[str, ...]):
-    """The configuration Hydra composes for ``python -m pipeline sweep=SWEEP OVERRIDES``."""
+    """The configuration Hydra composes for ``python -m pipeline sweep=SWEEP OVERRIDES``,
+    with the paper's sampling (``paper_method``)."""
     from hydra import compose as hydra_compose
     from hydra import initialize_config_module
 
@@ -76,7 +83,9 @@ def composed(sweep: str, overrides: tuple[str, ...]):
 
     register()
     with initialize_config_module(config_module="pipeline.conf", version_base="1.3"):
-        return hydra_compose("config", overrides=[f"sweep={sweep}", *overrides])
+        return hydra_compose(
+            "config", overrides=[f"sweep={sweep}", *paper_method(sweep, overrides)]
+        )
 
 
 def compose(sweep: str, overrides: tuple[str, ...]):
@@ -103,7 +112,7 @@ def run_study(results: Path, sweep: str, overrides: tuple[str, ...], log: Path) 
     argv = (*overrides, f"store={url}", "report=false", "progress=false")
     t0 = time.perf_counter()
     with log.open("a") as fh:
-        fh.write(f"$ -m pipeline sweep={sweep} {' '.join(argv)}\n")
+        fh.write(f"$ -m pipeline sweep={sweep} {' '.join(paper_method(sweep, argv))}\n")
         fh.flush()
         with contextlib.redirect_stdout(fh), contextlib.redirect_stderr(fh):
             try:

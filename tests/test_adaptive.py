@@ -5,12 +5,14 @@ and report are in test_adaptive_study.py."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import scipy.stats as st
 
 import solver
-from pipeline.adaptive import Procedure, answer, run_rounds, schedule, unit_means
+from pipeline.adaptive import Procedure, answer, run_rounds, schedule, stacked, unit_means
 from pipeline.config import Case
 from pipeline.lattice import make_lattice
 from pipeline.sampling import PLAIN, Sampling
@@ -149,10 +151,9 @@ class Synthetic:
                 self.data[case, key] = (imp, elec)
         return 0
 
-    def matrices(self, case, keys, r):
-        imp = np.stack([self.data[case, k][0][:r] for k in keys])
-        elec = np.stack([self.data[case, k][1][:r] for k in keys])
-        return unit_means(imp, elec, np.ones_like(imp, dtype=bool), self.points)
+    def matrices(self, case, keys, counts):
+        rows = [(*self.data[case, k], np.ones(self.n_max, bool)) for k in keys]
+        return unit_means(*stacked(rows, counts), self.points)
 
 
 def _synthetic_study(random: bool = True, pcs: float = 0.95, levels: int = 1) -> Procedure:
@@ -271,10 +272,8 @@ def test_taking_the_points_of_a_replicate_for_units_fails_the_target(monkeypatch
     monkeypatch.setattr(
         Synthetic,
         "matrices",
-        lambda self, case, keys, r: unit_means(
-            *(np.stack([self.data[case, k][i][:r] for k in keys]) for i in (0, 1)),
-            np.ones((len(keys), r), bool),
-            1,
+        lambda self, case, keys, counts: stacked(
+            [(*self.data[case, k], np.ones(self.n_max, bool)) for k in keys], counts
         ),
     )
     _, _, covered = _slippage_pcs(100, Sampling("rqmc", 4))
@@ -297,3 +296,23 @@ def test_the_deterministic_case_refines_the_lattice_around_the_best_point():
     # the best feasible point of the finest lattice (spacing 1/4) is k = 2.25, g = 1.5
     assert (o.stiffness_ratio, o.gap) == (2.25, 1.5)
     assert o.runs == len(c.added) < 16 + 2 * 8 + 1  # the grid and two neighbourhoods
+
+
+def test_a_case_stopped_at_the_budget_states_what_is_guaranteed_not_a_plug_in_pcs():
+    """The plateau within delta cannot be separated in 600 runs: the answer says it is not
+    certified, and within how many W of the best it is at the target probability, which is
+    true of the truth; the designs it could not separate are named."""
+    base = _synthetic_study()
+    study = dataclasses.replace(base, max_runs=600, schedule=schedule(10, 10, 0.25, 600))
+    c = run_rounds(study, Synthetic(study, seed=1, own=60.0), say=lambda s: None)[0]
+    o = answer(study, c)
+    assert c.outcome == "budget" and o.pcs_kind == "within" and o.survivors
+    text = o.pcs_text(0.95)
+    assert text.startswith("not certified (0.950 within ") and "1.000" not in text
+    J, _ = Synthetic.truth(o.stiffness_ratio, o.gap)
+    best = max(
+        j for j, e in (Synthetic.truth(*study.lattice.coords(k)) for k in c.added) if e <= 5.95
+    )
+    assert o.within > study.rules["syn"].indifference and J >= best - o.within
+    tight = dataclasses.replace(o, pcs=0.9999, pcs_kind="certified")
+    assert tight.pcs_text(0.9999) == "0.9999 (certified)"

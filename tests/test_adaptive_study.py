@@ -33,6 +33,8 @@ from pipeline.store.adaptive import DATA, AdaptiveCube
 # noisiest one, short runs.
 SMALL = [
     "sweep=adaptive",
+    "sweep.sampling=mc",  # the store's machinery on plain draws; RQMC_SMALL below
+    "sweep.coarsen=0",
     "sweep.cases=[deterministic,kh1_0.4]",
     "sweep.stiffness_ratio=[957,1580,2360]",
     "sweep.gap=[0.006,0.011,0.018]",
@@ -279,6 +281,7 @@ def test_the_adaptive_runs_are_the_grid_plans_runs_for_the_same_seed(small_refer
     n = ds.sizes["sample"]
     grid_sweep = make(
         "sweep=robust",
+        "sweep.sampling=mc",
         "sweep.cases=[deterministic,kh1_0.4]",
         "sweep.stiffness_ratio=[957,1580,2360]",
         "sweep.gap=[0.006,0.011,0.018]",
@@ -468,7 +471,7 @@ def test_an_executor_that_loses_a_result_is_an_error_not_a_missing_run(
     assert (zarr.open_group(str(url), mode="r")["status"][:] >= 0).sum() > 0
 
 
-@pytest.mark.parametrize("stop_after", [1, 5, 40])
+@pytest.mark.parametrize("stop_after", [1, 5, 11])
 def test_runs_stored_out_of_order_and_in_parts_resume_to_the_same_answer(
     tmp_path, monkeypatch, small_reference, stop_after
 ):
@@ -554,6 +557,7 @@ def test_studies_that_could_never_run_are_refused_before_any_store(
 
 def test_the_report_sets_the_answer_beside_a_grid_study_found_beside_it(run, tmp_path):
     grid = [
+        "sweep=robust",
         "sweep.stiffness_ratio=[957,1580,2360]",
         "sweep.gap=[0.006,0.011,0.018]",
         "sweep.cases=[deterministic,kh1_0.4]",
@@ -573,3 +577,60 @@ def test_the_report_sets_the_answer_beside_a_grid_study_found_beside_it(run, tmp
     assert run(f"store={tmp_path / 'adaptive.zarr'}", "report=true").returncode == 0
     md = (tmp_path / "adaptive-report" / "report.md").read_text()
     assert "| (1580, 0.011), J " in md and "No grid study" not in md
+
+
+# The small study with RQMC, the main job's sampling: replicates of 4 points, the first
+# round on every other grid value.
+RQMC_SMALL = [
+    *(a for a in SMALL if not a.startswith(("sweep.sampling", "sweep.coarsen", "sweep.n0"))),
+    "sweep.sampling=rqmc",
+    "sweep.points=4",
+    "sweep.n0=3",
+    "sweep.stiffness_ratio=[957,1250,1580,1950,2360]",
+    "sweep.gap=[0.006,0.008,0.011,0.014,0.018]",
+    "sweep.coarsen=1",
+    "cluster=serial",
+]
+
+
+def test_an_rqmc_study_stopped_at_its_writes_and_damaged_resumes_to_the_same_answer(
+    tmp_path, monkeypatch
+):
+    """An RQMC cube, its units replicates: stopped at a write mid-study, resumed; then a
+    chunk of its runs deleted and one of its decisions truncated, resumed again: each
+    rerun gives the undisturbed run's answer and cube, bit for bit, and the cube records
+    its sampling and the paper's designs beside the answers."""
+    ref_url = str(tmp_path / "ref.zarr")
+    assert cli.run(make(*RQMC_SMALL, f"store={ref_url}")) == 0
+    ref, ref_optimum = xr.open_zarr(ref_url).load(), _optimum(ref_url)
+    assert ref.attrs["sampling"] == "rqmc" and ref.attrs["points_per_replicate"] == 4
+    kh = ref_optimum["kh1_0.4"]
+    assert kh["paper"] == [2360.0, 0.008] and kh["vs_paper_ci"][0] <= kh["vs_paper"]
+    counts = ref["round_samples"].sel(case="kh1_0.4").values
+    assert (counts[counts > 0] % 4 == 0).all()  # whole replicates
+
+    original = AdaptiveCube.write_points
+    calls = {"n": 0}
+
+    def stop_at_third(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise Killed
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(AdaptiveCube, "write_points", stop_at_third)
+    url = str(tmp_path / "stopped.zarr")
+    cfg = make(*RQMC_SMALL, f"store={url}")
+    with pytest.raises(Killed):
+        cli.run(cfg)
+    monkeypatch.undo()
+    assert cli.run(cfg) == 0
+    assert _optimum(url) == ref_optimum
+    assert_same_cube(ref, xr.open_zarr(url).load())
+
+    (Path(url) / "pi_imp" / "c" / "1" / "0" / "0").unlink()
+    left = Path(url) / "left" / "c" / "1" / "0"
+    left.write_bytes(left.read_bytes()[:5])
+    assert cli.run(cfg) == 0
+    assert _optimum(url) == ref_optimum
+    assert_same_cube(ref, xr.open_zarr(url).load())

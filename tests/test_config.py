@@ -22,6 +22,7 @@ from pipeline.config import (
     register,
 )
 from pipeline.provenance import config_hash
+from pipeline.sampling import PLAIN, Sampling
 
 register()
 
@@ -53,14 +54,20 @@ def test_every_group_composes_and_loads_typed(sweep, solver_, cluster):
     assert cfg.sweep.name == sweep and cfg.spec.method == solver_
 
 
-def test_defaults_are_the_papers_robust_study():
+def test_the_main_job_is_the_adaptive_study_with_rqmc_and_the_grid_keeps_the_papers_size():
     cfg = make()
     sw = cfg.sweep
-    assert sw.name == "robust" and sw.samples == 100
-    assert len(sw.stiffness_ratio) == 13 and len(sw.gap) == 20
-    assert sw.cases == ["deterministic", "ki_ci", "all_0.1", "kh1_0.4"]
-    assert sw.fixed == {"m_c": 0.3, "m_h": 0.5, "eccentricity": 0.01}
+    assert sw.name == "adaptive" and sw.sampling == "rqmc" and sw.points == 8
+    assert (sw.n0, sw.coarsen, sw.refine_levels) == (4, 1, 1)
     assert cfg.solver.T == 10.0 and cfg.cluster.kind == "local"
+    for grid in (make("sweep=robust"), make("sweep=robust", "sweep.sampling=mc")):
+        sw = grid.sweep
+        assert sw.name == "robust" and sw.samples == 100
+        assert len(sw.stiffness_ratio) == 13 and len(sw.gap) == 20
+        assert sw.cases == ["deterministic", "ki_ci", "all_0.1", "kh1_0.4"]
+        assert sw.fixed == {"m_c": 0.3, "m_h": 0.5, "eccentricity": 0.01}
+    assert make("sweep=robust").sweep.sampler == Sampling("rqmc", 4)
+    assert make("sweep=robust", "sweep.sampling=mc").sweep.sampler == PLAIN  # the paper's
 
 
 def test_the_solver_defaults_live_in_the_solver_alone():
@@ -93,6 +100,8 @@ def test_the_spec_is_resolved_once_and_travels_as_it_is():
 
 def test_overrides_named_by_the_issue():
     cfg = make(
+        "sweep=robust",
+        "sweep.sampling=mc",
         "sweep.samples=7",
         "sweep.cases=[ki_ci,kh1_0.4]",
         "sweep.seed=3",

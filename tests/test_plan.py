@@ -14,8 +14,13 @@ from pipeline.sampling import standard_draws
 from pipeline.studies import make_plan
 
 
+def robust(*overrides):
+    """The grid study's configuration (the main job is the adaptive study)."""
+    return make("sweep=robust", *overrides)
+
+
 def plan_for(*overrides):
-    return make_plan(make(*overrides).sweep)
+    return make_plan(robust(*overrides).sweep)
 
 
 def _covers_exactly_once(plan):
@@ -145,13 +150,13 @@ def test_draws_are_reproducible_and_keyed():
     [
         ("sweep=smoke",),
         ("sweep=sensitivity",),
-        (),
-        ("sweep.samples=7", "sweep.chunks.sample=3"),
+        ("sweep=robust",),
+        ("sweep=robust", "sweep.sampling=mc", "sweep.samples=7", "sweep.chunks.sample=3"),
         ("sweep=smoke", "sweep.cases=[deterministic]", "sweep.chunks.gap=2"),
         ("sweep=sensitivity", "sweep.chunks.eccentricity=7", "sweep.chunks.mass_ratio=3"),
-        ("sweep.samples=300", "sweep.chunks.case=4"),
-        ("sweep.samples=300", "sweep.chunks.case=2"),
-        ("sweep.samples=300", "sweep.chunks.case=3"),
+        ("sweep=robust", "sweep.samples=300", "sweep.chunks.case=4"),
+        ("sweep=robust", "sweep.samples=300", "sweep.chunks.case=2"),
+        ("sweep=robust", "sweep.samples=300", "sweep.chunks.case=3"),
     ],
 )
 def test_the_plans_size_by_arithmetic_is_the_plans(overrides):
@@ -165,18 +170,18 @@ def test_a_plan_beyond_the_limits_is_refused_with_its_figures_before_anything_is
     from pipeline.config import ConfigError
 
     with pytest.raises(ConfigError) as e:  # 10^9 samples: 1.56e9 blocks, refused outright
-        make("sweep.samples=1000000000")
+        robust("sweep.samples=1000000000")
     assert "at most 10,000,000 blocks (the plan has 780,000,000,260 runs in 1,560,000,052" in (
         str(e.value)
     )
     # 780 million runs: within the limit on runs; in chunks of 1,000 samples, on blocks too
-    assert make("sweep.samples=1000000", "sweep.chunks.sample=1000").sweep.size()[1] == 156_052
+    assert robust("sweep.samples=1000000", "sweep.chunks.sample=1000").sweep.size()[1] == 156_052
     with pytest.raises(ConfigError) as e:  # in the production chunks, beyond it on blocks
-        make("sweep.samples=1000000")
+        robust("sweep.samples=1000000")
     assert "780,000,260 runs in 1,560,052 blocks" in str(e.value)
     with pytest.raises(ConfigError) as e:
-        make("sweep.samples=700000")
+        robust("sweep.samples=700000")
     msg = str(e.value)
     assert "`sweep` plans 546,000,260 runs in 1,092,052 blocks" in msg
     assert "set sweep.allow_large=true to run it anyway" in msg
-    assert make("sweep.samples=700000", "sweep.allow_large=true").sweep.size()[1] == 1_092_052
+    assert robust("sweep.samples=700000", "sweep.allow_large=true").sweep.size()[1] == 1_092_052

@@ -118,7 +118,7 @@ def test_the_sampling_is_part_of_the_configuration_only_when_it_is_rqmc():
             "`sweep.samples` must be a multiple of sweep.points (8) with sweep.sampling=rqmc",
         ),
         (
-            ["sweep=adaptive", "sweep.sampling=rqmc", "sweep.points=16", "sweep.n0=20"],
+            ["sweep=adaptive", "sweep.points=16", "sweep.n0=20", "sweep.coarsen=0"],
             "`sweep.max_runs` must be >= the first stage's 83200 runs (13 x 20 designs x n0 "
             "20 x 16 points)",
         ),

@@ -268,6 +268,7 @@ def test_the_adaptive_studys_sampled_inputs_are_the_grid_plans(adaptive_referenc
     gaps = sorted(set(cube["gap"].values.tolist()))
     cfg = make(
         "sweep=robust",
+        "sweep.sampling=mc",
         "sweep.cases=[deterministic,kh1_0.4]",
         f"sweep.stiffness_ratio=[{','.join(map(repr, ratios))}]",
         f"sweep.gap=[{','.join(map(repr, gaps))}]",

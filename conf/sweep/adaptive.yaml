@@ -1,7 +1,8 @@
-# The robust design optimisation, adaptively (docs/ADAPTIVE.md): the robust optimum of each
-# case to a stated probability of correct selection, on a lattice refined around the
-# survivors, within a budget of runs.  Same problem as sweep=robust: maximise E{pi_imp}
-# subject to E{pi_elec} <= c_elec; the starting grid is the paper's 13 x 20.
+# The robust design optimisation, adaptively (docs/ADAPTIVE.md), the main job: the robust
+# optimum of each case to a stated probability of correct selection, on a lattice refined
+# around the survivors, within a budget of runs.  Same problem as sweep=robust: maximise
+# E{pi_imp} subject to E{pi_elec} <= c_elec; the grid is the paper's 13 x 20, and the first
+# round takes every other value of it (coarsen: 1).
 defaults:
   - adaptive_schema  # the kind's keys and types (pipeline/config.py)
   - _self_
@@ -19,16 +20,18 @@ case_table:  # coefficients of variation of the Gamma variables K_i, C_i, K_h1
   all_0.1: {delta_ki: 0.1, delta_ci: 0.1, delta_kh1: 0.1}
   kh1_0.4: {delta_ki: 0.1, delta_ci: 0.1, delta_kh1: 0.4}
 seed: 20100             # the same keyed samples as sweep=robust: sample s is the same draw
-sampling: mc            # plain draws (rqmc: not yet for the adaptive study)
+sampling: rqmc          # replicates of scrambled Sobol nets (mc: plain draws, each sample a unit)
+points: 8               # rqmc: the points of a replicate, a power of 2 (docs/MODEL.md section 7)
 c_elec: 6.0             # W, the bound on E{pi_elec}
 indifference: 10.0      # W, delta: designs within delta of the best count as equally good
 pcs: 0.95               # target probability of correct selection (alpha = 0.05)
 elec_tolerance: 0.05    # W, eps: a design with E{pi_elec} within eps of c_elec may go either way
-n0: 20                  # first-stage samples per design
-batch: 20               # samples added per round: at least batch ...
-growth: 0.25            # ... or this fraction of the samples so far
+n0: 4                   # first-round units per design (replicates; mc: samples)
+batch: 2                # units added per step of the schedule: at least batch ...
+growth: 0.5             # ... or this fraction of the units so far
 max_runs: 26000         # per case, the grid study's
-refine_levels: 2        # halvings of the design spacing (level 2: a quarter of the grid's)
+refine_levels: 1        # halvings of the grid's spacing (1: half the grid's)
+coarsen: 1              # the first round at every 2^coarsen-th grid value (0: the whole grid)
 refine_at: 4            # a level is refined once at most this many designs are in play
 fixed: {m_c: 0.3, m_h: 0.5, eccentricity: 0.01}  # section 7's masses and Delta
 chunks: {case: 1, design: 32, sample: 256}       # storage chunks of the cube

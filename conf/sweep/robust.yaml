@@ -19,8 +19,8 @@ case_table:  # coefficients of variation of the Gamma variables K_i, C_i, K_h1
 samples: 100
 seed: 20100                   # root of every sample's SeedSequence, keyed by (case, variable, sample)
 common_random_numbers: true   # sample s uses the same standardised draws at every design
-sampling: mc                  # mc: plain draws (the paper's); rqmc: replicates of scrambled Sobol nets
-points: 16                    # rqmc: points per replicate, a power of 2 (samples: whole replicates)
+sampling: rqmc                # rqmc: replicates of scrambled Sobol nets; mc: plain draws (the paper's)
+points: 4                     # rqmc: points per replicate, a power of 2 (samples: whole replicates)
 c_elec: 6.0                   # W, the bound on E{pi_elec}
 fixed: {m_c: 0.3, m_h: 0.5, eccentricity: 0.01}  # section 7's masses and Delta
 chunks: {case: 1, stiffness_ratio: 1, gap: 5, sample: 100}  # one chunk = one task

@@ -42,13 +42,16 @@ def write(url: str, grid_url: str | None, outdir: Path) -> Path:
                 ours,
                 j_txt,
                 e_txt,
-                f"{o.pcs:.3f} ({o.pcs_kind})",
+                o.pcs_text(cube.config.sweep.pcs),
                 f"{o.runs:,}",
                 str(len(o.survivors)),
                 "–"
                 if g is None or not g.found
                 else f"({g.stiffness_ratio:g}, {g.gap:g}), J {g.J:.1f}",
                 design(PAPER_OPTIMUM.get(case)),
+                "–"
+                if o.vs_paper is None
+                else f"{o.vs_paper:+.1f} [{o.vs_paper_ci[0]:+.1f}, {o.vs_paper_ci[1]:+.1f}]",
             ]
         )
     events = json.loads(ds.attrs.get("events", "{}"))
@@ -60,12 +63,14 @@ def write(url: str, grid_url: str | None, outdir: Path) -> Path:
         "",
         "The robust optimum per case to a stated probability of correct selection "
         "(docs/ADAPTIVE.md): J = E{π_imp} and E{π_elec} with 95% intervals (W), the "
-        "probability of correct selection (certified: the stop rule held; estimated: the "
-        "case stopped at its budget; exact: no Monte Carlo error), the runs used (a grid "
+        "probability of correct selection (certified: the stop rule held; not certified: the "
+        "case stopped at its budget, and the answer is within the stated W of the best at "
+        "that probability; exact: no Monte Carlo error), the runs used (a grid "
         f"study of the {designs:,} starting designs at {sweep.samples} samples takes "
         f"{designs * sweep.samples:,} per uncertain case, {designs:,} for a deterministic one), "
-        "the designs left that could not be separated from the answer within δ, and the grid "
-        "study's and the paper's optima.",
+        "the designs left that could not be separated from the answer within δ, the grid "
+        "study's and the paper's optima, and the gain over the paper's optimum: J(answer) − "
+        "J(paper's), paired on the answer's samples, with its 95% interval.",
         "",
         table(
             [
@@ -78,6 +83,7 @@ def write(url: str, grid_url: str | None, outdir: Path) -> Path:
                 "not separated",
                 "grid study",
                 "paper",
+                "J − J(paper's) (W)",
             ],
             rows,
         ),

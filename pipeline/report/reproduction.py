@@ -306,7 +306,9 @@ def write(found: Reproduction, out: Path, results: Path) -> Path:
         "(docs/MODEL.md section 3), each computed through the pipeline: the "
         f"{size.sensitivity_runs:,}-run sensitivity sweep and the {size.cases}-case "
         f"robust study ({size.samples} samples per design on the {size.grid[0]} × "
-        f"{size.grid[1]} grid).  Written by `python scripts/reproduce_paper.py`; the "
+        f"{size.grid[1]} grid) with plain Monte Carlo draws, the paper's method "
+        "(`sweep.sampling=mc`; the pipeline's default is RQMC).  Written by "
+        "`python scripts/reproduce_paper.py`; the "
         "stores are named in the last section.  Code version of the cubes: "
         f"`{meas['corrected'].code}`.",
         "",

@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 from .. import adaptive, store
+from ..analysis import PAPER_OPTIMUM
 from ..cluster import ClusterError
 from ..config import AdaptiveSweep, Config
 from ..execute import StoreWriteFailed
@@ -56,12 +57,14 @@ class AdaptiveStudy(Study):
                     f"{len(procedure.lattice.start())} starting designs, "
                     f"{procedure.lattice.levels} refinement levels, delta "
                     f"{cfg.sweep.indifference:g} W, target PCS {cfg.sweep.pcs:g}, budget "
-                    f"{procedure.max_runs} runs per case, at most {len(procedure.schedule)} rounds"
+                    f"{procedure.max_runs} runs per case, a schedule of {len(procedure.schedule)} "
+                    "steps"
                 )
                 sys.stdout.flush()
                 runs = adaptive.Runs(procedure, cube, executor, cfg.spec)
                 cases = adaptive.run_rounds(procedure, runs, say=say, on_round=cube.write_state)
-            optimum = {c.name: adaptive.answer(procedure, c) for c in cases}
+                # the paper's design of each case beside the answer, on the same samples
+                optimum = adaptive.answers_beside(procedure, runs, cases, PAPER_OPTIMUM)
             cube.root.attrs["optimum"] = json.dumps({n: a.as_dict() for n, a in optimum.items()})
             cube.root.attrs["wall_seconds"] = time.perf_counter() - t_start
             store.finalize(url)
