@@ -63,6 +63,7 @@ class Procedure:
     seed: int
     rules: dict[str, Rule]
     sampling: Sampling = PLAIN  # how the samples are drawn (pipeline.sampling)
+    around_leader: bool = False  # a refinement adds the leader's neighbours only
 
     def level(self, design: Key) -> float:
         """The one-sided error level of each bound on ``design`` in any round: its share of
@@ -132,6 +133,7 @@ def make_procedure(sweep: AdaptiveSweep) -> Procedure:
         sweep.seed,
         rules,
         sweep.sampler,
+        sweep.refine_around == "leader",
     )
 
 
@@ -278,8 +280,8 @@ def _refine(
     level = c.level
     while level < lattice.levels:
         level += 1
-        options = [(survivors, f"the {len(survivors)} in play")]
-        if leader is not None and survivors != [leader]:
+        options = [] if study.around_leader else [(survivors, f"the {len(survivors)} in play")]
+        if leader is not None and (survivors != [leader] or study.around_leader):
             options.append(([leader], "the leader"))
         found_any = False
         for around, label in options:

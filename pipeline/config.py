@@ -51,6 +51,7 @@ PLAN_BLOCKS = 1_000_000  # the driver holds one small record per block (about 0.
 HARD_BLOCKS = 10_000_000
 MAX_POINTS = 4096  # the points of an RQMC replicate (a Sobol net of 2^12 points)
 MAX_REFINE_LEVELS = 6  # 1/64 of the starting spacing; each level quadruples the lattice
+REFINE_AROUND = ("survivors", "leader")  # whose neighbours a refinement adds
 MAX_COARSEN = 3  # the first round at every 8th grid value at the coarsest
 # The options a SolverConf can set, per method, as the solver defines them (null takes the
 # solver's default, which lives only in solver.EVENT_OPTIONS / solver.PAPER_OPTIONS).  The
@@ -469,6 +470,7 @@ class AdaptiveSweep(UncertainSweep):
     refine_levels: int = 2  # halvings of the design spacing around the survivors
     coarsen: int = 0  # the first round takes every 2**coarsen-th value of each grid axis
     refine_at: int = 4  # refine once at most this many designs are left in play
+    refine_around: str = "survivors"  # survivors: the neighbours of all in play; leader: its
     elec_tolerance: float = 0.05  # W, eps: E{pi_elec} within eps of c_elec may go either way
     box: dict[str, list[float]] = field(default_factory=dict)  # [lo, hi]; default: the grid's
 
@@ -513,6 +515,8 @@ class AdaptiveSweep(UncertainSweep):
         ):
             _fail("sweep.coarsen", self.coarsen, f"an integer from 0 to {MAX_COARSEN}")
         _count("sweep.refine_at", self.refine_at)
+        if self.refine_around not in REFINE_AROUND:
+            _fail("sweep.refine_around", self.refine_around, f"one of {', '.join(REFINE_AROUND)}")
         _number("sweep.elec_tolerance", self.elec_tolerance, positive=True, unit="W")
         if not self.common_random_numbers:
             _fail(
@@ -575,6 +579,7 @@ class AdaptiveSweep(UncertainSweep):
             # the first round on the whole grid adds nothing: such a study hashes as before
             # it was a choice
             **({"coarsen": self.coarsen} if self.coarsen else {}),
+            **({"refine_around": self.refine_around} if self.refine_around != "survivors" else {}),
         }
 
 

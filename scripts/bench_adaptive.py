@@ -116,6 +116,7 @@ MC_SETTINGS = (
     "sweep.growth=0.25",
     "sweep.coarsen=0",
     "sweep.refine_levels=2",
+    "sweep.refine_around=survivors",
 )
 TARGET_RUNS = 5000  # per uncertain case (issue 22)
 GRID_RUNS = 78_260  # the paper's grid study, all four cases

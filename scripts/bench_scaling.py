@@ -14,7 +14,8 @@ that docs/SCALING.md quotes and projects, and that size the tasks (pipeline.exec
    recorded as done, its chunk files written directly (copies of an encoded chunk, so
    that the listing sees 1.7 million files): the time to read the completion record and
    verify every block (``store.open_existing``), as a resume does before its first block.
-4. With --cli: ``python -m pipeline sweep.samples=100000`` as a user runs it (2 local
+4. With --cli: ``python -m pipeline sweep=robust sweep.sampling=mc sweep.samples=100000``
+   as a user runs it (2 local
    workers): seconds from the command's start to its first recorded block; then Ctrl-C,
    the same command again, and the seconds until it has re-read its progress (its
    "found N of M blocks done" line).  Only this section runs with --cli.
@@ -43,7 +44,9 @@ def config(*overrides: str):
 
     register()
     with initialize_config_module(config_module="pipeline.conf", version_base="1.3"):
-        return load(compose(config_name="config", overrides=list(overrides)))
+        # the grid study, plain draws: the paper's, and any number of samples
+        grid = ["sweep=robust", "sweep.sampling=mc"]
+        return load(compose(config_name="config", overrides=[*grid, *overrides]))
 
 
 def _noop(i: int) -> int:
@@ -165,6 +168,8 @@ def cli(samples: int, tmp: Path) -> None:
         "-u",
         "-m",
         "pipeline",
+        "sweep=robust",
+        "sweep.sampling=mc",
         f"sweep.samples={samples}",
         f"store={url}",
         "report=false",

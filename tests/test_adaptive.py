@@ -316,3 +316,17 @@ def test_a_case_stopped_at_the_budget_states_what_is_guaranteed_not_a_plug_in_pc
     assert o.within > study.rules["syn"].indifference and J >= best - o.within
     tight = dataclasses.replace(o, pcs=0.9999, pcs_kind="certified")
     assert tight.pcs_text(0.9999) == "0.9999 (certified)"
+
+
+def test_a_refinement_around_the_leader_adds_its_neighbours_only():
+    base = _synthetic_study(levels=2)
+    around = dataclasses.replace(base, around_leader=True)
+    runs = {}
+    for name, study in (("survivors", base), ("leader", around)):
+        c = run_rounds(study, Synthetic(study, seed=3), say=lambda s: None)[0]
+        added = [int(e.split(": ")[2].split()[0]) for e in c.events if "designs added" in e]
+        assert added and (max(added) <= 8 or name == "survivors"), (name, c.events)
+        assert all("around the leader" in e for e in c.events if "added" in e) or name != "leader"
+        assert _correct(study, c, c.added)
+        runs[name] = c.runs
+    assert runs["leader"] < runs["survivors"]

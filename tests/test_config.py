@@ -58,7 +58,7 @@ def test_the_main_job_is_the_adaptive_study_with_rqmc_and_the_grid_keeps_the_pap
     cfg = make()
     sw = cfg.sweep
     assert sw.name == "adaptive" and sw.sampling == "rqmc" and sw.points == 8
-    assert (sw.n0, sw.coarsen, sw.refine_levels) == (4, 1, 1)
+    assert (sw.n0, sw.coarsen, sw.refine_levels, sw.refine_around) == (4, 1, 1, "leader")
     assert cfg.solver.T == 10.0 and cfg.cluster.kind == "local"
     for grid in (make("sweep=robust"), make("sweep=robust", "sweep.sampling=mc")):
         sw = grid.sweep

@@ -126,6 +126,10 @@ def test_the_sampling_is_part_of_the_configuration_only_when_it_is_rqmc():
             ["sweep=adaptive", "sweep.coarsen=4"],
             "`sweep.coarsen` must be an integer from 0 to 3; got 4",
         ),
+        (
+            ["sweep=adaptive", "sweep.refine_around=all"],
+            "`sweep.refine_around` must be one of survivors, leader; got 'all'",
+        ),
     ],
 )
 def test_bad_sampling_settings_name_the_key(overrides, message):

@@ -33,5 +33,6 @@ max_runs: 26000         # per case, the grid study's
 refine_levels: 1        # halvings of the grid's spacing (1: half the grid's)
 coarsen: 1              # the first round at every 2^coarsen-th grid value (0: the whole grid)
 refine_at: 4            # a level is refined once at most this many designs are in play
+refine_around: leader   # a refinement adds the leader's 8 neighbours (survivors: every survivor's)
 fixed: {m_c: 0.3, m_h: 0.5, eccentricity: 0.01}  # section 7's masses and Delta
 chunks: {case: 1, design: 32, sample: 256}       # storage chunks of the cube

@@ -66,7 +66,7 @@ def write(url: str, grid_url: str | None, outdir: Path) -> Path:
         "probability of correct selection (certified: the stop rule held; not certified: the "
         "case stopped at its budget, and the answer is within the stated W of the best at "
         "that probability; exact: no Monte Carlo error), the runs used (a grid "
-        f"study of the {designs:,} starting designs at {sweep.samples} samples takes "
+        f"study of the {designs:,} designs of the grid at {sweep.samples} samples takes "
         f"{designs * sweep.samples:,} per uncertain case, {designs:,} for a deterministic one), "
         "the designs left that could not be separated from the answer within δ, the grid "
         "study's and the paper's optima, and the gain over the paper's optimum: J(answer) − "
@@ -91,8 +91,8 @@ def write(url: str, grid_url: str | None, outdir: Path) -> Path:
         ""
         if grid_url
         else "No grid study (sweep=robust) with the same solver settings was "
-        "found beside this cube; run `python -m pipeline` with the same `solver` options to "
-        "compare.",
+        "found beside this cube; run `python -m pipeline sweep=robust` with the same "
+        "`solver` options to compare.",
         "",
         "## Design map",
         "",
