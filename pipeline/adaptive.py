@@ -719,13 +719,14 @@ def print_answer(optimum: dict[str, Answer], sweep: AdaptiveSweep) -> None:
             f"[{o.J_ci[0]:.1f}, {o.J_ci[1]:.1f}], E{{pi_elec}} {o.E_pi_elec:.3f} W "
             f"[{o.E_pi_elec_ci[0]:.3f}, {o.E_pi_elec_ci[1]:.3f}]; PCS {o.pcs_text(sweep.pcs)}"
             f" ({OUTCOMES[o.outcome]}); {o.runs} runs (a grid study "
-            f"of the starting designs: {sweep.grid_runs(case)}); not separated within delta: "
+            f"of the grid: {sweep.grid_runs(case)}); not separated within delta: "
             f"{rivals}"
             + (
                 ""
                 if o.vs_paper is None
                 else f"; J - J(paper's {_fmt_pair(o.paper)}) {o.vs_paper:+.1f} W "
-                f"[{o.vs_paper_ci[0]:+.1f}, {o.vs_paper_ci[1]:+.1f}] (paired)"
+                f"[{o.vs_paper_ci[0]:+.1f}, {o.vs_paper_ci[1]:+.1f}] (paired; "
+                f"{o.paper_runs} more runs)"
             )
         )
 
