@@ -6,7 +6,7 @@ and both samplings, and an independent check of its answers with fresh samples.
 
 1. ``python -m pipeline sweep=robust`` (the grid study: 13 x 20 designs x 100 samples per
    case), then ``python -m pipeline`` (the adaptive study, RQMC, its defaults) for each
-   seed, and the adaptive study with plain Monte Carlo and the settings it had before RQMC
+   seed, and the same study with plain Monte Carlo draws and the same schedule in runs
    (``MC_SETTINGS``) for each seed, one after the other through the CLI, each into a new
    store, on the same machine and cluster (the OVERRIDEs go to all).
 2. Per case: runs used and wall time of each, the probability of correct selection the
@@ -108,16 +108,9 @@ def _pair(p) -> str:
     return f"({p[0]:g}, {p[1]:g})"
 
 
-# The plain-Monte-Carlo adaptive study as it was before RQMC (its defaults then).
-MC_SETTINGS = (
-    "sweep.sampling=mc",
-    "sweep.n0=20",
-    "sweep.batch=20",
-    "sweep.growth=0.25",
-    "sweep.coarsen=0",
-    "sweep.refine_levels=2",
-    "sweep.refine_around=survivors",
-)
+# The same study with plain draws: each sample a unit, and the same schedule in runs as the
+# defaults' replicates of 8 points (4, 6, 9, ... replicates: 32, 48, 72, ... samples).
+MC_SETTINGS = ("sweep.sampling=mc", "sweep.n0=32", "sweep.batch=16", "sweep.growth=0.5")
 TARGET_RUNS = 5000  # per uncertain case (issue 22)
 GRID_RUNS = 78_260  # the paper's grid study, all four cases
 
@@ -158,7 +151,7 @@ def main() -> None:
     ap.add_argument("--fresh", type=int, default=2000, help="fresh samples per design (0: none)")
     ap.add_argument("--seeds", default="20100,1,2,3,4", help="seeds of the adaptive study")
     ap.add_argument(
-        "--samplings", default="rqmc,mc", help="rqmc (the defaults) and/or mc (as before RQMC)"
+        "--samplings", default="rqmc,mc", help="rqmc (the defaults) and/or mc (plain draws)"
     )
     ap.add_argument("--fresh-mc", action="store_true", help="the fresh check for mc too")
     ap.add_argument("--no-grid", action="store_true", help="skip the grid study")

@@ -25,7 +25,7 @@ runs per design split into replicates of m points (Student-t over 128 / m replic
 cost of the adaptive study's bounds (``selection.assess`` on a first round of 70 designs,
 and SciPy's Student-t quantiles within it); and, unless ``--no-adaptive``, the adaptive
 study's runs per case under each sampling (``python -m pipeline``, RQMC, and the
-plain-Monte-Carlo study with its settings from before RQMC, ``bench_adaptive.MC_SETTINGS``;
+same study with plain draws and the same schedule in runs, ``bench_adaptive.MC_SETTINGS``;
 ``scripts/bench_adaptive.py`` runs them over several seeds).
 """
 
