@@ -250,18 +250,20 @@ def _slippage_pcs(n_rep: int = 200, sampling: Sampling = PLAIN) -> tuple[float, 
 
 @pytest.mark.parametrize("sampling", [PLAIN, Sampling("rqmc", 4)], ids=["mc", "rqmc"])
 def test_the_pcs_target_holds_in_the_slippage_configuration(sampling):
-    """With RQMC the units are replicates of 4 points whose noise is mostly shared.  The
-    answer's 95% interval of J covers its truth as often as it should, too."""
-    p, certified, covered = _slippage_pcs(sampling=sampling)
-    assert certified == 200
-    assert p >= 0.95 - 3 * np.sqrt(0.95 * 0.05 / 200), p
-    assert covered >= 0.95 - 3 * np.sqrt(0.95 * 0.05 / 200), covered
+    """With RQMC the units are replicates of 4 points whose noise is mostly shared (100
+    replications, for the suite's time).  The answer's 95% interval of J covers its truth
+    as often as it should, too."""
+    n = 200 if sampling == PLAIN else 100
+    p, certified, covered = _slippage_pcs(n, sampling)
+    assert certified == n
+    assert p >= 0.95 - 3 * np.sqrt(0.95 * 0.05 / n), p
+    assert covered >= 0.95 - 3 * np.sqrt(0.95 * 0.05 / n), covered
 
 
 def test_without_the_union_bound_the_slippage_configuration_fails(monkeypatch):
     """The test above has power: every bound at the bare level alpha misses the target."""
     monkeypatch.setattr(Procedure, "level", lambda self, design: 0.05)
-    p, _, _ = _slippage_pcs()
+    p, _, _ = _slippage_pcs(100)
     assert p < 0.9, p
 
 

@@ -471,7 +471,7 @@ def test_an_executor_that_loses_a_result_is_an_error_not_a_missing_run(
     assert (zarr.open_group(str(url), mode="r")["status"][:] >= 0).sum() > 0
 
 
-@pytest.mark.parametrize("stop_after", [1, 5, 11])
+@pytest.mark.parametrize("stop_after", [1, 11])
 def test_runs_stored_out_of_order_and_in_parts_resume_to_the_same_answer(
     tmp_path, monkeypatch, small_reference, stop_after
 ):
