@@ -81,6 +81,14 @@ class Optimum:
     def found(self) -> bool:
         return bool(np.isfinite(self.J))
 
+    def why_none(self, c_elec: float) -> str:
+        """Why a case has no answer (empty if it has one)."""
+        if self.found:
+            return ""
+        if self.n_ok == 0:
+            return f"no answer: none of its {self.n_failed} runs ended OK"
+        return f"no answer: no design has E{{pi_elec}} <= {c_elec:g} W"
+
 
 def ok(ds: xr.Dataset) -> xr.DataArray:
     return ds["status"] == 0

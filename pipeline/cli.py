@@ -43,10 +43,20 @@ def main(raw: Any) -> int:
     # failures are logged by asyncio as never retrieved, with their tracebacks, after the
     # run's own `error:` line has said what happened.
     logging.getLogger("asyncio").setLevel(logging.CRITICAL)
+    # Hydra sets the root logger to INFO: the object store's client would say where it
+    # found its credentials and endpoint before every run
+    for name in ("botocore", "aiobotocore", "s3fs"):
+        logging.getLogger(name).setLevel(logging.WARNING)
     try:
-        return run(load(raw))
-    except tuple(EXIT_CODES) as exc:
+        cfg = load(raw)
+    except ConfigError as exc:
         return exit_code(exc)
+    try:
+        return run(cfg)
+    except Exception as exc:  # noqa: BLE001 - an object store's client error, or raised again
+        if (error := store.object_store_error(exc, cfg.store_path())) is None:
+            raise
+        return exit_code(error)
 
 
 def run(cfg: Config) -> int:

@@ -79,6 +79,17 @@ def slurm_cluster(cl: ClusterConf):
         scheduler_options={"dashboard_address": cl.dashboard_address},
         job_cls=_job_class(),
     )
+    if cl.tls:  # self-signed certificates, made for this run (docs/OPERATIONS.md)
+        tls_dir = os.path.expanduser(cl.tls_dir)
+        try:
+            os.makedirs(tls_dir, mode=0o700, exist_ok=True)
+        except OSError as exc:
+            raise ClusterError(
+                f"`cluster.tls_dir` {cl.tls_dir!r} cannot be made ({exc.strerror}); name a "
+                "directory you can write that the workers' nodes see"
+            ) from None
+        kwargs["security"] = True
+        kwargs["shared_temp_directory"] = tls_dir
     for key in ("queue", "account", "interface"):
         if value := getattr(cl, key):
             kwargs[key] = value
@@ -354,7 +365,13 @@ class Connected:
 @contextlib.contextmanager
 def open_client(cl: ClusterConf, say: Callable[[str], None] = _print) -> Iterator[Connected]:
     """A ``distributed.Client`` for the cluster configuration, closed on exit."""
+    import warnings
+
     from distributed import Client, LocalCluster
+
+    # A dashboard port in use is taken by another free one, and the line that announces
+    # the cluster says where the dashboard really listens (execute.dashboard).
+    warnings.filterwarnings("ignore", message=r"Port \d+ is already in use", category=UserWarning)
 
     if cl.kind == "address" or cl.address:
         try:

@@ -96,6 +96,36 @@ def _grid(key: str, values: Any, *, positive: bool, unit: str) -> list[float]:
     return out
 
 
+def _plain_name(key: str, value: Any) -> None:
+    """A name that becomes a file name: letters, digits, ``-``, ``_`` and ``.``, no path."""
+    if not isinstance(value, str) or not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}", value):
+        _fail(
+            key,
+            value,
+            "a plain name of up to 64 letters, digits, '_', '-' and '.', not starting with "
+            "'.' or '-' (it names the store's file; set `store` to put it elsewhere)",
+        )
+
+
+def _text(key: str, value: Any) -> None:
+    """Text that reaches a shell script or a command line: no control characters (a newline
+    would start a line of its own in the job script)."""
+    if value is not None and re.search(r"[\x00-\x1f\x7f]", str(value)):
+        _fail(key, value, "text without control characters (newlines, tabs, escapes)")
+
+
+def _path(key: str, value: Any) -> None:
+    """A path or URL the user gives: not empty (null takes the default), no control
+    characters."""
+    if value is not None and not str(value).strip():
+        _fail(key, value, "a path or URL, or null for the default (an empty value is neither)")
+    _text(key, value)
+
+
+# The dashboard's address: HOST:PORT, :PORT (every interface) or PORT alone (0 for any free).
+_DASHBOARD = re.compile(r"(?:(?:\[[0-9A-Fa-f:.]+\]|[\w.-]+)?:)?\d{1,5}")
+
+
 _TIME_RULE = "a SLURM time: MM, MM:SS, HH:MM:SS, D-HH, D-HH:MM or D-HH:MM:SS"
 
 
@@ -211,6 +241,7 @@ class SweepConf(_ReadOnly):
     chunks: dict[str, int] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        _plain_name("sweep.name", self.name)
         _grid("sweep.stiffness_ratio", self.stiffness_ratio, positive=True, unit="rad^2/s^2")
         _grid("sweep.gap", self.gap, positive=False, unit="m")
         for name, value in self.fixed.items():
@@ -663,7 +694,9 @@ class ClusterConf(_ReadOnly):
     # address and slurm: how long to wait (s) to reach the scheduler, then for its first
     # worker, before stopping with an error (a scheduler with no workers waits forever)
     worker_timeout: float = 60.0
-    dashboard_address: str = ":8787"
+    # where the dashboard listens: loopback by default (an SSH tunnel reaches it); ":8787"
+    # opens it on every interface; null starts none (docs/OPERATIONS.md)
+    dashboard_address: str | None = "127.0.0.1:8787"
     # slurm (dask_jobqueue.SLURMCluster)
     queue: str | None = None
     account: str | None = None
@@ -677,6 +710,10 @@ class ClusterConf(_ReadOnly):
     lifetime: str | None = None
     interface: str | None = None  # network interface of scheduler and workers: ib0, lo
     job_extra_directives: list[str] = field(default_factory=list)
+    # slurm: TLS between scheduler, workers and client, with self-signed certificates made
+    # for the run and written for the workers to tls_dir, which their nodes must see
+    tls: bool = False
+    tls_dir: str = "~/.cache/vibro-rdo/tls"
     dry_run: bool = False  # print the job script and exit
 
     def __post_init__(self) -> None:
@@ -695,6 +732,30 @@ class ClusterConf(_ReadOnly):
             )
         _count("cluster.cores", self.cores)
         _count("cluster.processes", self.processes)
+        d = self.dashboard_address
+        if d is not None and not (
+            _DASHBOARD.fullmatch(str(d)) and int(re.split(r"[:\]]", str(d))[-1]) <= 65535
+        ):
+            _fail(
+                "cluster.dashboard_address",
+                d,
+                "HOST:PORT, :PORT (every interface) or PORT, with PORT in 0..65535 (0: any "
+                "free port), or null for no dashboard",
+            )
+        if self.tls and self.kind != "slurm":
+            _fail(
+                "cluster.tls",
+                self.tls,
+                "false except with cluster=slurm (a local cluster stays on loopback; for a "
+                "scheduler of your own, start it with TLS and give its tls:// address)",
+            )
+        _path("cluster.tls_dir", self.tls_dir)
+        for key in ("queue", "account", "interface", "memory", "walltime", "lifetime"):
+            _text(f"cluster.{key}", getattr(self, key))
+        if not isinstance(self.job_extra_directives, list):
+            _fail("cluster.job_extra_directives", self.job_extra_directives, "a list of text")
+        for i, line in enumerate(self.job_extra_directives):
+            _text(f"cluster.job_extra_directives[{i}]", line)
         t = self.worker_timeout
         if isinstance(t, bool) or not isinstance(t, (int, float)) or not 0 < t <= 3600:
             _fail("cluster.worker_timeout", t, "a number of seconds in (0, 3600]")
@@ -746,7 +807,17 @@ class Config(_ReadOnly):
     def __post_init__(self) -> None:
         if self.action not in ACTIONS:
             _fail("action", self.action, f"one of {', '.join(ACTIONS)}")
+        _path("store", self.store)
+        _path("report_dir", self.report_dir)
         _ = self.spec  # resolved once, here
+        # the steps no run of the sweep can take: its parameters, at its softest suspension
+        # (the longest period, so the most lenient bound on T)
+        base = self.sweep.base
+        softest = dataclasses.replace(base, k_h1=min(self.sweep.stiffness_ratio) * base.m_h)
+        try:
+            solver.check_steps(self.spec, softest)
+        except ValueError as exc:
+            raise ConfigError(re.sub(r"`(\w+)`", r"`solver.\1`", str(exc))) from None
         self._seal()
 
     @cached_property

@@ -475,21 +475,40 @@ class DaskExecutor:
             return set()
 
 
+def _listening(dask_scheduler) -> tuple[str, int]:
+    """On the scheduler: the address and port its dashboard's server is bound to."""
+    server = dask_scheduler.http_server
+    return str(server.address), int(server.port)
+
+
 def dashboard(client) -> str | None:
-    """The dashboard's link if it opens a dashboard from here, else None.  A scheduler
-    started without one still serves HTTP (its health and metrics), so the link is opened
-    to tell, and a page that says what the dashboard lacks does not count."""
+    """The dashboard's link, as it really listens, if it opens a dashboard from here, else
+    None.  A scheduler started without one still serves HTTP (its health and metrics), so
+    the link is opened to tell, and a page that says what the dashboard lacks does not
+    count.  A dashboard on every interface says so."""
+    import urllib.parse
     import urllib.request
 
     if "dashboard" not in client.scheduler_info().get("services", {}):
         return None
-    link = client.dashboard_link
+    link, note = client.dashboard_link, ""
+    try:  # where the server is bound: the link names the scheduler's host, whatever that is
+        host, port = client.run_on_scheduler(_listening)
+    except Exception:  # noqa: BLE001 - a scheduler of another version or without it
+        host = None
+    if host is not None:
+        shown = urllib.parse.urlsplit(link).hostname or "127.0.0.1"
+        if host not in ("0.0.0.0", "::"):
+            shown = host
+        else:
+            note = " (listening on every interface: `cluster.dashboard_address`)"
+        link = f"http://{f'[{shown}]' if ':' in shown else shown}:{port}/status"
     try:
         with urllib.request.urlopen(link, timeout=5) as page:
             ok = page.status == 200 and b"needs bokeh" not in page.read(4096)
     except Exception:  # noqa: BLE001 - no page (404), not reachable from here
         return None
-    return link if ok else None
+    return link + note if ok else None
 
 
 @contextlib.contextmanager

@@ -41,31 +41,39 @@ def say(line: str) -> None:
 class ProgressLog:
     """Progress as lines, for output that is not a terminal (batch jobs, SLURM, CI), where
     the bar is off: a line once both ``every`` seconds and ``step`` of the runs have passed
-    since the last one, and one at the end.  ``clock`` is injectable for tests."""
+    since the last one; whatever the share done, a first line once ``every`` seconds have
+    passed and then one at least every ``quiet`` seconds (as runs finish), so that a long
+    study's log shows it alive; and one at the end.  ``clock`` is injectable for tests."""
 
     def __init__(
         self,
         total: int,
         every: float = 10.0,
         step: float = 0.1,
+        quiet: float = 60.0,
         clock: Callable[[], float] = time.monotonic,
         say: Callable[[str], None] | None = None,
     ):
-        self.total, self.every, self.step, self.clock = total, every, step, clock
+        self.total, self.every, self.step, self.quiet = total, every, step, quiet
+        self.clock = clock
         self.say = say or globals()["say"]
         self.done = 0
         self.t0 = self.t_last = clock()
         self.n_last = 0
+        self.lines = 0
 
     def update(self, n: int) -> None:
         self.done += n
         now = self.clock()
-        end = self.done >= self.total
-        if end or (
-            now - self.t_last >= self.every and self.done - self.n_last >= self.step * self.total
+        since = now - self.t_last
+        if (
+            self.done >= self.total
+            or (since >= self.every and self.done - self.n_last >= self.step * self.total)
+            or (since >= (self.quiet if self.lines else self.every) and self.done > self.n_last)
         ):
             self.say(self.line(now))
             self.t_last, self.n_last = now, self.done
+            self.lines += 1
 
     def line(self, now: float) -> str:
         elapsed = now - self.t0
@@ -92,7 +100,7 @@ def progress_bar(total: int, enabled: bool):
 
 def report_dir(url: str, cfg: Config) -> Path:
     """Where the report goes: ``report_dir``, or beside the store."""
-    return Path(cfg.report_dir) if cfg.report_dir else store.report_dir_for(url)
+    return Path(cfg.report_dir).expanduser() if cfg.report_dir else store.report_dir_for(url)
 
 
 def check_report_dir(url: str, cfg: Config) -> None:

@@ -25,6 +25,7 @@ from ._layout import MESSAGES, Status
 from ._output import N_PHYS, Recorder, new_recorder
 from ._paper import PaperOptions, integrate_paper, integrate_paper_batch
 from ._params import FIELDS, Parameters, check_column
+from ._stability import paper_unstable, step_problems
 from ._tableau import ARK548, DOPRI5, RK4
 
 # The impact-power forms (docs/MODEL.md section 3 item 4): the barrier spring's power
@@ -157,12 +158,42 @@ def _batch_event(rows, spec, out) -> None:
     batch(rows, tab, _event_options(spec), out)
 
 
+def _not_run(rows: np.ndarray, out: np.ndarray, status: int) -> None:
+    """Output rows of runs that were not made: no metric, no step, the initial state."""
+    out[:] = np.nan
+    for slot in (L.O_N_IMP, L.O_N_SLIDE, L.O_N_STEPS, L.O_N_REJECTED, L.O_N_SWITCHES):
+        out[:, slot] = 0.0
+    out[:, L.O_N_RECORD] = 0.0
+    out[:, L.O_SLIDE_TIME] = 0.0
+    out[:, L.O_MAX_PEN] = 0.0
+    out[:, L.O_T_END] = 0.0
+    out[:, L.O_Y0 : L.O_Y4 + 1] = 0.0
+    out[:, L.O_Y2] = rows[:, FIELDS.index("nu")] / rows[:, FIELDS.index("r")]  # eq. (14)
+    out[:, L.O_STATUS] = status
+
+
+def _paper_unstable(rows: np.ndarray, spec: SolverSpec) -> np.ndarray:
+    return paper_unstable(rows, float(spec.option("dt_free")), float(spec.option("dt_impact")))
+
+
 def _run_paper(row, spec, rec, out) -> None:
+    if _paper_unstable(row, spec)[0]:
+        _not_run(np.atleast_2d(row), out.reshape(1, -1), L.ST_UNSTABLE)
+        return
     integrate_paper(row, RK4.b, _paper_options(spec), rec, out)
 
 
 def _batch_paper(rows, spec, out) -> None:
-    integrate_paper_batch(rows, RK4.b, _paper_options(spec), out)
+    bad = _paper_unstable(rows, spec)
+    if not bad.any():
+        integrate_paper_batch(rows, RK4.b, _paper_options(spec), out)
+        return
+    _not_run(rows[bad], view := out[bad], L.ST_UNSTABLE)
+    out[bad] = view
+    if (~bad).any():
+        good = out[~bad]
+        integrate_paper_batch(np.ascontiguousarray(rows[~bad]), RK4.b, _paper_options(spec), good)
+        out[~bad] = good
 
 
 @dataclass(frozen=True)
@@ -321,6 +352,18 @@ def solver_spec(
         tuple(sorted(opts.items())),
         tuple(sorted(resolve_model(model).items())),
     )
+
+
+def check_steps(spec: SolverSpec, params: Parameters) -> None:
+    """Refuse settings no run with ``params`` can meet: a fixed step of the paper's scheme
+    above RK4's stability bound, or a duration T that needs more steps than ``max_steps``.
+    Raises ``ValueError`` naming the setting, its value and the bound."""
+    row = np.array([[float(getattr(params, name)) for name in FIELDS]])
+    options = dict(spec.options)
+    integrator = options.get("integrator")
+    problems = step_problems(row, spec.method, options, float(spec.T), integrator)
+    if problems:
+        raise ValueError("; ".join(problems))
 
 
 def resolve_model(model: Mapping[str, str] | None) -> dict[str, str]:

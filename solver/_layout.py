@@ -17,6 +17,7 @@ class Status(IntEnum):
     NONFINITE = 2  # the state or the error estimate became NaN/inf
     ZENO = 3  # more mode switches than the budget allows (an accumulation of switches)
     STEP_TOO_SMALL = 4  # the error controller asked for a step below the floor
+    UNSTABLE = 5  # a fixed step above its scheme's stability bound: the run is not made
 
 
 MESSAGES = {
@@ -37,10 +38,17 @@ MESSAGES = {
         "the error controller needed a step below the floor; loosen `rtol` or check the "
         "parameters for extreme stiffness"
     ),
+    Status.UNSTABLE: (
+        "not run: `dt_free` or `dt_impact` is above RK4's stability bound for this run's "
+        "armature circuit (2.785 l/r) or barrier contact (k_i, c_i on m_h), where any "
+        "result would be the scheme's blow-up; shorten the step"
+    ),
 }
 
 # The same codes as plain ints, for the kernels (numba types IntEnum members awkwardly).
-ST_OK, ST_MAX_STEPS, ST_NONFINITE, ST_ZENO, ST_STEP_TOO_SMALL = (int(s) for s in Status)
+ST_OK, ST_MAX_STEPS, ST_NONFINITE, ST_ZENO, ST_STEP_TOO_SMALL, ST_UNSTABLE = (
+    int(s) for s in Status
+)
 
 # Output row slots.
 (

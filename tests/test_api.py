@@ -94,12 +94,13 @@ def test_batch_rows_equal_single_runs(method):
 
 @pytest.mark.parametrize(
     "method, failure",
-    [("event", Status.MAX_STEPS), ("paper_rk4", Status.NONFINITE)],
-    ids=["event-runs-out-of-steps", "paper-rk4-blows-up"],
+    [("event", Status.MAX_STEPS), ("paper_rk4", Status.UNSTABLE)],
+    ids=["event-runs-out-of-steps", "paper-rk4-above-its-stability-bound"],
 )
 def test_one_failing_row_leaves_the_others_untouched(method, failure):
     # A barrier damped so hard (c_i = 1e9 N s/m) that contact needs ~1e-9 s steps: the
-    # adaptive explicit method spends its budget, the fixed-step one goes unstable.
+    # adaptive explicit method spends its budget; the fixed-step one would blow up, so the
+    # run is not made (its dt_impact is above RK4's bound on the contact).
     c_i = np.array([1e3, 1e9, 1e3])
     extra = (
         {"max_steps": 300_000, "integrator": "dopri5"}

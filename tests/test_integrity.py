@@ -321,6 +321,24 @@ def test_progress_lines_in_a_log():
     assert lines == ["progress: 1000/1000 runs (100%), 1000 runs/s, ETA 0 s"]
 
 
+def test_progress_lines_of_a_long_study_come_at_least_every_minute():
+    """78 M runs at 1,000 runs/s: 10 % takes over two hours, yet a line comes once 10 s
+    have passed and then at least every 60 s (as blocks finish, one a second here)."""
+    lines: list[str] = []
+    now = [0.0]
+    log = ProgressLog(78_000_000, clock=lambda: now[0], say=lines.append)
+    times = []
+    for _ in range(600):
+        now[0] += 1.0
+        log.update(1000)
+        if len(lines) > len(times):
+            times.append(now[0])
+    assert times[0] == 10.0
+    assert max(b - a for a, b in zip(times, times[1:], strict=False)) <= 60.0
+    assert len(times) == 10 and times[-1] <= 600.0
+    assert lines[0] == "progress: 10000/78000000 runs (0%), 1000 runs/s, ETA 77990 s"
+
+
 def test_progress_lines_when_output_is_not_a_terminal(tmp_path, cli_run):
     out = cli_run(*SERIAL, f"store={tmp_path / 'c.zarr'}")
     assert out.returncode == 0, out.stderr

@@ -189,7 +189,7 @@ def test_a_finished_store_is_not_recomputed_and_starts_no_cluster(tmp_path, cli_
     [
         (["sweep.samples=2"], "different configuration (differing keys: sweep.samples)"),
         (["sweep.gap=[-0.01,0.01]"], "`sweep.gap[0]` must be finite and >= 0 m"),
-        (["sweep=nonexistent"], "Could not find 'sweep/nonexistent'"),
+        (["sweep=nonexistent"], "error: `sweep` must be one of adaptive, robust, sensitivity"),
         (["sweep.samples=many"], "sweep.samples"),
         (["solver.T=2.0", "sweep.seed=4"], "differing keys: solver.T, sweep.seed"),
     ],
@@ -350,7 +350,8 @@ def test_a_sensitivity_sweep_whose_runs_all_fail_still_reports(tmp_path):
         "sweep.stiffness_ratio=[957]",
         "sweep.gap=[0.01]",
         "sweep.eccentricity.num=2",
-        "solver.max_steps=1",
+        "solver.T=0.001",  # within the step rule (T over DOPRI5's bound: 0.5 steps), yet
+        "solver.max_steps=1",  # DOPRI5's first steps are smaller
         "cluster=serial",
         f"store={tmp_path / 's.zarr'}",
         "report=false",

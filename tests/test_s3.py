@@ -236,3 +236,33 @@ def test_an_adaptive_driver_that_loses_its_lease_stops_at_its_next_write(s3_env,
     assert "Traceback" not in err
     errors = [ln for ln in err.splitlines() if ln.startswith("error:")]
     assert len(errors) == 1 and "lost its lease on the store" in errors[0], err
+
+
+def test_an_unreachable_endpoint_or_missing_credentials_is_one_error_line(s3_env, bucket):
+    """botocore's errors are not OSErrors: each is one `error:` line naming the store and
+    what to set, exit 2, and nothing is written."""
+    url = f"s3://{bucket}/d.zarr"
+    keys = ("AWS_ACCESS_KEY_ID", "AWS_SECRET_ACCESS_KEY")
+    # no credentials file, profile or instance metadata to fall back on (and no network)
+    isolated = {
+        "AWS_SHARED_CREDENTIALS_FILE": "/nonexistent",
+        "AWS_CONFIG_FILE": "/nonexistent",
+        "AWS_EC2_METADATA_DISABLED": "true",
+    }
+    for env, says in [
+        (
+            {**s3_env, "AWS_ENDPOINT_URL": f"http://127.0.0.1:{_free_port()}"},
+            "the object store cannot be reached (Could not connect to the endpoint URL",
+        ),
+        (
+            {**{k: v for k, v in s3_env.items() if k not in keys}, **isolated},
+            "no credentials for the object store (Unable to locate credentials); set "
+            "AWS_ACCESS_KEY_ID",
+        ),
+    ]:
+        out = run(env, *QUICK, "cluster=serial", f"store={url}")
+        lines = [ln for ln in out.stderr.splitlines() if ln.strip() and not ln.startswith("[")]
+        assert out.returncode == 2 and "Traceback" not in out.stderr, out.stderr
+        assert len(lines) == 1 and lines[0].startswith(f"error: `store` {url!r}: "), out.stderr
+        assert says in lines[0]
+    assert not _fs(s3_env).ls(bucket)

@@ -12,5 +12,8 @@ walltime: "01:00:00"        # each job's; a study may outlast it: ended jobs are
 lifetime: null             # a worker leaves its job then: null = walltime less a margin; 0 = never
 interface: null            # network interface of scheduler and workers, e.g. ib0
 job_extra_directives: []
+dashboard_address: "127.0.0.1:8787"  # loopback (an SSH tunnel reaches it); ":8787" every interface
+tls: false                 # TLS with self-signed certificates made for the run (docs/OPERATIONS.md)
+tls_dir: ~/.cache/vibro-rdo/tls  # where the workers read them: a directory their nodes see
 dry_run: false
 worker_timeout: 60         # s: for the first worker job to start

@@ -110,7 +110,7 @@ def render_answer(robust: RobustResults) -> list[str]:
     ]
     rows = []
     for r in robust.optimum:
-        ci = f"{r.J:.0f} [{r.J_lo:.0f}, {r.J_hi:.0f}]" if r.found else "no admissible design"
+        ci = f"{r.J:.0f} [{r.J_lo:.0f}, {r.J_hi:.0f}]" if r.found else r.why_none(robust.c_elec)
         rows.append(
             [
                 r.case,

@@ -25,6 +25,7 @@ from .base import (
     finalize,
     is_cube,
     normalize,
+    object_store_error,
     report_dir_for,
     root_attrs,
 )
@@ -110,6 +111,7 @@ __all__ = [
     "lease",
     "mark_done",
     "normalize",
+    "object_store_error",
     "open_existing",
     "open_for_run",
     "provenance",

@@ -16,6 +16,28 @@ class StoreError(Exception):
     do instead."""
 
 
+def object_store_error(exc: BaseException, url: str) -> StoreError | None:
+    """The error of an object store's client (botocore's: an endpoint not reached, no
+    credentials, a refused request) as a ``StoreError`` naming the store and what to set;
+    None for any other exception.  botocore's errors are not ``OSError``s."""
+    kind = type(exc)
+    if not any(c.__module__.split(".")[0] in ("botocore", "aiobotocore") for c in kind.__mro__):
+        return None
+    name = kind.__name__
+    if name == "NoCredentialsError" or "Credential" in name:
+        return StoreError(
+            f"`store` {url!r}: no credentials for the object store ({exc}); set "
+            "AWS_ACCESS_KEY_ID and AWS_SECRET_ACCESS_KEY, or AWS_PROFILE"
+        )
+    if "Endpoint" in name or "Connect" in name or "Timeout" in name:
+        return StoreError(
+            f"`store` {url!r}: the object store cannot be reached ({exc}); check "
+            "AWS_ENDPOINT_URL (or the endpoint in your AWS configuration) and the network; "
+            "what is done is kept"
+        )
+    return StoreError(f"`store` {url!r}: the object store refused a request ({name}: {exc})")
+
+
 class StoreReplaced(RuntimeError):
     """The store at a URL is no longer the one a task was planned for."""
 
@@ -28,7 +50,7 @@ def normalize(url: str) -> str:
         url = url[len("file://") :]
     if "://" in url:
         return url
-    return os.path.abspath(url)
+    return os.path.abspath(os.path.expanduser(url))
 
 
 def _fs(url: str):

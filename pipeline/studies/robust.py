@@ -28,6 +28,9 @@ class RobustStudy(GridStudy):
             f"{'E{pi_elec} (W)':>14} {'paper':>15}"
         )
         for r in robust_optimum(ds, c_elec):
+            if not r.found:
+                print(f"  {r.case:<14} {r.why_none(c_elec)}{commonest_failure(ds, r.case)}")
+                continue
             paper = "" if r.paper is None else f"({r.paper[0]:g}, {r.paper[1]:g})"
             print(
                 f"  {r.case:<14} {r.stiffness_ratio:9g} {r.gap:7g} {r.J:18.1f} "
@@ -40,6 +43,21 @@ class RobustStudy(GridStudy):
         from .sensitivity import SENSITIVITY
 
         return grid.write(url, url, companion(url, SENSITIVITY), outdir)
+
+
+def commonest_failure(ds, case: str) -> str:
+    """The commonest status of a case's runs that did not end OK, and what it means."""
+    import numpy as np
+
+    import solver
+
+    status = np.asarray(ds["status"].sel(case=case).values)
+    failed = status[status > 0]
+    if not failed.size:
+        return ""
+    codes, counts = np.unique(failed, return_counts=True)
+    top = solver.Status(int(codes[np.argmax(counts)]))
+    return f"; the commonest status, {top.name} ({counts.max()} runs): {solver.MESSAGES[top]}"
 
 
 ROBUST = RobustStudy()
