@@ -122,7 +122,8 @@ def _path(key: str, value: Any) -> None:
     _text(key, value)
 
 
-# The dashboard's address: HOST:PORT, :PORT (every interface) or PORT alone (0 for any free).
+# The dashboard's address: HOST:PORT, or :PORT or PORT alone (both on every interface; 0 for
+# any free port).
 _DASHBOARD = re.compile(r"(?:(?:\[[0-9A-Fa-f:.]+\]|[\w.-]+)?:)?\d{1,5}")
 
 
@@ -739,8 +740,8 @@ class ClusterConf(_ReadOnly):
             _fail(
                 "cluster.dashboard_address",
                 d,
-                "HOST:PORT, :PORT (every interface) or PORT, with PORT in 0..65535 (0: any "
-                "free port), or null for no dashboard",
+                "HOST:PORT, or :PORT or PORT (these two on every interface), with PORT in "
+                "0..65535 (0: any free port), or null for no dashboard",
             )
         if self.tls and self.kind != "slurm":
             _fail(

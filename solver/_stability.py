@@ -42,13 +42,13 @@ def stable_rho(poly: tuple[float, ...], angle: np.ndarray) -> np.ndarray:
     """The largest rho with |R(rho e^{i angle})| <= 1 from 0 up: the step bound times
     |lambda| along each ray (angle in (pi/2, 3 pi/2]: the left half-plane)."""
     angle = np.atleast_1d(np.asarray(angle, dtype=float))
-    rho = np.linspace(0.0, _RHO_MAX, 6001)[1:]
+    rho = np.linspace(0.0, _RHO_MAX, 301)[1:]  # a step of 0.02: no region is thinner
     ray = np.exp(1j * angle)[:, None]
     bad = _growth(poly, rho[None, :] * ray) > 1.0 + 1e-12
     first = np.where(bad.any(axis=1), bad.argmax(axis=1), rho.size)
     lo = np.where(first > 0, rho[np.maximum(first - 1, 0)], 0.0)
     hi = rho[np.minimum(first, rho.size - 1)]
-    for _ in range(40):
+    for _ in range(32):  # to 0.02 / 2^32: far below any step's own precision
         mid = 0.5 * (lo + hi)
         ok = _growth(poly, mid * ray[:, 0]) <= 1.0 + 1e-12
         lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)

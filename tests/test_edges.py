@@ -304,3 +304,16 @@ def test_a_case_without_an_answer_says_why(tmp_path, capsys, cli_run):
         said,
     ), said
     assert "nan" not in said
+
+
+def test_tls_is_for_slurm_and_its_directory_must_be_writable(tmp_path):
+    with pytest.raises(ConfigError, match=r"`cluster.tls` must be false except with cluster=slurm"):
+        make("cluster=local", "cluster.tls=true")
+    from pipeline.cluster import ClusterError, slurm_cluster
+
+    blocked = tmp_path / "file"
+    blocked.write_text("")
+    cfg = make("cluster=slurm", "cluster.tls=true", f"cluster.tls_dir={blocked / 'tls'}")
+    with pytest.raises(ClusterError, match=r"`cluster.tls_dir` .* cannot be made"):
+        with slurm_cluster(cfg.cluster):
+            pass

@@ -203,14 +203,9 @@ def tmpfs(where: Path, size: str, *options: str):
 
 
 def test_a_full_disk_stops_at_the_first_failed_write_and_keeps_what_is_done(tmp_path, cli_run):
-    # 81 blocks of one run each, 50 ms a run: the disk fills after some seconds of blocks
-    many = [
-        *SERIAL,
-        "sweep.chunks.gap=1",
-        "sweep.chunks.sample=1",
-        "solver=paper_rk4",
-        "solver.T=10",
-    ]
+    # 81 blocks of one run each, each writing a file per variable: the disk fills after
+    # some of them, whatever the runs cost
+    many = [*SERIAL, "sweep.chunks.gap=1", "sweep.chunks.sample=1"]
     reference = serial_reference(tmp_path, *many)
     with tmpfs(tmp_path / "disk", "1500k") as disk:
         url = disk / "c.zarr"

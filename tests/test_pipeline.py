@@ -28,11 +28,13 @@ from pipeline.execute import open_executor
 from pipeline.studies.grid import execute
 
 BIN = Path(sys.executable).parent
-# A sweep whose blocks take long enough to be interrupted: the paper's RK4 for 2 s,
-# 3 x 3 designs, 3 cases, 24 samples in chunks of 4 (9 + 2 x 9 x 6 = 117 blocks).
+# A sweep whose blocks take long enough to be interrupted: the paper's RK4 for 2 s
+# (about 0.2 s a block), 3 x 3 designs, 3 cases, 12 samples in chunks of 4
+# (9 + 2 x 9 x 3 = 63 blocks).
+SLOW_BLOCKS = 63
 SLOW = [
     "sweep=smoke",
-    "sweep.samples=24",
+    "sweep.samples=12",
     "sweep.chunks.sample=4",
     "sweep.chunks.gap=1",
     "solver=paper_rk4",
@@ -167,11 +169,11 @@ def test_ctrl_c_keeps_what_is_done_and_exits_130(tmp_path, cli_run):
         stdout, stderr = driver.communicate(timeout=60)
     assert driver.returncode == 130, stderr
     n = int(stderr.split("interrupted: ")[1].split(" of ")[0])
-    assert 3 <= n < 117 and "run the same command again to resume" in stderr
+    assert 3 <= n < SLOW_BLOCKS and "run the same command again to resume" in stderr
     assert "Traceback" not in stderr
     out = cli_run(*args)  # the same command
     assert out.returncode == 0, out.stderr
-    assert f"found {n} of 117 blocks done" in out.stdout
+    assert f"found {n} of {SLOW_BLOCKS} blocks done" in out.stdout
 
 
 def test_a_finished_store_is_not_recomputed_and_starts_no_cluster(tmp_path, cli_run):

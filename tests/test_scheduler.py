@@ -24,6 +24,7 @@ from test_pipeline import (
     BIN,
     QUICK,
     SLOW,
+    SLOW_BLOCKS,
     _announced,
     _free_port,
     _lose_a_worker_while_loading,
@@ -134,7 +135,7 @@ def test_a_worker_killed_mid_sweep(tmp_path, dask_cluster):
     at_kill = int(store.done_flags(cfg.store).sum())
     job.join(timeout=300)
     assert not job.is_alive() and result["code"] == 0
-    assert at_kill < 117  # it really was mid-sweep
+    assert at_kill < SLOW_BLOCKS  # it really was mid-sweep
     assert_same_cube(ref, xr.open_zarr(cfg.store, consolidated=False).load())
     with Client(dask_cluster) as client:  # the nanny brought the worker back
         client.wait_for_workers(2, timeout=60)
@@ -161,12 +162,12 @@ def test_the_driver_killed_mid_sweep_resumes(tmp_path, dask_cluster, cli_run):
         driver.send_signal(signal.SIGKILL)
         driver.wait(timeout=30)
     done_before = int(store.done_flags(url).sum())
-    assert 0 < done_before < 117
+    assert 0 < done_before < SLOW_BLOCKS
     out = cli_run(*args)  # the same command
     assert out.returncode == 0, out.stderr
     found = int(out.stdout.split("found ")[1].split(" of ")[0])
-    assert found >= done_before and found < 117
-    assert f"computing {117 - found} blocks" in out.stdout
+    assert found >= done_before and found < SLOW_BLOCKS
+    assert f"computing {SLOW_BLOCKS - found} blocks" in out.stdout
     assert_same_cube(ref, xr.open_zarr(url, consolidated=False).load())
 
 
