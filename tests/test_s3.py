@@ -251,7 +251,11 @@ def test_an_unreachable_endpoint_or_missing_credentials_is_one_error_line(s3_env
     }
     for env, says in [
         (
-            {**s3_env, "AWS_ENDPOINT_URL": f"http://127.0.0.1:{_free_port()}"},
+            {
+                **s3_env,
+                "AWS_ENDPOINT_URL": f"http://127.0.0.1:{_free_port()}",
+                "AWS_MAX_ATTEMPTS": "1",
+            },
             "the object store cannot be reached (Could not connect to the endpoint URL",
         ),
         (

@@ -140,20 +140,20 @@ def no_job_left(slurm, timeout: float = 30) -> None:
         time.sleep(0.5)
 
 
-@pytest.mark.parametrize("tls", [False, True], ids=["tcp", "tls"])
-def test_a_smoke_sweep_on_slurm_jobs_is_the_serial_cube(slurm, tmp_path, tls):
-    """Over TCP, and over TLS with certificates made for the run: the workers' jobs read
-    theirs from cluster.tls_dir, which holds none once the run is over."""
+def test_a_smoke_sweep_on_slurm_jobs_is_the_serial_cube(slurm, tmp_path):
+    """Over TLS, with certificates made for the run: the workers' jobs read theirs from
+    cluster.tls_dir, which holds none once the run is over (every other test here runs
+    over TCP, the default)."""
     ref = serial_reference(tmp_path, *SMOKE)
     certs = tmp_path / "tls"
-    extra = [f"cluster.tls={tls}", f"cluster.tls_dir={certs}"]
-    out, err, code = pipeline(slurm, tmp_path, *SMOKE, *extra)
+    out, err, code = pipeline(
+        slurm, tmp_path, *SMOKE, "cluster.tls=true", f"cluster.tls_dir={certs}"
+    )
     assert code == 0, out + err
     assert_same_cube(ref, cube(tmp_path))
     logs = "".join(p.read_text() for p in tmp_path.glob("slurm-*.out"))
-    assert re.search(r"Start worker at:\s+tls://" if tls else r"Start worker at:\s+tcp://", logs)
-    if tls:
-        assert certs.is_dir() and not any(certs.iterdir())
+    assert re.search(r"Start worker at:\s+tls://", logs), logs
+    assert certs.is_dir() and not any(certs.iterdir())
     lines = out.splitlines()
     # it waits for a first worker before it says how many it has
     wait = next(i for i, ln in enumerate(lines) if ln.startswith("dask: waiting up to 60 s"))
