@@ -8,6 +8,7 @@ Numerics only: no I/O, no Dask, no configuration objects.  Public API:
 * ``simulate_batch``: N runs in one jitted call, for the pipeline.
 * ``Result``, ``BatchResult``, ``Trajectory``, ``Status``.
 * ``solver.nondim``: the paper's dimensionless form.
+* ``kernel_cache()``: where the compiled kernels are cached, and what this process compiled.
 """
 
 from ._api import (
@@ -60,6 +61,7 @@ __all__ = [
     "simulate_batch",
     "solver_spec",
     "code_version",
+    "kernel_cache",
     "syntax_digest",
 ]
 
@@ -84,3 +86,12 @@ def syntax_digest(paths) -> str:
     from ._cache import syntax_digest as digest
 
     return digest(paths)
+
+
+def kernel_cache():
+    """Where this process's kernels are cached (``directory``; None: uncached, as when no
+    location is writable), and how many of their specialisations it has ``compiled`` and
+    ``loaded`` from that cache so far: a process that found the cache compiles none."""
+    from ._cache import use
+
+    return use()

@@ -122,7 +122,7 @@ def ark_step(y, h, mode, q, a, ad, b, e, gamma, k, fi, ytmp, scale, rtol, n):
     return err2
 
 
-@kernel(inline="always", fastmath={"contract"})
+@kernel(fastmath={"contract"})
 def _hermite_states(y0, k, h, theta, q, out):
     """The seven integrated states at theta (``hermite_dense``)."""
     r = k.shape[0]

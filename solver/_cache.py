@@ -46,6 +46,7 @@ import os
 import tempfile
 import threading
 from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import numba
@@ -60,9 +61,14 @@ _chosen: object = _UNSET  # the cache directory (Path), None (uncached), or _UNS
 
 def kernel(**options):
     """``numba.njit(**options)`` whose cache ``enable`` places; use it instead of
-    ``@njit(cache=True, ...)`` for every function of the solver's kernels."""
+    ``@njit(cache=True, ...)`` for every function of the solver's kernels.  Division by
+    zero follows IEEE 754, as NumPy's does (``error_model="numpy"``): the result is inf or
+    NaN, which the integrators turn into the run's status (NONFINITE), where Python's model
+    would raise ZeroDivisionError out of a whole batch; it also leaves the check out of
+    every division (a run took 14% less time, docs/SOLVER.md)."""
     if "cache" in options:
         raise TypeError("`kernel` places the cache itself; do not pass `cache`")
+    options.setdefault("error_model", "numpy")
 
     def decorate(fn):
         disp = njit(**options)(fn)
@@ -239,3 +245,28 @@ def _inside(path: str | None, root: Path) -> bool:
     except ValueError:
         return False
     return True
+
+
+@dataclass(frozen=True)
+class CacheUse:
+    """What this process's kernels did with the cache so far: its directory (None:
+    uncached), and how many specialisations were compiled here (cache misses, or every
+    compile when uncached) and how many were loaded from it."""
+
+    directory: str | None
+    compiled: int
+    loaded: int
+
+
+def use() -> CacheUse:
+    """This process's ``CacheUse`` (``solver.kernel_cache()``)."""
+    root = None if _chosen is _UNSET else _chosen
+    compiled = loaded = 0
+    for disp in _KERNELS:
+        stats = getattr(disp, "stats", None)
+        if stats is None:  # NUMBA_DISABLE_JIT: nothing is compiled
+            continue
+        hits, misses = sum(stats.cache_hits.values()), sum(stats.cache_misses.values())
+        loaded += hits
+        compiled += misses if root is not None else len(disp.overloads)
+    return CacheUse(None if root is None else str(root), compiled, loaded)

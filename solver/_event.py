@@ -66,7 +66,6 @@ from ._model import (
     rates,
     suspension_force,
     validity,
-    validity_at,
 )
 from ._model import eval_rhs as _eval_rhs
 from ._output import Tally, deeper, no_recorder, record, write_metrics
@@ -239,7 +238,7 @@ def continuous(tab, y0, k, h, theta, mode, q, n, out):
         dense_eval(y0, k, h, theta, tab.dense, n, out)
 
 
-@overload(continuous, inline="always", jit_options={"fastmath": {"contract"}})
+@overload(continuous, jit_options={"fastmath": {"contract"}, "error_model": "numpy"})
 def _continuous(tab, y0, k, h, theta, mode, q, n, out):
     """``continuous`` in compiled code, chosen when the caller is typed: a kernel compiled
     for an explicit tableau holds no IMEX extension, and the other way round."""
@@ -256,7 +255,7 @@ def _continuous(tab, y0, k, h, theta, mode, q, n, out):
     return explicit
 
 
-@kernel(inline="always", fastmath={"contract"})
+@kernel(fastmath={"contract"})
 def _boundary(mode, which, y, q):
     """The function whose root is the switch: ``mode``'s validity, or (which >= 0) one edge
     of its region (``_edge``), for an exit hidden inside a step."""
@@ -343,7 +342,7 @@ def _edge(which, y, f, q):
     return -q[Q_KI] * penetration(y, q) - suspension_force(y, q), -q[Q_KI] * v - ds
 
 
-@kernel(inline="always", fastmath={"contract"})
+@kernel(fastmath={"contract"})
 def _hermite_minimum(c0, c1, m0, m1):
     """The minimum over (0, 1) of the cubic with values c0, c1 and slopes m0 < 0 < m1 at
     theta = 0, 1: its error against the step's smooth edge is O(h^4), far below the
@@ -403,9 +402,9 @@ def _edge_minimum(which, y0, k, h, tab, q, tmp):
     return (a, fa) if fa < fb else (b, fb)
 
 
-@kernel(inline="always", fastmath={"contract"})
+@kernel(fastmath={"contract"})
 def may_hide_exit(mode, y0, y1, k, q):
-    """The cheap first test of ``hidden_exit``, inlined into the step loop: can an edge of
+    """The cheap first test of ``hidden_exit``, at each step's end: can an edge of
     the mode's region have a minimum inside this step?  Free: delta > 0 at the start and v
     (its rate) rising through 0; contact and sliding: an edge's rate changing sign the same
     way, from the stages.  The same conditions as ``hidden_exit``'s, which repeats them
@@ -481,7 +480,7 @@ def hidden_exit(mode, y0, y1, k, h, tab, q, tmp):
     return 0.0, -1, 0.0, 0.0
 
 
-@kernel(inline="always", fastmath={"contract"})
+@kernel(fastmath={"contract"})
 def close_phase(tally, mode, t_b, t_e, delta_b, delta_e, ki, gap, damper):
     """``tally`` with the contact or sliding phase [t_b, t_e] counted, if it lasted: it ends
     at t_e (a switch, or the end of the run); delta_b, delta_e are the penetrations (m) at
@@ -697,7 +696,7 @@ def _driver(imex, audit):
 
             # The mode's region was left during this step: locate the switch.
             if edge < 0:
-                g0 = validity_at(mode, y, q)
+                g0 = validity(mode, y, q)
             if g0 <= 0.0:
                 if t == t_phase and h > 1e-10 * (1.0 + t):
                     # A phase that looks invalid at its own start (a grazing switch, rounding):

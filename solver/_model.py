@@ -127,19 +127,19 @@ def derive(p, q):
     q[Q_VMIX] = 0.0
 
 
-@kernel(inline="always", fastmath={"contract"})
+@kernel(fastmath={"contract"})
 def penetration(y, q):
     """delta = D cos(alpha) + h + g (m); the hammer is inside the barrier when delta < 0."""
     return q[Q_D] * y[I_COS] + y[3] + q[Q_GAP]
 
 
-@kernel(inline="always", fastmath={"contract"})
+@kernel(fastmath={"contract"})
 def hammer_velocity(y, q):
     """v = h_dot - D alpha_dot sin(alpha) (m/s), the hammer's absolute velocity = delta'."""
     return y[4] - q[Q_D] * y[1] * y[I_SIN]
 
 
-@kernel(inline="always", fastmath={"contract"})
+@kernel(fastmath={"contract"})
 def decision_velocity(y, q):
     """u (m/s), the velocity whose sign decides contact: v itself, or with f = q[Q_VMIX] = 1
     the printed h_dot - D alpha_dot cos(alpha) (eq. 13).  f = 0 gives v bit for bit."""
@@ -147,7 +147,7 @@ def decision_velocity(y, q):
     return y[4] - q[Q_D] * y[1] * (s + q[Q_VMIX] * (y[I_COS] - s))
 
 
-@kernel(inline="always", fastmath={"contract"})
+@kernel(fastmath={"contract"})
 def suspension_force(y, q):
     """S = c_int h_dot + k_h1 h + k_h3 h^3 (N): what pulls the hammer toward the barrier."""
     h = y[3]
@@ -228,7 +228,7 @@ def rhs_angle(y, mode, q, out):
     return _physics(y, math.sin(y[0]), math.cos(y[0]), mode, q, out)
 
 
-@kernel(inline="always", fastmath={"contract"})
+@kernel(fastmath={"contract"})
 def audit_rates(y, fb, q):
     """(nu c, dissipated power, power taken by the barrier -F_b v) for the energy audit."""
     w = y[1]
@@ -261,7 +261,7 @@ def stored_energy(y, q):
     return kin + pot + 0.5 * q[Q_L] * y[2] * y[2]
 
 
-@kernel(inline="always", fastmath={"contract"})
+@kernel(fastmath={"contract"})
 def _switch_forces(y, q):
     """(F*, F_c) (N): the sliding force and the contact force -(k_i delta + c_i v)."""
     s = y[I_SIN]
@@ -271,7 +271,7 @@ def _switch_forces(y, q):
     return f_star, -(q[Q_KI] * penetration(y, q) + q[Q_CI] * hammer_velocity(y, q))
 
 
-@kernel(inline="always", fastmath={"contract"})
+@kernel(fastmath={"contract"})
 def validity(mode, y, q):
     """A continuous function > 0 inside ``mode``'s region and <= 0 where it must end.
 
@@ -359,7 +359,7 @@ def initial_state(q, y):
     y[I_COS] = 1.0
 
 
-@kernel(inline="always", fastmath={"contract"})
+@kernel(fastmath={"contract"})
 def hold_sliding(y, q):
     """Put the state on the sliding surface u = 0 (``decision_velocity``) through h_dot:
     sliding holds u' = 0 exactly, so any u left is the integrator's error."""
@@ -367,7 +367,7 @@ def hold_sliding(y, q):
     y[4] = q[Q_D] * y[1] * (s + q[Q_VMIX] * (y[I_COS] - s))
 
 
-@kernel(inline="always", fastmath={"contract"})
+@kernel(fastmath={"contract"})
 def project_angle(y):
     """Put (sin alpha, cos alpha) back on the unit circle.  They drift by ~rtol per step, so
     one Newton step for 1/sqrt(r2) about r2 = 1 is exact to O(drift^2) and avoids a sqrt
@@ -392,12 +392,7 @@ def eval_rhs(y, mode, q, n, out):
 
 @kernel(fastmath={"contract"})
 def rates(y, mode, q, n, out):
-    """``eval_rhs`` as a call of its own rather than inlined, for the places a run reaches
-    once per phase or per recorded row: it is compiled once, not once per place."""
+    """``eval_rhs`` as a call of its own rather than inlined (as it is into the step), for
+    the places a run reaches once per phase or per recorded row: it is compiled once, not
+    once per place."""
     return eval_rhs(y, mode, q, n, out)
-
-
-@kernel(fastmath={"contract"})
-def validity_at(mode, y, q):
-    """``validity`` as a call of its own rather than inlined (``rates``)."""
-    return validity(mode, y, q)

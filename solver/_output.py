@@ -41,7 +41,7 @@ class Tally(NamedTuple):
     sum_bar: float  # W, the same in the barrier-force form (when it is integrated)
 
 
-@kernel(inline="always")
+@kernel()
 def deeper(tally, depth):
     """``tally`` with the largest penetration raised to ``depth`` (m) if that is deeper."""
     if depth > tally.max_pen:
