@@ -17,6 +17,7 @@ import dataclasses
 import functools
 import math
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -313,8 +314,17 @@ class Runs:
     """The runs of every case and design, in memory and in the store.  Every design's
     samples are a prefix 0..n-1 (rounds add samples in order)."""
 
-    def __init__(self, study: Procedure, cube: AdaptiveCube, executor, spec: solver.SolverSpec):
+    def __init__(
+        self,
+        study: Procedure,
+        cube: AdaptiveCube,
+        executor,
+        spec: solver.SolverSpec,
+        progress: Callable[[int], Any] | None = None,
+    ):
         self.study = study
+        # progress(total) -> an object whose update(n) is told of n runs done, and close()
+        self.progress = progress
         self.cube = cube
         self.executor = executor
         self.spec = spec
@@ -407,10 +417,13 @@ class Runs:
             for name in RESULT_NAMES:
                 out[name][edges[i] : edges[i + 1]] = res[name]
             unstored.append(i)
+            if tick is not None:
+                tick.update(int(edges[i + 1] - edges[i]))
             if sum(edges[j + 1] - edges[j] for j in unstored) >= FLUSH_RUNS:
                 flush()
 
         fn = functools.partial(solve_tasks, self.study.base, self.spec)
+        tick = self.progress(total) if self.progress is not None else None
         finished = self.executor.map(fn, tasks, method=self.spec.method)
         try:
             record(finished, accept, flush, FLUSH_SECONDS)
@@ -425,6 +438,8 @@ class Runs:
         except Exception as exc:  # noqa: BLE001 - a bug or a store error: reported, kept
             raise RoundFailed(f"a task or the store raised {type(exc).__name__}: {exc}") from exc
         finally:
+            if tick is not None:
+                tick.close()
             close = getattr(finished, "close", None)
             if close is not None:  # a round stopped early leaves no task running
                 close()

@@ -23,6 +23,8 @@ import contextlib
 import dataclasses
 import functools
 import logging
+import socket
+import threading
 import time
 import uuid
 from collections.abc import Callable, Iterable, Iterator
@@ -166,10 +168,87 @@ class TaskSizer:
         return max(1, n)
 
 
-def warm_kernels(method: str) -> str:
-    """Compile (or load from numba's cache) the kernels a task will call."""
+def warm_kernels(method: str) -> dict[str, Any]:
+    """Compile (or load from numba's cache) the kernels a task will call; what that took
+    here: ``seconds``, the specialisations ``compiled`` (none when the cache had them), the
+    cache ``directory`` and the ``host``."""
+    before = solver.kernel_cache().compiled
+    t0 = time.perf_counter()
     solver.simulate_batch({"gap": [0.01]}, T=1e-3, method=method)
-    return method
+    use = solver.kernel_cache()
+    return {
+        "method": method,
+        "seconds": time.perf_counter() - t0,
+        "compiled": use.compiled - before,
+        "directory": use.directory,
+        "host": socket.gethostname(),
+    }
+
+
+class _Ahead:
+    """``warm_kernels(method)`` running in a daemon thread of this process (a run stopped
+    meanwhile does not wait for it), and what it returned or raised."""
+
+    def __init__(self, method: str) -> None:
+        self.done = threading.Event()
+        self.outcome: dict[str, Any] | BaseException | None = None
+        threading.Thread(target=self._run, args=(method,), daemon=True).start()
+
+    def _run(self, method: str) -> None:
+        try:
+            self.outcome = warm_kernels(method)
+        except BaseException as exc:  # noqa: BLE001 - handed to whoever waits for it
+            self.outcome = exc
+        finally:
+            self.done.set()
+
+    def result(self) -> dict[str, Any]:
+        self.done.wait()
+        if isinstance(self.outcome, BaseException):
+            raise self.outcome
+        assert self.outcome is not None
+        return self.outcome
+
+
+_AHEAD: dict[str, _Ahead] = {}
+
+
+def compile_ahead(method: str) -> None:
+    """Start compiling (or loading) ``method``'s kernels in this process now, in a thread,
+    so that the compile overlaps the cluster's start; ``warm_here`` waits for it.  Numba's
+    compiler lock keeps any other compile of them in this process waiting meanwhile."""
+    if method not in _AHEAD:
+        _AHEAD[method] = _Ahead(method)
+
+
+def warm_here(method: str, say: Callable[[str], None] = print) -> dict[str, Any]:
+    """The kernels of ``method`` compiled or loaded in this process (the one started by
+    ``compile_ahead``, else now); a compile that took a while is said, once."""
+    ahead = _AHEAD.pop(method, None)
+    got = ahead.result() if ahead is not None else warm_kernels(method)
+    if got["compiled"] and got["seconds"] >= 1.0:
+        where = got["directory"]
+        after = (
+            f"once: later runs load them from {where}"
+            if where
+            else "and again in every run: no cache location is writable (set NUMBA_CACHE_DIR)"
+        )
+        say(f"kernels: compiled for this machine in {got['seconds']:.1f} s, {after}")
+    return got
+
+
+def cache_not_shared(driver: dict[str, Any], answers: dict[str, Any]) -> str | None:
+    """One line when workers compiled the kernels themselves, after this process had them
+    in its cache: their hosts do not see that cache (or none at all)."""
+    own = [a for a in answers.values() if isinstance(a, dict) and a.get("compiled")]
+    if not own or not driver.get("directory"):  # no cache here: warm_here said so
+        return None
+    hosts = sorted({str(a.get("host")) for a in own})
+    return (
+        f"kernels: {len(own)} of {len(answers)} workers (on {', '.join(hosts)}) compiled them "
+        f"again, as they do not see the cache at {driver.get('directory')}: set "
+        "NUMBA_CACHE_DIR to a directory every node shares (docs/OPERATIONS.md)"
+    )
 
 
 # The scheduler's cost per task, measured by scripts/bench_scaling.py (docs/SCALING.md), and
@@ -337,7 +416,7 @@ class SerialExecutor:
     ) -> Iterator[Finished]:
         queue = collections.deque(items)
         if queue and method not in self.warmed:  # nothing to compute: nothing to compile
-            warm_kernels(method)
+            warm_here(method)
             self.warmed.add(method)
         while queue:
             item = queue.popleft()
@@ -374,8 +453,10 @@ class DaskExecutor:
         meanwhile (its job cancelled, its node gone) is said and left out: the run goes on
         with the others, as it does when a worker is lost later; a worker that cannot load
         the kernels is an error."""
-        warm_kernels(method)
+        here = warm_here(method, self.say)
         answers = self.client.run(self.loader, method, on_error="return")
+        if line := cache_not_shared(here, answers):
+            self.say(line)
         for worker, answer in answers.items():
             if not isinstance(answer, BaseException):
                 continue

@@ -43,7 +43,10 @@ class ProgressLog:
     the bar is off: a line once both ``every`` seconds and ``step`` of the runs have passed
     since the last one; whatever the share done, a first line once ``every`` seconds have
     passed and then one at least every ``quiet`` seconds (as runs finish), so that a long
-    study's log shows it alive; and one at the end.  ``clock`` is injectable for tests."""
+    study's log shows it alive; and one at the end (unless ``final`` is off, for a caller
+    that says its own).  The rate, and the ETA from it, count from the first runs done, so
+    that a compile before them does not make the ETA of a cold start hours long.
+    ``clock`` is injectable for tests."""
 
     def __init__(
         self,
@@ -53,21 +56,26 @@ class ProgressLog:
         quiet: float = 60.0,
         clock: Callable[[], float] = time.monotonic,
         say: Callable[[str], None] | None = None,
+        final: bool = True,
     ):
         self.total, self.every, self.step, self.quiet = total, every, step, quiet
         self.clock = clock
         self.say = say or globals()["say"]
+        self.final = final
         self.done = 0
         self.t0 = self.t_last = clock()
         self.n_last = 0
         self.lines = 0
+        self.first: tuple[float, int] | None = None  # when the first runs were done, how many
 
     def update(self, n: int) -> None:
         self.done += n
         now = self.clock()
+        if self.first is None:
+            self.first = (self.t0, 0) if now == self.t0 else (now, self.done)
         since = now - self.t_last
         if (
-            self.done >= self.total
+            (self.done >= self.total and self.final)
             or (since >= self.every and self.done - self.n_last >= self.step * self.total)
             or (since >= (self.quiet if self.lines else self.every) and self.done > self.n_last)
         ):
@@ -76,15 +84,42 @@ class ProgressLog:
             self.lines += 1
 
     def line(self, now: float) -> str:
-        elapsed = now - self.t0
-        rate = self.done / elapsed if elapsed > 0 else float("nan")
-        left = self.total - self.done
-        eta = f"{left / rate:.0f} s" if rate > 0 else "unknown"
         pct = 100 * self.done // max(self.total, 1)
-        return f"progress: {self.done}/{self.total} runs ({pct}%), {rate:.0f} runs/s, ETA {eta}"
+        head = f"progress: {self.done}/{self.total} runs ({pct}%)"
+        t1, n1 = self.first or (self.t0, 0)
+        if now <= t1 or self.done <= n1:  # only the first runs done yet: no rate
+            return f"{head}, the first after {now - self.t0:.0f} s, ETA not yet known"
+        rate = (self.done - n1) / (now - t1)
+        left = self.total - self.done
+        return f"{head}, {rate:.0f} runs/s, ETA {left / rate:.0f} s"
 
 
-def progress_bar(total: int, enabled: bool):
+class Progress:
+    """A computation's progress: a tqdm bar on a terminal, drawn from the first runs done
+    (so that what is said before them, such as a compile, is not drawn over), or
+    ``ProgressLog`` lines in a log, timed from now; nothing when ``enabled`` is off."""
+
+    def __init__(self, total: int, enabled: bool, leave: bool = True) -> None:
+        self.total, self.enabled, self.leave = total, enabled, leave
+        self.bar = None
+        tty = enabled and sys.stderr.isatty()
+        # a bar that does not stay (``leave`` off) is a part whose caller says its end
+        self.log = ProgressLog(total, final=leave) if enabled and not tty else None
+
+    def update(self, n: int) -> None:
+        if self.log is not None:
+            self.log.update(n)
+        elif self.enabled:
+            if self.bar is None:
+                self.bar = progress_bar(self.total, True, leave=self.leave)
+            self.bar.update(n)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def progress_bar(total: int, enabled: bool, leave: bool = True):
     """A tqdm bar on a terminal (``disable=None``: off in logs and pipes)."""
     from tqdm import tqdm
 
@@ -92,6 +127,7 @@ def progress_bar(total: int, enabled: bool):
         total=total,
         unit="run",
         disable=None if enabled else True,
+        leave=leave,
         smoothing=0.05,
         mininterval=0.5,
         dynamic_ncols=True,

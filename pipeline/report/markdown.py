@@ -73,7 +73,9 @@ def recorded_config(attrs: Mapping[str, Any]) -> Config:
 
 
 def load_cube(url: str) -> Cube:
-    ds = open_cube(url).load()
+    # read into memory by zarr itself, not through a dask graph (chunks=None): the main
+    # job's cube loaded in 0.3-0.5 s instead of 1.2-2.3 s
+    ds = xr.open_zarr(url, consolidated=None, chunks=None).load()
     return Cube(url, ds, recorded_config(ds))
 
 

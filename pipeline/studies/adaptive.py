@@ -16,7 +16,7 @@ from ..analysis import PAPER_OPTIMUM
 from ..cluster import ClusterError
 from ..config import AdaptiveSweep, Config
 from ..execute import StoreWriteFailed
-from ..job import BlocksFailed, Interrupted, check_report_dir, say, write_report
+from ..job import BlocksFailed, Interrupted, Progress, check_report_dir, say, write_report
 from .base import Study, companion, study_executor
 
 
@@ -42,7 +42,9 @@ class AdaptiveStudy(Study):
     ) -> int:
         try:
             with contextlib.ExitStack() as stack:
-                executor = study_executor(stack, cfg.cluster, resumes=resumes)
+                executor = study_executor(
+                    stack, cfg.cluster, resumes=resumes, method=cfg.spec.method
+                )
                 cube, origin = store.open_cube(url, procedure, cfg, cfg.overwrite)
                 if origin == "remade":
                     print(
@@ -61,7 +63,13 @@ class AdaptiveStudy(Study):
                     "steps"
                 )
                 sys.stdout.flush()
-                runs = adaptive.Runs(procedure, cube, executor, cfg.spec)
+                runs = adaptive.Runs(
+                    procedure,
+                    cube,
+                    executor,
+                    cfg.spec,
+                    progress=lambda total: Progress(total, cfg.progress, leave=False),
+                )
                 cases = adaptive.run_rounds(procedure, runs, say=say, on_round=cube.write_state)
                 # the paper's design of each case beside the answer, on the same samples
                 optimum = adaptive.answers_beside(procedure, runs, cases, PAPER_OPTIMUM)

@@ -4,7 +4,6 @@ beside another (``companion``)."""
 from __future__ import annotations
 
 import contextlib
-import functools
 import json
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
@@ -12,7 +11,7 @@ from typing import Any, ClassVar
 
 from .. import store
 from ..config import ClusterConf, Config, SweepConf
-from ..execute import Executor, open_executor
+from ..execute import Executor, compile_ahead, open_executor
 from ..job import say
 
 
@@ -75,16 +74,23 @@ class OnDemand:
 
 
 def study_executor(
-    stack: contextlib.ExitStack, cluster: ClusterConf, *, resumes: bool
+    stack: contextlib.ExitStack, cluster: ClusterConf, *, resumes: bool, method: str | None = None
 ) -> Executor | OnDemand:
     """A study's executor, closed with ``stack``.  Started now, so that no store is made
     for a cluster that is not there; or, for a store that is resumed as it is, at its first
     map that has runs to compute, so that a study that finds them all stored starts no
-    cluster."""
-    start = functools.partial(open_executor, cluster, announce=say)
+    cluster (and compiles nothing).  As it starts, this process begins to compile (or load)
+    ``method``'s kernels, which the first map needs here before any worker loads them: the
+    compile overlaps the cluster's start."""
+
+    def start() -> Executor:
+        if method is not None:
+            compile_ahead(method)
+        return stack.enter_context(open_executor(cluster, announce=say))
+
     if resumes:
-        return OnDemand(lambda: stack.enter_context(start()))
-    return stack.enter_context(start())
+        return OnDemand(start)
+    return start()
 
 
 def companion(url: str, study: Study) -> str | None:

@@ -22,9 +22,8 @@ from ..execute import (
 from ..job import (
     BlocksFailed,
     Interrupted,
-    ProgressLog,
+    Progress,
     check_report_dir,
-    progress_bar,
     reading,
     write_report,
 )
@@ -48,7 +47,9 @@ class GridStudy(Study):
         resumes = store.check_usable(url, cfg, overwrite=cfg.overwrite)  # before a cluster
         try:
             with contextlib.ExitStack() as stack:
-                executor = study_executor(stack, cfg.cluster, resumes=resumes)
+                executor = study_executor(
+                    stack, cfg.cluster, resumes=resumes, method=cfg.spec.method
+                )
                 opened = store.open_for_run(url, plan, cfg, overwrite=cfg.overwrite)
                 todo = announce(opened, plan)
                 tally = execute(executor, opened.target, plan, todo, cfg)
@@ -166,16 +167,13 @@ def execute(executor: Executor, target: store.Target, plan: Plan, todo: list, cf
     in a log."""
     tally = Tally()
     total = sum(b.n_runs for b in todo)
-    bar = progress_bar(total, cfg.progress)
-    log = ProgressLog(total) if cfg.progress and bar.disable else None
+    progress = Progress(total, cfg.progress)
     try:
         t0 = time.perf_counter()
 
         def on_done(r: BlockDone) -> None:
             tally.add(r)
-            bar.update(r.n_runs)
-            if log is not None:
-                log.update(r.n_runs)
+            progress.update(r.n_runs)
 
         tally.errors = run_plan(executor, target, plan, todo, cfg.spec, on_done)
         tally.seconds = time.perf_counter() - t0
@@ -194,7 +192,7 @@ def execute(executor: Executor, target: store.Target, plan: Plan, todo: list, cf
             )
         raise
     finally:
-        bar.close()
+        progress.close()
     rate = tally.runs / tally.seconds if tally.seconds > 0 else float("nan")
     print(
         f"computed {tally.runs} runs in {tally.seconds:.1f} s ({rate:.0f} runs/s, warm-up "

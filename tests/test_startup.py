@@ -1,0 +1,154 @@
+"""A cold start: the kernels compiled in the driver while the cluster starts (and said when
+that took a while), the workers that did not find the driver's cache named in one line,
+and progress lines whose rate leaves the compile out."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import time
+
+import pytest
+from distributed import Client
+from test_pipeline import BIN, _free_port, start_scheduler
+
+import solver
+from pipeline import execute
+from pipeline.job import ProgressLog
+
+
+def test_the_rate_and_eta_count_from_the_first_runs_done():
+    """A 15-s compile, then 100 runs a second: the first line does not guess a rate from
+    one task after the compile (it was '5 runs/s, ETA 1414 s'), the next ones leave the
+    compile out."""
+    lines: list[str] = []
+    now = [0.0]
+    log = ProgressLog(10_000, clock=lambda: now[0], say=lines.append)
+    now[0] = 15.0
+    log.update(100)
+    assert lines == ["progress: 100/10000 runs (1%), the first after 15 s, ETA not yet known"]
+    for _ in range(10):
+        now[0] += 1.0
+        log.update(100)
+    assert lines[1] == "progress: 1100/10000 runs (11%), 100 runs/s, ETA 89 s"
+
+
+def test_a_part_that_says_its_own_end_gets_no_final_line():
+    lines: list[str] = []
+    now = [0.0]
+    log = ProgressLog(500, clock=lambda: now[0], say=lines.append, final=False)
+    for _ in range(5):
+        now[0] += 0.2
+        log.update(100)
+    assert lines == []
+
+
+def _fake_warm(calls: list[str], compiled: int, seconds: float, directory: str | None = "/c"):
+    def warm(method: str) -> dict:
+        calls.append(method)
+        time.sleep(0.05)
+        return {
+            "method": method,
+            "seconds": seconds,
+            "compiled": compiled,
+            "directory": directory,
+            "host": "here",
+        }
+
+    return warm
+
+
+def test_the_compile_started_ahead_is_the_one_waited_for(monkeypatch):
+    calls: list[str] = []
+    said: list[str] = []
+    monkeypatch.setattr(execute, "warm_kernels", _fake_warm(calls, 17, 14.2))
+    execute.compile_ahead("event")
+    execute.compile_ahead("event")  # a second start is the same compile
+    got = execute.warm_here("event", said.append)
+    assert calls == ["event"] and got["compiled"] == 17
+    assert said == [
+        "kernels: compiled for this machine in 14.2 s, once: later runs load them from /c"
+    ]
+    execute.warm_here("event", said.append)  # not started ahead: compiled (here: faked) now
+    assert calls == ["event", "event"]
+
+
+def test_a_compile_ahead_that_fails_raises_where_it_is_waited_for(monkeypatch):
+    def broken(method: str) -> dict:
+        raise RuntimeError("no kernels today")
+
+    monkeypatch.setattr(execute, "warm_kernels", broken)
+    execute.compile_ahead("paper_rk4")
+    with pytest.raises(RuntimeError, match="no kernels today"):
+        execute.warm_here("paper_rk4")
+
+
+def test_kernels_loaded_from_the_cache_are_not_said(monkeypatch):
+    said: list[str] = []
+    monkeypatch.setattr(execute, "warm_kernels", _fake_warm([], 0, 0.6))
+    execute.warm_here("event", said.append)
+    monkeypatch.setattr(execute, "warm_kernels", _fake_warm([], 17, 14.0, directory=None))
+    execute.warm_here("event", said.append)
+    assert said == [
+        "kernels: compiled for this machine in 14.0 s, and again in every run: no cache "
+        "location is writable (set NUMBA_CACHE_DIR)"
+    ]
+
+
+def test_the_workers_that_compiled_for_themselves_are_named():
+    driver = {"directory": "/home/u/.cache/numba/solver-ab", "compiled": 17}
+    shared = {"w1": {"compiled": 0, "host": "n1"}, "w2": {"compiled": 0, "host": "n2"}}
+    assert execute.cache_not_shared(driver, shared) is None
+    apart = {**shared, "w3": {"compiled": 17, "host": "n3"}, "w4": OSError("lost")}
+    assert execute.cache_not_shared(driver, apart) == (
+        "kernels: 1 of 4 workers (on n3) compiled them again, as they do not see the cache "
+        "at /home/u/.cache/numba/solver-ab: set NUMBA_CACHE_DIR to a directory every node "
+        "shares (docs/OPERATIONS.md)"
+    )
+
+
+def test_this_process_reports_its_kernel_cache():
+    execute.warm_kernels("event")  # compiled by the session, so loaded or already here
+    use = solver.kernel_cache()
+    assert use.directory is not None and use.compiled + use.loaded >= 1
+    again = execute.warm_kernels("event")
+    assert again["compiled"] == 0 and again["directory"] == use.directory
+
+
+def test_a_worker_without_the_drivers_cache_is_said(tmp_path):
+    """A real `dask worker` whose NUMBA_CACHE_DIR is its own (as on a node that does not
+    share the driver's home) compiles the kernels itself, and the driver says so in one
+    line; the paper's scheme, the quickest to compile, stands for any method."""
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
+    own = {**env, "NUMBA_CACHE_DIR": str(tmp_path / "node-local")}
+    procs = [start_scheduler(port, env)]
+    procs.append(
+        subprocess.Popen(
+            [str(BIN / "dask"), "worker", address, "--nthreads", "1", "--host", "127.0.0.1"]
+            + ["--no-dashboard"],
+            env=own,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+    )
+    try:
+        with Client(address, timeout="60s") as client:
+            client.wait_for_workers(1, timeout=120)
+            said: list[str] = []
+            execute.DaskExecutor(client, say=said.append).warm("paper_rk4")
+            apart = [s for s in said if "do not see the cache" in s]
+            assert len(apart) == 1 and "1 of 1 workers (on " in apart[0], said
+            assert "NUMBA_CACHE_DIR" in apart[0]
+            said.clear()  # the worker has them now: a second executor says nothing of it
+            execute.DaskExecutor(client, say=said.append).warm("paper_rk4")
+            assert not [s for s in said if "do not see the cache" in s], said
+    finally:
+        for p in procs[::-1]:
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
