@@ -22,13 +22,17 @@ import collections
 import contextlib
 import dataclasses
 import functools
+import json
 import logging
+import os
 import socket
-import threading
+import subprocess
+import sys
 import time
 import uuid
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Protocol, TypeVar
 
 import numpy as np
@@ -185,49 +189,94 @@ def warm_kernels(method: str) -> dict[str, Any]:
     }
 
 
+# What a process started by ``compile_ahead`` runs: the solver alone (no pipeline imports),
+# reporting as ``warm_kernels`` does; it ends itself if its parent goes (its stdin closes).
+_AHEAD_CODE = """
+import json, os, socket, sys, threading, time
+threading.Thread(target=lambda: (sys.stdin.read(), os._exit(3)), daemon=True).start()
+import solver
+t0 = time.perf_counter()
+solver.simulate_batch({"gap": [0.01]}, T=1e-3, method=sys.argv[1])
+use = solver.kernel_cache()
+print(json.dumps({"method": sys.argv[1], "seconds": time.perf_counter() - t0,
+                  "compiled": use.compiled, "directory": use.directory,
+                  "host": socket.gethostname()}))
+"""
+
+
+def _ahead_command(method: str) -> list[str]:
+    return [sys.executable, "-c", _AHEAD_CODE, method]
+
+
 class _Ahead:
-    """``warm_kernels(method)`` running in a daemon thread of this process (a run stopped
-    meanwhile does not wait for it), and what it returned or raised."""
+    """``method``'s kernels compiled into the cache by a process of their own, started now:
+    the compile then takes no time from this process's threads (the scheduler of a local
+    cluster, the store), and they none from it.  It imports what this process imports
+    (its ``sys.path``), so it fills the very cache this process then loads from."""
 
     def __init__(self, method: str) -> None:
-        self.done = threading.Event()
-        self.outcome: dict[str, Any] | BaseException | None = None
-        threading.Thread(target=self._run, args=(method,), daemon=True).start()
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
+        self.proc = subprocess.Popen(
+            _ahead_command(method),
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            env=env,
+            text=True,
+        )
 
-    def _run(self, method: str) -> None:
+    def result(self) -> dict[str, Any] | None:
+        """What it compiled, or None if it failed (this process then compiles, and says
+        why if it fails too)."""
         try:
-            self.outcome = warm_kernels(method)
-        except BaseException as exc:  # noqa: BLE001 - handed to whoever waits for it
-            self.outcome = exc
+            out, _ = self.proc.communicate()
         finally:
-            self.done.set()
-
-    def result(self) -> dict[str, Any]:
-        self.done.wait()
-        if isinstance(self.outcome, BaseException):
-            raise self.outcome
-        assert self.outcome is not None
-        return self.outcome
+            if self.proc.poll() is None:  # interrupted while it waited: it goes too
+                self.proc.kill()
+                self.proc.wait()
+        if self.proc.returncode != 0:
+            return None
+        try:
+            return json.loads(out.strip().splitlines()[-1])
+        except (ValueError, IndexError):
+            return None
 
 
 _AHEAD: dict[str, _Ahead] = {}
+_WARMED = "warmed-{method}"  # beside the kernels in their cache, once a driver loaded them
 
 
 def compile_ahead(method: str) -> None:
-    """Start compiling (or loading) ``method``'s kernels in this process now, in a thread,
-    so that the compile overlaps the cluster's start; ``warm_here`` waits for it.  Numba's
-    compiler lock keeps any other compile of them in this process waiting meanwhile."""
-    if method not in _AHEAD:
-        _AHEAD[method] = _Ahead(method)
+    """Start compiling ``method``'s kernels now, in a process of its own, so that the
+    compile overlaps the cluster's start; ``warm_here`` waits for it.  Not when the cache
+    already holds them (a driver loaded them from it before: they load in half a second),
+    nor when this process has them."""
+    if method in _AHEAD or method in _LOADED:
+        return
+    where = solver.kernel_cache().directory
+    if where is not None and (Path(where) / _WARMED.format(method=method)).exists():
+        return
+    _AHEAD[method] = _Ahead(method)
+
+
+_LOADED: set[str] = set()  # the methods whose kernels this process has
 
 
 def warm_here(method: str, say: Callable[[str], None] = print) -> dict[str, Any]:
-    """The kernels of ``method`` compiled or loaded in this process (the one started by
-    ``compile_ahead``, else now); a compile that took a while is said, once."""
+    """The kernels of ``method`` loaded in this process (from the cache that the process
+    started by ``compile_ahead`` filled, or compiled now); a compile that took a while is
+    said, once."""
     ahead = _AHEAD.pop(method, None)
-    got = ahead.result() if ahead is not None else warm_kernels(method)
+    done = ahead.result() if ahead is not None else None
+    got = warm_kernels(method)
+    if done is not None and done.get("compiled"):
+        got = {**got, "seconds": done["seconds"] + got["seconds"], "compiled": done["compiled"]}
+    _LOADED.add(method)
+    where = got["directory"]
+    if where is not None:
+        with contextlib.suppress(OSError):
+            (Path(where) / _WARMED.format(method=method)).touch()
     if got["compiled"] and got["seconds"] >= 1.0:
-        where = got["directory"]
         after = (
             f"once: later runs load them from {where}"
             if where

@@ -259,8 +259,9 @@ class CacheUse:
 
 
 def use() -> CacheUse:
-    """This process's ``CacheUse`` (``solver.kernel_cache()``)."""
-    root = None if _chosen is _UNSET else _chosen
+    """This process's ``CacheUse`` (``solver.kernel_cache()``); the directory is chosen
+    now if no kernel has been called yet (``enable``: nothing is compiled)."""
+    root = enable()
     compiled = loaded = 0
     for disp in _KERNELS:
         stats = getattr(disp, "stats", None)

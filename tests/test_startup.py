@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import subprocess
+import sys
 import time
 
 import pytest
@@ -15,6 +16,7 @@ from test_pipeline import BIN, _free_port, start_scheduler
 import solver
 from pipeline import execute
 from pipeline.job import ProgressLog
+from solver._cache import CacheUse
 
 
 def test_the_rate_and_eta_count_from_the_first_runs_done():
@@ -43,10 +45,9 @@ def test_a_part_that_says_its_own_end_gets_no_final_line():
     assert lines == []
 
 
-def _fake_warm(calls: list[str], compiled: int, seconds: float, directory: str | None = "/c"):
+def _fake_warm(calls: list[str], compiled: int, seconds: float, directory: str | None):
     def warm(method: str) -> dict:
         calls.append(method)
-        time.sleep(0.05)
         return {
             "method": method,
             "seconds": seconds,
@@ -58,41 +59,103 @@ def _fake_warm(calls: list[str], compiled: int, seconds: float, directory: str |
     return warm
 
 
-def test_the_compile_started_ahead_is_the_one_waited_for(monkeypatch):
-    calls: list[str] = []
+@pytest.fixture
+def fresh(monkeypatch, tmp_path):
+    """No kernels loaded or started ahead in this process, and a cache directory of the
+    test's own."""
+    monkeypatch.setattr(execute, "_LOADED", set())
+    monkeypatch.setattr(execute, "_AHEAD", {})
+    monkeypatch.setattr(solver, "kernel_cache", lambda: CacheUse(str(tmp_path), 0, 0))
+    return tmp_path
+
+
+def _child(code: str) -> list[str]:
+    return [sys.executable, "-c", code]
+
+
+def test_the_compile_started_ahead_is_the_one_waited_for(monkeypatch, fresh):
     said: list[str] = []
-    monkeypatch.setattr(execute, "warm_kernels", _fake_warm(calls, 17, 14.2))
+    report = {"method": "event", "seconds": 14.2, "compiled": 17, "directory": str(fresh)}
+    started = []
+
+    def command(method: str) -> list[str]:
+        started.append(method)
+        return _child(f"import json; print(json.dumps({report!r}))")
+
+    monkeypatch.setattr(execute, "_ahead_command", command)
+    loads: list[str] = []
+    monkeypatch.setattr(execute, "warm_kernels", _fake_warm(loads, 0, 0.5, str(fresh)))
     execute.compile_ahead("event")
     execute.compile_ahead("event")  # a second start is the same compile
     got = execute.warm_here("event", said.append)
-    assert calls == ["event"] and got["compiled"] == 17
+    assert started == ["event"] and loads == ["event"] and got["compiled"] == 17
     assert said == [
-        "kernels: compiled for this machine in 14.2 s, once: later runs load them from /c"
+        f"kernels: compiled for this machine in 14.7 s, once: later runs load them from {fresh}"
     ]
-    execute.warm_here("event", said.append)  # not started ahead: compiled (here: faked) now
-    assert calls == ["event", "event"]
+    assert (fresh / "warmed-event").exists()
+    execute.compile_ahead("event")  # this process has them
+    execute._LOADED.clear()
+    execute.compile_ahead("event")  # the cache has them: they load in half a second here
+    assert started == ["event"] and not execute._AHEAD
 
 
-def test_a_compile_ahead_that_fails_raises_where_it_is_waited_for(monkeypatch):
-    def broken(method: str) -> dict:
-        raise RuntimeError("no kernels today")
-
-    monkeypatch.setattr(execute, "warm_kernels", broken)
-    execute.compile_ahead("paper_rk4")
-    with pytest.raises(RuntimeError, match="no kernels today"):
-        execute.warm_here("paper_rk4")
-
-
-def test_kernels_loaded_from_the_cache_are_not_said(monkeypatch):
+def test_a_failed_compile_ahead_leaves_the_compile_to_this_process(monkeypatch, fresh):
     said: list[str] = []
-    monkeypatch.setattr(execute, "warm_kernels", _fake_warm([], 0, 0.6))
+    monkeypatch.setattr(execute, "_ahead_command", lambda m: _child("raise SystemExit(1)"))
+    monkeypatch.setattr(execute, "warm_kernels", _fake_warm([], 17, 12.0, str(fresh)))
+    execute.compile_ahead("paper_rk4")
+    got = execute.warm_here("paper_rk4", said.append)
+    assert got["compiled"] == 17 and len(said) == 1 and "12.0 s" in said[0]
+
+
+def test_a_compile_ahead_whose_driver_is_gone_ends_itself(monkeypatch, fresh):
+    """Its stdin closes with the driver (a kill -9 included): it exits, not compiles on."""
+    guard = execute._AHEAD_CODE.split("import solver")[0]
+    monkeypatch.setattr(
+        execute, "_ahead_command", lambda m: _child(guard + "import time; time.sleep(120)")
+    )
+    ahead = execute._Ahead("event")
+    try:
+        time.sleep(0.5)
+        assert ahead.proc.poll() is None
+        ahead.proc.stdin.close()
+        assert ahead.proc.wait(timeout=30) == 3
+    finally:
+        if ahead.proc.poll() is None:
+            ahead.proc.kill()
+
+
+def test_kernels_loaded_from_the_cache_are_not_said(monkeypatch, fresh):
+    said: list[str] = []
+    monkeypatch.setattr(execute, "warm_kernels", _fake_warm([], 0, 0.6, str(fresh)))
     execute.warm_here("event", said.append)
-    monkeypatch.setattr(execute, "warm_kernels", _fake_warm([], 17, 14.0, directory=None))
+    monkeypatch.setattr(execute, "warm_kernels", _fake_warm([], 17, 14.0, None))
     execute.warm_here("event", said.append)
     assert said == [
         "kernels: compiled for this machine in 14.0 s, and again in every run: no cache "
         "location is writable (set NUMBA_CACHE_DIR)"
     ]
+
+
+def test_a_cold_cache_compiles_once_and_says_so(tmp_path):
+    """The CLI on an empty NUMBA_CACHE_DIR: the kernels compiled ahead by a process of
+    their own, said, and marked in the cache; the next run loads them and says nothing.
+    The paper's scheme, the quickest to compile, stands for any method."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
+    run = [sys.executable, "-m", "pipeline", "sweep=smoke", "sweep.samples=2", "solver.T=0.1"]
+    run += ["solver.method=paper_rk4", "cluster=serial", "report=false", "progress=false"]
+    first = subprocess.run(
+        [*run, f"store={tmp_path / 'a.zarr'}"], env=env, capture_output=True, text=True
+    )
+    assert first.returncode == 0, first.stderr
+    said = [s for s in first.stdout.splitlines() if s.startswith("kernels: ")]
+    assert len(said) == 1 and "compiled for this machine in " in said[0], first.stdout
+    assert list((tmp_path / "numba").glob("solver-*/warmed-paper_rk4"))
+    second = subprocess.run(
+        [*run, f"store={tmp_path / 'b.zarr'}"], env=env, capture_output=True, text=True
+    )
+    assert second.returncode == 0, second.stderr
+    assert "kernels: " not in second.stdout
 
 
 def test_the_workers_that_compiled_for_themselves_are_named():
