@@ -262,16 +262,24 @@ def compile_ahead(method: str) -> None:
 _LOADED: set[str] = set()  # the methods whose kernels this process has
 
 
-def warm_here(method: str, say: Callable[[str], None] = print) -> dict[str, Any]:
-    """The kernels of ``method`` loaded in this process (from the cache that the process
-    started by ``compile_ahead`` filled, or compiled now); a compile that took a while is
-    said, once."""
+def warm_here(method: str, say: Callable[[str], None] = print, load: bool = True) -> dict[str, Any]:
+    """The kernels of ``method`` in the cache and, with ``load``, in this process (loaded
+    from the cache that the process started by ``compile_ahead`` filled, or compiled now);
+    a compile that took a while is said, once.  Without ``load`` (a driver whose workers
+    do the runs), a cache that holds them is left to the workers to load."""
     ahead = _AHEAD.pop(method, None)
     done = ahead.result() if ahead is not None else None
-    got = warm_kernels(method)
+    use = solver.kernel_cache()
+    here = use.directory
+    cached = done is not None and here is not None and done.get("directory") == here
+    marked = here is not None and (Path(here) / _WARMED.format(method=method)).exists()
+    if not load and method not in _LOADED and (cached or (done is None and marked)):
+        got = {"method": method, "seconds": 0.0, "compiled": 0, "directory": here}
+    else:
+        got = warm_kernels(method)
+        _LOADED.add(method)
     if done is not None and done.get("compiled"):
         got = {**got, "seconds": done["seconds"] + got["seconds"], "compiled": done["compiled"]}
-    _LOADED.add(method)
     where = got["directory"]
     if where is not None:
         with contextlib.suppress(OSError):
@@ -497,12 +505,13 @@ class DaskExecutor:
         self.warmed: set[str] = set()  # the methods whose kernels the workers have loaded
 
     def warm(self, method: str) -> None:
-        """Compile here first (numba's on-disk cache is then warm, and no two workers
-        compile at once), then load the kernels once in every worker.  A worker lost
+        """Compile first, here or in the process ``compile_ahead`` started (numba's
+        on-disk cache is then warm, and no two workers compile at once), then load the
+        kernels once in every worker.  A worker lost
         meanwhile (its job cancelled, its node gone) is said and left out: the run goes on
         with the others, as it does when a worker is lost later; a worker that cannot load
         the kernels is an error."""
-        here = warm_here(method, self.say)
+        here = warm_here(method, self.say, load=False)
         answers = self.client.run(self.loader, method, on_error="return")
         if line := cache_not_shared(here, answers):
             self.say(line)

@@ -125,6 +125,27 @@ def test_a_compile_ahead_whose_driver_is_gone_ends_itself(monkeypatch, fresh):
             ahead.proc.kill()
 
 
+def test_a_driver_whose_workers_run_leaves_cached_kernels_to_them(monkeypatch, fresh):
+    """Without ``load`` (the Dask executor) the driver loads nothing the cache holds: after
+    the process started ahead filled it, or when a driver marked it before."""
+    loads: list[str] = []
+    monkeypatch.setattr(execute, "warm_kernels", _fake_warm(loads, 0, 0.5, str(fresh)))
+    report = {"seconds": 11.0, "compiled": 17, "directory": str(fresh)}
+    monkeypatch.setattr(
+        execute, "_ahead_command", lambda m: _child(f"import json; print(json.dumps({report!r}))")
+    )
+    said: list[str] = []
+    execute.compile_ahead("event")
+    got = execute.warm_here("event", said.append, load=False)
+    assert loads == [] and got["compiled"] == 17 and len(said) == 1
+    assert (fresh / "warmed-event").exists()
+    got = execute.warm_here("event", said.append, load=False)  # marked: nothing to do
+    assert loads == [] and got["compiled"] == 0 and len(said) == 1
+    (fresh / "warmed-event").unlink()  # neither: compiled here, so no two workers compile
+    execute.warm_here("event", said.append, load=False)
+    assert loads == ["event"]
+
+
 def test_kernels_loaded_from_the_cache_are_not_said(monkeypatch, fresh):
     said: list[str] = []
     monkeypatch.setattr(execute, "warm_kernels", _fake_warm([], 0, 0.6, str(fresh)))
