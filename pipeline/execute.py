@@ -246,6 +246,33 @@ _AHEAD: dict[str, _Ahead] = {}
 _WARMED = "warmed-{method}"  # beside the kernels in their cache, once a driver loaded them
 
 
+def _stamps() -> str:
+    """The solver's sources as numba's cache index knows them (each file's mtime and
+    size): a source touched since, even unchanged, makes numba compile again, so a marker
+    with other stamps says nothing."""
+    root = Path(solver.__file__).parent
+    return json.dumps(
+        {p.name: [p.stat().st_mtime, p.stat().st_size] for p in sorted(root.glob("*.py"))}
+    )
+
+
+def _marked(where: str | None, method: str) -> bool:
+    """Whether a driver loaded ``method``'s kernels from the cache at ``where`` with the
+    sources as they are now."""
+    if where is None:
+        return False
+    try:
+        return (Path(where) / _WARMED.format(method=method)).read_text() == _stamps()
+    except OSError:
+        return False
+
+
+def _mark(where: str | None, method: str) -> None:
+    if where is not None:
+        with contextlib.suppress(OSError):
+            (Path(where) / _WARMED.format(method=method)).write_text(_stamps())
+
+
 def compile_ahead(method: str) -> None:
     """Start compiling ``method``'s kernels now, in a process of its own, so that the
     compile overlaps the cluster's start; ``warm_here`` waits for it.  Not when the cache
@@ -253,8 +280,7 @@ def compile_ahead(method: str) -> None:
     nor when this process has them."""
     if method in _AHEAD or method in _LOADED:
         return
-    where = solver.kernel_cache().directory
-    if where is not None and (Path(where) / _WARMED.format(method=method)).exists():
+    if _marked(solver.kernel_cache().directory, method):
         return
     _AHEAD[method] = _Ahead(method)
 
@@ -272,7 +298,7 @@ def warm_here(method: str, say: Callable[[str], None] = print, load: bool = True
     use = solver.kernel_cache()
     here = use.directory
     cached = done is not None and here is not None and done.get("directory") == here
-    marked = here is not None and (Path(here) / _WARMED.format(method=method)).exists()
+    marked = _marked(here, method)
     if not load and method not in _LOADED and (cached or (done is None and marked)):
         got = {"method": method, "seconds": 0.0, "compiled": 0, "directory": here}
     else:
@@ -281,9 +307,7 @@ def warm_here(method: str, say: Callable[[str], None] = print, load: bool = True
     if done is not None and done.get("compiled"):
         got = {**got, "seconds": done["seconds"] + got["seconds"], "compiled": done["compiled"]}
     where = got["directory"]
-    if where is not None:
-        with contextlib.suppress(OSError):
-            (Path(where) / _WARMED.format(method=method)).touch()
+    _mark(where, method)
     if got["compiled"] and got["seconds"] >= 1.0:
         after = (
             f"once: later runs load them from {where}"

@@ -141,9 +141,13 @@ def test_a_driver_whose_workers_run_leaves_cached_kernels_to_them(monkeypatch, f
     assert (fresh / "warmed-event").exists()
     got = execute.warm_here("event", said.append, load=False)  # marked: nothing to do
     assert loads == [] and got["compiled"] == 0 and len(said) == 1
-    (fresh / "warmed-event").unlink()  # neither: compiled here, so no two workers compile
+    (fresh / "warmed-event").write_text("{}")  # the sources touched since (numba would
+    execute.warm_here("event", said.append, load=False)  # recompile): compiled here, so
+    assert loads == ["event"]  # that no two workers compile at once
+    (fresh / "warmed-event").unlink()  # no marker: the same
+    execute._LOADED.clear()
     execute.warm_here("event", said.append, load=False)
-    assert loads == ["event"]
+    assert loads == ["event", "event"]
 
 
 def test_kernels_loaded_from_the_cache_are_not_said(monkeypatch, fresh):
