@@ -277,10 +277,11 @@ def compile_ahead(method: str) -> None:
     """Start compiling ``method``'s kernels now, in a process of its own, so that the
     compile overlaps the cluster's start; ``warm_here`` waits for it.  Not when the cache
     already holds them (a driver loaded them from it before: they load in half a second),
-    nor when this process has them."""
+    nor when this process has them, nor without a cache."""
     if method in _AHEAD or method in _LOADED:
         return
-    if _marked(solver.kernel_cache().directory, method):
+    where = solver.kernel_cache().directory
+    if where is None or _marked(where, method):  # no cache: a compile there would be lost
         return
     _AHEAD[method] = _Ahead(method)
 

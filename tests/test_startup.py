@@ -150,6 +150,13 @@ def test_a_driver_whose_workers_run_leaves_cached_kernels_to_them(monkeypatch, f
     assert loads == ["event", "event"]
 
 
+def test_no_compile_ahead_without_a_cache(monkeypatch, fresh):
+    """No writable cache location: what a process of its own compiled would be lost."""
+    monkeypatch.setattr(solver, "kernel_cache", lambda: CacheUse(None, 0, 0))
+    execute.compile_ahead("event")
+    assert not execute._AHEAD
+
+
 def test_kernels_loaded_from_the_cache_are_not_said(monkeypatch, fresh):
     said: list[str] = []
     monkeypatch.setattr(execute, "warm_kernels", _fake_warm([], 0, 0.6, str(fresh)))
