@@ -194,13 +194,14 @@ def warm_kernels(method: str) -> dict[str, Any]:
 _AHEAD_CODE = """
 import json, os, socket, sys, threading, time
 threading.Thread(target=lambda: (sys.stdin.read(), os._exit(3)), daemon=True).start()
+sys.path[:] = [p for p in sys.path if p]  # the parent's path alone (PYTHONPATH), not ours
 import solver
 t0 = time.perf_counter()
 solver.simulate_batch({"gap": [0.01]}, T=1e-3, method=sys.argv[1])
 use = solver.kernel_cache()
 print(json.dumps({"method": sys.argv[1], "seconds": time.perf_counter() - t0,
                   "compiled": use.compiled, "directory": use.directory,
-                  "host": socket.gethostname()}))
+                  "file": solver.__file__, "host": socket.gethostname()}), flush=True)
 """
 
 
@@ -228,12 +229,17 @@ class _Ahead:
     def result(self) -> dict[str, Any] | None:
         """What it compiled, or None if it failed (this process then compiles, and says
         why if it fails too)."""
+        # read its answer with its stdin still open: closed, it would end itself at once
+        assert self.proc.stdout is not None and self.proc.stdin is not None
         try:
-            out, _ = self.proc.communicate()
+            out = self.proc.stdout.read()
+            self.proc.wait()
         finally:
             if self.proc.poll() is None:  # interrupted while it waited: it goes too
                 self.proc.kill()
                 self.proc.wait()
+            self.proc.stdin.close()
+            self.proc.stdout.close()
         if self.proc.returncode != 0:
             return None
         try:
@@ -247,12 +253,18 @@ _WARMED = "warmed-{method}"  # beside the kernels in their cache, once a driver 
 
 
 def _stamps() -> str:
-    """The solver's sources as numba's cache index knows them (each file's mtime and
-    size): a source touched since, even unchanged, makes numba compile again, so a marker
-    with other stamps says nothing."""
+    """What numba's cache entries depend on besides the sources' digest (which names the
+    directory): each source file's path, mtime and size (a source touched since, even
+    unchanged, makes numba compile again), the Python and numba versions, and the CPU the
+    code is compiled for.  A marker with other stamps says nothing."""
+    import llvmlite.binding as llvm
+    import numba
+
     root = Path(solver.__file__).parent
+    files = {str(p): [p.stat().st_mtime, p.stat().st_size] for p in sorted(root.glob("*.py"))}
+    cpu = [llvm.get_host_cpu_name(), llvm.get_host_cpu_features().flatten()]
     return json.dumps(
-        {p.name: [p.stat().st_mtime, p.stat().st_size] for p in sorted(root.glob("*.py"))}
+        {"files": files, "python": sys.version, "numba": numba.__version__, "cpu": cpu}
     )
 
 
@@ -298,7 +310,12 @@ def warm_here(method: str, say: Callable[[str], None] = print, load: bool = True
     done = ahead.result() if ahead is not None else None
     use = solver.kernel_cache()
     here = use.directory
-    cached = done is not None and here is not None and done.get("directory") == here
+    cached = (
+        done is not None
+        and here is not None
+        and done.get("directory") == here
+        and done.get("file") == solver.__file__  # the same sources, where numba files them
+    )
     marked = _marked(here, method)
     if not load and method not in _LOADED and (cached or (done is None and marked)):
         got = {"method": method, "seconds": 0.0, "compiled": 0, "directory": here}

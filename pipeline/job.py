@@ -88,6 +88,8 @@ class ProgressLog:
         head = f"progress: {self.done}/{self.total} runs ({pct}%)"
         t1, n1 = self.first or (self.t0, 0)
         if now <= t1 or self.done <= n1:  # only the first runs done yet: no rate
+            if self.done >= self.total:
+                return f"{head} in {now - self.t0:.0f} s"
             return f"{head}, the first after {now - self.t0:.0f} s, ETA not yet known"
         rate = (self.done - n1) / (now - t1)
         left = self.total - self.done

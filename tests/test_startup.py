@@ -108,6 +108,26 @@ def test_a_failed_compile_ahead_leaves_the_compile_to_this_process(monkeypatch, 
     assert got["compiled"] == 17 and len(said) == 1 and "12.0 s" in said[0]
 
 
+def test_the_compile_ahead_is_not_stopped_by_the_wait_for_it(monkeypatch, fresh):
+    """The real process's code up to the solver's import (its guard against an orphaned
+    run included), then a compile that takes a while: waiting for it must not end it."""
+    guard = execute._AHEAD_CODE.split("import solver")[0]
+    report = {"seconds": 1.0, "compiled": 17, "directory": str(fresh), "file": solver.__file__}
+    code = guard + f"import json, time; time.sleep(1.5); print(json.dumps({report!r}))"
+    monkeypatch.setattr(execute, "_ahead_command", lambda m: _child(code))
+    ahead = execute._Ahead("event")
+    assert ahead.result() == report
+
+
+def test_a_run_done_at_its_first_update_says_how_long_it_took():
+    lines: list[str] = []
+    now = [0.0]
+    log = ProgressLog(500, clock=lambda: now[0], say=lines.append)
+    now[0] = 3.0
+    log.update(500)
+    assert lines == ["progress: 500/500 runs (100%) in 3 s"]
+
+
 def test_a_compile_ahead_whose_driver_is_gone_ends_itself(monkeypatch, fresh):
     """Its stdin closes with the driver (a kill -9 included): it exits, not compiles on."""
     guard = execute._AHEAD_CODE.split("import solver")[0]
@@ -130,7 +150,7 @@ def test_a_driver_whose_workers_run_leaves_cached_kernels_to_them(monkeypatch, f
     the process started ahead filled it, or when a driver marked it before."""
     loads: list[str] = []
     monkeypatch.setattr(execute, "warm_kernels", _fake_warm(loads, 0, 0.5, str(fresh)))
-    report = {"seconds": 11.0, "compiled": 17, "directory": str(fresh)}
+    report = {"seconds": 11.0, "compiled": 17, "directory": str(fresh), "file": solver.__file__}
     monkeypatch.setattr(
         execute, "_ahead_command", lambda m: _child(f"import json; print(json.dumps({report!r}))")
     )
