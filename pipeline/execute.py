@@ -316,8 +316,7 @@ def warm_here(method: str, say: Callable[[str], None] = print, load: bool = True
         and done.get("directory") == here
         and done.get("file") == solver.__file__  # the same sources, where numba files them
     )
-    marked = _marked(here, method)
-    if not load and method not in _LOADED and (cached or (done is None and marked)):
+    if not load and method not in _LOADED and (cached or (done is None and _marked(here, method))):
         got = {"method": method, "seconds": 0.0, "compiled": 0, "directory": here}
     else:
         got = warm_kernels(method)

@@ -61,6 +61,28 @@ def start_scheduler(port: int, env: dict | None = None) -> subprocess.Popen:
     )
 
 
+def start_worker(address: str, env: dict | None = None) -> subprocess.Popen:
+    """A real single-threaded `dask worker` on 127.0.0.1, joined to ``address``."""
+    return subprocess.Popen(
+        [str(BIN / "dask"), "worker", address, "--nthreads", "1", "--host", "127.0.0.1"]
+        + ["--no-dashboard"],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+
+
+def stop_all(procs: list[subprocess.Popen]) -> None:
+    """Terminate ``procs``, the last started first, and kill any still up after 20 s."""
+    for p in procs[::-1]:
+        p.terminate()
+    for p in procs:
+        try:
+            p.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            p.kill()
+
+
 def run_pipeline(*overrides: str, timeout: float = 300) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, "-m", "pipeline", *overrides],

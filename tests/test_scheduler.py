@@ -21,7 +21,6 @@ from distributed import Client
 from test_adaptive_study import SMALL, _optimum, _rounds_stored
 from test_config import make
 from test_pipeline import (
-    BIN,
     QUICK,
     SLOW,
     SLOW_BLOCKS,
@@ -32,6 +31,8 @@ from test_pipeline import (
     run_pipeline,
     serial_reference,
     start_scheduler,
+    start_worker,
+    stop_all,
     wait_for_blocks,
 )
 
@@ -45,37 +46,13 @@ def dask_cluster():
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
     env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
-    procs = [start_scheduler(port, env)]
-    for _ in range(2):
-        procs.append(
-            subprocess.Popen(
-                [
-                    str(BIN / "dask"),
-                    "worker",
-                    address,
-                    "--nthreads",
-                    "1",
-                    "--host",
-                    "127.0.0.1",
-                    "--no-dashboard",
-                ],
-                env=env,
-                stdout=subprocess.DEVNULL,
-                stderr=subprocess.DEVNULL,
-            )
-        )
+    procs = [start_scheduler(port, env)] + [start_worker(address, env) for _ in range(2)]
     try:
         with Client(address, timeout="60s") as client:
             client.wait_for_workers(2, timeout=120)
         yield address
     finally:
-        for p in procs[::-1]:
-            p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        stop_all(procs)
 
 
 def test_dask_and_serial_executors_give_identical_cubes(tmp_path, dask_cluster):

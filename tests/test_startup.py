@@ -11,7 +11,7 @@ import time
 
 import pytest
 from distributed import Client
-from test_pipeline import BIN, _free_port, start_scheduler
+from test_pipeline import _free_port, start_scheduler, start_worker, stop_all
 
 import solver
 from pipeline import execute
@@ -238,16 +238,7 @@ def test_a_worker_without_the_drivers_cache_is_said(tmp_path):
     address = f"tcp://127.0.0.1:{port}"
     env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
     own = {**env, "NUMBA_CACHE_DIR": str(tmp_path / "node-local")}
-    procs = [start_scheduler(port, env)]
-    procs.append(
-        subprocess.Popen(
-            [str(BIN / "dask"), "worker", address, "--nthreads", "1", "--host", "127.0.0.1"]
-            + ["--no-dashboard"],
-            env=own,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
-    )
+    procs = [start_scheduler(port, env), start_worker(address, own)]
     try:
         with Client(address, timeout="60s") as client:
             client.wait_for_workers(1, timeout=120)
@@ -260,10 +251,4 @@ def test_a_worker_without_the_drivers_cache_is_said(tmp_path):
             execute.DaskExecutor(client, say=said.append).warm("paper_rk4")
             assert not [s for s in said if "do not see the cache" in s], said
     finally:
-        for p in procs[::-1]:
-            p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        stop_all(procs)
