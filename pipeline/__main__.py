@@ -34,6 +34,13 @@ _TYPES = {
     "Boolean": "true or false",
     "String": "text",
 }
+# What a mapping given a list is for, and what a list of names goes to
+_MAPPINGS = {
+    "sweep.cases": (
+        " (the table of uncertainty cases, {name: {field: {law, cov}}}; to compute some of "
+        "them, name them in sweep.select, as in sweep.select=[ki_ci,kh1_04])"
+    ),
+}
 _QUOTE = "quote it for Hydra inside the shell's quotes, as in 'store=\"/data/my run.zarr\"'"
 
 
@@ -58,6 +65,8 @@ def _value_error(exc: BaseException) -> str | None:
     if isinstance(exc, (ConfigKeyError, ConfigAttributeError)):
         return _unknown_key(key, getattr(exc, "object_type", None))
     text = str(getattr(exc, "msg", None) or exc).splitlines()[0]
+    if text.startswith("Cannot merge DictConfig with ListConfig"):
+        return f"`{key}` must be a mapping, not a list{_MAPPINGS.get(key, '')}"
     if m := re.match(r"Value '(.*)' of type '\w+' could not be converted to (\w+)", text):
         return f"`{key}` must be {_TYPES.get(m[2], m[2])}; got {m[1]!r}"
     if m := re.match(r"Value '(.*)' is not a valid bool", text):

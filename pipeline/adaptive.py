@@ -26,11 +26,11 @@ import numpy as np
 import solver
 
 from . import store as cubes
-from .config import AdaptiveSweep, Case, ConfigError
+from .config import AdaptiveSweep, ConfigError
 from .execute import RESULT_NAMES, record, solve_tasks
 from .lattice import Lattice, make_lattice
-from .plan import sampled_columns
-from .sampling import PLAIN, VARIABLES, Sampling, draws
+from .plan import sampled_columns, sampled_fields
+from .sampling import PAPER_VARIABLES, PLAIN, Sampling, Uncertainty, draws
 from .selection import IN_PLAY, PENDING, Assessment, Rule, assess
 from .store import AdaptiveCube
 
@@ -53,7 +53,7 @@ class Procedure:
     """What the procedure needs besides the runs: the lattice, the rounds' sample counts,
     the error levels and the budget.  Built from a validated configuration."""
 
-    cases: tuple[tuple[str, Case], ...]
+    cases: tuple[tuple[str, Uncertainty], ...]
     lattice: Lattice
     schedule: tuple[int, ...]  # samples per design in play after round j (j = 1, 2, ...):
     # whole units (``sampling.points`` samples each)
@@ -65,6 +65,7 @@ class Procedure:
     rules: dict[str, Rule]
     sampling: Sampling = PLAIN  # how the samples are drawn (pipeline.sampling)
     around_leader: bool = False  # a refinement adds the leader's neighbours only
+    sampled: tuple[str, ...] = PAPER_VARIABLES  # the sampled inputs, stored beside the runs
 
     def level(self, design: Key) -> float:
         """The one-sided error level of each bound on ``design`` in any round: its share of
@@ -135,6 +136,7 @@ def make_procedure(sweep: AdaptiveSweep) -> Procedure:
         rules,
         sweep.sampler,
         sweep.refine_around == "leader",
+        sampled_fields(sweep),
     )
 
 
@@ -168,7 +170,7 @@ class CaseRun:
     (docs/ADAPTIVE.md section 4)."""
 
     name: str
-    case: Case
+    case: Uncertainty
     random: bool
     in_play: list[Key] = field(default_factory=list)  # the designs sampled this round
     step: dict[Key, int] = field(default_factory=dict)  # schedule steps of each in play
@@ -195,7 +197,7 @@ class CaseRun:
         return study.schedule[self.step.get(key, 0) + ahead]
 
 
-def _begin(study: Procedure, name: str, case: Case) -> CaseRun:
+def _begin(study: Procedure, name: str, case: Uncertainty) -> CaseRun:
     c = CaseRun(name, case, case.random)
     start = study.lattice.start()
     c.in_play = list(start)
@@ -345,12 +347,20 @@ class Runs:
     def _draw(self, case: str, stop: int) -> dict[str, np.ndarray]:
         """The standardised draws of the case's first ``stop`` samples (the same at every
         design: common random numbers)."""
-        have = self.draws.get(case, {v: np.empty(0) for v in VARIABLES})
-        n = len(have[VARIABLES[0]])
+        fields = self.study.sampled
+        have = self.draws.get(case, {v: np.empty(0) for v in fields})
+        n = len(have[fields[0]])
         if n < stop:
-            deltas = dict(self.study.cases)[case]
-            more = draws(self.study.sampling, self.study.seed, case, deltas, np.arange(n, stop))
-            have = {v: np.concatenate([have[v], more[v]]) for v in VARIABLES}
+            uncertainty = dict(self.study.cases)[case]
+            more = draws(
+                self.study.sampling,
+                self.study.seed,
+                case,
+                uncertainty,
+                np.arange(n, stop),
+                fields=fields,
+            )
+            have = {v: np.concatenate([have[v], more[v]]) for v in fields}
             self.draws[case] = have
         return have
 
@@ -397,7 +407,7 @@ class Runs:
             for i, (a, b) in enumerate(zip(edges[:-1], edges[1:], strict=True))
         ]
         out = {v.name: np.full(total, v.fill, dtype=v.dtype) for v in cubes.RESULTS}
-        out.update({k: flat[k] for k in ("k_h1", "k_i", "c_i")})
+        out.update({k: flat[k] for k in self.study.sampled})
         unstored: list[int] = []
         accepted: set[int] = set()
 

@@ -25,8 +25,8 @@ import xarray as xr
 PAPER_OPTIMUM = {
     "deterministic": (1580.0, 0.011),
     "ki_ci": (957.0, 0.018),
-    "all_0.1": (1950.0, 0.008),
-    "kh1_0.4": (2360.0, 0.008),
+    "all_01": (1950.0, 0.008),
+    "kh1_04": (2360.0, 0.008),
 }
 PAPER_SENSITIVITY_MAX = {
     "pi_imp": 5690.0,
@@ -152,9 +152,9 @@ def robust_statistics(ds: xr.Dataset) -> xr.Dataset:
 def _is_random(ds: xr.Dataset) -> xr.DataArray:
     """True for cases with uncertainty: from their coefficients of variation when the cube
     has them, else from the number of samples computed."""
-    deltas = [ds[k] for k in ("delta_ki", "delta_ci", "delta_kh1") if k in ds.coords]
-    if deltas:
-        return sum(d > 0 for d in deltas) > 0
+    covs = [ds[k] for k in ds.coords if str(k).startswith("cov_") and ds[k].dims == ("case",)]
+    if covs:
+        return sum(d > 0 for d in covs) > 0
     if "n_computed" in ds.coords:
         return ds["n_computed"] > 1
     return xr.DataArray(np.full(ds.sizes["case"], ds.sizes["sample"] > 1), dims="case")

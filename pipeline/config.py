@@ -14,8 +14,10 @@ Nothing of Hydra or OmegaConf reaches the workers.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -26,7 +28,7 @@ from omegaconf import MISSING
 import solver
 
 from .provenance import config_hash
-from .sampling import PLAIN, Sampling
+from .sampling import ALIASES, LAWS, NOT_UNCERTAIN, PLAIN, Law, Sampling, Uncertainty
 from .sampling import SCHEMES as SAMPLINGS
 
 CLUSTER_KINDS = ("local", "address", "slurm", "serial")
@@ -193,32 +195,65 @@ class Linspace(_ReadOnly):
             )
 
 
-@dataclass
-class Case(_ReadOnly):
-    """Coefficients of variation of the Gamma-distributed K_i, C_i and K_h1 (docs/MODEL.md
-    section 7); 0 means the variable is its mean."""
+UNCERTAIN_FIELDS = tuple(f for f in solver.FIELDS if f not in NOT_UNCERTAIN)
+_CASE_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_-]{0,63}")
 
-    delta_ki: float = 0.0
-    delta_ci: float = 0.0
-    delta_kh1: float = 0.0
 
-    def __post_init__(self) -> None:
-        self._seal()
+def _closest(word: str, names) -> str:
+    close = difflib.get_close_matches(word, list(names), n=1)
+    return f"; did you mean {close[0]!r}?" if close else ""
 
-    def check(self, key: str) -> None:
-        for name, value in dataclasses.asdict(self).items():
-            # a Gamma variable's coefficient of variation; beyond 1 its draws pile up at 0
-            # (a zero stiffness), so the rule is 0 <= delta <= 1
-            if _number(f"{key}.{name}", value) > 1.0:
-                _fail(f"{key}.{name}", value, "<= 1 (a coefficient of variation)")
 
-    def delta(self, variable: str) -> float:
-        """The coefficient of variation of ``variable`` (k_i, c_i or k_h1)."""
-        return float(getattr(self, f"delta_{variable.replace('_', '')}"))
+def _law(key: str, raw: Any) -> Law:
+    """A law of sweep.cases.<case>.<field> or sweep.uncertain.<field>: {law, cov}."""
+    rule = f"a law {{law: {'|'.join(LAWS)}, cov: a coefficient of variation}}"
+    if not isinstance(raw, Mapping):
+        _fail(key, raw, rule)
+    for k, v in raw.items():
+        if k not in ("law", "cov"):
+            _fail(
+                f"{key}.{k}",
+                v,
+                f"left out: a law has the keys law and cov{_closest(k, ('law', 'cov'))}",
+            )
+    law = raw.get("law", "gamma")
+    if law not in LAWS:
+        _fail(f"{key}.law", law, f"one of {', '.join(LAWS)}")
+    cov = _number(f"{key}.cov", raw.get("cov", 0.0))
+    if law == "uniform" and cov > 1.0 / math.sqrt(3.0):
+        _fail(f"{key}.cov", cov, "<= 0.577 for a uniform law (1/sqrt(3): its draws stay above 0)")
+    if cov > 1.0:
+        # beyond 1 a Gamma's draws pile up at 0 (a zero stiffness), a normal's truncation
+        # takes a sixth of its mass: the rule is 0 <= cov <= 1
+        _fail(f"{key}.cov", cov, "<= 1 (a coefficient of variation)")
+    return Law(law, cov)
 
-    @property
-    def random(self) -> bool:
-        return any(v != 0.0 for v in dataclasses.asdict(self).values())
+
+def _laws(key: str, raw: Any) -> dict[str, Law]:
+    """{field: law} of a case or of sweep.uncertain, each field one of solver.Parameters'."""
+    if raw is None:
+        return {}
+    if not isinstance(raw, Mapping):
+        _fail(
+            key,
+            raw,
+            "a mapping of solver.Parameters fields to laws, such as {r: {law: normal, cov: 0.05}}",
+        )
+    out = {}
+    for name, law in raw.items():
+        if name in NOT_UNCERTAIN:
+            _fail(
+                f"{key}.{name}", law, "left out: the gap is a design variable, not an uncertain one"
+            )
+        if name not in solver.FIELDS:
+            _fail(
+                f"{key}.{name}",
+                law,
+                f"a solver.Parameters field ({', '.join(UNCERTAIN_FIELDS)})"
+                + _closest(str(name), solver.FIELDS),
+            )
+        out[name] = _law(f"{key}.{name}", law)
+    return out
 
 
 @dataclass
@@ -342,11 +377,14 @@ class UncertainSweep(SweepConf):
     """A study of designs under uncertainty (robust, adaptive): the uncertainty cases, the
     sampling, and the bound on E{pi_elec}."""
 
-    LEFT_TO_THE_SWEEP: ClassVar[tuple[str, ...]] = ("k_h1", "k_i", "c_i", "gap")
-    WHY_NOT_FIXED: ClassVar[str] = "left to the sweep (it is a design or uncertain variable)"
+    LEFT_TO_THE_SWEEP: ClassVar[tuple[str, ...]] = ("k_h1", "gap")
+    WHY_NOT_FIXED: ClassVar[str] = "left to the sweep (it is a design variable)"
 
-    cases: list[str] = field(default_factory=list)
-    case_table: dict[str, Case] = field(default_factory=dict)
+    # the uncertainty cases: name -> {field: {law, cov}} (docs/MODEL.md section 7); a field
+    # a case leaves out is at its nominal value (sweep.fixed, or the default)
+    cases: dict[str, Any] = field(default_factory=dict)
+    uncertain: dict[str, Any] = field(default_factory=dict)  # laws every case has too
+    select: list[str] | None = None  # the cases to compute, in order; null: every case
     samples: int = 100  # per design (an adaptive study: the grid study it is set beside)
     seed: int = 0
     common_random_numbers: bool = True
@@ -365,17 +403,78 @@ class UncertainSweep(SweepConf):
             if self.points > MAX_POINTS:
                 _fail("sweep.points", self.points, f"<= {MAX_POINTS}")
         _number("sweep.c_elec", self.c_elec, positive=True, unit="W")
-        if not self.cases:
-            _fail("sweep.cases", self.cases, "a non-empty list of case names")
-        for c in self.cases:
-            if c not in self.case_table:
+        if not isinstance(self.cases, Mapping):
+            _fail(
+                "sweep.cases",
+                self.cases,
+                "the table of uncertainty cases, {name: {field: {law, cov}}} (to compute some "
+                "of them, name them in sweep.select, as in sweep.select=[ki_ci,kh1_04])",
+            )
+        shared = _laws("sweep.uncertain", self.uncertain)
+        table: dict[str, Uncertainty] = {}
+        for name, laws in self.cases.items():
+            key = f"sweep.cases.{name}"
+            if name in ALIASES:
                 _fail(
-                    "sweep.cases", c, f"a case of sweep.case_table ({', '.join(self.case_table)})"
+                    "sweep.cases", name, f"a config key: the paper's {name!r} is {ALIASES[name]!r}"
                 )
-        if len(set(self.cases)) != len(self.cases):
-            _fail("sweep.cases", self.cases, "a list without repeated names")
-        for name, case in self.case_table.items():
-            case.check(f"sweep.case_table.{name}")
+            if not isinstance(name, str) or not _CASE_NAME.fullmatch(name):
+                _fail(
+                    "sweep.cases",
+                    name,
+                    "a case name of up to 64 letters, digits, '_' and '-', starting with a "
+                    "letter or '_' (a config key)",
+                )
+            merged = {**shared, **_laws(key, laws)}
+            table[name] = Uncertainty(
+                tuple((f, merged[f]) for f in solver.FIELDS if f in merged and merged[f].random)
+            )
+            for f, law in merged.items():
+                if law.random and getattr(self.base, f) == 0.0:
+                    _fail(
+                        f"{key}.{f}.cov" if f in (laws or {}) else f"sweep.uncertain.{f}.cov",
+                        law.cov,
+                        f"0: the nominal {f} is 0 (a law multiplies it; set sweep.fixed.{f})",
+                    )
+        if not table:
+            _fail("sweep.cases", dict(self.cases), "a table of at least one case")
+        if self.select is None:
+            selected = list(table)
+        else:
+            if not isinstance(self.select, list) or not self.select:
+                _fail(
+                    "sweep.select",
+                    self.select,
+                    "a non-empty list of case names, or null for every case",
+                )
+            selected = [ALIASES.get(str(c), str(c)) for c in self.select]
+            for c in selected:
+                if c not in table:
+                    _fail(
+                        "sweep.select",
+                        c,
+                        f"a case of sweep.cases ({', '.join(table)}){_closest(c, table)}",
+                    )
+            if len(set(selected)) != len(selected):
+                _fail("sweep.select", self.select, "a list without repeated names")
+        object.__setattr__(self, "_table", table)
+        object.__setattr__(self, "_selected", tuple(selected))
+
+    @property
+    def case_table(self) -> dict[str, Uncertainty]:
+        """Every case of ``sweep.cases`` (with ``sweep.uncertain``'s laws), by name."""
+        return self._table  # type: ignore[attr-defined]
+
+    @property
+    def selected(self) -> tuple[str, ...]:
+        """The names of the cases computed, in the cube's order."""
+        return self._selected  # type: ignore[attr-defined]
+
+    @property
+    def uncertain_fields(self) -> tuple[str, ...]:
+        """Every field some selected case draws, in the order of solver.FIELDS."""
+        drawn = {f for c in self.selected for f in self.case_table[c].uncertain}
+        return tuple(f for f in solver.FIELDS if f in drawn)
 
     def grid_runs(self, case: str) -> int:
         """The runs a grid study of the starting designs takes for ``case``: every design
@@ -384,9 +483,9 @@ class UncertainSweep(SweepConf):
         designs = len(self.stiffness_ratio) * len(self.gap)
         return designs * (self.samples if self.case_table[case].random else 1)
 
-    def selected_cases(self) -> dict[str, Case]:
-        """The selected cases, in the order of ``cases``."""
-        return {c: self.case_table[c] for c in self.cases}
+    def selected_cases(self) -> dict[str, Uncertainty]:
+        """The selected cases, in the order of ``selected``."""
+        return {c: self.case_table[c] for c in self.selected}
 
     @property
     def sampler(self) -> Sampling:
@@ -400,8 +499,11 @@ class UncertainSweep(SweepConf):
         # a choice
         drawn = {} if self.sampling == "mc" else {"sampling": self.sampling, "points": self.points}
         return {
-            "cases": {c: dataclasses.asdict(v) for c, v in self.selected_cases().items()},
-            "case_order": list(self.cases),  # the cube's case axis: its order matters
+            "cases": {
+                c: {f: dataclasses.asdict(v.law(f)) for f in v.uncertain}
+                for c, v in self.selected_cases().items()
+            },
+            "case_order": list(self.selected),  # the cube's case axis: its order matters
             "seed": self.seed,
             **drawn,
         }
@@ -431,15 +533,17 @@ class RobustSweep(_GridSize, UncertainSweep):
         self._check_size()
 
     def _shape(self) -> tuple[list[int], int]:
-        shape = [len(self.cases), len(self.stiffness_ratio), len(self.gap), self.samples]
-        random = sum(1 for c in self.cases if self.case_table[c].random)
-        runs = shape[1] * shape[2] * (random * self.samples + len(self.cases) - random)
+        cases = self.selected
+        shape = [len(cases), len(self.stiffness_ratio), len(self.gap), self.samples]
+        random = sum(1 for c in cases if self.case_table[c].random)
+        runs = shape[1] * shape[2] * (random * self.samples + len(cases) - random)
         return shape, runs
 
     def _blocks(self, chunk: list[int], grid: list[int]) -> int:
         blocks = 0  # a chunk of deterministic cases only: one sample chunk
-        for i in range(0, len(self.cases), chunk[0]):
-            random = any(self.case_table[c].random for c in self.cases[i : i + chunk[0]])
+        cases = self.selected
+        for i in range(0, len(cases), chunk[0]):
+            random = any(self.case_table[c].random for c in cases[i : i + chunk[0]])
             blocks += grid[1] * grid[2] * (grid[3] if random else 1)
         return blocks
 
@@ -833,8 +937,13 @@ class Config(_ReadOnly):
         return self.store or str(Path("results") / name)
 
     def as_dict(self) -> dict[str, Any]:
-        """Plain data (what a cube records as its configuration)."""
-        return dataclasses.asdict(self)
+        """Plain data (what a cube records as its configuration).  The cases computed are
+        named in order (``sweep.select``): a mapping's order does not survive every JSON
+        writer."""
+        out = dataclasses.asdict(self)
+        if isinstance(self.sweep, UncertainSweep):
+            out["sweep"]["select"] = list(self.sweep.selected)
+        return out
 
 
 def register() -> None:
@@ -842,11 +951,19 @@ def register() -> None:
     each kind's sweep schema as ``sweep/<kind>_schema`` (conf/sweep/<kind>.yaml loads it),
     so that Hydra refuses a key the kind does not have."""
     from hydra.core.config_store import ConfigStore
+    from omegaconf import OmegaConf
 
     store = ConfigStore.instance()
     store.store(name="schema", node=Config)
     for kind, cls in SWEEPS.items():
-        store.store(group="sweep", name=f"{kind}_schema", node=cls)
+        node = OmegaConf.structured(cls)
+        if issubclass(cls, UncertainSweep):
+            # a case of one's own, and a law of one's own, are set from the command line
+            # without Hydra's `+`: sweep.cases.mine.r.cov=0.05 (the laws are checked by
+            # UncertainSweep)
+            for key in ("cases", "uncertain"):
+                OmegaConf.set_struct(node[key], False)
+        store.store(group="sweep", name=f"{kind}_schema", node=node)
 
 
 def sweep_class(cfg: Any) -> type[SweepConf]:

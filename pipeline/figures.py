@@ -48,8 +48,8 @@ STYLE = {
 CASE_COLORS = {
     "deterministic": "#222222",
     "ki_ci": "#1f77b4",
-    "all_0.1": "#2ca02c",
-    "kh1_0.4": "#d62728",
+    "all_01": "#2ca02c",
+    "kh1_04": "#d62728",
 }
 LABELS = {
     "mass_ratio": "$m_c/m_h$",

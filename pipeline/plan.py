@@ -22,8 +22,8 @@ import numpy as np
 
 import solver
 
-from .config import Case, RobustSweep, SensitivitySweep, SweepConf
-from .sampling import PLAIN, Sampling, draws
+from .config import RobustSweep, SensitivitySweep, SweepConf
+from .sampling import PAPER_VARIABLES, PLAIN, Sampling, Uncertainty, draws
 
 
 @dataclass(frozen=True)
@@ -54,7 +54,7 @@ class Plan:
     base: solver.Parameters  # every run's parameters before the swept and sampled ones
     runs: Callable[[Plan, Block], BlockRuns]  # a block's runs (a module-level function)
     sampled: tuple[str, ...] = ()  # the sampled inputs stored beside the results
-    cases: tuple[tuple[str, Case], ...] = ()  # the uncertainty cases, in cube order
+    cases: tuple[tuple[str, Uncertainty], ...] = ()  # the uncertainty cases, in cube order
     seed: int = 0  # the root of every sample's SeedSequence
     common_random_numbers: bool = True
     sampling: Sampling = PLAIN  # plain draws, or replicates of RQMC nets
@@ -71,13 +71,13 @@ class Plan:
         """Samples computed for a case: one if it has no uncertainty, else all."""
         return len(self.coords["sample"]) if self.case(case).random else 1
 
-    def case(self, name: str) -> Case:
+    def case(self, name: str) -> Uncertainty:
         return dict(self.cases)[name]
 
 
 def robust_coords(sweep: RobustSweep) -> dict[str, np.ndarray]:
     return {
-        "case": np.asarray(sweep.cases, dtype=object),  # Zarr v3 variable-length UTF-8
+        "case": np.asarray(sweep.selected, dtype=object),  # Zarr v3 variable-length UTF-8
         "stiffness_ratio": np.asarray(sweep.stiffness_ratio, dtype=np.float64),
         "gap": np.asarray(sweep.gap, dtype=np.float64),
         "sample": np.arange(sweep.samples, dtype=np.int64),
@@ -100,7 +100,7 @@ def grid_plan(
     runs: Callable[[Plan, Block], BlockRuns],
     *,
     sampled: tuple[str, ...] = (),
-    cases: tuple[tuple[str, Case], ...] = (),
+    cases: tuple[tuple[str, Uncertainty], ...] = (),
     seed: int = 0,
     common_random_numbers: bool = True,
     sampling: Sampling = PLAIN,
@@ -137,7 +137,10 @@ def grid_plan(
     return dataclasses.replace(plan, blocks=tuple(blocks))
 
 
-SAMPLED = ("k_h1", "k_i", "c_i")  # the sampled inputs a robust cube stores
+def sampled_fields(sweep) -> tuple[str, ...]:
+    """The sampled inputs a cube stores beside its results: the paper's three, then every
+    other field a selected case draws."""
+    return PAPER_VARIABLES + tuple(f for f in sweep.uncertain_fields if f not in PAPER_VARIABLES)
 
 
 def robust_plan(sweep: RobustSweep) -> Plan:
@@ -147,7 +150,7 @@ def robust_plan(sweep: RobustSweep) -> Plan:
         sweep,
         robust_coords(sweep),
         robust_runs,
-        sampled=SAMPLED,
+        sampled=sampled_fields(sweep),
         cases=tuple(sweep.selected_cases().items()),
         seed=sweep.seed,
         common_random_numbers=bool(sweep.common_random_numbers),
@@ -174,17 +177,22 @@ def _count_runs(plan: Plan, region: tuple[slice, ...]) -> int:
 
 
 def sampled_columns(
-    base: solver.Parameters, ratio: np.ndarray, gap: np.ndarray, draws: dict[str, np.ndarray]
+    base: solver.Parameters,
+    ratio: np.ndarray,
+    gap: np.ndarray,
+    draws: dict[str, np.ndarray],
 ) -> dict[str, np.ndarray]:
-    """The parameter columns of runs at designs (k_h1/m_h, g) with standardised draws G of
-    the uncertain variables (docs/MODEL.md section 7: K = mean x G): the one column builder
-    of every study, the grid's blocks and the adaptive study's runs alike."""
-    return {
-        "k_h1": ratio * base.m_h * draws["k_h1"],
-        "k_i": base.k_i * draws["k_i"],
-        "c_i": base.c_i * draws["c_i"],
-        "gap": np.broadcast_to(np.asarray(gap, dtype=np.float64), np.shape(draws["k_h1"])).copy(),
+    """The parameter columns of runs at designs (ratio, gap) with standardised draws G of
+    the uncertain variables (docs/MODEL.md section 7: a field = its nominal x G, k_h1's
+    nominal the design's ratio x m_h): the one column builder of every study, the grid's
+    blocks and the adaptive study's runs alike."""
+    shape = np.shape(draws["k_h1"])
+    out = {
+        name: (ratio * base.m_h if name == "k_h1" else getattr(base, name)) * g
+        for name, g in draws.items()
     }
+    out["gap"] = np.broadcast_to(np.asarray(gap, dtype=np.float64), shape).copy()
+    return out
 
 
 def block_runs(plan: Plan, block: Block) -> BlockRuns:
@@ -214,10 +222,10 @@ def robust_runs(plan: Plan, block: Block) -> BlockRuns:
     base = plan.base
     c_sl, k_sl, g_sl, s_sl = block.region
     n_gap = len(plan.coords["gap"])
-    cols: dict[str, list[np.ndarray]] = {"k_h1": [], "k_i": [], "c_i": [], "gap": []}
+    cols: dict[str, list[np.ndarray]] = {name: [] for name in (*plan.sampled, "gap")}
     index: list[list[np.ndarray]] = [[], [], [], []]
     for ci, case in enumerate(plan.coords["case"][c_sl]):
-        deltas = plan.case(case)
+        uncertainty = plan.case(case)
         stop = min(s_sl.stop, plan.computed_samples(case))
         if stop <= s_sl.start:
             continue
@@ -232,7 +240,7 @@ def robust_runs(plan: Plan, block: Block) -> BlockRuns:
         design = None
         if not plan.common_random_numbers:
             design = (k_sl.start + k_loc) * n_gap + (g_sl.start + g_loc)
-        draw = draws(plan.sampling, plan.seed, str(case), deltas, sample, design)
+        draw = draws(plan.sampling, plan.seed, str(case), uncertainty, sample, design, plan.sampled)
         ratio = plan.coords["stiffness_ratio"][k_sl.start + k_loc]
         built = sampled_columns(base, ratio, plan.coords["gap"][g_sl.start + g_loc], draw)
         for name, column in built.items():

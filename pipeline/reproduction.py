@@ -346,7 +346,7 @@ def robust_measures(ds: xr.Dataset, *, samples: int | None = None) -> dict[str, 
     (Figs. 10-11).  ``samples``: use only the first so many samples."""
     ds = ds[
         ["pi_imp", "pi_elec", "status"]
-        + [c for c in ("delta_ki", "delta_ci", "delta_kh1") if c in ds.coords]
+        + [c for c in ds.coords if str(c).startswith("cov_") and ds[c].dims == ("case",)]
     ].load()
     if samples is not None:
         ds = ds.isel(sample=slice(0, samples))

@@ -1,23 +1,30 @@
-"""The uncertainty model (docs/MODEL.md section 7): Gamma variables K_i, C_i and K_h1,
-sampled by plain Monte Carlo (``mc``) or by randomised quasi-Monte Carlo (``rqmc``).
+"""The uncertainty model (docs/MODEL.md section 7): a case gives some fields of
+``solver.Parameters`` a law, and every run of the case draws them, by plain Monte Carlo
+(``mc``) or by randomised quasi-Monte Carlo (``rqmc``).
 
-With mean mu and coefficient of variation delta, a Gamma variable has shape 1/delta^2 and
-scale mu delta^2; delta = 0 means the constant mu.  We draw the standardised variable
-G = K / mu (shape 1/delta^2, scale delta^2, mean 1) and multiply by the mean.
+An uncertain field is its nominal value (the design's for k_h1, else ``sweep.fixed`` or
+the default) times a standardised multiplier G of mean 1 and coefficient of variation
+``cov``, under one of ``LAWS``: ``gamma`` (shape 1/cov^2, scale cov^2: the paper's),
+``lognormal``, ``normal`` (truncated to G > 0, every field being positive or
+non-negative) or ``uniform`` (on 1 -/+ sqrt(3) cov).  cov = 0 means the constant nominal.
 
 Every draw comes from its own ``numpy.random.SeedSequence(seed, spawn_key=key)`` with
 key = (case, variable, sample) and, without common random numbers, the design's flat index.
 A sample is then the same whatever block, worker or restart computes it, and, with common
 random numbers, sample s uses the same G at every design, so differences between designs
-are not Monte Carlo noise.  The case enters the key through a CRC of its name, so selecting
-a subset of cases does not change their samples.
+are not Monte Carlo noise.  The case enters the key through a CRC of its name (the paper's
+cases through their printed names, ``PAPER_NAMES``), and the variable as its index in
+``PAPER_VARIABLES`` or, for any other field, a CRC of its name; so selecting a subset of
+cases does not change their samples.  A Gamma draw is numpy's ``Generator.gamma``; any
+other law maps one ``Generator.random`` through its inverse CDF.
 
 With RQMC the samples come in replicates of ``points`` (a power of 2): sample s is point
-s mod points of replicate s // points.  A replicate is a Sobol net in the three variables
-(in the order of ``VARIABLES``), scrambled (Owen's nested scrambling with digital shift,
+s mod points of replicate s // points.  A replicate is a Sobol net in the case's variables
+(``Uncertainty.variables``: the paper's three, then the case's other uncertain fields in
+the order of ``solver.FIELDS``), scrambled (Owen's nested scrambling with digital shift,
 ``scipy.stats.qmc.Sobol``) from ``SeedSequence(seed, spawn_key=(case, replicate))``, and
 the design's flat index too without common random numbers; each coordinate u goes through
-the Gamma inverse CDF, G = F^-1(u).  Replicates are independent, and each point of one is
+the law's inverse CDF, G = F^-1(u).  Replicates are independent, and each point of one is
 uniform on the cube, so a replicate's mean is an unbiased estimate, and replicate means
 are the independent units of every statistic (docs/MODEL.md section 7).  More replicates
 extend a study without changing its earlier samples.
@@ -28,11 +35,23 @@ from __future__ import annotations
 import math
 import zlib
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
-VARIABLES = ("k_i", "c_i", "k_h1")
+# The paper's uncertain variables, in the order of their draws' keys and of every net's
+# first coordinates: a case of the paper draws exactly what it drew before laws were a choice
+PAPER_VARIABLES = ("k_i", "c_i", "k_h1")
+VARIABLES = PAPER_VARIABLES  # the paper's; a case's own are ``Uncertainty.variables``
 SCHEMES = ("rqmc", "mc")
+LAWS = ("gamma", "lognormal", "normal", "uniform")
+# The paper's cases by their config names, and the names the paper prints them under (with
+# dots, which a config key cannot have): the printed names are aliases, and key the draws
+PAPER_NAMES = {"all_01": "all_0.1", "kh1_04": "kh1_0.4"}
+ALIASES = {printed: name for name, printed in PAPER_NAMES.items()}
+# The field a case may not make uncertain: the design's gap (which may be 0)
+NOT_UNCERTAIN = ("gap",)
+SQRT3 = math.sqrt(3.0)
 
 
 @dataclass(frozen=True)
@@ -52,7 +71,117 @@ class Sampling:
             raise ValueError(f"points per replicate must be a power of 2; got {self.points}")
 
 
+@dataclass(frozen=True)
+class Law:
+    """The standardised multiplier G of an uncertain field: mean 1 (before a normal's
+    truncation at 0) and coefficient of variation ``cov``, under ``law``."""
+
+    law: str = "gamma"
+    cov: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.law not in LAWS:
+            raise ValueError(f"law must be one of {', '.join(LAWS)}; got {self.law!r}")
+        most = 1.0 / SQRT3 if self.law == "uniform" else 1.0
+        if not (math.isfinite(self.cov) and 0.0 <= self.cov <= most):
+            raise ValueError(f"cov must be >= 0 and <= {most:.4g}; got {self.cov!r}")
+
+    @property
+    def random(self) -> bool:
+        return self.cov != 0.0
+
+    def dist(self):
+        """G as a frozen ``scipy.stats`` distribution (cov > 0)."""
+        from scipy import stats
+
+        d = self.cov
+        if self.law == "gamma":
+            return stats.gamma(1.0 / d**2, scale=d**2)
+        if self.law == "lognormal":
+            s = math.sqrt(math.log1p(d**2))
+            return stats.lognorm(s, scale=math.exp(-0.5 * s**2))
+        if self.law == "normal":
+            return stats.truncnorm(-1.0 / d, math.inf, loc=1.0, scale=d)
+        return stats.uniform(1.0 - SQRT3 * d, 2.0 * SQRT3 * d)
+
+    def ppf(self, u: np.ndarray) -> np.ndarray:
+        """G = F^-1(u)."""
+        if not self.random:
+            return np.ones(np.shape(u))
+        if self.law == "uniform":
+            return 1.0 + SQRT3 * self.cov * (2.0 * np.asarray(u) - 1.0)
+        return self.dist().ppf(u)
+
+    def draw(self, rng: np.random.Generator) -> float:
+        """One G from ``rng``: a Gamma draw as numpy makes it, else the inverse CDF of one
+        uniform."""
+        if self.law == "gamma":
+            return rng.gamma(1.0 / self.cov**2, self.cov**2)
+        return float(self.ppf(rng.random()))
+
+    def describe(self) -> str:
+        return f"{self.law} {self.cov:g}" if self.random else "constant"
+
+
+CONSTANT = Law()
+
+
+@dataclass(frozen=True)
+class Uncertainty:
+    """A case: the laws of its uncertain fields (``solver.Parameters`` names, in the order
+    of ``solver.FIELDS``: the configuration checks and orders them), every other field at
+    its nominal value."""
+
+    laws: tuple[tuple[str, Law], ...] = ()
+
+    def __post_init__(self) -> None:
+        for name, _ in self.laws:
+            if name in NOT_UNCERTAIN:
+                raise ValueError(f"{name!r} is not a field a case can make uncertain")
+
+    @classmethod
+    def of(cls, **laws: Law) -> Uncertainty:
+        return cls(tuple(laws.items()))
+
+    @classmethod
+    def paper(cls, delta_ki: float = 0.0, delta_ci: float = 0.0, delta_kh1: float = 0.0):
+        """A case of the paper: Gamma K_i, C_i and K_h1 of these coefficients of variation."""
+        covs = {"k_i": delta_ki, "c_i": delta_ci, "k_h1": delta_kh1}
+        return cls.of(**{k: Law(cov=d) for k, d in covs.items() if d})
+
+    def law(self, name: str) -> Law:
+        return dict(self.laws).get(name, CONSTANT)
+
+    def delta(self, name: str) -> float:
+        """The coefficient of variation of ``name`` (0: at its nominal value)."""
+        return self.law(name).cov
+
+    @property
+    def random(self) -> bool:
+        return any(law.random for _, law in self.laws)
+
+    @cached_property
+    def uncertain(self) -> tuple[str, ...]:
+        """The fields this case draws, in the order of its laws."""
+        return tuple(f for f, law in self.laws if law.random)
+
+    @cached_property
+    def variables(self) -> tuple[str, ...]:
+        """The coordinates of the case's RQMC nets: the paper's three (drawn or not, so
+        that the paper's cases draw what they did), then its other uncertain fields."""
+        return PAPER_VARIABLES + tuple(f for f in self.uncertain if f not in PAPER_VARIABLES)
+
+    def describe(self) -> str:
+        return ", ".join(f"{f} {self.law(f).describe()}" for f in self.uncertain) or "none"
+
+
 def case_key(name: str) -> int:
+    return zlib.crc32(PAPER_NAMES.get(name, name).encode("utf-8"))
+
+
+def variable_key(name: str) -> int:
+    if name in PAPER_VARIABLES:
+        return PAPER_VARIABLES.index(name)
     return zlib.crc32(name.encode("utf-8"))
 
 
@@ -60,23 +189,22 @@ def standard_draws(
     seed: int,
     case: str,
     variable: str,
-    delta: float,
+    law: Law | float,
     samples: np.ndarray,
     design: np.ndarray | None = None,
 ) -> np.ndarray:
     """G for each entry of ``samples`` (and of ``design``, broadcast with it, when draws
-    are not common to all designs)."""
+    are not common to all designs); a number for ``law`` is a Gamma law's cov."""
+    law = law if isinstance(law, Law) else Law(cov=float(law))
     samples = np.asarray(samples, dtype=np.int64)
-    if delta == 0.0:
+    if not law.random:
         shape = (
             samples.shape
             if design is None
             else np.broadcast_shapes(samples.shape, np.shape(design))
         )
         return np.ones(shape)
-    shape = 1.0 / delta**2
-    scale = delta**2
-    base = (case_key(case), VARIABLES.index(variable))
+    base = (case_key(case), variable_key(variable))
     if design is None:
         keys = [base + (int(s),) for s in samples.ravel()]
         out_shape = samples.shape
@@ -86,45 +214,37 @@ def standard_draws(
         out_shape = s_b.shape
     out = np.empty(len(keys))
     for i, key in enumerate(keys):
-        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=key))
-        out[i] = rng.gamma(shape, scale)
+        out[i] = law.draw(np.random.default_rng(np.random.SeedSequence(seed, spawn_key=key)))
     return out.reshape(out_shape)
 
 
 PLAIN = Sampling()  # plain Monte Carlo, the paper's
 
 
-def _sobol_net(seed: int, key: tuple[int, ...], points: int) -> np.ndarray:
-    """The scrambled Sobol net of a replicate: (points, 3) uniforms in (0, 1)."""
+def _sobol_net(seed: int, key: tuple[int, ...], points: int, dims: int) -> np.ndarray:
+    """The scrambled Sobol net of a replicate: (points, dims) uniforms in (0, 1)."""
     from scipy.stats import qmc
 
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=key))
-    return qmc.Sobol(d=len(VARIABLES), scramble=True, rng=rng).random_base2(int(math.log2(points)))
-
-
-def _gamma_ppf(u: np.ndarray, delta: float) -> np.ndarray:
-    """G = F^-1(u) for the standardised Gamma variable (shape 1/delta^2, scale delta^2)."""
-    if delta == 0.0:
-        return np.ones(np.shape(u))
-    from scipy.stats import gamma
-
-    return gamma.ppf(u, 1.0 / delta**2, scale=delta**2)
+    return qmc.Sobol(d=dims, scramble=True, rng=rng).random_base2(int(math.log2(points)))
 
 
 def draws(
     sampling: Sampling,
     seed: int,
     case: str,
-    deltas,
+    uncertainty: Uncertainty,
     samples: np.ndarray,
     design: np.ndarray | None = None,
+    fields: tuple[str, ...] | None = None,
 ) -> dict[str, np.ndarray]:
-    """G of every variable for each entry of ``samples`` (and of ``design``, broadcast with
-    it, when draws are not common to all designs), under ``sampling``; ``deltas.delta(v)``
-    gives each variable's coefficient of variation."""
+    """G of each of ``fields`` (default: the case's ``variables``; 1 where the case leaves
+    one at its nominal value) for each entry of ``samples`` (and of ``design``, broadcast
+    with it, when draws are not common to all designs), under ``sampling``."""
+    fields = uncertainty.variables if fields is None else fields
     if sampling.scheme == "mc":
         return {
-            v: standard_draws(seed, case, v, deltas.delta(v), samples, design) for v in VARIABLES
+            v: standard_draws(seed, case, v, uncertainty.law(v), samples, design) for v in fields
         }
     samples = np.asarray(samples, dtype=np.int64)
     if design is None:
@@ -135,13 +255,19 @@ def draws(
     flat_d = None if d_b is None else d_b.ravel()
     replicate, point = np.divmod(flat_s, sampling.points)
     keys = replicate[:, None] if flat_d is None else np.stack([replicate, flat_d], axis=1)
-    u = np.empty((len(flat_s), len(VARIABLES)))
+    coords = uncertainty.variables
+    u = np.empty((len(flat_s), len(coords)))
     unique, inverse = np.unique(keys, axis=0, return_inverse=True)
     inverse = np.asarray(inverse).ravel()
     for i, key in enumerate(unique):
         at = inverse == i
-        net = _sobol_net(seed, (case_key(case), *(int(k) for k in key)), sampling.points)
+        net = _sobol_net(
+            seed, (case_key(case), *(int(k) for k in key)), sampling.points, len(coords)
+        )
         u[at] = net[point[at]]
-    return {
-        v: _gamma_ppf(u[:, j], deltas.delta(v)).reshape(s_b.shape) for j, v in enumerate(VARIABLES)
-    }
+    out = {}
+    for v in fields:
+        law = uncertainty.law(v)
+        g = law.ppf(u[:, coords.index(v)]) if law.random else np.ones(len(flat_s))
+        out[v] = g.reshape(s_b.shape)
+    return out

@@ -4,7 +4,7 @@
     python scripts/bench_pipeline.py --json      # CLI only, for scripts/compare_revisions.py
 
 1. Kernel: ``solver.simulate_batch`` in this process on one core, over the blocks of the
-   benchmark sweep, runs per second.  The sweep is the robust study's all_0.1 case on its
+   benchmark sweep, runs per second.  The sweep is the robust study's all_01 case on its
    first --designs stiffness ratios x 20 gaps x 100 samples, in the production chunks
    (500 runs a block): 10,000 runs by default.
 2. Pipeline: the same sweep through the Dask executor on a LocalCluster with 1 and then 2
@@ -116,7 +116,7 @@ def cli_rates(designs: int) -> dict[str, float]:
     sweep = [
         "sweep=robust",
         "sweep.sampling=mc",
-        "sweep.cases=[all_0.1]",
+        "sweep.select=[all_01]",
         f"sweep.stiffness_ratio=[{ratios}]",
         "report=false",
         "progress=false",
@@ -156,10 +156,10 @@ def main() -> None:
     from pipeline.studies import make_plan
 
     ratios = ROBUST_RATIOS[: args.designs]
-    cfg = config("sweep.cases=[all_0.1]", f"sweep.stiffness_ratio=[{','.join(map(str, ratios))}]")
+    cfg = config("sweep.select=[all_01]", f"sweep.stiffness_ratio=[{','.join(map(str, ratios))}]")
     plan = make_plan(cfg.sweep)
     print(
-        f"machine: {os.cpu_count()} cores; sweep: robust all_0.1, {len(ratios)} x 20 designs "
+        f"machine: {os.cpu_count()} cores; sweep: robust all_01, {len(ratios)} x 20 designs "
         f"x 100 samples = {plan.n_runs} runs in {len(plan.blocks)} blocks, "
         f"T = {cfg.solver.T:g} s"
     )

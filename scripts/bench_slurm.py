@@ -6,7 +6,7 @@ Starts the tests' single-node SLURM (tests/local_slurm.py: munged, slurmctld and
 loopback; root, and Debian's packages, installed if missing), then runs the same sweep
 through ``python -m pipeline`` with ``cluster=local cluster.n_workers=2`` and with
 ``cluster=slurm cluster.n_workers=2`` (two one-core jobs), alternating, --rounds times.
-The sweep is the robust study's all_0.1 case on 5 stiffness ratios x 20 gaps x --samples
+The sweep is the robust study's all_01 case on 5 stiffness ratios x 20 gaps x --samples
 samples.  For each it prints:
 
 * the seconds from the command's start to its first worker (``dask: ... worker``),
@@ -70,7 +70,7 @@ def main() -> None:
     sweep = [
         "sweep=robust",
         "sweep.sampling=mc",
-        "sweep.cases=[all_0.1]",
+        "sweep.select=[all_01]",
         f"sweep.stiffness_ratio={RATIOS}",
         f"sweep.samples={args.samples}",
         "report=false",

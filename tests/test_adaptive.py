@@ -13,9 +13,8 @@ import scipy.stats as st
 
 import solver
 from pipeline.adaptive import Procedure, answer, run_rounds, schedule, stacked, unit_means
-from pipeline.config import Case
 from pipeline.lattice import make_lattice
-from pipeline.sampling import PLAIN, Sampling
+from pipeline.sampling import PLAIN, Sampling, Uncertainty
 from pipeline.selection import (
     BEATEN,
     EXCLUDED,
@@ -159,7 +158,7 @@ class Synthetic:
 def _synthetic_study(random: bool = True, pcs: float = 0.95, levels: int = 1) -> Procedure:
     lattice = make_lattice([1.0, 2.0, 3.0, 4.0], [0.0, 1.0, 2.0, 3.0], levels)
     delta, c, eps = 10.0, 6.0, 0.05
-    case = Case(0.1, 0.0, 0.0) if random else Case()
+    case = Uncertainty.paper(0.1) if random else Uncertainty()
     return Procedure(
         (("syn", case),),
         lattice,
@@ -227,7 +226,7 @@ def _slippage_pcs(n_rep: int = 200, sampling: Sampling = PLAIN) -> tuple[float, 
     lattice = make_lattice([1.0, 2.0, 3.0, 4.0], [1.0, 2.0, 3.0, 4.0], 0)
     rule = Rule(10.0, 6.0, 0.05, True)
     study = Procedure(
-        (("syn", Case(0.1)),),
+        (("syn", Uncertainty.paper(0.1)),),
         lattice,
         schedule(10, 10, 0.25, 100_000, sampling.points),
         0.05,

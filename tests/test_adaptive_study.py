@@ -27,7 +27,7 @@ from test_pipeline import (
 from pipeline import cli
 from pipeline.config import ConfigError
 from pipeline.lattice import make_lattice
-from pipeline.store.adaptive import DATA, AdaptiveCube
+from pipeline.store.adaptive import AdaptiveCube, data_of
 
 # A small real study: 3 x 3 designs, one refinement level, the deterministic case and the
 # noisiest one, short runs.
@@ -35,7 +35,7 @@ SMALL = [
     "sweep=adaptive",
     "sweep.sampling=mc",  # the store's machinery on plain draws; RQMC_SMALL below
     "sweep.coarsen=0",
-    "sweep.cases=[deterministic,kh1_0.4]",
+    "sweep.select=[deterministic,kh1_04]",
     "sweep.stiffness_ratio=[957,1580,2360]",
     "sweep.gap=[0.006,0.011,0.018]",
     "sweep.n0=8",
@@ -119,7 +119,7 @@ def test_plain_xarray_in_a_fresh_process_reads_the_adaptive_cube(small_store, tm
         [sys.executable, "-c", code, url], capture_output=True, text=True, check=True, cwd=tmp_path
     )
     assert "['case', 'design', 'round', 'sample']" in out.stdout
-    assert "['deterministic', 'kh1_0.4']" in out.stdout and "('design',)" in out.stdout
+    assert "['deterministic', 'kh1_04']" in out.stdout and "('design',)" in out.stdout
     o = _optimum(url)
     ds = xr.open_zarr(url)
     assert int((ds.status >= 0).sum()) == sum(v["runs"] for v in o.values())
@@ -215,9 +215,9 @@ def test_a_study_where_no_design_is_feasible_says_so(run, tmp_path):
     out = run("sweep.c_elec=0.5", f"store={tmp_path / 'a.zarr'}")
     assert out.returncode == 0, out.stderr
     assert "deterministic: no design is feasible" in out.stdout
-    assert "kh1_0.4: no design is feasible" in out.stdout
+    assert "kh1_04: no design is feasible" in out.stdout
     o = _optimum(str(tmp_path / "a.zarr"))
-    assert o["kh1_0.4"]["J"] is None and o["kh1_0.4"]["outcome"] == "none feasible"
+    assert o["kh1_04"]["J"] is None and o["kh1_04"]["outcome"] == "none feasible"
 
 
 def test_ctrl_c_keeps_the_runs_and_exits_130(run, tmp_path):
@@ -246,8 +246,8 @@ def test_the_report_of_an_adaptive_cube_has_its_answer_map_and_rounds(run, finis
     assert "adaptive optimum per case" in out.stdout
     md = (tmp_path / "rep" / "report.md").read_text()
     o = _optimum(str(url))
-    k, g = o["kh1_0.4"]["stiffness_ratio"], o["kh1_0.4"]["gap"]
-    assert f"| kh1_0.4 | ({k:.6g}, {g:.6g}) |" in md
+    k, g = o["kh1_04"]["stiffness_ratio"], o["kh1_04"]["gap"]
+    assert f"| kh1_04 | ({k:.6g}, {g:.6g}) |" in md
     for png in ("adaptive_design_map.png", "adaptive_rounds.png"):
         assert f"]({png})" in md and (tmp_path / "rep" / png).stat().st_size > 10_000
 
@@ -282,7 +282,7 @@ def test_the_adaptive_runs_are_the_grid_plans_runs_for_the_same_seed(small_refer
     grid_sweep = make(
         "sweep=robust",
         "sweep.sampling=mc",
-        "sweep.cases=[deterministic,kh1_0.4]",
+        "sweep.select=[deterministic,kh1_04]",
         "sweep.stiffness_ratio=[957,1580,2360]",
         "sweep.gap=[0.006,0.011,0.018]",
         f"sweep.samples={n}",
@@ -315,7 +315,7 @@ def test_the_adaptive_runs_are_the_grid_plans_runs_for_the_same_seed(small_refer
 
 def _torn_write(self, where, values):
     """Every variable of a batch of runs but the status, then the end."""
-    for v in DATA:
+    for v in data_of(("k_h1", "k_i", "c_i")):
         if v.name != "status":
             self.root[v.name].set_coordinate_selection(where, values[v.name])
     raise Killed
@@ -398,7 +398,7 @@ def test_a_killed_holder_leaves_no_lock(tmp_path, run):
 
 def test_the_same_cases_in_another_order_are_not_resumed(run, finished):
     url = finished
-    out = run(f"store={url}", "sweep.cases=[kh1_0.4,deterministic]")
+    out = run(f"store={url}", "sweep.select=[kh1_04,deterministic]")
     assert out.returncode == 2 and "differing keys: sweep.case_order" in out.stderr
 
 
@@ -420,7 +420,7 @@ def test_a_box_larger_than_the_grid_starts_beyond_it_at_the_end_spacing(run, tmp
     assert out.returncode == 0, out.stderr
     assert "15 starting designs" in out.stdout  # 3 x (0.001, the grid's 3 gaps, 0.025)
     ds = xr.open_zarr(url)
-    first = ds["added_round"].sel(case="kh1_0.4").values == 1
+    first = ds["added_round"].sel(case="kh1_04").values == 1
     assert sorted(set(np.round(ds["gap"].values[first], 6))) == [0.001, 0.006, 0.011, 0.018, 0.025]
 
 
@@ -521,7 +521,7 @@ def test_a_stop_between_a_resize_and_its_coordinate_resumes(
     with pytest.raises(Killed):
         cli.run(cfg)
     monkeypatch.undo()
-    AdaptiveCube(url, ["deterministic", "kh1_0.4"])._resize(dim, 0)  # what a resume does
+    AdaptiveCube(url, ["deterministic", "kh1_04"])._resize(dim, 0)  # what a resume does
     xr.open_zarr(url, consolidated=False)  # consistent sizes again
     assert cli.run(cfg) == 0
     ref_optimum, ref = small_reference
@@ -560,7 +560,7 @@ def test_the_report_sets_the_answer_beside_a_grid_study_found_beside_it(run, tmp
         "sweep=robust",
         "sweep.stiffness_ratio=[957,1580,2360]",
         "sweep.gap=[0.006,0.011,0.018]",
-        "sweep.cases=[deterministic,kh1_0.4]",
+        "sweep.select=[deterministic,kh1_04]",
         "sweep.samples=8",
         "solver.T=1.0",
         "report=false",
@@ -604,9 +604,9 @@ def test_an_rqmc_study_stopped_at_its_writes_and_damaged_resumes_to_the_same_ans
     assert cli.run(make(*RQMC_SMALL, f"store={ref_url}")) == 0
     ref, ref_optimum = xr.open_zarr(ref_url).load(), _optimum(ref_url)
     assert ref.attrs["sampling"] == "rqmc" and ref.attrs["points_per_replicate"] == 4
-    kh = ref_optimum["kh1_0.4"]
+    kh = ref_optimum["kh1_04"]
     assert kh["paper"] == [2360.0, 0.008] and kh["vs_paper_ci"][0] <= kh["vs_paper"]
-    counts = ref["round_samples"].sel(case="kh1_0.4").values
+    counts = ref["round_samples"].sel(case="kh1_04").values
     assert (counts[counts > 0] % 4 == 0).all()  # whole replicates
 
     original = AdaptiveCube.write_points

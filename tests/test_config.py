@@ -64,7 +64,7 @@ def test_the_main_job_is_the_adaptive_study_with_rqmc_and_the_grid_keeps_the_pap
         sw = grid.sweep
         assert sw.name == "robust" and sw.samples == 100
         assert len(sw.stiffness_ratio) == 13 and len(sw.gap) == 20
-        assert sw.cases == ["deterministic", "ki_ci", "all_0.1", "kh1_0.4"]
+        assert sw.selected == ("deterministic", "ki_ci", "all_01", "kh1_04")
         assert sw.fixed == {"m_c": 0.3, "m_h": 0.5, "eccentricity": 0.01}
     assert make("sweep=robust").sweep.sampler == Sampling("rqmc", 4)
     assert make("sweep=robust", "sweep.sampling=mc").sweep.sampler == PLAIN  # the paper's
@@ -103,7 +103,7 @@ def test_overrides_named_by_the_issue():
         "sweep=robust",
         "sweep.sampling=mc",
         "sweep.samples=7",
-        "sweep.cases=[ki_ci,kh1_0.4]",
+        "sweep.select=[ki_ci,kh1_04]",
         "sweep.seed=3",
         "sweep.c_elec=5.5",
         "store=cubes/x.zarr",
@@ -117,7 +117,7 @@ def test_overrides_named_by_the_issue():
 
     plan = make_plan(cfg.sweep)  # the overrides reach what is computed
     assert plan.shape == (2, 13, 2, 7) and plan.seed == 3
-    assert list(plan.coords["case"]) == ["ki_ci", "kh1_0.4"]
+    assert list(plan.coords["case"]) == ["ki_ci", "kh1_04"]
     assert cfg.spec.T == 2.5 and cfg.store_path() == "cubes/x.zarr"
     assert (cfg.sweep.c_elec, cfg.cluster.n_workers, cfg.overwrite) == (5.5, 2, True)
 
@@ -148,12 +148,12 @@ def test_unknown_sweep_fails_listing_the_options():
         ("sweep.gap=[0.01,-0.002]", r"`sweep.gap\[1\]` must be finite and >= 0 m; got -0.002"),
         ("sweep.stiffness_ratio=[0.0]", r"`sweep.stiffness_ratio\[0\]` must be finite and > 0"),
         ("sweep.samples=0", r"`sweep.samples` must be an integer >= 1; got 0"),
-        ("sweep.cases=[ki_ci,typo]", r"`sweep.cases` must be a case of sweep.case_table"),
+        ("sweep.select=[ki_ci,typo]", r"`sweep.select` must be a case of sweep.cases"),
         ("sweep.c_elec=-1", r"`sweep.c_elec` must be finite and > 0 W"),
         ("sweep.chunks.sample=0", r"`sweep.chunks.sample` must be an integer >= 1"),
         ("+sweep.chunks.bogus=3", r"`sweep.chunks.bogus` must be a chunk size for one of"),
         ("sweep.fixed.m_h=-0.5", r"sweep.fixed.m_h: `m_h` must be finite and > 0 kg"),
-        ("+sweep.fixed.k_i=2e6", r"`sweep.fixed.k_i` must be left to the sweep"),
+        ("+sweep.fixed.k_h1=500", r"`sweep.fixed.k_h1` must be left to the sweep"),
         ("solver.T=-1", r"solver: `T` must be finite and > 0 s"),
         ("solver.rtol=0.5", r"solver: `rtol` must be a number in"),
         ("solver.dt_free=1e-4", r"`solver.dt_free` must be unset for method 'event'"),
@@ -213,7 +213,7 @@ def test_the_hash_resolves_defaults_and_drops_what_does_not_decide_values():
     assert config_hash(make("sweep=smoke", "solver.rtol=1e-5")) == base  # = the default
     assert config_hash(make("sweep=smoke", "solver.rtol=1e-6")) != base
     raw = compose_raw("sweep=smoke")
-    raw["sweep"]["case_table"]["all_0.1"]["delta_ki"] = 0.3  # a case smoke does not select
+    raw["sweep"]["cases"]["all_01"]["k_i"]["cov"] = 0.3  # a case smoke does not select
     assert config_hash(load(raw)) == base
     assert config_hash(make("sweep=smoke", "+sweep.fixed.k_e=0.0533")) == base  # = default
     assert config_hash(make("sweep=smoke", "+sweep.fixed.k_e=0.06")) != base
@@ -249,8 +249,8 @@ def test_the_hash_follows_the_solver_code(monkeypatch):
 
 
 def test_a_coefficient_of_variation_above_one_is_refused():
-    with pytest.raises(ConfigError, match=r"`sweep.case_table.ki_ci.delta_ki` must be <= 1"):
-        make("sweep.case_table.ki_ci.delta_ki=30")
+    with pytest.raises(ConfigError, match=r"`sweep.cases.ki_ci.k_i.cov` must be <= 1"):
+        make("sweep.cases.ki_ci.k_i.cov=30")
 
 
 def test_an_unknown_method_is_named_first():
@@ -283,7 +283,7 @@ def test_a_loaded_configuration_is_read_only():
         (cfg.sweep, "samples", 3),
         (cfg.cluster, "kind", "serial"),
         (cfg, "store", "x.zarr"),
-        (cfg.sweep.case_table["ki_ci"], "delta_ki", 0.5),
+        (cfg.sweep.case_table["ki_ci"], "laws", ()),
     ):
         with pytest.raises(dataclasses.FrozenInstanceError, match=name):
             setattr(obj, name, value)

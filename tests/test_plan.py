@@ -92,8 +92,8 @@ def test_samples_do_not_depend_on_the_block_layout():
 
 
 def test_samples_do_not_depend_on_which_cases_are_selected():
-    both = _parameters_by_run(plan_for("sweep=smoke", "sweep.cases=[ki_ci,kh1_0.4]"))
-    alone = _parameters_by_run(plan_for("sweep=smoke", "sweep.cases=[kh1_0.4]"))
+    both = _parameters_by_run(plan_for("sweep=smoke", "sweep.select=[ki_ci,kh1_04]"))
+    alone = _parameters_by_run(plan_for("sweep=smoke", "sweep.select=[kh1_04]"))
     assert {k[1:]: v for k, v in both.items() if k[0] == 1} == {k[1:]: v for k, v in alone.items()}
 
 
@@ -101,7 +101,7 @@ def test_common_random_numbers_share_standardised_draws_across_designs():
     plan = plan_for("sweep=smoke")
     runs = _parameters_by_run(plan)
     ratios = plan.coords["stiffness_ratio"]
-    case = list(plan.coords["case"]).index("kh1_0.4")
+    case = list(plan.coords["case"]).index("kh1_04")
     for s in range(8):
         at = [(k, runs[(case, k, gi, s)]) for k in range(3) for gi in range(3)]
         g = [r[0] / (ratios[k] * 0.5) for k, r in at]  # K_h1's standardised draw
@@ -152,7 +152,7 @@ def test_draws_are_reproducible_and_keyed():
         ("sweep=sensitivity",),
         ("sweep=robust",),
         ("sweep=robust", "sweep.sampling=mc", "sweep.samples=7", "sweep.chunks.sample=3"),
-        ("sweep=smoke", "sweep.cases=[deterministic]", "sweep.chunks.gap=2"),
+        ("sweep=smoke", "sweep.select=[deterministic]", "sweep.chunks.gap=2"),
         ("sweep=sensitivity", "sweep.chunks.eccentricity=7", "sweep.chunks.mass_ratio=3"),
         ("sweep=robust", "sweep.samples=300", "sweep.chunks.case=4"),
         ("sweep=robust", "sweep.samples=300", "sweep.chunks.case=2"),

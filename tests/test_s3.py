@@ -216,7 +216,7 @@ def test_an_adaptive_driver_that_loses_its_lease_stops_at_its_next_write(s3_env,
 
     url = f"s3://{bucket}/a.zarr"
     short = {**s3_env, "VIBRO_RDO_LEASE_SECONDS": "3"}
-    study = [*SMALL, "sweep.cases=[kh1_0.4]", "sweep.max_runs=300", "cluster=serial"]
+    study = [*SMALL, "sweep.select=[kh1_04]", "sweep.max_runs=300", "cluster=serial"]
     argv = [sys.executable, "-m", "pipeline", *study, f"store={url}"]
     first = subprocess.Popen(
         argv, env=short, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE

@@ -11,29 +11,29 @@ from scipy import stats
 from test_config import make
 from test_pipeline import QUICK, assert_same_cube
 
-from pipeline.config import Case, ConfigError
+from pipeline.config import ConfigError
 from pipeline.plan import block_runs
 from pipeline.provenance import config_hash
-from pipeline.sampling import PLAIN, VARIABLES, Sampling, draws, standard_draws
+from pipeline.sampling import PLAIN, VARIABLES, Sampling, Uncertainty, draws, standard_draws
 from pipeline.studies import make_plan
 
-KH1 = Case(0.1, 0.1, 0.4)
+KH1 = Uncertainty.paper(0.1, 0.1, 0.4)
 
 
 def test_plain_draws_are_the_per_variable_draws_of_before():
     samples = np.arange(7, 40)
-    got = draws(PLAIN, 20100, "kh1_0.4", KH1, samples)
+    got = draws(PLAIN, 20100, "kh1_04", KH1, samples)
     for v in VARIABLES:
-        want = standard_draws(20100, "kh1_0.4", v, KH1.delta(v), samples)
+        want = standard_draws(20100, "kh1_04", v, KH1.delta(v), samples)
         assert np.array_equal(got[v], want), v
 
 
 @pytest.mark.parametrize("design", [None, np.arange(3)[None, :]])
 def test_an_rqmc_sample_is_the_same_whatever_else_is_drawn_with_it(design):
     rq = Sampling("rqmc", 16)
-    every = draws(rq, 5, "kh1_0.4", KH1, np.arange(64)[:, None], design)
+    every = draws(rq, 5, "kh1_04", KH1, np.arange(64)[:, None], design)
     some = np.array([50, 3, 17, 16, 63])[:, None]
-    part = draws(rq, 5, "kh1_0.4", KH1, some, design)
+    part = draws(rq, 5, "kh1_04", KH1, some, design)
     for v in VARIABLES:
         assert np.array_equal(part[v], every[v][some[:, 0]]), v
 
@@ -43,7 +43,7 @@ def test_each_replicate_is_a_scrambled_net_stratified_in_every_variable():
     each coordinate; the Gamma CDF maps the draws back to those points."""
     m = 32
     rq = Sampling("rqmc", m)
-    g = draws(rq, 11, "kh1_0.4", KH1, np.arange(4 * m))
+    g = draws(rq, 11, "kh1_04", KH1, np.arange(4 * m))
     for v in VARIABLES:
         d = KH1.delta(v)
         u = stats.gamma.cdf(g[v], 1.0 / d**2, scale=d**2)
@@ -57,8 +57,8 @@ def test_each_replicate_is_a_scrambled_net_stratified_in_every_variable():
 
 def test_replicate_means_are_unbiased_and_far_less_variable_than_plain_means():
     m, R = 16, 400
-    rq = draws(Sampling("rqmc", m), 3, "kh1_0.4", KH1, np.arange(m * R))
-    mc = draws(PLAIN, 3, "kh1_0.4", KH1, np.arange(m * R))
+    rq = draws(Sampling("rqmc", m), 3, "kh1_04", KH1, np.arange(m * R))
+    mc = draws(PLAIN, 3, "kh1_04", KH1, np.arange(m * R))
     for v in VARIABLES:
         means = rq[v].reshape(R, m).mean(axis=1)
         se = means.std(ddof=1) / np.sqrt(R)
@@ -68,7 +68,7 @@ def test_replicate_means_are_unbiased_and_far_less_variable_than_plain_means():
 
 
 def test_a_case_without_uncertainty_draws_ones():
-    g = draws(Sampling("rqmc", 8), 0, "deterministic", Case(), np.arange(16))
+    g = draws(Sampling("rqmc", 8), 0, "deterministic", Uncertainty(), np.arange(16))
     assert all(np.array_equal(g[v], np.ones(16)) for v in VARIABLES)
 
 
@@ -145,7 +145,7 @@ def _known_mean_cube(
     skewed 1000 max(G_kh1 - 1, 0)."""
     d = KH1.delta("k_h1")
     a, theta = 1.0 / d**2, d**2
-    g = draws(sampling, 7, "kh1_0.4", KH1, np.arange(n)[None, :], np.arange(replications)[:, None])
+    g = draws(sampling, 7, "kh1_04", KH1, np.arange(n)[None, :], np.arange(replications)[:, None])
     if kinked:
         exact = 1000 * (stats.gamma.sf(1, a + 1, scale=theta) - stats.gamma.sf(1, a, scale=theta))
         imp = 1000 * np.maximum(g["k_h1"] - 1, 0)
@@ -159,11 +159,11 @@ def _known_mean_cube(
             "status": (("case", "stiffness_ratio", "gap", "sample"), np.zeros(shape, np.int8)),
         },
         coords={
-            "case": ["kh1_0.4"],
+            "case": ["kh1_04"],
             "stiffness_ratio": np.arange(replications, dtype=float),
             "gap": [0.01],
             "sample": np.arange(n),
-            "delta_kh1": ("case", [d]),
+            "cov_k_h1": ("case", [d]),
         },
         attrs={"points_per_replicate": sampling.points},
     )
@@ -223,10 +223,10 @@ def test_an_rqmc_cube_resumes_to_the_same_cube_after_a_stop_and_lost_chunks(
     ref = xr.open_zarr(tmp_path / "ref.zarr").load()
     assert ref.attrs["sampling"] == "rqmc" and ref.attrs["points_per_replicate"] == 4
     st = robust_statistics(ref)
-    assert set(st["n_units"].sel(case="kh1_0.4").values.ravel()) == {2}  # 8 samples, 2 nets
+    assert set(st["n_units"].sel(case="kh1_04").values.ravel()) == {2}  # 8 samples, 2 nets
     # the stored draws are the sampling's, sample by sample
-    want = draws(Sampling("rqmc", 4), 20100, "kh1_0.4", KH1, np.arange(8))["k_i"]
-    np.testing.assert_array_equal(ref["k_i"].sel(case="kh1_0.4").values[0, 0], want * 1e6)
+    want = draws(Sampling("rqmc", 4), 20100, "kh1_04", KH1, np.arange(8))["k_i"]
+    np.testing.assert_array_equal(ref["k_i"].sel(case="kh1_04").values[0, 0], want * 1e6)
 
     original, calls = store.write_block, {"n": 0}
 

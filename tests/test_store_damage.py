@@ -269,7 +269,7 @@ def test_the_adaptive_studys_sampled_inputs_are_the_grid_plans(adaptive_referenc
     cfg = make(
         "sweep=robust",
         "sweep.sampling=mc",
-        "sweep.cases=[deterministic,kh1_0.4]",
+        "sweep.select=[deterministic,kh1_04]",
         f"sweep.stiffness_ratio=[{','.join(map(repr, ratios))}]",
         f"sweep.gap=[{','.join(map(repr, gaps))}]",
         f"sweep.samples={n}",

@@ -13,12 +13,13 @@ stiffness_ratio: [703, 826, 957, 1100, 1250, 1410, 1580, 1760, 1950, 2360, 2810,
 gap: [0.0, 0.002, 0.004, 0.005, 0.006, 0.007, 0.008, 0.009, 0.010, 0.011, 0.012, 0.013, 0.014,
       0.016, 0.018, 0.020, 0.024, 0.028, 0.033, 0.038]  # g, m
 box: {}                 # {stiffness_ratio: [lo, hi], gap: [lo, hi]}; default: the grid's range
-cases: [deterministic, ki_ci, all_0.1, kh1_0.4]
-case_table:  # coefficients of variation of the Gamma variables K_i, C_i, K_h1
-  deterministic: {delta_ki: 0.0, delta_ci: 0.0, delta_kh1: 0.0}
-  ki_ci: {delta_ki: 0.1, delta_ci: 0.1, delta_kh1: 0.0}
-  all_0.1: {delta_ki: 0.1, delta_ci: 0.1, delta_kh1: 0.1}
-  kh1_0.4: {delta_ki: 0.1, delta_ci: 0.1, delta_kh1: 0.4}
+cases:  # name: {field: {law, cov}}: the paper's four, of Gamma K_i, C_i and K_h1 (MODEL.md section 7)
+  deterministic: {}
+  ki_ci: {k_i: {cov: 0.1}, c_i: {cov: 0.1}}
+  all_01: {k_i: {cov: 0.1}, c_i: {cov: 0.1}, k_h1: {cov: 0.1}}   # the paper's all_0.1
+  kh1_04: {k_i: {cov: 0.1}, c_i: {cov: 0.1}, k_h1: {cov: 0.4}}   # the paper's kh1_0.4
+uncertain: {}  # {field: {law, cov}}: laws every case has as well (a case's own win)
+select: null  # the cases computed, in order (null: every case above)
 seed: 20100             # the same keyed samples as sweep=robust: sample s is the same draw
 sampling: rqmc          # replicates of scrambled Sobol nets (mc: plain draws, each sample a unit)
 points: 8               # rqmc: the points of a replicate, a power of 2 (docs/MODEL.md section 7)

@@ -6,7 +6,7 @@ defaults:
 name: smoke
 stiffness_ratio: [957, 1580, 2360]
 gap: [0.006, 0.011, 0.018]
-cases: [deterministic, ki_ci, kh1_0.4]
+select: [deterministic, ki_ci, kh1_04]
 samples: 8
 sampling: mc   # plain draws: its few samples need not come in whole replicates
 chunks: {case: 1, stiffness_ratio: 1, gap: 3, sample: 8}

@@ -26,7 +26,7 @@ from .base import StoreError, _fs, exists, root_attrs
 from .grid import Damage, _chunk_sizes, files, remove, why_unreadable
 from .lifecycle import check_same, half_made, remove_cube
 from .lock import check_lease
-from .schema import RESULTS, SAMPLED, _codecs, provenance, variable_attrs
+from .schema import RESULTS, _codecs, case_coords, provenance, sampled_variables, variable_attrs
 
 # The procedure and its cases (pipeline.adaptive's Procedure and CaseRun) reach the cube as objects:
 # the store sits below the study in the layers, and reads only their fields.
@@ -36,7 +36,6 @@ LEFT_MEANINGS = "in_play beaten infeasible failed"
 Key = tuple[int, int]  # a design: its indices on the finest lattice
 
 
-DATA = RESULTS + SAMPLED  # (case, design, sample), status written last
 DESIGN_COORDS = (
     ("stiffness_ratio", "float64", np.nan, "rad^2/s^2", "k_h1 / m_h (design)"),
     ("gap", "float64", np.nan, "m", "barrier gap g (design)"),
@@ -66,14 +65,27 @@ ROUNDS = (  # (case, round)
 )
 CHUNK_ROUNDS = 64
 GROWING = ("design", "sample", "round")  # the dimensions the rounds append to
-# Arrays written together; each dimension's coordinate is a group of its own.
-GROUPS = (
-    tuple(v.name for v in DATA),
-    tuple(d[0] for d in DESIGN_COORDS),
-    tuple(d[0] for d in DECISIONS),
-    tuple(d[0] for d in ROUNDS),
-    *((d,) for d in GROWING),
-)
+
+
+def data_of(sampled) -> tuple:
+    """The (case, design, sample) arrays of a cube that stores these sampled inputs: the
+    results, then the inputs (status written last)."""
+    return RESULTS + sampled_variables(sampled)
+
+
+def groups(sampled) -> tuple[tuple[str, ...], ...]:
+    """Arrays written together; each dimension's coordinate is a group of its own."""
+    return (
+        tuple(v.name for v in data_of(sampled)),
+        tuple(d[0] for d in DESIGN_COORDS),
+        tuple(d[0] for d in DECISIONS),
+        tuple(d[0] for d in ROUNDS),
+        *((d,) for d in GROWING),
+    )
+
+
+def _sampled(root) -> tuple[str, ...]:
+    return tuple(root.attrs.get("sampled", ("k_h1", "k_i", "c_i")))
 
 
 def torn(root) -> list[str]:
@@ -96,7 +108,7 @@ def scan(url: str, root) -> list[Damage]:
     lack (missing), and every one that does not decode (a checksum that fails, a chunk
     cut short).  One listing per array, and one read per chunk."""
     damage: list[Damage] = []
-    for group in GROUPS:
+    for group in groups(_sampled(root)):
         listed = {name: _chunk_sizes(url, name) for name in group}
         every = set().union(*listed.values())
         for name in group:
@@ -171,7 +183,7 @@ class AdaptiveCube:
         damage = scan(self.url, self.root)
         if damage:
             fs, path = _fs(self.url)
-            group_of = {name: g for g in GROUPS for name in g}
+            group_of = {name: g for g in groups(_sampled(self.root)) for name in g}
             for d in damage:
                 name, key = d.file.split("/", 1)
                 for other in group_of[name]:
@@ -228,18 +240,15 @@ class AdaptiveCube:
             ),
             "round": xr.Variable("round", np.arange(0, dtype=np.int64), {"long_name": "round"}),
         }
-        for key in ("delta_ki", "delta_ci", "delta_kh1"):
-            coords[key] = xr.Variable(
-                "case",
-                [getattr(c, key) for _, c in study.cases],
-                {"units": "1", "long_name": f"coefficient of variation {key[6:]}"},
-            )
+        laws = case_coords(study.cases, study.sampled)
+        for key, (values, attrs) in laws.items():
+            coords[key] = xr.Variable("case", values, attrs)
         codecs = {"compressors": _codecs()}  # each chunk compressed, then checksummed
         enc: dict[str, Any] = {
             "design": {"chunks": (chunk_d,), **codecs},
             "sample": {"chunks": (chunk_s,), **codecs},
             "round": {"chunks": (CHUNK_ROUNDS,), **codecs},
-            **{key: codecs for key in ("delta_ki", "delta_ci", "delta_kh1")},
+            **{key: codecs for key in laws},
         }
         for name, dtype, fill, units, long in DESIGN_COORDS:
             coords[name] = xr.Variable(
@@ -247,7 +256,7 @@ class AdaptiveCube:
             )
             enc[name] = {"chunks": (chunk_d,), "fill_value": fill, **codecs}
         data = {}
-        for v in DATA:
+        for v in data_of(study.sampled):
             data[v.name] = xr.Variable(
                 ("case", "design", "sample"), np.zeros((nc, 0, 0), v.dtype), variable_attrs(v)
             )
@@ -268,6 +277,7 @@ class AdaptiveCube:
             "alpha": study.alpha,
             "rounds_max": len(study.schedule),
             "events": "{}",
+            "sampled": list(study.sampled),
         }
         ds = xr.Dataset(data, coords, attrs)
         ds.to_zarr(url, mode="w", consolidated=False, zarr_format=3, encoding=enc)
@@ -331,7 +341,7 @@ class AdaptiveCube:
         """Store runs at (case, design, sample) points: every variable, the status last (a
         run is stored once its status is)."""
         check_lease(self.url)  # a run that lost its store's lease stops here
-        order = [v.name for v in DATA if v.name != "status"] + ["status"]
+        order = [v.name for v in data_of(_sampled(self.root)) if v.name != "status"] + ["status"]
         for name in order:
             arr = self._array(name)
             arr.set_coordinate_selection(where, np.asarray(values[name], dtype=arr.dtype))

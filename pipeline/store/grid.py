@@ -38,11 +38,12 @@ from .lock import check_lease
 from .schema import (
     COORD_ATTRS,
     RESULTS,
-    SAMPLED,
     Variable,
     _codecs,
+    case_coords,
     check_format,
     provenance,
+    sampled_variables,
     variable_attrs,
 )
 
@@ -75,7 +76,7 @@ class Opened:
 
 def variables(plan: Plan) -> tuple[Variable, ...]:
     """The cube's variables: the results, and the sampled inputs the plan stores."""
-    return RESULTS + tuple(v for v in SAMPLED if v.name in plan.sampled)
+    return RESULTS + sampled_variables(plan.sampled)
 
 
 def template(plan: Plan, cfg: Config):
@@ -106,12 +107,8 @@ def coordinates(plan: Plan) -> dict[str, Any]:
         units, long_name = COORD_ATTRS[d]
         coords[d] = xr.Variable(d, plan.coords[d], {"units": units, "long_name": long_name})
     if plan.cases:
-        for key in CASE_COORDS[:3]:
-            coords[key] = xr.Variable(
-                "case",
-                [getattr(case, key) for _, case in plan.cases],
-                {"units": "1", "long_name": f"coefficient of variation {key[6:]}"},
-            )
+        for key, (values, attrs) in case_coords(plan.cases, plan.sampled).items():
+            coords[key] = xr.Variable("case", values, attrs)
         coords["n_computed"] = xr.Variable(
             "case",
             [plan.computed_samples(c) for c in plan.coords["case"]],
@@ -261,13 +258,12 @@ def verify(url: str, plan: Plan, record: Record) -> list[Damage]:
     return damage
 
 
-# The coordinates along the cases of a cube that has them (besides the dimensions).
-CASE_COORDS = ("delta_ki", "delta_ci", "delta_kh1", "n_computed")
-
-
 def coordinate_names(plan: Plan) -> tuple[str, ...]:
-    """The cube's coordinate arrays (their metadata is checked too)."""
-    return plan.dims + (CASE_COORDS if plan.cases else ())
+    """The cube's coordinate arrays (their metadata is checked too): the dimensions', and
+    along the cases each sampled field's law and the samples computed."""
+    if not plan.cases:
+        return plan.dims
+    return plan.dims + tuple(case_coords(plan.cases, plan.sampled)) + ("n_computed",)
 
 
 def _check_metadata(url: str, plan: Plan, name: str, coordinate: bool = False) -> None:

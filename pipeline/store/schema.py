@@ -15,8 +15,9 @@ from .. import provenance as prov
 from ..config import Config
 from .base import FAMILY, StoreError, root_attrs
 
-# v3: the format names the kind of cube; every chunk of every kind checksummed
-VERSION = "v3"
+# v4: each case's laws as cov_<field> and law_<field> (v3: the kind in the format, every
+# chunk checksummed)
+VERSION = "v4"
 
 
 def format_of(kind: str) -> str:
@@ -45,11 +46,46 @@ RESULTS = (
 )
 
 
-SAMPLED = (
-    Variable("k_h1", "float64", np.nan, "N/m", "sampled hammer suspension stiffness K_h1"),
-    Variable("k_i", "float64", np.nan, "N/m", "sampled barrier stiffness K_i"),
-    Variable("c_i", "float64", np.nan, "N s/m", "sampled barrier damping C_i"),
-)
+# The sampled inputs' long names; any other field's is its solver.Parameters name
+_SAMPLED_NAMES = {
+    "k_h1": "hammer suspension stiffness K_h1",
+    "k_i": "barrier stiffness K_i",
+    "c_i": "barrier damping C_i",
+    "r": "armature resistance R",
+    "k_e": "motor constant K_e",
+    "c_ext": "cart-rail viscous friction c_ext",
+    "m_h": "hammer mass m_h",
+    "m_c": "cart mass m_c",
+}
+
+
+def sampled_variable(name: str) -> Variable:
+    """The stored sampled input ``name`` (a ``solver.Parameters`` field), in its SI unit."""
+    long = _SAMPLED_NAMES.get(name, name)
+    return Variable(name, "float64", np.nan, solver.UNITS[name], f"sampled {long}")
+
+
+def sampled_variables(names) -> tuple[Variable, ...]:
+    return tuple(sampled_variable(n) for n in names)
+
+
+SAMPLED = sampled_variables(("k_h1", "k_i", "c_i"))  # the paper's
+
+
+def case_coords(cases, fields) -> dict[str, tuple[Any, dict[str, str]]]:
+    """The coordinates along the case axis that say each case's law of each sampled field:
+    ``cov_<field>`` (0: at its nominal value) and ``law_<field>``."""
+    out: dict[str, tuple[Any, dict[str, str]]] = {}
+    for f in fields:
+        out[f"cov_{f}"] = (
+            [float(u.law(f).cov) for _, u in cases],
+            {"units": "1", "long_name": f"coefficient of variation of {f} (0: its nominal)"},
+        )
+        out[f"law_{f}"] = (  # Zarr v3 variable-length UTF-8, as the case names
+            np.asarray([u.law(f).law if u.law(f).random else "constant" for _, u in cases], object),
+            {"long_name": f"law of {f} (docs/MODEL.md section 7)"},
+        )
+    return out
 
 
 COORD_ATTRS = {

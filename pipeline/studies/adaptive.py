@@ -17,7 +17,7 @@ from ..cluster import ClusterError
 from ..config import AdaptiveSweep, Config
 from ..execute import StoreWriteFailed
 from ..job import BlocksFailed, Interrupted, Progress, check_report_dir, say, write_report
-from .base import Study, companion, study_executor
+from .base import Study, cases_line, companion, study_executor
 
 
 class AdaptiveStudy(Study):
@@ -62,6 +62,7 @@ class AdaptiveStudy(Study):
                     f"{procedure.max_runs} runs per case, a schedule of {len(procedure.schedule)} "
                     "steps"
                 )
+                print(cases_line(procedure.cases))
                 sys.stdout.flush()
                 runs = adaptive.Runs(
                     procedure,

@@ -73,6 +73,14 @@ class OnDemand:
         return self._executor.map(fn, items, **options)
 
 
+def cases_line(cases) -> str:
+    """What each case draws, for the plan's lines: ``cases: deterministic (no uncertain
+    field); kh1_04 (k_i gamma 0.1, c_i gamma 0.1, k_h1 gamma 0.4)``."""
+    return "cases: " + "; ".join(
+        f"{name} ({u.describe() if u.random else 'no uncertain field'})" for name, u in cases
+    )
+
+
 def study_executor(
     stack: contextlib.ExitStack, cluster: ClusterConf, *, resumes: bool, method: str | None = None
 ) -> Executor | OnDemand:

@@ -28,7 +28,7 @@ from ..job import (
     write_report,
 )
 from ..plan import Plan
-from .base import Study, study_executor
+from .base import Study, cases_line, study_executor
 
 
 class GridStudy(Study):
@@ -137,6 +137,8 @@ def announce(opened: store.Opened, plan: Plan) -> list:
         f"plan: {plan.kind} cube {dict(zip(plan.dims, plan.shape, strict=True))}, "
         f"{len(plan.blocks)} blocks, {plan.n_runs} runs"
     )
+    if plan.cases:
+        print(cases_line(plan.cases))
     print(
         f"found {len(plan.blocks) - len(todo)} of {len(plan.blocks)} blocks done "
         f"({runs_done} runs); computing {len(todo)} blocks ({sum(b.n_runs for b in todo)} runs)"
