@@ -66,6 +66,8 @@ def run(cfg: Config) -> int:
             return print_job_script(cfg)
         if cfg.action == "report":
             return report_only(cfg)
+        if cfg.action == "export":
+            return export_only(cfg)
         return study_of(cfg.sweep).run(cfg)
     except tuple(EXIT_CODES) as exc:
         return exit_code(exc)
@@ -79,18 +81,51 @@ def print_job_script(cfg: Config) -> int:
     return 0
 
 
-def report_only(cfg: Config) -> int:
-    """``action=report``: the report of the cube at ``store``, by the study that made it
-    (whatever the command's sweep), once its chunks are found as written."""
+def finished_cube(cfg: Config, what: str):
+    """The cube at ``store`` and the study that made it (whatever the command's sweep),
+    once its chunks are found as written; ``what``: what would be done with it."""
     url = store.normalize(cfg.store_path())
     if not store.exists(url):
         raise ConfigError(f"`store` {url!r} does not exist; run the sweep first")
     if not str(store.root_attrs(url).get("format", "")).startswith(store.FAMILY):
         raise store.StoreError(
-            f"`store` {url!r} is not a cube made by this pipeline; there is nothing to report"
+            f"`store` {url!r} is not a cube made by this pipeline; there is nothing to {what}"
         )
     study = study_of_cube(url)
     study.check(url)
+    return url, study
+
+
+def export_only(cfg: Config) -> int:
+    """``action=export``: the cube at ``store`` as a table, one row per run computed
+    (pipeline/export.py), at ``export_path`` or beside the store."""
+    from pathlib import Path
+
+    from . import export
+
+    url, study = finished_cube(cfg, "export")
+    path = cfg.export_path or export.default_path(url, cfg.format)
+    if "://" in str(path):
+        raise ConfigError(
+            f"`export_path` must be a local file (an export is written here); got {path!r}"
+        )
+    if Path(path).expanduser().is_dir():
+        raise ConfigError(f"`export_path` must name a file, not a directory; got {path!r}")
+    try:
+        with study.reading(url):
+            rows, columns = export.write(export.open_cube(url), Path(path).expanduser(), cfg.format)
+    except OSError as exc:
+        raise ConfigError(
+            f"`export_path` {path!r} cannot be written ({exc.strerror or exc})"
+        ) from None
+    print(f"export: {path} ({rows} rows, {columns} columns)")
+    return 0
+
+
+def report_only(cfg: Config) -> int:
+    """``action=report``: the report of the cube at ``store``, by the study that made it
+    (whatever the command's sweep), once its chunks are found as written."""
+    url, study = finished_cube(cfg, "report")
     check_report_dir(url, cfg)
     with study.reading(url):
         study.summarise(url)

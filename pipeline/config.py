@@ -32,7 +32,8 @@ from .sampling import ALIASES, LAWS, NOT_UNCERTAIN, PLAIN, Law, Sampling, Uncert
 from .sampling import SCHEMES as SAMPLINGS
 
 CLUSTER_KINDS = ("local", "address", "slurm", "serial")
-ACTIONS = ("run", "report")
+ACTIONS = ("run", "report", "export")
+EXPORT_FORMATS = ("csv", "parquet")  # action=export (pipeline/export.py)
 DESIGN_AXES = ("stiffness_ratio", "gap")
 ADAPTIVE_SETTINGS = (
     "indifference",
@@ -905,15 +906,29 @@ class Config(_ReadOnly):
     store: str | None = None  # local path or fsspec URL; null -> results/<sweep>-<hash>.zarr
     overwrite: bool = False
     progress: bool = True
-    action: str = "run"  # run | report
+    action: str = "run"  # run | report | export
     report: bool = True  # the main job writes a report at its end
     report_dir: str | None = None
+    format: str = "csv"  # action=export: csv | parquet
+    export_path: str | None = None  # action=export: null -> beside the store, as <store>.<format>
 
     def __post_init__(self) -> None:
         if self.action not in ACTIONS:
             _fail("action", self.action, f"one of {', '.join(ACTIONS)}")
         _path("store", self.store)
         _path("report_dir", self.report_dir)
+        if self.format not in EXPORT_FORMATS:
+            _fail("format", self.format, f"one of {', '.join(EXPORT_FORMATS)}")
+        if self.action == "export" and self.format == "parquet":
+            import importlib.util
+
+            if importlib.util.find_spec("pyarrow") is None:
+                _fail(
+                    "format",
+                    self.format,
+                    "csv without pyarrow (parquet needs it: pip install -e '.[parquet]')",
+                )
+        _path("export_path", self.export_path)
         _ = self.spec  # resolved once, here
         # the steps no run of the sweep can take: its parameters, at its softest suspension
         # (the longest period, so the most lenient bound on T)

@@ -45,7 +45,8 @@ PIPELINE = {
         "report",
         "store",
     },
-    "cli": {"cluster", "config", "execute", "job", "store", "studies"},
+    "export": set(),
+    "cli": {"cluster", "config", "execute", "export", "job", "store", "studies"},
     "__main__": {"config", "cli"},
     "__init__": set(),
 }
@@ -58,6 +59,7 @@ PIPELINE_FORBIDDEN = {
     "provenance": HEAVY | CONFIGURATION,
     "config": HEAVY,  # hydra only inside register(): see the next test
     "analysis": {"solver", "dask", "distributed", "zarr", "matplotlib", "hydra", "omegaconf"},
+    "export": {"dask", "distributed", "matplotlib", "hydra", "omegaconf"},
     "reproduction": {"solver", "dask", "distributed", "hydra", "omegaconf"},
 }
 

@@ -1,0 +1,147 @@
+"""``action=export`` (pipeline/export.py): one row per run computed, in the figures' units,
+from a real cube; and the recipes of docs/API.md, run as they are written."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+from test_pipeline import QUICK, run_pipeline
+
+from pipeline.export import column_name, table
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL_CASE = ["sweep.cases.mine.r.law=uniform", "sweep.cases.mine.r.cov=0.1"]
+
+
+@pytest.fixture(scope="module")
+def cube(tmp_path_factory) -> Path:
+    """The smoke study with a case of one's own: deterministic, ki_ci and kh1_04 and mine,
+    4 samples, 9 designs (the deterministic case computes one sample per design)."""
+    store = tmp_path_factory.mktemp("export") / "smoke.zarr"
+    out = run_pipeline(
+        *QUICK,
+        "cluster=serial",
+        f"store={store}",
+        *SMALL_CASE,
+        "sweep.select=[deterministic,ki_ci,kh1_04,mine]",
+    )
+    assert out.returncode == 0, out.stderr
+    return store
+
+
+def test_the_export_has_one_row_per_run_in_the_figures_units(cube, tmp_path):
+    out = run_pipeline("action=export", f"store={cube}", "format=csv", timeout=120)
+    assert out.returncode == 0, out.stderr
+    path = cube.with_suffix(".csv")
+    assert f"export: {path} (117 rows" in out.stdout  # 9 designs x (1 + 3 x 4 samples)
+    import pandas as pd
+
+    df = pd.read_csv(path)
+    ds = xr.open_zarr(cube)
+    assert len(df) == int((ds.status >= 0).sum()) == 9 * (1 + 3 * 4)
+    assert df.groupby("case").size().to_dict() == {
+        "deterministic": 9,
+        "ki_ci": 36,
+        "kh1_04": 36,
+        "mine": 36,
+    }
+    # no unrun slot, and no empty cell: every run has every column
+    assert not df.isna().any().any()
+    assert set(df["status"]) <= {"ok"} and df["sample"].max() == 3
+    # the design in its user units (k_h1/m_h, g in mm), the sampled inputs in SI
+    assert sorted(df["gap_mm"].unique()) == pytest.approx([6.0, 11.0, 18.0])
+    assert sorted(df["stiffness_ratio_rad2_per_s2"].unique()) == [957, 1580, 2360]
+    assert {"k_h1_N_per_m", "k_i_N_per_m", "c_i_Ns_per_m", "r_ohm", "pi_imp_W"} <= set(df)
+    assert "max_penetration_mm" in df and (df["max_penetration_mm"] < 5).all()
+    det = df[df.case == "deterministic"]
+    assert (det["k_h1_N_per_m"] == det["stiffness_ratio_rad2_per_s2"] * 0.5).all()
+    mine = df[df.case == "mine"]
+    assert mine["r_ohm"].nunique() == 4 and (mine["k_i_N_per_m"] == 1e6).all()
+    a, b = 0.307 * (1 - 0.1 * 3**0.5), 0.307 * (1 + 0.1 * 3**0.5)
+    assert mine["r_ohm"].between(a, b).all()
+    # the values are the cube's: one run, looked up by its coordinates
+    row = df[(df.case == "kh1_04") & (df.gap_mm == 11.0) & (df["sample"] == 2)].iloc[0]
+    want = ds.pi_imp.sel(
+        case="kh1_04", gap=0.011, stiffness_ratio=row["stiffness_ratio_rad2_per_s2"], sample=2
+    )
+    assert row["pi_imp_W"] == pytest.approx(float(want), rel=1e-12)
+
+
+def test_parquet_holds_the_same_table_with_its_types(cube, tmp_path):
+    path = tmp_path / "out" / "t.parquet"
+    out = run_pipeline(
+        "action=export", f"store={cube}", "format=parquet", f"export_path={path}", timeout=120
+    )
+    assert out.returncode == 0, out.stderr
+    import pandas as pd
+
+    got = pd.read_parquet(path)
+    want = table(xr.open_zarr(cube))
+    pd.testing.assert_frame_equal(got, want)
+    assert got["n_imp"].dtype == np.int32 and got["status"].dtype.name == "category"
+
+
+def test_a_bad_format_or_a_missing_store_is_named(cube, tmp_path):
+    out = run_pipeline("action=export", f"store={cube}", "format=xlsx", timeout=60)
+    assert out.returncode == 2
+    assert "`format` must be one of csv, parquet; got 'xlsx'" in out.stderr
+    missing = tmp_path / "none.zarr"
+    out = run_pipeline("action=export", f"store={missing}", timeout=60)
+    assert out.returncode == 2 and "does not exist; run the sweep first" in out.stderr
+    assert not list(tmp_path.iterdir())  # no table, no half-written file
+
+
+def test_column_names_carry_their_units():
+    assert column_name("gap", "m") == "gap_mm"
+    assert column_name("stiffness_ratio", "rad^2/s^2") == "stiffness_ratio_rad2_per_s2"
+    assert column_name("r_h", "1/m^2") == "r_h_per_m2"
+    assert column_name("j_m", "kg m^2") == "j_m_kgm2"
+    assert column_name("n_imp", "1") == "n_imp"
+
+
+def test_the_api_recipes_run_as_written(cube, tmp_path):
+    """Every python block of docs/API.md, in order, in one fresh process, in a directory
+    where results/smoke.zarr is the cube above."""
+    text = (ROOT / "docs" / "API.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    assert len(blocks) >= 4
+    (tmp_path / "results").mkdir()
+    (tmp_path / "results" / "smoke.zarr").symlink_to(cube)
+    script = "\n\n".join(blocks)
+    out = subprocess.run(
+        [sys.executable, "-c", script],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={**__import__("os").environ, "PYTHONPATH": str(ROOT)},
+    )
+    assert out.returncode == 0, out.stderr
+    assert "OK runs" in out.stdout and (tmp_path / "one_design.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize(
+    "where, message",
+    [
+        ("dir", "`export_path` must name a file, not a directory"),
+        ("s3://bucket/t.csv", "`export_path` must be a local file"),
+        ("ro/t.csv", "cannot be written"),
+    ],
+)
+def test_an_export_path_that_cannot_be_written_is_named(cube, tmp_path, where, message):
+    (tmp_path / "dir").mkdir()
+    (tmp_path / "ro").mkdir(mode=0o500)
+    target = where if "://" in where else str(tmp_path / where)
+    if where.startswith("ro/") and os.geteuid() == 0:
+        (tmp_path / "ro").rmdir()
+        (tmp_path / "ro").write_text("a file where a directory should be")
+    out = run_pipeline("action=export", f"store={cube}", f"export_path={target}", timeout=60)
+    assert out.returncode == 2 and message in out.stderr, out.stderr
+    assert "Traceback" not in out.stderr
