@@ -121,7 +121,15 @@ def make_procedure(sweep: AdaptiveSweep) -> Procedure:
         )
     cases = tuple(sweep.selected_cases().items())
     rules = {
-        name: Rule(sweep.indifference, sweep.c_elec, sweep.elec_tolerance, case.random)
+        name: Rule(
+            sweep.indifference,
+            sweep.c_elec,
+            sweep.risk_tolerance if sweep.constraint == "probability" else sweep.elec_tolerance,
+            case.random,
+            sweep.constraint,
+            sweep.risk,
+            sweep.unit,
+        )
         for name, case in cases
     }
     return Procedure(
@@ -473,6 +481,17 @@ class Runs:
         random = dict(self.study.cases)[case].random  # else one exact sample per design
         return unit_means(imp, elec, ok, self.study.sampling.points if random else 1)
 
+    def exceedances(self, case: str, keys: list[Key], counts: list[int]) -> np.ndarray:
+        """Each sample's share of its runs with pi_elec > c_elec, (m, r) as ``matrices``
+        (the probability constraint): 0 or 1 for a plain draw, a replicate's share."""
+        c_elec = self.study.rules[case].c_elec
+        _, elec, ok = stacked(
+            [(self.imp[case, k], self.elec[case, k], self.ok[case, k]) for k in keys], counts
+        )
+        over = np.where(ok, (elec > c_elec).astype(np.float64), np.nan)
+        random = dict(self.study.cases)[case].random
+        return unit_means(over, over, ok, self.study.sampling.points if random else 1)[1]
+
 
 def stacked(rows, counts: list[int]):
     """(pi_imp, pi_elec, ok) rows cut to their counts and stacked, (m, max count) each; the
@@ -545,7 +564,11 @@ def run_rounds(study: Procedure, runs, say=print, on_round=None) -> list[CaseRun
             imp, elec, ok = runs.matrices(c.name, c.in_play, counts)
             levels = np.array([study.level(k) for k in c.in_play])
             feas = np.array([c.feas.get(k, PENDING) for k in c.in_play], dtype=np.int8)
-            a = assess(imp, elec, ok, feas, levels, study.rules[c.name])
+            rule = study.rules[c.name]
+            over = None
+            if rule.constraint == "probability":
+                over = runs.exceedances(c.name, c.in_play, counts)
+            a = assess(imp, elec, ok, feas, levels, rule, over)
             n_in = len(c.in_play)
             _decide(study, c, j, a)
             out = n_in - len(a.survivors)
@@ -592,6 +615,10 @@ class Answer:
     vs_paper: float | None = None
     vs_paper_ci: tuple[float, float] | None = None
     paper_runs: int = 0  # runs of the paper's design beyond those the procedure made
+    # the probability constraint: the answer's share of runs with pi_elec > c_elec and its
+    # 95% binomial interval (None under the mean's)
+    P_elec: float | None = None
+    P_elec_ci: tuple[float, float] | None = None
 
     def pcs_text(self, target: float) -> str:
         """The probability of correct selection as a report gives it, with the digits the
@@ -616,7 +643,7 @@ class Answer:
     def as_dict(self) -> dict[str, Any]:
         """Plain data, for JSON."""
         out = asdict(self)
-        for k in ("J_ci", "E_pi_elec_ci", "paper", "vs_paper_ci"):
+        for k in ("J_ci", "E_pi_elec_ci", "paper", "vs_paper_ci", "P_elec_ci"):
             out[k] = None if out[k] is None else list(out[k])
         out["survivors"] = [list(s) for s in self.survivors]
         return out
@@ -633,6 +660,7 @@ class Answer:
                 "E_pi_elec_ci": pair(d["E_pi_elec_ci"]),
                 "paper": pair(d.get("paper")),
                 "vs_paper_ci": pair(d.get("vs_paper_ci")),
+                "P_elec_ci": pair(d.get("P_elec_ci")),
                 "survivors": tuple(pair(x) for x in d["survivors"]),
             }
         )
@@ -689,6 +717,11 @@ def answer(study: Procedure, c: CaseRun) -> Answer:
         pcs_kind=kind,
         survivors=tuple(study.lattice.coords(s) for s in surv if s != lead),
         within=within,
+        **(
+            {"P_elec": a.P_elec, "P_elec_ci": (a.P_ci[0], a.P_ci[1])}
+            if math.isfinite(a.P_elec)
+            else {}
+        ),
     )
 
 
@@ -731,7 +764,7 @@ def answers_beside(
 
 def print_answer(optimum: dict[str, Answer], sweep: AdaptiveSweep) -> None:
     print(
-        f"adaptive optimum per case, E{{pi_elec}} <= {sweep.c_elec:g} W, delta "
+        f"adaptive optimum per case, {sweep.bound}, delta "
         f"{sweep.indifference:g} W, target PCS {sweep.pcs:g}:"
     )
     for case, o in optimum.items():
@@ -742,7 +775,14 @@ def print_answer(optimum: dict[str, Answer], sweep: AdaptiveSweep) -> None:
         print(
             f"  {case}: ({o.stiffness_ratio:.6g}, {o.gap:.6g}); J {o.J:.1f} W "
             f"[{o.J_ci[0]:.1f}, {o.J_ci[1]:.1f}], E{{pi_elec}} {o.E_pi_elec:.3f} W "
-            f"[{o.E_pi_elec_ci[0]:.3f}, {o.E_pi_elec_ci[1]:.3f}]; PCS {o.pcs_text(sweep.pcs)}"
+            f"[{o.E_pi_elec_ci[0]:.3f}, {o.E_pi_elec_ci[1]:.3f}]"
+            + (
+                ""
+                if o.P_elec is None or o.P_elec_ci is None
+                else f", P(pi_elec > {sweep.c_elec:g} W) {o.P_elec:.3f} "
+                f"[{o.P_elec_ci[0]:.3f}, {o.P_elec_ci[1]:.3f}]"
+            )
+            + f"; PCS {o.pcs_text(sweep.pcs)}"
             f" ({OUTCOMES[o.outcome]}); {o.runs} runs (a grid study "
             f"of the grid: {sweep.grid_runs(case)}); not separated within delta: "
             f"{rivals}"

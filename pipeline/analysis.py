@@ -51,6 +51,49 @@ NAN = float("nan")
 
 
 @dataclass(frozen=True)
+class Bound:
+    """The bound on the electric power a design must meet: E{pi_elec} <= c_elec (``mean``)
+    or P(pi_elec > c_elec) <= risk (``probability``, a chance constraint)."""
+
+    c_elec: float  # W
+    constraint: str = "mean"
+    risk: float = 0.05
+
+    @classmethod
+    def of(cls, bound: Bound | float) -> Bound:
+        """A number is the bound on the mean (W)."""
+        return bound if isinstance(bound, Bound) else cls(float(bound))
+
+    @property
+    def chance(self) -> bool:
+        return self.constraint == "probability"
+
+    @property
+    def limit(self) -> float:
+        """What the bounded statistic is held to: c_elec (W), or the risk."""
+        return self.risk if self.chance else self.c_elec
+
+    @property
+    def statistic(self) -> str:
+        """The bounded statistic's name in ``robust_statistics``."""
+        return "P_elec" if self.chance else "E_pi_elec"
+
+    def text(self, md: bool = False) -> str:
+        """The bound as the console (or, ``md``, a report) writes it."""
+        le = " ≤ " if md else " <= "
+        if self.chance:
+            return f"{self.quantity(md)}{le}{self.risk:g}"
+        return f"{self.quantity(md)}{le}{self.c_elec:g} W"
+
+    def quantity(self, md: bool = False) -> str:
+        pi = "Π_elec" if md else "pi_elec"
+        return f"P({pi} > {self.c_elec:g} W)" if self.chance else f"E{{{pi}}}"
+
+    def unit(self) -> str:
+        return "" if self.chance else " W"
+
+
+@dataclass(frozen=True)
 class Optimum:
     """The robust optimum of one case: the admissible argmax of J = E{pi_imp} (W) subject to
     E{pi_elec} <= c_elec, with its Monte Carlo errors and how well it is separated from the
@@ -69,6 +112,8 @@ class Optimum:
     se_J: float = NAN
     E_pi_elec: float = NAN  # W
     se_E_pi_elec: float = NAN
+    E_pi_elec_lo: float = NAN  # W, 95% Monte Carlo interval
+    E_pi_elec_hi: float = NAN
     cov_pi_imp: float = NAN  # delta_pi_imp (paper Fig. 12)
     runner_up: tuple[float, float] | None = None
     gap_to_runner_up: float = NAN  # W
@@ -76,18 +121,58 @@ class Optimum:
     paired_se_over_gap: float = NAN
     p_argmax: float = NAN  # bootstrap P(this design is the optimum)
     p_argmax_max: float = NAN  # the largest bootstrap P over the designs
+    # the chance constraint: the share of the optimum's runs with pi_elec > c_elec, and its
+    # 95% binomial (Clopper-Pearson) interval
+    P_elec: float = NAN
+    P_elec_lo: float = NAN
+    P_elec_hi: float = NAN
+    # does the bound bind?  The largest bounded statistic (E{pi_elec}, or P(pi_elec >
+    # c_elec)) over the designs with OK runs and where, and whether the best J of all
+    # designs breaks the bound (then the bound decides the answer)
+    largest: float = NAN
+    largest_at: tuple[float, float] | None = None
+    binds: bool | None = None
 
     @property
     def found(self) -> bool:
         return bool(np.isfinite(self.J))
 
-    def why_none(self, c_elec: float) -> str:
+    def why_none(self, bound: Bound | float) -> str:
         """Why a case has no answer (empty if it has one)."""
         if self.found:
             return ""
         if self.n_ok == 0:
             return f"no answer: none of its {self.n_failed} runs ended OK"
-        return f"no answer: no design has E{{pi_elec}} <= {c_elec:g} W"
+        return f"no answer: no design has {Bound.of(bound).text()}"
+
+    def margin(self, bound: Bound | float) -> tuple[float, float, float]:
+        """The answer's margin to the bound (limit - statistic: >= 0 when met) and its 95%
+        interval."""
+        b = Bound.of(bound)
+        if b.chance:
+            value, lo, hi = self.P_elec, self.P_elec_lo, self.P_elec_hi
+        else:
+            value, lo, hi = self.E_pi_elec, self.E_pi_elec_lo, self.E_pi_elec_hi
+        return b.limit - value, b.limit - hi, b.limit - lo
+
+    def binding_text(self, bound: Bound | float, md: bool = False) -> str:
+        """Whether the bound binds, in one sentence (``md``: as a report writes it)."""
+        b = Bound.of(bound)
+        if self.binds is None or self.largest_at is None:
+            return f"{b.text(md)}: no design to say"
+        k, g = self.largest_at
+        largest = (
+            f"the largest {b.quantity(md)} over the designs is {self.largest:.3g}{b.unit()} "
+            f"at ({k:g}, {g:g})"
+        )
+        if self.binds:
+            head = f"{b.text(md)} binds: the best J of all designs breaks it; {largest}"
+        else:
+            head = f"{b.text(md)} does not bind: the best J of all designs meets it; {largest}"
+        if not self.found:
+            return head
+        m, lo, hi = self.margin(b)
+        return f"{head}; the answer's margin {m:.3g}{b.unit()} [{lo:.3g}, {hi:.3g}]"
 
 
 def ok(ds: xr.Dataset) -> xr.DataArray:
@@ -125,10 +210,32 @@ def t95(dof: xr.DataArray | np.ndarray | float):
         return np.where(dof >= 1, t.ppf(0.975, np.maximum(dof, 1)), np.nan)
 
 
-def robust_statistics(ds: xr.Dataset) -> xr.Dataset:
+def exceedance(ds: xr.Dataset, c_elec: float) -> xr.Dataset:
+    """Per case and design: P_elec, the share of OK runs with pi_elec > c_elec, and its
+    two-sided 95% binomial (Clopper-Pearson) interval P_elec_lo, P_elec_hi (the value itself
+    for a case without uncertainty).  With RQMC the runs of a replicate are not independent
+    draws; their count is held to the binomial all the same (docs/MODEL.md section 8)."""
+    from scipy.stats import beta
+
+    good = ok(ds)
+    n = good.sum("sample")
+    k = ((ds["pi_elec"] > c_elec) & good).sum("sample")
+    p = (k / n.where(n > 0)).astype(float)
+    kv, nv = k.values.astype(float), n.values.astype(float)
+    with np.errstate(invalid="ignore"):
+        lo = np.where(kv > 0, beta.ppf(0.025, kv, nv - kv + 1), 0.0)
+        hi = np.where(kv < nv, beta.isf(0.025, kv + 1, nv - kv), 1.0)
+    random = _is_random(ds)
+    lo = xr.DataArray(lo, dims=k.dims, coords=k.coords).where(random, p).where(n > 0)
+    hi = xr.DataArray(hi, dims=k.dims, coords=k.coords).where(random, p).where(n > 0)
+    return xr.Dataset({"P_elec": p, "P_elec_lo": lo, "P_elec_hi": hi})
+
+
+def robust_statistics(ds: xr.Dataset, c_elec: float | None = None) -> xr.Dataset:
     """Per case and design, over the OK samples: J = E{pi_imp}, E{pi_elec}, standard
     deviations, the coefficient of variation delta_pi_imp (paper Fig. 12), the Monte Carlo
-    standard error and 95% interval of each mean, and the counts of OK and failed runs."""
+    standard error and 95% interval of each mean, and the counts of OK and failed runs;
+    with ``c_elec`` (W), P(pi_elec > c_elec) too (``exceedance``)."""
     ds = ds[["pi_imp", "pi_elec", "status"]].load()
     units = unit_means(ds)
     good, unit_ok = ok(ds), ok(units)
@@ -146,6 +253,8 @@ def robust_statistics(ds: xr.Dataset) -> xr.Dataset:
         out[f"{key}_lo"] = mean - (half * se).where(se > 0, 0.0)
         out[f"{key}_hi"] = mean + (half * se).where(se > 0, 0.0)
     out["cov_pi_imp"] = out["std_pi_imp"] / out["J"]
+    if c_elec is not None:
+        out.update(exceedance(ds, c_elec).data_vars)
     return xr.Dataset(out)
 
 
@@ -173,18 +282,22 @@ def _argmax2(j: np.ndarray) -> tuple[int, int] | None:
 
 
 def robust_optimum(
-    ds: xr.Dataset, c_elec: float, *, n_boot: int = 0, seed: int = 0
+    ds: xr.Dataset, c_elec: Bound | float, *, n_boot: int = 0, seed: int = 0
 ) -> list[Optimum]:
-    """Per case: the argmax of J over the admissible designs (E{pi_elec} <= c_elec), its
-    95% interval, the runner-up, the standard error of J at the optimum relative to the gap
-    to the runner-up, and (n_boot > 0) the bootstrap probability that it is the argmax."""
-    st = robust_statistics(ds)
+    """Per case: the argmax of J over the admissible designs (E{pi_elec} <= c_elec, or
+    P(pi_elec > c_elec) <= risk: ``c_elec`` a number in W or a ``Bound``), its 95%
+    interval, the runner-up, the standard error of J at the optimum relative to the gap to
+    the runner-up, whether the bound binds, and (n_boot > 0) the bootstrap probability
+    that it is the argmax."""
+    bound = Bound.of(c_elec)
+    st = robust_statistics(ds, bound.c_elec)
     units = unit_means(ds)  # the paired differences' units, once for every case
     rows = []
-    boot = bootstrap_argmax(ds, c_elec, n_boot=n_boot, seed=seed) if n_boot else None
+    boot = bootstrap_argmax(ds, bound, n_boot=n_boot, seed=seed) if n_boot else None
     for case in st["case"].values:
         s = st.sel(case=case)
-        admissible = (s["E_pi_elec"] <= c_elec) & (s["n_ok"] > 0)
+        bounded = s[bound.statistic]
+        admissible = (bounded <= bound.limit) & (s["n_ok"] > 0)
         j = s["J"].where(admissible).values
         row: dict[str, Any] = {
             "case": str(case),
@@ -193,6 +306,14 @@ def robust_optimum(
             "n_admissible": int(admissible.sum()),
             "paper": PAPER_OPTIMUM.get(str(case)),
         }
+        every = _argmax2(s["J"].where(s["n_ok"] > 0).values)
+        top = _argmax2(bounded.where(s["n_ok"] > 0).values)
+        if every is not None and top is not None:
+            row.update(
+                largest=float(bounded.values[top]),
+                largest_at=(float(s["stiffness_ratio"][top[0]]), float(s["gap"][top[1]])),
+                binds=not bool(admissible.values[every]),
+            )
         best = _argmax2(j)
         if best is None:
             rows.append(Optimum(**row))
@@ -205,7 +326,20 @@ def robust_optimum(
             gap=float(s["gap"][ig]),
             **{
                 k: float(at[k])
-                for k in ("J", "J_lo", "J_hi", "se_J", "E_pi_elec", "se_E_pi_elec", "cov_pi_imp")
+                for k in (
+                    "J",
+                    "J_lo",
+                    "J_hi",
+                    "se_J",
+                    "E_pi_elec",
+                    "se_E_pi_elec",
+                    "E_pi_elec_lo",
+                    "E_pi_elec_hi",
+                    "cov_pi_imp",
+                    "P_elec",
+                    "P_elec_lo",
+                    "P_elec_hi",
+                )
             },
         )
         rest = j.copy()
@@ -242,7 +376,7 @@ def _paired_se(ds: xr.Dataset, case: str, a: tuple[int, int], b: tuple[int, int]
 
 
 def bootstrap_argmax(
-    ds: xr.Dataset, c_elec: float, *, n_boot: int = 1000, seed: int = 0
+    ds: xr.Dataset, c_elec: Bound | float, *, n_boot: int = 1000, seed: int = 0
 ) -> xr.DataArray:
     """P(design is the admissible argmax of J) under resampling the units (samples, or
     RQMC replicates) with replacement, per case.  Unit s is resampled jointly at every
@@ -250,7 +384,12 @@ def bootstrap_argmax(
     for a given seed."""
     import zlib
 
-    ds = unit_means(ds[["pi_imp", "pi_elec", "status"]].load())
+    bound = Bound.of(c_elec)
+    ds = ds[["pi_imp", "pi_elec", "status"]].load()
+    if bound.chance:  # the bounded mean is that of the exceedances
+        ds = ds.assign(pi_elec=(ds["pi_elec"] > bound.c_elec).astype(float).where(ok(ds)))
+    c_elec = bound.limit
+    ds = unit_means(ds)
     good = ok(ds).values
     imp = np.where(good, ds["pi_imp"].values, 0.0)
     elec = np.where(good, ds["pi_elec"].values, 0.0)

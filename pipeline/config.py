@@ -30,6 +30,7 @@ import solver
 from .provenance import config_hash
 from .sampling import ALIASES, LAWS, NOT_UNCERTAIN, PLAIN, Law, Sampling, Uncertainty
 from .sampling import SCHEMES as SAMPLINGS
+from .selection import CONSTRAINTS
 
 CLUSTER_KINDS = ("local", "address", "slurm", "serial")
 ACTIONS = ("run", "report", "export")
@@ -390,10 +391,22 @@ class UncertainSweep(SweepConf):
     seed: int = 0
     common_random_numbers: bool = True
     c_elec: float = 6.0  # W, the bound on E{pi_elec}
+    # mean: E{pi_elec} <= c_elec; probability: P(pi_elec > c_elec) <= risk (a chance
+    # constraint, as a motor's rating is)
+    constraint: str = "mean"
+    risk: float = 0.05
     sampling: str = "mc"  # mc: plain draws; rqmc: replicates of scrambled Sobol nets
     points: int = 16  # rqmc: the points of a replicate (a power of 2)
 
     def _check(self) -> None:
+        if self.constraint not in CONSTRAINTS:
+            _fail("sweep.constraint", self.constraint, f"one of {', '.join(CONSTRAINTS)}")
+        if (
+            isinstance(self.risk, bool)
+            or not isinstance(self.risk, (int, float))
+            or not 0.0 < self.risk < 1.0
+        ):
+            _fail("sweep.risk", self.risk, "a probability > 0 and < 1")
         _count("sweep.samples", self.samples)
         _count("sweep.seed", self.seed, minimum=0)
         if self.sampling not in SAMPLINGS:
@@ -476,6 +489,13 @@ class UncertainSweep(SweepConf):
         """Every field some selected case draws, in the order of solver.FIELDS."""
         drawn = {f for c in self.selected for f in self.case_table[c].uncertain}
         return tuple(f for f in solver.FIELDS if f in drawn)
+
+    @property
+    def bound(self) -> str:
+        """The bound on the electric power, as the reports write it."""
+        if self.constraint == "probability":
+            return f"P(pi_elec > {self.c_elec:g} W) <= {self.risk:g}"
+        return f"E{{pi_elec}} <= {self.c_elec:g} W"
 
     def grid_runs(self, case: str) -> int:
         """The runs a grid study of the starting designs takes for ``case``: every design
@@ -609,6 +629,7 @@ class AdaptiveSweep(UncertainSweep):
     refine_at: int = 4  # refine once at most this many designs are left in play
     refine_around: str = "survivors"  # survivors: the neighbours of all in play; leader: its
     elec_tolerance: float = 0.05  # W, eps: E{pi_elec} within eps of c_elec may go either way
+    risk_tolerance: float = 0.01  # the same for P(pi_elec > c_elec) and the risk
     box: dict[str, list[float]] = field(default_factory=dict)  # [lo, hi]; default: the grid's
 
     def _check(self) -> None:
@@ -655,6 +676,10 @@ class AdaptiveSweep(UncertainSweep):
         if self.refine_around not in REFINE_AROUND:
             _fail("sweep.refine_around", self.refine_around, f"one of {', '.join(REFINE_AROUND)}")
         _number("sweep.elec_tolerance", self.elec_tolerance, positive=True, unit="W")
+        if self.constraint == "probability" and not (
+            _number("sweep.risk_tolerance", self.risk_tolerance, positive=True) < self.risk
+        ):
+            _fail("sweep.risk_tolerance", self.risk_tolerance, f"< sweep.risk ({self.risk:g})")
         if not self.common_random_numbers:
             _fail(
                 "sweep.common_random_numbers",
@@ -717,6 +742,17 @@ class AdaptiveSweep(UncertainSweep):
             # it was a choice
             **({"coarsen": self.coarsen} if self.coarsen else {}),
             **({"refine_around": self.refine_around} if self.refine_around != "survivors" else {}),
+            # the chance constraint decides feasibility; a study of the mean's hashes as
+            # before it was a choice
+            **(
+                {
+                    "constraint": "probability",
+                    "risk": self.risk,
+                    "risk_tolerance": self.risk_tolerance,
+                }
+                if self.constraint == "probability"
+                else {}
+            ),
         }
 
 

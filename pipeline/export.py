@@ -110,7 +110,7 @@ def frames(ds: xr.Dataset) -> Iterator:
             values = values.ravel()[keep]
             if name in MM:
                 values = values * 1e3
-            if values.dtype.kind in "OUT":  # the case names: a category, in the cube's order
+            if values.dtype.char in "OUT":  # the case names: a category, in the cube's order
                 values = pd.Categorical(values, categories=[str(c) for c in ds[name].values])
             table[col] = values
         table["status"] = pd.Categorical(

@@ -13,6 +13,8 @@ what that guarantees, and what it does not):
 
 - feasibility, per design: declared feasible when the upper bound of E{pi_elec} is below
   c_elec + eps, infeasible when the lower bound is above c_elec - eps (eps the tolerance);
+  under the probability constraint the bounds are the binomial (Clopper-Pearson) bounds of
+  P(pi_elec > c_elec), held against the risk;
 - elimination: design i leaves when a design declared feasible has a lower bound of
   J(l) - J(i) above 0;
 - the stop: the leader (the best sample mean among the designs declared feasible) is
@@ -59,14 +61,42 @@ def normal_cdf(x: float) -> float:
 # --- one round -------------------------------------------------------------------------------
 
 
+CONSTRAINTS = ("mean", "probability")
+
+
 @dataclass(frozen=True)
 class Rule:
     """What the decisions need besides the samples."""
 
     indifference: float  # delta, W
-    c_elec: float  # W, the bound on E{pi_elec}
-    elec_tolerance: float  # eps, W
+    c_elec: float  # W, the bound on E{pi_elec}, or the level P(pi_elec > c_elec) is of
+    elec_tolerance: float  # eps: W (mean), or a probability (probability)
     random: bool  # False: one exact sample per design, every bound is the value itself
+    # mean: E{pi_elec} <= c_elec; probability: P(pi_elec > c_elec) <= risk, decided on a
+    # binomial (Clopper-Pearson) bound of the runs' exceedances
+    constraint: str = "mean"
+    risk: float = 0.0
+    points: int = 1  # the runs of one unit (an RQMC replicate's points)
+
+    @property
+    def limit(self) -> float:
+        """The bound the feasibility is decided against: c_elec (W) or the risk."""
+        return self.risk if self.constraint == "probability" else self.c_elec
+
+
+def binomial_bounds(k: np.ndarray, n: np.ndarray, level: np.ndarray):
+    """One-sided Clopper-Pearson bounds (lower, upper) on a probability from ``k``
+    exceedances in ``n`` runs, each bound wrong with probability at most ``level``: the
+    exact binomial bounds (0 and 1 where k = 0 or k = n, and with no run)."""
+    from scipy.stats import beta
+
+    k, n, level = np.broadcast_arrays(*(np.asarray(a, dtype=np.float64) for a in (k, n, level)))
+    lo, hi = np.zeros(k.shape), np.ones(k.shape)
+    some = (k > 0) & (n > 0)
+    lo[some] = beta.ppf(level[some], k[some], n[some] - k[some] + 1.0)
+    short = (k < n) & (n > 0)
+    hi[short] = beta.isf(level[short], k[short] + 1.0, n[short] - k[short])
+    return lo, hi
 
 
 @dataclass(frozen=True)
@@ -85,6 +115,10 @@ class Assessment:
     J_ci: tuple[float, float]
     E_pi_elec: float
     E_ci: tuple[float, float]
+    # the leader's share of runs with pi_elec > c_elec and its two-sided 95% binomial
+    # interval (the probability constraint; NaN with the mean's)
+    P_elec: float = math.nan
+    P_ci: tuple[float, float] = (math.nan, math.nan)
 
     @property
     def survivors(self) -> np.ndarray:
@@ -155,26 +189,42 @@ def assess(
     feasibility: np.ndarray,
     level: np.ndarray,
     rule: Rule,
+    over: np.ndarray | None = None,
 ) -> Assessment:
     """One round's decisions for m designs in play with r samples each.
 
     ``imp``, ``elec`` and ``ok`` are (m, r): pi_imp, pi_elec and whether the run is OK
     (runs that are not are left out of every statistic, pairwise of both designs).
+    ``over`` (the probability constraint) is each sample's share of its runs with pi_elec
+    > c_elec (0 or 1 for a plain draw; an RQMC replicate's share of its points).
     ``feasibility`` is each design's state from the rounds before (decisions are final),
     ``level`` each design's one-sided error level for this round."""
     m = imp.shape[0]
     level = np.asarray(level, dtype=np.float64)
     feas = np.asarray(feasibility, dtype=np.int8).copy()
     n, y_mean, y_sd = _moments(elec, ok)
-    hw = _bound(level, n, y_sd, rule.random)
-    c, eps = rule.c_elec, rule.elec_tolerance
+    eps, limit = rule.elec_tolerance, rule.limit
+    if rule.constraint == "probability":
+        if over is None:
+            raise ValueError("the probability constraint needs each sample's exceedances")
+        _, p_mean, _ = _moments(over, ok)
+        runs = n * rule.points
+        k = np.rint(p_mean * runs)  # the exceedances among the design's runs
+        if rule.random:
+            lower, upper = binomial_bounds(k, runs, level)
+        else:
+            lower = upper = p_mean
+        value = p_mean
+    else:
+        hw = _bound(level, n, y_sd, rule.random)
+        lower, upper, value = y_mean - hw, y_mean + hw, y_mean
     pending = feas == PENDING
-    yes = pending & (y_mean + hw < c + eps)
-    no = pending & (y_mean - hw > c - eps)
-    both = yes & no  # the bound is inside the tolerance both ways: decide by the mean
+    yes = pending & (upper < limit + eps)
+    no = pending & (lower > limit - eps)
+    both = yes & no  # the bound is inside the tolerance both ways: decide by the estimate
     feas[yes & ~no] = FEASIBLE
     feas[no & ~yes] = INFEASIBLE
-    feas[both] = np.where(y_mean[both] <= c, FEASIBLE, INFEASIBLE)
+    feas[both] = np.where(value[both] <= limit, FEASIBLE, INFEASIBLE)
     feas[pending & (n == 0)] = PENDING  # no OK run: nothing is known
 
     left = np.where(feas == INFEASIBLE, EXCLUDED, IN_PLAY).astype(np.int8)
@@ -210,9 +260,25 @@ def assess(
         for dm, e in zip(d_mean[s, others], se, strict=True):
             gap = dm - rule.indifference
             pcs -= normal_cdf(gap / e) if e > 0 else float(gap > 0)
-        se_y = y_sd[s] / math.sqrt(max(n[s], 1))
-        over = y_mean[s] - c - eps
-        pcs -= normal_cdf(over / se_y) if se_y > 0 else float(over > 0)
+        if rule.constraint == "probability":
+            p = float(value[s])
+            se_y = math.sqrt(max(p * (1.0 - p), 0.0) / max(float(runs[s]), 1.0))
+        else:
+            se_y = y_sd[s] / math.sqrt(max(n[s], 1))
+        excess = value[s] - limit - eps
+        pcs -= normal_cdf(excess / se_y) if se_y > 0 else float(excess > 0)
+    chance = {}
+    if rule.constraint == "probability":
+        half = np.array([0.025])
+        lo, hi = (
+            binomial_bounds(k[s : s + 1], runs[s : s + 1], half)
+            if rule.random
+            else (
+                value[s : s + 1],
+                value[s : s + 1],
+            )
+        )
+        chance = {"P_elec": float(value[s]), "P_ci": (float(lo[0]), float(hi[0]))}
     return Assessment(
         feas,
         left,
@@ -225,4 +291,5 @@ def assess(
         _interval(int(n[s]), float(x_mean[s]), float(x_sd[s]), rule.random),
         float(y_mean[s]),
         _interval(int(n[s]), float(y_mean[s]), float(y_sd[s]), rule.random),
+        **chance,
     )

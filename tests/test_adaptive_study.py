@@ -248,6 +248,11 @@ def test_the_report_of_an_adaptive_cube_has_its_answer_map_and_rounds(run, finis
     o = _optimum(str(url))
     k, g = o["kh1_04"]["stiffness_ratio"], o["kh1_04"]["gap"]
     assert f"| kh1_04 | ({k:.6g}, {g:.6g}) |" in md
+    # whether the bound binds, from the designs' runs, for every case
+    for case in ("deterministic", "kh1_04"):
+        line = next(x for x in md.splitlines() if x.startswith(f"- {case}: E{{Π_elec}} ≤ 6 W"))
+        assert ("does not bind" in line) or (" binds: " in line)
+        assert "the largest E{Π_elec} over the" in line and "the answer's margin" in line
     for png in ("adaptive_design_map.png", "adaptive_rounds.png"):
         assert f"]({png})" in md and (tmp_path / "rep" / png).stat().st_size > 10_000
 

@@ -208,6 +208,7 @@ def test_the_report_command_on_a_smoke_store(cubes, tmp_path, cli_run):
     assert f"report: {report}" in out.stdout
     text = report.read_text()
     assert "## The answer" in text and "## Beside the paper" in text and "## Provenance" in text
+    assert "Does the bound bind?" in text and "- kh1_04: E{Π_elec} ≤ 6 W does not bind" in text
     rds = xr.open_zarr(robust.store)
     opt = {r.case: r for r in analysis.robust_optimum(rds, 6.0)}
     cells = {}

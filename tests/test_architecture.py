@@ -21,7 +21,7 @@ CONFIGURATION = {"hydra", "omegaconf"}
 PIPELINE = {
     "sampling": set(),
     "provenance": set(),
-    "config": {"provenance", "sampling"},
+    "config": {"provenance", "sampling", "selection"},
     "plan": {"config", "sampling"},
     "store": {"config", "plan", "provenance", "selection"},  # a package
     "cluster": {"config"},

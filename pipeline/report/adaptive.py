@@ -7,8 +7,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ..adaptive import answers
-from ..analysis import PAPER_OPTIMUM, robust_optimum
+from ..adaptive import Answer, answers
+from ..analysis import PAPER_OPTIMUM, Bound, robust_optimum
 from .markdown import design, images, load_cube, open_cube, render_provenance, table, written
 
 
@@ -22,10 +22,11 @@ def write(url: str, grid_url: str | None, outdir: Path) -> Path:
     optimum = answers(ds.attrs.get("optimum", "{}"))
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
+    sweep = cube.config.sweep
+    bound = Bound(sweep.c_elec, sweep.constraint, sweep.risk)
     grid = {}
     if grid_url:
-        c_elec = cube.resolved["sweep"]["c_elec"]
-        grid = {o.case: o for o in robust_optimum(open_cube(grid_url), c_elec)}
+        grid = {o.case: o for o in robust_optimum(open_cube(grid_url), bound)}
     rows = []
     for case, o in optimum.items():
         g = grid.get(case)
@@ -36,6 +37,11 @@ def write(url: str, grid_url: str | None, outdir: Path) -> Path:
             ours = f"({o.stiffness_ratio:.6g}, {o.gap:.6g})"
             j_txt = f"{o.J:.1f} [{o.J_ci[0]:.1f}, {o.J_ci[1]:.1f}]"
             e_txt = f"{o.E_pi_elec:.3f} [{o.E_pi_elec_ci[0]:.3f}, {o.E_pi_elec_ci[1]:.3f}]"
+            if o.P_elec is not None and o.P_elec_ci is not None:
+                e_txt += (
+                    f"; P(> {bound.c_elec:g} W) {o.P_elec:.3f} "
+                    f"[{o.P_elec_ci[0]:.3f}, {o.P_elec_ci[1]:.3f}]"
+                )
         rows.append(
             [
                 case,
@@ -55,19 +61,19 @@ def write(url: str, grid_url: str | None, outdir: Path) -> Path:
             ]
         )
     events = json.loads(ds.attrs.get("events", "{}"))
-    sweep = cube.config.sweep
     designs = len(sweep.stiffness_ratio) * len(sweep.gap)
     stars = {c: (o.stiffness_ratio, o.gap) if o.found else None for c, o in optimum.items()}
     md = [
         "# Adaptive robust design of the vibro-impact electro-mechanical system",
         "",
-        "The robust optimum per case to a stated probability of correct selection "
-        "(docs/ADAPTIVE.md): J = E{π_imp} and E{π_elec} with 95% intervals (W), the "
-        "probability of correct selection (certified: the stop rule held; not certified: the "
-        "case stopped at its budget, and the answer is within the stated W of the best at "
-        "that probability; exact: no Monte Carlo error), the runs used (a grid "
-        f"study of the {designs:,} designs of the grid at {sweep.samples} samples takes "
-        f"{designs * sweep.samples:,} per uncertain case, {designs:,} for a deterministic one), "
+        f"The robust optimum per case, subject to {bound.text(md=True)}, to a stated probability "
+        "of correct selection (docs/ADAPTIVE.md): J = E{π_imp} and E{π_elec} with 95% "
+        "intervals (W), the probability of correct selection (certified: the stop rule "
+        "held; not certified: the case stopped at its budget, and the answer is within the "
+        "stated W of the best at that probability; exact: no Monte Carlo error), the runs "
+        f"used (a grid study of the {designs:,} designs of the grid at {sweep.samples} "
+        f"samples takes {designs * sweep.samples:,} per uncertain case, {designs:,} for a "
+        "deterministic one), "
         "the designs left that could not be separated from the answer within δ, the grid "
         "study's and the paper's optima, and the gain over the paper's optimum: J(answer) − "
         "J(paper's), paired on the answer's samples, with its 95% interval.",
@@ -94,6 +100,10 @@ def write(url: str, grid_url: str | None, outdir: Path) -> Path:
         "found beside this cube; run `python -m pipeline sweep=robust` with the same "
         "`solver` options to compare.",
         "",
+        "Does the bound bind?",
+        "",
+        *(f"- {case}: {binding(ds, case, o, bound)}." for case, o in optimum.items()),
+        "",
         "## Design map",
         "",
         *images([adaptive_design_map(ds, stars, outdir)]),
@@ -110,3 +120,46 @@ def write(url: str, grid_url: str | None, outdir: Path) -> Path:
     path = outdir / "report.md"
     path.write_text("\n".join(md))
     return path
+
+
+def binding(ds, case: str, o: Answer, bound: Bound) -> str:
+    """Whether the bound binds, from the runs of every design the study evaluated: the
+    largest estimate of the bounded statistic, whether the design of the best estimated J
+    breaks the bound, and the answer's margin with its 95% interval."""
+    import numpy as np
+
+    good = np.asarray(ds["status"].sel(case=case).values) == 0
+    if not good.any():
+        return f"{bound.text(md=True)}: no run to say"
+    n = good.sum(axis=1)
+    seen = n > 0
+    imp = np.where(good, ds["pi_imp"].sel(case=case).values, 0.0).sum(axis=1)
+    elec = np.asarray(ds["pi_elec"].sel(case=case).values)
+    if bound.chance:
+        stat = np.where(good, elec > bound.c_elec, False).sum(axis=1)
+    else:
+        stat = np.where(good, elec, 0.0).sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        J, value = imp / n, stat / n
+    top = int(np.nanargmax(np.where(seen, value, np.nan)))
+    best = int(np.nanargmax(np.where(seen, J, np.nan)))
+    k, g = (float(ds[c].values[top]) for c in ("stiffness_ratio", "gap"))
+    binds = bool(value[best] > bound.limit)
+    verb = (
+        "binds: the design of the best J breaks it"
+        if binds
+        else ("does not bind: the design of the best J meets it")
+    )
+    text = (
+        f"{bound.text(md=True)} {verb}; the largest {bound.quantity(md=True)} over the "
+        f"{int(seen.sum())} "
+        f"designs evaluated is {value[top]:.3g}{bound.unit()} at ({k:g}, {g:g})"
+    )
+    if not o.found:
+        return text
+    if bound.chance and o.P_elec is not None and o.P_elec_ci is not None:
+        v, (lo, hi) = o.P_elec, o.P_elec_ci
+    else:
+        v, (lo, hi) = o.E_pi_elec, o.E_pi_elec_ci
+    m = bound.limit
+    return f"{text}; the answer's margin {m - v:.3g}{bound.unit()} [{m - hi:.3g}, {m - lo:.3g}]"

@@ -17,6 +17,7 @@ from typing import Any
 import solver
 
 from ..analysis import (
+    Bound,
     Optimum,
     comparison_rows,
     paper_sensitivity_text,
@@ -29,9 +30,13 @@ from .markdown import Cube, design, fmt, images, load_cube, render_provenance, t
 @dataclass(frozen=True)
 class RobustResults:
     cube: Cube
-    c_elec: float  # W, the bound on E{pi_elec} the cube was made with
+    bound: Bound  # the bound on the electric power the cube was made with
     n_boot: int
     optimum: list[Optimum]
+
+    @property
+    def c_elec(self) -> float:
+        return self.bound.c_elec
 
 
 @dataclass(frozen=True)
@@ -43,8 +48,9 @@ class SensitivityResults:
 def load_robust(url: str, n_boot: int) -> RobustResults:
     cube = load_cube(url)
     sweep = cube.config.sweep
-    optimum = robust_optimum(cube.ds, sweep.c_elec, n_boot=n_boot, seed=sweep.seed)
-    return RobustResults(cube, sweep.c_elec, n_boot, optimum)
+    bound = Bound(sweep.c_elec, sweep.constraint, sweep.risk)
+    optimum = robust_optimum(cube.ds, bound, n_boot=n_boot, seed=sweep.seed)
+    return RobustResults(cube, bound, n_boot, optimum)
 
 
 def load_sensitivity(url: str) -> SensitivityResults:
@@ -96,7 +102,7 @@ def render_answer(robust: RobustResults) -> list[str]:
     md = [
         "## The answer: the robust optimum per case",
         "",
-        f"Maximise J = E{{Π_imp}} subject to E{{Π_elec}} ≤ {robust.c_elec:g} W over the "
+        f"Maximise J = E{{Π_imp}} subject to {robust.bound.text(md=True)} over the "
         f"{ds.sizes['stiffness_ratio']} × {ds.sizes['gap']} design grid, "
         f"{ds.sizes['sample']} Monte Carlo samples per design (one for a case without "
         "uncertainty).  J ± its 95% Monte Carlo interval; P(opt) is the probability that "
@@ -110,7 +116,7 @@ def render_answer(robust: RobustResults) -> list[str]:
     ]
     rows = []
     for r in robust.optimum:
-        ci = f"{r.J:.0f} [{r.J_lo:.0f}, {r.J_hi:.0f}]" if r.found else r.why_none(robust.c_elec)
+        ci = f"{r.J:.0f} [{r.J_lo:.0f}, {r.J_hi:.0f}]" if r.found else r.why_none(robust.bound)
         rows.append(
             [
                 r.case,
@@ -139,9 +145,18 @@ def render_answer(robust: RobustResults) -> list[str]:
         "paper",
         "failed runs",
     ]
+    if robust.bound.chance:  # the bounded share beside the mean
+        header.insert(4, f"P(Π_elec > {robust.c_elec:g} W) [95% CI]")
+        for r, row in zip(robust.optimum, rows, strict=True):
+            p = f"{fmt(r.P_elec, '.3f')} [{fmt(r.P_elec_lo, '.3f')}, {fmt(r.P_elec_hi, '.3f')}]"
+            row.insert(4, p if r.found else "–")
     n_failed = sum(r.n_failed for r in robust.optimum)
     return md + [
         table(header, rows),
+        "",
+        "Does the bound bind?",
+        "",
+        *(f"- {r.case}: {r.binding_text(robust.bound, md=True)}." for r in robust.optimum),
         "",
         f"Runs whose status is not OK are left out of every mean: {n_failed} of "
         f"{int((ds['status'] >= 0).sum())} here.",

@@ -18,24 +18,30 @@ class RobustStudy(GridStudy):
         return robust_plan(sweep)  # what it computes is decided there (the code version)
 
     def print_answer(self, ds) -> None:
-        from ..analysis import robust_optimum
+        from ..analysis import Bound, robust_optimum
         from ..report import recorded_config
 
-        c_elec = recorded_config(ds).sweep.c_elec
-        print(f"optimum per case, E{{pi_elec}} <= {c_elec:g} W:")
+        sweep = recorded_config(ds).sweep
+        bound = Bound(sweep.c_elec, sweep.constraint, sweep.risk)
+        print(f"optimum per case, {bound.text()}:")
+        chance = f" {'P(>c_elec)':>10}" if bound.chance else ""
         print(
             f"  {'case':<14} {'k_h1/m_h':>9} {'g (m)':>7} {'J = E{pi_imp} (W)':>18} "
-            f"{'E{pi_elec} (W)':>14} {'paper':>15}"
+            f"{'E{pi_elec} (W)':>14}{chance} {'paper':>15}"
         )
-        for r in robust_optimum(ds, c_elec):
+        optimum = robust_optimum(ds, bound)
+        for r in optimum:
             if not r.found:
-                print(f"  {r.case:<14} {r.why_none(c_elec)}{commonest_failure(ds, r.case)}")
+                print(f"  {r.case:<14} {r.why_none(bound)}{commonest_failure(ds, r.case)}")
                 continue
             paper = "" if r.paper is None else f"({r.paper[0]:g}, {r.paper[1]:g})"
+            p = f" {r.P_elec:10.3f}" if bound.chance else ""
             print(
                 f"  {r.case:<14} {r.stiffness_ratio:9g} {r.gap:7g} {r.J:18.1f} "
-                f"{r.E_pi_elec:14.3f} {paper:>15}"
+                f"{r.E_pi_elec:14.3f}{p} {paper:>15}"
             )
+        for r in optimum:
+            print(f"  {r.case}: {r.binding_text(bound)}")
 
     def report(self, url: str, outdir: Path) -> Path:
         """The robust report, with the sensitivity sweep's if one is beside it."""
