@@ -504,3 +504,71 @@ def comparison_rows(
             }
         )
     return rows
+
+
+def sobol_estimates(fa: np.ndarray, fb: np.ndarray, fab: np.ndarray):
+    """First-order and total Sobol indices of d inputs from one replicate's runs: ``fa`` and
+    ``fb`` (N,) the outputs at the matrices A and B, ``fab`` (d, N) at A with column i from
+    B.  First order by Saltelli et al. (2010), S_i = mean(f_B (f_ABi - f_A)) / V, total by
+    Jansen (1999), ST_i = mean((f_A - f_ABi)^2) / (2 V), V the variance of f over A and B
+    together, every f centred on its mean over A and B first; NaN where V is 0."""
+    fa, fb, fab = (np.asarray(x, dtype=np.float64) for x in (fa, fb, fab))
+    # centred on the mean over A and B: the estimators are unchanged in expectation, but an
+    # output whose spread is small beside its mean (pi_elec) no longer drowns in it
+    centre = np.mean(np.concatenate([fa, fb]))
+    fa, fb, fab = fa - centre, fb - centre, fab - centre
+    v = np.var(np.concatenate([fa, fb]))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        first = np.mean(fb * (fab - fa), axis=1) / v
+        total = np.mean((fa - fab) ** 2, axis=1) / (2.0 * v)
+    if not v > 0:
+        first[:] = total[:] = np.nan
+    return first, total
+
+
+def sobol_indices(ds: xr.Dataset) -> xr.Dataset:
+    """First-order and total Sobol indices of pi_imp and pi_elec for each input a case
+    draws, from a Sobol-index cube (dims case, column, sample): per replicate of the nets
+    (``sobol_estimates``), then their mean and two-sided 95% Student-t interval over the
+    replicates.  A replicate with a run that is not OK is left out."""
+    ds = ds[["pi_imp", "pi_elec", "status"]].load()
+    m = points_per_unit(ds)
+    columns = [str(c) for c in ds["column"].values]
+    inputs = [c[3:] for c in columns if c.startswith("AB:")]
+    outputs = ("pi_imp", "pi_elec")
+    n_rep = ds.sizes["sample"] // m
+    shape = (ds.sizes["case"], len(outputs), len(inputs))
+    out = {k: np.full(shape, np.nan) for k in ("S1", "S1_lo", "S1_hi", "ST", "ST_lo", "ST_hi")}
+    used = np.zeros(shape[0], dtype=np.int64)
+    drawn = np.zeros(shape, dtype=bool)
+    for c, case in enumerate(ds["case"].values):
+        mine = [i for i, f in enumerate(inputs) if float(ds[f"cov_{f}"].sel(case=case)) > 0]
+        drawn[c][:, mine] = True
+        status = ds["status"].sel(case=case).values
+        for o, name in enumerate(outputs):
+            x = ds[name].sel(case=case).values  # (column, sample)
+            first, total = [], []
+            for r in range(n_rep):
+                sl = slice(r * m, (r + 1) * m)
+                rows = [columns.index(f"AB:{inputs[i]}") for i in mine]
+                if (status[[0, 1, *rows], sl] != 0).any():
+                    continue
+                s1, st = sobol_estimates(x[0, sl], x[1, sl], x[rows, sl])
+                first.append(s1)
+                total.append(st)
+            used[c] = len(first)
+            if len(first) < 2:
+                continue
+            h = float(t95(len(first) - 1))
+            for key, est in (("S1", np.array(first)), ("ST", np.array(total))):
+                mean = est.mean(axis=0)
+                half = h * est.std(axis=0, ddof=1) / np.sqrt(len(est))
+                out[key][c, o, mine] = mean
+                out[f"{key}_lo"][c, o, mine] = mean - half
+                out[f"{key}_hi"][c, o, mine] = mean + half
+    dims = ("case", "output", "input")
+    coords = {"case": ds["case"].values, "output": list(outputs), "input": inputs}
+    data = {k: (dims, v) for k, v in out.items()}
+    data["drawn"] = (dims, drawn)
+    data["n_replicates"] = ("case", used)
+    return xr.Dataset(data, coords=coords)

@@ -756,10 +756,85 @@ class AdaptiveSweep(UncertainSweep):
         }
 
 
+@dataclass
+class SobolSweep(_GridSize, UncertainSweep):
+    """Sobol indices of the uncertain inputs (docs/MODEL.md section 7): at one design per
+    case, first-order and total indices of pi_imp and pi_elec, from replicates of
+    scrambled Sobol nets in Saltelli's radial design (columns A, B and one per input)."""
+
+    DIMS: ClassVar[tuple[str, ...]] = ("case", "column", "sample")
+    CELL_BYTES: ClassVar[int] = 69
+
+    kind: str = "sobol"
+    # case -> [k_h1/m_h, g]; a case left out takes its optimum from an adaptive cube
+    # (optimum_from, or the newest finished one in results/ with the same case and solver)
+    designs: dict[str, list[float]] = field(default_factory=dict)
+    optimum_from: str | None = None
+    allow_large: bool = False
+
+    def _check(self) -> None:
+        super()._check()
+        if self.sampling != "rqmc":
+            _fail(
+                "sweep.sampling",
+                self.sampling,
+                "rqmc for Sobol indices (their intervals are over replicates)",
+            )
+        if self.samples % self.points or self.samples // self.points < 2:
+            _fail(
+                "sweep.samples",
+                self.samples,
+                f"a multiple of sweep.points ({self.points}), at least 2 replicates (the "
+                "intervals are over them)",
+            )
+        for c in self.selected:
+            if not self.case_table[c].random:
+                _fail(
+                    "sweep.select",
+                    c,
+                    "cases with an uncertain field (a case without one has no Sobol index)",
+                )
+        for case, d in self.designs.items():
+            key = f"sweep.designs.{case}"
+            if case not in self.selected:
+                _fail(
+                    key,
+                    d,
+                    f"left out: {case!r} is not a selected case ({', '.join(self.selected)})",
+                )
+            if not isinstance(d, list) or len(d) != 2:
+                _fail(key, d, "a design [k_h1/m_h, g]")
+            _number(f"{key}[0]", d[0], positive=True, unit="rad^2/s^2")
+            _number(f"{key}[1]", d[1], unit="m")
+        _path("sweep.optimum_from", self.optimum_from)
+        self._check_size()
+
+    @property
+    def fields(self) -> tuple[str, ...]:
+        """The inputs whose indices are computed: every field a selected case draws."""
+        return self.uncertain_fields
+
+    def missing_designs(self) -> list[str]:
+        return [c for c in self.selected if c not in self.designs]
+
+    def _shape(self) -> tuple[list[int], int]:
+        cases = self.selected
+        shape = [len(cases), 2 + len(self.fields), self.samples]
+        runs = sum((2 + len(self.case_table[c].uncertain)) * self.samples for c in cases)
+        return shape, runs
+
+    def _resolved(self) -> dict[str, Any]:
+        return {
+            **super()._resolved(),
+            "samples": self.samples,
+            "designs": {c: [float(x) for x in self.designs.get(c, [])] for c in self.selected},
+        }
+
+
 # The kinds of study and their configuration classes: ``load`` chooses one by ``kind``.
 SWEEPS: dict[str, type[SweepConf]] = {
     c.kind: c  # type: ignore[misc] - each class's default kind
-    for c in (RobustSweep, SensitivitySweep, AdaptiveSweep)
+    for c in (RobustSweep, SensitivitySweep, AdaptiveSweep, SobolSweep)
 }
 
 
@@ -1012,8 +1087,9 @@ def register() -> None:
             # a case of one's own, and a law of one's own, are set from the command line
             # without Hydra's `+`: sweep.cases.mine.r.cov=0.05 (the laws are checked by
             # UncertainSweep)
-            for key in ("cases", "uncertain"):
-                OmegaConf.set_struct(node[key], False)
+            for key in ("cases", "uncertain", "designs"):
+                if key in node:
+                    OmegaConf.set_struct(node[key], False)
         store.store(group="sweep", name=f"{kind}_schema", node=node)
 
 

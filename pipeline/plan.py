@@ -22,8 +22,16 @@ import numpy as np
 
 import solver
 
-from .config import RobustSweep, SensitivitySweep, SweepConf
-from .sampling import PAPER_VARIABLES, PLAIN, Sampling, Uncertainty, draws
+from .config import RobustSweep, SensitivitySweep, SobolSweep, SweepConf
+from .sampling import (
+    PAPER_VARIABLES,
+    PLAIN,
+    Sampling,
+    Uncertainty,
+    columns_of,
+    draws,
+    sobol_draws,
+)
 
 
 @dataclass(frozen=True)
@@ -58,6 +66,9 @@ class Plan:
     seed: int = 0  # the root of every sample's SeedSequence
     common_random_numbers: bool = True
     sampling: Sampling = PLAIN  # plain draws, or replicates of RQMC nets
+    designs: tuple[tuple[float, float], ...] = ()  # one design per case (a Sobol study)
+    # the runs of a region: every cell, or the samples each case computes (``_count_runs``)
+    count: Callable[[Plan, tuple[slice, ...]], int] | None = None
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -104,6 +115,8 @@ def grid_plan(
     seed: int = 0,
     common_random_numbers: bool = True,
     sampling: Sampling = PLAIN,
+    designs: tuple[tuple[float, float], ...] = (),
+    count: Callable[[Plan, tuple[slice, ...]], int] | None = None,
 ) -> Plan:
     """The cube and its blocks for a validated sweep configuration, from its study's
     coordinates and runs.  A chunk with nothing to run (a deterministic case's extra
@@ -124,6 +137,8 @@ def grid_plan(
         seed,
         common_random_numbers,
         sampling,
+        designs,
+        count,
     )
     blocks: list[Block] = []
     starts = [range(0, n, c) for n, c in zip(shape, chunks, strict=True)]
@@ -131,7 +146,7 @@ def grid_plan(
         region = tuple(
             slice(a, min(a + c, n)) for a, c, n in zip(corner, chunks, shape, strict=True)
         )
-        n_runs = _count_runs(plan, region)
+        n_runs = (count or _count_runs)(plan, region)
         if n_runs:
             blocks.append(Block(len(blocks), region, n_runs))
     return dataclasses.replace(plan, blocks=tuple(blocks))
@@ -247,6 +262,82 @@ def robust_runs(plan: Plan, block: Block) -> BlockRuns:
             cols[name].append(column)
         for lst, arr in zip(index, (np.full_like(k_loc, ci), k_loc, g_loc, s_loc), strict=True):
             lst.append(arr)
+    columns = {k: np.concatenate(v) if v else np.empty(0) for k, v in cols.items()}
+    idx = tuple(np.concatenate(v).astype(np.intp) if v else np.empty(0, np.intp) for v in index)
+    return columns, idx
+
+
+def sobol_plan(sweep: SobolSweep) -> Plan:
+    """The Sobol-index cube: per case at its design, the columns A, B and A with each
+    input's column from B, at ``samples`` points (replicates of ``points``); a case does not
+    run the columns of inputs it does not draw."""
+    cases = tuple(sweep.selected_cases().items())
+    coords = {
+        "case": np.asarray(sweep.selected, dtype=object),
+        "column": np.asarray(columns_of(sweep.fields), dtype=object),
+        "sample": np.arange(sweep.samples, dtype=np.int64),
+    }
+    return grid_plan(
+        sweep,
+        coords,
+        sobol_runs,
+        sampled=sweep.fields,
+        cases=cases,
+        seed=sweep.seed,
+        sampling=sweep.sampler,
+        designs=tuple(
+            (float(sweep.designs[c][0]), float(sweep.designs[c][1])) for c in sweep.selected
+        ),
+        count=_sobol_count,
+    )
+
+
+def _runs_column(uncertainty: Uncertainty, column: str) -> bool:
+    """Whether a case runs a column: A and B always, A with an input's column from B only
+    for the inputs it draws."""
+    return not column.startswith("AB:") or column[3:] in uncertainty.uncertain
+
+
+def _sobol_count(plan: Plan, region: tuple[slice, ...]) -> int:
+    c_sl, col_sl, s_sl = region
+    columns = plan.coords["column"][col_sl]
+    n = s_sl.stop - s_sl.start
+    return sum(
+        n * sum(_runs_column(plan.case(c), str(col)) for col in columns)
+        for c in plan.coords["case"][c_sl]
+    )
+
+
+def sobol_runs(plan: Plan, block: Block) -> BlockRuns:
+    """The block's (case, column, sample) runs at each case's design: every sampled field
+    its nominal value times the column's draw (1 for a field the case does not draw)."""
+    base = plan.base
+    c_sl, col_sl, s_sl = block.region
+    cols: dict[str, list[np.ndarray]] = {name: [] for name in (*plan.sampled, "k_h1", "gap")}
+    index: list[list[np.ndarray]] = [[], [], []]
+    samples = np.arange(s_sl.start, s_sl.stop)
+    for ci, case in enumerate(plan.coords["case"][c_sl]):
+        uncertainty = plan.case(case)
+        ratio, gap = plan.designs[c_sl.start + ci]
+        for j, column in enumerate(plan.coords["column"][col_sl]):
+            if not _runs_column(uncertainty, str(column)):
+                continue
+            g = sobol_draws(
+                plan.seed, str(case), uncertainty, str(column), samples, plan.sampling.points
+            )
+            nominal = {f: getattr(base, f) for f in cols if f not in ("k_h1", "gap")}
+            nominal["k_h1"] = ratio * base.m_h
+            for f in cols:
+                if f == "gap":
+                    cols[f].append(np.full(len(samples), gap))
+                else:
+                    cols[f].append(nominal[f] * g.get(f, np.ones(len(samples))))
+            for lst, arr in zip(
+                index,
+                (np.full(len(samples), ci), np.full(len(samples), j), samples - s_sl.start),
+                strict=True,
+            ):
+                lst.append(arr)
     columns = {k: np.concatenate(v) if v else np.empty(0) for k, v in cols.items()}
     idx = tuple(np.concatenate(v).astype(np.intp) if v else np.empty(0, np.intp) for v in index)
     return columns, idx

@@ -271,3 +271,44 @@ def draws(
         g = law.ppf(u[:, coords.index(v)]) if law.random else np.ones(len(flat_s))
         out[v] = g.reshape(s_b.shape)
     return out
+
+
+# --- the nets of a Sobol-index study (pipeline.analysis.sobol_indices) -----------------------
+
+SOBOL_KEY = zlib.crc32(b"sobol")  # its nets' own stream, apart from a study's samples
+
+
+def columns_of(fields: tuple[str, ...]) -> tuple[str, ...]:
+    """The columns of a Sobol-index study of these inputs: A, B, and for each input i the
+    matrix A with its column i from B (Saltelli's radial design)."""
+    return ("A", "B", *(f"AB:{f}" for f in fields))
+
+
+def sobol_draws(
+    seed: int, case: str, uncertainty: Uncertainty, column: str, samples, points: int
+) -> dict[str, np.ndarray]:
+    """G of each of the case's uncertain fields for ``samples`` of one column of a
+    Sobol-index study.  Sample s is point s mod ``points`` of replicate s // ``points``: a
+    scrambled Sobol net of 2d coordinates (d the case's uncertain fields, in their order)
+    from ``SeedSequence(seed, spawn_key=(case, replicate, SOBOL_KEY))``, its first d the
+    matrix A, its last d the matrix B; column ``AB:f`` is A with f's coordinate from B.
+    Each coordinate goes through its law's inverse CDF."""
+    fields = uncertainty.uncertain
+    d = len(fields)
+    samples = np.asarray(samples, dtype=np.int64).ravel()
+    replicate, point = np.divmod(samples, points)
+    u = np.empty((len(samples), d))
+    for r in np.unique(replicate):
+        at = replicate == r
+        net = _sobol_net(seed, (case_key(case), int(r), SOBOL_KEY), points, 2 * d)
+        a, b = net[point[at], :d], net[point[at], d:]
+        if column == "A":
+            u[at] = a
+        elif column == "B":
+            u[at] = b
+        else:
+            i = fields.index(column.removeprefix("AB:"))
+            a = a.copy()
+            a[:, i] = b[:, i]
+            u[at] = a
+    return {f: uncertainty.law(f).ppf(u[:, j]) for j, f in enumerate(fields)}

@@ -42,6 +42,7 @@ PIPELINE = {
         "execute",
         "job",
         "plan",
+        "provenance",
         "report",
         "store",
     },

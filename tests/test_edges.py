@@ -168,7 +168,8 @@ def _compose_error(*overrides: str) -> BaseException:
         ),
         (
             "sweep=nosuch",
-            "`sweep` must be one of adaptive, robust, sensitivity, smoke; got 'nosuch'",
+            "`sweep` must be one of adaptive, parameters, robust, sensitivity, smoke, sobol; "
+            "got 'nosuch'",
         ),
         (
             "store=/tmp/ü.zarr",

@@ -1,14 +1,7 @@
-# The paper's sensitivity sweep (docs/MODEL.md section 8): 10 x 10 x 10 x 20 = 20,000
-# deterministic runs over m_c/m_h, k_h1/m_h, g and Delta, with m_h = 0.5 kg.
+# The paper's name for the parameter study (conf/sweep/parameters.yaml): the same 20,000
+# runs, stored as results/sensitivity-<hash>.zarr.
 defaults:
-  - sensitivity_schema  # the kind's keys and types (pipeline/config.py)
+  - parameters
   - _self_
 
 name: sensitivity
-kind: sensitivity
-mass_ratio: [0.1, 0.2, 0.3, 0.4, 0.6, 0.8, 1.0, 1.3, 1.6, 2.0]              # m_c/m_h
-stiffness_ratio: [657, 957, 1250, 1580, 1950, 2360, 2810, 3300, 3830, 4410]  # rad^2/s^2
-gap: [0.0, 0.002, 0.004, 0.006, 0.008, 0.010, 0.011, 0.013, 0.016, 0.020]    # m
-eccentricity: {start: 0.003, stop: 0.013, num: 20}                           # Delta, m
-fixed: {m_h: 0.5}
-chunks: {mass_ratio: 1, stiffness_ratio: 2, gap: 10, eccentricity: 20}

@@ -114,6 +114,11 @@ def coordinates(plan: Plan) -> dict[str, Any]:
             [plan.computed_samples(c) for c in plan.coords["case"]],
             {"units": "1", "long_name": "samples computed per design"},
         )
+    for j, name in enumerate(DESIGN_OF_CASE if plan.designs else ()):
+        units, long_name = COORD_ATTRS[name]
+        coords[name] = xr.Variable(
+            "case", [d[j] for d in plan.designs], {"units": units, "long_name": long_name}
+        )
     return coords
 
 
@@ -263,7 +268,12 @@ def coordinate_names(plan: Plan) -> tuple[str, ...]:
     along the cases each sampled field's law and the samples computed."""
     if not plan.cases:
         return plan.dims
-    return plan.dims + tuple(case_coords(plan.cases, plan.sampled)) + ("n_computed",)
+    designs = DESIGN_OF_CASE if plan.designs else ()
+    return plan.dims + tuple(case_coords(plan.cases, plan.sampled)) + ("n_computed", *designs)
+
+
+# A study at one design per case (Sobol indices) has the design along the case axis.
+DESIGN_OF_CASE = ("stiffness_ratio", "gap")
 
 
 def _check_metadata(url: str, plan: Plan, name: str, coordinate: bool = False) -> None:

@@ -93,6 +93,7 @@ COORD_ATTRS = {
     "stiffness_ratio": ("rad^2/s^2", "k_h1 / m_h (design)"),
     "gap": ("m", "barrier gap g (design)"),
     "sample": ("1", "Monte Carlo sample"),
+    "column": ("1", "column of the radial design: A, B, or A with one input's column from B"),
     "mass_ratio": ("1", "m_c / m_h"),
     "eccentricity": ("m", "pin eccentricity Delta"),
 }

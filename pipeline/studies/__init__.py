@@ -21,8 +21,9 @@ from .adaptive import ADAPTIVE
 from .base import Study
 from .robust import ROBUST
 from .sensitivity import SENSITIVITY
+from .sobol import SOBOL
 
-STUDIES: dict[type[SweepConf], Study] = {s.conf: s for s in (ROBUST, SENSITIVITY, ADAPTIVE)}
+STUDIES: dict[type[SweepConf], Study] = {s.conf: s for s in (ROBUST, SENSITIVITY, ADAPTIVE, SOBOL)}
 BY_KIND: dict[str, Study] = {s.conf.kind: s for s in STUDIES.values()}  # type: ignore[misc]
 
 
@@ -58,6 +59,7 @@ __all__ = [
     "BY_KIND",
     "ROBUST",
     "SENSITIVITY",
+    "SOBOL",
     "STUDIES",
     "Study",
     "make_plan",

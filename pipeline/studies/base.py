@@ -109,7 +109,7 @@ def companion(url: str, study: Study) -> str | None:
         return None
     mine = json.loads(store.root_attrs(url)["result_config"])["solver"]
     found = []
-    for cand in here.parent.glob(f"{study.kind}*.zarr"):
+    for cand in here.parent.glob("*.zarr"):  # any name: the kind is what it records
         try:
             rc = json.loads(store.root_attrs(str(cand))["result_config"])
             if rc["sweep"]["kind"] != study.kind or rc["solver"] != mine:

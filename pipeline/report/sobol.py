@@ -1,0 +1,63 @@
+"""The Sobol-index study's report: which uncertainty matters, per case at its design, as
+a table and a bar chart."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..analysis import sobol_indices
+from .markdown import images, load_cube, render_provenance, table, written
+
+
+def write(url: str, outdir: Path) -> Path:
+    """``report.md`` and its figure in ``outdir`` for the Sobol-index cube at ``url``."""
+    from ..figures import sobol_bars
+
+    cube = load_cube(url)
+    ds = cube.ds
+    idx = sobol_indices(ds)
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    designs = {
+        str(c): (float(ds["stiffness_ratio"].sel(case=c)), float(ds["gap"].sel(case=c)))
+        for c in ds["case"].values
+    }
+    rows = []
+    for case in idx["case"].values:
+        for out in idx["output"].values:
+            for f in idx["input"].values:
+                s = idx.sel(case=case, output=out, input=f)
+                if not bool(s["drawn"]):
+                    continue
+                rows.append(
+                    [
+                        str(case),
+                        f"({designs[str(case)][0]:g}, {designs[str(case)][1]:g})",
+                        str(out),
+                        str(f),
+                        f"{float(s.S1):.3f} [{float(s.S1_lo):.3f}, {float(s.S1_hi):.3f}]",
+                        f"{float(s.ST):.3f} [{float(s.ST_lo):.3f}, {float(s.ST_hi):.3f}]",
+                    ]
+                )
+    m = int(ds.attrs.get("points_per_replicate", 1))
+    md = [
+        "# Which uncertainty matters: Sobol indices",
+        "",
+        "Per case, at its design (k_h1/m_h, g): the first-order index S1 (the share of the "
+        "variance of the output that the input explains alone) and the total index ST (with "
+        "its interactions) of each uncertain input, for π_imp and π_elec.  Each is the mean "
+        f"of {int(idx['n_replicates'].max())} replicates, each a scrambled Sobol net of {m} "
+        "points in Saltelli's radial design (S1 by Saltelli et al. 2010, ST by Jansen 1999), "
+        "with its two-sided 95% Student-t interval over the replicates (docs/MODEL.md "
+        "section 7).  ST − S1 is what the input does only together with others; a sum of "
+        "S1 well below 1 says that the interactions matter.",
+        "",
+        table(["case", "design", "output", "input", "S1 [95% CI]", "ST [95% CI]"], rows),
+        "",
+        *images([sobol_bars(idx, designs, outdir)]),
+        *render_provenance([cube]),
+        *written(),
+    ]
+    path = outdir / "report.md"
+    path.write_text("\n".join(md))
+    return path

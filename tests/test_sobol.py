@@ -1,0 +1,138 @@
+"""Sobol indices (sweep=sobol, pipeline/analysis.py ``sobol_indices``): the estimator on
+the project's nets against the Ishigami function's known indices, the study's rules, and
+a real run whose designs come from the main job's adaptive cube."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+from test_config import make
+
+from pipeline.analysis import sobol_indices
+from pipeline.config import ConfigError
+from pipeline.sampling import Law, Uncertainty, columns_of, sobol_draws
+
+ROOT = Path(__file__).resolve().parents[1]
+A, B = 7.0, 0.1  # the Ishigami function's usual constants
+# its indices in closed form (Sobol' and Levitan 1999): V = a^2/8 + b pi^4/5 + b^2 pi^8/18
+# + 1/2, V1 = (1 + b pi^4/5)^2 / 2, V2 = a^2/8, V13 = b^2 pi^8 (1/18 - 1/50)
+_V = A**2 / 8 + B * math.pi**4 / 5 + B**2 * math.pi**8 / 18 + 0.5
+_V1, _V2 = 0.5 * (1 + B * math.pi**4 / 5) ** 2, A**2 / 8
+_V13 = B**2 * math.pi**8 * (1 / 18 - 1 / 50)
+S1 = np.array([_V1, _V2, 0.0]) / _V
+ST = np.array([_V1 + _V13, _V2, _V13]) / _V
+
+
+def _ishigami_cube(points: int = 256, replicates: int = 16) -> xr.Dataset:
+    """A cube of the Sobol study's layout whose runs are the Ishigami function of three
+    inputs uniform on [-pi, pi], drawn as the study draws them: uniform multipliers G on
+    [0, 2] (cov 1/sqrt 3), x = pi (G - 1)."""
+    fields = ("x1", "x2", "x3")
+    u = Uncertainty.of(**{f: Law("uniform", 1 / math.sqrt(3)) for f in fields})
+    columns = columns_of(fields)
+    n = points * replicates
+    f = np.empty((len(columns), n))
+    for j, col in enumerate(columns):
+        g = sobol_draws(5, "ishigami", u, col, np.arange(n), points)
+        x = [math.pi * (g[v] - 1.0) for v in fields]
+        f[j] = np.sin(x[0]) + A * np.sin(x[1]) ** 2 + B * x[2] ** 4 * np.sin(x[0])
+    dims = ("case", "column", "sample")
+    data = {name: (dims, f[None]) for name in ("pi_imp", "pi_elec")}
+    data["status"] = (dims, np.zeros((1, len(columns), n), np.int8))
+    coords = {"case": ["ishigami"], "column": list(columns), "sample": np.arange(n)}
+    coords.update({f"cov_{v}": ("case", [1 / math.sqrt(3)]) for v in fields})
+    return xr.Dataset(data, coords, attrs={"points_per_replicate": points})
+
+
+def test_the_indices_of_the_ishigami_function_are_its_known_ones():
+    idx = sobol_indices(_ishigami_cube()).sel(case="ishigami", output="pi_imp")
+    assert int(sobol_indices(_ishigami_cube())["n_replicates"][0]) == 16
+    for key, truth in (("S1", S1), ("ST", ST)):
+        est, lo, hi = (idx[k].values for k in (key, f"{key}_lo", f"{key}_hi"))
+        assert np.all(np.abs(est - truth) < 0.03), (key, est, truth)
+        assert np.all((lo <= truth) & (truth <= hi)), (key, lo, truth, hi)
+        assert np.all(hi - lo < 0.1), (key, hi - lo)  # intervals that say something
+
+
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        (["sweep.sampling=mc"], r"`sweep.sampling` must be rqmc for Sobol indices"),
+        (["sweep.select=[deterministic]"], r"`sweep.select` must be cases with an uncertain"),
+        (["sweep.samples=48"], r"`sweep.samples` must be a multiple of sweep.points \(32\)"),
+        (["sweep.samples=32"], r"at least 2 replicates"),
+        (
+            ["sweep.designs.deterministic=[957,0.02]"],
+            r"`sweep.designs.deterministic` must be left out: 'deterministic' is not a selected",
+        ),
+        (["sweep.designs.ki_ci=[957]"], r"`sweep.designs.ki_ci` must be a design"),
+    ],
+)
+def test_a_bad_sobol_study_is_named(overrides, message):
+    with pytest.raises(ConfigError, match=message):
+        make("sweep=sobol", *overrides)
+
+
+def _run(cwd: Path, *overrides: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "pipeline", *overrides],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={**__import__("os").environ, "PYTHONPATH": str(ROOT)},
+    )
+
+
+TINY = ["solver.T=1.0", "cluster=serial", "progress=false"]
+
+
+def test_a_sobol_study_takes_each_cases_optimum_from_the_main_jobs_cube(tmp_path):
+    case = ["sweep.select=[kh1_04]"]
+    # no adaptive cube yet: one line says what to do
+    out = _run(tmp_path, "sweep=sobol", *case, *TINY)
+    assert out.returncode == 2 and "`sweep.designs` must give a design" in out.stderr
+    assert "run the main job first" in out.stderr and "Traceback" not in out.stderr
+    adaptive = [
+        "sweep=adaptive",
+        *case,
+        "sweep.stiffness_ratio=[957,1580,2360]",
+        "sweep.gap=[0.006,0.011,0.018]",
+        "sweep.coarsen=0",
+        "sweep.refine_levels=0",
+        "sweep.max_runs=2000",
+        "report=false",
+        "store=results/adaptive-small.zarr",
+        *TINY,
+    ]
+    out = _run(tmp_path, *adaptive)
+    assert out.returncode == 0, out.stderr
+    answer = next(x for x in out.stdout.splitlines() if x.startswith("  kh1_04: ("))
+    design = answer.split(";")[0].split(": ")[1]  # "(k, g)"
+    out = _run(
+        tmp_path,
+        "sweep=sobol",
+        *case,
+        "sweep.samples=16",
+        "sweep.points=8",
+        "store=sobol.zarr",
+        "report_dir=rep",
+        *TINY,
+    )
+    assert out.returncode == 0, out.stderr
+    assert f"designs: kh1_04 {design} (the optima of kh1_04 from a finished adaptive" in out.stdout
+    ds = xr.open_zarr(tmp_path / "sobol.zarr")
+    assert list(ds.column.values) == ["A", "B", "AB:k_i", "AB:c_i", "AB:k_h1"]
+    assert f"({float(ds.stiffness_ratio[0]):g}, {float(ds.gap[0]):g})" == design
+    assert int((ds.status == 0).sum()) == 5 * 16
+    idx = sobol_indices(ds)
+    assert np.isfinite(idx.ST.sel(output="pi_imp")).all()
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert "| kh1_04 |" in md and "![sobol_indices](sobol_indices.png)" in md
+    assert (tmp_path / "rep" / "sobol_indices.png").stat().st_size > 10_000
