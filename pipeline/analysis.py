@@ -203,11 +203,11 @@ def unit_means(ds: xr.Dataset) -> xr.Dataset:
 
 def t95(dof: xr.DataArray | np.ndarray | float):
     """The two-sided 95% Student-t quantile with ``dof`` degrees of freedom (NaN below 1)."""
-    from scipy.stats import t
+    from scipy.special import stdtrit  # scipy.stats.t.ppf's own, without its 0.6 s import
 
     dof = np.asarray(dof, dtype=float)
     with np.errstate(invalid="ignore"):
-        return np.where(dof >= 1, t.ppf(0.975, np.maximum(dof, 1)), np.nan)
+        return np.where(dof >= 1, stdtrit(np.maximum(dof, 1), 0.975), np.nan)
 
 
 def exceedance(ds: xr.Dataset, c_elec: float) -> xr.Dataset:
@@ -215,7 +215,7 @@ def exceedance(ds: xr.Dataset, c_elec: float) -> xr.Dataset:
     two-sided 95% binomial (Clopper-Pearson) interval P_elec_lo, P_elec_hi (the value itself
     for a case without uncertainty).  With RQMC the runs of a replicate are not independent
     draws; their count is held to the binomial all the same (docs/MODEL.md section 8)."""
-    from scipy.stats import beta
+    from scipy.special import betainccinv, betaincinv  # scipy.stats.beta's ppf and isf
 
     good = ok(ds)
     n = good.sum("sample")
@@ -223,8 +223,8 @@ def exceedance(ds: xr.Dataset, c_elec: float) -> xr.Dataset:
     p = (k / n.where(n > 0)).astype(float)
     kv, nv = k.values.astype(float), n.values.astype(float)
     with np.errstate(invalid="ignore"):
-        lo = np.where(kv > 0, beta.ppf(0.025, kv, nv - kv + 1), 0.0)
-        hi = np.where(kv < nv, beta.isf(0.025, kv + 1, nv - kv), 1.0)
+        lo = np.where(kv > 0, betaincinv(kv, nv - kv + 1, 0.025), 0.0)
+        hi = np.where(kv < nv, betainccinv(kv + 1, nv - kv, 0.025), 1.0)
     random = _is_random(ds)
     lo = xr.DataArray(lo, dims=k.dims, coords=k.coords).where(random, p).where(n > 0)
     hi = xr.DataArray(hi, dims=k.dims, coords=k.coords).where(random, p).where(n > 0)

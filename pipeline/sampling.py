@@ -105,12 +105,23 @@ class Law:
         return stats.uniform(1.0 - SQRT3 * d, 2.0 * SQRT3 * d)
 
     def ppf(self, u: np.ndarray) -> np.ndarray:
-        """G = F^-1(u)."""
+        """G = F^-1(u), by the special functions ``dist()``'s ppf uses (scipy.special: a
+        worker that draws need not import scipy.stats)."""
+        from scipy.special import gammaincinv, ndtr, ndtri
+
+        u = np.asarray(u, dtype=np.float64)
+        d = self.cov
         if not self.random:
-            return np.ones(np.shape(u))
+            return np.ones(u.shape)
         if self.law == "uniform":
-            return 1.0 + SQRT3 * self.cov * (2.0 * np.asarray(u) - 1.0)
-        return self.dist().ppf(u)
+            return 1.0 + SQRT3 * d * (2.0 * u - 1.0)
+        if self.law == "gamma":
+            return gammaincinv(1.0 / d**2, u) * d**2
+        if self.law == "lognormal":
+            s = math.sqrt(math.log1p(d**2))
+            return np.exp(s * ndtri(u) - 0.5 * s**2)
+        below = ndtr(-1.0 / d)  # the parent normal's mass below G = 0, cut away
+        return 1.0 + d * ndtri(below + u * (1.0 - below))
 
     def draw(self, rng: np.random.Generator) -> float:
         """One G from ``rng``: a Gamma draw as numpy makes it, else the inverse CDF of one

@@ -40,13 +40,14 @@ IN_PLAY, BEATEN, EXCLUDED, FAILED = 0, 1, 2, 3
 
 def t_quantiles(p: np.ndarray, dof: np.ndarray) -> np.ndarray:
     """The t with P(T > t) = p for Student's t with ``dof`` degrees of freedom, for
-    0 < p < 1/2 (``scipy.stats.t.isf``), elementwise."""
-    from scipy.stats import t
+    0 < p < 1/2 (``scipy.stats.t.isf``, which is -stdtrit(dof, p): the special function
+    itself, without scipy.stats' import), elementwise."""
+    from scipy.special import stdtrit
 
     p = np.asarray(p, dtype=np.float64)
     if not ((p > 0.0) & (p < 0.5)).all():
         raise ValueError(f"p must be in (0, 1/2); got {p!r}")
-    return np.asarray(t.isf(p, dof), dtype=np.float64)
+    return np.asarray(-stdtrit(np.asarray(dof, dtype=np.float64), p), dtype=np.float64)
 
 
 def t_quantile(p: float, dof: float) -> float:
@@ -88,14 +89,14 @@ def binomial_bounds(k: np.ndarray, n: np.ndarray, level: np.ndarray):
     """One-sided Clopper-Pearson bounds (lower, upper) on a probability from ``k``
     exceedances in ``n`` runs, each bound wrong with probability at most ``level``: the
     exact binomial bounds (0 and 1 where k = 0 or k = n, and with no run)."""
-    from scipy.stats import beta
+    from scipy.special import betainccinv, betaincinv  # scipy.stats.beta's ppf and isf
 
     k, n, level = np.broadcast_arrays(*(np.asarray(a, dtype=np.float64) for a in (k, n, level)))
     lo, hi = np.zeros(k.shape), np.ones(k.shape)
     some = (k > 0) & (n > 0)
-    lo[some] = beta.ppf(level[some], k[some], n[some] - k[some] + 1.0)
+    lo[some] = betaincinv(k[some], n[some] - k[some] + 1.0, level[some])
     short = (k < n) & (n > 0)
-    hi[short] = beta.isf(level[short], k[short] + 1.0, n[short] - k[short])
+    hi[short] = betainccinv(k[short] + 1.0, n[short] - k[short], level[short])
     return lo, hi
 
 

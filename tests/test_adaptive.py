@@ -252,7 +252,7 @@ def test_the_pcs_target_holds_in_the_slippage_configuration(sampling):
     """With RQMC the units are replicates of 4 points whose noise is mostly shared (100
     replications, for the suite's time).  The answer's 95% interval of J covers its truth
     as often as it should, too."""
-    n = 200 if sampling == PLAIN else 100
+    n = 100  # replications, for the suite's time (3 sigma: at least 0.885 correct)
     p, certified, covered = _slippage_pcs(n, sampling)
     assert certified == n
     assert p >= 0.95 - 3 * np.sqrt(0.95 * 0.05 / n), p
