@@ -124,16 +124,51 @@ def syntax_digest(sources: Iterable[Path | bytes]) -> str:
     trees: every top-level definition and statement, keyed by its name, without
     docstrings, comments, layout or imports, and in no order of files or definitions.  So a
     docstring edit, a comment, a reformatting or moving a definition from one of the files
-    to another keeps it; a changed constant, expression or signature changes it."""
-    entries = sorted(
-        e
-        for src in sources
-        for e in _entries(ast.parse(src if isinstance(src, bytes) else Path(src).read_bytes()))
-    )
+    to another keeps it; a changed constant, expression or signature changes it.
+
+    Parsing takes a tenth of a second or two in every process that asks (every run and
+    every worker), so the digest of a set of sources is kept in a small file named after
+    the SHA-256 of their bytes (``_memo``): the same bytes always have the same digest, so
+    a kept one is never stale."""
+    blobs = [src if isinstance(src, bytes) else Path(src).read_bytes() for src in sources]
+    raw = hashlib.sha256(b"".join(sorted(hashlib.sha256(b).digest() for b in blobs))).hexdigest()
+    places = _memos(raw)
+    for memo in places:
+        try:
+            kept = memo.read_text().strip()
+        except OSError:
+            continue
+        if len(kept) == 64 and all(c in "0123456789abcdef" for c in kept):
+            return kept
+    entries = sorted(e for blob in blobs for e in _entries(ast.parse(blob)))
     digest = hashlib.sha256()
     for name, text in entries:
         digest.update(name.encode() + b"\0" + text.encode() + b"\0")
-    return digest.hexdigest()
+    out = digest.hexdigest()
+    for memo in places:  # the first place that takes it; atomically, a reader sees all or none
+        try:
+            memo.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=memo.parent, prefix=".digest-")
+            with os.fdopen(fd, "w") as f:
+                f.write(out)
+            os.replace(tmp, memo)
+            break
+        except OSError:
+            continue
+    return out
+
+
+def _memos(raw: str) -> list[Path]:
+    """Where the syntax digest of the sources whose bytes hash to ``raw`` may be kept: the
+    kernels' cache locations, in their order (NUMBA_CACHE_DIR, beside the sources, the
+    per-user cache)."""
+    out = [Path(numba.config.CACHE_DIR)] if numba.config.CACHE_DIR else []
+    out.append(_HERE / "__pycache__")
+    try:
+        out.append(_user_cache_dir())
+    except Exception:  # noqa: BLE001 - no home directory
+        pass
+    return [p / "syntax-digests" / raw for p in out]
 
 
 # The modules whose code the kernels run, or which decide a run's inputs and outputs: every

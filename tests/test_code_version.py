@@ -286,3 +286,27 @@ def test_other_code_and_another_configuration_are_both_named(project):
     old, new = versions(refused.stderr)
     assert old != new and old.split()[0] == new.split()[0]  # the pipeline's part differs
     assert "rerun with the same configuration" not in refused.stderr  # it would not resume
+
+
+def test_a_kept_digest_is_that_of_the_same_bytes_and_a_damaged_one_is_not_believed(
+    tmp_path, monkeypatch
+):
+    """The digest of a set of sources is kept where the kernels' cache may be, named by the
+    SHA-256 of their bytes: the same bytes find it, other bytes do not, a kept file that is
+    not a digest is digested again and replaced, and a place that cannot be written is
+    passed for the next."""
+    from solver import _cache
+
+    (tmp_path / "blocked").write_text("a file where a directory should be")
+    places = [tmp_path / "blocked" / "x", tmp_path / "cache"]
+    monkeypatch.setattr(_cache, "_memos", lambda raw: [p / "syntax-digests" / raw for p in places])
+    a, b = b"x = 1\n", b"x = 2\n"
+    first = _cache.syntax_digest([a])
+    kept = list((tmp_path / "cache" / "syntax-digests").iterdir())
+    assert len(kept) == 1 and kept[0].read_text() == first
+    assert _cache.syntax_digest([a]) == first and _cache.syntax_digest([b]) != first
+    assert len(list((tmp_path / "cache" / "syntax-digests").iterdir())) == 2
+    kept[0].write_text("not a digest")
+    assert _cache.syntax_digest([a]) == first and kept[0].read_text() == first
+    monkeypatch.setattr(_cache, "_memos", lambda raw: [])
+    assert _cache.syntax_digest([a]) == first  # nowhere to keep it: digested all the same
