@@ -79,9 +79,21 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
+# Markers on a map of data, in colours no colour map here uses: they cannot be read as data
+ANSWER = {"marker": "*", "ms": 15, "mfc": "#e6194b", "mec": "w", "mew": 1.2, "ls": "none"}
+PAPER = {"marker": "o", "ms": 9, "mfc": "none", "mec": "#e6194b", "mew": 2.0, "ls": "none"}
+
+
 def _star(ax, gap: float, stiffness_ratio: float, label: str) -> None:
     """The best design on a (g in mm, k_h1/m_h) map."""
-    ax.plot(gap * 1e3, stiffness_ratio, "w*", ms=14, mec="k", label=label)
+    ax.plot(gap * 1e3, stiffness_ratio, label=label, zorder=5, **ANSWER)
+
+
+def _legend_below(ax, **kw):
+    """A framed legend under the axes, off the data."""
+    return ax.legend(
+        loc="upper center", bbox_to_anchor=(0.5, -0.16), frameon=True, borderaxespad=0, **kw
+    )
 
 
 def _color(case: str, i: int) -> str:
@@ -165,7 +177,6 @@ def fig8_9_cost_maps(
     best = {r.case: r for r in optimum}
     g = _x("gap", st["gap"].values)
     k = st["stiffness_ratio"].values
-    vmax = float(np.nanmax(st["J"].values))
     paths = []
     with style():
         for f, first in enumerate(range(0, len(cases), 2)):
@@ -177,7 +188,11 @@ def fig8_9_cost_maps(
                 s = st.sel(case=case)
                 j = s["J"].transpose("stiffness_ratio", "gap").values
                 e = s["E_pi_elec"].transpose("stiffness_ratio", "gap").values
-                mesh = ax.pcolormesh(g, k, j, shading="nearest", cmap="viridis", vmin=0, vmax=vmax)
+                # each map's colours span its own data: a map whose J lies in a narrow band
+                # is not one colour
+                mesh = ax.pcolormesh(
+                    g, k, j, shading="nearest", cmap="viridis", vmin=np.nanmin(j), vmax=np.nanmax(j)
+                )
                 if np.nanmax(e) > c_elec:
                     ax.contour(g, k, e, levels=[c_elec], colors="w", linewidths=1.5)
                     ax.contourf(g, k, e, levels=[c_elec, np.inf], colors="none", hatches=["///"])
@@ -186,12 +201,12 @@ def fig8_9_cost_maps(
                     _star(ax, r.gap, r.stiffness_ratio, f"optimum {r.J:.0f} W")
                 if case in PAPER_OPTIMUM:
                     pk, pg = PAPER_OPTIMUM[case]
-                    ax.plot(pg * 1e3, pk, "wo", ms=8, mfc="none", mew=1.5, label="paper")
+                    ax.plot(pg * 1e3, pk, label="the paper's optimum", zorder=5, **PAPER)
                 ax.set(
                     xlabel=LABELS["gap"], ylabel=LABELS["stiffness_ratio"], title=f"({tag}) {case}"
                 )
                 ax.grid(False)
-                ax.legend(loc="upper right", labelcolor="w")
+                _legend_below(ax, ncol=2)
                 fig.colorbar(mesh, ax=ax, label=r"$J = E\{\Pi_{imp}\}$ (W)")
             fig.suptitle(
                 f"Fig. {8 + f}: cost J over the designs; white line and hatching: "
@@ -201,9 +216,12 @@ def fig8_9_cost_maps(
     return paths
 
 
-def fig10to12_optimum_cuts(ds: xr.Dataset, optimum: list[Optimum], outdir: Path) -> list[Path]:
-    """Cuts of J (with 95% intervals), E{pi_elec} and delta_pi_imp through each case's
-    optimum: (a) over g at the optimal k_h1/m_h, (b) over k_h1/m_h at the optimal g."""
+def fig10to12_optimum_cuts(
+    ds: xr.Dataset, optimum: list[Optimum], outdir: Path, c_elec: float | None = None
+) -> list[Path]:
+    """Cuts of J and E{pi_elec} (with their 95% intervals, and the bound c_elec) and of
+    delta_pi_imp through each case's optimum: (a) over g at the optimal k_h1/m_h, (b) over
+    k_h1/m_h at the optimal g; a marker at every grid point (the grids are uneven)."""
     st = robust_statistics(ds)
     specs = {
         10: ("J", r"$J = E\{\Pi_{imp}\}$ (W)"),
@@ -214,6 +232,7 @@ def fig10to12_optimum_cuts(ds: xr.Dataset, optimum: list[Optimum], outdir: Path)
     with style():
         for num, (var, label) in specs.items():
             fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+            undefined = False
             for i, r in enumerate(optimum):
                 if not r.found:
                     continue
@@ -228,12 +247,27 @@ def fig10to12_optimum_cuts(ds: xr.Dataset, optimum: list[Optimum], outdir: Path)
                     y = cut[var].values
                     ls = "--" if case == "deterministic" else "-"
                     ax.plot(
-                        x, y, ls, color=color, lw=1.5, label=case, zorder=3 if ls == "--" else 2
+                        x,
+                        y,
+                        ls,
+                        marker=".",
+                        ms=5,
+                        color=color,
+                        lw=1.5,
+                        label=case,
+                        zorder=3 if ls == "--" else 2,
                     )
-                    if var == "J":
+                    if var in ("J", "E_pi_elec"):
                         ax.fill_between(
-                            x, cut["J_lo"].values, cut["J_hi"].values, color=color, alpha=0.2, lw=0
+                            x,
+                            cut[f"{var}_lo"].values,
+                            cut[f"{var}_hi"].values,
+                            color=color,
+                            alpha=0.2,
+                            lw=0,
                         )
+                    if var == "cov_pi_imp" and np.isnan(y).any():
+                        undefined = True
                     ax.plot(
                         _x(dim, [getattr(r, dim)]),
                         [cut[var].sel({dim: getattr(r, dim)}).values],
@@ -252,8 +286,19 @@ def fig10to12_optimum_cuts(ds: xr.Dataset, optimum: list[Optimum], outdir: Path)
                 ylabel=label,
                 title="(b) over $k_{h1}/m_h$ at each case's optimal g",
             )
-            axes[0].legend()
-            note = " (bands: 95% Monte Carlo intervals)" if var == "J" else ""
+            if var == "E_pi_elec" and c_elec is not None:
+                for ax in axes:
+                    ax.axhline(
+                        c_elec,
+                        color="k",
+                        ls="-.",
+                        lw=1.2,
+                        label=f"$c_{{elec}}$ = {c_elec:g} W",
+                    )
+            _legend_below(axes[0], ncol=3)
+            note = " (bands: 95% Monte Carlo intervals)" if var in ("J", "E_pi_elec") else ""
+            if undefined:
+                note += "\nno line where J = 0: without an impact δ is undefined"
             fig.suptitle(f"Fig. {num}: {label} through the optimum{note}", y=1.02)
             paths.append(_save(fig, outdir / f"fig{num:02d}_{var}_cuts.png"))
     return paths
@@ -290,22 +335,25 @@ def time_history(
     *,
     title: str,
     window: tuple[float, float] = (9.0, 9.6),
+    name: str = "",
+    dense: solver.Result | None = None,
 ) -> list[Path]:
     """Hammer displacement and barrier force, current and motor speed over the run, and a
-    phase portrait of its last second, with impacts (red) and sliding phases (green)
-    shaded.  ``r`` is a run of ``params`` recorded with ``solver.simulate(record=True)``."""
+    phase portrait of its last second (from ``dense``, the same run recorded with a short
+    ``max_step``, if given), with impacts (red) and sliding phases (green) shaded.  ``r``
+    is a run of ``params`` recorded with ``solver.simulate(record=True)``; ``name`` ends
+    the files' names."""
     tr = r.trajectory
     if tr is None:
         raise ValueError("`r` must be a run recorded with solver.simulate(record=True)")
     T = r.t_end
     d = params.eccentricity
     delta = d * np.cos(tr.alpha) + tr.h + params.gap
-    v = tr.h_dot - d * tr.alpha_dot * np.sin(tr.alpha)
     contact = _phases(tr.t, tr.mode, 1)
     slide = _phases(tr.t, tr.mode, 2)
     paths = []
     with style():
-        fig, axes = plt.subplots(3, 1, figsize=(9, 7.5))
+        fig, axes = plt.subplots(3, 1, figsize=(9, 7.8), layout="constrained")
         sel = (tr.t >= window[0]) & (tr.t <= window[1])
         ax = axes[0]
         ax.plot(tr.t[sel], tr.h[sel] * 1e3, color="C0", lw=1.2, label="hammer $h$")
@@ -317,11 +365,8 @@ def time_history(
             label=r"$x + h$ (absolute)",
         )
         ax.axhline(-params.gap * 1e3, color="k", ls=":", lw=1, label="barrier at $-g$")
-        ax.set(
-            ylabel="displacement (mm)",
-            xlim=window,
-            title=f"{title}: {r.n_imp} impacts, {r.n_slide} sliding phases in {T:g} s",
-        )
+        ax.set(ylabel="displacement (mm)", xlim=window)
+        fig.suptitle(f"{title}: {r.n_imp} impacts, {r.n_slide} sliding phases in {T:g} s")
         ax2 = ax.twinx()
         ax2.plot(tr.t[sel], tr.barrier_force[sel], color="C3", lw=1, label="barrier force")
         ax2.set_ylabel("barrier force $F_b$ (N)", color="C3")
@@ -331,7 +376,16 @@ def time_history(
             [s for s in contact if s[1] >= window[0] and s[0] <= window[1]],
             [s for s in slide if s[1] >= window[0] and s[0] <= window[1]],
         )
-        ax.legend(loc="lower left", ncol=3)
+        lines = ax.get_lines() + ax2.get_lines()
+        ax.legend(  # above the panel, off the data
+            lines,
+            [ln.get_label() for ln in lines],
+            loc="lower center",
+            bbox_to_anchor=(0.5, 1.02),
+            ncol=4,
+            frameon=True,
+            borderaxespad=0,
+        )
         axes[1].plot(tr.t, tr.current, color="C1", lw=0.8)
         axes[1].set(ylabel="current $c$ (A)", xlim=(0, T))
         axes[2].plot(tr.t, tr.alpha_dot, color="C4", lw=0.8)
@@ -348,22 +402,67 @@ def time_history(
             )
             for s0, s1 in slide:
                 a.axvspan(s0, s1, color="C2", alpha=0.25, lw=0)
-        paths.append(_save(fig, outdir / "time_history.png"))
+        paths.append(_save(fig, outdir / f"time_history{name}.png"))
 
-        fig, ax = plt.subplots(figsize=(5.5, 4.5))
-        last = tr.t >= T - 1.0
-        for m, color, name in ((0, "C0", "free"), (1, "C3", "contact"), (2, "C2", "sliding")):
-            pts = last & (tr.mode == m)
-            ax.plot(delta[pts] * 1e3, v[pts], ".", ms=2, color=color, label=name)
+        paths.append(phase_portrait(dense or r, params, outdir, title=title, name=name))
+    return paths
+
+
+MODES = ((0, "C0", "free"), (1, "#e6194b", "contact"), (2, "C2", "sliding"))
+
+
+def phase_portrait(
+    r: solver.Result, params: solver.Parameters, outdir: Path, *, title: str, name: str = ""
+) -> Path:
+    """The last second of a recorded run in the (penetration, velocity) plane, as curves
+    (``r`` recorded with a short ``max_step``, its step ends close together), each contact
+    mode its colour and in the legend only if it occurs; a second panel, in micrometres,
+    shows the contacts, which the millimetres of free flight hide."""
+    tr = r.trajectory
+    d = params.eccentricity
+    delta = d * np.cos(tr.alpha) + tr.h + params.gap
+    v = tr.h_dot - d * tr.alpha_dot * np.sin(tr.alpha)
+    last = tr.t >= r.t_end - 1.0
+    with style():
+        fig, (ax, inset) = plt.subplots(
+            1, 2, figsize=(9.5, 4.4), layout="constrained", gridspec_kw={"width_ratios": [1.6, 1]}
+        )
+        for m, color, label in MODES:
+            on = last & (tr.mode == m)
+            if not on.any():
+                continue  # a mode that does not occur is not in the legend
+            x, y = np.where(on, delta * 1e3, np.nan), np.where(on, v, np.nan)
+            ax.plot(x[last], y[last], color=color, lw=0.9, label=label)
+            if m:
+                inset.plot(x[last] * 1e3, y[last], color=color, lw=0.9)
+        inside = last & (tr.mode > 0)
+        if inside.any():
+            lo = float(np.min(delta[inside])) * 1e6
+            inset.set_xlim(1.3 * lo, -0.3 * lo)
+            near = last & (delta * 1e6 >= 1.3 * lo) & (delta * 1e6 <= -0.3 * lo)
+            free = near & (tr.mode == 0)
+            inset.plot(
+                np.where(free, delta * 1e6, np.nan)[last],
+                np.where(free, v, np.nan)[last],
+                color="C0",
+                lw=0.9,
+            )
+            inset.axvline(0, color="k", ls=":", lw=1)
+            inset.set(
+                title="the contacts, enlarged",
+                xlabel=r"penetration $\delta$ (µm)",
+                ylabel="hammer velocity $v$ (m/s)",
+            )
+        else:
+            inset.set_visible(False)
         ax.axvline(0, color="k", ls=":", lw=1)
         ax.set(
             xlabel=r"penetration $\delta$ (mm; < 0 inside the barrier)",
             ylabel="hammer velocity $v$ (m/s)",
             title=f"phase portrait, last second: {title}",
         )
-        ax.legend(markerscale=4)
-        paths.append(_save(fig, outdir / "phase_portrait.png"))
-    return paths
+        _legend_below(ax, ncol=3)
+        return _save(fig, outdir / f"phase_portrait{name}.png")
 
 
 # --- the adaptive study ----------------------------------------------------------------------
@@ -378,7 +477,9 @@ def adaptive_design_map(
     cases = [str(c) for c in ds["case"].values]
     n_rounds = max(1, int(ds.sizes.get("round", 1)))
     with style():
-        fig, axes = plt.subplots(1, len(cases), figsize=(3.6 * len(cases), 3.6), squeeze=False)
+        fig, axes = plt.subplots(
+            1, len(cases), figsize=(3.6 * len(cases), 3.9), squeeze=False, layout="constrained"
+        )
         cmap = plt.get_cmap("viridis", n_rounds)
         for ax, case in zip(axes[0], cases, strict=True):
             sub = ds.sel(case=case)
@@ -423,15 +524,18 @@ def adaptive_design_map(
             ax.set_xlabel(LABELS["gap"])
             ax.set_ylabel(LABELS["stiffness_ratio"])
         fig.colorbar(sc, ax=axes[0].tolist(), label="round it left play")
-        axes[0][0].legend(loc="upper right")
+        _legend_below(axes[0][0], ncol=2)
         return _save(fig, outdir / "adaptive_design_map.png")
 
 
-def adaptive_rounds(ds: xr.Dataset, outdir: Path) -> Path:
-    """Per case over the rounds: the estimated probability of correct selection and the
-    half-width of the leader's 95% interval of J, against the runs used."""
+def adaptive_rounds(ds: xr.Dataset, outdir: Path, target: float | None = None) -> Path:
+    """Per case over the rounds: the estimated probability of correct selection, with the
+    ``target``, and the half-width of the leader's 95% interval of J (on a log axis, for
+    the cases with Monte Carlo error), against the runs used."""
+    from matplotlib.ticker import LogFormatterSciNotation, LogLocator
+
     with style():
-        fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.4))
+        fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.6), layout="constrained")
         for i, case in enumerate(str(c) for c in ds["case"].values):
             sub = ds.sel(case=case)
             runs = sub["round_runs"].values
@@ -448,14 +552,21 @@ def adaptive_rounds(ds: xr.Dataset, outdir: Path) -> Path:
                 label=case,
             )
             half = (sub["round_J_hi"].values - sub["round_J_lo"].values)[use] / 2
-            a2.plot(runs[use], half, "o-", ms=3, color=color, label=case)
+            if np.any(np.isfinite(half) & (half > 0)):  # none without Monte Carlo error
+                a2.plot(runs[use], half, "o-", ms=3, color=color, label=case)
+        if target is not None:
+            a1.axhline(target, color="#e6194b", ls=":", lw=1.5, label=f"target {target:g}")
         a1.set_xlabel("runs used")
         a1.set_ylabel("estimated P(correct selection)")
         a1.set_ylim(-0.02, 1.02)
-        a1.legend()
+        _legend_below(a1, ncol=3)
         a2.set_xlabel("runs used")
         a2.set_ylabel("95% half-width of J at the leader (W)")
-        a2.set_yscale("symlog", linthresh=1.0)
+        if a2.lines:
+            a2.set_yscale("log")
+            a2.yaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+            a2.yaxis.set_major_formatter(LogFormatterSciNotation(labelOnlyBase=False))
+            _legend_below(a2, ncol=3)
         return _save(fig, outdir / "adaptive_rounds.png")
 
 

@@ -148,8 +148,9 @@ def test_the_main_report_explains_each_row_from_the_reproduction_beside_it(
     shutil.copytree(cube, alone)  # the same cube with no reproduction beside it ...
     (alone.parent / R.JSON_NAME).write_text('{"measured": {"x": ')  # ... but a damaged one
     text = report(alone)
-    assert "No reproduction has been run" in text and "Closest:" not in text
+    assert "no reproduction has been run" in text and "Closest:" not in text
     assert "python scripts/reproduce_paper.py" in text
+    assert text.count("not measured") == 1  # said once, not in every row
 
 
 def test_bad_arguments_fail_clearly(tmp_path):

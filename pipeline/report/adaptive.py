@@ -109,7 +109,7 @@ def write(url: str, grid_url: str | None, outdir: Path) -> Path:
         *images([adaptive_design_map(ds, stars, outdir)]),
         "## Rounds",
         "",
-        *images([adaptive_rounds(ds, outdir)]),
+        *images([adaptive_rounds(ds, outdir, sweep.pcs)]),
         "## Events",
         "",
         *[f"- {case}: {e}" for case, es in events.items() for e in es],

@@ -17,6 +17,7 @@ from typing import Any
 import solver
 
 from ..analysis import (
+    NO_REPRODUCTION,
     Bound,
     Optimum,
     comparison_rows,
@@ -176,13 +177,20 @@ def render_comparison(
     )
     if not comp:
         return []
+    if not explained:  # one sentence, not the same words in every row
+        return [
+            "## Beside the paper",
+            "",
+            f"The differences are {NO_REPRODUCTION}.",
+            "",
+            table(["", "ours", "paper"], [[c["what"], c["ours"], c["paper"]] for c in comp]),
+            "",
+        ]
     return [
         "## Beside the paper",
         "",
         "Each difference explained by a measurement of the reproduction "
-        "(`scripts/reproduce_paper.py`, its reproduction.md beside the stores)."
-        if explained
-        else "No reproduction has been run beside these cubes.",
+        "(`scripts/reproduce_paper.py`, its reproduction.md beside the stores).",
         "",
         table(
             ["", "ours", "paper", "why they differ"],
@@ -197,32 +205,58 @@ def render_robust_figures(robust: RobustResults, outdir: Path) -> list[str]:
 
     ds = robust.cube.ds
     figs = figures.fig8_9_cost_maps(ds, robust.c_elec, outdir, robust.optimum)
-    figs += figures.fig10to12_optimum_cuts(ds, robust.optimum, outdir)
+    figs += figures.fig10to12_optimum_cuts(ds, robust.optimum, outdir, robust.c_elec)
     return ["## The robust study (paper Figs. 8–12)", "", *images(figs)]
 
 
 def render_time_history(robust: RobustResults, outdir: Path) -> list[str]:
-    """The first case's optimum design (mean parameters) in time, solved with the cube's
-    solver settings."""
+    """Each case's optimum design (mean parameters) in time and in the phase plane, solved
+    with the cube's solver settings (the portrait's run recorded with a short max_step,
+    so that its curve is drawn through close step ends)."""
     from .. import figures
 
-    first = next((r for r in robust.optimum if r.found), None)
-    if first is None:
+    found = [r for r in robust.optimum if r.found]
+    if not found:
         return []
-    base = robust.cube.base
-    params = base.replace(k_h1=first.stiffness_ratio * base.m_h, gap=first.gap)
-    spec = robust.cube.spec
-    run = solver.simulate(params, spec=spec, record=True)
-    start = max(0.0, 0.9 * spec.T)
-    title = f"{first.case} optimum ({first.stiffness_ratio:g}, {first.gap:g})"
-    paths = figures.time_history(run, params, outdir, title=title, window=(start, start + 0.6))
-    return [
-        "## The optimum design in time",
+    base, spec = robust.cube.base, robust.cube.spec
+    md = [
+        "## The optimum designs in time",
         "",
-        "Impacts shaded red, sliding phases green (mean parameters).",
+        "Per case, its optimum design with the mean parameters: impacts shaded red, sliding "
+        "phases green; the phase portrait of its last second, with the contacts (their "
+        "penetrations are micrometres) enlarged in the inset.",
         "",
-        *images(paths),
     ]
+    seen: dict[tuple[float, float], str] = {}
+    for r in found:
+        design = (r.stiffness_ratio, r.gap)
+        if design in seen:  # the same design as another case's: drawn once
+            md += [f"{r.case}: the same design as {seen[design]}.", ""]
+            continue
+        seen[design] = r.case
+        params = base.replace(k_h1=r.stiffness_ratio * base.m_h, gap=r.gap)
+        run = solver.simulate(params, spec=spec, record=True)
+        dense = run
+        if spec.method == "event":
+            options = {**dict(spec.options), "max_step": 5e-5}
+            options.pop("audit", None)
+            close = solver.solver_spec(
+                spec.method, spec.impact_power, spec.T, model=dict(spec.model), **options
+            )
+            dense = solver.simulate(params, spec=close, record=True)
+        start = max(0.0, 0.9 * spec.T)
+        title = f"{r.case} optimum ({r.stiffness_ratio:g}, {r.gap:g})"
+        paths = figures.time_history(
+            run,
+            params,
+            outdir,
+            title=title,
+            window=(start, start + 0.6),
+            name=f"_{r.case}",
+            dense=dense,
+        )
+        md += [f"### {r.case}", "", *images(paths)]
+    return md
 
 
 def render_sensitivity(sens: SensitivityResults, outdir: Path) -> list[str]:

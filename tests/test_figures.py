@@ -1,0 +1,140 @@
+"""The figures, checked for what can be asserted (each was also looked at): the elements
+each must have, colour limits set to the data, and legends off the data."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import xarray as xr
+from test_chance import _grid_cube
+
+import solver
+from pipeline import figures
+from pipeline.analysis import robust_optimum
+
+
+@pytest.fixture
+def drawn(monkeypatch):
+    """The figures the functions draw, kept open instead of closed after saving."""
+    kept = []
+
+    def keep(fig, path):
+        kept.append(fig)
+        return path
+
+    monkeypatch.setattr(figures, "_save", keep)
+    yield kept
+    import matplotlib.pyplot as plt
+
+    plt.close("all")
+
+
+def _cube() -> xr.Dataset:
+    """Two cases on a 3 x 4 grid whose J lies in a narrow band far from 0."""
+    base = _grid_cube()
+    k, g = [957.0, 1580.0, 2360.0], [0.006, 0.011, 0.018, 0.024]
+    n = base.sizes["sample"]
+    rng = np.random.default_rng(3)
+    imp = 3000.0 + 50.0 * rng.random((2, 3, 4, 1)) + rng.normal(0, 5, (2, 3, 4, n))
+    elec = 3.0 + 0.5 * np.arange(4)[None, None, :, None] + rng.normal(0, 0.1, (2, 3, 4, n))
+    dims = ("case", "stiffness_ratio", "gap", "sample")
+    return xr.Dataset(
+        {
+            "pi_imp": (dims, imp),
+            "pi_elec": (dims, elec),
+            "status": (dims, np.zeros(imp.shape, np.int8)),
+        },
+        coords={
+            "case": ["ki_ci", "kh1_04"],
+            "stiffness_ratio": k,
+            "gap": g,
+            "sample": np.arange(n),
+            "cov_k_i": ("case", [0.1, 0.1]),
+        },
+    )
+
+
+def _inside(ax, bbox) -> bool:
+    return bbox.overlaps(ax.get_window_extent())
+
+
+def test_the_cost_maps_span_their_data_and_keep_markers_and_legend_off_it(drawn, tmp_path):
+    ds = _cube()
+    optimum = robust_optimum(ds, 4.0)
+    figures.fig8_9_cost_maps(ds, 4.0, tmp_path, optimum)
+    (fig,) = drawn
+    fig.canvas.draw()
+    axes = [a for a in fig.axes if a.get_label() != "<colorbar>"][:2]
+    for ax, case in zip(axes, ["ki_ci", "kh1_04"], strict=True):
+        j = ds.pi_imp.sel(case=case).mean("sample").values
+        mesh = ax.collections[0]
+        assert mesh.get_clim() == pytest.approx((j.min(), j.max()), rel=1e-6)
+        legend = ax.get_legend()
+        assert legend is not None and legend.get_frame_on()
+        renderer = fig.canvas.get_renderer()
+        assert not _inside(ax, legend.get_window_extent(renderer))  # under the map
+        star = [line for line in ax.lines if line.get_marker() == "*"]
+        assert len(star) == 1 and star[0].get_markerfacecolor() not in ("w", "white")
+    labels = [t.get_text() for t in axes[1].get_legend().get_texts()]
+    assert labels[1] == "the paper's optimum" and labels[0].startswith("optimum")
+
+
+def test_the_cuts_mark_the_grid_points_and_fig11_draws_the_bound_and_bands(drawn, tmp_path):
+    ds = _cube()
+    figures.fig10to12_optimum_cuts(ds, robust_optimum(ds, 4.0), tmp_path, 4.0)
+    f10, f11, f12 = drawn
+    for fig in (f10, f11, f12):
+        for line in fig.axes[0].lines:
+            if line.get_label() in ("ki_ci", "kh1_04"):
+                assert line.get_marker() == "."  # a marker at every grid point
+                assert len(line.get_xdata()) == 4
+    bound = [ln for ln in f11.axes[0].lines if ln.get_label().startswith("$c_{elec}$")]
+    assert len(bound) == 1 and bound[0].get_ydata()[0] == 4.0
+    assert len(f11.axes[0].collections) == 2  # a band per case
+    assert len(f10.axes[0].collections) == 2
+
+
+def test_the_rounds_plot_has_its_target_and_ticks_that_say_the_numbers(drawn, tmp_path):
+    n_rounds = 5
+    runs = np.array([[-1] * n_rounds, [100, 300, 700, 1500, 3100]])
+    lo = np.array([[np.nan] * n_rounds, [3000, 3050, 3080, 3090, 3095.0]])
+    ds = xr.Dataset(
+        {
+            "round_runs": (("case", "round"), runs),
+            "round_pcs_estimate": (("case", "round"), np.full((2, n_rounds), 0.9)),
+            "round_J_lo": (("case", "round"), lo),
+            "round_J_hi": (("case", "round"), 6200.0 - lo),
+        },
+        coords={"case": ["deterministic", "kh1_04"], "round": np.arange(1, n_rounds + 1)},
+    )
+    figures.adaptive_rounds(ds, tmp_path, target=0.95)
+    (fig,) = drawn
+    fig.canvas.draw()
+    a1, a2 = fig.axes[:2]
+    assert any(ln.get_label() == "target 0.95" and ln.get_ydata()[0] == 0.95 for ln in a1.lines)
+    assert a2.get_yscale() == "log"
+    shown = [t.get_text() for t in a2.get_yticklabels() if t.get_text()]
+    assert len(shown) >= 3, shown  # not a single label on the log axis
+
+
+def test_the_phase_portrait_shows_only_the_modes_that_occur_and_the_contacts(drawn, tmp_path):
+    params = solver.Parameters.from_ratios(stiffness_ratio=1580.0, gap=0.011)
+    run = solver.simulate(params, T=2.0, record=True, max_step=5e-5)
+    assert run.n_slide == 0 and run.n_imp > 0
+    figures.phase_portrait(run, params, tmp_path, title="test")
+    (fig,) = drawn
+    ax = fig.axes[0]
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert labels == ["free", "contact"]  # no sliding phase, no sliding in the legend
+    inset = fig.axes[1]
+    assert inset.get_visible() and "µm" in inset.get_xlabel()
+    lo, hi = inset.get_xlim()
+    assert lo < 0 < hi and hi - lo < 1000  # micrometres around the barrier
+
+
+def test_fig12_says_why_a_line_stops(drawn, tmp_path):
+    ds = _cube()
+    ds["pi_imp"][:, 0, 3, :] = 0.0  # a design without an impact: J = 0, delta undefined
+    figures.fig10to12_optimum_cuts(ds, robust_optimum(ds, 4.0), tmp_path, 4.0)
+    assert "no line where J = 0" in drawn[2]._suptitle.get_text()
+    assert "no line where J = 0" not in drawn[0]._suptitle.get_text()
