@@ -3,6 +3,7 @@ cached, each in a fresh process with a numba cache of its own.
 
     python scripts/bench_startup.py [--repeat 1] [--methods main,audit,imex,paper_rk4]
     python scripts/bench_startup.py --dispatchers --job
+    python scripts/bench_startup.py --methods= --small-run 5   # a small run's own cost
     python scripts/bench_startup.py --json      # for scripts/compare_revisions.py
 
 For each method, a fresh interpreter with an empty ``NUMBA_CACHE_DIR`` makes the calls
@@ -25,6 +26,10 @@ workers, first with an empty numba cache and then with the filled one, from its 
 lines as they arrive: the cluster up (the ``dask:`` line), the kernels compiled (the
 ``kernels:`` line says how long), the first progress line (a ``progress:`` line or a round's
 line), the answers printed, the report written, and the process's end.
+
+``--small-run N`` times N small runs on a filled cache (``sweep=smoke``, 4 samples, T = 1 s,
+``cluster=serial``, each into a new store): what a process of the pipeline costs beyond its
+runs, its imports and its set-up (the test suite starts some two hundred of them).
 
 ``--json`` prints one JSON object on its last line, the seconds of each as
 ``<method>_compile_cpu_s``, ``<method>_compile_wall_s`` and ``<method>_load_cpu_s`` (and with
@@ -170,6 +175,51 @@ def job(cache: str, store: str) -> dict[str, float]:
     return got
 
 
+SMALL_RUN = (
+    "sweep=smoke",
+    "sweep.samples=4",
+    "solver.T=1.0",
+    "cluster=serial",
+    "report=false",
+    "progress=false",
+)
+
+
+def small_run(cache: str, store: str) -> tuple[float, float]:
+    """The CPU (user + system) and wall seconds of one small run on a filled cache, the
+    kind of process a user's quick check and most of the test suite start: 153 runs of
+    1 s, in this process's serial executor, into a new store."""
+    import resource
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+    env.setdefault("PYTHONPATH", str(ROOT))
+    tree = env["PYTHONPATH"].split(os.pathsep)[0]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    subprocess.run(
+        [sys.executable, "-m", "pipeline", *SMALL_RUN, f"store={store}"],
+        env=env,
+        cwd=tree,
+        check=True,
+        stdout=subprocess.DEVNULL,
+    )
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return cpu, wall
+
+
+def measure_small(repeat: int) -> dict[str, float]:
+    with tempfile.TemporaryDirectory(prefix="bench-small-") as tmp:
+        cache = str(Path(tmp) / "numba")
+        small_run(cache, str(Path(tmp) / "warm.zarr"))  # fills the cache
+        tries = [small_run(cache, str(Path(tmp) / f"{i}.zarr")) for i in range(repeat)]
+    return {
+        "small_run_cpu_s": statistics.median(t[0] for t in tries),
+        "small_run_wall_s": statistics.median(t[1] for t in tries),
+    }
+
+
 def measure_job() -> dict[str, float]:
     figures: dict[str, float] = {}
     with tempfile.TemporaryDirectory(prefix="bench-job-") as tmp:
@@ -188,6 +238,13 @@ def main() -> None:
     ap.add_argument("--job", action="store_true", help="the main job's phases, cold and warm")
     ap.add_argument(
         "--methods", default=",".join(CALLS), help=f"comma-separated, of {', '.join(CALLS)}"
+    )
+    ap.add_argument(
+        "--small-run",
+        type=int,
+        default=0,
+        metavar="N",
+        help="also time N small runs (sweep=smoke, 4 samples, T = 1 s, serial; warm cache)",
     )
     args = ap.parse_args()
     figures: dict[str, float] = {}
@@ -231,6 +288,15 @@ def main() -> None:
                     f"ended at {f['end']:.1f} s",
                     flush=True,
                 )
+    if args.small_run:
+        figures.update(measure_small(args.small_run))
+        if not args.json:
+            print(
+                f"small run (sweep=smoke, 4 samples, T = 1 s, serial), median of "
+                f"{args.small_run}: {figures['small_run_cpu_s']:.2f} s CPU, "
+                f"{figures['small_run_wall_s']:.2f} s wall",
+                flush=True,
+            )
     if args.json:
         print(json.dumps(figures))
 

@@ -226,7 +226,10 @@ def test_the_report_command_on_a_smoke_store(cubes, tmp_path, cli_run):
     assert f"`{a['code_version']}`" in text
     assert "sensitivity sweep" in text  # the companion cube beside it was found
     figs = [line for line in text.splitlines() if line.startswith("![")]
-    assert len(figs) == 5 + 2 + 5  # Figs. 8-12, the time history and phase portrait, 3-7
+    histories = [f for f in figs if f.startswith("![time_history_")]
+    portraits = [f for f in figs if f.startswith("![phase_portrait_")]
+    assert len(histories) == len(portraits) >= 1  # one of each per optimum design
+    assert len(figs) == 5 + 2 * len(histories) + 5  # Figs. 8-12, the designs in time, 3-7
     for line in figs:
         _png(tmp_path / "rep" / line.split("(")[1].rstrip(")"))
 
@@ -271,7 +274,7 @@ def test_the_report_takes_its_parameters_from_the_cube_not_the_command(tmp_path,
     assert out.returncode == 0, out.stderr
     assert "E{pi_elec} <= 3.2 W" in out.stdout
     text = (tmp_path / "rep" / "report.md").read_text()
-    assert "E{Π_elec} ≤ 3.2 W" in text and "![time_history]" in text
+    assert "E{Π_elec} ≤ 3.2 W" in text and "![time_history_" in text
     from pipeline.report.grid import load_robust
 
     robust = load_robust(str(url), n_boot=50)
