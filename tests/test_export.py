@@ -88,13 +88,23 @@ def test_parquet_holds_the_same_table_with_its_types(cube, tmp_path):
     assert got["n_imp"].dtype == np.int32 and got["status"].dtype.name == "category"
 
 
-def test_a_bad_format_or_a_missing_store_is_named(cube, tmp_path):
-    out = run_pipeline("action=export", f"store={cube}", "format=xlsx", timeout=60)
-    assert out.returncode == 2
-    assert "`format` must be one of csv, parquet; got 'xlsx'" in out.stderr
+def _export(capsys, *overrides: str) -> tuple[int, str]:
+    """The entry point in this process (the command line's own path past Hydra's main):
+    its exit code and what it printed to stderr."""
+    from test_config import compose_raw
+
+    from pipeline import cli
+
+    code = cli.main(compose_raw("action=export", *overrides))
+    return code, capsys.readouterr().err
+
+
+def test_a_bad_format_or_a_missing_store_is_named(cube, tmp_path, capsys):
+    code, err = _export(capsys, f"store={cube}", "format=xlsx")
+    assert code == 2 and "`format` must be one of csv, parquet; got 'xlsx'" in err
     missing = tmp_path / "none.zarr"
-    out = run_pipeline("action=export", f"store={missing}", timeout=60)
-    assert out.returncode == 2 and "does not exist; run the sweep first" in out.stderr
+    code, err = _export(capsys, f"store={missing}")
+    assert code == 2 and "does not exist; run the sweep first" in err
     assert not list(tmp_path.iterdir())  # no table, no half-written file
 
 
@@ -135,13 +145,12 @@ def test_the_api_recipes_run_as_written(cube, tmp_path):
         ("ro/t.csv", "cannot be written"),
     ],
 )
-def test_an_export_path_that_cannot_be_written_is_named(cube, tmp_path, where, message):
+def test_an_export_path_that_cannot_be_written_is_named(cube, tmp_path, capsys, where, message):
     (tmp_path / "dir").mkdir()
     (tmp_path / "ro").mkdir(mode=0o500)
     target = where if "://" in where else str(tmp_path / where)
     if where.startswith("ro/") and os.geteuid() == 0:
         (tmp_path / "ro").rmdir()
         (tmp_path / "ro").write_text("a file where a directory should be")
-    out = run_pipeline("action=export", f"store={cube}", f"export_path={target}", timeout=60)
-    assert out.returncode == 2 and message in out.stderr, out.stderr
-    assert "Traceback" not in out.stderr
+    code, err = _export(capsys, f"store={cube}", f"export_path={target}")
+    assert code == 2 and message in err, err
