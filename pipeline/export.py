@@ -43,7 +43,13 @@ ORDER = (
 
 
 def open_cube(url: str) -> xr.Dataset:
-    return xr.open_zarr(url, consolidated=None)
+    """The cube, its metadata read file by file when it has no consolidated copy (a cube
+    stopped partway), without xarray's warning about that."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*consolidated metadata.*")
+        return xr.open_zarr(url, consolidated=None)
 
 
 def _unit_token(units: str) -> str:
