@@ -128,7 +128,6 @@ def make_procedure(sweep: AdaptiveSweep) -> Procedure:
             case.random,
             sweep.constraint,
             sweep.risk,
-            sweep.unit,
         )
         for name, case in cases
     }
@@ -481,16 +480,24 @@ class Runs:
         random = dict(self.study.cases)[case].random  # else one exact sample per design
         return unit_means(imp, elec, ok, self.study.sampling.points if random else 1)
 
-    def exceedances(self, case: str, keys: list[Key], counts: list[int]) -> np.ndarray:
-        """Each sample's share of its runs with pi_elec > c_elec, (m, r) as ``matrices``
-        (the probability constraint): 0 or 1 for a plain draw, a replicate's share."""
-        c_elec = self.study.rules[case].c_elec
-        _, elec, ok = stacked(
-            [(self.imp[case, k], self.elec[case, k], self.ok[case, k]) for k in keys], counts
+    def exceedances(self, case: str, keys: list[Key], counts: list[int]):
+        """Each design's OK runs with pi_elec > c_elec among its first ``counts`` samples,
+        and its OK runs (the probability constraint), arrays of length m."""
+        return exceedances(
+            [(self.elec[case, k], self.ok[case, k]) for k in keys],
+            counts,
+            self.study.rules[case].c_elec,
         )
-        over = np.where(ok, (elec > c_elec).astype(np.float64), np.nan)
-        random = dict(self.study.cases)[case].random
-        return unit_means(over, over, ok, self.study.sampling.points if random else 1)[1]
+
+
+def exceedances(rows, counts: list[int], c_elec: float) -> tuple[np.ndarray, np.ndarray]:
+    """(k, n) per design from its (pi_elec, ok) runs cut to its count: the OK runs above
+    c_elec, and the OK runs."""
+    k = np.array(
+        [np.count_nonzero(o[:c] & (e[:c] > c_elec)) for (e, o), c in zip(rows, counts, strict=True)]
+    )
+    n = np.array([np.count_nonzero(o[:c]) for (_, o), c in zip(rows, counts, strict=True)])
+    return k, n
 
 
 def stacked(rows, counts: list[int]):
@@ -565,10 +572,10 @@ def run_rounds(study: Procedure, runs, say=print, on_round=None) -> list[CaseRun
             levels = np.array([study.level(k) for k in c.in_play])
             feas = np.array([c.feas.get(k, PENDING) for k in c.in_play], dtype=np.int8)
             rule = study.rules[c.name]
-            over = None
+            exceed = None
             if rule.constraint == "probability":
-                over = runs.exceedances(c.name, c.in_play, counts)
-            a = assess(imp, elec, ok, feas, levels, rule, over)
+                exceed = runs.exceedances(c.name, c.in_play, counts)
+            a = assess(imp, elec, ok, feas, levels, rule, exceed)
             n_in = len(c.in_play)
             _decide(study, c, j, a)
             out = n_in - len(a.survivors)

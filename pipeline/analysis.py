@@ -517,7 +517,7 @@ def sobol_estimates(fa: np.ndarray, fb: np.ndarray, fab: np.ndarray):
     # output whose spread is small beside its mean (pi_elec) no longer drowns in it
     centre = np.mean(np.concatenate([fa, fb]))
     fa, fb, fab = fa - centre, fb - centre, fab - centre
-    v = np.var(np.concatenate([fa, fb]))
+    v = np.var(np.concatenate([fa, fb]), ddof=1)  # unbiased: at 32 points ddof=0 is 1.6% low
     with np.errstate(invalid="ignore", divide="ignore"):
         first = np.mean(fb * (fab - fa), axis=1) / v
         total = np.mean((fa - fab) ** 2, axis=1) / (2.0 * v)
@@ -551,9 +551,10 @@ def sobol_indices(ds: xr.Dataset) -> xr.Dataset:
             for r in range(n_rep):
                 sl = slice(r * m, (r + 1) * m)
                 rows = [columns.index(f"AB:{inputs[i]}") for i in mine]
-                if (status[[0, 1, *rows], sl] != 0).any():
+                a, b = columns.index("A"), columns.index("B")
+                if (status[[a, b, *rows], sl] != 0).any():
                     continue
-                s1, st = sobol_estimates(x[0, sl], x[1, sl], x[rows, sl])
+                s1, st = sobol_estimates(x[a, sl], x[b, sl], x[rows, sl])
                 first.append(s1)
                 total.append(st)
             used[c] = len(first)

@@ -111,6 +111,10 @@ def export_only(cfg: Config) -> int:
         )
     if Path(path).expanduser().is_dir():
         raise ConfigError(f"`export_path` must name a file, not a directory; got {path!r}")
+    if "://" not in url and Path(path).expanduser().resolve().is_relative_to(Path(url).resolve()):
+        raise ConfigError(
+            f"`export_path` must be outside the store it exports ({url}); got {path!r}"
+        )
     try:
         with study.reading(url):
             rows, columns = export.write(export.open_cube(url), Path(path).expanduser(), cfg.format)
@@ -118,7 +122,14 @@ def export_only(cfg: Config) -> int:
         raise ConfigError(
             f"`export_path` {path!r} cannot be written ({exc.strerror or exc})"
         ) from None
-    print(f"export: {path} ({rows} rows, {columns} columns)")
+    partial = ""
+    try:
+        done = store.done_flags(url)  # a grid cube's completion record
+        if not done.all():
+            partial = f"; a partial cube, {int(done.sum())} of {len(done)} blocks done"
+    except Exception:  # noqa: BLE001, S110 - a cube without one (adaptive): no such note
+        pass
+    print(f"export: {path} ({rows} rows, {columns} columns{partial})")
     return 0
 
 

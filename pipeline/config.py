@@ -198,6 +198,7 @@ class Linspace(_ReadOnly):
 
 
 UNCERTAIN_FIELDS = tuple(f for f in solver.FIELDS if f not in NOT_UNCERTAIN)
+MIN_COV = 1e-6  # below it a Gamma's shape 1/cov^2 overflows its draws
 _CASE_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_-]{0,63}")
 
 
@@ -216,12 +217,16 @@ def _law(key: str, raw: Any) -> Law:
             _fail(
                 f"{key}.{k}",
                 v,
-                f"left out: a law has the keys law and cov{_closest(k, ('law', 'cov'))}",
+                f"left out: a law has the keys law and cov{_closest(str(k), ('law', 'cov'))}",
             )
     law = raw.get("law", "gamma")
     if law not in LAWS:
         _fail(f"{key}.law", law, f"one of {', '.join(LAWS)}")
-    cov = _number(f"{key}.cov", raw.get("cov", 0.0))
+    if "cov" not in raw:  # a law named without its spread is a slip, not a constant
+        _fail(f"{key}.cov", None, "given with the law (0: the field at its nominal value)")
+    cov = _number(f"{key}.cov", raw["cov"])
+    if 0.0 < cov < MIN_COV:
+        _fail(f"{key}.cov", cov, f"0 or >= {MIN_COV:g} (a smaller spread is no spread)")
     if law == "uniform" and cov > 1.0 / math.sqrt(3.0):
         _fail(f"{key}.cov", cov, "<= 0.577 for a uniform law (1/sqrt(3): its draws stay above 0)")
     if cov > 1.0:
@@ -794,7 +799,9 @@ class SobolSweep(_GridSize, UncertainSweep):
                     c,
                     "cases with an uncertain field (a case without one has no Sobol index)",
                 )
-        for case, d in self.designs.items():
+        designs = {ALIASES.get(str(c), str(c)): d for c, d in self.designs.items()}
+        object.__setattr__(self, "designs", designs)
+        for case, d in designs.items():
             key = f"sweep.designs.{case}"
             if case not in self.selected:
                 _fail(
@@ -804,8 +811,15 @@ class SobolSweep(_GridSize, UncertainSweep):
                 )
             if not isinstance(d, list) or len(d) != 2:
                 _fail(key, d, "a design [k_h1/m_h, g]")
-            _number(f"{key}[0]", d[0], positive=True, unit="rad^2/s^2")
-            _number(f"{key}[1]", d[1], unit="m")
+            for i, axis in enumerate(("stiffness_ratio", "gap")):
+                grid = getattr(self, axis)
+                x = _number(f"{key}[{i}]", d[i], positive=i == 0)
+                if not min(grid) <= x <= max(grid):
+                    _fail(
+                        f"{key}[{i}]",
+                        d[i],
+                        f"within sweep.{axis}, the designs' space ({min(grid):g} to {max(grid):g})",
+                    )
         _path("sweep.optimum_from", self.optimum_from)
         self._check_size()
 

@@ -38,6 +38,7 @@ ORDER = (
     "gap",
     "eccentricity",
     "level",
+    "column",
     "sample",
 )
 
@@ -82,7 +83,9 @@ def _columns(ds: xr.Dataset) -> list[tuple[str, str]]:
         for c in ds.coords
         if str(c) not in LAYOUT
         and set(ds[c].dims) <= set(dims)
-        and not (ds[c].dims == ("case",) and c != "case")  # a case's laws: the cube's, per case
+        # a case's laws and counts describe the cube, not a run (its design, if the cube
+        # has one per case, does)
+        and not str(c).startswith(("cov_", "law_"))
     ]
     ordered = sorted(coords, key=lambda c: ORDER.index(c) if c in ORDER else len(ORDER))
     runs = _run_variables(ds)

@@ -25,6 +25,7 @@ import solver  # noqa: E402
 
 from .analysis import (  # noqa: E402
     PAPER_OPTIMUM,
+    Bound,
     Optimum,
     robust_statistics,
     sensitivity_cuts,
@@ -94,6 +95,13 @@ def _legend_below(ax, **kw):
     return ax.legend(
         loc="upper center", bbox_to_anchor=(0.5, -0.16), frameon=True, borderaxespad=0, **kw
     )
+
+
+def _tex(bound: Bound) -> str:
+    """The inadmissible side of the bound, as a title says it."""
+    if bound.chance:
+        return f"P($\\Pi_{{elec}}$ > {bound.c_elec:g} W) > {bound.risk:g}"
+    return f"E{{$\\Pi_{{elec}}$}} > {bound.c_elec:g} W"
 
 
 def _color(case: str, i: int) -> str:
@@ -168,11 +176,13 @@ def fig4to7_sensitivity_cuts(ds: xr.Dataset, outdir: Path) -> list[Path]:
 
 
 def fig8_9_cost_maps(
-    ds: xr.Dataset, c_elec: float, outdir: Path, optimum: list[Optimum]
+    ds: xr.Dataset, c_elec: Bound | float, outdir: Path, optimum: list[Optimum]
 ) -> list[Path]:
-    """J over the design grid per case, the admissible boundary E{pi_elec} = c_elec drawn
-    and the inadmissible side hatched; two cases per figure (8, 9, ...)."""
-    st = robust_statistics(ds)
+    """J over the design grid per case, the admissible boundary drawn (E{pi_elec} = c_elec,
+    or P(pi_elec > c_elec) = risk under a chance constraint) and the inadmissible side
+    hatched; two cases per figure (8, 9, ...)."""
+    bound = Bound.of(c_elec)
+    st = robust_statistics(ds, bound.c_elec)
     cases = [str(c) for c in st["case"].values]
     best = {r.case: r for r in optimum}
     g = _x("gap", st["gap"].values)
@@ -187,15 +197,16 @@ def fig8_9_cost_maps(
             for ax, case, tag in zip(axes[0], pair, "ab", strict=False):
                 s = st.sel(case=case)
                 j = s["J"].transpose("stiffness_ratio", "gap").values
-                e = s["E_pi_elec"].transpose("stiffness_ratio", "gap").values
+                e = s[bound.statistic].transpose("stiffness_ratio", "gap").values
+                limit = bound.limit
                 # each map's colours span its own data: a map whose J lies in a narrow band
                 # is not one colour
                 mesh = ax.pcolormesh(
                     g, k, j, shading="nearest", cmap="viridis", vmin=np.nanmin(j), vmax=np.nanmax(j)
                 )
-                if np.nanmax(e) > c_elec:
-                    ax.contour(g, k, e, levels=[c_elec], colors="w", linewidths=1.5)
-                    ax.contourf(g, k, e, levels=[c_elec, np.inf], colors="none", hatches=["///"])
+                if np.nanmax(e) > limit:
+                    ax.contour(g, k, e, levels=[limit], colors="w", linewidths=1.5)
+                    ax.contourf(g, k, e, levels=[limit, np.inf], colors="none", hatches=["///"])
                 r = best.get(case)
                 if r and r.found:
                     _star(ax, r.gap, r.stiffness_ratio, f"optimum {r.J:.0f} W")
@@ -210,7 +221,7 @@ def fig8_9_cost_maps(
                 fig.colorbar(mesh, ax=ax, label=r"$J = E\{\Pi_{imp}\}$ (W)")
             fig.suptitle(
                 f"Fig. {8 + f}: cost J over the designs; white line and hatching: "
-                f"E{{$\\Pi_{{elec}}$}} > {c_elec:g} W (where reached)"
+                f"{_tex(bound)} (where reached)"
             )
             paths.append(_save(fig, outdir / f"fig{8 + f:02d}_cost_maps.png"))
     return paths

@@ -109,19 +109,21 @@ class Law:
         worker that draws need not import scipy.stats)."""
         from scipy.special import gammaincinv, ndtr, ndtri
 
-        u = np.asarray(u, dtype=np.float64)
+        # a point exactly at 0 would give G = 0 (or below, by rounding): every field must
+        # stay positive, so u is kept off 0
+        u = np.maximum(np.asarray(u, dtype=np.float64), np.finfo(np.float64).tiny)
         d = self.cov
         if not self.random:
             return np.ones(u.shape)
         if self.law == "uniform":
-            return 1.0 + SQRT3 * d * (2.0 * u - 1.0)
+            return np.maximum(1.0 + SQRT3 * d * (2.0 * u - 1.0), np.finfo(np.float64).tiny)
         if self.law == "gamma":
             return gammaincinv(1.0 / d**2, u) * d**2
         if self.law == "lognormal":
             s = math.sqrt(math.log1p(d**2))
             return np.exp(s * ndtri(u) - 0.5 * s**2)
         below = ndtr(-1.0 / d)  # the parent normal's mass below G = 0, cut away
-        return 1.0 + d * ndtri(below + u * (1.0 - below))
+        return np.maximum(1.0 + d * ndtri(below + u * (1.0 - below)), np.finfo(np.float64).tiny)
 
     def draw(self, rng: np.random.Generator) -> float:
         """One G from ``rng``: a Gamma draw as numpy makes it, else the inverse CDF of one

@@ -77,7 +77,6 @@ class Rule:
     # binomial (Clopper-Pearson) bound of the runs' exceedances
     constraint: str = "mean"
     risk: float = 0.0
-    points: int = 1  # the runs of one unit (an RQMC replicate's points)
 
     @property
     def limit(self) -> float:
@@ -190,14 +189,15 @@ def assess(
     feasibility: np.ndarray,
     level: np.ndarray,
     rule: Rule,
-    over: np.ndarray | None = None,
+    exceed: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Assessment:
     """One round's decisions for m designs in play with r samples each.
 
     ``imp``, ``elec`` and ``ok`` are (m, r): pi_imp, pi_elec and whether the run is OK
     (runs that are not are left out of every statistic, pairwise of both designs).
-    ``over`` (the probability constraint) is each sample's share of its runs with pi_elec
-    > c_elec (0 or 1 for a plain draw; an RQMC replicate's share of its points).
+    ``exceed`` (the probability constraint) is each design's count of OK runs with
+    pi_elec > c_elec and its count of OK runs (an RQMC replicate's points counted one by
+    one).
     ``feasibility`` is each design's state from the rounds before (decisions are final),
     ``level`` each design's one-sided error level for this round."""
     m = imp.shape[0]
@@ -206,11 +206,10 @@ def assess(
     n, y_mean, y_sd = _moments(elec, ok)
     eps, limit = rule.elec_tolerance, rule.limit
     if rule.constraint == "probability":
-        if over is None:
-            raise ValueError("the probability constraint needs each sample's exceedances")
-        _, p_mean, _ = _moments(over, ok)
-        runs = n * rule.points
-        k = np.rint(p_mean * runs)  # the exceedances among the design's runs
+        if exceed is None:
+            raise ValueError("the probability constraint needs each design's exceedances")
+        k, runs = (np.asarray(a, dtype=np.float64) for a in exceed)
+        p_mean = np.where(runs > 0, k / np.maximum(runs, 1.0), 0.0)
         if rule.random:
             lower, upper = binomial_bounds(k, runs, level)
         else:

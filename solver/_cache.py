@@ -43,6 +43,7 @@ import ast
 import functools
 import hashlib
 import os
+import sys
 import tempfile
 import threading
 from collections.abc import Callable, Iterable, Iterator
@@ -128,10 +129,13 @@ def syntax_digest(sources: Iterable[Path | bytes]) -> str:
 
     Parsing takes a tenth of a second or two in every process that asks (every run and
     every worker), so the digest of a set of sources is kept in a small file named after
-    the SHA-256 of their bytes (``_memo``): the same bytes always have the same digest, so
-    a kept one is never stale."""
+    the SHA-256 of their bytes, of this module and of the Python version (``_memos``): the
+    same three always give the same digest, so a kept one is never stale."""
     blobs = [src if isinstance(src, bytes) else Path(src).read_bytes() for src in sources]
-    raw = hashlib.sha256(b"".join(sorted(hashlib.sha256(b).digest() for b in blobs))).hexdigest()
+    # the digest is a function of the bytes, of this module (its normaliser) and of the
+    # interpreter's syntax trees: the memo's name is of all three
+    key = b"".join(sorted(hashlib.sha256(b).digest() for b in blobs)) + _NORMALISER
+    raw = hashlib.sha256(key).hexdigest()
     places = _memos(raw)
     for memo in places:
         try:
@@ -151,11 +155,19 @@ def syntax_digest(sources: Iterable[Path | bytes]) -> str:
             fd, tmp = tempfile.mkstemp(dir=memo.parent, prefix=".digest-")
             with os.fdopen(fd, "w") as f:
                 f.write(out)
+            os.chmod(tmp, 0o644)  # readable by whoever shares the cache directory
             os.replace(tmp, memo)
             break
         except OSError:
             continue
     return out
+
+
+# What else a syntax digest depends on: this module's own code (the normaliser) and the
+# Python version (``ast.dump`` differs between versions)
+_NORMALISER = hashlib.sha256(
+    Path(__file__).read_bytes() + repr(tuple(sys.version_info[:2])).encode()
+).digest()
 
 
 def _memos(raw: str) -> list[Path]:

@@ -11,7 +11,7 @@ from scipy import stats
 from test_adaptive import Synthetic, _synthetic_study
 from test_config import make
 
-from pipeline.adaptive import answer, run_rounds, stacked, unit_means
+from pipeline.adaptive import answer, exceedances, run_rounds
 from pipeline.analysis import Bound, robust_optimum
 from pipeline.config import ConfigError
 from pipeline.selection import Rule, binomial_bounds
@@ -99,17 +99,15 @@ class Chance(Synthetic):
         return 0
 
     def exceedances(self, case, keys, counts):
-        c = self.study.rules[case].c_elec
-        rows = [(self.data[case, k][1] > c, self.data[case, k][1] > c) for k in keys]
-        rows = [(a.astype(float), b.astype(float), np.ones(self.n_max, bool)) for a, b in rows]
-        return unit_means(*stacked(rows, counts), self.points)[1]
+        rows = [(self.data[case, k][1], np.ones(self.n_max, bool)) for k in keys]
+        return exceedances(rows, counts, self.study.rules[case].c_elec)
 
 
 def _chance_study(constraint: str):
     import dataclasses
 
     study = _synthetic_study()
-    rule = Rule(10.0, 3.5, 0.01, True, constraint, 0.05, 1)
+    rule = Rule(10.0, 3.5, 0.01, True, constraint, 0.05)
     return dataclasses.replace(study, rules={"syn": rule})
 
 
@@ -168,10 +166,15 @@ def test_the_chance_constraint_decides_the_adaptive_studys_hash_and_rules():
     assert config_hash(chance) != config_hash(make("sweep=adaptive", "sweep.c_elec=4"))
     assert config_hash(make("sweep=adaptive", "sweep.risk=0.2")) == config_hash(mean)
     rule = make_procedure(chance.sweep).rules["kh1_04"]
-    assert (rule.constraint, rule.risk, rule.elec_tolerance, rule.points) == (
-        "probability",
-        0.05,
-        0.01,
-        8,
-    )
+    assert (rule.constraint, rule.risk, rule.elec_tolerance) == ("probability", 0.05, 0.01)
     assert chance.sweep.bound == "P(pi_elec > 4 W) <= 0.05"
+
+
+def test_the_adaptive_counts_are_of_ok_runs_only():
+    """A replicate with a failed point counts its OK points, not the replicate's size."""
+    elec = np.array([5.0, 1.0, 5.0, 1.0, 5.0, 1.0])
+    ok = np.array([True, True, False, True, True, False])
+    k, n = exceedances([(elec, ok)], [6], 4.0)
+    assert (k[0], n[0]) == (2, 4)
+    k, n = exceedances([(elec, ok)], [2], 4.0)  # the first 2 samples only
+    assert (k[0], n[0]) == (1, 2)

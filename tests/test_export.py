@@ -154,3 +154,45 @@ def test_an_export_path_that_cannot_be_written_is_named(cube, tmp_path, capsys, 
         (tmp_path / "ro").write_text("a file where a directory should be")
     code, err = _export(capsys, f"store={cube}", f"export_path={target}")
     assert code == 2 and message in err, err
+
+
+def test_an_export_never_writes_into_the_store_it_exports(cube, capsys):
+    from test_pipeline import tree_digest
+
+    before = tree_digest(cube)
+    code, err = _export(capsys, f"store={cube}", f"export_path={cube / 'zarr.json'}")
+    assert code == 2 and "`export_path` must be outside the store it exports" in err
+    assert tree_digest(cube) == before
+
+
+def test_a_sobol_cube_exports_its_design_per_case(tmp_path):
+    """A cube with one design per case (Sobol indices) keeps the design in every row."""
+    import pandas as pd
+
+    ds = xr.Dataset(
+        {
+            "pi_imp": (("case", "column", "sample"), np.ones((2, 3, 2))),
+            "status": (("case", "column", "sample"), np.zeros((2, 3, 2), np.int8)),
+        },
+        coords={
+            "case": ["a", "b"],
+            "column": ["A", "B", "AB:k_i"],
+            "sample": [0, 1],
+            "stiffness_ratio": ("case", [957.0, 1580.0], {"units": "rad^2/s^2"}),
+            "gap": ("case", [0.026, 0.009], {"units": "m"}),
+            "cov_k_i": ("case", [0.1, 0.1]),
+            "law_k_i": ("case", ["gamma", "gamma"]),
+        },
+    )
+    df = table(ds)
+    assert list(df.columns[:5]) == [
+        "case",
+        "stiffness_ratio_rad2_per_s2",
+        "gap_mm",
+        "column",
+        "sample",
+    ]
+    assert df.groupby("case", observed=True)["gap_mm"].first().tolist() == pytest.approx(
+        [26.0, 9.0]
+    )
+    assert isinstance(df, pd.DataFrame) and len(df) == 12

@@ -136,3 +136,12 @@ def test_a_sobol_study_takes_each_cases_optimum_from_the_main_jobs_cube(tmp_path
     md = (tmp_path / "rep" / "report.md").read_text()
     assert "| kh1_04 |" in md and "![sobol_indices](sobol_indices.png)" in md
     assert (tmp_path / "rep" / "sobol_indices.png").stat().st_size > 10_000
+
+
+def test_a_design_outside_the_designs_space_is_named():
+    with pytest.raises(
+        ConfigError, match=r"`sweep.designs.kh1_04\[0\]` must be within sweep.stiffness_ratio"
+    ):
+        make("sweep=sobol", "sweep.designs.kh1_04=[1e9,0.01]")
+    cfg = make("sweep=sobol", "sweep.designs.kh1_04=[1950,0.0075]")
+    assert cfg.sweep.designs == {"kh1_04": [1950.0, 0.0075]}

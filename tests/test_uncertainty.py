@@ -212,3 +212,20 @@ def test_the_papers_cases_are_the_configurations():
     assert table["kh1_04"] == Uncertainty.paper(0.1, 0.1, 0.4)
     assert table["ki_ci"] == Uncertainty.paper(0.1, 0.1)
     assert table["deterministic"] == Uncertainty() and not table["deterministic"].random
+
+
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        (["sweep.cases.mine.r.law=normal"], r"`sweep.cases.mine.r.cov` must be given with the law"),
+        (["sweep.cases.mine.k_i.cov=1e-300"], r"`sweep.cases.mine.k_i.cov` must be 0 or >= 1e-06"),
+    ],
+)
+def test_a_law_without_its_spread_or_with_none_to_speak_of_is_named(overrides, message):
+    with pytest.raises(ConfigError, match=message):
+        make("sweep=robust", *overrides)
+
+
+def test_a_draw_at_the_edge_of_the_unit_interval_stays_positive():
+    for law in (Law("normal", 0.02), Law("uniform", 1 / math.sqrt(3)), Law("lognormal", 0.3)):
+        assert np.all(law.ppf(np.array([0.0, 1e-300])) > 0), law

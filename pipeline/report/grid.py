@@ -204,7 +204,7 @@ def render_robust_figures(robust: RobustResults, outdir: Path) -> list[str]:
     from .. import figures
 
     ds = robust.cube.ds
-    figs = figures.fig8_9_cost_maps(ds, robust.c_elec, outdir, robust.optimum)
+    figs = figures.fig8_9_cost_maps(ds, robust.bound, outdir, robust.optimum)
     figs += figures.fig10to12_optimum_cuts(ds, robust.optimum, outdir, robust.c_elec)
     return ["## The robust study (paper Figs. 8–12)", "", *images(figs)]
 
