@@ -310,7 +310,8 @@ def _sobol_count(plan: Plan, region: tuple[slice, ...]) -> int:
 
 def sobol_runs(plan: Plan, block: Block) -> BlockRuns:
     """The block's (case, column, sample) runs at each case's design: every sampled field
-    its nominal value times the column's draw (1 for a field the case does not draw)."""
+    its nominal value times the column's draw (1 for a field the case does not draw), by
+    the one column builder (``sampled_columns``)."""
     base = plan.base
     c_sl, col_sl, s_sl = block.region
     cols: dict[str, list[np.ndarray]] = {name: [] for name in (*plan.sampled, "k_h1", "gap")}
@@ -325,13 +326,10 @@ def sobol_runs(plan: Plan, block: Block) -> BlockRuns:
             g = sobol_draws(
                 plan.seed, str(case), uncertainty, str(column), samples, plan.sampling.points
             )
-            nominal = {f: getattr(base, f) for f in cols if f not in ("k_h1", "gap")}
-            nominal["k_h1"] = ratio * base.m_h
-            for f in cols:
-                if f == "gap":
-                    cols[f].append(np.full(len(samples), gap))
-                else:
-                    cols[f].append(nominal[f] * g.get(f, np.ones(len(samples))))
+            ones = np.ones(len(samples))
+            draw = {f: g.get(f, ones) for f in cols if f != "gap"}
+            for f, column_values in sampled_columns(base, ratio, gap, draw).items():
+                cols[f].append(column_values)
             for lst, arr in zip(
                 index,
                 (np.full(len(samples), ci), np.full(len(samples), j), samples - s_sl.start),

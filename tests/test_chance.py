@@ -27,6 +27,26 @@ def test_the_binomial_bounds_are_scipys_exact_interval(k, n):
     assert hi[0] == pytest.approx(want.high, abs=1e-12)
 
 
+def grid_cube(imp, elec, cases, stiffness_ratio, gap) -> xr.Dataset:
+    """A grid cube of synthetic runs (case, stiffness_ratio, gap, sample), every run OK and
+    every case uncertain: what the analysis reads of a robust cube."""
+    dims = ("case", "stiffness_ratio", "gap", "sample")
+    return xr.Dataset(
+        {
+            "pi_imp": (dims, imp),
+            "pi_elec": (dims, elec),
+            "status": (dims, np.zeros(np.shape(imp), np.int8)),
+        },
+        coords={
+            "case": cases,
+            "stiffness_ratio": stiffness_ratio,
+            "gap": gap,
+            "sample": np.arange(np.shape(imp)[3]),
+            "cov_k_i": ("case", [0.1] * len(cases)),
+        },
+    )
+
+
 def _grid_cube() -> xr.Dataset:
     """Three designs along k, one gap, 100 plain samples of one uncertain case: J rises
     with k, E{pi_elec} = 3 W everywhere, and 0, 3 and 10 of the 100 runs above 4 W."""
@@ -37,21 +57,7 @@ def _grid_cube() -> xr.Dataset:
         elec[0, i, 0, over : 2 * over] = 1.5  # the mean stays 3 W
     imp = np.broadcast_to(np.array([100.0, 200.0, 300.0])[None, :, None, None], elec.shape)
     imp = imp + np.random.default_rng(1).normal(0, 1, elec.shape)
-    dims = ("case", "stiffness_ratio", "gap", "sample")
-    return xr.Dataset(
-        {
-            "pi_imp": (dims, imp),
-            "pi_elec": (dims, elec),
-            "status": (dims, np.zeros(elec.shape, np.int8)),
-        },
-        coords={
-            "case": ["syn"],
-            "stiffness_ratio": [1.0, 2.0, 3.0],
-            "gap": [0.01],
-            "sample": np.arange(n),
-            "cov_k_i": ("case", [0.1]),
-        },
-    )
+    return grid_cube(imp, elec, ["syn"], [1.0, 2.0, 3.0], [0.01])
 
 
 def test_the_grid_answer_meets_the_chance_constraint_and_says_it_binds():

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import xarray as xr
-from test_chance import _grid_cube
+from test_chance import grid_cube
 
 import solver
 from pipeline import figures
@@ -31,27 +31,12 @@ def drawn(monkeypatch):
 
 def _cube() -> xr.Dataset:
     """Two cases on a 3 x 4 grid whose J lies in a narrow band far from 0."""
-    base = _grid_cube()
-    k, g = [957.0, 1580.0, 2360.0], [0.006, 0.011, 0.018, 0.024]
-    n = base.sizes["sample"]
+    n = 100
     rng = np.random.default_rng(3)
     imp = 3000.0 + 50.0 * rng.random((2, 3, 4, 1)) + rng.normal(0, 5, (2, 3, 4, n))
     elec = 3.0 + 0.5 * np.arange(4)[None, None, :, None] + rng.normal(0, 0.1, (2, 3, 4, n))
-    dims = ("case", "stiffness_ratio", "gap", "sample")
-    return xr.Dataset(
-        {
-            "pi_imp": (dims, imp),
-            "pi_elec": (dims, elec),
-            "status": (dims, np.zeros(imp.shape, np.int8)),
-        },
-        coords={
-            "case": ["ki_ci", "kh1_04"],
-            "stiffness_ratio": k,
-            "gap": g,
-            "sample": np.arange(n),
-            "cov_k_i": ("case", [0.1, 0.1]),
-        },
-    )
+    k, g = [957.0, 1580.0, 2360.0], [0.006, 0.011, 0.018, 0.024]
+    return grid_cube(imp, elec, ["ki_ci", "kh1_04"], k, g)
 
 
 def _inside(ax, bbox) -> bool:

@@ -83,12 +83,16 @@ def stop_all(procs: list[subprocess.Popen]) -> None:
             p.kill()
 
 
-def run_pipeline(*overrides: str, timeout: float = 300) -> subprocess.CompletedProcess:
+def run_pipeline(
+    *overrides: str, timeout: float = 300, cwd: Path | None = None, env: dict | None = None
+) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, "-m", "pipeline", *overrides],
         capture_output=True,
         text=True,
         timeout=scaled(timeout),
+        cwd=cwd,
+        env=env,
     )
 
 

@@ -5,14 +5,15 @@ a real run whose designs come from the main job's adaptive cube."""
 from __future__ import annotations
 
 import math
+import os
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import xarray as xr
 from test_config import make
+from test_pipeline import run_pipeline
 
 from pipeline.analysis import sobol_indices
 from pipeline.config import ConfigError
@@ -80,14 +81,8 @@ def test_a_bad_sobol_study_is_named(overrides, message):
 
 
 def _run(cwd: Path, *overrides: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "pipeline", *overrides],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        timeout=300,
-        env={**__import__("os").environ, "PYTHONPATH": str(ROOT)},
-    )
+    """The command line in ``cwd`` (whose results/ it reads), this checkout's pipeline."""
+    return run_pipeline(*overrides, cwd=cwd, env={**os.environ, "PYTHONPATH": str(ROOT)})
 
 
 TINY = ["solver.T=1.0", "cluster=serial", "progress=false"]
