@@ -1,10 +1,21 @@
-"""The adaptive robust optimisation (docs/ADAPTIVE.md): rounds of runs and decisions.
+"""The adaptive robust optimisation (docs/ADAPTIVE.md): rounds of runs and decisions in two
+stages.
 
-Each round, for every case still open: run the samples the designs in play lack, then
-decide (``selection.assess``): feasibility, eliminations, the leader, whether it is
-certified; then refine the lattice around the survivors or add samples, within the
-budget.  The cases go round by round together, so that one round's runs fill the
-workers.
+**Screening.**  Every design of the starting grid (the declared design space's grid, the
+paper's 13 x 20 by default) enters play in round 1, on small units (replicates of
+``screen_points``-point nets), and the designs that are clearly beaten or infeasible leave.
+Its error levels are shared among the grid's designs by fixed, equal weights, fixed before
+any run, and among its looks.
+
+**Selection.**  Once the screening has narrowed play (at most ``select_at`` designs, or
+its looks are spent), the designs still in contention and the refinement lattice around
+every one of them go on, on **fresh** samples (an independent stream of draws, replicates
+of ``points``-point nets) and fresh statistics.  Conditional on the set the screening
+handed over, its data is independent of the screening's, so its error levels may be
+shared among that set's designs (docs/ADAPTIVE.md section 7).  It stops when the leader's
+certifiable gap, the largest upper bound of J_i - J_leader over the rivals, is below delta.
+
+The cases go round by round together, so that one round's runs fill the workers.
 
 Restart: every run is stored as it is computed, and every decision is a pure function of
 the stored runs.  A resumed study replays its rounds from round 1, computing only the
@@ -30,15 +41,27 @@ from .config import AdaptiveSweep, ConfigError
 from .execute import RESULT_NAMES, record, solve_tasks
 from .lattice import Lattice, make_lattice
 from .plan import sampled_columns, sampled_fields
-from .sampling import PAPER_VARIABLES, PLAIN, Sampling, Uncertainty, draws
-from .selection import IN_PLAY, PENDING, Assessment, Rule, assess
+from .sampling import (
+    CONFIRM_STREAM,
+    PAPER_VARIABLES,
+    RESCREEN_STREAM,
+    SELECT_STREAM,
+    Sampling,
+    Uncertainty,
+    draws,
+)
+from .selection import ADVANCED, IN_PLAY, PENDING, Assessment, Rule, assess
 from .store import AdaptiveCube
 
 TASK_RUNS = 64  # runs per task: enough to keep a worker busy, small enough to share a round
 FLUSH_RUNS, FLUSH_SECONDS = 2000, 5.0  # finished runs are stored at least this often
-Key = tuple[int, int]  # a design: its indices on the finest lattice
+# A design entry: a design's indices on the finest lattice and the stage it is sampled in
+# (a design in contention at the screening's end is one entry in each stage)
+Key = tuple[int, int, int]
+SCREEN = 0  # the first stage: the grid
+STAGES = ("screen", "rescreen", "select", "confirm")
 OUTCOMES = {
-    "certified": "reached the target: certified",
+    "certified": "certified",
     "budget": "stopped at the budget: not certified within delta",
     "none feasible": "no design is feasible",
 }
@@ -49,59 +72,83 @@ class RoundFailed(Exception):
 
 
 @dataclass(frozen=True)
+class Stage:
+    """One stage of the procedure: how its samples are drawn, its schedule, and its shares
+    of alpha for the comparison and the feasibility bounds."""
+
+    name: str  # screen, rescreen, select or confirm (STAGES)
+    refine: bool  # the designs handed to it bring the refinement lattice around them
+    sampling: Sampling
+    stream: int | None  # the draws' stream (None: the study's own, as sweep=robust's)
+    schedule: tuple[int, ...]  # samples per design after each step: whole units
+    alpha_compare: float
+    alpha_feasible: float
+
+    @property
+    def looks(self) -> int:
+        return len(self.schedule)
+
+
+@dataclass(frozen=True)
 class Procedure:
-    """What the procedure needs besides the runs: the lattice, the rounds' sample counts,
-    the error levels and the budget.  Built from a validated configuration."""
+    """What the procedure needs besides the runs: the lattice, the two stages, the budget
+    and the rules.  Built from a validated configuration."""
 
     cases: tuple[tuple[str, Uncertainty], ...]
     lattice: Lattice
-    schedule: tuple[int, ...]  # samples per design in play after round j (j = 1, 2, ...):
-    # whole units (``sampling.points`` samples each)
+    stages: tuple[Stage, ...]  # screen (the grid), then each on the last one's survivors
     alpha: float
     max_runs: int
-    refine_at: int
+    select_at: int
     base: solver.Parameters
     seed: int
     rules: dict[str, Rule]
-    sampling: Sampling = PLAIN  # how the samples are drawn (pipeline.sampling)
-    around_leader: bool = False  # a refinement adds the leader's neighbours only
     sampled: tuple[str, ...] = PAPER_VARIABLES  # the sampled inputs, stored beside the runs
 
-    def level(self, design: Key) -> float:
-        """The one-sided error level of each bound on ``design`` in any round: its share of
-        alpha (the lattice's weight), split over the two kinds of bound (comparison,
-        feasibility) and over every round the schedule can hold."""
-        return self.alpha * self.lattice.weight(design) / (2.0 * len(self.schedule))
+    @property
+    def grid_size(self) -> int:
+        """The screened designs: the starting grid in the box."""
+        return len(self.lattice.start())
+
+    def levels(self, stage: int, members: int) -> tuple[float, float]:
+        """The one-sided error levels (feasibility, comparison) of each bound of a stage
+        whose play holds ``members`` designs at its start, in any of its looks.  Screening:
+        alpha's share over the grid's designs (the same weight each, fixed before any run)
+        and the looks.  Selection: over the designs handed to it (a bound on a pair holds
+        one fixed design against each other one, so ``members`` - 1 of them) and its
+        looks; valid because its data is independent of the set (docs/ADAPTIVE.md section
+        7)."""
+        s = self.stages[stage]
+        if stage == SCREEN:  # the grid's designs, weighed alike before any run
+            n = self.grid_size
+            return s.alpha_feasible / (n * s.looks), s.alpha_compare / (n * s.looks)
+        return (
+            s.alpha_feasible / (max(members, 1) * s.looks),
+            s.alpha_compare / (max(members - 1, 1) * s.looks),
+        )
 
 
-def schedule(n0: int, batch: int, growth: float, max_runs: int, unit: int = 1) -> tuple[int, ...]:
-    """The samples per design after each round: u_1 = n0, u_{j+1} = u_j + max(batch,
-    ceil(growth u_j)) units of ``unit`` samples, while u_j unit <= max_runs;
-    ``ConfigError`` if that is more than ``MAX_ROUNDS`` rounds."""
+def schedule(n0: int, batch: int, growth: float, max_runs: int, unit: int, looks: int):
+    """The samples per design after each step: u_1 = n0, u_{j+1} = u_j + max(batch,
+    ceil(growth u_j)) units of ``unit`` samples, while u_j unit <= max_runs, for at most
+    ``looks`` steps."""
     out = [n0]
-    while True:
+    while len(out) < looks:
         nxt = out[-1] + max(batch, math.ceil(growth * out[-1]))
         if nxt * unit > max_runs:
-            return tuple(u * unit for u in out)
-        if len(out) == MAX_ROUNDS:
-            raise ConfigError(
-                f"`sweep.batch` and `sweep.growth` must let the samples reach max_runs in at "
-                f"most {MAX_ROUNDS:,} rounds; got batch {batch}, growth {growth:g} and "
-                f"max_runs {max_runs} (raise batch or growth)"
-            )
+            break
         out.append(nxt)
+    return tuple(u * unit for u in out)
 
 
 MAX_LATTICE = 10_000_000  # points of the finest lattice in the box
-MAX_ROUNDS = 10_000  # rounds the schedule may hold
+MAX_LOOKS_CHANCE = 30  # the looks a stage may take on to reach the chance constraint's runs
 
 
 def make_procedure(sweep: AdaptiveSweep) -> Procedure:
-    """The procedure of a validated configuration; ``ConfigError`` if its lattice or its
-    schedule would be absurdly large (checked before anything is allocated)."""
-    lattice = make_lattice(
-        sweep.stiffness_ratio, sweep.gap, sweep.refine_levels, sweep.box, sweep.coarsen
-    )
+    """The procedure of a validated configuration; ``ConfigError`` if its lattice would be
+    absurdly large (checked before anything is allocated)."""
+    lattice = make_lattice(sweep.stiffness_ratio, sweep.gap, sweep.refine_levels, sweep.box)
     points = lattice.stiffness.size * lattice.gap.size
     if points > MAX_LATTICE:
         raise ConfigError(
@@ -109,15 +156,15 @@ def make_procedure(sweep: AdaptiveSweep) -> Procedure:
             f"lattice in the box; got {sweep.refine_levels}, which makes {points:,} (fewer "
             "levels, a smaller box or a coarser starting grid)"
         )
-    first = len(lattice.start()) * (
-        sweep.n0 * sweep.unit if any(c.random for c in sweep.selected_cases().values()) else 1
-    )
+    random = any(c.random for c in sweep.selected_cases().values())
+    screen_unit = sweep.screen_sampler.points
+    first = len(lattice.start()) * (sweep.screen_n0 * screen_unit if random else 1)
     if sweep.max_runs < first:
-        unit = f" x {sweep.unit} points" if sweep.unit > 1 else ""
+        unit = f" x {screen_unit} points" if screen_unit > 1 else ""
         raise ConfigError(
-            f"`sweep.max_runs` must be >= the first round's {first} runs ({len(lattice.start())} "
-            f"designs of the box at the starting spacing x n0 {sweep.n0}{unit}); got "
-            f"{sweep.max_runs}"
+            f"`sweep.max_runs` must be >= the screening's first {first} runs "
+            f"({len(lattice.start())} designs of the grid in the box x screen_n0 "
+            f"{sweep.screen_n0}{unit}); got {sweep.max_runs}"
         )
     cases = tuple(sweep.selected_cases().items())
     rules = {
@@ -131,18 +178,67 @@ def make_procedure(sweep: AdaptiveSweep) -> Procedure:
         )
         for name, case in cases
     }
+    alpha = 1.0 - sweep.pcs
+    split, f = sweep.alpha_split, sweep.feasible_share
+    grid = len(lattice.start())
+
+    def reaching(n0: int, unit: int, looks: int, share: float, members: int) -> tuple[int, ...]:
+        """The schedule, with more looks if the chance constraint needs them: a design with
+        no exceedance is declared feasible once 1 - L^(1/N) < risk + eps, N of about
+        ln(1/L) / (risk + eps) runs, L the stage's level, which the looks divide."""
+        out = schedule(n0, sweep.batch, sweep.growth, sweep.max_runs, unit, looks)
+        if sweep.constraint != "probability":
+            return out
+        while looks < MAX_LOOKS_CHANCE:
+            level = alpha * share * f / (members * len(out))
+            if out[-1] >= math.log(1.0 / level) / (sweep.risk + sweep.risk_tolerance):
+                break
+            looks += 1
+            longer = schedule(n0, sweep.batch, sweep.growth, sweep.max_runs, unit, looks)
+            if len(longer) == len(out):  # the budget allows no more
+                break
+            out = longer
+        return out
+
+    screen = reaching(sweep.screen_n0, screen_unit, sweep.screen_looks, split["screen"], grid)
+    select = reaching(sweep.n0, sweep.unit, sweep.looks, split["select"], 50)
+    after = sweep.refine_after  # the stage whose survivors bring the refinement lattice
+    rescreen = split["rescreen"] > 0
+    specs = (
+        ("screen", False, sweep.screen_sampler, None, screen),
+        (
+            "rescreen",
+            after == "screen",
+            sweep.screen_sampler,
+            RESCREEN_STREAM,
+            screen[: sweep.rescreen_looks],
+        ),
+        ("select", after == "screen" and not rescreen, sweep.sampler, SELECT_STREAM, select),
+        ("confirm", after == "select", sweep.sampler, CONFIRM_STREAM, select),
+    )
+    stages = tuple(
+        Stage(
+            name,
+            refine,
+            units,
+            stream,
+            sched,
+            alpha * split[name] * (1 - f),
+            alpha * split[name] * f,
+        )
+        for name, refine, units, stream, sched in specs
+        if split[name] > 0  # a stage of no share is left out
+    )
     return Procedure(
         cases,
         lattice,
-        schedule(sweep.n0, sweep.batch, sweep.growth, sweep.max_runs, sweep.unit),  # may refuse
-        1.0 - sweep.pcs,
+        stages,
+        alpha,
         sweep.max_runs,
-        sweep.refine_at,
+        sweep.select_at,
         sweep.base,
         sweep.seed,
         rules,
-        sweep.sampler,
-        sweep.refine_around == "leader",
         sampled_fields(sweep),
     )
 
@@ -155,11 +251,13 @@ class RoundRecord:
     """One round of one case, as its decisions left it (the cube's ``round_*`` arrays)."""
 
     round: int
+    stage: int  # its index in ``Procedure.stages`` (STAGES names them)
     samples: int  # per design in play
     runs: int  # used so far
     in_play: int  # designs in play after the round
     level: int
-    pcs_estimate: float
+    within: float  # the certifiable gap: max UCB(J_i - J_leader) over the rivals, W
+    pcs_estimate: float  # a plug-in estimate, kept in the store only (section 7)
     J: float  # the leader's J = E{pi_imp}, W
     J_lo: float  # its 95% interval, W
     J_hi: float
@@ -169,16 +267,18 @@ class RoundRecord:
 
 @dataclass
 class CaseRun:
-    """One case's state between rounds.  A design's samples follow the schedule from its
-    first round in play: it holds ``schedule[0]`` samples after that round, and goes one
-    step further (``step``) in each round after which it is among the survivors with the
-    fewest samples; the others wait for them.  Every count is a step of the schedule, so
-    every design, and every pair, is judged on at most one set of data per step
-    (docs/ADAPTIVE.md section 4)."""
+    """One case's state between rounds.  A design's samples follow its stage's schedule
+    from its first round in play: it holds ``schedule[0]`` samples after that round, and
+    goes one step further (``step``) in each round after which it is among the survivors
+    with the fewest samples; the others wait for them.  Every count is a step of the
+    schedule, so every design, and every pair, is judged on at most one set of data per
+    step (docs/ADAPTIVE.md section 4)."""
 
     name: str
     case: Uncertainty
     random: bool
+    stage: int = SCREEN
+    members: int = 0  # designs in play at the stage's start (its levels' share)
     in_play: list[Key] = field(default_factory=list)  # the designs sampled this round
     step: dict[Key, int] = field(default_factory=dict)  # schedule steps of each in play
     held: dict[Key, int] = field(default_factory=dict)  # samples counted in ``runs``
@@ -192,6 +292,8 @@ class CaseRun:
     feas_round: dict[Key, int] = field(default_factory=dict)
     events: list[str] = field(default_factory=list)
     history: list[RoundRecord] = field(default_factory=list)
+    refined: int = 0  # designs of the refinement lattice evaluated
+    unrefined: int = 0  # designs of it around the contenders left out (the budget)
 
     @property
     def open(self) -> bool:
@@ -201,13 +303,13 @@ class CaseRun:
         """The samples ``key`` holds after this round (``ahead`` rounds later)."""
         if not self.random:
             return 1
-        return study.schedule[self.step.get(key, 0) + ahead]
+        return study.stages[key[2]].schedule[self.step.get(key, 0) + ahead]
 
 
 def _begin(study: Procedure, name: str, case: Uncertainty) -> CaseRun:
     c = CaseRun(name, case, case.random)
-    start = study.lattice.start()
-    c.in_play = list(start)
+    c.in_play = [(k, g, SCREEN) for k, g in study.lattice.start()]
+    c.members = len(c.in_play)
     return c
 
 
@@ -226,10 +328,12 @@ def _decide(study: Procedure, c: CaseRun, j: int, a: Assessment) -> None:
     c.history.append(
         RoundRecord(
             j,
+            c.stage,
             max(c.samples(study, k) for k in c.in_play),
             c.runs,
             len(survivors),
             c.level,
+            a.within,
             a.pcs_estimate,
             a.J,
             a.J_ci[0],
@@ -241,18 +345,37 @@ def _decide(study: Procedure, c: CaseRun, j: int, a: Assessment) -> None:
     if not survivors:
         c.outcome = "none feasible"
         return
-    lowest = min(c.step.get(k, 0) for k in survivors)
-    advance = [k for k in survivors if c.random and c.step.get(k, 0) == lowest]
-    if advance and lowest + 1 >= len(study.schedule):
-        c.outcome = "certified" if a.certified else "budget"
-        c.events.append(f"round {j}: the survivors reached the schedule's last step")
+    schedule = study.stages[c.stage].schedule
+    # only the designs whose decision is open get more samples: the leader, and each rival
+    # whose comparison with it is not yet within delta (docs/ADAPTIVE.md section 3)
+    pos = {k: i for i, k in enumerate(c.in_play)}
+    gaps = a.gap if a.gap is not None else np.full(len(c.in_play), np.nan)
+    rule = study.rules[c.name]
+    open_ = [k for k in survivors if not gaps[pos[k]] < rule.indifference or k == leader]
+    open_ = open_ or survivors
+    lowest = min(c.step.get(k, 0) for k in open_)
+    advance = [k for k in open_ if c.random and c.step.get(k, 0) == lowest]
+    spent = not c.random or (advance and lowest + 1 >= len(schedule))
+    if not c.random:  # exact values: the grid, then once the lattice around the best
+        if c.stage == SCREEN and study.lattice.levels > 0:
+            _next_stage(study, c, j, survivors, a.certified)
+        else:
+            c.outcome = "certified"
         return
-    more = sum(c.samples(study, k, 1) - c.samples(study, k) for k in advance)
-    new = _refine(study, c, j, survivors, leader, a.certified, more)
-    if a.certified and not new:
+    has_next = c.stage + 1 < len(study.stages)
+    refines = has_next and study.stages[c.stage + 1].refine and study.lattice.levels > 0
+    if a.certified and not refines:
         c.outcome = "certified"
         return
-    cost = more + len(new) * _first(study, c)
+    ends = spent or a.certified or (c.stage == SCREEN and len(survivors) <= study.select_at)
+    if has_next and ends:
+        _next_stage(study, c, j, survivors, a.certified)
+        return
+    if spent:
+        c.outcome = "budget"
+        c.events.append(f"round {j}: the survivors reached the schedule's last step")
+        return
+    cost = sum(c.samples(study, k, 1) - c.samples(study, k) for k in advance)
     if c.runs + cost > study.max_runs:
         c.outcome = "budget"
         c.events.append(
@@ -262,58 +385,68 @@ def _decide(study: Procedure, c: CaseRun, j: int, a: Assessment) -> None:
         return
     for k in advance:
         c.step[k] = c.step.get(k, 0) + 1
-    c.in_play = survivors + new
+    c.in_play = survivors
 
 
-def _first(study: Procedure, c: CaseRun) -> int:
-    """The samples of a design's first round."""
-    return study.schedule[0] if c.random else 1
-
-
-def _refine(
-    study: Procedure,
-    c: CaseRun,
-    j: int,
-    survivors: list[Key],
-    leader: Key | None,
-    certified: bool,
-    more: int,
-) -> list[Key]:
-    """The designs a refinement adds for round j + 1, if one is due (at most ``refine_at``
-    designs in play, or the stop rule holds below the finest level): the next level's
-    neighbours of the designs in play, or, if those would break the budget, of the leader
-    alone; none if neither fits.  ``more`` is the survivors' own runs of round j + 1.  Sets
-    the case's level when it refines."""
+def _next_stage(
+    study: Procedure, c: CaseRun, j: int, survivors: list[Key], certified: bool
+) -> None:
+    """A stage's end: its designs in contention go on to the next stage, on fresh samples
+    of that stage's own stream, each with the feasibility declared so far.  At the
+    screening's end the refinement lattice around every one of them (each finer level's 8
+    neighbours, inside the box) goes on with them.  A case without noise needs no fresh
+    samples: its designs keep their exact values, and the refined ones are evaluated once.
+    With nothing to refine, a screening that certified its leader is the answer."""
     lattice = study.lattice
-    if not (len(survivors) <= study.refine_at or certified):
-        return []
-    level = c.level
-    while level < lattice.levels:
-        level += 1
-        options = [] if study.around_leader else [(survivors, f"the {len(survivors)} in play")]
-        if leader is not None and (survivors != [leader] or study.around_leader):
-            options.append(([leader], "the leader"))
-        found_any = False
-        for around, label in options:
-            cand = sorted({n for d in around for n in lattice.neighbours(d, level)} - set(c.added))
-            if not cand:
-                continue
-            found_any = True
-            cost = more + len(cand) * _first(study, c)
-            if c.runs + cost <= study.max_runs:
-                c.level = level
-                c.events.append(
-                    f"round {j}: refined to level {level}: {len(cand)} designs added around {label}"
-                )
-                return cand
-            c.events.append(
-                f"round {j}: refinement to level {level} around {label} not "
-                f"made: its {len(cand)} designs would take the runs past the "
-                "budget"
-            )
-        if found_any:
-            return []  # a finer level would cost more still
-    return []
+    around = sorted({k[:2] for k in survivors})
+    refined: set[tuple[int, int]] = set()
+    if not c.random or study.stages[c.stage + 1].refine:
+        grid = set(lattice.start())
+        for level in range(1, lattice.levels + 1):
+            for d in around:
+                refined.update(n for n in lattice.neighbours(d, level) if n not in grid)
+        refined -= set(around)
+        if not refined and (certified or not c.random):
+            c.outcome = "certified" if certified else "budget"
+            return
+    stage = c.stage + 1 if c.random else SCREEN
+    carried = [(k, g, stage) for k, g in around]
+    new = [(k, g, stage) for k, g in sorted(refined)]
+    per = study.stages[c.stage + 1].schedule[0] if c.random else 1
+    cost = per * (len(carried) + len(new)) if c.random else len(new)
+    name = study.stages[min(c.stage + 1, len(study.stages) - 1)].name
+    if c.runs + cost > study.max_runs:
+        # a stage that certified its leader keeps its answer: the designs it would have
+        # handed on are named as not evaluated
+        c.outcome = "certified" if certified else "budget"
+        c.unrefined = len(new)
+        c.events.append(
+            f"round {j}: the {name}'s {len(carried) + len(new)} designs would take the runs "
+            f"past the budget ({c.runs} + {cost} > {study.max_runs}): stopped"
+            + (f"; the {len(new)} refined designs around them were not evaluated" if new else "")
+        )
+        return
+    if c.random:
+        for key in survivors:
+            c.left[key] = (j, ADVANCED, None)
+        for key, old in zip(carried, sorted(survivors), strict=True):
+            c.feas[key] = c.feas.get(old, PENDING)
+            if old in c.feas_round:
+                c.feas_round[key] = c.feas_round[old]
+    if new:
+        c.level = lattice.levels
+        c.refined = len(new)
+    c.stage += 1
+    c.members = len(carried) + len(new)
+    c.step = {}
+    c.in_play = carried + new
+    c.events.append(
+        f"round {j}: the {study.stages[c.stage - 1].name} ended with {len(survivors)} in "
+        "contention; "
+        f"the {name} takes them"
+        + (f" and the {len(new)} designs of the refinement lattice around them" if new else "")
+        + (", on fresh samples" if c.random else "")
+    )
 
 
 # --- the runs: in memory, in the store ---------------------------------------------------------
@@ -351,29 +484,31 @@ class Runs:
         arr = self.imp.get((case, key))
         return 0 if arr is None else len(arr)
 
-    def _draw(self, case: str, stop: int) -> dict[str, np.ndarray]:
-        """The standardised draws of the case's first ``stop`` samples (the same at every
-        design: common random numbers)."""
+    def _draw(self, case: str, stage: int, stop: int) -> dict[str, np.ndarray]:
+        """The standardised draws of the case's first ``stop`` samples of a stage (the same
+        at every design: common random numbers; the selection's from its own stream)."""
         fields = self.study.sampled
-        have = self.draws.get(case, {v: np.empty(0) for v in fields})
+        have = self.draws.get((case, stage), {v: np.empty(0) for v in fields})
         n = len(have[fields[0]])
         if n < stop:
             uncertainty = dict(self.study.cases)[case]
+            st = self.study.stages[stage]
             more = draws(
-                self.study.sampling,
+                st.sampling,
                 self.study.seed,
                 case,
                 uncertainty,
                 np.arange(n, stop),
                 fields=fields,
+                stream=st.stream,
             )
             have = {v: np.concatenate([have[v], more[v]]) for v in fields}
-            self.draws[case] = have
+            self.draws[case, stage] = have
         return have
 
     def columns(self, case: str, key: Key, s0: int, s1: int) -> dict[str, np.ndarray]:
         ratio, gap = self.study.lattice.coords(key)
-        g = {v: d[s0:s1] for v, d in self._draw(case, s1).items()}
+        g = {v: d[s0:s1] for v, d in self._draw(case, key[2], s1).items()}
         return sampled_columns(self.study.base, ratio, gap, g)
 
     def obtain(self, requests: list[tuple[str, Key, int]]) -> int:
@@ -478,7 +613,11 @@ class Runs:
             [(self.imp[case, k], self.elec[case, k], self.ok[case, k]) for k in keys], counts
         )
         random = dict(self.study.cases)[case].random  # else one exact sample per design
-        return unit_means(imp, elec, ok, self.study.sampling.points if random else 1)
+        stages = {k[2] for k in keys}
+        if len(stages) != 1:
+            raise ValueError(f"designs of one stage only; got stages {sorted(stages)}")
+        points = self.study.stages[stages.pop()].sampling.points
+        return unit_means(imp, elec, ok, points if random else 1)
 
     def exceedances(self, case: str, keys: list[Key], counts: list[int]):
         """Each design's OK runs with pi_elec > c_elec among its first ``counts`` samples,
@@ -542,6 +681,50 @@ def _span(counts: list[int]) -> str:
     return f"{lo}" if lo == hi else f"{lo} to {hi}"
 
 
+def gap_text(within: float, target: float, random: bool = True) -> str:
+    """The certifiable gap as a person reads it: 'within 37.9 W of the best at 0.95'."""
+    if not random:
+        return "exact"
+    if not math.isfinite(within):
+        return f"no bound at {target:g} yet (too few samples)"
+    return f"within {within:.1f} W of the best at {target:g}"
+
+
+def _progress(
+    study: Procedure, c: CaseRun, j: int, stage: int, counts: list[int], n_in: int, a
+) -> str:
+    """A round's line: what the stop rule compares, the certifiable gap against delta."""
+    rule = study.rules[c.name]
+    target = 1.0 - study.alpha
+    lead = c.history[-1].leader
+    line = (
+        f"round {j} {c.name}: {study.stages[stage].name}, {len(a.survivors)} in play "
+        f"({n_in - len(a.survivors)} out), {_span(counts)} samples each, {c.runs} runs; "
+        f"leader {_fmt_key(study, lead)}"
+        + (f" J {a.J:.1f} W" if lead is not None else "")
+        + (f"; {gap_text(a.within, target, c.random)}, target {rule.indifference:g} W")
+    )
+    if c.outcome:
+        line += f" -> {outcome_text(c.outcome, a.within, target, c.random)}"
+    elif c.stage != stage:
+        line += f" -> selection: {c.members - c.refined} in contention and {c.refined} refined" + (
+            ", on fresh samples" if c.random else ""
+        )
+    return line
+
+
+def outcome_text(outcome: str, within: float | None, target: float, random: bool) -> str:
+    """How a case ended, said once: 'certified at 0.95', 'not certified: within 37.9 W at
+    0.95', 'exact', ..."""
+    if outcome == "certified":
+        return f"certified at {target:g}" if random else "exact"
+    if outcome == "budget":
+        if within is None or not math.isfinite(within):
+            return "not certified (stopped at the budget, no bound yet)"
+        return f"not certified: within {within:.1f} W at {target:g} (stopped at the budget)"
+    return OUTCOMES[outcome]
+
+
 def run_rounds(study: Procedure, runs, say=print, on_round=None) -> list[CaseRun]:
     """Every case's rounds until its outcome.  ``runs`` gives the samples: ``register(keys)``
     names new designs, ``obtain([(case, design, n), ...])`` makes each hold its first n
@@ -569,24 +752,19 @@ def run_rounds(study: Procedure, runs, say=print, on_round=None) -> list[CaseRun
         for c in active:
             counts = [c.samples(study, k) for k in c.in_play]
             imp, elec, ok = runs.matrices(c.name, c.in_play, counts)
-            levels = np.array([study.level(k) for k in c.in_play])
+            feas_level, compare_level = study.levels(c.stage, c.members)
+            levels = np.full(len(c.in_play), feas_level)
+            compare = np.full(len(c.in_play), compare_level)
             feas = np.array([c.feas.get(k, PENDING) for k in c.in_play], dtype=np.int8)
             rule = study.rules[c.name]
             exceed = None
             if rule.constraint == "probability":
                 exceed = runs.exceedances(c.name, c.in_play, counts)
-            a = assess(imp, elec, ok, feas, levels, rule, exceed)
+            a = assess(imp, elec, ok, feas, levels, rule, exceed, compare)
             n_in = len(c.in_play)
+            stage = c.stage
             _decide(study, c, j, a)
-            out = n_in - len(a.survivors)
-            lead = c.history[-1].leader
-            say(
-                f"round {j} {c.name}: level {c.history[-1].level}, {len(a.survivors)} in "
-                f"play ({out} out), {_span(counts)} samples each, {c.runs} runs, est. PCS "
-                f"{a.pcs_estimate:.3f}, leader {_fmt_key(study, lead)} J {a.J:.1f} W"
-                + (f" [{a.J_ci[0]:.1f}, {a.J_ci[1]:.1f}]" if c.random else "")
-                + (f" -> {OUTCOMES[c.outcome]}" if c.outcome else "")
-            )
+            say(_progress(study, c, j, stage, counts, n_in, a))
         if computed:
             say(f"round {j}: computed {computed} runs in {seconds:.1f} s")
         if on_round is not None:
@@ -626,21 +804,54 @@ class Answer:
     # 95% binomial interval (None under the mean's)
     P_elec: float | None = None
     P_elec_ci: tuple[float, float] | None = None
+    # what the certificate covers: the screened designs of the grid, and the designs of
+    # the refinement lattice around those in contention that the selection evaluated
+    grid_designs: int = 0
+    refined_designs: int = 0
+    unrefined_designs: int = 0  # around the contenders, not evaluated: the budget
 
     def pcs_text(self, target: float) -> str:
-        """The probability of correct selection as a report gives it, with the digits the
-        target needs (0.9999 is not rounded to 1.000)."""
-        digits = max(3, len(f"{target:g}".partition(".")[2]))
+        """The verdict, said once: 'certified at 0.95', 'exact', 'not certified: within
+        37.9 W at 0.95' (the target printed with the digits it needs)."""
+        t = f"{target:g}"
         if self.pcs_kind == "exact":
-            return "1 (exact)"
+            return "exact"
         if self.pcs_kind == "certified":
-            return f"{self.pcs:.{digits}f} (certified)"
+            return f"certified at {t}"
         if self.pcs_kind == "within":
             if self.within is None or not math.isfinite(self.within):
                 return "not certified"
-            return f"not certified ({self.pcs:.{digits}f} within {self.within:.1f} W)"
-        if self.pcs_kind == "estimated":  # a cube of an earlier version
-            return f"{self.pcs:.{digits}f} (estimated)"
+            return f"not certified: within {self.within:.1f} W at {t}"
+        return "none"
+
+    def covers(self) -> str:
+        """The set the certificate is over, as the console and the report say it."""
+        refined = (
+            f" and the {self.refined_designs} refined ones evaluated"
+            if self.refined_designs
+            else ""
+        )
+        left = (
+            f" (the {self.unrefined_designs} refined designs around those in contention were "
+            "not evaluated: the budget)"
+            if self.unrefined_designs
+            else ""
+        )
+        return f"the best of the {self.grid_designs} grid designs{refined}{left}"
+
+    def claim(self, target: float) -> str:
+        """The verdict and what it covers, said once: 'certified at 0.95: within 10 W of the
+        best of the 260 grid designs and the 24 refined ones evaluated'; 'not certified:
+        within 37.9 W at 0.95 of the best of ...'; 'exact: the best of ...'."""
+        t = f"{target:g}"
+        if self.pcs_kind == "exact":
+            return f"exact: {self.covers()}"
+        if self.pcs_kind == "certified":
+            return f"certified at {t}: within {self.indifference:g} W of {self.covers()}"
+        if self.pcs_kind == "within" and self.within is not None and math.isfinite(self.within):
+            return f"not certified: within {self.within:.1f} W at {t} of {self.covers()}"
+        if self.pcs_kind == "within":
+            return "not certified: no bound yet"
         return "none"
 
     @property
@@ -706,6 +917,9 @@ def answer(study: Procedure, c: CaseRun) -> Answer:
         )
     lead, surv = c.history[-1].leader, [c.in_play[i] for i in a.survivors]
     k, g = study.lattice.coords(lead)
+    base["grid_designs"] = study.grid_size
+    base["refined_designs"] = c.refined
+    base["unrefined_designs"] = c.unrefined
     certified = c.outcome == "certified"
     within: float | None = a.within
     if not c.random:  # no Monte Carlo error: the best of the designs evaluated, exactly
@@ -746,9 +960,10 @@ def answers_beside(
     pairs = {}
     for c in cases:
         design = designs.get(c.name)
-        key = None if design is None else study.lattice.key_of(*design)
-        if out[c.name].found and key is not None:
-            pairs[c.name] = (c, c.history[-1].leader, key)
+        at = None if design is None else study.lattice.key_of(*design)
+        if out[c.name].found and at is not None:
+            lead = c.history[-1].leader
+            pairs[c.name] = (c, lead, (*at, lead[2]))  # on the answer's own samples
     if not pairs:
         return out
     runs.register([key for _, _, key in pairs.values()])
@@ -772,7 +987,7 @@ def answers_beside(
 def print_answer(optimum: dict[str, Answer], sweep: AdaptiveSweep) -> None:
     print(
         f"adaptive optimum per case, {sweep.bound}, delta "
-        f"{sweep.indifference:g} W, target PCS {sweep.pcs:g}:"
+        f"{sweep.indifference:g} W, probability {sweep.pcs:g}:"
     )
     for case, o in optimum.items():
         if not o.found:
@@ -789,10 +1004,9 @@ def print_answer(optimum: dict[str, Answer], sweep: AdaptiveSweep) -> None:
                 else f", P(pi_elec > {sweep.c_elec:g} W) {o.P_elec:.3f} "
                 f"[{o.P_elec_ci[0]:.3f}, {o.P_elec_ci[1]:.3f}]"
             )
-            + f"; PCS {o.pcs_text(sweep.pcs)}"
-            f" ({OUTCOMES[o.outcome]}); {o.runs} runs (a grid study "
-            f"of the grid: {sweep.grid_runs(case)}); not separated within delta: "
-            f"{rivals}"
+            + f"; {o.claim(sweep.pcs)}"
+            f"; {o.runs} runs (a grid study of the grid: {sweep.grid_runs(case)}); not "
+            f"separated within delta: {rivals}"
             + (
                 ""
                 if o.vs_paper is None

@@ -44,9 +44,20 @@ ADAPTIVE_SETTINGS = (
     "growth",
     "max_runs",
     "refine_levels",
-    "refine_at",
     "elec_tolerance",
+    "screen_points",
+    "screen_n0",
+    "screen_looks",
+    "rescreen_looks",
+    "looks",
+    "select_at",
+    "alpha_split",
+    "feasible_share",
+    "refine_after",
 )
+# the shares of alpha = 1 - pcs among the adaptive study's stages (docs/ADAPTIVE.md section 4)
+ALPHA_SPLIT = ("screen", "rescreen", "select", "confirm")
+REFINE_AFTER = ("screen", "select")  # the stage whose survivors bring the refinement lattice
 MAX_RUNS = 100_000_000  # per case: the adaptive driver keeps every run's pi_imp, pi_elec
 # A grid plan's limits (docs/SCALING.md): past them a plan is refused with its figures unless
 # sweep.allow_large is set; past the hard limit on blocks the driver cannot hold it at all.
@@ -55,8 +66,7 @@ PLAN_BLOCKS = 1_000_000  # the driver holds one small record per block (about 0.
 HARD_BLOCKS = 10_000_000
 MAX_POINTS = 4096  # the points of an RQMC replicate (a Sobol net of 2^12 points)
 MAX_REFINE_LEVELS = 6  # 1/64 of the starting spacing; each level quadruples the lattice
-REFINE_AROUND = ("survivors", "leader")  # whose neighbours a refinement adds
-MAX_COARSEN = 3  # the first round at every 8th grid value at the coarsest
+MAX_LOOKS = 100  # looks a stage may spend its alpha over
 # The options a SolverConf can set, per method, as the solver defines them (null takes the
 # solver's default, which lives only in solver.EVENT_OPTIONS / solver.PAPER_OPTIONS).  The
 # energy audit is for single runs only (solver.simulate), never a sweep's.
@@ -625,14 +635,22 @@ class AdaptiveSweep(UncertainSweep):
     kind: str = "adaptive"
     indifference: float = 10.0  # W, delta: designs within delta of the best are as good
     pcs: float = 0.95  # the target probability of correct selection, 1 - alpha
-    n0: int = 20  # first-stage units per design (samples; rqmc: replicates)
-    batch: int = 20  # units added per round, at least ...
-    growth: float = 0.25  # ... or this fraction of the units so far, if more
+    screen_points: int = 2  # rqmc: the points of a screening replicate (mc: unused)
+    screen_n0: int = 4  # the screening's first units per design
+    screen_looks: int = 8  # the screening's looks (its alpha is spent over them)
+    rescreen_looks: int = 4  # the rescreening's (on the screening's schedule)
+    n0: int = 4  # the selection's first units per design (samples; rqmc: replicates)
+    looks: int = 9  # the selection's looks
+    batch: int = 2  # units added per step of a schedule, at least ...
+    growth: float = 0.5  # ... or this fraction of the units so far, if more
     max_runs: int = 26_000  # per case (the grid study's)
-    refine_levels: int = 2  # halvings of the design spacing around the survivors
-    coarsen: int = 0  # the first round takes every 2**coarsen-th value of each grid axis
-    refine_at: int = 4  # refine once at most this many designs are left in play
-    refine_around: str = "survivors"  # survivors: the neighbours of all in play; leader: its
+    refine_levels: int = 1  # halvings of the grid's spacing around the designs in contention
+    select_at: int = 6  # the screening ends once at most this many designs are in play
+    alpha_split: dict[str, float] = field(
+        default_factory=lambda: {"screen": 0.4, "rescreen": 0.0, "select": 0.6, "confirm": 0.0}
+    )
+    refine_after: str = "screen"  # the stage whose survivors bring the refinement lattice
+    feasible_share: float = 0.15  # of each stage's share: its feasibility bounds
     elec_tolerance: float = 0.05  # W, eps: E{pi_elec} within eps of c_elec may go either way
     risk_tolerance: float = 0.01  # the same for P(pi_elec > c_elec) and the risk
     box: dict[str, list[float]] = field(default_factory=dict)  # [lo, hi]; default: the grid's
@@ -671,15 +689,48 @@ class AdaptiveSweep(UncertainSweep):
                 self.refine_levels,
                 f"an integer from 0 to {MAX_REFINE_LEVELS}",
             )
-        if (
-            not isinstance(self.coarsen, int)
-            or isinstance(self.coarsen, bool)
-            or not (0 <= self.coarsen <= MAX_COARSEN)
-        ):
-            _fail("sweep.coarsen", self.coarsen, f"an integer from 0 to {MAX_COARSEN}")
-        _count("sweep.refine_at", self.refine_at)
-        if self.refine_around not in REFINE_AROUND:
-            _fail("sweep.refine_around", self.refine_around, f"one of {', '.join(REFINE_AROUND)}")
+        _count("sweep.select_at", self.select_at)
+        _count("sweep.screen_n0", self.screen_n0, minimum=2)
+        for key in ("screen_looks", "rescreen_looks", "looks"):
+            if _count(f"sweep.{key}", getattr(self, key)) > MAX_LOOKS:
+                _fail(f"sweep.{key}", getattr(self, key), f"<= {MAX_LOOKS}")
+        if _count("sweep.screen_points", self.screen_points) & (self.screen_points - 1):
+            _fail("sweep.screen_points", self.screen_points, "a power of 2 (a Sobol net's points)")
+        if self.screen_points > MAX_POINTS:
+            _fail("sweep.screen_points", self.screen_points, f"<= {MAX_POINTS}")
+        split = self.alpha_split
+        if not isinstance(split, Mapping) or set(split) != set(ALPHA_SPLIT):
+            _fail("sweep.alpha_split", split, f"a share for each of {', '.join(ALPHA_SPLIT)}")
+        for key in ALPHA_SPLIT:
+            share = _number(
+                f"sweep.alpha_split.{key}", split[key], positive=key in ("screen", "select")
+            )
+            if share >= 1.0:
+                _fail(f"sweep.alpha_split.{key}", split[key], "< 1 (a share of alpha)")
+        if self.refine_after not in REFINE_AFTER:
+            _fail("sweep.refine_after", self.refine_after, f"one of {', '.join(REFINE_AFTER)}")
+        if (self.refine_after == "select") != (float(split["confirm"]) > 0):
+            _fail(
+                "sweep.alpha_split.confirm",
+                split["confirm"],
+                "> 0 exactly when sweep.refine_after=select (the confirmation is the stage "
+                "of the designs refined after the selection)",
+            )
+        if self.refine_after == "select" and float(split["rescreen"]) > 0:
+            _fail(
+                "sweep.alpha_split.rescreen",
+                split["rescreen"],
+                "0 with sweep.refine_after=select (the rescreening screens the designs "
+                "refined after the screening)",
+            )
+        if not 0.0 < _number("sweep.feasible_share", self.feasible_share) < 1.0:
+            _fail("sweep.feasible_share", self.feasible_share, "> 0 and < 1")
+        if not math.isclose(sum(float(split[k]) for k in ALPHA_SPLIT), 1.0, abs_tol=1e-9):
+            _fail(
+                "sweep.alpha_split",
+                dict(split),
+                f"shares that sum to 1; they sum to {sum(float(split[k]) for k in ALPHA_SPLIT):g}",
+            )
         _number("sweep.elec_tolerance", self.elec_tolerance, positive=True, unit="W")
         if self.constraint == "probability" and not (
             _number("sweep.risk_tolerance", self.risk_tolerance, positive=True) < self.risk
@@ -720,15 +771,24 @@ class AdaptiveSweep(UncertainSweep):
                 _fail(
                     key, bounds, f"a box around the starting grid ({min(grid):g} to {max(grid):g})"
                 )
-        k, g = (1 + (len(getattr(self, a)) - 1) // 2**self.coarsen for a in DESIGN_AXES)
-        first = k * g * self.n0 * self.unit
+        k, g = (len(getattr(self, a)) for a in DESIGN_AXES)
+        random = any(c.random for c in self.selected_cases().values())
+        points = self.screen_sampler.points
+        first = k * g * (self.screen_n0 * points if random else 1)
         if self.max_runs < first:
-            unit = f" x {self.unit} points" if self.unit > 1 else ""
+            unit = f" x {points} points" if points > 1 else ""
             _fail(
                 "sweep.max_runs",
                 self.max_runs,
-                f">= the first stage's {first} runs ({k} x {g} designs x n0 {self.n0}{unit})",
+                f">= the screening's first {first} runs ({k} x {g} designs x screen_n0 "
+                f"{self.screen_n0}{unit})",
             )
+
+    @property
+    def screen_sampler(self) -> Sampling:
+        """How the screening's samples are drawn: replicates of ``screen_points``-point
+        nets (rqmc), or plain draws."""
+        return PLAIN if self.sampling == "mc" else Sampling("rqmc", self.screen_points)
 
     @property
     def unit(self) -> int:
@@ -742,11 +802,8 @@ class AdaptiveSweep(UncertainSweep):
             **super()._resolved(),
             "c_elec": float(self.c_elec),  # it decides feasibility, so what is computed
             "box": box,
-            **{k: getattr(self, k) for k in ADAPTIVE_SETTINGS},
-            # the first round on the whole grid adds nothing: such a study hashes as before
-            # it was a choice
-            **({"coarsen": self.coarsen} if self.coarsen else {}),
-            **({"refine_around": self.refine_around} if self.refine_around != "survivors" else {}),
+            **{k: getattr(self, k) for k in ADAPTIVE_SETTINGS if k != "alpha_split"},
+            "alpha_split": {k: float(self.alpha_split[k]) for k in ALPHA_SPLIT},
             # the chance constraint decides feasibility; a study of the mean's hashes as
             # before it was a choice
             **(

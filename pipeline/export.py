@@ -38,6 +38,7 @@ ORDER = (
     "gap",
     "eccentricity",
     "level",
+    "stage",
     "column",
     "sample",
 )

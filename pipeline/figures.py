@@ -494,7 +494,8 @@ def adaptive_design_map(
         cmap = plt.get_cmap("viridis", n_rounds)
         for ax, case in zip(axes[0], cases, strict=True):
             sub = ds.sel(case=case)
-            seen = sub["added_round"].values >= 0
+            # a design that went on to the selection is shown by its selection entry
+            seen = (sub["added_round"].values >= 0) & (sub["left"].values != 4)
             gap = ds["gap"].values[seen] * 1e3
             k = ds["stiffness_ratio"].values[seen]
             left = sub["left"].values[seen]
@@ -539,14 +540,19 @@ def adaptive_design_map(
         return _save(fig, outdir / "adaptive_design_map.png")
 
 
-def adaptive_rounds(ds: xr.Dataset, outdir: Path, target: float | None = None) -> Path:
-    """Per case over the rounds: the estimated probability of correct selection, with the
-    ``target``, and the half-width of the leader's 95% interval of J (on a log axis, for
-    the cases with Monte Carlo error), against the runs used."""
+def adaptive_rounds(
+    ds: xr.Dataset, outdir: Path, indifference: float | None = None, target: float = 0.95
+) -> Path:
+    """Per case over the rounds, what the stop rule compares: the certifiable gap, the
+    largest upper bound of J_i - J_leader over the rivals at the certificate's probability
+    ``target``, against the runs used (log axis), with delta (``indifference``) as a line,
+    the screening's rounds dashed and the selection's solid, and a change of leader ringed;
+    and the half-width of the leader's 95% interval of J."""
     from matplotlib.ticker import LogFormatterSciNotation, LogLocator
 
     with style():
-        fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.6), layout="constrained")
+        fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.8), layout="constrained")
+        changed = False
         for i, case in enumerate(str(c) for c in ds["case"].values):
             sub = ds.sel(case=case)
             runs = sub["round_runs"].values
@@ -554,22 +560,51 @@ def adaptive_rounds(ds: xr.Dataset, outdir: Path, target: float | None = None) -
             if not use.any():
                 continue
             color = _color(case, i)
-            a1.plot(
-                runs[use],
-                sub["round_pcs_estimate"].values[use],
-                "o-",
-                ms=3,
-                color=color,
-                label=case,
-            )
+            within = sub["round_within"].values[use]
+            stage = sub["round_stage"].values[use]
+            r = runs[use]
+            shown = np.isfinite(within) & (within > 0)
+            for st, ls in ((0, "--"), (1, "-")):
+                at = shown & (stage == st)
+                if at.any():
+                    a1.plot(
+                        r[at],
+                        within[at],
+                        ls,
+                        marker="o",
+                        ms=3,
+                        color=color,
+                        label=case if st == 1 or not (shown & (stage == 1)).any() else None,
+                    )
+            leader = sub["round_leader"].values[use]
+            moved = np.zeros(len(leader), dtype=bool)
+            moved[1:] = (leader[1:] != leader[:-1]) & (leader[1:] >= 0) & (stage[1:] == stage[:-1])
+            if (moved & shown).any():
+                changed = True
+                a1.scatter(
+                    r[moved & shown],
+                    within[moved & shown],
+                    s=70,
+                    facecolors="none",
+                    edgecolors=color,
+                    linewidths=1.2,
+                )
             half = (sub["round_J_hi"].values - sub["round_J_lo"].values)[use] / 2
             if np.any(np.isfinite(half) & (half > 0)):  # none without Monte Carlo error
-                a2.plot(runs[use], half, "o-", ms=3, color=color, label=case)
-        if target is not None:
-            a1.axhline(target, color="#e6194b", ls=":", lw=1.5, label=f"target {target:g}")
+                a2.plot(r, half, "o-", ms=3, color=color, label=case)
+        if indifference is not None:
+            a1.axhline(
+                indifference, color="#e6194b", ls=":", lw=1.5, label=f"δ = {indifference:g} W"
+            )
+        if changed:
+            a1.scatter([], [], s=70, facecolors="none", edgecolors="k", label="leader changed")
+        a1.plot([], [], "k--", lw=1, label="screening")
+        a1.plot([], [], "k-", lw=1, label="selection")
         a1.set_xlabel("runs used")
-        a1.set_ylabel("estimated P(correct selection)")
-        a1.set_ylim(-0.02, 1.02)
+        a1.set_ylabel(f"certifiable gap at {target:g} (W)")
+        a1.set_title("the stop rule: certified once the gap is below δ", fontsize=9)
+        if a1.lines:
+            a1.set_yscale("log")
         _legend_below(a1, ncol=3)
         a2.set_xlabel("runs used")
         a2.set_ylabel("95% half-width of J at the leader (W)")

@@ -205,9 +205,11 @@ def standard_draws(
     law: Law | float,
     samples: np.ndarray,
     design: np.ndarray | None = None,
+    stream: int | None = None,
 ) -> np.ndarray:
     """G for each entry of ``samples`` (and of ``design``, broadcast with it, when draws
-    are not common to all designs); a number for ``law`` is a Gamma law's cov."""
+    are not common to all designs); a number for ``law`` is a Gamma law's cov.  A
+    ``stream`` is a last element of every key (``draws``)."""
     law = law if isinstance(law, Law) else Law(cov=float(law))
     samples = np.asarray(samples, dtype=np.int64)
     if not law.random:
@@ -218,12 +220,15 @@ def standard_draws(
         )
         return np.ones(shape)
     base = (case_key(case), variable_key(variable))
+    tail = () if stream is None else (int(stream),)
     if design is None:
-        keys = [base + (int(s),) for s in samples.ravel()]
+        keys = [base + (int(s),) + tail for s in samples.ravel()]
         out_shape = samples.shape
     else:
         s_b, d_b = np.broadcast_arrays(samples, np.asarray(design, dtype=np.int64))
-        keys = [base + (int(s), int(d)) for s, d in zip(s_b.ravel(), d_b.ravel(), strict=True)]
+        keys = [
+            base + (int(s), int(d)) + tail for s, d in zip(s_b.ravel(), d_b.ravel(), strict=True)
+        ]
         out_shape = s_b.shape
     out = np.empty(len(keys))
     for i, key in enumerate(keys):
@@ -232,6 +237,12 @@ def standard_draws(
 
 
 PLAIN = Sampling()  # plain Monte Carlo, the paper's
+# The adaptive study's selection stage: draws independent of its screening's (and of every
+# grid study's), so that what the screening chose is independent of the data that decides
+# among it (docs/ADAPTIVE.md section 7)
+SELECT_STREAM = zlib.crc32(b"select")
+RESCREEN_STREAM = zlib.crc32(b"rescreen")  # the screening of the refined designs
+CONFIRM_STREAM = zlib.crc32(b"confirm")  # the selection among the designs refined last
 
 
 def _sobol_net(seed: int, key: tuple[int, ...], points: int, dims: int) -> np.ndarray:
@@ -250,14 +261,18 @@ def draws(
     samples: np.ndarray,
     design: np.ndarray | None = None,
     fields: tuple[str, ...] | None = None,
+    stream: int | None = None,
 ) -> dict[str, np.ndarray]:
     """G of each of ``fields`` (default: the case's ``variables``; 1 where the case leaves
     one at its nominal value) for each entry of ``samples`` (and of ``design``, broadcast
-    with it, when draws are not common to all designs), under ``sampling``."""
+    with it, when draws are not common to all designs), under ``sampling``.  ``stream``
+    (None: the study's own) keys a stream of draws independent of the study's: the
+    adaptive study's selection stage draws its fresh samples from ``SELECT_STREAM``."""
     fields = uncertainty.variables if fields is None else fields
     if sampling.scheme == "mc":
         return {
-            v: standard_draws(seed, case, v, uncertainty.law(v), samples, design) for v in fields
+            v: standard_draws(seed, case, v, uncertainty.law(v), samples, design, stream)
+            for v in fields
         }
     samples = np.asarray(samples, dtype=np.int64)
     if design is None:
@@ -274,8 +289,9 @@ def draws(
     inverse = np.asarray(inverse).ravel()
     for i, key in enumerate(unique):
         at = inverse == i
+        tail = () if stream is None else (int(stream),)
         net = _sobol_net(
-            seed, (case_key(case), *(int(k) for k in key)), sampling.points, len(coords)
+            seed, (case_key(case), *(int(k) for k in key), *tail), sampling.points, len(coords)
         )
         u[at] = net[point[at]]
     out = {}

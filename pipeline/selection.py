@@ -30,9 +30,10 @@ from dataclasses import dataclass
 import numpy as np
 
 PENDING, FEASIBLE, INFEASIBLE = 0, 1, 2
-# how a design left play: beaten by a design declared feasible, declared infeasible, or no
-# run of it was OK (the solver failed at every sample so far)
-IN_PLAY, BEATEN, EXCLUDED, FAILED = 0, 1, 2, 3
+# how a design left play: beaten by a design declared feasible, declared infeasible, no
+# run of it was OK (the solver failed at every sample so far), or (the adaptive study's
+# screening) it went on to the selection stage, on fresh samples
+IN_PLAY, BEATEN, EXCLUDED, FAILED, ADVANCED = 0, 1, 2, 3, 4
 
 
 # --- Student's t (SciPy's) ------------------------------------------------------------------
@@ -119,6 +120,9 @@ class Assessment:
     # interval (the probability constraint; NaN with the mean's)
     P_elec: float = math.nan
     P_ci: tuple[float, float] = (math.nan, math.nan)
+    # per design: the upper bound of J(i) - J(leader) for the other survivors, 0 at the
+    # leader, NaN elsewhere; a survivor below delta has its comparison decided
+    gap: np.ndarray | None = None
 
     @property
     def survivors(self) -> np.ndarray:
@@ -190,6 +194,7 @@ def assess(
     level: np.ndarray,
     rule: Rule,
     exceed: tuple[np.ndarray, np.ndarray] | None = None,
+    compare: np.ndarray | None = None,
 ) -> Assessment:
     """One round's decisions for m designs in play with r samples each.
 
@@ -199,9 +204,12 @@ def assess(
     pi_elec > c_elec and its count of OK runs (an RQMC replicate's points counted one by
     one).
     ``feasibility`` is each design's state from the rounds before (decisions are final),
-    ``level`` each design's one-sided error level for this round."""
+    ``level`` each design's one-sided error level of its feasibility bounds this round, and
+    ``compare`` that of its comparison bounds (a pair takes the smaller of its two; default
+    ``level``)."""
     m = imp.shape[0]
     level = np.asarray(level, dtype=np.float64)
+    compare = level if compare is None else np.asarray(compare, dtype=np.float64)
     feas = np.asarray(feasibility, dtype=np.int8).copy()
     n, y_mean, y_sd = _moments(elec, ok)
     eps, limit = rule.elec_tolerance, rule.limit
@@ -231,7 +239,7 @@ def assess(
     left[n == 0] = FAILED
     beaten_by = np.full(m, -1, dtype=np.int64)
     n_p, d_mean, d_sd = _pairs(imp, ok)  # d_mean[i, l] = mean of x_l - x_i
-    pair_level = np.minimum(level[:, None], level[None, :])
+    pair_level = np.minimum(compare[:, None], compare[None, :])
     d_hw = _bound(pair_level, n_p, d_sd, rule.random)
     lower = d_mean - d_hw  # lower bound of J(l) - J(i)
     can_beat = (feas == FEASIBLE)[None, :] & (left == IN_PLAY)[:, None]
@@ -253,6 +261,8 @@ def assess(
     others = survivors[survivors != s]
     upper = d_mean[s, others] + d_hw[s, others]  # upper bound of J(i) - J(s)
     certified = bool(np.all(upper < rule.indifference))
+    gaps = np.full(m, math.nan)
+    gaps[others], gaps[s] = upper, 0.0
     within = float(max(0.0, upper.max(initial=0.0)))
     pcs = 1.0
     if rule.random:
@@ -292,4 +302,5 @@ def assess(
         float(y_mean[s]),
         _interval(int(n[s]), float(y_mean[s]), float(y_sd[s]), rule.random),
         **chance,
+        gap=gaps,
     )

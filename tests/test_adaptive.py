@@ -12,10 +12,19 @@ import pytest
 import scipy.stats as st
 
 import solver
-from pipeline.adaptive import Procedure, answer, run_rounds, schedule, stacked, unit_means
+from pipeline.adaptive import (
+    Procedure,
+    Stage,
+    answer,
+    run_rounds,
+    schedule,
+    stacked,
+    unit_means,
+)
 from pipeline.lattice import make_lattice
-from pipeline.sampling import PLAIN, Sampling, Uncertainty
+from pipeline.sampling import PLAIN, RESCREEN_STREAM, SELECT_STREAM, Sampling, Uncertainty
 from pipeline.selection import (
+    ADVANCED,
     BEATEN,
     EXCLUDED,
     FEASIBLE,
@@ -108,28 +117,46 @@ def test_the_constraint_logic_on_its_own():
 
 class Synthetic:
     """A selection problem with a known truth and no ODE: J(k, g) a closed form, noise
-    shared by all designs at a sample (as common random numbers make it) plus each
-    design's own, and E{pi_elec} rising with k so that the bound cuts off the
-    unconstrained maximum.  Plays the part of ``adaptive.Runs``."""
+    shared by all designs at a sample of a stage (as common random numbers make it) plus
+    each design's own, and E{pi_elec} rising with k so that the bound cuts off the
+    unconstrained maximum.  Each stage draws its own noise (the selection's samples are
+    fresh).  ``tail``: ``normal`` noise, or ``lognormal`` (skewness 6, as heavy as the
+    model's paired differences, docs/ADAPTIVE.md section 7).  Plays the part of
+    ``adaptive.Runs``."""
 
-    def __init__(self, study: Procedure, seed: int, common: float = 40.0, own: float = 8.0):
-        self.study, self.seed, self.common, self.own = study, seed, common, own
-        self.n_max = study.schedule[-1]
-        self.points = study.sampling.points
+    def __init__(
+        self,
+        study: Procedure,
+        seed: int,
+        common: float = 40.0,
+        own: float = 8.0,
+        tail: str = "normal",
+    ):
+        self.study, self.seed, self.common, self.own, self.tail = study, seed, common, own, tail
+        self.n_max = [st.schedule[-1] for st in study.stages]
+        self.points = [st.sampling.points for st in study.stages]
         rng = np.random.default_rng([seed, 0])
-        self.shared = self._units(rng)
-        self.shared_e = self._units(rng)
+        stages = range(len(study.stages))
+        self.shared = [self._units(rng, s) for s in stages]
+        self.shared_e = [self._units(rng, s) for s in stages]
         self.data: dict = {}
 
-    def _units(self, rng) -> np.ndarray:
+    def _noise(self, rng, n: int) -> np.ndarray:
+        z = rng.normal(size=n)
+        if self.tail == "normal":
+            return z
+        x = np.exp(z) - np.exp(0.5)  # lognormal, centred: skewness 6.2
+        return x / np.sqrt((np.e - 1.0) * np.e)
+
+    def _units(self, rng, stage: int) -> np.ndarray:
         """Unit-variance noise per sample.  In units of several points it is mostly the
         unit's own (correlation 0.9 within a unit), so that statistics that took the points
         for independent units would understate the noise by a factor of about the points."""
-        if self.points == 1:
-            return rng.normal(size=self.n_max)
-        n_units = self.n_max // self.points
-        unit = np.repeat(rng.normal(size=n_units), self.points)
-        return np.sqrt(0.9) * unit + np.sqrt(0.1) * rng.normal(size=self.n_max)
+        n_max, points = self.n_max[stage], self.points[stage]
+        if points == 1:
+            return self._noise(rng, n_max)
+        unit = np.repeat(self._noise(rng, n_max // points), points)
+        return np.sqrt(0.9) * unit + np.sqrt(0.1) * self._noise(rng, n_max)
 
     @staticmethod
     def truth(k: float, g: float) -> tuple[float, float]:
@@ -142,39 +169,84 @@ class Synthetic:
     def obtain(self, requests):
         for case, key, _n in requests:
             if (case, key) not in self.data:
+                s = key[2]
                 J, E = self.truth(*self.study.lattice.coords(key))
-                rng = np.random.default_rng([self.seed, 1, key[0] + 10_000, key[1] + 10_000])
-                imp = J + self.common * self.shared + self.own * rng.normal(size=self.n_max)
+                rng = np.random.default_rng([self.seed, 1, key[0] + 10_000, key[1] + 10_000, s])
+                own = self._noise(rng, self.n_max[s])
+                imp = J + self.common * self.shared[s] + self.own * own
                 noisy = float(self.own > 0)
-                elec = E + noisy * (0.2 * self.shared_e + 0.05 * rng.normal(size=self.n_max))
+                elec = E + noisy * (0.2 * self.shared_e[s] + 0.05 * rng.normal(size=self.n_max[s]))
                 self.data[case, key] = (imp, elec)
         return 0
 
     def matrices(self, case, keys, counts):
-        rows = [(*self.data[case, k], np.ones(self.n_max, bool)) for k in keys]
-        return unit_means(*stacked(rows, counts), self.points)
+        s = keys[0][2]
+        rows = [(*self.data[case, k], np.ones(self.n_max[s], bool)) for k in keys]
+        return unit_means(*stacked(rows, counts), self.points[s])
+
+
+def procedure(
+    lattice,
+    case: Uncertainty,
+    rule: Rule,
+    *,
+    pcs: float = 0.95,
+    max_runs: int = 20_000,
+    n0: int = 10,
+    batch: int = 10,
+    growth: float = 0.25,
+    sampling: Sampling = PLAIN,
+    screen: Sampling = PLAIN,
+    screen_looks: int = 8,
+    looks: int = 12,
+    select_at: int = 4,
+    rescreen: float = 0.0,
+    feasible: float = 0.15,
+) -> Procedure:
+    """The procedure ``make_procedure`` builds, for a synthetic case: a screening of the
+    grid, a rescreening if it has a share, and a selection, each on fresh samples."""
+    alpha = 1.0 - pcs
+    first = schedule(n0, batch, growth, max_runs, screen.points, screen_looks)
+    last = schedule(n0, batch, growth, max_runs, sampling.points, looks)
+    specs = [("screen", 0.4, False, screen, None, first)]
+    if rescreen:
+        specs.append(("rescreen", rescreen, True, screen, RESCREEN_STREAM, first[:4]))
+    specs.append(("select", 0.6 - rescreen, not rescreen, sampling, SELECT_STREAM, last))
+    stages = tuple(
+        Stage(
+            name,
+            refine,
+            units,
+            stream,
+            sched,
+            alpha * share * (1 - feasible),
+            alpha * share * feasible,
+        )
+        for name, share, refine, units, stream, sched in specs
+    )
+    return Procedure(
+        (("syn", case),),
+        lattice,
+        stages,
+        alpha,
+        max_runs,
+        select_at,
+        solver.Parameters(),
+        0,
+        {"syn": rule},
+    )
 
 
 def _synthetic_study(random: bool = True, pcs: float = 0.95, levels: int = 1) -> Procedure:
     lattice = make_lattice([1.0, 2.0, 3.0, 4.0], [0.0, 1.0, 2.0, 3.0], levels)
-    delta, c, eps = 10.0, 6.0, 0.05
     case = Uncertainty.paper(0.1) if random else Uncertainty()
-    return Procedure(
-        (("syn", case),),
-        lattice,
-        schedule(10, 10, 0.25, 20_000),
-        1.0 - pcs,
-        20_000,
-        4,
-        solver.Parameters(),
-        0,
-        {"syn": Rule(delta, c, eps, random)},
-    )
+    return procedure(lattice, case, Rule(10.0, 6.0, 0.05, random), pcs=pcs)
 
 
 def _correct(study: Procedure, c, evaluated) -> bool:
     """The guarantee: the answer is declared feasible and within delta of the best J among
-    the evaluated designs whose E{pi_elec} <= c_elec - eps."""
+    the evaluated designs (the whole grid and the refined ones) whose E{pi_elec} <=
+    c_elec - eps."""
     rule = study.rules["syn"]
     o = answer(study, c)
     J, E = Synthetic.truth(o.stiffness_ratio, o.gap)
@@ -183,7 +255,11 @@ def _correct(study: Procedure, c, evaluated) -> bool:
     return E <= rule.c_elec + rule.elec_tolerance and J >= best - rule.indifference
 
 
-def test_the_probability_of_correct_selection_reaches_its_target_on_a_known_truth():
+@pytest.mark.parametrize("tail", ["normal", "lognormal"])
+def test_the_probability_of_correct_selection_reaches_its_target_on_a_known_truth(tail):
+    """On normal noise and on lognormal noise of skewness 6 (the model's paired
+    differences are that skewed), the answer is within delta of the best of every design
+    evaluated, the whole grid and the refined ones, at least as often as the target."""
     study = _synthetic_study()
     # the problem is what it should be: the bound is active and designs tie within delta
     keys = [(a, b) for a in study.lattice.stiffness.indices for b in study.lattice.gap.indices]
@@ -193,11 +269,13 @@ def test_the_probability_of_correct_selection_reaches_its_target_on_a_known_trut
     assert (feasible >= feasible.max() - 10.0).sum() >= 3  # ties within delta
     n_rep, correct, certified, runs = 200, 0, 0, []
     for rep in range(n_rep):
-        cases = run_rounds(study, Synthetic(study, seed=rep), say=lambda line: None)
+        cases = run_rounds(study, Synthetic(study, seed=rep, tail=tail), say=lambda line: None)
         c = cases[0]
         certified += c.outcome == "certified"
         correct += _correct(study, c, c.added)
         runs.append(c.runs)
+        # every grid design was evaluated: the certificate covers the whole grid
+        assert {k[:2] for k in c.added} >= set(study.lattice.start())
     p = correct / n_rep
     target = 0.95
     assert p >= target - 3 * np.sqrt(target * (1 - target) / n_rep), (p, certified)
@@ -220,48 +298,53 @@ class Slippage(Synthetic):
         return 100.0 - 10.5, 5.0
 
 
-def _slippage_pcs(n_rep: int = 200, sampling: Sampling = PLAIN) -> tuple[float, int, float]:
+def _slippage_pcs(
+    n_rep: int = 200, sampling: Sampling = PLAIN, tail: str = "normal"
+) -> tuple[float, int, float]:
     """The share of correct selections, the certified count, and the share of answers
     whose 95% interval of J covers the answer's true J."""
     lattice = make_lattice([1.0, 2.0, 3.0, 4.0], [1.0, 2.0, 3.0, 4.0], 0)
     rule = Rule(10.0, 6.0, 0.05, True)
-    study = Procedure(
-        (("syn", Uncertainty.paper(0.1)),),
+    study = procedure(
         lattice,
-        schedule(10, 10, 0.25, 100_000, sampling.points),
-        0.05,
-        100_000,
-        4,
-        solver.Parameters(),
-        0,
-        {"syn": rule},
-        sampling,
+        Uncertainty.paper(0.1),
+        rule,
+        max_runs=100_000,
+        sampling=sampling,
+        screen=sampling,
+        looks=20,
     )
     correct = certified = covered = 0
     for rep in range(n_rep):
-        c = run_rounds(study, Slippage(study, seed=rep, own=30.0), say=lambda s: None)[0]
-        o = answer(study, c)
+        c = run_rounds(study, Slippage(study, seed=rep, own=30.0, tail=tail), say=lambda s: None)
+        o = answer(study, c[0])
         correct += (o.stiffness_ratio, o.gap) == (2.0, 2.0)
-        certified += c.outcome == "certified"
+        certified += c[0].outcome == "certified"
         covered += o.J_ci[0] <= Slippage.truth(o.stiffness_ratio, o.gap)[0] <= o.J_ci[1]
     return correct / n_rep, certified, covered / n_rep
 
 
-@pytest.mark.parametrize("sampling", [PLAIN, Sampling("rqmc", 4)], ids=["mc", "rqmc"])
-def test_the_pcs_target_holds_in_the_slippage_configuration(sampling):
+@pytest.mark.parametrize(
+    "sampling, tail",
+    [(PLAIN, "normal"), (Sampling("rqmc", 4), "normal"), (PLAIN, "lognormal")],
+    ids=["mc", "rqmc", "mc-lognormal"],
+)
+def test_the_pcs_target_holds_in_the_slippage_configuration(sampling, tail):
     """With RQMC the units are replicates of 4 points whose noise is mostly shared (100
     replications, for the suite's time).  The answer's 95% interval of J covers its truth
-    as often as it should, too."""
+    as often as it should, too (on normal noise: a two-sided t interval on skewed units is
+    not exact, and is not claimed to be)."""
     n = 100  # replications, for the suite's time (3 sigma: at least 0.885 correct)
-    p, certified, covered = _slippage_pcs(n, sampling)
+    p, certified, covered = _slippage_pcs(n, sampling, tail)
     assert certified == n
     assert p >= 0.95 - 3 * np.sqrt(0.95 * 0.05 / n), p
-    assert covered >= 0.95 - 3 * np.sqrt(0.95 * 0.05 / n), covered
+    if tail == "normal":
+        assert covered >= 0.95 - 3 * np.sqrt(0.95 * 0.05 / n), covered
 
 
 def test_without_the_union_bound_the_slippage_configuration_fails(monkeypatch):
     """The test above has power: every bound at the bare level alpha misses the target."""
-    monkeypatch.setattr(Procedure, "level", lambda self, design: 0.05)
+    monkeypatch.setattr(Procedure, "levels", lambda self, stage, members: (0.05, 0.05))
     p, _, _ = _slippage_pcs(100)
     assert p < 0.9, p
 
@@ -270,64 +353,85 @@ def test_taking_the_points_of_a_replicate_for_units_fails_the_target(monkeypatch
     """The RQMC test above has power: intervals over points, not replicates, are too
     narrow (the bounds at their union levels are so conservative that the selection
     itself survives it)."""
-    monkeypatch.setattr(
-        Synthetic,
-        "matrices",
-        lambda self, case, keys, counts: stacked(
-            [(*self.data[case, k], np.ones(self.n_max, bool)) for k in keys], counts
-        ),
-    )
+
+    def points(self, case, keys, counts):
+        s = keys[0][2]
+        rows = [(*self.data[case, k], np.ones(self.n_max[s], bool)) for k in keys]
+        return stacked(rows, counts)
+
+    monkeypatch.setattr(Synthetic, "matrices", points)
     _, _, covered = _slippage_pcs(100, Sampling("rqmc", 4))
     assert covered < 0.85, covered
 
 
 def test_the_levels_of_all_bounds_sum_to_alpha():
+    """The screening's bounds over the grid's designs and its looks, each later stage's
+    over the designs handed to it (one fixed design against each other) and its looks:
+    with both kinds, alpha in all."""
     study = _synthetic_study(levels=2)
-    lat = study.lattice
-    every = [(a, b) for a in lat.stiffness.indices for b in lat.gap.indices]
-    total = sum(study.level(d) for d in every) * 2 * len(study.schedule)
+    n = study.grid_size
+    f0, c0 = study.levels(0, n)
+    total = (f0 + c0) * n * study.stages[0].looks
+    for stage, m in ((1, 9),):
+        f, c = study.levels(stage, m)
+        total += (f * m + c * (m - 1)) * study.stages[stage].looks
     assert total == pytest.approx(study.alpha, rel=1e-12)
 
 
-def test_the_deterministic_case_refines_the_lattice_around_the_best_point():
+def test_the_deterministic_case_evaluates_the_whole_grid_then_refines_around_the_best():
     study = _synthetic_study(random=False, levels=2)
     c = run_rounds(study, Synthetic(study, seed=0, common=0.0, own=0.0), say=lambda s: None)[0]
     o = answer(study, c)
     assert c.outcome == "certified" and o.pcs_kind == "exact" and c.level == 2
-    # the best feasible point of the finest lattice (spacing 1/4) is k = 2.25, g = 1.5
-    assert (o.stiffness_ratio, o.gap) == (2.25, 1.5)
-    assert o.runs == len(c.added) < 16 + 2 * 8 + 1  # the grid and two neighbourhoods
+    # the best feasible point of the finest lattice (spacing 1/4) near the grid's best
+    # (k = 2, g = 1) is k = 2.25, g = 1.25
+    assert (o.stiffness_ratio, o.gap) == (2.25, 1.25)
+    assert o.grid_designs == 16 and o.refined_designs == 16  # 8 at each of two levels
+    assert o.runs == 16 + 16
+    assert o.pcs_text(0.95) == "exact"
+    assert (
+        o.claim(0.95) == "exact: the best of the 16 grid designs and the 16 refined ones evaluated"
+    )
 
 
 def test_a_case_stopped_at_the_budget_states_what_is_guaranteed_not_a_plug_in_pcs():
-    """The plateau within delta cannot be separated in 600 runs: the answer says it is not
+    """The plateau within delta cannot be separated in 2,000 runs: the answer says it is not
     certified, and within how many W of the best it is at the target probability, which is
     true of the truth; the designs it could not separate are named."""
-    base = _synthetic_study()
-    study = dataclasses.replace(base, max_runs=600, schedule=schedule(10, 10, 0.25, 600))
+    lattice = make_lattice([1.0, 2.0, 3.0, 4.0], [0.0, 1.0, 2.0, 3.0], 1)
+    study = procedure(lattice, Uncertainty.paper(0.1), Rule(10.0, 6.0, 0.05, True), max_runs=2000)
     c = run_rounds(study, Synthetic(study, seed=1, own=60.0), say=lambda s: None)[0]
     o = answer(study, c)
     assert c.outcome == "budget" and o.pcs_kind == "within" and o.survivors
     text = o.pcs_text(0.95)
-    assert text.startswith("not certified (0.950 within ") and "1.000" not in text
+    assert text.startswith("not certified: within ") and text.endswith(" W at 0.95"), text
+    assert "certified at" not in text and "1.000" not in text
     J, _ = Synthetic.truth(o.stiffness_ratio, o.gap)
     best = max(
         j for j, e in (Synthetic.truth(*study.lattice.coords(k)) for k in c.added) if e <= 5.95
     )
     assert o.within > study.rules["syn"].indifference and J >= best - o.within
     tight = dataclasses.replace(o, pcs=0.9999, pcs_kind="certified")
-    assert tight.pcs_text(0.9999) == "0.9999 (certified)"
+    assert tight.pcs_text(0.9999) == "certified at 0.9999"
+    assert tight.claim(0.9999).startswith(
+        "certified at 0.9999: within 10 W of the best of the 16 grid designs"
+    )
+    assert o.claim(0.95).startswith(f"not certified: within {o.within:.1f} W at 0.95 of the best")
 
 
-def test_a_refinement_around_the_leader_adds_its_neighbours_only():
-    base = _synthetic_study(levels=2)
-    around = dataclasses.replace(base, around_leader=True)
-    runs = {}
-    for name, study in (("survivors", base), ("leader", around)):
-        c = run_rounds(study, Synthetic(study, seed=3), say=lambda s: None)[0]
-        added = [int(e.split(": ")[2].split()[0]) for e in c.events if "designs added" in e]
-        assert added and (max(added) <= 8 or name == "survivors"), (name, c.events)
-        assert all("around the leader" in e for e in c.events if "added" in e) or name != "leader"
-        assert _correct(study, c, c.added)
-        runs[name] = c.runs
-    assert runs["leader"] < runs["survivors"]
+def test_the_selection_takes_every_design_in_contention_and_the_lattice_around_each():
+    """The screening's survivors and all their neighbours at half the grid's spacing go on
+    to the selection, on fresh samples; the screening's entries say so."""
+    study = _synthetic_study(levels=1)
+    c = run_rounds(study, Synthetic(study, seed=3), say=lambda s: None)[0]
+    screened = {k for k in c.added if k[2] == 0}
+    selected = {k for k in c.added if k[2] == 1}
+    advanced = {k for k, (_, how, _) in c.left.items() if how == ADVANCED and k[2] == 0}
+    assert advanced and advanced <= screened
+    around = {k[:2] for k in advanced}
+    expect = around | {
+        n for d in around for n in study.lattice.neighbours(d, 1) if n not in study.lattice.start()
+    }
+    assert {k[:2] for k in selected} == expect
+    assert c.refined == len(expect - around)
+    assert any("on fresh samples" in e for e in c.events)

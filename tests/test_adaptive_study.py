@@ -34,11 +34,11 @@ from pipeline.store.adaptive import AdaptiveCube, data_of
 SMALL = [
     "sweep=adaptive",
     "sweep.sampling=mc",  # the store's machinery on plain draws; RQMC_SMALL below
-    "sweep.coarsen=0",
     "sweep.select=[deterministic,kh1_04]",
     "sweep.stiffness_ratio=[957,1580,2360]",
     "sweep.gap=[0.006,0.011,0.018]",
     "sweep.n0=8",
+    "sweep.screen_n0=8",
     "sweep.batch=8",
     "sweep.max_runs=1200",
     "sweep.refine_levels=1",
@@ -142,7 +142,7 @@ def test_plain_xarray_in_a_fresh_process_reads_the_adaptive_cube(small_store, tm
     "override, message",
     [
         ("sweep.pcs=1.5", "`sweep.pcs` must be a probability > 0.5 and < 1; got 1.5"),
-        ("sweep.max_runs=50", "`sweep.max_runs` must be >= the first stage's 72 runs"),
+        ("sweep.max_runs=50", "`sweep.max_runs` must be >= the screening's first 72 runs"),
         ("sweep.indifference=0", "`sweep.indifference` must be finite and > 0 W; got 0.0"),
         ("sweep.refine_levels=9", "`sweep.refine_levels` must be an integer from 0 to 6"),
         ("+sweep.box.gap=[0.007,0.02]", "`sweep.box.gap` must be a box around the starting"),
@@ -277,8 +277,9 @@ def plan_inputs(plan) -> dict[str, np.ndarray]:
 
 def test_the_adaptive_runs_are_the_grid_plans_runs_for_the_same_seed(small_reference):
     """One column builder for every study: sample s of a case has the same K_i, C_i and
-    K_h1 / (k_h1/m_h) in the adaptive cube as in the grid plan with the same seed, at every
-    design (common random numbers), and the same K_h1 at the starting grid's designs."""
+    K_h1 / (k_h1/m_h) in the adaptive cube's screening as in the grid plan with the same
+    seed, at every design (common random numbers), and the same K_h1 at the starting grid's
+    designs; the later stages' samples are fresh draws, common to their designs."""
     from pipeline.studies import make_plan
 
     _, ds = small_reference
@@ -298,12 +299,19 @@ def test_the_adaptive_runs_are_the_grid_plans_runs_for_the_same_seed(small_refer
     m_h = adaptive_sweep.base.m_h
     ratios = list(plan.coords["stiffness_ratio"])
     gaps = list(plan.coords["gap"])
-    checked = 0
+    checked, later = 0, {}
     for c, case in enumerate(ds["case"].values):
         for d in range(ds.sizes["design"]):
             ratio, gap = float(ds["stiffness_ratio"][d]), float(ds["gap"][d])
             have = np.isfinite(ds["k_i"].values[c, d])
             if not have.any():
+                continue
+            if int(ds["stage"][d]) > 0:
+                k_i = ds["k_i"].values[c, d][have]
+                first = later.setdefault((c, int(ds["stage"][d])), k_i)
+                n = min(len(first), len(k_i))
+                assert np.array_equal(first[:n], k_i[:n])  # common to the stage's designs
+                assert not np.isin(k_i, grid["k_i"][c, 0, 0]).any() or case == "deterministic"
                 continue
             s = np.flatnonzero(have)
             want = {v: grid[v][c, 0, 0, s] for v in grid}
@@ -315,7 +323,7 @@ def test_the_adaptive_runs_are_the_grid_plans_runs_for_the_same_seed(small_refer
                 k, g = ratios.index(ratio), gaps.index(gap)
                 assert np.array_equal(ds["k_h1"].values[c, d, s], grid["k_h1"][c, k, g, s])
             checked += len(s)
-    assert checked > 500  # every stored run was compared (655 of them)
+    assert checked > 50 and later  # every stored run of the screening was compared
 
 
 def _torn_write(self, where, values):
@@ -423,7 +431,9 @@ def test_a_box_larger_than_the_grid_starts_beyond_it_at_the_end_spacing(run, tmp
     url = tmp_path / "a.zarr"
     out = run(f"store={url}", "+sweep.box.gap=[0.001,0.026]")
     assert out.returncode == 0, out.stderr
-    assert "15 starting designs" in out.stdout  # 3 x (0.001, the grid's 3 gaps, 0.025)
+    assert (
+        "a screening of the 15 grid designs" in out.stdout
+    )  # 3 x (0.001, the grid's 3 gaps, 0.025)
     ds = xr.open_zarr(url)
     first = ds["added_round"].sel(case="kh1_04").values == 1
     assert sorted(set(np.round(ds["gap"].values[first], 6))) == [0.001, 0.006, 0.011, 0.018, 0.025]
@@ -537,14 +547,10 @@ def test_a_stop_between_a_resize_and_its_coordinate_resumes(
 @pytest.mark.parametrize(
     "overrides, message",
     [
-        (
-            ["sweep.growth=1e-9", "sweep.batch=1", "sweep.max_runs=1000000"],
-            "`sweep.batch` and `sweep.growth` must let the samples reach max_runs in at most "
-            "10,000 rounds",
-        ),
+        (["sweep.screen_looks=101"], "`sweep.screen_looks` must be <= 100; got 101"),
         (
             ["+sweep.box.gap=[0.001,0.026]", "sweep.max_runs=100"],
-            "`sweep.max_runs` must be >= the first round's 120 runs (15 designs",
+            "`sweep.max_runs` must be >= the screening's first 120 runs (15 designs",
         ),
         (
             ["sweep.gap=[0.01]", "+sweep.box.gap=[0,0.05]"],
@@ -584,16 +590,18 @@ def test_the_report_sets_the_answer_beside_a_grid_study_found_beside_it(run, tmp
     assert "| (1580, 0.011), J " in md and "No grid study" not in md
 
 
-# The small study with RQMC, the main job's sampling: replicates of 4 points, the first
-# round on every other grid value.
+# The small study with RQMC, the main job's sampling: the screenings on replicates of 2
+# points, the selection on replicates of 4.
 RQMC_SMALL = [
-    *(a for a in SMALL if not a.startswith(("sweep.sampling", "sweep.coarsen", "sweep.n0"))),
+    *(a for a in SMALL if not a.startswith(("sweep.sampling", "sweep.n0", "sweep.screen_n0"))),
     "sweep.sampling=rqmc",
     "sweep.points=4",
     "sweep.n0=3",
+    "sweep.screen_points=2",
+    "sweep.screen_n0=3",
+    "sweep.max_runs=2400",
     "sweep.stiffness_ratio=[957,1250,1580,1950,2360]",
     "sweep.gap=[0.006,0.008,0.011,0.014,0.018]",
-    "sweep.coarsen=1",
     "cluster=serial",
 ]
 
@@ -612,7 +620,10 @@ def test_an_rqmc_study_stopped_at_its_writes_and_damaged_resumes_to_the_same_ans
     kh = ref_optimum["kh1_04"]
     assert kh["paper"] == [2360.0, 0.008] and kh["vs_paper_ci"][0] <= kh["vs_paper"]
     counts = ref["round_samples"].sel(case="kh1_04").values
-    assert (counts[counts > 0] % 4 == 0).all()  # whole replicates
+    stage = ref["round_stage"].sel(case="kh1_04").values
+    points = np.where(stage == 2, 4, 2)  # the screenings' replicates hold 2 points
+    assert (counts[counts > 0] % points[counts > 0] == 0).all()  # whole replicates
+    assert {0, 1} <= set(stage[counts > 0].tolist())
 
     original = AdaptiveCube.write_points
     calls = {"n": 0}

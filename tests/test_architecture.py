@@ -32,6 +32,7 @@ PIPELINE = {
     "lattice": set(),
     "selection": set(),
     "adaptive": {"config", "execute", "lattice", "plan", "sampling", "selection", "store"},
+    "replay": {"adaptive"},  # the procedure on dense data (scripts/bench_selection.py)
     "report": {"adaptive", "analysis", "config", "figures", "reproduction"},  # a package
     "job": {"config", "plan", "store"},
     "studies": {  # a package: the study registry, the one place that knows the kinds
@@ -56,6 +57,7 @@ PIPELINE_FORBIDDEN = {
     "sampling": HEAVY | CONFIGURATION | {"solver"},
     "selection": HEAVY | CONFIGURATION | {"solver"},
     "lattice": HEAVY | CONFIGURATION | {"solver"},
+    "replay": HEAVY | CONFIGURATION,
     "plan": HEAVY | {"hydra"},
     "provenance": HEAVY | CONFIGURATION,
     "config": HEAVY,  # hydra only inside register(): see the next test

@@ -8,12 +8,14 @@ import numpy as np
 import pytest
 import xarray as xr
 from scipy import stats
-from test_adaptive import Synthetic, _synthetic_study
+from test_adaptive import Synthetic, procedure
 from test_config import make
 
 from pipeline.adaptive import answer, exceedances, run_rounds
 from pipeline.analysis import Bound, robust_optimum
 from pipeline.config import ConfigError
+from pipeline.lattice import make_lattice
+from pipeline.sampling import Uncertainty
 from pipeline.selection import Rule, binomial_bounds
 
 pytestmark = pytest.mark.kernel_free  # synthetic truths only (conftest)
@@ -96,25 +98,31 @@ class Chance(Synthetic):
     def obtain(self, requests):
         for case, key, _n in requests:
             if (case, key) not in self.data:
+                s = key[2]  # each stage its own, fresh noise
                 k, g = self.study.lattice.coords(key)
                 J, E = self.truth(k, g)
-                rng = np.random.default_rng([self.seed, 1, key[0] + 10_000, key[1] + 10_000])
-                imp = J + self.common * self.shared + self.own * rng.normal(size=self.n_max)
-                elec = E + 0.2 * k * self.shared_e
+                rng = np.random.default_rng([self.seed, 1, key[0] + 10_000, key[1] + 10_000, s])
+                own = rng.normal(size=self.n_max[s])
+                imp = J + self.common * self.shared[s] + self.own * own
+                elec = E + 0.2 * k * self.shared_e[s]
                 self.data[case, key] = (imp, elec)
         return 0
 
     def exceedances(self, case, keys, counts):
-        rows = [(self.data[case, k][1], np.ones(self.n_max, bool)) for k in keys]
+        s = keys[0][2]
+        rows = [(self.data[case, k][1], np.ones(self.n_max[s], bool)) for k in keys]
         return exceedances(rows, counts, self.study.rules[case].c_elec)
 
 
 def _chance_study(constraint: str):
-    import dataclasses
-
-    study = _synthetic_study()
+    """A zero-exceedance design is declared feasible at a level L once its N runs make the
+    Clopper-Pearson bound 1 - L^(1/N) fall below risk + eps, at N of about ln(1/L) / 0.06:
+    the screening's schedule must reach it (13 looks, 380 samples)."""
+    lattice = make_lattice([1.0, 2.0, 3.0, 4.0], [0.0, 1.0, 2.0, 3.0], 1)
     rule = Rule(10.0, 3.5, 0.01, True, constraint, 0.05)
-    return dataclasses.replace(study, rules={"syn": rule})
+    return procedure(
+        lattice, Uncertainty.paper(0.1), rule, screen_looks=13, looks=20, max_runs=60_000
+    )
 
 
 def test_the_adaptive_study_picks_the_best_design_within_the_risk():

@@ -57,8 +57,10 @@ def test_every_group_composes_and_loads_typed(sweep, solver_, cluster):
 def test_the_main_job_is_the_adaptive_study_with_rqmc_and_the_grid_keeps_the_papers_size():
     cfg = make()
     sw = cfg.sweep
-    assert sw.name == "adaptive" and sw.sampling == "rqmc" and sw.points == 8
-    assert (sw.n0, sw.coarsen, sw.refine_levels, sw.refine_around) == (4, 1, 1, "leader")
+    assert sw.name == "adaptive" and sw.sampling == "rqmc" and sw.points == 16
+    assert (sw.screen_points, sw.screen_n0, sw.screen_looks) == (2, 4, 8)
+    assert (sw.n0, sw.looks, sw.refine_levels, sw.select_at) == (4, 9, 1, 6)
+    assert sum(sw.alpha_split.values()) == pytest.approx(1.0)
     assert cfg.solver.T == 10.0 and cfg.cluster.kind == "local"
     for grid in (make("sweep=robust"), make("sweep=robust", "sweep.sampling=mc")):
         sw = grid.sweep

@@ -86,17 +86,32 @@ def test_the_rounds_plot_has_its_target_and_ticks_that_say_the_numbers(drawn, tm
     ds = xr.Dataset(
         {
             "round_runs": (("case", "round"), runs),
-            "round_pcs_estimate": (("case", "round"), np.full((2, n_rounds), 0.9)),
+            "round_within": (
+                ("case", "round"),
+                np.geomspace(400.0, 5.0, n_rounds)[None, :] * np.ones((2, 1)),
+            ),
+            "round_stage": (
+                ("case", "round"),
+                (np.arange(n_rounds) >= 3)[None, :] * np.ones((2, 1), int),
+            ),
+            "round_leader": (
+                ("case", "round"),
+                np.where(np.arange(n_rounds) < 2, 1, 2)[None, :] * np.ones((2, 1), int),
+            ),
             "round_J_lo": (("case", "round"), lo),
             "round_J_hi": (("case", "round"), 6200.0 - lo),
         },
         coords={"case": ["deterministic", "kh1_04"], "round": np.arange(1, n_rounds + 1)},
     )
-    figures.adaptive_rounds(ds, tmp_path, target=0.95)
+    figures.adaptive_rounds(ds, tmp_path, indifference=10.0, target=0.95)
     (fig,) = drawn
     fig.canvas.draw()
     a1, a2 = fig.axes[:2]
-    assert any(ln.get_label() == "target 0.95" and ln.get_ydata()[0] == 0.95 for ln in a1.lines)
+    # the certifiable gap against delta, what the stop rule compares; no plug-in PCS
+    assert any(ln.get_label() == "δ = 10 W" and ln.get_ydata()[0] == 10.0 for ln in a1.lines)
+    assert a1.get_ylabel() == "certifiable gap at 0.95 (W)" and a1.get_yscale() == "log"
+    labels = [t.get_text() for t in a1.get_legend().get_texts()]
+    assert "leader changed" in labels and "screening" in labels and "selection" in labels
     assert a2.get_yscale() == "log"
     shown = [t.get_text() for t in a2.get_yticklabels() if t.get_text()]
     assert len(shown) >= 3, shown  # not a single label on the log axis

@@ -118,17 +118,21 @@ def test_the_sampling_is_part_of_the_configuration_only_when_it_is_rqmc():
             "`sweep.samples` must be a multiple of sweep.points (8) with sweep.sampling=rqmc",
         ),
         (
-            ["sweep=adaptive", "sweep.points=16", "sweep.n0=20", "sweep.coarsen=0"],
-            "`sweep.max_runs` must be >= the first stage's 83200 runs (13 x 20 designs x n0 "
-            "20 x 16 points)",
+            ["sweep=adaptive", "sweep.screen_points=16", "sweep.screen_n0=20"],
+            "`sweep.max_runs` must be >= the screening's first 83200 runs (13 x 20 designs x "
+            "screen_n0 20 x 16 points)",
         ),
         (
-            ["sweep=adaptive", "sweep.coarsen=4"],
-            "`sweep.coarsen` must be an integer from 0 to 3; got 4",
+            ["sweep=adaptive", "sweep.screen_points=3"],
+            "`sweep.screen_points` must be a power of 2 (a Sobol net's points); got 3",
         ),
         (
-            ["sweep=adaptive", "sweep.refine_around=all"],
-            "`sweep.refine_around` must be one of survivors, leader; got 'all'",
+            ["sweep=adaptive", "sweep.alpha_split.select=0.7"],
+            "`sweep.alpha_split` must be shares that sum to 1; they sum to 1.1",
+        ),
+        (
+            ["sweep=adaptive", "sweep.looks=0"],
+            "`sweep.looks` must be",
         ),
     ],
 )

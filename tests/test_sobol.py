@@ -99,7 +99,6 @@ def test_a_sobol_study_takes_each_cases_optimum_from_the_main_jobs_cube(tmp_path
         *case,
         "sweep.stiffness_ratio=[957,1580,2360]",
         "sweep.gap=[0.006,0.011,0.018]",
-        "sweep.coarsen=0",
         "sweep.refine_levels=0",
         "sweep.max_runs=2000",
         "report=false",

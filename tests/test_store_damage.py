@@ -255,9 +255,9 @@ def test_an_adaptive_study_that_fills_the_disk_stops_with_one_error_line(
 
 
 def test_the_adaptive_studys_sampled_inputs_are_the_grid_plans(adaptive_reference):
-    """At every (case, design, sample) the adaptive study ran, its stored k_h1, k_i and
-    c_i are the grid plan's for the same seed: one column builder, one sampling (swapping
-    two of them, or a case's draws, fails here)."""
+    """At every (case, design, sample) the adaptive study's screening ran, its stored k_h1,
+    k_i and c_i are the grid plan's for the same seed: one column builder, one sampling
+    (swapping two of them, or a case's draws, fails here)."""
     from test_config import make
 
     from pipeline.studies import make_plan
@@ -279,6 +279,8 @@ def test_the_adaptive_studys_sampled_inputs_are_the_grid_plans(adaptive_referenc
     checked = 0
     for ci in range(cube.sizes["case"]):
         for d in range(cube.sizes["design"]):
+            if int(cube["stage"][d]) > 0:  # a later stage's samples are fresh draws
+                continue
             k = ratios.index(float(cube["stiffness_ratio"][d]))
             g = gaps.index(float(cube["gap"][d]))
             ran = cube["status"].values[ci, d] >= 0
@@ -286,4 +288,4 @@ def test_the_adaptive_studys_sampled_inputs_are_the_grid_plans(adaptive_referenc
                 stored = cube[name].values[ci, d][ran]
                 np.testing.assert_array_equal(stored, grid[name][ci, k, g, : len(ran)][ran])
             checked += int(ran.sum())
-    assert checked > 500  # every stored run was compared
+    assert checked > 100  # every stored run of the screening was compared

@@ -24,9 +24,15 @@ def write(url: str, grid_url: str | None, outdir: Path) -> Path:
     outdir.mkdir(parents=True, exist_ok=True)
     sweep = cube.config.sweep
     bound = Bound(sweep.c_elec, sweep.constraint, sweep.risk)
-    grid = {}
+    grid, checks = {}, []
     if grid_url:
-        grid = {o.case: o for o in robust_optimum(open_cube(grid_url), bound)}
+        grid_ds = open_cube(grid_url)
+        grid = {o.case: o for o in robust_optimum(grid_ds, bound)}
+        checks = [
+            f"- {case}: {cross_check(grid_ds, case, o, bound, sweep.indifference)}"
+            for case, o in optimum.items()
+            if o.found and case in grid
+        ]
     rows = []
     for case, o in optimum.items():
         g = grid.get(case)
@@ -48,7 +54,7 @@ def write(url: str, grid_url: str | None, outdir: Path) -> Path:
                 ours,
                 j_txt,
                 e_txt,
-                o.pcs_text(cube.config.sweep.pcs),
+                o.claim(cube.config.sweep.pcs),
                 f"{o.runs:,}",
                 str(len(o.survivors)),
                 "–"
@@ -67,10 +73,11 @@ def write(url: str, grid_url: str | None, outdir: Path) -> Path:
         "# Adaptive robust design of the vibro-impact electro-mechanical system",
         "",
         f"The robust optimum per case, subject to {bound.text(md=True)}, to a stated probability "
-        "of correct selection (docs/ADAPTIVE.md): J = E{π_imp} and E{π_elec} with 95% "
-        "intervals (W), the probability of correct selection (certified: the stop rule "
-        "held; not certified: the case stopped at its budget, and the answer is within the "
-        "stated W of the best at that probability; exact: no Monte Carlo error), the runs "
+        "(docs/ADAPTIVE.md): J = E{π_imp} and E{π_elec} with 95% "
+        "intervals (W), the certificate and the set it covers (certified: within δ of the "
+        "best of every grid design and of the refined designs evaluated, at the stated "
+        "probability; not certified: the case stopped at its budget, and the answer is "
+        "within the stated W of that best; exact: no Monte Carlo error), the runs "
         f"used (a grid study of the {designs:,} designs of the grid at {sweep.samples} "
         f"samples takes {designs * sweep.samples:,} per uncertain case, {designs:,} for a "
         "deterministic one), "
@@ -84,7 +91,7 @@ def write(url: str, grid_url: str | None, outdir: Path) -> Path:
                 "design (k_h1/m_h, g)",
                 "J (W)",
                 "E{π_elec} (W)",
-                "PCS",
+                "certificate",
                 "runs",
                 "not separated",
                 "grid study",
@@ -100,6 +107,17 @@ def write(url: str, grid_url: str | None, outdir: Path) -> Path:
         "found beside this cube; run `python -m pipeline sweep=robust` with the same "
         "`solver` options to compare.",
         "",
+        *(
+            [
+                "Cross-check against the grid study (paired on its samples where the answer "
+                "is a grid design; a design that beats the answer by more than δ is flagged):",
+                "",
+                *checks,
+                "",
+            ]
+            if checks
+            else []
+        ),
         "Does the bound bind?",
         "",
         *(f"- {case}: {binding(ds, case, o, bound)}." for case, o in optimum.items()),
@@ -109,7 +127,7 @@ def write(url: str, grid_url: str | None, outdir: Path) -> Path:
         *images([adaptive_design_map(ds, stars, outdir)]),
         "## Rounds",
         "",
-        *images([adaptive_rounds(ds, outdir, sweep.pcs)]),
+        *images([adaptive_rounds(ds, outdir, sweep.indifference, sweep.pcs)]),
         "## Events",
         "",
         *[f"- {case}: {e}" for case, es in events.items() for e in es],
@@ -120,6 +138,63 @@ def write(url: str, grid_url: str | None, outdir: Path) -> Path:
     path = outdir / "report.md"
     path.write_text("\n".join(md))
     return path
+
+
+def cross_check(grid_ds, case: str, o: Answer, bound: Bound, delta: float) -> str:
+    """The answer beside the grid study's designs: the grid's optimum and every admissible
+    grid design whose one-sided 95% lower bound of J(design) - J(answer) exceeds delta,
+    paired on the grid's units when the answer is a grid design, else against the answer's
+    own J and interval."""
+    import math
+
+    import numpy as np
+    from scipy.special import stdtrit  # the one-sided 95% t quantile
+
+    from ..analysis import robust_statistics, unit_means
+
+    st = robust_statistics(grid_ds, bound.c_elec).sel(case=case)
+    admissible = ((st[bound.statistic] <= bound.limit) & (st["n_ok"] > 0)).values
+    J = st["J"].values
+    if not admissible.any():
+        return "the grid study has no admissible design"
+    ks, gs = (grid_ds[c].values for c in ("stiffness_ratio", "gap"))
+    ik = np.flatnonzero(np.isclose(ks, o.stiffness_ratio, rtol=1e-9))
+    ig = np.flatnonzero(np.isclose(gs, o.gap, rtol=1e-9))
+    best = np.unravel_index(np.nanargmax(np.where(admissible, J, np.nan)), J.shape)
+    head = (
+        f"the grid's optimum ({ks[best[0]]:g}, {gs[best[1]]:g}) has J {J[best]:.1f} W on "
+        f"the grid's samples"
+    )
+    if ik.size and ig.size:
+        u = unit_means(grid_ds[["pi_imp", "pi_elec", "status"]]).sel(case=case)
+        x = u["pi_imp"].values
+        good = u["status"].values == 0
+        a = x[ik[0], ig[0]]
+        both = good & good[ik[0], ig[0]][None, None, :]
+        n = both.sum(axis=2)
+        d = np.where(both, x - a[None, None, :], 0.0)
+        mean = d.sum(axis=2) / np.maximum(n, 1)
+        var = (np.where(both, d - mean[..., None], 0.0) ** 2).sum(axis=2) / np.maximum(n - 1, 1)
+        t = stdtrit(np.maximum(n - 1, 1).astype(float), 0.95)
+        lcb = np.where(n >= 2, mean - t * np.sqrt(var / np.maximum(n, 1)), -np.inf)
+        how = "paired"
+        gain = mean[best]
+    else:
+        half = (o.J_ci[1] - o.J_ci[0]) / 2 / 1.96
+        se = np.sqrt(st["se_J"].values ** 2 + half**2)
+        lcb = J - o.J - 1.645 * se
+        how = "unpaired, the answer is off the grid"
+        gain = J[best] - o.J
+    beats = admissible & (lcb > delta)
+    text = f"{head}, {gain:+.1f} W over the answer ({how})"
+    if not beats.any():
+        return f"{text}; no grid design beats the answer by more than δ = {delta:g} W"
+    worst = np.unravel_index(np.argmax(np.where(beats, lcb, -math.inf)), J.shape)
+    return (
+        f"{text}; **WARNING: {int(beats.sum())} grid design(s) beat the answer by more "
+        f"than δ = {delta:g} W at 95%**, the most ({ks[worst[0]]:g}, {gs[worst[1]]:g}) by at "
+        f"least {lcb[worst]:.1f} W"
+    )
 
 
 def binding(ds, case: str, o: Answer, bound: Bound) -> str:

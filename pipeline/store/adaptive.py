@@ -32,8 +32,8 @@ from .schema import RESULTS, _codecs, case_coords, provenance, sampled_variables
 # the store sits below the study in the layers, and reads only their fields.
 Procedure = CaseRun = Any
 
-LEFT_MEANINGS = "in_play beaten infeasible failed"
-Key = tuple[int, int]  # a design: its indices on the finest lattice
+LEFT_MEANINGS = "in_play beaten infeasible failed advanced"
+Key = tuple[int, int, int]  # a design entry: its indices on the finest lattice, its stage
 
 
 DESIGN_COORDS = (
@@ -41,6 +41,7 @@ DESIGN_COORDS = (
     ("gap", "float64", np.nan, "m", "barrier gap g (design)"),
     ("lattice_k", "int64", -1, "1", "index of k_h1/m_h on the finest lattice"),
     ("lattice_g", "int64", -1, "1", "index of g on the finest lattice"),
+    ("stage", "int8", -1, "1", "the stage that samples it: 0 screen, 1 select (fresh samples)"),
     ("level", "int8", -1, "1", "coarsest refinement level holding the design (written last)"),
 )
 DECISIONS = (  # (case, design)
@@ -56,7 +57,19 @@ ROUNDS = (  # (case, round)
     ("round_runs", "int64", -1, "runs used so far"),
     ("round_in_play", "int32", -1, "designs in play after the round"),
     ("round_level", "int8", -1, "refinement level of the round"),
-    ("round_pcs_estimate", "float64", np.nan, "estimated probability of correct selection"),
+    ("round_stage", "int8", -1, "the round's stage: 0 screen, 1 select"),
+    (
+        "round_within",
+        "float64",
+        np.nan,
+        "the certifiable gap: max upper bound of J_i - J_leader over the rivals, W",
+    ),
+    (
+        "round_pcs_estimate",
+        "float64",
+        np.nan,
+        "a plug-in estimate of the probability of correct selection (not a guarantee)",
+    ),
     ("round_J", "float64", np.nan, "the leader's J = E{pi_imp}, W"),
     ("round_J_lo", "float64", np.nan, "the leader's 95% interval of J, low, W"),
     ("round_J_hi", "float64", np.nan, "the leader's 95% interval of J, high, W"),
@@ -170,11 +183,13 @@ class AdaptiveCube:
         self.keys: list[Key] = []
         self.index: dict[Key, int] = {}
         self.damage = self._repair()
-        lk, lg, lv = (np.asarray(self.root[n][:]) for n in ("lattice_k", "lattice_g", "level"))
+        lk, lg, st, lv = (
+            np.asarray(self.root[n][:]) for n in ("lattice_k", "lattice_g", "stage", "level")
+        )
         for i in range(len(lv)):
             if lv[i] < 0:
                 break  # appended but never finished: taken again from here
-            self._add(int(lk[i]), int(lg[i]))
+            self._add(int(lk[i]), int(lg[i]), int(st[i]))
 
     def _repair(self) -> list[Damage]:
         """Remove every chunk not as written from each array of its group (what it held is
@@ -213,10 +228,10 @@ class AdaptiveCube:
     def describe_damage(self) -> str:
         return _named(self.damage)
 
-    def _add(self, k: int, g: int) -> int:
-        self.index[(k, g)] = len(self.keys)
-        self.keys.append((k, g))
-        return self.index[(k, g)]
+    def _add(self, k: int, g: int, stage: int) -> int:
+        self.index[(k, g, stage)] = len(self.keys)
+        self.keys.append((k, g, stage))
+        return self.index[(k, g, stage)]
 
     @staticmethod
     def create(url: str, study: Procedure, cfg: Config) -> AdaptiveCube:
@@ -275,7 +290,8 @@ class AdaptiveCube:
             "title": "vibro-impact adaptive robust optimisation",
             **provenance(cfg),
             "alpha": study.alpha,
-            "rounds_max": len(study.schedule),
+            "rounds_max": sum(s.looks for s in study.stages),
+            "looks": [s.looks for s in study.stages],
             "events": "{}",
             "sampled": list(study.sampled),
         }
@@ -330,6 +346,7 @@ class AdaptiveCube:
             "gap": np.array([c[1] for c in coords]),
             "lattice_k": np.array([k[0] for k in new], dtype=np.int64),
             "lattice_g": np.array([k[1] for k in new], dtype=np.int64),
+            "stage": np.array([k[2] for k in new], dtype=np.int8),
         }
         _at_once([self._array(name).async_array.setitem(sl, v) for name, v in columns.items()])
         self._array("level")[sl] = np.array([study.lattice.level_of(k) for k in new], np.int8)

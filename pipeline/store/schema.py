@@ -18,11 +18,14 @@ from .base import FAMILY, StoreError, root_attrs
 # v4: each case's laws as cov_<field> and law_<field> (v3: the kind in the format, every
 # chunk checksummed)
 VERSION = "v4"
+# adaptive v5: two stages, the design entries' ``stage``, each round's stage and certifiable
+# gap (``round_stage``, ``round_within``)
+VERSIONS = {"adaptive": "v5"}
 
 
 def format_of(kind: str) -> str:
     """The ``format`` attribute of a cube of the study ``kind``."""
-    return f"{FAMILY} {VERSION}: {kind}"
+    return f"{FAMILY} {VERSIONS.get(kind, VERSION)}: {kind}"
 
 
 @dataclass(frozen=True)

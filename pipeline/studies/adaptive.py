@@ -54,13 +54,16 @@ class AdaptiveStudy(Study):
                 if cube.damage:
                     print(f"{cube.describe_damage()}: computing again")
                 print(f"store: {url} ({origin})")
+                screen, select = procedure.stages[0], procedure.stages[-1]
                 print(
                     f"plan: adaptive study, cases {', '.join(n for n, _ in procedure.cases)}; "
-                    f"{len(procedure.lattice.start())} starting designs, "
-                    f"{procedure.lattice.levels} refinement levels, delta "
-                    f"{cfg.sweep.indifference:g} W, target PCS {cfg.sweep.pcs:g}, budget "
-                    f"{procedure.max_runs} runs per case, a schedule of {len(procedure.schedule)} "
-                    "steps"
+                    f"a screening of the {procedure.grid_size} grid designs "
+                    f"({screen.sampling.points}-point units, {screen.looks} looks), a "
+                    f"rescreening of those in contention and the refinement lattice around "
+                    f"them ({procedure.lattice.levels} level(s)), then a selection "
+                    f"({select.sampling.points}-point units, {select.looks} looks), each on "
+                    f"fresh samples; delta {cfg.sweep.indifference:g} W, probability "
+                    f"{cfg.sweep.pcs:g}, budget {procedure.max_runs} runs per case"
                 )
                 print(cases_line(procedure.cases))
                 sys.stdout.flush()
