@@ -110,7 +110,7 @@ def _pair(p) -> str:
 
 # The same study with plain draws: each sample a unit, and the same schedule in runs as the
 # defaults' replicates of 8 points (4, 6, 9, ... replicates: 32, 48, 72, ... samples).
-MC_SETTINGS = ("sweep.sampling=mc", "sweep.n0=32", "sweep.batch=16", "sweep.growth=0.5")
+MC_SETTINGS = ("sweep.sampling=mc", "sweep.screen_n0=8", "sweep.n0=32", "sweep.batch=16")
 TARGET_RUNS = 5000  # per uncertain case (issue 22)
 GRID_RUNS = 78_260  # the paper's grid study, all four cases
 
