@@ -143,6 +143,7 @@ def schedule(n0: int, batch: int, growth: float, max_runs: int, unit: int, looks
 
 MAX_LATTICE = 10_000_000  # points of the finest lattice in the box
 MAX_LOOKS_CHANCE = 30  # the looks a stage may take on to reach the chance constraint's runs
+CHANCE_LOOKS_AFTER = 3  # and the looks it takes on after that
 
 
 def make_procedure(sweep: AdaptiveSweep) -> Procedure:
@@ -189,10 +190,13 @@ def make_procedure(sweep: AdaptiveSweep) -> Procedure:
         out = schedule(n0, sweep.batch, sweep.growth, sweep.max_runs, unit, looks)
         if sweep.constraint != "probability":
             return out
+        extra = CHANCE_LOOKS_AFTER  # looks to decide the rest once a design is feasible
         while looks < MAX_LOOKS_CHANCE:
             level = alpha * share * f / (members * len(out))
             if out[-1] >= math.log(1.0 / level) / (sweep.risk + sweep.risk_tolerance):
-                break
+                if extra == 0:
+                    break
+                extra -= 1
             looks += 1
             longer = schedule(n0, sweep.batch, sweep.growth, sweep.max_runs, unit, looks)
             if len(longer) == len(out):  # the budget allows no more
@@ -351,7 +355,12 @@ def _decide(study: Procedure, c: CaseRun, j: int, a: Assessment) -> None:
     pos = {k: i for i, k in enumerate(c.in_play)}
     gaps = a.gap if a.gap is not None else np.full(len(c.in_play), np.nan)
     rule = study.rules[c.name]
-    open_ = [k for k in survivors if not gaps[pos[k]] < rule.indifference or k == leader]
+    waits = a.dominated if a.dominated is not None else np.zeros(len(c.in_play), bool)
+    open_ = [
+        k
+        for k in survivors
+        if k == leader or not (gaps[pos[k]] < rule.indifference or waits[pos[k]])
+    ]
     open_ = open_ or survivors
     lowest = min(c.step.get(k, 0) for k in open_)
     advance = [k for k in open_ if c.random and c.step.get(k, 0) == lowest]

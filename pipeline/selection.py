@@ -123,6 +123,8 @@ class Assessment:
     # per design: the upper bound of J(i) - J(leader) for the other survivors, 0 at the
     # leader, NaN elsewhere; a survivor below delta has its comparison decided
     gap: np.ndarray | None = None
+    # per design: beaten by a design whose feasibility is still pending (it waits)
+    dominated: np.ndarray | None = None
 
     @property
     def survivors(self) -> np.ndarray:
@@ -246,6 +248,13 @@ def assess(
     np.fill_diagonal(can_beat, False)
     margin = np.where(can_beat, lower, -np.inf)
     beaten = margin.max(axis=1, initial=-np.inf) > 0.0
+    # while no design is declared feasible (a chance constraint needs many runs to declare
+    # one), a design beaten by one still pending is not eliminated (that one may prove
+    # infeasible) but no longer open: it waits, unsampled, until a design is declared
+    may_beat = (feas == PENDING)[None, :] & (left == IN_PLAY)[:, None]
+    may_beat &= not (feas == FEASIBLE).any()
+    np.fill_diagonal(may_beat, False)
+    dominated = (np.where(may_beat, lower, -np.inf).max(axis=1, initial=-np.inf) > 0.0) & ~beaten
     beaten_by[beaten] = np.argmax(margin[beaten], axis=1)
     left[beaten] = BEATEN
 
@@ -255,7 +264,18 @@ def assess(
     nan2 = (math.nan, math.nan)
     if cand.size == 0:
         return Assessment(
-            feas, left, beaten_by, -1, False, math.inf, 0.0, math.nan, nan2, math.nan, nan2
+            feas,
+            left,
+            beaten_by,
+            -1,
+            False,
+            math.inf,
+            0.0,
+            math.nan,
+            nan2,
+            math.nan,
+            nan2,
+            dominated=dominated,
         )
     s = int(cand[np.argmax(x_mean[cand])])  # the first of equal means: deterministic
     others = survivors[survivors != s]
@@ -303,4 +323,5 @@ def assess(
         _interval(int(n[s]), float(y_mean[s]), float(y_sd[s]), rule.random),
         **chance,
         gap=gaps,
+        dominated=dominated,
     )

@@ -119,7 +119,7 @@ def _chance_study(constraint: str):
     Clopper-Pearson bound 1 - L^(1/N) fall below risk + eps, at N of about ln(1/L) / 0.06:
     the screening's schedule must reach it (13 looks, 380 samples)."""
     lattice = make_lattice([1.0, 2.0, 3.0, 4.0], [0.0, 1.0, 2.0, 3.0], 1)
-    rule = Rule(10.0, 3.5, 0.01, True, constraint, 0.05)
+    rule = Rule(10.0, 3.5, 0.02, True, constraint, 0.05)
     return procedure(
         lattice, Uncertainty.paper(0.1), rule, screen_looks=13, looks=20, max_runs=60_000
     )
