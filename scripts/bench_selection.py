@@ -698,22 +698,34 @@ def replay_case(case: str, d: dict, replays: int, workers: int, batch: int, say=
     if names != ["screen", "select"] or study.lattice.levels != 1:
         raise SystemExit(f"the replay knows the screen-then-select procedure; got {names}")
     screen, select = _stage_of(d, "screen"), _stage_of(d, "select")
+    done: dict[int, object] = {}
+    todo = list(range(replays))
     for _ in range(12):  # each pass finds the first design each replay lacked
-        outcomes, missing = [], set()
-        for seed in range(replays):
+        missing = set()
+        for seed in todo:
             try:
-                outcomes.append(replay(study, (screen, select), seed, strict=True))
+                done[seed] = replay(study, (screen, select), seed, strict=True)
             except NotInDenseSet as exc:
                 missing.add(tuple(exc.args[0][:2]))
+        todo = [seed for seed in todo if seed not in done]
         if not missing:
             break
-        lat = np.asarray(sorted(missing), dtype=np.int64)
+        # the design and the lattice around it: what a selection around it will ask for
+        around = {
+            (u + a, v + b)
+            for u, v in missing
+            for a in (-1, 0, 1)
+            for b in (-1, 0, 1)
+            if study.lattice.stiffness.inside(u + a) and study.lattice.gap.inside(v + b)
+        }
+        lat = np.asarray(sorted(around - set(select.designs)), dtype=np.int64)
         say(f"{case}: {len(lat)} designs the select set lacked: computing them")
         extra = dense_set(
             case, lat, SELECT_POINTS, select.replicates, SELECT_STREAM, workers, batch, say
         )
         imp, elec, count = units_of(extra["imp"], extra["elec"], extra["status"])
         select = _merge(select, (imp, elec, count > 0), lat)
+    outcomes = [done[seed] for seed in sorted(done)]
     truth = {}
     for stage in (screen, select):  # the selection's units where it has the design
         J, E = stage.truth()
@@ -740,7 +752,7 @@ def replay_case(case: str, d: dict, replays: int, workers: int, batch: int, say=
         "within": k / len(outcomes),
         "within_low": float(wilson_low(k, len(outcomes))),
         "certified": float(np.mean([o.outcome == "certified" for o in outcomes])),
-        "missing": len(missing),
+        "missing": len(todo),  # replays still asking for a design the sets lack
     }
 
 
