@@ -59,7 +59,6 @@ FLUSH_RUNS, FLUSH_SECONDS = 2000, 5.0  # finished runs are stored at least this 
 # (a design in contention at the screening's end is one entry in each stage)
 Key = tuple[int, int, int]
 SCREEN = 0  # the first stage: the grid
-STAGES = ("screen", "rescreen", "select", "confirm")
 OUTCOMES = {
     "certified": "certified",
     "budget": "stopped at the budget: not certified within delta",
@@ -76,7 +75,7 @@ class Stage:
     """One stage of the procedure: how its samples are drawn, its schedule, and its shares
     of alpha for the comparison and the feasibility bounds."""
 
-    name: str  # screen, rescreen, select or confirm (STAGES)
+    name: str  # screen, rescreen, select or confirm
     refine: bool  # the designs handed to it bring the refinement lattice around them
     sampling: Sampling
     stream: int | None  # the draws' stream (None: the study's own, as sweep=robust's)
@@ -87,6 +86,23 @@ class Stage:
     @property
     def looks(self) -> int:
         return len(self.schedule)
+
+    @classmethod
+    def sharing(
+        cls,
+        name: str,
+        refine: bool,
+        sampling: Sampling,
+        stream: int | None,
+        schedule: tuple[int, ...],
+        alpha: float,
+        feasible: float,
+    ) -> Stage:
+        """A stage whose share of the error budget is ``alpha``, ``feasible`` of it for
+        its feasibility bounds and the rest for its comparisons."""
+        return cls(
+            name, refine, sampling, stream, schedule, alpha * (1 - feasible), alpha * feasible
+        )
 
 
 @dataclass(frozen=True)
@@ -144,6 +160,7 @@ def schedule(n0: int, batch: int, growth: float, max_runs: int, unit: int, looks
 MAX_LATTICE = 10_000_000  # points of the finest lattice in the box
 MAX_LOOKS_CHANCE = 30  # the looks a stage may take on to reach the chance constraint's runs
 CHANCE_LOOKS_AFTER = 3  # and the looks it takes on after that
+SELECT_SIZE = 50  # a selection's designs, as the chance constraint's looks assume them
 
 
 def make_procedure(sweep: AdaptiveSweep) -> Procedure:
@@ -205,7 +222,7 @@ def make_procedure(sweep: AdaptiveSweep) -> Procedure:
         return out
 
     screen = reaching(sweep.screen_n0, screen_unit, sweep.screen_looks, split["screen"], grid)
-    select = reaching(sweep.n0, sweep.unit, sweep.looks, split["select"], 50)
+    select = reaching(sweep.n0, sweep.unit, sweep.looks, split["select"], SELECT_SIZE)
     after = sweep.refine_after  # the stage whose survivors bring the refinement lattice
     rescreen = split["rescreen"] > 0
     specs = (
@@ -221,15 +238,7 @@ def make_procedure(sweep: AdaptiveSweep) -> Procedure:
         ("confirm", after == "select", sweep.sampler, CONFIRM_STREAM, select),
     )
     stages = tuple(
-        Stage(
-            name,
-            refine,
-            units,
-            stream,
-            sched,
-            alpha * split[name] * (1 - f),
-            alpha * split[name] * f,
-        )
+        Stage.sharing(name, refine, units, stream, sched, alpha * split[name], f)
         for name, refine, units, stream, sched in specs
         if split[name] > 0  # a stage of no share is left out
     )
@@ -255,7 +264,7 @@ class RoundRecord:
     """One round of one case, as its decisions left it (the cube's ``round_*`` arrays)."""
 
     round: int
-    stage: int  # its index in ``Procedure.stages`` (STAGES names them)
+    stage: int  # its index in ``Procedure.stages``
     samples: int  # per design in play
     runs: int  # used so far
     in_play: int  # designs in play after the round
@@ -273,10 +282,10 @@ class RoundRecord:
 class CaseRun:
     """One case's state between rounds.  A design's samples follow its stage's schedule
     from its first round in play: it holds ``schedule[0]`` samples after that round, and
-    goes one step further (``step``) in each round after which it is among the survivors
-    with the fewest samples; the others wait for them.  Every count is a step of the
-    schedule, so every design, and every pair, is judged on at most one set of data per
-    step (docs/ADAPTIVE.md section 4)."""
+    goes one step further (``step``) in each round after which it is open (its decision
+    not yet made) and among the open designs with the fewest samples; the others wait.
+    Every count is a step of the schedule, so every design, and every pair, is judged on
+    at most one set of data per step (docs/ADAPTIVE.md section 4)."""
 
     name: str
     case: Uncertainty

@@ -689,7 +689,7 @@ def replay_case(case: str, d: dict, replays: int, workers: int, batch: int, say=
     that every replay is judged.  The truth of each design is its dense mean; the answer
     is within delta when its dense J is at least the best feasible dense J less delta."""
     from pipeline import adaptive
-    from pipeline.replay import NotInDenseSet, replay
+    from pipeline.replay import NotInDenseSet, replay, truth_table
     from pipeline.sampling import SELECT_STREAM
 
     cfg = config(f"sweep.select=[{case}]")
@@ -726,11 +726,7 @@ def replay_case(case: str, d: dict, replays: int, workers: int, batch: int, say=
         imp, elec, count = units_of(extra["imp"], extra["elec"], extra["status"])
         select = _merge(select, (imp, elec, count > 0), lat)
     outcomes = [done[seed] for seed in sorted(done)]
-    truth = {}
-    for stage in (screen, select):  # the selection's units where it has the design
-        J, E = stage.truth()
-        for key, row in stage.designs.items():
-            truth[key] = (float(J[row]), float(E[row]))
+    truth = truth_table((screen, select))  # the selection's units where it has the design
     rule = study.rules[case]
     ok_e = rule.c_elec - rule.elec_tolerance
     best = max(j for j, e in truth.values() if e <= ok_e)

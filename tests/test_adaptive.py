@@ -213,15 +213,7 @@ def procedure(
         specs.append(("rescreen", rescreen, True, screen, RESCREEN_STREAM, first[:4]))
     specs.append(("select", 0.6 - rescreen, not rescreen, sampling, SELECT_STREAM, last))
     stages = tuple(
-        Stage(
-            name,
-            refine,
-            units,
-            stream,
-            sched,
-            alpha * share * (1 - feasible),
-            alpha * share * feasible,
-        )
+        Stage.sharing(name, refine, units, stream, sched, alpha * share, feasible)
         for name, share, refine, units, stream, sched in specs
     )
     return Procedure(
