@@ -571,6 +571,42 @@ def print_shapes(case: str, rows: list[dict]) -> None:
         )
 
 
+# --- the screening's floor ------------------------------------------------------------------
+
+
+def screening_floor(dense: dict, alpha: float, delta: float, min_units: int = 2) -> dict:
+    """The runs an oracle needs to decide every grid design of the screen set in one look:
+    it knows the best feasible design b and each design's true paired standard deviation
+    sigma_i (of its units less b's, over all R), and takes the fewest units n_i >= ``min_units``
+    with z sigma_i / sqrt(n_i) <= delta + (J_b - J_i), z the normal quantile at ``alpha``
+    over the grid's designs (the screening's share, weighed alike, one look, no t factor).
+    b takes as many as its most demanding rival.  No procedure that decides each design on
+    estimated bounds at that level, in looks, can need fewer; it is the floor of the
+    screening alone."""
+    from scipy import stats
+
+    imp, ok = dense["screen_imp"], dense["screen_count"] > 0
+    J, E = dense["screen_J"], dense["screen_E"]
+    best = int(np.argmax(np.where(E <= dense["c_elec"], J, -np.inf)))
+    d = np.where(ok & ok[best], imp - imp[best], np.nan)
+    sd = np.nanstd(d, axis=1, ddof=1)
+    z = float(stats.norm.isf(alpha / len(J)))
+    gap = np.maximum(J[best] - J, 0.0)
+    n = np.maximum(min_units, np.ceil((z * np.nan_to_num(sd) / (delta + gap)) ** 2))
+    n[best] = np.max(np.delete(n, best))
+    return {"designs": len(J), "z": z, "units": int(n.sum()), "runs": int(n.sum()) * SCREEN_POINTS}
+
+
+def print_floors(rows: list[dict]) -> None:
+    print(
+        "\nthe screening's floor: the runs a one-look oracle that knows the paired standard "
+        "deviations needs to decide every grid design at the screening's level (2-point nets)"
+    )
+    print(f"{'case':8s} {'designs':>8s} {'alpha':>8s} {'z':>6s} {'runs':>8s}")
+    for r in rows:
+        print(f"{r['case']:8s} {r['designs']:8d} {r['alpha']:8.4f} {r['z']:6.2f} {r['runs']:8d}")
+
+
 # --- the small extract -----------------------------------------------------------------------
 
 
@@ -680,7 +716,9 @@ def _merge(stage, more, lattice):
     return DenseStage(designs, *cat)
 
 
-def replay_case(case: str, d: dict, replays: int, workers: int, batch: int, say=print) -> dict:
+def replay_case(
+    case: str, d: dict, replays: int, workers: int, batch: int, say=print, overrides=()
+) -> dict:
     """The main job's procedure (``adaptive.make_procedure`` of the default configuration,
     the case alone) replayed ``replays`` times on resamples of the case's dense units
     (``pipeline.replay``): the screening on the screen set, the selection on the select
@@ -692,8 +730,14 @@ def replay_case(case: str, d: dict, replays: int, workers: int, batch: int, say=
     from pipeline.replay import NotInDenseSet, replay, truth_table
     from pipeline.sampling import SELECT_STREAM
 
-    cfg = config(f"sweep.select=[{case}]")
+    cfg = config(f"sweep.select=[{case}]", *overrides)
     study = adaptive.make_procedure(cfg.sweep)
+    nets = (cfg.sweep.screen_sampler.points, cfg.sweep.sampler.points, cfg.sweep.seed)
+    if nets != (SCREEN_POINTS, SELECT_POINTS, config().sweep.seed):
+        raise SystemExit(
+            "--set: the dense sets hold 2-point and 16-point nets of the main job's seed; "
+            "sweep.screen_points, sweep.points and sweep.seed cannot change"
+        )
     names = [st.name for st in study.stages]
     if names != ["screen", "select"] or study.lattice.levels != 1:
         raise SystemExit(f"the replay knows the screen-then-select procedure; got {names}")
@@ -781,6 +825,13 @@ def main() -> None:
     ap.add_argument("--only-dense", action="store_true", help="compute or read the data only")
     ap.add_argument("--replays", type=int, default=200, help="replays of the procedure per case")
     ap.add_argument("--no-bounds", action="store_true", help="the replays only, no miss rates")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="an override of the replayed procedure (sweep.looks=5, say); repeatable",
+    )
     ap.add_argument("--workers", type=int, default=2, help="processes that run the solver")
     ap.add_argument("--batch", type=int, default=4096, help="runs per task, about")
     ap.add_argument(
@@ -818,9 +869,21 @@ def main() -> None:
         rows = []
         for case in cases:
             t0 = time.perf_counter()
-            rows.append(replay_case(case, dense[case], args.replays, args.workers, args.batch))
+            rows.append(
+                replay_case(
+                    case, dense[case], args.replays, args.workers, args.batch, overrides=args.set
+                )
+            )
             print(f"({case}: {args.replays} replays in {time.perf_counter() - t0:.1f} s)")
         print_replays(rows)
+        study = config().sweep
+        share = (1 - study.pcs) * study.alpha_split["screen"] * (1 - study.feasible_share)
+        floors = []
+        for case in cases:
+            for alpha in (share, 1 - study.pcs):  # the screening's share; all of alpha
+                f = screening_floor(dense[case], alpha, study.indifference)
+                floors.append({"case": case, "alpha": alpha, **f})
+        print_floors(floors)
     if not args.only_dense and not args.no_bounds:
         for case in cases:
             d = dense[case]

@@ -30,7 +30,7 @@ from pipeline.lattice import make_lattice
 from pipeline.store.adaptive import AdaptiveCube, data_of
 
 # A small real study: 3 x 3 designs, one refinement level, the deterministic case and the
-# noisiest one, short runs.
+# noisiest one, short runs, few looks (fewer, larger rounds: 9 for kh1_04 rather than 17).
 SMALL = [
     "sweep=adaptive",
     "sweep.sampling=mc",  # the store's machinery on plain draws; RQMC_SMALL below
@@ -40,6 +40,9 @@ SMALL = [
     "sweep.n0=8",
     "sweep.screen_n0=8",
     "sweep.batch=8",
+    "sweep.growth=1.0",
+    "sweep.screen_looks=4",
+    "sweep.looks=5",
     "sweep.max_runs=1200",
     "sweep.refine_levels=1",
     "solver.T=1.0",

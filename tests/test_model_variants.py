@@ -121,25 +121,24 @@ def _hybrid_reference(
             s, k, delta, v, _ = kin(y)
             fb = -(p.k_i * delta + p.c_i * v) if contact else 0.0
             susp = c_int * hd + p.k_h1 * h + k_h3 * h**3
-            mass = np.array(
-                [[p.j_m + big_m * d * d * s * s, -p.m_h * d * s], [-p.m_h * d * s, p.m_h]]
-            )
+            # the mass matrix [[m11, m12], [m12, m22]], solved by Cramer's rule
+            m11, m12, m22 = p.j_m + big_m * d * d * s * s, -p.m_h * d * s, p.m_h
             bracket = (
                 p.b_m
                 + big_m * d * d * s * k * w
                 + p.c_pin * d * d * k * k
                 + p.c_ext * d * d * s * s
             )
-            acc = np.linalg.solve(
-                mass, [p.k_e * c - w * bracket - fb * d * s, p.m_h * d * k * w * w - susp + fb]
-            )
+            r1 = p.k_e * c - w * bracket - fb * d * s
+            r2 = p.m_h * d * k * w * w - susp + fb
+            det = m11 * m22 - m12 * m12
             on = 1.0 if contact else 0.0
             return [
                 w,
-                acc[0],
+                (r1 * m22 - m12 * r2) / det,
                 (p.nu - p.r * c - p.k_e * w) / p.l,
                 hd,
-                acc[1],
+                (m11 * r2 - m12 * r1) / det,
                 p.nu * c,
                 on * p.k_i * delta * v,
                 on * p.c_i * v * v,
