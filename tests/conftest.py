@@ -246,3 +246,16 @@ def no_process_left():
                 named.append(f"pid {p.pid}: {' '.join(p.cmdline())[:200]}")
         kill_tree(left)
         pytest.fail(f"the test left {len(left)} processes running (killed now): {named}")
+
+
+def unsealed_root(url, drop=(), **values) -> None:
+    """Rewrite the root attributes of the store at ``url`` by hand, without their seal, as
+    a cube of an earlier format or one stopped before its last root write holds them:
+    ``drop`` removed, ``values`` set."""
+    import zarr
+
+    root = zarr.open_group(str(url), mode="r+", use_consolidated=False)
+    attrs = {k: v for k, v in root.attrs.items() if k not in ("seal", *drop)}
+    attrs.update(values)
+    root.attrs.clear()
+    zarr.open_group(str(url), mode="r+", use_consolidated=False).attrs.update(attrs)

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 import xarray as xr
 import zarr
+from conftest import unsealed_root
 from test_config import make
 from test_pipeline import (
     assert_same_cube,
@@ -418,10 +419,13 @@ def test_the_same_cases_in_another_order_are_not_resumed(run, finished):
     assert out.returncode == 2 and "differing keys: sweep.case_order" in out.stderr
 
 
-def test_a_store_stopped_while_it_was_made_is_made_anew(run, finished):
-    url = finished
-    root = zarr.open_group(str(url), mode="r+")
-    del root.attrs["template"]  # as if stopped before its template was complete
+def test_a_store_stopped_while_it_was_made_is_made_anew(run, tmp_path):
+    from pipeline.adaptive import make_procedure
+
+    url = tmp_path / "half.zarr"
+    cfg = make(*SMALL, "cluster=serial", f"store={url}")
+    AdaptiveCube.create(str(url), make_procedure(cfg.sweep), cfg)
+    unsealed_root(url, drop=("template",))  # stopped before its template was complete
     out = run(f"store={url}")
     assert out.returncode == 0, out.stderr
     assert "left before its template was complete" in out.stdout and "(remade)" in out.stdout

@@ -306,8 +306,9 @@ def test_the_report_solves_with_the_settings_the_cube_was_computed_with(cubes, t
     rc = json.loads(group.attrs["result_config"])
     rc["solver"]["rtol"] = 1e-3
     rc["sweep"]["fixed"]["k_e"] = 0.06
-    group.attrs["result_config"] = json.dumps(rc)
     from pipeline import store
+
+    store.write_attrs(group, {"result_config": json.dumps(rc)})  # sealed, as computed
 
     store.finalize(str(copy))  # consolidated again, as a finished cube is
     cube = load_cube(str(copy))

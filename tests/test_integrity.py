@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import xarray as xr
+from conftest import unsealed_root
 from test_config import make
 from test_pipeline import QUICK, assert_same_cube, run_pipeline, serial_reference
 
@@ -277,10 +278,7 @@ def test_a_store_below_a_regular_file_is_a_clear_error(tmp_path, cli_run):
 
 
 def test_an_earlier_format_is_refused_not_resumed(finished, cli_run):
-    import zarr
-
-    root = zarr.open_group(str(finished), mode="r+", use_consolidated=False)
-    root.attrs["format"] = "vibro-impact-rdo cube v1"
+    unsealed_root(finished, format="vibro-impact-rdo cube v1")  # it had no seal
     out = cli_run(*SERIAL, f"store={finished}")
     assert out.returncode == 2 and "a cube of an earlier format" in out.stderr, out.stderr
     report = cli_run("action=report", f"store={finished}")
@@ -290,11 +288,11 @@ def test_an_earlier_format_is_refused_not_resumed(finished, cli_run):
 
 
 def test_an_earlier_format_is_told_before_its_configuration_is_read(finished, cli_run):
-    import zarr
-
-    root = zarr.open_group(str(finished), mode="r+", use_consolidated=False)
-    root.attrs["format"] = "vibro-impact-rdo cube v1"
-    root.attrs["config"] = '{"sweep": {"kind": "robust", "no such key": 1}}'
+    unsealed_root(
+        finished,
+        format="vibro-impact-rdo cube v1",
+        config='{"sweep": {"kind": "robust", "no such key": 1}}',
+    )
     report = cli_run("action=report", f"store={finished}")
     assert report.returncode == 2 and "a cube of an earlier format" in report.stderr
 
@@ -375,9 +373,7 @@ def test_tasks_grow_with_the_measured_block_time_and_with_the_cluster():
 
 
 def test_a_store_not_marked_complete_but_with_done_blocks_is_not_removed(finished, cli_run):
-    import zarr
-
-    del zarr.open_group(str(finished), mode="r+", use_consolidated=False).attrs["complete"]
+    unsealed_root(finished, drop=("complete",))  # as before its last root write
     out = cli_run(*SERIAL, f"store={finished}")
     assert out.returncode == 2 and "is not marked complete, yet records 9 blocks" in out.stderr
     assert len(_chunks(finished, "pi_imp")) == 9

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import xarray as xr
-from conftest import scaled
+from conftest import scaled, unsealed_root
 from distributed import Client
 from test_config import make
 
@@ -354,15 +354,13 @@ def test_a_replaced_store_is_never_written_through_old_handles(tmp_path):
 def test_a_store_left_before_its_completion_record_is_made_anew(tmp_path):
     import shutil
 
-    import zarr
-
     from pipeline.studies import make_plan
 
     url = tmp_path / "half.zarr"
     cfg = make(*QUICK, "cluster=serial", f"store={url}")
     store.create(str(url), make_plan(cfg.sweep), cfg)
     shutil.rmtree(url / "_progress")  # as if killed between the template and the record,
-    del zarr.open_group(str(url), mode="r+").attrs["complete"]  # before it was marked whole
+    unsealed_root(url, drop=("complete",))  # before it was marked whole (and sealed)
     out = run_pipeline(*QUICK, "cluster=serial", f"store={url}")
     assert out.returncode == 0, out.stderr
     assert "making it anew" in out.stdout and "found 0 of 9 blocks done" in out.stdout

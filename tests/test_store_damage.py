@@ -289,3 +289,85 @@ def test_the_adaptive_studys_sampled_inputs_are_the_grid_plans(adaptive_referenc
                 np.testing.assert_array_equal(stored, grid[name][ci, k, g, : len(ran)][ran])
             checked += int(ran.sum())
     assert checked > 100  # every stored run of the screening was compared
+
+
+# --- the root attributes: sealed ---------------------------------------------------------------
+
+
+def _flip_in_root(url: Path, text: str, k: int, bit: int) -> None:
+    """XOR ``bit`` of the byte ``k`` places after the first ``text`` in the root zarr.json
+    (inside an attribute, a quote is written ``\\"``)."""
+    file = url / "zarr.json"
+    data = bytearray(file.read_bytes())
+    at = data.index(text.encode()) + k
+    data[at] ^= 1 << bit
+    file.write_bytes(bytes(data))
+
+
+def _files(url: Path) -> list[Path]:
+    return sorted(p for p in url.rglob("*") if p.is_file())
+
+
+def _refused(out: subprocess.CompletedProcess, *names: str) -> None:
+    _no_traceback(out)
+    errors = [ln for ln in out.stderr.splitlines() if ln.startswith("error:")]
+    assert out.returncode == 2 and len(errors) == 1, out.stderr + out.stdout
+    assert "do not match the digests written with them" in errors[0], errors
+    for name in names:
+        assert name in errors[0], errors
+
+
+def _the_answer_text(url: Path) -> str:
+    """The first figure of the adaptive answer's J as the root zarr.json writes it."""
+    j = next(a["J"] for a in _optimum(url).values() if a.get("J"))
+    return f'\\"J\\": {str(j)[:4]}'
+
+
+@pytest.mark.parametrize("what", ["answer", "c_elec", "seal"])
+def test_a_changed_root_attribute_of_an_adaptive_cube_is_named_and_nothing_is_read(
+    adaptive, cli_run, what
+):
+    """A flipped digit of the recorded answer, of the recorded bound c_elec, or the seal
+    deleted: the report, the export and the rerun each refuse with one `error:` line
+    naming the attribute, and no file of the store changes."""
+    if what == "answer":
+        _flip_in_root(adaptive, _the_answer_text(adaptive), 8, 0)
+        names = ("optimum",)
+    elif what == "c_elec":
+        _flip_in_root(adaptive, 'c_elec\\": 6.0', 10, 2)
+        names = ("config",)
+    else:
+        root = zarr.open_group(str(adaptive), mode="r+", use_consolidated=False)
+        attrs = dict(root.attrs)
+        attrs.pop("seal")
+        zarr.open_group(str(adaptive), mode="r+", use_consolidated=False).attrs.clear()
+        zarr.open_group(str(adaptive), mode="r+", use_consolidated=False).attrs.update(attrs)
+        names = ("seal (missing)",)
+    before = {p: p.read_bytes() for p in _files(adaptive)}
+    _refused(cli_run("action=report", f"store={adaptive}", "report=true"), *names)
+    _refused(cli_run("action=export", f"store={adaptive}"), *names)
+    _refused(cli_run(*ADAPTIVE, f"store={adaptive}"), *names)
+    assert {p: p.read_bytes() for p in _files(adaptive)} == before
+
+
+def test_a_changed_bound_of_a_grid_cube_is_named_by_the_rerun_and_the_report(grid, cli_run):
+    _flip_in_root(grid, 'c_elec\\": 6.0', 10, 2)
+    before = {p: p.read_bytes() for p in _files(grid)}
+    _refused(cli_run(*GRID, f"store={grid}"), "config")
+    _refused(cli_run("action=report", f"store={grid}"), "config")
+    assert {p: p.read_bytes() for p in _files(grid)} == before
+
+
+def test_a_finished_adaptive_cube_whose_template_mark_is_gone_is_never_removed(adaptive, cli_run):
+    """The `template` attribute deleted, and with it the seal, as a repair by hand might:
+    the store holds runs, so it is refused, not remade."""
+    root = zarr.open_group(str(adaptive), mode="r+", use_consolidated=False)
+    attrs = {k: v for k, v in root.attrs.items() if k not in ("template", "seal")}
+    root.attrs.clear()
+    zarr.open_group(str(adaptive), mode="r+", use_consolidated=False).attrs.update(attrs)
+    before = _files(adaptive)
+    out = cli_run(*ADAPTIVE, f"store={adaptive}")
+    _no_traceback(out)
+    assert out.returncode == 2, out.stdout + out.stderr
+    assert "holds computed runs, yet its root does not mark its template complete" in out.stderr
+    assert _files(adaptive) == before

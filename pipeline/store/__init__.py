@@ -19,6 +19,7 @@ from .base import (
     StoreError,
     StoreReplaced,
     StoreWriteError,
+    check_seal,
     check_writable_dir,
     consolidated,
     exists,
@@ -28,6 +29,7 @@ from .base import (
     object_store_error,
     report_dir_for,
     root_attrs,
+    write_attrs,
 )
 from .grid import (
     PROGRESS,
@@ -108,6 +110,7 @@ __all__ = [
     "exists",
     "finalize",
     "is_cube",
+    "check_seal",
     "lease",
     "mark_done",
     "normalize",
@@ -126,5 +129,6 @@ __all__ = [
     "variable_attrs",
     "variables",
     "verify",
+    "write_attrs",
     "write_block",
 ]

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..config import Config
 from ..selection import IN_PLAY, PENDING
-from .base import StoreError, _fs, exists, root_attrs
+from .base import StoreError, _fs, exists, root_attrs, write_attrs
 from .grid import Damage, _chunk_sizes, files, remove, why_unreadable
 from .lifecycle import check_same, half_made, remove_cube
 from .lock import check_lease
@@ -299,7 +299,7 @@ class AdaptiveCube:
         ds.to_zarr(url, mode="w", consolidated=False, zarr_format=3, encoding=enc)
         import zarr
 
-        zarr.open_group(url, mode="r+").attrs["template"] = "complete"  # written last
+        write_attrs(zarr.open_group(url, mode="r+"), {"template": "complete"})  # written last
         return AdaptiveCube(url, names)
 
     # -- growing the arrays
@@ -431,7 +431,7 @@ class AdaptiveCube:
         self._recorded.update(recorded)
         events = json.dumps({c.name: c.events for c in runs})
         if events != self._events:
-            self.root.attrs["events"] = events
+            write_attrs(self.root, {"events": events})
             self._events = events
 
 
@@ -448,6 +448,16 @@ def _at_once(operations: list) -> None:
         await asyncio.gather(*operations)
 
     sync(every())
+
+
+def holds_runs(url: str) -> bool:
+    """True if any chunk of the runs' status is in the store at ``url`` (a store stopped
+    while its template was made holds none: its arrays are empty along the designs)."""
+    fs, path = _fs(url)
+    try:
+        return bool(fs.find(f"{path.rstrip('/')}/status/c"))
+    except OSError:
+        return False
 
 
 def resumable(url: str, *, overwrite: bool = False) -> bool:
@@ -470,6 +480,13 @@ def open_cube(url: str, study: Procedure, cfg: Config, overwrite: bool) -> tuple
             attrs = check_same(url, cfg)
             if attrs.get("template") == "complete":
                 return AdaptiveCube(url, [n for n, _ in study.cases]), "resumed"
+            if holds_runs(url):  # never made that way: not ours to drop
+                raise StoreError(
+                    f"`store` {url!r} holds computed runs, yet its root does not mark its "
+                    "template complete (the `template` attribute is missing); nothing was "
+                    "removed: restore the store's root zarr.json from a copy, set "
+                    "overwrite=true to compute it anew, or choose another store"
+                )
             remove(url)  # stopped while it was being made: nothing was computed
             return AdaptiveCube.create(url, study, cfg), "remade"
     return AdaptiveCube.create(url, study, cfg), "new"

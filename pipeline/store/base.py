@@ -3,6 +3,7 @@ attributes, and the errors every part of the store layer raises."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from pathlib import Path
@@ -84,10 +85,83 @@ class StoreWriteError(Exception):
     from other failures of a task."""
 
 
+# The root attributes' seal: a digest of each of them, written with them, so that an
+# attribute changed afterwards (a flipped bit in a recorded answer or configuration) is
+# found before anything is read from it.  A root is sealed once it is marked whole (the
+# grid cube's ``complete``, the adaptive cube's ``template``), and every later write of its
+# attributes goes through ``write_attrs``.
+SEAL = "seal"
+WHOLE = ("complete", "template")  # the attributes that mark a root whole
+SEALED_SINCE = {"adaptive": 6}  # the first sealed format version of each kind (others: 5)
+
+
+def _sealed_format(fmt: str) -> bool:
+    """Whether a cube of format ``fmt`` is sealed once whole (earlier ones never were:
+    they are refused as earlier formats, not as damaged)."""
+    head, _, kind = fmt.partition(": ")
+    version = head.rsplit(" v", 1)[-1]
+    if not head.startswith(FAMILY) or not version.isdigit():
+        return False
+    return int(version) >= SEALED_SINCE.get(kind.strip(), 5)
+
+
+def _plain(value: Any) -> Any:
+    """``value`` as JSON gives it back (numpy scalars as Python numbers, tuples as lists):
+    what the store holds once it is written."""
+    return json.loads(json.dumps(value, default=lambda o: o.item() if hasattr(o, "item") else o))
+
+
+def seal_of(attrs: dict[str, Any]) -> dict[str, str]:
+    """The digest of each attribute but the seal itself."""
+    return {
+        k: hashlib.sha256(json.dumps(v, sort_keys=True).encode()).hexdigest()[:16]
+        for k, v in attrs.items()
+        if k != SEAL
+    }
+
+
+def write_attrs(group: Any, updates: dict[str, Any]) -> None:
+    """Write ``updates`` into the root ``group``'s attributes with their seal, in one write
+    of its metadata."""
+    updates = {k: _plain(v) for k, v in updates.items()}
+    merged = {k: v for k, v in dict(group.attrs).items() if k != SEAL}
+    merged.update(updates)
+    group.attrs.update({**updates, SEAL: seal_of(merged)})
+
+
+def check_seal(url: str, attrs: dict[str, Any]) -> None:
+    """``StoreError`` naming the root attributes of a cube of ours that do not match their
+    seal (changed, added or removed since they were written), or the seal missing from a
+    root marked whole.  A root of another kind, or not yet sealed, passes."""
+    sealed = attrs.get(SEAL)
+    if sealed is None:
+        if _sealed_format(str(attrs.get("format", ""))) and any(k in attrs for k in WHOLE):
+            bad = [f"{SEAL} (missing)"]
+        else:
+            return
+    elif not isinstance(sealed, dict):
+        bad = [f"{SEAL} (not a mapping of digests)"]
+    else:
+        have = seal_of(attrs)
+        bad = [
+            k + (" (removed)" if k not in have else " (added)" if k not in sealed else "")
+            for k in sorted(set(sealed) | set(have))
+            if sealed.get(k) != have.get(k)
+        ]
+    if bad:
+        shown = ", ".join(bad[:8]) + (" ..." if len(bad) > 8 else "")
+        raise StoreError(
+            f"`store` {url!r}: its root attributes do not match the digests written with "
+            f"them (`{SEAL}`): {shown}; they were changed after they were written, so "
+            "nothing is read from them and nothing is removed: restore the store's root "
+            "zarr.json from a copy, or compute the cube anew (overwrite=true)"
+        )
+
+
 def root_attrs(url: str) -> dict[str, Any]:
-    """The root attributes, read from the store itself; empty where there is no Zarr root
-    (a plain directory, a file).  A root that is there but cannot be read is a
-    ``StoreError`` naming its file."""
+    """The root attributes, read from the store itself and checked against their seal
+    (``check_seal``); empty where there is no Zarr root (a plain directory, a file).  A
+    root that is there but cannot be read is a ``StoreError`` naming its file."""
     import zarr
 
     fs, path = _fs(url)
@@ -95,13 +169,15 @@ def root_attrs(url: str) -> dict[str, Any]:
     if not fs.isfile(file):
         return {}
     try:
-        return dict(zarr.open_group(url, mode="r", use_consolidated=False).attrs)
+        attrs = dict(zarr.open_group(url, mode="r", use_consolidated=False).attrs)
     except Exception as exc:  # noqa: BLE001 - unreadable root: say which file
         raise StoreError(
             f"`store` {url!r} cannot be read: its root metadata {file} is damaged "
             f"({type(exc).__name__}: {exc}); restore it, or remove the store yourself "
             "(overwrite=true replaces only what it can tell is a cube)"
         ) from None
+    check_seal(url, attrs)
+    return attrs
 
 
 def is_cube(url: str) -> bool:

@@ -33,7 +33,7 @@ import numpy as np
 
 from ..config import Config
 from ..plan import Block, Plan
-from .base import StoreError, StoreReplaced, StoreWriteError, _fs, root_attrs
+from .base import StoreError, StoreReplaced, StoreWriteError, _fs, root_attrs, write_attrs
 from .lock import check_lease
 from .schema import (
     COORD_ATTRS,
@@ -155,7 +155,7 @@ def create(url: str, plan: Plan, cfg: Config) -> Target:
     sizes.attrs.update(
         {"long_name": "stored bytes of block i's chunk of each variable", "variables": names}
     )
-    root.attrs["complete"] = True  # last: the template and its record are whole
+    write_attrs(root, {"complete": True})  # last: the template and its record are whole
     return Target(url, str(ds.attrs["store_id"]))
 
 
@@ -387,7 +387,7 @@ def add_run_time(url: str, compute_seconds: float, wall_seconds: float) -> None:
 
     root = zarr.open_group(url, mode="r+", use_consolidated=False)
     before = float(root.attrs.get("compute_seconds", 0.0))
-    root.attrs.update({"compute_seconds": before + compute_seconds, "wall_seconds": wall_seconds})
+    write_attrs(root, {"compute_seconds": before + compute_seconds, "wall_seconds": wall_seconds})
 
 
 def done_flags(url: str) -> np.ndarray:

@@ -17,10 +17,12 @@ from .base import FAMILY, StoreError, root_attrs
 
 # v4: each case's laws as cov_<field> and law_<field> (v3: the kind in the format, every
 # chunk checksummed)
-VERSION = "v4"
+# v5: the root attributes sealed (store.base.check_seal)
+VERSION = "v5"
 # adaptive v5: two stages, the design entries' ``stage``, each round's stage and certifiable
 # gap (``round_stage``, ``round_within``)
-VERSIONS = {"adaptive": "v5"}
+# gap (``round_stage``, ``round_within``); v6: the root attributes sealed
+VERSIONS = {"adaptive": "v6"}
 
 
 def format_of(kind: str) -> str:

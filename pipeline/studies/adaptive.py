@@ -77,8 +77,13 @@ class AdaptiveStudy(Study):
                 cases = adaptive.run_rounds(procedure, runs, say=say, on_round=cube.write_state)
                 # the paper's design of each case beside the answer, on the same samples
                 optimum = adaptive.answers_beside(procedure, runs, cases, PAPER_OPTIMUM)
-            cube.root.attrs["optimum"] = json.dumps({n: a.as_dict() for n, a in optimum.items()})
-            cube.root.attrs["wall_seconds"] = time.perf_counter() - t_start
+            store.write_attrs(
+                cube.root,
+                {
+                    "optimum": json.dumps({n: a.as_dict() for n, a in optimum.items()}),
+                    "wall_seconds": time.perf_counter() - t_start,
+                },
+            )
             store.finalize(url)
         except KeyboardInterrupt:
             raise Interrupted(
