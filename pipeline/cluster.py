@@ -111,6 +111,10 @@ def _job_class():
     return Job
 
 
+class _Unanswered(RuntimeError):
+    """``squeue`` did not answer in the time left to look at the queue."""
+
+
 class JobKeeper:
     """Keep ``jobs`` worker jobs queued or running while the study runs: a job that ends
     (its workers' lifetime, the walltime, ``scancel``, a failed node) is replaced by a new
@@ -132,6 +136,7 @@ class JobKeeper:
         self.gone: set[str] = set()  # ids of the jobs seen to end
         self.named = 0  # jobs named so far: job-0, job-1, ...
         self.refusals = 0  # submissions in a row that sbatch refused
+        self.looked = time.monotonic()  # when the queue was last looked at
         self.error: ClusterError | None = None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, name="slurm-jobs", daemon=True)
@@ -153,37 +158,47 @@ class JobKeeper:
             raise self.error
 
     def _loop(self) -> None:
-        looked = time.monotonic()
+        self.looked = time.monotonic()
+        why = ""  # why the looks since the last that worked failed: squeue's error, if any
         while not self._stop.wait(self.SECONDS):
             try:
                 self.tick()
-                looked = time.monotonic()
+                self.looked, why = time.monotonic(), ""
             except Exception as exc:  # noqa: BLE001 - a failed look (squeue): look again
                 said = " ".join(str(exc).split())[:300]
-                if time.monotonic() - looked < self.timeout:
+                if not why or not isinstance(exc, _Unanswered):
+                    why = said
+                if time.monotonic() - self.looked < self.timeout:
                     self.say(f"dask: cannot look at the SLURM jobs ({said}); trying again")
                     continue
                 self.error = ClusterError(
                     f"the SLURM jobs could not be looked at for {self.timeout:g} s "
-                    f"(`cluster.worker_timeout`; {said}): is the SLURM controller up "
+                    f"(`cluster.worker_timeout`; {why}): is the SLURM controller up "
                     "(`sinfo`)? What is done is kept: run the same command again once it is"
                 )
                 return
 
     def states(self) -> dict[str, str]:
-        """State of each of this user's jobs that SLURM still lists."""
+        """State of each of this user's jobs that SLURM still lists.  ``squeue`` is given
+        what is left of ``timeout`` since the last look that worked (30 s at most), so that
+        a controller that is gone, or does not answer, stops the run ``timeout`` s after
+        that look, not one more look later (against a controller that is gone, SLURM's
+        commands retry it for MessageTimeout, 10 s by default, before they fail)."""
         import subprocess
 
+        left = min(30.0, max(1.0, self.looked + self.timeout - time.monotonic()))
         try:
             out = subprocess.run(
                 ["squeue", "--me", "--noheader", "--states=all", "--format=%i %T"],
                 capture_output=True,
                 text=True,
-                timeout=min(30.0, self.timeout),
+                timeout=left,
                 check=True,
             ).stdout
         except subprocess.CalledProcessError as exc:
             raise RuntimeError(f"squeue: {exc.stderr.strip() or exc}") from None
+        except subprocess.TimeoutExpired:
+            raise _Unanswered(f"squeue did not answer within {left:.0f} s") from None
         return dict(line.split(None, 1) for line in out.splitlines() if line.strip())
 
     def tick(self) -> None:

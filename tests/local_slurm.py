@@ -128,6 +128,12 @@ class LocalSlurm:
                 "MpiDefault=none",
                 "ReturnToService=2",
                 "KillWait=2",  # s from a job's SIGTERM (scancel, its time limit) to its SIGKILL
+                # a job submitted is started at the controller's next pass (within 1 s), not
+                # held for up to 3 s more to be started with others submitted meanwhile
+                "SchedulerParameters=batch_sched_delay=0",
+                # s a client (squeue, scancel) retries a controller that is gone before it
+                # fails, 10 by default: the test that kills slurmctld waits for them
+                "MessageTimeout=5",
                 "MinJobAge=300",  # s that an ended job stays listed (squeue --states=all)
                 "JobAcctGatherType=jobacct_gather/none",
                 "AccountingStorageType=accounting_storage/none",
@@ -188,6 +194,10 @@ class LocalSlurm:
                 got[jid] = ((int(days or 0) * 24 + h) * 60 + m) * 60 + sec
         return got
 
+    def controller_up(self) -> bool:
+        """Whether this cluster's slurmctld runs."""
+        return any(p.args[0] == "slurmctld" and p.poll() is None for p in self.procs)
+
     def running(self) -> list[str]:
         return [j for j, state in self.jobs().items() if state == "RUNNING"]
 
@@ -195,7 +205,9 @@ class LocalSlurm:
         return "".join(f.read_text(errors="replace") for f in sorted((self.root / "log").glob("*")))
 
     def stop(self) -> None:
-        if self.conf.exists():
+        # without slurmctld, scancel would retry for 2 x MessageTimeout (18 s) before it
+        # failed: the jobs' processes are ended below all the same
+        if self.conf.exists() and self.controller_up():
             try:
                 self.run("scancel", "--full", f"--partition={PARTITION}", check=False)
             except subprocess.TimeoutExpired:  # slurmctld is gone: its jobs went with it

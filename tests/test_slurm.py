@@ -13,19 +13,16 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
+from pathlib import Path
 
 import pytest
 import xarray as xr
 from conftest import scaled
 from local_slurm import PARTITION, LocalSlurm, Unavailable
 from test_config import make
-from test_pipeline import (
-    assert_same_cube,
-    serial_reference,
-    sigint_as_at_a_terminal,
-    wait_for_blocks,
-)
+from test_pipeline import assert_same_cube, sigint_as_at_a_terminal, wait_for_blocks
 
 from pipeline import store
 from pipeline.execute import open_executor, warm_kernels
@@ -43,17 +40,35 @@ ON_SLURM = [
     "cluster.interface=lo",
     "progress=false",
 ]
-# 1,629 runs in 279 blocks: long enough on two workers to lose one mid-study, and for
-# workers to leave at their lifetime
+# 1,629 runs over 2.5 s of motion, in 279 blocks: long enough on two workers to lose one
+# mid-study, and for workers to leave at their lifetime and be replaced before it ends.  A
+# worker leaves 10 +/- 2 s after it starts, its job ends some 3 s later, and the driver
+# looks every 2 s: on two workers at full speed the study must last about 20 s.  Over
+# 1.5 s of motion it took 13 s past its first blocks on an idle machine (its jobs start
+# within a second), and the first departure was seen under a second before its end.  Its
+# serial reference (half a minute) is made while the tests before it run.
 STUDY = [
     "sweep=smoke",
     "sweep.samples=90",
     "sweep.chunks.sample=6",
     "sweep.chunks.gap=1",
     "solver=paper_rk4",
+    "solver.T=2.5",
+    "report=false",
+]
+STUDY_BLOCKS = 279
+# 657 runs of 1.5 s in 117 blocks, for the study that is stopped after its first blocks and
+# resumed: its serial reference, and what the resumed run computes, take seconds
+SMALL_STUDY = [
+    "sweep=smoke",
+    "sweep.samples=36",
+    "sweep.chunks.sample=6",
+    "sweep.chunks.gap=1",
+    "solver=paper_rk4",
     "solver.T=1.5",
     "report=false",
 ]
+SMALL_BLOCKS = 117
 SMOKE = ["sweep=smoke", "report=false"]
 
 
@@ -89,9 +104,104 @@ def empty_queue(request):
     no_job_left(cluster, timeout=scaled(60))
 
 
+# The serial cubes the SLURM ones are compared with, by the fixture that names them, in the
+# order the module's tests first ask for them.
+REFERENCES = {"smoke_reference": SMOKE, "small_reference": SMALL_STUDY, "study_reference": STUDY}
+
+# What the process that makes them runs: the kernels compiled (or loaded) as conftest makes
+# them, under its lock (numba's cache is not safe against two processes compiling at once),
+# then each serial run, with its exit code written beside its store once it is done.
+_SERIAL_RUNS = """
+from pathlib import Path
+from conftest import _compile, _one_compiler
+from test_config import make
+from pipeline import cli
+with _one_compiler():
+    _compile()
+for root, overrides in {runs!r}:
+    cfg = make(*overrides, "cluster=serial", f"store={{root}}/reference.zarr", "progress=false")
+    code = cli.run(cfg)
+    Path(root, "exit.part").write_text(str(code))
+    Path(root, "exit.part").rename(Path(root, "exit"))
+"""
+
+
 @pytest.fixture(scope="module")
-def study_reference(tmp_path_factory):
-    return serial_reference(tmp_path_factory.mktemp("reference"), *STUDY)
+def serial_runs(request, tmp_path_factory):
+    """The serial references this module's selected tests ask for, made one after the
+    other by a process of their own from the first test that asks for one, while the tests
+    go on: their SLURM jobs mostly leave the CPU idle as they start and stop, and the half
+    minute of serial runs was otherwise waited for, test by test."""
+    asked = {
+        name
+        for item in request.session.items
+        if getattr(item, "module", None) is request.module
+        for name in item.fixturenames
+    }
+    roots = {name: tmp_path_factory.mktemp(name) for name in REFERENCES if name in asked}
+    runs = [(str(root), REFERENCES[name]) for name, root in roots.items()]
+    where = tmp_path_factory.mktemp("serial")
+    tests = str(Path(__file__).resolve().parent)  # conftest and test_config
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([tests, os.environ.get("PYTHONPATH", "")])}
+    with open(where / "log", "w") as log:
+        proc = subprocess.Popen(
+            [sys.executable, "-c", _SERIAL_RUNS.format(runs=runs)],
+            cwd=where,
+            env=env,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+        )
+    try:
+        yield roots, proc, where / "log"
+    finally:
+        if proc.poll() is None:  # a test failed before it asked for its reference
+            proc.kill()
+        proc.wait()
+
+
+class Reference:
+    """The serial cube of ``REFERENCES[name]``, when called: once its run is done, read
+    without dask (a third of the time), once."""
+
+    def __init__(self, serial_runs, name: str):
+        self.roots, self.proc, self.log = serial_runs
+        self.name = name
+        self._lock = threading.Lock()
+        self._cube: xr.Dataset | None = None
+
+    def __call__(self) -> xr.Dataset:
+        with self._lock:
+            if self._cube is None:
+                self._cube = self._read()
+            return self._cube
+
+    def meanwhile(self) -> None:
+        """Read it in a thread of its own, while the test waits for its driver."""
+        threading.Thread(target=self, name=self.name, daemon=True).start()
+
+    def _read(self) -> xr.Dataset:
+        root = self.roots[self.name]
+        done, deadline = root / "exit", time.monotonic() + scaled(600)
+        while not done.exists() and self.proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.1)
+        ok = done.exists() and done.read_text() == "0"
+        assert ok, f"no serial {self.name}:\n{self.log.read_text()}"
+        return xr.open_zarr(root / "reference.zarr", consolidated=False, chunks=None).load()
+
+
+@pytest.fixture(scope="module")
+def smoke_reference(serial_runs):
+    return Reference(serial_runs, "smoke_reference")
+
+
+@pytest.fixture(scope="module")
+def small_reference(serial_runs):
+    return Reference(serial_runs, "small_reference")
+
+
+@pytest.fixture(scope="module")
+def study_reference(serial_runs):
+    return Reference(serial_runs, "study_reference")
 
 
 def start(slurm, tmp_path, *overrides: str, env: dict | None = None) -> subprocess.Popen:
@@ -128,8 +238,25 @@ def pipeline(slurm, tmp_path, *overrides: str, env: dict | None = None) -> tuple
     return finished(start(slurm, tmp_path, *overrides, env=env))
 
 
+@pytest.fixture
+def here(cli_run, monkeypatch, tmp_path):
+    """The driver run in this process, on the cluster (conftest's cli_run: no Python to
+    start and no modules to import, seconds a run), from tmp_path (the jobs' output files),
+    with ``env`` set: (stdout, stderr, exit code).  For the runs nothing has to stop or
+    interrupt; the others are `python -m pipeline`."""
+    monkeypatch.chdir(tmp_path)
+
+    def go(*overrides: str, env: dict | None = None) -> tuple[str, str, int]:
+        for key, value in (env or {}).items():
+            monkeypatch.setenv(key, value)
+        done = cli_run(*overrides, f"store={tmp_path / 'cube.zarr'}")
+        return done.stdout, done.stderr, done.returncode
+
+    return go
+
+
 def cube(tmp_path) -> xr.Dataset:
-    return xr.open_zarr(tmp_path / "cube.zarr", consolidated=False).load()
+    return xr.open_zarr(tmp_path / "cube.zarr", consolidated=False, chunks=None).load()
 
 
 def no_job_left(slurm, timeout: float = 30) -> None:
@@ -137,20 +264,20 @@ def no_job_left(slurm, timeout: float = 30) -> None:
     t0 = time.monotonic()
     while any(s in ("RUNNING", "PENDING", "COMPLETING") for s in slurm.jobs().values()):
         assert time.monotonic() - t0 < scaled(timeout), slurm.jobs()
-        time.sleep(0.5)
+        time.sleep(0.2)
 
 
-def test_a_smoke_sweep_on_slurm_jobs_is_the_serial_cube(slurm, tmp_path):
+def test_a_smoke_sweep_on_slurm_jobs_is_the_serial_cube(slurm, tmp_path, smoke_reference):
     """Over TLS, with certificates made for the run: the workers' jobs read theirs from
     cluster.tls_dir, which holds none once the run is over (every other test here runs
-    over TCP, the default)."""
-    ref = serial_reference(tmp_path, *SMOKE)
+    over TCP, the default).  `python -m pipeline`: the certificates go as its process
+    ends, so a driver run in this process would leave them there."""
     certs = tmp_path / "tls"
     out, err, code = pipeline(
         slurm, tmp_path, *SMOKE, "cluster.tls=true", f"cluster.tls_dir={certs}"
     )
     assert code == 0, out + err
-    assert_same_cube(ref, cube(tmp_path))
+    assert_same_cube(smoke_reference(), cube(tmp_path))
     logs = "".join(p.read_text() for p in tmp_path.glob("slurm-*.out"))
     assert re.search(r"Start worker at:\s+tls://", logs), logs
     assert certs.is_dir() and not any(certs.iterdir())
@@ -180,32 +307,46 @@ def _cancel_own_job_while_loading(victim: str):
     return load
 
 
-def test_a_worker_job_cancelled_while_the_kernels_load(slurm, tmp_path, monkeypatch):
-    """The driver goes on with the workers it has, and with the job put in its place."""
+def test_a_worker_job_cancelled_while_the_kernels_load(
+    slurm, tmp_path, monkeypatch, smoke_reference
+):
+    """The driver goes on with the workers it has, and with the job put in its place.
+
+    The keeper says the job ended in the state squeue gave it at its look (every 2 s):
+    CANCELLED, or COMPLETING while SLURM still ends the job's processes (a few tenths of a
+    second, longer on a loaded machine); or, had it not looked for distributed's
+    lost-worker-timeout (15 s), distributed closes the job and the keeper replaces it as
+    such.  Whichever it says, SLURM has a third job: the one put in its place."""
     for key, value in slurm.env.items():
         monkeypatch.setenv(key, value)
     monkeypatch.chdir(tmp_path)  # the jobs' output files
-    ref = serial_reference(tmp_path, *SMOKE)
     url = str(tmp_path / "cube.zarr")
     cfg = make(*SMOKE, *ON_SLURM, f"store={url}")
     plan = make_plan(cfg.sweep)
     said: list[str] = []
-    replaced = re.compile(r"dask: worker job \d+ ended \(CANCELLED\); submitting another")
+    before = set(slurm.jobs())
     with open_executor(cfg.cluster, announce=said.append) as executor:
         victim = sorted(executor.client.scheduler_info()["workers"])[0]
+        job = executor.client.run(lambda: os.environ["SLURM_JOB_ID"], workers=[victim])[victim]
+        replaced = re.compile(
+            rf"dask: worker job {job} ended \((CANCELLED|COMPLETING)\); submitting another"
+            r"|dask: a worker job was closed after its worker was lost; submitting another"
+        )
         executor.loader = _cancel_own_job_while_loading(victim)
         opened = store.open_for_run(url, plan, cfg)
         tally = execute(executor, opened.target, plan, list(plan.blocks), cfg)
-        # the study may end before the keeper's next look at the queue (every 2 s): the
-        # cancelled job is replaced all the same
+        # the study may end before the keeper's next look at the queue: the cancelled job
+        # is replaced all the same
         deadline = time.monotonic() + scaled(30)
         while not any(replaced.fullmatch(s) for s in said) and time.monotonic() < deadline:
-            time.sleep(0.5)
+            time.sleep(0.2)
     assert not tally.errors and tally.runs == plan.n_runs
     assert any(f"worker {victim} was lost while it loaded the kernels" in s for s in said), said
     assert any(replaced.fullmatch(s) for s in said), said
-    assert_same_cube(ref, cube(tmp_path))
+    assert_same_cube(smoke_reference(), cube(tmp_path))
     no_job_left(slurm)
+    states = {j: s for j, s in slurm.jobs().items() if j not in before}
+    assert job in states and len(states) == 3, states  # the two asked for, and the new one
 
 
 def test_ctrl_c_on_slurm_keeps_what_is_done_cancels_the_jobs_and_exits_130(slurm, tmp_path):
@@ -222,28 +363,29 @@ def test_ctrl_c_on_slurm_keeps_what_is_done_cancels_the_jobs_and_exits_130(slurm
     proc.send_signal(signal.SIGINT)
     out, err, code = finished(proc)
     assert code == 130, out + err  # dask-jobqueue's import made it exit 0, quietly
-    said = re.search(r"interrupted: (\d+) of 279 blocks are in", err + out)
+    said = re.search(rf"interrupted: (\d+) of {STUDY_BLOCKS} blocks are in", err + out)
     assert said and int(said.group(1)) >= 5, out + err
     no_job_left(slurm)
 
 
-def test_a_killed_driver_s_jobs_stop_and_the_same_command_resumes(slurm, tmp_path, study_reference):
+def test_a_killed_driver_s_jobs_stop_and_the_same_command_resumes(slurm, tmp_path, small_reference):
     # the driver's allocation ends under it: its worker jobs find no scheduler and stop by
     # themselves (dask-jobqueue's --death-timeout, 60 s by default, 10 s here)
     short = {"DASK_JOBQUEUE__SLURM__DEATH_TIMEOUT": "10"}
-    proc = start(slurm, tmp_path, *STUDY, env=short)
+    proc = start(slurm, tmp_path, *SMALL_STUDY, env=short)
     url = str(tmp_path / "cube.zarr")
     wait_for_blocks(url, 5)
     proc.kill()
     proc.wait()
     kept = int(store.done_flags(url).sum())
-    assert 5 <= kept < 279
+    assert 5 <= kept < SMALL_BLOCKS
+    small_reference.meanwhile()
     no_job_left(slurm, timeout=60)
-    out, err, code = pipeline(slurm, tmp_path, *STUDY)
+    out, err, code = pipeline(slurm, tmp_path, *SMALL_STUDY)
     assert code == 0, out + err
-    found = re.search(r"found (\d+) of 279 blocks done", out)
+    found = re.search(rf"found (\d+) of {SMALL_BLOCKS} blocks done", out)
     assert found and int(found.group(1)) >= kept, out
-    assert_same_cube(study_reference, cube(tmp_path))
+    assert_same_cube(small_reference(), cube(tmp_path))
     no_job_left(slurm)
 
 
@@ -263,10 +405,11 @@ def test_worker_jobs_that_end_mid_study_are_replaced_and_the_cube_is_the_serial_
     victim = slurm.running()[0]
     slurm.run("scancel", victim)
     at_cancel = int(store.done_flags(url).sum())
+    study_reference.meanwhile()
     out, err, code = finished(proc)
     assert code == 0, out + err
-    assert at_cancel < 279  # it really was mid-study
-    assert_same_cube(study_reference, cube(tmp_path))
+    assert at_cancel < STUDY_BLOCKS  # it really was mid-study
+    assert_same_cube(study_reference(), cube(tmp_path))
     ended = dict(re.findall(r"dask: worker job (\d+) ended \((\w+)\); submitting another", out))
     # the driver may see a job while SLURM is still closing it (COMPLETING): the final
     # states are read once the queue has settled
@@ -282,8 +425,8 @@ def test_worker_jobs_that_end_mid_study_are_replaced_and_the_cube_is_the_serial_
     assert all(ran[j] < 30 for j in left), ran  # and each left before its walltime
 
 
-def test_a_job_the_queue_refuses_is_a_clear_error_and_no_store(slurm, tmp_path):
-    out, err, code = pipeline(slurm, tmp_path, *SMOKE, "cluster.queue=nosuch")
+def test_a_job_the_queue_refuses_is_a_clear_error_and_no_store(slurm, tmp_path, here):
+    out, err, code = here(*ON_SLURM, *SMOKE, "cluster.queue=nosuch", env=slurm.env)
     assert code != 0
     assert "SLURM refuses the worker jobs (sbatch: error:" in err
     assert "invalid partition" in (err + out).lower()
@@ -292,10 +435,13 @@ def test_a_job_the_queue_refuses_is_a_clear_error_and_no_store(slurm, tmp_path):
     no_job_left(slurm)
 
 
-def test_jobs_that_end_before_their_worker_joins_are_a_clear_error(slurm, tmp_path):
+def test_jobs_that_end_before_their_worker_joins_are_a_clear_error(slurm, tmp_path, here):
     # SLURM cannot open the jobs' output file, so every job fails as it starts
-    out, err, code = pipeline(
-        slurm, tmp_path, *SMOKE, 'cluster.job_extra_directives=["--output=/nonexistent/x.out"]'
+    out, err, code = here(
+        *ON_SLURM,
+        *SMOKE,
+        'cluster.job_extra_directives=["--output=/nonexistent/x.out"]',
+        env=slurm.env,
     )
     assert code != 0
     said = re.search(
@@ -310,26 +456,18 @@ def test_jobs_that_end_before_their_worker_joins_are_a_clear_error(slurm, tmp_pa
     no_job_left(slurm)
 
 
-def test_without_slurms_commands_on_path_the_error_says_so(tmp_path):
-    env = {**os.environ, "PATH": os.path.dirname(sys.executable)}  # the venv's, no sbatch
-    out = subprocess.run(
-        [sys.executable, "-m", "pipeline", *SMOKE, *ON_SLURM, f"store={tmp_path / 'cube.zarr'}"],
-        cwd=tmp_path,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert out.returncode == 2, out.stdout + out.stderr
-    assert (
-        "cluster=slurm needs SLURM's commands, and sbatch, squeue, scancel is not on PATH"
-        in out.stderr
-    )
-    assert "Traceback" not in out.stderr
+def test_without_slurms_commands_on_path_the_error_says_so(tmp_path, here):
+    path = {"PATH": os.path.dirname(sys.executable)}  # the venv's, no sbatch
+    out, err, code = here(*SMOKE, *ON_SLURM, env=path)
+    assert code == 2, out + err
+    assert "cluster=slurm needs SLURM's commands, and sbatch, squeue, scancel is not on PATH" in err
+    assert "Traceback" not in err
     assert not (tmp_path / "cube.zarr").exists()
 
 
-def test_a_queue_that_takes_fewer_jobs_than_asked_runs_on_those_it_took(slurm, tmp_path):
+def test_a_queue_that_takes_fewer_jobs_than_asked_runs_on_those_it_took(
+    slurm, tmp_path, smoke_reference, here
+):
     # an sbatch that takes one job and refuses the next, as a per-user submit limit does
     shim = tmp_path / "bin"
     shim.mkdir()
@@ -344,8 +482,8 @@ fi
 exec {shutil.which("sbatch")} "$@"
 """)
     (shim / "sbatch").chmod(0o755)
-    ref = serial_reference(tmp_path, *SMOKE)
-    out, err, code = pipeline(slurm, tmp_path, *SMOKE, env={"PATH": f"{shim}:{os.environ['PATH']}"})
+    path = {"PATH": f"{shim}:{os.environ['PATH']}"}
+    out, err, code = here(*ON_SLURM, *SMOKE, env={**slurm.env, **path})
     assert code == 0, out + err
     assert (
         "dask: sbatch refused 1 of the 2 SLURM worker jobs (sbatch: error: Batch job "
@@ -353,33 +491,20 @@ exec {shutil.which("sbatch")} "$@"
     ) in out
     assert re.search(r"dask: 1 worker so far, of 1 SLURM jobs", out), out
     assert "Traceback" not in err, err
-    assert_same_cube(ref, cube(tmp_path))
+    assert_same_cube(smoke_reference(), cube(tmp_path))
     no_job_left(slurm)
 
 
-def test_an_interface_this_host_lacks_is_named(tmp_path):
-    out = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pipeline",
-            *SMOKE,
-            "cluster=slurm",
-            "cluster.interface=nosuch0",
-            "cluster.dry_run=true",
-        ],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        timeout=120,
+def test_an_interface_this_host_lacks_is_named(here):
+    out, err, code = here(
+        *SMOKE, "cluster=slurm", "cluster.interface=nosuch0", "cluster.dry_run=true"
     )
-    assert out.returncode == 2, out.stdout + out.stderr
+    assert code == 2, out + err
     assert (
-        "`cluster.interface` 'nosuch0' is not a network interface of this host (it has "
-        in out.stderr
-        and "lo" in out.stderr
+        "`cluster.interface` 'nosuch0' is not a network interface of this host (it has " in err
+        and "lo" in err
     )
-    assert "Traceback" not in out.stderr
+    assert "Traceback" not in err
 
 
 def test_a_driver_whose_slurm_controller_goes_away_stops_with_one_error_line(tmp_path):
@@ -406,6 +531,8 @@ def test_a_driver_whose_slurm_controller_goes_away_stops_with_one_error_line(tmp
     assert "the SLURM jobs could not be looked at for 10 s" in errors[0], err
     assert "is the SLURM controller up" in errors[0] and "What is done is kept" in errors[0]
     assert "Traceback" not in err
-    assert took < scaled(90), took  # its 10 s, the looks' own timeouts, and the shutdown
+    # its 10 s (a look is given what is left of them), and the shutdown, whose scancel
+    # retries the controller for MessageTimeout (5 s here) before it gives up
+    assert took < scaled(45), took
     kept = int(store.done_flags(url).sum())
-    assert 5 <= kept < 279
+    assert 5 <= kept < STUDY_BLOCKS
