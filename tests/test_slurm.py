@@ -40,25 +40,25 @@ ON_SLURM = [
     "cluster.interface=lo",
     "progress=false",
 ]
-# 1,629 runs over 2.5 s of motion, in 279 blocks: long enough on two workers to lose one
+# 1,629 runs over 2 s of motion, in 279 blocks: long enough on two workers to lose one
 # mid-study, and for workers to leave at their lifetime and be replaced before it ends.  A
 # worker leaves 10 +/- 2 s after it starts, its job ends some 3 s later, and the driver
-# looks every 2 s: on two workers at full speed the study must last about 20 s.  Over
-# 1.5 s of motion it took 13 s past its first blocks on an idle machine (its jobs start
-# within a second), and the first departure was seen under a second before its end.  Its
-# serial reference (half a minute) is made while the tests before it run.
+# looks every 2 s: the study must last well over 17 s past its first blocks.  Over 1.5 s of
+# motion it took 13 s on two workers of an idle machine (their jobs start within a second
+# here), and the first departure was seen under a second before its end.  Its serial
+# reference (20-odd s) is made while the tests before it run.
 STUDY = [
     "sweep=smoke",
     "sweep.samples=90",
     "sweep.chunks.sample=6",
     "sweep.chunks.gap=1",
     "solver=paper_rk4",
-    "solver.T=2.5",
+    "solver.T=2.0",
     "report=false",
 ]
 STUDY_BLOCKS = 279
-# 657 runs of 1.5 s in 117 blocks, for the study that is stopped after its first blocks and
-# resumed: its serial reference, and what the resumed run computes, take seconds
+# 657 runs over 1.5 s of motion, in 117 blocks, for the study stopped after its first blocks
+# and resumed: its serial reference, and what the resumed run computes, take seconds
 SMALL_STUDY = [
     "sweep=smoke",
     "sweep.samples=36",

@@ -371,3 +371,29 @@ def test_a_finished_adaptive_cube_whose_template_mark_is_gone_is_never_removed(a
     assert out.returncode == 2, out.stdout + out.stderr
     assert "holds computed runs, yet its root does not mark its template complete" in out.stderr
     assert _files(adaptive) == before
+
+
+@pytest.mark.parametrize("how", ["bit flipped", "deleted"])
+@pytest.mark.parametrize("name", ["case", "cov_k_h1", "law_k_h1"])
+def test_a_damaged_case_axis_coordinate_is_named_and_written_again(
+    adaptive, adaptive_reference, cli_run, name, how
+):
+    """The case names and each case's laws follow from the recorded configuration: one
+    changed (a flipped bit, which may still decode, or a chunk deleted, read as its fill)
+    is named by the report, and the rerun writes it again, to the undisturbed cube."""
+    chunk = _chunk(adaptive, name)
+    if how == "deleted":
+        chunk.unlink()
+    else:
+        data = bytearray(chunk.read_bytes())
+        data[len(data) // 2] ^= 0x01
+        chunk.write_bytes(bytes(data))
+    report = cli_run("action=report", f"store={adaptive}")
+    _no_traceback(report)
+    assert report.returncode == 2, report.stdout + report.stderr
+    assert f"case-axis coordinates {name} are not as" in report.stderr, report.stderr
+    out = cli_run(*ADAPTIVE, f"store={adaptive}")
+    assert out.returncode == 0, out.stderr
+    assert f"case-axis coordinates not as written: {name}: written again" in out.stdout
+    _same_as_undisturbed(adaptive, adaptive_reference)
+    assert cli_run("action=report", f"store={adaptive}").returncode == 0

@@ -138,12 +138,56 @@ def scan(url: str, root) -> list[Damage]:
     return damage
 
 
+def case_axis(cases, sampled) -> dict[str, np.ndarray]:
+    """The coordinates along the case axis as the configuration gives them: the case names
+    and each sampled field's law (``cov_<field>``, ``law_<field>``)."""
+    out = {"case": np.asarray([n for n, _ in cases], dtype=object)}
+    for key, (values, _) in case_coords(cases, sampled).items():
+        out[key] = np.asarray(values, dtype=object if key.startswith("law_") else np.float64)
+    return out
+
+
+def case_axis_damage(root, expected: dict[str, np.ndarray]) -> list[str]:
+    """The case-axis coordinates of ``root`` not as the configuration gives them: changed,
+    lost (read as their fill) or unreadable.  They follow from the configuration, so they
+    are checked against it rather than against each other."""
+    bad = []
+    for name, want in expected.items():
+        try:
+            have = np.asarray(root[name][:])
+        except Exception:  # noqa: BLE001 - missing or not decodable: named
+            bad.append(name)
+            continue
+        if have.shape != want.shape or not all(
+            str(a) == str(b) if want.dtype == object else float(a) == float(b)
+            for a, b in zip(have, want, strict=True)
+        ):
+            bad.append(name)
+    return bad
+
+
+def recorded_case_axis(url: str, root) -> dict[str, np.ndarray]:
+    """The case axis as the cube's own (sealed) recorded configuration gives it."""
+    from ..config import load_recorded
+
+    attrs = root_attrs(url)
+    sweep = load_recorded(json.loads(attrs["config"])).sweep
+    return case_axis(tuple(sweep.selected_cases().items()), _sampled(root))
+
+
 def check(url: str) -> None:
     """Raise ``StoreError``, naming them, if the adaptive cube at ``url`` has arrays of
-    different lengths or chunks not as written (read-only: for the report)."""
+    different lengths, chunks not as written, or case-axis coordinates not as its recorded
+    configuration gives them (read-only: for the report)."""
     import zarr
 
     root = zarr.open_group(url, mode="r", use_consolidated=False)
+    if bad := case_axis_damage(root, recorded_case_axis(url, root)):
+        raise StoreError(
+            f"`store` {url!r}: its case-axis coordinates {', '.join(bad)} are not as its "
+            "recorded configuration gives them (changed or lost); run the same study again "
+            "(not action=report) to write them again"
+        )
     if dims := torn(root):
         raise StoreError(
             f"`store` {url!r} was stopped while it grew (its arrays have different lengths "
@@ -183,6 +227,7 @@ class AdaptiveCube:
         self.keys: list[Key] = []
         self.index: dict[Key, int] = {}
         self.damage = self._repair()
+        self.rewritten: list[str] = []  # case-axis coordinates written again (open_cube)
         lk, lg, st, lv = (
             np.asarray(self.root[n][:]) for n in ("lattice_k", "lattice_g", "stage", "level")
         )
@@ -233,6 +278,20 @@ class AdaptiveCube:
         self.keys.append((k, g, stage))
         return self.index[(k, g, stage)]
 
+    def rewrite_case_axis(self, expected: dict[str, np.ndarray]) -> None:
+        """Write again the case-axis coordinates not as the configuration gives them
+        (``rewritten`` names them); the configuration is the cube's own (``check_same``)."""
+        import zarr
+
+        self.rewritten = case_axis_damage(self.root, expected)
+        for name in self.rewritten:
+            arr = self.root[name]
+            if arr.shape != expected[name].shape:
+                arr.resize(expected[name].shape)
+            arr[:] = expected[name]
+        if self.rewritten:
+            self.root = zarr.open_group(self.url, mode="r+", use_consolidated=False)
+
     @staticmethod
     def create(url: str, study: Procedure, cfg: Config) -> AdaptiveCube:
         import xarray as xr
@@ -260,6 +319,7 @@ class AdaptiveCube:
             coords[key] = xr.Variable("case", values, attrs)
         codecs = {"compressors": _codecs()}  # each chunk compressed, then checksummed
         enc: dict[str, Any] = {
+            "case": codecs,
             "design": {"chunks": (chunk_d,), **codecs},
             "sample": {"chunks": (chunk_s,), **codecs},
             "round": {"chunks": (CHUNK_ROUNDS,), **codecs},
@@ -479,7 +539,9 @@ def open_cube(url: str, study: Procedure, cfg: Config, overwrite: bool) -> tuple
         else:
             attrs = check_same(url, cfg)
             if attrs.get("template") == "complete":
-                return AdaptiveCube(url, [n for n, _ in study.cases]), "resumed"
+                cube = AdaptiveCube(url, [n for n, _ in study.cases])
+                cube.rewrite_case_axis(case_axis(study.cases, study.sampled))
+                return cube, "resumed"
             if holds_runs(url):  # never made that way: not ours to drop
                 raise StoreError(
                     f"`store` {url!r} holds computed runs, yet its root does not mark its "

@@ -53,6 +53,11 @@ class AdaptiveStudy(Study):
                     )
                 if cube.damage:
                     print(f"{cube.describe_damage()}: computing again")
+                if cube.rewritten:
+                    print(
+                        f"case-axis coordinates not as written: {', '.join(cube.rewritten)}: "
+                        "written again from the configuration"
+                    )
                 print(f"store: {url} ({origin})")
                 screen, select = procedure.stages[0], procedure.stages[-1]
                 print(
