@@ -122,11 +122,16 @@ def seal_of(attrs: dict[str, Any]) -> dict[str, str]:
 
 def write_attrs(group: Any, updates: dict[str, Any]) -> None:
     """Write ``updates`` into the root ``group``'s attributes with their seal, in one write
-    of its metadata."""
+    of its metadata.  The attributes are read from the store, not from ``group``'s copy in
+    memory, and written through a handle of their own: a handle opened before another
+    write would otherwise write its stale copy back beside a seal of the fresh one."""
+    import zarr
+
+    fresh = zarr.open_group(group.store, path=group.path, mode="r+", use_consolidated=False)
     updates = {k: _plain(v) for k, v in updates.items()}
-    merged = {k: v for k, v in dict(group.attrs).items() if k != SEAL}
+    merged = {k: v for k, v in dict(fresh.attrs).items() if k != SEAL}
     merged.update(updates)
-    group.attrs.update({**updates, SEAL: seal_of(merged)})
+    fresh.attrs.update({**updates, SEAL: seal_of(merged)})
 
 
 def check_seal(url: str, attrs: dict[str, Any]) -> None:
