@@ -397,3 +397,24 @@ def test_a_damaged_case_axis_coordinate_is_named_and_written_again(
     assert f"case-axis coordinates not as written: {name}: written again" in out.stdout
     _same_as_undisturbed(adaptive, adaptive_reference)
     assert cli_run("action=report", f"store={adaptive}").returncode == 0
+
+
+def test_attributes_and_their_seal_are_one_write_of_the_root(tmp_path, monkeypatch):
+    """A kill between two writes of the root left an attribute beside the seal of its old
+    value, and the resume refused its own cube: the attributes and their seal are written
+    in one write of the root's zarr.json."""
+    url = tmp_path / "r.zarr"
+    root = zarr.open_group(url, mode="w")
+    store.write_attrs(root, {"format": "x", "events": "{}"})
+    writes = []
+    put = zarr.storage.LocalStore.set
+
+    async def counted(self, key, value):
+        writes.append(key)
+        return await put(self, key, value)
+
+    monkeypatch.setattr(zarr.storage.LocalStore, "set", counted)
+    store.write_attrs(root, {"events": '{"a": 1}', "rounds": 3})
+    assert writes == ["zarr.json"]
+    attrs = store.root_attrs(str(url))  # checked against the seal: passes
+    assert attrs["events"] == '{"a": 1}' and attrs["rounds"] == 3

@@ -131,7 +131,9 @@ def write_attrs(group: Any, updates: dict[str, Any]) -> None:
     updates = {k: _plain(v) for k, v in updates.items()}
     merged = {k: v for k, v in dict(fresh.attrs).items() if k != SEAL}
     merged.update(updates)
-    fresh.attrs.update({**updates, SEAL: seal_of(merged)})
+    # one write of the root's metadata: ``attrs.update`` would write it once per key (a
+    # kill between those writes left an attribute beside the seal of its old value)
+    fresh.update_attributes({**updates, SEAL: seal_of(merged)})
 
 
 def check_seal(url: str, attrs: dict[str, Any]) -> None:
