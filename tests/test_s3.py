@@ -235,7 +235,8 @@ def test_an_adaptive_driver_that_loses_its_lease_stops_at_its_next_write(s3_env,
     assert first.returncode == 2, out + err
     assert "Traceback" not in err
     errors = [ln for ln in err.splitlines() if ln.startswith("error:")]
-    assert len(errors) == 1 and "lost its lease on the store" in errors[0], err
+    # stopped past its lease: its renewals are overdue, whatever the second did since
+    assert len(errors) == 1 and "lease on the store was last renewed" in errors[0], err
 
 
 def test_an_unreachable_endpoint_or_missing_credentials_is_one_error_line(s3_env, bucket):
@@ -270,3 +271,120 @@ def test_an_unreachable_endpoint_or_missing_credentials_is_one_error_line(s3_env
         assert len(lines) == 1 and lines[0].startswith(f"error: `store` {url!r}: "), out.stderr
         assert says in lines[0]
     assert not _fs(s3_env).ls(bucket)
+
+
+@pytest.fixture
+def short_lease(here, monkeypatch):
+    """This process's leases shortened to 3 s (renewed every 0.5 s, overdue past 2 s)."""
+    from pipeline.store import lock
+
+    monkeypatch.setattr(lock, "LEASE_SECONDS", 3.0)
+    monkeypatch.setattr(lock, "RENEW_SECONDS", 0.5)
+    monkeypatch.setattr(lock, "OVERDUE_SECONDS", 2.0)
+    return lock
+
+
+def _holder_token(env, bucket: str, name: str) -> str:
+    return json.loads(_fs(env).cat_file(f"{bucket}/{name}.lock"))["token"]
+
+
+def test_a_renewal_stalled_after_its_write_never_takes_another_runs_lease_back(
+    s3_env, bucket, short_lease, monkeypatch
+):
+    """Run A's renewal stalls between its PUT and what follows it, past its lease; run B
+    takes the stale lease over.  A goes on the ETag its own PUT answered, so its next
+    renewal is refused and A has lost the store; B's lease is untouched (an ETag read
+    after the stall was B's, and A took the lease back and wrote on beside B)."""
+    import threading
+
+    import fsspec.asyn
+
+    lock = short_lease
+    url = f"s3://{bucket}/a.zarr"
+    stalled, resumed = threading.Event(), threading.Event()
+    sync = fsspec.asyn.sync
+
+    def stalling(loop, func, *args, **kwargs):
+        answer = sync(loop, func, *args, **kwargs)
+        if threading.current_thread().name == "store-lease" and not stalled.is_set():
+            stalled.set()
+            resumed.wait(30)  # A's renewal is stopped here, its PUT done
+        return answer
+
+    monkeypatch.setattr(fsspec.asyn, "sync", stalling)
+    with lock.lease(url):
+        a = _holder_token(s3_env, bucket, "a.zarr")
+        assert stalled.wait(10)
+        time.sleep(lock.LEASE_SECONDS + 0.5)  # A's lease is stale now
+        with pytest.raises(lock.LeaseLost, match="past 2 s of its 3 s"):
+            lock.check_lease(url)  # overdue: A stops writing before B can take over
+        b_taken, b_done = threading.Event(), threading.Event()
+
+        def run_b():
+            with lock.lease(url):
+                b_taken.set()
+                b_done.wait(30)
+
+        b = threading.Thread(target=run_b, name="run-b")
+        b.start()
+        assert b_taken.wait(20)
+        b_token = _holder_token(s3_env, bucket, "a.zarr")
+        assert b_token != a
+        resumed.set()  # A's renewals go on, on the ETag of A's own PUT
+        time.sleep(4 * lock.RENEW_SECONDS)
+        assert _holder_token(s3_env, bucket, "a.zarr") == b_token  # never taken back
+        b_done.set()
+        b.join(30)
+    with pytest.raises(FileNotFoundError):  # B released it; A removed nothing of B's
+        _fs(s3_env).cat_file(f"{bucket}/a.zarr.lock")
+
+
+HOLDER = """
+import sys, time, fsspec
+from pipeline.store import lock
+url, marks = sys.argv[1], sys.argv[2]
+fs = fsspec.core.url_to_fs(url)[0]
+with lock.lease(url):
+    print("held", flush=True)
+    for i in range(100000):
+        lock.check_lease(url)  # as a driver does before each write
+        fs.pipe_file(f"{marks}/{i:06d}", b"x")
+        time.sleep(0.05)
+"""
+
+
+def test_a_process_stopped_past_its_lease_writes_nothing_once_resumed(s3_env, bucket, short_lease):
+    """A process holding the lease and writing is stopped (SIGSTOP) past its lease; this
+    process takes the stale lease over.  Resumed, the first stops at its next write
+    (its renewals are overdue) with LeaseLost: at most the write it was stopped in lands
+    beside the new holder's."""
+    import signal
+
+    lock = short_lease
+    url = f"s3://{bucket}/s.zarr"
+    marks = f"{bucket}/marks"
+    fs = _fs(s3_env)
+    env = {**s3_env, "VIBRO_RDO_LEASE_SECONDS": "3"}
+    first = subprocess.Popen(
+        [sys.executable, "-c", HOLDER, url, f"s3://{marks}"],
+        env=env,
+        text=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    try:
+        assert first.stdout.readline().strip() == "held"
+        time.sleep(0.5)
+        first.send_signal(signal.SIGSTOP)
+        time.sleep(lock.LEASE_SECONDS + 0.5)  # stale
+        with lock.lease(url):
+            before = len(fs.ls(marks, refresh=True))
+            first.send_signal(signal.SIGCONT)
+            _, err = first.communicate(timeout=60)
+            after = len(fs.ls(marks, refresh=True))
+    finally:
+        first.send_signal(signal.SIGCONT)
+        first.kill()
+        first.wait(timeout=30)
+    assert "LeaseLost" in err and "was last renewed" in err, err
+    assert before > 0 and after - before <= 1, (before, after)

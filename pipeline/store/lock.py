@@ -79,9 +79,28 @@ LEASE_SECONDS = float(os.environ.get("VIBRO_RDO_LEASE_SECONDS", "60"))
 
 
 RENEW_SECONDS = min(10.0, LEASE_SECONDS / 6)
+# A run whose last renewal began longer ago than this stops writing: the lease it holds
+# (stale LEASE_SECONDS after that renewal reached the object store) has a third of its
+# length left, for the write in flight
+OVERDUE_SECONDS = LEASE_SECONDS * 2 / 3
 
 
-_LEASES: dict[str, threading.Event] = {}  # url -> set once this process's lease is lost
+class _Held:
+    """This process's lease on a store: lost once another run holds it, and renewed at
+    (by the monotonic clock, which runs on while the process is stopped) the start of the
+    last renewal the object store accepted."""
+
+    def __init__(self) -> None:
+        self.lost = threading.Event()
+        self.renewed = time.monotonic()
+
+    def overdue(self) -> float:
+        """Seconds since the last renewal began, if that is past OVERDUE_SECONDS; else 0."""
+        since = time.monotonic() - self.renewed
+        return since if since > OVERDUE_SECONDS else 0.0
+
+
+_LEASES: dict[str, _Held] = {}  # url -> this process's lease on it
 
 
 class LeaseLost(StoreError):
@@ -96,8 +115,13 @@ def lease(url: str) -> Iterator[None]:
     unchanged since it was read (``If-Match`` on its ETag), so of two runs at once exactly
     one holds it.  A lease not renewed for ``LEASE_SECONDS`` (by the object store's own
     time stamp) is a killed run's and is taken over.  A run whose renewal finds another
-    holder, or that could not renew for ``LEASE_SECONDS - RENEW_SECONDS``, has lost it:
-    its next record of finished blocks raises ``LeaseLost`` and the run stops."""
+    holder, or whose last renewal began more than ``OVERDUE_SECONDS`` ago (renewals that
+    fail, or a process stopped past its lease), has lost it: its next write raises
+    ``LeaseLost`` and the run stops while its lease has a third of its length left.  The
+    ETag a renewal goes on is the one its own PUT answered, never one read afterwards
+    (that could be another run's, taken over in between)."""
+    import fsspec.asyn
+
     fs, path = _fs(url)
     file = f"{path.rstrip('/')}.lock"
     token = uuid.uuid4().hex
@@ -116,9 +140,14 @@ def lease(url: str) -> Iterator[None]:
         return held, info
 
     def put(**match: Any) -> str | None:
-        fs.pipe_file(file, body, **match)
+        if not conditional:
+            fs.pipe_file(file, body, **match)
+            return None
+        # s3fs's own PUT (its synchronous pipe_file creates by looking first, and answers
+        # nothing): one conditional request, whose answer gives the ETag
+        answer = fsspec.asyn.sync(fs.loop, fs._pipe_file, file, body, **match)
         fs.invalidate_cache()
-        return fs.info(file).get("ETag") if conditional else None
+        return answer["ETag"]
 
     def refuse(held: dict[str, Any], age: float) -> None:
         raise StoreError(
@@ -127,6 +156,7 @@ def lease(url: str) -> Iterator[None]:
             f"choose another store (a lease not renewed for {LEASE_SECONDS:.0f} s is free)"
         )
 
+    began = time.monotonic()
     try:
         etag = _acquire(fs, file, read, put, refuse, conditional)
     except OSError as exc:  # no such bucket, no permission, no endpoint
@@ -135,16 +165,18 @@ def lease(url: str) -> Iterator[None]:
             f"written ({type(exc).__name__}: {exc}); check the bucket and the "
             "AWS_* environment variables"
         ) from None
-    lost = _LEASES[url] = threading.Event()
+    held = _LEASES[url] = _Held()
+    held.renewed = began
+    lost = held.lost
     stop = threading.Event()
 
     def renew() -> None:
         nonlocal etag
-        last = time.monotonic()
         while not stop.wait(RENEW_SECONDS):
+            began = time.monotonic()
             try:
                 etag = put(IfMatch=etag) if conditional else put()
-                last = time.monotonic()
+                held.renewed = began
             except FileExistsError:
                 lost.set()  # another run holds it now
                 return
@@ -152,9 +184,9 @@ def lease(url: str) -> Iterator[None]:
                 if conditional and _precondition_failed(sys.exc_info()[1]):
                     lost.set()
                     return
-                if time.monotonic() - last > LEASE_SECONDS - RENEW_SECONDS:
-                    lost.set()
-                    return
+            if held.overdue():
+                lost.set()
+                return
 
     thread = threading.Thread(target=renew, name="store-lease", daemon=True)
     thread.start()
@@ -211,8 +243,19 @@ def _acquire(fs, file: str, read, put, refuse, conditional: bool) -> str | None:
 
 def check_lease(url: str) -> None:
     """Raise ``LeaseLost`` if this process held a lease on ``url`` and has lost it."""
-    lost = _LEASES.get(url)
-    if lost is not None and lost.is_set():
+    held = _LEASES.get(url)
+    if held is None:
+        return
+    if late := held.overdue():
+        held.lost.set()
+        raise LeaseLost(
+            f"`store` {url!r}: this run's lease on the store was last renewed {late:.0f} s "
+            f"ago, past {OVERDUE_SECONDS:.0f} s of its {LEASE_SECONDS:.0f} s (the process "
+            "was stopped, or the object store did not answer), so it stopped writing, "
+            "keeping what it recorded; another run may hold the store by now: run the same "
+            "command again once none does"
+        )
+    if held.lost.is_set():
         raise LeaseLost(
             f"`store` {url!r}: this run lost its lease on the store (another run took it "
             "over, or it could not be renewed); it stopped, keeping what it recorded: run "
