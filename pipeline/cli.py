@@ -4,6 +4,7 @@ run its job or its report.  Exit codes are mapped from exceptions in one place
 
 from __future__ import annotations
 
+import contextlib
 import sys
 from typing import Any
 
@@ -81,29 +82,38 @@ def print_job_script(cfg: Config) -> int:
     return 0
 
 
+@contextlib.contextmanager
 def finished_cube(cfg: Config, what: str):
     """The cube at ``store`` and the study that made it (whatever the command's sweep),
-    once its chunks are found as written; ``what``: what would be done with it."""
+    once its chunks are found as written, held for the read: no study writes it meanwhile,
+    and one writing it now is told in one line (``store.exclusive``'s reader); ``what``:
+    what would be done with it."""
     url = store.normalize(cfg.store_path())
     if not store.exists(url):
         raise ConfigError(f"`store` {url!r} does not exist; run the sweep first")
-    if not str(store.root_attrs(url).get("format", "")).startswith(store.FAMILY):
-        raise store.StoreError(
-            f"`store` {url!r} is not a cube made by this pipeline; there is nothing to {what}"
-        )
-    study = study_of_cube(url)
-    study.check(url)
-    return url, study
+    with store.exclusive(url, reader=True):
+        if not str(store.root_attrs(url).get("format", "")).startswith(store.FAMILY):
+            raise store.StoreError(
+                f"`store` {url!r} is not a cube made by this pipeline; there is nothing to {what}"
+            )
+        study = study_of_cube(url)
+        study.check(url)
+        yield url, study
 
 
 def export_only(cfg: Config) -> int:
     """``action=export``: the cube at ``store`` as a table, one row per run computed
     (pipeline/export.py), at ``export_path`` or beside the store."""
+
+    with finished_cube(cfg, "export") as (url, study):
+        return _export(cfg, url, study)
+
+
+def _export(cfg: Config, url: str, study) -> int:
     from pathlib import Path
 
     from . import export
 
-    url, study = finished_cube(cfg, "export")
     path = cfg.export_path or export.default_path(url, cfg.format)
     if "://" in str(path):
         raise ConfigError(
@@ -136,9 +146,9 @@ def export_only(cfg: Config) -> int:
 def report_only(cfg: Config) -> int:
     """``action=report``: the report of the cube at ``store``, by the study that made it
     (whatever the command's sweep), once its chunks are found as written."""
-    url, study = finished_cube(cfg, "report")
-    check_report_dir(url, cfg)
-    with study.reading(url):
-        study.summarise(url)
-        print(f"report: {write_report(study, url, cfg)}")
+    with finished_cube(cfg, "report") as (url, study):
+        check_report_dir(url, cfg)
+        with study.reading(url):
+            study.summarise(url)
+            print(f"report: {write_report(study, url, cfg)}")
     return 0

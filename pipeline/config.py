@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import os
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -158,10 +159,19 @@ def slurm_seconds(text: str) -> int | None:
     return (((days or 0) * 24 + h) * 60 + mi) * 60 + s
 
 
-def _count(key: str, value: Any, minimum: int = 1) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        _fail(key, value, f"an integer >= {minimum}")
+INT64_MAX = 2**63 - 1  # every count is stored, or reaches the kernels, as an int64
+
+
+def _count(key: str, value: Any, minimum: int = 1, maximum: int = INT64_MAX) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not minimum <= value <= maximum:
+        most = "2**63 - 1" if maximum == INT64_MAX else str(maximum)
+        _fail(key, value, f"an integer >= {minimum} and <= {most}")
     return value
+
+
+# A local cluster's workers are processes of this machine: more than this many per core
+# only share the cores (and each takes its memory)
+WORKERS_PER_CORE = 8
 
 
 # --- the schema ------------------------------------------------------------------------------
@@ -1009,6 +1019,14 @@ class ClusterConf(_ReadOnly):
             _fail("cluster.kind", self.kind, f"one of {', '.join(CLUSTER_KINDS)}")
         if self.n_workers is not None:
             _count("cluster.n_workers", self.n_workers)
+            cores = os.cpu_count() or 1
+            if self.kind == "local" and self.n_workers > WORKERS_PER_CORE * cores:
+                _fail(
+                    "cluster.n_workers",
+                    self.n_workers,
+                    f"at most {WORKERS_PER_CORE * cores} for a local cluster "
+                    f"({WORKERS_PER_CORE} worker processes per core of this machine's {cores})",
+                )
         if self.kind == "address" and not self.address:
             _fail("cluster.address", self.address, "tcp://HOST:PORT of a running dask scheduler")
         if self.address is not None and not _ADDRESS.fullmatch(str(self.address)):

@@ -448,11 +448,14 @@ def resolve_options(
         if name in opts:
             v = opts[name]
             # integral floats are accepted: YAML and Hydra write 1e6 for a million
-            if not (_is_real(v) and math.isfinite(v) and float(v).is_integer() and v > 0):
-                raise ValueError(f"`{name}` must be an integer > 0; got {v!r}")
+            if not (_is_real(v) and 0 < v <= INT64_MAX and float(v).is_integer()):
+                raise ValueError(f"`{name}` must be an integer > 0 and <= 2**63 - 1; got {v!r}")
             opts[name] = int(v)
     _METHODS[method].check(opts)
     return t_end, opts
+
+
+INT64_MAX = 2**63 - 1  # the kernels' integers are int64
 
 
 def _is_real(x: Any) -> bool:
@@ -571,8 +574,11 @@ def parameter_rows(
     arrays = {}
     for k, v in columns.items():
         try:
-            arrays[k] = np.asarray(v, dtype=np.float64)
-        except (TypeError, ValueError):
+            given = np.asarray(v)
+            if given.dtype.kind not in "iuf":  # booleans, strings, objects: as Parameters
+                raise TypeError
+            arrays[k] = given.astype(np.float64)
+        except (TypeError, ValueError, OverflowError):
             raise ValueError(f"column `{k}` must hold real numbers; got {v!r}") from None
     for k, v in arrays.items():
         if v.ndim > 1:

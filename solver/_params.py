@@ -122,7 +122,10 @@ def check_value(name: str, value: object, *, positive: bool | None = None) -> No
     where = f" {unit}" if unit and unit != "1" else ""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ValueError(f"`{name}` must be a real number, {rule}{where}; got {value!r}")
-    x = float(value)
+    try:
+        x = float(value)
+    except OverflowError:  # an integer beyond a float's range
+        x = math.inf
     if not math.isfinite(x) or (x <= 0.0 if positive else x < 0.0):
         raise ValueError(f"`{name}` must be {rule}{where}; got {value!r}")
 

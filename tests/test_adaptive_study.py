@@ -657,3 +657,15 @@ def test_an_rqmc_study_stopped_at_its_writes_and_damaged_resumes_to_the_same_ans
     assert cli.run(cfg) == 0
     assert _optimum(url) == ref_optimum
     assert_same_cube(ref, xr.open_zarr(url).load())
+
+
+def test_two_names_of_one_store_take_one_lock(tmp_path):
+    """A store and a symlink to it are one store: a run on either holds both."""
+    from pipeline import store as cubes
+
+    (tmp_path / "a.zarr").mkdir()
+    (tmp_path / "b.zarr").symlink_to(tmp_path / "a.zarr")
+    with cubes.exclusive(str(tmp_path / "a.zarr")):
+        with pytest.raises(cubes.StoreError, match="is in use by another run"):
+            with cubes.exclusive(str(tmp_path / "b.zarr")):
+                pass

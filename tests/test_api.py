@@ -46,6 +46,8 @@ def test_bad_duration(T):
         ("event", {"max_steps": 0}, "max_steps"),
         ("event", {"max_steps": 2.5}, "max_steps"),
         ("event", {"max_switches": True}, "max_switches"),
+        ("event", {"max_switches": 2**64}, "max_switches"),  # beyond the kernels' int64
+        ("event", {"max_steps": math.inf}, "max_steps"),
         ("event", {"max_step": -1.0}, "max_step"),
         ("paper_rk4", {"dt_free": -1e-4}, "dt_free"),
         ("paper_rk4", {"dt_impact": math.nan}, "dt_impact"),
@@ -176,3 +178,10 @@ def test_parameters_refuse_non_numbers(bad):
 def test_a_non_numeric_column_is_named():
     with pytest.raises(ValueError, match="column `gap` must hold real numbers"):
         solver.parameter_rows({"gap": ["a"]})
+
+
+def test_absurd_parameters_are_value_errors_as_documented():
+    with pytest.raises(ValueError, match="`k_i` must be finite and > 0"):
+        solver.Parameters(k_i=10**400)  # beyond a float
+    with pytest.raises(ValueError, match="column `gap` must hold real numbers"):
+        solver.simulate_batch({"gap": [True, False]})  # as Parameters refuses booleans

@@ -149,7 +149,12 @@ def test_unknown_sweep_fails_listing_the_options():
     [
         ("sweep.gap=[0.01,-0.002]", r"`sweep.gap\[1\]` must be finite and >= 0 m; got -0.002"),
         ("sweep.stiffness_ratio=[0.0]", r"`sweep.stiffness_ratio\[0\]` must be finite and > 0"),
-        ("sweep.samples=0", r"`sweep.samples` must be an integer >= 1; got 0"),
+        ("sweep.samples=0", r"`sweep.samples` must be an integer >= 1 and <= 2\*\*63 - 1; got 0"),
+        ("sweep.samples=9223372036854775808", r"`sweep.samples` must be an integer >= 1 and <="),
+        ("solver.max_steps=9223372036854775808", r"solver: `max_steps` must be an integer > 0 and"),
+        ("solver.max_switches=0", r"solver: `max_switches` must be an integer > 0 and"),
+        ("cluster.n_workers=99999999999999999999", r"`cluster.n_workers` must be an integer >= 1"),
+        ("cluster.n_workers=1000000", r"`cluster.n_workers` must be at most [0-9]+ for a local"),
         ("sweep.select=[ki_ci,typo]", r"`sweep.select` must be a case of sweep.cases"),
         ("sweep.c_elec=-1", r"`sweep.c_elec` must be finite and > 0 W"),
         ("sweep.chunks.sample=0", r"`sweep.chunks.sample` must be an integer >= 1"),

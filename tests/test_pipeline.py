@@ -255,7 +255,7 @@ def test_overwrite_starts_anew(tmp_path):
 def test_a_bad_config_never_creates_a_store(tmp_path):
     url = tmp_path / "never.zarr"
     out = run_pipeline(*QUICK, "cluster=serial", f"store={url}", "sweep.samples=0")
-    assert out.returncode == 2 and "`sweep.samples` must be an integer >= 1" in out.stderr
+    assert out.returncode == 2 and "`sweep.samples` must be an integer >= 1 and" in out.stderr
     assert not url.exists()
 
 

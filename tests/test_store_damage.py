@@ -418,3 +418,66 @@ def test_attributes_and_their_seal_are_one_write_of_the_root(tmp_path, monkeypat
     assert writes == ["zarr.json"]
     attrs = store.root_attrs(str(url))  # checked against the seal: passes
     assert attrs["events"] == '{"a": 1}' and attrs["rounds"] == 3
+
+
+def _rename_dimension(file: Path) -> None:
+    meta = json.loads(file.read_text())
+    meta["dimension_names"] = [d.replace("sample", "samples") for d in meta["dimension_names"]]
+    file.write_text(json.dumps(meta))
+
+
+ARRAY_METADATA = {
+    "truncated": lambda f: f.write_bytes(f.read_bytes()[:100]),
+    "removed": Path.unlink,
+    "a dimension renamed": _rename_dimension,
+    "a unit changed": lambda f: f.write_text(f.read_text().replace('"units": "W"', '"units": "V"')),
+}
+
+
+@pytest.mark.parametrize(
+    "kind, name, how",
+    [
+        ("adaptive", "pi_imp", "truncated"),
+        ("adaptive", "status", "removed"),
+        ("adaptive", "pi_imp", "a dimension renamed"),
+        ("grid", "pi_imp", "a unit changed"),
+    ],
+)
+def test_damaged_array_metadata_is_one_error_line_and_nothing_is_removed(
+    request, cli_run, kind, name, how
+):
+    """An array's zarr.json truncated, removed or edited (taken, before, for a kill while the
+    arrays grew, and grown to phantom designs): the report, the export and the rerun each
+    refuse in one `error:` line naming the file, and no file of the store changes."""
+    url = request.getfixturevalue(kind)
+    file = url / name / "zarr.json"
+    ARRAY_METADATA[how](file)
+    before = {p: p.read_bytes() for p in _files(url)}
+    study = ADAPTIVE if kind == "adaptive" else GRID
+    for args in (["action=report"], ["action=export"], study):
+        out = cli_run(*args, f"store={url}")
+        _no_traceback(out)
+        errors = [ln for ln in out.stderr.splitlines() if ln.startswith("error:")]
+        assert out.returncode == 2 and len(errors) == 1, out.stderr + out.stdout
+        assert "metadata of its arrays is not as it was made" in errors[0], errors
+        assert f"{file} (" in errors[0], errors
+    assert {p: p.read_bytes() for p in _files(url)} == before
+
+
+def test_a_report_or_export_of_a_store_a_study_writes_is_one_line(adaptive, cli_run):
+    """A report read the arrays while a driver grew them (a traceback: conflicting sizes),
+    and could rewrite a grid cube's completion record beside it: a reader holds the
+    store's lock, and a store a study holds is told in one line."""
+    import os
+
+    with store.exclusive(str(adaptive)):  # as a running study holds it
+        for action in ("action=report", "action=export"):
+            out = cli_run(action, f"store={adaptive}")
+            _no_traceback(out)
+            errors = [ln for ln in out.stderr.splitlines() if ln.startswith("error:")]
+            assert out.returncode == 2 and len(errors) == 1, out.stderr + out.stdout
+            assert f"is being written by a running study (pid {os.getpid()} on" in errors[0]
+    with store.exclusive(str(adaptive), reader=True):  # and a study waits for a report
+        out = cli_run(*ADAPTIVE, f"store={adaptive}")
+        assert out.returncode == 2 and "is in use by another run" in out.stderr, out.stderr
+    assert cli_run("action=report", f"store={adaptive}").returncode == 0

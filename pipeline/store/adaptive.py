@@ -22,7 +22,7 @@ import numpy as np
 
 from ..config import Config
 from ..selection import IN_PLAY, PENDING
-from .base import StoreError, _fs, exists, root_attrs, write_attrs
+from .base import LAYOUT, StoreError, _fs, exists, layout_of, root_attrs, write_attrs
 from .grid import Damage, _chunk_sizes, files, remove, why_unreadable
 from .lifecycle import check_same, half_made, remove_cube
 from .lock import check_lease
@@ -359,7 +359,10 @@ class AdaptiveCube:
         ds.to_zarr(url, mode="w", consolidated=False, zarr_format=3, encoding=enc)
         import zarr
 
-        write_attrs(zarr.open_group(url, mode="r+"), {"template": "complete"})  # written last
+        # written last: the template is whole, and its arrays' metadata as made
+        write_attrs(
+            zarr.open_group(url, mode="r+"), {LAYOUT: layout_of(url), "template": "complete"}
+        )
         return AdaptiveCube(url, names)
 
     # -- growing the arrays

@@ -165,6 +165,92 @@ def check_seal(url: str, attrs: dict[str, Any]) -> None:
         )
 
 
+# The arrays' metadata sealed too: at the template's completion the root records a digest
+# of each array's zarr.json (``layout``), its lengths along the axes that grow left out, so
+# that a metadata file damaged, removed or edited afterwards (a dimension renamed, a codec,
+# a fill value, a unit changed) is named before anything is read through it.
+LAYOUT = "layout"
+GROWING = ("design", "sample", "round")  # the axes along which an adaptive cube grows
+LAYOUT_SINCE = {"adaptive": 7}  # the first format version of each kind with it (others: 6)
+
+
+def _static(meta: dict[str, Any]) -> dict[str, Any]:
+    """An array's metadata as it stays once made: its lengths along GROWING axes left out."""
+    dims = meta.get("dimension_names") or [None] * len(meta.get("shape", []))
+    shape = [None if d in GROWING else n for d, n in zip(dims, meta.get("shape", []), strict=False)]
+    return {**meta, "shape": shape}
+
+
+def _meta_digest(meta: dict[str, Any]) -> str:
+    return hashlib.sha256(json.dumps(_static(meta), sort_keys=True).encode()).hexdigest()[:16]
+
+
+def layout_of(url: str) -> dict[str, str]:
+    """The digest of every array's metadata (by its path in the store), read through zarr
+    once the template is written: what the root's ``layout`` records."""
+    import zarr
+
+    root = zarr.open_group(url, mode="r", use_consolidated=False)
+    fs, path = _fs(url)
+    names = sorted(name for name, _ in root.arrays()) + sorted(
+        f"{g}/{a}" for g, group in root.groups() for a, _ in group.arrays()
+    )
+    files = [f"{path.rstrip('/')}/{n}/zarr.json" for n in names]
+    return {n: _meta_digest(json.loads(b)) for n, b in zip(names, _cat(fs, files), strict=True)}
+
+
+def _cat(fs, files: list[str]) -> list[bytes | BaseException]:
+    """The files' contents in one batch of requests; an exception where one is missing."""
+    got = fs.cat(files, on_error="return")
+    return [got.get(f, FileNotFoundError(f)) for f in files]
+
+
+def _layout_format(fmt: str) -> bool:
+    head, _, kind = fmt.partition(": ")
+    version = head.rsplit(" v", 1)[-1]
+    if not head.startswith(FAMILY) or not version.isdigit():
+        return False
+    return int(version) >= LAYOUT_SINCE.get(kind.strip(), 6)
+
+
+def check_layout(url: str, attrs: dict[str, Any]) -> None:
+    """``StoreError`` naming the first arrays whose metadata file is missing, unreadable or
+    not as the root's (sealed) ``layout`` records it; a root not yet marked whole, or of an
+    earlier format, passes."""
+    recorded = attrs.get(LAYOUT)
+    if recorded is None:
+        if _layout_format(str(attrs.get("format", ""))) and any(k in attrs for k in WHOLE):
+            raise StoreError(
+                f"`store` {url!r}: its root marks the cube whole but records no `{LAYOUT}` "
+                "of its arrays' metadata; restore the store's root zarr.json from a copy, "
+                "or compute the cube anew (overwrite=true)"
+            )
+        return
+    fs, path = _fs(url)
+    names = sorted(recorded)
+    files = [f"{path.rstrip('/')}/{n}/zarr.json" for n in names]
+    fs.invalidate_cache()
+    bad = []
+    for name, file, got in zip(names, files, _cat(fs, files), strict=True):
+        if isinstance(got, BaseException):
+            why = "missing" if isinstance(got, FileNotFoundError) else type(got).__name__
+        else:
+            try:
+                meta = json.loads(got)
+                why = None if _meta_digest(meta) == recorded[name] else "changed"
+            except (ValueError, TypeError, AttributeError) as exc:
+                why = f"unreadable: {type(exc).__name__}"
+        if why is not None:
+            bad.append(f"{file} ({why})")
+    if bad:
+        shown = ", ".join(bad[:4]) + (f" and {len(bad) - 4} more" if len(bad) > 4 else "")
+        raise StoreError(
+            f"`store` {url!r}: the metadata of its arrays is not as it was made: {shown}; "
+            "nothing is read through it and nothing is removed: restore the files from a "
+            "copy, or compute the cube anew (overwrite=true)"
+        )
+
+
 def root_attrs(url: str) -> dict[str, Any]:
     """The root attributes, read from the store itself and checked against their seal
     (``check_seal``); empty where there is no Zarr root (a plain directory, a file).  A

@@ -33,7 +33,16 @@ import numpy as np
 
 from ..config import Config
 from ..plan import Block, Plan
-from .base import StoreError, StoreReplaced, StoreWriteError, _fs, root_attrs, write_attrs
+from .base import (
+    LAYOUT,
+    StoreError,
+    StoreReplaced,
+    StoreWriteError,
+    _fs,
+    layout_of,
+    root_attrs,
+    write_attrs,
+)
 from .lock import check_lease
 from .schema import (
     COORD_ATTRS,
@@ -155,7 +164,8 @@ def create(url: str, plan: Plan, cfg: Config) -> Target:
     sizes.attrs.update(
         {"long_name": "stored bytes of block i's chunk of each variable", "variables": names}
     )
-    write_attrs(root, {"complete": True})  # last: the template and its record are whole
+    # last: the template and its record are whole, and their metadata as made
+    write_attrs(root, {LAYOUT: layout_of(url), "complete": True})
     return Target(url, str(ds.attrs["store_id"]))
 
 

@@ -15,7 +15,7 @@ import numpy as np
 from ..config import Config
 from ..plan import Plan
 from ..provenance import canonical, config_hash, differing_keys, result_config
-from .base import FAMILY, StoreError, _fs, exists, is_cube, root_attrs
+from .base import FAMILY, StoreError, _fs, check_layout, exists, is_cube, root_attrs
 from .grid import (
     Opened,
     Target,
@@ -49,6 +49,7 @@ def check_same(url: str, cfg: Config) -> dict[str, Any]:
             f"this study writes {want!r}), so it is not resumed; set overwrite=true to "
             "compute it anew, or choose another store"
         )
+    check_layout(url, attrs)
     if attrs.get("config_hash") != config_hash(cfg):
         stored = json.loads(attrs["result_config"])
         now = json.loads(canonical(result_config(cfg)))

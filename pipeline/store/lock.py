@@ -18,20 +18,39 @@ from typing import Any
 from .base import StoreError, _fs
 
 
+def _busy(url: str, holder: str, reader: bool, since: str = "") -> StoreError:
+    if reader:
+        return StoreError(
+            f"`store` {url!r} is being written by a running study ({holder}{since}); report "
+            "or export it once that has finished"
+        )
+    return StoreError(
+        f"`store` {url!r} is in use by another run ({holder}{since}); wait for it to "
+        "finish, or choose another store"
+    )
+
+
 @contextlib.contextmanager
-def exclusive(url: str) -> Iterator[None]:
+def exclusive(url: str, *, reader: bool = False) -> Iterator[None]:
     """Hold the store for one run: a second run on the same local store is refused with
     ``StoreError`` naming the holder.  The operating system's file lock (flock) on a file
     beside the store is released when its process ends, however it ends, so a killed run
     never leaves the store locked.  A store at a URL (S3) is held by a lease beside it
-    (``lease``)."""
+    (``lease``).  A ``reader`` (a report, an export) holds a local store the same way, so
+    that no study writes it meanwhile; at a URL it takes no lease (it may have no right to
+    write there) and is refused while a run's lease is fresh."""
     if "://" in url:
+        if reader:
+            _refuse_if_leased(url)
+            yield
+            return
         with lease(url):
             yield
         return
     import fcntl
 
-    path = Path(url)
+    # the store's real path: two names of one store (a symlink) take one lock
+    path = Path(os.path.realpath(url))
     for above in path.parents:  # the nearest that exists must be a directory
         if above.exists():
             if not above.is_dir():
@@ -56,10 +75,7 @@ def exclusive(url: str) -> Iterator[None]:
         except BlockingIOError:
             fh.seek(0)
             holder = fh.read().strip() or "another process"
-            raise StoreError(
-                f"`store` {url!r} is in use by another run ({holder}); wait for it to "
-                "finish, or choose another store"
-            ) from None
+            raise _busy(url, holder, reader) from None
         fh.seek(0)
         fh.truncate()
         fh.write(_holder())
@@ -122,8 +138,7 @@ def lease(url: str) -> Iterator[None]:
     (that could be another run's, taken over in between)."""
     import fsspec.asyn
 
-    fs, path = _fs(url)
-    file = f"{path.rstrip('/')}.lock"
+    fs, file = _lease_file(url)
     token = uuid.uuid4().hex
     body = json.dumps({"holder": _holder(), "token": token}).encode()
     conditional = "s3" in (fs.protocol if isinstance(fs.protocol, tuple) else (fs.protocol,))
@@ -201,14 +216,47 @@ def lease(url: str) -> Iterator[None]:
                 fs.rm_file(file)
 
 
+def _lease_file(url: str) -> tuple[Any, str]:
+    """The filesystem and the lease object of the store at ``url``: one per store, however
+    its URL is spelled (doubled or trailing slashes)."""
+    fs, path = _fs(url)
+    lead = "/" if path.startswith("/") else ""
+    return fs, lead + "/".join(p for p in path.split("/") if p) + ".lock"
+
+
+def _age(info: dict[str, Any]) -> float:
+    """Seconds since the object store last wrote the object ``info`` describes."""
+    import datetime
+
+    stamp = info.get("LastModified") or info.get("mtime") or info.get("created")
+    if isinstance(stamp, datetime.datetime):
+        stamp = stamp.timestamp()
+    return time.time() - float(stamp) if stamp is not None else float("inf")
+
+
+def _refuse_if_leased(url: str) -> None:
+    """``StoreError`` if a run holds the store at ``url`` by a lease renewed within
+    ``LEASE_SECONDS`` (read only: nothing is written)."""
+    fs, file = _lease_file(url)
+    fs.invalidate_cache()
+    try:
+        info = fs.info(file)
+        holder = json.loads(fs.cat_file(file)).get("holder", "unknown")
+    except FileNotFoundError:
+        return
+    except ValueError:
+        holder = "unknown"
+    age = _age(info)
+    if age < LEASE_SECONDS:
+        raise _busy(url, holder, True, f"; its lease was renewed {age:.0f} s ago")
+
+
 def _precondition_failed(exc: BaseException | None) -> bool:
     return exc is not None and "pre-condition" in str(exc).lower()
 
 
 def _acquire(fs, file: str, read, put, refuse, conditional: bool) -> str | None:
     """Take the lease: create it if absent, take it over if stale; return its ETag."""
-    import datetime
-
     if conditional:
         try:
             return put(mode="create")
@@ -224,10 +272,7 @@ def _acquire(fs, file: str, read, put, refuse, conditional: bool) -> str | None:
         else:
             return put()
     held, info = found
-    stamp = info.get("LastModified") or info.get("mtime") or info.get("created")
-    if isinstance(stamp, datetime.datetime):
-        stamp = stamp.timestamp()
-    age = time.time() - float(stamp) if stamp is not None else float("inf")
+    age = _age(info)
     if age < LEASE_SECONDS:
         refuse(held, age)
     if not conditional:

@@ -13,16 +13,17 @@ import solver
 
 from .. import provenance as prov
 from ..config import Config
-from .base import FAMILY, StoreError, root_attrs
+from .base import FAMILY, StoreError, check_layout, root_attrs
 
 # v4: each case's laws as cov_<field> and law_<field> (v3: the kind in the format, every
 # chunk checksummed)
-# v5: the root attributes sealed (store.base.check_seal)
-VERSION = "v5"
+# v5: the root attributes sealed (store.base.check_seal); v6: the arrays' metadata sealed
+# (the root's ``layout``, store.base.check_layout)
+VERSION = "v6"
 # adaptive v5: two stages, the design entries' ``stage``, each round's stage and certifiable
-# gap (``round_stage``, ``round_within``)
-# gap (``round_stage``, ``round_within``); v6: the root attributes sealed
-VERSIONS = {"adaptive": "v6"}
+# gap (``round_stage``, ``round_within``); v6: the root attributes sealed; v7: the arrays'
+# metadata sealed
+VERSIONS = {"adaptive": "v7"}
 
 
 def format_of(kind: str) -> str:
@@ -107,13 +108,15 @@ COORD_ATTRS = {
 def check_format(url: str, kind: str) -> None:
     """Raise ``StoreError`` unless the cube at ``url`` is of this pipeline's format for a
     study of ``kind`` (read-only: before a report)."""
-    have = root_attrs(url).get("format")
+    attrs = root_attrs(url)
+    have = attrs.get("format")
     if have != format_of(kind):
         raise StoreError(
             f"`store` {url!r} is a cube of an earlier format or of another kind ({have!r}; "
             f"this pipeline reads {format_of(kind)!r}); report it with the version that made "
             "it, or compute it anew with overwrite=true"
         )
+    check_layout(url, attrs)
 
 
 def variable_attrs(v: Variable) -> dict[str, Any]:
