@@ -95,21 +95,49 @@ def test_a_chunk_damaged_in_place_fails_its_checksum_with_a_clear_error(
     assert out.returncode == 2, out.stderr
     _no_traceback(out)
     assert (
-        f"{rel} (fails its checksum); their blocks are marked not done: run the same "
-        "sweep again to compute them"
+        f"{rel} (fails its checksum); run the same sweep again (not action=report) to "
+        "compute them again"
     ) in out.stderr
     out = cli_run(*SERIAL, f"store={finished}")  # the way out the message gives
     assert out.returncode == 0 and "computing 1 blocks" in out.stdout, out.stderr
     assert_same_cube(xr.open_zarr(finished).load(), reference)
 
 
-def test_a_chunk_damaged_in_place_is_found_by_the_run_that_reads_it(finished, reference, cli_run):
-    _flip_a_byte(_chunks(finished, "pi_imp")[2])
+def test_a_chunk_damaged_in_place_is_found_by_the_resume(finished, reference, cli_run):
+    """The resume reads every done chunk's bytes: one damaged in place is computed again
+    (it was found only once the study read it, and stopped)."""
+    hit = _chunks(finished, "pi_imp")[2]
+    _flip_a_byte(hit)
     out = cli_run(*SERIAL, f"store={finished}")
-    assert out.returncode == 2 and "(fails its checksum)" in out.stderr, out.stderr
     _no_traceback(out)
-    again = cli_run(*SERIAL, f"store={finished}")
-    assert again.returncode == 0 and "found 8 of 9 blocks done" in again.stdout, again.stderr
+    rel = hit.relative_to(finished).as_posix()
+    assert out.returncode == 0, out.stderr
+    assert f"{rel} (fails its checksum): computing again" in out.stdout
+    assert "found 8 of 9 blocks done" in out.stdout
+    assert_same_cube(xr.open_zarr(finished).load(), reference)
+
+
+def test_a_chunk_copied_over_another_of_its_size_is_found_by_its_tag(finished, reference, cli_run):
+    """Three chunks of one variable copied over three others of the same size: each decodes
+    and passes its CRC-32C, and only the tag of its place, inside it, tells.  The report
+    names them; the rerun computes their blocks again, to the undisturbed cube."""
+    chunks = _chunks(finished, "pi_imp")
+    by_size: dict[int, list[Path]] = {}
+    for c in chunks:
+        by_size.setdefault(c.stat().st_size, []).append(c)
+    pairs = [(a, b) for same in by_size.values() for a, b in zip(same, same[1:], strict=False)]
+    pairs = [(a, b) for a, b in pairs if a.read_bytes() != b.read_bytes()][:3]
+    assert pairs, "no two chunks of one size to copy"
+    for a, b in pairs:
+        shutil.copyfile(a, b)
+    rels = [b.relative_to(finished).as_posix() for _, b in pairs]
+    report = cli_run("action=report", f"store={finished}")
+    assert report.returncode == 2, report.stdout + report.stderr
+    _no_traceback(report)
+    assert f"{rels[0]} (another place's chunk, by its tag)" in report.stderr, report.stderr
+    out = cli_run(*SERIAL, f"store={finished}")
+    assert out.returncode == 0, out.stderr
+    assert all(rel in out.stdout for rel in rels) and "computing again" in out.stdout
     assert_same_cube(xr.open_zarr(finished).load(), reference)
 
 
@@ -130,11 +158,14 @@ def test_damaged_metadata_is_named_and_nothing_is_touched(finished, which, cli_r
         out = cli_run(*args, f"store={finished}")
         assert out.returncode == 2, out.stderr
         _no_traceback(out)
-        assert out.stderr.startswith("error: ") and "is damaged" in out.stderr, out.stderr
+        assert out.stderr.startswith("error: "), out.stderr
         if which.startswith("_progress"):  # the record as a whole is named
             assert f"its completion record {finished}/_progress is damaged" in out.stderr
-        else:
-            assert f"{finished / which}" in out.stderr and "restore it" in out.stderr
+        elif which == "zarr.json":
+            assert f"{finished / which}" in out.stderr and "is damaged" in out.stderr
+        else:  # against the layout the root recorded
+            assert "the metadata of its arrays is not as it was made" in out.stderr
+            assert f"{finished / which} (unreadable" in out.stderr
     assert sorted(p.relative_to(finished) for p in finished.rglob("*")) == before
 
 

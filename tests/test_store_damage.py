@@ -21,6 +21,7 @@ from test_config import compose_raw
 from test_pipeline import QUICK, assert_same_cube, serial_reference
 
 from pipeline import cli, store
+from pipeline.store.adaptive import groups as adaptive_groups
 
 ADAPTIVE = [*SMALL, "cluster=serial"]
 GRID = [*QUICK, "cluster=serial", "progress=false"]
@@ -72,6 +73,9 @@ DAMAGE = [
     for n in ("pi_imp", "status", "n_imp", "k_h1", "lattice_k", "level", "left", "round_J")
 ]
 DAMAGE += [(how, n) for how in ("truncated", "bit flipped") for n in ("pi_imp", "lattice_k")]
+DAMAGE += [("copied over by another of the array's", "pi_imp")]  # only its tag can tell
+# the same chunk deleted from every array of its group: only what was written tells
+DAMAGE += [("deleted from its whole group", n) for n in ("pi_imp", "lattice_k", "left")]
 
 
 @pytest.mark.parametrize("how, name", DAMAGE)
@@ -84,6 +88,12 @@ def test_a_damaged_adaptive_chunk_is_named_by_the_report_and_computed_again(
         chunk.unlink()
     elif how == "truncated":
         chunk.write_bytes(chunk.read_bytes()[: chunk.stat().st_size // 2])
+    elif how.startswith("copied"):
+        shutil.copyfile(_chunk(adaptive, name, nth=0), chunk)
+    elif how.startswith("deleted from"):
+        group = next(g for g in adaptive_groups(_sampled_of(adaptive)) if name in g)
+        for other in group:
+            (adaptive / other / chunk.relative_to(adaptive / name)).unlink()
     else:
         _flip_a_bit(chunk)
     report = cli_run("action=report", f"store={adaptive}", f"report_dir={adaptive}-report")
@@ -95,6 +105,10 @@ def test_a_damaged_adaptive_chunk_is_named_by_the_report_and_computed_again(
     _no_traceback(out)
     assert rel in out.stdout and "computing again" in out.stdout
     _same_as_undisturbed(adaptive, adaptive_reference)
+
+
+def _sampled_of(url: Path) -> tuple[str, ...]:
+    return tuple(zarr.open_group(str(url), mode="r").attrs["sampled"])
 
 
 def test_every_adaptive_array_is_checksummed(adaptive):

@@ -22,11 +22,13 @@ import numpy as np
 
 from ..config import Config
 from ..selection import IN_PLAY, PENDING
-from .base import LAYOUT, StoreError, _fs, exists, layout_of, root_attrs, write_attrs
-from .grid import Damage, _chunk_sizes, files, remove, why_unreadable
+from . import tags
+from .base import LAYOUT, StoreError, _cat, _fs, exists, layout_of, root_attrs, write_attrs
+from .grid import Damage, _chunk_sizes, files, remove
 from .lifecycle import check_same, half_made, remove_cube
 from .lock import check_lease
 from .schema import RESULTS, _codecs, case_coords, provenance, sampled_variables, variable_attrs
+from .tags import writing
 
 # The procedure and its cases (pipeline.adaptive's Procedure and CaseRun) reach the cube as objects:
 # the store sits below the study in the layers, and reads only their fields.
@@ -118,24 +120,49 @@ def torn(root) -> list[str]:
 
 def scan(url: str, root) -> list[Damage]:
     """The chunks not as written: in a group, one that some of its arrays have and others
-    lack (missing), and every one that does not decode (a checksum that fails, a chunk
-    cut short).  One listing per array, and one read per chunk."""
+    lack (missing), and every one whose stored bytes are not those written at its place (a
+    checksum that fails, a chunk cut short, one copied from elsewhere: ``tags.damage``).
+    One listing per array, and the chunks read in one batch per array."""
     damage: list[Damage] = []
-    for group in groups(_sampled(root)):
+    fs, path = _fs(url)
+    data, designs, decisions, *_ = groups(_sampled(root))
+    for group in (designs, decisions, *groups(_sampled(root))[3:], data):
         listed = {name: _chunk_sizes(url, name) for name in group}
-        every = set().union(*listed.values())
+        # the chunks a whole group must hold, lost together from all its arrays: those of
+        # every design written, and each design's first samples where it entered play
+        want = _written(root, group, designs, decisions, data) if not damage else set()
+        every = sorted(set().union(want, *listed.values()))
         for name in group:
-            arr = root[name]
-            for key in sorted(every):
-                if key not in listed[name]:
-                    damage.append(Damage(-1, f"{name}/{key}", "missing"))
-                    continue
-                try:
-                    arr.get_block_selection(tuple(int(i) for i in key[2:].split("/")))
-                except Exception as exc:  # noqa: BLE001 - each is named
-                    why = why_unreadable(exc)
+            have = [key for key in every if key in listed[name]]
+            damage += [Damage(-1, f"{name}/{key}", "missing") for key in every if key not in have]
+            files = [f"{path.rstrip('/')}/{name}/{key}" for key in have]
+            for key, stored in zip(have, _cat(fs, files), strict=True):
+                if isinstance(stored, BaseException):
+                    why: str | None = "missing"
+                else:
+                    why = tags.damage(f"{name}/{key}", stored)
+                if why is not None:
                     damage.append(Damage(-1, f"{name}/{key}", why))
     return damage
+
+
+def _written(root, group, designs, decisions, data) -> set[str]:
+    """The chunk keys that every array of ``group`` holds once written: along the designs,
+    every chunk up to the designs' length (the design coordinates, and each case's
+    decisions); of the runs, the chunk of each design's first sample in every case it
+    entered (a design's runs start at its first sample).  Other groups: none known."""
+    n = int(root["design"].shape[0])
+    if group not in (designs, decisions, data) or n == 0:
+        return set()
+    step = int(root[designs[0]].chunks[0])
+    along = range(-(-n // step))
+    if group == designs:
+        return {f"c/{i}" for i in along}
+    if group == decisions:
+        return {f"c/{ci}/{i}" for ci in range(root[decisions[0]].shape[0]) for i in along}
+    entered = np.asarray(root["added_round"][:]) >= 0
+    step = int(root[data[0]].chunks[1])
+    return {f"c/{ci}/{d // step}/0" for ci, d in zip(*np.nonzero(entered), strict=True)}
 
 
 def case_axis(cases, sampled) -> dict[str, np.ndarray]:
@@ -213,7 +240,7 @@ class AdaptiveCube:
         import zarr
 
         self.url = url
-        self.root = zarr.open_group(url, mode="r+", use_consolidated=False)
+        self.root = zarr.open_group(writing(url), mode="r+", use_consolidated=False)
         self.names = names
         self._open: dict[str, Any] = {}  # name -> the array's one handle (``_array``)
         self._dims: dict[str, tuple[str, ...]] | None = None  # name -> its dimensions
@@ -290,7 +317,7 @@ class AdaptiveCube:
                 arr.resize(expected[name].shape)
             arr[:] = expected[name]
         if self.rewritten:
-            self.root = zarr.open_group(self.url, mode="r+", use_consolidated=False)
+            self.root = zarr.open_group(writing(self.url), mode="r+", use_consolidated=False)
 
     @staticmethod
     def create(url: str, study: Procedure, cfg: Config) -> AdaptiveCube:
@@ -356,12 +383,13 @@ class AdaptiveCube:
             "sampled": list(study.sampled),
         }
         ds = xr.Dataset(data, coords, attrs)
-        ds.to_zarr(url, mode="w", consolidated=False, zarr_format=3, encoding=enc)
+        ds.to_zarr(writing(url), mode="w", consolidated=False, zarr_format=3, encoding=enc)
         import zarr
 
         # written last: the template is whole, and its arrays' metadata as made
         write_attrs(
-            zarr.open_group(url, mode="r+"), {LAYOUT: layout_of(url), "template": "complete"}
+            zarr.open_group(writing(url), mode="r+"),
+            {LAYOUT: layout_of(url), "template": "complete"},
         )
         return AdaptiveCube(url, names)
 

@@ -186,22 +186,26 @@ def _meta_digest(meta: dict[str, Any]) -> str:
 
 
 def layout_of(url: str) -> dict[str, str]:
-    """The digest of every array's metadata (by its path in the store), read through zarr
-    once the template is written: what the root's ``layout`` records."""
+    """The digest of every array's metadata (by its name), read once the template is
+    written: what the root's ``layout`` records."""
     import zarr
 
     root = zarr.open_group(url, mode="r", use_consolidated=False)
     fs, path = _fs(url)
-    names = sorted(name for name, _ in root.arrays()) + sorted(
-        f"{g}/{a}" for g, group in root.groups() for a, _ in group.arrays()
-    )
+    # the root's own arrays (a grid cube's completion record, in a group of its own, has
+    # checks of its own: ``grid.read_record``)
+    names = sorted(name for name, _ in root.arrays())
     files = [f"{path.rstrip('/')}/{n}/zarr.json" for n in names]
     return {n: _meta_digest(json.loads(b)) for n, b in zip(names, _cat(fs, files), strict=True)}
 
 
 def _cat(fs, files: list[str]) -> list[bytes | BaseException]:
     """The files' contents in one batch of requests; an exception where one is missing."""
+    if not files:
+        return []
     got = fs.cat(files, on_error="return")
+    if not isinstance(got, dict):  # fsspec answers one path with its bytes alone
+        got = {files[0]: got}
     return [got.get(f, FileNotFoundError(f)) for f in files]
 
 

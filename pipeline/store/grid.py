@@ -33,11 +33,13 @@ import numpy as np
 
 from ..config import Config
 from ..plan import Block, Plan
+from . import tags
 from .base import (
     LAYOUT,
     StoreError,
     StoreReplaced,
     StoreWriteError,
+    _cat,
     _fs,
     layout_of,
     root_attrs,
@@ -55,6 +57,7 @@ from .schema import (
     sampled_variables,
     variable_attrs,
 )
+from .tags import writing
 
 PROGRESS = "_progress"
 
@@ -143,8 +146,10 @@ def create(url: str, plan: Plan, cfg: Config) -> Target:
         for v in variables(plan)
     }
     encoding.update({name: {"compressors": _codecs()} for name in coordinate_names(plan)})
-    ds.to_zarr(url, mode="w", compute=False, consolidated=False, zarr_format=3, encoding=encoding)
-    root = zarr.open_group(url, mode="r+", use_consolidated=False)
+    ds.to_zarr(
+        writing(url), mode="w", compute=False, consolidated=False, zarr_format=3, encoding=encoding
+    )
+    root = zarr.open_group(writing(url), mode="r+", use_consolidated=False)
     prog = root.create_group(PROGRESS)
     n = len(plan.blocks)
     rows = min(n, RECORD_CHUNK)
@@ -261,8 +266,10 @@ def verify(url: str, plan: Plan, record: Record) -> list[Damage]:
     if len(done) == 0:
         return damage
     keys = [chunk_key(plan, plan.blocks[i]) for i in done]
+    fs, path = _fs(url)
     for j, name in enumerate(record.names):
         stored = _chunk_sizes(url, name)
+        whole = []  # at their recorded size: their bytes are read and their tags checked
         for i, key in zip(done, keys, strict=True):
             want = int(record.nbytes[i, j])
             have = stored.get(key)
@@ -270,6 +277,13 @@ def verify(url: str, plan: Plan, record: Record) -> list[Damage]:
                 damage.append(Damage(int(i), f"{name}/{key}", "missing"))
             elif have != want:
                 damage.append(Damage(int(i), f"{name}/{key}", f"{have} bytes, written as {want}"))
+            else:
+                whole.append((int(i), key))
+        files = [f"{path.rstrip('/')}/{name}/{key}" for _, key in whole]
+        for (i, key), got in zip(whole, _cat(fs, files), strict=True):
+            why = "missing" if isinstance(got, BaseException) else tags.damage(f"{name}/{key}", got)
+            if why is not None:
+                damage.append(Damage(i, f"{name}/{key}", why))
     return damage
 
 
@@ -338,7 +352,7 @@ def _arrays(url: str, store_id: str, names: tuple[str, ...]) -> dict[str, Any]:
     import zarr
 
     _check_id(url, store_id)
-    root = zarr.open_group(url, mode="r+", use_consolidated=False)
+    root = zarr.open_group(writing(url), mode="r+", use_consolidated=False)
     return {n: root[n].with_config({"write_empty_chunks": True}) for n in names}
 
 
@@ -395,7 +409,7 @@ def add_run_time(url: str, compute_seconds: float, wall_seconds: float) -> None:
     """Accumulate the workers' compute time over runs and keep the last run's wall time."""
     import zarr
 
-    root = zarr.open_group(url, mode="r+", use_consolidated=False)
+    root = zarr.open_group(writing(url), mode="r+", use_consolidated=False)
     before = float(root.attrs.get("compute_seconds", 0.0))
     write_attrs(root, {"compute_seconds": before + compute_seconds, "wall_seconds": wall_seconds})
 
@@ -455,7 +469,7 @@ def undo(url: str, blocks: list[int]) -> None:
     import zarr
 
     if blocks:
-        done = zarr.open_group(url, mode="r+", use_consolidated=False)[f"{PROGRESS}/done"]
+        done = zarr.open_group(writing(url), mode="r+", use_consolidated=False)[f"{PROGRESS}/done"]
         index = np.array(sorted(set(blocks)), dtype=np.int64)
         done.set_coordinate_selection(index, np.zeros(len(index), dtype=np.int8))
 
@@ -510,7 +524,7 @@ def rewrite_coordinates(url: str, plan: Plan, damage: list[Damage]) -> None:
             fs.rm_file(f"{path.rstrip('/')}/{d.file}")
     fs.invalidate_cache()
     want = coordinates(plan)
-    root = zarr.open_group(url, mode="r+", use_consolidated=False)
+    root = zarr.open_group(writing(url), mode="r+", use_consolidated=False)
     for name in names:
         root[name].with_config({"write_empty_chunks": True})[:] = np.asarray(want[name].values)
 
