@@ -61,19 +61,19 @@ def compose(*overrides: str):
     from hydra import initialize_config_module
     from omegaconf import OmegaConf
 
-    from pipeline.config import load
+    from pipeline.config import load, register
 
+    register()
     with initialize_config_module(config_module="pipeline.conf", version_base="1.3"):
         raw = hydra_compose(config_name="config", overrides=list(overrides))
     return load(OmegaConf.to_container(raw, resolve=True, throw_on_missing=True))
 
 
-def summary(url: Path) -> tuple[int, str, str]:
-    """(exit code, stdout, stderr) of the summary of the cube at ``url``, as the report
-    prints it."""
+def summary(cfg) -> tuple[int, str, str]:
+    """(exit code, stdout, stderr) of the summary of the cube at ``cfg``'s store, as the
+    report prints it."""
     from pipeline import cli
 
-    cfg = compose(f"store={url}", "action=report", *COMMON)
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         try:
@@ -91,7 +91,8 @@ def summary(url: Path) -> tuple[int, str, str]:
 
 
 def sweep(kind: str, url: Path, files: list[Path], bit: int, every: int) -> bool:
-    code, want, err = summary(url)
+    cfg = compose(f"store={url}", "action=report", *COMMON)
+    code, want, err = summary(cfg)
     assert code == 0, err
     ok = True
     for file in files:
@@ -104,7 +105,7 @@ def sweep(kind: str, url: Path, files: list[Path], bit: int, every: int) -> bool
             flipped[k] ^= 1 << bit
             file.write_bytes(bytes(flipped))
             try:
-                code, out, err = summary(url)
+                code, out, err = summary(cfg)
             finally:
                 file.write_bytes(bytes(data))
             errors = [ln for ln in err.splitlines() if ln.startswith("error:")]

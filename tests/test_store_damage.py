@@ -440,7 +440,18 @@ def _rename_dimension(file: Path) -> None:
     file.write_text(json.dumps(meta))
 
 
+def _change_consolidated_copy(file: Path) -> None:
+    """A unit changed in the root's consolidated copy of the array's metadata (what xarray
+    reads), the array's own zarr.json left as it was."""
+    root = file.parent.parent / "zarr.json"
+    meta = json.loads(root.read_text())
+    entry = meta["consolidated_metadata"]["metadata"][file.parent.name]
+    entry["attributes"]["units"] = "V"
+    root.write_text(json.dumps(meta))
+
+
 ARRAY_METADATA = {
+    "its consolidated copy changed": _change_consolidated_copy,
     "truncated": lambda f: f.write_bytes(f.read_bytes()[:100]),
     "removed": Path.unlink,
     "a dimension renamed": _rename_dimension,
@@ -455,6 +466,7 @@ ARRAY_METADATA = {
         ("adaptive", "status", "removed"),
         ("adaptive", "pi_imp", "a dimension renamed"),
         ("grid", "pi_imp", "a unit changed"),
+        ("grid", "pi_elec", "its consolidated copy changed"),
     ],
 )
 def test_damaged_array_metadata_is_one_error_line_and_nothing_is_removed(
@@ -474,7 +486,7 @@ def test_damaged_array_metadata_is_one_error_line_and_nothing_is_removed(
         errors = [ln for ln in out.stderr.splitlines() if ln.startswith("error:")]
         assert out.returncode == 2 and len(errors) == 1, out.stderr + out.stdout
         assert "metadata of its arrays is not as it was made" in errors[0], errors
-        assert f"{file} (" in errors[0], errors
+        assert f"{file} (" in errors[0] or "consolidated copy of" in errors[0], errors
     assert {p: p.read_bytes() for p in _files(url)} == before
 
 

@@ -234,7 +234,7 @@ def check_layout(url: str, attrs: dict[str, Any]) -> None:
     names = sorted(recorded)
     files = [f"{path.rstrip('/')}/{n}/zarr.json" for n in names]
     fs.invalidate_cache()
-    bad = []
+    bad = _consolidated_damage(fs, path, recorded)
     for name, file, got in zip(names, files, _cat(fs, files), strict=True):
         if isinstance(got, BaseException):
             why = "missing" if isinstance(got, FileNotFoundError) else type(got).__name__
@@ -253,6 +253,23 @@ def check_layout(url: str, attrs: dict[str, Any]) -> None:
             "nothing is read through it and nothing is removed: restore the files from a "
             "copy, or compute the cube anew (overwrite=true)"
         )
+
+
+def _consolidated_damage(fs, path: str, recorded: dict[str, str]) -> list[str]:
+    """The arrays whose copy in the root's consolidated metadata (what xarray reads) is not
+    as the layout records them."""
+    root = f"{path.rstrip('/')}/zarr.json"
+    try:
+        copies = (json.loads(fs.cat_file(root)).get("consolidated_metadata") or {}).get(
+            "metadata", {}
+        )
+        return [
+            f"{root} (its consolidated copy of {name!r} changed)"
+            for name in sorted(recorded)
+            if name in copies and _meta_digest(copies[name]) != recorded[name]
+        ]
+    except (ValueError, TypeError, AttributeError) as exc:
+        return [f"{root} (its consolidated metadata unreadable: {type(exc).__name__})"]
 
 
 def root_attrs(url: str) -> dict[str, Any]:
