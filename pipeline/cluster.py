@@ -336,6 +336,35 @@ LIVE_STATES = {
 }
 
 
+def _connect(Client: Any, cl: ClusterConf) -> Any:
+    """A client of the scheduler at ``cl.address``, connected within ``cl.worker_timeout``:
+    distributed's own timeout does not cover an address that accepts the connection but
+    never answers as a scheduler (another server's port), where it waits without end."""
+    import threading
+
+    done: dict[str, Any] = {}
+
+    def connect() -> None:
+        try:
+            done["client"] = Client(cl.address, timeout=f"{cl.worker_timeout}s")
+        except BaseException as exc:  # noqa: BLE001 - handed to the caller
+            done["error"] = exc
+
+    thread = threading.Thread(target=connect, name="dask-connect", daemon=True)
+    thread.start()
+    thread.join(cl.worker_timeout + 5.0)
+    if "error" in done:
+        raise done["error"]
+    if "client" not in done:
+        raise ClusterError(
+            f"`cluster.address` {cl.address!r} accepted a connection but did not answer as "
+            f"a Dask scheduler within `cluster.worker_timeout` = {cl.worker_timeout:g} s; "
+            "check that it is the scheduler's address (`dask scheduler` prints it); what "
+            "is done is kept"
+        )
+    return done["client"]
+
+
 def first_worker(
     client: Any,
     cl: ClusterConf,
@@ -390,7 +419,7 @@ def open_client(cl: ClusterConf, say: Callable[[str], None] = _print) -> Iterato
 
     if cl.kind == "address" or cl.address:
         try:
-            client = Client(cl.address, timeout=f"{cl.worker_timeout}s")
+            client = _connect(Client, cl)
         except (OSError, ValueError, TypeError) as exc:  # unreachable, or a bad address
             raise ClusterError(
                 f"cannot reach the Dask scheduler at `cluster.address` {cl.address!r} ({exc}); "

@@ -408,6 +408,37 @@ def test_an_unreachable_scheduler_is_a_clear_error(tmp_path):
     assert again.returncode == 0 and "found 0 of 9 blocks done" in again.stdout
 
 
+def test_an_address_that_is_not_a_scheduler_is_a_clear_error_within_the_timeout(tmp_path):
+    """A port that accepts connections and never answers (another server's): distributed's
+    own timeout does not cover it, and the driver waited without end."""
+    import socket
+    import threading
+
+    listener = socket.socket()
+    listener.bind(("127.0.0.1", 0))
+    listener.listen(16)
+    held = []
+    threading.Thread(
+        target=lambda: held.extend(listener.accept() for _ in range(16)), daemon=True
+    ).start()
+    port = listener.getsockname()[1]
+    try:
+        t0 = time.monotonic()
+        out = run_pipeline(
+            *QUICK,
+            f"cluster.address=tcp://127.0.0.1:{port}",
+            "cluster.worker_timeout=3",
+            f"store={tmp_path / 'a.zarr'}",
+        )
+        took = time.monotonic() - t0
+    finally:
+        listener.close()
+    assert out.returncode == 2 and "Traceback" not in out.stderr, out.stderr
+    assert "accepted a connection but did not answer as a Dask scheduler within" in out.stderr
+    assert took < 60
+    assert not (tmp_path / "a.zarr").exists()
+
+
 def test_a_scheduler_without_workers_stops_with_a_clear_error(tmp_path):
     """A real `dask scheduler` on loopback with no worker: the driver says what it waits
     for, waits `cluster.worker_timeout`, then stops with one error line (it used to wait
