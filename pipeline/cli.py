@@ -133,12 +133,13 @@ def _export(cfg: Config, url: str, study) -> int:
             f"`export_path` {path!r} cannot be written ({exc.strerror or exc})"
         ) from None
     partial = ""
-    try:
+    attrs = store.root_attrs(url)
+    if "complete" in attrs:  # a grid cube
         done = store.done_flags(url)  # a grid cube's completion record
         if not done.all():
             partial = f"; a partial cube, {int(done.sum())} of {len(done)} blocks done"
-    except Exception:  # noqa: BLE001, S110 - a cube without one (adaptive): no such note
-        pass
+    elif "template" in attrs and "optimum" not in attrs:  # an adaptive study not finished
+        partial = "; a partial cube: its study has not finished (run it again to resume)"
     print(f"export: {path} ({rows} rows, {columns} columns{partial})")
     return 0
 

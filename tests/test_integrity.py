@@ -186,8 +186,9 @@ def test_flags_are_read_from_the_store_not_its_consolidated_metadata(finished, c
     import zarr
 
     assert store.consolidated(str(finished))
-    done = zarr.open_group(str(finished), mode="r+", use_consolidated=False)["_progress/done"]
-    done[3] = 0  # written after the consolidation
+    prog = zarr.open_group(str(finished), mode="r+", use_consolidated=False)["_progress"]
+    prog["nbytes"][3] = 0  # written after the consolidation: block 3 as never recorded
+    prog["done"][3] = 0
     assert store.done_flags(str(finished)).tolist() == [1, 1, 1, 0, 1, 1, 1, 1, 1]
     shutil.rmtree(finished / "_progress" / "nbytes")  # the consolidated copy still lists it
     with pytest.raises(store.StoreError, match="completion record .* is damaged"):
@@ -408,3 +409,14 @@ def test_a_store_not_marked_complete_but_with_done_blocks_is_not_removed(finishe
     out = cli_run(*SERIAL, f"store={finished}")
     assert out.returncode == 2 and "is not marked complete, yet records 9 blocks" in out.stderr
     assert len(_chunks(finished, "pi_imp")) == 9
+
+
+def test_a_lost_chunk_of_the_flags_is_set_again_from_the_recorded_sizes(finished, cli_run):
+    """The flags' chunk deleted: every block's sizes are still recorded (they are written
+    after its data, before its flag), so its blocks count as done, their chunks checked as
+    any done block's, and nothing is computed again (all 9 were)."""
+    (finished / "_progress" / "done" / "c" / "0").unlink()
+    out = cli_run(*SERIAL, f"store={finished}")
+    assert out.returncode == 0 and "found 9 of 9 blocks done" in out.stdout, out.stderr
+    export = cli_run("action=export", f"store={finished}")
+    assert export.returncode == 0 and "partial" not in export.stdout, export.stdout

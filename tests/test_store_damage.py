@@ -507,3 +507,14 @@ def test_a_report_or_export_of_a_store_a_study_writes_is_one_line(adaptive, cli_
         out = cli_run(*ADAPTIVE, f"store={adaptive}")
         assert out.returncode == 2 and "is in use by another run" in out.stderr, out.stderr
     assert cli_run("action=report", f"store={adaptive}").returncode == 0
+
+
+def test_an_export_of_an_unfinished_adaptive_study_says_it_is_partial(adaptive, cli_run):
+    from pipeline.store.base import SEAL, seal_of
+
+    root = zarr.open_group(str(adaptive), mode="r+", use_consolidated=False)
+    attrs = {k: v for k, v in root.attrs.items() if k not in ("optimum", SEAL)}
+    root.attrs.put({**attrs, SEAL: seal_of(attrs)})  # as a study stopped before its answer
+    out = cli_run("action=export", f"store={adaptive}")
+    assert out.returncode == 0, out.stderr
+    assert "a partial cube: its study has not finished (run it again to resume)" in out.stdout

@@ -196,7 +196,13 @@ def read_record(url: str, n_blocks: int | None = None) -> Record | None:
     try:
         prog = zarr.open_group(url, mode="r", use_consolidated=False, zarr_format=3)[PROGRESS]
         done, sizes = prog["done"], prog["nbytes"]
-        record = Record(np.asarray(done[:]), np.asarray(sizes[:]), tuple(sizes.attrs["variables"]))
+        flags, nbytes = np.asarray(done[:]), np.asarray(sizes[:])
+        # a block's sizes are recorded after its data is written and before its flag: with
+        # its sizes there, its flag lost (a chunk of the flags deleted) is set again here,
+        # and ``verify`` checks its chunks as any done block's
+        if nbytes.ndim == 2 and nbytes.shape[1]:
+            flags = np.maximum(flags, (nbytes > 0).all(axis=1).astype(flags.dtype))
+        record = Record(flags, nbytes, tuple(sizes.attrs["variables"]))
     except Exception as exc:  # noqa: BLE001 - say which part and what to do
         raise StoreError(_record_damaged(url, f"{type(exc).__name__}: {exc}")) from None
     if n_blocks is not None and len(record.done) != n_blocks:
@@ -465,13 +471,19 @@ def unreadable(url: str, plan: Plan) -> list[Damage]:
 
 
 def undo(url: str, blocks: list[int]) -> None:
-    """Clear the flags of ``blocks`` (found damaged), so that the next run computes them."""
+    """Clear the recorded sizes, then the flags, of ``blocks`` (found damaged), so that the
+    next run computes them (a block with its sizes recorded counts as done:
+    ``read_record``)."""
     import zarr
 
     if blocks:
-        done = zarr.open_group(writing(url), mode="r+", use_consolidated=False)[f"{PROGRESS}/done"]
+        prog = zarr.open_group(writing(url), mode="r+", use_consolidated=False)[PROGRESS]
         index = np.array(sorted(set(blocks)), dtype=np.int64)
-        done.set_coordinate_selection(index, np.zeros(len(index), dtype=np.int8))
+        sizes = prog["nbytes"]
+        sizes.set_orthogonal_selection(
+            (index, slice(None)), np.zeros((len(index), sizes.shape[1]), dtype=sizes.dtype)
+        )
+        prog["done"].set_coordinate_selection(index, np.zeros(len(index), dtype=np.int8))
 
 
 def remove(url: str) -> None:
