@@ -92,6 +92,15 @@ def _parse_error(exc) -> str:
     return f"`{key.lstrip('+~')}`: Hydra cannot read the value {value!r} unquoted{at}; {_QUOTE}"
 
 
+def _in_hydra_only(exc: BaseException) -> bool:
+    """Whether ``exc`` was raised by Hydra itself, before any of the pipeline's code ran."""
+    import traceback
+
+    files = [f.filename.replace(os.sep, "/") for f in traceback.extract_tb(exc.__traceback__)]
+    ours = [f for f in files if "/pipeline/" in f and not f.endswith("/pipeline/__main__.py")]
+    return any("/hydra/" in f for f in files) and not ours
+
+
 def error_line(exc: BaseException) -> str | None:
     """One line for an error of Hydra's parse or composition of the command line (the key,
     the value and the rule), or None if the exception is not one."""
@@ -99,6 +108,12 @@ def error_line(exc: BaseException) -> str | None:
 
     if isinstance(exc, OverrideParseException):
         return _parse_error(exc)
+    if isinstance(exc, OSError) and _in_hydra_only(exc):  # its run directory, made first
+        return (
+            f"`hydra.run.dir`: Hydra cannot make its run directory {exc.filename!r} "
+            f"({exc.strerror or exc}); give a directory you can write to, or leave it to its "
+            "default (outputs/ in the working directory)"
+        )
     if isinstance(exc, MissingConfigException) and exc.missing_cfg_file:
         group, _, name = str(exc.missing_cfg_file).rpartition("/")
         options = [o for o in exc.options or () if not o.endswith("_schema")]

@@ -336,6 +336,25 @@ LIVE_STATES = {
 }
 
 
+def _check_dashboard(address: str | None) -> None:
+    """``ClusterError`` unless this machine can listen at the dashboard's host (a port in
+    use is another matter: distributed takes a free one and says where)."""
+    import socket
+
+    if address is None:
+        return
+    host = str(address).rpartition(":")[0].strip("[]") or "127.0.0.1"
+    try:
+        with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as probe:
+            probe.bind((host, 0))
+    except OSError as exc:
+        raise ClusterError(
+            f"`cluster.dashboard_address` {address!r}: this machine cannot listen at "
+            f"{host!r} ({exc.strerror or exc}); give an address of this machine "
+            "(127.0.0.1:8787, the default, keeps it on loopback) or null for none"
+        ) from None
+
+
 def _connect(Client: Any, cl: ClusterConf) -> Any:
     """A client of the scheduler at ``cl.address``, connected within ``cl.worker_timeout``:
     distributed's own timeout does not cover an address that accepts the connection but
@@ -463,8 +482,15 @@ def open_client(cl: ClusterConf, say: Callable[[str], None] = _print) -> Iterato
                 )
                 yield Connected(client, keeper.check, keeper.jobs)
     else:
+        import dask
+
         n = cl.n_workers or os.cpu_count() or 1
+        _check_dashboard(cl.dashboard_address)
+        # no dashboard: the scheduler's and the workers' HTTP servers serve no page at all
+        # (distributed starts them whatever the dashboard; their routes are the pages)
+        quiet = {"distributed.scheduler.http.routes": [], "distributed.worker.http.routes": []}
         with (
+            dask.config.set(quiet if cl.dashboard_address is None else {}),
             LocalCluster(
                 n_workers=n,
                 threads_per_worker=1,

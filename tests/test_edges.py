@@ -141,6 +141,83 @@ def test_a_local_run_listens_on_loopback_only_and_prints_its_real_dashboard(tmp_
     assert "already in use" not in err
 
 
+def _answers(port: int, path: str) -> int | None:
+    """The HTTP status 127.0.0.1:port answers for ``path``; None if it does not speak HTTP."""
+    import http.client
+    import urllib.error
+    import urllib.request
+
+    try:
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}{path}", timeout=5) as r:
+            return r.status
+    except urllib.error.HTTPError as exc:
+        return exc.code
+    except (OSError, ValueError, http.client.HTTPException):
+        return None
+
+
+def test_no_dashboard_serves_no_page(tmp_path):
+    """`cluster.dashboard_address=null`: the console says so, and no socket the driver and
+    its workers listen on serves a page (distributed's HTTP servers answered /info,
+    /json/identity.json and /metrics, dashboard or not)."""
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "pipeline",
+            "sweep=smoke",
+            "sweep.samples=60",
+            "cluster.n_workers=1",
+            "cluster.dashboard_address=null",
+            f"store={tmp_path / 'c.zarr'}",
+            "report=false",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        line, t0 = "", time.monotonic()
+        while not line.startswith("dask: ") and time.monotonic() - t0 < scaled(120):
+            line = proc.stdout.readline()
+            assert line or proc.poll() is None, proc.stderr.read()
+        listening = _listening(psutil.Process(proc.pid))
+        pages = {
+            (port, path): _answers(port, path)
+            for _, port in listening
+            for path in ("/info", "/json/identity.json", "/metrics", "/health", "/status")
+        }
+        out, err = proc.communicate(timeout=scaled(300))
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 0, err
+    assert "no dashboard" in line, line
+    assert listening and not [k for k, v in pages.items() if v == 200], pages
+
+
+def test_a_dashboard_host_this_machine_cannot_listen_at_is_one_error_line(tmp_path):
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pipeline",
+            "sweep=smoke",
+            "cluster.dashboard_address=192.0.2.1:8792",  # TEST-NET-1: no host of ours
+            f"store={tmp_path / 'c.zarr'}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=scaled(120),
+    )
+    assert out.returncode == 2 and "Traceback" not in out.stderr, out.stderr
+    assert "`cluster.dashboard_address` '192.0.2.1:8792': this machine cannot listen at" in (
+        out.stderr
+    )
+
+
 # --- 4. the command line Hydra cannot read: one error line -----------------------------------
 
 
@@ -318,3 +395,16 @@ def test_tls_is_for_slurm_and_its_directory_must_be_writable(tmp_path):
     with pytest.raises(ClusterError, match=r"`cluster.tls_dir` .* cannot be made"):
         with slurm_cluster(cfg.cluster):
             pass
+
+
+def test_a_hydra_run_dir_that_cannot_be_made_is_one_error_line(tmp_path):
+    out = subprocess.run(
+        [sys.executable, "-m", "pipeline", "sweep=smoke", "hydra.run.dir=/proc/nonexistent"],
+        capture_output=True,
+        text=True,
+        timeout=scaled(120),
+        cwd=tmp_path,
+    )
+    assert out.returncode == 2 and "Traceback" not in out.stderr, out.stderr
+    errors = [ln for ln in out.stderr.splitlines() if ln.startswith("error:")]
+    assert len(errors) == 1 and "`hydra.run.dir`: Hydra cannot make its run directory" in errors[0]
