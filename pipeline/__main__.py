@@ -46,6 +46,12 @@ _QUOTE = "quote it for Hydra inside the shell's quotes, as in 'store=\"/data/my 
 
 
 def _unknown_key(key: str, kind: type | None) -> str:
+    if kind is dict:  # a mapping of the schema (sweep.box, sweep.fixed, ...): open to new keys
+        parent, _, leaf = key.rpartition(".")
+        return (
+            f"`{key}` is a new key of the mapping `{parent}`: Hydra adds a key with a leading "
+            f"+, one key an override, as in '+{key}=VALUE'"
+        )
     names = [f.name for f in dataclasses.fields(kind)] if dataclasses.is_dataclass(kind) else []
     parent, _, leaf = key.rpartition(".")
     close = difflib.get_close_matches(leaf, names, n=1)
@@ -83,6 +89,12 @@ def _parse_error(exc) -> str:
         before = f" (a value with a space in it, such as {sys.argv[i - 1]!r}: {_QUOTE})"
         return f"the argument {override!r} is not KEY=VALUE{before if i > 1 else ''}"
     key, value = override.split("=", 1)
+    bad = [p for p in key.lstrip("+~").split(".") if not re.fullmatch(r"[A-Za-z_$][\w$-]*|\d+", p)]
+    if bad:  # Hydra's grammar: each name of a key starts with a letter, _ or $
+        return (
+            f"`{key.lstrip('+~')}`: Hydra cannot read the key: its name {bad[0]!r} must start "
+            "with a letter or _ and hold only letters, digits, _ and - (a case's name too)"
+        )
     lines = str(exc.message).splitlines()
     at = ""
     if len(lines) > 1 and (caret := lines[1].find("^")) >= 0:
@@ -108,7 +120,8 @@ def error_line(exc: BaseException) -> str | None:
 
     if isinstance(exc, OverrideParseException):
         return _parse_error(exc)
-    if isinstance(exc, OSError) and _in_hydra_only(exc):  # its run directory, made first
+    ran_into = isinstance(exc, OSError) and not isinstance(exc, HydraException)
+    if ran_into and exc.filename and _in_hydra_only(exc):  # its run directory, made first
         return (
             f"`hydra.run.dir`: Hydra cannot make its run directory {exc.filename!r} "
             f"({exc.strerror or exc}); give a directory you can write to, or leave it to its "

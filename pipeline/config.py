@@ -663,7 +663,9 @@ class AdaptiveSweep(UncertainSweep):
     feasible_share: float = 0.15  # of each stage's share: its feasibility bounds
     elec_tolerance: float = 0.05  # W, eps: E{pi_elec} within eps of c_elec may go either way
     risk_tolerance: float = 0.01  # the same for P(pi_elec > c_elec) and the risk
-    box: dict[str, list[float]] = field(default_factory=dict)  # [lo, hi]; default: the grid's
+    # [lo, hi] per axis; default: the grid's (any values here: checked by _number, which
+    # takes integers too, where OmegaConf's typed lists refused 0 in {gap: [0, 0.05]})
+    box: dict[str, Any] = field(default_factory=dict)
 
     def _check(self) -> None:
         super()._check()
@@ -781,17 +783,23 @@ class AdaptiveSweep(UncertainSweep):
                 _fail(
                     key, bounds, f"a box around the starting grid ({min(grid):g} to {max(grid):g})"
                 )
+        # as numbers of one type: [0, 0.05] and [0.0, 0.05] are one box (one hash)
+        object.__setattr__(self, "box", {a: [float(v) for v in b] for a, b in self.box.items()})
         k, g = (len(getattr(self, a)) for a in DESIGN_AXES)
         random = any(c.random for c in self.selected_cases().values())
         points = self.screen_sampler.points
         first = k * g * (self.screen_n0 * points if random else 1)
         if self.max_runs < first:
             unit = f" x {points} points" if points > 1 else ""
+            each = (
+                f"screen_n0 {self.screen_n0}{unit}"
+                if random
+                else "one run each: no selected case has an uncertain field"
+            )
             _fail(
                 "sweep.max_runs",
                 self.max_runs,
-                f">= the screening's first {first} runs ({k} x {g} designs x screen_n0 "
-                f"{self.screen_n0}{unit})",
+                f">= the screening's first {first} runs ({k} x {g} designs x {each})",
             )
 
     @property
@@ -840,7 +848,7 @@ class SobolSweep(_GridSize, UncertainSweep):
     kind: str = "sobol"
     # case -> [k_h1/m_h, g]; a case left out takes its optimum from an adaptive cube
     # (optimum_from, or the newest finished one in results/ with the same case and solver)
-    designs: dict[str, list[float]] = field(default_factory=dict)
+    designs: dict[str, Any] = field(default_factory=dict)  # [k_h1/m_h, g]: checked below
     optimum_from: str | None = None
     allow_large: bool = False
 
@@ -887,6 +895,9 @@ class SobolSweep(_GridSize, UncertainSweep):
                         d[i],
                         f"within sweep.{axis}, the designs' space ({min(grid):g} to {max(grid):g})",
                     )
+        # as numbers of one type: [1580, 0.01] and [1580.0, 0.01] are one design (one hash)
+        designs = {case: [float(x) for x in d] for case, d in designs.items()}
+        object.__setattr__(self, "designs", designs)
         _path("sweep.optimum_from", self.optimum_from)
         self._check_size()
 

@@ -155,6 +155,10 @@ def test_unknown_sweep_fails_listing_the_options():
         ("solver.max_switches=0", r"solver: `max_switches` must be an integer > 0 and"),
         ("cluster.n_workers=99999999999999999999", r"`cluster.n_workers` must be an integer >= 1"),
         ("cluster.n_workers=1000000", r"`cluster.n_workers` must be at most [0-9]+ for a local"),
+        (
+            "sweep=adaptive sweep.select=[deterministic] sweep.max_runs=4",
+            r"x one run each: no selected case has an uncertain field\); got 4",
+        ),
         ("sweep.select=[ki_ci,typo]", r"`sweep.select` must be a case of sweep.cases"),
         ("sweep.c_elec=-1", r"`sweep.c_elec` must be finite and > 0 W"),
         ("sweep.chunks.sample=0", r"`sweep.chunks.sample` must be an integer >= 1"),
@@ -179,9 +183,19 @@ def test_unknown_sweep_fails_listing_the_options():
     ],
 )
 def test_bad_values_name_the_key_the_value_and_the_rule(override, message):
-    raw = compose_raw(override)  # Hydra accepts the type; the value rule refuses it
+    raw = compose_raw(*override.split())  # Hydra accepts the type; the value rule refuses it
     with pytest.raises(ConfigError, match=message):
         load(raw)
+
+
+def test_a_mapping_of_designs_or_box_sides_takes_integers():
+    """OmegaConf's typed lists refused the 1580 of {kh1_04: [1580, 0.01]} ("Value 1580
+    (int) is incompatible with type hint 'float'"); the values are numbers of one type."""
+    sobol = make("sweep=sobol", "sweep.designs={kh1_04:[1580,0.011]}")
+    assert sobol.sweep.designs == {"kh1_04": [1580.0, 0.011]}
+    assert make("sweep=sobol", "sweep.designs={kh1_04:[1580.0,0.011]}") == sobol
+    adaptive = make("sweep=adaptive", "+sweep.box.gap=[0,0.05]")
+    assert adaptive.sweep.box == {"gap": [0.0, 0.05]}
 
 
 def test_sensitivity_rules():

@@ -253,6 +253,15 @@ def _compose_error(*overrides: str) -> BaseException:
             "`store`: Hydra cannot read the value '/tmp/ü.zarr' unquoted at 'ü'; quote it",
         ),
         ("store=~/x.zarr", "`store`: Hydra cannot read the value '~/x.zarr' unquoted at '~'"),
+        (  # a name Hydra's grammar refuses: the key is to blame, not the value
+            "sweep.cases.1abc.r.cov=0.1",
+            "`sweep.cases.1abc.r.cov`: Hydra cannot read the key: its name '1abc' must start",
+        ),
+        (  # a new key of a mapping wants a +
+            "sweep.fixed.c_ext=0",
+            "`sweep.fixed.c_ext` is a new key of the mapping `sweep.fixed`: Hydra adds a key "
+            "with a leading +",
+        ),
     ],
 )
 def test_an_override_hydra_refuses_is_one_line_with_the_key_the_value_and_the_rule(override, line):
