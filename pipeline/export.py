@@ -24,6 +24,8 @@ import xarray as xr
 
 import solver
 
+from .analysis import open_cube  # noqa: F401 - export.open_cube, as the CLI calls it
+
 FORMATS = ("csv", "parquet")
 MM = ("gap", "eccentricity", "max_penetration")  # lengths, in mm as in the figures
 # coordinates that say how a cube is laid out, not what a run is: left out of the rows
@@ -42,16 +44,6 @@ ORDER = (
     "column",
     "sample",
 )
-
-
-def open_cube(url: str) -> xr.Dataset:
-    """The cube, its metadata read file by file when it has no consolidated copy (a cube
-    stopped partway), without xarray's warning about that."""
-    import warnings
-
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message=".*consolidated metadata.*")
-        return xr.open_zarr(url, consolidated=None)
 
 
 def _unit_token(units: str) -> str:

@@ -27,6 +27,7 @@ from .analysis import (  # noqa: E402
     PAPER_OPTIMUM,
     Bound,
     Optimum,
+    open_cube,
     robust_statistics,
     sensitivity_cuts,
     sensitivity_maximum,
@@ -637,7 +638,7 @@ def reproduction_figures(found, results: Path, outdir: Path, closest: str) -> li
             rows, cols, figsize=(4.2 * cols, 3.4 * rows), squeeze=False, layout="constrained"
         )
         for ax, n in zip(axes.flat, names, strict=False):
-            ds = xr.open_zarr(str(results / meas[n].stores["sensitivity"]), consolidated=None)
+            ds = open_cube(str(results / meas[n].stores["sensitivity"]))
             plane = (
                 ds["pi_imp"]
                 .where(ds["status"] == 0)
@@ -675,7 +676,7 @@ def reproduction_figures(found, results: Path, outdir: Path, closest: str) -> li
             len(shown), len(cases), figsize=size, squeeze=False, layout="constrained"
         )
         for row, n in zip(axes, shown, strict=True):
-            ds = xr.open_zarr(str(results / meas[n].stores["robust"]), consolidated=None)
+            ds = open_cube(str(results / meas[n].stores["robust"]))
             st = robust_statistics(ds)
             for ax, case in zip(row, cases, strict=True):
                 s = st.sel(case=case)

@@ -30,6 +30,7 @@ from .analysis import (
     PAPER_OPTIMUM,
     PAPER_SENSITIVITY_MAX,
     bootstrap_argmax,
+    open_cube,
     robust_optimum,
     robust_statistics,
     sensitivity_maximum,
@@ -226,7 +227,7 @@ def cube_hash(ds: xr.Dataset) -> str:
 
 
 def _open(url: Path | str) -> xr.Dataset:
-    return xr.open_zarr(str(url), consolidated=None)
+    return open_cube(str(url))
 
 
 # --- rank statistics ------------------------------------------------------------------------

@@ -47,7 +47,7 @@ PIPELINE = {
         "report",
         "store",
     },
-    "export": set(),
+    "export": {"analysis"},
     "cli": {"cluster", "config", "execute", "export", "job", "store", "studies"},
     "__main__": {"config", "cli"},
     "__init__": set(),

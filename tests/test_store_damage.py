@@ -518,3 +518,10 @@ def test_an_export_of_an_unfinished_adaptive_study_says_it_is_partial(adaptive, 
     out = cli_run("action=export", f"store={adaptive}")
     assert out.returncode == 0, out.stderr
     assert "a partial cube: its study has not finished (run it again to resume)" in out.stdout
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:  # no consolidated copy: no warning
+        warnings.simplefilter("always")
+        report = cli_run("action=report", f"store={adaptive}")
+    assert report.returncode == 0 and "is unfinished" in report.stdout, report.stderr
+    assert not [w for w in caught if "consolidated" in str(w.message)], caught

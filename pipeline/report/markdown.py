@@ -15,11 +15,8 @@ import xarray as xr
 
 import solver
 
+from ..analysis import open_cube
 from ..config import Config, ConfigError, load_recorded
-
-
-def open_cube(url: str) -> xr.Dataset:
-    return xr.open_zarr(url, consolidated=None)
 
 
 def fmt(x: Any, spec: str = ".1f") -> str:
@@ -75,7 +72,7 @@ def recorded_config(attrs: Mapping[str, Any]) -> Config:
 def load_cube(url: str) -> Cube:
     # read into memory by zarr itself, not through a dask graph (chunks=None): the main
     # job's cube loaded in 0.3-0.5 s instead of 1.2-2.3 s
-    ds = xr.open_zarr(url, consolidated=None, chunks=None).load()
+    ds = open_cube(url, chunks=None).load()
     return Cube(url, ds, recorded_config(ds))
 
 
