@@ -306,9 +306,13 @@ def test_the_report_solves_with_the_settings_the_cube_was_computed_with(cubes, t
     rc = json.loads(group.attrs["result_config"])
     rc["solver"]["rtol"] = 1e-3
     rc["sweep"]["fixed"]["k_e"] = 0.06
+    import hashlib
+
     from pipeline import store
 
-    store.write_attrs(group, {"result_config": json.dumps(rc)})  # sealed, as computed
+    text = json.dumps(rc)
+    digest = hashlib.sha256(text.encode()).hexdigest()
+    store.write_attrs(group, {"result_config": text, "config_hash": digest})  # as computed
 
     store.finalize(str(copy))  # consolidated again, as a finished cube is
     cube = load_cube(str(copy))

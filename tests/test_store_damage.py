@@ -525,3 +525,19 @@ def test_an_export_of_an_unfinished_adaptive_study_says_it_is_partial(adaptive, 
         report = cli_run("action=report", f"store={adaptive}")
     assert report.returncode == 0 and "is unfinished" in report.stdout, report.stderr
     assert not [w for w in caught if "consolidated" in str(w.message)], caught
+
+
+def test_a_config_hash_that_is_not_its_result_config_s_digest_is_refused(grid, cli_run):
+    """config_hash and result_config rewritten apart, with a seal made to match (as a
+    repair by hand might): the hash is checked against the configuration it names."""
+    from pipeline.store.base import SEAL, seal_of
+
+    root = zarr.open_group(str(grid), mode="r+", use_consolidated=False)
+    attrs = {k: v for k, v in root.attrs.items() if k != SEAL}
+    attrs["config_hash"] = "0" * 64
+    root.attrs.put({**attrs, SEAL: seal_of(attrs)})
+    for args in (["action=report"], GRID):
+        out = cli_run(*args, f"store={grid}")
+        _no_traceback(out)
+        assert out.returncode == 2, out.stdout + out.stderr
+        assert "its `config_hash` is not the digest of its recorded `result_config`" in out.stderr

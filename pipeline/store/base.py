@@ -291,7 +291,23 @@ def root_attrs(url: str) -> dict[str, Any]:
             "(overwrite=true replaces only what it can tell is a cube)"
         ) from None
     check_seal(url, attrs)
+    check_hash(url, attrs)
     return attrs
+
+
+def check_hash(url: str, attrs: dict[str, Any]) -> None:
+    """``StoreError`` if a cube's ``config_hash`` is not the digest of its recorded
+    ``result_config`` (what names its default store and decides a resume)."""
+    recorded, digest = attrs.get("result_config"), attrs.get("config_hash")
+    if not isinstance(recorded, str) or not isinstance(digest, str):
+        return  # not a cube of ours, or one without them: told apart elsewhere
+    if hashlib.sha256(recorded.encode()).hexdigest() != digest:
+        raise StoreError(
+            f"`store` {url!r}: its `config_hash` is not the digest of its recorded "
+            "`result_config`; one of them was changed after it was written, so nothing is "
+            "read from them and nothing is removed: restore the store's root zarr.json "
+            "from a copy, or compute the cube anew (overwrite=true)"
+        )
 
 
 def is_cube(url: str) -> bool:
