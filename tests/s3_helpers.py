@@ -73,10 +73,17 @@ def bucket(s3_env, request) -> str:
 def here(s3_env, monkeypatch, cli_run):
     """The pipeline's entry point in this process (``cli_run``), with the same standard AWS
     environment variables."""
+    import s3fs
+
     for key, value in s3_env.items():
         if key.startswith("AWS_"):
             monkeypatch.setenv(key, value)
-    return cli_run
+    # fsspec keeps one S3 filesystem per process for the same arguments, with the endpoint
+    # it was made with: one made beside another module's moto server (gone now) would be
+    # handed to this test
+    s3fs.S3FileSystem.clear_instance_cache()
+    yield cli_run
+    s3fs.S3FileSystem.clear_instance_cache()
 
 
 def values(url: str) -> dict:
