@@ -66,12 +66,14 @@ LONGEST_FIRST = (
     "test_adaptive_study.py",
     "test_s3.py",
     "test_pipeline.py",
+    "test_store_damage.py",
+    "test_integrity.py",
+    "test_s3_lease.py",
     "test_reproduction.py",
     "test_scheduler.py",
-    "test_integrity.py",
-    "test_store_damage.py",
-    "test_model_variants.py",
+    "test_edges.py",
     "test_analysis.py",
+    "test_model_variants.py",
 )
 
 

@@ -259,10 +259,15 @@ class Damage:
     why: str
 
 
-def verify(url: str, plan: Plan, record: Record) -> list[Damage]:
+def verify(url: str, plan: Plan, record: Record, *, read: bool | None = None) -> list[Damage]:
     """The done blocks whose chunks are missing or not at their recorded size (one listing
-    per variable).  A variable whose metadata is damaged is a ``StoreError`` naming its
-    file."""
+    per variable), and, where ``read`` (by default for a local store), whose bytes fail
+    their checksum or the tag of their place (``tags.damage``; one batch of reads per
+    variable: on an object store a request per chunk, so a resume there checks sizes
+    only, and the report reads them).  A variable whose metadata is damaged is a
+    ``StoreError`` naming its file."""
+    if read is None:
+        read = "://" not in url
     for name in coordinate_names(plan):
         _check_metadata(url, plan, name, coordinate=True)
     for name in record.names:
@@ -283,7 +288,7 @@ def verify(url: str, plan: Plan, record: Record) -> list[Damage]:
                 damage.append(Damage(int(i), f"{name}/{key}", "missing"))
             elif have != want:
                 damage.append(Damage(int(i), f"{name}/{key}", f"{have} bytes, written as {want}"))
-            else:
+            elif read:
                 whole.append((int(i), key))
         files = [f"{path.rstrip('/')}/{name}/{key}" for _, key in whole]
         for (i, key), got in zip(whole, _cat(fs, files), strict=True):
@@ -436,7 +441,7 @@ def check_whole(url: str, plan: Plan) -> None:
     record = read_record(url, len(plan.blocks))
     if record is None:
         raise StoreError(_record_damaged(url, "it is missing"))
-    damage = verify(url, plan, record)  # the metadata first: damaged, it is named
+    damage = verify(url, plan, record, read=True)  # the metadata first: damaged, it is named
     if coords := coordinate_damage(url, plan):
         raise StoreError(
             f"`store` {url!r}: {describe_coordinates(coords)}; run the same sweep again "
