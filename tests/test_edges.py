@@ -97,6 +97,42 @@ def _listening(proc: psutil.Process) -> set[tuple[str, int]]:
     return out
 
 
+def _local_run(tmp_path, dashboard: str, look=lambda listening: None):
+    """A local run with one worker and the dashboard at ``dashboard``: its `dask:` line,
+    the sockets the driver and its workers listen on once it is printed, what ``look``
+    found at them while the run went on, its exit code and its stderr."""
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "pipeline",
+            "sweep=smoke",
+            "sweep.samples=60",
+            "cluster.n_workers=1",
+            f"cluster.dashboard_address={dashboard}",
+            f"store={tmp_path / 'c.zarr'}",
+            "report=false",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        line, t0 = "", time.monotonic()
+        while not line.startswith("dask: ") and time.monotonic() - t0 < scaled(120):
+            line = proc.stdout.readline()
+            assert line or proc.poll() is None, proc.stderr.read()
+        listening = _listening(psutil.Process(proc.pid))
+        found = look(listening)
+        _, err = proc.communicate(timeout=scaled(300))
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    return line, listening, found, proc.returncode, err
+
+
 def test_a_local_run_listens_on_loopback_only_and_prints_its_real_dashboard(tmp_path):
     """Every socket the driver and its workers listen on is on loopback; the dashboard's
     port is taken, so another is used, without a warning, and the line names it."""
@@ -104,35 +140,8 @@ def test_a_local_run_listens_on_loopback_only_and_prints_its_real_dashboard(tmp_
         busy.bind(("127.0.0.1", 0))
         busy.listen()
         taken = busy.getsockname()[1]
-        proc = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "pipeline",
-                "sweep=smoke",
-                "sweep.samples=60",
-                "cluster.n_workers=1",
-                f"cluster.dashboard_address=127.0.0.1:{taken}",
-                f"store={tmp_path / 'c.zarr'}",
-                "report=false",
-            ],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            start_new_session=True,
-        )
-        try:
-            line, t0 = "", time.monotonic()
-            while not line.startswith("dask: ") and time.monotonic() - t0 < scaled(120):
-                line = proc.stdout.readline()
-                assert line or proc.poll() is None, proc.stderr.read()
-            listening = _listening(psutil.Process(proc.pid))
-            out, err = proc.communicate(timeout=scaled(300))
-        finally:
-            if proc.poll() is None:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait()
-    assert proc.returncode == 0, err
+        line, listening, _, code, err = _local_run(tmp_path, f"127.0.0.1:{taken}")
+    assert code == 0, err
     m = re.fullmatch(r"dask: 1 worker, dashboard http://127\.0\.0\.1:(\d+)/status\n", line)
     assert m, line
     port = int(m[1])
@@ -160,40 +169,15 @@ def test_no_dashboard_serves_no_page(tmp_path):
     """`cluster.dashboard_address=null`: the console says so, and no socket the driver and
     its workers listen on serves a page (distributed's HTTP servers answered /info,
     /json/identity.json and /metrics, dashboard or not)."""
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "pipeline",
-            "sweep=smoke",
-            "sweep.samples=60",
-            "cluster.n_workers=1",
-            "cluster.dashboard_address=null",
-            f"store={tmp_path / 'c.zarr'}",
-            "report=false",
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
+    paths = ("/info", "/json/identity.json", "/metrics", "/health", "/status")
+    line, listening, pages, code, err = _local_run(
+        tmp_path,
+        "null",
+        lambda listening: {
+            (port, path): _answers(port, path) for _, port in listening for path in paths
+        },
     )
-    try:
-        line, t0 = "", time.monotonic()
-        while not line.startswith("dask: ") and time.monotonic() - t0 < scaled(120):
-            line = proc.stdout.readline()
-            assert line or proc.poll() is None, proc.stderr.read()
-        listening = _listening(psutil.Process(proc.pid))
-        pages = {
-            (port, path): _answers(port, path)
-            for _, port in listening
-            for path in ("/info", "/json/identity.json", "/metrics", "/health", "/status")
-        }
-        out, err = proc.communicate(timeout=scaled(300))
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-    assert proc.returncode == 0, err
+    assert code == 0, err
     assert "no dashboard" in line, line
     assert listening and not [k for k, v in pages.items() if v == 200], pages
 

@@ -125,8 +125,9 @@ def scan(url: str, root) -> list[Damage]:
     One listing per array, and the chunks read in one batch per array."""
     damage: list[Damage] = []
     fs, path = _fs(url)
-    data, designs, decisions, *_ = groups(_sampled(root))
-    for group in (designs, decisions, *groups(_sampled(root))[3:], data):
+    data, designs, decisions, *others = groups(_sampled(root))
+    # the data last: which of its chunks must be there is read from the decisions
+    for group in (designs, decisions, *others, data):
         listed = {name: _chunk_sizes(url, name) for name in group}
         # the chunks a whole group must hold, lost together from all its arrays: those of
         # every design written, and each design's first samples where it entered play

@@ -95,14 +95,21 @@ WHOLE = ("complete", "template")  # the attributes that mark a root whole
 SEALED_SINCE = {"adaptive": 6}  # the first sealed format version of each kind (others: 5)
 
 
-def _sealed_format(fmt: str) -> bool:
-    """Whether a cube of format ``fmt`` is sealed once whole (earlier ones never were:
-    they are refused as earlier formats, not as damaged)."""
+def _since(fmt: str, first: dict[str, int], others: int) -> bool:
+    """Whether a cube of format ``fmt`` (``<FAMILY> v<N>: <kind>``) is of its kind's version
+    ``first[kind]`` (``others`` for the kinds not named) or later; False for any other
+    format."""
     head, _, kind = fmt.partition(": ")
     version = head.rsplit(" v", 1)[-1]
     if not head.startswith(FAMILY) or not version.isdigit():
         return False
-    return int(version) >= SEALED_SINCE.get(kind.strip(), 5)
+    return int(version) >= first.get(kind.strip(), others)
+
+
+def _sealed_format(fmt: str) -> bool:
+    """Whether a cube of format ``fmt`` is sealed once whole (earlier ones never were:
+    they are refused as earlier formats, not as damaged)."""
+    return _since(fmt, SEALED_SINCE, 5)
 
 
 def _plain(value: Any) -> Any:
@@ -210,11 +217,8 @@ def _cat(fs, files: list[str]) -> list[bytes | BaseException]:
 
 
 def _layout_format(fmt: str) -> bool:
-    head, _, kind = fmt.partition(": ")
-    version = head.rsplit(" v", 1)[-1]
-    if not head.startswith(FAMILY) or not version.isdigit():
-        return False
-    return int(version) >= LAYOUT_SINCE.get(kind.strip(), 6)
+    """Whether a cube of format ``fmt`` records its arrays' ``layout`` once whole."""
+    return _since(fmt, LAYOUT_SINCE, 6)
 
 
 def check_layout(url: str, attrs: dict[str, Any]) -> None:

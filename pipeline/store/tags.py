@@ -65,15 +65,17 @@ class Tagging(WrapperStore):
     """A Zarr store that tags each chunk written through it with its key (``tag``); the
     metadata documents pass unchanged."""
 
+    @staticmethod
+    def _tagged(key: str, value: Buffer) -> Buffer:
+        if key.endswith("zarr.json"):
+            return value
+        return value.from_bytes(tag(key, value.to_bytes()))
+
     async def set(self, key: str, value: Buffer) -> None:
-        if not key.endswith("zarr.json"):
-            value = value.from_bytes(tag(key, value.to_bytes()))
-        await self._store.set(key, value)
+        await self._store.set(key, self._tagged(key, value))
 
     async def set_if_not_exists(self, key: str, value: Buffer) -> None:
-        if not key.endswith("zarr.json"):
-            value = value.from_bytes(tag(key, value.to_bytes()))
-        await self._store.set_if_not_exists(key, value)
+        await self._store.set_if_not_exists(key, self._tagged(key, value))
 
 
 def writing(url: str) -> Store:
