@@ -77,12 +77,126 @@ LONGEST_FIRST = (
 )
 
 
+# The extended tier (``-m extended``, README "Testing"): the checks that stop, kill, race or
+# churn real processes for half a minute or more each, and further cases of a kind the
+# default tier already holds one of.  The README's default command (and so CI) leaves them
+# out to stay within its 10 minutes on the 2-core machine; each is run before a change is
+# called done.  An entry is a test (every case of it) or one case, ``name[id]``; one that
+# names nothing collected stops the run (a renamed test would silently leave the tier).
+EXTENDED = (
+    # local adaptive study: the SIGKILL at a random moment (the deterministic stops stay),
+    # two drivers, a held store, Ctrl-C, and further stops of kinds the default tier has
+    "test_adaptive_study.py::test_a_driver_killed_mid_round_resumes_to_the_same_answer_bit_for_bit",
+    "test_adaptive_study.py::test_a_second_driver_on_the_same_store_is_refused_and_the_first_finishes",
+    "test_adaptive_study.py::test_a_store_held_by_another_run_is_refused_naming_it",
+    "test_adaptive_study.py::test_a_killed_holder_leaves_no_lock",
+    "test_adaptive_study.py::test_ctrl_c_keeps_the_runs_and_exits_130",
+    "test_adaptive_study.py::test_the_report_sets_the_answer_beside_a_grid_study_found_beside_it",
+    "test_adaptive_study.py::test_a_stop_between_a_resize_and_its_coordinate_resumes",
+    # damage: one case of each kind stays in the default tier
+    "test_store_damage.py::test_an_adaptive_study_that_fills_the_disk_stops_with_one_error_line",
+    # local grid runs and their clusters
+    "test_pipeline.py::test_a_worker_lost_while_the_kernels_load_on_a_local_cluster",
+    "test_pipeline.py::test_an_address_that_is_not_a_scheduler_is_a_clear_error_within_the_timeout",
+    "test_pipeline.py::test_a_scheduler_without_workers_stops_with_a_clear_error",
+    "test_pipeline.py::test_a_replaced_store_is_never_written_through_old_handles",
+    "test_integrity.py::test_concurrent_drivers_one_holds_the_store_and_none_breaks_it",
+    "test_integrity.py::test_the_completion_record_is_read_in_a_few_requests",
+    "test_edges.py::test_no_dashboard_serves_no_page",
+    "test_startup.py::test_a_worker_without_the_drivers_cache_is_said",
+    "test_cache.py::test_a_source_edited_after_import_never_names_the_cache",
+    "test_cache.py::test_read_only_install_falls_back_to_a_keyed_per_user_cache",
+    "test_code_version.py::test_a_cube_resumes_after_a_reformatting",
+    "test_reproduction.py::test_a_second_reproduction_reuses_every_finished_store",
+    "test_reproduction.py::test_the_main_report_explains_each_row_from_the_reproduction_beside_it",
+    # a running scheduler: workers and the driver killed (its one end-to-end run stays)
+    "test_scheduler.py::test_a_worker_killed_mid_sweep",
+    "test_scheduler.py::test_the_driver_killed_mid_sweep_resumes",
+    "test_scheduler.py::test_a_worker_killed_mid_round_gives_the_same_answer",
+    "test_scheduler.py::test_a_worker_lost_while_the_kernels_load_on_a_scheduler",
+    # SLURM: jobs cancelled, churned and killed, the controller gone (the sweep on its
+    # jobs, over TLS, and the refused and failing jobs stay)
+    "test_slurm.py::test_worker_jobs_that_end_mid_study_are_replaced_and_the_cube_is_the_serial_one",
+    "test_slurm.py::test_a_killed_driver_s_jobs_stop_and_the_same_command_resumes",
+    "test_slurm.py::test_a_driver_whose_slurm_controller_goes_away_stops_with_one_error_line",
+    "test_slurm.py::test_ctrl_c_on_slurm_keeps_what_is_done_cancels_the_jobs_and_exits_130",
+    "test_slurm.py::test_a_worker_job_cancelled_while_the_kernels_load",
+    "test_slurm.py::test_a_queue_that_takes_fewer_jobs_than_asked_runs_on_those_it_took",
+    # S3: many chunks per prefix, an endpoint that never answers, the lease races (the
+    # sweep on S3, a stopped holder and a stalled renewal stay)
+    "test_s3.py::test_a_partial_resume_on_s3_with_many_chunks_per_directory",
+    "test_s3.py::test_an_unreachable_endpoint_or_missing_credentials_is_one_error_line",
+    "test_s3_lease.py::test_a_held_lease_refuses_a_second_driver_and_a_stale_one_is_taken_over",
+    "test_s3_lease.py::test_an_adaptive_driver_that_loses_its_lease_stops_at_its_next_write",
+    "test_s3_lease.py::test_two_drivers_at_once_on_one_s3_store",
+)
+# and these cases, (module, test): ids, of tests whose other cases stay in the default tier
+EXTENDED_CASES = {
+    ("test_adaptive_study.py", "test_a_driver_stopped_at_any_write_resumes_to_the_same_answer"): (
+        "register-3",
+        "write_points-1",
+        "write_points-4",
+        "_resize-7",
+        "write_state-3",
+    ),
+    (
+        "test_adaptive_study.py",
+        "test_runs_stored_out_of_order_and_in_parts_resume_to_the_same_answer",
+    ): ("11",),
+    ("test_store_damage.py", "test_a_damaged_case_axis_coordinate_is_named_and_written_again"): (
+        "case-deleted",
+        "cov_k_h1-bit flipped",
+        "cov_k_h1-deleted",
+        "law_k_h1-bit flipped",
+        "law_k_h1-deleted",
+    ),
+    ("test_store_damage.py", "test_a_root_left_without_its_attributes_is_made_anew"): (
+        "grid-overwrite=false",
+        "adaptive-overwrite=true",
+    ),
+    (
+        "test_store_damage.py",
+        "test_a_damaged_adaptive_chunk_is_named_by_the_report_and_computed_again",
+    ): (
+        "deleted-n_imp",
+        "deleted-k_h1",
+        "deleted-level",
+        "deleted-left",
+        "deleted-round_J",
+        "truncated-lattice_k",
+        "bit flipped-lattice_k",
+        "deleted from its whole group-lattice_k",
+        "deleted from its whole group-left",
+    ),
+    (
+        "test_model_variants.py",
+        "test_the_contact_velocity_switch_against_an_independent_hybrid_reference",
+    ): ("printed",),
+}
+
+
+def _mark_extended(config, items) -> None:
+    named = set(EXTENDED) | {
+        f"{m}::{t}[{c}]" for (m, t), ids in EXTENDED_CASES.items() for c in ids
+    }
+    found = set()
+    for item in items:
+        test = f"{item.path.name}::{item.originalname}"
+        case = f"{test}[{item.callspec.id}]" if hasattr(item, "callspec") else test
+        if hit := named & {test, case}:
+            item.add_marker(pytest.mark.extended)
+            found |= hit
+    if config.args_source == pytest.Config.ArgsSource.TESTPATHS and (stale := named - found):
+        raise pytest.UsageError(f"conftest.EXTENDED names no collected test: {sorted(stale)}")
+
+
 def pytest_configure(config) -> None:
     if hasattr(config.option, "loadscopereorder"):  # xdist would order modules by size
         config.option.loadscopereorder = False
 
 
-def pytest_collection_modifyitems(items) -> None:
+def pytest_collection_modifyitems(config, items) -> None:
+    _mark_extended(config, items)
     rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # a stable sort
 

@@ -134,7 +134,9 @@ class LocalSlurm:
                 # s a client (squeue, scancel) retries a controller that is gone before it
                 # fails, 10 by default: the test that kills slurmctld waits for them
                 "MessageTimeout=5",
-                "MinJobAge=300",  # s that an ended job stays listed (squeue --states=all)
+                # s that an ended job stays listed (squeue --states=all): a study whose
+                # workers left at their lifetime ran 85 jobs over 7 min on a loaded machine
+                "MinJobAge=3600",
                 "JobAcctGatherType=jobacct_gather/none",
                 "AccountingStorageType=accounting_storage/none",
                 f"NodeName={host} NodeAddr=127.0.0.1 CPUs={self.cpus} "
