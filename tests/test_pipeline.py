@@ -202,6 +202,34 @@ def test_ctrl_c_keeps_what_is_done_and_exits_130(tmp_path, cli_run):
     assert f"found {n} of {SLOW_BLOCKS} blocks done" in out.stdout
 
 
+def test_ctrl_c_while_the_cluster_shuts_down_after_the_last_block_closes_the_cube(
+    tmp_path, monkeypatch, cli_run
+):
+    """A Ctrl-C that reaches the driver as its cluster shuts down, every block done: it
+    exits 130 saying so (not that nothing was computed), and the cube is closed, whole and
+    reported without a rerun."""
+    from pipeline.studies import grid
+
+    def interrupted():
+        raise KeyboardInterrupt
+
+    def executor_interrupted_at_its_close(stack, *args, **kwargs):
+        stack.callback(interrupted)  # runs as the stack closes, after every block
+        return real(stack, *args, **kwargs)
+
+    real = grid.study_executor
+    monkeypatch.setattr(grid, "study_executor", executor_interrupted_at_its_close)
+    url = str(tmp_path / "c.zarr")
+    out = cli_run(*QUICK, "cluster=serial", f"store={url}")
+    assert out.returncode == 130, out.stdout + out.stderr
+    assert "interrupted while the cluster shut down, after the last block" in out.stderr
+    assert f"{url} is complete" in out.stderr and "before any block" not in out.stderr
+    assert store.done_flags(url).all() and store.consolidated(url)
+    monkeypatch.undo()
+    again = cli_run(*QUICK, "cluster=serial", f"store={url}")
+    assert again.returncode == 0 and "found 9 of 9 blocks done" in again.stdout
+
+
 def test_a_finished_store_is_not_recomputed_and_starts_no_cluster(tmp_path, cli_run):
     url = str(tmp_path / "c.zarr")
     assert cli.run(make(*QUICK, "cluster=serial", f"store={url}")) == 0
@@ -242,12 +270,10 @@ def test_bad_runs_fail_clearly_and_leave_the_store_alone(tmp_path, overrides, me
     assert tree_digest(Path(url)) == digest
 
 
-def test_overwrite_starts_anew(tmp_path):
+def test_overwrite_starts_anew(tmp_path, cli_run):
     url = str(tmp_path / "o.zarr")
     assert cli.run(make(*QUICK, "cluster=serial", f"store={url}")) == 0
-    out = run_pipeline(
-        *QUICK, "cluster=serial", f"store={url}", "sweep.samples=2", "overwrite=true"
-    )
+    out = cli_run(*QUICK, "cluster=serial", f"store={url}", "sweep.samples=2", "overwrite=true")
     assert out.returncode == 0, out.stderr
     assert xr.open_zarr(url).sizes["sample"] == 2
 

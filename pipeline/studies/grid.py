@@ -45,6 +45,7 @@ class GridStudy(Study):
         t_start = time.perf_counter()
         plan = self.plan(cfg.sweep)
         resumes = store.check_usable(url, cfg, overwrite=cfg.overwrite)  # before a cluster
+        tally = None
         try:
             with contextlib.ExitStack() as stack:
                 executor = study_executor(
@@ -53,15 +54,24 @@ class GridStudy(Study):
                 opened = store.open_for_run(url, plan, cfg, overwrite=cfg.overwrite)
                 todo = announce(opened, plan)
                 tally = execute(executor, opened.target, plan, todo, cfg)
-        except KeyboardInterrupt:  # before the first block: the runs' own case is in execute
+        except KeyboardInterrupt:  # the runs' own case is in execute
+            if tally is None:  # before the first block
+                raise Interrupted(
+                    f"interrupted before any block was computed; {url} holds "
+                    "nothing new: run the same command again"
+                ) from None
+            # while the cluster shut down, every block done: the cube is closed all the same
+            self._finish(opened.target, tally, todo, t_start)
             raise Interrupted(
-                f"interrupted before any block was computed; {url} holds "
-                "nothing new: run the same command again"
+                "interrupted while the cluster shut down, after the last block; "
+                + (
+                    f"{len(tally.errors)} blocks did not complete: run the same command again "
+                    "to compute them"
+                    if tally.errors
+                    else f"{url} is complete: `action=report store={url}` reports it"
+                )
             ) from None
-        try:
-            finish(opened.target, tally, todo, t_start)
-        except OSError as exc:  # a full disk after the last block: every block is recorded
-            raise StoreWriteFailed("the cube's closing metadata", exc) from None
+        self._finish(opened.target, tally, todo, t_start)
         with reading(url, plan):
             self.summarise(url)
             if cfg.report and not tally.errors:
@@ -73,6 +83,13 @@ class GridStudy(Study):
                 "compute them"
             )
         return 0
+
+    @staticmethod
+    def _finish(target, tally, todo, t_start: float) -> None:
+        try:
+            finish(target, tally, todo, t_start)
+        except OSError as exc:  # a full disk after the last block: every block is recorded
+            raise StoreWriteFailed("the cube's closing metadata", exc) from None
 
     def recorded_plan(self, url: str) -> Plan:
         """The plan of the configuration the cube at ``url`` records (``StoreError`` if it
