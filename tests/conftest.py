@@ -63,6 +63,12 @@ def pytest_xdist_auto_num_workers(config) -> int | None:
 LONGEST_FIRST = (
     "test_slurm.py",
     "test_adaptive.py",
+    "test_config.py",
+    "test_parameters.py",
+    "test_plan.py",
+    "test_architecture.py",
+    "test_chance.py",
+    "test_replay.py",
     "test_adaptive_study.py",
     "test_s3.py",
     "test_pipeline.py",
@@ -93,9 +99,16 @@ EXTENDED = (
     "test_adaptive_study.py::test_ctrl_c_keeps_the_runs_and_exits_130",
     "test_adaptive_study.py::test_the_report_sets_the_answer_beside_a_grid_study_found_beside_it",
     "test_adaptive_study.py::test_a_stop_between_a_resize_and_its_coordinate_resumes",
+    "test_adaptive_study.py::test_runs_stored_out_of_order_and_in_parts_resume_to_the_same_answer",
     # damage: one case of each kind stays in the default tier
     "test_store_damage.py::test_an_adaptive_study_that_fills_the_disk_stops_with_one_error_line",
     # local grid runs and their clusters
+    "test_pipeline.py::test_an_unreachable_scheduler_is_a_clear_error",
+    "test_pipeline.py::test_a_store_left_before_its_completion_record_is_made_anew",
+    "test_integrity.py::test_a_full_disk_stops_at_the_first_failed_write_and_keeps_what_is_done",
+    "test_edges.py::test_a_dashboard_host_this_machine_cannot_listen_at_is_one_error_line",
+    "test_analysis.py::test_the_report_takes_its_parameters_from_the_cube_not_the_command",
+    "test_startup.py::test_a_cold_cache_compiles_once_and_says_so",
     "test_pipeline.py::test_a_worker_lost_while_the_kernels_load_on_a_local_cluster",
     "test_pipeline.py::test_an_address_that_is_not_a_scheduler_is_a_clear_error_within_the_timeout",
     "test_pipeline.py::test_a_scheduler_without_workers_stops_with_a_clear_error",
@@ -139,10 +152,7 @@ EXTENDED_CASES = {
         "_resize-7",
         "write_state-3",
     ),
-    (
-        "test_adaptive_study.py",
-        "test_runs_stored_out_of_order_and_in_parts_resume_to_the_same_answer",
-    ): ("11",),
+    ("test_oracles.py", "test_work_energy_balance"): ("1e-05-impacting-ark548",),
     ("test_store_damage.py", "test_a_damaged_case_axis_coordinate_is_named_and_written_again"): (
         "case-deleted",
         "cov_k_h1-bit flipped",
@@ -153,6 +163,7 @@ EXTENDED_CASES = {
     ("test_store_damage.py", "test_a_root_left_without_its_attributes_is_made_anew"): (
         "grid-overwrite=false",
         "adaptive-overwrite=true",
+        "adaptive-overwrite=false",
     ),
     (
         "test_store_damage.py",

@@ -13,6 +13,8 @@ import pytest
 
 from pipeline.config import SWEEPS
 
+pytestmark = pytest.mark.kernel_free  # no kernel to wait for (conftest)
+
 ROOT = Path(__file__).resolve().parents[1]
 HEAVY = {"dask", "distributed", "zarr", "xarray", "fsspec", "matplotlib", "tqdm", "dask_jobqueue"}
 CONFIGURATION = {"hydra", "omegaconf"}
@@ -26,7 +28,7 @@ PIPELINE = {
     "store": {"config", "plan", "provenance", "selection"},  # a package
     "cluster": {"config"},
     "execute": {"config", "plan", "store", "cluster"},
-    "analysis": set(),
+    "analysis": {"sampling"},
     "figures": {"analysis"},
     "reproduction": {"analysis", "figures"},
     "lattice": set(),
@@ -153,7 +155,7 @@ def test_hydra_is_imported_by_config_only_to_register_the_schema():
 def test_what_an_import_loads(module, forbidden):
     code = f"import sys, {module}; print(sorted({{m.split('.')[0] for m in sys.modules}}))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    loaded = set(eval(out.stdout))  # noqa: S307 - our own subprocess's repr of a list
+    loaded = set(eval(out.stdout))
     assert not loaded & forbidden, f"import {module} loads {sorted(loaded & forbidden)}"
 
 

@@ -24,6 +24,8 @@ from pipeline.config import (
 from pipeline.provenance import config_hash
 from pipeline.sampling import PLAIN, Sampling
 
+pytestmark = pytest.mark.kernel_free  # no kernel to wait for (conftest)
+
 register()
 
 SWEEPS = ["robust", "sensitivity", "smoke", "adaptive"]

@@ -10,6 +10,8 @@ import pytest
 import solver
 from solver import Parameters
 
+pytestmark = pytest.mark.kernel_free  # no kernel to wait for (conftest)
+
 POSITIVE = ["nu", "r", "l", "j_m", "k_e", "k_i", "m_c", "m_h", "eccentricity", "k_h1"]
 NON_NEGATIVE = ["b_m", "c_pin", "c_ext", "zeta_int", "r_h", "c_i", "gap"]
 

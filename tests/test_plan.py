@@ -13,6 +13,8 @@ from pipeline.plan import block_runs
 from pipeline.sampling import standard_draws
 from pipeline.studies import make_plan
 
+pytestmark = pytest.mark.kernel_free  # no kernel to wait for (conftest)
+
 
 def robust(*overrides):
     """The grid study's configuration (the main job is the adaptive study)."""
