@@ -149,7 +149,7 @@ def entry() -> None:
     os.environ["HYDRA_FULL_ERROR"] = "1"  # Hydra raises; the line is made here
     try:
         main()
-    except Exception as exc:  # noqa: BLE001 - anything else is raised again
+    except Exception as exc:  # anything else is raised again
         line = error_line(exc)
         if line is None:
             raise

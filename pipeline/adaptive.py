@@ -49,6 +49,7 @@ from .sampling import (
     Sampling,
     Uncertainty,
     draws,
+    replicate_means,
 )
 from .selection import ADVANCED, IN_PLAY, PENDING, Assessment, Rule, assess
 from .store import AdaptiveCube
@@ -312,21 +313,21 @@ class CaseRun:
     def open(self) -> bool:
         return self.outcome is None
 
-    def samples(self, study: Procedure, key: Key, ahead: int = 0) -> int:
+    def samples(self, procedure: Procedure, key: Key, ahead: int = 0) -> int:
         """The samples ``key`` holds after this round (``ahead`` rounds later)."""
         if not self.random:
             return 1
-        return study.stages[key[2]].schedule[self.step.get(key, 0) + ahead]
+        return procedure.stages[key[2]].schedule[self.step.get(key, 0) + ahead]
 
 
-def _begin(study: Procedure, name: str, case: Uncertainty) -> CaseRun:
+def _begin(procedure: Procedure, name: str, case: Uncertainty) -> CaseRun:
     c = CaseRun(name, case, case.random)
-    c.in_play = [(k, g, SCREEN) for k, g in study.lattice.start()]
+    c.in_play = [(k, g, SCREEN) for k, g in procedure.lattice.start()]
     c.members = len(c.in_play)
     return c
 
 
-def _decide(study: Procedure, c: CaseRun, j: int, a: Assessment) -> None:
+def _decide(procedure: Procedure, c: CaseRun, j: int, a: Assessment) -> None:
     """Record round j's decisions and set up round j + 1 (or the case's outcome)."""
     c.last = a
     for pos, key in enumerate(c.in_play):
@@ -342,7 +343,7 @@ def _decide(study: Procedure, c: CaseRun, j: int, a: Assessment) -> None:
         RoundRecord(
             j,
             c.stage,
-            max(c.samples(study, k) for k in c.in_play),
+            max(c.samples(procedure, k) for k in c.in_play),
             c.runs,
             len(survivors),
             c.level,
@@ -358,12 +359,12 @@ def _decide(study: Procedure, c: CaseRun, j: int, a: Assessment) -> None:
     if not survivors:
         c.outcome = "none feasible"
         return
-    schedule = study.stages[c.stage].schedule
+    schedule = procedure.stages[c.stage].schedule
     # only the designs whose decision is open get more samples: the leader, and each rival
     # whose comparison with it is not yet within delta (docs/ADAPTIVE.md section 3)
     pos = {k: i for i, k in enumerate(c.in_play)}
     gaps = a.gap if a.gap is not None else np.full(len(c.in_play), np.nan)
-    rule = study.rules[c.name]
+    rule = procedure.rules[c.name]
     waits = a.dominated if a.dominated is not None else np.zeros(len(c.in_play), bool)
     open_ = [
         k
@@ -375,30 +376,30 @@ def _decide(study: Procedure, c: CaseRun, j: int, a: Assessment) -> None:
     advance = [k for k in open_ if c.random and c.step.get(k, 0) == lowest]
     spent = not c.random or (advance and lowest + 1 >= len(schedule))
     if not c.random:  # exact values: the grid, then once the lattice around the best
-        if c.stage == SCREEN and study.lattice.levels > 0:
-            _next_stage(study, c, j, survivors, a.certified)
+        if c.stage == SCREEN and procedure.lattice.levels > 0:
+            _next_stage(procedure, c, j, survivors, a.certified)
         else:
             c.outcome = "certified"
         return
-    has_next = c.stage + 1 < len(study.stages)
-    refines = has_next and study.stages[c.stage + 1].refine and study.lattice.levels > 0
+    has_next = c.stage + 1 < len(procedure.stages)
+    refines = has_next and procedure.stages[c.stage + 1].refine and procedure.lattice.levels > 0
     if a.certified and not refines:
         c.outcome = "certified"
         return
-    ends = spent or a.certified or (c.stage == SCREEN and len(survivors) <= study.select_at)
+    ends = spent or a.certified or (c.stage == SCREEN and len(survivors) <= procedure.select_at)
     if has_next and ends:
-        _next_stage(study, c, j, survivors, a.certified)
+        _next_stage(procedure, c, j, survivors, a.certified)
         return
     if spent:
         c.outcome = "budget"
         c.events.append(f"round {j}: the survivors reached the schedule's last step")
         return
-    cost = sum(c.samples(study, k, 1) - c.samples(study, k) for k in advance)
-    if c.runs + cost > study.max_runs:
+    cost = sum(c.samples(procedure, k, 1) - c.samples(procedure, k) for k in advance)
+    if c.runs + cost > procedure.max_runs:
         c.outcome = "budget"
         c.events.append(
             f"round {j}: round {j + 1} would take the runs past the budget "
-            f"({c.runs} + {cost} > {study.max_runs}): stopped"
+            f"({c.runs} + {cost} > {procedure.max_runs}): stopped"
         )
         return
     for k in advance:
@@ -407,7 +408,7 @@ def _decide(study: Procedure, c: CaseRun, j: int, a: Assessment) -> None:
 
 
 def _next_stage(
-    study: Procedure, c: CaseRun, j: int, survivors: list[Key], certified: bool
+    procedure: Procedure, c: CaseRun, j: int, survivors: list[Key], certified: bool
 ) -> None:
     """A stage's end: its designs in contention go on to the next stage, on fresh samples
     of that stage's own stream, each with the feasibility declared so far.  At the
@@ -415,10 +416,10 @@ def _next_stage(
     neighbours, inside the box) goes on with them.  A case without noise needs no fresh
     samples: its designs keep their exact values, and the refined ones are evaluated once.
     With nothing to refine, a screening that certified its leader is the answer."""
-    lattice = study.lattice
+    lattice = procedure.lattice
     around = sorted({k[:2] for k in survivors})
     refined: set[tuple[int, int]] = set()
-    if not c.random or study.stages[c.stage + 1].refine:
+    if not c.random or procedure.stages[c.stage + 1].refine:
         grid = set(lattice.start())
         for level in range(1, lattice.levels + 1):
             for d in around:
@@ -430,17 +431,17 @@ def _next_stage(
     stage = c.stage + 1 if c.random else SCREEN
     carried = [(k, g, stage) for k, g in around]
     new = [(k, g, stage) for k, g in sorted(refined)]
-    per = study.stages[c.stage + 1].schedule[0] if c.random else 1
+    per = procedure.stages[c.stage + 1].schedule[0] if c.random else 1
     cost = per * (len(carried) + len(new)) if c.random else len(new)
-    name = study.stages[min(c.stage + 1, len(study.stages) - 1)].name
-    if c.runs + cost > study.max_runs:
+    name = procedure.stages[min(c.stage + 1, len(procedure.stages) - 1)].name
+    if c.runs + cost > procedure.max_runs:
         # a stage that certified its leader keeps its answer: the designs it would have
         # handed on are named as not evaluated
         c.outcome = "certified" if certified else "budget"
         c.unrefined = len(new)
         c.events.append(
             f"round {j}: the {name}'s {len(carried) + len(new)} designs would take the runs "
-            f"past the budget ({c.runs} + {cost} > {study.max_runs}): stopped"
+            f"past the budget ({c.runs} + {cost} > {procedure.max_runs}): stopped"
             + (f"; the {len(new)} refined designs around them were not evaluated" if new else "")
         )
         return
@@ -459,7 +460,7 @@ def _next_stage(
     c.step = {}
     c.in_play = carried + new
     c.events.append(
-        f"round {j}: the {study.stages[c.stage - 1].name} ended with {len(survivors)} in "
+        f"round {j}: the {procedure.stages[c.stage - 1].name} ended with {len(survivors)} in "
         "contention; "
         f"the {name} takes them"
         + (f" and the {len(new)} designs of the refinement lattice around them" if new else "")
@@ -476,13 +477,13 @@ class Runs:
 
     def __init__(
         self,
-        study: Procedure,
+        procedure: Procedure,
         cube: AdaptiveCube,
         executor,
         spec: solver.SolverSpec,
         progress: Callable[[int], Any] | None = None,
     ):
-        self.study = study
+        self.procedure = procedure
         # progress(total) -> an object whose update(n) is told of n runs done, and close()
         self.progress = progress
         self.cube = cube
@@ -496,7 +497,7 @@ class Runs:
             self.imp[case, key], self.elec[case, key], self.ok[case, key] = arrays
 
     def register(self, keys: list[Key]) -> None:
-        self.cube.register(self.study, keys)
+        self.cube.register(self.procedure, keys)
 
     def have(self, case: str, key: Key) -> int:
         arr = self.imp.get((case, key))
@@ -505,15 +506,15 @@ class Runs:
     def _draw(self, case: str, stage: int, stop: int) -> dict[str, np.ndarray]:
         """The standardised draws of the case's first ``stop`` samples of a stage (the same
         at every design: common random numbers; the selection's from its own stream)."""
-        fields = self.study.sampled
+        fields = self.procedure.sampled
         have = self.draws.get((case, stage), {v: np.empty(0) for v in fields})
         n = len(have[fields[0]])
         if n < stop:
-            uncertainty = dict(self.study.cases)[case]
-            st = self.study.stages[stage]
+            uncertainty = dict(self.procedure.cases)[case]
+            st = self.procedure.stages[stage]
             more = draws(
                 st.sampling,
-                self.study.seed,
+                self.procedure.seed,
                 case,
                 uncertainty,
                 np.arange(n, stop),
@@ -525,9 +526,9 @@ class Runs:
         return have
 
     def columns(self, case: str, key: Key, s0: int, s1: int) -> dict[str, np.ndarray]:
-        ratio, gap = self.study.lattice.coords(key)
+        ratio, gap = self.procedure.lattice.coords(key)
         g = {v: d[s0:s1] for v, d in self._draw(case, key[2], s1).items()}
-        return sampled_columns(self.study.base, ratio, gap, g)
+        return sampled_columns(self.procedure.base, ratio, gap, g)
 
     def obtain(self, requests: list[tuple[str, Key, int]]) -> int:
         """Make every (case, design) of ``requests`` hold its first n samples: compute what
@@ -567,7 +568,7 @@ class Runs:
             for i, (a, b) in enumerate(zip(edges[:-1], edges[1:], strict=True))
         ]
         out = {v.name: np.full(total, v.fill, dtype=v.dtype) for v in cubes.RESULTS}
-        out.update({k: flat[k] for k in self.study.sampled})
+        out.update({k: flat[k] for k in self.procedure.sampled})
         unstored: list[int] = []
         accepted: set[int] = set()
 
@@ -592,7 +593,7 @@ class Runs:
             if sum(edges[j + 1] - edges[j] for j in unstored) >= FLUSH_RUNS:
                 flush()
 
-        fn = functools.partial(solve_tasks, self.study.base, self.spec)
+        fn = functools.partial(solve_tasks, self.procedure.base, self.spec)
         tick = self.progress(total) if self.progress is not None else None
         finished = self.executor.map(fn, tasks, method=self.spec.method)
         try:
@@ -605,7 +606,7 @@ class Runs:
             raise
         except OSError as exc:  # the store's write (a full disk, ...)
             raise cubes.StoreWriteError(f"{type(exc).__name__}: {exc}") from exc
-        except Exception as exc:  # noqa: BLE001 - a bug or a store error: reported, kept
+        except Exception as exc:  # a bug or a store error: reported, kept
             raise RoundFailed(f"a task or the store raised {type(exc).__name__}: {exc}") from exc
         finally:
             if tick is not None:
@@ -626,16 +627,16 @@ class Runs:
     def matrices(self, case: str, keys: list[Key], counts: list[int]):
         """pi_imp, pi_elec and the OK flags of each design's first ``counts`` samples, (m,
         r) each with r the largest count (a design's later entries are not OK); with RQMC,
-        of their replicates' means (``unit_means``)."""
+        of their replicates' means (``sampling.replicate_means``)."""
         imp, elec, ok = stacked(
             [(self.imp[case, k], self.elec[case, k], self.ok[case, k]) for k in keys], counts
         )
-        random = dict(self.study.cases)[case].random  # else one exact sample per design
+        random = dict(self.procedure.cases)[case].random  # else one exact sample per design
         stages = {k[2] for k in keys}
         if len(stages) != 1:
             raise ValueError(f"designs of one stage only; got stages {sorted(stages)}")
-        points = self.study.stages[stages.pop()].sampling.points
-        return unit_means(imp, elec, ok, points if random else 1)
+        points = self.procedure.stages[stages.pop()].sampling.points
+        return replicate_means(imp, elec, ok, points if random else 1)
 
     def exceedances(self, case: str, keys: list[Key], counts: list[int]):
         """Each design's OK runs with pi_elec > c_elec among its first ``counts`` samples,
@@ -643,7 +644,7 @@ class Runs:
         return exceedances(
             [(self.elec[case, k], self.ok[case, k]) for k in keys],
             counts,
-            self.study.rules[case].c_elec,
+            self.procedure.rules[case].c_elec,
         )
 
 
@@ -668,29 +669,13 @@ def stacked(rows, counts: list[int]):
     return imp, elec, ok
 
 
-def unit_means(imp: np.ndarray, elec: np.ndarray, ok: np.ndarray, points: int):
-    """The independent units of (m, r) runs: plain draws as they are; RQMC replicates of
-    ``points`` samples as the means of their OK points, a replicate OK when one of its
-    points is (as ``analysis.unit_means`` forms them for a grid cube)."""
-    if points == 1:
-        return imp, elec, ok
-    m, r = imp.shape
-    shape = (m, r // points, points)
-    okr = ok.reshape(shape)
-    count = okr.sum(axis=2)
-    mean = [
-        np.where(okr, x.reshape(shape), 0.0).sum(axis=2) / np.maximum(count, 1) for x in (imp, elec)
-    ]
-    return mean[0], mean[1], count > 0
-
-
 # --- the job ---------------------------------------------------------------------------------
 
 
-def _fmt_key(study: Procedure, key: Key | None) -> str:
+def _fmt_key(procedure: Procedure, key: Key | None) -> str:
     if key is None:
         return "none"
-    k, g = study.lattice.coords(key)
+    k, g = procedure.lattice.coords(key)
     return f"({k:.6g}, {g:.6g})"
 
 
@@ -709,16 +694,16 @@ def gap_text(within: float, target: float, random: bool = True) -> str:
 
 
 def _progress(
-    study: Procedure, c: CaseRun, j: int, stage: int, counts: list[int], n_in: int, a
+    procedure: Procedure, c: CaseRun, j: int, stage: int, counts: list[int], n_in: int, a
 ) -> str:
     """A round's line: what the stop rule compares, the certifiable gap against delta."""
-    rule = study.rules[c.name]
-    target = 1.0 - study.alpha
+    rule = procedure.rules[c.name]
+    target = 1.0 - procedure.alpha
     lead = c.history[-1].leader
     line = (
-        f"round {j} {c.name}: {study.stages[stage].name}, {len(a.survivors)} in play "
+        f"round {j} {c.name}: {procedure.stages[stage].name}, {len(a.survivors)} in play "
         f"({n_in - len(a.survivors)} out), {_span(counts)} samples each, {c.runs} runs; "
-        f"leader {_fmt_key(study, lead)}"
+        f"leader {_fmt_key(procedure, lead)}"
         + (f" J {a.J:.1f} W" if lead is not None else "")
         + (f"; {gap_text(a.within, target, c.random)}, target {rule.indifference:g} W")
     )
@@ -743,14 +728,14 @@ def outcome_text(outcome: str, within: float | None, target: float, random: bool
     return OUTCOMES[outcome]
 
 
-def run_rounds(study: Procedure, runs, say=print, on_round=None) -> list[CaseRun]:
+def run_rounds(procedure: Procedure, runs, say=print, on_round=None) -> list[CaseRun]:
     """Every case's rounds until its outcome.  ``runs`` gives the samples: ``register(keys)``
     names new designs, ``obtain([(case, design, n), ...])`` makes each hold its first n
     samples (computing what is missing; returns the runs computed), and ``matrices(case,
     designs, r)`` returns their pi_imp, pi_elec and OK flags, (m, r) each (``Runs`` does
     it with the solver and the store; the tests with a closed form).  ``on_round(cases)``
     is called after each round's decisions."""
-    cases = [_begin(study, name, case) for name, case in study.cases]
+    cases = [_begin(procedure, name, case) for name, case in procedure.cases]
     j = 0
     while any(c.open for c in cases):
         j += 1
@@ -760,7 +745,7 @@ def run_rounds(study: Procedure, runs, say=print, on_round=None) -> list[CaseRun
             runs.register(c.in_play)
             for key in c.in_play:
                 c.added.setdefault(key, j)
-                n = c.samples(study, key)
+                n = c.samples(procedure, key)
                 requests.append((c.name, key, n))
                 c.runs += n - c.held.get(key, 0)
                 c.held[key] = n
@@ -768,21 +753,21 @@ def run_rounds(study: Procedure, runs, say=print, on_round=None) -> list[CaseRun
         computed = runs.obtain(requests)
         seconds = time.perf_counter() - t0
         for c in active:
-            counts = [c.samples(study, k) for k in c.in_play]
+            counts = [c.samples(procedure, k) for k in c.in_play]
             imp, elec, ok = runs.matrices(c.name, c.in_play, counts)
-            feas_level, compare_level = study.levels(c.stage, c.members)
+            feas_level, compare_level = procedure.levels(c.stage, c.members)
             levels = np.full(len(c.in_play), feas_level)
             compare = np.full(len(c.in_play), compare_level)
             feas = np.array([c.feas.get(k, PENDING) for k in c.in_play], dtype=np.int8)
-            rule = study.rules[c.name]
+            rule = procedure.rules[c.name]
             exceed = None
             if rule.constraint == "probability":
                 exceed = runs.exceedances(c.name, c.in_play, counts)
             a = assess(imp, elec, ok, feas, levels, rule, exceed, compare)
             n_in = len(c.in_play)
             stage = c.stage
-            _decide(study, c, j, a)
-            say(_progress(study, c, j, stage, counts, n_in, a))
+            _decide(procedure, c, j, a)
+            say(_progress(procedure, c, j, stage, counts, n_in, a))
         if computed:
             say(f"round {j}: computed {computed} runs in {seconds:.1f} s")
         if on_round is not None:
@@ -909,14 +894,14 @@ def answers(text: str) -> dict[str, Answer]:
     return {case: Answer.from_dict(d) for case, d in json.loads(text).items()}
 
 
-def answer(study: Procedure, c: CaseRun) -> Answer:
+def answer(procedure: Procedure, c: CaseRun) -> Answer:
     """The case's answer."""
     a = c.last
-    target = 1.0 - study.alpha
+    target = 1.0 - procedure.alpha
     base = {
         "runs": c.runs,
         "outcome": c.outcome,
-        "indifference": study.rules[c.name].indifference,
+        "indifference": procedure.rules[c.name].indifference,
         "rounds": len(c.history),
         "level": c.level,
     }
@@ -934,8 +919,8 @@ def answer(study: Procedure, c: CaseRun) -> Answer:
             survivors=(),
         )
     lead, surv = c.history[-1].leader, [c.in_play[i] for i in a.survivors]
-    k, g = study.lattice.coords(lead)
-    base["grid_designs"] = study.grid_size
+    k, g = procedure.lattice.coords(lead)
+    base["grid_designs"] = procedure.grid_size
     base["refined_designs"] = c.refined
     base["unrefined_designs"] = c.unrefined
     certified = c.outcome == "certified"
@@ -954,7 +939,7 @@ def answer(study: Procedure, c: CaseRun) -> Answer:
         E_pi_elec_ci=(a.E_ci[0], a.E_ci[1]),
         pcs=pcs,
         pcs_kind=kind,
-        survivors=tuple(study.lattice.coords(s) for s in surv if s != lead),
+        survivors=tuple(procedure.lattice.coords(s) for s in surv if s != lead),
         within=within,
         **(
             {"P_elec": a.P_elec, "P_elec_ci": (a.P_ci[0], a.P_ci[1])}
@@ -965,7 +950,7 @@ def answer(study: Procedure, c: CaseRun) -> Answer:
 
 
 def answers_beside(
-    study: Procedure, runs, cases: list[CaseRun], designs: dict[str, tuple[float, float]]
+    procedure: Procedure, runs, cases: list[CaseRun], designs: dict[str, tuple[float, float]]
 ) -> dict[str, Answer]:
     """Each case's answer, with J(answer) - J(``designs[case]``) paired on the answer's
     samples and its two-sided 95% interval over the units.  The design is evaluated at the
@@ -974,11 +959,11 @@ def answers_beside(
     there is none, or the case's design is not a point of the lattice."""
     from .selection import _interval
 
-    out = {c.name: answer(study, c) for c in cases}
+    out = {c.name: answer(procedure, c) for c in cases}
     pairs = {}
     for c in cases:
         design = designs.get(c.name)
-        at = None if design is None else study.lattice.key_of(*design)
+        at = None if design is None else procedure.lattice.key_of(*design)
         if out[c.name].found and at is not None:
             lead = c.history[-1].leader
             pairs[c.name] = (c, lead, (*at, lead[2]))  # on the answer's own samples
@@ -994,7 +979,7 @@ def answers_beside(
         sd = float(d.std(ddof=1)) if d.size > 1 else math.nan
         out[name] = dataclasses.replace(
             out[name],
-            paper=study.lattice.coords(key),
+            paper=procedure.lattice.coords(key),
             vs_paper=mean,
             vs_paper_ci=_interval(int(d.size), mean, sd, c.random),
             paper_runs=max(0, n - c.held.get(key, 0)),

@@ -21,6 +21,8 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
+from .sampling import replicate_means
+
 # The paper's optima (docs/MODEL.md section 7) and sensitivity maximum (section 8).
 PAPER_OPTIMUM = {
     "deterministic": (1580.0, 0.011),
@@ -198,18 +200,27 @@ def points_per_unit(ds: xr.Dataset) -> int:
 def unit_means(ds: xr.Dataset) -> xr.Dataset:
     """pi_imp, pi_elec and status over the independent units (the ``sample`` dimension
     then counts units): plain draws as they are; RQMC replicates as the mean of their OK
-    points, with status 0 where a replicate has one, the largest status of its points
-    where none is OK (-1: not run)."""
+    points (``sampling.replicate_means``), with status 0 where a replicate has one, the
+    largest status of its points where none is OK (-1: not run)."""
     ds = ds[["pi_imp", "pi_elec", "status"]]
     m = points_per_unit(ds)
     if m == 1:
         return ds
-    good = ok(ds)
-    means = ds[["pi_imp", "pi_elec"]].where(good).coarsen(sample=m, boundary="trim").mean()
-    any_ok = good.coarsen(sample=m, boundary="trim").any()
-    worst = ds["status"].coarsen(sample=m, boundary="trim").max()
-    means["status"] = xr.where(any_ok, 0, worst).astype(ds["status"].dtype)
-    return means
+    units = ds.coarsen(sample=m, boundary="trim").max()  # its shape, coordinates, worst status
+    dims = ds["pi_imp"].transpose(..., "sample").dims
+    imp, elec, any_ok = replicate_means(
+        *(ds[v].transpose(*dims).values for v in ("pi_imp", "pi_elec")),
+        ok(ds).transpose(*dims).values,
+        m,
+    )
+    for name, mean in (("pi_imp", imp), ("pi_elec", elec)):
+        units[name] = xr.DataArray(np.where(any_ok, mean, np.nan), dims=dims).transpose(
+            *ds[name].dims
+        )
+        units[name].attrs = ds[name].attrs
+    good = xr.DataArray(any_ok, dims=dims).transpose(*ds["status"].dims)
+    units["status"] = xr.where(good, 0, units["status"]).astype(ds["status"].dtype)
+    return units
 
 
 def t95(dof: xr.DataArray | np.ndarray | float):

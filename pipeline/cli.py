@@ -54,7 +54,7 @@ def main(raw: Any) -> int:
         return exit_code(exc)
     try:
         return run(cfg)
-    except Exception as exc:  # noqa: BLE001 - an object store's client error, or raised again
+    except Exception as exc:  # an object store's client error, or raised again
         if (error := store.object_store_error(exc, cfg.store_path())) is None:
             raise
         return exit_code(error)

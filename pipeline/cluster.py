@@ -55,7 +55,7 @@ def slurm_cluster(cl: ClusterConf):
     import dask
 
     dask.config.set({"distributed.scheduler.allowed-failures": SLURM_ALLOWED_FAILURES})
-    SLURMCluster = _import_jobqueue()  # noqa: N806 - the class
+    SLURMCluster = _import_jobqueue()  # the class
     if cl.interface:
         import psutil
 

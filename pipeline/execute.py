@@ -43,16 +43,7 @@ from . import store
 from .config import ClusterConf
 from .plan import Block, Plan, block_runs
 
-RESULT_NAMES = (
-    "pi_imp",
-    "pi_elec",
-    "n_imp",
-    "n_slide",
-    "slide_time",
-    "max_penetration",
-    "n_steps",
-    "status",
-)
+RESULT_NAMES = solver.METRICS  # what a worker task returns of each run
 
 
 @dataclass(frozen=True)

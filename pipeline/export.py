@@ -26,11 +26,10 @@ import solver
 
 from .analysis import open_cube  # noqa: F401 - export.open_cube, as the CLI calls it
 
-FORMATS = ("csv", "parquet")
 MM = ("gap", "eccentricity", "max_penetration")  # lengths, in mm as in the figures
 # coordinates that say how a cube is laid out, not what a run is: left out of the rows
 LAYOUT = ("lattice_k", "lattice_g", "n_computed")
-RESULTS = ("pi_imp", "pi_elec", "n_imp", "n_slide", "slide_time", "max_penetration", "n_steps")
+RESULTS = solver.METRICS
 # the columns that say which run a row is, in this order: its case, its design, its sample
 ORDER = (
     "case",

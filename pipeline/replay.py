@@ -54,8 +54,8 @@ class DenseRuns:
     """The ``runs`` of ``run_rounds`` from dense units: a design's unit u of a stage is
     the dense unit ``index[stage][u]`` (a resample of the replicates)."""
 
-    def __init__(self, study: Procedure, stages: tuple[DenseStage, ...], index):
-        self.study, self.stages, self.index = study, stages, index
+    def __init__(self, procedure: Procedure, stages: tuple[DenseStage, ...], index):
+        self.procedure, self.stages, self.index = procedure, stages, index
         self.asked: set[tuple[int, int, int]] = set()
 
     def register(self, keys) -> None:
@@ -66,7 +66,7 @@ class DenseRuns:
             stage = self.stages[key[2]]
             if key[:2] not in stage.designs:
                 raise NotInDenseSet(key)
-            units = n // self.study.stages[key[2]].sampling.points
+            units = n // self.procedure.stages[key[2]].sampling.points
             if units > len(self.index[key[2]]):
                 raise ValueError(f"{units} units asked of a resample of {len(self.index[key[2]])}")
             self.asked.add(key)
@@ -74,8 +74,8 @@ class DenseRuns:
 
     def matrices(self, case, keys, counts):
         s = keys[0][2]
-        stage, points = self.stages[s], self.study.stages[s].sampling.points
-        units = [n // points if self.study.rules[case].random else 1 for n in counts]
+        stage, points = self.stages[s], self.procedure.stages[s].sampling.points
+        units = [n // points if self.procedure.rules[case].random else 1 for n in counts]
         r = max(units)
         rows = np.array([stage.designs[k[:2]] for k in keys])
         cols = self.index[s][:r]
@@ -101,21 +101,21 @@ class Replay:
 
 
 def replay(
-    study: Procedure, stages: tuple[DenseStage, ...], seed: int, *, strict: bool = False
+    procedure: Procedure, stages: tuple[DenseStage, ...], seed: int, *, strict: bool = False
 ) -> Replay:
     """The procedure on one resample of the dense replicates (its only case); a design the
     dense set lacks makes it ``covered=False``, or, ``strict``, raises ``NotInDenseSet``."""
     rng = np.random.default_rng(seed)
-    longest = [max(st.schedule) // st.sampling.points for st in study.stages]
+    longest = [max(st.schedule) // st.sampling.points for st in procedure.stages]
     index = [rng.integers(0, d.replicates, size=n) for d, n in zip(stages, longest, strict=True)]
-    runs = DenseRuns(study, stages, index)
+    runs = DenseRuns(procedure, stages, index)
     try:
-        c: CaseRun = run_rounds(study, runs, say=lambda line: None)[0]
+        c: CaseRun = run_rounds(procedure, runs, say=lambda line: None)[0]
     except NotInDenseSet:
         if strict:
             raise
         return Replay(0, "not covered", None, None, False)
-    o = answer(study, c)
+    o = answer(procedure, c)
     lead = c.history[-1].leader if o.found else None
     return Replay(c.runs, c.outcome or "", None if lead is None else lead[:2], o.within, True)
 

@@ -341,3 +341,22 @@ def sobol_draws(
             a[:, i] = b[:, i]
             u[at] = a
     return {f: uncertainty.law(f).ppf(u[:, j]) for j, f in enumerate(fields)}
+
+
+def replicate_means(imp: np.ndarray, elec: np.ndarray, ok: np.ndarray, points: int):
+    """The independent units of runs along the last axis: plain draws (``points`` 1) as
+    they are; RQMC replicates of ``points`` samples as the means of their OK points, a
+    replicate OK when one of its points is (0.0 where none is).  A last replicate short of
+    its points is left out.  The one rule of every statistic, on a grid cube
+    (``analysis.unit_means``) as in the adaptive procedure."""
+    if points == 1:
+        return imp, elec, ok
+    n = imp.shape[-1] // points
+    shape = (*imp.shape[:-1], n, points)
+    okr = ok[..., : n * points].reshape(shape)
+    count = okr.sum(axis=-1)
+    mean = [
+        np.where(okr, x[..., : n * points].reshape(shape), 0.0).sum(axis=-1) / np.maximum(count, 1)
+        for x in (imp, elec)
+    ]
+    return mean[0], mean[1], count > 0

@@ -11,7 +11,7 @@ kinds a stage could use miss on it.
    default configuration: its cases, seed, ``sweep.fixed`` and solver settings, exactly as
    ``python -m pipeline`` runs them), the units of two sets of designs, each unit one
    replicate's mean pi_imp and mean pi_elec over its OK points (status 0), with its count
-   of OK points (``adaptive.unit_means``' rule):
+   of OK points (``sampling.replicate_means``' rule):
 
    * screen: the 260 designs of the paper's 13 x 20 grid, on replicates of 2-point
      scrambled Sobol nets from the study's own stream (``--replicates-screen``, 256);

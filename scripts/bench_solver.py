@@ -50,7 +50,7 @@ from numba import njit
 if not os.environ.get("PYTHONPATH"):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import solver  # noqa: E402
+import solver
 
 # docs/MODEL.md section 9: k_h1/m_h, g, pi_imp (W), pi_elec (W), impacts, sliding phases
 REFERENCE = [

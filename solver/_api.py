@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import numbers
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from types import MappingProxyType
 from typing import Any
 
@@ -296,6 +296,12 @@ class BatchResult:
 
     def messages(self) -> list[str]:
         return [MESSAGES[Status(int(s))] for s in self.status]
+
+
+# The metrics of a run, in the order a cube and an export list them: BatchResult's arrays
+METRICS: tuple[str, ...] = tuple(
+    f.name for f in fields(BatchResult) if f.name not in ("impact_power", "method")
+)
 
 
 @dataclass(frozen=True)

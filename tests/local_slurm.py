@@ -147,7 +147,7 @@ class LocalSlurm:
         )
 
     def _daemon(self, argv: list[str]) -> None:
-        log = open(self.root / "log" / f"{argv[0]}.out", "ab")  # noqa: SIM115 - the daemon's
+        log = open(self.root / "log" / f"{argv[0]}.out", "ab")  # the daemon's
         self.procs.append(
             subprocess.Popen(
                 argv, stdout=log, stderr=subprocess.STDOUT, env=self.env, start_new_session=True

@@ -19,10 +19,16 @@ from pipeline.adaptive import (
     run_rounds,
     schedule,
     stacked,
-    unit_means,
 )
 from pipeline.lattice import make_lattice
-from pipeline.sampling import PLAIN, RESCREEN_STREAM, SELECT_STREAM, Sampling, Uncertainty
+from pipeline.sampling import (
+    PLAIN,
+    RESCREEN_STREAM,
+    SELECT_STREAM,
+    Sampling,
+    Uncertainty,
+)
+from pipeline.sampling import replicate_means as unit_means
 from pipeline.selection import (
     ADVANCED,
     BEATEN,
@@ -126,17 +132,17 @@ class Synthetic:
 
     def __init__(
         self,
-        study: Procedure,
+        proc: Procedure,
         seed: int,
         common: float = 40.0,
         own: float = 8.0,
         tail: str = "normal",
     ):
-        self.study, self.seed, self.common, self.own, self.tail = study, seed, common, own, tail
-        self.n_max = [st.schedule[-1] for st in study.stages]
-        self.points = [st.sampling.points for st in study.stages]
+        self.proc, self.seed, self.common, self.own, self.tail = proc, seed, common, own, tail
+        self.n_max = [st.schedule[-1] for st in proc.stages]
+        self.points = [st.sampling.points for st in proc.stages]
         rng = np.random.default_rng([seed, 0])
-        stages = range(len(study.stages))
+        stages = range(len(proc.stages))
         self.shared = [self._units(rng, s) for s in stages]
         self.shared_e = [self._units(rng, s) for s in stages]
         self.data: dict = {}
@@ -170,7 +176,7 @@ class Synthetic:
         for case, key, _n in requests:
             if (case, key) not in self.data:
                 s = key[2]
-                J, E = self.truth(*self.study.lattice.coords(key))
+                J, E = self.truth(*self.proc.lattice.coords(key))
                 rng = np.random.default_rng([self.seed, 1, key[0] + 10_000, key[1] + 10_000, s])
                 own = self._noise(rng, self.n_max[s])
                 imp = J + self.common * self.shared[s] + self.own * own
@@ -235,14 +241,14 @@ def _synthetic_study(random: bool = True, pcs: float = 0.95, levels: int = 1) ->
     return procedure(lattice, case, Rule(10.0, 6.0, 0.05, random), pcs=pcs)
 
 
-def _correct(study: Procedure, c, evaluated) -> bool:
+def _correct(proc: Procedure, c, evaluated) -> bool:
     """The guarantee: the answer is declared feasible and within delta of the best J among
     the evaluated designs (the whole grid and the refined ones) whose E{pi_elec} <=
     c_elec - eps."""
-    rule = study.rules["syn"]
-    o = answer(study, c)
+    rule = proc.rules["syn"]
+    o = answer(proc, c)
     J, E = Synthetic.truth(o.stiffness_ratio, o.gap)
-    truths = [Synthetic.truth(*study.lattice.coords(k)) for k in evaluated]
+    truths = [Synthetic.truth(*proc.lattice.coords(k)) for k in evaluated]
     best = max(j for j, e in truths if e <= rule.c_elec - rule.elec_tolerance)
     return E <= rule.c_elec + rule.elec_tolerance and J >= best - rule.indifference
 
@@ -252,22 +258,22 @@ def test_the_probability_of_correct_selection_reaches_its_target_on_a_known_trut
     """On normal noise and on lognormal noise of skewness 6 (the model's paired
     differences are that skewed), the answer is within delta of the best of every design
     evaluated, the whole grid and the refined ones, at least as often as the target."""
-    study = _synthetic_study()
+    proc = _synthetic_study()
     # the problem is what it should be: the bound is active and designs tie within delta
-    keys = [(a, b) for a in study.lattice.stiffness.indices for b in study.lattice.gap.indices]
-    truth = np.array([Synthetic.truth(*study.lattice.coords(k)) for k in keys])
+    keys = [(a, b) for a in proc.lattice.stiffness.indices for b in proc.lattice.gap.indices]
+    truth = np.array([Synthetic.truth(*proc.lattice.coords(k)) for k in keys])
     assert truth[np.argmax(truth[:, 0]), 1] > 6.0  # the unconstrained maximum is infeasible
     feasible = truth[truth[:, 1] <= 6.0 - 0.05, 0]
     assert (feasible >= feasible.max() - 10.0).sum() >= 3  # ties within delta
     n_rep, correct, certified, runs = 200, 0, 0, []
     for rep in range(n_rep):
-        cases = run_rounds(study, Synthetic(study, seed=rep, tail=tail), say=lambda line: None)
+        cases = run_rounds(proc, Synthetic(proc, seed=rep, tail=tail), say=lambda line: None)
         c = cases[0]
         certified += c.outcome == "certified"
-        correct += _correct(study, c, c.added)
+        correct += _correct(proc, c, c.added)
         runs.append(c.runs)
         # every grid design was evaluated: the certificate covers the whole grid
-        assert {k[:2] for k in c.added} >= set(study.lattice.start())
+        assert {k[:2] for k in c.added} >= set(proc.lattice.start())
     p = correct / n_rep
     target = 0.95
     assert p >= target - 3 * np.sqrt(target * (1 - target) / n_rep), (p, certified)
@@ -297,7 +303,7 @@ def _slippage_pcs(
     whose 95% interval of J covers the answer's true J."""
     lattice = make_lattice([1.0, 2.0, 3.0, 4.0], [1.0, 2.0, 3.0, 4.0], 0)
     rule = Rule(10.0, 6.0, 0.05, True)
-    study = procedure(
+    proc = procedure(
         lattice,
         Uncertainty.paper(0.1),
         rule,
@@ -308,8 +314,8 @@ def _slippage_pcs(
     )
     correct = certified = covered = 0
     for rep in range(n_rep):
-        c = run_rounds(study, Slippage(study, seed=rep, own=30.0, tail=tail), say=lambda s: None)
-        o = answer(study, c[0])
+        c = run_rounds(proc, Slippage(proc, seed=rep, own=30.0, tail=tail), say=lambda s: None)
+        o = answer(proc, c[0])
         correct += (o.stiffness_ratio, o.gap) == (2.0, 2.0)
         certified += c[0].outcome == "certified"
         covered += o.J_ci[0] <= Slippage.truth(o.stiffness_ratio, o.gap)[0] <= o.J_ci[1]
@@ -360,20 +366,20 @@ def test_the_levels_of_all_bounds_sum_to_alpha():
     """The screening's bounds over the grid's designs and its looks, each later stage's
     over the designs handed to it (one fixed design against each other) and its looks:
     with both kinds, alpha in all."""
-    study = _synthetic_study(levels=2)
-    n = study.grid_size
-    f0, c0 = study.levels(0, n)
-    total = (f0 + c0) * n * study.stages[0].looks
+    proc = _synthetic_study(levels=2)
+    n = proc.grid_size
+    f0, c0 = proc.levels(0, n)
+    total = (f0 + c0) * n * proc.stages[0].looks
     for stage, m in ((1, 9),):
-        f, c = study.levels(stage, m)
-        total += (f * m + c * (m - 1)) * study.stages[stage].looks
-    assert total == pytest.approx(study.alpha, rel=1e-12)
+        f, c = proc.levels(stage, m)
+        total += (f * m + c * (m - 1)) * proc.stages[stage].looks
+    assert total == pytest.approx(proc.alpha, rel=1e-12)
 
 
 def test_the_deterministic_case_evaluates_the_whole_grid_then_refines_around_the_best():
-    study = _synthetic_study(random=False, levels=2)
-    c = run_rounds(study, Synthetic(study, seed=0, common=0.0, own=0.0), say=lambda s: None)[0]
-    o = answer(study, c)
+    proc = _synthetic_study(random=False, levels=2)
+    c = run_rounds(proc, Synthetic(proc, seed=0, common=0.0, own=0.0), say=lambda s: None)[0]
+    o = answer(proc, c)
     assert c.outcome == "certified" and o.pcs_kind == "exact" and c.level == 2
     # the best feasible point of the finest lattice (spacing 1/4) near the grid's best
     # (k = 2, g = 1) is k = 2.25, g = 1.25
@@ -391,18 +397,18 @@ def test_a_case_stopped_at_the_budget_states_what_is_guaranteed_not_a_plug_in_pc
     certified, and within how many W of the best it is at the target probability, which is
     true of the truth; the designs it could not separate are named."""
     lattice = make_lattice([1.0, 2.0, 3.0, 4.0], [0.0, 1.0, 2.0, 3.0], 1)
-    study = procedure(lattice, Uncertainty.paper(0.1), Rule(10.0, 6.0, 0.05, True), max_runs=2000)
-    c = run_rounds(study, Synthetic(study, seed=1, own=60.0), say=lambda s: None)[0]
-    o = answer(study, c)
+    proc = procedure(lattice, Uncertainty.paper(0.1), Rule(10.0, 6.0, 0.05, True), max_runs=2000)
+    c = run_rounds(proc, Synthetic(proc, seed=1, own=60.0), say=lambda s: None)[0]
+    o = answer(proc, c)
     assert c.outcome == "budget" and o.pcs_kind == "within" and o.survivors
     text = o.pcs_text(0.95)
     assert text.startswith("not certified: within ") and text.endswith(" W at 0.95"), text
     assert "certified at" not in text and "1.000" not in text
     J, _ = Synthetic.truth(o.stiffness_ratio, o.gap)
     best = max(
-        j for j, e in (Synthetic.truth(*study.lattice.coords(k)) for k in c.added) if e <= 5.95
+        j for j, e in (Synthetic.truth(*proc.lattice.coords(k)) for k in c.added) if e <= 5.95
     )
-    assert o.within > study.rules["syn"].indifference and J >= best - o.within
+    assert o.within > proc.rules["syn"].indifference and J >= best - o.within
     tight = dataclasses.replace(o, pcs=0.9999, pcs_kind="certified")
     assert tight.pcs_text(0.9999) == "certified at 0.9999"
     assert tight.claim(0.9999).startswith(
@@ -414,15 +420,15 @@ def test_a_case_stopped_at_the_budget_states_what_is_guaranteed_not_a_plug_in_pc
 def test_the_selection_takes_every_design_in_contention_and_the_lattice_around_each():
     """The screening's survivors and all their neighbours at half the grid's spacing go on
     to the selection, on fresh samples; the screening's entries say so."""
-    study = _synthetic_study(levels=1)
-    c = run_rounds(study, Synthetic(study, seed=3), say=lambda s: None)[0]
+    proc = _synthetic_study(levels=1)
+    c = run_rounds(proc, Synthetic(proc, seed=3), say=lambda s: None)[0]
     screened = {k for k in c.added if k[2] == 0}
     selected = {k for k in c.added if k[2] == 1}
     advanced = {k for k, (_, how, _) in c.left.items() if how == ADVANCED and k[2] == 0}
     assert advanced and advanced <= screened
     around = {k[:2] for k in advanced}
     expect = around | {
-        n for d in around for n in study.lattice.neighbours(d, 1) if n not in study.lattice.start()
+        n for d in around for n in proc.lattice.neighbours(d, 1) if n not in proc.lattice.start()
     }
     assert {k[:2] for k in selected} == expect
     assert c.refined == len(expect - around)

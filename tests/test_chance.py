@@ -99,7 +99,7 @@ class Chance(Synthetic):
         for case, key, _n in requests:
             if (case, key) not in self.data:
                 s = key[2]  # each stage its own, fresh noise
-                k, g = self.study.lattice.coords(key)
+                k, g = self.proc.lattice.coords(key)
                 J, E = self.truth(k, g)
                 rng = np.random.default_rng([self.seed, 1, key[0] + 10_000, key[1] + 10_000, s])
                 own = rng.normal(size=self.n_max[s])
@@ -111,7 +111,7 @@ class Chance(Synthetic):
     def exceedances(self, case, keys, counts):
         s = keys[0][2]
         rows = [(self.data[case, k][1], np.ones(self.n_max[s], bool)) for k in keys]
-        return exceedances(rows, counts, self.study.rules[case].c_elec)
+        return exceedances(rows, counts, self.proc.rules[case].c_elec)
 
 
 def _chance_study(constraint: str):
@@ -129,19 +129,19 @@ def test_the_adaptive_study_picks_the_best_design_within_the_risk():
     """The guarantee: the answer's true risk is within the tolerance of the bound, and its
     J within delta of the best J among the designs whose risk is below the bound less the
     tolerance: k = 1 (risk 0.006); k = 1.5 (0.048) may go either way, k = 2 (0.106) not."""
-    study = _chance_study("probability")
-    rule = study.rules["syn"]
+    proc = _chance_study("probability")
+    rule = proc.rules["syn"]
     n_rep, covered, picked = 20, 0, set()
     for rep in range(n_rep):
-        c = run_rounds(study, Chance(study, seed=rep), say=lambda line: None)[0]
-        o = answer(study, c)
+        c = run_rounds(proc, Chance(proc, seed=rep), say=lambda line: None)[0]
+        o = answer(proc, c)
         k, g = o.stiffness_ratio, o.gap
         picked.add((k, g))
         assert Chance.risk(k) <= rule.risk + rule.elec_tolerance, (rep, k, g)
         safe = [
-            Chance.truth(*study.lattice.coords(d))[0]
+            Chance.truth(*proc.lattice.coords(d))[0]
             for d in c.added
-            if Chance.risk(study.lattice.coords(d)[0]) <= rule.risk - rule.elec_tolerance
+            if Chance.risk(proc.lattice.coords(d)[0]) <= rule.risk - rule.elec_tolerance
         ]
         assert Chance.truth(k, g)[0] >= max(safe) - rule.indifference, rep
         assert o.P_elec is not None and o.P_elec_ci[0] <= o.P_elec <= o.P_elec_ci[1]

@@ -321,10 +321,10 @@ class AdaptiveCube:
             self.root = zarr.open_group(writing(self.url), mode="r+", use_consolidated=False)
 
     @staticmethod
-    def create(url: str, study: Procedure, cfg: Config) -> AdaptiveCube:
+    def create(url: str, procedure: Procedure, cfg: Config) -> AdaptiveCube:
         import xarray as xr
 
-        names = [n for n, _ in study.cases]
+        names = [n for n, _ in procedure.cases]
         nc = len(names)
         chunk_d = cfg.sweep.chunks.get("design", 32)
         chunk_s = cfg.sweep.chunks.get("sample", 256)
@@ -342,7 +342,7 @@ class AdaptiveCube:
             ),
             "round": xr.Variable("round", np.arange(0, dtype=np.int64), {"long_name": "round"}),
         }
-        laws = case_coords(study.cases, study.sampled)
+        laws = case_coords(procedure.cases, procedure.sampled)
         for key, (values, attrs) in laws.items():
             coords[key] = xr.Variable("case", values, attrs)
         codecs = {"compressors": _codecs()}  # each chunk compressed, then checksummed
@@ -359,7 +359,7 @@ class AdaptiveCube:
             )
             enc[name] = {"chunks": (chunk_d,), "fill_value": fill, **codecs}
         data = {}
-        for v in data_of(study.sampled):
+        for v in data_of(procedure.sampled):
             data[v.name] = xr.Variable(
                 ("case", "design", "sample"), np.zeros((nc, 0, 0), v.dtype), variable_attrs(v)
             )
@@ -377,11 +377,11 @@ class AdaptiveCube:
         attrs = {
             "title": "vibro-impact adaptive robust optimisation",
             **provenance(cfg),
-            "alpha": study.alpha,
-            "rounds_max": sum(s.looks for s in study.stages),
-            "looks": [s.looks for s in study.stages],
+            "alpha": procedure.alpha,
+            "rounds_max": sum(s.looks for s in procedure.stages),
+            "looks": [s.looks for s in procedure.stages],
             "events": "{}",
-            "sampled": list(study.sampled),
+            "sampled": list(procedure.sampled),
         }
         ds = xr.Dataset(data, coords, attrs)
         ds.to_zarr(writing(url), mode="w", consolidated=False, zarr_format=3, encoding=enc)
@@ -422,7 +422,7 @@ class AdaptiveCube:
             coord[:] = want
         self._coord_at[dim] = n
 
-    def register(self, study: Procedure, keys: list[Key]) -> None:
+    def register(self, procedure: Procedure, keys: list[Key]) -> None:
         """Give new designs their index; their coordinates are stored before any run."""
         new = [k for k in keys if k not in self.index]
         if not new:
@@ -432,7 +432,7 @@ class AdaptiveCube:
             self._add(*k)
         self._resize("design", len(self.keys))
         sl = slice(first, len(self.keys))
-        coords = [study.lattice.coords(k) for k in new]
+        coords = [procedure.lattice.coords(k) for k in new]
         columns = {
             "stiffness_ratio": np.array([c[0] for c in coords]),
             "gap": np.array([c[1] for c in coords]),
@@ -441,7 +441,7 @@ class AdaptiveCube:
             "stage": np.array([k[2] for k in new], dtype=np.int8),
         }
         _at_once([self._array(name).async_array.setitem(sl, v) for name, v in columns.items()])
-        self._array("level")[sl] = np.array([study.lattice.level_of(k) for k in new], np.int8)
+        self._array("level")[sl] = np.array([procedure.lattice.level_of(k) for k in new], np.int8)
 
     def grow_samples(self, n: int) -> None:
         self._resize("sample", n)
@@ -560,19 +560,21 @@ def resumable(url: str, *, overwrite: bool = False) -> bool:
     return root_attrs(url).get("template") == "complete"
 
 
-def open_cube(url: str, study: Procedure, cfg: Config, overwrite: bool) -> tuple[AdaptiveCube, str]:
+def open_cube(
+    url: str, procedure: Procedure, cfg: Config, overwrite: bool
+) -> tuple[AdaptiveCube, str]:
     """The study's store: new, resumed (same configuration and code), or refused."""
     if exists(url) and half_made(url):
         remove(url)  # stopped before its root's attributes: nothing was computed
-        return AdaptiveCube.create(url, study, cfg), "remade"
+        return AdaptiveCube.create(url, procedure, cfg), "remade"
     if exists(url):
         if overwrite:
             remove_cube(url)
         else:
             attrs = check_same(url, cfg)
             if attrs.get("template") == "complete":
-                cube = AdaptiveCube(url, [n for n, _ in study.cases])
-                cube.rewrite_case_axis(case_axis(study.cases, study.sampled))
+                cube = AdaptiveCube(url, [n for n, _ in procedure.cases])
+                cube.rewrite_case_axis(case_axis(procedure.cases, procedure.sampled))
                 return cube, "resumed"
             if holds_runs(url):  # never made that way: not ours to drop
                 raise StoreError(
@@ -582,5 +584,5 @@ def open_cube(url: str, study: Procedure, cfg: Config, overwrite: bool) -> tuple
                     "overwrite=true to compute it anew, or choose another store"
                 )
             remove(url)  # stopped while it was being made: nothing was computed
-            return AdaptiveCube.create(url, study, cfg), "remade"
-    return AdaptiveCube.create(url, study, cfg), "new"
+            return AdaptiveCube.create(url, procedure, cfg), "remade"
+    return AdaptiveCube.create(url, procedure, cfg), "new"

@@ -62,7 +62,7 @@ def exclusive(url: str, *, reader: bool = False) -> Iterator[None]:
     lock_path = path.parent / f".{path.name}.lock"
     try:
         lock_path.parent.mkdir(parents=True, exist_ok=True)
-        fh = open(lock_path, "a+")  # noqa: SIM115 - closed by the with below
+        fh = open(lock_path, "a+")  # closed by the with below
     except OSError as exc:
         raise StoreError(
             f"`store` {url!r} cannot be used: its lock {str(lock_path)!r} cannot "
@@ -279,7 +279,7 @@ def _acquire(fs, file: str, read, put, refuse, conditional: bool) -> str | None:
         return put()
     try:
         return put(IfMatch=info.get("ETag"))  # exactly one of several takers wins
-    except Exception as exc:  # noqa: BLE001 - another taker was first
+    except Exception as exc:  # another taker was first
         if _precondition_failed(exc) or isinstance(exc, FileExistsError):
             again = read() or ({}, {})
             refuse(again[0], 0.0)

@@ -50,6 +50,7 @@ RESULTS = (
     Variable("n_steps", "int32", -1, "1", "integrator steps attempted"),
     Variable("status", "int8", -1, "1", "run status (solver.Status; -1 not run)"),
 )
+assert tuple(v.name for v in RESULTS) == solver.METRICS, "one variable per solver metric"
 
 
 # The sampled inputs' long names; any other field's is its solver.Parameters name

@@ -13,7 +13,6 @@ kind a sweep is.
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 from .. import store
 from ..config import SweepConf
@@ -49,11 +48,6 @@ def make_plan(sweep: SweepConf):
     return study_of(sweep).plan(sweep)
 
 
-def write_report(url: str, report_dir: Path | None = None) -> Path:
-    """The report of the cube at ``url`` (beside it unless ``report_dir``)."""
-    return study_of_cube(url).report(url, report_dir or store.report_dir_for(url))
-
-
 __all__ = [
     "ADAPTIVE",
     "BY_KIND",
@@ -65,5 +59,4 @@ __all__ = [
     "make_plan",
     "study_of",
     "study_of_cube",
-    "write_report",
 ]

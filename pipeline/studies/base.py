@@ -117,7 +117,7 @@ def companion(url: str, study: Study) -> str | None:
             if not store.done_flags(str(cand)).all():
                 continue
             study.check(str(cand))  # its chunks as recorded, or it is left out
-        except Exception:  # noqa: BLE001, S112 - not a cube, an unfinished or an older one
+        except Exception:  # noqa: BLE001 - not a cube, an unfinished or an older one
             continue
         found.append((cand.stat().st_mtime, str(cand)))
     return max(found)[1] if found else None

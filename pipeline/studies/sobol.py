@@ -114,7 +114,7 @@ def with_designs(cfg: Config) -> Config:
             try:
                 for c, d in optima_from(str(cand), sweep, mine).items():
                     found.setdefault(c, d)
-            except Exception:  # noqa: BLE001, S112 - not a cube, or an unfinished one
+            except Exception:  # noqa: BLE001 - not a cube, or an unfinished one
                 continue
         where = (
             f"a finished adaptive cube in {RESULTS_DIR}/ with the same solver settings and "
