@@ -36,9 +36,10 @@ import numpy as np
 
 import solver
 
+from . import console
 from . import store as cubes
 from .config import AdaptiveSweep, ConfigError
-from .execute import RESULT_NAMES, record, solve_tasks
+from .execute import record
 from .lattice import Lattice, make_lattice
 from .plan import sampled_columns, sampled_fields
 from .sampling import (
@@ -53,6 +54,7 @@ from .sampling import (
 )
 from .selection import ADVANCED, IN_PLAY, PENDING, Assessment, Rule, assess
 from .store import AdaptiveCube
+from .tasks import RESULT_NAMES, solve_tasks
 
 TASK_RUNS = 64  # runs per task: enough to keep a worker busy, small enough to share a round
 FLUSH_RUNS, FLUSH_SECONDS = 2000, 5.0  # finished runs are stored at least this often
@@ -60,11 +62,6 @@ FLUSH_RUNS, FLUSH_SECONDS = 2000, 5.0  # finished runs are stored at least this 
 # (a design in contention at the screening's end is one entry in each stage)
 Key = tuple[int, int, int]
 SCREEN = 0  # the first stage: the grid
-OUTCOMES = {
-    "certified": "certified",
-    "budget": "stopped at the budget: not certified within delta",
-    "none feasible": "no design is feasible",
-}
 
 
 class RoundFailed(Exception):
@@ -672,62 +669,6 @@ def stacked(rows, counts: list[int]):
 # --- the job ---------------------------------------------------------------------------------
 
 
-def _fmt_key(procedure: Procedure, key: Key | None) -> str:
-    if key is None:
-        return "none"
-    k, g = procedure.lattice.coords(key)
-    return f"({k:.6g}, {g:.6g})"
-
-
-def _span(counts: list[int]) -> str:
-    lo, hi = min(counts), max(counts)
-    return f"{lo}" if lo == hi else f"{lo} to {hi}"
-
-
-def gap_text(within: float, target: float, random: bool = True) -> str:
-    """The certifiable gap as a person reads it: 'within 37.9 W of the best at 0.95'."""
-    if not random:
-        return "exact"
-    if not math.isfinite(within):
-        return f"no bound at {target:g} yet (too few samples)"
-    return f"within {within:.1f} W of the best at {target:g}"
-
-
-def _progress(
-    procedure: Procedure, c: CaseRun, j: int, stage: int, counts: list[int], n_in: int, a
-) -> str:
-    """A round's line: what the stop rule compares, the certifiable gap against delta."""
-    rule = procedure.rules[c.name]
-    target = 1.0 - procedure.alpha
-    lead = c.history[-1].leader
-    line = (
-        f"round {j} {c.name}: {procedure.stages[stage].name}, {len(a.survivors)} in play "
-        f"({n_in - len(a.survivors)} out), {_span(counts)} samples each, {c.runs} runs; "
-        f"leader {_fmt_key(procedure, lead)}"
-        + (f" J {a.J:.1f} W" if lead is not None else "")
-        + (f"; {gap_text(a.within, target, c.random)}, target {rule.indifference:g} W")
-    )
-    if c.outcome:
-        line += f" -> {outcome_text(c.outcome, a.within, target, c.random)}"
-    elif c.stage != stage:
-        line += f" -> selection: {c.members - c.refined} in contention and {c.refined} refined" + (
-            ", on fresh samples" if c.random else ""
-        )
-    return line
-
-
-def outcome_text(outcome: str, within: float | None, target: float, random: bool) -> str:
-    """How a case ended, said once: 'certified at 0.95', 'not certified: within 37.9 W at
-    0.95', 'exact', ..."""
-    if outcome == "certified":
-        return f"certified at {target:g}" if random else "exact"
-    if outcome == "budget":
-        if within is None or not math.isfinite(within):
-            return "not certified (stopped at the budget, no bound yet)"
-        return f"not certified: within {within:.1f} W at {target:g} (stopped at the budget)"
-    return OUTCOMES[outcome]
-
-
 def run_rounds(procedure: Procedure, runs, say=print, on_round=None) -> list[CaseRun]:
     """Every case's rounds until its outcome.  ``runs`` gives the samples: ``register(keys)``
     names new designs, ``obtain([(case, design, n), ...])`` makes each hold its first n
@@ -767,7 +708,7 @@ def run_rounds(procedure: Procedure, runs, say=print, on_round=None) -> list[Cas
             n_in = len(c.in_play)
             stage = c.stage
             _decide(procedure, c, j, a)
-            say(_progress(procedure, c, j, stage, counts, n_in, a))
+            say(console.round_line(procedure, c, j, stage, counts, n_in, a))
         if computed:
             say(f"round {j}: computed {computed} runs in {seconds:.1f} s")
         if on_round is not None:
@@ -985,40 +926,3 @@ def answers_beside(
             paper_runs=max(0, n - c.held.get(key, 0)),
         )
     return out
-
-
-def print_answer(optimum: dict[str, Answer], sweep: AdaptiveSweep) -> None:
-    print(
-        f"adaptive optimum per case, {sweep.bound}, delta "
-        f"{sweep.indifference:g} W, probability {sweep.pcs:g}:"
-    )
-    for case, o in optimum.items():
-        if not o.found:
-            print(f"  {case}: {OUTCOMES[o.outcome]}; {o.runs} runs")
-            continue
-        rivals = ", ".join(f"({k:.6g}, {g:.6g})" for k, g in o.survivors) or "none"
-        print(
-            f"  {case}: ({o.stiffness_ratio:.6g}, {o.gap:.6g}); J {o.J:.1f} W "
-            f"[{o.J_ci[0]:.1f}, {o.J_ci[1]:.1f}], E{{pi_elec}} {o.E_pi_elec:.3f} W "
-            f"[{o.E_pi_elec_ci[0]:.3f}, {o.E_pi_elec_ci[1]:.3f}]"
-            + (
-                ""
-                if o.P_elec is None or o.P_elec_ci is None
-                else f", P(pi_elec > {sweep.c_elec:g} W) {o.P_elec:.3f} "
-                f"[{o.P_elec_ci[0]:.3f}, {o.P_elec_ci[1]:.3f}]"
-            )
-            + f"; {o.claim(sweep.pcs)}"
-            f"; {o.runs} runs (a grid study of the grid: {sweep.grid_runs(case)}); not "
-            f"separated within delta: {rivals}"
-            + (
-                ""
-                if o.vs_paper is None
-                else f"; J - J(paper's {_fmt_pair(o.paper)}) {o.vs_paper:+.1f} W "
-                f"[{o.vs_paper_ci[0]:+.1f}, {o.vs_paper_ci[1]:+.1f}] (paired; "
-                f"{o.paper_runs} more runs)"
-            )
-        )
-
-
-def _fmt_pair(design: tuple[float, float]) -> str:
-    return f"({design[0]:.6g}, {design[1]:.6g})"

@@ -66,6 +66,11 @@ class Bound:
         """A number is the bound on the mean (W)."""
         return bound if isinstance(bound, Bound) else cls(float(bound))
 
+    @classmethod
+    def of_sweep(cls, sweep: Any) -> Bound:
+        """The bound a study's configuration sets (its ``c_elec``, ``constraint``, ``risk``)."""
+        return cls(sweep.c_elec, sweep.constraint, sweep.risk)
+
     @property
     def chance(self) -> bool:
         return self.constraint == "probability"

@@ -7,13 +7,13 @@ left when the caller stops.  ``record`` is the loop every study records with: it
 each outcome to the study and flushes what it has gathered at most every few seconds and
 whenever the loop ends, however it ends.
 
-The grid studies pass ``run_blocks`` (a task solves its blocks with
-``solver.simulate_batch`` and writes their chunks; ``run_plan`` marks a block done only
-after its data is written); the adaptive study passes ``solve_tasks`` (a task returns its
-runs' results, the driver stores them).  ``SerialExecutor`` runs the tasks in this process
-(for debugging, and as the oracle the Dask executor is tested against); ``DaskExecutor``
-farms them to a ``distributed.Client``.  ``open_executor`` picks one for a cluster
-configuration, the one place that knows the kinds of cluster.
+The grid studies pass ``tasks.run_blocks`` (``run_plan`` marks a block done only after its
+data is written); the adaptive study passes ``tasks.solve_tasks``.  The tasks decide the
+values (pipeline/tasks.py); nothing here does, so the code version leaves this module out.
+``SerialExecutor`` runs the tasks in this process (for debugging, and as the oracle the
+Dask executor is tested against); ``DaskExecutor`` farms them to a ``distributed.Client``.
+``open_executor`` picks one for a cluster configuration, the one place that knows the
+kinds of cluster.
 """
 
 from __future__ import annotations
@@ -22,112 +22,20 @@ import collections
 import contextlib
 import dataclasses
 import functools
-import json
 import logging
-import os
-import socket
-import subprocess
-import sys
 import time
 import uuid
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, Protocol, TypeVar
-
-import numpy as np
 
 import solver
 
 from . import store
 from .config import ClusterConf
-from .plan import Block, Plan, block_runs
-
-RESULT_NAMES = solver.METRICS  # what a worker task returns of each run
-
-
-@dataclass(frozen=True)
-class BlockDone:
-    index: int
-    n_runs: int
-    n_failed: int  # runs whose status is not OK
-    seconds: float
-    nbytes: tuple[int, ...] = ()  # stored size of each of its chunks (the completion record)
-
-
-@dataclass(frozen=True)
-class BlockFailed:
-    """A task that raised (a bug, a store error): its block stays undone for the next run."""
-
-    index: int
-    error: BaseException
-
-
-def solve_block(plan: Plan, block: Block, spec: solver.SolverSpec) -> dict[str, np.ndarray]:
-    """The block's arrays (shape = the block's region), fill values where nothing runs."""
-    columns, idx = block_runs(plan, block)
-    shape = block.shape()
-    out = {v.name: np.full(shape, v.fill, dtype=v.dtype) for v in store.variables(plan)}
-    if len(idx[0]) == 0:
-        return out
-    res = solver.simulate_batch(columns, base=plan.base, spec=spec)
-    for name in RESULT_NAMES:
-        out[name][idx] = getattr(res, name)
-    for name in plan.sampled:
-        out[name][idx] = columns[name]
-    return out
-
-
-def run_block(target: store.Target, plan: Plan, block: Block, spec: solver.SolverSpec) -> BlockDone:
-    """Solve one block and write it.  Runs on a worker; everything it gets is plain data."""
-    t0 = time.perf_counter()
-    arrays = solve_block(plan, block, spec)
-    nbytes = store.write_block(target, plan, block, arrays)
-    n_failed = int(np.count_nonzero(arrays["status"] > 0))
-    return BlockDone(block.index, block.n_runs, n_failed, time.perf_counter() - t0, nbytes)
-
-
-def run_blocks(
-    target: store.Target, plan: Plan, spec: solver.SolverSpec, blocks: list[Block]
-) -> list[BlockDone | BaseException]:
-    """Solve and write several blocks (one task); each block's outcome, a ``BlockDone`` or
-    the exception it raised.  After a failed write into the store (``StoreWriteError``)
-    the task stops and returns what it has: the blocks after it would fail alike (they are
-    given to another task), and the ones before it are written."""
-    out: list[BlockDone | BaseException] = []
-    for b in blocks:
-        try:
-            out.append(run_block(target, plan, b, spec))
-        except Exception as exc:  # noqa: BLE001 - reported per block, the block left undone
-            out.append(exc)
-            if isinstance(exc, store.StoreWriteError):
-                break
-    return out
-
-
-def solve_runs(
-    columns: dict[str, np.ndarray], base: solver.Parameters, spec: solver.SolverSpec
-) -> dict[str, np.ndarray]:
-    """Runs given by their parameter columns: every result column."""
-    res = solver.simulate_batch(columns, base=base, spec=spec)
-    return {name: np.asarray(getattr(res, name)) for name in RESULT_NAMES}
-
-
-def solve_tasks(
-    base: solver.Parameters,
-    spec: solver.SolverSpec,
-    tasks: list[tuple[Any, dict[str, np.ndarray]]],
-) -> list[dict[str, np.ndarray] | BaseException]:
-    """Several sets of runs, each (its key, its parameter columns) (the adaptive study's
-    tasks): each set's results, or the exception it raised.  Runs on a worker; everything
-    it gets is plain data."""
-    out: list[dict[str, np.ndarray] | BaseException] = []
-    for _, columns in tasks:
-        try:
-            out.append(solve_runs(columns, base, spec))
-        except Exception as exc:  # noqa: BLE001 - reported by the caller's record
-            out.append(exc)
-    return out
+from .kernels import cache_not_shared, warm_here, warm_kernels
+from .plan import Block, Plan
+from .tasks import BlockDone, BlockFailed, run_blocks
 
 
 @dataclass
@@ -161,183 +69,6 @@ class TaskSizer:
                 break
             n, total = n + 1, total + w
         return max(1, n)
-
-
-def warm_kernels(method: str) -> dict[str, Any]:
-    """Compile (or load from numba's cache) the kernels a task will call; what that took
-    here: ``seconds``, the specialisations ``compiled`` (none when the cache had them), the
-    cache ``directory`` and the ``host``."""
-    before = solver.kernel_cache().compiled
-    t0 = time.perf_counter()
-    solver.simulate_batch({"gap": [0.01]}, T=1e-3, method=method)
-    use = solver.kernel_cache()
-    return {
-        "method": method,
-        "seconds": time.perf_counter() - t0,
-        "compiled": use.compiled - before,
-        "directory": use.directory,
-        "host": socket.gethostname(),
-    }
-
-
-# What a process started by ``compile_ahead`` runs: the solver alone (no pipeline imports),
-# reporting as ``warm_kernels`` does; it ends itself if its parent goes (its stdin closes).
-_AHEAD_CODE = """
-import json, os, socket, sys, threading, time
-threading.Thread(target=lambda: (sys.stdin.read(), os._exit(3)), daemon=True).start()
-sys.path[:] = [p for p in sys.path if p]  # the parent's path alone (PYTHONPATH), not ours
-import solver
-t0 = time.perf_counter()
-solver.simulate_batch({"gap": [0.01]}, T=1e-3, method=sys.argv[1])
-use = solver.kernel_cache()
-print(json.dumps({"method": sys.argv[1], "seconds": time.perf_counter() - t0,
-                  "compiled": use.compiled, "directory": use.directory,
-                  "file": solver.__file__, "host": socket.gethostname()}), flush=True)
-"""
-
-
-def _ahead_command(method: str) -> list[str]:
-    return [sys.executable, "-c", _AHEAD_CODE, method]
-
-
-class _Ahead:
-    """``method``'s kernels compiled into the cache by a process of their own, started now:
-    the compile then takes no time from this process's threads (the scheduler of a local
-    cluster, the store), and they none from it.  It imports what this process imports
-    (its ``sys.path``), so it fills the very cache this process then loads from."""
-
-    def __init__(self, method: str) -> None:
-        env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
-        self.proc = subprocess.Popen(
-            _ahead_command(method),
-            stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.DEVNULL,
-            env=env,
-            text=True,
-        )
-
-    def result(self) -> dict[str, Any] | None:
-        """What it compiled, or None if it failed (this process then compiles, and says
-        why if it fails too)."""
-        # read its answer with its stdin still open: closed, it would end itself at once
-        assert self.proc.stdout is not None and self.proc.stdin is not None
-        try:
-            out = self.proc.stdout.read()
-            self.proc.wait()
-        finally:
-            if self.proc.poll() is None:  # interrupted while it waited: it goes too
-                self.proc.kill()
-                self.proc.wait()
-            self.proc.stdin.close()
-            self.proc.stdout.close()
-        if self.proc.returncode != 0:
-            return None
-        try:
-            return json.loads(out.strip().splitlines()[-1])
-        except (ValueError, IndexError):
-            return None
-
-
-_AHEAD: dict[str, _Ahead] = {}
-_WARMED = "warmed-{method}"  # beside the kernels in their cache, once a driver loaded them
-
-
-def _stamps() -> str:
-    """What numba's cache entries depend on besides the sources' digest (which names the
-    directory): each source file's path, mtime and size (a source touched since, even
-    unchanged, makes numba compile again), the Python and numba versions, and the CPU the
-    code is compiled for.  A marker with other stamps says nothing."""
-    import llvmlite.binding as llvm
-    import numba
-
-    root = Path(solver.__file__).parent
-    files = {str(p): [p.stat().st_mtime, p.stat().st_size] for p in sorted(root.glob("*.py"))}
-    cpu = [llvm.get_host_cpu_name(), llvm.get_host_cpu_features().flatten()]
-    return json.dumps(
-        {"files": files, "python": sys.version, "numba": numba.__version__, "cpu": cpu}
-    )
-
-
-def _marked(where: str | None, method: str) -> bool:
-    """Whether a driver loaded ``method``'s kernels from the cache at ``where`` with the
-    sources as they are now."""
-    if where is None:
-        return False
-    try:
-        return (Path(where) / _WARMED.format(method=method)).read_text() == _stamps()
-    except OSError:
-        return False
-
-
-def _mark(where: str | None, method: str) -> None:
-    if where is not None:
-        with contextlib.suppress(OSError):
-            (Path(where) / _WARMED.format(method=method)).write_text(_stamps())
-
-
-def compile_ahead(method: str) -> None:
-    """Start compiling ``method``'s kernels now, in a process of its own, so that the
-    compile overlaps the cluster's start; ``warm_here`` waits for it.  Not when the cache
-    already holds them (a driver loaded them from it before: they load in half a second),
-    nor when this process has them, nor without a cache."""
-    if method in _AHEAD or method in _LOADED:
-        return
-    where = solver.kernel_cache().directory
-    if where is None or _marked(where, method):  # no cache: a compile there would be lost
-        return
-    _AHEAD[method] = _Ahead(method)
-
-
-_LOADED: set[str] = set()  # the methods whose kernels this process has
-
-
-def warm_here(method: str, say: Callable[[str], None] = print, load: bool = True) -> dict[str, Any]:
-    """The kernels of ``method`` in the cache and, with ``load``, in this process (loaded
-    from the cache that the process started by ``compile_ahead`` filled, or compiled now);
-    a compile that took a while is said, once.  Without ``load`` (a driver whose workers
-    do the runs), a cache that holds them is left to the workers to load."""
-    ahead = _AHEAD.pop(method, None)
-    done = ahead.result() if ahead is not None else None
-    use = solver.kernel_cache()
-    here = use.directory
-    cached = (
-        done is not None
-        and here is not None
-        and done.get("directory") == here
-        and done.get("file") == solver.__file__  # the same sources, where numba files them
-    )
-    if not load and method not in _LOADED and (cached or (done is None and _marked(here, method))):
-        got = {"method": method, "seconds": 0.0, "compiled": 0, "directory": here}
-    else:
-        got = warm_kernels(method)
-        _LOADED.add(method)
-    if done is not None and done.get("compiled"):
-        got = {**got, "seconds": done["seconds"] + got["seconds"], "compiled": done["compiled"]}
-    where = got["directory"]
-    _mark(where, method)
-    if got["compiled"] and got["seconds"] >= 1.0:
-        after = (
-            f"once: later runs load them from {where}"
-            if where
-            else "and again in every run: no cache location is writable (set NUMBA_CACHE_DIR)"
-        )
-        say(f"kernels: compiled for this machine in {got['seconds']:.1f} s, {after}")
-    return got
-
-
-def cache_not_shared(driver: dict[str, Any], answers: dict[str, Any]) -> str | None:
-    """One line when workers compiled the kernels themselves, after this process had them
-    in its cache: their hosts do not see that cache (or none at all)."""
-    own = [a for a in answers.values() if isinstance(a, dict) and a.get("compiled")]
-    if not own or not driver.get("directory"):  # no cache here: warm_here said so
-        return None
-    hosts = sorted({str(a.get("host")) for a in own})
-    return (
-        f"kernels: {len(own)} of {len(answers)} workers (on {', '.join(hosts)}) compiled them "
-        f"again, as they do not see the cache at {driver.get('directory')}: set "
-        "NUMBA_CACHE_DIR to a directory every node shares (docs/OPERATIONS.md)"
-    )
 
 
 # The scheduler's cost per task, measured by scripts/bench_scaling.py (docs/SCALING.md), and

@@ -3,8 +3,11 @@
 * The code version: the solver's (``solver.code_version()``) and a digest of the pipeline's
   code that decides what is computed (``DECIDING``): the sampling, the column builder and
   the plan of blocks, the tasks that solve them, the lattice, the selection and the round
-  procedure.  Both are syntax digests (``solver.syntax_digest``): normalised syntax trees
-  without docstrings, comments or layout, keyed by definition name rather than by file.
+  procedure.  What prints, draws, serves or prepares (the console lines, reports, figures,
+  the executors and their dashboard probe, the kernels' compile-ahead) lives in other
+  modules and is left out.  Both are syntax digests (``solver.syntax_digest``):
+  normalised syntax trees without docstrings, comments or layout, keyed by definition name
+  rather than by file.
   So a docstring edit, a comment, a reformatting, or moving a function from one covered
   module to another keeps the version, and a cube made before it still resumes; a
   changed constant or expression changes it, and the cube is refused, naming both
@@ -32,7 +35,7 @@ import solver
 
 # The pipeline's modules, relative to the package, whose code decides which runs are made
 # with which inputs, and where their results go.
-DECIDING = ("sampling.py", "plan.py", "execute.py", "lattice.py", "selection.py", "adaptive.py")
+DECIDING = ("sampling.py", "plan.py", "tasks.py", "lattice.py", "selection.py", "adaptive.py")
 
 _HERE = Path(__file__).resolve().parent
 # Read as the pipeline is imported (the code in memory is what they say), digested at the

@@ -50,7 +50,11 @@ def config(*overrides: str):
 
 
 def kernel_rate(plan, spec) -> tuple[float, int]:
-    from pipeline.execute import solve_block, warm_kernels
+    try:  # this tree's layout
+        from pipeline.kernels import warm_kernels
+        from pipeline.tasks import solve_block
+    except ImportError:  # a revision before the split (scripts/compare_revisions.py)
+        from pipeline.execute import solve_block, warm_kernels
 
     warm_kernels(spec.method)
     t0 = time.perf_counter()

@@ -83,8 +83,8 @@ def scheduler(n_tasks: int) -> dict[str, float]:
 
 def store_costs(n_blocks: int, tmp: Path) -> dict[str, float]:
     from pipeline import store
-    from pipeline.execute import solve_block
     from pipeline.studies import make_plan
+    from pipeline.tasks import solve_block
 
     cfg = config()
     plan = make_plan(cfg.sweep)
@@ -114,8 +114,8 @@ def store_costs(n_blocks: int, tmp: Path) -> dict[str, float]:
 
 def resume(samples: int, tmp: Path) -> dict[str, float]:
     from pipeline import store
-    from pipeline.execute import solve_block
     from pipeline.studies import make_plan
+    from pipeline.tasks import solve_block
 
     cfg = config(f"sweep.samples={samples}")
     plan = make_plan(cfg.sweep)

@@ -27,13 +27,26 @@ PIPELINE = {
     "plan": {"config", "sampling"},
     "store": {"config", "plan", "provenance", "selection"},  # a package
     "cluster": {"config"},
-    "execute": {"config", "plan", "store", "cluster"},
+    "tasks": {"plan", "store"},  # what a worker does: it decides values
+    "kernels": set(),  # the kernels ready before the first task
+    "execute": {"config", "kernels", "plan", "store", "cluster", "tasks"},
     "analysis": {"sampling"},
     "figures": {"analysis"},
     "reproduction": {"analysis", "figures"},
     "lattice": set(),
     "selection": set(),
-    "adaptive": {"config", "execute", "lattice", "plan", "sampling", "selection", "store"},
+    "console": set(),  # what the adaptive study prints
+    "adaptive": {
+        "config",
+        "console",
+        "execute",
+        "lattice",
+        "plan",
+        "sampling",
+        "selection",
+        "store",
+        "tasks",
+    },
     "replay": {"adaptive"},  # the procedure on dense data (scripts/bench_selection.py)
     "report": {"adaptive", "analysis", "config", "figures", "reproduction"},  # a package
     "job": {"config", "plan", "store"},
@@ -42,12 +55,15 @@ PIPELINE = {
         "analysis",
         "cluster",
         "config",
+        "console",
         "execute",
         "job",
+        "kernels",
         "plan",
         "provenance",
         "report",
         "store",
+        "tasks",
     },
     "export": {"analysis"},
     "cli": {"cluster", "config", "execute", "export", "job", "store", "studies"},

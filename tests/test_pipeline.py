@@ -137,7 +137,7 @@ def wait_for_blocks(url: str, at_least: int, timeout: float = 120) -> int:
 def _lose_while_loading(victim: str):
     """A kernel loader that ends the worker at ``victim`` as it loads: a worker lost during
     the warm-up broadcast, as a job cancelled 2 s after it joined is."""
-    from pipeline.execute import warm_kernels
+    from pipeline.kernels import warm_kernels
 
     def load(method: str, dask_worker=None) -> str:  # client.run passes the worker
         if dask_worker.address == victim:
@@ -347,8 +347,8 @@ def test_overwrite_never_deletes_what_is_not_a_cube(tmp_path):
 
 
 def test_a_replaced_store_is_never_written_through_old_handles(tmp_path):
-    from pipeline.execute import solve_block
     from pipeline.studies import make_plan
+    from pipeline.tasks import solve_block
 
     cfg = make(*QUICK, "cluster=serial", "progress=false")
     url = str(tmp_path / "r.zarr")

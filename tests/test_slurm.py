@@ -25,7 +25,8 @@ from test_config import make
 from test_pipeline import assert_same_cube, sigint_as_at_a_terminal, wait_for_blocks
 
 from pipeline import store
-from pipeline.execute import open_executor, warm_kernels
+from pipeline.execute import open_executor
+from pipeline.kernels import warm_kernels
 from pipeline.studies import make_plan
 from pipeline.studies.grid import execute
 

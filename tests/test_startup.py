@@ -14,7 +14,7 @@ from distributed import Client
 from test_pipeline import _free_port, start_scheduler, start_worker, stop_all
 
 import solver
-from pipeline import execute
+from pipeline import execute, kernels
 from pipeline.job import ProgressLog
 from solver._cache import CacheUse
 
@@ -63,8 +63,8 @@ def _fake_warm(calls: list[str], compiled: int, seconds: float, directory: str |
 def fresh(monkeypatch, tmp_path):
     """No kernels loaded or started ahead in this process, and a cache directory of the
     test's own."""
-    monkeypatch.setattr(execute, "_LOADED", set())
-    monkeypatch.setattr(execute, "_AHEAD", {})
+    monkeypatch.setattr(kernels, "_LOADED", set())
+    monkeypatch.setattr(kernels, "_AHEAD", {})
     monkeypatch.setattr(solver, "kernel_cache", lambda: CacheUse(str(tmp_path), 0, 0))
     return tmp_path
 
@@ -82,40 +82,40 @@ def test_the_compile_started_ahead_is_the_one_waited_for(monkeypatch, fresh):
         started.append(method)
         return _child(f"import json; print(json.dumps({report!r}))")
 
-    monkeypatch.setattr(execute, "_ahead_command", command)
+    monkeypatch.setattr(kernels, "_ahead_command", command)
     loads: list[str] = []
-    monkeypatch.setattr(execute, "warm_kernels", _fake_warm(loads, 0, 0.5, str(fresh)))
-    execute.compile_ahead("event")
-    execute.compile_ahead("event")  # a second start is the same compile
-    got = execute.warm_here("event", said.append)
+    monkeypatch.setattr(kernels, "warm_kernels", _fake_warm(loads, 0, 0.5, str(fresh)))
+    kernels.compile_ahead("event")
+    kernels.compile_ahead("event")  # a second start is the same compile
+    got = kernels.warm_here("event", said.append)
     assert started == ["event"] and loads == ["event"] and got["compiled"] == 17
     assert said == [
         f"kernels: compiled for this machine in 14.7 s, once: later runs load them from {fresh}"
     ]
     assert (fresh / "warmed-event").exists()
-    execute.compile_ahead("event")  # this process has them
-    execute._LOADED.clear()
-    execute.compile_ahead("event")  # the cache has them: they load in half a second here
-    assert started == ["event"] and not execute._AHEAD
+    kernels.compile_ahead("event")  # this process has them
+    kernels._LOADED.clear()
+    kernels.compile_ahead("event")  # the cache has them: they load in half a second here
+    assert started == ["event"] and not kernels._AHEAD
 
 
 def test_a_failed_compile_ahead_leaves_the_compile_to_this_process(monkeypatch, fresh):
     said: list[str] = []
-    monkeypatch.setattr(execute, "_ahead_command", lambda m: _child("raise SystemExit(1)"))
-    monkeypatch.setattr(execute, "warm_kernels", _fake_warm([], 17, 12.0, str(fresh)))
-    execute.compile_ahead("paper_rk4")
-    got = execute.warm_here("paper_rk4", said.append)
+    monkeypatch.setattr(kernels, "_ahead_command", lambda m: _child("raise SystemExit(1)"))
+    monkeypatch.setattr(kernels, "warm_kernels", _fake_warm([], 17, 12.0, str(fresh)))
+    kernels.compile_ahead("paper_rk4")
+    got = kernels.warm_here("paper_rk4", said.append)
     assert got["compiled"] == 17 and len(said) == 1 and "12.0 s" in said[0]
 
 
 def test_the_compile_ahead_is_not_stopped_by_the_wait_for_it(monkeypatch, fresh):
     """The real process's code up to the solver's import (its guard against an orphaned
     run included), then a compile that takes a while: waiting for it must not end it."""
-    guard = execute._AHEAD_CODE.split("import solver")[0]
+    guard = kernels._AHEAD_CODE.split("import solver")[0]
     report = {"seconds": 1.0, "compiled": 17, "directory": str(fresh), "file": solver.__file__}
     code = guard + f"import json, time; time.sleep(1.5); print(json.dumps({report!r}))"
-    monkeypatch.setattr(execute, "_ahead_command", lambda m: _child(code))
-    ahead = execute._Ahead("event")
+    monkeypatch.setattr(kernels, "_ahead_command", lambda m: _child(code))
+    ahead = kernels._Ahead("event")
     assert ahead.result() == report
 
 
@@ -130,11 +130,11 @@ def test_a_run_done_at_its_first_update_says_how_long_it_took():
 
 def test_a_compile_ahead_whose_driver_is_gone_ends_itself(monkeypatch, fresh):
     """Its stdin closes with the driver (a kill -9 included): it exits, not compiles on."""
-    guard = execute._AHEAD_CODE.split("import solver")[0]
+    guard = kernels._AHEAD_CODE.split("import solver")[0]
     monkeypatch.setattr(
-        execute, "_ahead_command", lambda m: _child(guard + "import time; time.sleep(120)")
+        kernels, "_ahead_command", lambda m: _child(guard + "import time; time.sleep(120)")
     )
-    ahead = execute._Ahead("event")
+    ahead = kernels._Ahead("event")
     try:
         time.sleep(0.5)
         assert ahead.proc.poll() is None
@@ -149,40 +149,40 @@ def test_a_driver_whose_workers_run_leaves_cached_kernels_to_them(monkeypatch, f
     """Without ``load`` (the Dask executor) the driver loads nothing the cache holds: after
     the process started ahead filled it, or when a driver marked it before."""
     loads: list[str] = []
-    monkeypatch.setattr(execute, "warm_kernels", _fake_warm(loads, 0, 0.5, str(fresh)))
+    monkeypatch.setattr(kernels, "warm_kernels", _fake_warm(loads, 0, 0.5, str(fresh)))
     report = {"seconds": 11.0, "compiled": 17, "directory": str(fresh), "file": solver.__file__}
     monkeypatch.setattr(
-        execute, "_ahead_command", lambda m: _child(f"import json; print(json.dumps({report!r}))")
+        kernels, "_ahead_command", lambda m: _child(f"import json; print(json.dumps({report!r}))")
     )
     said: list[str] = []
-    execute.compile_ahead("event")
-    got = execute.warm_here("event", said.append, load=False)
+    kernels.compile_ahead("event")
+    got = kernels.warm_here("event", said.append, load=False)
     assert loads == [] and got["compiled"] == 17 and len(said) == 1
     assert (fresh / "warmed-event").exists()
-    got = execute.warm_here("event", said.append, load=False)  # marked: nothing to do
+    got = kernels.warm_here("event", said.append, load=False)  # marked: nothing to do
     assert loads == [] and got["compiled"] == 0 and len(said) == 1
     (fresh / "warmed-event").write_text("{}")  # the sources touched since (numba would
-    execute.warm_here("event", said.append, load=False)  # recompile): compiled here, so
+    kernels.warm_here("event", said.append, load=False)  # recompile): compiled here, so
     assert loads == ["event"]  # that no two workers compile at once
     (fresh / "warmed-event").unlink()  # no marker: the same
-    execute._LOADED.clear()
-    execute.warm_here("event", said.append, load=False)
+    kernels._LOADED.clear()
+    kernels.warm_here("event", said.append, load=False)
     assert loads == ["event", "event"]
 
 
 def test_no_compile_ahead_without_a_cache(monkeypatch, fresh):
     """No writable cache location: what a process of its own compiled would be lost."""
     monkeypatch.setattr(solver, "kernel_cache", lambda: CacheUse(None, 0, 0))
-    execute.compile_ahead("event")
-    assert not execute._AHEAD
+    kernels.compile_ahead("event")
+    assert not kernels._AHEAD
 
 
 def test_kernels_loaded_from_the_cache_are_not_said(monkeypatch, fresh):
     said: list[str] = []
-    monkeypatch.setattr(execute, "warm_kernels", _fake_warm([], 0, 0.6, str(fresh)))
-    execute.warm_here("event", said.append)
-    monkeypatch.setattr(execute, "warm_kernels", _fake_warm([], 17, 14.0, None))
-    execute.warm_here("event", said.append)
+    monkeypatch.setattr(kernels, "warm_kernels", _fake_warm([], 0, 0.6, str(fresh)))
+    kernels.warm_here("event", said.append)
+    monkeypatch.setattr(kernels, "warm_kernels", _fake_warm([], 17, 14.0, None))
+    kernels.warm_here("event", said.append)
     assert said == [
         "kernels: compiled for this machine in 14.0 s, and again in every run: no cache "
         "location is writable (set NUMBA_CACHE_DIR)"
@@ -213,9 +213,9 @@ def test_a_cold_cache_compiles_once_and_says_so(tmp_path):
 def test_the_workers_that_compiled_for_themselves_are_named():
     driver = {"directory": "/home/u/.cache/numba/solver-ab", "compiled": 17}
     shared = {"w1": {"compiled": 0, "host": "n1"}, "w2": {"compiled": 0, "host": "n2"}}
-    assert execute.cache_not_shared(driver, shared) is None
+    assert kernels.cache_not_shared(driver, shared) is None
     apart = {**shared, "w3": {"compiled": 17, "host": "n3"}, "w4": OSError("lost")}
-    assert execute.cache_not_shared(driver, apart) == (
+    assert kernels.cache_not_shared(driver, apart) == (
         "kernels: 1 of 4 workers (on n3) compiled them again, as they do not see the cache "
         "at /home/u/.cache/numba/solver-ab: set NUMBA_CACHE_DIR to a directory every node "
         "shares (docs/OPERATIONS.md)"
@@ -223,10 +223,10 @@ def test_the_workers_that_compiled_for_themselves_are_named():
 
 
 def test_this_process_reports_its_kernel_cache():
-    execute.warm_kernels("event")  # compiled by the session, so loaded or already here
+    kernels.warm_kernels("event")  # compiled by the session, so loaded or already here
     use = solver.kernel_cache()
     assert use.directory is not None and use.compiled + use.loaded >= 1
-    again = execute.warm_kernels("event")
+    again = kernels.warm_kernels("event")
     assert again["compiled"] == 0 and again["directory"] == use.directory
 
 

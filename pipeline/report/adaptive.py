@@ -23,7 +23,7 @@ def write(url: str, grid_url: str | None, outdir: Path) -> Path:
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     sweep = cube.config.sweep
-    bound = Bound(sweep.c_elec, sweep.constraint, sweep.risk)
+    bound = Bound.of_sweep(sweep)
     grid, checks = {}, []
     if grid_url:
         grid_ds = open_cube(grid_url)

@@ -49,7 +49,7 @@ class SensitivityResults:
 def load_robust(url: str, n_boot: int) -> RobustResults:
     cube = load_cube(url)
     sweep = cube.config.sweep
-    bound = Bound(sweep.c_elec, sweep.constraint, sweep.risk)
+    bound = Bound.of_sweep(sweep)
     optimum = robust_optimum(cube.ds, bound, n_boot=n_boot, seed=sweep.seed)
     return RobustResults(cube, bound, n_boot, optimum)
 

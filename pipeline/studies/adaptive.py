@@ -11,7 +11,7 @@ import sys
 import time
 from pathlib import Path
 
-from .. import adaptive, store
+from .. import adaptive, console, store
 from ..analysis import PAPER_OPTIMUM
 from ..cluster import ClusterError
 from ..config import AdaptiveSweep, Config
@@ -108,7 +108,7 @@ class AdaptiveStudy(Study):
                 "and run the same command again",
             )
             raise failed from None
-        adaptive.print_answer(optimum, cfg.sweep)
+        console.print_answer(optimum, cfg.sweep)
         if cfg.report:
             print(f"report: {write_report(self, url, cfg)}")
         print(f"wall time {time.perf_counter() - t_start:.1f} s")
@@ -126,7 +126,7 @@ class AdaptiveStudy(Study):
             print(f"adaptive cube: {url} is unfinished: run the same study again to resume it")
             return
         sweep = recorded_config(attrs).sweep
-        adaptive.print_answer(adaptive.answers(attrs["optimum"]), sweep)
+        console.print_answer(adaptive.answers(attrs["optimum"]), sweep)
 
     def report(self, url: str, outdir: Path) -> Path:
         """The adaptive report, beside the grid study's optimum if a robust cube made with

@@ -11,8 +11,9 @@ from typing import Any, ClassVar
 
 from .. import store
 from ..config import ClusterConf, Config, SweepConf
-from ..execute import Executor, compile_ahead, open_executor
+from ..execute import Executor, open_executor
 from ..job import say
+from ..kernels import compile_ahead
 
 
 class Study:

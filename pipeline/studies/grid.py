@@ -12,13 +12,7 @@ from dataclasses import dataclass, field
 
 from .. import store
 from ..config import Config, load_recorded
-from ..execute import (
-    BlockDone,
-    BlockFailed,
-    Executor,
-    StoreWriteFailed,
-    run_plan,
-)
+from ..execute import Executor, StoreWriteFailed, run_plan
 from ..job import (
     BlocksFailed,
     Interrupted,
@@ -28,6 +22,7 @@ from ..job import (
     write_report,
 )
 from ..plan import Plan
+from ..tasks import BlockDone, BlockFailed
 from .base import Study, cases_line, study_executor
 
 

@@ -22,7 +22,7 @@ class RobustStudy(GridStudy):
         from ..report import recorded_config
 
         sweep = recorded_config(ds).sweep
-        bound = Bound(sweep.c_elec, sweep.constraint, sweep.risk)
+        bound = Bound.of_sweep(sweep)
         print(f"optimum per case, {bound.text()}:")
         chance = f" {'P(>c_elec)':>10}" if bound.chance else ""
         print(
