@@ -115,7 +115,7 @@ def test_the_code_version_covers_the_solver_and_the_deciding_pipeline_code():
     assert set(provenance.DECIDING) == {
         "sampling.py",
         "plan.py",
-        "execute.py",
+        "tasks.py",
         "lattice.py",
         "selection.py",
         "adaptive.py",
@@ -219,24 +219,57 @@ def test_a_cube_resumes_after_docstring_comment_and_move_edits(project):
     text = event.read_text()
     first = text.index('"""') + 3
     event.write_text(text[:first] + "Edited: " + text[first:] + "\n# one more comment\n")
-    execute = project / "pipeline" / "execute.py"
-    edit(execute, '"""Solve one block and write it.', '"""Solve one block, and then write it.')
+    tasks = project / "pipeline" / "tasks.py"
+    edit(tasks, '"""Solve one block and write it.', '"""Solve one block, and then write it.')
     # a function moved from one covered module to another
-    src = execute.read_text()
-    start = src.index("def _outcomes(")
+    procedure = project / "pipeline" / "adaptive.py"
+    src = procedure.read_text()
+    start = src.index("def stacked(")
     end = src.index("\n\n\n", start) + 3
     moved = src[start:end]
-    execute.write_text(src[:start] + src[end:])
+    procedure.write_text(src[:start] + src[end:])
     edit(
-        execute,
-        "from .plan import Block, Plan, block_runs",
-        "from .plan import Block, Plan, _outcomes, block_runs",
+        procedure,
+        "from .tasks import RESULT_NAMES, solve_tasks",
+        "from .tasks import RESULT_NAMES, solve_tasks, stacked",
     )
-    plan = project / "pipeline" / "plan.py"
-    plan.write_text(plan.read_text() + "\n\n" + moved)
+    tasks.write_text(tasks.read_text() + "\n\n" + moved)
     again = run(project)
     assert again.returncode == 0, again.stderr
     assert "found 9 of 9 blocks done" in again.stdout
+
+
+def test_a_cube_resumes_after_a_console_a_figure_and_a_dashboard_edit(project):
+    """What prints, draws or serves decides no value: a reworded answer line, a figure's
+    new title and a changed dashboard probe keep the code version, and the cube resumes.
+    A changed constant of the selection is refused."""
+    edit(
+        project / "pipeline" / "console.py",
+        'f"adaptive optimum per case, {sweep.bound}, delta "',
+        'f"the adaptive answer per case, {sweep.bound}, delta "',
+    )
+    edit(
+        project / "pipeline" / "figures.py",
+        'fig.suptitle(f"Fig. {num}: {LABELS[var]} through the maximum", y=1.02)',
+        'fig.suptitle(f"Figure {num}: {LABELS[var]} through the best design", y=1.04)',
+    )
+    edit(
+        project / "pipeline" / "execute.py",
+        "with urllib.request.urlopen(link, timeout=5) as page:",
+        "with urllib.request.urlopen(link, timeout=7) as page:",
+    )
+    again = run(project)
+    assert again.returncode == 0, again.stderr
+    assert "found 9 of 9 blocks done" in again.stdout
+    edit(
+        project / "pipeline" / "selection.py",
+        'CONSTRAINTS = ("mean", "probability")',
+        'CONSTRAINTS = ("mean", "probability", "quantile")',
+    )
+    refused = run(project)
+    assert refused.returncode == 2, refused.stdout + refused.stderr
+    old, new = versions(refused.stderr)
+    assert old != new and old.split()[0] == new.split()[0]  # the pipeline's part differs
 
 
 def test_a_cube_resumes_after_a_reformatting(project):
