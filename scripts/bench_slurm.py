@@ -2,7 +2,7 @@
 
     python scripts/bench_slurm.py [--rounds 3] [--samples 20]     # as root
 
-Starts the tests' single-node SLURM (tests/local_slurm.py: munged, slurmctld and slurmd on
+Starts the tests' single-node SLURM (tests/helpers/slurm.py: munged, slurmctld and slurmd on
 loopback; root, and Debian's packages, installed if missing), then runs the same sweep
 through ``python -m pipeline`` with ``cluster=local cluster.n_workers=2`` and with
 ``cluster=slurm cluster.n_workers=2`` (two one-core jobs), alternating, --rounds times.
@@ -65,7 +65,7 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--samples", type=int, default=20)
     args = ap.parse_args()
-    from local_slurm import LocalSlurm
+    from helpers.slurm import LocalSlurm
 
     sweep = [
         "sweep=robust",

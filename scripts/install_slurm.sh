@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Install what a single-node SLURM needs (Debian/Ubuntu packages), if it is missing: the
-# tests marked `slurm` start one (tests/local_slurm.py).  Needs root; does nothing if the
+# tests marked `slurm` start one (tests/helpers/slurm.py).  Needs root; does nothing if the
 # daemons are already there.
 set -euo pipefail
 PACKAGES=(slurmd slurmctld slurm-client munge)

@@ -16,32 +16,14 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
-import fcntl
 import os
 import signal
 import sys
-import tempfile
 import time
-from pathlib import Path
 
 import psutil
 import pytest
-
-import solver
-from solver import _cache
-
-# docs/MODEL.md section 9: (k_h1/m_h, g, pi_imp W, pi_elec W, impacts, sliding phases, slide s)
-REFERENCE_ROWS = [
-    (1485.0, 0.010, 3667.676, 3.383125, 59, 0, 0.0),
-    (1580.0, 0.011, 3595.536, 3.345681, 59, 0, 0.0),
-    (2788.0, 0.008, 3147.669, 3.158372, 60, 60, 1.2770),
-    (3830.0, 0.006, 2617.267, 2.888043, 121, 61, 2.0151),
-]
-
-# Short-horizon cases (T = 0.5 s) that exercise each regime.
-NO_IMPACT = solver.Parameters.from_ratios(stiffness_ratio=703.0, gap=0.038)
-IMPACTING = solver.Parameters.from_ratios(stiffness_ratio=1580.0, gap=0.011)
-SLIDING = solver.Parameters.from_ratios(stiffness_ratio=3830.0, gap=0.006)
+from helpers.kernels import compile_kernels, one_compiler
 
 
 def pytest_xdist_auto_num_workers(config) -> int | None:
@@ -212,15 +194,6 @@ def pytest_collection_modifyitems(config, items) -> None:
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # a stable sort
 
 
-@contextlib.contextmanager
-def _one_compiler():
-    where = _cache.enable() or Path(tempfile.gettempdir())
-    where.mkdir(parents=True, exist_ok=True)
-    with open(where / f".compile-{os.getuid()}.lock", "a") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        yield
-
-
 _compiled = False
 
 
@@ -236,8 +209,8 @@ def compiled_kernels(request):
             pytest.fail(f"a kernel_free test called numba kernels: {used}")
         return
     if not _compiled:
-        with _one_compiler():
-            _compile()
+        with one_compiler():
+            compile_kernels()
         _compiled = True
     yield
 
@@ -254,23 +227,13 @@ def _kernels_used() -> list[str]:
     )
 
 
-def _compile() -> None:
-    solver.simulate(T=1e-3)
-    solver.simulate(T=1e-3, method="paper_rk4")
-    solver.simulate(T=1e-3, audit=True)
-    solver.simulate_batch({"gap": [0.01]}, T=1e-3)
-    solver.simulate_batch({"gap": [0.01]}, T=1e-3, method="paper_rk4")
-    solver.simulate(T=1e-3, integrator="ark548")
-    solver.simulate_batch({"gap": [0.01]}, T=1e-3, integrator="ark548")
-
-
 @pytest.fixture
 def cli_run(capsys):
     """The pipeline's entry point (``cli.main`` on the composed configuration) in this
     process, which keeps the suite fast: a CompletedProcess-like result."""
     import subprocess
 
-    from test_config import compose_raw
+    from helpers.configs import compose_raw
 
     from pipeline import cli
 
@@ -281,14 +244,6 @@ def cli_run(capsys):
         return subprocess.CompletedProcess(overrides, code, out.out, out.err)
 
     return go
-
-
-def scaled(seconds: float) -> float:
-    """``seconds``, stretched by the machine's load per core (at least 1) and by
-    ``VIBRO_RDO_TIME_SCALE`` (default 1): a limit that guards against a hang, not a
-    measure of speed."""
-    load = os.getloadavg()[0] / (os.cpu_count() or 1)
-    return seconds * max(1.0, load) * float(os.environ.get("VIBRO_RDO_TIME_SCALE", "1"))
 
 
 # Processes of the interpreter's own machinery, started once and kept for the session.
@@ -373,16 +328,3 @@ def no_process_left():
                 named.append(f"pid {p.pid}: {' '.join(p.cmdline())[:200]}")
         kill_tree(left)
         pytest.fail(f"the test left {len(left)} processes running (killed now): {named}")
-
-
-def unsealed_root(url, drop=(), **values) -> None:
-    """Rewrite the root attributes of the store at ``url`` by hand, without their seal, as
-    a cube of an earlier format or one stopped before its last root write holds them:
-    ``drop`` removed, ``values`` set."""
-    import zarr
-
-    root = zarr.open_group(str(url), mode="r+", use_consolidated=False)
-    attrs = {k: v for k, v in root.attrs.items() if k not in ("seal", *drop)}
-    attrs.update(values)
-    root.attrs.clear()
-    zarr.open_group(str(url), mode="r+", use_consolidated=False).attrs.update(attrs)

@@ -18,49 +18,14 @@ import numpy as np
 import pytest
 import xarray as xr
 import zarr
-from conftest import unsealed_root
-from test_config import make
-from test_pipeline import (
-    assert_same_cube,
-    sigint_as_at_a_terminal,
-)
+from helpers.adaptive import SMALL, adaptive_optimum, plan_inputs, rounds_stored
+from helpers.configs import make
+from helpers.runs import assert_same_cube, sigint_as_at_a_terminal, unsealed_root
 
 from pipeline import cli
 from pipeline.config import ConfigError
 from pipeline.lattice import make_lattice
 from pipeline.store.adaptive import AdaptiveCube, data_of
-
-# A small real study: 3 x 3 designs, one refinement level, the deterministic case and the
-# noisiest one, short runs, few looks (fewer, larger rounds: 9 for kh1_04 rather than 17).
-SMALL = [
-    "sweep=adaptive",
-    "sweep.sampling=mc",  # the store's machinery on plain draws; RQMC_SMALL below
-    "sweep.select=[deterministic,kh1_04]",
-    "sweep.stiffness_ratio=[957,1580,2360]",
-    "sweep.gap=[0.006,0.011,0.018]",
-    "sweep.n0=8",
-    "sweep.screen_n0=8",
-    "sweep.batch=8",
-    "sweep.growth=1.0",
-    "sweep.screen_looks=4",
-    "sweep.looks=5",
-    "sweep.max_runs=1200",
-    "sweep.refine_levels=1",
-    "solver.T=1.0",
-    "report=false",
-    "progress=false",
-]
-
-
-def _optimum(url: str) -> dict:
-    return json.loads(zarr.open_group(url, mode="r").attrs["optimum"])
-
-
-def _rounds_stored(url: str) -> int:
-    try:
-        return int((zarr.open_group(url, mode="r")["round_runs"][:] >= 0).sum())
-    except Exception:  # noqa: BLE001 - not created yet
-        return 0
 
 
 @pytest.fixture(scope="module")
@@ -74,7 +39,7 @@ def small_store(tmp_path_factory) -> str:
 @pytest.fixture(scope="module")
 def small_reference(small_store):
     """The small study's answer and cube, undisturbed."""
-    return _optimum(small_store), xr.open_zarr(small_store).load()
+    return adaptive_optimum(small_store), xr.open_zarr(small_store).load()
 
 
 @pytest.fixture
@@ -97,7 +62,7 @@ def test_a_driver_killed_mid_round_resumes_to_the_same_answer_bit_for_bit(
     )
     try:
         t0 = time.time()
-        while _rounds_stored(url) < 3 and time.time() - t0 < 120:
+        while rounds_stored(url) < 3 and time.time() - t0 < 120:
             time.sleep(0.01)
     finally:
         driver.send_signal(signal.SIGKILL)
@@ -107,7 +72,7 @@ def test_a_driver_killed_mid_round_resumes_to_the_same_answer_bit_for_bit(
     assert out.returncode == 0, out.stderr
     assert "(resumed)" in out.stdout
     ref_optimum, ref = small_reference
-    assert _optimum(url) == ref_optimum
+    assert adaptive_optimum(url) == ref_optimum
     assert_same_cube(ref, xr.open_zarr(url).load())
 
 
@@ -124,7 +89,7 @@ def test_plain_xarray_in_a_fresh_process_reads_the_adaptive_cube(small_store, tm
     )
     assert "['case', 'design', 'round', 'sample']" in out.stdout
     assert "['deterministic', 'kh1_04']" in out.stdout and "('design',)" in out.stdout
-    o = _optimum(url)
+    o = adaptive_optimum(url)
     ds = xr.open_zarr(url)
     assert int((ds.status >= 0).sum()) == sum(v["runs"] for v in o.values())
     for v in o.values():
@@ -212,7 +177,7 @@ def test_a_second_driver_on_the_same_store_is_refused_and_the_first_finishes(
     for code, err in results:
         if code:
             assert code == 2 and "is in use by another run (pid " in err, err
-    assert _optimum(str(url)) == small_reference[0]
+    assert adaptive_optimum(str(url)) == small_reference[0]
 
 
 def test_a_study_where_no_design_is_feasible_says_so(run, tmp_path):
@@ -220,7 +185,7 @@ def test_a_study_where_no_design_is_feasible_says_so(run, tmp_path):
     assert out.returncode == 0, out.stderr
     assert "deterministic: no design is feasible" in out.stdout
     assert "kh1_04: no design is feasible" in out.stdout
-    o = _optimum(str(tmp_path / "a.zarr"))
+    o = adaptive_optimum(str(tmp_path / "a.zarr"))
     assert o["kh1_04"]["J"] is None and o["kh1_04"]["outcome"] == "none feasible"
 
 
@@ -234,7 +199,7 @@ def test_ctrl_c_keeps_the_runs_and_exits_130(run, tmp_path):
         preexec_fn=sigint_as_at_a_terminal,
     )
     t0 = time.time()
-    while _rounds_stored(str(url)) < 2 and time.time() - t0 < 120:
+    while rounds_stored(str(url)) < 2 and time.time() - t0 < 120:
         time.sleep(0.01)
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=60)
@@ -249,7 +214,7 @@ def test_the_report_of_an_adaptive_cube_has_its_answer_map_and_rounds(run, finis
     assert out.returncode == 0, out.stderr
     assert "adaptive optimum per case" in out.stdout
     md = (tmp_path / "rep" / "report.md").read_text()
-    o = _optimum(str(url))
+    o = adaptive_optimum(str(url))
     k, g = o["kh1_04"]["stiffness_ratio"], o["kh1_04"]["gap"]
     assert f"| kh1_04 | ({k:.6g}, {g:.6g}) |" in md
     # whether the bound binds, from the designs' runs, for every case
@@ -263,20 +228,6 @@ def test_the_report_of_an_adaptive_cube_has_its_answer_map_and_rounds(run, finis
 
 class Killed(BaseException):
     """Stands for SIGKILL at a chosen write: nothing after it runs, nothing catches it."""
-
-
-def plan_inputs(plan) -> dict[str, np.ndarray]:
-    """The sampled K_h1, K_i and C_i of every run of a grid plan, over the plan's shape,
-    from its blocks' parameter columns."""
-    from pipeline.plan import block_runs
-
-    inputs = {v: np.full(plan.shape, np.nan) for v in ("k_h1", "k_i", "c_i")}
-    for block in plan.blocks:
-        columns, idx = block_runs(plan, block)
-        at = tuple(i + r.start for i, r in zip(idx, block.region, strict=True))
-        for v in inputs:
-            inputs[v][at] = columns[v]
-    return inputs
 
 
 def test_the_adaptive_runs_are_the_grid_plans_runs_for_the_same_seed(small_reference):
@@ -382,7 +333,7 @@ def test_a_driver_stopped_at_any_write_resumes_to_the_same_answer(
     monkeypatch.undo()
     assert cli.run(cfg) == 0
     ref_optimum, ref = small_reference
-    assert _optimum(url) == ref_optimum
+    assert adaptive_optimum(url) == ref_optimum
     assert_same_cube(ref, xr.open_zarr(url).load())
 
 
@@ -514,7 +465,7 @@ def test_runs_stored_out_of_order_and_in_parts_resume_to_the_same_answer(
     _with_executor(monkeypatch, OutOfOrder())
     assert cli.run(cfg) == 0
     ref_optimum, ref = small_reference
-    assert _optimum(url) == ref_optimum
+    assert adaptive_optimum(url) == ref_optimum
     assert_same_cube(ref, xr.open_zarr(url).load())
 
 
@@ -547,7 +498,7 @@ def test_a_stop_between_a_resize_and_its_coordinate_resumes(
     xr.open_zarr(url, consolidated=False)  # consistent sizes again
     assert cli.run(cfg) == 0
     ref_optimum, ref = small_reference
-    assert _optimum(url) == ref_optimum
+    assert adaptive_optimum(url) == ref_optimum
     assert_same_cube(ref, xr.open_zarr(url).load())
 
 
@@ -622,7 +573,7 @@ def test_an_rqmc_study_stopped_at_its_writes_and_damaged_resumes_to_the_same_ans
     its sampling and the paper's designs beside the answers."""
     ref_url = str(tmp_path / "ref.zarr")
     assert cli.run(make(*RQMC_SMALL, f"store={ref_url}")) == 0
-    ref, ref_optimum = xr.open_zarr(ref_url).load(), _optimum(ref_url)
+    ref, ref_optimum = xr.open_zarr(ref_url).load(), adaptive_optimum(ref_url)
     assert ref.attrs["sampling"] == "rqmc" and ref.attrs["points_per_replicate"] == 4
     kh = ref_optimum["kh1_04"]
     assert kh["paper"] == [2360.0, 0.008] and kh["vs_paper_ci"][0] <= kh["vs_paper"]
@@ -648,14 +599,14 @@ def test_an_rqmc_study_stopped_at_its_writes_and_damaged_resumes_to_the_same_ans
         cli.run(cfg)
     monkeypatch.undo()
     assert cli.run(cfg) == 0
-    assert _optimum(url) == ref_optimum
+    assert adaptive_optimum(url) == ref_optimum
     assert_same_cube(ref, xr.open_zarr(url).load())
 
     (Path(url) / "pi_imp" / "c" / "1" / "0" / "0").unlink()
     left = Path(url) / "left" / "c" / "1" / "0"
     left.write_bytes(left.read_bytes()[:5])
     assert cli.run(cfg) == 0
-    assert _optimum(url) == ref_optimum
+    assert adaptive_optimum(url) == ref_optimum
     assert_same_cube(ref, xr.open_zarr(url).load())
 
 

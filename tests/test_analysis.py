@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import xarray as xr
-from test_config import make
+from helpers.configs import make
 
 from pipeline import analysis, cli, figures
 

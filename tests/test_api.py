@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import IMPACTING, SLIDING
+from helpers.cases import IMPACTING, SLIDING
 
 import solver
 from solver import Status

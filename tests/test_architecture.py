@@ -208,3 +208,12 @@ def test_no_module_outside_the_study_registry_asks_which_kind_a_sweep_is():
     # the rule can fail: the registry itself compares kinds
     inside = sorted((ROOT / "pipeline" / "studies").glob("*.py"))
     assert any(_kind_comparisons(p) for p in inside)
+
+
+def test_no_test_module_imports_another_or_the_conftest():
+    """What the test modules share is in tests/helpers/; a test module is never imported."""
+    tests = Path(__file__).resolve().parent
+    for path in sorted(tests.glob("*.py")) + sorted((tests / "helpers").glob("*.py")):
+        others = {m for m in imports(path, "tests") if m.split(".")[0].startswith("test_")}
+        others |= {m for m in imports(path, "tests") if m == "conftest"}
+        assert not others, f"{path.relative_to(tests)} imports {sorted(others)}"

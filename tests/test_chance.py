@@ -7,9 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import xarray as xr
+from helpers.adaptive import Synthetic, grid_cube, procedure
+from helpers.configs import make
 from scipy import stats
-from test_adaptive import Synthetic, procedure
-from test_config import make
 
 from pipeline.adaptive import answer, exceedances, run_rounds
 from pipeline.analysis import Bound, robust_optimum
@@ -27,26 +27,6 @@ def test_the_binomial_bounds_are_scipys_exact_interval(k, n):
     lo, hi = binomial_bounds(np.array([k]), np.array([n]), np.array([0.025]))
     assert lo[0] == pytest.approx(want.low, abs=1e-12)
     assert hi[0] == pytest.approx(want.high, abs=1e-12)
-
-
-def grid_cube(imp, elec, cases, stiffness_ratio, gap) -> xr.Dataset:
-    """A grid cube of synthetic runs (case, stiffness_ratio, gap, sample), every run OK and
-    every case uncertain: what the analysis reads of a robust cube."""
-    dims = ("case", "stiffness_ratio", "gap", "sample")
-    return xr.Dataset(
-        {
-            "pi_imp": (dims, imp),
-            "pi_elec": (dims, elec),
-            "status": (dims, np.zeros(np.shape(imp), np.int8)),
-        },
-        coords={
-            "case": cases,
-            "stiffness_ratio": stiffness_ratio,
-            "gap": gap,
-            "sample": np.arange(np.shape(imp)[3]),
-            "cov_k_i": ("case", [0.1] * len(cases)),
-        },
-    )
 
 
 def _grid_cube() -> xr.Dataset:

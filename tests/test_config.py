@@ -7,9 +7,8 @@ import itertools
 import re
 
 import pytest
-from hydra import compose, initialize_config_module
+from helpers.configs import compose_raw, make
 from hydra.errors import ConfigCompositionException
-from omegaconf import OmegaConf
 from omegaconf.errors import ValidationError
 
 from pipeline.config import (
@@ -31,18 +30,6 @@ register()
 SWEEPS = ["robust", "sensitivity", "smoke", "adaptive"]
 SOLVERS = ["event", "paper_rk4"]
 CLUSTERS = ["local", "address", "slurm", "serial"]
-
-
-def compose_raw(*overrides: str) -> dict:
-    """The composed configuration as plain data, before it is typed."""
-    with initialize_config_module(config_module="pipeline.conf", version_base="1.3"):
-        cfg = compose(config_name="config", overrides=list(overrides))
-    return OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
-
-
-def make(*overrides: str) -> Config:
-    """The configuration ``python -m pipeline OVERRIDES`` runs with, typed and validated."""
-    return load(compose_raw(*overrides))
 
 
 @pytest.mark.parametrize(

@@ -18,10 +18,9 @@ import numpy as np
 import psutil
 import pytest
 import xarray as xr
-from conftest import scaled
+from helpers.configs import make
+from helpers.runs import run_pipeline, scaled
 from hydra import compose, initialize_config_module
-from test_config import make
-from test_pipeline import run_pipeline
 
 import solver
 from pipeline import store

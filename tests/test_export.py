@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import xarray as xr
-from test_pipeline import QUICK, run_pipeline
+from helpers.runs import QUICK, run_pipeline
 
 from pipeline.export import column_name, table
 
@@ -91,7 +91,7 @@ def test_parquet_holds_the_same_table_with_its_types(cube, tmp_path):
 def _export(capsys, *overrides: str) -> tuple[int, str]:
     """The entry point in this process (the command line's own path past Hydra's main):
     its exit code and what it printed to stderr."""
-    from test_config import compose_raw
+    from helpers.configs import compose_raw
 
     from pipeline import cli
 
@@ -157,7 +157,7 @@ def test_an_export_path_that_cannot_be_written_is_named(cube, tmp_path, capsys, 
 
 
 def test_an_export_never_writes_into_the_store_it_exports(cube, capsys):
-    from test_pipeline import tree_digest
+    from helpers.runs import tree_digest
 
     before = tree_digest(cube)
     code, err = _export(capsys, f"store={cube}", f"export_path={cube / 'zarr.json'}")

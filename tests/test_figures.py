@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import xarray as xr
-from test_chance import grid_cube
+from helpers.adaptive import grid_cube
 
 import solver
 from pipeline import figures

@@ -8,7 +8,6 @@ full disk, concurrent drivers, exit codes)."""
 
 from __future__ import annotations
 
-import contextlib
 import json
 import shutil
 import subprocess
@@ -18,9 +17,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 import xarray as xr
-from conftest import unsealed_root
-from test_config import make
-from test_pipeline import QUICK, assert_same_cube, run_pipeline, serial_reference
+from helpers.configs import make
+from helpers.runs import (
+    QUICK,
+    assert_same_cube,
+    run_pipeline,
+    serial_reference,
+    tmpfs,
+    unsealed_root,
+)
 
 from pipeline import store
 from pipeline.job import ProgressLog
@@ -217,22 +222,6 @@ def test_the_completion_record_is_read_in_a_few_requests(tmp_path):
     n_chunks = -(-len(plan.blocks) // 8192)
     assert len(files) == 3 + 2 * n_chunks  # the group's and arrays' metadata, and the chunks
     assert store.done_flags(str(url)).all()
-
-
-@contextlib.contextmanager
-def tmpfs(where: Path, size: str, *options: str):
-    where.mkdir()
-    mounted = subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", ",".join([f"size={size}", *options]), "tmpfs", str(where)],
-        capture_output=True,
-        text=True,
-    )
-    if mounted.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {mounted.stderr.strip()}")
-    try:
-        yield where
-    finally:
-        subprocess.run(["umount", "-l", str(where)], check=False)
 
 
 def test_a_full_disk_stops_at_the_first_failed_write_and_keeps_what_is_done(tmp_path, cli_run):

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import IMPACTING, NO_IMPACT, SLIDING
+from helpers.cases import IMPACTING, NO_IMPACT, SLIDING
 from scipy.integrate import solve_ivp
 
 import solver

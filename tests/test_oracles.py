@@ -7,7 +7,7 @@ import functools
 
 import numpy as np
 import pytest
-from conftest import IMPACTING, NO_IMPACT, REFERENCE_ROWS, SLIDING
+from helpers.cases import IMPACTING, NO_IMPACT, REFERENCE_ROWS, SLIDING
 
 import solver
 from solver import nondim

@@ -4,7 +4,6 @@ by plain xarray in a fresh process."""
 
 from __future__ import annotations
 
-import hashlib
 import os
 import re
 import signal
@@ -15,167 +14,32 @@ import time
 import urllib.request
 from pathlib import Path
 
-import numpy as np
 import pytest
 import xarray as xr
-from conftest import scaled, unsealed_root
 from distributed import Client
-from test_config import make
+from helpers.cluster import free_port, lose_a_worker_while_loading, start_scheduler
+from helpers.configs import make
+from helpers.runs import (
+    QUICK,
+    SLOW,
+    SLOW_BLOCKS,
+    run_pipeline,
+    sigint_as_at_a_terminal,
+    tree_digest,
+    unsealed_root,
+    wait_for_blocks,
+)
 
 from pipeline import cli, store
 from pipeline.config import ClusterConf
 from pipeline.execute import open_executor
-from pipeline.studies.grid import execute
 
 BIN = Path(sys.executable).parent
-# A sweep whose blocks take long enough to be interrupted: the paper's RK4 for 2 s
-# (about 0.2 s a block), 3 x 3 designs, 3 cases, 12 samples in chunks of 4
-# (9 + 2 x 9 x 3 = 63 blocks).
-SLOW_BLOCKS = 63
-SLOW = [
-    "sweep=smoke",
-    "sweep.samples=12",
-    "sweep.chunks.sample=4",
-    "sweep.chunks.gap=1",
-    "solver=paper_rk4",
-    "solver.T=2.0",
-    "report=false",
-]
-QUICK = ["sweep=smoke", "sweep.samples=4", "solver.T=1.0", "report=false"]
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def start_scheduler(port: int, env: dict | None = None) -> subprocess.Popen:
-    """A real `dask scheduler` on 127.0.0.1:``port``, without a dashboard."""
-    return subprocess.Popen(
-        [str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", str(port)]
-        + ["--no-dashboard"],
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-
-
-def start_worker(address: str, env: dict | None = None) -> subprocess.Popen:
-    """A real single-threaded `dask worker` on 127.0.0.1, joined to ``address``."""
-    return subprocess.Popen(
-        [str(BIN / "dask"), "worker", address, "--nthreads", "1", "--host", "127.0.0.1"]
-        + ["--no-dashboard"],
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-
-
-def stop_all(procs: list[subprocess.Popen]) -> None:
-    """Terminate ``procs``, the last started first, and kill any still up after 20 s."""
-    for p in procs[::-1]:
-        p.terminate()
-    for p in procs:
-        try:
-            p.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            p.kill()
-
-
-def run_pipeline(
-    *overrides: str, timeout: float = 300, cwd: Path | None = None, env: dict | None = None
-) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "pipeline", *overrides],
-        capture_output=True,
-        text=True,
-        timeout=scaled(timeout),
-        cwd=cwd,
-        env=env,
-    )
-
-
-def serial_reference(tmp_path: Path, *overrides: str) -> xr.Dataset:
-    cfg = make(
-        *overrides, "cluster=serial", f"store={tmp_path / 'reference.zarr'}", "progress=false"
-    )
-    assert cli.run(cfg) == 0
-    return xr.open_zarr(cfg.store, consolidated=False).load()
-
-
-def assert_same_cube(a: xr.Dataset, b: xr.Dataset) -> None:
-    assert set(a.data_vars) == set(b.data_vars)
-    for name in a.data_vars:
-        np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
-    for name in a.coords:
-        np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
-
-
-def tree_digest(path: Path) -> str:
-    h = hashlib.sha256()
-    for f in sorted(path.rglob("*")):
-        if f.is_file():
-            h.update(str(f.relative_to(path)).encode())
-            h.update(f.read_bytes())
-    return h.hexdigest()
-
-
-def wait_for_blocks(url: str, at_least: int, timeout: float = 120) -> int:
-    t0, timeout = time.time(), scaled(timeout)
-    while time.time() - t0 < timeout:
-        try:
-            n = int(store.done_flags(url).sum())
-            if n >= at_least:
-                return n
-        except Exception:  # noqa: BLE001 - the store may not exist yet
-            pass
-        time.sleep(0.05)
-    raise TimeoutError(f"fewer than {at_least} blocks done in {timeout} s")
-
-
-def _lose_while_loading(victim: str):
-    """A kernel loader that ends the worker at ``victim`` as it loads: a worker lost during
-    the warm-up broadcast, as a job cancelled 2 s after it joined is."""
-    from pipeline.kernels import warm_kernels
-
-    def load(method: str, dask_worker=None) -> str:  # client.run passes the worker
-        if dask_worker.address == victim:
-            os._exit(1)
-        return warm_kernels(method)
-
-    return load
 
 
 def test_a_worker_lost_while_the_kernels_load_on_a_local_cluster(tmp_path):
     """The run goes on with the workers it has, and the cube is the serial one."""
-    _lose_a_worker_while_loading(tmp_path, ["cluster=local", "cluster.n_workers=2"])
-
-
-def _lose_a_worker_while_loading(tmp_path, cluster: list[str]) -> None:
-    from pipeline.studies import make_plan
-
-    ref = serial_reference(tmp_path, *QUICK)
-    url = str(tmp_path / "lost.zarr")
-    cfg = make(*QUICK, *cluster, f"store={url}", "progress=false")
-    plan = make_plan(cfg.sweep)
-    said: list[str] = []
-    with open_executor(cfg.cluster, announce=said.append) as executor:
-        victim = sorted(executor.client.scheduler_info()["workers"])[0]
-        executor.loader = _lose_while_loading(victim)  # a closure: it goes to them by value
-        opened = store.open_for_run(url, plan, cfg)
-        tally = execute(executor, opened.target, plan, list(plan.blocks), cfg)
-    assert not tally.errors and tally.runs == plan.n_runs
-    assert any(f"worker {victim} was lost while it loaded the kernels" in s for s in said), said
-    assert_same_cube(ref, xr.open_zarr(url, consolidated=False).load())
-
-
-def sigint_as_at_a_terminal() -> None:
-    """In the child before it starts: SIGINT as a terminal delivers it.  A test suite
-    started in the background (``cmd &`` in a non-interactive shell, as some CI runners do)
-    inherits SIGINT ignored, and a Python that starts with SIGINT ignored never raises
-    KeyboardInterrupt: Ctrl-C would then be tested against a process that cannot see it."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    lose_a_worker_while_loading(tmp_path, ["cluster=local", "cluster.n_workers=2"])
 
 
 def test_ctrl_c_keeps_what_is_done_and_exits_130(tmp_path, cli_run):
@@ -416,7 +280,7 @@ def test_a_sensitivity_sweep_whose_runs_all_fail_still_reports(tmp_path):
 
 
 def test_an_unreachable_scheduler_is_a_clear_error(tmp_path):
-    port = _free_port()  # nothing listens there
+    port = free_port()  # nothing listens there
     t0 = time.monotonic()
     out = run_pipeline(
         *QUICK,
@@ -437,7 +301,6 @@ def test_an_unreachable_scheduler_is_a_clear_error(tmp_path):
 def test_an_address_that_is_not_a_scheduler_is_a_clear_error_within_the_timeout(tmp_path):
     """A port that accepts connections and never answers (another server's): distributed's
     own timeout does not cover it, and the driver waited without end."""
-    import socket
     import threading
 
     listener = socket.socket()
@@ -469,7 +332,7 @@ def test_a_scheduler_without_workers_stops_with_a_clear_error(tmp_path):
     """A real `dask scheduler` on loopback with no worker: the driver says what it waits
     for, waits `cluster.worker_timeout`, then stops with one error line (it used to wait
     forever)."""
-    port = _free_port()
+    port = free_port()
     address = f"tcp://127.0.0.1:{port}"
     sched = start_scheduler(port)
     try:
@@ -533,14 +396,6 @@ def test_a_report_of_what_is_not_a_cube_is_a_clear_error(tmp_path, what):
 
 # The dashboard link is printed only when there is a dashboard, and it opens one (bokeh is
 # installed with the project): a real LocalCluster, and the real `dask scheduler` above.
-
-
-def _announced(conf: ClusterConf) -> str:
-    lines: list[str] = []
-    with open_executor(conf, announce=lines.append):
-        pass
-    (line,) = [ln for ln in lines if ln.startswith("dask: ")]
-    return line
 
 
 def test_the_printed_link_opens_the_dashboard():

@@ -6,8 +6,8 @@ import sys
 
 import numpy as np
 import pytest
+from helpers.configs import make
 from scipy import stats
-from test_config import make
 
 from pipeline.plan import block_runs
 from pipeline.sampling import standard_draws

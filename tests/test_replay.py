@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_config import make
+from helpers.configs import make
 
 from pipeline.adaptive import make_procedure
 from pipeline.replay import DenseStage, replay

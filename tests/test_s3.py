@@ -1,14 +1,16 @@
-"""Sweeps on S3, against a real S3 API: moto's server on loopback (``s3_helpers``).  The
+"""Sweeps on S3, against a real S3 API: moto's server on loopback (``helpers.s3``).  The
 pipeline reaches it as a user's would, through fsspec and s3fs, with the endpoint and the
 credentials from the standard AWS environment variables (never the config file); the
 workers are real Dask worker processes; the cube is reopened by plain xarray in a fresh
 process."""
 
-# ruff: noqa: F811 - the fixtures of s3_helpers, imported, are the tests' arguments
+# ruff: noqa: F811 - the fixtures of helpers.s3, imported, are the tests' arguments
 from __future__ import annotations
 
 import pytest
-from s3_helpers import (  # noqa: F401 - fixtures
+from helpers.cluster import free_port
+from helpers.runs import QUICK
+from helpers.s3 import (  # noqa: F401 - fixtures
     assert_same_values,
     bucket,
     here,
@@ -19,7 +21,6 @@ from s3_helpers import (  # noqa: F401 - fixtures
     s3fs_of,
     values,
 )
-from test_pipeline import QUICK, _free_port
 
 pytest.importorskip("s3fs")
 pytest.importorskip("moto")
@@ -82,7 +83,7 @@ def test_an_unreachable_endpoint_or_missing_credentials_is_one_error_line(s3_env
         (
             {
                 **s3_env,
-                "AWS_ENDPOINT_URL": f"http://127.0.0.1:{_free_port()}",
+                "AWS_ENDPOINT_URL": f"http://127.0.0.1:{free_port()}",
                 "AWS_MAX_ATTEMPTS": "1",
             },
             "the object store cannot be reached (Could not connect to the endpoint URL",

@@ -1,10 +1,10 @@
 """One driver per store on S3, against a real S3 API: moto's server on loopback
-(``s3_helpers``).  The lease beside a store: held, stale and taken over, two drivers at
+(``helpers.s3``).  The lease beside a store: held, stale and taken over, two drivers at
 once, a driver paused past its lease, a renewal stalled after its PUT, a process stopped
 while it writes; the drivers run in processes of their own where a pause or two at once is
 the point."""
 
-# ruff: noqa: F811 - the fixtures of s3_helpers, imported, are the tests' arguments
+# ruff: noqa: F811 - the fixtures of helpers.s3, imported, are the tests' arguments
 from __future__ import annotations
 
 import json
@@ -13,7 +13,8 @@ import sys
 import time
 
 import pytest
-from s3_helpers import (  # noqa: F401 - fixtures
+from helpers.runs import QUICK
+from helpers.s3 import (  # noqa: F401 - fixtures
     assert_same_values,
     bucket,
     here,
@@ -24,7 +25,6 @@ from s3_helpers import (  # noqa: F401 - fixtures
     s3fs_of,
     values,
 )
-from test_pipeline import QUICK
 
 pytest.importorskip("s3fs")
 pytest.importorskip("moto")
@@ -76,7 +76,7 @@ def test_an_adaptive_driver_that_loses_its_lease_stops_at_its_next_write(s3_env,
     and never writes beside the second."""
     import signal
 
-    from test_adaptive_study import SMALL
+    from helpers.adaptive import SMALL
 
     url = f"s3://{bucket}/a.zarr"
     short = {**s3_env, "VIBRO_RDO_LEASE_SECONDS": "3"}

@@ -7,9 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import xarray as xr
+from helpers.configs import make
+from helpers.runs import QUICK, assert_same_cube
 from scipy import stats
-from test_config import make
-from test_pipeline import QUICK, assert_same_cube
 
 from pipeline.config import ConfigError
 from pipeline.plan import block_runs

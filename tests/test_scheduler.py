@@ -18,21 +18,23 @@ import pytest
 import xarray as xr
 import zarr
 from distributed import Client
-from test_adaptive_study import SMALL, _optimum, _rounds_stored
-from test_config import make
-from test_pipeline import (
-    QUICK,
-    SLOW,
-    SLOW_BLOCKS,
-    _announced,
-    _free_port,
-    _lose_a_worker_while_loading,
-    assert_same_cube,
-    run_pipeline,
-    serial_reference,
+from helpers.adaptive import SMALL, adaptive_optimum, rounds_stored
+from helpers.cluster import (
+    announced,
+    free_port,
+    lose_a_worker_while_loading,
     start_scheduler,
     start_worker,
     stop_all,
+)
+from helpers.configs import make
+from helpers.runs import (
+    QUICK,
+    SLOW,
+    SLOW_BLOCKS,
+    assert_same_cube,
+    run_pipeline,
+    serial_reference,
     wait_for_blocks,
 )
 
@@ -43,7 +45,7 @@ from pipeline.config import ClusterConf
 @pytest.fixture(scope="module")
 def dask_cluster():
     """A real `dask scheduler` and two single-threaded `dask worker`s on loopback."""
-    port = _free_port()
+    port = free_port()
     address = f"tcp://127.0.0.1:{port}"
     env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
     procs = [start_scheduler(port, env)] + [start_worker(address, env) for _ in range(2)]
@@ -121,7 +123,7 @@ def test_a_worker_killed_mid_sweep(tmp_path, dask_cluster):
 def test_a_worker_lost_while_the_kernels_load_on_a_scheduler(tmp_path, dask_cluster):
     """The same on a running scheduler (its fixture started before the test, so that the
     test's own processes are told from it)."""
-    _lose_a_worker_while_loading(tmp_path, ["cluster=address", f"cluster.address={dask_cluster}"])
+    lose_a_worker_while_loading(tmp_path, ["cluster=address", f"cluster.address={dask_cluster}"])
 
 
 def test_the_driver_killed_mid_sweep_resumes(tmp_path, dask_cluster, cli_run):
@@ -150,7 +152,7 @@ def test_the_driver_killed_mid_sweep_resumes(tmp_path, dask_cluster, cli_run):
 
 def test_no_link_when_the_scheduler_has_no_dashboard(dask_cluster):
     # `dask scheduler --no-dashboard` still serves HTTP (health, metrics), not a dashboard
-    assert _announced(ClusterConf(kind="address", address=dask_cluster)) == (
+    assert announced(ClusterConf(kind="address", address=dask_cluster)) == (
         "dask: 2 workers, no dashboard"
     )
 
@@ -164,7 +166,7 @@ def test_a_worker_killed_mid_round_gives_the_same_answer(tmp_path, dask_cluster)
     job = threading.Thread(target=lambda: result.setdefault("code", cli.run(cfg)))
     job.start()
     t0 = time.time()
-    while _rounds_stored(url) < 2 and time.time() - t0 < 120:
+    while rounds_stored(url) < 2 and time.time() - t0 < 120:
         time.sleep(0.01)
     with Client(dask_cluster) as client:
         victim = sorted(client.run(os.getpid).values())[0]
@@ -172,6 +174,6 @@ def test_a_worker_killed_mid_round_gives_the_same_answer(tmp_path, dask_cluster)
     assert "optimum" not in zarr.open_group(url, mode="r").attrs  # killed mid-study
     job.join(timeout=300)
     assert not job.is_alive() and result["code"] == 0
-    assert _optimum(url) == _optimum(ref_url)
+    assert adaptive_optimum(url) == adaptive_optimum(ref_url)
     with Client(dask_cluster) as client:  # the nanny brings the worker back
         client.wait_for_workers(2, timeout=60)

@@ -1,4 +1,4 @@
-"""The SLURM path against a real single-node SLURM (tests/local_slurm.py): `dask-worker`
+"""The SLURM path against a real single-node SLURM (tests/helpers/slurm.py): `dask-worker`
 jobs submitted with `sbatch`, one lost to `scancel`, workers that leave before their
 walltime and are replaced, and the cube identical to the serial one each time.
 
@@ -19,10 +19,9 @@ from pathlib import Path
 
 import pytest
 import xarray as xr
-from conftest import scaled
-from local_slurm import PARTITION, LocalSlurm, Unavailable
-from test_config import make
-from test_pipeline import assert_same_cube, sigint_as_at_a_terminal, wait_for_blocks
+from helpers.configs import make
+from helpers.runs import assert_same_cube, scaled, sigint_as_at_a_terminal, wait_for_blocks
+from helpers.slurm import PARTITION, LocalSlurm, Unavailable
 
 from pipeline import store
 from pipeline.execute import open_executor
@@ -114,11 +113,11 @@ REFERENCES = {"smoke_reference": SMOKE, "small_reference": SMALL_STUDY, "study_r
 # then each serial run, with its exit code written beside its store once it is done.
 _SERIAL_RUNS = """
 from pathlib import Path
-from conftest import _compile, _one_compiler
-from test_config import make
+from helpers.kernels import compile_kernels, one_compiler
+from helpers.configs import make
 from pipeline import cli
-with _one_compiler():
-    _compile()
+with one_compiler():
+    compile_kernels()
 for root, overrides in {runs!r}:
     cfg = make(*overrides, "cluster=serial", f"store={{root}}/reference.zarr", "progress=false")
     code = cli.run(cfg)

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import xarray as xr
-from test_config import make
-from test_pipeline import run_pipeline
+from helpers.configs import make
+from helpers.runs import run_pipeline
 
 from pipeline.analysis import sobol_indices
 from pipeline.config import ConfigError

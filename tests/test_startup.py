@@ -11,7 +11,7 @@ import time
 
 import pytest
 from distributed import Client
-from test_pipeline import _free_port, start_scheduler, start_worker, stop_all
+from helpers.cluster import free_port, start_scheduler, start_worker, stop_all
 
 import solver
 from pipeline import execute, kernels
@@ -234,7 +234,7 @@ def test_a_worker_without_the_drivers_cache_is_said(tmp_path):
     """A real `dask worker` whose NUMBA_CACHE_DIR is its own (as on a node that does not
     share the driver's home) compiles the kernels itself, and the driver says so in one
     line; the paper's scheme, the quickest to compile, stands for any method."""
-    port = _free_port()
+    port = free_port()
     address = f"tcp://127.0.0.1:{port}"
     env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
     own = {**env, "NUMBA_CACHE_DIR": str(tmp_path / "node-local")}

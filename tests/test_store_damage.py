@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 import xarray as xr
 import zarr
-from test_adaptive_study import SMALL, plan_inputs
-from test_config import compose_raw
-from test_pipeline import QUICK, assert_same_cube, serial_reference
+from helpers.adaptive import SMALL, plan_inputs
+from helpers.configs import compose_raw
+from helpers.runs import QUICK, assert_same_cube, serial_reference
 
 from pipeline import cli, store
 from pipeline.store.adaptive import groups as adaptive_groups
@@ -251,8 +251,7 @@ def test_an_adaptive_study_that_fills_the_disk_stops_with_one_error_line(
 ):
     """A real tmpfs that fills mid-study: one `error:` line, what was stored is kept, and
     with room again the same command finishes with the undisturbed answer."""
-    from test_integrity import tmpfs
-    from test_pipeline import run_pipeline
+    from helpers.runs import run_pipeline, tmpfs
 
     with tmpfs(tmp_path / "disk", "400k") as disk:
         url = disk / "a.zarr"
@@ -272,7 +271,7 @@ def test_the_adaptive_studys_sampled_inputs_are_the_grid_plans(adaptive_referenc
     """At every (case, design, sample) the adaptive study's screening ran, its stored k_h1,
     k_i and c_i are the grid plan's for the same seed: one column builder, one sampling
     (swapping two of them, or a case's draws, fails here)."""
-    from test_config import make
+    from helpers.configs import make
 
     from pipeline.studies import make_plan
 

@@ -9,9 +9,9 @@ import math
 import numpy as np
 import pytest
 import xarray as xr
+from helpers.configs import compose_raw, make
+from helpers.runs import QUICK, run_pipeline
 from scipy import stats
-from test_config import compose_raw, make
-from test_pipeline import QUICK, run_pipeline
 
 from pipeline.config import ConfigError, load
 from pipeline.plan import block_runs

@@ -14,7 +14,9 @@ import time
 import numpy as np
 import pytest
 import xarray as xr
-from test_pipeline import QUICK, _free_port, serial_reference
+
+from helpers.cluster import free_port
+from helpers.runs import QUICK, serial_reference
 
 pytest.importorskip("s3fs")
 pytest.importorskip("moto")
@@ -23,7 +25,7 @@ pytest.importorskip("moto")
 @pytest.fixture(scope="module")
 def s3_env():
     """moto's S3 server on 127.0.0.1 and the environment that points at it."""
-    port = _free_port()
+    port = free_port()
     server = subprocess.Popen(
         [sys.executable, "-m", "moto.server", "-H", "127.0.0.1", "-p", str(port)],
         stdout=subprocess.DEVNULL,

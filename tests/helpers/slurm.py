@@ -4,7 +4,7 @@ packages, run in the foreground from a directory of their own (key, socket, stat
 machine's own SLURM or munge configuration is read or changed; clients find this one
 through ``SLURM_CONF``.
 
-``python tests/local_slurm.py DIR`` starts one by hand and prints the ``export`` to use it,
+``python tests/helpers/slurm.py DIR`` starts one by hand and prints the ``export`` to use it,
 until Ctrl-C.
 """
 
@@ -29,7 +29,7 @@ class Unavailable(RuntimeError):
     why."""
 
 
-def _free_port() -> int:
+def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
@@ -108,8 +108,8 @@ class LocalSlurm:
             [
                 "ClusterName=local",
                 f"SlurmctldHost={host}(127.0.0.1)",
-                f"SlurmctldPort={_free_port()}",
-                f"SlurmdPort={_free_port()}",
+                f"SlurmctldPort={free_port()}",
+                f"SlurmdPort={free_port()}",
                 "AuthType=auth/munge",
                 "CredType=cred/munge",
                 f"AuthInfo=socket={socket_path}",
