@@ -23,7 +23,9 @@ import xarray as xr
 
 from .sampling import replicate_means
 
-# The paper's optima (docs/MODEL.md section 7) and sensitivity maximum (section 8).
+# The paper's bound on E{pi_elec} and its optima (docs/MODEL.md section 7), and its
+# sensitivity maximum (section 8).
+PAPER_C_ELEC = 6.0  # W
 PAPER_OPTIMUM = {
     "deterministic": (1580.0, 0.011),
     "ki_ci": (957.0, 0.018),

@@ -24,6 +24,7 @@ import xarray as xr  # noqa: E402
 import solver  # noqa: E402
 
 from .analysis import (  # noqa: E402
+    PAPER_C_ELEC,
     PAPER_OPTIMUM,
     Bound,
     Optimum,
@@ -684,8 +685,10 @@ def reproduction_figures(found, results: Path, outdir: Path, closest: str) -> li
                 e = s["E_pi_elec"].transpose("stiffness_ratio", "gap").values
                 g, k = _x("gap", st["gap"].values), st["stiffness_ratio"].values
                 mesh = ax.pcolormesh(g, k, j, shading="nearest", cmap="viridis")
-                if np.nanmax(e) > 6.0:
-                    ax.contourf(g, k, e, levels=[6.0, np.inf], colors="none", hatches=["///"])
+                if np.nanmax(e) > PAPER_C_ELEC:
+                    ax.contourf(
+                        g, k, e, levels=[PAPER_C_ELEC, np.inf], colors="none", hatches=["///"]
+                    )
                 r = meas[n].robust[case]
                 if r.found:
                     _star(ax, r.ours[1], r.ours[0], f"optimum {r.J:,.0f} W")

@@ -27,6 +27,7 @@ import numpy as np
 import xarray as xr
 
 from .analysis import (
+    PAPER_C_ELEC,
     PAPER_OPTIMUM,
     PAPER_SENSITIVITY_MAX,
     bootstrap_argmax,
@@ -37,7 +38,6 @@ from .analysis import (
 )
 
 SENS_DIMS = ("mass_ratio", "stiffness_ratio", "gap", "eccentricity")
-PAPER_C_ELEC = 6.0  # W, section 7's bound
 RIDGE = 0.05  # a design is on the optimum's ridge when its J is within 5% of the optimum's
 N_BOOT = 1000
 JSON_NAME = "reproduction.json"

@@ -6,19 +6,12 @@
 # grid design on 2-point nets, then a selection on fresh 16-point nets.
 defaults:
   - adaptive_schema  # the kind's keys and types (pipeline/config.py)
+  - /paper@_here_: study  # the paper's grid, cases, bound and fixed values (conf/paper/study.yaml)
   - _self_
 
 name: adaptive
 kind: adaptive
-stiffness_ratio: [703, 826, 957, 1100, 1250, 1410, 1580, 1760, 1950, 2360, 2810, 3300, 3830]  # k_h1/m_h, rad^2/s^2
-gap: [0.0, 0.002, 0.004, 0.005, 0.006, 0.007, 0.008, 0.009, 0.010, 0.011, 0.012, 0.013, 0.014,
-      0.016, 0.018, 0.020, 0.024, 0.028, 0.033, 0.038]  # g, m
 box: {}                 # {stiffness_ratio: [lo, hi], gap: [lo, hi]}; default: the grid's range
-cases:  # name: {field: {law, cov}}: the paper's four, of Gamma K_i, C_i and K_h1 (MODEL.md section 7)
-  deterministic: {}
-  ki_ci: {k_i: {cov: 0.1}, c_i: {cov: 0.1}}
-  all_01: {k_i: {cov: 0.1}, c_i: {cov: 0.1}, k_h1: {cov: 0.1}}   # the paper's all_0.1
-  kh1_04: {k_i: {cov: 0.1}, c_i: {cov: 0.1}, k_h1: {cov: 0.4}}   # the paper's kh1_0.4
 uncertain: {}  # {field: {law, cov}}: laws every case has as well (a case's own win)
 select: null  # the cases computed, in order (null: every case above)
 seed: 20100             # the same keyed samples as sweep=robust: sample s is the same draw
@@ -33,7 +26,6 @@ n0: 4                   # the selection's first units per design (replicates; mc
 looks: 9                # the selection's looks
 batch: 2                # units added per step of a schedule: at least batch ...
 growth: 0.5             # ... or this fraction of the units so far
-c_elec: 6.0             # W, the bound on E{pi_elec}
 indifference: 10.0      # W, delta: designs within delta of the best count as equally good
 pcs: 0.95               # the certificate's probability (alpha = 0.05)
 alpha_split: {screen: 0.4, rescreen: 0.0, select: 0.6, confirm: 0.0}  # alpha's shares among the stages (0: left out)
@@ -42,5 +34,4 @@ feasible_share: 0.15    # of each stage's share: its feasibility bounds (the res
 elec_tolerance: 0.05    # W, eps: a design with E{pi_elec} within eps of c_elec may go either way
 max_runs: 26000         # per case, the grid study's
 refine_levels: 1        # halvings of the grid's spacing around the designs in contention
-fixed: {m_c: 0.3, m_h: 0.5, eccentricity: 0.01}  # section 7's masses and Delta
 chunks: {case: 1, design: 32, sample: 256}       # storage chunks of the cube
