@@ -249,7 +249,7 @@ def test_a_cube_resumes_after_a_console_a_figure_and_a_dashboard_edit(project):
         'f"the adaptive answer per case, {sweep.bound}, delta "',
     )
     edit(
-        project / "pipeline" / "figures.py",
+        project / "pipeline" / "figures" / "paper.py",
         'fig.suptitle(f"Fig. {num}: {LABELS[var]} through the maximum", y=1.02)',
         'fig.suptitle(f"Figure {num}: {LABELS[var]} through the best design", y=1.04)',
     )

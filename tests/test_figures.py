@@ -22,7 +22,8 @@ def drawn(monkeypatch):
         kept.append(fig)
         return path
 
-    monkeypatch.setattr(figures, "_save", keep)
+    for name in ("adaptive", "paper", "reproduction", "runs", "sobol"):  # each saves its own
+        monkeypatch.setattr(getattr(figures, name), "_save", keep)
     yield kept
     import matplotlib.pyplot as plt
 

@@ -1,0 +1,36 @@
+"""The paper's figures, redrawn from our cubes (matplotlib, Agg, PNG), in one style.
+
+Each function writes PNG files and returns their paths.  Figure numbers follow the paper:
+3-7 from the sensitivity cube, 8-12 from the robust cube (``paper``); the time history
+and phase portrait of a design are drawn from a ``solver.Result`` recorded with
+``record=True`` (``runs``); the adaptive study's (``adaptive``), the reproduction's
+(``reproduction``) and the Sobol study's (``sobol``) have modules of their own, and all
+share ``style``.
+"""
+
+from .adaptive import adaptive_design_map, adaptive_rounds
+from .paper import (
+    fig3_sensitivity_map,
+    fig4to7_sensitivity_cuts,
+    fig8_9_cost_maps,
+    fig10to12_optimum_cuts,
+)
+from .reproduction import reproduction_figures
+from .runs import phase_portrait, time_history
+from .sobol import sobol_bars
+from .style import LABELS, style
+
+__all__ = [
+    "LABELS",
+    "adaptive_design_map",
+    "adaptive_rounds",
+    "fig3_sensitivity_map",
+    "fig4to7_sensitivity_cuts",
+    "fig8_9_cost_maps",
+    "fig10to12_optimum_cuts",
+    "phase_portrait",
+    "reproduction_figures",
+    "sobol_bars",
+    "style",
+    "time_history",
+]

@@ -1,0 +1,116 @@
+"""The reproduction's figures (scripts/reproduce_paper.py): each variant's Fig. 3 plane and
+cost maps."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..analysis import (
+    PAPER_C_ELEC,
+    PAPER_OPTIMUM,
+    open_cube,
+    robust_statistics,
+)
+from .style import LABELS, _save, _star, _x, plt, style
+
+
+def reproduction_figures(found, results: Path, outdir: Path, closest: str) -> list[Path]:
+    """The reproduction's figures: the Fig. 3 plane under each variant, the cost maps
+    under the corrected model and the variant closest to the paper, and the sensitivity
+    maximum of every variant beside the paper's."""
+    from .analysis import PAPER_SENSITIVITY_MAX
+
+    labels = found.labels  # a pipeline.reproduction.Reproduction
+    names = found.names
+    meas = found.measured
+    p = PAPER_SENSITIVITY_MAX
+    paths = []
+    with style():
+        cols = 4
+        rows = -(-len(names) // cols)
+        fig, axes = plt.subplots(
+            rows, cols, figsize=(4.2 * cols, 3.4 * rows), squeeze=False, layout="constrained"
+        )
+        for ax, n in zip(axes.flat, names, strict=False):
+            ds = open_cube(str(results / meas[n].stores["sensitivity"]))
+            plane = (
+                ds["pi_imp"]
+                .where(ds["status"] == 0)
+                .sel(mass_ratio=p["mass_ratio"], eccentricity=p["eccentricity"], method="nearest")
+                .transpose("stiffness_ratio", "gap")
+            )
+            mesh = ax.pcolormesh(
+                _x("gap", ds["gap"].values),
+                ds["stiffness_ratio"].values,
+                plane.values,
+                shading="nearest",
+                cmap="viridis",
+            )
+            fig.colorbar(mesh, ax=ax, label=LABELS["pi_imp"])
+            top = meas[n].sensitivity.plane
+            _star(ax, top.argmax[1], top.argmax[0], f"max {top.pi_imp:,.0f} W")
+            ax.plot(
+                p["gap"] * 1e3, p["stiffness_ratio"], "wo", ms=8, mfc="none", mew=1.5, label="paper"
+            )
+            ax.set(xlabel=LABELS["gap"], ylabel=LABELS["stiffness_ratio"], title=labels[n])
+            ax.grid(False)
+            ax.legend(loc="upper right", labelcolor="w", fontsize=8)
+        for ax in list(axes.flat)[len(names) :]:
+            ax.axis("off")
+        fig.suptitle(
+            f"Fig. 3's plane ($m_c/m_h$ = {p['mass_ratio']:g}, $\\Delta$ = "
+            f"{p['eccentricity'] * 1e3:g} mm) under each variant"
+        )
+        paths.append(_save(fig, outdir / "repro_fig3_planes.png"))
+
+        shown = ["corrected"] + ([closest] if closest != "corrected" else [])
+        cases = list(PAPER_OPTIMUM)
+        size = (4.2 * len(cases), 3.4 * len(shown))
+        fig, axes = plt.subplots(
+            len(shown), len(cases), figsize=size, squeeze=False, layout="constrained"
+        )
+        for row, n in zip(axes, shown, strict=True):
+            ds = open_cube(str(results / meas[n].stores["robust"]))
+            st = robust_statistics(ds)
+            for ax, case in zip(row, cases, strict=True):
+                s = st.sel(case=case)
+                j = s["J"].transpose("stiffness_ratio", "gap").values
+                e = s["E_pi_elec"].transpose("stiffness_ratio", "gap").values
+                g, k = _x("gap", st["gap"].values), st["stiffness_ratio"].values
+                mesh = ax.pcolormesh(g, k, j, shading="nearest", cmap="viridis")
+                if np.nanmax(e) > PAPER_C_ELEC:
+                    ax.contourf(
+                        g, k, e, levels=[PAPER_C_ELEC, np.inf], colors="none", hatches=["///"]
+                    )
+                r = meas[n].robust[case]
+                if r.found:
+                    _star(ax, r.ours[1], r.ours[0], f"optimum {r.J:,.0f} W")
+                pk, pg = PAPER_OPTIMUM[case]
+                ax.plot(pg * 1e3, pk, "wo", ms=8, mfc="none", mew=1.5, label="paper")
+                ax.set(
+                    xlabel=LABELS["gap"],
+                    ylabel=LABELS["stiffness_ratio"],
+                    title=f"{labels[n]}: {case}",
+                )
+                ax.grid(False)
+                ax.legend(loc="upper right", labelcolor="w", fontsize=8)
+                fig.colorbar(mesh, ax=ax, label=r"$J$ (W)")
+        fig.suptitle("Cost J per case (hatched: E{$\\Pi_{elec}$} > 6 W)")
+        paths.append(_save(fig, outdir / "repro_cost_maps.png"))
+
+        fig, ax = plt.subplots(figsize=(6.4, 4.4))
+        for i, n in enumerate(names):
+            m = meas[n].sensitivity.max
+            ax.plot(m["pi_imp"], m["pi_elec"], "o", color=f"C{i}", ms=8, label=labels[n])
+        ax.plot(p["pi_imp"], p["pi_elec"], "k*", ms=14, label="paper")
+        ax.set(
+            xscale="log",
+            xlabel=r"largest $\pi_{imp}$ of the sweep (W)",
+            ylabel=r"its $\pi_{elec}$ (W)",
+            title="The sensitivity maximum under each variant",
+        )
+        ax.legend(fontsize=8)
+        paths.append(_save(fig, outdir / "repro_sensitivity_maxima.png"))
+    return paths
