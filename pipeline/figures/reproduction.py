@@ -20,7 +20,7 @@ def reproduction_figures(found, results: Path, outdir: Path, closest: str) -> li
     """The reproduction's figures: the Fig. 3 plane under each variant, the cost maps
     under the corrected model and the variant closest to the paper, and the sensitivity
     maximum of every variant beside the paper's."""
-    from .analysis import PAPER_SENSITIVITY_MAX
+    from ..analysis import PAPER_SENSITIVITY_MAX
 
     labels = found.labels  # a pipeline.reproduction.Reproduction
     names = found.names
