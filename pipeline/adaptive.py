@@ -41,6 +41,7 @@ from . import store as cubes
 from .config import AdaptiveSweep, ConfigError
 from .execute import record
 from .lattice import Lattice, make_lattice
+from .meta import CubeMeta
 from .plan import sampled_columns, sampled_fields
 from .sampling import (
     CONFIRM_STREAM,
@@ -828,11 +829,9 @@ class Answer:
         )
 
 
-def answers(text: str) -> dict[str, Answer]:
+def answers(meta: CubeMeta) -> dict[str, Answer]:
     """The answers a cube's ``optimum`` attribute holds, per case."""
-    import json
-
-    return {case: Answer.from_dict(d) for case, d in json.loads(text).items()}
+    return {case: Answer.from_dict(d) for case, d in meta.optimum.items()}
 
 
 def answer(procedure: Procedure, c: CaseRun) -> Answer:

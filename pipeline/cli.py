@@ -13,6 +13,7 @@ from .cluster import ClusterError
 from .config import Config, ConfigError, load
 from .execute import StoreWriteFailed
 from .job import BlocksFailed, Interrupted, check_report_dir, write_report
+from .location import is_local
 from .studies import study_of, study_of_cube
 
 # The exceptions a job ends with, their exit codes (2: the input is wrong) and whether
@@ -115,13 +116,13 @@ def _export(cfg: Config, url: str, study) -> int:
     from . import export
 
     path = cfg.export_path or export.default_path(url, cfg.format)
-    if "://" in str(path):
+    if "://" in str(path):  # an export is a file written here: no URL, not even file://
         raise ConfigError(
             f"`export_path` must be a local file (an export is written here); got {path!r}"
         )
     if Path(path).expanduser().is_dir():
         raise ConfigError(f"`export_path` must name a file, not a directory; got {path!r}")
-    if "://" not in url and Path(path).expanduser().resolve().is_relative_to(Path(url).resolve()):
+    if is_local(url) and Path(path).expanduser().resolve().is_relative_to(Path(url).resolve()):
         raise ConfigError(
             f"`export_path` must be outside the store it exports ({url}); got {path!r}"
         )

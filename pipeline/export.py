@@ -25,6 +25,7 @@ import xarray as xr
 import solver
 
 from .analysis import open_cube  # noqa: F401 - export.open_cube, as the CLI calls it
+from .location import is_local
 
 MM = ("gap", "eccentricity", "max_penetration")  # lengths, in mm as in the figures
 # coordinates that say how a cube is laid out, not what a run is: left out of the rows
@@ -135,7 +136,7 @@ def default_path(url: str, fmt: str) -> str:
     """Beside a local store, with the format's suffix; in the working directory for an
     object store's."""
     name = re.sub(r"\.zarr/?$", "", url.rstrip("/"))
-    if "://" in url and not url.startswith("file://"):
+    if not is_local(url):
         name = name.rsplit("/", 1)[-1]
     return f"{name.removeprefix('file://')}.{fmt}"
 

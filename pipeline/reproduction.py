@@ -13,7 +13,6 @@ that explain each difference from it.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import math
 import types
@@ -36,6 +35,8 @@ from .analysis import (
     robust_statistics,
     sensitivity_maximum,
 )
+from .location import is_local
+from .meta import CubeMeta
 
 SENS_DIMS = ("mass_ratio", "stiffness_ratio", "gap", "eccentricity")
 RIDGE = 0.05  # a design is on the optimum's ridge when its J is within 5% of the optimum's
@@ -221,9 +222,8 @@ def _build(tp: Any, data: Any) -> Any:
 
 
 def cube_hash(ds: xr.Dataset) -> str:
-    """The hash of the configuration a cube records (``pipeline.config.config_hash``)."""
-    rc = json.loads(ds.attrs["result_config"])
-    return hashlib.sha256(json.dumps(rc, sort_keys=True, default=str).encode()).hexdigest()
+    """The hash of the configuration a cube records (its ``config_hash``)."""
+    return CubeMeta.of(ds).config_hash
 
 
 def _open(url: Path | str) -> xr.Dataset:
@@ -513,7 +513,7 @@ def measure(
                 "robust": Path(stores[n]["robust"]).name,
             },
             hashes={"sensitivity": cube_hash(sens), "robust": cube_hash(rob)},
-            code=json.loads(rob.attrs["result_config"]).get("code", "?"),
+            code=CubeMeta.of(rob).code,
             sizes=Sizes(
                 int(sens["status"].size),
                 int(rob.sizes["case"]),
@@ -562,7 +562,7 @@ def find(url: str) -> Reproduction | None:
     None."""
     here = Path(url.rstrip("/"))
     cand = here.parent / JSON_NAME
-    if "://" in url or not cand.is_file():
+    if not is_local(url) or not cand.is_file():
         return None
     try:
         found = Reproduction.from_json(cand.read_text())

@@ -22,17 +22,19 @@ CONFIGURATION = {"hydra", "omegaconf"}
 # pipeline module -> the pipeline modules it may import (anything else is a layer violation)
 PIPELINE = {
     "sampling": set(),
+    "location": set(),  # a path here or a URL elsewhere: the one test of it
+    "meta": set(),  # a cube's root attributes, typed: their one reader
     "provenance": set(),
-    "config": {"provenance", "sampling", "selection"},
+    "config": {"provenance", "sampling", "selection"},  # a package
     "plan": {"config", "sampling"},
-    "store": {"config", "plan", "provenance", "selection"},  # a package
+    "store": {"config", "location", "meta", "plan", "provenance", "selection"},  # a package
     "cluster": {"config"},
     "tasks": {"plan", "store"},  # what a worker does: it decides values
     "kernels": set(),  # the kernels ready before the first task
     "execute": {"config", "kernels", "plan", "store", "cluster", "tasks"},
     "analysis": {"sampling"},
     "figures": {"analysis"},
-    "reproduction": {"analysis", "figures"},
+    "reproduction": {"analysis", "figures", "location", "meta"},
     "lattice": set(),
     "selection": set(),
     "console": set(),  # what the adaptive study prints
@@ -41,6 +43,7 @@ PIPELINE = {
         "console",
         "execute",
         "lattice",
+        "meta",
         "plan",
         "sampling",
         "selection",
@@ -48,7 +51,7 @@ PIPELINE = {
         "tasks",
     },
     "replay": {"adaptive"},  # the procedure on dense data (scripts/bench_selection.py)
-    "report": {"adaptive", "analysis", "config", "figures", "reproduction"},  # a package
+    "report": {"adaptive", "analysis", "config", "figures", "meta", "reproduction"},  # a package
     "job": {"config", "plan", "store"},
     "studies": {  # a package: the study registry, the one place that knows the kinds
         "adaptive",
@@ -59,14 +62,15 @@ PIPELINE = {
         "execute",
         "job",
         "kernels",
+        "location",
         "plan",
         "provenance",
         "report",
         "store",
         "tasks",
     },
-    "export": {"analysis"},
-    "cli": {"cluster", "config", "execute", "export", "job", "store", "studies"},
+    "export": {"analysis", "location"},
+    "cli": {"cluster", "config", "execute", "export", "job", "location", "store", "studies"},
     "__main__": {"config", "cli"},
     "__init__": set(),
 }
@@ -142,8 +146,20 @@ def test_pipeline_modules_import_only_the_layers_below(name):
 
 
 def test_hydra_is_imported_by_config_only_to_register_the_schema():
-    tree = ast.parse((ROOT / "pipeline" / "config.py").read_text())
     users = set()
+    for path in sorted((ROOT / "pipeline" / "config").glob("*.py")):
+        users |= _hydra_users(ast.parse(path.read_text()))
+    assert users == {"register"}
+
+
+def _hydra_users(tree: ast.AST) -> set[str]:
+    """The functions of a module that import Hydra (and a module-level import, as ``<module>``)."""
+    users = set()
+    for n in tree.body if isinstance(tree, ast.Module) else []:
+        if isinstance(n, ast.Import | ast.ImportFrom):
+            names = {a.name for a in n.names} if isinstance(n, ast.Import) else {n.module}
+            if "hydra" in top(names):
+                users.add("<module>")
     for fn in ast.walk(tree):
         if isinstance(fn, ast.FunctionDef):
             for n in ast.walk(fn):
@@ -156,7 +172,7 @@ def test_hydra_is_imported_by_config_only_to_register_the_schema():
                 )
                 if "hydra" in top(names):
                     users.add(fn.name)
-    assert users == {"register"}
+    return users
 
 
 @pytest.mark.parametrize(
@@ -217,3 +233,28 @@ def test_no_test_module_imports_another_or_the_conftest():
         others = {m for m in imports(path, "tests") if m.split(".")[0].startswith("test_")}
         others |= {m for m in imports(path, "tests") if m == "conftest"}
         assert not others, f"{path.relative_to(tests)} imports {sorted(others)}"
+
+
+# where JSON is parsed at all: the store's own files, the attributes' one reader, the line a
+# compile-ahead process prints, and the reproduction's own record file
+JSON_READERS = {"store", "meta.py", "kernels.py", "reproduction.py"}
+
+
+def test_no_module_but_the_store_and_the_meta_reader_parses_a_cubes_attributes():
+    """A cube's JSON attributes are read by ``meta.CubeMeta`` (and inside the store): no
+    other module calls ``json.loads``."""
+    found = []
+    for path in sorted((ROOT / "pipeline").rglob("*.py")):
+        rel = path.relative_to(ROOT / "pipeline")
+        if rel.parts[0] in JSON_READERS:
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if (
+                isinstance(node, ast.Call)
+                and isinstance(node.func, ast.Attribute)
+                and node.func.attr == "loads"
+                and isinstance(node.func.value, ast.Name)
+                and node.func.value.id == "json"
+            ):
+                found.append(f"{rel}:{node.lineno}")
+    assert not found, found

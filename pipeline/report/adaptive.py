@@ -4,11 +4,11 @@ map, the rounds and the events."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from ..adaptive import Answer, answers
 from ..analysis import PAPER_OPTIMUM, Bound, robust_optimum
+from ..meta import CubeMeta
 from .markdown import design, images, load_cube, open_cube, render_provenance, table, written
 
 
@@ -19,7 +19,7 @@ def write(url: str, grid_url: str | None, outdir: Path) -> Path:
 
     cube = load_cube(url)
     ds = cube.ds
-    optimum = answers(ds.attrs.get("optimum", "{}"))
+    optimum = answers(CubeMeta.of(ds))
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     sweep = cube.config.sweep
@@ -66,7 +66,7 @@ def write(url: str, grid_url: str | None, outdir: Path) -> Path:
                 else f"{o.vs_paper:+.1f} [{o.vs_paper_ci[0]:+.1f}, {o.vs_paper_ci[1]:+.1f}]",
             ]
         )
-    events = json.loads(ds.attrs.get("events", "{}"))
+    events = CubeMeta.of(ds).events
     designs = len(sweep.stiffness_ratio) * len(sweep.gap)
     stars = {c: (o.stiffness_ratio, o.gap) if o.found else None for c, o in optimum.items()}
     md = [

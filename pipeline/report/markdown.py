@@ -17,6 +17,7 @@ import solver
 
 from ..analysis import open_cube
 from ..config import Config, ConfigError, load_recorded
+from ..meta import CubeMeta
 
 
 def fmt(x: Any, spec: str = ".1f") -> str:
@@ -46,7 +47,7 @@ class Cube:
     def resolved(self) -> dict[str, Any]:
         """The cube's ``result_config``: every value that decided its results, defaults
         included, as they were when it was computed."""
-        return json.loads(self.ds.attrs["result_config"])
+        return CubeMeta.of(self.ds).result_config
 
     @property
     def spec(self) -> solver.SolverSpec:
@@ -64,7 +65,7 @@ def recorded_config(attrs: Mapping[str, Any]) -> Config:
     Dataset's ``attrs``), as a typed ``Config``."""
     attrs = getattr(attrs, "attrs", attrs)
     try:
-        return load_recorded(json.loads(attrs["config"]))
+        return load_recorded(CubeMeta.of(attrs).config)
     except (KeyError, ValueError) as exc:  # ConfigError is a ValueError, as is bad JSON
         raise ConfigError(f"the cube's recorded configuration cannot be read: {exc}") from None
 
@@ -108,7 +109,7 @@ def render_provenance(cubes: list[Cube]) -> list[str]:
             "<details><summary>configuration as given</summary>",
             "",
             "```json",
-            json.dumps(json.loads(a["config"]), indent=2),
+            json.dumps(CubeMeta.of(a).config, indent=2),
             "```",
             "</details>",
             "",

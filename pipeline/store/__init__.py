@@ -11,6 +11,7 @@ The names below are the layer's interface; the rest of the pipeline imports this
 (``from pipeline import store``) and nothing inside it.
 """
 
+from ..location import is_local, normalize
 from .adaptive import AdaptiveCube, open_cube
 from .adaptive import check as check_adaptive
 from .adaptive import resumable as resumable_adaptive
@@ -22,10 +23,10 @@ from .base import (
     check_seal,
     check_writable_dir,
     consolidated,
+    cube_meta,
     exists,
     finalize,
     is_cube,
-    normalize,
     object_store_error,
     report_dir_for,
     root_attrs,
@@ -102,6 +103,7 @@ __all__ = [
     "check_writable_dir",
     "chunk_key",
     "consolidated",
+    "cube_meta",
     "create",
     "describe",
     "describe_coordinates",
@@ -113,6 +115,7 @@ __all__ = [
     "check_seal",
     "lease",
     "mark_done",
+    "is_local",
     "normalize",
     "object_store_error",
     "open_existing",

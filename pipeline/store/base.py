@@ -9,6 +9,9 @@ import os
 from pathlib import Path
 from typing import Any
 
+from ..location import is_local
+from ..meta import CubeMeta
+
 FAMILY = "vibro-impact-rdo cube"  # earlier formats start so: told apart, never resumed
 
 
@@ -41,17 +44,6 @@ def object_store_error(exc: BaseException, url: str) -> StoreError | None:
 
 class StoreReplaced(RuntimeError):
     """The store at a URL is no longer the one a task was planned for."""
-
-
-def normalize(url: str) -> str:
-    """A local path or ``file://`` URL becomes an absolute plain path (Zarr's local store
-    creates its directories, fsspec's local filesystem would not; and workers elsewhere
-    must not resolve it against their own working directory).  Other URLs pass."""
-    if url.startswith("file://"):
-        url = url[len("file://") :]
-    if "://" in url:
-        return url
-    return os.path.abspath(os.path.expanduser(url))
 
 
 def _fs(url: str):
@@ -276,6 +268,11 @@ def _consolidated_damage(fs, path: str, recorded: dict[str, str]) -> list[str]:
         return [f"{root} (its consolidated metadata unreadable: {type(exc).__name__})"]
 
 
+def cube_meta(url: str) -> CubeMeta:
+    """The cube's root attributes (``root_attrs``: checked against their seal), typed."""
+    return CubeMeta.of(root_attrs(url))
+
+
 def root_attrs(url: str) -> dict[str, Any]:
     """The root attributes, read from the store itself and checked against their seal
     (``check_seal``); empty where there is no Zarr root (a plain directory, a file).  A
@@ -348,7 +345,7 @@ def report_dir_for(url: str) -> Path:
     directory for a store at a URL (an object store holds the cube, the report is for
     reading here)."""
     p = Path(url.rstrip("/").split("://", 1)[-1])
-    return (p.parent if "://" not in url else Path.cwd()) / f"{p.stem}-report"
+    return (p.parent if is_local(url) else Path.cwd()) / f"{p.stem}-report"
 
 
 def check_writable_dir(where: Path, key: str) -> None:

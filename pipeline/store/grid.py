@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from ..config import Config
+from ..location import is_local
 from ..plan import Block, Plan
 from . import tags
 from .base import (
@@ -231,7 +232,7 @@ def _chunk_sizes(url: str, name: str) -> dict[str, int]:
     """Every stored chunk of a variable and its size in bytes, by one listing."""
     fs, path = _fs(url)
     base = f"{path.rstrip('/')}/{name}/"
-    if "://" not in url:
+    if is_local(url):
         out: dict[str, int] = {}
         for top, _dirs, files in os.walk(base + "c"):
             rel = top[len(base) :]
@@ -267,7 +268,7 @@ def verify(url: str, plan: Plan, record: Record, *, read: bool | None = None) ->
     only, and the report reads them).  A variable whose metadata is damaged is a
     ``StoreError`` naming its file."""
     if read is None:
-        read = "://" not in url
+        read = is_local(url)
     for name in coordinate_names(plan):
         _check_metadata(url, plan, name, coordinate=True)
     for name in record.names:
@@ -391,7 +392,7 @@ def write_block(
     try:
         for name, arr in opened.items():
             arr[block.region] = arrays[name]
-        if "://" not in target.url:
+        if is_local(target.url):
             return tuple(os.stat(f"{path}/{n}/{key}").st_size for n in names)
         fs.invalidate_cache()  # a listing cached by this process predates these chunks
         return tuple(int(fs.size(f"{path.rstrip('/')}/{n}/{key}")) for n in names)

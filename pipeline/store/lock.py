@@ -15,6 +15,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from ..location import is_local
 from .base import StoreError, _fs
 
 
@@ -39,7 +40,7 @@ def exclusive(url: str, *, reader: bool = False) -> Iterator[None]:
     (``lease``).  A ``reader`` (a report, an export) holds a local store the same way, so
     that no study writes it meanwhile; at a URL it takes no lease (it may have no right to
     write there) and is refused while a run's lease is fresh."""
-    if "://" in url:
+    if not is_local(url):
         if reader:
             _refuse_if_leased(url)
             yield

@@ -19,6 +19,8 @@ from zarr.abc.store import Store
 from zarr.core.buffer import Buffer
 from zarr.storage import WrapperStore
 
+from ..location import is_local, normalize
+
 _ZSTD = b"\x28\xb5\x2f\xfd"  # a zstd frame's magic number, as stored
 _SKIPPABLE = 0x184D2A5B  # one of zstd's skippable-frame magic numbers
 _MARK = b"vrdo"
@@ -83,5 +85,5 @@ def writing(url: str) -> Store:
     ``Tagging``."""
     from zarr.storage import FsspecStore, LocalStore
 
-    inner: Any = FsspecStore.from_url(url) if "://" in url else LocalStore(url)
+    inner: Any = LocalStore(normalize(url)) if is_local(url) else FsspecStore.from_url(url)
     return Tagging(inner)

@@ -12,8 +12,6 @@ kind a sweep is.
 
 from __future__ import annotations
 
-import json
-
 from .. import store
 from ..config import SweepConf
 from .adaptive import ADAPTIVE
@@ -35,7 +33,7 @@ def study_of_cube(url: str) -> Study:
     """The study that made the cube at ``url``, from the configuration it records;
     ``StoreError`` for a store that records none this pipeline knows."""
     try:
-        kind = json.loads(store.root_attrs(url)["result_config"])["sweep"]["kind"]
+        kind = store.cube_meta(url).kind
         return BY_KIND[kind]
     except (KeyError, TypeError, ValueError):
         raise store.StoreError(

@@ -121,12 +121,12 @@ class AdaptiveStudy(Study):
     def summarise(self, url: str) -> None:
         from ..report import recorded_config
 
-        attrs = store.root_attrs(url)
-        if "optimum" not in attrs:
+        meta = store.cube_meta(url)
+        if "optimum" not in meta.attrs:
             print(f"adaptive cube: {url} is unfinished: run the same study again to resume it")
             return
-        sweep = recorded_config(attrs).sweep
-        console.print_answer(adaptive.answers(attrs["optimum"]), sweep)
+        sweep = recorded_config(meta.attrs).sweep
+        console.print_answer(adaptive.answers(meta), sweep)
 
     def report(self, url: str, outdir: Path) -> Path:
         """The adaptive report, beside the grid study's optimum if a robust cube made with

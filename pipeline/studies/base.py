@@ -4,7 +4,6 @@ beside another (``companion``)."""
 from __future__ import annotations
 
 import contextlib
-import json
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any, ClassVar
@@ -14,6 +13,7 @@ from ..config import ClusterConf, Config, SweepConf
 from ..execute import Executor, open_executor
 from ..job import say
 from ..kernels import compile_ahead
+from ..location import is_local
 
 
 class Study:
@@ -106,13 +106,13 @@ def companion(url: str, study: Study) -> str | None:
     """A finished cube of ``study`` beside ``url`` (same directory) computed with the same
     solver settings, the newest if several: a report then includes it."""
     here = Path(store.normalize(url))
-    if "://" in url or not here.parent.is_dir():
+    if not is_local(url) or not here.parent.is_dir():
         return None
-    mine = json.loads(store.root_attrs(url)["result_config"])["solver"]
+    mine = store.cube_meta(url).solver
     found = []
     for cand in here.parent.glob("*.zarr"):  # any name: the kind is what it records
         try:
-            rc = json.loads(store.root_attrs(str(cand))["result_config"])
+            rc = store.cube_meta(str(cand)).result_config
             if rc["sweep"]["kind"] != study.kind or rc["solver"] != mine:
                 continue
             if not store.done_flags(str(cand)).all():

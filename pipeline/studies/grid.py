@@ -5,7 +5,6 @@ and its check."""
 from __future__ import annotations
 
 import contextlib
-import json
 import sys
 import time
 from dataclasses import dataclass, field
@@ -90,7 +89,7 @@ class GridStudy(Study):
         """The plan of the configuration the cube at ``url`` records (``StoreError`` if it
         records none that can be read)."""
         try:
-            return self.plan(load_recorded(json.loads(store.root_attrs(url)["config"])).sweep)
+            return self.plan(load_recorded(store.cube_meta(url).config).sweep)
         except (KeyError, ValueError) as exc:  # ConfigError is a ValueError, as is bad JSON
             raise store.StoreError(
                 f"`store` {url!r}: its recorded configuration cannot be read ({exc}); "

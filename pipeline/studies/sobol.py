@@ -5,7 +5,6 @@ study's cube)."""
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 
 from .. import store
@@ -69,15 +68,15 @@ def optima_from(url: str, sweep: SobolSweep, mine: dict | None) -> dict[str, lis
     parameters)."""
     from ..adaptive import answers
 
-    attrs = store.root_attrs(url)
-    rc = json.loads(attrs["result_config"])
+    meta = store.cube_meta(url)
+    rc = meta.result_config
     if rc["sweep"]["kind"] != "adaptive":
         return {}
     if mine is not None and (
         rc["solver"] != mine["solver"] or rc["sweep"]["fixed"] != mine["sweep"]["fixed"]
     ):
         return {}
-    found = answers(attrs.get("optimum", "{}"))
+    found = answers(meta)
     return {
         c: [float(a.stiffness_ratio), float(a.gap)]
         for c, a in found.items()

@@ -1,0 +1,819 @@
+"""The studies' configuration classes, one per kind, with their rules: the grids, the
+uncertainty cases and their laws, the sampling, the adaptive procedure's settings, the
+bound, the chunks and the limits on sizes."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+from omegaconf import MISSING
+
+import solver
+
+from ..sampling import ALIASES, LAWS, NOT_UNCERTAIN, PLAIN, Law, Sampling, Uncertainty
+from ..sampling import SCHEMES as SAMPLINGS
+from ..selection import CONSTRAINTS
+from .rules import (
+    ConfigError,
+    _closest,
+    _count,
+    _fail,
+    _grid,
+    _number,
+    _path,
+    _plain_name,
+    _ReadOnly,
+)
+
+DESIGN_AXES = ("stiffness_ratio", "gap")
+
+
+ADAPTIVE_SETTINGS = (
+    "indifference",
+    "pcs",
+    "n0",
+    "batch",
+    "growth",
+    "max_runs",
+    "refine_levels",
+    "elec_tolerance",
+    "screen_points",
+    "screen_n0",
+    "screen_looks",
+    "rescreen_looks",
+    "looks",
+    "select_at",
+    "alpha_split",
+    "feasible_share",
+    "refine_after",
+)
+
+
+# the shares of alpha = 1 - pcs among the adaptive study's stages (docs/ADAPTIVE.md section 4)
+ALPHA_SPLIT = ("screen", "rescreen", "select", "confirm")
+
+
+REFINE_AFTER = ("screen", "select")  # the stage whose survivors bring the refinement lattice
+
+
+MAX_RUNS = 100_000_000  # per case: the adaptive driver keeps every run's pi_imp, pi_elec
+
+
+# A grid plan's limits (docs/SCALING.md): past them a plan is refused with its figures unless
+# sweep.allow_large is set; past the hard limit on blocks the driver cannot hold it at all.
+PLAN_RUNS = 1_000_000_000  # about 330 core-hours of the event method, a 90 GB robust cube
+
+
+PLAN_BLOCKS = 1_000_000  # the driver holds one small record per block (about 0.5 GB here)
+
+
+HARD_BLOCKS = 10_000_000
+
+
+MAX_POINTS = 4096  # the points of an RQMC replicate (a Sobol net of 2^12 points)
+
+
+MAX_REFINE_LEVELS = 6  # 1/64 of the starting spacing; each level quadruples the lattice
+
+
+MAX_LOOKS = 100  # looks a stage may spend its alpha over
+
+
+@dataclass
+class Linspace(_ReadOnly):
+    """``num`` values from ``start`` to ``stop``, both included (numpy.linspace)."""
+
+    start: float = MISSING
+    stop: float = MISSING
+    num: int = MISSING
+
+    def __post_init__(self) -> None:
+        self._seal()
+
+    def check(self, key: str, unit: str) -> None:
+        _number(f"{key}.start", self.start, positive=True, unit=unit)
+        _number(f"{key}.stop", self.stop, positive=True, unit=unit)
+        _count(f"{key}.num", self.num)
+        if self.stop < self.start or (self.num > 1 and self.stop == self.start):
+            _fail(
+                f"{key}.stop",
+                self.stop,
+                f"> start ({self.start}) when num > 1, >= start when num = 1",
+            )
+
+
+UNCERTAIN_FIELDS = tuple(f for f in solver.FIELDS if f not in NOT_UNCERTAIN)
+
+
+MIN_COV = 1e-6  # below it a Gamma's shape 1/cov^2 overflows its draws
+
+
+_CASE_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_-]{0,63}")
+
+
+def _law(key: str, raw: Any) -> Law:
+    """A law of sweep.cases.<case>.<field> or sweep.uncertain.<field>: {law, cov}."""
+    rule = f"a law {{law: {'|'.join(LAWS)}, cov: a coefficient of variation}}"
+    if not isinstance(raw, Mapping):
+        _fail(key, raw, rule)
+    for k, v in raw.items():
+        if k not in ("law", "cov"):
+            _fail(
+                f"{key}.{k}",
+                v,
+                f"left out: a law has the keys law and cov{_closest(str(k), ('law', 'cov'))}",
+            )
+    law = raw.get("law", "gamma")
+    if law not in LAWS:
+        _fail(f"{key}.law", law, f"one of {', '.join(LAWS)}")
+    if "cov" not in raw:  # a law named without its spread is a slip, not a constant
+        _fail(f"{key}.cov", None, "given with the law (0: the field at its nominal value)")
+    cov = _number(f"{key}.cov", raw["cov"])
+    if 0.0 < cov < MIN_COV:
+        _fail(f"{key}.cov", cov, f"0 or >= {MIN_COV:g} (a smaller spread is no spread)")
+    if law == "uniform" and cov > 1.0 / math.sqrt(3.0):
+        _fail(f"{key}.cov", cov, "<= 0.577 for a uniform law (1/sqrt(3): its draws stay above 0)")
+    if cov > 1.0:
+        # beyond 1 a Gamma's draws pile up at 0 (a zero stiffness), a normal's truncation
+        # takes a sixth of its mass: the rule is 0 <= cov <= 1
+        _fail(f"{key}.cov", cov, "<= 1 (a coefficient of variation)")
+    return Law(law, cov)
+
+
+def _laws(key: str, raw: Any) -> dict[str, Law]:
+    """{field: law} of a case or of sweep.uncertain, each field one of solver.Parameters'."""
+    if raw is None:
+        return {}
+    if not isinstance(raw, Mapping):
+        _fail(
+            key,
+            raw,
+            "a mapping of solver.Parameters fields to laws, such as {r: {law: normal, cov: 0.05}}",
+        )
+    out = {}
+    for name, law in raw.items():
+        if name in NOT_UNCERTAIN:
+            _fail(
+                f"{key}.{name}", law, "left out: the gap is a design variable, not an uncertain one"
+            )
+        if name not in solver.FIELDS:
+            _fail(
+                f"{key}.{name}",
+                law,
+                f"a solver.Parameters field ({', '.join(UNCERTAIN_FIELDS)})"
+                + _closest(str(name), solver.FIELDS),
+            )
+        out[name] = _law(f"{key}.{name}", law)
+    return out
+
+
+@dataclass
+class SweepConf(_ReadOnly):
+    """What every study computes over: the design grid (the starting grid of an adaptive
+    study), the fixed parameters and the chunks.  Each kind of study has its own subclass
+    (``RobustSweep``, ``SensitivitySweep``, ``AdaptiveSweep``) with its own fields and
+    rules; ``load`` chooses it from ``kind`` (``SWEEPS``)."""
+
+    DIMS: ClassVar[tuple[str, ...]] = ()  # the cube's dimensions, in order
+    LEFT_TO_THE_SWEEP: ClassVar[tuple[str, ...]] = ()  # fields that may not be fixed
+    WHY_NOT_FIXED: ClassVar[str] = ""
+
+    name: str = MISSING
+    kind: str = MISSING  # robust | sensitivity | adaptive (SWEEPS)
+    stiffness_ratio: list[float] = MISSING  # k_h1/m_h, rad^2/s^2
+    gap: list[float] = MISSING  # g, m
+    # fixed physical parameters (solver.Parameters fields) for every run of the sweep
+    fixed: dict[str, float] = field(default_factory=dict)
+    # chunk (and task) size along each dimension of the cube
+    chunks: dict[str, int] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        _plain_name("sweep.name", self.name)
+        _grid("sweep.stiffness_ratio", self.stiffness_ratio, positive=True, unit="rad^2/s^2")
+        _grid("sweep.gap", self.gap, positive=False, unit="m")
+        for name, value in self.fixed.items():
+            if name not in solver.FIELDS:
+                _fail(
+                    f"sweep.fixed.{name}",
+                    value,
+                    f"a solver.Parameters field ({', '.join(solver.FIELDS)})",
+                )
+            try:
+                solver.Parameters(**{name: value})
+            except ValueError as exc:
+                raise ConfigError(f"sweep.fixed.{name}: {exc}") from None
+        for k in self.LEFT_TO_THE_SWEEP:
+            if k in self.fixed:
+                _fail(f"sweep.fixed.{k}", self.fixed[k], self.WHY_NOT_FIXED)
+        for dim, size in self.chunks.items():
+            if dim not in self.dims:
+                _fail(
+                    f"sweep.chunks.{dim}", size, f"a chunk size for one of {', '.join(self.dims)}"
+                )
+            _count(f"sweep.chunks.{dim}", size)
+        self._check()
+        self._seal()
+
+    def _check(self) -> None:
+        """The kind's own rules."""
+
+    @property
+    def dims(self) -> tuple[str, ...]:
+        """The cube's dimensions, in order."""
+        return self.DIMS
+
+    @property
+    def base(self) -> solver.Parameters:
+        """The parameters every run starts from: the defaults with ``fixed`` applied."""
+        return solver.Parameters(**self.fixed)
+
+    def resolved(self) -> dict[str, Any]:
+        """What of the sweep determines the cube's values, as plain data (see
+        ``result_config``)."""
+        return {
+            "kind": self.kind,
+            "stiffness_ratio": [float(x) for x in self.stiffness_ratio],
+            "gap": [float(x) for x in self.gap],
+            "chunks": {d: int(self.chunks.get(d, 0)) for d in self.dims},
+            "fixed": dataclasses.asdict(self.base),
+            **self._resolved(),
+        }
+
+    def _resolved(self) -> dict[str, Any]:
+        """The kind's own part of ``resolved``."""
+        return {}
+
+
+class _GridSize:
+    """A grid plan's size by arithmetic, and its limits (docs/SCALING.md)."""
+
+    CELL_BYTES: ClassVar[int] = 0  # the cube's bytes per cell, uncompressed
+
+    def _shape(self) -> tuple[list[int], int]:
+        raise NotImplementedError
+
+    def _blocks(self, chunk: list[int], grid: list[int]) -> int:
+        return math.prod(grid)
+
+    def size(self) -> tuple[int, int, int]:
+        """A grid plan's (runs, blocks, cells), by arithmetic: nothing is allocated."""
+        shape, runs = self._shape()
+        chunk = [min(int(self.chunks.get(d, n)), n) for d, n in zip(self.dims, shape, strict=True)]
+        grid = [-(-n // c) for n, c in zip(shape, chunk, strict=True)]
+        return runs, self._blocks(chunk, grid), math.prod(shape)
+
+    def _check_size(self) -> None:
+        runs, blocks, cells = self.size()
+        figures = (
+            f"{runs:,} runs in {blocks:,} blocks, a cube of about "
+            f"{cells * self.CELL_BYTES / 1e9:,.1f} GB uncompressed"
+        )
+        if blocks > HARD_BLOCKS:
+            _fail(
+                "sweep.chunks",
+                dict(self.chunks),
+                f"large enough for at most {HARD_BLOCKS:,} blocks (the plan has {figures}; "
+                "a block is a chunk of the cube: enlarge them)",
+            )
+        if (runs > PLAN_RUNS or blocks > PLAN_BLOCKS) and not self.allow_large:
+            raise ConfigError(
+                f"`sweep` plans {figures}, beyond the limits of {PLAN_RUNS:,} runs and "
+                f"{PLAN_BLOCKS:,} blocks (docs/SCALING.md); reduce it (sweep.samples, the "
+                "grids), enlarge sweep.chunks, or set sweep.allow_large=true to run it anyway"
+            )
+
+
+@dataclass
+class UncertainSweep(SweepConf):
+    """A study of designs under uncertainty (robust, adaptive): the uncertainty cases, the
+    sampling, and the bound on E{pi_elec}."""
+
+    LEFT_TO_THE_SWEEP: ClassVar[tuple[str, ...]] = ("k_h1", "gap")
+    WHY_NOT_FIXED: ClassVar[str] = "left to the sweep (it is a design variable)"
+
+    # the uncertainty cases: name -> {field: {law, cov}} (docs/MODEL.md section 7); a field
+    # a case leaves out is at its nominal value (sweep.fixed, or the default)
+    cases: dict[str, Any] = field(default_factory=dict)
+    uncertain: dict[str, Any] = field(default_factory=dict)  # laws every case has too
+    select: list[str] | None = None  # the cases to compute, in order; null: every case
+    samples: int = 100  # per design (an adaptive study: the grid study it is set beside)
+    seed: int = 0
+    common_random_numbers: bool = True
+    c_elec: float = 6.0  # W, the bound on E{pi_elec}
+    # mean: E{pi_elec} <= c_elec; probability: P(pi_elec > c_elec) <= risk (a chance
+    # constraint, as a motor's rating is)
+    constraint: str = "mean"
+    risk: float = 0.05
+    sampling: str = "mc"  # mc: plain draws; rqmc: replicates of scrambled Sobol nets
+    points: int = 16  # rqmc: the points of a replicate (a power of 2)
+
+    def _check(self) -> None:
+        if self.constraint not in CONSTRAINTS:
+            _fail("sweep.constraint", self.constraint, f"one of {', '.join(CONSTRAINTS)}")
+        if (
+            isinstance(self.risk, bool)
+            or not isinstance(self.risk, (int, float))
+            or not 0.0 < self.risk < 1.0
+        ):
+            _fail("sweep.risk", self.risk, "a probability > 0 and < 1")
+        _count("sweep.samples", self.samples)
+        _count("sweep.seed", self.seed, minimum=0)
+        if self.sampling not in SAMPLINGS:
+            _fail("sweep.sampling", self.sampling, f"one of {', '.join(SAMPLINGS)}")
+        if self.sampling == "rqmc":
+            if _count("sweep.points", self.points, minimum=2) & (self.points - 1):
+                _fail("sweep.points", self.points, "a power of 2 (the points of a Sobol net)")
+            if self.points > MAX_POINTS:
+                _fail("sweep.points", self.points, f"<= {MAX_POINTS}")
+        _number("sweep.c_elec", self.c_elec, positive=True, unit="W")
+        if not isinstance(self.cases, Mapping):
+            _fail(
+                "sweep.cases",
+                self.cases,
+                "the table of uncertainty cases, {name: {field: {law, cov}}} (to compute some "
+                "of them, name them in sweep.select, as in sweep.select=[ki_ci,kh1_04])",
+            )
+        shared = _laws("sweep.uncertain", self.uncertain)
+        table: dict[str, Uncertainty] = {}
+        for name, laws in self.cases.items():
+            key = f"sweep.cases.{name}"
+            if name in ALIASES:
+                _fail(
+                    "sweep.cases", name, f"a config key: the paper's {name!r} is {ALIASES[name]!r}"
+                )
+            if not isinstance(name, str) or not _CASE_NAME.fullmatch(name):
+                _fail(
+                    "sweep.cases",
+                    name,
+                    "a case name of up to 64 letters, digits, '_' and '-', starting with a "
+                    "letter or '_' (a config key)",
+                )
+            merged = {**shared, **_laws(key, laws)}
+            table[name] = Uncertainty(
+                tuple((f, merged[f]) for f in solver.FIELDS if f in merged and merged[f].random)
+            )
+            for f, law in merged.items():
+                if law.random and getattr(self.base, f) == 0.0:
+                    _fail(
+                        f"{key}.{f}.cov" if f in (laws or {}) else f"sweep.uncertain.{f}.cov",
+                        law.cov,
+                        f"0: the nominal {f} is 0 (a law multiplies it; set sweep.fixed.{f})",
+                    )
+        if not table:
+            _fail("sweep.cases", dict(self.cases), "a table of at least one case")
+        if self.select is None:
+            selected = list(table)
+        else:
+            if not isinstance(self.select, list) or not self.select:
+                _fail(
+                    "sweep.select",
+                    self.select,
+                    "a non-empty list of case names, or null for every case",
+                )
+            selected = [ALIASES.get(str(c), str(c)) for c in self.select]
+            for c in selected:
+                if c not in table:
+                    _fail(
+                        "sweep.select",
+                        c,
+                        f"a case of sweep.cases ({', '.join(table)}){_closest(c, table)}",
+                    )
+            if len(set(selected)) != len(selected):
+                _fail("sweep.select", self.select, "a list without repeated names")
+        object.__setattr__(self, "_table", table)
+        object.__setattr__(self, "_selected", tuple(selected))
+
+    @property
+    def case_table(self) -> dict[str, Uncertainty]:
+        """Every case of ``sweep.cases`` (with ``sweep.uncertain``'s laws), by name."""
+        return self._table  # type: ignore[attr-defined]
+
+    @property
+    def selected(self) -> tuple[str, ...]:
+        """The names of the cases computed, in the cube's order."""
+        return self._selected  # type: ignore[attr-defined]
+
+    @property
+    def uncertain_fields(self) -> tuple[str, ...]:
+        """Every field some selected case draws, in the order of solver.FIELDS."""
+        drawn = {f for c in self.selected for f in self.case_table[c].uncertain}
+        return tuple(f for f in solver.FIELDS if f in drawn)
+
+    @property
+    def bound(self) -> str:
+        """The bound on the electric power, as the reports write it."""
+        if self.constraint == "probability":
+            return f"P(pi_elec > {self.c_elec:g} W) <= {self.risk:g}"
+        return f"E{{pi_elec}} <= {self.c_elec:g} W"
+
+    def grid_runs(self, case: str) -> int:
+        """The runs a grid study of the starting designs takes for ``case``: every design
+        at ``samples`` samples, or at one if the case has no uncertainty (what an adaptive
+        study's runs are set beside)."""
+        designs = len(self.stiffness_ratio) * len(self.gap)
+        return designs * (self.samples if self.case_table[case].random else 1)
+
+    def selected_cases(self) -> dict[str, Uncertainty]:
+        """The selected cases, in the order of ``selected``."""
+        return {c: self.case_table[c] for c in self.selected}
+
+    @property
+    def sampler(self) -> Sampling:
+        """How the samples are drawn (``pipeline.sampling``)."""
+        if self.sampling == "mc":
+            return PLAIN
+        return Sampling(self.sampling, self.points)
+
+    def _resolved(self) -> dict[str, Any]:
+        # plain draws add nothing: a plain-Monte-Carlo study hashes as before sampling was
+        # a choice
+        drawn = {} if self.sampling == "mc" else {"sampling": self.sampling, "points": self.points}
+        return {
+            "cases": {
+                c: {f: dataclasses.asdict(v.law(f)) for f in v.uncertain}
+                for c, v in self.selected_cases().items()
+            },
+            "case_order": list(self.selected),  # the cube's case axis: its order matters
+            "seed": self.seed,
+            **drawn,
+        }
+
+
+@dataclass
+class RobustSweep(_GridSize, UncertainSweep):
+    """The grid study of the robust design optimisation (docs/MODEL.md section 8): every
+    design of the grid at ``samples`` samples per uncertainty case."""
+
+    DIMS: ClassVar[tuple[str, ...]] = ("case", "stiffness_ratio", "gap", "sample")
+    CELL_BYTES: ClassVar[int] = 69
+
+    kind: str = "robust"
+    # run a grid plan beyond PLAN_RUNS runs or PLAN_BLOCKS blocks (docs/SCALING.md)
+    allow_large: bool = False
+
+    def _check(self) -> None:
+        super()._check()
+        if self.sampling == "rqmc" and self.samples % self.points:
+            _fail(
+                "sweep.samples",
+                self.samples,
+                f"a multiple of sweep.points ({self.points}) with sweep.sampling=rqmc "
+                "(whole replicates)",
+            )
+        self._check_size()
+
+    def _shape(self) -> tuple[list[int], int]:
+        cases = self.selected
+        shape = [len(cases), len(self.stiffness_ratio), len(self.gap), self.samples]
+        random = sum(1 for c in cases if self.case_table[c].random)
+        runs = shape[1] * shape[2] * (random * self.samples + len(cases) - random)
+        return shape, runs
+
+    def _blocks(self, chunk: list[int], grid: list[int]) -> int:
+        blocks = 0  # a chunk of deterministic cases only: one sample chunk
+        cases = self.selected
+        for i in range(0, len(cases), chunk[0]):
+            random = any(self.case_table[c].random for c in cases[i : i + chunk[0]])
+            blocks += grid[1] * grid[2] * (grid[3] if random else 1)
+        return blocks
+
+    def _resolved(self) -> dict[str, Any]:
+        return {
+            **super()._resolved(),
+            "samples": self.samples,
+            "common_random_numbers": bool(self.common_random_numbers),
+        }
+
+
+@dataclass
+class SensitivitySweep(_GridSize, SweepConf):
+    """The sensitivity sweep (docs/MODEL.md section 6): a deterministic grid over four
+    parameters."""
+
+    DIMS: ClassVar[tuple[str, ...]] = ("mass_ratio", "stiffness_ratio", "gap", "eccentricity")
+    CELL_BYTES: ClassVar[int] = 45
+    LEFT_TO_THE_SWEEP: ClassVar[tuple[str, ...]] = ("k_h1", "m_c", "gap", "eccentricity")
+    WHY_NOT_FIXED: ClassVar[str] = "left to the sweep (it is swept)"
+
+    kind: str = "sensitivity"
+    mass_ratio: list[float] = field(default_factory=list)  # m_c/m_h
+    eccentricity: Linspace | None = None  # Delta, m
+    allow_large: bool = False
+
+    def _check(self) -> None:
+        _grid("sweep.mass_ratio", self.mass_ratio, positive=True, unit="")
+        if self.eccentricity is None:
+            _fail("sweep.eccentricity", None, "a linspace {start, stop, num} in m")
+        self.eccentricity.check("sweep.eccentricity", "m")
+        self._check_size()
+
+    def _shape(self) -> tuple[list[int], int]:
+        e = self.eccentricity
+        shape = [len(self.mass_ratio), len(self.stiffness_ratio), len(self.gap), e.num]
+        return shape, math.prod(shape)
+
+    def _resolved(self) -> dict[str, Any]:
+        return {
+            "mass_ratio": [float(x) for x in self.mass_ratio],
+            "eccentricity": dataclasses.asdict(self.eccentricity),
+        }
+
+
+@dataclass
+class AdaptiveSweep(UncertainSweep):
+    """The adaptive robust optimisation (docs/ADAPTIVE.md): the starting grid is
+    stiffness_ratio x gap, refined around the survivors within ``box``."""
+
+    DIMS: ClassVar[tuple[str, ...]] = ("case", "design", "sample")
+
+    kind: str = "adaptive"
+    indifference: float = 10.0  # W, delta: designs within delta of the best are as good
+    pcs: float = 0.95  # the target probability of correct selection, 1 - alpha
+    screen_points: int = 2  # rqmc: the points of a screening replicate (mc: unused)
+    screen_n0: int = 4  # the screening's first units per design
+    screen_looks: int = 8  # the screening's looks (its alpha is spent over them)
+    rescreen_looks: int = 4  # the rescreening's (on the screening's schedule)
+    n0: int = 4  # the selection's first units per design (samples; rqmc: replicates)
+    looks: int = 9  # the selection's looks
+    batch: int = 2  # units added per step of a schedule, at least ...
+    growth: float = 0.5  # ... or this fraction of the units so far, if more
+    max_runs: int = 26_000  # per case (the grid study's)
+    refine_levels: int = 1  # halvings of the grid's spacing around the designs in contention
+    select_at: int = 6  # the screening ends once at most this many designs are in play
+    alpha_split: dict[str, float] = field(
+        default_factory=lambda: {"screen": 0.4, "rescreen": 0.0, "select": 0.6, "confirm": 0.0}
+    )
+    refine_after: str = "screen"  # the stage whose survivors bring the refinement lattice
+    feasible_share: float = 0.15  # of each stage's share: its feasibility bounds
+    elec_tolerance: float = 0.05  # W, eps: E{pi_elec} within eps of c_elec may go either way
+    risk_tolerance: float = 0.01  # the same for P(pi_elec > c_elec) and the risk
+    # [lo, hi] per axis; default: the grid's (any values here: checked by _number, which
+    # takes integers too, where OmegaConf's typed lists refused 0 in {gap: [0, 0.05]})
+    box: dict[str, Any] = field(default_factory=dict)
+
+    def _check(self) -> None:
+        super()._check()
+        _number("sweep.indifference", self.indifference, positive=True, unit="W")
+        if _number("sweep.growth", self.growth) > 10:
+            _fail(
+                "sweep.growth",
+                self.growth,
+                "<= 10 (a round adds at most 10 times the samples so far)",
+            )
+        if (
+            isinstance(self.pcs, bool)
+            or not isinstance(self.pcs, (int, float))
+            or not (0.5 < self.pcs < 1.0)
+        ):
+            _fail("sweep.pcs", self.pcs, "a probability > 0.5 and < 1")
+        _count("sweep.n0", self.n0, minimum=2)
+        _count("sweep.batch", self.batch)
+        _count("sweep.max_runs", self.max_runs)
+        if self.max_runs > MAX_RUNS:
+            _fail(
+                "sweep.max_runs",
+                self.max_runs,
+                f"<= {MAX_RUNS:_} runs per case (the driver holds every result)",
+            )
+        if (
+            not isinstance(self.refine_levels, int)
+            or isinstance(self.refine_levels, bool)
+            or not (0 <= self.refine_levels <= MAX_REFINE_LEVELS)
+        ):
+            _fail(
+                "sweep.refine_levels",
+                self.refine_levels,
+                f"an integer from 0 to {MAX_REFINE_LEVELS}",
+            )
+        _count("sweep.select_at", self.select_at)
+        _count("sweep.screen_n0", self.screen_n0, minimum=2)
+        for key in ("screen_looks", "rescreen_looks", "looks"):
+            if _count(f"sweep.{key}", getattr(self, key)) > MAX_LOOKS:
+                _fail(f"sweep.{key}", getattr(self, key), f"<= {MAX_LOOKS}")
+        if _count("sweep.screen_points", self.screen_points) & (self.screen_points - 1):
+            _fail("sweep.screen_points", self.screen_points, "a power of 2 (a Sobol net's points)")
+        if self.screen_points > MAX_POINTS:
+            _fail("sweep.screen_points", self.screen_points, f"<= {MAX_POINTS}")
+        split = self.alpha_split
+        if not isinstance(split, Mapping) or set(split) != set(ALPHA_SPLIT):
+            _fail("sweep.alpha_split", split, f"a share for each of {', '.join(ALPHA_SPLIT)}")
+        for key in ALPHA_SPLIT:
+            share = _number(
+                f"sweep.alpha_split.{key}", split[key], positive=key in ("screen", "select")
+            )
+            if share >= 1.0:
+                _fail(f"sweep.alpha_split.{key}", split[key], "< 1 (a share of alpha)")
+        if self.refine_after not in REFINE_AFTER:
+            _fail("sweep.refine_after", self.refine_after, f"one of {', '.join(REFINE_AFTER)}")
+        if (self.refine_after == "select") != (float(split["confirm"]) > 0):
+            _fail(
+                "sweep.alpha_split.confirm",
+                split["confirm"],
+                "> 0 exactly when sweep.refine_after=select (the confirmation is the stage "
+                "of the designs refined after the selection)",
+            )
+        if self.refine_after == "select" and float(split["rescreen"]) > 0:
+            _fail(
+                "sweep.alpha_split.rescreen",
+                split["rescreen"],
+                "0 with sweep.refine_after=select (the rescreening screens the designs "
+                "refined after the screening)",
+            )
+        if not 0.0 < _number("sweep.feasible_share", self.feasible_share) < 1.0:
+            _fail("sweep.feasible_share", self.feasible_share, "> 0 and < 1")
+        if not math.isclose(sum(float(split[k]) for k in ALPHA_SPLIT), 1.0, abs_tol=1e-9):
+            _fail(
+                "sweep.alpha_split",
+                dict(split),
+                f"shares that sum to 1; they sum to {sum(float(split[k]) for k in ALPHA_SPLIT):g}",
+            )
+        _number("sweep.elec_tolerance", self.elec_tolerance, positive=True, unit="W")
+        if self.constraint == "probability" and not (
+            _number("sweep.risk_tolerance", self.risk_tolerance, positive=True) < self.risk
+        ):
+            _fail("sweep.risk_tolerance", self.risk_tolerance, f"< sweep.risk ({self.risk:g})")
+        if not self.common_random_numbers:
+            _fail(
+                "sweep.common_random_numbers",
+                self.common_random_numbers,
+                "true for an adaptive study (it compares designs on paired samples)",
+            )
+        if self.chunks.get("case", 1) != 1:
+            _fail(
+                "sweep.chunks.case",
+                self.chunks["case"],
+                "1 for an adaptive study (each case is decided on its own)",
+            )
+        for dim, most in (("design", 4096), ("sample", 65536)):
+            if self.chunks.get(dim, 1) > most:
+                _fail(f"sweep.chunks.{dim}", self.chunks[dim], f"<= {most}")
+        for axis, bounds in self.box.items():
+            key = f"sweep.box.{axis}"
+            if axis not in DESIGN_AXES:
+                _fail(key, bounds, f"a box side for one of {', '.join(DESIGN_AXES)}")
+            if len(getattr(self, axis)) < 2:
+                _fail(
+                    key,
+                    bounds,
+                    f"left out when sweep.{axis} has a single value (the "
+                    "axis is fixed, it is never refined)",
+                )
+            if not isinstance(bounds, list) or len(bounds) != 2:
+                _fail(key, bounds, "a pair [lo, hi]")
+            grid = getattr(self, axis)
+            lo = _number(f"{key}[0]", bounds[0], positive=axis == "stiffness_ratio")
+            hi = _number(f"{key}[1]", bounds[1], positive=axis == "stiffness_ratio")
+            if lo > min(grid) or hi < max(grid):
+                _fail(
+                    key, bounds, f"a box around the starting grid ({min(grid):g} to {max(grid):g})"
+                )
+        # as numbers of one type: [0, 0.05] and [0.0, 0.05] are one box (one hash)
+        object.__setattr__(self, "box", {a: [float(v) for v in b] for a, b in self.box.items()})
+        k, g = (len(getattr(self, a)) for a in DESIGN_AXES)
+        random = any(c.random for c in self.selected_cases().values())
+        points = self.screen_sampler.points
+        first = k * g * (self.screen_n0 * points if random else 1)
+        if self.max_runs < first:
+            unit = f" x {points} points" if points > 1 else ""
+            each = (
+                f"screen_n0 {self.screen_n0}{unit}"
+                if random
+                else "one run each: no selected case has an uncertain field"
+            )
+            _fail(
+                "sweep.max_runs",
+                self.max_runs,
+                f">= the screening's first {first} runs ({k} x {g} designs x {each})",
+            )
+
+    @property
+    def screen_sampler(self) -> Sampling:
+        """How the screening's samples are drawn: replicates of ``screen_points``-point
+        nets (rqmc), or plain draws."""
+        return PLAIN if self.sampling == "mc" else Sampling("rqmc", self.screen_points)
+
+    @property
+    def unit(self) -> int:
+        """The runs of one unit: the points of a replicate with rqmc, else 1."""
+        return self.sampler.points
+
+    def _resolved(self) -> dict[str, Any]:
+        box = {a: [float(min(getattr(self, a))), float(max(getattr(self, a)))] for a in DESIGN_AXES}
+        box.update({a: [float(v) for v in b] for a, b in self.box.items()})
+        return {
+            **super()._resolved(),
+            "c_elec": float(self.c_elec),  # it decides feasibility, so what is computed
+            "box": box,
+            **{k: getattr(self, k) for k in ADAPTIVE_SETTINGS if k != "alpha_split"},
+            "alpha_split": {k: float(self.alpha_split[k]) for k in ALPHA_SPLIT},
+            # the chance constraint decides feasibility; a study of the mean's hashes as
+            # before it was a choice
+            **(
+                {
+                    "constraint": "probability",
+                    "risk": self.risk,
+                    "risk_tolerance": self.risk_tolerance,
+                }
+                if self.constraint == "probability"
+                else {}
+            ),
+        }
+
+
+@dataclass
+class SobolSweep(_GridSize, UncertainSweep):
+    """Sobol indices of the uncertain inputs (docs/MODEL.md section 7): at one design per
+    case, first-order and total indices of pi_imp and pi_elec, from replicates of
+    scrambled Sobol nets in Saltelli's radial design (columns A, B and one per input)."""
+
+    DIMS: ClassVar[tuple[str, ...]] = ("case", "column", "sample")
+    CELL_BYTES: ClassVar[int] = 69
+
+    kind: str = "sobol"
+    # case -> [k_h1/m_h, g]; a case left out takes its optimum from an adaptive cube
+    # (optimum_from, or the newest finished one in results/ with the same case and solver)
+    designs: dict[str, Any] = field(default_factory=dict)  # [k_h1/m_h, g]: checked below
+    optimum_from: str | None = None
+    allow_large: bool = False
+
+    def _check(self) -> None:
+        super()._check()
+        if self.sampling != "rqmc":
+            _fail(
+                "sweep.sampling",
+                self.sampling,
+                "rqmc for Sobol indices (their intervals are over replicates)",
+            )
+        if self.samples % self.points or self.samples // self.points < 2:
+            _fail(
+                "sweep.samples",
+                self.samples,
+                f"a multiple of sweep.points ({self.points}), at least 2 replicates (the "
+                "intervals are over them)",
+            )
+        for c in self.selected:
+            if not self.case_table[c].random:
+                _fail(
+                    "sweep.select",
+                    c,
+                    "cases with an uncertain field (a case without one has no Sobol index)",
+                )
+        designs = {ALIASES.get(str(c), str(c)): d for c, d in self.designs.items()}
+        object.__setattr__(self, "designs", designs)
+        for case, d in designs.items():
+            key = f"sweep.designs.{case}"
+            if case not in self.selected:
+                _fail(
+                    key,
+                    d,
+                    f"left out: {case!r} is not a selected case ({', '.join(self.selected)})",
+                )
+            if not isinstance(d, list) or len(d) != 2:
+                _fail(key, d, "a design [k_h1/m_h, g]")
+            for i, axis in enumerate(("stiffness_ratio", "gap")):
+                grid = getattr(self, axis)
+                x = _number(f"{key}[{i}]", d[i], positive=i == 0)
+                if not min(grid) <= x <= max(grid):
+                    _fail(
+                        f"{key}[{i}]",
+                        d[i],
+                        f"within sweep.{axis}, the designs' space ({min(grid):g} to {max(grid):g})",
+                    )
+        # as numbers of one type: [1580, 0.01] and [1580.0, 0.01] are one design (one hash)
+        designs = {case: [float(x) for x in d] for case, d in designs.items()}
+        object.__setattr__(self, "designs", designs)
+        _path("sweep.optimum_from", self.optimum_from)
+        self._check_size()
+
+    @property
+    def fields(self) -> tuple[str, ...]:
+        """The inputs whose indices are computed: every field a selected case draws."""
+        return self.uncertain_fields
+
+    def missing_designs(self) -> list[str]:
+        return [c for c in self.selected if c not in self.designs]
+
+    def _shape(self) -> tuple[list[int], int]:
+        cases = self.selected
+        shape = [len(cases), 2 + len(self.fields), self.samples]
+        runs = sum((2 + len(self.case_table[c].uncertain)) * self.samples for c in cases)
+        return shape, runs
+
+    def _resolved(self) -> dict[str, Any]:
+        return {
+            **super()._resolved(),
+            "samples": self.samples,
+            "designs": {c: [float(x) for x in self.designs.get(c, [])] for c in self.selected},
+        }
+
+
+# The kinds of study and their configuration classes: ``load`` chooses one by ``kind``.
+SWEEPS: dict[str, type[SweepConf]] = {
+    c.kind: c  # type: ignore[misc] - each class's default kind
+    for c in (RobustSweep, SensitivitySweep, AdaptiveSweep, SobolSweep)
+}

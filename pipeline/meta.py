@@ -1,0 +1,77 @@
+"""A cube's root attributes read as typed values, the one reader of them.
+
+The root attributes hold the recorded configuration (``config``), what decided the values
+(``result_config``), the adaptive study's ``events`` and ``optimum`` as JSON text, beside
+plain values (``format``, ``config_hash``, ``code_version``, ...).  ``CubeMeta`` parses
+the JSON once and names what is read from it: the kind, the solver settings, the code
+version, the hash.  It reads a mapping (``store.root_attrs(url)``, which checks the seal,
+or an xarray Dataset's ``attrs``), so that the store and the modules that read cubes with
+xarray alone share it.  No other module parses a cube's attributes
+(``tests/test_architecture.py``).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Any
+
+
+@dataclass(frozen=True)
+class CubeMeta:
+    attrs: Mapping[str, Any]  # the root attributes as stored
+
+    @classmethod
+    def of(cls, where: Any) -> CubeMeta:
+        """The metadata of a mapping of attributes or of anything with ``attrs`` (a
+        Dataset, a zarr group)."""
+        return cls(dict(getattr(where, "attrs", where)))
+
+    def _json(self, name: str, default: str | None = None) -> Any:
+        text = self.attrs.get(name, default)
+        if text is None:
+            raise KeyError(name)
+        return json.loads(text)
+
+    @cached_property
+    def config(self) -> dict[str, Any]:
+        """The configuration as given (``config``), as plain data."""
+        return self._json("config")
+
+    @cached_property
+    def result_config(self) -> dict[str, Any]:
+        """Every value that decided the cube's values (``result_config``), as plain data."""
+        return self._json("result_config")
+
+    @property
+    def kind(self) -> str:
+        return self.result_config["sweep"]["kind"]
+
+    @property
+    def solver(self) -> dict[str, Any]:
+        """The solver settings the cube was computed with."""
+        return self.result_config["solver"]
+
+    @property
+    def code(self) -> str:
+        """The code version that computed it, as its result configuration records it."""
+        return self.result_config.get("code", "?")
+
+    @property
+    def config_hash(self) -> str:
+        """The SHA-256 of the result configuration, as the cube records it (the store's
+        readers check that it is the digest of ``result_config``)."""
+        return str(self.attrs["config_hash"])
+
+    @cached_property
+    def events(self) -> dict[str, Any]:
+        """The adaptive study's events per case (none for another cube)."""
+        return self._json("events", "{}")
+
+    @cached_property
+    def optimum(self) -> dict[str, dict[str, Any]]:
+        """The adaptive study's answer per case, as plain data (``adaptive.Answer.from_dict``
+        types each); empty for a cube without one."""
+        return self._json("optimum", "{}")
