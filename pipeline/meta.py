@@ -72,6 +72,15 @@ class CubeMeta:
 
     @cached_property
     def optimum(self) -> dict[str, dict[str, Any]]:
-        """The adaptive study's answer per case, as plain data (``adaptive.Answer.from_dict``
-        types each); empty for a cube without one."""
+        """A study's answer per case, as plain data (the adaptive study's
+        ``records.Answer.from_dict`` types each); empty for a cube without one."""
         return self._json("optimum", "{}")
+
+    def designs(self) -> dict[str, tuple[float, float]]:
+        """The design (k_h1/m_h, g) each case's recorded answer names, a case without one
+        left out: what one study hands another (a Sobol study's designs)."""
+        return {
+            case: (float(a["stiffness_ratio"]), float(a["gap"]))
+            for case, a in self.optimum.items()
+            if a.get("J") is not None
+        }

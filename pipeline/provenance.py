@@ -2,9 +2,10 @@
 
 * The code version: the solver's (``solver.code_version()``) and a digest of the pipeline's
   code that decides what is computed (``DECIDING``): the sampling, the column builder and
-  the plan of blocks, the tasks that solve them, the lattice, the selection and the round
-  procedure.  What prints, draws, serves or prepares (the console lines, reports, figures,
-  the executors and their dashboard probe, the kernels' compile-ahead) lives in other
+  the plan of blocks, the tasks that solve them, and the modules each study package names
+  as its own deciding code (the adaptive study's lattice, selection, procedure and runs).
+  What prints, draws, serves or prepares (the console lines, reports, figures, the
+  executors and their dashboard probe, the kernels' compile-ahead) lives in other
   modules and is left out.  Both are syntax digests (``solver.syntax_digest``):
   normalised syntax trees without docstrings, comments or layout, keyed by definition name
   rather than by file.
@@ -22,6 +23,7 @@ Nothing here imports the rest of the pipeline: the configuration reaches it as a
 
 from __future__ import annotations
 
+import ast
 import hashlib
 import json
 import subprocess
@@ -33,11 +35,29 @@ from typing import Any
 
 import solver
 
-# The pipeline's modules, relative to the package, whose code decides which runs are made
-# with which inputs, and where their results go.
-DECIDING = ("sampling.py", "plan.py", "tasks.py", "lattice.py", "selection.py", "adaptive.py")
+# The shared modules, relative to the package, whose code decides which runs are made with
+# which inputs, and where their results go; each study package names its own deciding
+# modules in a ``DECIDING`` tuple of its ``__init__.py`` (``study_deciding``).
+SHARED_DECIDING = ("sampling.py", "plan.py", "tasks.py")
 
 _HERE = Path(__file__).resolve().parent
+
+
+def study_deciding(root: Path = _HERE) -> tuple[str, ...]:
+    """The deciding modules the study packages name (``studies/<kind>/__init__.py``'s
+    ``DECIDING``), relative to the pipeline package; read from their text, not imported."""
+    out = []
+    for init in sorted((root / "studies").glob("*/__init__.py")):
+        for node in ast.parse(init.read_text()).body:
+            if isinstance(node, ast.Assign) and any(
+                isinstance(t, ast.Name) and t.id == "DECIDING" for t in node.targets
+            ):
+                names = ast.literal_eval(node.value)
+                out += [str(init.parent.relative_to(root) / name) for name in names]
+    return tuple(out)
+
+
+DECIDING = SHARED_DECIDING + study_deciding()
 # Read as the pipeline is imported (the code in memory is what they say), digested at the
 # first need.
 _SOURCES = tuple((_HERE / name).read_bytes() for name in DECIDING)

@@ -36,10 +36,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import solver  # noqa: E402
-from pipeline.adaptive import make_procedure  # noqa: E402
 from pipeline.analysis import Z95, robust_optimum  # noqa: E402
 from pipeline.report import recorded_config  # noqa: E402
 from pipeline.sampling import VARIABLES, standard_draws  # noqa: E402
+from pipeline.studies.adaptive.procedure import make_procedure  # noqa: E402
 
 FRESH_START = 10**9
 

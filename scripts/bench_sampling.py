@@ -190,7 +190,7 @@ def bound_cost(repeat: int = 200) -> None:
     """What the adaptive study's bounds cost: ``selection.assess`` on a first round of 70
     designs with 32 units each (its pairs' Student-t quantiles from SciPy included), and
     ``t_quantiles`` alone on that round's distinct levels and counts."""
-    from pipeline.selection import Rule, assess, t_quantiles
+    from pipeline.studies.adaptive.selection import Rule, assess, t_quantiles
 
     rng = np.random.default_rng(0)
     m, r = 70, 32

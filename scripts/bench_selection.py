@@ -375,7 +375,7 @@ def bounds(kind: str, n, mean, sd, skew, level: float):
     resamples per bound and per round, and on n = 4 to 9 units it has few distinct
     resamples to draw from.
     """
-    from pipeline.selection import t_quantiles
+    from pipeline.studies.adaptive.selection import t_quantiles
 
     dof = np.maximum(n - 1.0, 1.0)
     a = level / 5.0 if kind == "t2" else level
@@ -698,7 +698,7 @@ def export_small(path: Path, dense_by_case: dict[str, dict], workers=2, batch=40
 
 
 def _stage_of(d: dict, net: str):
-    from pipeline.replay import DenseStage
+    from pipeline.studies.adaptive.replay import DenseStage
 
     designs = {(int(u), int(v)): i for i, (u, v) in enumerate(d[f"{net}_lattice"])}
     return DenseStage(designs, d[f"{net}_imp"], d[f"{net}_elec"], d[f"{net}_count"] > 0)
@@ -706,7 +706,7 @@ def _stage_of(d: dict, net: str):
 
 def _merge(stage, more, lattice):
     """A stage's dense set with more designs' units."""
-    from pipeline.replay import DenseStage
+    from pipeline.studies.adaptive.replay import DenseStage
 
     designs = dict(stage.designs)
     for i, (u, v) in enumerate(lattice):
@@ -726,9 +726,9 @@ def replay_case(
     nets of the selection's stream, cached like the others) and the replays run again, so
     that every replay is judged.  The truth of each design is its dense mean; the answer
     is within delta when its dense J is at least the best feasible dense J less delta."""
-    from pipeline import adaptive
-    from pipeline.replay import NotInDenseSet, replay, truth_table
     from pipeline.sampling import SELECT_STREAM
+    from pipeline.studies.adaptive import procedure as adaptive
+    from pipeline.studies.adaptive.replay import NotInDenseSet, replay, truth_table
 
     cfg = config(f"sweep.select=[{case}]", *overrides)
     study = adaptive.make_procedure(cfg.sweep)

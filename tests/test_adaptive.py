@@ -12,20 +12,20 @@ import pytest
 import scipy.stats as st
 from helpers.adaptive import Synthetic, procedure
 
-from pipeline.adaptive import (
-    Procedure,
-    answer,
-    run_rounds,
-    stacked,
-)
-from pipeline.lattice import make_lattice
 from pipeline.sampling import (
     PLAIN,
     Sampling,
     Uncertainty,
 )
 from pipeline.sampling import replicate_means as unit_means
-from pipeline.selection import (
+from pipeline.studies.adaptive.lattice import make_lattice
+from pipeline.studies.adaptive.procedure import (
+    Procedure,
+    answer,
+    run_rounds,
+    stacked,
+)
+from pipeline.studies.adaptive.selection import (
     ADVANCED,
     BEATEN,
     EXCLUDED,

@@ -24,8 +24,8 @@ from helpers.runs import assert_same_cube, sigint_as_at_a_terminal, unsealed_roo
 
 from pipeline import cli
 from pipeline.config import ConfigError
-from pipeline.lattice import make_lattice
-from pipeline.store.adaptive import AdaptiveCube, data_of
+from pipeline.studies.adaptive.cube import AdaptiveCube, data_of
+from pipeline.studies.adaptive.lattice import make_lattice
 
 
 @pytest.fixture(scope="module")
@@ -371,7 +371,7 @@ def test_the_same_cases_in_another_order_are_not_resumed(run, finished):
 
 
 def test_a_store_stopped_while_it_was_made_is_made_anew(run, tmp_path):
-    from pipeline.adaptive import make_procedure
+    from pipeline.studies.adaptive.procedure import make_procedure
 
     url = tmp_path / "half.zarr"
     cfg = make(*SMALL, "cluster=serial", f"store={url}")
@@ -451,7 +451,7 @@ def test_runs_stored_out_of_order_and_in_parts_resume_to_the_same_answer(
     """Tasks finishing out of order, stored after each one (FLUSH_RUNS 1), the driver
     stopped mid-round: a design can hold later samples without earlier ones; the rerun
     computes what is missing and gives the undisturbed answer and cube."""
-    import pipeline.adaptive as adaptive
+    import pipeline.studies.adaptive.runs as adaptive
 
     monkeypatch.setattr(adaptive, "FLUSH_RUNS", 1)
     monkeypatch.setattr(adaptive, "TASK_RUNS", 7)  # tasks that split designs' samples

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.config import SWEEPS
+from pipeline.studies import SWEEPS
 
 pytestmark = pytest.mark.kernel_free  # no kernel to wait for (conftest)
 
@@ -25,9 +25,11 @@ PIPELINE = {
     "location": set(),  # a path here or a URL elsewhere: the one test of it
     "meta": set(),  # a cube's root attributes, typed: their one reader
     "provenance": set(),
-    "config": {"provenance", "sampling", "selection"},  # a package
+    # a package; the study registry (its kinds' configuration classes) only inside load and
+    # register, never at import (test_what_an_import_loads)
+    "config": {"provenance", "sampling", "studies"},
     "plan": {"config", "sampling"},
-    "store": {"config", "location", "meta", "plan", "provenance", "selection"},  # a package
+    "store": {"config", "location", "meta", "plan", "provenance"},  # a package
     "cluster": {"config"},
     "tasks": {"plan", "store"},  # what a worker does: it decides values
     "kernels": set(),  # the kernels ready before the first task
@@ -35,30 +37,12 @@ PIPELINE = {
     "analysis": {"sampling"},
     "figures": {"analysis"},
     "reproduction": {"analysis", "figures", "location", "meta"},
-    "lattice": set(),
-    "selection": set(),
-    "console": set(),  # what the adaptive study prints
-    "adaptive": {
-        "config",
-        "console",
-        "execute",
-        "lattice",
-        "meta",
-        "plan",
-        "sampling",
-        "selection",
-        "store",
-        "tasks",
-    },
-    "replay": {"adaptive"},  # the procedure on dense data (scripts/bench_selection.py)
-    "report": {"adaptive", "analysis", "config", "figures", "meta", "reproduction"},  # a package
+    "report": {"analysis", "config", "figures", "meta", "reproduction"},  # a package
     "job": {"config", "plan", "store"},
     "studies": {  # a package: the study registry, the one place that knows the kinds
-        "adaptive",
         "analysis",
         "cluster",
         "config",
-        "console",
         "execute",
         "job",
         "kernels",
@@ -74,18 +58,38 @@ PIPELINE = {
     "__main__": {"config", "cli"},
     "__init__": set(),
 }
+# what a study package (pipeline/studies/<kind>/) may import: the shared layers and the
+# studies' shared base (``pipeline.studies.base``), never another study's package
+SHARED_LAYERS = {
+    "analysis",
+    "cluster",
+    "config",
+    "execute",
+    "figures",
+    "job",
+    "meta",
+    "plan",
+    "report",
+    "sampling",
+    "store",
+    "tasks",
+}
+STUDY_PACKAGES = {"adaptive"}
 # pipeline module -> third-party packages it must not import
 PIPELINE_FORBIDDEN = {
     "sampling": HEAVY | CONFIGURATION | {"solver"},
-    "selection": HEAVY | CONFIGURATION | {"solver"},
-    "lattice": HEAVY | CONFIGURATION | {"solver"},
-    "replay": HEAVY | CONFIGURATION,
     "plan": HEAVY | {"hydra"},
     "provenance": HEAVY | CONFIGURATION,
     "config": HEAVY,  # hydra only inside register(): see the next test
     "analysis": {"solver", "dask", "distributed", "zarr", "matplotlib", "hydra", "omegaconf"},
     "export": {"dask", "distributed", "matplotlib", "hydra", "omegaconf"},
     "reproduction": {"solver", "dask", "distributed", "hydra", "omegaconf"},
+}
+# a study package's module -> third-party packages it must not import
+MODULE_FORBIDDEN = {
+    "studies/adaptive/selection.py": HEAVY | CONFIGURATION | {"solver"},
+    "studies/adaptive/lattice.py": HEAVY | CONFIGURATION | {"solver"},
+    "studies/adaptive/replay.py": HEAVY | CONFIGURATION,  # the procedure on dense data
 }
 
 
@@ -143,6 +147,28 @@ def test_pipeline_modules_import_only_the_layers_below(name):
     assert internal <= PIPELINE[name], f"pipeline/{name} imports {internal - PIPELINE[name]}"
     bad = top(found) & PIPELINE_FORBIDDEN.get(name, set())
     assert not bad, f"pipeline/{name} imports {sorted(bad)}"
+
+
+def study_packages() -> set[str]:
+    return {p.parent.name for p in (ROOT / "pipeline" / "studies").glob("*/__init__.py")}
+
+
+@pytest.mark.parametrize("kind", sorted(STUDY_PACKAGES), ids=lambda k: f"studies/{k}")
+def test_a_study_package_imports_the_shared_layers_and_no_other_study(kind):
+    assert study_packages() == STUDY_PACKAGES  # the table is complete
+    here = ROOT / "pipeline" / "studies" / kind
+    found: set[str] = set()
+    for path in sorted(here.rglob("*.py")):
+        mine = imports(path, f"pipeline.studies.{kind}")
+        found |= {m for m in mine if not m.startswith(f"pipeline.studies.{kind}")}
+        rel = str(path.relative_to(ROOT / "pipeline"))
+        bad = top(mine) & MODULE_FORBIDDEN.get(rel, set())
+        assert not bad, f"pipeline/{rel} imports {sorted(bad)}"
+    internal = {m.split(".", 1)[1] for m in found if m.startswith("pipeline.")}
+    studies = {m for m in internal if m.split(".")[0] == "studies"}
+    assert studies <= {"studies.base"}, f"studies/{kind} imports {sorted(studies)}"
+    layers = {m.split(".")[0] for m in internal - studies}
+    assert layers <= SHARED_LAYERS, f"studies/{kind} imports {sorted(layers - SHARED_LAYERS)}"
 
 
 def test_hydra_is_imported_by_config_only_to_register_the_schema():

@@ -11,12 +11,12 @@ from helpers.adaptive import Synthetic, grid_cube, procedure
 from helpers.configs import make
 from scipy import stats
 
-from pipeline.adaptive import answer, exceedances, run_rounds
 from pipeline.analysis import Bound, robust_optimum
 from pipeline.config import ConfigError
-from pipeline.lattice import make_lattice
 from pipeline.sampling import Uncertainty
-from pipeline.selection import Rule, binomial_bounds
+from pipeline.studies.adaptive.lattice import make_lattice
+from pipeline.studies.adaptive.procedure import answer, exceedances, run_rounds
+from pipeline.studies.adaptive.selection import Rule, binomial_bounds
 
 pytestmark = pytest.mark.kernel_free  # synthetic truths only (conftest)
 
@@ -152,8 +152,8 @@ def test_a_bad_chance_constraint_is_named(overrides, message):
 
 
 def test_the_chance_constraint_decides_the_adaptive_studys_hash_and_rules():
-    from pipeline.adaptive import make_procedure
     from pipeline.provenance import config_hash
+    from pipeline.studies.adaptive.procedure import make_procedure
 
     mean = make("sweep=adaptive")
     chance = make("sweep=adaptive", "sweep.constraint=probability", "sweep.c_elec=4")

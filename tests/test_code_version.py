@@ -116,15 +116,30 @@ def test_the_code_version_covers_the_solver_and_the_deciding_pipeline_code():
         "sampling.py",
         "plan.py",
         "tasks.py",
-        "lattice.py",
-        "selection.py",
-        "adaptive.py",
+        "studies/adaptive/lattice.py",
+        "studies/adaptive/selection.py",
+        "studies/adaptive/procedure.py",
+        "studies/adaptive/runs.py",
     }
     assert provenance.code_version().startswith(solver.code_version() + " pipeline+")
     # the digests are of the files as imported, which are the files on disk here
     assert _cache.digest() == _cache.source_digest()
     files = [ROOT / "pipeline" / n for n in provenance.DECIDING]
     assert provenance.pipeline_digest() == solver.syntax_digest(files)
+
+
+def test_a_study_package_names_its_own_deciding_modules(tmp_path):
+    """A new study package's ``DECIDING`` joins the digest, read from its text."""
+    (tmp_path / "studies" / "mine").mkdir(parents=True)
+    (tmp_path / "studies" / "mine" / "__init__.py").write_text(
+        '"""A study of my own."""\n\nDECIDING = ("rules.py", "plan.py")\n'
+    )
+    (tmp_path / "studies" / "other").mkdir()
+    (tmp_path / "studies" / "other" / "__init__.py").write_text("X = 1\n")
+    assert provenance.study_deciding(tmp_path) == (
+        "studies/mine/rules.py",
+        "studies/mine/plan.py",
+    )
 
 
 @pytest.mark.parametrize(
@@ -222,7 +237,7 @@ def test_a_cube_resumes_after_docstring_comment_and_move_edits(project):
     tasks = project / "pipeline" / "tasks.py"
     edit(tasks, '"""Solve one block and write it.', '"""Solve one block, and then write it.')
     # a function moved from one covered module to another
-    procedure = project / "pipeline" / "adaptive.py"
+    procedure = project / "pipeline" / "studies" / "adaptive" / "procedure.py"
     src = procedure.read_text()
     start = src.index("def stacked(")
     end = src.index("\n\n\n", start) + 3
@@ -230,8 +245,8 @@ def test_a_cube_resumes_after_docstring_comment_and_move_edits(project):
     procedure.write_text(src[:start] + src[end:])
     edit(
         procedure,
-        "from .tasks import RESULT_NAMES, solve_tasks",
-        "from .tasks import RESULT_NAMES, solve_tasks, stacked",
+        "from .records import Answer",
+        "from ...tasks import stacked\nfrom .records import Answer",
     )
     tasks.write_text(tasks.read_text() + "\n\n" + moved)
     again = run(project)
@@ -244,7 +259,7 @@ def test_a_cube_resumes_after_a_console_a_figure_and_a_dashboard_edit(project):
     new title and a changed dashboard probe keep the code version, and the cube resumes.
     A changed constant of the selection is refused."""
     edit(
-        project / "pipeline" / "console.py",
+        project / "pipeline" / "studies" / "adaptive" / "console.py",
         'f"adaptive optimum per case, {sweep.bound}, delta "',
         'f"the adaptive answer per case, {sweep.bound}, delta "',
     )
@@ -262,9 +277,9 @@ def test_a_cube_resumes_after_a_console_a_figure_and_a_dashboard_edit(project):
     assert again.returncode == 0, again.stderr
     assert "found 9 of 9 blocks done" in again.stdout
     edit(
-        project / "pipeline" / "selection.py",
-        'CONSTRAINTS = ("mean", "probability")',
-        'CONSTRAINTS = ("mean", "probability", "quantile")',
+        project / "pipeline" / "studies" / "adaptive" / "selection.py",
+        "risk: float = 0.0",
+        "risk: float = 0.01",
     )
     refused = run(project)
     assert refused.returncode == 2, refused.stdout + refused.stderr

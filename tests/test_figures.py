@@ -11,6 +11,7 @@ from helpers.adaptive import grid_cube
 import solver
 from pipeline import figures
 from pipeline.analysis import robust_optimum
+from pipeline.studies.adaptive import figures as adaptive_figures
 
 
 @pytest.fixture
@@ -22,8 +23,9 @@ def drawn(monkeypatch):
         kept.append(fig)
         return path
 
-    for name in ("adaptive", "paper", "reproduction", "runs", "sobol"):  # each saves its own
+    for name in ("paper", "reproduction", "runs", "sobol"):  # each saves its own
         monkeypatch.setattr(getattr(figures, name), "_save", keep)
+    monkeypatch.setattr(adaptive_figures, "_save", keep)
     yield kept
     import matplotlib.pyplot as plt
 
@@ -104,7 +106,7 @@ def test_the_rounds_plot_has_its_target_and_ticks_that_say_the_numbers(drawn, tm
         },
         coords={"case": ["deterministic", "kh1_04"], "round": np.arange(1, n_rounds + 1)},
     )
-    figures.adaptive_rounds(ds, tmp_path, indifference=10.0, target=0.95)
+    adaptive_figures.adaptive_rounds(ds, tmp_path, indifference=10.0, target=0.95)
     (fig,) = drawn
     fig.canvas.draw()
     a1, a2 = fig.axes[:2]

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from helpers.configs import make
 
-from pipeline.adaptive import make_procedure
-from pipeline.replay import DenseStage, replay
+from pipeline.studies.adaptive.procedure import make_procedure
+from pipeline.studies.adaptive.replay import DenseStage, replay
 
 pytestmark = pytest.mark.kernel_free  # stored outputs only: no kernel to wait for (conftest)
 

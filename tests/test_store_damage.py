@@ -21,7 +21,7 @@ from helpers.configs import compose_raw
 from helpers.runs import QUICK, assert_same_cube, serial_reference
 
 from pipeline import cli, store
-from pipeline.store.adaptive import groups as adaptive_groups
+from pipeline.studies.adaptive.cube import groups as adaptive_groups
 
 ADAPTIVE = [*SMALL, "cluster=serial"]
 GRID = [*QUICK, "cluster=serial", "progress=false"]

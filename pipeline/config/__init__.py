@@ -29,8 +29,6 @@ from .cluster import ClusterConf
 from .rules import ConfigError, _fail, _path, _ReadOnly
 from .solving import _METHOD_OPTIONS, ModelConf, SolverConf
 from .sweeps import (
-    SWEEPS,
-    AdaptiveSweep,
     RobustSweep,
     SensitivitySweep,
     SobolSweep,
@@ -114,6 +112,15 @@ class Config(_ReadOnly):
         return out
 
 
+def sweeps() -> dict[str, type[SweepConf]]:
+    """Each kind of study's configuration class, by its kind: the study registry's table
+    (``pipeline.studies.SWEEPS``).  Each study keeps its own class beside it; the registry
+    is imported here when a configuration is loaded, never when this package is."""
+    from ..studies import SWEEPS
+
+    return SWEEPS
+
+
 def register() -> None:
     """Put the schema in Hydra's ConfigStore: ``schema`` (conf/config.yaml loads it) and
     each kind's sweep schema as ``sweep/<kind>_schema`` (conf/sweep/<kind>.yaml loads it),
@@ -123,7 +130,7 @@ def register() -> None:
 
     store = ConfigStore.instance()
     store.store(name="schema", node=Config)
-    for kind, cls in SWEEPS.items():
+    for kind, cls in sweeps().items():
         node = OmegaConf.structured(cls)
         if issubclass(cls, UncertainSweep):
             # a case of one's own, and a law of one's own, are set from the command line
@@ -140,9 +147,10 @@ def sweep_class(cfg: Any) -> type[SweepConf]:
     by its ``kind``; ``ConfigError`` if it names no kind of study."""
     sweep = cfg.get("sweep") if hasattr(cfg, "get") else None
     kind = sweep.get("kind", MISSING) if hasattr(sweep, "get") else MISSING
-    if kind not in SWEEPS:
-        _fail("sweep.kind", kind, f"one of {', '.join(SWEEPS)}")
-    return SWEEPS[kind]
+    known = sweeps()
+    if kind not in known:
+        _fail("sweep.kind", kind, f"one of {', '.join(known)}")
+    return known[kind]
 
 
 def load(cfg: Any) -> Config:
@@ -188,9 +196,7 @@ def load_recorded(raw: dict[str, Any]) -> Config:
 __all__ = [
     "ACTIONS",
     "EXPORT_FORMATS",
-    "SWEEPS",
     "_METHOD_OPTIONS",
-    "AdaptiveSweep",
     "ClusterConf",
     "Config",
     "ConfigError",
@@ -205,4 +211,5 @@ __all__ = [
     "load_recorded",
     "register",
     "sweep_class",
+    "sweeps",
 ]

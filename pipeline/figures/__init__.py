@@ -3,12 +3,11 @@
 Each function writes PNG files and returns their paths.  Figure numbers follow the paper:
 3-7 from the sensitivity cube, 8-12 from the robust cube (``paper``); the time history
 and phase portrait of a design are drawn from a ``solver.Result`` recorded with
-``record=True`` (``runs``); the adaptive study's (``adaptive``), the reproduction's
-(``reproduction``) and the Sobol study's (``sobol``) have modules of their own, and all
-share ``style``.
+``record=True`` (``runs``); the reproduction's (``reproduction``) and the Sobol study's
+(``sobol``) have modules of their own, and the adaptive study's are in its package
+(``pipeline.studies.adaptive.figures``); all share ``style``.
 """
 
-from .adaptive import adaptive_design_map, adaptive_rounds
 from .paper import (
     fig3_sensitivity_map,
     fig4to7_sensitivity_cuts,
@@ -22,8 +21,6 @@ from .style import LABELS, style
 
 __all__ = [
     "LABELS",
-    "adaptive_design_map",
-    "adaptive_rounds",
     "fig3_sensitivity_map",
     "fig4to7_sensitivity_cuts",
     "fig8_9_cost_maps",

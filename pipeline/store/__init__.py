@@ -5,16 +5,14 @@
 * ``schema``: the variables, codecs and root attributes every cube has;
 * ``grid``: the grid cube's template, block writes, completion record and damage;
 * ``lifecycle``: ``open_for_run`` and ``check_usable``, the store's lifecycle for a run;
-* ``adaptive``: the adaptive study's cube (``AdaptiveCube``, ``open_cube``).
+* ``tags``: every chunk's tag of its place.
 
 The names below are the layer's interface; the rest of the pipeline imports this package
-(``from pipeline import store``) and nothing inside it.
+(``from pipeline import store``) and nothing inside it, but for a study whose cube has a
+layout of its own (``pipeline.studies.adaptive.cube``), which builds it from these modules.
 """
 
 from ..location import is_local, normalize
-from .adaptive import AdaptiveCube, open_cube
-from .adaptive import check as check_adaptive
-from .adaptive import resumable as resumable_adaptive
 from .base import (
     FAMILY,
     StoreError,
@@ -71,10 +69,6 @@ from .schema import (
 )
 
 __all__ = [
-    "AdaptiveCube",
-    "check_adaptive",
-    "resumable_adaptive",
-    "open_cube",
     "COORD_ATTRS",
     "FAMILY",
     "VERSION",

@@ -14,13 +14,15 @@ from __future__ import annotations
 
 from .. import store
 from ..config import SweepConf
-from .adaptive import ADAPTIVE
+from .adaptive.study import ADAPTIVE
 from .base import Study
 from .robust import ROBUST
 from .sensitivity import SENSITIVITY
 from .sobol import SOBOL
 
 STUDIES: dict[type[SweepConf], Study] = {s.conf: s for s in (ROBUST, SENSITIVITY, ADAPTIVE, SOBOL)}
+# each kind's configuration class, by kind (what ``config.load`` chooses from)
+SWEEPS: dict[str, type[SweepConf]] = {s.conf.kind: s.conf for s in STUDIES.values()}  # type: ignore[misc]
 BY_KIND: dict[str, Study] = {s.conf.kind: s for s in STUDIES.values()}  # type: ignore[misc]
 
 
@@ -53,6 +55,7 @@ __all__ = [
     "SENSITIVITY",
     "SOBOL",
     "STUDIES",
+    "SWEEPS",
     "Study",
     "make_plan",
     "study_of",

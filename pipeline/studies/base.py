@@ -102,9 +102,12 @@ def study_executor(
     return start()
 
 
-def companion(url: str, study: Study) -> str | None:
-    """A finished cube of ``study`` beside ``url`` (same directory) computed with the same
-    solver settings, the newest if several: a report then includes it."""
+def companion(url: str, kind: str) -> str | None:
+    """A finished cube of the study of ``kind`` beside ``url`` (same directory) computed
+    with the same solver settings, the newest if several: a report then includes it."""
+    from . import BY_KIND  # the registry, which imports every study
+
+    study = BY_KIND[kind]
     here = Path(store.normalize(url))
     if not is_local(url) or not here.parent.is_dir():
         return None

@@ -46,9 +46,8 @@ class RobustStudy(GridStudy):
     def report(self, url: str, outdir: Path) -> Path:
         """The robust report, with the sensitivity sweep's if one is beside it."""
         from ..report import grid
-        from .sensitivity import SENSITIVITY
 
-        return grid.write(url, url, companion(url, SENSITIVITY), outdir)
+        return grid.write(url, url, companion(url, "sensitivity"), outdir)
 
 
 def commonest_failure(ds, case: str) -> str:

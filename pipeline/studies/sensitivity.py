@@ -34,9 +34,8 @@ class SensitivityStudy(GridStudy):
     def report(self, url: str, outdir: Path) -> Path:
         """The sensitivity report, with the robust study's if one is beside it."""
         from ..report import grid
-        from .robust import ROBUST
 
-        return grid.write(url, companion(url, ROBUST), url, outdir)
+        return grid.write(url, companion(url, "robust"), url, outdir)
 
 
 SENSITIVITY = SensitivityStudy()

@@ -63,24 +63,21 @@ def _same_case(recorded: dict, sweep: SobolSweep, case: str) -> bool:
 
 
 def optima_from(url: str, sweep: SobolSweep, mine: dict | None) -> dict[str, list[float]]:
-    """The answers of the adaptive cube at ``url`` for the cases it has with the same laws
-    (and, given ``mine``, a result configuration, the same solver settings and physical
-    parameters)."""
-    from ..adaptive import answers
-
+    """The answers the cube at ``url`` records (an adaptive study's) for the cases it has
+    with the same laws (and, given ``mine``, a result configuration, the same solver
+    settings and physical parameters)."""
     meta = store.cube_meta(url)
     rc = meta.result_config
-    if rc["sweep"]["kind"] != "adaptive":
+    if not meta.optimum:
         return {}
     if mine is not None and (
         rc["solver"] != mine["solver"] or rc["sweep"]["fixed"] != mine["sweep"]["fixed"]
     ):
         return {}
-    found = answers(meta)
     return {
-        c: [float(a.stiffness_ratio), float(a.gap)]
-        for c, a in found.items()
-        if c in sweep.selected and a.found and _same_case(rc["sweep"]["cases"], sweep, c)
+        c: list(design)
+        for c, design in meta.designs().items()
+        if c in sweep.selected and _same_case(rc["sweep"]["cases"], sweep, c)
     }
 
 

@@ -10,10 +10,10 @@ import xarray as xr
 import zarr
 
 import solver
-from pipeline.adaptive import Procedure, Stage, schedule, stacked
 from pipeline.sampling import PLAIN, RESCREEN_STREAM, SELECT_STREAM, Sampling, Uncertainty
 from pipeline.sampling import replicate_means as unit_means
-from pipeline.selection import Rule
+from pipeline.studies.adaptive.procedure import Procedure, Stage, schedule, stacked
+from pipeline.studies.adaptive.selection import Rule
 
 # A small real study: 3 x 3 designs, one refinement level, the deterministic case and the
 # noisiest one, short runs, few looks (fewer, larger rounds: 9 for kh1_04 rather than 17).

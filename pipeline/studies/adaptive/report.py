@@ -6,16 +6,24 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..adaptive import Answer, answers
-from ..analysis import PAPER_OPTIMUM, Bound, robust_optimum
-from ..meta import CubeMeta
-from .markdown import design, images, load_cube, open_cube, render_provenance, table, written
+from ...analysis import PAPER_OPTIMUM, Bound, robust_optimum
+from ...meta import CubeMeta
+from ...report.markdown import (
+    design,
+    images,
+    load_cube,
+    open_cube,
+    render_provenance,
+    table,
+    written,
+)
+from .records import Answer, answers
 
 
 def write(url: str, grid_url: str | None, outdir: Path) -> Path:
     """``report.md`` and its figures in ``outdir`` for the adaptive cube at ``url``; its
     path."""
-    from ..figures import adaptive_design_map, adaptive_rounds
+    from .figures import adaptive_design_map, adaptive_rounds
 
     cube = load_cube(url)
     ds = cube.ds
@@ -150,7 +158,7 @@ def cross_check(grid_ds, case: str, o: Answer, bound: Bound, delta: float) -> st
     import numpy as np
     from scipy.special import stdtrit  # the one-sided 95% t quantile
 
-    from ..analysis import robust_statistics, unit_means
+    from ...analysis import robust_statistics, unit_means
 
     st = robust_statistics(grid_ds, bound.c_elec).sel(case=case)
     admissible = ((st[bound.statistic] <= bound.limit) & (st["n_ok"] > 0)).values

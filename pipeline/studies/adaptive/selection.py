@@ -63,9 +63,6 @@ def normal_cdf(x: float) -> float:
 # --- one round -------------------------------------------------------------------------------
 
 
-CONSTRAINTS = ("mean", "probability")
-
-
 @dataclass(frozen=True)
 class Rule:
     """What the decisions need besides the samples."""

@@ -20,22 +20,36 @@ from typing import Any
 
 import numpy as np
 
-from ..config import Config
-from ..selection import IN_PLAY, PENDING
-from . import tags
-from .base import LAYOUT, StoreError, _cat, _fs, exists, layout_of, root_attrs, write_attrs
-from .grid import Damage, _chunk_sizes, files, remove
-from .lifecycle import check_same, half_made, remove_cube
-from .lock import check_lease
-from .schema import RESULTS, _codecs, case_coords, provenance, sampled_variables, variable_attrs
-from .tags import writing
-
-# The procedure and its cases (pipeline.adaptive's Procedure and CaseRun) reach the cube as objects:
-# the store sits below the study in the layers, and reads only their fields.
-Procedure = CaseRun = Any
+from ...config import Config
+from ...store import tags
+from ...store.base import (
+    LAYOUT,
+    StoreError,
+    _cat,
+    _fs,
+    cube_meta,
+    exists,
+    layout_of,
+    root_attrs,
+    write_attrs,
+)
+from ...store.grid import Damage, _chunk_sizes, files, remove
+from ...store.lifecycle import check_same, half_made, remove_cube
+from ...store.lock import check_lease
+from ...store.schema import (
+    RESULTS,
+    _codecs,
+    case_coords,
+    provenance,
+    sampled_variables,
+    variable_attrs,
+)
+from ...store.tags import writing
+from .procedure import Procedure
+from .records import CaseState, Key
+from .selection import IN_PLAY, PENDING
 
 LEFT_MEANINGS = "in_play beaten infeasible failed advanced"
-Key = tuple[int, int, int]  # a design entry: its indices on the finest lattice, its stage
 
 
 DESIGN_COORDS = (
@@ -196,10 +210,9 @@ def case_axis_damage(root, expected: dict[str, np.ndarray]) -> list[str]:
 
 def recorded_case_axis(url: str, root) -> dict[str, np.ndarray]:
     """The case axis as the cube's own (sealed) recorded configuration gives it."""
-    from ..config import load_recorded
+    from ...config import load_recorded
 
-    attrs = root_attrs(url)
-    sweep = load_recorded(json.loads(attrs["config"])).sweep
+    sweep = load_recorded(cube_meta(url).config).sweep
     return case_axis(tuple(sweep.selected_cases().items()), _sampled(root))
 
 
@@ -476,23 +489,23 @@ class AdaptiveCube:
                     out[case, key] = (imp[ci, d, :m], elec[ci, d, :m], status[ci, d, :m] == 0)
         return out
 
-    def write_state(self, runs: list[CaseRun]) -> None:
-        """Every decision and round record of the cases, and their event logs: what changed
-        since this driver last wrote them, at once."""
+    def write_state(self, states: list[CaseState]) -> None:
+        """Every decision and round record of the cases, and their event logs, as they are
+        handed over: what changed since this driver last wrote them, at once."""
         check_lease(self.url)
-        n_rounds = max((len(c.history) for c in runs), default=0)
+        n_rounds = max((len(c.rounds) for c in states), default=0)
         self._resize("round", n_rounds)
         n = len(self.keys)
         writes, decided, recorded = [], {}, {}
-        for c in runs:
+        for c in states:
             ci = self.names.index(c.name)
             dec = {name: np.full(n, fill, dtype) for name, dtype, fill, _ in DECISIONS}
             for key, j in c.added.items():
                 d = self.index[key]
                 dec["added_round"][d] = j
                 dec["left"][d] = IN_PLAY
-                dec["feasibility"][d] = c.feas.get(key, PENDING)
-                dec["feasibility_round"][d] = c.feas_round.get(key, -1)
+                dec["feasibility"][d] = c.feasibility.get(key, PENDING)
+                dec["feasibility_round"][d] = c.feasibility_round.get(key, -1)
                 if key in c.left:
                     j_left, how, by = c.left[key]
                     dec["left_round"][d], dec["left"][d] = j_left, how
@@ -506,7 +519,7 @@ class AdaptiveCube:
                     self._array(k).async_array.setitem((ci, slice(0, n)), v) for k, v in dec.items()
                 ]
                 decided[ci] = dec
-            h = c.history[self._recorded.get(ci, 0) :]
+            h = c.rounds[self._recorded.get(ci, 0) :]
             if h:
                 lo = self._recorded.get(ci, 0)
                 # each round_* array holds the field of each round's record of that name
@@ -517,11 +530,11 @@ class AdaptiveCube:
                     arr = self._array(name)
                     at = (ci, slice(lo, lo + len(h)))
                     writes.append(arr.async_array.setitem(at, np.asarray(values, dtype=arr.dtype)))
-                recorded[ci] = len(c.history)
+                recorded[ci] = len(c.rounds)
         _at_once(writes)
         self._decided.update(decided)
         self._recorded.update(recorded)
-        events = json.dumps({c.name: c.events for c in runs})
+        events = json.dumps({c.name: list(c.events) for c in states})
         if events != self._events:
             write_attrs(self.root, {"events": events})
             self._events = events

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from .style import LABELS, _color, _legend_below, _save, _star, plt, style
+from ...figures.style import LABELS, _color, _legend_below, _save, _star, plt, style
 
 
 def adaptive_design_map(

@@ -25,48 +25,31 @@ runs the store lacks, so it reaches the same decisions and the same answer bit f
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 import time
-from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
-from typing import Any
+from dataclasses import dataclass, field
 
 import numpy as np
 
 import solver
 
-from . import console
-from . import store as cubes
-from .config import AdaptiveSweep, ConfigError
-from .execute import record
-from .lattice import Lattice, make_lattice
-from .meta import CubeMeta
-from .plan import sampled_columns, sampled_fields
-from .sampling import (
+from ...config import ConfigError
+from ...plan import sampled_fields
+from ...sampling import (
     CONFIRM_STREAM,
     PAPER_VARIABLES,
     RESCREEN_STREAM,
     SELECT_STREAM,
     Sampling,
     Uncertainty,
-    draws,
-    replicate_means,
 )
+from . import console
+from .conf import AdaptiveSweep
+from .lattice import Lattice, make_lattice
+from .records import Answer, CaseState, Key, RoundRecord
 from .selection import ADVANCED, IN_PLAY, PENDING, Assessment, Rule, assess
-from .store import AdaptiveCube
-from .tasks import RESULT_NAMES, solve_tasks
 
-TASK_RUNS = 64  # runs per task: enough to keep a worker busy, small enough to share a round
-FLUSH_RUNS, FLUSH_SECONDS = 2000, 5.0  # finished runs are stored at least this often
-# A design entry: a design's indices on the finest lattice and the stage it is sampled in
-# (a design in contention at the screening's end is one entry in each stage)
-Key = tuple[int, int, int]
 SCREEN = 0  # the first stage: the grid
-
-
-class RoundFailed(Exception):
-    """A task raised; the runs stored so far are kept for the next run."""
 
 
 @dataclass(frozen=True)
@@ -258,25 +241,6 @@ def make_procedure(sweep: AdaptiveSweep) -> Procedure:
 # --- one case's procedure --------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class RoundRecord:
-    """One round of one case, as its decisions left it (the cube's ``round_*`` arrays)."""
-
-    round: int
-    stage: int  # its index in ``Procedure.stages``
-    samples: int  # per design in play
-    runs: int  # used so far
-    in_play: int  # designs in play after the round
-    level: int
-    within: float  # the certifiable gap: max UCB(J_i - J_leader) over the rivals, W
-    pcs_estimate: float  # a plug-in estimate, kept in the store only (section 7)
-    J: float  # the leader's J = E{pi_imp}, W
-    J_lo: float  # its 95% interval, W
-    J_hi: float
-    leader: Key | None  # None: no design declared feasible
-    certified: bool
-
-
 @dataclass
 class CaseRun:
     """One case's state between rounds.  A design's samples follow its stage's schedule
@@ -310,6 +274,18 @@ class CaseRun:
     @property
     def open(self) -> bool:
         return self.outcome is None
+
+    def state(self) -> CaseState:
+        """Its decisions so far, as plain data: what the cube keeps of it."""
+        return CaseState(
+            name=self.name,
+            added=dict(self.added),
+            feasibility=dict(self.feas),
+            feasibility_round=dict(self.feas_round),
+            left=dict(self.left),
+            rounds=tuple(self.history),
+            events=tuple(self.events),
+        )
 
     def samples(self, procedure: Procedure, key: Key, ahead: int = 0) -> int:
         """The samples ``key`` holds after this round (``ahead`` rounds later)."""
@@ -466,186 +442,6 @@ def _next_stage(
     )
 
 
-# --- the runs: in memory, in the store ---------------------------------------------------------
-
-
-class Runs:
-    """The runs of every case and design, in memory and in the store.  Every design's
-    samples are a prefix 0..n-1 (rounds add samples in order)."""
-
-    def __init__(
-        self,
-        procedure: Procedure,
-        cube: AdaptiveCube,
-        executor,
-        spec: solver.SolverSpec,
-        progress: Callable[[int], Any] | None = None,
-    ):
-        self.procedure = procedure
-        # progress(total) -> an object whose update(n) is told of n runs done, and close()
-        self.progress = progress
-        self.cube = cube
-        self.executor = executor
-        self.spec = spec
-        self.imp: dict[tuple[str, Key], np.ndarray] = {}
-        self.elec: dict[tuple[str, Key], np.ndarray] = {}
-        self.ok: dict[tuple[str, Key], np.ndarray] = {}
-        self.draws: dict[str, dict[str, np.ndarray]] = {}
-        for (case, key), arrays in cube.stored_runs().items():
-            self.imp[case, key], self.elec[case, key], self.ok[case, key] = arrays
-
-    def register(self, keys: list[Key]) -> None:
-        self.cube.register(self.procedure, keys)
-
-    def have(self, case: str, key: Key) -> int:
-        arr = self.imp.get((case, key))
-        return 0 if arr is None else len(arr)
-
-    def _draw(self, case: str, stage: int, stop: int) -> dict[str, np.ndarray]:
-        """The standardised draws of the case's first ``stop`` samples of a stage (the same
-        at every design: common random numbers; the selection's from its own stream)."""
-        fields = self.procedure.sampled
-        have = self.draws.get((case, stage), {v: np.empty(0) for v in fields})
-        n = len(have[fields[0]])
-        if n < stop:
-            uncertainty = dict(self.procedure.cases)[case]
-            st = self.procedure.stages[stage]
-            more = draws(
-                st.sampling,
-                self.procedure.seed,
-                case,
-                uncertainty,
-                np.arange(n, stop),
-                fields=fields,
-                stream=st.stream,
-            )
-            have = {v: np.concatenate([have[v], more[v]]) for v in fields}
-            self.draws[case, stage] = have
-        return have
-
-    def columns(self, case: str, key: Key, s0: int, s1: int) -> dict[str, np.ndarray]:
-        ratio, gap = self.procedure.lattice.coords(key)
-        g = {v: d[s0:s1] for v, d in self._draw(case, key[2], s1).items()}
-        return sampled_columns(self.procedure.base, ratio, gap, g)
-
-    def obtain(self, requests: list[tuple[str, Key, int]]) -> int:
-        """Make every (case, design) of ``requests`` hold its first n samples: compute what
-        neither memory nor the store has, keep it.  Finished tasks are stored as they come
-        in (every ``FLUSH_RUNS`` runs or ``FLUSH_SECONDS``, and before an error or Ctrl-C
-        ends the round: ``execute.record``), so a killed driver loses seconds of work, not
-        a round.  Returns the runs computed."""
-        jobs = []
-        for case, key, n in requests:
-            have = self.have(case, key)
-            if have < n:
-                jobs.append((case, key, have, n))
-        if not jobs:
-            return 0
-        cols = [self.columns(*job) for job in jobs]
-        flat = {k: np.concatenate([c[k] for c in cols]) for k in cols[0]}
-        total = len(flat["gap"])
-        where = tuple(
-            np.concatenate(parts)
-            for parts in zip(
-                *(
-                    (
-                        np.full(s1 - s0, self.cube.names.index(case)),
-                        np.full(s1 - s0, self.cube.index[key]),
-                        np.arange(s0, s1),
-                    )
-                    for case, key, s0, s1 in jobs
-                ),
-                strict=True,
-            )
-        )
-        self.cube.grow_samples(max(job[3] for job in jobs))
-        n_tasks = max(1, math.ceil(total / TASK_RUNS))
-        edges = np.linspace(0, total, n_tasks + 1).round().astype(int)
-        tasks = [
-            (i, {k: v[a:b] for k, v in flat.items()})
-            for i, (a, b) in enumerate(zip(edges[:-1], edges[1:], strict=True))
-        ]
-        out = {v.name: np.full(total, v.fill, dtype=v.dtype) for v in cubes.RESULTS}
-        out.update({k: flat[k] for k in self.procedure.sampled})
-        unstored: list[int] = []
-        accepted: set[int] = set()
-
-        def flush() -> None:
-            if unstored:
-                idx = np.concatenate([np.arange(edges[i], edges[i + 1]) for i in unstored])
-                self.cube.write_points(
-                    tuple(w[idx] for w in where), {k: v[idx] for k, v in out.items()}
-                )
-                unstored.clear()
-
-        def accept(task: tuple[int, Any], res: dict[str, np.ndarray] | BaseException) -> None:
-            if isinstance(res, BaseException):
-                raise res
-            i = task[0]
-            accepted.add(i)
-            for name in RESULT_NAMES:
-                out[name][edges[i] : edges[i + 1]] = res[name]
-            unstored.append(i)
-            if tick is not None:
-                tick.update(int(edges[i + 1] - edges[i]))
-            if sum(edges[j + 1] - edges[j] for j in unstored) >= FLUSH_RUNS:
-                flush()
-
-        fn = functools.partial(solve_tasks, self.procedure.base, self.spec)
-        tick = self.progress(total) if self.progress is not None else None
-        finished = self.executor.map(fn, tasks, method=self.spec.method)
-        try:
-            record(finished, accept, flush, FLUSH_SECONDS)
-            if len(accepted) < len(tasks):  # never so with our executors: a bug, told
-                raise RuntimeError(
-                    f"the executor returned {len(accepted)} of {len(tasks)} tasks' results"
-                )
-        except cubes.StoreError:  # a lost lease: its own line
-            raise
-        except OSError as exc:  # the store's write (a full disk, ...)
-            raise cubes.StoreWriteError(f"{type(exc).__name__}: {exc}") from exc
-        except Exception as exc:  # a bug or a store error: reported, kept
-            raise RoundFailed(f"a task or the store raised {type(exc).__name__}: {exc}") from exc
-        finally:
-            if tick is not None:
-                tick.close()
-            close = getattr(finished, "close", None)
-            if close is not None:  # a round stopped early leaves no task running
-                close()
-        start = 0
-        for case, key, s0, s1 in jobs:
-            part = {k: out[k][start : start + s1 - s0] for k in ("pi_imp", "pi_elec", "status")}
-            start += s1 - s0
-            for mem, name in ((self.imp, "pi_imp"), (self.elec, "pi_elec")):
-                mem[case, key] = np.concatenate([mem.get((case, key), np.empty(0)), part[name]])
-            ok = part["status"] == 0
-            self.ok[case, key] = np.concatenate([self.ok.get((case, key), np.empty(0, bool)), ok])
-        return total
-
-    def matrices(self, case: str, keys: list[Key], counts: list[int]):
-        """pi_imp, pi_elec and the OK flags of each design's first ``counts`` samples, (m,
-        r) each with r the largest count (a design's later entries are not OK); with RQMC,
-        of their replicates' means (``sampling.replicate_means``)."""
-        imp, elec, ok = stacked(
-            [(self.imp[case, k], self.elec[case, k], self.ok[case, k]) for k in keys], counts
-        )
-        random = dict(self.procedure.cases)[case].random  # else one exact sample per design
-        stages = {k[2] for k in keys}
-        if len(stages) != 1:
-            raise ValueError(f"designs of one stage only; got stages {sorted(stages)}")
-        points = self.procedure.stages[stages.pop()].sampling.points
-        return replicate_means(imp, elec, ok, points if random else 1)
-
-    def exceedances(self, case: str, keys: list[Key], counts: list[int]):
-        """Each design's OK runs with pi_elec > c_elec among its first ``counts`` samples,
-        and its OK runs (the probability constraint), arrays of length m."""
-        return exceedances(
-            [(self.elec[case, k], self.ok[case, k]) for k in keys],
-            counts,
-            self.procedure.rules[case].c_elec,
-        )
-
-
 def exceedances(rows, counts: list[int], c_elec: float) -> tuple[np.ndarray, np.ndarray]:
     """(k, n) per design from its (pi_elec, ok) runs cut to its count: the OK runs above
     c_elec, and the OK runs."""
@@ -715,123 +511,6 @@ def run_rounds(procedure: Procedure, runs, say=print, on_round=None) -> list[Cas
         if on_round is not None:
             on_round(cases)
     return cases
-
-
-@dataclass(frozen=True)
-class Answer:
-    """A case's answer, as the cube's root attribute ``optimum`` holds it (per case).  A case
-    with no feasible design has no design, J or interval (None)."""
-
-    runs: int
-    outcome: str  # certified | budget | none feasible (OUTCOMES)
-    indifference: float  # W, delta
-    rounds: int
-    level: int
-    stiffness_ratio: float | None
-    gap: float | None
-    J: float | None
-    J_ci: tuple[float, float] | None
-    E_pi_elec: float | None
-    E_pi_elec_ci: tuple[float, float] | None
-    pcs: float
-    pcs_kind: str  # certified | within (stopped at the budget) | exact | none
-    survivors: tuple[tuple[float, float], ...]  # designs not separated within delta
-    # W: at probability ``pcs``, J(answer) >= J(p*) - within (docs/ADAPTIVE.md section 7);
-    # below delta when certified; inf when a survivor has too few samples; None: exact/none
-    within: float | None = None
-    # the paper's optimum of the case, and J(answer) - J(paper's) paired on the answer's
-    # samples with its 95% interval (None: not on the lattice, or no answer)
-    paper: tuple[float, float] | None = None
-    vs_paper: float | None = None
-    vs_paper_ci: tuple[float, float] | None = None
-    paper_runs: int = 0  # runs of the paper's design beyond those the procedure made
-    # the probability constraint: the answer's share of runs with pi_elec > c_elec and its
-    # 95% binomial interval (None under the mean's)
-    P_elec: float | None = None
-    P_elec_ci: tuple[float, float] | None = None
-    # what the certificate covers: the screened designs of the grid, and the designs of
-    # the refinement lattice around those in contention that the selection evaluated
-    grid_designs: int = 0
-    refined_designs: int = 0
-    unrefined_designs: int = 0  # around the contenders, not evaluated: the budget
-
-    def pcs_text(self, target: float) -> str:
-        """The verdict, said once: 'certified at 0.95', 'exact', 'not certified: within
-        37.9 W at 0.95' (the target printed with the digits it needs)."""
-        t = f"{target:g}"
-        if self.pcs_kind == "exact":
-            return "exact"
-        if self.pcs_kind == "certified":
-            return f"certified at {t}"
-        if self.pcs_kind == "within":
-            if self.within is None or not math.isfinite(self.within):
-                return "not certified"
-            return f"not certified: within {self.within:.1f} W at {t}"
-        return "none"
-
-    def covers(self) -> str:
-        """The set the certificate is over, as the console and the report say it."""
-        refined = (
-            f" and the {self.refined_designs} refined ones evaluated"
-            if self.refined_designs
-            else ""
-        )
-        left = (
-            f" (the {self.unrefined_designs} refined designs around those in contention were "
-            "not evaluated: the budget)"
-            if self.unrefined_designs
-            else ""
-        )
-        return f"the best of the {self.grid_designs} grid designs{refined}{left}"
-
-    def claim(self, target: float) -> str:
-        """The verdict and what it covers, said once: 'certified at 0.95: within 10 W of the
-        best of the 260 grid designs and the 24 refined ones evaluated'; 'not certified:
-        within 37.9 W at 0.95 of the best of ...'; 'exact: the best of ...'."""
-        t = f"{target:g}"
-        if self.pcs_kind == "exact":
-            return f"exact: {self.covers()}"
-        if self.pcs_kind == "certified":
-            return f"certified at {t}: within {self.indifference:g} W of {self.covers()}"
-        if self.pcs_kind == "within" and self.within is not None and math.isfinite(self.within):
-            return f"not certified: within {self.within:.1f} W at {t} of {self.covers()}"
-        if self.pcs_kind == "within":
-            return "not certified: no bound yet"
-        return "none"
-
-    @property
-    def found(self) -> bool:
-        return self.J is not None
-
-    def as_dict(self) -> dict[str, Any]:
-        """Plain data, for JSON."""
-        out = asdict(self)
-        for k in ("J_ci", "E_pi_elec_ci", "paper", "vs_paper_ci", "P_elec_ci"):
-            out[k] = None if out[k] is None else list(out[k])
-        out["survivors"] = [list(s) for s in self.survivors]
-        return out
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> Answer:
-        def pair(x):
-            return None if x is None else (float(x[0]), float(x[1]))
-
-        return cls(
-            **{
-                **d,
-                "J_ci": pair(d["J_ci"]),
-                "E_pi_elec_ci": pair(d["E_pi_elec_ci"]),
-                "paper": pair(d.get("paper")),
-                "vs_paper_ci": pair(d.get("vs_paper_ci")),
-                "P_elec_ci": pair(d.get("P_elec_ci")),
-                "survivors": tuple(pair(x) for x in d["survivors"]),
-            }
-        )
-
-
-def answers(meta: CubeMeta) -> dict[str, Answer]:
-    """The answers a cube's ``optimum`` attribute holds, per case."""
-    return {case: Answer.from_dict(d) for case, d in meta.optimum.items()}
 
 
 def answer(procedure: Procedure, c: CaseRun) -> Answer:

@@ -1,7 +1,7 @@
 """The adaptive study (docs/ADAPTIVE.md): rounds of runs and decisions on a lattice of
 designs refined around the survivors, until the optimum per case is certified to the
 target probability of correct selection or the budget is spent.  The procedure is
-``pipeline.adaptive``; this is its job, summary and report."""
+``procedure``; this is its job, summary and report."""
 
 from __future__ import annotations
 
@@ -11,20 +11,27 @@ import sys
 import time
 from pathlib import Path
 
-from .. import adaptive, console, store
-from ..analysis import PAPER_OPTIMUM
-from ..cluster import ClusterError
-from ..config import AdaptiveSweep, Config
-from ..execute import StoreWriteFailed
-from ..job import BlocksFailed, Interrupted, Progress, check_report_dir, say, write_report
-from .base import Study, cases_line, companion, study_executor
+from ... import store
+from ...analysis import PAPER_OPTIMUM
+from ...cluster import ClusterError
+from ...config import Config
+from ...execute import StoreWriteFailed
+from ...job import BlocksFailed, Interrupted, Progress, check_report_dir, say, write_report
+from ..base import Study, cases_line, companion, study_executor
+from . import console
+from .conf import AdaptiveSweep
+from .cube import check as check_cube
+from .cube import open_cube, resumable
+from .procedure import Procedure, answers_beside, make_procedure, run_rounds
+from .records import answers
+from .runs import RoundFailed, Runs
 
 
 class AdaptiveStudy(Study):
     conf = AdaptiveSweep
 
-    def plan(self, sweep: AdaptiveSweep) -> adaptive.Procedure:
-        return adaptive.make_procedure(sweep)
+    def plan(self, sweep: AdaptiveSweep) -> Procedure:
+        return make_procedure(sweep)
 
     def run(self, cfg: Config) -> int:
         t_start = time.perf_counter()
@@ -34,18 +41,18 @@ class AdaptiveStudy(Study):
             check_report_dir(url, cfg)
         with store.exclusive(url):
             store.check_usable(url, cfg, overwrite=cfg.overwrite)  # refusals before the cluster
-            resumes = store.resumable_adaptive(url, overwrite=cfg.overwrite)
+            resumes = resumable(url, overwrite=cfg.overwrite)
             return self._run(cfg, procedure, url, t_start, resumes)
 
     def _run(
-        self, cfg: Config, procedure: adaptive.Procedure, url: str, t_start: float, resumes: bool
+        self, cfg: Config, procedure: Procedure, url: str, t_start: float, resumes: bool
     ) -> int:
         try:
             with contextlib.ExitStack() as stack:
                 executor = study_executor(
                     stack, cfg.cluster, resumes=resumes, method=cfg.spec.method
                 )
-                cube, origin = store.open_cube(url, procedure, cfg, cfg.overwrite)
+                cube, origin = open_cube(url, procedure, cfg, cfg.overwrite)
                 if origin == "remade":
                     print(
                         f"the store at {url} was left before its template was complete "
@@ -72,16 +79,21 @@ class AdaptiveStudy(Study):
                 )
                 print(cases_line(procedure.cases))
                 sys.stdout.flush()
-                runs = adaptive.Runs(
+                runs = Runs(
                     procedure,
                     cube,
                     executor,
                     cfg.spec,
                     progress=lambda total: Progress(total, cfg.progress, leave=False),
                 )
-                cases = adaptive.run_rounds(procedure, runs, say=say, on_round=cube.write_state)
+                cases = run_rounds(
+                    procedure,
+                    runs,
+                    say=say,
+                    on_round=lambda cases: cube.write_state([c.state() for c in cases]),
+                )
                 # the paper's design of each case beside the answer, on the same samples
-                optimum = adaptive.answers_beside(procedure, runs, cases, PAPER_OPTIMUM)
+                optimum = answers_beside(procedure, runs, cases, PAPER_OPTIMUM)
             store.write_attrs(
                 cube.root,
                 {
@@ -95,7 +107,7 @@ class AdaptiveStudy(Study):
                 f"interrupted: the runs computed so far are in {url}; run the same command "
                 "again to resume"
             ) from None
-        except adaptive.RoundFailed as exc:
+        except RoundFailed as exc:
             if isinstance(exc.__cause__, ClusterError):  # the cluster cannot go on: exit 2
                 raise exc.__cause__ from None
             raise BlocksFailed(
@@ -116,25 +128,24 @@ class AdaptiveStudy(Study):
 
     def check(self, url: str) -> None:
         store.check_format(url, self.kind)
-        store.check_adaptive(url)
+        check_cube(url)
 
     def summarise(self, url: str) -> None:
-        from ..report import recorded_config
+        from ...report import recorded_config
 
         meta = store.cube_meta(url)
         if "optimum" not in meta.attrs:
             print(f"adaptive cube: {url} is unfinished: run the same study again to resume it")
             return
         sweep = recorded_config(meta.attrs).sweep
-        console.print_answer(adaptive.answers(meta), sweep)
+        console.print_answer(answers(meta), sweep)
 
     def report(self, url: str, outdir: Path) -> Path:
         """The adaptive report, beside the grid study's optimum if a robust cube made with
         the same solver settings is beside it."""
-        from ..report import adaptive as render
-        from .robust import ROBUST
+        from . import report as render
 
-        return render.write(url, companion(url, ROBUST), outdir)
+        return render.write(url, companion(url, "robust"), outdir)
 
 
 ADAPTIVE = AdaptiveStudy()

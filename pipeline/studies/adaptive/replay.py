@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .adaptive import CaseRun, Procedure, answer, run_rounds
+from .procedure import CaseRun, Procedure, answer, run_rounds
 
 
 class NotInDenseSet(KeyError):
