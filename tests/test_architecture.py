@@ -58,8 +58,9 @@ PIPELINE = {
     "__main__": {"config", "cli"},
     "__init__": set(),
 }
-# what a study package (pipeline/studies/<kind>/) may import: the shared layers and the
-# studies' shared base (``pipeline.studies.base``), never another study's package
+# what a study package (pipeline/studies/<kind>/) may import: the shared layers, the studies'
+# shared base (``pipeline.studies.base``) and the job of a plan of blocks that every grid
+# study shares (``pipeline.studies.grid``), never another study's package
 SHARED_LAYERS = {
     "analysis",
     "cluster",
@@ -67,14 +68,16 @@ SHARED_LAYERS = {
     "execute",
     "figures",
     "job",
+    "location",
     "meta",
     "plan",
+    "provenance",
     "report",
     "sampling",
     "store",
     "tasks",
 }
-STUDY_PACKAGES = {"adaptive"}
+STUDY_PACKAGES = {"adaptive", "sobol"}
 # pipeline module -> third-party packages it must not import
 PIPELINE_FORBIDDEN = {
     "sampling": HEAVY | CONFIGURATION | {"solver"},
@@ -166,7 +169,7 @@ def test_a_study_package_imports_the_shared_layers_and_no_other_study(kind):
         assert not bad, f"pipeline/{rel} imports {sorted(bad)}"
     internal = {m.split(".", 1)[1] for m in found if m.startswith("pipeline.")}
     studies = {m for m in internal if m.split(".")[0] == "studies"}
-    assert studies <= {"studies.base"}, f"studies/{kind} imports {sorted(studies)}"
+    assert studies <= {"studies.base", "studies.grid"}, f"studies/{kind} imports {sorted(studies)}"
     layers = {m.split(".")[0] for m in internal - studies}
     assert layers <= SHARED_LAYERS, f"studies/{kind} imports {sorted(layers - SHARED_LAYERS)}"
 

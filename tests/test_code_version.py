@@ -120,6 +120,7 @@ def test_the_code_version_covers_the_solver_and_the_deciding_pipeline_code():
         "studies/adaptive/selection.py",
         "studies/adaptive/procedure.py",
         "studies/adaptive/runs.py",
+        "studies/sobol/plan.py",
     }
     assert provenance.code_version().startswith(solver.code_version() + " pipeline+")
     # the digests are of the files as imported, which are the files on disk here

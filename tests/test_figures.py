@@ -12,6 +12,7 @@ import solver
 from pipeline import figures
 from pipeline.analysis import robust_optimum
 from pipeline.studies.adaptive import figures as adaptive_figures
+from pipeline.studies.sobol import figures as sobol_figures
 
 
 @pytest.fixture
@@ -23,9 +24,10 @@ def drawn(monkeypatch):
         kept.append(fig)
         return path
 
-    for name in ("paper", "reproduction", "runs", "sobol"):  # each saves its own
+    for name in ("paper", "reproduction", "runs"):  # each saves its own
         monkeypatch.setattr(getattr(figures, name), "_save", keep)
-    monkeypatch.setattr(adaptive_figures, "_save", keep)
+    for module in (adaptive_figures, sobol_figures):
+        monkeypatch.setattr(module, "_save", keep)
     yield kept
     import matplotlib.pyplot as plt
 

@@ -31,7 +31,6 @@ from .solving import _METHOD_OPTIONS, ModelConf, SolverConf
 from .sweeps import (
     RobustSweep,
     SensitivitySweep,
-    SobolSweep,
     SweepConf,
     UncertainSweep,
 )
@@ -203,7 +202,6 @@ __all__ = [
     "ModelConf",
     "RobustSweep",
     "SensitivitySweep",
-    "SobolSweep",
     "SolverConf",
     "SweepConf",
     "UncertainSweep",

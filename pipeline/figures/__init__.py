@@ -3,9 +3,9 @@
 Each function writes PNG files and returns their paths.  Figure numbers follow the paper:
 3-7 from the sensitivity cube, 8-12 from the robust cube (``paper``); the time history
 and phase portrait of a design are drawn from a ``solver.Result`` recorded with
-``record=True`` (``runs``); the reproduction's (``reproduction``) and the Sobol study's
-(``sobol``) have modules of their own, and the adaptive study's are in its package
-(``pipeline.studies.adaptive.figures``); all share ``style``.
+``record=True`` (``runs``); the reproduction's (``reproduction``) has a module of its own,
+and the adaptive and Sobol studies' are in their packages (``pipeline.studies.adaptive``,
+``pipeline.studies.sobol``); all share ``style``.
 """
 
 from .paper import (
@@ -16,7 +16,6 @@ from .paper import (
 )
 from .reproduction import reproduction_figures
 from .runs import phase_portrait, time_history
-from .sobol import sobol_bars
 from .style import LABELS, style
 
 __all__ = [
@@ -27,7 +26,6 @@ __all__ = [
     "fig10to12_optimum_cuts",
     "phase_portrait",
     "reproduction_figures",
-    "sobol_bars",
     "style",
     "time_history",
 ]

@@ -1,6 +1,8 @@
-"""The study registry: each kind of study is one module of this package, behind the one
-store layer (``pipeline.store``), the one executor (``pipeline.execute``) and the one
-report package (``pipeline.report``).
+"""The study registry: each kind of study is a module or a package of this package (the
+adaptive and Sobol studies: ``adaptive/``, ``sobol/``), behind the one store layer
+(``pipeline.store``), the one executor (``pipeline.execute``) and the one report helpers
+(``pipeline.report.markdown``).  A study package imports the shared layers, ``base`` and
+``grid`` (the job of a plan of blocks), never another study's package.
 
 A study says what its kind must say (``Study``): its configuration class, its layout
 (``plan``: the cube, and the runs of each task), its job (``run``: the tasks and the
@@ -18,7 +20,7 @@ from .adaptive.study import ADAPTIVE
 from .base import Study
 from .robust import ROBUST
 from .sensitivity import SENSITIVITY
-from .sobol import SOBOL
+from .sobol.study import SOBOL
 
 STUDIES: dict[type[SweepConf], Study] = {s.conf: s for s in (ROBUST, SENSITIVITY, ADAPTIVE, SOBOL)}
 # each kind's configuration class, by kind (what ``config.load`` chooses from)

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from .style import _save, plt, style
+from ...figures.style import _save, plt, style
 
 
 def sobol_bars(idx: xr.Dataset, designs: dict[str, tuple[float, float]], outdir: Path) -> Path:

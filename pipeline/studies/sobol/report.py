@@ -5,13 +5,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..analysis import sobol_indices
-from .markdown import images, load_cube, render_provenance, table, written
+from ...analysis import sobol_indices
+from ...report.markdown import images, load_cube, render_provenance, table, written
 
 
 def write(url: str, outdir: Path) -> Path:
     """``report.md`` and its figure in ``outdir`` for the Sobol-index cube at ``url``."""
-    from ..figures import sobol_bars
+    from .figures import sobol_bars
 
     cube = load_cube(url)
     ds = cube.ds

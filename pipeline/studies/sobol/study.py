@@ -7,10 +7,12 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from .. import store
-from ..config import Config, ConfigError, SobolSweep
-from ..plan import Plan, sobol_plan
-from .grid import GridStudy
+from ... import store
+from ...config import Config, ConfigError
+from ...plan import Plan
+from ..grid import GridStudy
+from .conf import SobolSweep
+from .plan import sobol_plan
 
 RESULTS_DIR = Path("results")  # where the main job's cube is, by default
 
@@ -30,7 +32,7 @@ class SobolStudy(GridStudy):
         return super().run(with_designs(cfg))
 
     def print_answer(self, ds) -> None:
-        from ..analysis import sobol_indices
+        from ...analysis import sobol_indices
 
         idx = sobol_indices(ds)
         print(
@@ -52,7 +54,7 @@ class SobolStudy(GridStudy):
                     )
 
     def report(self, url: str, outdir: Path) -> Path:
-        from ..report import sobol
+        from . import report as sobol
 
         return sobol.write(url, outdir)
 
@@ -85,7 +87,7 @@ def with_designs(cfg: Config) -> Config:
     """The configuration with a design for every case: those given, then each missing
     case's answer in ``sweep.optimum_from`` or, without it, in the newest finished adaptive
     cube in results/ made with the same solver settings and the case's laws."""
-    from ..provenance import result_config
+    from ...provenance import result_config
 
     sweep = cfg.sweep
     missing = sweep.missing_designs()
