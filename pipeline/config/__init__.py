@@ -146,6 +146,11 @@ def sweep_class(cfg: Any) -> type[SweepConf]:
     by its ``kind``; ``ConfigError`` if it names no kind of study."""
     sweep = cfg.get("sweep") if hasattr(cfg, "get") else None
     kind = sweep.get("kind", MISSING) if hasattr(sweep, "get") else MISSING
+    return sweep_kind(kind)
+
+
+def sweep_kind(kind: str) -> type[SweepConf]:
+    """The configuration class of the study ``kind``; ``ConfigError`` if there is none."""
     known = sweeps()
     if kind not in known:
         _fail("sweep.kind", kind, f"one of {', '.join(known)}")
@@ -209,5 +214,6 @@ __all__ = [
     "load_recorded",
     "register",
     "sweep_class",
+    "sweep_kind",
     "sweeps",
 ]

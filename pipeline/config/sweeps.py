@@ -148,6 +148,14 @@ class SweepConf(_ReadOnly):
     DIMS: ClassVar[tuple[str, ...]] = ()  # the cube's dimensions, in order
     LEFT_TO_THE_SWEEP: ClassVar[tuple[str, ...]] = ()  # fields that may not be fixed
     WHY_NOT_FIXED: ClassVar[str] = ""
+    # the version of its kind's cube format (``store.format_of``), and the first versions
+    # whose root attributes are sealed and whose arrays' metadata is (older cubes are refused
+    # as earlier formats).  v4: each case's laws as cov_<field> and law_<field> (v3: the kind
+    # in the format, every chunk checksummed); v5: the root attributes sealed; v6: the
+    # arrays' metadata sealed (the root's ``layout``)
+    FORMAT: ClassVar[int] = 6
+    SEALED_SINCE: ClassVar[int] = 5
+    LAYOUT_SINCE: ClassVar[int] = 6
 
     name: str = MISSING
     kind: str = MISSING  # a kind of the study registry (pipeline.studies.SWEEPS)

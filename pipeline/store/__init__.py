@@ -60,7 +60,6 @@ from .schema import (
     COORD_ATTRS,
     RESULTS,
     SAMPLED,
-    VERSION,
     Variable,
     check_format,
     format_of,
@@ -71,7 +70,6 @@ from .schema import (
 __all__ = [
     "COORD_ATTRS",
     "FAMILY",
-    "VERSION",
     "check_format",
     "format_of",
     "LEASE_SECONDS",

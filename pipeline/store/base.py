@@ -84,24 +84,28 @@ class StoreWriteError(Exception):
 # attributes goes through ``write_attrs``.
 SEAL = "seal"
 WHOLE = ("complete", "template")  # the attributes that mark a root whole
-SEALED_SINCE = {"adaptive": 6}  # the first sealed format version of each kind (others: 5)
 
 
-def _since(fmt: str, first: dict[str, int], others: int) -> bool:
-    """Whether a cube of format ``fmt`` (``<FAMILY> v<N>: <kind>``) is of its kind's version
-    ``first[kind]`` (``others`` for the kinds not named) or later; False for any other
-    format."""
+def _since(fmt: str, first: str) -> bool:
+    """Whether a cube of format ``fmt`` (``<FAMILY> v<N>: <kind>``) is of the version its
+    kind's configuration class names as ``first`` (``SEALED_SINCE``, ``LAYOUT_SINCE``) or
+    later; False for any other format, or a kind this pipeline does not know."""
+    from ..config import ConfigError, sweep_kind
+
     head, _, kind = fmt.partition(": ")
     version = head.rsplit(" v", 1)[-1]
     if not head.startswith(FAMILY) or not version.isdigit():
         return False
-    return int(version) >= first.get(kind.strip(), others)
+    try:
+        return int(version) >= getattr(sweep_kind(kind.strip()), first)
+    except ConfigError:
+        return False
 
 
 def _sealed_format(fmt: str) -> bool:
     """Whether a cube of format ``fmt`` is sealed once whole (earlier ones never were:
     they are refused as earlier formats, not as damaged)."""
-    return _since(fmt, SEALED_SINCE, 5)
+    return _since(fmt, "SEALED_SINCE")
 
 
 def _plain(value: Any) -> Any:
@@ -170,7 +174,6 @@ def check_seal(url: str, attrs: dict[str, Any]) -> None:
 # a fill value, a unit changed) is named before anything is read through it.
 LAYOUT = "layout"
 GROWING = ("design", "sample", "round")  # the axes along which an adaptive cube grows
-LAYOUT_SINCE = {"adaptive": 7}  # the first format version of each kind with it (others: 6)
 
 
 def _static(meta: dict[str, Any]) -> dict[str, Any]:
@@ -210,7 +213,7 @@ def _cat(fs, files: list[str]) -> list[bytes | BaseException]:
 
 def _layout_format(fmt: str) -> bool:
     """Whether a cube of format ``fmt`` records its arrays' ``layout`` once whole."""
-    return _since(fmt, LAYOUT_SINCE, 6)
+    return _since(fmt, "LAYOUT_SINCE")
 
 
 def check_layout(url: str, attrs: dict[str, Any]) -> None:

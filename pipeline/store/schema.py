@@ -15,20 +15,13 @@ from .. import provenance as prov
 from ..config import Config
 from .base import FAMILY, StoreError, check_layout, root_attrs
 
-# v4: each case's laws as cov_<field> and law_<field> (v3: the kind in the format, every
-# chunk checksummed)
-# v5: the root attributes sealed (store.base.check_seal); v6: the arrays' metadata sealed
-# (the root's ``layout``, store.base.check_layout)
-VERSION = "v6"
-# adaptive v5: two stages, the design entries' ``stage``, each round's stage and certifiable
-# gap (``round_stage``, ``round_within``); v6: the root attributes sealed; v7: the arrays'
-# metadata sealed
-VERSIONS = {"adaptive": "v7"}
-
 
 def format_of(kind: str) -> str:
-    """The ``format`` attribute of a cube of the study ``kind``."""
-    return f"{FAMILY} {VERSIONS.get(kind, VERSION)}: {kind}"
+    """The ``format`` attribute of a cube of the study ``kind``: its version is the kind's
+    configuration class's ``FORMAT`` (``config.SweepConf``)."""
+    from ..config import sweep_kind
+
+    return f"{FAMILY} v{sweep_kind(kind).FORMAT}: {kind}"
 
 
 @dataclass(frozen=True)

@@ -55,6 +55,12 @@ class AdaptiveSweep(UncertainSweep):
     stiffness_ratio x gap, refined around the survivors within ``box``."""
 
     DIMS: ClassVar[tuple[str, ...]] = ("case", "design", "sample")
+    # its cube's format: v5, two stages, the design entries' ``stage``, each round's stage
+    # and certifiable gap (``round_stage``, ``round_within``); v6: the root attributes
+    # sealed; v7: the arrays' metadata sealed
+    FORMAT: ClassVar[int] = 7
+    SEALED_SINCE: ClassVar[int] = 6
+    LAYOUT_SINCE: ClassVar[int] = 7
 
     kind: str = "adaptive"
     indifference: float = 10.0  # W, delta: designs within delta of the best are as good
