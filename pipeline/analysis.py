@@ -184,15 +184,16 @@ class Optimum:
         return f"{head}; the answer's margin {m:.3g}{b.unit()} [{lo:.3g}, {hi:.3g}]"
 
 
-def open_cube(url: str, **kwargs: Any) -> xr.Dataset:
-    """The cube at ``url``: through its consolidated metadata where it has them (a finished
-    cube), file by file otherwise (a cube stopped partway), without xarray's warning about
-    that fallback."""
+def open_cube(url: str, consolidated: bool | None = None, **kwargs: Any) -> xr.Dataset:
+    """The cube at ``url``, the one way every reader opens it: through its consolidated
+    metadata where it has them (a finished cube), file by file otherwise (a cube stopped
+    partway), without xarray's warning about that fallback; ``consolidated=False`` reads
+    file by file always (a cube being written)."""
     import warnings
 
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*consolidated metadata.*")
-        return xr.open_zarr(url, consolidated=None, **kwargs)
+        return xr.open_zarr(url, consolidated=consolidated, **kwargs)
 
 
 def ok(ds: xr.Dataset) -> xr.DataArray:

@@ -133,15 +133,8 @@ def _export(cfg: Config, url: str, study) -> int:
         raise ConfigError(
             f"`export_path` {path!r} cannot be written ({exc.strerror or exc})"
         ) from None
-    partial = ""
-    attrs = store.root_attrs(url)
-    if "complete" in attrs:  # a grid cube
-        done = store.done_flags(url)  # a grid cube's completion record
-        if not done.all():
-            partial = f"; a partial cube, {int(done.sum())} of {len(done)} blocks done"
-    elif "template" in attrs and "optimum" not in attrs:  # an adaptive study not finished
-        partial = "; a partial cube: its study has not finished (run it again to resume)"
-    print(f"export: {path} ({rows} rows, {columns} columns{partial})")
+    partial = study.partial(url)
+    print(f"export: {path} ({rows} rows, {columns} columns{f'; {partial}' if partial else ''})")
     return 0
 
 

@@ -22,13 +22,12 @@ import numpy as np
 
 import solver
 
-from .config import RobustSweep, SensitivitySweep, SweepConf
+from .config import SweepConf
 from .sampling import (
     PAPER_VARIABLES,
     PLAIN,
     Sampling,
     Uncertainty,
-    draws,
 )
 
 
@@ -84,25 +83,6 @@ class Plan:
         return dict(self.cases)[name]
 
 
-def robust_coords(sweep: RobustSweep) -> dict[str, np.ndarray]:
-    return {
-        "case": np.asarray(sweep.selected, dtype=object),  # Zarr v3 variable-length UTF-8
-        "stiffness_ratio": np.asarray(sweep.stiffness_ratio, dtype=np.float64),
-        "gap": np.asarray(sweep.gap, dtype=np.float64),
-        "sample": np.arange(sweep.samples, dtype=np.int64),
-    }
-
-
-def sensitivity_coords(sweep: SensitivitySweep) -> dict[str, np.ndarray]:
-    e = sweep.eccentricity
-    return {
-        "mass_ratio": np.asarray(sweep.mass_ratio, dtype=np.float64),
-        "stiffness_ratio": np.asarray(sweep.stiffness_ratio, dtype=np.float64),
-        "gap": np.asarray(sweep.gap, dtype=np.float64),
-        "eccentricity": np.linspace(e.start, e.stop, e.num),
-    }
-
-
 def grid_plan(
     sweep: SweepConf,
     coords: dict[str, np.ndarray],
@@ -156,26 +136,6 @@ def sampled_fields(sweep) -> tuple[str, ...]:
     return PAPER_VARIABLES + tuple(f for f in sweep.uncertain_fields if f not in PAPER_VARIABLES)
 
 
-def robust_plan(sweep: RobustSweep) -> Plan:
-    """The robust cube: every design at the samples of each case (one for a case without
-    uncertainty), the draws keyed by the seed."""
-    return grid_plan(
-        sweep,
-        robust_coords(sweep),
-        robust_runs,
-        sampled=sampled_fields(sweep),
-        cases=tuple(sweep.selected_cases().items()),
-        seed=sweep.seed,
-        common_random_numbers=bool(sweep.common_random_numbers),
-        sampling=sweep.sampler,
-    )
-
-
-def sensitivity_plan(sweep: SensitivitySweep) -> Plan:
-    """The sensitivity cube: one deterministic run at every point of the four grids."""
-    return grid_plan(sweep, sensitivity_coords(sweep), sensitivity_runs)
-
-
 def _count_runs(plan: Plan, region: tuple[slice, ...]) -> int:
     """The runs of a region: every cell, or, along the cases, only the samples a case
     computes."""
@@ -212,54 +172,3 @@ def block_runs(plan: Plan, block: Block) -> BlockRuns:
     """The block's runs: ``simulate_batch`` columns and, for each run, its index within the
     block along every dimension (the plan's study says how)."""
     return plan.runs(plan, block)
-
-
-def sensitivity_runs(plan: Plan, block: Block) -> BlockRuns:
-    """Every cell of the block is one run at its grid point."""
-    grids = [plan.coords[d][r] for d, r in zip(plan.dims, block.region, strict=True)]
-    idx = np.indices(block.shape()).reshape(len(plan.dims), -1)
-    values = {d: g[i] for d, g, i in zip(plan.dims, grids, idx, strict=True)}
-    columns = {
-        "mass_ratio": values["mass_ratio"],
-        "stiffness_ratio": values["stiffness_ratio"],
-        "gap": values["gap"],
-        "eccentricity": values["eccentricity"],
-    }
-    return columns, tuple(idx)
-
-
-def robust_runs(plan: Plan, block: Block) -> BlockRuns:
-    """The block's (case, design, sample) runs: every design at the samples its case
-    computes, the draws keyed by (case, variable, sample) (plain draws) or by (case,
-    replicate) and the point (RQMC), and by design too without common random numbers."""
-    base = plan.base
-    c_sl, k_sl, g_sl, s_sl = block.region
-    n_gap = len(plan.coords["gap"])
-    cols: dict[str, list[np.ndarray]] = {name: [] for name in (*plan.sampled, "gap")}
-    index: list[list[np.ndarray]] = [[], [], [], []]
-    for ci, case in enumerate(plan.coords["case"][c_sl]):
-        uncertainty = plan.case(case)
-        stop = min(s_sl.stop, plan.computed_samples(case))
-        if stop <= s_sl.start:
-            continue
-        k_loc, g_loc, s_loc = np.meshgrid(
-            np.arange(k_sl.stop - k_sl.start),
-            np.arange(g_sl.stop - g_sl.start),
-            np.arange(stop - s_sl.start),
-            indexing="ij",
-        )
-        k_loc, g_loc, s_loc = k_loc.ravel(), g_loc.ravel(), s_loc.ravel()
-        sample = s_sl.start + s_loc
-        design = None
-        if not plan.common_random_numbers:
-            design = (k_sl.start + k_loc) * n_gap + (g_sl.start + g_loc)
-        draw = draws(plan.sampling, plan.seed, str(case), uncertainty, sample, design, plan.sampled)
-        ratio = plan.coords["stiffness_ratio"][k_sl.start + k_loc]
-        built = sampled_columns(base, ratio, plan.coords["gap"][g_sl.start + g_loc], draw)
-        for name, column in built.items():
-            cols[name].append(column)
-        for lst, arr in zip(index, (np.full_like(k_loc, ci), k_loc, g_loc, s_loc), strict=True):
-            lst.append(arr)
-    columns = {k: np.concatenate(v) if v else np.empty(0) for k, v in cols.items()}
-    idx = tuple(np.concatenate(v).astype(np.intp) if v else np.empty(0, np.intp) for v in index)
-    return columns, idx

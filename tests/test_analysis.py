@@ -12,6 +12,7 @@ import xarray as xr
 from helpers.configs import make
 
 from pipeline import analysis, cli, figures
+from pipeline.studies.grid import figures as grid_figures
 
 K = np.array([900.0, 1500.0, 2400.0])
 G = np.array([0.004, 0.008, 0.012, 0.016])
@@ -179,10 +180,10 @@ def test_every_figure_is_a_non_empty_png(cubes, tmp_path):
     rds = xr.open_zarr(robust.store)
     sds = xr.open_zarr(sens.store)
     opt = analysis.robust_optimum(rds, 6.0)
-    paths = [figures.fig3_sensitivity_map(sds, tmp_path)]
-    paths += figures.fig4to7_sensitivity_cuts(sds, tmp_path)
-    paths += figures.fig8_9_cost_maps(rds, 6.0, tmp_path, opt)
-    paths += figures.fig10to12_optimum_cuts(rds, opt, tmp_path)
+    paths = [grid_figures.fig3_sensitivity_map(sds, tmp_path)]
+    paths += grid_figures.fig4to7_sensitivity_cuts(sds, tmp_path)
+    paths += grid_figures.fig8_9_cost_maps(rds, 6.0, tmp_path, opt)
+    paths += grid_figures.fig10to12_optimum_cuts(rds, opt, tmp_path)
     import solver
 
     p = solver.Parameters(m_c=0.3, m_h=0.5, k_h1=1580 * 0.5, gap=0.011)
@@ -275,7 +276,7 @@ def test_the_report_takes_its_parameters_from_the_cube_not_the_command(tmp_path,
     assert "E{pi_elec} <= 3.2 W" in out.stdout
     text = (tmp_path / "rep" / "report.md").read_text()
     assert "E{Π_elec} ≤ 3.2 W" in text and "![time_history_" in text
-    from pipeline.report.grid import load_robust
+    from pipeline.studies.grid.report import load_robust
 
     robust = load_robust(str(url), n_boot=50)
     assert robust.c_elec == 3.2 and robust.cube.config.sweep.seed == 11

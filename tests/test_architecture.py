@@ -60,7 +60,7 @@ PIPELINE = {
 }
 # what a study package (pipeline/studies/<kind>/) may import: the shared layers, the studies'
 # shared base (``pipeline.studies.base``) and the job of a plan of blocks that every grid
-# study shares (``pipeline.studies.grid``), never another study's package
+# study shares (``pipeline.studies.blocks``), never another study's package
 SHARED_LAYERS = {
     "analysis",
     "cluster",
@@ -73,11 +73,12 @@ SHARED_LAYERS = {
     "plan",
     "provenance",
     "report",
+    "reproduction",  # the reproduction's record, whose sentences the grid report quotes
     "sampling",
     "store",
     "tasks",
 }
-STUDY_PACKAGES = {"adaptive", "sobol"}
+STUDY_PACKAGES = {"adaptive", "grid", "sobol"}
 # pipeline module -> third-party packages it must not import
 PIPELINE_FORBIDDEN = {
     "sampling": HEAVY | CONFIGURATION | {"solver"},
@@ -169,7 +170,9 @@ def test_a_study_package_imports_the_shared_layers_and_no_other_study(kind):
         assert not bad, f"pipeline/{rel} imports {sorted(bad)}"
     internal = {m.split(".", 1)[1] for m in found if m.startswith("pipeline.")}
     studies = {m for m in internal if m.split(".")[0] == "studies"}
-    assert studies <= {"studies.base", "studies.grid"}, f"studies/{kind} imports {sorted(studies)}"
+    assert studies <= {"studies.base", "studies.blocks"}, (
+        f"studies/{kind} imports {sorted(studies)}"
+    )
     layers = {m.split(".")[0] for m in internal - studies}
     assert layers <= SHARED_LAYERS, f"studies/{kind} imports {sorted(layers - SHARED_LAYERS)}"
 
@@ -287,3 +290,53 @@ def test_no_module_but_the_store_and_the_meta_reader_parses_a_cubes_attributes()
             ):
                 found.append(f"{rel}:{node.lineno}")
     assert not found, found
+
+
+def test_every_reader_opens_a_cube_through_the_one_open_cube():
+    """xarray opens a cube in one place (``analysis.open_cube``): no other module calls
+    ``open_zarr`` or ``open_dataset``."""
+    found = []
+    for path in sorted((ROOT / "pipeline").rglob("*.py")):
+        rel = path.relative_to(ROOT / "pipeline")
+        if str(rel) == "analysis.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if (
+                isinstance(node, ast.Call)
+                and isinstance(node.func, ast.Attribute)
+                and node.func.attr in ("open_zarr", "open_dataset")
+            ):
+                found.append(f"{rel}:{node.lineno}")
+    assert not found, found
+
+
+def test_the_configuration_takes_each_kind_from_the_registry_only_when_it_loads():
+    """``import pipeline.config`` imports no study; ``config.sweeps()`` then gives every
+    kind of the registry, and an unknown kind is one ConfigError naming the key."""
+    code = (
+        "import sys, pipeline.config as c\n"
+        "assert not any(m.startswith('pipeline.studies') for m in sys.modules), 'imported'\n"
+        "print(sorted(c.sweeps()))\n"
+        "try:\n"
+        "    c.sweep_kind('nonsense')\n"
+        "except c.ConfigError as exc:\n"
+        "    print(exc)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    kinds, error = out.stdout.splitlines()[:2]
+    assert eval(kinds) == sorted(SWEEP_KINDS) == ["adaptive", "robust", "sensitivity", "sobol"]
+    assert "sweep.kind" in error and "nonsense" in error
+
+
+@pytest.mark.parametrize("kind", sorted(SWEEPS))
+def test_each_kind_names_its_cube_format_in_its_configuration_class(kind):
+    from pipeline.store import FAMILY, format_of
+    from pipeline.store.base import _layout_format, _sealed_format
+
+    cls = SWEEPS[kind]
+    assert format_of(kind) == f"{FAMILY} v{cls.FORMAT}: {kind}"
+    assert _sealed_format(format_of(kind)) and _layout_format(format_of(kind))
+    assert not _sealed_format(f"{FAMILY} v{cls.SEALED_SINCE - 1}: {kind}")
+    assert _sealed_format(f"{FAMILY} v{cls.SEALED_SINCE}: {kind}")
+    assert not _layout_format(f"{FAMILY} v{cls.LAYOUT_SINCE - 1}: {kind}")
+    assert not _sealed_format(f"{FAMILY} v{cls.FORMAT}: not_a_kind")

@@ -120,6 +120,7 @@ def test_the_code_version_covers_the_solver_and_the_deciding_pipeline_code():
         "studies/adaptive/selection.py",
         "studies/adaptive/procedure.py",
         "studies/adaptive/runs.py",
+        "studies/grid/plan.py",
         "studies/sobol/plan.py",
     }
     assert provenance.code_version().startswith(solver.code_version() + " pipeline+")
@@ -265,7 +266,7 @@ def test_a_cube_resumes_after_a_console_a_figure_and_a_dashboard_edit(project):
         'f"the adaptive answer per case, {sweep.bound}, delta "',
     )
     edit(
-        project / "pipeline" / "figures" / "paper.py",
+        project / "pipeline" / "studies" / "grid" / "figures.py",
         'fig.suptitle(f"Fig. {num}: {LABELS[var]} through the maximum", y=1.02)',
         'fig.suptitle(f"Figure {num}: {LABELS[var]} through the best design", y=1.04)',
     )

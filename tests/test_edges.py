@@ -26,7 +26,7 @@ import solver
 from pipeline import store
 from pipeline.__main__ import error_line
 from pipeline.config import ConfigError, register
-from pipeline.studies.robust import ROBUST
+from pipeline.studies.grid.robust import ROBUST
 
 register()
 

@@ -12,6 +12,7 @@ import solver
 from pipeline import figures
 from pipeline.analysis import robust_optimum
 from pipeline.studies.adaptive import figures as adaptive_figures
+from pipeline.studies.grid import figures as grid_figures
 from pipeline.studies.sobol import figures as sobol_figures
 
 
@@ -24,9 +25,9 @@ def drawn(monkeypatch):
         kept.append(fig)
         return path
 
-    for name in ("paper", "reproduction", "runs"):  # each saves its own
+    for name in ("reproduction", "runs"):  # each saves its own
         monkeypatch.setattr(getattr(figures, name), "_save", keep)
-    for module in (adaptive_figures, sobol_figures):
+    for module in (adaptive_figures, grid_figures, sobol_figures):
         monkeypatch.setattr(module, "_save", keep)
     yield kept
     import matplotlib.pyplot as plt
@@ -51,7 +52,7 @@ def _inside(ax, bbox) -> bool:
 def test_the_cost_maps_span_their_data_and_keep_markers_and_legend_off_it(drawn, tmp_path):
     ds = _cube()
     optimum = robust_optimum(ds, 4.0)
-    figures.fig8_9_cost_maps(ds, 4.0, tmp_path, optimum)
+    grid_figures.fig8_9_cost_maps(ds, 4.0, tmp_path, optimum)
     (fig,) = drawn
     fig.canvas.draw()
     axes = [a for a in fig.axes if a.get_label() != "<colorbar>"][:2]
@@ -71,7 +72,7 @@ def test_the_cost_maps_span_their_data_and_keep_markers_and_legend_off_it(drawn,
 
 def test_the_cuts_mark_the_grid_points_and_fig11_draws_the_bound_and_bands(drawn, tmp_path):
     ds = _cube()
-    figures.fig10to12_optimum_cuts(ds, robust_optimum(ds, 4.0), tmp_path, 4.0)
+    grid_figures.fig10to12_optimum_cuts(ds, robust_optimum(ds, 4.0), tmp_path, 4.0)
     f10, f11, f12 = drawn
     for fig in (f10, f11, f12):
         for line in fig.axes[0].lines:
@@ -140,6 +141,6 @@ def test_the_phase_portrait_shows_only_the_modes_that_occur_and_the_contacts(dra
 def test_fig12_says_why_a_line_stops(drawn, tmp_path):
     ds = _cube()
     ds["pi_imp"][:, 0, 3, :] = 0.0  # a design without an impact: J = 0, delta undefined
-    figures.fig10to12_optimum_cuts(ds, robust_optimum(ds, 4.0), tmp_path, 4.0)
+    grid_figures.fig10to12_optimum_cuts(ds, robust_optimum(ds, 4.0), tmp_path, 4.0)
     assert "no line where J = 0" in drawn[2]._suptitle.get_text()
     assert "no line where J = 0" not in drawn[0]._suptitle.get_text()

@@ -72,7 +72,7 @@ def test_ctrl_c_while_the_cluster_shuts_down_after_the_last_block_closes_the_cub
     """A Ctrl-C that reaches the driver as its cluster shuts down, every block done: it
     exits 130 saying so (not that nothing was computed), and the cube is closed, whole and
     reported without a rerun."""
-    from pipeline.studies import grid
+    from pipeline.studies import blocks as grid
 
     def interrupted():
         raise KeyboardInterrupt

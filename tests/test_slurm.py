@@ -27,7 +27,7 @@ from pipeline import store
 from pipeline.execute import open_executor
 from pipeline.kernels import warm_kernels
 from pipeline.studies import make_plan
-from pipeline.studies.grid import execute
+from pipeline.studies.blocks import execute
 
 pytestmark = pytest.mark.slurm
 

@@ -5,7 +5,7 @@
 # E{pi_elec} <= c_elec; the grid is the paper's 13 x 20.  Two stages: a screening of every
 # grid design on 2-point nets, then a selection on fresh 16-point nets.
 defaults:
-  - adaptive_schema  # the kind's keys and types (pipeline/config.py)
+  - adaptive_schema  # the kind's keys and types (pipeline/studies/adaptive/conf.py)
   - /paper@_here_: study  # the paper's grid, cases, bound and fixed values (conf/paper/study.yaml)
   - _self_
 

@@ -3,7 +3,7 @@
 # 0.5 kg.  `sweep=sensitivity` is the same study under the paper's name; the sensitivity
 # indices of the uncertain inputs are sweep=sobol's.
 defaults:
-  - sensitivity_schema  # the kind's keys and types (pipeline/config.py)
+  - sensitivity_schema  # the kind's keys and types (pipeline/studies/grid/conf.py)
   - _self_
 
 name: parameters

@@ -2,7 +2,7 @@
 # subject to E{pi_elec} <= c_elec over 13 x 20 designs, 100 Monte Carlo samples per design,
 # for four uncertainty cases (the deterministic one needs a single sample per design).
 defaults:
-  - robust_schema  # the kind's keys and types (pipeline/config.py)
+  - robust_schema  # the kind's keys and types (pipeline/studies/grid/conf.py)
   - /paper@_here_: study  # the paper's grid, cases, bound and fixed values (conf/paper/study.yaml)
   - _self_
 

@@ -4,7 +4,7 @@
 # optimum, from the main job's adaptive cube in results/ (run `python -m pipeline` first),
 # or as given in `designs`.
 defaults:
-  - sobol_schema  # the kind's keys and types (pipeline/config.py)
+  - sobol_schema  # the kind's keys and types (pipeline/studies/sobol/conf.py)
   - /paper@_here_: study  # the paper's grid, cases, bound and fixed values (conf/paper/study.yaml)
   - _self_
 

@@ -29,8 +29,6 @@ from .cluster import ClusterConf
 from .rules import ConfigError, _fail, _path, _ReadOnly
 from .solving import _METHOD_OPTIONS, ModelConf, SolverConf
 from .sweeps import (
-    RobustSweep,
-    SensitivitySweep,
     SweepConf,
     UncertainSweep,
 )
@@ -205,8 +203,6 @@ __all__ = [
     "Config",
     "ConfigError",
     "ModelConf",
-    "RobustSweep",
-    "SensitivitySweep",
     "SolverConf",
     "SweepConf",
     "UncertainSweep",

@@ -18,8 +18,8 @@ from .. import store
 from ..config import SweepConf
 from .adaptive.study import ADAPTIVE
 from .base import Study
-from .robust import ROBUST
-from .sensitivity import SENSITIVITY
+from .grid.robust import ROBUST
+from .grid.sensitivity import SENSITIVITY
 from .sobol.study import SOBOL
 
 STUDIES: dict[type[SweepConf], Study] = {s.conf: s for s in (ROBUST, SENSITIVITY, ADAPTIVE, SOBOL)}

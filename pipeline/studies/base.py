@@ -49,6 +49,11 @@ class Study:
         """Print the cube's counts and its answer."""
         raise NotImplementedError
 
+    def partial(self, url: str) -> str | None:
+        """What a cube its study has not finished lacks, as a clause ("a partial cube, 3 of
+        9 blocks done"); None for a finished one."""
+        raise NotImplementedError
+
     def report(self, url: str, outdir: Path) -> Path:
         """Write ``report.md`` and its figures into ``outdir``; its path."""
         raise NotImplementedError

@@ -16,7 +16,7 @@ from helpers.runs import QUICK, assert_same_cube, serial_reference
 from pipeline import store
 from pipeline.config import ClusterConf
 from pipeline.execute import open_executor
-from pipeline.studies.grid import execute
+from pipeline.studies.blocks import execute
 
 BIN = Path(sys.executable).parent
 

@@ -130,6 +130,11 @@ class AdaptiveStudy(Study):
         store.check_format(url, self.kind)
         check_cube(url)
 
+    def partial(self, url: str) -> str | None:
+        if "optimum" in store.root_attrs(url):
+            return None
+        return "a partial cube: its study has not finished (run it again to resume)"
+
     def summarise(self, url: str) -> None:
         from ...report import recorded_config
 

@@ -10,7 +10,7 @@ from pathlib import Path
 from ... import store
 from ...config import Config, ConfigError
 from ...plan import Plan
-from ..grid import GridStudy
+from ..blocks import GridStudy
 from .conf import SobolSweep
 from .plan import sobol_plan
 

@@ -5,10 +5,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..config import RobustSweep
-from ..plan import Plan, robust_plan
-from .base import companion
-from .grid import GridStudy
+from ...plan import Plan
+from ..base import companion
+from ..blocks import GridStudy
+from .conf import RobustSweep
+from .plan import robust_plan
 
 
 class RobustStudy(GridStudy):
@@ -18,8 +19,8 @@ class RobustStudy(GridStudy):
         return robust_plan(sweep)  # what it computes is decided there (the code version)
 
     def print_answer(self, ds) -> None:
-        from ..analysis import Bound, robust_optimum
-        from ..report import recorded_config
+        from ...analysis import Bound, robust_optimum
+        from ...report import recorded_config
 
         sweep = recorded_config(ds).sweep
         bound = Bound.of_sweep(sweep)
@@ -45,7 +46,7 @@ class RobustStudy(GridStudy):
 
     def report(self, url: str, outdir: Path) -> Path:
         """The robust report, with the sensitivity sweep's if one is beside it."""
-        from ..report import grid
+        from . import report as grid
 
         return grid.write(url, url, companion(url, "sensitivity"), outdir)
 

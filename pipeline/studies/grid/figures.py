@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from ..analysis import (
+from ...analysis import (
     PAPER_OPTIMUM,
     Bound,
     Optimum,
@@ -15,7 +15,18 @@ from ..analysis import (
     sensitivity_cuts,
     sensitivity_maximum,
 )
-from .style import LABELS, PAPER, _color, _legend_below, _save, _star, _tex, _x, plt, style
+from ...figures.style import (
+    LABELS,
+    PAPER,
+    _color,
+    _legend_below,
+    _save,
+    _star,
+    _tex,
+    _x,
+    plt,
+    style,
+)
 
 
 def fig3_sensitivity_map(ds: xr.Dataset, outdir: Path) -> Path:

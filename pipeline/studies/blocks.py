@@ -103,11 +103,17 @@ class GridStudy(Study):
     def reading(self, url: str):
         return reading(url, self.recorded_plan(url))
 
+    def partial(self, url: str) -> str | None:
+        done = store.done_flags(url)  # the completion record
+        return (
+            None if done.all() else f"a partial cube, {int(done.sum())} of {len(done)} blocks done"
+        )
+
     def summarise(self, url: str) -> None:
         """The cube's counts, whether it is partial, then the study's answer."""
-        import xarray as xr
+        from ..analysis import open_cube
 
-        ds = xr.open_zarr(url, consolidated=False, chunks=None)  # numpy: no dask to import
+        ds = open_cube(url, consolidated=False, chunks=None)  # numpy: no dask to import
         status = ds["status"].values
         run_mask = status >= 0
         print(

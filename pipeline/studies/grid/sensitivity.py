@@ -5,10 +5,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..config import SensitivitySweep
-from ..plan import Plan, sensitivity_plan
-from .base import companion
-from .grid import GridStudy
+from ...plan import Plan
+from ..base import companion
+from ..blocks import GridStudy
+from .conf import SensitivitySweep
+from .plan import sensitivity_plan
 
 
 class SensitivityStudy(GridStudy):
@@ -18,7 +19,7 @@ class SensitivityStudy(GridStudy):
         return sensitivity_plan(sweep)  # what it computes is decided there (the code version)
 
     def print_answer(self, ds) -> None:
-        from ..analysis import paper_sensitivity_text, sensitivity_maximum
+        from ...analysis import paper_sensitivity_text, sensitivity_maximum
 
         m = sensitivity_maximum(ds)
         if m["index"] is None:
@@ -33,7 +34,7 @@ class SensitivityStudy(GridStudy):
 
     def report(self, url: str, outdir: Path) -> Path:
         """The sensitivity report, with the robust study's if one is beside it."""
-        from ..report import grid
+        from . import report as grid
 
         return grid.write(url, companion(url, "robust"), url, outdir)
 

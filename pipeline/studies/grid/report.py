@@ -16,7 +16,7 @@ from typing import Any
 
 import solver
 
-from ..analysis import (
+from ...analysis import (
     NO_REPRODUCTION,
     Bound,
     Optimum,
@@ -25,7 +25,16 @@ from ..analysis import (
     robust_optimum,
     sensitivity_maximum,
 )
-from .markdown import Cube, design, fmt, images, load_cube, render_provenance, table, written
+from ...report.markdown import (
+    Cube,
+    design,
+    fmt,
+    images,
+    load_cube,
+    render_provenance,
+    table,
+    written,
+)
 
 
 @dataclass(frozen=True)
@@ -70,8 +79,8 @@ def write(
     """Write ``report.md`` and its figures into ``outdir`` for the grid cube at ``url``: the
     robust cube's answer and figures, the sensitivity cube's, or both when one is found
     beside the other; its path."""
-    from .. import reproduction
-    from .reproduction import explanations
+    from ... import reproduction
+    from ...report.reproduction import explanations
 
     robust = load_robust(robust_url, n_boot) if robust_url else None
     sens = load_sensitivity(sens_url) if sens_url else None
@@ -201,7 +210,7 @@ def render_comparison(
 
 
 def render_robust_figures(robust: RobustResults, outdir: Path) -> list[str]:
-    from .. import figures
+    from . import figures
 
     ds = robust.cube.ds
     figs = figures.fig8_9_cost_maps(ds, robust.bound, outdir, robust.optimum)
@@ -213,7 +222,7 @@ def render_time_history(robust: RobustResults, outdir: Path) -> list[str]:
     """Each case's optimum design (mean parameters) in time and in the phase plane, solved
     with the cube's solver settings (the portrait's run recorded with a short max_step,
     so that its curve is drawn through close step ends)."""
-    from .. import figures
+    from ... import figures
 
     found = [r for r in robust.optimum if r.found]
     if not found:
@@ -260,7 +269,7 @@ def render_time_history(robust: RobustResults, outdir: Path) -> list[str]:
 
 
 def render_sensitivity(sens: SensitivityResults, outdir: Path) -> list[str]:
-    from .. import figures
+    from . import figures
 
     m = sens.maximum
     ds = sens.cube.ds
