@@ -503,7 +503,7 @@ def comparison_rows(
     explained: Mapping[str, str] | None = None,
 ) -> list[dict[str, str]]:
     """Our results beside the paper's; each row's reason is the reproduction's measured
-    explanation (``pipeline.reproduction``) when one was run beside the cube."""
+    explanation (``pipeline.studies.grid.reproduction``) when one was run beside the cube."""
 
     def why(what: str) -> str:
         return explained.get(what, NO_REPRODUCTION) if explained else NO_REPRODUCTION

@@ -33,49 +33,27 @@ import hashlib
 import sys
 import time
 import traceback
-from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-
-@dataclass(frozen=True)
-class Variant:
-    name: str
-    label: str
-    overrides: tuple[str, ...]
-
-
-VARIANTS = (
-    Variant("corrected", "corrected", ()),
-    Variant("printed_rail", "printed rail friction", ("model.rail_friction=printed",)),
-    Variant("printed_velocity", "printed contact velocity", ("model.contact_velocity=printed",)),
-    Variant(
-        "both_printed",
-        "both printed",
-        ("model.rail_friction=printed", "model.contact_velocity=printed"),
-    ),
-    Variant("position", "position-form impact power", ("solver.impact_power=position",)),
-    Variant("barrier_force", "barrier-force impact power", ("solver.impact_power=barrier_force",)),
-    Variant("paper_printed", "every printed form", ("model=paper_printed",)),
+from pipeline.studies.grid.reproduction.variants import (  # noqa: E402
+    BY_NAME,
+    STUDIES,
+    VARIANTS,
+    Study,
 )
-BY_NAME = {v.name: v for v in VARIANTS}
-# The RK4 comparison's reduced studies (a full RK4 study would take 40x the event's time).
-RK4_SENSITIVITY = ("sweep.mass_ratio=[0.4]",)
-RK4_SAMPLES = 20
-RK4_ROBUST = (f"sweep.samples={RK4_SAMPLES}",)
 
 
-def paper_method(sweep: str, overrides: tuple[str, ...]) -> tuple[str, ...]:
-    """The overrides with the paper's sampling: a robust study reproduces the paper with
-    plain Monte Carlo draws (the pipeline's default is RQMC)."""
-    return ("sweep.sampling=mc", *overrides) if sweep == "robust" else tuple(overrides)
+def paper_method(study: Study, overrides: tuple[str, ...]) -> tuple[str, ...]:
+    """The overrides of ``python -m pipeline`` for the study, with its paper's method."""
+    return (f"sweep={study.sweep}", *study.paper_method, *overrides)
 
 
-def composed(sweep: str, overrides: tuple[str, ...]):
-    """The configuration Hydra composes for ``python -m pipeline sweep=SWEEP OVERRIDES``,
-    with the paper's sampling (``paper_method``)."""
+def composed(study: Study, overrides: tuple[str, ...]):
+    """The configuration Hydra composes for ``python -m pipeline`` with ``paper_method``'s
+    overrides."""
     from hydra import compose as hydra_compose
     from hydra import initialize_config_module
 
@@ -83,53 +61,51 @@ def composed(sweep: str, overrides: tuple[str, ...]):
 
     register()
     with initialize_config_module(config_module="pipeline.conf", version_base="1.3"):
-        return hydra_compose(
-            "config", overrides=[f"sweep={sweep}", *paper_method(sweep, overrides)]
-        )
+        return hydra_compose("config", overrides=list(paper_method(study, overrides)))
 
 
-def compose(sweep: str, overrides: tuple[str, ...]):
+def compose(study: Study, overrides: tuple[str, ...]):
     """The typed configuration the pipeline would build from these overrides."""
     from pipeline.config import load
 
-    return load(composed(sweep, overrides))
+    return load(composed(study, overrides))
 
 
-def store_for(results: Path, sweep: str, overrides: tuple[str, ...]) -> Path:
+def store_for(results: Path, study: Study, overrides: tuple[str, ...]) -> Path:
     """RESULTS/<sweep>-<hash>.zarr, the pipeline's own default name for this configuration."""
     from pipeline.provenance import config_hash
 
-    cfg = compose(sweep, overrides)
+    cfg = compose(study, overrides)
     return results / f"{cfg.sweep.name}-{config_hash(cfg)[:10]}.zarr"
 
 
-def run_study(results: Path, sweep: str, overrides: tuple[str, ...], log: Path) -> Path:
+def run_study(results: Path, study: Study, overrides: tuple[str, ...], log: Path) -> Path:
     """One study through the pipeline's entry point (resuming or reusing its store), its
     output into ``log`` after the command that does the same; its path."""
     from pipeline import cli
 
-    url = store_for(results, sweep, overrides)
+    url = store_for(results, study, overrides)
     argv = (*overrides, f"store={url}", "report=false", "progress=false")
     t0 = time.perf_counter()
     with log.open("a") as fh:
-        fh.write(f"$ -m pipeline sweep={sweep} {' '.join(paper_method(sweep, argv))}\n")
+        fh.write(f"$ -m pipeline {' '.join(paper_method(study, argv))}\n")
         fh.flush()
         with contextlib.redirect_stdout(fh), contextlib.redirect_stderr(fh):
             try:
-                code = cli.main(composed(sweep, argv))
+                code = cli.main(composed(study, argv))
             except Exception:  # noqa: BLE001 - a bug: its traceback goes to the log
                 traceback.print_exc()
                 code = 1
     took = time.perf_counter() - t0
     print(
-        f"  {sweep:<11} {' '.join(overrides) or '(defaults)':<62} {took:6.1f} s  {url.name}",
+        f"  {study.sweep:<11} {' '.join(overrides) or '(defaults)':<62} {took:6.1f} s  {url.name}",
         flush=True,
     )
     if code == 130:  # Ctrl-C: what is done is kept (the study has said so in the log)
         raise KeyboardInterrupt
     if code != 0:
         raise SystemExit(
-            f"error: the study {sweep} {' '.join(overrides)} failed (exit "
+            f"error: the study {study.sweep} {' '.join(overrides)} failed (exit "
             f"{code}); its output is in {log}"
         )
     return url
@@ -165,13 +141,13 @@ def main(argv: list[str] | None = None) -> int:
         metavar="KEY=VALUE",
         help="a pipeline override for every study, e.g. cluster=serial (repeatable)",
     )
-    for sweep in ("sensitivity", "robust"):
+    for s in STUDIES:
         ap.add_argument(
-            f"--{sweep}-override",
+            f"--{s.sweep}-override",
             action="append",
             default=[],
             metavar="KEY=VALUE",
-            help=f"an override for the {sweep} studies only, e.g. a smaller grid (repeatable)",
+            help=f"an override for the {s.sweep} studies only, e.g. a smaller grid (repeatable)",
         )
     args = ap.parse_args(argv)
     names = [n.strip() for n in args.variants.split(",") if n.strip()]
@@ -185,44 +161,44 @@ def main(argv: list[str] | None = None) -> int:
     results.mkdir(parents=True, exist_ok=True)
     out.mkdir(parents=True, exist_ok=True)
     log = results / "reproduction-runs.log"
-    extra = {
-        s: (*args.override, *getattr(args, f"{s}_override")) for s in ("sensitivity", "robust")
-    }
+    extra = {s: (*args.override, *getattr(args, f"{s.sweep}_override")) for s in STUDIES}
     variants = [BY_NAME[n] for n in names]
 
-    from pipeline.report.reproduction import write
-    from pipeline.reproduction import analyse, choose_rk4_variant, measure
+    from pipeline.studies.grid.reproduction.measures import (
+        Pair,
+        analyse,
+        choose_rk4_variant,
+        measure,
+    )
+    from pipeline.studies.grid.reproduction.report import write
 
-    def study(sweep: str, overrides: tuple[str, ...], what: str) -> Path:
+    def study(s: Study, overrides: tuple[str, ...], what: str) -> Path:
         """The store of one study: computed (or resumed, or reused), or with
         --analyse-only found as it is."""
         if not args.analyse_only:
-            return run_study(results, sweep, overrides, log)
-        url = store_for(results, sweep, overrides)
+            return run_study(results, s, overrides, log)
+        url = store_for(results, s, overrides)
         if not url.exists():
             hint = " or pass --no-rk4" if what == "RK4" else ""
             raise SystemExit(
-                f"error: no store for {what} {sweep} ({url.name}); run without --analyse-only{hint}"
+                f"error: no store for {what} {s.sweep} ({url.name}); run without --analyse-only"
+                f"{hint}"
             )
         return url
 
+    def pair(overrides, what: str) -> Pair:
+        """Both studies' stores, each run with ``overrides(study)``."""
+        return Pair(**{s.field: study(s, overrides(s), what) for s in STUDIES})
+
     print("the event method, per variant:")
-    stores = {
-        v.name: {
-            sweep: study(sweep, (*v.overrides, *extra[sweep]), v.name)
-            for sweep in ("sensitivity", "robust")
-        }
-        for v in variants
-    }
+    stores = {v.name: pair(lambda s, v=v: (*v.overrides, *extra[s]), v.name) for v in variants}
     measured = measure(stores, names)
     rk4 = None
     if not args.no_rk4:
         chosen = choose_rk4_variant(measured, names)
         base = (*BY_NAME[chosen].overrides, "solver=paper_rk4")
         print(f"the paper's RK4 scheme, under {chosen} (closest to the paper):")
-        rk4 = {"variant": chosen}
-        for sweep, reduced in (("sensitivity", RK4_SENSITIVITY), ("robust", RK4_ROBUST)):
-            rk4[sweep] = study(sweep, (*base, *reduced, *extra[sweep]), "RK4")
+        rk4 = (chosen, pair(lambda s: (*base, *s.rk4_reduced, *extra[s]), "RK4"))
     found = analyse(measured, stores, variants, rk4)
     md = write(found, out, results)
     digest = hashlib.sha256(md.read_bytes()).hexdigest()[:12]

@@ -36,8 +36,7 @@ PIPELINE = {
     "execute": {"config", "kernels", "plan", "store", "cluster", "tasks"},
     "analysis": {"sampling"},
     "figures": {"analysis"},
-    "reproduction": {"analysis", "figures", "location", "meta"},
-    "report": {"analysis", "config", "figures", "meta", "reproduction"},  # a package
+    "report": {"analysis", "config", "figures", "meta"},  # a package
     "job": {"config", "plan", "store"},
     "studies": {  # a package: the study registry, the one place that knows the kinds
         "analysis",
@@ -73,7 +72,6 @@ SHARED_LAYERS = {
     "plan",
     "provenance",
     "report",
-    "reproduction",  # the reproduction's record, whose sentences the grid report quotes
     "sampling",
     "store",
     "tasks",
@@ -87,13 +85,13 @@ PIPELINE_FORBIDDEN = {
     "config": HEAVY,  # hydra only inside register(): see the next test
     "analysis": {"solver", "dask", "distributed", "zarr", "matplotlib", "hydra", "omegaconf"},
     "export": {"dask", "distributed", "matplotlib", "hydra", "omegaconf"},
-    "reproduction": {"solver", "dask", "distributed", "hydra", "omegaconf"},
 }
 # a study package's module -> third-party packages it must not import
 MODULE_FORBIDDEN = {
     "studies/adaptive/selection.py": HEAVY | CONFIGURATION | {"solver"},
     "studies/adaptive/lattice.py": HEAVY | CONFIGURATION | {"solver"},
     "studies/adaptive/replay.py": HEAVY | CONFIGURATION,  # the procedure on dense data
+    "studies/grid/reproduction/measures.py": {"solver", "dask", "distributed"} | CONFIGURATION,
 }
 
 
@@ -228,10 +226,24 @@ CLUSTER_KINDS = {"local", "address", "slurm", "serial", "CLUSTER_KINDS"}
 
 
 def _kind_comparisons(path: Path) -> list[str]:
-    """Comparisons in a file that ask which kind a sweep is: with a kind's name, or with a
-    ``kind`` that is not the cluster's."""
+    """The places in a file that ask which kind a sweep is: a comparison with a kind's name
+    or with a ``kind`` that is not the cluster's, and a kind's name as a dispatch key (a
+    subscript, ``getattr``/``hasattr``, ``.get``, a dict literal's key)."""
     found = []
     for node in ast.walk(ast.parse(path.read_text())):
+        where = path.relative_to(ROOT) if path.is_relative_to(ROOT) else path.name
+        at = f"{where}:{getattr(node, 'lineno', 0)}: "
+        if isinstance(node, ast.Subscript) and _named_kind(node.slice):
+            found.append(at + ast.unparse(node))
+        elif isinstance(node, ast.Call) and node.args:
+            func = node.func
+            by_name = isinstance(func, ast.Name) and func.id in ("getattr", "hasattr")
+            if by_name and len(node.args) > 1 and _named_kind(node.args[1]):
+                found.append(at + ast.unparse(node))
+            if isinstance(func, ast.Attribute) and func.attr == "get" and _named_kind(node.args[0]):
+                found.append(at + ast.unparse(node))
+        elif isinstance(node, ast.Dict) and any(_named_kind(k) for k in node.keys if k):
+            found.append(at + ast.unparse(node)[:80])
         if not isinstance(node, ast.Compare):
             continue
         sides = [node.left, *node.comparators]
@@ -239,23 +251,47 @@ def _kind_comparisons(path: Path) -> list[str]:
             continue  # which kind of cluster
         for side in sides:
             text = ast.unparse(side)
-            named = isinstance(side, ast.Constant) and side.value in SWEEP_KINDS
             kind = (isinstance(side, ast.Attribute) and side.attr == "kind") or (
                 isinstance(side, ast.Subscript) and ast.unparse(side.slice) == "'kind'"
             )
-            if named or (kind and "cluster" not in text):
-                found.append(f"{path.relative_to(ROOT)}:{node.lineno}: {ast.unparse(node)}")
+            if _named_kind(side) or (kind and "cluster" not in text):
+                found.append(at + ast.unparse(node))
     return found
+
+
+def _named_kind(node: ast.AST) -> bool:
+    return isinstance(node, ast.Constant) and node.value in SWEEP_KINDS
+
+
+# the registry, and the base's lookup of a companion cube by its kind: the one place that
+# knows the kinds; the study packages are checked like every other module
+REGISTRY = ("studies/__init__.py", "studies/base.py")
 
 
 def test_no_module_outside_the_study_registry_asks_which_kind_a_sweep_is():
     """The entry point chooses the study once (pipeline.studies); the rest is told by it."""
-    outside = [p for p in sorted((ROOT / "pipeline").rglob("*.py")) if "studies" not in p.parts]
-    found = [line for p in outside for line in _kind_comparisons(p)]
+    every = sorted((ROOT / "pipeline").rglob("*.py"))
+    inside = [p for p in every if p.relative_to(ROOT / "pipeline").as_posix() in REGISTRY]
+    found = [line for p in every if p not in inside for line in _kind_comparisons(p)]
     assert not found, "\n".join(found)
     # the rule can fail: the registry itself compares kinds
-    inside = sorted((ROOT / "pipeline" / "studies").glob("*.py"))
     assert any(_kind_comparisons(p) for p in inside)
+
+
+def test_the_kind_check_sees_subscripts_getattr_get_and_dict_keys(tmp_path):
+    path = tmp_path / "probe.py"
+    cases = {
+        "x = stores['robust']": True,
+        "x = getattr(cfg, 'adaptive')": True,
+        "x = table.get('sobol', 0)": True,
+        "x = {'sensitivity': 1}": True,
+        "x = sweep.kind == 'robust'": True,
+        "x = stores[ROW]": False,
+        "x = cluster.kind == 'slurm'": False,
+    }
+    for code, want in cases.items():
+        path.write_text(code + "\n")
+        assert bool(_kind_comparisons(path)) == bool(want), code
 
 
 def test_no_test_module_imports_another_or_the_conftest():
@@ -269,7 +305,7 @@ def test_no_test_module_imports_another_or_the_conftest():
 
 # where JSON is parsed at all: the store's own files, the attributes' one reader, the line a
 # compile-ahead process prints, and the reproduction's own record file
-JSON_READERS = {"store", "meta.py", "kernels.py", "reproduction.py"}
+JSON_READERS = {"store", "meta.py", "kernels.py", "studies/grid/reproduction/measures.py"}
 
 
 def test_no_module_but_the_store_and_the_meta_reader_parses_a_cubes_attributes():
@@ -278,7 +314,7 @@ def test_no_module_but_the_store_and_the_meta_reader_parses_a_cubes_attributes()
     found = []
     for path in sorted((ROOT / "pipeline").rglob("*.py")):
         rel = path.relative_to(ROOT / "pipeline")
-        if rel.parts[0] in JSON_READERS:
+        if rel.parts[0] in JSON_READERS or rel.as_posix() in JSON_READERS:
             continue
         for node in ast.walk(ast.parse(path.read_text())):
             if (
@@ -340,3 +376,54 @@ def test_each_kind_names_its_cube_format_in_its_configuration_class(kind):
     assert _sealed_format(f"{FAMILY} v{cls.SEALED_SINCE}: {kind}")
     assert not _layout_format(f"{FAMILY} v{cls.LAYOUT_SINCE - 1}: {kind}")
     assert not _sealed_format(f"{FAMILY} v{cls.FORMAT}: not_a_kind")
+
+
+def _exists(module: str) -> bool:
+    path = ROOT.joinpath(*module.split("."))
+    return path.with_suffix(".py").is_file() or (path / "__init__.py").is_file()
+
+
+def _names(package: str) -> set[str]:
+    """The names a package's ``__init__`` binds at its top level."""
+    tree = ast.parse(ROOT.joinpath(*package.split("."), "__init__.py").read_text())
+    out: set[str] = set()
+    for node in tree.body:
+        if isinstance(node, ast.Import | ast.ImportFrom):
+            out |= {(a.asname or a.name).split(".")[0] for a in node.names}
+        elif isinstance(node, ast.Assign | ast.AnnAssign):
+            targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+            out |= {t.id for t in targets if isinstance(t, ast.Name)}
+        elif isinstance(node, ast.FunctionDef | ast.ClassDef):
+            out.add(node.name)
+    return out
+
+
+def test_every_import_of_a_project_module_names_one_that_exists():
+    """Relative imports resolved (function-level ones too, which run only when called): a
+    moved module's ``from ..x import`` one level short fails here, not in a user's run."""
+    missing = []
+    for part in ("pipeline", "solver"):
+        for path in sorted((ROOT / part).rglob("*.py")):
+            rel = path.relative_to(ROOT).with_suffix("")
+            parts = rel.parts[:-1]  # the package a module (or an __init__) is in
+            for node in ast.walk(ast.parse(path.read_text())):
+                if not isinstance(node, ast.ImportFrom):
+                    continue
+                if node.level:
+                    base = ".".join(parts[: len(parts) - (node.level - 1)])
+                    module = f"{base}.{node.module}" if node.module else base
+                else:
+                    module = node.module or ""
+                if module.split(".")[0] not in ("pipeline", "solver"):
+                    continue
+                where = f"{path.relative_to(ROOT)}:{node.lineno}"
+                if not _exists(module):
+                    missing.append(f"{where}: {module}")
+                elif node.module is None or (ROOT.joinpath(*module.split("."))).is_dir():
+                    known = _names(module)
+                    missing += [
+                        f"{where}: {module}.{a.name}"
+                        for a in node.names
+                        if not _exists(f"{module}.{a.name}") and a.name not in known
+                    ]
+    assert not missing, "\n".join(missing)

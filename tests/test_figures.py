@@ -13,6 +13,7 @@ from pipeline import figures
 from pipeline.analysis import robust_optimum
 from pipeline.studies.adaptive import figures as adaptive_figures
 from pipeline.studies.grid import figures as grid_figures
+from pipeline.studies.grid.reproduction import figures as repro_figures
 from pipeline.studies.sobol import figures as sobol_figures
 
 
@@ -25,9 +26,7 @@ def drawn(monkeypatch):
         kept.append(fig)
         return path
 
-    for name in ("reproduction", "runs"):  # each saves its own
-        monkeypatch.setattr(getattr(figures, name), "_save", keep)
-    for module in (adaptive_figures, grid_figures, sobol_figures):
+    for module in (figures.runs, adaptive_figures, grid_figures, repro_figures, sobol_figures):
         monkeypatch.setattr(module, "_save", keep)
     yield kept
     import matplotlib.pyplot as plt

@@ -1,4 +1,4 @@
-"""The reproduction (scripts/reproduce_paper.py, pipeline/reproduction.py): tiny studies
+"""The reproduction (scripts/reproduce_paper.py, pipeline/studies/grid/reproduction/): tiny studies
 through the real pipeline under two variants and the RK4 scheme, the document and its
 figures, the reuse of finished stores, and the main report's explanations from it."""
 
@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline import reproduction as R
-from pipeline.report import reproduction as D
+from pipeline.studies.grid.reproduction import measures as R
+from pipeline.studies.grid.reproduction import report as D
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = [
@@ -110,7 +110,7 @@ def test_the_reproduction_writes_every_published_number_with_its_measurement(rep
     import xarray as xr
 
     stores = found.measured["corrected"].stores
-    ds = xr.open_zarr(results / stores["sensitivity"])
+    ds = xr.open_zarr(results / stores.sensitivity)
     assert found.measured["corrected"].sensitivity.max["pi_imp"] == pytest.approx(
         float(ds["pi_imp"].where(ds["status"] == 0).max())
     )
@@ -133,7 +133,7 @@ def test_the_main_report_explains_each_row_from_the_reproduction_beside_it(
 ):
     results, _ = reproduced
     found = R.Reproduction.from_json((results / R.JSON_NAME).read_text())
-    cube = results / found.measured["corrected"].stores["robust"]
+    cube = results / found.measured["corrected"].stores.robust
 
     def report(store: Path) -> str:
         out = cli_run("action=report", f"store={store}", f"report_dir={tmp_path / store.stem}")

@@ -1,15 +1,12 @@
-"""The report package: one renderer per kind of report, on shared markdown helpers.
+"""The report helpers every study's report is written with.
 
 * ``markdown``: tables, images, numbers, the provenance section, a cube loaded with the
-  configuration it records (``Cube``, ``load_cube``, ``recorded_config``);
-* ``grid``: the grid studies' report (robust, sensitivity, or both side by side);
-* ``reproduction``: the reproduction's document and the sentences that explain each
-  difference from the paper.
+  configuration it records (``Cube``, ``load_cube``, ``recorded_config``).
 
-Every number a renderer prints comes from the cubes, the configuration they record, or a
-measurement; the study (``pipeline.studies``) chooses the renderer.  The adaptive and
-Sobol studies' reports are in their packages (``pipeline.studies.adaptive.report``,
-``pipeline.studies.sobol.report``), on the same helpers.
+Every number a report prints comes from the cubes, the configuration they record, or a
+measurement.  Each study's report is in its package (``pipeline.studies.grid.report``,
+with the reproduction's, ``pipeline.studies.adaptive.report``,
+``pipeline.studies.sobol.report``); the study (``pipeline.studies``) chooses it.
 """
 
 from .markdown import Cube, load_cube, open_cube, recorded_config

@@ -79,8 +79,8 @@ def write(
     """Write ``report.md`` and its figures into ``outdir`` for the grid cube at ``url``: the
     robust cube's answer and figures, the sensitivity cube's, or both when one is found
     beside the other; its path."""
-    from ... import reproduction
-    from ...report.reproduction import explanations
+    from .reproduction import measures as reproduction
+    from .reproduction.report import explanations
 
     robust = load_robust(robust_url, n_boot) if robust_url else None
     sens = load_sensitivity(sens_url) if sens_url else None
@@ -180,7 +180,7 @@ def render_comparison(
     explained: Mapping[str, str] | None,
 ) -> list[str]:
     """Our numbers beside the paper's, each row explained by the reproduction's
-    measurements when one has been run beside the cube (``pipeline.reproduction.find``)."""
+    measurements when one has been run beside the cube (``reproduction.measures.find``)."""
     comp = comparison_rows(
         robust.optimum if robust else [], sens.maximum if sens else None, explained
     )

@@ -5,9 +5,9 @@ difference measured (``scripts/reproduce_paper.py`` runs the studies and calls t
 Plain xarray and numpy on finished cubes.  The measurements are typed records
 (``Reproduction``: per variant a ``VariantMeasures`` of its ``SensitivityMeasures`` and
 per case ``CaseMeasures``, and the ``RK4Measures``); ``analyse`` returns one, written as
-``reproduction.json`` beside the stores, where the main report finds it (``find``).
-``pipeline.report.reproduction`` renders ``reproduction.md``, its figures and the sentences
-that explain each difference from it.
+``reproduction.json`` beside the stores, where the grid report finds it (``find``).
+``report`` renders ``reproduction.md``, its figures and the sentences that explain each
+difference from it.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from .analysis import (
+from ....analysis import (
     PAPER_C_ELEC,
     PAPER_OPTIMUM,
     PAPER_SENSITIVITY_MAX,
@@ -35,13 +35,16 @@ from .analysis import (
     robust_statistics,
     sensitivity_maximum,
 )
-from .location import is_local
-from .meta import CubeMeta
+from ....location import is_local
+from ....meta import CubeMeta
 
 SENS_DIMS = ("mass_ratio", "stiffness_ratio", "gap", "eccentricity")
 RIDGE = 0.05  # a design is on the optimum's ridge when its J is within 5% of the optimum's
 N_BOOT = 1000
 JSON_NAME = "reproduction.json"
+# the key of the sensitivity maximum's row in ``Reproduction.closest`` (each optimum's row
+# is its case's name), as the JSON record holds it
+MAXIMUM_ROW = "sensitivity"
 NAN = float("nan")
 
 
@@ -127,13 +130,26 @@ class Sizes:
 
 
 @dataclass(frozen=True)
+class Pair:
+    """One value for each of a variant's two studies: its sensitivity sweep's and its robust
+    study's (their stores' names or paths, their configurations' hashes)."""
+
+    sensitivity: Any
+    robust: Any
+
+    @property
+    def both(self) -> tuple[Any, Any]:
+        return (self.sensitivity, self.robust)
+
+
+@dataclass(frozen=True)
 class VariantMeasures:
     """One variant's two cubes, measured."""
 
     sensitivity: SensitivityMeasures
     robust: dict[str, CaseMeasures]
-    stores: dict[str, str]  # sensitivity, robust: the stores' names
-    hashes: dict[str, str]  # ... and their configurations' hashes
+    stores: Pair  # the stores' names
+    hashes: Pair  # ... and their configurations' hashes
     code: str
     sizes: Sizes
 
@@ -484,7 +500,7 @@ def closest(measured: Mapping[str, VariantMeasures], names: Sequence[str]) -> di
     maximum by its grid distance (index steps summed over the four parameters), then by
     |log| of its two values' ratios to the paper's; an optimum by its grid distance
     (Chebyshev, then L1, in index steps), then by the paired difference relative to J."""
-    out = {"sensitivity": min(names, key=lambda n: _sens_distance(measured[n].sensitivity))}
+    out = {MAXIMUM_ROW: min(names, key=lambda n: _sens_distance(measured[n].sensitivity))}
     for case in PAPER_OPTIMUM:
         out[case] = min(names, key=lambda n: _robust_distance(measured[n].robust[case]))
     return out
@@ -494,25 +510,21 @@ def most_rows(near: Mapping[str, str], names: Sequence[str]) -> str:
     """The variant closest to the paper in the most rows (ties: the sensitivity row's)."""
     votes = {n: sum(1 for v in near.values() if v == n) for n in names}
     best = max(votes.values())
-    return near["sensitivity"] if votes[near["sensitivity"]] == best else max(votes, key=votes.get)
+    first = near[MAXIMUM_ROW]
+    return first if votes[first] == best else max(votes, key=votes.get)
 
 
-def measure(
-    stores: Mapping[str, Mapping[str, Path]], names: Sequence[str]
-) -> dict[str, VariantMeasures]:
+def measure(stores: Mapping[str, Pair], names: Sequence[str]) -> dict[str, VariantMeasures]:
     """Every variant's measurements on its two cubes, once: the RK4 variant is chosen from
     them and the reproduction is written from them."""
     measured = {}
     for n in names:
-        sens, rob = _open(stores[n]["sensitivity"]), _open(stores[n]["robust"])
+        sens, rob = _open(stores[n].sensitivity), _open(stores[n].robust)
         measured[n] = VariantMeasures(
             sensitivity=sensitivity_measures(sens),
             robust=robust_measures(rob),
-            stores={
-                "sensitivity": Path(stores[n]["sensitivity"]).name,
-                "robust": Path(stores[n]["robust"]).name,
-            },
-            hashes={"sensitivity": cube_hash(sens), "robust": cube_hash(rob)},
+            stores=Pair(*(Path(p).name for p in stores[n].both)),
+            hashes=Pair(cube_hash(sens), cube_hash(rob)),
             code=CubeMeta.of(rob).code,
             sizes=Sizes(
                 int(sens["status"].size),
@@ -531,22 +543,22 @@ def choose_rk4_variant(measured: Mapping[str, VariantMeasures], names: Sequence[
 
 def analyse(
     measured: Mapping[str, VariantMeasures],
-    stores: Mapping[str, Mapping[str, Path]],
+    stores: Mapping[str, Pair],
     variants: Sequence,
-    rk4: Mapping[str, Any] | None,
+    rk4: tuple[str, Pair] | None,
 ) -> Reproduction:
-    """Every measurement (``measure``'s, and the RK4 comparison's, whose stores ``rk4``
-    names under its ``variant``)."""
+    """Every measurement (``measure``'s, and the RK4 comparison's: ``rk4`` is the variant it
+    ran under and its two stores)."""
     names = [v.name for v in variants]
     comparison = None
     if rk4 is not None:
-        v = rk4["variant"]
+        v, rk4_stores = rk4
         comparison = rk4_measures(
             v,
-            _open(stores[v]["sensitivity"]),
-            _open(rk4["sensitivity"]),
-            _open(stores[v]["robust"]),
-            _open(rk4["robust"]),
+            _open(stores[v].sensitivity),
+            _open(rk4_stores.sensitivity),
+            _open(stores[v].robust),
+            _open(rk4_stores.robust),
         )
     return Reproduction(
         tuple(VariantInfo(v.name, v.label, tuple(v.overrides)) for v in variants),
@@ -570,6 +582,6 @@ def find(url: str) -> Reproduction | None:
     except (OSError, ValueError, KeyError):
         return None
     for m in found.measured.values():
-        if mine in m.hashes.values():
+        if mine in m.hashes.both:
             return found
     return None

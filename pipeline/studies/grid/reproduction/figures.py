@@ -7,22 +7,22 @@ from pathlib import Path
 
 import numpy as np
 
-from ..analysis import (
+from ....analysis import (
     PAPER_C_ELEC,
     PAPER_OPTIMUM,
     open_cube,
     robust_statistics,
 )
-from .style import LABELS, _save, _star, _x, plt, style
+from ....figures.style import LABELS, _save, _star, _x, plt, style
 
 
 def reproduction_figures(found, results: Path, outdir: Path, closest: str) -> list[Path]:
     """The reproduction's figures: the Fig. 3 plane under each variant, the cost maps
     under the corrected model and the variant closest to the paper, and the sensitivity
     maximum of every variant beside the paper's."""
-    from ..analysis import PAPER_SENSITIVITY_MAX
+    from ....analysis import PAPER_SENSITIVITY_MAX
 
-    labels = found.labels  # a pipeline.reproduction.Reproduction
+    labels = found.labels  # a measures.Reproduction
     names = found.names
     meas = found.measured
     p = PAPER_SENSITIVITY_MAX
@@ -34,7 +34,7 @@ def reproduction_figures(found, results: Path, outdir: Path, closest: str) -> li
             rows, cols, figsize=(4.2 * cols, 3.4 * rows), squeeze=False, layout="constrained"
         )
         for ax, n in zip(axes.flat, names, strict=False):
-            ds = open_cube(str(results / meas[n].stores["sensitivity"]))
+            ds = open_cube(str(results / meas[n].stores.sensitivity))
             plane = (
                 ds["pi_imp"]
                 .where(ds["status"] == 0)
@@ -72,7 +72,7 @@ def reproduction_figures(found, results: Path, outdir: Path, closest: str) -> li
             len(shown), len(cases), figsize=size, squeeze=False, layout="constrained"
         )
         for row, n in zip(axes, shown, strict=True):
-            ds = open_cube(str(results / meas[n].stores["robust"]))
+            ds = open_cube(str(results / meas[n].stores.robust))
             st = robust_statistics(ds)
             for ax, case in zip(row, cases, strict=True):
                 s = st.sel(case=case)

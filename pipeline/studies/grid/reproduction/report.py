@@ -1,7 +1,7 @@
 """The reproduction's document: ``reproduction.md`` and its figures, and the sentences that
 explain each published number's difference from ours (``explanations``, which the grid
 report shows beside its answer), every one from the measurements of
-``pipeline.reproduction``."""
+``measures``."""
 
 from __future__ import annotations
 
@@ -10,9 +10,10 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from ..analysis import PAPER_OPTIMUM, PAPER_SENSITIVITY_MAX
-from ..reproduction import (
+from ....analysis import PAPER_OPTIMUM, PAPER_SENSITIVITY_MAX
+from .measures import (
     JSON_NAME,
+    MAXIMUM_ROW,
     PAPER_C_ELEC,
     RIDGE,
     SENS_DIMS,
@@ -119,7 +120,7 @@ def explanations(found: Reproduction) -> dict[str, str]:
     meas, near = found.measured, found.closest
     out = {}
     p = PAPER_SENSITIVITY_MAX
-    v = near["sensitivity"]
+    v = near[MAXIMUM_ROW]
     s, c = meas[v].sensitivity, meas["corrected"].sensitivity
     form = {"corrected": "penetration", "position": "position", "barrier_force": "barrier-force"}
     forms = ", ".join(
@@ -237,7 +238,7 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> list[str]:
 
 def write(found: Reproduction, out: Path, results: Path) -> Path:
     """reproduction.md and its figures in ``out``; reproduction.json in ``results``."""
-    from .. import figures
+    from . import figures
 
     out.mkdir(parents=True, exist_ok=True)
     (Path(results) / JSON_NAME).write_text(found.to_json())
@@ -263,19 +264,19 @@ def write(found: Reproduction, out: Path, results: Path) -> Path:
             "sensitivity maximum π_imp",
             f"{p['pi_imp']:,.0f} W",
             *(sens(n, "value") for n in names),
-            labels[near["sensitivity"]],
+            labels[near[MAXIMUM_ROW]],
         ],
         [
             "its location (m_c/m_h, k_h1/m_h, g, Δ)",
             _where(p),
             *(sens(n, "where") for n in names),
-            labels[near["sensitivity"]],
+            labels[near[MAXIMUM_ROW]],
         ],
         [
             "its π_elec",
             f"{p['pi_elec']:g} W",
             *(sens(n, "elec") for n in names),
-            labels[near["sensitivity"]],
+            labels[near[MAXIMUM_ROW]],
         ],
     ]
     for case, (k, g) in PAPER_OPTIMUM.items():
@@ -337,8 +338,8 @@ def write(found: Reproduction, out: Path, results: Path) -> Path:
                 [
                     labels[v.name],
                     " ".join(v.overrides) or "(defaults)",
-                    meas[v.name].stores["sensitivity"],
-                    meas[v.name].stores["robust"],
+                    meas[v.name].stores.sensitivity,
+                    meas[v.name].stores.robust,
                 ]
                 for v in found.variants
             ],
