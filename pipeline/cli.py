@@ -14,7 +14,7 @@ from .config import Config, ConfigError, load
 from .execute import StoreWriteFailed
 from .job import BlocksFailed, Interrupted, check_report_dir, write_report
 from .location import is_local
-from .studies import study_of, study_of_cube
+from .studies.registry import study_of, study_of_cube
 
 # The exceptions a job ends with, their exit codes (2: the input is wrong) and whether
 # their message is an `error:` line.

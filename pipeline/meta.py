@@ -78,9 +78,13 @@ class CubeMeta:
 
     def designs(self) -> dict[str, tuple[float, float]]:
         """The design (k_h1/m_h, g) each case's recorded answer names, a case without one
-        left out: what one study hands another (a Sobol study's designs)."""
-        return {
-            case: (float(a["stiffness_ratio"]), float(a["gap"]))
-            for case, a in self.optimum.items()
-            if a.get("J") is not None
-        }
+        left out: what one study hands another (a Sobol study's designs); ``ValueError``
+        for an answer that is not one."""
+        try:
+            return {
+                case: (float(a["stiffness_ratio"]), float(a["gap"]))
+                for case, a in self.optimum.items()
+                if a["J"] is not None
+            }
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"an answer without its design: {exc!r}") from None

@@ -719,13 +719,14 @@ def _merge(stage, more, lattice):
 def replay_case(
     case: str, d: dict, replays: int, workers: int, batch: int, say=print, overrides=()
 ) -> dict:
-    """The main job's procedure (``adaptive.make_procedure`` of the default configuration,
+    """The main job's procedure (``procedure.make_procedure`` of the default configuration,
     the case alone) replayed ``replays`` times on resamples of the case's dense units
-    (``pipeline.replay``): the screening on the screen set, the selection on the select
-    set.  A design the selection asks for that the select set lacks is computed (16-point
-    nets of the selection's stream, cached like the others) and the replays run again, so
-    that every replay is judged.  The truth of each design is its dense mean; the answer
-    is within delta when its dense J is at least the best feasible dense J less delta."""
+    (``pipeline.studies.adaptive.replay``): the screening on the screen set, the selection
+    on the select set.  A design the selection asks for that the select set lacks is
+    computed (16-point nets of the selection's stream, cached like the others) and the
+    replays run again, so that every replay is judged.  The truth of each design is its
+    dense mean; the answer is within delta when its dense J is at least the best feasible
+    dense J less delta."""
     from pipeline.sampling import SELECT_STREAM
     from pipeline.studies.adaptive import procedure as adaptive
     from pipeline.studies.adaptive.replay import NotInDenseSet, replay, truth_table

@@ -86,13 +86,41 @@ PIPELINE_FORBIDDEN = {
     "analysis": {"solver", "dask", "distributed", "zarr", "matplotlib", "hydra", "omegaconf"},
     "export": {"dask", "distributed", "matplotlib", "hydra", "omegaconf"},
 }
+# a study package's module -> the project modules it may import, and no other: what is pure
+# stays pure, and a layout a worker imports stays light
+MODULE_IMPORTS = {
+    "studies/adaptive/selection.py": set(),
+    "studies/adaptive/lattice.py": set(),
+    "studies/adaptive/console.py": set(),
+    "studies/adaptive/records.py": {"pipeline.meta"},
+    "studies/adaptive/replay.py": {"pipeline.studies.adaptive.procedure"},
+    "studies/grid/plan.py": {"pipeline.plan", "pipeline.sampling", "pipeline.studies.grid.conf"},
+    "studies/sobol/plan.py": {"pipeline.plan", "pipeline.sampling", "pipeline.studies.sobol.conf"},
+    "studies/grid/reproduction/measures.py": {
+        "pipeline.analysis",
+        "pipeline.location",
+        "pipeline.meta",
+    },
+}
 # a study package's module -> third-party packages it must not import
 MODULE_FORBIDDEN = {
     "studies/adaptive/selection.py": HEAVY | CONFIGURATION | {"solver"},
     "studies/adaptive/lattice.py": HEAVY | CONFIGURATION | {"solver"},
     "studies/adaptive/replay.py": HEAVY | CONFIGURATION,  # the procedure on dense data
     "studies/grid/reproduction/measures.py": {"solver", "dask", "distributed"} | CONFIGURATION,
+    "studies/grid/plan.py": HEAVY | {"hydra"},
+    "studies/sobol/plan.py": HEAVY | {"hydra"},
 }
+
+
+@pytest.mark.parametrize("rel", sorted(MODULE_IMPORTS))
+def test_a_study_packages_pure_modules_import_only_what_their_row_allows(rel):
+    path = ROOT / "pipeline" / rel
+    package = "pipeline." + ".".join(Path(rel).parent.parts)
+    found = {m for m in imports(path, package) if m.split(".")[0] == "pipeline"}
+    assert found <= MODULE_IMPORTS[rel], (
+        f"pipeline/{rel} imports {sorted(found - MODULE_IMPORTS[rel])}"
+    )
 
 
 def imports(path: Path, package: str) -> set[str]:
@@ -211,8 +239,11 @@ def _hydra_users(tree: ast.AST) -> set[str]:
         ("solver", HEAVY | CONFIGURATION | {"pipeline"}),
         ("pipeline.plan", HEAVY | {"hydra"}),
         ("pipeline.config", HEAVY | {"hydra"}),
+        # a study's layout, which a worker imports to unpickle a plan: that study alone
+        ("pipeline.studies.grid.plan", HEAVY | {"hydra"}),
+        ("pipeline.studies.sobol.plan", HEAVY | {"hydra"}),
     ],
-    ids=["solver", "pipeline.plan", "pipeline.config"],
+    ids=["solver", "pipeline.plan", "pipeline.config", "grid.plan", "sobol.plan"],
 )
 def test_what_an_import_loads(module, forbidden):
     code = f"import sys, {module}; print(sorted({{m.split('.')[0] for m in sys.modules}}))"
@@ -265,7 +296,7 @@ def _named_kind(node: ast.AST) -> bool:
 
 # the registry, and the base's lookup of a companion cube by its kind: the one place that
 # knows the kinds; the study packages are checked like every other module
-REGISTRY = ("studies/__init__.py", "studies/base.py")
+REGISTRY = ("studies/registry.py", "studies/base.py")
 
 
 def test_no_module_outside_the_study_registry_asks_which_kind_a_sweep_is():
@@ -366,6 +397,7 @@ def test_the_configuration_takes_each_kind_from_the_registry_only_when_it_loads(
 
 @pytest.mark.parametrize("kind", sorted(SWEEPS))
 def test_each_kind_names_its_cube_format_in_its_configuration_class(kind):
+    from pipeline.config import SweepConf
     from pipeline.store import FAMILY, format_of
     from pipeline.store.base import _layout_format, _sealed_format
 
@@ -375,7 +407,10 @@ def test_each_kind_names_its_cube_format_in_its_configuration_class(kind):
     assert not _sealed_format(f"{FAMILY} v{cls.SEALED_SINCE - 1}: {kind}")
     assert _sealed_format(f"{FAMILY} v{cls.SEALED_SINCE}: {kind}")
     assert not _layout_format(f"{FAMILY} v{cls.LAYOUT_SINCE - 1}: {kind}")
-    assert not _sealed_format(f"{FAMILY} v{cls.FORMAT}: not_a_kind")
+    # a kind this pipeline does not know (a damaged one) is held to every kind's first seal
+    assert format_of("not_a_kind") == f"{FAMILY} v{SweepConf.FORMAT}: not_a_kind"
+    assert _sealed_format(f"{FAMILY} v{SweepConf.SEALED_SINCE}: not_a_kind")
+    assert not _sealed_format(f"{FAMILY} v{SweepConf.SEALED_SINCE - 1}: not_a_kind")
 
 
 def _exists(module: str) -> bool:

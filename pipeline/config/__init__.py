@@ -111,9 +111,9 @@ class Config(_ReadOnly):
 
 def sweeps() -> dict[str, type[SweepConf]]:
     """Each kind of study's configuration class, by its kind: the study registry's table
-    (``pipeline.studies.SWEEPS``).  Each study keeps its own class beside it; the registry
+    (``pipeline.studies.registry.SWEEPS``).  Each study keeps its own class beside it; the registry
     is imported here when a configuration is loaded, never when this package is."""
-    from ..studies import SWEEPS
+    from ..studies.registry import SWEEPS
 
     return SWEEPS
 

@@ -158,7 +158,7 @@ class SweepConf(_ReadOnly):
     LAYOUT_SINCE: ClassVar[int] = 6
 
     name: str = MISSING
-    kind: str = MISSING  # a kind of the study registry (pipeline.studies.SWEEPS)
+    kind: str = MISSING  # a kind of the study registry (pipeline.studies.registry.SWEEPS)
     stiffness_ratio: list[float] = MISSING  # k_h1/m_h, rad^2/s^2
     gap: list[float] = MISSING  # g, m
     # fixed physical parameters (solver.Parameters fields) for every run of the sweep

@@ -88,18 +88,16 @@ WHOLE = ("complete", "template")  # the attributes that mark a root whole
 
 def _since(fmt: str, first: str) -> bool:
     """Whether a cube of format ``fmt`` (``<FAMILY> v<N>: <kind>``) is of the version its
-    kind's configuration class names as ``first`` (``SEALED_SINCE``, ``LAYOUT_SINCE``) or
-    later; False for any other format, or a kind this pipeline does not know."""
-    from ..config import ConfigError, sweep_kind
+    kind's configuration class names as ``first`` (``SEALED_SINCE``, ``LAYOUT_SINCE``;
+    ``SweepConf``'s for a kind this pipeline does not know, so that a damaged kind is still
+    held to the seal) or later; False for any other format."""
+    from ..config import SweepConf, sweeps
 
     head, _, kind = fmt.partition(": ")
     version = head.rsplit(" v", 1)[-1]
     if not head.startswith(FAMILY) or not version.isdigit():
         return False
-    try:
-        return int(version) >= getattr(sweep_kind(kind.strip()), first)
-    except ConfigError:
-        return False
+    return int(version) >= getattr(sweeps().get(kind.strip(), SweepConf), first)
 
 
 def _sealed_format(fmt: str) -> bool:

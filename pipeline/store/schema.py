@@ -18,10 +18,10 @@ from .base import FAMILY, StoreError, check_layout, root_attrs
 
 def format_of(kind: str) -> str:
     """The ``format`` attribute of a cube of the study ``kind``: its version is the kind's
-    configuration class's ``FORMAT`` (``config.SweepConf``)."""
-    from ..config import sweep_kind
+    configuration class's ``FORMAT`` (``config.SweepConf``'s for a kind it does not know)."""
+    from ..config import SweepConf, sweeps
 
-    return f"{FAMILY} v{sweep_kind(kind).FORMAT}: {kind}"
+    return f"{FAMILY} v{sweeps().get(kind, SweepConf).FORMAT}: {kind}"
 
 
 @dataclass(frozen=True)

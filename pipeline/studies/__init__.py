@@ -1,54 +1,25 @@
-"""The study registry: each kind of study is a module or a package of this package (the
-adaptive and Sobol studies: ``adaptive/``, ``sobol/``), behind the one store layer
+"""The studies: the registry (``registry``), what every study says (``base.Study``), the
+job of a plan of blocks that every grid-plan study shares (``blocks``), and one package per
+kind of study: ``grid/`` (the robust study and the sensitivity sweep, with the paper's
+reproduction), ``adaptive/`` and ``sobol/``.  Each sits behind the one store layer
 (``pipeline.store``), the one executor (``pipeline.execute``) and the one report helpers
-(``pipeline.report.markdown``).  A study package imports the shared layers, ``base`` and
-``grid`` (the job of a plan of blocks), never another study's package.
+(``pipeline.report.markdown``); a study package imports the shared layers, ``base`` and
+``blocks``, never another study's package.
 
 A study says what its kind must say (``Study``): its configuration class, its layout
 (``plan``: the cube, and the runs of each task), its job (``run``: the tasks and the
-decisions), its checks, its summary and its report.  The
-entry point chooses the study once, from the configuration's class (``study_of``) or
-from what a cube records (``study_of_cube``); no module outside this package asks which
-kind a sweep is.
+decisions), its checks, its summary and its report.  The entry point chooses the study
+once, from the configuration's class (``study_of``) or from what a cube records
+(``study_of_cube``); no module but the registry asks which kind a sweep is.
+
+The registry's names are this package's too, imported at their first use, so that a worker
+that unpickles a study's layout (``grid.plan.robust_runs``) imports that study's modules
+alone, not every study.
 """
 
 from __future__ import annotations
 
-from .. import store
-from ..config import SweepConf
-from .adaptive.study import ADAPTIVE
-from .base import Study
-from .grid.robust import ROBUST
-from .grid.sensitivity import SENSITIVITY
-from .sobol.study import SOBOL
-
-STUDIES: dict[type[SweepConf], Study] = {s.conf: s for s in (ROBUST, SENSITIVITY, ADAPTIVE, SOBOL)}
-# each kind's configuration class, by kind (what ``config.load`` chooses from)
-SWEEPS: dict[str, type[SweepConf]] = {s.conf.kind: s.conf for s in STUDIES.values()}  # type: ignore[misc]
-BY_KIND: dict[str, Study] = {s.conf.kind: s for s in STUDIES.values()}  # type: ignore[misc]
-
-
-def study_of(sweep: SweepConf) -> Study:
-    """The study of a loaded sweep configuration."""
-    return STUDIES[type(sweep)]
-
-
-def study_of_cube(url: str) -> Study:
-    """The study that made the cube at ``url``, from the configuration it records;
-    ``StoreError`` for a store that records none this pipeline knows."""
-    try:
-        kind = store.cube_meta(url).kind
-        return BY_KIND[kind]
-    except (KeyError, TypeError, ValueError):
-        raise store.StoreError(
-            f"`store` {url!r} is not a cube made by this pipeline; there is nothing to report"
-        ) from None
-
-
-def make_plan(sweep: SweepConf):
-    """The plan of a loaded sweep configuration: its study's layout."""
-    return study_of(sweep).plan(sweep)
-
+from typing import Any
 
 __all__ = [
     "ADAPTIVE",
@@ -63,3 +34,11 @@ __all__ = [
     "study_of",
     "study_of_cube",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    if name in __all__:
+        from . import registry
+
+        return getattr(registry, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

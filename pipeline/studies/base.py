@@ -110,7 +110,7 @@ def study_executor(
 def companion(url: str, kind: str) -> str | None:
     """A finished cube of the study of ``kind`` beside ``url`` (same directory) computed
     with the same solver settings, the newest if several: a report then includes it."""
-    from . import BY_KIND  # the registry, which imports every study
+    from .registry import BY_KIND  # which imports every study
 
     study = BY_KIND[kind]
     here = Path(store.normalize(url))

@@ -72,7 +72,7 @@ def outcome_text(outcome: str, within: float | None, target: float, random: bool
 
 
 def print_answer(optimum: dict[str, Any], sweep: Any) -> None:
-    """The answer per case (``adaptive.Answer`` each) of the sweep's study."""
+    """The answer per case (``records.Answer`` each) of the sweep's study."""
     print(
         f"adaptive optimum per case, {sweep.bound}, delta "
         f"{sweep.indifference:g} W, probability {sweep.pcs:g}:"

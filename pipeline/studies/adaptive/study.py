@@ -131,7 +131,8 @@ class AdaptiveStudy(Study):
         check_cube(url)
 
     def partial(self, url: str) -> str | None:
-        if "optimum" in store.root_attrs(url):
+        attrs = store.root_attrs(url)
+        if "template" not in attrs or "optimum" in attrs:
             return None
         return "a partial cube: its study has not finished (run it again to resume)"
 
