@@ -620,3 +620,35 @@ def test_two_names_of_one_store_take_one_lock(tmp_path):
         with pytest.raises(cubes.StoreError, match="is in use by another run"):
             with cubes.exclusive(str(tmp_path / "b.zarr")):
                 pass
+
+
+def test_a_fresh_cube_whose_last_design_opens_a_chunk_is_whole(cli_run, tmp_path):
+    """The paper's design, evaluated beside the answer once the rounds are over, can be a
+    design entry of its own, the first of a new chunk along the designs: the cube's
+    decisions must cover it too, so that a report of the fresh cube finds every chunk (it
+    once said "chunks not as written: added_round/c/0/2 (missing)" until a rerun)."""
+    import zarr
+
+    from pipeline.studies.adaptive.cube import check
+
+    url = tmp_path / "a.zarr"
+    out = cli_run(
+        "sweep=adaptive",
+        "sweep.select=[all_01,kh1_04]",
+        "sweep.stiffness_ratio=[1410,1580,1760,1950,2360]",
+        "sweep.gap=[0.007,0.008,0.009,0.010,0.011]",
+        "sweep.max_runs=4000",
+        "solver.T=8",
+        "sweep.chunks={design:8}",
+        "report=false",
+        "progress=false",
+        "cluster=serial",
+        f"store={url}",
+    )
+    assert out.returncode == 0, out.stderr
+    root = zarr.open_group(str(url), mode="r")
+    n, step = root["design"].shape[0], root["design"].chunks[0]
+    assert "more runs" in out.stdout and n % step == 1  # the case this test is about
+    check(str(url))  # every chunk as written
+    report = cli_run("action=report", f"store={url}", f"report_dir={tmp_path / 'rep'}")
+    assert report.returncode == 0, report.stderr

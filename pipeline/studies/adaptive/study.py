@@ -94,6 +94,9 @@ class AdaptiveStudy(Study):
                 )
                 # the paper's design of each case beside the answer, on the same samples
                 optimum = answers_beside(procedure, runs, cases, PAPER_OPTIMUM)
+                # the decisions over the designs that evaluation added (none in play): every
+                # group then holds the chunks of every design, as a resumed cube's does
+                cube.write_state([c.state() for c in cases])
             store.write_attrs(
                 cube.root,
                 {
