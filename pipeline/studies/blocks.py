@@ -1,6 +1,6 @@
-"""What the grid studies (robust, sensitivity) share: the job of a plan of blocks (open
-the store, compute the blocks it lacks, close it, summarise, report), the cube's counts
-and its check."""
+"""What every study with a plan of blocks shares (the grid studies, the Sobol study): the
+job of a plan of blocks (open the store, compute the blocks it lacks, close it,
+summarise, report), the cube's counts and its check."""
 
 from __future__ import annotations
 

@@ -38,18 +38,3 @@ def study_of_cube(url: str) -> Study:
 def make_plan(sweep: SweepConf):
     """The plan of a loaded sweep configuration: its study's layout."""
     return study_of(sweep).plan(sweep)
-
-
-__all__ = [
-    "ADAPTIVE",
-    "BY_KIND",
-    "ROBUST",
-    "SENSITIVITY",
-    "SOBOL",
-    "STUDIES",
-    "SWEEPS",
-    "Study",
-    "make_plan",
-    "study_of",
-    "study_of_cube",
-]
