@@ -7,7 +7,7 @@
 #   python -m pipeline sweep.samples=50 solver.T=5 cluster.n_workers=2 store=results/r.zarr
 defaults:
   - schema          # types and known keys (pipeline/config/): a typo fails here
-  - sweep: adaptive # adaptive | robust | sensitivity | smoke   (conf/sweep/)
+  - sweep: adaptive # adaptive | robust | sensitivity | sobol | smoke | reproduction  (conf/sweep/)
   - solver: event   # event | paper_rk4              (conf/solver/)
   - cluster: local  # local | address | slurm        (conf/cluster/)
   - model: corrected  # corrected | paper_printed   (conf/model/): the model's switches

@@ -1,5 +1,5 @@
-"""python -m pipeline [sweep=adaptive|robust|parameters|sobol|smoke] [solver=...] [cluster=...]
-[key=value ...]"""
+"""python -m pipeline [sweep=adaptive|robust|parameters|sobol|smoke|reproduction]
+[solver=...] [cluster=...] [key=value ...]"""
 
 from __future__ import annotations
 

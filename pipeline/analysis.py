@@ -493,7 +493,7 @@ def sensitivity_cuts(ds: xr.Dataset) -> dict[str, xr.Dataset]:
 
 NO_REPRODUCTION = (
     "not measured: no reproduction has been run beside this cube; "
-    "`python scripts/reproduce_paper.py` runs one (each model variant, each cause measured)"
+    "`python -m pipeline sweep=reproduction` runs one (each model variant, each cause measured)"
 )
 
 

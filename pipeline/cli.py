@@ -66,11 +66,12 @@ def run(cfg: Config) -> int:
     try:
         if cfg.cluster.kind == "slurm" and cfg.cluster.dry_run:
             return print_job_script(cfg)
-        if cfg.action == "report":
+        study = study_of(cfg.sweep)
+        if cfg.action == "report" and study.writes_cube:
             return report_only(cfg)
-        if cfg.action == "export":
+        if cfg.action == "export" and study.writes_cube:
             return export_only(cfg)
-        return study_of(cfg.sweep).run(cfg)
+        return study.run(cfg)
     except tuple(EXIT_CODES) as exc:
         return exit_code(exc)
 

@@ -28,87 +28,16 @@ main job's report takes its "beside the paper" explanations.
 from __future__ import annotations
 
 import argparse
-import contextlib
-import hashlib
+import dataclasses
 import sys
-import time
-import traceback
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from pipeline.studies.grid.reproduction.variants import (  # noqa: E402
-    BY_NAME,
-    STUDIES,
-    VARIANTS,
-    Study,
-)
+from pipeline.studies.grid.reproduction.variants import STUDIES, VARIANTS  # noqa: E402
 
-
-def paper_method(study: Study, overrides: tuple[str, ...]) -> tuple[str, ...]:
-    """The overrides of ``python -m pipeline`` for the study, with its paper's method."""
-    return (f"sweep={study.sweep}", *study.paper_method, *overrides)
-
-
-def composed(study: Study, overrides: tuple[str, ...]):
-    """The configuration Hydra composes for ``python -m pipeline`` with ``paper_method``'s
-    overrides."""
-    from hydra import compose as hydra_compose
-    from hydra import initialize_config_module
-
-    from pipeline.config import register
-
-    register()
-    with initialize_config_module(config_module="pipeline.conf", version_base="1.3"):
-        return hydra_compose("config", overrides=list(paper_method(study, overrides)))
-
-
-def compose(study: Study, overrides: tuple[str, ...]):
-    """The typed configuration the pipeline would build from these overrides."""
-    from pipeline.config import load
-
-    return load(composed(study, overrides))
-
-
-def store_for(results: Path, study: Study, overrides: tuple[str, ...]) -> Path:
-    """RESULTS/<sweep>-<hash>.zarr, the pipeline's own default name for this configuration."""
-    from pipeline.provenance import config_hash
-
-    cfg = compose(study, overrides)
-    return results / f"{cfg.sweep.name}-{config_hash(cfg)[:10]}.zarr"
-
-
-def run_study(results: Path, study: Study, overrides: tuple[str, ...], log: Path) -> Path:
-    """One study through the pipeline's entry point (resuming or reusing its store), its
-    output into ``log`` after the command that does the same; its path."""
-    from pipeline import cli
-
-    url = store_for(results, study, overrides)
-    argv = (*overrides, f"store={url}", "report=false", "progress=false")
-    t0 = time.perf_counter()
-    with log.open("a") as fh:
-        fh.write(f"$ -m pipeline {' '.join(paper_method(study, argv))}\n")
-        fh.flush()
-        with contextlib.redirect_stdout(fh), contextlib.redirect_stderr(fh):
-            try:
-                code = cli.main(composed(study, argv))
-            except Exception:  # noqa: BLE001 - a bug: its traceback goes to the log
-                traceback.print_exc()
-                code = 1
-    took = time.perf_counter() - t0
-    print(
-        f"  {study.sweep:<11} {' '.join(overrides) or '(defaults)':<62} {took:6.1f} s  {url.name}",
-        flush=True,
-    )
-    if code == 130:  # Ctrl-C: what is done is kept (the study has said so in the log)
-        raise KeyboardInterrupt
-    if code != 0:
-        raise SystemExit(
-            f"error: the study {study.sweep} {' '.join(overrides)} failed (exit "
-            f"{code}); its output is in {log}"
-        )
-    return url
+COMMAND_KEYS = ("cluster",)  # an --override of these is the command's own, not a study's
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -139,71 +68,41 @@ def main(argv: list[str] | None = None) -> int:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="a pipeline override for every study, e.g. cluster=serial (repeatable)",
+        help="a pipeline override for every study, e.g. solver.T=5 or cluster=serial (repeatable)",
     )
     for s in STUDIES:
         ap.add_argument(
-            f"--{s.sweep}-override",
+            f"--{s.field}-override",
             action="append",
             default=[],
             metavar="KEY=VALUE",
-            help=f"an override for the {s.sweep} studies only, e.g. a smaller grid (repeatable)",
+            help=f"an override for the {s.field} studies only, e.g. a smaller grid (repeatable)",
         )
     args = ap.parse_args(argv)
-    names = [n.strip() for n in args.variants.split(",") if n.strip()]
-    unknown = sorted(set(names) - set(BY_NAME))
-    if unknown:
-        ap.error(f"--variants: unknown {', '.join(unknown)}; valid: {', '.join(BY_NAME)}")
-    if "corrected" not in names:
-        ap.error("--variants must include corrected (every difference is measured against it)")
-    results = args.results.resolve()
-    out = (args.out or results / "reproduction").resolve()
-    results.mkdir(parents=True, exist_ok=True)
-    out.mkdir(parents=True, exist_ok=True)
-    log = results / "reproduction-runs.log"
-    extra = {s: (*args.override, *getattr(args, f"{s.sweep}_override")) for s in STUDIES}
-    variants = [BY_NAME[n] for n in names]
 
-    from pipeline.studies.grid.reproduction.measures import (
-        Pair,
-        analyse,
-        choose_rk4_variant,
-        measure,
-    )
-    from pipeline.studies.grid.reproduction.report import write
+    from pipeline import cli
+    from pipeline.config import ConfigError, compose
 
-    def study(s: Study, overrides: tuple[str, ...], what: str) -> Path:
-        """The store of one study: computed (or resumed, or reused), or with
-        --analyse-only found as it is."""
-        if not args.analyse_only:
-            return run_study(results, s, overrides, log)
-        url = store_for(results, s, overrides)
-        if not url.exists():
-            hint = " or pass --no-rk4" if what == "RK4" else ""
-            raise SystemExit(
-                f"error: no store for {what} {s.sweep} ({url.name}); run without --analyse-only"
-                f"{hint}"
-            )
-        return url
-
-    def pair(overrides, what: str) -> Pair:
-        """Both studies' stores, each run with ``overrides(study)``."""
-        return Pair(**{s.field: study(s, overrides(s), what) for s in STUDIES})
-
-    print("the event method, per variant:")
-    stores = {v.name: pair(lambda s, v=v: (*v.overrides, *extra[s]), v.name) for v in variants}
-    measured = measure(stores, names)
-    rk4 = None
-    if not args.no_rk4:
-        chosen = choose_rk4_variant(measured, names)
-        base = (*BY_NAME[chosen].overrides, "solver=paper_rk4")
-        print(f"the paper's RK4 scheme, under {chosen} (closest to the paper):")
-        rk4 = (chosen, pair(lambda s: (*base, *s.rk4_reduced, *extra[s]), "RK4"))
-    found = analyse(measured, stores, variants, rk4)
-    md = write(found, out, results)
-    digest = hashlib.sha256(md.read_bytes()).hexdigest()[:12]
-    print(f"wrote {md} ({digest}) and {results / 'reproduction.json'}")
-    return 0
+    own = [o for o in args.override if o.partition("=")[0].split(".")[0] in COMMAND_KEYS]
+    try:
+        cfg = compose(["sweep=reproduction", *own], key="--override")
+        sweep = dataclasses.replace(
+            cfg.sweep,
+            variants=[n.strip() for n in args.variants.split(",") if n.strip()],
+            rk4=not args.no_rk4,
+            results=str(args.results),
+            overrides=[o for o in args.override if o not in own],
+            study_overrides={s.field: list(getattr(args, f"{s.field}_override")) for s in STUDIES},
+        )
+        cfg = dataclasses.replace(
+            cfg,
+            sweep=sweep,
+            action="report" if args.analyse_only else "run",
+            report_dir=None if args.out is None else str(args.out),
+        )
+    except ConfigError as exc:
+        return cli.exit_code(exc)
+    return cli.run(cfg)
 
 
 if __name__ == "__main__":

@@ -102,8 +102,9 @@ EXTENDED = (
     "test_cache.py::test_a_source_edited_after_import_never_names_the_cache",
     "test_cache.py::test_read_only_install_falls_back_to_a_keyed_per_user_cache",
     "test_code_version.py::test_a_cube_resumes_after_a_reformatting",
-    "test_reproduction.py::test_a_second_reproduction_reuses_every_finished_store",
+    "test_reproduction.py::test_the_script_runs_the_same_study_and_reuses_every_finished_store",
     "test_reproduction.py::test_the_main_report_explains_each_row_from_the_reproduction_beside_it",
+    "test_reproduction.py::test_a_stopped_reproduction_says_so_and_keeps_its_blocks",
     # a running scheduler: workers and the driver killed (its one end-to-end run stays)
     "test_scheduler.py::test_a_worker_killed_mid_sweep",
     "test_scheduler.py::test_the_driver_killed_mid_sweep_resumes",

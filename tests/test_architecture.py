@@ -125,13 +125,14 @@ def test_a_study_packages_pure_modules_import_only_what_their_row_allows(rel):
 
 def imports(path: Path, package: str) -> set[str]:
     """Every module a file imports, anywhere in it (function-level imports included),
-    relative imports resolved against ``package``."""
+    relative imports resolved against ``package`` (the file's own)."""
     out: set[str] = set()
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.Import):
             out |= {a.name for a in node.names}
         elif isinstance(node, ast.ImportFrom):
             if node.level:
+                assert node.level <= package.count(".") + 1, f"{path}: beyond the top"
                 base = package if node.level == 1 else package.rsplit(".", node.level - 1)[0]
                 mod = f"{base}.{node.module}" if node.module else base
                 out |= {mod} if node.module else {f"{base}.{a.name}" for a in node.names}
@@ -189,7 +190,7 @@ def test_a_study_package_imports_the_shared_layers_and_no_other_study(kind):
     here = ROOT / "pipeline" / "studies" / kind
     found: set[str] = set()
     for path in sorted(here.rglob("*.py")):
-        mine = imports(path, f"pipeline.studies.{kind}")
+        mine = imports(path, ".".join(path.parent.relative_to(ROOT).parts))  # its own package
         found |= {m for m in mine if not m.startswith(f"pipeline.studies.{kind}")}
         rel = str(path.relative_to(ROOT / "pipeline"))
         bad = top(mine) & MODULE_FORBIDDEN.get(rel, set())
@@ -203,11 +204,14 @@ def test_a_study_package_imports_the_shared_layers_and_no_other_study(kind):
     assert layers <= SHARED_LAYERS, f"studies/{kind} imports {sorted(layers - SHARED_LAYERS)}"
 
 
-def test_hydra_is_imported_by_config_only_to_register_the_schema():
+def test_hydra_is_imported_by_config_only_to_register_the_schema_and_compose():
+    """Hydra reads the command line in ``__main__``; in the pipeline, only the configuration
+    package uses it: to register the schema, and to compose the configuration of a study
+    that another study runs (the reproduction's)."""
     users = set()
     for path in sorted((ROOT / "pipeline" / "config").glob("*.py")):
         users |= _hydra_users(ast.parse(path.read_text()))
-    assert users == {"register"}
+    assert users == {"register", "compose"}
 
 
 def _hydra_users(tree: ast.AST) -> set[str]:
@@ -391,7 +395,17 @@ def test_the_configuration_takes_each_kind_from_the_registry_only_when_it_loads(
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     kinds, error = out.stdout.splitlines()[:2]
-    assert eval(kinds) == sorted(SWEEP_KINDS) == ["adaptive", "robust", "sensitivity", "sobol"]
+    assert (
+        eval(kinds)
+        == sorted(SWEEP_KINDS)
+        == [
+            "adaptive",
+            "reproduction",
+            "robust",
+            "sensitivity",
+            "sobol",
+        ]
+    )
     assert "sweep.kind" in error and "nonsense" in error
 
 

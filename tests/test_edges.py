@@ -228,8 +228,8 @@ def _compose_error(*overrides: str) -> BaseException:
         ),
         (
             "sweep=nosuch",
-            "`sweep` must be one of adaptive, parameters, robust, sensitivity, smoke, sobol; "
-            "got 'nosuch'",
+            "`sweep` must be one of adaptive, parameters, reproduction, robust, sensitivity, "
+            "smoke, sobol; got 'nosuch'",
         ),
         (
             "store=/tmp/ü.zarr",

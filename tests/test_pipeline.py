@@ -111,7 +111,7 @@ def test_a_finished_store_is_not_recomputed_and_starts_no_cluster(tmp_path, cli_
         (["sweep.gap=[-0.01,0.01]"], "`sweep.gap[0]` must be finite and >= 0 m"),
         (
             ["sweep=nonexistent"],
-            "error: `sweep` must be one of adaptive, parameters, robust, sensitivity",
+            "error: `sweep` must be one of adaptive, parameters, reproduction, robust, sensitivity",
         ),
         (["sweep.samples=many"], "sweep.samples"),
         (["solver.T=2.0", "sweep.seed=4"], "differing keys: solver.T, sweep.seed"),

@@ -1,6 +1,8 @@
-"""The reproduction (scripts/reproduce_paper.py, pipeline/studies/grid/reproduction/): tiny studies
-through the real pipeline under two variants and the RK4 scheme, the document and its
-figures, the reuse of finished stores, and the main report's explanations from it."""
+"""The reproduction (``sweep=reproduction``, pipeline/studies/grid/reproduction/, and its
+front end scripts/reproduce_paper.py): tiny studies through the real pipeline under two
+variants and the RK4 scheme, the document and its figures, the reuse of finished stores,
+the same record from the command and the script, and the main report's explanations from
+it."""
 
 from __future__ import annotations
 
@@ -53,6 +55,7 @@ TINY = [
 
 
 def _reproduce(results: Path, *extra: str) -> subprocess.CompletedProcess:
+    """The front end: scripts/reproduce_paper.py with TINY's flags."""
     return subprocess.run(
         [
             sys.executable,
@@ -69,10 +72,44 @@ def _reproduce(results: Path, *extra: str) -> subprocess.CompletedProcess:
     )
 
 
+def _hydra_list(values: list[str]) -> str:
+    return "[" + ",".join(f'"{v}"' for v in values) + "]"
+
+
+def tiny_overrides(results: Path) -> list[str]:
+    """TINY as the overrides of ``python -m pipeline sweep=reproduction``."""
+    flags: dict[str, list[str]] = {}
+    for flag, value in zip(TINY[::2], TINY[1::2], strict=True):
+        flags.setdefault(flag, []).append(value)
+    every = flags["--override"]
+    return [
+        "sweep=reproduction",
+        f"sweep.results={results}",
+        f"sweep.variants=[{flags['--variants'][0]}]",
+        *(o for o in every if o.startswith("cluster=")),
+        f"sweep.overrides={_hydra_list([o for o in every if not o.startswith('cluster=')])}",
+        f"sweep.study_overrides.sensitivity={_hydra_list(flags['--sensitivity-override'])}",
+        f"sweep.study_overrides.robust={_hydra_list(flags['--robust-override'])}",
+    ]
+
+
 @pytest.fixture(scope="module")
 def reproduced(tmp_path_factory):
+    """The reproduction study as the pipeline's own command runs it."""
     results = tmp_path_factory.mktemp("repro")
-    out = _reproduce(results)
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pipeline",
+            *tiny_overrides(results),
+            f"hydra.run.dir={results / 'hydra'}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=900,
+        cwd=ROOT,
+    )
     assert out.returncode == 0, out.stdout + out.stderr
     return results, out
 
@@ -116,16 +153,21 @@ def test_the_reproduction_writes_every_published_number_with_its_measurement(rep
     )
 
 
-def test_a_second_reproduction_reuses_every_finished_store(reproduced):
-    results, _ = reproduced
+def test_the_script_runs_the_same_study_and_reuses_every_finished_store(reproduced):
+    results, first = reproduced
     log = results / "reproduction-runs.log"
     before = log.read_text()
-    again = _reproduce(results)
+    md = results / "reproduction" / "reproduction.md"
+    written = md.read_text()
+    again = _reproduce(results)  # the front end's flags: the same configurations
     assert again.returncode == 0, again.stderr
     new = log.read_text()[len(before) :]
-    assert new.count("$ -m pipeline") == 6  # 2 variants x 2 studies + the 2 RK4 studies
+    assert new.count("$ python -m pipeline sweep=") == 6  # 2 variants x 2 studies + 2 RK4
     assert "computing" not in new.replace("computing 0 blocks", "")
     assert new.count("blocks done") == 6
+    assert md.read_text() == written  # the same record, value for value
+    digest = first.stdout.strip().splitlines()[-1].split("(")[1].split(")")[0]
+    assert f"({digest})" in again.stdout
 
 
 def test_the_main_report_explains_each_row_from_the_reproduction_beside_it(
@@ -149,26 +191,15 @@ def test_the_main_report_explains_each_row_from_the_reproduction_beside_it(
     (alone.parent / R.JSON_NAME).write_text('{"measured": {"x": ')  # ... but a damaged one
     text = report(alone)
     assert "no reproduction has been run" in text and "Closest:" not in text
-    assert "python scripts/reproduce_paper.py" in text
+    assert "python -m pipeline sweep=reproduction" in text
     assert text.count("not measured") == 1  # said once, not in every row
 
 
 def test_bad_arguments_fail_clearly(tmp_path):
-    out = subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "scripts" / "reproduce_paper.py"),
-            "--results",
-            str(tmp_path),
-            "--variants",
-            "corrected,sticky",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    out = _reproduce(tmp_path, "--variants", "corrected,sticky")
     assert out.returncode == 2
-    assert "--variants: unknown sticky; valid: corrected, printed_rail" in out.stderr
+    assert "`sweep.variants` must be one of corrected, printed_rail" in out.stderr
+    assert "got 'sticky'" in out.stderr
     out = subprocess.run(
         [
             sys.executable,
@@ -182,7 +213,31 @@ def test_bad_arguments_fail_clearly(tmp_path):
         text=True,
         timeout=120,
     )
-    assert out.returncode == 1 and "error: no store for corrected sensitivity" in out.stderr
+    assert out.returncode == 2 and "no store for corrected sensitivity" in out.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["reproduction"]  # no store made
+
+
+@pytest.mark.parametrize(
+    "overrides, says",
+    [
+        (["store=x.zarr"], "`store`: sweep=reproduction writes no cube of its own"),
+        (["action=export"], "`action`: sweep=reproduction writes no cube to export"),
+        (["solver.T=5"], "`solver`: sweep=reproduction sets each variant's model"),
+        (['sweep.overrides=["cluster=serial"]'], "the command's own cluster"),
+        (['sweep.overrides=["solver=paper_rk4"]'], "the variant chooses each study's sweep"),
+        (["sweep.overrides=[solver.T]"], "a list of KEY=VALUE overrides"),
+        (["sweep.variants=[printed_rail]"], "a list that holds corrected"),
+        (['sweep.study_overrides.robust=["sweep.nonsense=1"]'], "the robust study's overrides"),
+    ],
+)
+def test_the_reproduction_study_refuses_what_it_cannot_do_in_one_line(
+    overrides, says, tmp_path, cli_run
+):
+    out = cli_run("sweep=reproduction", f"sweep.results={tmp_path / 'r'}", *overrides)
+    assert out.returncode == 2, out.stdout + out.stderr
+    (line,) = out.stderr.strip().splitlines()
+    assert line.startswith("error: ") and says in line, line
+    assert not (tmp_path / "r").exists()  # nothing run, nothing made
 
 
 def test_rank_statistics():
@@ -201,3 +256,43 @@ def test_rank_statistics():
     assert sorted(R._local_maxima(a)) == [(0, 0), (2, 2)]
     assert R._local_maxima(np.array([[1.0, 2.0], [3.0, 4.0]])) == [(1, 1)]
     assert R._rank_in(np.array([3.0, 1.0, np.nan, 2.0]), 3) == (2, 3)
+
+
+def test_a_stopped_reproduction_says_so_and_keeps_its_blocks(tmp_path):
+    """Ctrl-C in the middle of a study: exit 130 with one line, the study named as stopped,
+    and the blocks it finished kept in its store (the same command resumes them)."""
+    import signal
+    import time
+
+    from pipeline import store
+
+    results = tmp_path / "r"
+    cmd = [
+        sys.executable,
+        "-m",
+        "pipeline",
+        "sweep=reproduction",
+        "cluster=serial",
+        f"sweep.results={results}",
+        "sweep.rk4=false",
+        "sweep.variants=[corrected]",
+        f"hydra.run.dir={tmp_path / 'h'}",
+    ]
+    with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as p:
+        log = results / "reproduction-runs.log"
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline and "computing 50 blocks" not in (
+            log.read_text() if log.exists() else ""
+        ):
+            time.sleep(0.2)
+        time.sleep(4)  # some blocks done
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=120)
+    assert p.returncode == 130, out + err
+    assert err.strip().splitlines()[-1] == (
+        "interrupted: every finished block is kept; the same command resumes"
+    )
+    (line,) = [x for x in out.splitlines() if "stopped after" in x]
+    name = line.split()[-1]
+    done = store.done_flags(str(results / name))
+    assert 0 < int(done.sum()) < len(done)

@@ -139,6 +139,31 @@ def register() -> None:
         store.store(group="sweep", name=f"{kind}_schema", node=node)
 
 
+def compose(overrides: list[str] | tuple[str, ...], *, key: str = "overrides") -> Config:
+    """The typed configuration ``python -m pipeline OVERRIDES...`` runs, composed by Hydra
+    from conf/ (a study that runs other studies composes theirs here).  Inside the
+    command's own Hydra run, its search path is used as it is; outside it (a script, a
+    test), conf/ is found as the package ``pipeline.conf``.  An override Hydra cannot read
+    or compose is a ``ConfigError`` naming ``key``, the override and Hydra's reason."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_module
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    register()
+    try:
+        if GlobalHydra.instance().is_initialized():
+            raw = hydra_compose("config", overrides=list(overrides))
+        else:
+            with initialize_config_module(config_module="pipeline.conf", version_base="1.3"):
+                raw = hydra_compose("config", overrides=list(overrides))
+    except (HydraException, OmegaConfBaseException) as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ConfigError(f"`{key}`: Hydra cannot compose {list(overrides)} ({reason})") from None
+    return load(raw)
+
+
 def sweep_class(cfg: Any) -> type[SweepConf]:
     """The configuration class of a composed configuration's (or a mapping's) sweep, chosen
     by its ``kind``; ``ConfigError`` if it names no kind of study."""
@@ -206,6 +231,7 @@ __all__ = [
     "SolverConf",
     "SweepConf",
     "UncertainSweep",
+    "compose",
     "load",
     "load_recorded",
     "register",

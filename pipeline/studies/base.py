@@ -16,11 +16,22 @@ from ..kernels import compile_ahead
 from ..location import is_local
 
 
+def run_study(cfg: Config) -> int:
+    """The job of another study's configuration (what a study that runs studies, the
+    reproduction, calls for each): its exit code, or its error raised."""
+    from .registry import study_of  # which imports every study
+
+    return study_of(cfg.sweep).run(cfg)
+
+
 class Study:
     """A kind of study: its configuration class, its layout (``plan``), its job (``run``:
     the runs of its tasks and its decisions), its summary and its report."""
 
     conf: ClassVar[type[SweepConf]]
+    # whether its job writes a cube (action=report and action=export read one); a study
+    # that writes none (the reproduction) answers every action in ``run``
+    writes_cube: ClassVar[bool] = True
 
     @property
     def kind(self) -> str:

@@ -8,11 +8,14 @@ from .. import store
 from ..config import SweepConf
 from .adaptive.study import ADAPTIVE
 from .base import Study
+from .grid.reproduction.study import REPRODUCTION
 from .grid.robust import ROBUST
 from .grid.sensitivity import SENSITIVITY
 from .sobol.study import SOBOL
 
-STUDIES: dict[type[SweepConf], Study] = {s.conf: s for s in (ROBUST, SENSITIVITY, ADAPTIVE, SOBOL)}
+STUDIES: dict[type[SweepConf], Study] = {
+    s.conf: s for s in (ROBUST, SENSITIVITY, ADAPTIVE, SOBOL, REPRODUCTION)
+}
 # each kind's configuration class, by kind (what ``config.load`` chooses from)
 SWEEPS: dict[str, type[SweepConf]] = {s.conf.kind: s.conf for s in STUDIES.values()}  # type: ignore[misc]
 BY_KIND: dict[str, Study] = {s.conf.kind: s for s in STUDIES.values()}  # type: ignore[misc]

@@ -199,7 +199,7 @@ def render_comparison(
         "## Beside the paper",
         "",
         "Each difference explained by a measurement of the reproduction "
-        "(`scripts/reproduce_paper.py`, its reproduction.md beside the stores).",
+        "(`python -m pipeline sweep=reproduction`, its reproduction.md beside the stores).",
         "",
         table(
             ["", "ours", "paper", "why they differ"],

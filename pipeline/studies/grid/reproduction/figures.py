@@ -1,4 +1,4 @@
-"""The reproduction's figures (scripts/reproduce_paper.py): each variant's Fig. 3 plane and
+"""The reproduction's figures (sweep=reproduction): each variant's Fig. 3 plane and
 cost maps."""
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The reproduction's measurements: every number and claim the paper publishes, under each
 model variant, and for each the variant closest to the paper with the rest of the
-difference measured (``scripts/reproduce_paper.py`` runs the studies and calls this).
+difference measured (the study, ``study``, runs the studies and calls this).
 
 Plain xarray and numpy on finished cubes.  The measurements are typed records
 (``Reproduction``: per variant a ``VariantMeasures`` of its ``SensitivityMeasures`` and

@@ -309,7 +309,7 @@ def write(found: Reproduction, out: Path, results: Path) -> Path:
         f"robust study ({size.samples} samples per design on the {size.grid[0]} × "
         f"{size.grid[1]} grid) with plain Monte Carlo draws, the paper's method "
         "(`sweep.sampling=mc`; the pipeline's default is RQMC).  Written by "
-        "`python scripts/reproduce_paper.py`; the "
+        "`python -m pipeline sweep=reproduction`; the "
         "stores are named in the last section.  Code version of the cubes: "
         f"`{meas['corrected'].code}`.",
         "",
