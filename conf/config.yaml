@@ -16,7 +16,7 @@ defaults:
 store: null       # a path or an fsspec URL; null -> results/<sweep>-<config hash>.zarr
 overwrite: false  # true: replace the cube at `store` (only a cube this pipeline made)
 progress: true    # a progress bar on the terminal
-action: run       # run | report | export (action=report store=PATH report_dir=DIR; action=export store=PATH format=csv)
+action: run       # run | report | export | list (action=report store=PATH report_dir=DIR; action=export store=PATH format=csv; action=list [store=DIR]: which cube is which)
 report: true      # write DIR/report.md with tables and figures at the end of a run
 report_dir: null  # null -> <store>-report/ next to the store
 format: csv       # action=export: csv | parquet (one row per run, docs/API.md)

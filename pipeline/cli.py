@@ -66,6 +66,10 @@ def run(cfg: Config) -> int:
     try:
         if cfg.cluster.kind == "slurm" and cfg.cluster.dry_run:
             return print_job_script(cfg)
+        if cfg.action == "list":
+            from .studies.catalogue import print_listing
+
+            return print_listing(cfg.store)
         study = study_of(cfg.sweep)
         if cfg.action == "report" and study.writes_cube:
             return report_only(cfg)

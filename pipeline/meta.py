@@ -88,3 +88,27 @@ class CubeMeta:
             }
         except (KeyError, TypeError, ValueError) as exc:
             raise ValueError(f"an answer without its design: {exc!r}") from None
+
+    @property
+    def cases(self) -> tuple[str, ...]:
+        """The uncertainty cases the cube computes, in order (none for a study without
+        cases, the sensitivity sweep)."""
+        return tuple(self.result_config["sweep"].get("case_order", ()))
+
+    @property
+    def bound(self) -> tuple[float, str, float] | None:
+        """The bound on the electric power its study decided against, as (c_elec,
+        constraint, risk) (``analysis.Bound``'s fields); None for a study without one."""
+        sweep = self.config.get("sweep", {})
+        if "c_elec" not in sweep:
+            return None
+        return (
+            float(sweep["c_elec"]),
+            str(sweep.get("constraint", "mean")),
+            float(sweep.get("risk", 0.05)),
+        )
+
+    @property
+    def answers(self) -> bool:
+        """Whether the cube records its study's answers (``optimum``)."""
+        return "optimum" in self.attrs

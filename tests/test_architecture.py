@@ -5,6 +5,7 @@ pipeline module imports only the project modules its row of the table allows."""
 from __future__ import annotations
 
 import ast
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -476,3 +477,43 @@ def test_every_import_of_a_project_module_names_one_that_exists():
                         if not _exists(f"{module}.{a.name}") and a.name not in known
                     ]
     assert not missing, "\n".join(missing)
+
+
+def _docstrings(tree: ast.AST) -> set[int]:
+    """The ids of the docstring nodes of a module, its classes and its functions."""
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef | ast.AsyncFunctionDef):
+            body = node.body
+            if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant):
+                out.add(id(body[0].value))
+    return out
+
+
+@pytest.mark.parametrize("kind", ["adaptive", "sobol"])  # a word of its own (not "grid")
+def test_a_study_is_named_in_code_by_its_package_and_the_registry_only(kind):
+    """Outside its package and the registry, a study's kind appears in docstrings and
+    comments only: no code names it (an identifier, an import, a string that is not a
+    docstring), so no other module can depend on it."""
+    found = []
+    for path in sorted((ROOT / "pipeline").rglob("*.py")):
+        rel = str(path.relative_to(ROOT / "pipeline"))
+        if rel.startswith(f"studies/{kind}/") or rel == "studies/registry.py":
+            continue
+        tree = ast.parse(path.read_text())
+        docs = _docstrings(tree)
+        for node in ast.walk(tree):
+            text = None
+            if isinstance(node, ast.Constant) and isinstance(node.value, str):
+                text = None if id(node) in docs else node.value
+            elif isinstance(node, ast.Name):
+                text = node.id
+            elif isinstance(node, ast.Attribute):
+                text = node.attr
+            elif isinstance(node, ast.ImportFrom):
+                text = node.module or ""
+            elif isinstance(node, ast.alias):
+                text = node.name
+            if text and re.search(rf"\b{kind}\b", text):
+                found.append(f"{rel}:{getattr(node, 'lineno', '?')}: {text[:60]!r}")
+    assert not found, found

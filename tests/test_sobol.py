@@ -120,7 +120,8 @@ def test_a_sobol_study_takes_each_cases_optimum_from_the_main_jobs_cube(tmp_path
         *TINY,
     )
     assert out.returncode == 0, out.stderr
-    assert f"designs: kh1_04 {design} (the optima of kh1_04 from a finished adaptive" in out.stdout
+    source = "results/adaptive-small.zarr (its study: adaptive, E{pi_elec} <= 6 W)"
+    assert f"designs: kh1_04 {design} (the answers for kh1_04 of {source})" in out.stdout
     ds = xr.open_zarr(tmp_path / "sobol.zarr")
     assert list(ds.column.values) == ["A", "B", "AB:k_i", "AB:c_i", "AB:k_h1"]
     assert f"({float(ds.stiffness_ratio[0]):g}, {float(ds.gap[0]):g})" == design
@@ -130,6 +131,46 @@ def test_a_sobol_study_takes_each_cases_optimum_from_the_main_jobs_cube(tmp_path
     md = (tmp_path / "rep" / "report.md").read_text()
     assert "| kh1_04 |" in md and "![sobol_indices](sobol_indices.png)" in md
     assert (tmp_path / "rep" / "sobol_indices.png").stat().st_size > 10_000
+    assert "recorded in `results/adaptive-small.zarr`" in md  # the report names its source
+    # a chance-constraint study made later answers another question: the default search
+    # passes it by for the main job's cube, and naming it is refused in one line naming both
+    chance = ["sweep.constraint=probability", "sweep.risk=0.05", "sweep.c_elec=4"]
+    again = [a for a in adaptive if not a.startswith("store=")]
+    out = _run(tmp_path, *again, "store=results/adaptive-chance.zarr", *chance)
+    assert out.returncode == 0, out.stderr
+    sobol = ["sweep=sobol", *case, "sweep.samples=16", "sweep.points=8", *TINY]
+    out = _run(tmp_path, *sobol, "store=sobol2.zarr", "report=false")
+    assert out.returncode == 0, out.stderr
+    assert f"(the answers for kh1_04 of {source})" in out.stdout
+    out = _run(
+        tmp_path, *sobol, "store=sobol3.zarr", "sweep.optimum_from=results/adaptive-chance.zarr"
+    )
+    assert out.returncode == 2
+    (line,) = out.stderr.strip().splitlines()
+    assert line == (
+        "error: `sweep.optimum_from` results/adaptive-chance.zarr (its study: adaptive, "
+        "P(pi_elec > 4 W) <= 0.05) answers another question: its constraint is "
+        "P(pi_elec > 4 W) <= 0.05 where this study's is E{pi_elec} <= 6 W; choose a cube "
+        "made as this study is configured, or give sweep.designs"
+    )
+    assert not (tmp_path / "sobol3.zarr").exists()
+    # which cube is which: action=list reads what each records, whatever its name
+    (tmp_path / "results" / "junk.zarr").mkdir()
+    from pipeline import store
+
+    with store.exclusive(str(tmp_path / "results" / "adaptive-chance.zarr")):  # a study writes
+        out = _run(tmp_path, "action=list")
+    assert out.returncode == 0, out.stderr
+    rows = {line.split()[0]: line for line in out.stdout.splitlines()[2:]}
+    assert out.stdout.splitlines()[0] == "cubes in results/, newest first (3):"
+    small = rows["adaptive-small.zarr"].split()
+    assert small[1:3] == ["adaptive", "kh1_04"] and "E{pi_elec} <= 6 W" in rows[small[0]]
+    assert "finished, answers for 1 of 1 cases" in rows["adaptive-small.zarr"]
+    assert "being written by a study now" in rows["adaptive-chance.zarr"]
+    assert "not a cube of this pipeline" in rows["junk.zarr"]
+    out = _run(tmp_path, "action=list", "store=.")  # the directory given: the Sobol cubes
+    rows = {line.split()[0]: line for line in out.stdout.splitlines()[2:]}
+    assert set(rows) == {"sobol.zarr", "sobol2.zarr"} and "sobol" in rows["sobol.zarr"].split()
 
 
 def test_a_design_outside_the_designs_space_is_named():

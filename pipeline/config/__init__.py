@@ -33,7 +33,7 @@ from .sweeps import (
     UncertainSweep,
 )
 
-ACTIONS = ("run", "report", "export")
+ACTIONS = ("run", "report", "export", "list")
 EXPORT_FORMATS = ("csv", "parquet")  # action=export (pipeline/export.py)
 
 
@@ -54,7 +54,7 @@ class Config(_ReadOnly):
     store: str | None = None  # local path or fsspec URL; null -> results/<sweep>-<hash>.zarr
     overwrite: bool = False
     progress: bool = True
-    action: str = "run"  # run | report | export
+    action: str = "run"  # run | report | export | list
     report: bool = True  # the main job writes a report at its end
     report_dir: str | None = None
     format: str = "csv"  # action=export: csv | parquet

@@ -21,8 +21,12 @@ class SobolSweep(_GridSize, UncertainSweep):
     CELL_BYTES: ClassVar[int] = 69
 
     kind: str = "sobol"
-    # case -> [k_h1/m_h, g]; a case left out takes its optimum from an adaptive cube
-    # (optimum_from, or the newest finished one in results/ with the same case and solver)
+    # case -> [k_h1/m_h, g]; a case left out takes its robust optimum from the answers a
+    # cube records: the cube ``optimum_from`` names (refused if it answers another
+    # question: another constraint, other laws of the case, solver settings, model or fixed
+    # parameters), or the newest in results/ that answers the same one (the main job's).
+    # The cube the answers came from is recorded here (``python -m pipeline action=list``
+    # says which cube is which)
     designs: dict[str, Any] = field(default_factory=dict)  # [k_h1/m_h, g]: checked below
     optimum_from: str | None = None
     allow_large: bool = False

@@ -5,8 +5,27 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ...analysis import sobol_indices
-from ...report.markdown import images, load_cube, render_provenance, table, written
+from ...analysis import Bound, sobol_indices
+from ...report.markdown import (
+    images,
+    load_cube,
+    recorded_config,
+    render_provenance,
+    table,
+    written,
+)
+
+
+def source_line(sweep) -> str:
+    """Where the designs came from: the cube whose answers they are, or the configuration."""
+    if not sweep.optimum_from:
+        return "The designs are as given in `sweep.designs`."
+    return (
+        f"The designs are the robust optima (the answers) recorded in `{sweep.optimum_from}`, "
+        "unless `sweep.designs` gave one.  That cube answers the same question: the bound "
+        f"{Bound.of_sweep(sweep).text(md=True)}, the same laws of each case, solver settings, "
+        "model and fixed parameters (`python -m pipeline action=list` lists every cube)."
+    )
 
 
 def write(url: str, outdir: Path) -> Path:
@@ -51,6 +70,8 @@ def write(url: str, outdir: Path) -> Path:
         "with its two-sided 95% Student-t interval over the replicates (docs/MODEL.md "
         "section 7).  ST − S1 is what the input does only together with others; a sum of "
         "S1 well below 1 says that the interactions matter.",
+        "",
+        source_line(recorded_config(ds).sweep),
         "",
         table(["case", "design", "output", "input", "S1 [95% CI]", "ST [95% CI]"], rows),
         "",
