@@ -133,7 +133,9 @@ def _export(cfg: Config, url: str, study) -> int:
         )
     try:
         with study.reading(url):
-            rows, columns = export.write(export.open_cube(url), Path(path).expanduser(), cfg.format)
+            ds = export.open_cube(url)
+            ds = export.with_replicates(ds, study.replicate_points(ds))
+            rows, columns = export.write(ds, Path(path).expanduser(), cfg.format)
     except OSError as exc:
         raise ConfigError(
             f"`export_path` {path!r} cannot be written ({exc.strerror or exc})"

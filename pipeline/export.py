@@ -43,7 +43,11 @@ ORDER = (
     "stage",
     "column",
     "sample",
+    "replicate",
+    "points_per_replicate",
 )
+# a run's status as the console and the docs name it (solver.Status): OK, MAX_STEPS, ...
+STATUS_NAMES = {int(s): s.name for s in solver.Status}
 
 
 def _unit_token(units: str) -> str:
@@ -92,12 +96,25 @@ def _columns(ds: xr.Dataset) -> list[tuple[str, str]]:
     return out
 
 
+def with_replicates(ds: xr.Dataset, points: xr.DataArray | None) -> xr.Dataset:
+    """The cube with each run's replicate (``sample // points``) and its points per
+    replicate as coordinates, from ``points`` (``Study.replicate_points``: the points of
+    the independent unit each run's sample belongs to); the cube as it is without."""
+    if points is None or "sample" not in ds["status"].dims:
+        return ds
+    points = points.broadcast_like(ds["status"]).astype(np.int64)
+    return ds.assign_coords(
+        replicate=ds["sample"] // points,
+        points_per_replicate=points,
+    )
+
+
 def frames(ds: xr.Dataset) -> Iterator:
     """The table, as pandas DataFrames of one slice of the cube's first dimension each."""
     import pandas as pd
 
     columns = _columns(ds)
-    status_names = {-1: "not_run", **{int(s): s.name.lower() for s in solver.Status}}
+    status_names = {-1: "NOT_RUN", **STATUS_NAMES}
     first = ds["status"].dims[0]
     for i in range(ds.sizes[first]):
         part = ds.isel({first: slice(i, i + 1)})
@@ -141,6 +158,12 @@ def default_path(url: str, fmt: str) -> str:
     return f"{name.removeprefix('file://')}.{fmt}"
 
 
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 @contextlib.contextmanager
 def _replacing(path: Path) -> Iterator[Path]:
     """A temporary file beside ``path``, moved onto it when the block ends without an
@@ -148,6 +171,7 @@ def _replacing(path: Path) -> Iterator[Path]:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     os.close(fd)
+    os.chmod(tmp, 0o666 & ~_umask())  # a file as the user's others are, not a temporary's 0600
     try:
         yield Path(tmp)
         os.replace(tmp, path)

@@ -15,6 +15,14 @@ import xarray as xr
 from helpers.runs import QUICK, run_pipeline
 
 from pipeline.export import column_name, table
+from pipeline.studies import table as study_table
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL_CASE = ["sweep.cases.mine.r.law=uniform", "sweep.cases.mine.r.cov=0.1"]
@@ -36,6 +44,26 @@ def cube(tmp_path_factory) -> Path:
     return store
 
 
+@pytest.fixture(scope="module")
+def adaptive(tmp_path_factory) -> tuple[Path, str]:
+    """A small adaptive study (two cases, the 3 x 3 grid, no refinement) and its console."""
+    store = tmp_path_factory.mktemp("export") / "adaptive.zarr"
+    out = run_pipeline(
+        "sweep=adaptive",
+        "sweep.select=[deterministic,kh1_04]",
+        "sweep.stiffness_ratio=[957,1580,2360]",
+        "sweep.gap=[0.006,0.011,0.018]",
+        "sweep.refine_levels=0",
+        "sweep.max_runs=2000",
+        "solver.T=1.0",
+        "cluster=serial",
+        "report=false",
+        f"store={store}",
+    )
+    assert out.returncode == 0, out.stderr
+    return store, out.stdout
+
+
 def test_the_export_has_one_row_per_run_in_the_figures_units(cube, tmp_path):
     out = run_pipeline("action=export", f"store={cube}", "format=csv", timeout=120)
     assert out.returncode == 0, out.stderr
@@ -54,7 +82,10 @@ def test_the_export_has_one_row_per_run_in_the_figures_units(cube, tmp_path):
     }
     # no unrun slot, and no empty cell: every run has every column
     assert not df.isna().any().any()
-    assert set(df["status"]) <= {"ok"} and df["sample"].max() == 3
+    assert set(df["status"]) <= {"OK"} and df["sample"].max() == 3  # as the console names it
+    # plain draws: each sample its own replicate of one point
+    assert (df["replicate"] == df["sample"]).all() and (df["points_per_replicate"] == 1).all()
+    assert oct(path.stat().st_mode & 0o777) == oct(0o666 & ~_umask())  # not a temporary's 0600
     # the design in its user units (k_h1/m_h, g in mm), the sampled inputs in SI
     assert sorted(df["gap_mm"].unique()) == pytest.approx([6.0, 11.0, 18.0])
     assert sorted(df["stiffness_ratio_rad2_per_s2"].unique()) == [957, 1580, 2360]
@@ -83,8 +114,9 @@ def test_parquet_holds_the_same_table_with_its_types(cube, tmp_path):
     import pandas as pd
 
     got = pd.read_parquet(path)
-    want = table(xr.open_zarr(cube))
+    want = study_table(str(cube))
     pd.testing.assert_frame_equal(got, want)
+    assert "replicate" in got and "replicate" not in table(xr.open_zarr(cube))
     assert got["n_imp"].dtype == np.int32 and got["status"].dtype.name == "category"
 
 
@@ -116,14 +148,16 @@ def test_column_names_carry_their_units():
     assert column_name("n_imp", "1") == "n_imp"
 
 
-def test_the_api_recipes_run_as_written(cube, tmp_path):
+def test_the_api_recipes_run_as_written(cube, adaptive, tmp_path):
     """Every python block of docs/API.md, in order, in one fresh process, in a directory
-    where results/smoke.zarr is the cube above."""
+    where results/smoke.zarr is the cube above and results/adaptive.zarr the adaptive one;
+    the recipe of a design's mean and interval gives each answer as the study printed it."""
     text = (ROOT / "docs" / "API.md").read_text()
     blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
     assert len(blocks) >= 4
     (tmp_path / "results").mkdir()
     (tmp_path / "results" / "smoke.zarr").symlink_to(cube)
+    (tmp_path / "results" / "adaptive.zarr").symlink_to(adaptive[0])
     script = "\n\n".join(blocks)
     out = subprocess.run(
         [sys.executable, "-c", script],
@@ -135,6 +169,10 @@ def test_the_api_recipes_run_as_written(cube, tmp_path):
     )
     assert out.returncode == 0, out.stderr
     assert "OK runs" in out.stdout and (tmp_path / "one_design.png").stat().st_size > 10_000
+    for case in ("deterministic", "kh1_04"):
+        (printed,) = [x for x in adaptive[1].splitlines() if x.startswith(f"  {case}: (")]
+        answer = re.search(r"J [\d.]+ W \[[\d.]+, [\d.]+\]", printed)[0]
+        assert f"{case}: {answer} on " in out.stdout, (printed, out.stdout)
 
 
 @pytest.mark.parametrize(
@@ -196,3 +234,16 @@ def test_a_sobol_cube_exports_its_design_per_case(tmp_path):
         [26.0, 9.0]
     )
     assert isinstance(df, pd.DataFrame) and len(df) == 12
+
+
+def test_an_adaptive_export_gives_each_run_its_replicate_by_its_stage(adaptive):
+    """RQMC runs are not independent: each row names its replicate (sample // points) and
+    the replicate's points, the screening's (sweep.screen_points) or the selection's
+    (sweep.points), 1 for the case without uncertainty."""
+    df = study_table(str(adaptive[0]))
+    det, rand = df[df.case == "deterministic"], df[df.case == "kh1_04"]
+    assert (det.points_per_replicate == 1).all() and (det.replicate == det["sample"]).all()
+    by_stage = rand.groupby("stage").points_per_replicate.unique()
+    assert [list(v) for v in by_stage] == [[2], [16]]
+    assert (rand.replicate == rand["sample"] // rand.points_per_replicate).all()
+    assert set(df.status) == {"OK"}

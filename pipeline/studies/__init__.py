@@ -24,6 +24,7 @@ from typing import Any
 __all__ = [
     "ADAPTIVE",
     "BY_KIND",
+    "REPRODUCTION",
     "ROBUST",
     "SENSITIVITY",
     "SOBOL",
@@ -33,6 +34,7 @@ __all__ = [
     "make_plan",
     "study_of",
     "study_of_cube",
+    "table",
 ]
 
 

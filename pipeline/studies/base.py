@@ -60,6 +60,23 @@ class Study:
         """Print the cube's counts and its answer."""
         raise NotImplementedError
 
+    def replicate_points(self, ds: Any) -> Any:
+        """The points of the independent unit each run's sample belongs to (an RQMC
+        replicate's points; 1 for plain draws or a case without uncertainty), as an
+        ``xarray.DataArray`` along some of the runs' dimensions; None for a cube without
+        samples.  By default per case, from the sampling the cube records."""
+        import xarray as xr
+
+        from ..config import UncertainSweep
+        from ..report import recorded_config
+
+        sweep = recorded_config(ds).sweep
+        if "sample" not in ds["status"].dims or not isinstance(sweep, UncertainSweep):
+            return None
+        cases = [str(c) for c in ds["case"].values]
+        points = [sweep.sampler.points if sweep.case_table[c].random else 1 for c in cases]
+        return xr.DataArray(points, dims=("case",), coords={"case": ds["case"].values})
+
     def partial(self, url: str) -> str | None:
         """What a cube its study has not finished lacks, as a clause ("a partial cube, 3 of
         9 blocks done"); None for a finished one."""

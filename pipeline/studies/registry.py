@@ -5,6 +5,7 @@ records (``study_of_cube``).  Importing it imports every study."""
 from __future__ import annotations
 
 from .. import store
+from ..analysis import open_cube
 from ..config import SweepConf
 from .adaptive.study import ADAPTIVE
 from .base import Study
@@ -41,3 +42,13 @@ def study_of_cube(url: str) -> Study:
 def make_plan(sweep: SweepConf):
     """The plan of a loaded sweep configuration: its study's layout."""
     return study_of(sweep).plan(sweep)
+
+
+def table(url: str):
+    """The cube at ``url`` as the export's table (a pandas DataFrame, one row per run
+    computed, docs/API.md), each run with its replicate and the replicate's points, by the
+    study that made it (``Study.replicate_points``)."""
+    from .. import export
+
+    ds = open_cube(url)
+    return export.table(export.with_replicates(ds, study_of_cube(url).replicate_points(ds)))

@@ -133,6 +133,30 @@ class AdaptiveStudy(Study):
         store.check_format(url, self.kind)
         check_cube(url)
 
+    def replicate_points(self, ds):
+        """Per case and design: the points of a replicate of the stage that samples the
+        design (the screening's ``screen_points``, the selection's ``points``), 1 for plain
+        draws or a case without uncertainty."""
+        import numpy as np
+        import xarray as xr
+
+        from ...report import recorded_config
+
+        sweep = recorded_config(ds).sweep
+        by_stage = np.array([sweep.screen_sampler.points, sweep.sampler.points])
+        stage = np.asarray(ds["stage"].values)
+        rows = [
+            by_stage[np.clip(stage, 0, 1)]
+            if sweep.case_table[str(c)].random
+            else np.ones_like(stage)
+            for c in ds["case"].values
+        ]
+        return xr.DataArray(
+            np.stack(rows).astype(np.int64),
+            dims=("case", "design"),
+            coords={"case": ds["case"].values},
+        )
+
     def partial(self, url: str) -> str | None:
         attrs = store.root_attrs(url)
         if "template" not in attrs or "optimum" in attrs:
