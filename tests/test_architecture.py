@@ -44,6 +44,7 @@ PIPELINE = {
         "cluster",
         "config",
         "execute",
+        "export",  # the export's table with each run's replicate (registry.table)
         "job",
         "kernels",
         "location",
