@@ -5,6 +5,7 @@ explained by a measurement.
     python scripts/reproduce_paper.py                  # everything (about 20 min on 2 cores)
     python scripts/reproduce_paper.py --no-rk4         # the event method only
     python scripts/reproduce_paper.py --analyse-only   # the table from the stores there are
+    python scripts/reproduce_paper.py --check          # is the run of record at today's code?
 
 Every study runs through the pipeline's entry point (what ``python -m pipeline`` runs, here in
 this one process, so that the kernels are loaded once), into
@@ -38,6 +39,29 @@ sys.path.insert(0, str(ROOT))
 from pipeline.studies.grid.reproduction.variants import STUDIES, VARIANTS  # noqa: E402
 
 COMMAND_KEYS = ("cluster",)  # an --override of these is the command's own, not a study's
+
+
+def check_record(record: Path) -> int:
+    """Whether the run of record was computed by today's deciding code: the code version
+    its cubes record against the one this checkout would record."""
+    import re
+
+    from pipeline.provenance import code_version
+
+    today = code_version()
+    found = re.search(r"Code version of the cubes: `([^`]+)`", record.read_text())
+    if found is None:
+        print(f"error: {record} names no code version of its cubes", file=sys.stderr)
+        return 2
+    if found[1] == today:
+        print(f"the run of record is at today's code version ({today})")
+        return 0
+    print(
+        f"the run of record is at code version {found[1]}; today's is {today}: "
+        "rerun python -m pipeline sweep=reproduction and copy its reproduction/ to "
+        "docs/reproduction/"
+    )
+    return 1
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -78,7 +102,21 @@ def main(argv: list[str] | None = None) -> int:
             metavar="KEY=VALUE",
             help=f"an override for the {s.field} studies only, e.g. a smaller grid (repeatable)",
         )
+    ap.add_argument(
+        "--check",
+        action="store_true",
+        help="run nothing: say whether the run of record (docs/reproduction/) is at "
+        "today's code version (exit 1 if not)",
+    )
+    ap.add_argument(
+        "--record",
+        type=Path,
+        default=ROOT / "docs" / "reproduction" / "reproduction.md",
+        help="the run of record --check reads (default: docs/reproduction/reproduction.md)",
+    )
     args = ap.parse_args(argv)
+    if args.check:
+        return check_record(args.record)
 
     from pipeline import cli
     from pipeline.config import ConfigError, compose

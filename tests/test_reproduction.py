@@ -127,6 +127,18 @@ def test_the_reproduction_writes_every_published_number_with_its_measurement(rep
         *D.CLAIMS.values(),
     ):
         assert f"| {row}" in md, row
+    # a verdict per published number, under its variant, and a bottom line counting them
+    assert "## The bottom line" in md and "| closest | verdict |" in md
+    section = md.split("## The table")[1].split("\n## ")[0]
+    table = [x for x in section.splitlines() if x.startswith("| ") and "---" not in x][1:]
+    verdicts = D.verdicts(found)
+    assert len(table) == len(verdicts) == 12
+    for line in table:
+        title, last = line.split(" | ")[0][2:], line.rstrip(" |").split(" | ")[-1]
+        assert last == verdicts[title].text(found.labels)
+        assert last.split(":")[0] in ("reproduced", "differs", "not reproduced"), line
+    words = [v.word for v in verdicts.values()]
+    assert f"Of the 12 published numbers and claims, {words.count('reproduced')} reproduced" in md
     why = D.explanations(found)
     assert set(why) == {
         D.SENS_ROW,
@@ -296,3 +308,45 @@ def test_a_stopped_reproduction_says_so_and_keeps_its_blocks(tmp_path):
     name = line.split()[-1]
     done = store.done_flags(str(results / name))
     assert 0 < int(done.sum()) < len(done)
+
+
+@pytest.mark.parametrize(
+    "ours, word",
+    [
+        (5690 * 1.09, "reproduced"),
+        (5690 * 0.91, "reproduced"),
+        (5690 * 1.2, "differs"),
+        (5690 * 0.6, "differs"),
+        (5690 * 0.4, "not reproduced"),
+        (5690 * 1.6, "not reproduced"),
+    ],
+)
+def test_a_published_value_has_its_verdict_by_the_stated_tolerance(ours, word):
+    v = D._value_verdict(ours, 5690.0, "printed_rail")
+    assert v.word == word and v.text({"printed_rail": "printed rail friction"}).startswith(word)
+    assert "(printed rail friction)" in v.text({"printed_rail": "printed rail friction"})
+
+
+def test_check_says_whether_the_run_of_record_is_at_todays_code(tmp_path):
+    from pipeline.provenance import code_version
+
+    def check(version: str) -> subprocess.CompletedProcess:
+        record = tmp_path / "reproduction.md"
+        record.write_text(f"... Code version of the cubes: `{version}`.\n")
+        return subprocess.run(
+            [
+                sys.executable,
+                str(ROOT / "scripts" / "reproduce_paper.py"),
+                "--check",
+                "--record",
+                str(record),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+
+    today = check(code_version())
+    assert today.returncode == 0 and "at today's code version" in today.stdout
+    old = check("0.1.0+000000000000 pipeline+000000000000")
+    assert old.returncode == 1 and f"today's is {code_version()}" in old.stdout

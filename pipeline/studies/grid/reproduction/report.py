@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +27,7 @@ from .measures import (
 # --- the sentences: every one from the numbers above ----------------------------------------
 
 SENS_ROW = "sensitivity maximum π_imp, π_elec"
+LOCATION_ROW = "its location (m_c/m_h, k_h1/m_h, g, Δ)"
 CLAIMS = {
     "fig3_global": "Fig. 3: the maximum is global",
     "mass_ratio": "m_c/m_h has little influence",
@@ -221,6 +223,155 @@ def _rk4_text(rk: RK4Measures, labels: Mapping[str, str]) -> str:
     )
 
 
+# --- the verdicts: each published number reproduced, different by a measured amount, or not --
+
+VALUE_TOLERANCE = 0.10  # a published value is reproduced within 10% under its closest variant
+VALUE_FAR = 0.50  # ... and not reproduced beyond 50%
+TOLERANCES = (
+    f"A value is reproduced within {VALUE_TOLERANCE:.0%} of the paper's under the variant "
+    f"closest to it, differs by the measured amount up to {VALUE_FAR:.0%}, and is not "
+    "reproduced beyond.  A location or an optimum is reproduced on the paper's grid point; "
+    "it differs by its measured grid steps while the paper's design stays within "
+    f"{RIDGE:.0%} of the optimum's J (on its ridge: Monte Carlo noise and the grid can "
+    "swap them); it is not reproduced when the paper's design is off that ridge or "
+    "inadmissible.  A claim is reproduced when it holds under the variant closest to most "
+    "rows, holds only under others otherwise, and is not reproduced when it holds under "
+    "none."
+)
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """One published number's verdict: ``reproduced``, ``differs`` or ``not reproduced``,
+    under ``variant``, with what was measured."""
+
+    word: str
+    variant: str
+    measured: str
+
+    def text(self, labels: Mapping[str, str]) -> str:
+        under = labels.get(self.variant, self.variant)
+        return f"{self.word}: {self.measured} ({under})" if self.variant else self.word
+
+
+def _value_verdict(ours: float, paper: float, variant: str) -> Verdict:
+    rel = ours / paper - 1.0
+    word = (
+        "reproduced"
+        if abs(rel) <= VALUE_TOLERANCE
+        else "differs"
+        if abs(rel) <= VALUE_FAR
+        else "not reproduced"
+    )
+    return Verdict(word, variant, f"{rel:+.0%}")
+
+
+def verdicts(found: Reproduction) -> dict[str, Verdict]:
+    """Per row of the table: its verdict under the variant closest to the paper for it."""
+    meas, near = found.measured, found.closest
+    p = PAPER_SENSITIVITY_MAX
+    v = near[MAXIMUM_ROW]
+    s = meas[v].sensitivity
+    steps = sum(abs(x) for x in s.offset.values())
+    out = {
+        "sensitivity maximum π_imp": _value_verdict(s.max["pi_imp"], p["pi_imp"], v),
+        LOCATION_ROW: Verdict(
+            "reproduced" if steps == 0 else "differs",
+            v,
+            "the paper's point" if steps == 0 else _steps(s.offset),
+        ),
+        "its π_elec": _value_verdict(s.max["pi_elec"], p["pi_elec"], v),
+    }
+    for case in PAPER_OPTIMUM:
+        v = near[case]
+        r = meas[v].robust[case]
+        key = f"robust optimum, {case}"
+        if not r.found:
+            out[key] = Verdict("not reproduced", v, "no admissible design")
+            continue
+        n = sum(abs(x) for x in r.offset)
+        if n == 0:
+            out[key] = Verdict("reproduced", v, "the paper's design")
+        elif r.paper_admissible and r.paper_on_ridge:
+            out[key] = Verdict(
+                "differs",
+                v,
+                f"{n} grid step{'s' if n > 1 else ''}, the paper's design {_pct(r)} below in J",
+            )
+        else:
+            why = "inadmissible" if not r.paper_admissible else f"{_pct(r)} below in J"
+            out[key] = Verdict("not reproduced", v, f"{n} grid steps, the paper's design {why}")
+    claims = claim_values(found)
+    best = most_rows(near, found.names)
+    for k, title in CLAIMS.items():
+        holds = [n for n in found.names if claims[k][n][0]]
+        if best in holds:
+            out[title] = Verdict("reproduced", best, "holds")
+        elif holds:
+            out[title] = Verdict(
+                "differs",
+                holds[0],
+                f"holds under {len(holds)} other variant{'s' if len(holds) > 1 else ''} only",
+            )
+        else:
+            out[title] = Verdict("not reproduced", "", "")
+    return out
+
+
+def _pct(r: CaseMeasures) -> str:
+    return f"{r.diff / r.J:.1%}" if r.J else "?"
+
+
+def bottom_line(found: Reproduction) -> str:
+    """One paragraph, every statement counted: the verdicts, the variants that reproduce
+    them, and how far the corrected model's optima are from the paper's."""
+    labels = found.labels
+    vs = verdicts(found)
+    words = [w.word for w in vs.values()]
+    counts = ", ".join(
+        f"{words.count(w)} {w}" for w in ("reproduced", "differs", "not reproduced") if w in words
+    )
+    per_variant: dict[str, int] = {}
+    for v in vs.values():
+        if v.word == "reproduced" and v.variant:
+            per_variant[v.variant] = per_variant.get(v.variant, 0) + 1
+    lead = ", ".join(
+        f"{labels[n]} {c}" for n, c in sorted(per_variant.items(), key=lambda x: -x[1])
+    )
+    optima = {c: vs[f"robust optimum, {c}"] for c in PAPER_OPTIMUM}
+    exact = [c for c, v in optima.items() if v.word == "reproduced"]
+    closest = {v.variant for v in optima.values()}
+    single = (
+        f"one variant, {labels[next(iter(closest))]}, is the closest for all four optima"
+        if len(closest) == 1
+        else f"no single variant is the closest for all four optima ({len(closest)} are: "
+        + ", ".join(labels[n] for n in sorted(closest))
+        + ")"
+    )
+    corrected = found.measured["corrected"].robust
+    moved = [
+        (sum(abs(x) for x in r.offset), r.diff / r.J)
+        for r in corrected.values()
+        if r.found and r.J and sum(abs(x) for x in r.offset)
+    ]
+    under = (
+        f"Under the corrected model (docs/MODEL.md) {len(corrected) - len(moved)} of the "
+        f"{len(corrected)} optima {'is' if len(corrected) - len(moved) == 1 else 'are'} the "
+        "paper's design; the others are "
+        f"{min(m[0] for m in moved)} to {max(m[0] for m in moved)} grid steps from it, with "
+        f"J(ours) − J(paper) {min(m[1] for m in moved):.1%} to {max(m[1] for m in moved):.1%} "
+        "of our J."
+        if moved
+        else "Under the corrected model every optimum is the paper's design."
+    )
+    return (
+        f"Of the {len(vs)} published numbers and claims, {counts} (the tolerances are "
+        f"below).  Reproduced, by variant: {lead or 'none'}.  Among the optima, {single}, "
+        f"and {len(exact)} of the four {'is' if len(exact) == 1 else 'are'} reproduced on "
+        f"the paper's grid point{' (' + ', '.join(exact) + ')' if exact else ''}.  {under}"
+    )
+
+
 # --- the document ---------------------------------------------------------------------------
 
 
@@ -267,7 +418,7 @@ def write(found: Reproduction, out: Path, results: Path) -> Path:
             labels[near[MAXIMUM_ROW]],
         ],
         [
-            "its location (m_c/m_h, k_h1/m_h, g, Δ)",
+            LOCATION_ROW,
             _where(p),
             *(sens(n, "where") for n in names),
             labels[near[MAXIMUM_ROW]],
@@ -295,9 +446,12 @@ def write(found: Reproduction, out: Path, results: Path) -> Path:
                 title,
                 "holds",
                 *("holds" if claims[key][n][0] else "does not hold" for n in names),
-                ", ".join(holds) or "none",
+                "every variant" if len(holds) == len(names) else ", ".join(holds) or "none",
             ]
         )
+    verdict = verdicts(found)
+    for row in rows:
+        row.append(verdict[row[0]].text(labels))
     figs = figures.reproduction_figures(found, Path(results), out, most_rows(near, names))
     size = meas["corrected"].sizes
     md = [
@@ -313,9 +467,15 @@ def write(found: Reproduction, out: Path, results: Path) -> Path:
         "stores are named in the last section.  Code version of the cubes: "
         f"`{meas['corrected'].code}`.",
         "",
+        "## The bottom line",
+        "",
+        bottom_line(found),
+        "",
         "## The table",
         "",
-        *_table(["published", "paper", *(labels[n] for n in names), "closest"], rows),
+        f"Each row's verdict is under the variant closest to the paper for it.  {TOLERANCES}",
+        "",
+        *_table(["published", "paper", *(labels[n] for n in names), "closest", "verdict"], rows),
         "",
         "## Why each differs: the measurements",
         "",
