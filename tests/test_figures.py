@@ -11,6 +11,7 @@ from helpers.adaptive import grid_cube
 import solver
 from pipeline import figures
 from pipeline.analysis import robust_optimum
+from pipeline.figures.style import _place_legends
 from pipeline.studies.adaptive import figures as adaptive_figures
 from pipeline.studies.grid import figures as grid_figures
 from pipeline.studies.grid.reproduction import figures as repro_figures
@@ -23,6 +24,7 @@ def drawn(monkeypatch):
     kept = []
 
     def keep(fig, path):
+        _place_legends(fig)  # as _save does
         kept.append(fig)
         return path
 
@@ -31,7 +33,51 @@ def drawn(monkeypatch):
     yield kept
     import matplotlib.pyplot as plt
 
-    plt.close("all")
+    try:  # every figure drawn: no text runs into another, no axis hides an offset
+        for fig in kept:
+            assert _overlapping(fig) == [], _overlapping(fig)
+            assert _offsets(fig) == [], _offsets(fig)
+    finally:
+        plt.close("all")
+
+
+def _texts(fig) -> list:
+    """The texts a reader reads: the title, each axes' titles, axis labels and legend."""
+    out = [fig._suptitle] if fig._suptitle is not None else []
+    for ax in fig.axes:
+        if not ax.get_visible():
+            continue
+        out += [ax.title, ax._left_title, ax._right_title]
+        if ax.axison:
+            out += [ax.xaxis.label, ax.yaxis.label]
+        if ax.get_legend() is not None:
+            out.append(ax.get_legend())
+    return [t for t in out if t.get_visible() and (not hasattr(t, "get_text") or t.get_text())]
+
+
+def _overlapping(fig) -> list[tuple[str, str]]:
+    """The pairs of texts whose boxes overlap, as drawn."""
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    boxes = [(t, t.get_window_extent(renderer)) for t in _texts(fig)]
+    name = lambda t: t.get_text()[:40] if hasattr(t, "get_text") else "legend"  # noqa: E731
+    return [
+        (name(a), name(b))
+        for i, (a, ba) in enumerate(boxes)
+        for b, bb in boxes[i + 1 :]
+        if ba.overlaps(bb)
+    ]
+
+
+def _offsets(fig) -> list[str]:
+    """The axes (colour bars included) that print an offset or a multiplier ("1e6")."""
+    fig.canvas.draw()
+    return [
+        f"{ax.get_label() or ax.get_title()}: {axis.get_offset_text().get_text()}"
+        for ax in fig.axes
+        for axis in (ax.xaxis, ax.yaxis)
+        if axis.get_offset_text().get_text()
+    ]
 
 
 def _cube() -> xr.Dataset:
@@ -143,3 +189,87 @@ def test_fig12_says_why_a_line_stops(drawn, tmp_path):
     grid_figures.fig10to12_optimum_cuts(ds, robust_optimum(ds, 4.0), tmp_path, 4.0)
     assert "no line where J = 0" in drawn[2]._suptitle.get_text()
     assert "no line where J = 0" not in drawn[0]._suptitle.get_text()
+
+
+def test_the_overlap_check_sees_the_old_fig12s_title_run_into_its_panels():
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))  # the old layout: no layout engine
+    for ax, tag in zip(axes, "ab", strict=True):
+        ax.set_title(f"({tag}) over g at each case's optimal k")
+    fig.suptitle("Fig. 12: delta through the optimum\nno line where J = 0: why", y=1.02)
+    try:
+        assert _overlapping(fig) != []
+    finally:
+        plt.close(fig)
+
+
+def test_a_cost_map_stays_on_its_grid_and_says_when_the_bound_binds_nowhere(drawn, tmp_path):
+    ds = _cube()
+    grid_figures.fig8_9_cost_maps(ds, 10.0, tmp_path, robust_optimum(ds, 10.0))  # never reached
+    grid_figures.fig8_9_cost_maps(ds, 4.0, tmp_path, robust_optimum(ds, 4.0))  # reached
+    nowhere, binds = (f._suptitle.get_text() for f in drawn)
+    assert "the bound binds nowhere" in nowhere and "hatching" not in nowhere
+    assert "white line and hatching" in binds and "nowhere" not in binds
+    for fig in drawn:
+        for ax in [a for a in fig.axes if a.get_label() != "<colorbar>"]:
+            assert ax.get_xlim() == pytest.approx((6.0, 24.0))  # mm: the grid's own extent
+            assert ax.get_ylim() == pytest.approx((957.0, 2360.0))
+    hatched = [c for c in drawn[0].axes[0].collections if c.get_hatch()]
+    assert hatched == []
+
+
+def _design_map_cube() -> xr.Dataset:
+    """One case: three grid designs (beaten, beaten, infeasible) and three refined ones
+    around (1580, 0.010), two in play at the end, one beaten in round 4."""
+    k = [957.0, 1580.0, 2360.0, 1580.0, 1580.0, 1800.0]
+    g = [0.006, 0.011, 0.018, 0.010, 0.012, 0.011]
+    per = lambda v: (("case", "design"), np.array([v]))  # noqa: E731
+    return xr.Dataset(
+        {
+            "added_round": per([1, 1, 1, 3, 3, 3]),
+            "left": per([1, 1, 2, 0, 0, 1]),
+            "left_round": per([1, 2, 3, -1, -1, 4]),
+        },
+        coords={
+            "case": ["kh1_04"],
+            "design": np.arange(6),
+            "stiffness_ratio": ("design", k),
+            "gap": ("design", g),
+            "level": ("design", [0, 0, 0, 1, 1, 1]),
+            "round": np.arange(1, 5),
+        },
+    )
+
+
+def test_the_design_map_ticks_whole_rounds_marks_the_paper_and_zooms_on_the_answer(drawn, tmp_path):
+    adaptive_figures.adaptive_design_map(_design_map_cube(), {"kh1_04": (1580.0, 0.010)}, tmp_path)
+    (fig,) = drawn
+    bar = next(a for a in fig.axes if a.get_label() == "<colorbar>")
+    assert list(bar.get_yticks()) == [1, 2, 3, 4]  # whole rounds, each on its colour
+    whole, zoom = fig.axes[0], fig.axes[1]
+    labels = [t.get_text() for t in whole.get_legend().get_texts()]
+    assert "the paper's optimum" in labels and "answer" in labels
+    paper = [ln for ln in whole.lines if ln.get_label() == "the paper's optimum"]
+    assert paper[0].get_xdata()[0] == pytest.approx(8.0)  # (2360, 0.008), in mm
+    lo, hi = zoom.get_xlim()
+    assert lo < 10.0 < hi and hi - lo < 6.0  # around the answer, not the whole grid
+    assert zoom.get_ylim()[0] < 1580.0 < zoom.get_ylim()[1]
+
+
+def test_the_time_history_names_its_ticks_and_shades_sliding_in_the_window_only(drawn, tmp_path):
+    params = solver.Parameters.from_ratios(stiffness_ratio=1950.0, gap=0.007)
+    run = solver.simulate(params, T=2.0, record=True, max_step=5e-5)
+    assert run.n_slide > 0 and run.n_imp > 0
+    figures.time_history(run, params, tmp_path, title="test", window=(1.4, 2.0))
+    history, portrait = drawn
+    legends = [
+        t.get_text() for a in history.axes if a.get_legend() for t in a.get_legend().get_texts()
+    ]
+    assert "impact" in legends and "sliding" in legends  # the red ticks and green shading
+    whole = history.axes[1]
+    assert whole.get_xlim() == (0.0, 2.0) and not [p for p in whole.patches]  # no stripes
+    zoom = history.axes[3]
+    assert zoom.get_xlim() == (1.4, 2.0) and zoom.patches  # sliding shaded in the window
+    sliding = [ln for ln in portrait.axes[0].lines if ln.get_label() == "sliding"]
+    assert len(sliding) == 1 and sliding[0].get_marker() == "o"  # drawn, so it can be seen

@@ -26,13 +26,6 @@ def _phases(t: np.ndarray, mode: np.ndarray, which: int) -> list[tuple[float, fl
     return spans
 
 
-def _shade(ax, spans_contact, spans_slide) -> None:
-    for a, b in spans_contact:
-        ax.axvspan(a, b, color="C3", alpha=0.25, lw=0)
-    for a, b in spans_slide:
-        ax.axvspan(a, b, color="C2", alpha=0.25, lw=0)
-
-
 def time_history(
     r: solver.Result,
     params: solver.Parameters,
@@ -43,9 +36,10 @@ def time_history(
     name: str = "",
     dense: solver.Result | None = None,
 ) -> list[Path]:
-    """Hammer displacement and barrier force, current and motor speed over the run, and a
-    phase portrait of its last second (from ``dense``, the same run recorded with a short
-    ``max_step``, if given), with impacts (red) and sliding phases (green) shaded.  ``r``
+    """Hammer displacement and barrier force in a window of the run; current and motor
+    speed over the whole run and in the same window, impacts as red ticks and sliding
+    phases shaded green in the window; and a phase portrait of its last second (from
+    ``dense``, the same run recorded with a short ``max_step``, if given).  ``r``
     is a run of ``params`` recorded with ``solver.simulate(record=True)``; ``name`` ends
     the files' names."""
     tr = r.trajectory
@@ -58,9 +52,12 @@ def time_history(
     slide = _phases(tr.t, tr.mode, 2)
     paths = []
     with style():
-        fig, axes = plt.subplots(3, 1, figsize=(9, 7.8), layout="constrained")
+        fig = plt.figure(figsize=(11, 7.8), layout="constrained")
+        grid = fig.add_gridspec(3, 2, width_ratios=[2.2, 1])
+        ax = fig.add_subplot(grid[0, :])
+        whole = [fig.add_subplot(grid[i, 0]) for i in (1, 2)]
+        zoom = [fig.add_subplot(grid[i, 1], sharey=whole[i - 1]) for i in (1, 2)]
         sel = (tr.t >= window[0]) & (tr.t <= window[1])
-        ax = axes[0]
         ax.plot(tr.t[sel], tr.h[sel] * 1e3, color="C0", lw=1.2, label="hammer $h$")
         ax.plot(
             tr.t[sel],
@@ -76,37 +73,63 @@ def time_history(
         ax2.plot(tr.t[sel], tr.barrier_force[sel], color="C3", lw=1, label="barrier force")
         ax2.set_ylabel("barrier force $F_b$ (N)", color="C3")
         ax2.grid(False)
-        _shade(
-            ax,
-            [s for s in contact if s[1] >= window[0] and s[0] <= window[1]],
-            [s for s in slide if s[1] >= window[0] and s[0] <= window[1]],
-        )
-        lines = ax.get_lines() + ax2.get_lines()
+        in_window = [s for s in slide if s[1] >= window[0] and s[0] <= window[1]]
+        for s0, s1 in in_window:
+            ax.axvspan(s0, s1, color="C2", alpha=0.25, lw=0)
+        handles = ax.get_lines() + ax2.get_lines()
+        if in_window:  # only what is drawn is in the legend
+            handles.append(plt.Rectangle((0, 0), 1, 1, color="C2", alpha=0.25, label="sliding"))
         ax.legend(  # above the panel, off the data
-            lines,
-            [ln.get_label() for ln in lines],
+            handles,
+            [h.get_label() for h in handles],
             loc="lower center",
             bbox_to_anchor=(0.5, 1.02),
-            ncol=4,
+            ncol=5,
             frameon=True,
             borderaxespad=0,
         )
-        axes[1].plot(tr.t, tr.current, color="C1", lw=0.8)
-        axes[1].set(ylabel="current $c$ (A)", xlim=(0, T))
-        axes[2].plot(tr.t, tr.alpha_dot, color="C4", lw=0.8)
-        axes[2].set(ylabel=r"motor speed $\dot\alpha$ (rad/s)", xlabel="time $t$ (s)", xlim=(0, T))
-        for a in axes[1:]:  # impacts (ms long) as a rug of ticks at the top, not shading
-            a.plot(
-                [c[0] for c in contact],
-                np.full(len(contact), 1.0),
-                "|",
-                color="C3",
-                ms=8,
-                transform=a.get_xaxis_transform(),
-                clip_on=False,
-            )
-            for s0, s1 in slide:
-                a.axvspan(s0, s1, color="C2", alpha=0.25, lw=0)
+        signals = (
+            (tr.current, "C1", "current $c$ (A)"),
+            (tr.alpha_dot, "C4", r"motor speed $\dot\alpha$ (rad/s)"),
+        )
+        for (y, color, label), a, z in zip(signals, whole, zoom, strict=True):
+            a.plot(tr.t, y, color=color, lw=0.8)
+            a.set(ylabel=label, xlim=(0, T))
+            z.plot(tr.t[sel], y[sel], color=color, lw=1.0)
+            z.set(xlim=window)
+            z.tick_params(labelleft=False)
+            for s0, s1 in in_window:  # sliding shaded where it can be read: the window
+                z.axvspan(s0, s1, color="C2", alpha=0.25, lw=0)
+            for b, spans in (
+                (a, contact),
+                (z, [s for s in contact if window[0] <= s[0] <= window[1]]),
+            ):
+                # impacts (ms long) as a rug of ticks at the top, not shading
+                b.plot(
+                    [c[0] for c in spans],
+                    np.full(len(spans), 1.0),
+                    "|",
+                    color="C3",
+                    ms=8,
+                    transform=b.get_xaxis_transform(),
+                    clip_on=False,
+                    label="impact",
+                )
+        whole[0].set_title(f"the whole record, 0-{T:g} s", fontsize=9)
+        zoom[0].set_title(f"{window[0]:g}-{window[1]:g} s, as above", fontsize=9)
+        whole[1].set_xlabel("time $t$ (s)")
+        zoom[1].set_xlabel("time $t$ (s)")
+        rug = [plt.Line2D([], [], color="C3", marker="|", ls="none", ms=8, label="impact")]
+        if in_window:
+            rug.append(plt.Rectangle((0, 0), 1, 1, color="C2", alpha=0.25, label="sliding"))
+        whole[1].legend(
+            handles=rug,
+            loc="upper center",
+            bbox_to_anchor=(0.5, -0.32),
+            ncol=2,
+            frameon=True,
+            borderaxespad=0,
+        )._below = True
         paths.append(_save(fig, outdir / f"time_history{name}.png"))
 
         paths.append(phase_portrait(dense or r, params, outdir, title=title, name=name))
@@ -137,9 +160,14 @@ def phase_portrait(
             if not on.any():
                 continue  # a mode that does not occur is not in the legend
             x, y = np.where(on, delta * 1e3, np.nan), np.where(on, v, np.nan)
-            ax.plot(x[last], y[last], color=color, lw=0.9, label=label)
+            # a mode seen at a few points only, or at one place (sliding on the barrier at
+            # rest, at delta = v = 0), as markers: a curve of no length draws nothing, and
+            # its legend entry would show what is not there
+            spread = max(np.nanmax(x) - np.nanmin(x), 1e3 * (np.nanmax(y) - np.nanmin(y)))
+            few = {"marker": "o", "ms": 5, "zorder": 4} if on.sum() < 5 or spread < 0.05 else {}
+            ax.plot(x[last], y[last], color=color, lw=0.9, label=label, **few)
             if m:
-                inset.plot(x[last] * 1e3, y[last], color=color, lw=0.9)
+                inset.plot(x[last] * 1e3, y[last], color=color, lw=0.9, **few)
         inside = last & (tr.mode > 0)
         if inside.any():
             lo = float(np.min(delta[inside])) * 1e6

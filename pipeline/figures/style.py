@@ -67,9 +67,26 @@ def _x(dim: str, values) -> np.ndarray:
 
 def _save(fig, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
+    _place_legends(fig)
     fig.savefig(path)
     plt.close(fig)
     return path
+
+
+def _place_legends(fig) -> None:
+    """Put each legend of ``_legend_below`` just under its axes' tick labels and x-label,
+    whatever their height (a fixed offset runs into a tall label); twice, since the layout
+    moves the axes once the legend has moved."""
+    below = [ax for ax in fig.axes if getattr(ax.get_legend(), "_below", False)]
+    for _ in range(2 if below else 0):
+        fig.canvas.draw()
+        renderer = fig.canvas.get_renderer()
+        for ax in below:
+            box = ax.xaxis.get_tightbbox(renderer)
+            if box is None:
+                continue
+            y0 = ax.transAxes.inverted().transform((0.0, box.y0))[1]
+            ax.get_legend().set_bbox_to_anchor((0.5, y0 - 0.03), transform=ax.transAxes)
 
 
 # Markers on a map of data, in colours no colour map here uses: they cannot be read as data
@@ -86,16 +103,19 @@ def _star(ax, gap: float, stiffness_ratio: float, label: str) -> None:
 
 def _legend_below(ax, **kw):
     """A framed legend under the axes, off the data."""
-    return ax.legend(
+    legend = ax.legend(
         loc="upper center", bbox_to_anchor=(0.5, -0.16), frameon=True, borderaxespad=0, **kw
     )
+    legend._below = True  # placed under the x-label when the figure is saved (_save)
+    return legend
 
 
-def _tex(bound: Bound) -> str:
-    """The inadmissible side of the bound, as a title says it."""
+def _tex(bound: Bound, met: bool = False) -> str:
+    """The inadmissible side of the bound, as a title says it (``met``: the admissible)."""
+    op = "≤" if met else ">"
     if bound.chance:
-        return f"P($\\Pi_{{elec}}$ > {bound.c_elec:g} W) > {bound.risk:g}"
-    return f"E{{$\\Pi_{{elec}}$}} > {bound.c_elec:g} W"
+        return f"P($\\Pi_{{elec}}$ > {bound.c_elec:g} W) {op} {bound.risk:g}"
+    return f"E{{$\\Pi_{{elec}}$}} {op} {bound.c_elec:g} W"
 
 
 def _color(case: str, i: int) -> str:

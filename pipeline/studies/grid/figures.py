@@ -109,6 +109,7 @@ def fig8_9_cost_maps(
             fig, axes = plt.subplots(
                 1, len(pair), figsize=(5.6 * len(pair), 4.2), squeeze=False, layout="constrained"
             )
+            binds = []
             for ax, case, tag in zip(axes[0], pair, "ab", strict=False):
                 s = st.sel(case=case)
                 j = s["J"].transpose("stiffness_ratio", "gap").values
@@ -120,8 +121,12 @@ def fig8_9_cost_maps(
                     g, k, j, shading="nearest", cmap="viridis", vmin=np.nanmin(j), vmax=np.nanmax(j)
                 )
                 if np.nanmax(e) > limit:
+                    binds.append(case)
                     ax.contour(g, k, e, levels=[limit], colors="w", linewidths=1.5)
                     ax.contourf(g, k, e, levels=[limit, np.inf], colors="none", hatches=["///"])
+                # the grid's own extent: the cells of its edges are cut at its last points
+                ax.set_xlim(g.min(), g.max())
+                ax.set_ylim(k.min(), k.max())
                 r = best.get(case)
                 if r and r.found:
                     _star(ax, r.gap, r.stiffness_ratio, f"optimum {r.J:.0f} W")
@@ -134,10 +139,13 @@ def fig8_9_cost_maps(
                 ax.grid(False)
                 _legend_below(ax, ncol=2)
                 fig.colorbar(mesh, ax=ax, label=r"$J = E\{\Pi_{imp}\}$ (W)")
-            fig.suptitle(
-                f"Fig. {8 + f}: cost J over the designs; white line and hatching: "
-                f"{_tex(bound)} (where reached)"
-            )
+            if binds:
+                where = f"white line and hatching: {_tex(bound)}"
+                if len(binds) < len(pair):
+                    where += f" (in {', '.join(binds)})"
+            else:  # say so: a promise of hatching where none is drawn misleads
+                where = f"{_tex(bound, met=True)} at every design: the bound binds nowhere"
+            fig.suptitle(f"Fig. {8 + f}: cost J over the designs; {where}")
             paths.append(_save(fig, outdir / f"fig{8 + f:02d}_cost_maps.png"))
     return paths
 
@@ -157,7 +165,7 @@ def fig10to12_optimum_cuts(
     paths = []
     with style():
         for num, (var, label) in specs.items():
-            fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+            fig, axes = plt.subplots(1, 2, figsize=(10, 4.2), layout="constrained")
             undefined = False
             for i, r in enumerate(optimum):
                 if not r.found:
@@ -225,6 +233,6 @@ def fig10to12_optimum_cuts(
             note = " (bands: 95% Monte Carlo intervals)" if var in ("J", "E_pi_elec") else ""
             if undefined:
                 note += "\nno line where J = 0: without an impact δ is undefined"
-            fig.suptitle(f"Fig. {num}: {label} through the optimum{note}", y=1.02)
+            fig.suptitle(f"Fig. {num}: {label} through the optimum{note}")
             paths.append(_save(fig, outdir / f"fig{num:02d}_{var}_cuts.png"))
     return paths

@@ -231,9 +231,12 @@ def render_time_history(robust: RobustResults, outdir: Path) -> list[str]:
     md = [
         "## The optimum designs in time",
         "",
-        "Per case, its optimum design with the mean parameters: impacts shaded red, sliding "
-        "phases green; the phase portrait of its last second, with the contacts (their "
-        "penetrations are micrometres) enlarged in the inset.",
+        "Per case, its optimum design with the mean parameters: the hammer and the barrier "
+        "force in a window of two periods, the current and the motor speed over the whole "
+        "run and in the same window, each impact a red tick (and a spike of the barrier "
+        "force), each sliding phase shaded green in the window; then the phase portrait of "
+        "its last second, with the contacts (their penetrations are micrometres) enlarged "
+        "beside it.",
         "",
     ]
     seen: dict[tuple[float, float], str] = {}
