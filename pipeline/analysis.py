@@ -571,12 +571,21 @@ def sobol_indices(ds: xr.Dataset) -> xr.Dataset:
     out = {k: np.full(shape, np.nan) for k in ("S1", "S1_lo", "S1_hi", "ST", "ST_lo", "ST_hi")}
     used = np.zeros(shape[0], dtype=np.int64)
     drawn = np.zeros(shape, dtype=bool)
+    # each output's mean and coefficient of variation over the OK runs of A and B: an
+    # index is a share of that variance, which may itself be tiny
+    moments = {k: np.full(shape[:2], np.nan) for k in ("mean", "cv")}
     for c, case in enumerate(ds["case"].values):
         mine = [i for i, f in enumerate(inputs) if float(ds[f"cov_{f}"].sel(case=case)) > 0]
         drawn[c][:, mine] = True
         status = ds["status"].sel(case=case).values
         for o, name in enumerate(outputs):
             x = ds[name].sel(case=case).values  # (column, sample)
+            base = [columns.index("A"), columns.index("B")]
+            ok = status[base] == 0
+            if ok.sum() > 1:
+                vals = x[base][ok]
+                moments["mean"][c, o] = vals.mean()
+                moments["cv"][c, o] = vals.std(ddof=1) / abs(vals.mean()) if vals.mean() else np.nan
             first, total = [], []
             for r in range(n_rep):
                 sl = slice(r * m, (r + 1) * m)
@@ -601,5 +610,6 @@ def sobol_indices(ds: xr.Dataset) -> xr.Dataset:
     coords = {"case": ds["case"].values, "output": list(outputs), "input": inputs}
     data = {k: (dims, v) for k, v in out.items()}
     data["drawn"] = (dims, drawn)
+    data.update({k: (("case", "output"), v) for k, v in moments.items()})
     data["n_replicates"] = ("case", used)
     return xr.Dataset(data, coords=coords)

@@ -53,11 +53,20 @@ def sobol_bars(idx: xr.Dataset, designs: dict[str, tuple[float, float]], outdir:
                 ax.set_xticks(x, inputs)
                 ax.axhline(0, color="k", lw=0.6)
                 k, g = designs[case]
+                cv = float(s["cv"])
+                spread = f"its cv {cv:.2g}" if cv >= 0.01 else f"its cv only {cv:.1e}"
                 ax.set(
-                    title=f"{names.get(out, out)} of {case} at ({k:g}, {g * 1e3:g} mm)",
+                    title=f"{names.get(out, out)} of {case} at ({k:g}, {g * 1e3:g} mm)\n"
+                    f"mean {float(s['mean']):.4g} W, {spread}",
                     ylim=(bottom, top),
                 )
+                ax.axhspan(1.0, top, color="0.9", lw=0, zorder=0)  # beyond what a share can be
                 if c == 0:
                     ax.set_ylabel("Sobol index")
-        axes[0, -1].legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=True)
+        handles, labels = axes[0, -1].get_legend_handles_labels()
+        handles.append(plt.Rectangle((0, 0), 1, 1, color="0.9"))
+        labels.append("above 1: no share can be;\nan estimate there is noise")
+        axes[0, -1].legend(
+            handles, labels, loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=True
+        )
         return _save(fig, outdir / "sobol_indices.png")

@@ -16,6 +16,18 @@ from ...report.markdown import (
 )
 
 
+def remark(s) -> str:
+    """What an estimate outside 0 <= S1 <= ST <= 1 is: noise its interval covers, or not."""
+    out = []
+    if float(s.S1) > 1.0:
+        covered = float(s.S1_lo) <= 1.0
+        out.append(f"S1 > 1: {'noise (its interval reaches 1)' if covered else 'outside [0, 1]'}")
+    if float(s.ST) < float(s.S1):
+        covered = float(s.ST_hi) >= float(s.S1_lo)
+        out.append(f"ST < S1: {'noise (the intervals overlap)' if covered else 'not noise'}")
+    return "; ".join(out)
+
+
 def source_line(sweep) -> str:
     """Where the designs came from: the cube whose answers they are, or the configuration."""
     if not sweep.optimum_from:
@@ -53,9 +65,11 @@ def write(url: str, outdir: Path) -> Path:
                         str(case),
                         f"({designs[str(case)][0]:g}, {designs[str(case)][1]:g})",
                         str(out),
+                        f"{float(s['mean']):.4g} W, {float(s['cv']):.2g}",
                         str(f),
                         f"{float(s.S1):.3f} [{float(s.S1_lo):.3f}, {float(s.S1_hi):.3f}]",
                         f"{float(s.ST):.3f} [{float(s.ST_lo):.3f}, {float(s.ST_hi):.3f}]",
+                        remark(s),
                     ]
                 )
     m = int(ds.attrs.get("points_per_replicate", 1))
@@ -73,7 +87,26 @@ def write(url: str, outdir: Path) -> Path:
         "",
         source_line(recorded_config(ds).sweep),
         "",
-        table(["case", "design", "output", "input", "S1 [95% CI]", "ST [95% CI]"], rows),
+        "An index is a share of the output's variance: where the output hardly varies (its "
+        "coefficient of variation, cv, in the table) a large index says little about the "
+        "output itself.  The estimators are unbiased but not bounded: an S1 above 1, or an "
+        "ST below S1, is the estimators' noise when the intervals reach the admissible "
+        "range (0 ≤ S1 ≤ ST ≤ 1), and the remark column says so; one that does not is "
+        "flagged as outside it.",
+        "",
+        table(
+            [
+                "case",
+                "design",
+                "output",
+                "its mean, cv",
+                "input",
+                "S1 [95% CI]",
+                "ST [95% CI]",
+                "remark",
+            ],
+            rows,
+        ),
         "",
         *images([sobol_bars(idx, designs, outdir)]),
         *render_provenance([cube]),

@@ -16,6 +16,13 @@ from ....analysis import (
 from ....figures.style import LABELS, _save, _star, _x, plt, style
 
 
+def _colorbar(fig, mesh, ax, label: str):
+    """A colour bar in whole watts with thousands separators: no offset or "1e6" above it."""
+    from matplotlib.ticker import StrMethodFormatter
+
+    return fig.colorbar(mesh, ax=ax, label=label, format=StrMethodFormatter("{x:,.0f}"))
+
+
 def reproduction_figures(found, results: Path, outdir: Path, closest: str) -> list[Path]:
     """The reproduction's figures: the Fig. 3 plane under each variant, the cost maps
     under the corrected model and the variant closest to the paper, and the sensitivity
@@ -33,6 +40,7 @@ def reproduction_figures(found, results: Path, outdir: Path, closest: str) -> li
         fig, axes = plt.subplots(
             rows, cols, figsize=(4.2 * cols, 3.4 * rows), squeeze=False, layout="constrained"
         )
+        negative: list[str] = []  # the variants whose plane has pi_imp < 0, and where
         for ax, n in zip(axes.flat, names, strict=False):
             ds = open_cube(str(results / meas[n].stores.sensitivity))
             plane = (
@@ -48,9 +56,16 @@ def reproduction_figures(found, results: Path, outdir: Path, closest: str) -> li
                 shading="nearest",
                 cmap="viridis",
             )
-            fig.colorbar(mesh, ax=ax, label=LABELS["pi_imp"])
+            _colorbar(fig, mesh, ax, LABELS["pi_imp"])
+            if (below := int((plane.values < 0).sum())) > 0:
+                negative.append(f"{labels[n]} ({below})")
             top = meas[n].sensitivity.plane
-            _star(ax, top.argmax[1], top.argmax[0], f"max {top.pi_imp:,.0f} W")
+            # the plane's top (the table's maximum is over the whole sweep)
+            _star(ax, top.argmax[1], top.argmax[0], f"the plane's top {top.pi_imp:,.0f} W")
+            ax.set_xlim(
+                float(_x("gap", ds["gap"].values).min()), float(_x("gap", ds["gap"].values).max())
+            )
+            ax.set_ylim(float(ds["stiffness_ratio"].min()), float(ds["stiffness_ratio"].max()))
             ax.plot(
                 p["gap"] * 1e3, p["stiffness_ratio"], "wo", ms=8, mfc="none", mew=1.5, label="paper"
             )
@@ -59,9 +74,17 @@ def reproduction_figures(found, results: Path, outdir: Path, closest: str) -> li
             ax.legend(loc="upper right", labelcolor="w", fontsize=8)
         for ax in list(axes.flat)[len(names) :]:
             ax.axis("off")
+        why = (
+            "\n$\\pi_{imp}$ < 0 under " + ", ".join(negative) + " designs: with eq. (13)'s "
+            "printed velocity a contact can begin inside the barrier ($\\delta_b$ < 0) and end "
+            "at $\\delta$ = 0, and its $k_i \\delta \\dot\\delta$ then integrates to "
+            "$-k_i \\delta_b^2/2$ (docs/MODEL.md section 3)"
+            if negative
+            else ""
+        )
         fig.suptitle(
             f"Fig. 3's plane ($m_c/m_h$ = {p['mass_ratio']:g}, $\\Delta$ = "
-            f"{p['eccentricity'] * 1e3:g} mm) under each variant"
+            f"{p['eccentricity'] * 1e3:g} mm) under each variant{why}"
         )
         paths.append(_save(fig, outdir / "repro_fig3_planes.png"))
 
@@ -71,6 +94,7 @@ def reproduction_figures(found, results: Path, outdir: Path, closest: str) -> li
         fig, axes = plt.subplots(
             len(shown), len(cases), figsize=size, squeeze=False, layout="constrained"
         )
+        binds: list[str] = []
         for row, n in zip(axes, shown, strict=True):
             ds = open_cube(str(results / meas[n].stores.robust))
             st = robust_statistics(ds)
@@ -81,9 +105,12 @@ def reproduction_figures(found, results: Path, outdir: Path, closest: str) -> li
                 g, k = _x("gap", st["gap"].values), st["stiffness_ratio"].values
                 mesh = ax.pcolormesh(g, k, j, shading="nearest", cmap="viridis")
                 if np.nanmax(e) > PAPER_C_ELEC:
+                    binds.append(f"{labels[n]}: {case}")
                     ax.contourf(
                         g, k, e, levels=[PAPER_C_ELEC, np.inf], colors="none", hatches=["///"]
                     )
+                ax.set_xlim(g.min(), g.max())  # the grid's own extent
+                ax.set_ylim(k.min(), k.max())
                 r = meas[n].robust[case]
                 if r.found:
                     _star(ax, r.ours[1], r.ours[0], f"optimum {r.J:,.0f} W")
@@ -96,8 +123,14 @@ def reproduction_figures(found, results: Path, outdir: Path, closest: str) -> li
                 )
                 ax.grid(False)
                 ax.legend(loc="upper right", labelcolor="w", fontsize=8)
-                fig.colorbar(mesh, ax=ax, label=r"$J$ (W)")
-        fig.suptitle("Cost J per case (hatched: E{$\\Pi_{elec}$} > 6 W)")
+                _colorbar(fig, mesh, ax, r"$J$ (W)")
+        bound = f"E{{$\\Pi_{{elec}}$}} > {PAPER_C_ELEC:g} W"
+        fig.suptitle(
+            f"Cost J per case (hatched: {bound}, in {', '.join(binds)})"
+            if binds
+            else f"Cost J per case; E{{$\\Pi_{{elec}}$}} ≤ {PAPER_C_ELEC:g} W at every design: "
+            "the bound binds nowhere"
+        )
         paths.append(_save(fig, outdir / "repro_cost_maps.png"))
 
         fig, ax = plt.subplots(figsize=(6.4, 4.4))
