@@ -312,13 +312,13 @@ def _argmax2(j: np.ndarray) -> tuple[int, int] | None:
 
 
 def robust_optimum(
-    ds: xr.Dataset, c_elec: Bound | float, *, n_boot: int = 0, seed: int = 0
+    ds: xr.Dataset, c_elec: Bound | float, *, n_boot: int = 1000, seed: int = 0
 ) -> list[Optimum]:
     """Per case: the argmax of J over the admissible designs (E{pi_elec} <= c_elec, or
     P(pi_elec > c_elec) <= risk: ``c_elec`` a number in W or a ``Bound``), its 95%
     interval, the runner-up, the standard error of J at the optimum relative to the gap to
-    the runner-up, whether the bound binds, and (n_boot > 0) the bootstrap probability
-    that it is the argmax."""
+    the runner-up, whether the bound binds, and the bootstrap probability that it is the
+    argmax over ``n_boot`` resamples of the units (0: not computed, NaN)."""
     bound = Bound.of(c_elec)
     st = robust_statistics(ds, bound.c_elec)
     units = unit_means(ds)  # the paired differences' units, once for every case

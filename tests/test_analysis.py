@@ -71,6 +71,15 @@ def test_the_optimum_is_the_best_admissible_design_and_failures_are_excluded():
     assert float(st["cov_pi_imp"]) == pytest.approx(ok.std(ddof=1) / ok.mean())
 
 
+def test_the_optimum_carries_its_bootstrap_probability_by_default():
+    """As the API's users call it, without n_boot: p_argmax is computed, not NaN."""
+    rows = {r.case: r for r in analysis.robust_optimum(synthetic_robust(), C_ELEC)}
+    assert rows["deterministic"].p_argmax == 1.0  # no noise: always the best
+    assert 0.9 < rows["ki_ci"].p_argmax <= 1.0 and rows["ki_ci"].p_argmax_max >= 0.9
+    off = analysis.robust_optimum(synthetic_robust(), C_ELEC, n_boot=0)
+    assert np.isnan(off[0].p_argmax)
+
+
 def test_a_case_without_uncertainty_has_no_monte_carlo_error():
     st = analysis.robust_statistics(synthetic_robust()).sel(case="deterministic")
     assert float(st["se_J"].max()) == 0.0 and float(st["cov_pi_imp"].max()) == 0.0

@@ -247,3 +247,13 @@ def test_an_adaptive_export_gives_each_run_its_replicate_by_its_stage(adaptive):
     assert [list(v) for v in by_stage] == [[2], [16]]
     assert (rand.replicate == rand["sample"] // rand.points_per_replicate).all()
     assert set(df.status) == {"OK"}
+
+
+def test_a_report_describes_each_case_with_its_laws(cube, tmp_path, cli_run):
+    """A case of one's own is described where the paper's are: its law, spread and mean."""
+    out = cli_run("action=report", f"store={cube}", f"report_dir={tmp_path / 'rep'}")
+    assert out.returncode == 0, out.stderr
+    text = (tmp_path / "rep" / "report.md").read_text()
+    assert "| mine | r: uniform, cov 0.1, mean 0.307 | 4 |" in text
+    assert "| deterministic | none: every input at its nominal value | 1 |" in text
+    assert "k_h1: gamma, cov 0.4, mean the design's" in text  # a design variable's mean

@@ -30,6 +30,38 @@ def table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join(out)
 
 
+def cases_table(sweep, *, samples: bool = True) -> str:
+    """The cases a study computed and their laws, as a table: each uncertain input's law,
+    its coefficient of variation and its mean (the nominal value), and (``samples``) how
+    many samples a design takes; a case of one's own reads as the paper's do."""
+    import solver
+
+    base = sweep.base
+    rows, fields = [], []
+    for name in sweep.selected:
+        u = sweep.case_table[name]
+        fields += [f for f in u.uncertain if f not in fields]
+        laws = [
+            f"{f}: {u.law(f).law}, cov {u.law(f).cov:g}, {_mean(sweep, base, f)}"
+            for f in u.uncertain
+        ]
+        row = [name, "; ".join(laws) or "none: every input at its nominal value"]
+        rows.append(row + ([f"{sweep.samples if u.random else 1:,}"] if samples else []))
+    header = ["case", "uncertain inputs (law, coefficient of variation, mean)"]
+    units = ", ".join(f"{f} in {solver.UNITS[f]}" for f in fields if f in solver.UNITS)
+    text = table(header + (["samples per design"] if samples else []), rows)
+    return text + (f"\n\nThe means are the nominal values ({units})." if units else "")
+
+
+def _mean(sweep, base, field: str) -> str:
+    """An uncertain input's mean as the table says it: its nominal value, or the design's
+    own for a design variable (k_h1 = (k_h1/m_h) m_h)."""
+    if field in getattr(sweep, "LEFT_TO_THE_SWEEP", ()):
+        return "mean the design's"
+    x = float(getattr(base, field))
+    return f"mean {x:,.0f}" if abs(x) >= 1000 and x == round(x) else f"mean {x:g}"
+
+
 @dataclass(frozen=True)
 class Cube:
     """A cube loaded into memory, with the configuration it was made from (as given) and

@@ -93,14 +93,15 @@ def print_answer(optimum: dict[str, Any], sweep: Any) -> None:
                 f"[{o.P_elec_ci[0]:.3f}, {o.P_elec_ci[1]:.3f}]"
             )
             + f"; {o.claim(sweep.pcs)}"
-            f"; {o.runs} runs (a grid study of the grid: {sweep.grid_runs(case)}); not "
-            f"separated within delta: {rivals}"
+            f"; {o.runs:,} runs (the grid study of the same grid takes "
+            f"{sweep.grid_runs(case):,}); not separated within delta: {rivals}"
             + (
                 ""
                 if o.vs_paper is None
                 else f"; J - J(paper's {_fmt_pair(o.paper)}) {o.vs_paper:+.1f} W "
-                f"[{o.vs_paper_ci[0]:+.1f}, {o.vs_paper_ci[1]:+.1f}] (paired; "
-                f"{o.paper_runs} more runs)"
+                f"[{o.vs_paper_ci[0]:+.1f}, {o.vs_paper_ci[1]:+.1f}] (paired on the same "
+                f"samples; the paper's design took {o.paper_runs:,} run"
+                f"{'' if o.paper_runs == 1 else 's'} of its own)"
             )
         )
 

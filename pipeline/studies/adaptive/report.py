@@ -9,6 +9,7 @@ from pathlib import Path
 from ...analysis import PAPER_OPTIMUM, Bound, robust_optimum
 from ...meta import CubeMeta
 from ...report.markdown import (
+    cases_table,
     design,
     images,
     load_cube,
@@ -92,6 +93,10 @@ def write(url: str, grid_url: str | None, outdir: Path) -> Path:
         "the designs left that could not be separated from the answer within δ, the grid "
         "study's and the paper's optima, and the gain over the paper's optimum: J(answer) − "
         "J(paper's), paired on the answer's samples, with its 95% interval.",
+        "",
+        "The cases:",
+        "",
+        cases_table(sweep, samples=False),
         "",
         table(
             [

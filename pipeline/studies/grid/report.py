@@ -27,10 +27,12 @@ from ...analysis import (
 )
 from ...report.markdown import (
     Cube,
+    cases_table,
     design,
     fmt,
     images,
     load_cube,
+    recorded_config,
     render_provenance,
     table,
     written,
@@ -122,6 +124,10 @@ def render_answer(robust: RobustResults) -> list[str]:
         "per-sample difference instead, which is what counts with common random numbers "
         "(the designs share their samples): well below 1 means the samples were enough "
         "to tell the two apart.",
+        "",
+        "The cases:",
+        "",
+        cases_table(recorded_config(ds).sweep),
         "",
     ]
     rows = []

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from ...analysis import Bound, sobol_indices
 from ...report.markdown import (
+    cases_table,
     images,
     load_cube,
     recorded_config,
@@ -86,6 +87,10 @@ def write(url: str, outdir: Path) -> Path:
         "S1 well below 1 says that the interactions matter.",
         "",
         source_line(recorded_config(ds).sweep),
+        "",
+        "The cases:",
+        "",
+        cases_table(recorded_config(ds).sweep, samples=False),
         "",
         "An index is a share of the output's variance: where the output hardly varies (its "
         "coefficient of variation, cv, in the table) a large index says little about the "
