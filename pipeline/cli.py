@@ -81,10 +81,13 @@ def run(cfg: Config) -> int:
 
 
 def print_job_script(cfg: Config) -> int:
-    from .cluster import slurm_cluster
+    """``cluster.dry_run=true``: the job script and one line of what would be submitted;
+    no scheduler is started."""
+    from .cluster import job_script
 
-    with slurm_cluster(cfg.cluster) as cluster:
-        print(cluster.job_script())
+    script, summary = job_script(cfg.cluster)
+    print(script.rstrip("\n"))
+    print(summary)
     return 0
 
 

@@ -56,26 +56,9 @@ def slurm_cluster(cl: ClusterConf):
 
     dask.config.set({"distributed.scheduler.allowed-failures": SLURM_ALLOWED_FAILURES})
     SLURMCluster = _import_jobqueue()  # the class
-    if cl.interface:
-        import psutil
-
-        if cl.interface not in (have := sorted(psutil.net_if_addrs())):
-            raise ClusterError(
-                f"`cluster.interface` {cl.interface!r} is not a network interface of this "
-                f"host (it has {', '.join(have)}); name one the workers' nodes share, or "
-                "null for the host's default"
-            )
-    # one single-threaded worker per process: numba kernels, no GIL contention
-    args = ["--nthreads", "1"]
-    if life := cl.worker_lifetime():  # leave before SLURM ends the job
-        args += ["--lifetime", f"{life[0]}s", "--lifetime-stagger", f"{life[1]}s"]
+    _check_interface(cl)
     kwargs = dict(
-        cores=cl.cores,
-        processes=cl.processes,
-        memory=cl.memory,
-        walltime=cl.walltime,
-        job_extra_directives=list(cl.job_extra_directives),
-        worker_extra_args=args,
+        **_job_options(cl),
         scheduler_options={"dashboard_address": cl.dashboard_address},
         job_cls=_job_class(),
     )
@@ -90,10 +73,70 @@ def slurm_cluster(cl: ClusterConf):
             ) from None
         kwargs["security"] = True
         kwargs["shared_temp_directory"] = tls_dir
+    return SLURMCluster(**kwargs)
+
+
+def _check_interface(cl: ClusterConf) -> None:
+    """``cluster.interface`` must be one of this host's network interfaces."""
+    if not cl.interface:
+        return
+    import psutil
+
+    if cl.interface not in (have := sorted(psutil.net_if_addrs())):
+        raise ClusterError(
+            f"`cluster.interface` {cl.interface!r} is not a network interface of this "
+            f"host (it has {', '.join(have)}); name one the workers' nodes share, or "
+            "null for the host's default"
+        )
+
+
+def _job_options(cl: ClusterConf) -> dict:
+    """What each SLURM job is, as dask-jobqueue takes it: its resources, its directives and
+    its worker's arguments."""
+    # one single-threaded worker per process: numba kernels, no GIL contention
+    # (dask-jobqueue gives each cores // processes threads: said again only if not 1)
+    args = [] if cl.cores // cl.processes == 1 else ["--nthreads", "1"]
+    if life := cl.worker_lifetime():  # leave before SLURM ends the job
+        args += ["--lifetime", f"{life[0]}s", "--lifetime-stagger", f"{life[1]}s"]
+    out = dict(
+        cores=cl.cores,
+        processes=cl.processes,
+        memory=cl.memory,
+        walltime=cl.walltime,
+        job_extra_directives=list(cl.job_extra_directives),
+        worker_extra_args=args,
+    )
     for key in ("queue", "account", "interface"):
         if value := getattr(cl, key):
-            kwargs[key] = value
-    return SLURMCluster(**kwargs)
+            out[key] = value
+    return out
+
+
+def job_script(cl: ClusterConf) -> tuple[str, str]:
+    """The script each SLURM job would run, and a line that says what would be submitted,
+    without starting a scheduler (no port is opened, no log line printed): the scheduler's
+    address, known once it starts, is written SCHEDULER:PORT."""
+    from dask_jobqueue.slurm import SLURMJob
+
+    options = _job_options(cl)
+    _check_interface(cl)
+    _import_jobqueue()  # its error, if it is missing
+    script = SLURMJob(
+        scheduler="tls://SCHEDULER:PORT" if cl.tls else "tcp://SCHEDULER:PORT",
+        name="SLURMCluster-N",
+        **options,
+    ).job_script()
+    jobs = cl.n_workers or 1
+    life = cl.worker_lifetime()
+    leaves = f", each worker leaving after {life[0]} s ± {life[1]} s" if life else ""
+    summary = (
+        f"dry run: would submit {jobs} job{'s' if jobs > 1 else ''} (cluster.n_workers), "
+        f"{cl.processes} single-threaded worker process{'es' if cl.processes > 1 else ''} "
+        f"per job on {cl.cores} core{'s' if cl.cores > 1 else ''}, walltime {cl.walltime}"
+        f"{leaves}; job n's worker is SLURMCluster-n, and SCHEDULER:PORT is the "
+        "scheduler's address once it starts"
+    )
+    return script, summary
 
 
 def _job_class():

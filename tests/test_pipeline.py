@@ -187,6 +187,16 @@ def test_slurm_dry_run_prints_the_job_script():
     assert worker.split("--nthreads")[-1].split()[0] == "1"  # single-threaded numba workers
     # a 30-min walltime: each worker leaves 27 min +/- 45 s after it starts
     assert "--lifetime 1620s --lifetime-stagger 45s" in worker
+    # only the script and its summary: no scheduler started, no Dask log line, no address
+    assert out.stdout.strip().splitlines()[-1].startswith("dry run: would submit 4 jobs ")
+    assert "INFO" not in out.stdout + out.stderr and "dashboard" not in out.stdout + out.stderr
+    assert "dummy-name" not in worker and "tcp://SCHEDULER:PORT" in worker
+    default = run_pipeline("cluster=slurm", "cluster.dry_run=true", "cluster.n_workers=3")
+    (line,) = [x for x in default.stdout.splitlines() if "dask_worker" in x]
+    assert line.count("--nthreads") == 1 and "--nthreads 1" in line
+    assert "would submit 3 jobs (cluster.n_workers), 1 single-threaded worker process" in (
+        default.stdout
+    )
 
 
 @pytest.mark.parametrize("scheme", ["file", "memory"])
