@@ -3,6 +3,7 @@ cost maps."""
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -74,18 +75,19 @@ def reproduction_figures(found, results: Path, outdir: Path, closest: str) -> li
             ax.legend(loc="upper right", labelcolor="w", fontsize=8)
         for ax in list(axes.flat)[len(names) :]:
             ax.axis("off")
-        why = (
-            "\n$\\pi_{imp}$ < 0 under " + ", ".join(negative) + " designs: with eq. (13)'s "
-            "printed velocity a contact can begin inside the barrier ($\\delta_b$ < 0) and end "
-            "at $\\delta$ = 0, and its $k_i \\delta \\dot\\delta$ then integrates to "
-            "$-k_i \\delta_b^2/2$ (docs/MODEL.md section 3)"
-            if negative
-            else ""
-        )
-        fig.suptitle(
+        title = (
             f"Fig. 3's plane ($m_c/m_h$ = {p['mass_ratio']:g}, $\\Delta$ = "
-            f"{p['eccentricity'] * 1e3:g} mm) under each variant{why}"
+            f"{p['eccentricity'] * 1e3:g} mm) under each variant"
         )
+        if negative:  # said where it is seen (no mathtext with a space: the lines wrap)
+            why = (
+                "$\\pi_{imp}$ < 0 at some designs under " + ", ".join(negative) + ": with "
+                "eq. (13)'s printed velocity a contact can begin inside the barrier "
+                "($\\delta_b$<0) and end at $\\delta$=0, and its $k_i\\delta\\dot{\\delta}$ "
+                "then integrates to $-k_i\\delta_b^2/2$ (docs/MODEL.md section 3)"
+            )
+            title += "\n" + "\n".join(textwrap.wrap(why, 130, break_long_words=False))
+        fig.suptitle(title)
         paths.append(_save(fig, outdir / "repro_fig3_planes.png"))
 
         shown = ["corrected"] + ([closest] if closest != "corrected" else [])

@@ -328,8 +328,11 @@ def bottom_line(found: Reproduction) -> str:
     labels = found.labels
     vs = verdicts(found)
     words = [w.word for w in vs.values()]
+    plural = {"differs": "differ"}
     counts = ", ".join(
-        f"{words.count(w)} {w}" for w in ("reproduced", "differs", "not reproduced") if w in words
+        f"{words.count(w)} {w if words.count(w) == 1 else plural.get(w, w)}"
+        for w in ("reproduced", "differs", "not reproduced")
+        if w in words
     )
     per_variant: dict[str, int] = {}
     for v in vs.values():
@@ -354,16 +357,22 @@ def bottom_line(found: Reproduction) -> str:
         for r in corrected.values()
         if r.found and r.J and sum(abs(x) for x in r.offset)
     ]
-    under = (
-        f"Under the corrected model (docs/MODEL.md) {len(corrected) - len(moved)} of the "
-        f"{len(corrected)} optima {'is' if len(corrected) - len(moved) == 1 else 'are'} the "
-        "paper's design; the others are "
-        f"{min(m[0] for m in moved)} to {max(m[0] for m in moved)} grid steps from it, with "
-        f"J(ours) − J(paper) {min(m[1] for m in moved):.1%} to {max(m[1] for m in moved):.1%} "
-        "of our J."
-        if moved
-        else "Under the corrected model every optimum is the paper's design."
-    )
+    same = len(corrected) - len(moved)
+    if not moved:
+        under = "Under the corrected model every optimum is the paper's design."
+    else:
+        head = (
+            f"{same} of the {len(corrected)} optima {'is' if same == 1 else 'are'} the "
+            "paper's design; the others are"
+            if same
+            else f"none of the {len(corrected)} optima is the paper's design; they are"
+        )
+        under = (
+            f"Under the corrected model (docs/MODEL.md) {head} "
+            f"{min(m[0] for m in moved)} to {max(m[0] for m in moved)} grid steps from it, "
+            f"with J(ours) − J(paper) {min(m[1] for m in moved):.1%} to "
+            f"{max(m[1] for m in moved):.1%} of our J."
+        )
     return (
         f"Of the {len(vs)} published numbers and claims, {counts} (the tolerances are "
         f"below).  Reproduced, by variant: {lead or 'none'}.  Among the optima, {single}, "
