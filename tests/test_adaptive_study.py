@@ -648,7 +648,7 @@ def test_a_fresh_cube_whose_last_design_opens_a_chunk_is_whole(cli_run, tmp_path
     assert out.returncode == 0, out.stderr
     root = zarr.open_group(str(url), mode="r")
     n, step = root["design"].shape[0], root["design"].chunks[0]
-    assert "more runs" in out.stdout and n % step == 1  # the case this test is about
+    assert "runs of its own)" in out.stdout and n % step == 1  # the case this test is about
     check(str(url))  # every chunk as written
     report = cli_run("action=report", f"store={url}", f"report_dir={tmp_path / 'rep'}")
     assert report.returncode == 0, report.stderr
