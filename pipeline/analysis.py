@@ -22,6 +22,7 @@ import numpy as np
 import xarray as xr
 
 from .sampling import replicate_means
+from .units import design as design_text
 
 # The paper's bound on E{pi_elec} and its optima (docs/MODEL.md section 7), and its
 # sensitivity maximum (section 8).
@@ -172,7 +173,7 @@ class Optimum:
         k, g = self.largest_at
         largest = (
             f"the largest {b.quantity(md)} over the designs is {self.largest:.3g}{b.unit()} "
-            f"at ({k:g}, {g:g})"
+            f"at {design_text(k, g)}"
         )
         if self.binds:
             head = f"{b.text(md)} binds: the best J of all designs breaks it; {largest}"
@@ -516,8 +517,8 @@ def comparison_rows(
         rows.append(
             {
                 "what": what,
-                "ours": f"({r.stiffness_ratio:g}, {r.gap:g})",
-                "paper": f"({r.paper[0]:g}, {r.paper[1]:g})",
+                "ours": design_text(r.stiffness_ratio, r.gap),
+                "paper": design_text(*r.paper),
                 "why": why(what),
             }
         )

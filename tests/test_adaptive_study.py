@@ -216,7 +216,7 @@ def test_the_report_of_an_adaptive_cube_has_its_answer_map_and_rounds(run, finis
     md = (tmp_path / "rep" / "report.md").read_text()
     o = adaptive_optimum(str(url))
     k, g = o["kh1_04"]["stiffness_ratio"], o["kh1_04"]["gap"]
-    assert f"| kh1_04 | ({k:.6g}, {g:.6g}) |" in md
+    assert f"| kh1_04 | ({k:.6g}, {g * 1e3:.6g} mm) |" in md  # g in mm, as people read it
     # whether the bound binds, from the designs' runs, for every case
     for case in ("deterministic", "kh1_04"):
         line = next(x for x in md.splitlines() if x.startswith(f"- {case}: E{{Π_elec}} ≤ 6 W"))

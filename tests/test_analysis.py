@@ -228,9 +228,9 @@ def test_the_report_command_on_a_smoke_store(cubes, tmp_path, cli_run):
             cells[parts[0]] = parts
     assert set(cells) == set(opt)
     for case, r in opt.items():  # the computed optimum, not a constant
-        assert cells[case][1] == f"({r.stiffness_ratio:g}, {r.gap:g})"
+        assert cells[case][1] == f"({r.stiffness_ratio:g}, {r.gap * 1e3:g} mm)"
         assert cells[case][2].startswith(f"{r.J:.0f} [")
-    assert cells["ki_ci"][9] == "(957, 0.018)"  # the paper's, in the column labelled so
+    assert cells["ki_ci"][9] == "(957, 18 mm)"  # the paper's, in the column labelled so
     a = rds.attrs
     assert f"`{a['config_hash'][:16]}`" in text and f"`{a['git_commit']}`" in text
     assert f"`{a['code_version']}`" in text

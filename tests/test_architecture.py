@@ -23,6 +23,7 @@ CONFIGURATION = {"hydra", "omegaconf"}
 # pipeline module -> the pipeline modules it may import (anything else is a layer violation)
 PIPELINE = {
     "sampling": set(),
+    "units": set(),  # how a person reads a design: g in mm
     "location": set(),  # a path here or a URL elsewhere: the one test of it
     "meta": set(),  # a cube's root attributes, typed: their one reader
     "provenance": set(),
@@ -35,9 +36,9 @@ PIPELINE = {
     "tasks": {"plan", "store"},  # what a worker does: it decides values
     "kernels": set(),  # the kernels ready before the first task
     "execute": {"config", "kernels", "plan", "store", "cluster", "tasks"},
-    "analysis": {"sampling"},
+    "analysis": {"sampling", "units"},
     "figures": {"analysis"},
-    "report": {"analysis", "config", "figures", "meta"},  # a package
+    "report": {"analysis", "config", "figures", "meta", "units"},  # a package
     "job": {"config", "plan", "store"},
     "studies": {  # a package: the study registry, the one place that knows the kinds
         "analysis",
@@ -53,6 +54,7 @@ PIPELINE = {
         "report",
         "store",
         "tasks",
+        "units",
     },
     "export": {"analysis", "location"},
     "cli": {"cluster", "config", "execute", "export", "job", "location", "store", "studies"},
@@ -77,6 +79,7 @@ SHARED_LAYERS = {
     "sampling",
     "store",
     "tasks",
+    "units",
 }
 STUDY_PACKAGES = {"adaptive", "grid", "sobol"}
 # pipeline module -> third-party packages it must not import
@@ -93,7 +96,7 @@ PIPELINE_FORBIDDEN = {
 MODULE_IMPORTS = {
     "studies/adaptive/selection.py": set(),
     "studies/adaptive/lattice.py": set(),
-    "studies/adaptive/console.py": set(),
+    "studies/adaptive/console.py": {"pipeline.units"},
     "studies/adaptive/records.py": {"pipeline.meta"},
     "studies/adaptive/replay.py": {"pipeline.studies.adaptive.procedure"},
     "studies/grid/plan.py": {"pipeline.plan", "pipeline.sampling", "pipeline.studies.grid.conf"},

@@ -262,8 +262,8 @@ def test_a_cube_resumes_after_a_console_a_figure_and_a_dashboard_edit(project):
     A changed constant of the selection is refused."""
     edit(
         project / "pipeline" / "studies" / "adaptive" / "console.py",
-        'f"adaptive optimum per case, {sweep.bound}, delta "',
-        'f"the adaptive answer per case, {sweep.bound}, delta "',
+        'f"adaptive optimum per case, {sweep.bound}, indifference zone delta "',
+        'f"the adaptive answer per case, {sweep.bound}, indifference zone delta "',
     )
     edit(
         project / "pipeline" / "studies" / "grid" / "figures.py",

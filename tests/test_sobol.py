@@ -124,7 +124,7 @@ def test_a_sobol_study_takes_each_cases_optimum_from_the_main_jobs_cube(tmp_path
     assert f"designs: kh1_04 {design} (the answers for kh1_04 of {source})" in out.stdout
     ds = xr.open_zarr(tmp_path / "sobol.zarr")
     assert list(ds.column.values) == ["A", "B", "AB:k_i", "AB:c_i", "AB:k_h1"]
-    assert f"({float(ds.stiffness_ratio[0]):g}, {float(ds.gap[0]):g})" == design
+    assert f"({float(ds.stiffness_ratio[0]):g}, {float(ds.gap[0]) * 1e3:g} mm)" == design
     assert int((ds.status == 0).sum()) == 5 * 16
     idx = sobol_indices(ds)
     assert np.isfinite(idx.ST.sel(output="pi_imp")).all()

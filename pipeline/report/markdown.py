@@ -18,6 +18,7 @@ import solver
 from ..analysis import open_cube
 from ..config import Config, ConfigError, load_recorded
 from ..meta import CubeMeta
+from ..units import design as design_text
 
 
 def fmt(x: Any, spec: str = ".1f") -> str:
@@ -150,7 +151,7 @@ def render_provenance(cubes: list[Cube]) -> list[str]:
 
 
 def design(point: tuple[float, float] | None) -> str:
-    return "–" if point is None else f"({point[0]:g}, {point[1]:g})"
+    return "–" if point is None else design_text(*point)
 
 
 def images(paths: list[Path]) -> list[str]:

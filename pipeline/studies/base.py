@@ -109,9 +109,13 @@ class OnDemand:
 
 def cases_line(cases) -> str:
     """What each case draws, for the plan's lines: ``cases: deterministic (no uncertain
-    field); kh1_04 (k_i gamma 0.1, c_i gamma 0.1, k_h1 gamma 0.4)``."""
+    field); kh1_04 (k_i gamma cov 0.1, c_i gamma cov 0.1, k_h1 gamma cov 0.4)``."""
+
+    def laws(u) -> str:  # each input's law and its coefficient of variation, named so
+        return ", ".join(f"{f} {u.law(f).law} cov {u.law(f).cov:g}" for f in u.uncertain)
+
     return "cases: " + "; ".join(
-        f"{name} ({u.describe() if u.random else 'no uncertain field'})" for name, u in cases
+        f"{name} ({laws(u) if u.random else 'no uncertain field'})" for name, u in cases
     )
 
 

@@ -8,9 +8,11 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from ...units import design
+
 OUTCOMES = {
     "certified": "certified",
-    "budget": "stopped at the budget: not certified within delta",
+    "budget": "stopped at the budget: not certified within the indifference zone",
     "none feasible": "no design is feasible",
 }
 
@@ -18,8 +20,7 @@ OUTCOMES = {
 def _fmt_key(procedure: Any, key: tuple[int, int, int] | None) -> str:
     if key is None:
         return "none"
-    k, g = procedure.lattice.coords(key)
-    return f"({k:.6g}, {g:.6g})"
+    return design(*procedure.lattice.coords(key))
 
 
 def _span(counts: list[int]) -> str:
@@ -74,16 +75,16 @@ def outcome_text(outcome: str, within: float | None, target: float, random: bool
 def print_answer(optimum: dict[str, Any], sweep: Any) -> None:
     """The answer per case (``records.Answer`` each) of the sweep's study."""
     print(
-        f"adaptive optimum per case, {sweep.bound}, delta "
+        f"adaptive optimum per case, {sweep.bound}, indifference zone delta "
         f"{sweep.indifference:g} W, probability {sweep.pcs:g}:"
     )
     for case, o in optimum.items():
         if not o.found:
             print(f"  {case}: {OUTCOMES[o.outcome]}; {o.runs} runs")
             continue
-        rivals = ", ".join(f"({k:.6g}, {g:.6g})" for k, g in o.survivors) or "none"
+        rivals = ", ".join(design(k, g) for k, g in o.survivors) or "none"
         print(
-            f"  {case}: ({o.stiffness_ratio:.6g}, {o.gap:.6g}); J {o.J:.1f} W "
+            f"  {case}: {design(o.stiffness_ratio, o.gap)}; J {o.J:.1f} W "
             f"[{o.J_ci[0]:.1f}, {o.J_ci[1]:.1f}], E{{pi_elec}} {o.E_pi_elec:.3f} W "
             f"[{o.E_pi_elec_ci[0]:.3f}, {o.E_pi_elec_ci[1]:.3f}]"
             + (
@@ -94,7 +95,7 @@ def print_answer(optimum: dict[str, Any], sweep: Any) -> None:
             )
             + f"; {o.claim(sweep.pcs)}"
             f"; {o.runs:,} runs (the grid study of the same grid takes "
-            f"{sweep.grid_runs(case):,}); not separated within delta: {rivals}"
+            f"{sweep.grid_runs(case):,}); not separated within the indifference zone: {rivals}"
             + (
                 ""
                 if o.vs_paper is None
@@ -106,5 +107,5 @@ def print_answer(optimum: dict[str, Any], sweep: Any) -> None:
         )
 
 
-def _fmt_pair(design: tuple[float, float]) -> str:
-    return f"({design[0]:.6g}, {design[1]:.6g})"
+def _fmt_pair(point: tuple[float, float]) -> str:
+    return design(*point)

@@ -18,6 +18,7 @@ from ...report.markdown import (
     table,
     written,
 )
+from ...units import design as design_text
 from .records import Answer, answers
 
 
@@ -49,7 +50,7 @@ def write(url: str, grid_url: str | None, outdir: Path) -> Path:
             ours = f"none ({o.outcome})"
             j_txt = e_txt = "–"
         else:
-            ours = f"({o.stiffness_ratio:.6g}, {o.gap:.6g})"
+            ours = design_text(o.stiffness_ratio, o.gap)
             j_txt = f"{o.J:.1f} [{o.J_ci[0]:.1f}, {o.J_ci[1]:.1f}]"
             e_txt = f"{o.E_pi_elec:.3f} [{o.E_pi_elec_ci[0]:.3f}, {o.E_pi_elec_ci[1]:.3f}]"
             if o.P_elec is not None and o.P_elec_ci is not None:
@@ -68,7 +69,7 @@ def write(url: str, grid_url: str | None, outdir: Path) -> Path:
                 str(len(o.survivors)),
                 "–"
                 if g is None or not g.found
-                else f"({g.stiffness_ratio:g}, {g.gap:g}), J {g.J:.1f}",
+                else f"{design_text(g.stiffness_ratio, g.gap)}, J {g.J:.1f}",
                 design(PAPER_OPTIMUM.get(case)),
                 "–"
                 if o.vs_paper is None
@@ -241,7 +242,7 @@ def binding(ds, case: str, o: Answer, bound: Bound) -> str:
     text = (
         f"{bound.text(md=True)} {verb}; the largest {bound.quantity(md=True)} over the "
         f"{int(seen.sum())} "
-        f"designs evaluated is {value[top]:.3g}{bound.unit()} at ({k:g}, {g:g})"
+        f"designs evaluated is {value[top]:.3g}{bound.unit()} at {design_text(k, g)}"
     )
     if not o.found:
         return text

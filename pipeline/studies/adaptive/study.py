@@ -74,7 +74,8 @@ class AdaptiveStudy(Study):
                     f"rescreening of those in contention and the refinement lattice around "
                     f"them ({procedure.lattice.levels} level(s)), then a selection "
                     f"({select.sampling.points}-point units, {select.looks} looks), each on "
-                    f"fresh samples; delta {cfg.sweep.indifference:g} W, probability "
+                    f"fresh samples; indifference zone delta {cfg.sweep.indifference:g} W, "
+                    "probability "
                     f"{cfg.sweep.pcs:g}, budget {procedure.max_runs} runs per case"
                 )
                 print(cases_line(procedure.cases))

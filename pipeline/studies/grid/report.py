@@ -37,6 +37,7 @@ from ...report.markdown import (
     table,
     written,
 )
+from ...units import design as design_text
 
 
 @dataclass(frozen=True)
@@ -136,7 +137,7 @@ def render_answer(robust: RobustResults) -> list[str]:
         rows.append(
             [
                 r.case,
-                f"({fmt(r.stiffness_ratio, 'g')}, {fmt(r.gap, 'g')})",
+                design((r.stiffness_ratio, r.gap)),
                 ci,
                 fmt(r.E_pi_elec, ".3f"),
                 fmt(r.cov_pi_imp, ".3f"),
@@ -263,7 +264,7 @@ def render_time_history(robust: RobustResults, outdir: Path) -> list[str]:
             )
             dense = solver.simulate(params, spec=close, record=True)
         start = max(0.0, 0.9 * spec.T)
-        title = f"{r.case} optimum ({r.stiffness_ratio:g}, {r.gap:g})"
+        title = f"{r.case} optimum {design_text(r.stiffness_ratio, r.gap)}"
         paths = figures.time_history(
             run,
             params,

@@ -6,6 +6,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from ...plan import Plan
+from ...units import MM
+from ...units import design as design_text
 from ..base import companion
 from ..blocks import GridStudy
 from .conf import RobustSweep
@@ -27,7 +29,7 @@ class RobustStudy(GridStudy):
         print(f"optimum per case, {bound.text()}:")
         chance = f" {'P(>c_elec)':>10}" if bound.chance else ""
         print(
-            f"  {'case':<14} {'k_h1/m_h':>9} {'g (m)':>7} {'J = E{pi_imp} (W)':>18} "
+            f"  {'case':<14} {'k_h1/m_h':>9} {'g (mm)':>7} {'J = E{pi_imp} (W)':>18} "
             f"{'E{pi_elec} (W)':>14}{chance} {'paper':>15}"
         )
         optimum = robust_optimum(ds, bound)
@@ -35,10 +37,10 @@ class RobustStudy(GridStudy):
             if not r.found:
                 print(f"  {r.case:<14} {r.why_none(bound)}{commonest_failure(ds, r.case)}")
                 continue
-            paper = "" if r.paper is None else f"({r.paper[0]:g}, {r.paper[1]:g})"
+            paper = "" if r.paper is None else design_text(*r.paper)
             p = f" {r.P_elec:10.3f}" if bound.chance else ""
             print(
-                f"  {r.case:<14} {r.stiffness_ratio:9g} {r.gap:7g} {r.J:18.1f} "
+                f"  {r.case:<14} {r.stiffness_ratio:9g} {r.gap * MM:7g} {r.J:18.1f} "
                 f"{r.E_pi_elec:14.3f}{p} {paper:>15}"
             )
         for r in optimum:

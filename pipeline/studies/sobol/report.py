@@ -15,6 +15,7 @@ from ...report.markdown import (
     table,
     written,
 )
+from ...units import design as design_text
 
 
 def remark(s) -> str:
@@ -64,7 +65,7 @@ def write(url: str, outdir: Path) -> Path:
                 rows.append(
                     [
                         str(case),
-                        f"({designs[str(case)][0]:g}, {designs[str(case)][1]:g})",
+                        design_text(*designs[str(case)]),
                         str(out),
                         f"{float(s['mean']):.4g} W, {float(s['cv']):.2g}",
                         str(f),

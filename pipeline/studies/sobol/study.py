@@ -14,6 +14,7 @@ from ...config import Config, ConfigError
 from ...meta import CubeMeta
 from ...plan import Plan
 from ...provenance import differing_keys
+from ...units import design as design_text
 from ..blocks import GridStudy
 from .conf import SobolSweep
 from .plan import sobol_plan
@@ -45,7 +46,7 @@ class SobolStudy(GridStudy):
         )
         for case in idx["case"].values:
             k, g = (float(ds[c].sel(case=case)) for c in ("stiffness_ratio", "gap"))
-            print(f"  {case} at ({k:g}, {g:g}):")
+            print(f"  {case} at {design_text(k, g)}:")
             for out in idx["output"].values:
                 for f in idx["input"].values:
                     s = idx.sel(case=case, output=out, input=f)
@@ -186,7 +187,7 @@ def with_designs(cfg: Config) -> Config:
     designs = {**{c: list(answers[c]) for c in missing}, **sweep.designs}
     print(
         "designs: "
-        + "; ".join(f"{c} ({designs[c][0]:g}, {designs[c][1]:g})" for c in sweep.selected)
+        + "; ".join(f"{c} {design_text(*designs[c])}" for c in sweep.selected)
         + f" (the answers for {', '.join(missing)} of {source.describe()})"
     )
     sweep = dataclasses.replace(sweep, designs=designs, optimum_from=source.name)

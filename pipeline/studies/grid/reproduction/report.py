@@ -12,6 +12,8 @@ from pathlib import Path
 from typing import Any
 
 from ....analysis import PAPER_OPTIMUM, PAPER_SENSITIVITY_MAX
+from ....units import design as design_text
+from ....units import gap_mm
 from .measures import (
     JSON_NAME,
     MAXIMUM_ROW,
@@ -27,7 +29,7 @@ from .measures import (
 # --- the sentences: every one from the numbers above ----------------------------------------
 
 SENS_ROW = "sensitivity maximum π_imp, π_elec"
-LOCATION_ROW = "its location (m_c/m_h, k_h1/m_h, g, Δ)"
+LOCATION_ROW = "its location (m_c/m_h, k_h1/m_h, g, Δ)"  # g and Δ in mm
 CLAIMS = {
     "fig3_global": "Fig. 3: the maximum is global",
     "mass_ratio": "m_c/m_h has little influence",
@@ -38,7 +40,7 @@ CLAIMS = {
 # How each claim is decided from the cubes.
 CLAIM_RULES = {
     "fig3_global": "one local maximum (against its 8 neighbours) in Fig. 3's 10 × 10 plane "
-    "(m_c/m_h = 0.4, Δ = 0.013 m), at the paper's (1580, 0.011); measured: "
+    "(m_c/m_h = 0.4, Δ = 13 mm), at the paper's (1580, 11 mm); measured: "
     "the local maxima, the top, the second-highest local maximum over the "
     "highest",
     "mass_ratio": "m_c/m_h has the smallest median relative spread (max − min) / max of π_imp "
@@ -62,7 +64,14 @@ def optimum_row(case: str) -> str:
 
 
 def _where(m: Mapping[str, Any]) -> str:
-    return "(" + ", ".join(f"{m[d]:.4g}" for d in SENS_DIMS) + ")"
+    """A point of the sensitivity sweep, its lengths (g, Δ) in mm."""
+    return (
+        "("
+        + ", ".join(
+            gap_mm(m[d]) if d in ("gap", "eccentricity") else f"{m[d]:.4g}" for d in SENS_DIMS
+        )
+        + ")"
+    )
 
 
 def _steps(offset: Mapping[str, int] | Sequence[int]) -> str:
@@ -86,8 +95,8 @@ def claim_values(found: Reproduction) -> dict[str, dict[str, tuple[bool, str]]]:
         second = pl.second_over_first
         out["fig3_global"][n] = (
             pl.n_local_maxima == 1 and pl.argmax == (1580.0, 0.011),
-            f"{pl.n_local_maxima} local max.; top at ({pl.argmax[0]:g}, "
-            f"{pl.argmax[1]:g}); 2nd/1st {'—' if second is None else f'{second:.2f}'}",
+            f"{pl.n_local_maxima} local max.; top at {design_text(*pl.argmax)}; "
+            f"2nd/1st {'—' if second is None else f'{second:.2f}'}",
         )
         sp = s.spread
         out["mass_ratio"][n] = (
@@ -170,7 +179,7 @@ def explanations(found: Reproduction) -> dict[str, str]:
             else f"inadmissible (above {PAPER_C_ELEC:g} W), so not ranked"
         )
         text = (
-            f"Closest: {labels[v]}, optimum ({r.ours[0]:g}, {r.ours[1]:g}), "
+            f"Closest: {labels[v]}, optimum {design_text(*r.ours)}, "
             f"{_steps(r.offset)}. Under it the paper's design has J = "
             f"{r.paper_J:,.0f} W and E{{Π_elec}} = {r.paper_E_pi_elec:.2f} W, {adm}; "
             f"{noise}. "
@@ -187,8 +196,8 @@ def explanations(found: Reproduction) -> dict[str, str]:
             if cr.found:
                 pm = f" ± {cr.diff_se:,.0f} W" if cr.random else " W, exact"
                 text += (
-                    f" Corrected model: optimum ({cr.ours[0]:g}, "
-                    f"{cr.ours[1]:g}), J(ours) − J(paper) = {cr.diff:,.0f}{pm}."
+                    f" Corrected model: optimum {design_text(*cr.ours)}, "
+                    f"J(ours) − J(paper) = {cr.diff:,.0f}{pm}."
                 )
         out[optimum_row(case)] = text
     claims = claim_values(found)
@@ -209,7 +218,7 @@ def _rk4_text(rk: RK4Measures, labels: Mapping[str, str]) -> str:
     for case in PAPER_OPTIMUM:
         e, k = rk.robust.event.get(case, none), rk.robust.rk4.get(case, none)
         if e.found and k.found:
-            rows.append(f"{case} ({e.ours[0]:g}, {e.ours[1]:g}) vs ({k.ours[0]:g}, {k.ours[1]:g})")
+            rows.append(f"{case} {design_text(*e.ours)} vs {design_text(*k.ours)}")
     em, km = s.event, s.rk4
     return (
         f"Under {labels[rk.variant]}, on the {s.runs:,} runs of the m_c/m_h = 0.4 slice: "
@@ -417,7 +426,7 @@ def write(found: Reproduction, out: Path, results: Path) -> Path:
 
     def opt(n: str, case: str) -> str:
         r = meas[n].robust[case]
-        return f"({r.ours[0]:g}, {r.ours[1]:g})" if r.found else "none admissible"
+        return design_text(*r.ours) if r.found else "none admissible"
 
     rows = [
         [
@@ -443,7 +452,7 @@ def write(found: Reproduction, out: Path, results: Path) -> Path:
         rows.append(
             [
                 f"robust optimum, {case}",
-                f"({k:g}, {g:g})",
+                design_text(k, g),
                 *(opt(n, case) for n in names),
                 labels[near[case]],
             ]
