@@ -545,7 +545,7 @@ def test_the_report_sets_the_answer_beside_a_grid_study_found_beside_it(run, tmp
     assert out.returncode == 0, out.stderr
     assert run(f"store={tmp_path / 'adaptive.zarr'}", "report=true").returncode == 0
     md = (tmp_path / "adaptive-report" / "report.md").read_text()
-    assert "| (1580, 0.011), J " in md and "No grid study" not in md
+    assert "| (1580, 11 mm), J " in md and "No grid study" not in md
 
 
 # The small study with RQMC, the main job's sampling: the screenings on replicates of 2
