@@ -350,3 +350,13 @@ def test_check_says_whether_the_run_of_record_is_at_todays_code(tmp_path):
     assert today.returncode == 0 and "at today's code version" in today.stdout
     old = check("0.1.0+000000000000 pipeline+000000000000")
     assert old.returncode == 1 and f"today's is {code_version()}" in old.stdout
+
+
+def test_a_results_directory_that_cannot_be_made_is_one_line(tmp_path, cli_run):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a directory")
+    out = cli_run("sweep=reproduction", f"sweep.results={blocker}", "sweep.rk4=false")
+    assert out.returncode == 2
+    (line,) = out.stderr.strip().splitlines()
+    assert line.startswith("error: `sweep.results`") and "cannot be made" in line
+    assert blocker.read_text() == "not a directory"  # left as it was

@@ -180,3 +180,28 @@ def test_a_design_outside_the_designs_space_is_named():
         make("sweep=sobol", "sweep.designs.kh1_04=[1e9,0.01]")
     cfg = make("sweep=sobol", "sweep.designs.kh1_04=[1950,0.0075]")
     assert cfg.sweep.designs == {"kh1_04": [1950.0, 0.0075]}
+
+
+@pytest.mark.parametrize(
+    "where, says",
+    [
+        ("file", "`store` for action=list must be a directory of cubes"),
+        ("s3://bucket/results", "`store` for action=list must be a local directory"),
+        ("missing", "`store` for action=list must be a directory of cubes"),
+    ],
+)
+def test_action_list_refuses_what_is_not_a_local_directory_in_one_line(where, says, tmp_path):
+    (tmp_path / "file").write_text("x")
+    target = where if "://" in where else str(tmp_path / where)
+    out = _run(tmp_path, "action=list", f"store={target}")
+    assert out.returncode == 2, out.stdout + out.stderr
+    (line,) = out.stderr.strip().splitlines()
+    assert line.startswith("error: ") and says in line
+
+
+def test_action_list_of_an_empty_directory_says_so(tmp_path):
+    (tmp_path / "empty").mkdir()
+    out = _run(tmp_path, "action=list", f"store={tmp_path / 'empty'}")
+    assert out.returncode == 0 and out.stdout.startswith("no cube in ")
+    out = _run(tmp_path, "action=list")  # no results/ here at all: nothing made yet
+    assert out.returncode == 0 and "no cube in results/" in out.stdout
