@@ -116,11 +116,22 @@ def job_script(cl: ClusterConf) -> tuple[str, str]:
     """The script each SLURM job would run, and a line that says what would be submitted,
     without starting a scheduler (no port is opened, no log line printed): the scheduler's
     address, known once it starts, is written SCHEDULER:PORT."""
+    _import_jobqueue()  # its error, with the install hint, if it is missing
     from dask_jobqueue.slurm import SLURMJob
 
     options = _job_options(cl)
     _check_interface(cl)
-    _import_jobqueue()  # its error, if it is missing
+    if cl.tls:  # the certificates are made for the run: their paths, as the workers get them
+        from distributed.security import Security
+
+        where = os.path.expanduser(cl.tls_dir)
+        options["security"] = Security(
+            tls_ca_file=os.path.join(where, ".dask-jobqueue.worker.ca_file.XXXXXXXX"),
+            tls_worker_cert=os.path.join(where, ".dask-jobqueue.worker.cert.XXXXXXXX"),
+            tls_worker_key=os.path.join(where, ".dask-jobqueue.worker.key.XXXXXXXX"),
+            require_encryption=True,
+        )
+        options["protocol"] = "tls://"
     script = SLURMJob(
         scheduler="tls://SCHEDULER:PORT" if cl.tls else "tcp://SCHEDULER:PORT",
         name="SLURMCluster-N",
@@ -135,6 +146,11 @@ def job_script(cl: ClusterConf) -> tuple[str, str]:
         f"per job on {cl.cores} core{'s' if cl.cores > 1 else ''}, walltime {cl.walltime}"
         f"{leaves}; job n's worker is SLURMCluster-n, and SCHEDULER:PORT is the "
         "scheduler's address once it starts"
+        + (
+            "; the TLS certificates are made in cluster.tls_dir when the run starts"
+            if cl.tls
+            else ""
+        )
     )
     return script, summary
 

@@ -197,6 +197,11 @@ def test_slurm_dry_run_prints_the_job_script():
     assert "would submit 3 jobs (cluster.n_workers), 1 single-threaded worker process" in (
         default.stdout
     )
+    # with TLS, the worker's line has what a real cluster's has: the protocol and its files
+    tls = run_pipeline("cluster=slurm", "cluster.dry_run=true", "cluster.tls=true")
+    (line,) = [x for x in tls.stdout.splitlines() if "dask_worker" in x]
+    assert "tls://SCHEDULER:PORT" in line and "--protocol tls://" in line
+    assert "--tls-ca-file" in line and "--tls-cert" in line and "--tls-key" in line
 
 
 @pytest.mark.parametrize("scheme", ["file", "memory"])

@@ -360,3 +360,25 @@ def test_a_results_directory_that_cannot_be_made_is_one_line(tmp_path, cli_run):
     (line,) = out.stderr.strip().splitlines()
     assert line.startswith("error: `sweep.results`") and "cannot be made" in line
     assert blocker.read_text() == "not a directory"  # left as it was
+
+
+def test_each_study_takes_the_commands_overwrite_and_cluster(tmp_path):
+    """overwrite=true recomputes every study's store (a damaged one says to use it)."""
+    from pathlib import Path as P
+
+    from pipeline.config import compose
+    from pipeline.studies.grid.reproduction.study import Reproducing
+    from pipeline.studies.grid.reproduction.variants import STUDIES
+
+    cfg = compose(["sweep=reproduction", "overwrite=true", "cluster=serial"])
+    sub = Reproducing(cfg, P(tmp_path), P(tmp_path) / "out").configured(STUDIES[0], ())
+    assert sub.overwrite and sub.cluster.kind == "serial" and not sub.report
+    assert P(str(sub.store)).parent == P(tmp_path)
+
+
+def test_the_solver_refusal_shows_an_override_hydra_reads(cli_run, tmp_path):
+    out = cli_run("sweep=reproduction", "solver.T=5", f"sweep.results={tmp_path}")
+    assert out.returncode == 2
+    assert """'sweep.overrides=["solver.T=5"]'""" in out.stderr
+    model = cli_run("sweep=reproduction", "model=paper_printed", f"sweep.results={tmp_path}")
+    assert model.returncode == 2 and model.stderr.startswith("error: `model`")

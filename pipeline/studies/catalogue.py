@@ -5,6 +5,8 @@ study, and a default name holds only a hash)."""
 
 from __future__ import annotations
 
+import contextlib
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,15 +27,26 @@ class Entry:
     kind: str
     cases: str
     bound: str
+    computed: str
     state: str
     written: str
     mtime: float
 
     def row(self) -> tuple[str, ...]:
-        return (self.name, self.kind, self.cases, self.bound, self.state, self.written)
+        return (
+            self.name,
+            self.kind,
+            self.cases,
+            self.bound,
+            self.computed,
+            self.state,
+            self.written,
+        )
 
 
-HEADER = ("cube", "kind", "cases", "bound", "state", "last written")
+HEADER = ("cube", "kind", "cases", "bound", "computed with", "state", "last written")
+# the model's switches as the corrected model has them: only the others are named
+CORRECTED = {"contact_velocity": "exact", "rail_friction": "dissipative"}
 
 
 def _written(path: Path) -> float:
@@ -41,38 +54,51 @@ def _written(path: Path) -> float:
     return (root if root.exists() else path).stat().st_mtime
 
 
+def _computed(meta) -> str:
+    """What tells two cubes of one kind apart: the solver's method and impact-power form,
+    the model's switches that are not the corrected model's, the sampling."""
+    s = meta.solver
+    model = [f"{k}={v}" for k, v in s.get("model", {}).items() if CORRECTED.get(k) != v]
+    parts = [str(s.get("method", "?")), f"impact_power={s.get('impact_power', '?')}", *model]
+    if "sampling" in meta.attrs:
+        parts.append(str(meta.attrs["sampling"]))
+    if "T" in s:
+        parts.append(f"T={s['T']:g} s")
+    return ", ".join(parts)
+
+
 def entry(path: Path) -> Entry:
-    """What the cube at ``path`` records, read without writing (and without reading its
-    chunks: ``action=report`` checks those)."""
+    """What the cube at ``path`` records, read without writing it or reading its chunks
+    (``action=report`` checks those).  In a directory this user may write, it holds the
+    store as a report does (a lock file beside it), so that a cube being written now is
+    said so; in a read-only one it reads without the lock."""
     mtime = _written(path)
     when = time.strftime("%Y-%m-%d %H:%M", time.localtime(mtime))
     url = str(path)
+    none = (NONE,) * 4
+    held = (
+        store.exclusive(url, reader=True)
+        if os.access(path.parent, os.W_OK)
+        else contextlib.nullcontext()
+    )
     try:
-        with store.exclusive(url, reader=True):
-            meta = store.cube_meta(url)
-            state = study_of_cube(url).partial(url) or "finished"
+        with held:
+            try:
+                meta = store.cube_meta(url)
+                kind = meta.kind
+                state = study_of_cube(url).partial(url) or "finished"
+            except Exception:  # noqa: BLE001 - not a cube this pipeline can read
+                return Entry(path.name, *none, "not a cube of this pipeline", when, mtime)
             if meta.answers:
                 state += f", answers for {len(meta.designs())} of {len(meta.cases)} cases"
             bound = NONE if meta.bound is None else Bound(*meta.bound).text()
-            return Entry(
-                path.name,
-                meta.kind,
-                ", ".join(meta.cases) or NONE,
-                bound,
-                state,
-                when,
-                mtime,
-            )
-    except store.StoreError as exc:
+            cases = ", ".join(meta.cases) or NONE
+            return Entry(path.name, kind, cases, bound, _computed(meta), state, when, mtime)
+    except store.StoreError as exc:  # the lock: a study writes it now, or it cannot be had
         text = str(exc)
-        state = (
-            "being written by a study now"
-            if "being written" in text or "in use by" in text
-            else "not a cube of this pipeline"
-        )
-    except Exception as exc:  # noqa: BLE001 - whatever it is, it is not a cube we can read
-        state = f"unreadable ({type(exc).__name__})"
-    return Entry(path.name, NONE, NONE, NONE, state, when, mtime)
+        busy = "being written" in text or "in use by" in text
+        state = "being written by a study now" if busy else f"cannot be read here ({text})"
+        return Entry(path.name, *none, state, when, mtime)
 
 
 def listing(directory: Path) -> list[Entry]:
@@ -92,6 +118,11 @@ def print_listing(where: str | None) -> int:
             f"{directory!r}"
         )
     path = Path(store.normalize(directory))
+    if (path / "zarr.json").exists():
+        raise ConfigError(
+            f"`store` for action=list must be a directory of cubes; {str(path)!r} is a cube "
+            f"itself (action=report store={directory} reports it)"
+        )
     if where is None and not path.exists():
         print(f"no cube in {directory}/ (run a study first: python -m pipeline)")
         return 0

@@ -54,7 +54,13 @@ def sobol_bars(idx: xr.Dataset, designs: dict[str, tuple[float, float]], outdir:
                 ax.axhline(0, color="k", lw=0.6)
                 k, g = designs[case]
                 cv = float(s["cv"])
-                spread = f"its cv {cv:.2g}" if cv >= 0.01 else f"its cv only {cv:.1e}"
+                spread = (
+                    "its cv undefined (a zero mean)"
+                    if not np.isfinite(cv)
+                    else f"its cv {cv:.2g}"
+                    if cv >= 0.01
+                    else f"its cv only {cv:.1e}"
+                )
                 ax.set(
                     title=f"{names.get(out, out)} of {case} at ({k:g}, {g * 1e3:g} mm)\n"
                     f"mean {float(s['mean']):.4g} W, {spread}",

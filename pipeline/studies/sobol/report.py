@@ -24,6 +24,9 @@ def remark(s) -> str:
     if float(s.S1) > 1.0:
         covered = float(s.S1_lo) <= 1.0
         out.append(f"S1 > 1: {'noise (its interval reaches 1)' if covered else 'outside [0, 1]'}")
+    if float(s.ST) > 1.0:
+        covered = float(s.ST_lo) <= 1.0
+        out.append(f"ST > 1: {'noise (its interval reaches 1)' if covered else 'outside [0, 1]'}")
     if float(s.ST) < float(s.S1):
         covered = float(s.ST_hi) >= float(s.S1_lo)
         out.append(f"ST < S1: {'noise (the intervals overlap)' if covered else 'not noise'}")

@@ -135,7 +135,10 @@ def with_designs(cfg: Config) -> Config:
 
     sweep = cfg.sweep
     missing = sweep.missing_designs()
-    if not missing:
+    if not missing:  # every design given: no cube is read, so none is recorded as the source
+        if sweep.optimum_from:
+            print("designs: as given in sweep.designs (sweep.optimum_from is not read)")
+            return dataclasses.replace(cfg, sweep=dataclasses.replace(sweep, optimum_from=None))
         return cfg
     mine = result_config(cfg)
     if sweep.optimum_from:

@@ -48,12 +48,12 @@ class ReproductionStudy(Study):
                 "its studies' stores go to sweep.results"
             )
         own = compose(["sweep=reproduction"], key="sweep")
-        for key in ("solver", "model"):
+        for key in ("model", "solver"):  # a model file may set solver keys too: it first
             if getattr(cfg, key) != getattr(own, key):
                 raise ConfigError(
-                    f"`{key}`: sweep=reproduction sets each variant's model and method itself; "
-                    f"give a {key} key for every study as sweep.overrides, as in "
-                    f"'sweep.overrides=[{key}.{'T=5' if key == 'solver' else 'KEY=VALUE'}]'"
+                    f"`{key}`: sweep=reproduction sets each variant's model and solver itself; "
+                    "give a solver or model key for every study in sweep.overrides, quoted "
+                    """for Hydra, as in 'sweep.overrides=["solver.T=5"]'"""
                 )
         results = Path(sweep.results).expanduser().resolve()
         out = Path(cfg.report_dir).expanduser().resolve() if cfg.report_dir else None
@@ -81,7 +81,12 @@ class Reproducing:
         argv = (f"sweep={part.sweep}", *part.paper_method, *overrides)
         sub = compose(argv, key=f"the {part.field} study's overrides")
         sub = dataclasses.replace(
-            sub, cluster=self.cfg.cluster, report=False, progress=False, action="run"
+            sub,
+            cluster=self.cfg.cluster,
+            overwrite=self.cfg.overwrite,  # recomputes every study's store
+            report=False,  # the reproduction writes its own document
+            progress=False,  # the studies' output goes to the log
+            action="run",
         )
         return dataclasses.replace(sub, store=str(self.results / Path(sub.store_path()).name))
 
