@@ -6,6 +6,7 @@ study, and a default name holds only a hash)."""
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import os
 import time
 from dataclasses import dataclass
@@ -13,6 +14,7 @@ from pathlib import Path
 
 from .. import store
 from ..analysis import Bound
+from ..config import ConfigError, ModelConf
 from ..location import is_local
 from .registry import study_of_cube
 
@@ -33,20 +35,12 @@ class Entry:
     mtime: float
 
     def row(self) -> tuple[str, ...]:
-        return (
-            self.name,
-            self.kind,
-            self.cases,
-            self.bound,
-            self.computed,
-            self.state,
-            self.written,
-        )
+        return dataclasses.astuple(self)[:-1]  # every column but the sort key
 
 
 HEADER = ("cube", "kind", "cases", "bound", "computed with", "state", "last written")
 # the model's switches as the corrected model has them: only the others are named
-CORRECTED = {"contact_velocity": "exact", "rail_friction": "dissipative"}
+CORRECTED = ModelConf().as_dict()
 
 
 def _written(path: Path) -> float:
@@ -109,8 +103,6 @@ def listing(directory: Path) -> list[Entry]:
 
 def print_listing(where: str | None) -> int:
     """``action=list``: the table of the cubes in ``where`` (by default results/)."""
-    from ..config import ConfigError
-
     directory = where or "results"
     if not is_local(directory):
         raise ConfigError(
@@ -123,15 +115,12 @@ def print_listing(where: str | None) -> int:
             f"`store` for action=list must be a directory of cubes; {str(path)!r} is a cube "
             f"itself (action=report store={directory} reports it)"
         )
-    if where is None and not path.exists():
-        print(f"no cube in {directory}/ (run a study first: python -m pipeline)")
-        return 0
-    if not path.is_dir():
+    if not path.is_dir() and (where is not None or path.exists()):
         raise ConfigError(
             f"`store` for action=list must be a directory of cubes; {str(path)!r} is not one "
             "(run a study first: python -m pipeline)"
         )
-    entries = listing(path)
+    entries = listing(path) if path.is_dir() else []  # results/ not made yet: no cube
     if not entries:
         print(f"no cube in {directory}/ (run a study first: python -m pipeline)")
         return 0

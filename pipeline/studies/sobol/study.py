@@ -100,12 +100,11 @@ class Source:
                 return f"it has no case {case!r}"
             if recorded[case] != _laws_of(sweep, case):
                 return f"its case {case!r} draws other laws"
-        for part, what in (("solver", "solver settings or model"), ("sweep", "fixed parameters")):
-            a, b = rc[part], mine[part]
-            if part == "sweep":
-                a, b = {"fixed": a.get("fixed")}, {"fixed": b.get("fixed")}
-            if keys := differing_keys(a, b, part):
-                return f"its {what} differ ({', '.join(keys)})"
+        if keys := differing_keys(rc["solver"], mine["solver"], "solver"):
+            return f"its solver settings or model differ ({', '.join(keys)})"
+        fixed = (rc["sweep"].get("fixed"), mine["sweep"].get("fixed"))
+        if keys := differing_keys(*fixed, "sweep.fixed"):
+            return f"its fixed parameters differ ({', '.join(keys)})"
         return None
 
 

@@ -62,6 +62,12 @@ class ReproductionStudy(Study):
         )
 
 
+def _argv(part: Part, overrides: tuple[str, ...]) -> tuple[str, ...]:
+    """The command line of one of the reproduction's studies: its sweep, the paper's method
+    and the overrides."""
+    return (f"sweep={part.sweep}", *part.paper_method, *overrides)
+
+
 class Reproducing:
     """One reproduction: its studies' configurations, runs and stores, then the record."""
 
@@ -78,8 +84,7 @@ class Reproducing:
         """The configuration of one study: its sweep with the paper's method and the
         overrides, composed as ``python -m pipeline`` would, on the command's own cluster,
         into its default store under ``results``; no report, no bar."""
-        argv = (f"sweep={part.sweep}", *part.paper_method, *overrides)
-        sub = compose(argv, key=f"the {part.field} study's overrides")
+        sub = compose(_argv(part, overrides), key=f"the {part.field} study's overrides")
         sub = dataclasses.replace(
             sub,
             cluster=self.cfg.cluster,
@@ -104,7 +109,7 @@ class Reproducing:
                     f"action=run{hint}"
                 )
             return url
-        command = " ".join((f"sweep={part.sweep}", *part.paper_method, *overrides))
+        command = " ".join(_argv(part, overrides))
         given = " ".join(overrides) or "(defaults)"
         t0 = time.perf_counter()
         code = 1
